@@ -1,0 +1,5 @@
+import sys
+
+from platoonctl.cli import main
+
+sys.exit(main())

@@ -1,0 +1,127 @@
+"""``platoonctl analyze``: analytic capacity, G_h and platoon statistics of PS1 and PS2."""
+
+from __future__ import annotations
+
+import argparse
+import json
+
+import numpy as np
+
+from platoonctl.core import (
+    MetricConfig,
+    Penetration,
+    TopologyConfig,
+    build_topology,
+    sample_types,
+    sequence_metrics,
+)
+from platoonctl.core.topology import Bridging, Scheme
+
+METRIC_LABELS = {
+    "capacity": "capacity [veh/h]",
+    "gh": "G_h [-]",
+    "n_platoons": "platoons (size>=2)",
+    "mean_size": "mean platoon size",
+    "max_size": "max platoon size",
+}
+
+
+def add_scenario_options(p: argparse.ArgumentParser) -> None:
+    """Penetration and topology options shared by the analytic commands."""
+    g = p.add_argument_group("traffic")
+    g.add_argument("--p-cav", type=float, default=0.25, help="share of CAVs [0-1]")
+    g.add_argument("--p-chv", type=float, default=0.25, help="share of CHVs [0-1]")
+    g.add_argument("--p-av", type=float, default=0.25, help="share of AVs [0-1]")
+    g.add_argument("--p-hv", type=float, default=0.25, help="share of HVs [0-1]")
+    g.add_argument("--n", type=int, default=1000, help="vehicles per sequence")
+    g = p.add_argument_group("topology")
+    g.add_argument(
+        "--l-max", type=int, default=None, help="maximum platoon size [vehicles]; unbounded if unset"
+    )
+    g.add_argument(
+        "--range", dest="comm_range", type=float, default=300.0,
+        help="V2V communication range of a C vehicle [m]",
+    )
+    g.add_argument(
+        "--bridging", choices=[b.value for b in Bridging], default=Bridging.TABLE2.value,
+        help="PS2 two-H bridge rule: table2 = only CAV-H-H-CAV; loose = also CAV-H-H-CHV",
+    )
+    g.add_argument(
+        "--v-ref", type=float, default=20.0,
+        help="reference speed v_e for capacity, G_h and the range check [m/s]",
+    )
+
+
+def penetration_from(args: argparse.Namespace) -> Penetration:
+    return Penetration(args.p_cav, args.p_chv, args.p_av, args.p_hv)
+
+
+def topology_config_from(args: argparse.Namespace, scheme: Scheme | str) -> TopologyConfig:
+    return TopologyConfig(
+        scheme=Scheme(scheme), l_max=args.l_max, comm_range_m=args.comm_range,
+        bridging=Bridging(args.bridging),
+    )
+
+
+def register(sub: argparse._SubParsersAction) -> None:
+    p = sub.add_parser(
+        "analyze",
+        help="analytic capacity, G_h and platoon statistics of PS1 and PS2",
+        description="Draw random sequences and print lane capacity, the string-stability "
+        "discriminant G_h and platoon statistics under PS1 (connected) and PS2 (hybrid) "
+        "platooning, as mean and standard deviation over the seeds.",
+        formatter_class=argparse.ArgumentDefaultsHelpFormatter,
+    )
+    add_scenario_options(p)
+    p.add_argument("--seeds", type=int, default=20, help="number of random sequences")
+    p.add_argument("--seed", type=int, default=0, help="first random seed")
+    p.add_argument(
+        "--scheme", choices=["ps1", "ps2", "both"], default="both", help="schemes to analyse"
+    )
+    p.add_argument("--json", action="store_true", help="print JSON instead of a table")
+    p.set_defaults(func=run)
+
+
+def analyze(args: argparse.Namespace) -> dict[str, dict[str, dict[str, float]]]:
+    if args.n < 2:
+        raise ValueError(f"n: need at least 2 vehicles, got {args.n}")
+    if args.seeds < 1:
+        raise ValueError(f"seeds: need at least 1, got {args.seeds}")
+    pen = penetration_from(args)
+    mcfg = MetricConfig(v_ref=args.v_ref)
+    rng = np.random.default_rng(args.seed)
+    types = sample_types(rng, args.seeds, args.n, pen)
+    schemes = ["ps1", "ps2"] if args.scheme == "both" else [args.scheme]
+    out: dict[str, dict[str, dict[str, float]]] = {}
+    for s in schemes:
+        topo = build_topology(types, config=topology_config_from(args, s), v_ref=args.v_ref)
+        m = sequence_metrics(topo, mcfg)
+        out[s] = {
+            k: {"mean": float(np.mean(getattr(m, k))), "sd": float(np.std(getattr(m, k)))}
+            for k in METRIC_LABELS
+        }
+    return out
+
+
+def run(args: argparse.Namespace) -> int:
+    res = analyze(args)
+    if args.json:
+        print(json.dumps({"config": vars_json(args), "results": res}, indent=2))
+        return 0
+    schemes = list(res)
+    print(
+        f"N = {args.n}, {args.seeds} seeds, P = (CAV {args.p_cav}, CHV {args.p_chv}, "
+        f"AV {args.p_av}, HV {args.p_hv}), v_ref = {args.v_ref} m/s, "
+        f"l_max = {args.l_max or 'unbounded'}, range = {args.comm_range} m"
+    )
+    print(f"{'metric':<22}" + "".join(f"{s.upper():>22}" for s in schemes))
+    for k, label in METRIC_LABELS.items():
+        cells = "".join(
+            f"{res[s][k]['mean']:>13.3f} ± {res[s][k]['sd']:<6.3f}" for s in schemes
+        )
+        print(f"{label:<22}{cells}")
+    return 0
+
+
+def vars_json(args: argparse.Namespace) -> dict[str, object]:
+    return {k: v for k, v in vars(args).items() if k not in ("func",)}

@@ -1,0 +1,148 @@
+"""Analytic traffic metrics of a platoon topology (SPEC §6) and the episode reward (SPEC §7).
+
+All functions work on a batch (E sequences) and return one value per sequence.  The pattern
+shares P_j are shares of car-following *pairs* (N - 1 per sequence of N vehicles).
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+from numpy.typing import NDArray
+
+from platoonctl.core.models import ModelParams, stability_terms
+from platoonctl.core.topology import Topology
+from platoonctl.core.types import N_PATTERNS
+
+
+@dataclass(frozen=True)
+class MetricConfig:
+    """Reference speed and model parameters for capacity and G_h."""
+
+    v_ref: float = 20.0  # reference (equilibrium) speed v_e [m/s]
+    params: ModelParams = ModelParams()
+
+    def __post_init__(self) -> None:
+        if not (np.isfinite(self.v_ref) and 0 < self.v_ref < self.params.idm.v0):
+            raise ValueError(
+                f"v_ref: must be in (0, v0={self.params.idm.v0}) m/s, got {self.v_ref!r}"
+            )
+
+    def pair_spacing(self) -> NDArray[np.float64]:
+        """v T_j + s0 + L of each pattern [m] (the capacity denominator's terms)."""
+        p = self.params
+        return self.v_ref * p.headways() + p.s0 + p.length_m
+
+    def terms(self) -> NDArray[np.float64]:
+        return stability_terms(self.v_ref, self.params)
+
+
+def pattern_counts(pattern: NDArray[np.integer]) -> NDArray[np.int64]:
+    """(E, N) patterns -> (E, 6) counts of following pairs per pattern (NO_PATTERN skipped)."""
+    p = np.asarray(pattern)
+    p = p[None, :] if p.ndim == 1 else p
+    E = p.shape[0]
+    valid = p >= 0
+    key = np.arange(E)[:, None] * N_PATTERNS + p.astype(np.int64)
+    return np.bincount(key[valid], minlength=E * N_PATTERNS).reshape(E, N_PATTERNS)
+
+
+def capacity_from_counts(counts: NDArray, cfg: MetricConfig) -> NDArray[np.float64]:
+    """Lane capacity C = 3600 v / sum_j P_j (v T_j + s0 + L) [veh/h]."""
+    counts = np.asarray(counts, dtype=np.float64)
+    total = counts.sum(axis=-1)
+    mean_spacing = (counts @ cfg.pair_spacing()) / np.maximum(total, 1.0)
+    return np.where(total > 0, 3600.0 * cfg.v_ref / mean_spacing, np.nan)
+
+
+def gh_from_counts(counts: NDArray, cfg: MetricConfig) -> NDArray[np.float64]:
+    """Stability discriminant G_h = sum_j P_j term_j (> 0 string stable)."""
+    counts = np.asarray(counts, dtype=np.float64)
+    total = counts.sum(axis=-1)
+    return np.where(total > 0, (counts @ cfg.terms()) / np.maximum(total, 1.0), np.nan)
+
+
+@dataclass(frozen=True)
+class PlatoonStats:
+    n_platoons: NDArray[np.int64]  # platoons of size >= 2
+    mean_size: NDArray[np.float64]  # 0 when there are none
+    max_size: NDArray[np.int64]
+
+
+def platoon_stats(topo: Topology) -> PlatoonStats:
+    z = topo.z[None, :] if topo.z.ndim == 1 else topo.z
+    size = topo.size[None, :] if topo.size.ndim == 1 else topo.size
+    leaders = z == 1
+    n = leaders.sum(axis=1)
+    total = np.where(leaders, size, 0).sum(axis=1)
+    mean = np.where(n > 0, total / np.maximum(n, 1), 0.0)
+    return PlatoonStats(n.astype(np.int64), mean, size.max(axis=1, initial=0).astype(np.int64))
+
+
+@dataclass(frozen=True)
+class SequenceMetrics:
+    capacity: NDArray[np.float64]  # [veh/h]
+    gh: NDArray[np.float64]  # [-]
+    n_platoons: NDArray[np.int64]
+    mean_size: NDArray[np.float64]
+    max_size: NDArray[np.int64]
+    counts: NDArray[np.int64]  # (E, 6)
+
+    def as_dict(self, i: int | None = None) -> dict[str, float]:
+        keys = ("capacity", "gh", "n_platoons", "mean_size", "max_size")
+        if i is None:
+            return {k: float(np.mean(getattr(self, k))) for k in keys}
+        return {k: float(getattr(self, k)[i]) for k in keys}
+
+
+def sequence_metrics(topo: Topology, cfg: MetricConfig | None = None) -> SequenceMetrics:
+    cfg = cfg or MetricConfig()
+    counts = pattern_counts(topo.pattern)
+    st = platoon_stats(topo)
+    return SequenceMetrics(
+        capacity_from_counts(counts, cfg),
+        gh_from_counts(counts, cfg),
+        st.n_platoons,
+        st.mean_size,
+        st.max_size,
+        counts,
+    )
+
+
+# --------------------------------------------------------------------------- reward
+
+
+@dataclass(frozen=True)
+class RewardConfig:
+    """SPEC §7: r = w1 r_cap + w2 r_stab + w3 r_pen, baseline PS2 on the same sequence."""
+
+    w_capacity: float = 0.5
+    w_stability: float = 0.5
+    w_penalty: float = 100.0
+    penalty_threshold: float = 0.05  # capacity loss (fraction) beyond which r_pen = -1
+
+    def __post_init__(self) -> None:
+        for k in ("w_capacity", "w_stability", "w_penalty", "penalty_threshold"):
+            v = getattr(self, k)
+            if not (np.isfinite(v) and v >= 0):
+                raise ValueError(f"{k}: must be finite and >= 0, got {v!r}")
+
+
+@dataclass(frozen=True)
+class RewardTerms:
+    reward: NDArray[np.float64]
+    r_capacity: NDArray[np.float64]  # [% of baseline capacity]
+    r_stability: NDArray[np.float64]  # [% of |baseline G_h|]
+    r_penalty: NDArray[np.float64]  # 0 or -1
+
+
+def reward_terms(
+    capacity: NDArray, gh: NDArray, capacity_base: NDArray, gh_base: NDArray, cfg: RewardConfig
+) -> RewardTerms:
+    rel = (np.asarray(capacity) - capacity_base) / capacity_base
+    r_cap = rel * 100.0
+    r_stab = (np.asarray(gh) - gh_base) / np.abs(gh_base) * 100.0
+    r_pen = np.where(rel < -cfg.penalty_threshold, -1.0, 0.0)
+    r = cfg.w_capacity * r_cap + cfg.w_stability * r_stab + cfg.w_penalty * r_pen
+    return RewardTerms(r, r_cap, r_stab, r_pen)
