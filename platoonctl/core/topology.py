@@ -141,7 +141,7 @@ def build_topology(
         if body.size and (np.isnan(body).any() or (body < 0).any()):
             raise ValueError("spacing_m: distances must be >= 0 and not NaN")
         sp = sp.copy()
-    sp[:, 0] = 0.0
+    sp[:, :1] = 0.0  # no vehicle ahead of the first (a no-op for N = 0)
 
     pos = np.arange(N)
     is_c = IS_CONNECTED[t]
@@ -165,8 +165,15 @@ def build_topology(
             two_h = (k == 2) & (is_cav | ctv_cav)
         allowed = allowed | one_h | two_h
 
-    cum = np.cumsum(sp, axis=1)
-    dist = cum - cum[rows, np.maximum(ctv, 0)]
+    # Distance f -> e summed directly over the (at most 3) spacings of the allowed structures,
+    # front to back.  Not cumsum differences: those depend on the position along the road
+    # (rounding at exact range ties) and one infinite spacing (no leader in SUMO) would turn
+    # every later difference into inf - inf = NaN.
+    sp1 = np.zeros_like(sp)  # spacing of the vehicle ahead, sp[:, i - 1]
+    sp1[:, 1:] = sp[:, :-1]
+    sp2 = np.zeros_like(sp)  # sp[:, i - 2]
+    sp2[:, 2:] = sp[:, :-2]
+    dist = np.where(k >= 2, sp2 + sp1, np.where(k >= 1, sp1, 0.0)) + sp
     in_range = dist < cfg.comm_range_m
 
     wanted = has_ctv & allowed & act & in_range
