@@ -53,7 +53,8 @@ def capacity_from_counts(counts: NDArray, cfg: MetricConfig) -> NDArray[np.float
     counts = np.asarray(counts, dtype=np.float64)
     total = counts.sum(axis=-1)
     mean_spacing = (counts @ cfg.pair_spacing()) / np.maximum(total, 1.0)
-    return np.where(total > 0, 3600.0 * cfg.v_ref / mean_spacing, np.nan)
+    with np.errstate(divide="ignore"):  # no pairs (N < 2): NaN, not a warning
+        return np.where(total > 0, 3600.0 * cfg.v_ref / mean_spacing, np.nan)
 
 
 def gh_from_counts(counts: NDArray, cfg: MetricConfig) -> NDArray[np.float64]:

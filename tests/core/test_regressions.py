@@ -2,9 +2,11 @@
 
 from __future__ import annotations
 
+import warnings
+
 import numpy as np
 
-from platoonctl.core import TopologyConfig, build_topology, parse_types
+from platoonctl.core import TopologyConfig, build_topology, observe, parse_types, sequence_metrics
 
 
 def test_infinite_spacing_breaks_only_its_own_join() -> None:
@@ -26,3 +28,16 @@ def test_range_tie_does_not_depend_on_position_along_the_road() -> None:
     above = float(np.nextafter(d, np.inf))
     topo = build_topology(types, config=TopologyConfig(comm_range_m=above), v_ref=v)
     assert topo.joined[2::6].all()
+
+
+def test_empty_sequences_give_empty_results_without_warnings() -> None:
+    # was: IndexError for N = 0 and a divide-by-zero RuntimeWarning in the capacity
+    with warnings.catch_warnings():
+        warnings.simplefilter("error")
+        for shape in [(1, 0), (0, 5), (0,), (1, 1)]:
+            t = np.zeros(shape, dtype=np.int8)
+            topo = build_topology(t, config=TopologyConfig(l_max=3))
+            assert topo.z.shape == shape
+            assert observe(t, topo).shape == (*shape, 11)
+            cap = sequence_metrics(topo).capacity
+            assert np.isnan(cap).all()
