@@ -49,6 +49,10 @@ def sample_types(
     if n_seq < 1 or n_veh < 1:
         raise ValueError(f"n: need at least one sequence of one vehicle, got {n_seq}x{n_veh}")
     p = pen.as_array() if isinstance(pen, Penetration) else np.asarray(pen, dtype=np.float64)
+    if p.shape not in ((N_TYPES,), (n_seq, N_TYPES)):
+        raise ValueError(f"pen: expected 4 shares or shape ({n_seq}, 4), got {p.shape}")
+    if not (np.isfinite(p).all() and (p >= 0).all() and np.allclose(p.sum(axis=-1), 1.0)):
+        raise ValueError("pen: penetrations must be >= 0 and sum to 1 in every row")
     if p.ndim == 1:
         return rng.choice(N_TYPES, size=(n_seq, n_veh), p=p).astype(np.int8)
     cdf = np.cumsum(p, axis=1)

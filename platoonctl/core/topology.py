@@ -15,7 +15,7 @@ leads a new group that vehicles behind may join; a group of one is not a platoon
 from __future__ import annotations
 
 from dataclasses import dataclass
-from enum import Enum
+from enum import StrEnum
 
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
@@ -31,14 +31,14 @@ from platoonctl.core.types import (
 )
 
 
-class Scheme(str, Enum):
+class Scheme(StrEnum):
     """PS1: connected platooning (C vehicles only).  PS2: hybrid platooning (H bridges)."""
 
     PS1 = "ps1"
     PS2 = "ps2"
 
 
-class Bridging(str, Enum):
+class Bridging(StrEnum):
     """Which two-H bridge is allowed in PS2.
 
     TABLE2 (default): only CAV-H-H-CAV, so every bridged H has an adjacent CAV (Table 2).
@@ -58,12 +58,27 @@ class TopologyConfig:
     bridging: Bridging = Bridging.TABLE2
 
     def __post_init__(self) -> None:
-        object.__setattr__(self, "scheme", Scheme(self.scheme))
-        object.__setattr__(self, "bridging", Bridging(self.bridging))
-        if self.l_max is not None and (int(self.l_max) != self.l_max or self.l_max < 2):
-            raise ValueError(f"l_max: must be an integer >= 2 or None, got {self.l_max!r}")
-        if not (np.isfinite(self.comm_range_m) and self.comm_range_m >= 0):
-            raise ValueError(f"comm_range_m: must be finite and >= 0, got {self.comm_range_m!r}")
+        for name, enum in (("scheme", Scheme), ("bridging", Bridging)):
+            value = getattr(self, name)
+            try:
+                object.__setattr__(self, name, enum(value))
+            except ValueError:
+                choices = ", ".join(e.value for e in enum)
+                raise ValueError(f"{name}: must be one of {choices}, got {value!r}") from None
+        lm = self.l_max
+        if lm is not None and (
+            isinstance(lm, bool)
+            or not isinstance(lm, int | float | np.number)
+            or not np.isfinite(lm)
+            or int(lm) != lm
+            or lm < 2
+        ):
+            raise ValueError(f"l_max: must be an integer >= 2 or None, got {lm!r}")
+        r = self.comm_range_m
+        if isinstance(r, bool) or not isinstance(r, int | float | np.number) or not (
+            np.isfinite(r) and r >= 0
+        ):
+            raise ValueError(f"comm_range_m: must be a finite number >= 0 [m], got {r!r}")
 
 
 @dataclass(frozen=True)
@@ -116,6 +131,8 @@ def build_topology(
     t = check_types(arr)
     E, N = t.shape
     T_pat = PATTERN_HEADWAY_S if headways_s is None else np.asarray(headways_s, dtype=np.float64)
+    if T_pat.shape != PATTERN_HEADWAY_S.shape or not (np.isfinite(T_pat) & (T_pat > 0)).all():
+        raise ValueError(f"headways_s: need 6 positive headways [s], got {headways_s!r}")
 
     if actions is None:
         act = np.ones((E, N), dtype=bool)
