@@ -1,0 +1,131 @@
+"""``platoonctl run``: co-simulate a scenario in SUMO with a platooning policy."""
+
+from __future__ import annotations
+
+import argparse
+from pathlib import Path
+
+from platoonctl.core.topology import Bridging
+
+
+def _nonneg_float(text: str) -> float:
+    try:
+        v = float(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"not a number: {text!r}") from None
+    return v
+
+
+def register(sub: argparse._SubParsersAction) -> None:
+    p = sub.add_parser(
+        "run",
+        help="co-simulate a SUMO scenario with PS1/PS2/none or a trained policy",
+        description="Run a SUMO scenario (libsumo, in-process) with the platoon controller: "
+        "every control interval the topology is rebuilt from measured distances, the policy "
+        "decides joins, and vehicles are switched to their pattern's headway/model. The leader "
+        "performs the paper's disturbance. Writes time series (TTCI, speed SD, VT-Micro fuel/"
+        "CO2/NOx, platoons), per-vehicle speeds, summary.json, config.json, SUMO's log and FCD.",
+        formatter_class=argparse.ArgumentDefaultsHelpFormatter,
+    )
+    p.add_argument("scenario", nargs="?", type=Path, default=None,
+                   help="scenario .sumocfg (or its folder); default sumo_scenarios/default")
+    p.add_argument("--policy", default="ps2",
+                   help="ps1 (connected platooning), ps2 (hybrid), none (no platoons) or a "
+                   "trained policy file")
+    p.add_argument("--dynamics", choices=["sumo", "paper"], default="sumo",
+                   help="sumo: SUMO's IDM/ACC/CACC per pattern vType; paper: the Appendix B "
+                   "ACC/CACC laws computed in Python each step (IDM native)")
+    p.add_argument("--control-interval", type=_nonneg_float, default=0.1, metavar="S",
+                   help="topology/policy period [s], a multiple of the step length")
+    p.add_argument("--sample-interval", type=_nonneg_float, default=None, metavar="S",
+                   help="metrics sampling period [s]; default every simulation step")
+    p.add_argument("--seed", type=int, default=None, help="SUMO --seed (default: the scenario's)")
+    p.add_argument("--out", type=Path, default=None,
+                   help="run directory (default runs/<scenario>_<policy>_<dynamics>_<time>)")
+    p.add_argument("--end", type=_nonneg_float, default=None, metavar="S",
+                   help="simulated end time [s] (default: the scenario's)")
+    p.add_argument("--fcd-period", type=_nonneg_float, default=0.1, metavar="S",
+                   help="FCD output period [s]; 0 = no FCD")
+    g = p.add_argument_group("disturbance (leader speed profile)")
+    g.add_argument("--disturbance-start", type=_nonneg_float, default=None, metavar="S",
+                   help="start of the leader's deceleration [s] (default: the scenario's "
+                   "suggestion in scenario.json, else 600)")
+    g.add_argument("--disturbance-decel", type=_nonneg_float, default=1.0, metavar="M/S2",
+                   help="leader deceleration and re-acceleration [m/s^2]")
+    g.add_argument("--disturbance-duration", type=_nonneg_float, default=3.0, metavar="S",
+                   help="how long the leader decelerates [s]")
+    g.add_argument("--v-ref", type=_nonneg_float, default=20.0, metavar="M/S",
+                   help="steady speed of the leader and recovery reference [m/s]")
+    g = p.add_argument_group("topology")
+    g.add_argument("--l-max", type=int, default=None,
+                   help="maximum platoon size [vehicles]; unbounded if unset")
+    g.add_argument("--range", dest="comm_range", type=_nonneg_float, default=300.0, metavar="M",
+                   help="V2V communication range on the measured distance [m]")
+    g.add_argument("--bridging", choices=[b.value for b in Bridging], default="table2",
+                   help="PS2 two-H bridge rule")
+    g.add_argument("--headway-ramp", type=_nonneg_float, default=0.05, metavar="S/S",
+                   help="maximum rate of a headway increase [s of headway per s]; 0 = jump")
+    p.add_argument("--no-progress", action="store_true", help="no progress bar")
+    p.set_defaults(func=run_command)
+
+
+def config_from(args: argparse.Namespace):
+    from platoonctl.sumo.runner import DEFAULT_SCENARIO, RunConfig
+
+    return RunConfig(
+        scenario=args.scenario or DEFAULT_SCENARIO, policy=args.policy, dynamics=args.dynamics,
+        control_interval_s=args.control_interval, sample_interval_s=args.sample_interval,
+        seed=args.seed, out=args.out, end_s=args.end, fcd_period_s=args.fcd_period,
+        disturbance_start_s=args.disturbance_start, disturbance_decel=args.disturbance_decel,
+        disturbance_duration_s=args.disturbance_duration, v_ref=args.v_ref, l_max=args.l_max,
+        comm_range_m=args.comm_range, bridging=args.bridging,
+        headway_ramp_s_per_s=args.headway_ramp,
+    )
+
+
+def _fmt(v: object) -> str:
+    if v is None:
+        return "-"
+    if isinstance(v, float):
+        return f"{v:.4g}"
+    return str(v)
+
+
+def print_summary(res) -> None:
+    s = res.summary
+    pk = s["peaks_after_disturbance"]
+    rows = [
+        ("complete", s["complete"]),
+        ("simulated [s]", s["simulated_until_s"]),
+        ("vehicles", s["n_vehicles"]),
+        ("recovery time [s]", s["recovery"]["time_s"]),
+        ("peak mean TTCI [1/s]", pk["ttci_mean"]),
+        ("peak max TTCI [1/s]", pk["ttci_max"]),
+        ("peak speed SD [m/s]", pk["speed_sd"]),
+        ("peak mean fuel [mL/s]", pk["fuel_mL_s_mean"]),
+        ("peak mean CO2 [mg/s]", pk["co2_mg_s_mean"]),
+        ("peak mean NOx [mg/s]", pk["nox_mg_s_mean"]),
+        ("fuel [L/100km]", s["energy"]["fuel_L_per_100km"]),
+        ("max platoon size", s["platoons"]["max_size"]),
+        ("platoons at end", s["platoons"]["final_count"]),
+        ("min gap [m]", s["min_gap_m"]),
+        ("collisions", s["collisions"]["count"]),
+        ("emergency brakings", s["emergency_brakings"]["count"]),
+    ]
+    print(f"\n{s['scenario']}  policy={s['policy']}  dynamics={s['dynamics']}  "
+          f"(peaks after the disturbance at {s['disturbance']['start_s']:g} s)")
+    for k, v in rows:
+        print(f"  {k:<24}{_fmt(v)}")
+    print(f"\noutputs: {res.out}/ (summary.json, timeseries.parquet/.csv, speeds.parquet, "
+          "fcd.xml, sumo.log)")
+    print(f"replay:  platoonctl replay {res.out}")
+    print(f"wall time {res.wall_s:.1f} s")
+
+
+def run_command(args: argparse.Namespace) -> int:
+    from platoonctl.sumo.runner import run
+
+    cfg = config_from(args)
+    res = run(cfg, progress=not args.no_progress)
+    print_summary(res)
+    return 0

@@ -1,0 +1,1 @@
+"""Pure per-sample metric functions (VT-Micro energy/emissions, TTCI, speed SD)."""

@@ -1,0 +1,345 @@
+"""The only module that imports libsumo (ruff TID251 and tests/sumo/test_imports.py enforce it).
+
+- ``preflight(cfg)``: checks a scenario before libsumo sees it (files exist relative to the cfg,
+  XML parses with file:line:col, ``sumo -c cfg -X always --end 0`` as a subprocess, the required
+  vTypes are declared) and raises ScenarioError with one readable line.
+- ``SumoAdapter``: start / step / close (idempotent) around libsumo's singleton, SUMO's stderr
+  captured to a file from ``start`` to ``close`` (fd 2 redirect: libsumo's exceptions often say
+  only "Process Error"; the real message is on stderr), bulk state reads as numpy arrays in
+  road order, and thin setters.
+- ``ListenerAdapter``: wraps any object with ``step(t) -> bool`` as a libsumo StepListener,
+  so the platoon controller runs inside anyone's libsumo loop (like simpla).
+"""
+
+from __future__ import annotations
+
+import os
+import shutil
+import subprocess
+import sys
+import tempfile
+import xml.etree.ElementTree as ET
+from collections.abc import Iterable, Sequence
+from dataclasses import dataclass
+from pathlib import Path
+from typing import IO
+
+import libsumo  # noqa: E402  (the one allowed import)
+import numpy as np
+from numpy.typing import NDArray
+
+from platoonctl.errors import ScenarioError
+
+TraCIException = libsumo.TraCIException
+INVALID = libsumo.INVALID_DOUBLE_VALUE
+
+
+# ------------------------------------------------------------------------------ preflight
+
+
+def _parse_xml(path: Path) -> ET.ElementTree:
+    try:
+        return ET.parse(path)
+    except ET.ParseError as exc:
+        line, col = exc.position
+        raise ScenarioError(f"{path}:{line}:{col}: malformed XML ({exc.msg})") from None
+    except OSError as exc:
+        raise ScenarioError(f"{path}: cannot read ({exc.strerror})") from None
+
+
+def _cfg_files(cfg: Path, root: ET.Element, key: str) -> list[Path]:
+    out: list[Path] = []
+    for el in root.iter(key):
+        val = el.get("value")
+        if val:
+            out += [cfg.parent / v.strip() for v in val.split(",") if v.strip()]
+    return out
+
+
+@dataclass(frozen=True)
+class ScenarioFiles:
+    cfg: Path
+    net: Path
+    routes: tuple[Path, ...]
+    additional: tuple[Path, ...]
+    vtypes: frozenset[str]
+    step_length_s: float
+    end_s: float | None
+
+
+def preflight(
+    cfg: Path | str, required_vtypes: Iterable[str] = (), run_sumo: bool = True
+) -> ScenarioFiles:
+    """Check a scenario; ScenarioError (one line, naming the file) on the first problem."""
+    cfg = Path(cfg)
+    if cfg.is_dir():
+        cands = sorted(cfg.glob("*.sumocfg"))
+        if len(cands) != 1:
+            raise ScenarioError(f"{cfg}: expected exactly one .sumocfg in the folder")
+        cfg = cands[0]
+    if not cfg.is_file():
+        raise ScenarioError(f"{cfg}: scenario file not found")
+    root = _parse_xml(cfg).getroot()
+    nets = _cfg_files(cfg, root, "net-file")
+    if len(nets) != 1:
+        raise ScenarioError(f"{cfg}: needs exactly one <net-file>, found {len(nets)}")
+    routes = _cfg_files(cfg, root, "route-files")
+    adds = _cfg_files(cfg, root, "additional-files")
+    for f in [*nets, *routes, *adds]:
+        if not f.is_file():
+            raise ScenarioError(f"{cfg}: referenced file {f} not found")
+    vtypes: set[str] = set()
+    for f in [*nets, *adds, *routes]:
+        tree = _parse_xml(f)
+        if f in routes or f in adds:
+            vtypes |= {el.get("id", "") for el in tree.getroot().iter("vType")}
+
+    def _time(key: str, default: float | None) -> float | None:
+        el = next(iter(root.iter(key)), None)
+        if el is None or el.get("value") is None:
+            return default
+        try:
+            return float(el.get("value"))
+        except ValueError:
+            raise ScenarioError(f"{cfg}: <{key}> is not a number: {el.get('value')!r}") from None
+
+    step = _time("step-length", 1.0)
+    end = _time("end", None)
+    if run_sumo:
+        _sumo_check(cfg)
+    missing = [v for v in required_vtypes if v not in vtypes]
+    if missing:
+        raise ScenarioError(
+            f"{cfg}: scenario lacks required vTypes {', '.join(missing)} "
+            "(write scenarios with tools/make_scenario.py)"
+        )
+    return ScenarioFiles(cfg.resolve(), nets[0], tuple(routes), tuple(adds), frozenset(vtypes),
+                         float(step or 1.0), end)
+
+
+def sumo_binary() -> str:
+    exe = shutil.which("sumo", path=os.pathsep.join([os.path.dirname(sys.executable),
+                                                      os.environ.get("PATH", "")]))
+    if exe is None:
+        raise ScenarioError("sumo binary not found (pip install eclipse-sumo)")
+    return exe
+
+
+def _sumo_check(cfg: Path) -> None:
+    """SUMO's own validation, offline: schema checks on every file, load, zero steps."""
+    cmd = [sumo_binary(), "-c", str(cfg), "-X", "always", "--xml-validation.net", "always",
+           "--end", "0", "--no-step-log", "--duration-log.disable"]
+    try:
+        r = subprocess.run(cmd, capture_output=True, text=True, timeout=120)
+    except subprocess.TimeoutExpired:
+        raise ScenarioError(f"{cfg}: SUMO check timed out") from None
+    if r.returncode != 0:
+        raise ScenarioError(f"{cfg}: SUMO rejects the scenario: {_first_error(r.stderr)}")
+
+
+def _first_error(text: str) -> str:
+    lines = [ln.strip() for ln in text.splitlines() if ln.strip()]
+    for ln in lines:
+        if ln.startswith("Error:") and "Quitting" not in ln:
+            return ln[len("Error:"):].strip()
+    return lines[0] if lines else "unknown error"
+
+
+# ------------------------------------------------------------------------------ adapter
+
+
+@dataclass
+class VehicleState:
+    """Struct of arrays, road order (index 0 = front)."""
+
+    ids: list[str]
+    pos: NDArray[np.float64]  # lane position of the front bumper [m]
+    speed: NDArray[np.float64]  # [m/s]
+    accel: NDArray[np.float64]  # acceleration of the last step [m/s^2]
+
+
+class SumoAdapter:
+    """libsumo session; one per process (libsumo is a singleton)."""
+
+    def __init__(self) -> None:
+        self._running = False
+        self._saved_fd: int | None = None
+        self._console: IO[str] | None = None
+        self.stderr_path: Path | None = None
+        v = libsumo.vehicle
+        self._getpos, self._getspeed, self._getacc = (
+            v.getLanePosition, v.getSpeed, v.getAcceleration)
+        self._setspeed = v.setSpeed
+        self._step = libsumo.simulationStep
+
+    # -- lifecycle
+    @property
+    def running(self) -> bool:
+        return self._running
+
+    def console(self) -> IO[str]:
+        """A text stream on the terminal's stderr that survives the fd 2 redirect."""
+        if self._console is None:
+            return sys.stderr
+        return self._console
+
+    def start(self, args: Sequence[str], stderr_path: Path | None = None) -> None:
+        """Start SUMO with ``args`` (without the binary).  SUMO's stderr goes to stderr_path
+        (a temp file if None) until close(); a start failure raises ScenarioError with the
+        first 'Error:' line SUMO printed."""
+        if self._running:
+            raise RuntimeError("SumoAdapter.start: already running; close() first")
+        if stderr_path is None:
+            fd, name = tempfile.mkstemp(prefix="platoonctl-sumo-", suffix=".log")
+            os.close(fd)
+            stderr_path = Path(name)
+        self.stderr_path = Path(stderr_path)
+        sys.stderr.flush()
+        self._saved_fd = os.dup(2)
+        self._console = os.fdopen(os.dup(self._saved_fd), "w", buffering=1)
+        errf = os.open(self.stderr_path, os.O_WRONLY | os.O_CREAT | os.O_TRUNC, 0o644)
+        os.dup2(errf, 2)
+        os.close(errf)
+        try:
+            libsumo.start(["sumo", *args])
+        except (libsumo.TraCIException, libsumo.FatalTraCIError) as exc:
+            self._restore_stderr()
+            msg = _first_error(self.stderr_path.read_text(errors="replace")) or str(exc)
+            try:
+                libsumo.close()
+            except Exception:  # noqa: BLE001 - nothing to close after a failed start
+                pass
+            raise ScenarioError(f"SUMO failed to start: {msg}") from None
+        self._running = True
+
+    def _restore_stderr(self) -> None:
+        if self._saved_fd is not None:
+            sys.stderr.flush()
+            os.dup2(self._saved_fd, 2)
+            os.close(self._saved_fd)
+            self._saved_fd = None
+        if self._console is not None:
+            self._console.close()
+            self._console = None
+
+    def close(self) -> None:
+        """Close SUMO (flushes its outputs) and restore stderr; safe to call twice."""
+        try:
+            if self._running:
+                self._running = False
+                libsumo.close()
+        finally:
+            self._restore_stderr()
+
+    def __enter__(self) -> SumoAdapter:
+        return self
+
+    def __exit__(self, *exc: object) -> None:
+        self.close()
+
+    # -- stepping
+    def step(self) -> None:
+        self._step()
+
+    def time(self) -> float:
+        return libsumo.simulation.getTime()
+
+    def step_length(self) -> float:
+        return libsumo.simulation.getDeltaT()
+
+    # -- state
+    def n_vehicles(self) -> int:
+        return libsumo.vehicle.getIDCount()
+
+    def vehicle_ids(self) -> tuple[str, ...]:
+        return libsumo.vehicle.getIDList()
+
+    def read_state(self, ids: Sequence[str], with_accel: bool = True) -> VehicleState:
+        """Positions, speeds (and accelerations) of ``ids``, sorted front to back.
+
+        Per-vehicle getters: in libsumo they are cheaper than subscriptions."""
+        gp, gs = self._getpos, self._getspeed
+        pos = np.fromiter((gp(i) for i in ids), dtype=np.float64, count=len(ids))
+        spd = np.fromiter((gs(i) for i in ids), dtype=np.float64, count=len(ids))
+        if with_accel:
+            ga = self._getacc
+            acc = np.fromiter((ga(i) for i in ids), dtype=np.float64, count=len(ids))
+        else:
+            acc = np.zeros(len(ids))
+        order = np.argsort(-pos, kind="stable")
+        return VehicleState([ids[k] for k in order], pos[order], spd[order], acc[order])
+
+    def read_speeds(self, ids: Sequence[str]) -> NDArray[np.float64]:
+        gs = self._getspeed
+        return np.fromiter((gs(i) for i in ids), dtype=np.float64, count=len(ids))
+
+    def read_positions(self, ids: Sequence[str]) -> NDArray[np.float64]:
+        gp = self._getpos
+        return np.fromiter((gp(i) for i in ids), dtype=np.float64, count=len(ids))
+
+    def vehicle_param(self, vid: str, key: str) -> str:
+        return libsumo.vehicle.getParameter(vid, key)
+
+    def type_id(self, vid: str) -> str:
+        return libsumo.vehicle.getTypeID(vid)
+
+    def vtype_ids(self) -> tuple[str, ...]:
+        return libsumo.vehicletype.getIDList()
+
+    def colliding_ids(self) -> tuple[str, ...]:
+        return libsumo.simulation.getCollidingVehiclesIDList()
+
+    # -- commands
+    def set_type(self, vid: str, vtype: str) -> None:
+        libsumo.vehicle.setType(vid, vtype)
+
+    def set_tau(self, vid: str, tau: float) -> None:
+        if not (np.isfinite(tau) and tau > 0):  # libsumo accepts nonsense silently
+            raise ValueError(f"tau: must be positive and finite, got {tau!r}")
+        libsumo.vehicle.setTau(vid, float(tau))
+
+    def set_parameter(self, vid: str, key: str, value: str) -> None:
+        libsumo.vehicle.setParameter(vid, key, value)
+
+    def set_cacc_override(self, vid: str, mode: int) -> None:
+        """caccCommunicationsOverrideMode: 0 auto, 1 no leader, 2 ACC law, 3 CACC law."""
+        libsumo.vehicle.setParameter(
+            vid, "carFollowModel.caccCommunicationsOverrideMode", str(int(mode)))
+
+    def set_speed_mode(self, vid: str, mode: int) -> None:
+        libsumo.vehicle.setSpeedMode(vid, int(mode))
+
+    def set_speed(self, vid: str, speed: float) -> None:
+        """Commanded speed for the next step; -1 hands the vehicle back to its model."""
+        self._setspeed(vid, float(speed))
+
+    def set_speeds(self, ids: Sequence[str], speeds: NDArray[np.float64]) -> None:
+        ss = self._setspeed
+        for vid, s in zip(ids, speeds.tolist(), strict=True):
+            ss(vid, s)
+
+    def set_acceleration(self, vid: str, accel: float, duration: float) -> None:
+        libsumo.vehicle.setAcceleration(vid, float(accel), float(duration))
+
+    def add_step_listener(self, listener: object) -> int:
+        return libsumo.simulation.addStepListener(listener)
+
+    def remove_step_listener(self, listener_id: int) -> None:
+        libsumo.simulation.removeStepListener(listener_id)
+
+
+class ListenerAdapter(libsumo.StepListener):
+    """Run ``target.step(t)`` after every libsumo simulationStep, e.g.::
+
+        ctrl = PlatoonController(SumoAdapter(), ...)     # SUMO already started by you
+        libsumo.simulation.addStepListener(ListenerAdapter(ctrl))
+        while ...: libsumo.simulationStep()
+    """
+
+    def __init__(self, target: object) -> None:
+        super().__init__()
+        self._target = target
+
+    def step(self, t: float) -> bool:  # noqa: D401 - libsumo signature
+        self._target.step(libsumo.simulation.getTime())
+        return True
