@@ -105,14 +105,14 @@ def preflight(
 
     step = _time("step-length", 1.0)
     end = _time("end", None)
-    if run_sumo:
-        _sumo_check(cfg)
     missing = [v for v in required_vtypes if v not in vtypes]
     if missing:
         raise ScenarioError(
             f"{cfg}: scenario lacks required vTypes {', '.join(missing)} "
             "(write scenarios with tools/make_scenario.py)"
         )
+    if run_sumo:
+        _sumo_check(cfg)
     return ScenarioFiles(cfg.resolve(), nets[0], tuple(routes), tuple(adds), frozenset(vtypes),
                          float(step or 1.0), end)
 
@@ -322,17 +322,17 @@ class SumoAdapter:
         libsumo.vehicle.setAcceleration(vid, float(accel), float(duration))
 
     def add_step_listener(self, listener: object) -> int:
-        return libsumo.simulation.addStepListener(listener)
+        return libsumo.addStepListener(listener)
 
     def remove_step_listener(self, listener_id: int) -> None:
-        libsumo.simulation.removeStepListener(listener_id)
+        libsumo.removeStepListener(listener_id)
 
 
 class ListenerAdapter(libsumo.StepListener):
     """Run ``target.step(t)`` after every libsumo simulationStep, e.g.::
 
         ctrl = PlatoonController(SumoAdapter(), ...)     # SUMO already started by you
-        libsumo.simulation.addStepListener(ListenerAdapter(ctrl))
+        libsumo.addStepListener(ListenerAdapter(ctrl))
         while ...: libsumo.simulationStep()
     """
 
