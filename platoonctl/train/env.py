@@ -1,0 +1,214 @@
+"""Batched pure-numpy training environment on the paper's analytic model (SPEC §6-7).  Pure.
+
+E episodes run in lock step.  Each episode is one random sequence of N vehicles (front to back)
+and K decision rounds:
+
+* round 0 observes the empty topology (every C vehicle acted 0: no platoons);
+* in round k every C vehicle picks a_i in {0, 1} from its 11-dim observation of the topology of
+  round k-1; the env builds the PS2-rule topology of those actions (``build_topology``), and
+  the shared reward of that round is SPEC §7's, baseline = PS2 (all ones) on the same sequence;
+* after K rounds every episode terminates (no truncation).
+
+Arrays are (E, N) with an agent mask (C vehicles); H rows of the action are ignored.  The
+observation, topology, metric and reward code is the pure core's, the same the SUMO controller
+uses.  All randomness comes from one ``np.random.Generator``.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field, replace
+
+import numpy as np
+from numpy.typing import ArrayLike, NDArray
+
+from platoonctl.core.metrics import (
+    MetricConfig,
+    RewardConfig,
+    capacity_from_counts,
+    gh_from_counts,
+    pattern_counts,
+    platoon_stats,
+    reward_terms,
+)
+from platoonctl.core.models import ModelParams
+from platoonctl.core.observation import OBS_DIM, build_observations
+from platoonctl.core.sampling import Penetration, sample_types
+from platoonctl.core.topology import Scheme, Topology, TopologyConfig, build_topology
+from platoonctl.core.types import IS_CONNECTED
+
+#: keys of the per-episode ``info`` arrays (each shaped (E,))
+INFO_KEYS: tuple[str, ...] = (
+    "reward",
+    "r_capacity",
+    "r_stability",
+    "r_penalty",
+    "capacity",
+    "gh",
+    "capacity_base",
+    "gh_base",
+    "n_platoons",
+    "mean_size",
+    "max_size",
+    "n_agents",
+    "join_rate",
+    "round",
+)
+
+
+@dataclass(frozen=True)
+class EnvConfig:
+    """Everything that defines the training task.  Frozen, validated; saved with every result."""
+
+    n_episodes: int = 64  # E: episodes run in lock step
+    n_vehicles: int = 1000  # N: vehicles per sequence
+    rounds: int = 4  # K: decision rounds per episode (round 0 sees no platoons)
+    penetration: Penetration = field(default_factory=Penetration)  # used if not random
+    random_penetration: bool = False  # P_CAV = P_CHV ~ U[0, 0.5], P_AV = P_HV = 0.5 - P_CAV
+    v_ref: float = 20.0  # reference speed v_e for capacity, G_h and the range check [m/s]
+    topology: TopologyConfig = field(default_factory=TopologyConfig)  # scheme must be ps2
+    reward: RewardConfig = field(default_factory=RewardConfig)
+    params: ModelParams = field(default_factory=ModelParams)
+
+    def __post_init__(self) -> None:
+        for k, lo in (("n_episodes", 1), ("n_vehicles", 2), ("rounds", 1)):
+            v = getattr(self, k)
+            if int(v) != v or v < lo:
+                raise ValueError(f"{k}: must be an integer >= {lo}, got {v!r}")
+        if self.topology.scheme != Scheme.PS2:
+            raise ValueError("topology.scheme: the DRL acts under the PS2 (hybrid) rules")
+        MetricConfig(self.v_ref, self.params)  # validates v_ref
+
+    @property
+    def metric(self) -> MetricConfig:
+        return MetricConfig(self.v_ref, self.params)
+
+    def with_(self, **kw: object) -> EnvConfig:
+        return replace(self, **kw)  # type: ignore[arg-type]
+
+
+@dataclass(frozen=True)
+class StepMetrics:
+    """Per-episode metrics of one topology (all (E,))."""
+
+    capacity: NDArray[np.float64]
+    gh: NDArray[np.float64]
+    n_platoons: NDArray[np.int64]
+    mean_size: NDArray[np.float64]
+    max_size: NDArray[np.int64]
+
+
+def topology_metrics(topo: Topology, mcfg: MetricConfig) -> StepMetrics:
+    counts = pattern_counts(topo.pattern)
+    st = platoon_stats(topo)
+    return StepMetrics(
+        capacity_from_counts(counts, mcfg),
+        gh_from_counts(counts, mcfg),
+        st.n_platoons,
+        st.mean_size,
+        st.max_size,
+    )
+
+
+def draw_types(rng: np.random.Generator, cfg: EnvConfig, n_seq: int | None = None) -> NDArray:
+    """(n_seq, N) vehicle types with the config's penetration (or random per sequence)."""
+    E = cfg.n_episodes if n_seq is None else n_seq
+    if cfg.random_penetration:
+        p = rng.uniform(0.0, 0.5, size=E)
+        pen = np.stack([p, p, 0.5 - p, 0.5 - p], axis=1)
+        return sample_types(rng, E, cfg.n_vehicles, pen)
+    return sample_types(rng, E, cfg.n_vehicles, cfg.penetration)
+
+
+class TopoVecEnv:
+    """The batched env.  ``reset`` -> (obs, info); ``step(actions)`` -> (obs, reward,
+    terminated, truncated, info).  obs is (E, N, 11) float32 for every vehicle (read the C rows
+    through ``agent_mask``); actions are (E, N) in {0, 1} (H rows ignored).
+
+    Stepping after termination raises; call ``reset`` (the Gymnasium face auto-resets).
+    """
+
+    def __init__(self, cfg: EnvConfig | None = None, seed: int | None = None) -> None:
+        self.cfg = cfg or EnvConfig()
+        self._mcfg = self.cfg.metric
+        self.rng = np.random.default_rng(seed)
+        self.types: NDArray[np.int8] = np.zeros((0, 0), dtype=np.int8)
+        self.agent_mask: NDArray[np.bool_] = np.zeros((0, 0), dtype=bool)
+        self.round = 0
+        self._base: StepMetrics | None = None
+        self._obs = np.zeros((self.cfg.n_episodes, self.cfg.n_vehicles, OBS_DIM), np.float32)
+
+    # ------------------------------------------------------------------ api
+    def reset(
+        self, seed: int | None = None, types: ArrayLike | None = None
+    ) -> tuple[NDArray[np.float32], dict[str, NDArray]]:
+        """New sequences (drawn, or given as ``types`` (E, N)); returns round-0 observations."""
+        if seed is not None:
+            self.rng = np.random.default_rng(seed)
+        if types is None:
+            t = draw_types(self.rng, self.cfg)
+        else:
+            t = np.asarray(types, dtype=np.int8)
+            if t.shape != (self.cfg.n_episodes, self.cfg.n_vehicles):
+                raise ValueError(f"types: expected shape {self._obs.shape[:2]}, got {t.shape}")
+        self.types = t
+        self.agent_mask = IS_CONNECTED[t]
+        base = build_topology(t, None, self.cfg.topology, v_ref=self.cfg.v_ref)
+        self._base = topology_metrics(base, self._mcfg)
+        empty = build_topology(t, np.zeros(t.shape, np.int8), self.cfg.topology, v_ref=self.cfg.v_ref)
+        self.round = 0
+        m = topology_metrics(empty, self._mcfg)
+        obs = build_observations(t, empty.z, empty.headway_s, out=self._obs)
+        return obs, self._info(m, np.zeros(t.shape, bool))
+
+    def step(
+        self, actions: ArrayLike
+    ) -> tuple[NDArray[np.float32], NDArray[np.float64], NDArray[np.bool_], NDArray[np.bool_], dict]:
+        if self._base is None or self.round >= self.cfg.rounds:
+            raise RuntimeError("step: call reset() first (the episodes have ended)")
+        a = np.asarray(actions)
+        if a.shape != self.types.shape:
+            raise ValueError(f"actions: expected shape {self.types.shape}, got {a.shape}")
+        act = (a != 0) & self.agent_mask
+        topo = build_topology(self.types, act.view(np.int8), self.cfg.topology, v_ref=self.cfg.v_ref)
+        m = topology_metrics(topo, self._mcfg)
+        info = self._info(m, act)
+        self.round += 1
+        obs = build_observations(self.types, topo.z, topo.headway_s, out=self._obs)
+        done = np.full(self.cfg.n_episodes, self.round >= self.cfg.rounds)
+        return obs, info["reward"], done, np.zeros_like(done), info
+
+    # -------------------------------------------------------------- helpers
+    def _info(self, m: StepMetrics, act: NDArray[np.bool_]) -> dict[str, NDArray]:
+        b = self._base
+        assert b is not None
+        rt = reward_terms(m.capacity, m.gh, b.capacity, b.gh, self.cfg.reward)
+        n_ag = self.agent_mask.sum(axis=1)
+        return {
+            "reward": rt.reward,
+            "r_capacity": rt.r_capacity,
+            "r_stability": rt.r_stability,
+            "r_penalty": rt.r_penalty,
+            "capacity": m.capacity,
+            "gh": m.gh,
+            "capacity_base": b.capacity,
+            "gh_base": b.gh,
+            "n_platoons": m.n_platoons,
+            "mean_size": m.mean_size,
+            "max_size": m.max_size,
+            "n_agents": n_ag,
+            "join_rate": act.sum(axis=1) / np.maximum(n_ag, 1),
+            "round": np.full(self.cfg.n_episodes, self.round),
+        }
+
+
+def global_state(obs: NDArray[np.float32], mask: NDArray[np.bool_], round_: int, rounds: int) -> NDArray[np.float32]:
+    """Global features of each episode (E, 13): mean observation over its C agents (11),
+    share of C vehicles, round / K.  The PettingZoo ``state()`` and a simple critic input."""
+    n = mask.sum(axis=1, keepdims=True)
+    mean = (obs * mask[..., None]).sum(axis=1) / np.maximum(n, 1)
+    share = n / mask.shape[1]
+    r = np.full((obs.shape[0], 1), round_ / rounds)
+    return np.concatenate([mean, share, r], axis=1).astype(np.float32)
+
+
+STATE_DIM = OBS_DIM + 2
