@@ -1,0 +1,258 @@
+"""``platoonctl experiment``: the paper's evaluation (Section 5) as commands.
+
+Sub-commands: generalization, disturbance, sensitivity, report, all.  Every sub-command runs
+its tasks through platoonctl.experiments.executor (local process pool, or Ray with --ray),
+caches each finished task under OUT/cache/ and resumes from there.
+"""
+
+from __future__ import annotations
+
+import argparse
+import sys
+from typing import Any
+
+HELP_FMT = argparse.ArgumentDefaultsHelpFormatter
+
+
+def _exec_options(p: argparse.ArgumentParser) -> None:
+    g = p.add_argument_group("execution")
+    g.add_argument("--out", default="experiments", help="output directory (cache in OUT/cache/)")
+    g.add_argument(
+        "--workers", type=int, default=None,
+        help="local worker processes; default = all cores; 1 = serial in this process",
+    )
+    g.add_argument(
+        "--ray", dest="ray", default=None, metavar="ADDRESS",
+        help="run the tasks on a Ray cluster at ADDRESS (e.g. ray://head:10001 or auto); "
+        "'local' starts a local Ray instance with --workers CPUs",
+    )
+    g.add_argument("--no-progress", action="store_true", help="hide the progress bars")
+
+
+def _topology_options(p: argparse.ArgumentParser) -> None:
+    g = p.add_argument_group("topology and reward")
+    g.add_argument(
+        "--l-max", type=int, default=None, help="maximum platoon size [vehicles]; unbounded if unset"
+    )
+    g.add_argument(
+        "--range", dest="comm_range", type=float, default=300.0,
+        help="V2V communication range of a C vehicle [m]",
+    )
+    g.add_argument(
+        "--bridging", choices=["table2", "loose"], default="table2",
+        help="PS2 two-H bridge rule (see platoonctl analyze --help)",
+    )
+
+
+def _policy_option(p: argparse.ArgumentParser) -> None:
+    p.add_argument(
+        "--policy", default=None, metavar="FILE",
+        help="DRL policy file (.safetensors); default policies/drl_v1.safetensors if present",
+    )
+
+
+def register(sub: argparse._SubParsersAction) -> None:
+    p = sub.add_parser(
+        "experiment",
+        help="the paper's evaluation: generalization, disturbance, sensitivity, report",
+        description="Reproduce Section 5 of the paper. Tasks run on a local process pool "
+        "(or Ray with --ray), are cached under OUT/cache/ by their config, and a rerun "
+        "resumes: finished tasks are loaded, not recomputed.",
+        formatter_class=HELP_FMT,
+    )
+    es = p.add_subparsers(dest="experiment", metavar="EXPERIMENT", parser_class=type(p))
+
+    g = es.add_parser(
+        "generalization", formatter_class=HELP_FMT,
+        help="Fig. 6: random trials with P_CAV = P_CHV ~ U[0, 0.5] (analytic metrics)",
+        description="Random trials, each a sequence of N vehicles with P_CAV = P_CHV ~ "
+        "U[0, p_max] and P_AV = P_HV = 0.5 - P_CAV; reward, capacity, G_h and platoon "
+        "statistics of DRL, PS2, PS1 and the oracle. Writes OUT/generalization/trials.csv, "
+        "binned.csv, fig6_generalization.png and summary.json.",
+    )
+    g.add_argument("--trials", type=int, default=10_000, help="number of random trials")
+    g.add_argument("--n", dest="n_veh", type=int, default=1000, help="vehicles per trial")
+    g.add_argument("--seed", type=int, default=0, help="master seed (trial t uses [seed, t])")
+    g.add_argument("--p-max", type=float, default=0.5, help="P_CAV = P_CHV ~ U[0, p_max] [-]")
+    g.add_argument(
+        "--v-ref", type=float, default=20.0, help="reference speed v_e of capacity and G_h [m/s]"
+    )
+    g.add_argument(
+        "--policies", default="drl,ps2,ps1,oracle",
+        help="comma-separated strategies from drl, ps2, ps1, oracle",
+    )
+    g.add_argument("--chunk", type=int, default=250, help="trials per task (vectorised batch)")
+    g.add_argument("--bins", type=int, default=20, help="P_CAV bins of the figure")
+    _policy_option(g)
+    _topology_options(g)
+    _exec_options(g)
+    g.set_defaults(func=cmd_generalization)
+
+    d = es.add_parser(
+        "disturbance", formatter_class=HELP_FMT,
+        help="Fig. 7 and Section 5.3-5.4: leader braking in SUMO, safety and emissions",
+        description="Runs the SUMO disturbance scenarios (one run per penetration, strategy "
+        "and dynamics), then plots vehicle-time speed heatmaps, average and maximum TTCI, "
+        "speed SD, average fuel, CO2 and NOx against time, recovery times, collisions and "
+        "emergency brakings, and a table of peak values with %% reductions.",
+    )
+    d.add_argument(
+        "--dynamics", default="sumo", help="car-following dynamics: sumo, paper, or both (comma)"
+    )
+    d.add_argument(
+        "--penetrations", default="0.1,0.2,0.3,0.4", help="P_CAV values (P_CHV = P_CAV) [-]"
+    )
+    d.add_argument("--policies", default="drl,ps2,ps1", help="strategies from drl, ps2, ps1, none")
+    d.add_argument(
+        "--end", type=float, default=None,
+        help="simulation end time [s]; default: the scenario's own end",
+    )
+    d.add_argument("--seed", type=int, default=0, help="SUMO and scenario seed")
+    d.add_argument(
+        "--scenarios", default=None, metavar="DIR",
+        help="directory of the disturbance scenarios; default sumo_scenarios/ of the checkout",
+    )
+    _policy_option(d)
+    _exec_options(d)
+    d.set_defaults(func=cmd_disturbance)
+
+    s = es.add_parser(
+        "sensitivity", formatter_class=HELP_FMT,
+        help="G_h, capacity and reward against v_e and l_max at 25%% of each type",
+        description="Sensitivity study of SPEC §6: mean G_h, capacity and reward of PS1, PS2, "
+        "DRL and the oracle over random sequences with 25%% of each type, against the "
+        "reference speed v_e and against the maximum platoon size l_max.",
+    )
+    s.add_argument("--v-values", default="15,16,17,18,19,19.5,20,20.5,21,21.5,22,23,24,25",
+                   help="reference speeds v_e [m/s]")
+    s.add_argument("--l-values", default="2,3,4,5,6,8,10,15,20,30,40,none",
+                   help="maximum platoon sizes [vehicles]; 'none' = unbounded")
+    s.add_argument("--sequences", type=int, default=50, help="random sequences per point")
+    s.add_argument("--n", dest="n_veh", type=int, default=1000, help="vehicles per sequence")
+    s.add_argument("--seed", type=int, default=0, help="seed of the sequences (same at every point)")
+    s.add_argument(
+        "--v-ref", type=float, default=20.0, help="v_e of the l_max sweep [m/s]"
+    )
+    s.add_argument("--policies", default="drl,ps2,ps1,oracle", help="strategies")
+    _policy_option(s)
+    _exec_options(s)
+    s.set_defaults(func=cmd_sensitivity)
+
+    r = es.add_parser(
+        "report", formatter_class=HELP_FMT,
+        help="write OUT/report.md from the experiments already in OUT",
+        description="Markdown report with the figures embedded and each headline number of "
+        "the paper beside ours, from whatever experiments OUT holds.",
+    )
+    r.add_argument("--out", default="experiments", help="experiment output directory")
+    r.add_argument(
+        "--training", default=None, metavar="FILE",
+        help="training result JSON (policy sidecar .json); default: the DRL policy's sidecar",
+    )
+    _policy_option(r)
+    r.set_defaults(func=cmd_report)
+
+    a = es.add_parser(
+        "all", formatter_class=HELP_FMT,
+        help="generalization, sensitivity, disturbance and the report",
+        description="Runs every experiment with its defaults (or small sizes with --quick) "
+        "and writes OUT/report.md.",
+    )
+    a.add_argument("--quick", action="store_true", help="small sizes: a smoke test in seconds")
+    a.add_argument("--seed", type=int, default=0, help="master seed")
+    a.add_argument("--dynamics", default="sumo", help="disturbance dynamics: sumo, paper or both")
+    a.add_argument("--skip", default="", help="comma-separated experiments to skip "
+                   "(generalization, sensitivity, disturbance)")
+    _policy_option(a)
+    _exec_options(a)
+    a.set_defaults(func=cmd_all)
+    p.set_defaults(func=lambda args: (p.print_help(), 2)[1])
+
+
+def _opts(args: argparse.Namespace, desc: str) -> Any:
+    from platoonctl.experiments.executor import ExecOptions
+
+    return ExecOptions(
+        workers=args.workers, ray_address=args.ray, progress=not args.no_progress, desc=desc
+    )
+
+
+def _note(msgs: list[str]) -> None:
+    for m in msgs:
+        print(f"note: {m}", file=sys.stderr)
+
+
+def cmd_generalization(args: argparse.Namespace) -> int:
+    from platoonctl.core import RewardConfig, TopologyConfig
+    from platoonctl.experiments import generalization as G
+    from platoonctl.experiments.common import find_policy, parse_list
+
+    pols = tuple(parse_list(args.policies, ("drl", "ps2", "ps1", "oracle"), "policies"))
+    pfile = find_policy(args.policy)
+    kept, notes = G.resolve_policies(pols, str(pfile) if pfile else None)
+    _note(notes)
+    if not kept:
+        raise ValueError("policies: none of the requested strategies is available")
+    cfg = G.GeneralizationConfig(
+        trials=args.trials, n_veh=args.n_veh, seed=args.seed, p_max=args.p_max,
+        v_ref=args.v_ref, policies=kept, policy_file=str(pfile) if "drl" in kept else None,
+        topology=TopologyConfig(l_max=args.l_max, comm_range_m=args.comm_range,
+                                bridging=args.bridging),
+        reward=RewardConfig(), chunk=args.chunk, bins=args.bins,
+    )
+    s = G.run(cfg, args.out, _opts(args, "generalization"), notes)
+    _print_summary(s)
+    return 0
+
+
+def cmd_disturbance(args: argparse.Namespace) -> int:
+    from platoonctl.experiments import disturbance as D
+
+    cfg, notes = D.config_from_args(args)
+    _note(notes)
+    s = D.run(cfg, args.out, _opts(args, "disturbance"), notes)
+    _print_summary(s)
+    return 0
+
+
+def cmd_sensitivity(args: argparse.Namespace) -> int:
+    from platoonctl.experiments import sensitivity as S
+
+    cfg, notes = S.config_from_args(args)
+    _note(notes)
+    s = S.run(cfg, args.out, _opts(args, "sensitivity"), notes)
+    _print_summary(s)
+    return 0
+
+
+def cmd_report(args: argparse.Namespace) -> int:
+    from platoonctl.experiments import report as R
+
+    path = R.write_report(args.out, policy=args.policy, training=args.training)
+    print(f"report: {path}")
+    return 0
+
+
+def cmd_all(args: argparse.Namespace) -> int:
+    from platoonctl.experiments import suite
+
+    path = suite.run_all(args, _opts(args, "all"))
+    print(f"report: {path}")
+    return 0
+
+
+def _print_summary(s: dict[str, Any]) -> None:
+    from pathlib import Path
+
+    ex = s.get("executor", {})
+    wall = s.get("wall_s", {})
+    print(
+        f"{s['experiment']}: {ex.get('tasks')} tasks ({ex.get('cached')} cached, "
+        f"{ex.get('computed')} computed) in {wall.get('total', float('nan')):.1f} s "
+        f"on {ex.get('workers')} workers" + (f" via Ray {ex['ray']}" if ex.get("ray") else "")
+    )
+    for k, v in (s.get("headline") or {}).items():
+        if isinstance(v, float):
+            print(f"  {k}: {v:.4g}")
+    if s.get("dir"):
+        print(f"  outputs: {Path(s['dir'])}")

@@ -1,0 +1,158 @@
+"""Shared pieces of the experiments: policy names, config helpers, file hashes, outputs."""
+
+from __future__ import annotations
+
+import hashlib
+import json
+import platform
+import subprocess
+import sys
+from dataclasses import asdict, is_dataclass
+from enum import Enum
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from platoonctl.core import MetricConfig, RewardConfig, TopologyConfig
+from platoonctl.experiments.executor import atomic_write_text
+
+#: evaluation order and plot style of the strategies
+POLICIES = ("drl", "ps2", "ps1", "oracle")
+LABELS = {"drl": "DRL", "ps2": "PS2", "ps1": "PS1", "oracle": "oracle", "none": "no control"}
+COLORS = {
+    "drl": "tab:red", "ps2": "tab:blue", "ps1": "tab:green", "oracle": "black", "none": "tab:gray",
+}
+STYLES = {"drl": "-", "ps2": "--", "ps1": "-.", "oracle": ":", "none": ":"}
+
+DEFAULT_POLICY = Path("policies") / "drl_v1.safetensors"
+
+
+def parse_list(text: str, allowed: tuple[str, ...] | None = None, field: str = "list") -> list[str]:
+    items = [s.strip().lower() for s in str(text).split(",") if s.strip()]
+    if not items:
+        raise ValueError(f"{field}: empty")
+    if allowed is not None:
+        bad = [s for s in items if s not in allowed]
+        if bad:
+            raise ValueError(f"{field}: unknown {bad[0]!r} (choose from {', '.join(allowed)})")
+    return items
+
+
+def parse_floats(text: str, field: str) -> list[float]:
+    try:
+        return [float(s) for s in str(text).split(",") if s.strip()]
+    except ValueError as exc:
+        raise ValueError(f"{field}: expected comma-separated numbers, got {text!r}") from exc
+
+
+def find_policy(path: str | Path | None) -> Path | None:
+    """The DRL policy file: as given, else policies/drl_v1.safetensors in CWD or the checkout."""
+    if path is not None:
+        p = Path(path)
+        if not p.is_file():
+            raise ValueError(f"policy: file not found: {p}")
+        return p.resolve()
+    for base in (Path.cwd(), Path(__file__).resolve().parents[2]):
+        p = base / DEFAULT_POLICY
+        if p.is_file():
+            return p.resolve()
+    return None
+
+
+def file_sha256(path: str | Path) -> str:
+    h = hashlib.sha256()
+    with open(path, "rb") as f:
+        for chunk in iter(lambda: f.read(1 << 20), b""):
+            h.update(chunk)
+    return h.hexdigest()
+
+
+def jsonable(obj: Any) -> Any:
+    if is_dataclass(obj) and not isinstance(obj, type):
+        return jsonable(asdict(obj))
+    if isinstance(obj, Enum):
+        return obj.value
+    if isinstance(obj, dict):
+        return {str(k): jsonable(v) for k, v in obj.items()}
+    if isinstance(obj, list | tuple):
+        return [jsonable(v) for v in obj]
+    if isinstance(obj, Path):
+        return str(obj)
+    if isinstance(obj, np.generic):
+        return obj.item()
+    if isinstance(obj, np.ndarray):
+        return obj.tolist()
+    return obj
+
+
+def topo_dict(cfg: TopologyConfig) -> dict[str, Any]:
+    return {
+        "scheme": cfg.scheme.value, "l_max": cfg.l_max, "comm_range_m": cfg.comm_range_m,
+        "bridging": cfg.bridging.value,
+    }
+
+
+def topo_from(d: dict[str, Any], scheme: str | None = None) -> TopologyConfig:
+    d = dict(d)
+    if scheme is not None:
+        d["scheme"] = scheme
+    return TopologyConfig(**d)
+
+
+def metric_from(v_ref: float) -> MetricConfig:
+    return MetricConfig(v_ref=float(v_ref))
+
+
+def reward_dict(cfg: RewardConfig) -> dict[str, float]:
+    return asdict(cfg)
+
+
+def environment() -> dict[str, Any]:
+    """Provenance saved next to every result: versions and the git commit."""
+    try:
+        commit = subprocess.run(
+            ["git", "rev-parse", "HEAD"], capture_output=True, text=True, timeout=5,
+            cwd=Path(__file__).resolve().parent,
+        ).stdout.strip()
+    except (OSError, subprocess.SubprocessError):
+        commit = ""
+    return {
+        "python": sys.version.split()[0], "numpy": np.__version__,
+        "platform": platform.platform(), "git_commit": commit,
+    }
+
+
+def write_json(path: Path, obj: Any) -> None:
+    atomic_write_text(Path(path), json.dumps(jsonable(obj), indent=2, allow_nan=True) + "\n")
+
+
+def save_fig(fig: Any, path: Path) -> Path:
+    """Save a matplotlib figure atomically (temp + replace) and close it."""
+    import os
+
+    import matplotlib.pyplot as plt
+
+    path = Path(path)
+    path.parent.mkdir(parents=True, exist_ok=True)
+    tmp = path.with_name(f".{path.stem}.tmp{path.suffix}")
+    fig.savefig(tmp, dpi=110, bbox_inches="tight")
+    plt.close(fig)
+    os.replace(tmp, path)
+    return path
+
+
+def write_csv(df: Any, path: Path) -> Path:
+    path = Path(path)
+    atomic_write_text(path, df.to_csv(index=False))
+    return path
+
+
+def pyplot() -> Any:
+    """matplotlib.pyplot with the non-interactive backend (headless machines, workers)."""
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    return plt

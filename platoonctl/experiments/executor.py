@@ -1,0 +1,295 @@
+"""Run experiment tasks on a local process pool or a Ray cluster, cached on disk by config.
+
+A task is ``(fn, config)``: ``fn`` names a module-level function as ``"package.module:function"``
+and ``config`` is a JSON-serialisable dict; the function returns a JSON-serialisable dict.
+The task's identity is the SHA-256 of ``{"fn": fn, "config": config}`` (sorted keys), so a
+task's result is a pure function of its config: seeds live in the config, never in the
+scheduler, and the same tasks give the same results on 1 core, N processes or Ray.
+
+Every finished task is written at once to ``CACHE/<key>.json`` (temp file + ``os.replace``, so
+a file is complete or absent).  A rerun loads cached tasks and runs only the others; Ctrl-C
+loses nothing already finished.  Side effects: the cache files, the worker processes, and a
+Ray connection when asked for.
+"""
+
+from __future__ import annotations
+
+import hashlib
+import importlib
+import json
+import os
+import tempfile
+import time
+from collections.abc import Callable, Sequence
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any
+
+CACHE_FORMAT = 1
+RAY_LOCAL = "local"
+
+
+@dataclass(frozen=True)
+class Task:
+    """One unit of work: ``fn`` is ``"module:function"``, ``config`` a JSON-able dict."""
+
+    fn: str
+    config: dict[str, Any]
+
+    def __post_init__(self) -> None:
+        if ":" not in self.fn:
+            raise ValueError(f"fn: expected 'module:function', got {self.fn!r}")
+        try:
+            canonical_json({"fn": self.fn, "config": self.config})
+        except (TypeError, ValueError) as exc:
+            raise ValueError(f"config: not JSON-serialisable ({exc})") from exc
+
+    @property
+    def key(self) -> str:
+        blob = canonical_json({"fn": self.fn, "config": self.config}).encode()
+        return hashlib.sha256(blob).hexdigest()[:24]
+
+
+@dataclass(frozen=True)
+class ExecOptions:
+    """Where and how to run.  ``workers`` None = all cores; 1 = serial in this process."""
+
+    workers: int | None = None
+    ray_address: str | None = None  # None = local pool; "local" = start a local Ray; else address
+    progress: bool = True
+    desc: str = "tasks"
+
+    def __post_init__(self) -> None:
+        if self.workers is not None and self.workers < 1:
+            raise ValueError(f"workers: must be >= 1, got {self.workers}")
+
+    def n_workers(self) -> int:
+        return self.workers if self.workers is not None else max(1, os.cpu_count() or 1)
+
+
+@dataclass
+class RunReport:
+    """Results in task order, and what it took."""
+
+    results: list[dict[str, Any]]
+    n_cached: int
+    n_computed: int
+    wall_s: float
+    task_s: list[float] = field(default_factory=list)  # compute time of each task (cached: as stored)
+
+
+def canonical_json(obj: Any) -> str:
+    return json.dumps(obj, sort_keys=True, separators=(",", ":"), allow_nan=True)
+
+
+def resolve(fn: str) -> Callable[[dict[str, Any]], dict[str, Any]]:
+    mod, _, name = fn.partition(":")
+    try:
+        return getattr(importlib.import_module(mod), name)
+    except (ImportError, AttributeError) as exc:
+        raise ValueError(f"fn: cannot import {fn!r} ({exc})") from exc
+
+
+def execute(fn: str, config: dict[str, Any]) -> tuple[dict[str, Any], float]:
+    """Run one task (in whatever process) -> (result, compute seconds)."""
+    t0 = time.perf_counter()
+    out = resolve(fn)(config)
+    if not isinstance(out, dict):
+        raise TypeError(f"{fn} returned {type(out).__name__}, expected dict")
+    return out, time.perf_counter() - t0
+
+
+def _worker_init() -> None:
+    # one BLAS / torch thread per worker: the pool already uses every core
+    for var in ("OMP_NUM_THREADS", "MKL_NUM_THREADS", "OPENBLAS_NUM_THREADS"):
+        os.environ.setdefault(var, "1")
+    try:
+        import torch
+
+        torch.set_num_threads(1)
+    except ImportError:
+        pass
+
+
+# --------------------------------------------------------------------------- cache
+
+
+def cache_path(cache_dir: Path, task: Task) -> Path:
+    return Path(cache_dir) / f"{task.key}.json"
+
+
+def load_cached(cache_dir: Path, task: Task) -> tuple[dict[str, Any], float] | None:
+    p = cache_path(cache_dir, task)
+    try:
+        rec = json.loads(p.read_text())
+    except (FileNotFoundError, json.JSONDecodeError):
+        return None
+    if rec.get("format") != CACHE_FORMAT or rec.get("fn") != task.fn:
+        return None
+    return rec["result"], float(rec.get("elapsed_s", 0.0))
+
+
+def atomic_write_text(path: Path, text: str) -> None:
+    """Write ``text`` to ``path`` so that readers see the old file or the new one, never half."""
+    path = Path(path)
+    path.parent.mkdir(parents=True, exist_ok=True)
+    fd, tmp = tempfile.mkstemp(dir=path.parent, prefix=f".{path.name}.", suffix=".tmp")
+    try:
+        with os.fdopen(fd, "w") as f:
+            f.write(text)
+            f.flush()
+            os.fsync(f.fileno())
+        os.replace(tmp, path)
+    except BaseException:
+        Path(tmp).unlink(missing_ok=True)
+        raise
+
+
+def store(cache_dir: Path, task: Task, result: dict[str, Any], elapsed: float) -> None:
+    rec = {
+        "format": CACHE_FORMAT,
+        "fn": task.fn,
+        "config": task.config,
+        "elapsed_s": elapsed,
+        "result": result,
+    }
+    atomic_write_text(cache_path(cache_dir, task), canonical_json(rec))
+
+
+# --------------------------------------------------------------------------- runners
+
+
+def run_tasks(
+    tasks: Sequence[Task], cache_dir: Path | str | None, opts: ExecOptions | None = None
+) -> RunReport:
+    """Run ``tasks`` (cached ones are loaded, not run) and return their results in order.
+
+    ``cache_dir`` None disables caching (every task runs).
+    """
+    opts = opts or ExecOptions()
+    t0 = time.perf_counter()
+    cdir = Path(cache_dir) if cache_dir is not None else None
+    results: dict[str, tuple[dict[str, Any], float]] = {}
+    pending: dict[str, Task] = {}
+    for t in tasks:  # identical configs run once
+        if t.key in results or t.key in pending:
+            continue
+        hit = load_cached(cdir, t) if cdir is not None else None
+        if hit is not None:
+            results[t.key] = hit
+        else:
+            pending[t.key] = t
+    n_cached = len(results)
+
+    from tqdm.auto import tqdm
+
+    bar = tqdm(
+        total=n_cached + len(pending), initial=n_cached, desc=opts.desc, unit="task",
+        disable=not opts.progress, dynamic_ncols=True,
+    )
+
+    def done(task: Task, res: dict[str, Any], elapsed: float) -> None:
+        if cdir is not None:
+            store(cdir, task, res, elapsed)
+        results[task.key] = (res, elapsed)
+        bar.update(1)
+
+    try:
+        todo = list(pending.values())
+        if not todo:
+            pass
+        elif opts.ray_address is not None:
+            _run_ray(todo, opts, done)
+        elif opts.n_workers() == 1 or len(todo) == 1:
+            for t in todo:
+                res, el = execute(t.fn, t.config)
+                done(t, res, el)
+        else:
+            _run_pool(todo, opts, done)
+    finally:
+        bar.close()
+    keys = [t.key for t in tasks]
+    return RunReport(
+        [results[k][0] for k in keys], n_cached, len(pending), time.perf_counter() - t0,
+        [results[k][1] for k in keys],
+    )
+
+
+def _run_pool(
+    todo: list[Task], opts: ExecOptions, done: Callable[[Task, dict[str, Any], float], None]
+) -> None:
+    import multiprocessing as mp
+    from concurrent.futures import FIRST_COMPLETED, ProcessPoolExecutor, wait
+
+    # spawn: no fork of a process that may hold libsumo / torch / Ray threads
+    ex = ProcessPoolExecutor(
+        max_workers=min(opts.n_workers(), len(todo)), mp_context=mp.get_context("spawn"),
+        initializer=_worker_init,
+    )
+    try:
+        futs = {ex.submit(execute, t.fn, t.config): t for t in todo}
+        while futs:
+            finished, _ = wait(futs, return_when=FIRST_COMPLETED)
+            for f in finished:
+                t = futs.pop(f)
+                res, el = f.result()
+                done(t, res, el)
+    except BaseException:
+        ex.shutdown(wait=False, cancel_futures=True)
+        raise
+    ex.shutdown(wait=True)
+
+
+def _run_ray(
+    todo: list[Task], opts: ExecOptions, done: Callable[[Task, dict[str, Any], float], None]
+) -> None:
+    try:
+        import ray
+    except ImportError as exc:  # pragma: no cover - ray is an optional extra
+        raise ValueError("ray: not installed (pip install 'platoonctl[ray]')") from exc
+
+    started = False
+    if not ray.is_initialized():
+        _ray_connect(ray, opts)
+        started = True
+    refs: dict[Any, Task] = {}
+    try:
+        remote = ray.remote(num_cpus=1)(_ray_execute)
+        refs = {remote.remote(t.fn, t.config): t for t in todo}
+        while refs:
+            ready, _ = ray.wait(list(refs), num_returns=1)
+            for r in ready:
+                t = refs.pop(r)
+                res, el = ray.get(r)
+                done(t, res, el)
+    except BaseException:
+        for r in refs:
+            ray.cancel(r, force=True)
+        raise
+    finally:
+        if started:
+            ray.shutdown()
+
+
+def _ray_execute(fn: str, config: dict[str, Any]) -> tuple[dict[str, Any], float]:
+    _worker_init()
+    return execute(fn, config)
+
+
+def _ray_connect(ray: Any, opts: ExecOptions) -> None:
+    import platoonctl
+
+    pkg = str(Path(platoonctl.__file__).resolve().parent)
+    if opts.ray_address == RAY_LOCAL:
+        # a local instance: workers share this machine's filesystem, PYTHONPATH reaches them
+        src = str(Path(pkg).parent)
+        env = {"PYTHONPATH": os.pathsep.join(filter(None, [src, os.environ.get("PYTHONPATH")]))}
+        ray.init(
+            num_cpus=opts.n_workers(), include_dashboard=False, log_to_driver=False,
+            runtime_env={"env_vars": env},
+        )
+    else:
+        # a cluster: ship this checkout of platoonctl to every worker (its deps must be installed)
+        ray.init(
+            address=opts.ray_address, log_to_driver=False, runtime_env={"py_modules": [pkg]}
+        )

@@ -1,0 +1,335 @@
+"""Generalization sweep (SPEC §8.1, the paper's Fig. 6): random trials with P_CAV = P_CHV ~ U[0, p_max].
+
+Each trial t draws its own generator ``default_rng([seed, t])``, so a trial's sequence and
+numbers do not depend on how trials are chunked or scheduled.  Trials are batched into chunks
+(one executor task each) because the core is vectorised over sequences.
+
+Outputs in OUT/generalization/: trials.csv (one row per trial), binned.csv (binned mean and sd
+against P_CAV), fig6_generalization.png, summary.json (config, timings, headline numbers).
+"""
+
+from __future__ import annotations
+
+import time
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+from numpy.typing import NDArray
+
+from platoonctl.core import (
+    RewardConfig,
+    TopologyConfig,
+    build_topology,
+    reward_terms,
+    sequence_metrics,
+)
+from platoonctl.core.types import N_TYPES
+from platoonctl.experiments import seams
+from platoonctl.experiments.common import (
+    COLORS,
+    LABELS,
+    STYLES,
+    environment,
+    file_sha256,
+    metric_from,
+    pyplot,
+    save_fig,
+    topo_dict,
+    topo_from,
+    write_csv,
+    write_json,
+)
+from platoonctl.experiments.executor import ExecOptions, Task, run_tasks
+
+#: per-policy columns of the trial table
+METRICS = ("reward", "r_capacity", "r_stability", "capacity", "gh", "mean_size", "max_size",
+           "n_platoons")
+#: the six panels of Fig. 6: (column, axis label)
+PANELS = (
+    ("reward", "reward r [%]"),
+    ("capacity", "lane capacity C [veh/h]"),
+    ("gh", "stability discriminant G_h [-]"),
+    ("mean_size", "mean platoon size [veh]"),
+    ("max_size", "max platoon size [veh]"),
+    ("n_platoons", "number of platoons [-]"),
+)
+TASK_FN = "platoonctl.experiments.generalization:run_chunk"
+
+
+@dataclass(frozen=True)
+class GeneralizationConfig:
+    trials: int = 10_000
+    n_veh: int = 1000
+    seed: int = 0
+    p_max: float = 0.5  # P_CAV = P_CHV ~ U[0, p_max]; P_AV = P_HV = 0.5 - P_CAV
+    v_ref: float = 20.0  # [m/s]
+    policies: tuple[str, ...] = ("drl", "ps2", "ps1", "oracle")
+    policy_file: str | None = None
+    topology: TopologyConfig = field(default_factory=TopologyConfig)
+    reward: RewardConfig = field(default_factory=RewardConfig)
+    chunk: int = 250  # trials per task
+    bins: int = 20
+
+    def __post_init__(self) -> None:
+        if self.trials < 1:
+            raise ValueError(f"trials: need at least 1, got {self.trials}")
+        if self.n_veh < 2:
+            raise ValueError(f"n_veh: need at least 2 vehicles, got {self.n_veh}")
+        if not (0 < self.p_max <= 0.5):
+            raise ValueError(f"p_max: must be in (0, 0.5], got {self.p_max}")
+        if self.chunk < 1:
+            raise ValueError(f"chunk: need at least 1, got {self.chunk}")
+        if self.bins < 1:
+            raise ValueError(f"bins: need at least 1, got {self.bins}")
+        metric_from(self.v_ref)  # validates v_ref
+        for p in self.policies:
+            if p not in ("drl", "ps2", "ps1", "oracle"):
+                raise ValueError(f"policies: unknown {p!r}")
+        if "drl" in self.policies and self.policy_file is None:
+            raise ValueError("policy_file: needed for the drl policy")
+
+
+# --------------------------------------------------------------------------- task (pure)
+
+
+def sample_trials(seed: int, start: int, count: int, n_veh: int, p_max: float) -> tuple[
+    NDArray[np.float64], NDArray[np.int8]
+]:
+    """Trials start..start+count-1 -> (P_CAV (count,), types (count, n_veh))."""
+    p = np.empty(count)
+    types = np.empty((count, n_veh), dtype=np.int8)
+    for j in range(count):
+        rng = np.random.default_rng([seed, start + j])
+        pc = rng.uniform(0.0, p_max)
+        cdf = np.cumsum([pc, pc, 0.5 - pc, 0.5 - pc])[:-1]
+        types[j] = np.searchsorted(cdf, rng.random(n_veh), side="right")
+        p[j] = pc
+    assert types.max(initial=0) < N_TYPES
+    return p, types
+
+
+def evaluate_policies(
+    types: NDArray[np.int8],
+    policies: tuple[str, ...] | list[str],
+    topo: TopologyConfig,
+    v_ref: float,
+    reward: RewardConfig,
+    policy_file: str | None = None,
+) -> dict[str, dict[str, NDArray]]:
+    """Metrics of each policy on a batch of sequences; the reward's baseline is PS2."""
+    mcfg = metric_from(v_ref)
+    ps2_cfg = topo_from(topo_dict(topo), "ps2")
+    base = sequence_metrics(build_topology(types, config=ps2_cfg, v_ref=v_ref), mcfg)
+    out: dict[str, dict[str, NDArray]] = {}
+    for pol in policies:
+        if pol == "ps2":
+            m = base
+        elif pol == "ps1":
+            cfg = topo_from(topo_dict(topo), "ps1")
+            m = sequence_metrics(build_topology(types, config=cfg, v_ref=v_ref), mcfg)
+        elif pol == "drl":
+            assert policy_file is not None
+            act = seams._drl_actions(types, policy_file, ps2_cfg, v_ref)
+            m = sequence_metrics(build_topology(types, act, ps2_cfg, v_ref=v_ref), mcfg)
+        elif pol == "oracle":
+            act = np.stack([seams._oracle(t, ps2_cfg, mcfg, reward) for t in types])
+            m = sequence_metrics(build_topology(types, act, ps2_cfg, v_ref=v_ref), mcfg)
+        else:
+            raise ValueError(f"policies: unknown {pol!r}")
+        rt = reward_terms(m.capacity, m.gh, base.capacity, base.gh, reward)
+        out[pol] = {
+            "reward": rt.reward, "r_capacity": rt.r_capacity, "r_stability": rt.r_stability,
+            "capacity": m.capacity, "gh": m.gh, "mean_size": m.mean_size,
+            "max_size": m.max_size, "n_platoons": m.n_platoons,
+        }
+    return out
+
+
+def run_chunk(cfg: dict[str, Any]) -> dict[str, Any]:
+    """Executor task: trials [start, start+count) -> columns of the trial table (lists)."""
+    t0 = time.perf_counter()
+    p, types = sample_trials(cfg["seed"], cfg["start"], cfg["count"], cfg["n_veh"], cfg["p_max"])
+    t_sample = time.perf_counter() - t0
+    topo = TopologyConfig(**cfg["topology"])
+    rew = RewardConfig(**cfg["reward"])
+    cols: dict[str, Any] = {
+        "trial": list(range(cfg["start"], cfg["start"] + cfg["count"])), "p_cav": p.tolist(),
+    }
+    timing = {"sample": t_sample}
+    for pol in cfg["policies"]:
+        t1 = time.perf_counter()
+        res = evaluate_policies(types, [pol], topo, cfg["v_ref"], rew, cfg.get("policy_file"))
+        for k, v in res[pol].items():
+            cols[f"{pol}.{k}"] = np.asarray(v, dtype=np.float64).tolist()
+        timing[pol] = time.perf_counter() - t1
+    return {"columns": cols, "timing_s": timing}
+
+
+# --------------------------------------------------------------------------- shell
+
+
+def resolve_policies(requested: tuple[str, ...], policy_file: str | None) -> tuple[
+    tuple[str, ...], list[str]
+]:
+    """Drop the policies whose code or file is missing -> (kept, one message per dropped)."""
+    kept, notes = [], []
+    for p in requested:
+        if p == "drl":
+            ok, why = seams.available("drl")
+            if ok and policy_file is None:
+                ok, why = False, "drl: no policy file (give --policy FILE)"
+        elif p == "oracle":
+            ok, why = seams.available("oracle")
+        else:
+            ok, why = True, ""
+        if ok:
+            kept.append(p)
+        else:
+            notes.append(f"skipped {p}: {why}")
+    return tuple(kept), notes
+
+
+def make_tasks(cfg: GeneralizationConfig) -> list[Task]:
+    base = {
+        "seed": cfg.seed, "n_veh": cfg.n_veh, "p_max": cfg.p_max, "v_ref": cfg.v_ref,
+        "topology": topo_dict(cfg.topology), "reward": {
+            "w_capacity": cfg.reward.w_capacity, "w_stability": cfg.reward.w_stability,
+            "w_penalty": cfg.reward.w_penalty, "penalty_threshold": cfg.reward.penalty_threshold,
+        },
+    }
+    if "drl" in cfg.policies and cfg.policy_file:
+        base["policy_file"] = cfg.policy_file
+        # the file's content, not its name, identifies the policy in the cache key
+        base["policy_sha256"] = file_sha256(cfg.policy_file)
+    tasks = []
+    for start in range(0, cfg.trials, cfg.chunk):
+        count = min(cfg.chunk, cfg.trials - start)
+        # one task per (chunk, policy): a policy added later reuses the cached others
+        for pol in cfg.policies:
+            c = dict(base, start=start, count=count, policies=[pol])
+            if pol != "drl":
+                c.pop("policy_file", None)
+                c.pop("policy_sha256", None)
+            tasks.append(Task(TASK_FN, c))
+    return tasks
+
+
+def collect(results: list[dict[str, Any]]) -> Any:
+    """Task results -> one trial table (pandas DataFrame), one row per trial."""
+    import pandas as pd
+
+    frames: dict[int, dict[str, Any]] = {}
+    for r in results:
+        cols = r["columns"]
+        start = cols["trial"][0]
+        frames.setdefault(start, {}).update(cols)
+    df = pd.concat([pd.DataFrame(frames[s]) for s in sorted(frames)], ignore_index=True)
+    return df
+
+
+def binned(df: Any, policies: tuple[str, ...], bins: int, p_max: float) -> Any:
+    """Binned mean and sd of every policy metric against P_CAV."""
+    import pandas as pd
+
+    edges = np.linspace(0.0, p_max, bins + 1)
+    idx = np.clip(np.searchsorted(edges, df["p_cav"].to_numpy(), side="right") - 1, 0, bins - 1)
+    g = df.assign(bin=idx).groupby("bin")
+    rows = []
+    for b, part in g:
+        row: dict[str, Any] = {
+            "p_cav_lo": edges[b], "p_cav_hi": edges[b + 1],
+            "p_cav_mid": 0.5 * (edges[b] + edges[b + 1]), "n": len(part),
+        }
+        for pol in policies:
+            for m in METRICS:
+                v = part[f"{pol}.{m}"]
+                row[f"{pol}.{m}.mean"] = v.mean()
+                row[f"{pol}.{m}.sd"] = v.std(ddof=0)
+        rows.append(row)
+    return pd.DataFrame(rows)
+
+
+def headline(df: Any, policies: tuple[str, ...]) -> dict[str, Any]:
+    """Paper's headline: G_h gain of DRL over PS2 and PS1 for P_CAV > 0.1 (mean of per-trial %)."""
+    out: dict[str, Any] = {"n_trials": len(df)}
+    sel = df[df["p_cav"] > 0.1]
+    out["n_trials_pcav_gt_0.1"] = len(sel)
+    for pol in policies:
+        for ref in ("ps2", "ps1"):
+            if pol == ref or ref not in policies:
+                continue
+            g, gb = sel[f"{pol}.gh"], sel[f"{ref}.gh"]
+            out[f"gh_gain_{pol}_vs_{ref}_pct"] = float(((g - gb) / gb.abs() * 100).mean())
+            out[f"gh_gain_of_means_{pol}_vs_{ref}_pct"] = float(
+                (g.mean() - gb.mean()) / abs(gb.mean()) * 100
+            )
+        for m in ("reward", "capacity", "gh", "mean_size", "max_size", "n_platoons"):
+            out[f"{pol}.{m}.mean_all"] = float(df[f"{pol}.{m}"].mean())
+    return out
+
+
+def plot(bdf: Any, policies: tuple[str, ...], path: Path, title: str) -> Path:
+    plt = pyplot()
+    fig, axes = plt.subplots(2, 3, figsize=(15, 8.5))
+    x = bdf["p_cav_mid"].to_numpy()
+    for ax, (m, label) in zip(axes.ravel(), PANELS, strict=True):
+        for pol in policies:
+            mu = bdf[f"{pol}.{m}.mean"].to_numpy()
+            sd = bdf[f"{pol}.{m}.sd"].to_numpy()
+            ax.plot(x, mu, STYLES[pol], color=COLORS[pol], label=LABELS[pol], lw=1.8)
+            ax.fill_between(x, mu - sd, mu + sd, color=COLORS[pol], alpha=0.15, lw=0)
+        ax.set_xlabel("P_CAV = P_CHV [-]")
+        ax.set_ylabel(label)
+        ax.grid(alpha=0.3)
+    axes[0, 0].legend(title="strategy (mean ± sd)", fontsize=9)
+    fig.suptitle(title)
+    fig.tight_layout()
+    return save_fig(fig, path)
+
+
+def run(
+    cfg: GeneralizationConfig, out_dir: Path, opts: ExecOptions, notes: list[str] | None = None
+) -> dict[str, Any]:
+    """Run (or resume) the sweep, write tables, figure and summary -> the summary dict."""
+    out_dir = Path(out_dir)
+    gdir = out_dir / "generalization"
+    gdir.mkdir(parents=True, exist_ok=True)
+    t0 = time.perf_counter()
+    tasks = make_tasks(cfg)
+    rep = run_tasks(tasks, out_dir / "cache", opts)
+    df = collect(rep.results)
+    wall_tasks = time.perf_counter() - t0
+    bdf = binned(df, cfg.policies, cfg.bins, cfg.p_max)
+    write_csv(df, gdir / "trials.csv")
+    write_csv(bdf, gdir / "binned.csv")
+    plot(
+        bdf, cfg.policies, gdir / "fig6_generalization.png",
+        f"Generalization: {cfg.trials} trials, N = {cfg.n_veh}, v_e = {cfg.v_ref} m/s, "
+        f"P_AV = P_HV = 0.5 - P_CAV",
+    )
+    # compute seconds per policy, summed over tasks (from each task's own timer)
+    per_policy: dict[str, float] = {}
+    for t, r in zip(tasks, rep.results, strict=True):
+        pol = t.config["policies"][0]
+        per_policy[pol] = per_policy.get(pol, 0.0) + float(r["timing_s"].get(pol, 0.0))
+        per_policy["sample"] = per_policy.get("sample", 0.0) + float(r["timing_s"]["sample"])
+    summary = {
+        "experiment": "generalization",
+        "config": cfg,
+        "notes": notes or [],
+        "executor": {
+            "workers": opts.n_workers(), "ray": opts.ray_address, "tasks": len(tasks),
+            "cached": rep.n_cached, "computed": rep.n_computed,
+        },
+        "wall_s": {"tasks": wall_tasks, "total": time.perf_counter() - t0},
+        "compute_s_by_policy": per_policy,
+        "headline": headline(df, cfg.policies),
+        "environment": environment(),
+        "files": {
+            "trials": "trials.csv", "binned": "binned.csv", "figure": "fig6_generalization.png",
+        },
+    }
+    write_json(gdir / "summary.json", summary)
+    return summary

@@ -1,0 +1,126 @@
+"""The three seams to the other parts of platoonctl: DRL rollout, oracle, SUMO run.
+
+Every experiment reaches the DRL policy, the oracle and the SUMO co-simulation only through the
+functions here, one each, so that a change in those APIs is fixed in one place:
+
+- ``_drl_actions``  -> ``platoonctl.train`` rollout + ``platoonctl.policy.drl.load_policy`` (branch drl)
+- ``_oracle``       -> ``platoonctl.core.oracle.solve_oracle``                           (branch oracle)
+- ``_run_sumo``     -> the ``platoonctl run`` command                                     (branch sumo)
+
+``available(name)`` says whether a seam's target is importable, with a one-line reason when it
+is not; experiments then skip that column and say so instead of failing.
+"""
+
+from __future__ import annotations
+
+import importlib
+import importlib.util
+from functools import lru_cache
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+from numpy.typing import NDArray
+
+from platoonctl.core import MetricConfig, RewardConfig, TopologyConfig
+
+_TARGETS = {
+    "drl": ("platoonctl.policy.drl", "load_policy"),
+    "oracle": ("platoonctl.core.oracle", "solve_oracle"),
+    "sumo": ("platoonctl.commands.run", "register"),
+}
+
+
+def available(name: str) -> tuple[bool, str]:
+    """(True, "") when the seam's target API can be imported, else (False, why)."""
+    mod, attr = _TARGETS[name]
+    try:
+        if importlib.util.find_spec(mod) is None:
+            return False, f"{name}: module {mod} not present (its branch is not merged)"
+        m = importlib.import_module(mod)
+    except ImportError as exc:
+        return False, f"{name}: cannot import {mod} ({exc})"
+    if not hasattr(m, attr):
+        return False, f"{name}: {mod} has no {attr}"
+    return True, ""
+
+
+# --------------------------------------------------------------------------- DRL (branch drl)
+
+
+@lru_cache(maxsize=4)
+def _load_policy(path: str, mtime_ns: int) -> Any:
+    from platoonctl.policy.drl import load_policy
+
+    return load_policy(path)
+
+
+def _drl_actions(
+    types: NDArray[np.int8], policy_path: str | Path, topo_cfg: TopologyConfig, v_ref: float
+) -> NDArray[np.int8]:
+    """(E, N) types -> (E, N) final 0/1 join actions of the DRL policy after its decision rounds.
+
+    SEAM (branch drl): the policy acts in K rounds from an empty topology, each round seeing
+    the topology of the round before; the rollout is the training env's own function so
+    evaluation and training cannot drift apart.
+    """
+    p = Path(policy_path)
+    policy = _load_policy(str(p), p.stat().st_mtime_ns)
+    from platoonctl.train.env import rollout_actions  # noqa: PLC0415 - seam target
+
+    return np.asarray(
+        rollout_actions(policy, np.asarray(types, dtype=np.int8), topo_cfg, v_ref=v_ref),
+        dtype=np.int8,
+    )
+
+
+# --------------------------------------------------------------------------- oracle (branch oracle)
+
+
+def _oracle(
+    types: NDArray[np.int8],
+    topo_cfg: TopologyConfig,
+    metric_cfg: MetricConfig,
+    reward_cfg: RewardConfig,
+) -> NDArray[np.int8]:
+    """(N,) types of one sequence -> (N,) 0/1 actions maximising the reward (exact optimum).
+
+    SEAM (branch oracle): ``solve_oracle(types, topo_cfg, metric_cfg, reward_cfg)`` returns an
+    ``OracleResult`` with ``actions``; the metrics are recomputed from the actions by the core,
+    like every other policy's.
+    """
+    from platoonctl.core.oracle import solve_oracle
+
+    res = solve_oracle(np.asarray(types, dtype=np.int8), topo_cfg, metric_cfg, reward_cfg)
+    return np.asarray(res.actions, dtype=np.int8)
+
+
+# --------------------------------------------------------------------------- SUMO (branch sumo)
+
+
+def _run_sumo(
+    scenario: str | Path,
+    policy: str,
+    dynamics: str,
+    seed: int,
+    out_dir: str | Path,
+    extra_args: tuple[str, ...] = (),
+) -> Path:
+    """Run one SUMO co-simulation with ``platoonctl run`` in this process -> its run directory.
+
+    SEAM (branch sumo): the command line is the stable interface
+    ``platoonctl run SCENARIO --policy P --dynamics D --seed N --out DIR``; the run directory
+    holds summary.json, the time series and config.json.  Called in a worker process (the
+    executor uses spawn), so each run has its own libsumo.
+    """
+    from platoonctl.cli import main
+
+    out = Path(out_dir)
+    argv = [
+        "run", str(scenario), "--policy", policy, "--dynamics", dynamics, "--seed", str(seed),
+        "--out", str(out), *extra_args,
+    ]
+    rc = main(argv)
+    if rc != 0:
+        raise RuntimeError(f"platoonctl {' '.join(argv)} exited with {rc}")
+    return out
