@@ -179,7 +179,7 @@ def resolve_policies(requested: tuple[str, ...], policy_file: str | None) -> tup
         if p == "drl":
             ok, why = seams.available("drl")
             if ok and policy_file is None:
-                ok, why = False, "drl: no policy file (give --policy FILE)"
+                ok, why = False, "no policy file (give --policy FILE)"
         elif p == "oracle":
             ok, why = seams.available("oracle")
         else:

@@ -24,24 +24,24 @@ from numpy.typing import NDArray
 
 from platoonctl.core import MetricConfig, RewardConfig, TopologyConfig
 
-_TARGETS = {
-    "drl": ("platoonctl.policy.drl", "load_policy"),
-    "oracle": ("platoonctl.core.oracle", "solve_oracle"),
-    "sumo": ("platoonctl.commands.run", "register"),
+_TARGETS: dict[str, tuple[tuple[str, str], ...]] = {
+    "drl": (("platoonctl.policy.drl", "load_policy"), ("platoonctl.train.env", "TopoVecEnv")),
+    "oracle": (("platoonctl.core.oracle", "solve_oracle"),),
+    "sumo": (("platoonctl.commands.run", "register"), ("platoonctl.sumo.adapter", "__name__")),
 }
 
 
 def available(name: str) -> tuple[bool, str]:
     """(True, "") when the seam's target API can be imported, else (False, why)."""
-    mod, attr = _TARGETS[name]
-    try:
-        if importlib.util.find_spec(mod) is None:
-            return False, f"{name}: module {mod} not present (its branch is not merged)"
-        m = importlib.import_module(mod)
-    except ImportError as exc:
-        return False, f"{name}: cannot import {mod} ({exc})"
-    if not hasattr(m, attr):
-        return False, f"{name}: {mod} has no {attr}"
+    for mod, attr in _TARGETS[name]:
+        try:
+            if importlib.util.find_spec(mod) is None:
+                return False, f"module {mod} not present (its branch is not merged)"
+            m = importlib.import_module(mod)
+        except ImportError as exc:
+            return False, f"cannot import {mod} ({exc})"
+        if not hasattr(m, attr):
+            return False, f"{mod} has no {attr}"
     return True, ""
 
 
@@ -55,23 +55,44 @@ def _load_policy(path: str, mtime_ns: int) -> Any:
     return load_policy(path)
 
 
+def policy_rounds(policy: Any) -> int:
+    """Decision rounds K the policy was trained with (its sidecar), else the env default."""
+    from platoonctl.train.env import EnvConfig
+
+    meta = getattr(policy, "meta", {}) or {}
+    for d in (meta, meta.get("env", {}), meta.get("env_config", {}), meta.get("args", {})):
+        if isinstance(d, dict) and isinstance(d.get("rounds"), int) and d["rounds"] >= 1:
+            return int(d["rounds"])
+    return EnvConfig().rounds
+
+
 def _drl_actions(
     types: NDArray[np.int8], policy_path: str | Path, topo_cfg: TopologyConfig, v_ref: float
 ) -> NDArray[np.int8]:
-    """(E, N) types -> (E, N) final 0/1 join actions of the DRL policy after its decision rounds.
+    """(E, N) types -> (E, N) 0/1 join actions of the DRL policy in its last decision round.
 
     SEAM (branch drl): the policy acts in K rounds from an empty topology, each round seeing
-    the topology of the round before; the rollout is the training env's own function so
-    evaluation and training cannot drift apart.
+    the topology of the round before.  The rounds are stepped by the training env itself
+    (``platoonctl.train.env.TopoVecEnv``: ``reset(types=...)``, ``step(actions)``), so
+    evaluation and training cannot drift apart; the agents are the env's ``agent_mask``.
     """
+    from platoonctl.train.env import EnvConfig, TopoVecEnv
+
     p = Path(policy_path)
     policy = _load_policy(str(p), p.stat().st_mtime_ns)
-    from platoonctl.train.env import rollout_actions  # noqa: PLC0415 - seam target
-
-    return np.asarray(
-        rollout_actions(policy, np.asarray(types, dtype=np.int8), topo_cfg, v_ref=v_ref),
-        dtype=np.int8,
-    )
+    t = np.asarray(types, dtype=np.int8)
+    E, N = t.shape
+    env = TopoVecEnv(EnvConfig(
+        n_episodes=E, n_vehicles=N, rounds=policy_rounds(policy), v_ref=v_ref, topology=topo_cfg,
+    ))
+    obs, _ = env.reset(types=t)
+    act = np.zeros((E, N), dtype=np.int8)
+    for _ in range(env.cfg.rounds):
+        act = np.zeros((E, N), dtype=np.int8)
+        m = env.agent_mask
+        act[m] = policy.act(obs[m])
+        obs, *_ = env.step(act)
+    return act
 
 
 # --------------------------------------------------------------------------- oracle (branch oracle)
@@ -83,11 +104,11 @@ def _oracle(
     metric_cfg: MetricConfig,
     reward_cfg: RewardConfig,
 ) -> NDArray[np.int8]:
-    """(N,) types of one sequence -> (N,) 0/1 actions maximising the reward (exact optimum).
+    """(E, N) types -> (E, N) 0/1 actions maximising the reward (exact optimum per sequence).
 
-    SEAM (branch oracle): ``solve_oracle(types, topo_cfg, metric_cfg, reward_cfg)`` returns an
-    ``OracleResult`` with ``actions``; the metrics are recomputed from the actions by the core,
-    like every other policy's.
+    SEAM (branch oracle): ``solve_oracle(types, topo_cfg, metric_cfg, reward_cfg)`` is batched
+    over sequences and returns an ``OracleResult`` with ``actions``; the metrics are recomputed
+    from the actions by the core, like every other policy's.
     """
     from platoonctl.core.oracle import solve_oracle
 
