@@ -145,10 +145,6 @@ def register(sub: argparse._SubParsersAction) -> None:
         "the paper beside ours, from whatever experiments OUT holds.",
     )
     r.add_argument("--out", default="experiments", help="experiment output directory")
-    r.add_argument(
-        "--training", default=None, metavar="FILE",
-        help="training result JSON (policy sidecar .json); default: the DRL policy's sidecar",
-    )
     _policy_option(r)
     r.set_defaults(func=cmd_report)
 
@@ -228,7 +224,7 @@ def cmd_sensitivity(args: argparse.Namespace) -> int:
 def cmd_report(args: argparse.Namespace) -> int:
     from platoonctl.experiments import report as R
 
-    path = R.write_report(args.out, policy=args.policy, training=args.training)
+    path = R.write_report(args.out, policy=args.policy)
     print(f"report: {path}")
     return 0
 
