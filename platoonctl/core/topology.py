@@ -134,21 +134,20 @@ def build_topology(
     if T_pat.shape != PATTERN_HEADWAY_S.shape or not (np.isfinite(T_pat) & (T_pat > 0)).all():
         raise ValueError(f"headways_s: need 6 positive headways [s], got {headways_s!r}")
 
-    if actions is None:
-        act = np.ones((E, N), dtype=bool)
-    else:
+    a_c = None  # actions of the C vehicles (compressed), None = all 1
+    if actions is not None:
         a = np.asarray(actions)
         a = a[None, :] if a.ndim == 1 else a
         if a.shape != (E, N):
             raise ValueError(f"actions: shape {a.shape} does not match types {(E, N)}")
         if a.size and not np.isin(a, (0, 1)).all():
             raise ValueError("actions: values must be 0 or 1")
-        act = a.astype(bool)
+        a_c = a.astype(bool, copy=False).ravel()
 
     if spacing_m is None:
         if not (np.isfinite(v_ref) and v_ref >= 0):
             raise ValueError(f"v_ref: must be finite and >= 0, got {v_ref!r}")
-        sp = v_ref * joined_headways(t, T_pat)
+        sp = None
     else:
         sp = np.asarray(spacing_m, dtype=np.float64)
         sp = sp[None, :] if sp.ndim == 1 else sp
@@ -157,116 +156,136 @@ def build_topology(
         body = sp[:, 1:]
         if body.size and (np.isnan(body).any() or (body < 0).any()):
             raise ValueError("spacing_m: distances must be >= 0 and not NaN")
-        sp = sp.copy()
-    sp[:, :1] = 0.0  # no vehicle ahead of the first (a no-op for N = 0)
+        sp = sp.ravel()
 
-    pos = np.arange(N)
-    is_c = IS_CONNECTED[t]
-    is_cav = t == VehicleType.CAV
-
-    # nearest C vehicle strictly ahead (the CTV), -1 if none
-    last_c = np.maximum.accumulate(np.where(is_c, pos, -1), axis=1)
-    ctv = np.full((E, N), -1, dtype=np.int64)
-    ctv[:, 1:] = last_c[:, :-1]
-    has_ctv = is_c & (ctv >= 0)
-    k = np.where(has_ctv, pos - ctv - 1, 0)
-    rows = np.arange(E)[:, None]
-    ctv_cav = np.where(has_ctv, is_cav[rows, np.maximum(ctv, 0)], False)
+    # Everything below works on the C vehicles only ("compressed", in road order, all rows
+    # concatenated): an H vehicle has no decision, and what lies between two consecutive C
+    # vehicles of a row is fully described by their global positions.
+    tf = t.ravel()
+    gc = np.flatnonzero(tf <= VehicleType.CHV)  # global index of each C vehicle
+    n = gc.size
+    tc = tf[gc]
+    cav = tc == VehicleType.CAV
+    # the C vehicle ahead (CTV) is the previous one, except for the first C of each row
+    has_ctv = np.ones(n, dtype=bool)
+    firsts = np.searchsorted(gc, np.arange(E) * N)
+    has_ctv[firsts[firsts < n]] = False
+    k = np.zeros(n, dtype=np.int64)  # H vehicles between the CTV and this C vehicle
+    ctv_cav = np.zeros(n, dtype=bool)
+    if n > 1:
+        k[1:] = gc[1:] - gc[:-1] - 1
+        ctv_cav[1:] = cav[:-1]
 
     allowed = k == 0
     if cfg.scheme == Scheme.PS2:
-        one_h = (k == 1) & (is_cav | ctv_cav)
+        one_h = (k == 1) & (cav | ctv_cav)
         if cfg.bridging == Bridging.TABLE2:
-            two_h = (k == 2) & is_cav & ctv_cav
+            two_h = (k == 2) & cav & ctv_cav
         else:
-            two_h = (k == 2) & (is_cav | ctv_cav)
+            two_h = (k == 2) & (cav | ctv_cav)
         allowed = allowed | one_h | two_h
+    wanted = has_ctv & allowed
+    if a_c is not None:
+        wanted &= a_c[gc]
 
-    # Distance f -> e summed directly over the (at most 3) spacings of the allowed structures,
-    # front to back.  Not cumsum differences: those depend on the position along the road
-    # (rounding at exact range ties) and one infinite spacing (no leader in SUMO) would turn
-    # every later difference into inf - inf = NaN.
-    sp1 = np.zeros_like(sp)  # spacing of the vehicle ahead, sp[:, i - 1]
-    sp1[:, 1:] = sp[:, :-1]
-    sp2 = np.zeros_like(sp)  # sp[:, i - 2]
-    sp2[:, 2:] = sp[:, :-2]
-    dist = np.where(k >= 2, sp2 + sp1, np.where(k >= 1, sp1, 0.0)) + sp
-    in_range = dist < cfg.comm_range_m
-
-    wanted = has_ctv & allowed & act & in_range
-
-    if cfg.l_max is None:
-        joined = wanted
+    # Distance f -> e summed directly over the (at most 3) spacings of an allowed structure,
+    # front to back.  (Not cumsum differences: those depend on the position along the road
+    # through rounding at exact range ties, and one infinite spacing would turn every later
+    # difference into inf - inf = NaN.)  Columns 0 are never read: a row's first C vehicle
+    # has no CTV.
+    g1 = np.maximum(gc - 1, 0)
+    g2 = np.maximum(gc - 2, 0)
+    if sp is None:  # analytic: v_ref times the headway each follower keeps in the platoon
+        per_type = v_ref * T_pat[_JOINED_PATTERN]
+        s0, s1, s2 = per_type[tc], per_type[tf[g1]], per_type[tf[g2]]
     else:
-        joined = _greedy_lmax(wanted, is_c, ctv, k, int(cfg.l_max))
+        s0, s1, s2 = sp[gc], sp[g1], sp[g2]
+    dist = np.where(k >= 2, s2 + s1, np.where(k >= 1, s1, 0.0)) + s0
+    wanted &= dist < cfg.comm_range_m
 
-    return _assemble(t, is_c, joined, T_pat, squeeze)
+    joined_c = wanted if cfg.l_max is None else _greedy_lmax(wanted, k, int(cfg.l_max))
+    return _assemble(t, gc, joined_c, T_pat, squeeze)
 
 
-def _greedy_lmax(
-    wanted: NDArray[np.bool_], is_c: NDArray[np.bool_], ctv: NDArray, k: NDArray, l_max: int
-) -> NDArray[np.bool_]:
-    """Front-to-back greedy split: a join that would exceed l_max starts a new group instead.
+def _greedy_lmax(wanted: NDArray[np.bool_], k: NDArray[np.int64], l_max: int) -> NDArray:
+    """Front-to-back greedy split of the chains of wanted joins at l_max.
 
-    Sequential along the road (the size ahead decides), vectorised across the batch.
+    wanted, k: per C vehicle (compressed order).  A chain is a C vehicle that does not want
+    to join followed by the C vehicles that do; a join adds k + 1 vehicles.  With csum the
+    running total of those sizes (strictly increasing, since every C vehicle adds >= 1), the
+    group that starts at s holds j iff csum[j] - csum[s] + 1 <= l_max, so the next split is
+    one searchsorted away.  The loop jumps from split to split in all chains of all
+    sequences at once: it runs (most splits in one chain) times, not N times; chains that
+    fit l_max whole are never visited.
     """
-    E, N = wanted.shape
-    cnt = np.zeros((E, N), dtype=np.int64)  # group size up to and including this C vehicle
-    joined = np.zeros((E, N), dtype=bool)
-    rows = np.arange(E)
-    fresh = is_c.astype(np.int64)
-    for i in range(N):
-        w = wanted[:, i]
-        if not w.any():
-            cnt[:, i] = fresh[:, i]
-            continue
-        new = cnt[rows, np.maximum(ctv[:, i], 0)] + k[:, i] + 1
-        j = w & (new <= l_max)
-        joined[:, i] = j
-        cnt[:, i] = np.where(j, new, fresh[:, i])
+    n = wanted.size
+    if n == 0:
+        return wanted
+    csum = np.cumsum(np.where(wanted, k + 1, 1))
+    starts = np.flatnonzero(~wanted)  # index 0 always starts a chain (no CTV)
+    ends = np.append(starts[1:], n)  # exclusive
+    long = csum[ends - 1] - csum[starts] + 1 > l_max
+    if not long.any():
+        return wanted
+    joined = wanted.copy()
+    s, e = starts[long], ends[long]
+    while s.size:
+        nxt = np.searchsorted(csum, csum[s] + (l_max - 1), side="right")  # first overflow
+        split = nxt < e
+        s, e = nxt[split], e[split]
+        joined[s] = False  # refused: this C vehicle starts a new group
     return joined
 
 
 def _assemble(
     t: NDArray[np.int8],
-    is_c: NDArray[np.bool_],
-    joined: NDArray[np.bool_],
+    gc: NDArray[np.int64],
+    joined_c: NDArray[np.bool_],
     T_pat: NDArray[np.float64],
     squeeze: bool,
 ) -> Topology:
     E, N = t.shape
-    pos = np.arange(N)
-    rows = np.arange(E)[:, None]
-    start = is_c & ~joined
-    # the next C vehicle at or behind each position (N if none)
-    next_c = np.minimum.accumulate(np.where(is_c, pos, N)[:, ::-1], axis=1)[:, ::-1]
-    nxt_joined = np.zeros((E, N + 1), dtype=bool)
-    nxt_joined[:, :N] = joined
-    member_h = ~is_c & nxt_joined[rows, next_c]
-    start_idx = np.maximum.accumulate(np.where(start, pos, -1), axis=1)
-    member = (is_c | member_h) & (start_idx >= 0)
+    total = E * N
+    # groups: a C vehicle that did not join starts one; it ends at the last C vehicle before
+    # the next start.  Groups are contiguous, so the H vehicles inside are [lead, tail].
+    sidx = np.flatnonzero(~joined_c)
+    lead = gc[sidx]
+    tail = gc[np.append(sidx[1:], gc.size) - 1] if sidx.size else lead
+    gsize = tail - lead + 1
+    plat = gsize >= 2
+    lead, psize = lead[plat], gsize[plat]
 
-    # group size: count members per (row, start index)
-    key = rows * (N + 1) + (start_idx + 1)
-    counts = np.bincount(key[member], minlength=E * (N + 1))
-    size = np.where(member, counts[key], 0)
-    in_p = size >= 2
+    # scatter the platoons (disjoint ranges) into the per-vehicle arrays
+    m = int(psize.sum())
+    before = np.cumsum(psize) - psize
+    z_in = np.arange(1, m + 1, dtype=np.int64) - np.repeat(before, psize)
+    where = np.repeat(lead, psize) + z_in - 1
+    z = np.zeros(total, dtype=np.int32)
+    z[where] = z_in
+    size = np.zeros(total, dtype=np.int32)
+    size[where] = np.repeat(psize, psize)
+    platoon_id = np.full(total, -1, dtype=np.int32)
+    platoon_id[where] = np.repeat(lead % max(N, 1), psize)
+    joined = np.zeros(total, dtype=bool)
+    joined[gc] = joined_c
+    z, size, platoon_id, joined = (x.reshape(E, N) for x in (z, size, platoon_id, joined))
 
-    mc = np.cumsum(member, axis=1)
-    mc_pad = np.concatenate([np.zeros((E, 1), dtype=mc.dtype), mc], axis=1)
-    before = mc_pad[rows, np.maximum(start_idx, 0)]  # members strictly before the group start
-    z = np.where(in_p, mc - before, 0).astype(np.int32)
-    platoon_id = np.where(in_p, start_idx, -1).astype(np.int32)
-    size = np.where(in_p, size, 0).astype(np.int32)
-
+    # pattern = PATTERN_TABLE[follower type, same platoon as leader, leader connected];
+    # inside a contiguous platoon "same platoon as the vehicle ahead" is simply z > 1
     pattern = np.full((E, N), NO_PATTERN, dtype=np.int8)
     if N > 1:
-        same = (platoon_id[:, 1:] == platoon_id[:, :-1]) & (platoon_id[:, 1:] >= 0)
-        lead_c = is_c[:, :-1]
-        pattern[:, 1:] = PATTERN_TABLE[t[:, 1:], same.astype(np.int8), lead_c.astype(np.int8)]
-    headway = np.where(pattern >= 0, T_pat[np.maximum(pattern, 0)], 0.0)
+        code = t[:, 1:] << 2
+        code |= (z[:, 1:] > 1).view(np.int8) << 1
+        code |= (t[:, :-1] <= VehicleType.CHV).view(np.int8)
+        pattern[:, 1:] = _PATTERN_FLAT.take(code)
+    headway = np.concatenate(([0.0], T_pat)).take(pattern + 1)
 
-    out = Topology(platoon_id, z, size, pattern, headway, joined & is_c)
+    out = Topology(platoon_id, z, size, pattern, headway, joined)
     if squeeze:
         out = Topology(*(getattr(out, f)[0] for f in Topology.__dataclass_fields__))
     return out
+
+
+_PATTERN_FLAT = PATTERN_TABLE.ravel()  # index: type * 4 + same * 2 + leader connected
+# the connected types are the codes <= CHV (a comparison is much cheaper than a table lookup)
+assert (IS_CONNECTED == (np.arange(len(IS_CONNECTED)) <= VehicleType.CHV)).all()
