@@ -164,7 +164,7 @@ def build_topology(
     tf = t.ravel()
     gc = np.flatnonzero(tf <= VehicleType.CHV)  # global index of each C vehicle
     n = gc.size
-    tc = tf[gc]
+    tc = tf.take(gc)
     cav = tc == VehicleType.CAV
     # the C vehicle ahead (CTV) is the previous one, except for the first C of each row
     has_ctv = np.ones(n, dtype=bool)
@@ -186,7 +186,7 @@ def build_topology(
         allowed = allowed | one_h | two_h
     wanted = has_ctv & allowed
     if a_c is not None:
-        wanted &= a_c[gc]
+        wanted &= a_c.take(gc)
 
     # Distance f -> e summed directly over the (at most 3) spacings of an allowed structure,
     # front to back.  (Not cumsum differences: those depend on the position along the road
@@ -197,9 +197,9 @@ def build_topology(
     g2 = np.maximum(gc - 2, 0)
     if sp is None:  # analytic: v_ref times the headway each follower keeps in the platoon
         per_type = v_ref * T_pat[_JOINED_PATTERN]
-        s0, s1, s2 = per_type[tc], per_type[tf[g1]], per_type[tf[g2]]
+        s0, s1, s2 = per_type.take(tc), per_type.take(tf.take(g1)), per_type.take(tf.take(g2))
     else:
-        s0, s1, s2 = sp[gc], sp[g1], sp[g2]
+        s0, s1, s2 = sp.take(gc), sp.take(g1), sp.take(g2)
     dist = np.where(k >= 2, s2 + s1, np.where(k >= 1, s1, 0.0)) + s0
     wanted &= dist < cfg.comm_range_m
 
