@@ -35,17 +35,22 @@ class MetricConfig:
         return self.v_ref * p.headways() + p.s0 + p.length_m
 
     def terms(self) -> NDArray[np.float64]:
-        return stability_terms(self.v_ref, self.params)
+        """The G_h term of each pattern at v_ref, shape (6,) (cached: the config is frozen)."""
+        cached = self.__dict__.get("_terms")
+        if cached is None:
+            cached = stability_terms(self.v_ref, self.params)
+            cached.flags.writeable = False
+            object.__setattr__(self, "_terms", cached)
+        return cached
 
 
 def pattern_counts(pattern: NDArray[np.integer]) -> NDArray[np.int64]:
     """(E, N) patterns -> (E, 6) counts of following pairs per pattern (NO_PATTERN skipped)."""
     p = np.asarray(pattern)
     p = p[None, :] if p.ndim == 1 else p
-    E = p.shape[0]
-    valid = p >= 0
-    key = np.arange(E)[:, None] * N_PATTERNS + p.astype(np.int64)
-    return np.bincount(key[valid], minlength=E * N_PATTERNS).reshape(E, N_PATTERNS)
+    # six vectorised compare-and-count passes beat a masked bincount here
+    counts = [np.count_nonzero(p == j, axis=1) for j in range(N_PATTERNS)]
+    return np.stack(counts, axis=1).astype(np.int64).reshape(p.shape[0], N_PATTERNS)
 
 
 def capacity_from_counts(counts: NDArray, cfg: MetricConfig) -> NDArray[np.float64]:
