@@ -3,8 +3,10 @@
     PYTHONPATH=$PWD python tools/bench_core.py [--repeats 7] [--n-seq 64] [--n-veh 1000]
 
 Single-threaded (OMP/MKL/OPENBLAS threads set to 1 before numpy is imported).  For each case
-(PS2, actions all ones or random 0/1, l_max unbounded or 10) it times, as the median of
---repeats runs on the same sequences:
+(PS2, actions all ones or random 0/1, l_max unbounded or 10, plus an all-CAV road, the worst
+case of the l_max split) it times, as the median of --repeats interleaved runs on the same
+sequences (wall clock; "(cpu)" is the core's rate in process CPU time, which other jobs on a
+shared machine disturb less):
 
 - core:  build_topology (platoon ids, Z, patterns, headways) + sequence_metrics (capacity,
          G_h, platoon statistics) -- the issue's "topology + patterns + capacity + G_h";
@@ -47,14 +49,11 @@ from platoonctl.core.types import PATTERN_NAMES, TYPE_NAMES  # noqa: E402
 from tests.core.reference import reference_capacity, reference_topology  # noqa: E402
 
 
-def _median_time(fn, repeats: int, *fn_args) -> float:
-    fn(*fn_args)  # warm-up
-    times = []
-    for _ in range(repeats):
-        t0 = time.perf_counter()
-        fn(*fn_args)
-        times.append(time.perf_counter() - t0)
-    return statistics.median(times)
+def _timed(fn, *fn_args) -> tuple[float, float]:
+    """(wall, cpu) seconds of one call; cpu time is less disturbed by other processes."""
+    w0, c0 = time.perf_counter(), time.process_time()
+    fn(*fn_args)
+    return time.perf_counter() - w0, time.process_time() - c0
 
 
 def _core(types, actions, cfg, mcfg):
@@ -83,8 +82,8 @@ def main(argv: list[str] | None = None) -> int:
     print(f"platoonctl core benchmark: E={E} x N={N} (PS2, 25 % each type), median of "
           f"{args.repeats}, threads=1, python {platform.python_version()}, numpy {np.__version__}, "
           f"{os.cpu_count()} cpus, load average {os.getloadavg()[0]:.2f}")
-    print(f"{'case':<26}{'topo ms':>9}{'metric ms':>10}{'core Mveh/s':>12}{'obs Mveh/s':>11}"
-          f"{'ref kveh/s':>11}{'speed-up':>9}")
+    print(f"{'case':<26}{'topo ms':>9}{'metric ms':>10}{'core Mveh/s':>12}{'(cpu)':>10}"
+          f"{'obs Mveh/s':>11}{'ref kveh/s':>11}{'speed-up':>9}")
     cases = [(a, lm) for a in ("ones", "random") for lm in (None, 10)]
     cases.append(("all-CAV", 10))  # worst case for the l_max split: one long chain per road
     for act_name, l_max in cases:
@@ -102,15 +101,30 @@ def main(argv: list[str] | None = None) -> int:
                 pairs = [PATTERN_NAMES.index(p) for p in rt.pattern if p is not None]
                 sum(terms[j] for j in pairs) / len(pairs)
 
-        t_topo = _median_time(build_topology, args.repeats, tt, actions, cfg)
-        t_met = _median_time(sequence_metrics, args.repeats, topo, mcfg)
-        t_core = _median_time(_core, args.repeats, tt, actions, cfg, mcfg)
-        t_obs = _median_time(build_observations, args.repeats, tt, topo.z, topo.headway_s)
-        t_ref = _median_time(ref, max(3, args.repeats // 2))
-        rate_core, rate_ref = E * N / t_core, args.ref_seq * N / t_ref
+        jobs = {
+            "topo": (build_topology, tt, actions, cfg),
+            "metric": (sequence_metrics, topo, mcfg),
+            "core": (_core, tt, actions, cfg, mcfg),
+            "obs": (build_observations, tt, topo.z, topo.headway_s),
+            "ref": (ref,),
+        }
+        for fn, *fa in jobs.values():  # warm-up
+            fn(*fa)
+        wall: dict[str, list[float]] = {k: [] for k in jobs}
+        cpu: dict[str, list[float]] = {k: [] for k in jobs}
+        for _ in range(args.repeats):  # interleaved, so load changes hit all alike
+            for name, (fn, *fa) in jobs.items():
+                w, c = _timed(fn, *fa)
+                wall[name].append(w)
+                cpu[name].append(c)
+        med = {k: statistics.median(v) for k, v in wall.items()}
+        med_cpu = {k: statistics.median(v) for k, v in cpu.items()}
+        rate_core, rate_ref = E * N / med["core"], args.ref_seq * N / med["ref"]
         label = f"actions={act_name}, l_max={l_max or 'inf'}"
-        print(f"{label:<26}{t_topo * 1e3:>9.2f}{t_met * 1e3:>10.2f}{rate_core / 1e6:>12.2f}"
-              f"{E * N / t_obs / 1e6:>11.2f}{rate_ref / 1e3:>11.1f}{rate_core / rate_ref:>8.1f}x")
+        print(f"{label:<26}{med['topo'] * 1e3:>9.2f}{med['metric'] * 1e3:>10.2f}"
+              f"{rate_core / 1e6:>12.2f}{E * N / med_cpu['core'] / 1e6:>10.2f}"
+              f"{E * N / med['obs'] / 1e6:>11.2f}{rate_ref / 1e3:>11.1f}"
+              f"{rate_core / rate_ref:>8.1f}x")
     return 0
 
 
