@@ -22,6 +22,7 @@ import numpy as np
 from numpy.typing import NDArray
 
 from platoonctl.core.topology import Topology
+from platoonctl.core.types import check_types
 
 OBS_VERSION = 1
 OBS_DIM = 11
@@ -70,10 +71,16 @@ def build_observations(
     zz = np.asarray(z)
     hw = np.asarray(headway_s, dtype=np.float64)
     if t.ndim == 1:
-        return build_observations(t[None], zz[None], hw[None])[0]
+        one = None if out is None else out[None]
+        return build_observations(t[None], zz[None], hw[None], one)[0]
+    t = check_types(t)
     E, N = t.shape
     if zz.shape != (E, N) or hw.shape != (E, N):
         raise ValueError(f"z/headway_s: shapes {zz.shape}, {hw.shape} do not match types {(E, N)}")
+    if zz.size and zz.min() < 0:
+        raise ValueError("z: platoon positions must be >= 0")
+    if out is not None and (out.shape != (E, N, OBS_DIM) or out.dtype != np.float32):
+        raise ValueError(f"out: need a float32 array of shape {(E, N, OBS_DIM)}")
     y = encode_type(t)
     ze = encode_z(zz)
     obs = np.zeros((E, N, OBS_DIM), dtype=np.float32) if out is None else out

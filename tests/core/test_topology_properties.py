@@ -218,3 +218,14 @@ def test_observation_row_by_hand() -> None:
     # missing neighbours are padded with 0 (front vehicle: nothing ahead)
     assert o[0, 7:].tolist() == [0.0] * 4
     assert o[4, 3:7].tolist() == [0.0] * 4
+
+
+def test_observation_out_buffer_and_1d() -> None:
+    types = np.array([CAV, HV, CHV, AV, CAV], dtype=np.int8)
+    topo = build_topology(types)
+    fresh = build_observations(types, topo.z, topo.headway_s)
+    buf = np.full((5, OBS_DIM), 7.0, dtype=np.float32)  # stale content must be cleared
+    got = build_observations(types, topo.z, topo.headway_s, out=buf)
+    assert np.shares_memory(got, buf) and np.array_equal(got, fresh)
+    batch = build_observations(types[None], topo.z[None], topo.headway_s[None])
+    assert np.array_equal(batch[0], fresh)

@@ -154,3 +154,18 @@ def test_cli_analyze_table(capsys) -> None:
     assert main(["analyze", "--n", "100", "--seeds", "2"]) == 0
     out = capsys.readouterr().out
     assert "PS1" in out and "PS2" in out and "capacity [veh/h]" in out and "G_h" in out
+
+
+@pytest.mark.parametrize(
+    "make, field",
+    [
+        (lambda: build_observations(np.array([0, 7]), np.zeros(2, int), np.zeros(2)), "types"),
+        (lambda: build_observations(np.array([0, 1]), np.array([0, -1]), np.zeros(2)), "z"),
+        (lambda: build_observations(np.array([0, 1]), np.zeros(2, int), np.zeros(2),
+                                    out=np.zeros((2, 11))), "out"),
+    ],
+    ids=["type code", "negative z", "out dtype"],
+)
+def test_observation_validation(make, field: str) -> None:
+    with pytest.raises(ValueError, match=f"^{field}"):
+        make()
