@@ -235,41 +235,39 @@ def _dp_lmax(p: _Problem, rows: NDArray, width: int, l_max: int) -> tuple[NDArra
     """DP along the road with state (group size 1..l_max, b); greedy l_max rule of the core."""
     R, N = len(rows), p.types.shape[1]
     L = l_max
-    V = np.full((R, L, width), -np.inf)
-    V[:, 0, 0] = 0.0
     bidx = np.arange(width)
     arg = np.zeros((R, N, width), dtype=np.int16 if L < 32_000 else np.int32)
     units, gain = p.units[rows], p.gain[rows]
     elig, is_c, k = p.eligible[rows], p.is_c[rows], p.k[rows]
-    pad = np.full((R, 3, width), -np.inf)
+    # VP holds V behind three -inf sizes, so "size s came from size s - k - 1" is one gather
+    VP = np.full((R, L + 3, width), -np.inf)
+    VP[:, 3, 0] = 0.0
+    ar = np.arange(R)
+    jj = np.arange(L)[None, :]
     for i in np.flatnonzero(is_c.any(axis=0)):
         c_row = is_c[:, i]
+        V = VP[:, 3:]
         M = V.max(axis=1)
-        A = V.argmax(axis=1).astype(np.int16)
+        A = V.argmax(axis=1).astype(arg.dtype)
         u = units[:, i]
         src = bidx[None, :] - u[:, None]
-        ok = src >= 0
         srcc = np.maximum(src, 0)
         e = elig[:, i]
         out_v = np.where(
             e[:, None],
-            np.where(ok, np.take_along_axis(M, srcc, axis=1) + gain[:, i, None], -np.inf),
+            np.where(src >= 0, np.take_along_axis(M, srcc, axis=1) + gain[:, i, None], -np.inf),
             M,
         )
         arg[:, i] = np.where(e[:, None], np.take_along_axis(A, srcc, axis=1), A)
-        new = np.full_like(V, -np.inf)
-        new[:, 0] = out_v
-        for kk in range(3):
-            sel = e & (k[:, i] == kk)
-            if not sel.any() or kk + 1 >= L:
-                continue
-            shifted = np.concatenate([pad[:, : kk + 1], V[:, : L - kk - 1]], axis=1)
-            new[:, kk + 1 :] = np.where(sel[:, None, None], shifted[:, kk + 1 :], new[:, kk + 1 :])
-        V = np.where(c_row[:, None, None], new, V)
+        # joined: size j+1 from size j-k (index j-k-1 of V, j+2-k of VP); not C: unchanged
+        idx = np.where(c_row[:, None], np.where(e[:, None], jj + 2 - k[:, i, None], 0), jj + 3)
+        new = VP[ar[:, None], idx]
+        new[:, 0] = np.where(c_row[:, None], out_v, new[:, 0])
+        VP[:, 3:] = new
+    V = VP[:, 3:]
     Vb = V.max(axis=1)
     r = p.rewards(bidx[None, :], p.S0[rows, None] + Vb, rows)
     b = np.argmax(r, axis=1)
-    ar = np.arange(R)
     best = r[ar, b]
     c = V[ar, :, b].argmax(axis=1)  # state index = size - 1
     stay = np.zeros((R, N), dtype=bool)
