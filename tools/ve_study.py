@@ -24,6 +24,7 @@ from platoonctl.core import Penetration, RewardConfig, TopologyConfig, sample_ty
 from platoonctl.sensitivity import (  # noqa: E402
     PAPER_PS2_GH,
     find_ve_for_ps2_gh,
+    max_gh_gain,
     ve_point,
     ve_sweep,
 )
@@ -104,9 +105,33 @@ def main() -> None:
     points = {"20.0": ve_point(types, 20.0, tc, rc)}
     for r in roots:
         points[f"{r:.4f}"] = ve_point(types, r, tc, rc)
+    # the exact best G_h change at the paper's capacity loss (4.6 %), and where it reaches +27.9 %
+    loss = -PAPER["r_capacity"] / 100.0
+    frontier = [max_gh_gain(types, v, loss, tc) for v in [20.0, *roots]]
+    grid = [max_gh_gain(types, v, loss, tc) for v in np.arange(20.0, 22.26, 0.25)]
+    ve_paper_gain = None
+    for a, b in zip(grid[:-1], grid[1:], strict=True):
+        if a["r_stability"] < PAPER["r_stability"] <= b["r_stability"]:
+            lo, hi = a["v_e"], b["v_e"]
+            while hi - lo > 1e-3:
+                mid = 0.5 * (lo + hi)
+                if max_gh_gain(types, mid, loss, tc)["r_stability"] < PAPER["r_stability"]:
+                    lo = mid
+                else:
+                    hi = mid
+            ve_paper_gain = 0.5 * (lo + hi)
+            break
+    # the looser two-H bridging (CAV-H-H-CHV too), which builds larger PS2 platoons
+    tl = TopologyConfig(bridging="loose")
+    roots_l = find_ve_for_ps2_gh(types, PAPER_PS2_GH, 15.0, 25.0, tl)
+    points_l = {f"{v:.4f}": ve_point(types, v, tl, rc) for v in [20.0, *roots_l]}
     summary = {
         "ve_where_ps2_gh_equals_paper": roots,
         "points": points,
+        "max_gh_gain_at_paper_capacity_loss": frontier,
+        "max_gh_gain_grid": grid,
+        "ve_where_max_gh_gain_reaches_paper": ve_paper_gain,
+        "loose_bridging": {"ve_where_ps2_gh_equals_paper": roots_l, "points": points_l},
         "paper_training_result": PAPER,
         "seconds": time.perf_counter() - t0,
     }
@@ -120,6 +145,17 @@ def main() -> None:
     print(f"v_e where PS2 G_h = {PAPER_PS2_GH}: {[round(r, 4) for r in roots]}")
     for label, pt in points.items():
         print(f"--- v_e = {label} m/s")
+        for name in ("ps1", "ps2", "oracle"):
+            print(f"  {name:7s}" + "  ".join(f"{k}={pt[f'{name}_{k}']:.4g}" for k in keys))
+    for f in frontier:
+        print(
+            f"max G_h gain at <= {f['capacity_loss_limit_pct']:.1f} % capacity loss, "
+            f"v_e={f['v_e']:.4f}: {f['r_stability']:.2f} %"
+        )
+    print(f"v_e where that max reaches +{PAPER['r_stability']} %: {ve_paper_gain}")
+    print(f"loose bridging: v_e roots {roots_l}")
+    for label, pt in points_l.items():
+        print(f"--- loose, v_e = {label} m/s")
         for name in ("ps1", "ps2", "oracle"):
             print(f"  {name:7s}" + "  ".join(f"{k}={pt[f'{name}_{k}']:.4g}" for k in keys))
     print(f"total {summary['seconds']:.1f} s")
