@@ -143,11 +143,12 @@ def _prepare(
     topo_cfg: TopologyConfig,
     metric_cfg: MetricConfig,
     reward_cfg: RewardConfig,
+    spacing_m: NDArray | None,
 ) -> _Problem:
     E, N = t.shape
     v = metric_cfg.v_ref
     hw = metric_cfg.params.headways()
-    kw = {"v_ref": v, "headways_s": hw}
+    kw = {"v_ref": v, "headways_s": hw, "spacing_m": spacing_m}
     free = build_topology(t, None, replace(topo_cfg, l_max=None), **kw)
     eligible = free.joined.copy()
     base = build_topology(t, None, replace(topo_cfg, scheme=Scheme.PS2), **kw)
@@ -313,11 +314,15 @@ def solve_oracle(
     topo_cfg: TopologyConfig | None = None,
     metric_cfg: MetricConfig | None = None,
     reward_cfg: RewardConfig | None = None,
+    *,
+    spacing_m: ArrayLike | None = None,
 ) -> OracleResult:
     """Exact optimum of the episode reward for each sequence of a batch (E, N) or (N,).
 
-    The decisions follow ``topo_cfg`` (scheme, bridging, l_max, comm range; the analytic range
-    check at ``metric_cfg.v_ref``); the baseline is PS2 (all ones) under the same settings.
+    The decisions follow ``topo_cfg`` (scheme, bridging, l_max, comm range); the baseline is PS2
+    (all ones) under the same settings.  The range check uses ``spacing_m`` (front-to-front
+    distance to the vehicle ahead [m], as measured in SUMO; see ``build_topology``) or, if None,
+    the analytic distances at ``metric_cfg.v_ref``.  Capacity and G_h are always analytic.
     """
     topo_cfg = topo_cfg or TopologyConfig()
     metric_cfg = metric_cfg or MetricConfig()
@@ -326,9 +331,13 @@ def solve_oracle(
     squeeze = arr.ndim == 1
     t = check_types(arr)
     E, N = t.shape
+    sp = None
+    if spacing_m is not None:
+        sp = np.asarray(spacing_m, dtype=np.float64)
+        sp = sp[None, :] if sp.ndim == 1 else sp
     actions = np.zeros((E, N), dtype=np.int8)
     if N >= 2 and E > 0:
-        p = _prepare(t, topo_cfg, metric_cfg, reward_cfg)
+        p = _prepare(t, topo_cfg, metric_cfg, reward_cfg, sp)
         full = (p.units * p.eligible).sum(axis=1)
         thr = reward_cfg.penalty_threshold
         if reward_cfg.w_penalty == 0 or thr >= 1:
@@ -340,14 +349,14 @@ def solve_oracle(
             width = np.clip(lim, 0, full) + 1
         rows = np.arange(E)
         stay = _solve_rows(p, rows, width, topo_cfg.l_max)
-        res = _result(t, p.eligible & ~stay, topo_cfg, metric_cfg, reward_cfg)
+        res = _result(t, p.eligible & ~stay, topo_cfg, metric_cfg, reward_cfg, sp)
         # beyond the searched range the reward is at most (max of convex g) - w3
         redo = (width < full + 1) & (_box_bound(p) - reward_cfg.w_penalty > res.reward + 1e-9)
         if redo.any():
             r2 = np.flatnonzero(redo)
             stay[r2] = _solve_rows(p, r2, full + 1, topo_cfg.l_max)
         actions = (p.eligible & ~stay).astype(np.int8)
-    out = _result(t, actions, topo_cfg, metric_cfg, reward_cfg)
+    out = _result(t, actions, topo_cfg, metric_cfg, reward_cfg, sp)
     if squeeze:
         out = OracleResult(*(getattr(out, f)[0] for f in OracleResult.__dataclass_fields__))
     return out
@@ -359,10 +368,11 @@ def _result(
     topo_cfg: TopologyConfig,
     metric_cfg: MetricConfig,
     reward_cfg: RewardConfig,
+    spacing_m: NDArray | None,
 ) -> OracleResult:
     """The reward of these actions computed exactly as the training environment does."""
     hw = metric_cfg.params.headways()
-    kw = {"v_ref": metric_cfg.v_ref, "headways_s": hw}
+    kw = {"v_ref": metric_cfg.v_ref, "headways_s": hw, "spacing_m": spacing_m}
     topo = build_topology(t, actions.astype(np.int8), topo_cfg, **kw)
     base = build_topology(t, None, replace(topo_cfg, scheme=Scheme.PS2), **kw)
     with np.errstate(divide="ignore", invalid="ignore"):  # N = 1: no pairs, NaN metrics
@@ -399,6 +409,9 @@ class OraclePolicy:
         self.metric_cfg = metric_cfg or MetricConfig()
         self.reward_cfg = reward_cfg or RewardConfig()
 
-    def act_batch(self, types: ArrayLike) -> NDArray[np.int8]:
-        """(E, N) or (N,) types -> actions of the same shape (1 = join)."""
-        return solve_oracle(types, self.topo_cfg, self.metric_cfg, self.reward_cfg).actions
+    def act_batch(self, types: ArrayLike, spacing_m: ArrayLike | None = None) -> NDArray[np.int8]:
+        """(E, N) or (N,) types -> actions of the same shape (1 = join).  ``spacing_m``: measured
+        front-to-front distances for the range check (SUMO), None = analytic."""
+        return solve_oracle(
+            types, self.topo_cfg, self.metric_cfg, self.reward_cfg, spacing_m=spacing_m
+        ).actions

@@ -71,6 +71,28 @@ def test_oracle_equals_brute_force(seed):
         assert res.reward >= -1e-12  # never below PS2 (which scores 0)
 
 
+def test_measured_spacing_equals_brute_force():
+    """SUMO face: the range check on measured distances; the oracle stays exact."""
+    rng = np.random.default_rng(99)
+    for _ in range(40):
+        types, tc, mc, rc = _case(rng)
+        sp = rng.uniform(5.0, 60.0, size=types.shape)
+        T = np.repeat(types[None], 2 ** int(IS_CONNECTED[types].sum()), axis=0)
+        c = np.flatnonzero(IS_CONNECTED[types])
+        acts = np.zeros(T.shape, dtype=np.int8)
+        acts[:, c] = np.array(list(itertools.product((0, 1), repeat=len(c))), dtype=np.int8)
+        SP = np.repeat(sp[None], len(T), axis=0)
+        topo = build_topology(T, acts, tc, spacing_m=SP)
+        base = build_topology(T, None, replace(tc, scheme="ps2"), spacing_m=SP)
+        m, b = sequence_metrics(topo, mc), sequence_metrics(base, mc)
+        best = reward_terms(m.capacity, m.gh, b.capacity, b.gh, rc).reward.max()
+        res = solve_oracle(types, tc, mc, rc, spacing_m=sp)
+        assert res.reward == pytest.approx(best, abs=1e-9, rel=1e-12)
+        np.testing.assert_array_equal(
+            OraclePolicy(tc, mc, rc).act_batch(types, spacing_m=sp), res.actions
+        )
+
+
 def test_batch_equals_rows_and_terms_are_consistent():
     rng = np.random.default_rng(7)
     types = sample_types(rng, 12, 60, Penetration())
