@@ -143,11 +143,12 @@ def _prepare(
     topo_cfg: TopologyConfig,
     metric_cfg: MetricConfig,
     reward_cfg: RewardConfig,
+    spacing_m: NDArray | None,
 ) -> _Problem:
     E, N = t.shape
     v = metric_cfg.v_ref
     hw = metric_cfg.params.headways()
-    kw = {"v_ref": v, "headways_s": hw}
+    kw = {"v_ref": v, "headways_s": hw, "spacing_m": spacing_m}
     free = build_topology(t, None, replace(topo_cfg, l_max=None), **kw)
     eligible = free.joined.copy()
     base = build_topology(t, None, replace(topo_cfg, scheme=Scheme.PS2), **kw)
@@ -235,41 +236,39 @@ def _dp_lmax(p: _Problem, rows: NDArray, width: int, l_max: int) -> tuple[NDArra
     """DP along the road with state (group size 1..l_max, b); greedy l_max rule of the core."""
     R, N = len(rows), p.types.shape[1]
     L = l_max
-    V = np.full((R, L, width), -np.inf)
-    V[:, 0, 0] = 0.0
     bidx = np.arange(width)
     arg = np.zeros((R, N, width), dtype=np.int16 if L < 32_000 else np.int32)
     units, gain = p.units[rows], p.gain[rows]
     elig, is_c, k = p.eligible[rows], p.is_c[rows], p.k[rows]
-    pad = np.full((R, 3, width), -np.inf)
+    # VP holds V behind three -inf sizes, so "size s came from size s - k - 1" is one gather
+    VP = np.full((R, L + 3, width), -np.inf)
+    VP[:, 3, 0] = 0.0
+    ar = np.arange(R)
+    jj = np.arange(L)[None, :]
     for i in np.flatnonzero(is_c.any(axis=0)):
         c_row = is_c[:, i]
+        V = VP[:, 3:]
         M = V.max(axis=1)
-        A = V.argmax(axis=1).astype(np.int16)
+        A = V.argmax(axis=1).astype(arg.dtype)
         u = units[:, i]
         src = bidx[None, :] - u[:, None]
-        ok = src >= 0
         srcc = np.maximum(src, 0)
         e = elig[:, i]
         out_v = np.where(
             e[:, None],
-            np.where(ok, np.take_along_axis(M, srcc, axis=1) + gain[:, i, None], -np.inf),
+            np.where(src >= 0, np.take_along_axis(M, srcc, axis=1) + gain[:, i, None], -np.inf),
             M,
         )
         arg[:, i] = np.where(e[:, None], np.take_along_axis(A, srcc, axis=1), A)
-        new = np.full_like(V, -np.inf)
-        new[:, 0] = out_v
-        for kk in range(3):
-            sel = e & (k[:, i] == kk)
-            if not sel.any() or kk + 1 >= L:
-                continue
-            shifted = np.concatenate([pad[:, : kk + 1], V[:, : L - kk - 1]], axis=1)
-            new[:, kk + 1 :] = np.where(sel[:, None, None], shifted[:, kk + 1 :], new[:, kk + 1 :])
-        V = np.where(c_row[:, None, None], new, V)
+        # joined: size j+1 from size j-k (index j-k-1 of V, j+2-k of VP); not C: unchanged
+        idx = np.where(c_row[:, None], np.where(e[:, None], jj + 2 - k[:, i, None], 0), jj + 3)
+        new = VP[ar[:, None], idx]
+        new[:, 0] = np.where(c_row[:, None], out_v, new[:, 0])
+        VP[:, 3:] = new
+    V = VP[:, 3:]
     Vb = V.max(axis=1)
     r = p.rewards(bidx[None, :], p.S0[rows, None] + Vb, rows)
     b = np.argmax(r, axis=1)
-    ar = np.arange(R)
     best = r[ar, b]
     c = V[ar, :, b].argmax(axis=1)  # state index = size - 1
     stay = np.zeros((R, N), dtype=bool)
@@ -315,11 +314,15 @@ def solve_oracle(
     topo_cfg: TopologyConfig | None = None,
     metric_cfg: MetricConfig | None = None,
     reward_cfg: RewardConfig | None = None,
+    *,
+    spacing_m: ArrayLike | None = None,
 ) -> OracleResult:
     """Exact optimum of the episode reward for each sequence of a batch (E, N) or (N,).
 
-    The decisions follow ``topo_cfg`` (scheme, bridging, l_max, comm range; the analytic range
-    check at ``metric_cfg.v_ref``); the baseline is PS2 (all ones) under the same settings.
+    The decisions follow ``topo_cfg`` (scheme, bridging, l_max, comm range); the baseline is PS2
+    (all ones) under the same settings.  The range check uses ``spacing_m`` (front-to-front
+    distance to the vehicle ahead [m], as measured in SUMO; see ``build_topology``) or, if None,
+    the analytic distances at ``metric_cfg.v_ref``.  Capacity and G_h are always analytic.
     """
     topo_cfg = topo_cfg or TopologyConfig()
     metric_cfg = metric_cfg or MetricConfig()
@@ -328,9 +331,13 @@ def solve_oracle(
     squeeze = arr.ndim == 1
     t = check_types(arr)
     E, N = t.shape
+    sp = None
+    if spacing_m is not None:
+        sp = np.asarray(spacing_m, dtype=np.float64)
+        sp = sp[None, :] if sp.ndim == 1 else sp
     actions = np.zeros((E, N), dtype=np.int8)
     if N >= 2 and E > 0:
-        p = _prepare(t, topo_cfg, metric_cfg, reward_cfg)
+        p = _prepare(t, topo_cfg, metric_cfg, reward_cfg, sp)
         full = (p.units * p.eligible).sum(axis=1)
         thr = reward_cfg.penalty_threshold
         if reward_cfg.w_penalty == 0 or thr >= 1:
@@ -342,14 +349,14 @@ def solve_oracle(
             width = np.clip(lim, 0, full) + 1
         rows = np.arange(E)
         stay = _solve_rows(p, rows, width, topo_cfg.l_max)
-        res = _result(t, p.eligible & ~stay, topo_cfg, metric_cfg, reward_cfg)
+        res = _result(t, p.eligible & ~stay, topo_cfg, metric_cfg, reward_cfg, sp)
         # beyond the searched range the reward is at most (max of convex g) - w3
         redo = (width < full + 1) & (_box_bound(p) - reward_cfg.w_penalty > res.reward + 1e-9)
         if redo.any():
             r2 = np.flatnonzero(redo)
             stay[r2] = _solve_rows(p, r2, full + 1, topo_cfg.l_max)
         actions = (p.eligible & ~stay).astype(np.int8)
-    out = _result(t, actions, topo_cfg, metric_cfg, reward_cfg)
+    out = _result(t, actions, topo_cfg, metric_cfg, reward_cfg, sp)
     if squeeze:
         out = OracleResult(*(getattr(out, f)[0] for f in OracleResult.__dataclass_fields__))
     return out
@@ -361,10 +368,11 @@ def _result(
     topo_cfg: TopologyConfig,
     metric_cfg: MetricConfig,
     reward_cfg: RewardConfig,
+    spacing_m: NDArray | None,
 ) -> OracleResult:
     """The reward of these actions computed exactly as the training environment does."""
     hw = metric_cfg.params.headways()
-    kw = {"v_ref": metric_cfg.v_ref, "headways_s": hw}
+    kw = {"v_ref": metric_cfg.v_ref, "headways_s": hw, "spacing_m": spacing_m}
     topo = build_topology(t, actions.astype(np.int8), topo_cfg, **kw)
     base = build_topology(t, None, replace(topo_cfg, scheme=Scheme.PS2), **kw)
     with np.errstate(divide="ignore", invalid="ignore"):  # N = 1: no pairs, NaN metrics
@@ -401,6 +409,9 @@ class OraclePolicy:
         self.metric_cfg = metric_cfg or MetricConfig()
         self.reward_cfg = reward_cfg or RewardConfig()
 
-    def act_batch(self, types: ArrayLike) -> NDArray[np.int8]:
-        """(E, N) or (N,) types -> actions of the same shape (1 = join)."""
-        return solve_oracle(types, self.topo_cfg, self.metric_cfg, self.reward_cfg).actions
+    def act_batch(self, types: ArrayLike, spacing_m: ArrayLike | None = None) -> NDArray[np.int8]:
+        """(E, N) or (N,) types -> actions of the same shape (1 = join).  ``spacing_m``: measured
+        front-to-front distances for the range check (SUMO), None = analytic."""
+        return solve_oracle(
+            types, self.topo_cfg, self.metric_cfg, self.reward_cfg, spacing_m=spacing_m
+        ).actions
