@@ -5,7 +5,7 @@ M for a < 0.  Coefficients: platoonctl/data/vt_micro_coefficients.json.
 
 Clamp (the polynomial extrapolates badly outside the measured envelope): speed is clipped to
 [0, 120] km/h and acceleration to [-9, +3] m/s^2 (SPEED_CLAMP_KMH, ACCEL_CLAMP_MPS2) before
-evaluation.  Vectorised: all pollutants and both regimes in one matrix product.
+evaluation.  Vectorised elementwise (Horner), each element evaluated in its own regime only.
 """
 
 from __future__ import annotations
@@ -24,36 +24,82 @@ OUTPUTS = {"fuel_mL_s": ("fuel", 1000.0), "co2_mg_s": ("CO2", 1.0), "nox_mg_s": 
 
 
 @lru_cache(maxsize=1)
-def _coefficients() -> tuple[NDArray[np.float64], NDArray[np.float64], NDArray[np.float64]]:
-    """(K (4, 2*P*4) stacked [L, M] per output, log scale (P,))."""
+def _coefficients() -> tuple[tuple[NDArray[np.float64], NDArray[np.float64]], ...]:
+    """Per output (OUTPUTS order): (L, M), each K[i speed power][j accel power] (4, 4), with
+    the unit scale folded into K[0][0] (a constant factor on the rate)."""
     raw = json.loads(
         resources.files("platoonctl.data").joinpath("vt_micro_coefficients.json").read_text()
     )
-    blocks = []
-    for key, _scale in OUTPUTS.values():
+    out = []
+    for key, scale in OUTPUTS.values():
+        pair = []
         for regime in ("L", "M"):
-            blocks.append(np.asarray(raw[key][regime], dtype=np.float64))  # [i speed][j accel]
-    K = np.concatenate(blocks, axis=1)  # (4 speed powers, n_blocks * 4 accel powers)
-    log_scale = np.log([s for _k, s in OUTPUTS.values()])
-    return K, log_scale, np.array([0.0])
+            K = np.asarray(raw[key][regime], dtype=np.float64).copy()
+            K[0, 0] += np.log(scale)
+            pair.append(K)
+        out.append((pair[0], pair[1]))
+    return tuple(out)
+
+
+def _log_rate(K: NDArray[np.float64], v: NDArray[np.float64], a: NDArray[np.float64]
+              ) -> NDArray[np.float64]:
+    """sum_ij K[i][j] v^i a^j by Horner in a of Horner-in-v coefficients (elementwise: no
+    BLAS, whose threading makes tall-skinny matrix products slow on a busy machine)."""
+    acc = None
+    for j in (3, 2, 1, 0):
+        c = K[3, j] * v
+        c += K[2, j]
+        c *= v
+        c += K[1, j]
+        c *= v
+        c += K[0, j]
+        if acc is None:
+            acc = c
+        else:
+            acc *= a
+            acc += c
+    return acc
+
+
+_BLOCK = 16384  # elements per pass: keeps the Horner temporaries in cache
+
+
+def vtmicro_matrix(speed_mps: NDArray[np.float64], accel_mps2: NDArray[np.float64]
+                   ) -> NDArray[np.float64]:
+    """(n,) speeds [m/s] and accelerations [m/s^2] -> (n, 3) rates in OUTPUTS order."""
+    v = np.asarray(speed_mps, dtype=np.float64).ravel()
+    a = np.asarray(accel_mps2, dtype=np.float64).ravel()
+    if v.size <= _BLOCK:
+        return _matrix(v, a)
+    return np.concatenate([_matrix(v[s:s + _BLOCK], a[s:s + _BLOCK])
+                           for s in range(0, v.size, _BLOCK)])
+
+
+def _matrix(speed_mps: NDArray[np.float64], accel_mps2: NDArray[np.float64]
+            ) -> NDArray[np.float64]:
+    a_mps2 = np.clip(np.asarray(accel_mps2, dtype=np.float64).ravel(), *ACCEL_CLAMP_MPS2)
+    v = np.clip(np.asarray(speed_mps, dtype=np.float64).ravel(),
+                SPEED_CLAMP_KMH[0] / 3.6, SPEED_CLAMP_KMH[1] / 3.6) * 3.6
+    a = a_mps2 * 3.6
+    pos = a_mps2 >= 0  # L regime; M for decelerations
+    out = np.empty((v.size, len(OUTPUTS)))
+    all_pos = bool(pos.all())
+    if all_pos:
+        vp, ap = v, a
+    else:
+        vp, ap, vn, an = v[pos], a[pos], v[~pos], a[~pos]
+    for k, (L, M) in enumerate(_coefficients()):
+        if all_pos:
+            out[:, k] = _log_rate(L, vp, ap)
+        else:
+            out[pos, k] = _log_rate(L, vp, ap)
+            out[~pos, k] = _log_rate(M, vn, an)
+    return np.exp(out, out=out)
 
 
 def vtmicro_rates(speed_mps: ArrayLike, accel_mps2: ArrayLike) -> dict[str, NDArray[np.float64]]:
     """Per-vehicle rates: fuel [mL/s], CO2 [mg/s], NOx [mg/s], same shape as the inputs."""
-    v = np.asarray(speed_mps, dtype=np.float64)
-    a = np.asarray(accel_mps2, dtype=np.float64)
-    shape = np.broadcast(v, a).shape
-    v = np.clip(np.broadcast_to(v, shape).ravel() * 3.6, *SPEED_CLAMP_KMH)
-    a_mps2 = np.clip(np.broadcast_to(a, shape).ravel(), *ACCEL_CLAMP_MPS2)
-    a = a_mps2 * 3.6
-    K, log_scale, _ = _coefficients()
-    n = v.size
-    V = np.stack([np.ones(n), v, v * v, v * v * v], axis=1)  # (n, 4)
-    A = np.stack([np.ones(n), a, a * a, a * a * a], axis=1)  # (n, 4)
-    nb = K.shape[1] // 4
-    poly = ((V @ K).reshape(n, nb, 4) * A[:, None, :]).sum(axis=2)  # (n, outputs*2)
-    poly = poly.reshape(n, len(OUTPUTS), 2)
-    pick = np.where(a_mps2 >= 0, 0, 1)
-    sel = np.take_along_axis(poly, pick[:, None, None].repeat(len(OUTPUTS), 1), axis=2)[..., 0]
-    rates = np.exp(sel + log_scale[None, :])
-    return {name: rates[:, k].reshape(shape) for k, name in enumerate(OUTPUTS)}
+    v, a = np.broadcast_arrays(np.asarray(speed_mps, dtype=np.float64),
+                               np.asarray(accel_mps2, dtype=np.float64))
+    rates = vtmicro_matrix(v, a)
+    return {name: rates[:, k].reshape(v.shape) for k, name in enumerate(OUTPUTS)}

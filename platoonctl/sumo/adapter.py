@@ -65,6 +65,7 @@ class ScenarioFiles:
     vtypes: frozenset[str]
     step_length_s: float
     end_s: float | None
+    ballistic: bool  # --step-method.ballistic (else SUMO's semi-implicit Euler)
 
 
 def preflight(
@@ -113,8 +114,10 @@ def preflight(
         )
     if run_sumo:
         _sumo_check(cfg)
+    bal = next(iter(root.iter("step-method.ballistic")), None)
+    ballistic = bal is not None and str(bal.get("value", "")).lower() in ("true", "1", "yes")
     return ScenarioFiles(cfg.resolve(), nets[0], tuple(routes), tuple(adds), frozenset(vtypes),
-                         float(step or 1.0), end)
+                         float(step or 1.0), end, ballistic)
 
 
 def sumo_binary() -> str:
@@ -166,11 +169,15 @@ class SumoAdapter:
         self._saved_fd: int | None = None
         self._console: IO[str] | None = None
         self.stderr_path: Path | None = None
+        # hot path: the SWIG functions themselves, skipping libsumo's Python staticmethod
+        # wrappers (about half the cost of a getter call from Python)
+        raw = getattr(libsumo, "_libsumo", None)
         v = libsumo.vehicle
-        self._getpos, self._getspeed, self._getacc = (
-            v.getLanePosition, v.getSpeed, v.getAcceleration)
-        self._setspeed = v.setSpeed
-        self._step = libsumo.simulationStep
+        self._getpos = getattr(raw, "vehicle_getLanePosition", v.getLanePosition)
+        self._getspeed = getattr(raw, "vehicle_getSpeed", v.getSpeed)
+        self._getacc = getattr(raw, "vehicle_getAcceleration", v.getAcceleration)
+        self._setspeed = getattr(raw, "vehicle_setSpeed", v.setSpeed)
+        self._step = libsumo.simulationStep  # keeps libsumo's step listeners working
 
     # -- lifecycle
     @property
@@ -258,24 +265,23 @@ class SumoAdapter:
         """Positions, speeds (and accelerations) of ``ids``, sorted front to back.
 
         Per-vehicle getters: in libsumo they are cheaper than subscriptions."""
-        gp, gs = self._getpos, self._getspeed
-        pos = np.fromiter((gp(i) for i in ids), dtype=np.float64, count=len(ids))
-        spd = np.fromiter((gs(i) for i in ids), dtype=np.float64, count=len(ids))
+        n = len(ids)
+        pos = np.fromiter(map(self._getpos, ids), dtype=np.float64, count=n)
+        spd = np.fromiter(map(self._getspeed, ids), dtype=np.float64, count=n)
         if with_accel:
-            ga = self._getacc
-            acc = np.fromiter((ga(i) for i in ids), dtype=np.float64, count=len(ids))
+            acc = np.fromiter(map(self._getacc, ids), dtype=np.float64, count=n)
         else:
-            acc = np.zeros(len(ids))
+            acc = np.zeros(n)
+        if n < 2 or (pos[:-1] >= pos[1:]).all():  # already front to back (the usual case)
+            return VehicleState(ids if isinstance(ids, list) else list(ids), pos, spd, acc)
         order = np.argsort(-pos, kind="stable")
         return VehicleState([ids[k] for k in order], pos[order], spd[order], acc[order])
 
     def read_speeds(self, ids: Sequence[str]) -> NDArray[np.float64]:
-        gs = self._getspeed
-        return np.fromiter((gs(i) for i in ids), dtype=np.float64, count=len(ids))
+        return np.fromiter(map(self._getspeed, ids), dtype=np.float64, count=len(ids))
 
     def read_positions(self, ids: Sequence[str]) -> NDArray[np.float64]:
-        gp = self._getpos
-        return np.fromiter((gp(i) for i in ids), dtype=np.float64, count=len(ids))
+        return np.fromiter(map(self._getpos, ids), dtype=np.float64, count=len(ids))
 
     def vehicle_param(self, vid: str, key: str) -> str:
         return libsumo.vehicle.getParameter(vid, key)

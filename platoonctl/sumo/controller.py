@@ -88,6 +88,16 @@ class LeaderProfile:
         """End of the disturbance (leader back at v_ref) [s]."""
         return self.start_s + 2.0 * self.duration_s
 
+    def speed_at(self, t: float) -> float:
+        """Scalar profile (the run loop calls this every step)."""
+        u = t - self.start_s
+        if u <= 0:
+            return self.v_ref
+        if u <= self.duration_s:
+            return self.v_ref - self.decel * u
+        return min(self.v_ref, self.v_ref - self.decel * self.duration_s
+                   + self.decel * (u - self.duration_s))
+
     def speed(self, t: NDArray | float) -> NDArray | float:
         t = np.asarray(t, dtype=np.float64)
         dip = self.decel * self.duration_s
@@ -189,10 +199,20 @@ def paper_speeds(
 # ------------------------------------------------------------------------------ controller
 
 
+def _same(a: list[str], b: list[str]) -> bool:
+    return a is b or a == b
+
+
 class PlatoonController:
     """Stateful shell around the pure logic.  Call ``step(t)`` after every simulation step
     (or wrap it with ``adapter.ListenerAdapter``); ``update(t, state)`` when the caller
-    already read the vehicle state this step (the run loop does, to read it only once)."""
+    already read the vehicle state this step (the run loop does, to read it only once).
+
+    Per-vehicle state is a struct of arrays aligned with the road order of the last control
+    round (re-permuted in the rare case the order changes).  A round whose inputs are the same
+    as the last one's (same topology, same range checks) is skipped: the policy is a
+    deterministic function of the observations, so it would decide the same.
+    """
 
     def __init__(self, adapter: SumoAdapter, policy: Policy, cfg: ControllerConfig,
                  leader: LeaderProfile | None = None) -> None:
@@ -203,23 +223,28 @@ class PlatoonController:
         self.topo_cfg = TopologyConfig(scheme=getattr(policy, "scheme", "ps2"), l_max=cfg.l_max,
                                        comm_range_m=cfg.comm_range_m, bridging=cfg.bridging)
         self._headways = cfg.params.headways()
-        self._type_of: dict[str, int] = {}
-        self._ids: list[str] = []  # road order of the last read
-        self._next_control = 0.0
+        self._paper = cfg.dynamics == Dynamics.PAPER
         self._ctrl_ms = round(cfg.control_interval_s * 1000)
-        # per-vehicle state, keyed by id (vehicles may reorder after collisions)
-        self._pattern: dict[str, int] = {}
-        self._tau: dict[str, float] = {}
-        self._target: dict[str, float] = {}
-        self._platoon: dict[str, str] = {}
-        self._z: dict[str, int] = {}
-        self._paper_ids: set[str] = set()
+        self._type_of: dict[str, int] = {}
+        self._ids: list[str] = []
+        self.types = np.zeros(0, dtype=np.int8)
+        self._pattern = np.zeros(0, dtype=np.int8)
+        self._tau = np.zeros(0)
+        self._target = np.zeros(0)
+        self._pid = np.zeros(0, dtype=np.int32)
+        self._z = np.zeros(0, dtype=np.int32)
+        self._is_paper = np.zeros(0, dtype=bool)
+        self._ctv = np.zeros(0, dtype=np.int64)
+        self._has_ctv = np.zeros(0, dtype=bool)
+        self._in_range: NDArray[np.bool_] | None = None
+        self._stable = False
+        self._paper_cache: tuple[NDArray, NDArray, list[str]] | None = None
         self.leader_id: str | None = None
         self.topology: Topology | None = None
-        self.types: NDArray[np.int8] = np.zeros(0, dtype=np.int8)
         self.n_commands = 0
         self.n_clipped = 0
         self.n_rounds = 0
+        self.n_decisions = 0
 
     # -- per vehicle type, read once
     def _types_for(self, ids: list[str]) -> NDArray[np.int8]:
@@ -239,6 +264,36 @@ class PlatoonController:
             out[k] = code
         return out
 
+    def _reorder(self, ids: list[str]) -> None:
+        """New road order (first call, arrivals, overlap after a collision): permute state."""
+        old = {v: k for k, v in enumerate(self._ids)}
+        src = np.array([old.get(v, -1) for v in ids], dtype=np.int64)
+        have = src >= 0
+
+        def perm(arr: NDArray, fill: float) -> NDArray:
+            out = np.full(len(ids), fill, dtype=arr.dtype)
+            out[have] = arr[src[have]]
+            return out
+
+        self._pattern = perm(self._pattern, NO_PATTERN)
+        self._tau = perm(self._tau, 0.0)
+        self._target = perm(self._target, 0.0)
+        self._pid = perm(self._pid, -2)  # -2: never told, so the first round sets the param
+        self._z = perm(self._z, -1)
+        self._is_paper = perm(self._is_paper, False)
+        self._ids = ids  # the caller's list: an identity check is enough while it is reused
+        self.types = self._types_for(self._ids)
+        pos_idx = np.arange(len(ids))
+        is_c = IS_CONNECTED[self.types]
+        last_c = np.maximum.accumulate(np.where(is_c, pos_idx, -1))
+        self._ctv = np.full(len(ids), -1, dtype=np.int64)
+        self._ctv[1:] = last_c[:-1]
+        self._has_ctv = is_c & (self._ctv >= 0)
+        self._in_range = None
+        self._stable = False
+        self.topology = None
+        self._paper_cache = None
+
     def step(self, t: float) -> None:
         ids = list(self.adapter.vehicle_ids())
         state = self.adapter.read_state(ids, with_accel=False)
@@ -246,8 +301,7 @@ class PlatoonController:
 
     def needs_state(self, t_ms: int) -> bool:
         """Does update() at this time need a fresh state read?"""
-        return (self.cfg.dynamics == Dynamics.PAPER or self.topology is None
-                or t_ms % self._ctrl_ms == 0)
+        return self._paper or self.topology is None or t_ms % self._ctrl_ms == 0
 
     def update(self, t: float, state: VehicleState, dt: float | None = None) -> None:
         ids = state.ids
@@ -256,85 +310,95 @@ class PlatoonController:
         if self.leader_id is None:
             self.leader_id = ids[0]
             self.adapter.set_parameter(self.leader_id, "pattern", "leader")
-        t_ms = round(t * 1000)
-        if self.topology is None or t_ms % self._ctrl_ms == 0:
-            self._control(t, state)
-        if self.cfg.dynamics == Dynamics.PAPER:
+        if self.topology is None or round(t * 1000) % self._ctrl_ms == 0 or not _same(ids, self._ids):
+            self._control(state)
+        if self._paper:
             self._paper_step(state, dt if dt is not None else self.adapter.step_length())
 
     # -- control round
-    def _control(self, t: float, state: VehicleState) -> None:
+    def _control(self, state: VehicleState) -> None:
         ids = state.ids
-        if ids != self._ids:
-            self.types = self._types_for(ids)
-            self._ids = list(ids)
-        types = self.types
-        prev = self.topology
-        if prev is None or len(prev.z) != len(ids):
-            prev = build_topology(types, np.zeros(len(ids), dtype=np.int8), self.topo_cfg)
-        topo = decide(types, prev, self.policy, self.topo_cfg,
-                      spacing_front_to_front(state.pos))
-        self.topology = topo
+        if not _same(ids, self._ids):
+            self._reorder(ids)
         self.n_rounds += 1
-        self._apply(ids, types, topo)
+        pos = state.pos
+        in_range = self._has_ctv & (pos[np.maximum(self._ctv, 0)] - pos < self.cfg.comm_range_m)
+        if (self._stable and self._in_range is not None
+                and np.array_equal(in_range, self._in_range)):
+            self._ramp()
+            return
+        prev = self.topology
+        if prev is None:
+            prev = build_topology(self.types, np.zeros(len(ids), dtype=np.int8), self.topo_cfg)
+        topo = decide(self.types, prev, self.policy, self.topo_cfg,
+                      spacing_front_to_front(pos))
+        self.n_decisions += 1
+        self._stable = (self.topology is not None
+                        and np.array_equal(topo.z, prev.z)
+                        and np.array_equal(topo.pattern, prev.pattern)
+                        and np.array_equal(topo.platoon_id, prev.platoon_id))
+        self._in_range = in_range
+        self.topology = topo
+        self._apply(ids, topo)
         self._ramp()
 
-    def _apply(self, ids: list[str], types: NDArray[np.int8], topo: Topology) -> None:
+    def _apply(self, ids: list[str], topo: Topology) -> None:
         a = self.adapter
-        ramp = self.cfg.headway_ramp_s_per_s > 0
-        paper = self.cfg.dynamics == Dynamics.PAPER
+        lead = np.array([v == self.leader_id for v in ids]) if ids[0] != self.leader_id \
+            else np.arange(len(ids)) == 0
         pid = topo.platoon_id
-        for k in range(1, len(ids)):  # index 0 is the road's leader: scenario-driven
+        for k in np.flatnonzero((pid != self._pid) & ~lead).tolist():
+            a.set_parameter(ids[k], "platoon", ids[pid[k]] if pid[k] >= 0 else "")
+        self._pid = pid.copy()
+        for k in np.flatnonzero((topo.z != self._z) & ~lead).tolist():
+            a.set_parameter(ids[k], "z", str(int(topo.z[k])))
+        self._z = topo.z.copy()
+        new = topo.pattern
+        changed = (new != self._pattern) & (new != NO_PATTERN) & ~lead
+        if not changed.any():
+            return
+        ramp = self.cfg.headway_ramp_s_per_s > 0
+        for k in np.flatnonzero(changed).tolist():
             vid = ids[k]
-            if vid == self.leader_id:
-                continue
-            pat = int(topo.pattern[k])
-            platoon = ids[pid[k]] if pid[k] >= 0 else ""
-            if self._platoon.get(vid) != platoon:
-                self._platoon[vid] = platoon
-                a.set_parameter(vid, "platoon", platoon)
-            zk = int(topo.z[k])
-            if self._z.get(vid) != zk:
-                self._z[vid] = zk
-                a.set_parameter(vid, "z", str(zk))
-            old = self._pattern.get(vid, NO_PATTERN)
-            if pat == old or pat == NO_PATTERN:
-                continue
-            self._pattern[vid] = pat
+            pat = int(new[k])
+            old = int(self._pattern[k])
             self.n_commands += 1
             target = float(self._headways[pat])
             # first command: the scenario inserted the vehicle loose (no platoons), so its
             # first pattern can only keep or tighten the headway - nothing to ramp
-            cur = target if old == NO_PATTERN else self._tau[vid]
-            a.set_type(vid, vtype_id(int(types[k]), pat))
+            cur = target if old == NO_PATTERN else float(self._tau[k])
+            a.set_type(vid, vtype_id(int(self.types[k]), pat))
             a.set_parameter(vid, "pattern", PATTERN_NAMES[pat])
-            self._target[vid] = target
             if ramp and target > cur + 1e-9:
-                self._tau[vid] = cur
                 a.set_tau(vid, cur)
             else:
-                self._tau[vid] = target
+                cur = target
+            self._pattern[k] = pat
+            self._tau[k] = cur
+            self._target[k] = target
             if PATTERN_MODEL[pat] == Model.CACC:
                 a.set_cacc_override(vid, 3)
-            if paper and PATTERN_MODEL[pat] != Model.IDM and vid not in self._paper_ids:
-                self._paper_ids.add(vid)
+            if self._paper and PATTERN_MODEL[pat] != Model.IDM and not self._is_paper[k]:
+                self._is_paper[k] = True
                 a.set_speed_mode(vid, PAPER_SPEED_MODE)
+        self._paper_cache = None
 
     def _ramp(self) -> None:
-        step = self.cfg.headway_ramp_s_per_s * self.cfg.control_interval_s
-        if step <= 0:
+        inc = self.cfg.headway_ramp_s_per_s * self.cfg.control_interval_s
+        if inc <= 0:
+            return
+        idx = np.flatnonzero(self._tau < self._target - 1e-12)
+        if idx.size == 0:
             return
         a = self.adapter
-        for vid, tau in list(self._tau.items()):
-            target = self._target[vid]
-            if tau >= target - 1e-12:
-                continue
-            new = min(target, tau + step)
-            self._tau[vid] = new
-            pat = self._pattern[vid]
-            if new >= target - 1e-12:
+        for k in idx.tolist():
+            vid = self._ids[k]
+            new = min(float(self._target[k]), float(self._tau[k]) + inc)
+            self._tau[k] = new
+            pat = int(self._pattern[k])
+            if new >= self._target[k] - 1e-12:
                 # back on the clean pattern vType (drops the private copy setTau made)
-                a.set_type(vid, vtype_id(self._type_of[vid], pat))
+                a.set_type(vid, vtype_id(int(self.types[k]), pat))
             else:
                 a.set_tau(vid, new)
             if PATTERN_MODEL[pat] == Model.CACC:
@@ -343,21 +407,21 @@ class PlatoonController:
     # -- paper dynamics, every step
     def _paper_step(self, state: VehicleState, dt: float) -> None:
         ids = state.ids
-        if ids != self._ids:
+        if not _same(ids, self._ids):
             return  # reordered since the last control round; the next round fixes it
-        n = len(ids)
-        model = np.full(n, Model.IDM, dtype=np.int8)
-        tau = np.ones(n)
-        for k, vid in enumerate(ids):
-            pat = self._pattern.get(vid, NO_PATTERN)
-            if pat >= 0 and vid in self._paper_ids:
-                model[k] = PATTERN_MODEL[pat]
-                tau[k] = self._tau[vid]
-        mask = model != Model.IDM
-        mask[0] = False
-        if not mask.any():
+        if self._paper_cache is None:
+            model = np.where(self._is_paper & (self._pattern >= 0),
+                             PATTERN_MODEL[np.maximum(self._pattern, 0)], Model.IDM
+                             ).astype(np.int8)
+            if self.leader_id in ids:
+                model[ids.index(self.leader_id)] = Model.IDM
+            model[0] = Model.IDM
+            idx = np.flatnonzero(model != Model.IDM)
+            self._paper_cache = (model, idx, [ids[k] for k in idx.tolist()])
+        model, idx, pids = self._paper_cache
+        if idx.size == 0:
             return
-        v_next, _acc, n_clip = paper_speeds(model, state.pos, state.speed, tau, dt, self.cfg)
+        v_next, _acc, n_clip = paper_speeds(model, state.pos, state.speed, self._tau, dt,
+                                            self.cfg)
         self.n_clipped += n_clip
-        idx = np.flatnonzero(mask)
-        self.adapter.set_speeds([ids[k] for k in idx], v_next[idx])
+        self.adapter.set_speeds(pids, v_next[idx])

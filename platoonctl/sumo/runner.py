@@ -270,7 +270,7 @@ class RunResult:
 def run(cfg: RunConfig, listeners: Sequence[Callable[[float], None]] = (),
         progress: bool = True) -> RunResult:
     """Run one co-simulation; KeyboardInterrupt (Ctrl-C, SIGTERM) flushes and re-raises."""
-    from platoonctl.sumo.adapter import SumoAdapter, TraCIException, preflight
+    from platoonctl.sumo.adapter import SumoAdapter, TraCIException, VehicleState, preflight
 
     files = preflight(cfg.scenario, REQUIRED_VTYPES)
     policy = resolve_policy(cfg.policy)
@@ -291,7 +291,6 @@ def run(cfg: RunConfig, listeners: Sequence[Callable[[float], None]] = (),
     if cfg.fcd_period_s:
         _ms("fcd_period", cfg.fcd_period_s, step_ms)
     n_steps = round(end_s * 1000) // step_ms
-    del ctrl_ms
 
     out = cfg.out or Path("runs") / (
         f"{files.cfg.parent.name}_{policy.name if hasattr(policy, 'name') else 'policy'}_"
@@ -359,9 +358,12 @@ def run(cfg: RunConfig, listeners: Sequence[Callable[[float], None]] = (),
                             f"{cfg.dynamics.value}", dynamic_ncols=True, leave=True)
         dt = step_ms / 1000
         last_leader_cmd = None
+        lead_lo, lead_hi = profile.start_s - 2 * dt, profile.end_s + 2 * dt
         bar_next = 1000
         ids: list[str] = []
         n_ids = -1
+        prev_ms, prev_ids, prev_speed, prev_pos = -1, None, None, None
+        euler = not files.ballistic
         for k in range(1, n_steps + 1):
             adapter.step()
             t_ms = k * step_ms
@@ -372,14 +374,27 @@ def run(cfg: RunConfig, listeners: Sequence[Callable[[float], None]] = (),
                 if n != n_ids:
                     ids = list(adapter.vehicle_ids())
                     n_ids = n
-                state = adapter.read_state(ids, with_accel=sample)
+                follows = prev_ms == t_ms - step_ms and prev_ids is ids
+                if follows and euler and t_ms % ctrl_ms:
+                    # between control rounds: one getter per vehicle.  SUMO's Euler update is
+                    # x += v dt and a = dv/dt, reproduced bit for bit (resynced every round)
+                    spd = adapter.read_speeds(ids)
+                    state = VehicleState(ids, prev_pos + spd * dt, spd, (spd - prev_speed) / dt)
+                else:
+                    state = adapter.read_state(ids, with_accel=sample and not follows)
+                    if follows and state.ids is ids:
+                        state.accel = (state.speed - prev_speed) / dt
+                    elif sample and follows:
+                        state = adapter.read_state(ids, with_accel=True)
                 ids = state.ids
+                prev_ms, prev_ids, prev_speed, prev_pos = t_ms, ids, state.speed, state.pos
                 ctrl.update(t_now, state, dt)
                 if sample:
                     rec.sample(t_now, state.ids, state.pos, state.speed, state.accel,
                                ctrl.topology)
-            if ctrl.leader_id is not None:
-                v_cmd = profile.speed(t_now + dt)
+            if ctrl.leader_id is not None and (last_leader_cmd is None or lead_lo <= t_now
+                                               <= lead_hi):
+                v_cmd = profile.speed_at(t_now + dt)
                 if v_cmd != last_leader_cmd:
                     adapter.set_speed(ctrl.leader_id, v_cmd)
                     last_leader_cmd = v_cmd
