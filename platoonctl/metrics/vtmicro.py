@@ -4,7 +4,7 @@ MOE = exp(sum_{i,j=0..3} K[i][j] v^i a^j) with v in km/h and a in km/h/s; K = L 
 M for a < 0.  Coefficients: platoonctl/data/vt_micro_coefficients.json.
 
 Clamp (the polynomial extrapolates badly outside the measured envelope): speed is clipped to
-[0, 120] km/h and acceleration to [-9, +3] m/s^2 (SPEED_CLAMP_KMH, ACCEL_CLAMP_MPS2) before
+[0, 120] km/h and acceleration to [-2, +2] m/s^2 (SPEED_CLAMP_KMH, ACCEL_CLAMP_MPS2) before
 evaluation.  Vectorised elementwise (Horner), each element evaluated in its own regime only.
 """
 
@@ -18,7 +18,7 @@ import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
 SPEED_CLAMP_KMH = (0.0, 120.0)
-ACCEL_CLAMP_MPS2 = (-9.0, 3.0)
+ACCEL_CLAMP_MPS2 = (-2.0, 2.0)
 #: output name -> (json key, scale from the json unit to the output unit)
 OUTPUTS = {"fuel_mL_s": ("fuel", 1000.0), "co2_mg_s": ("CO2", 1.0), "nox_mg_s": ("NOx", 1.0)}
 

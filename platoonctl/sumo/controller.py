@@ -175,25 +175,24 @@ def paper_speeds(
     tau: NDArray[np.float64],
     dt: float,
     cfg: ControllerConfig,
+    idx: NDArray[np.intp] | None = None,
 ) -> tuple[NDArray[np.float64], NDArray[np.float64], int]:
-    """Commanded speeds for the next step under the Appendix B laws (road order, [0] ignored).
+    """Commanded next-step speeds of the vehicles ``idx`` (road positions >= 1; default all
+    but the first) under the Appendix B laws of their ``model``.
 
-    Returns (v_next, accel, n_clipped); semi-implicit Euler as SUMO integrates:
+    Returns (v_next, accel, n_clipped) for ``idx``; semi-implicit Euler as SUMO integrates:
     v_{k+1} = v_k + a_k dt, x_{k+1} = x_k + v_{k+1} dt."""
-    n = len(pos)
-    if n < 2:
-        return speed.copy(), np.zeros(n), 0
-    gap = np.empty(n)
-    gap[0] = np.inf
-    gap[1:] = pos[:-1] - pos[1:] - cfg.params.length_m  # bumper-to-bumper [m]
-    dv = np.zeros(n)
-    dv[1:] = speed[:-1] - speed[1:]
-    acc = pattern_accel(model[1:], gap[1:], speed[1:], dv[1:], tau[1:], cfg.params)
+    if idx is None:
+        idx = np.arange(1, len(pos))
+    if idx.size == 0:
+        return np.zeros(0), np.zeros(0), 0
+    ahead = idx - 1
+    gap = pos[ahead] - pos[idx] - cfg.params.length_m  # bumper-to-bumper [m]
+    v = speed[idx]
+    acc = pattern_accel(model[idx], gap, v, speed[ahead] - v, tau[idx], cfg.params)
     clipped = np.clip(acc, -cfg.decel_max, cfg.accel_max)
     n_clip = int(np.count_nonzero(clipped != acc))
-    a = np.zeros(n)
-    a[1:] = clipped
-    return np.maximum(speed + a * dt, 0.0), a, n_clip
+    return np.maximum(v + clipped * dt, 0.0), clipped, n_clip
 
 
 # ------------------------------------------------------------------------------ controller
@@ -422,6 +421,6 @@ class PlatoonController:
         if idx.size == 0:
             return
         v_next, _acc, n_clip = paper_speeds(model, state.pos, state.speed, self._tau, dt,
-                                            self.cfg)
+                                            self.cfg, idx)
         self.n_clipped += n_clip
-        self.adapter.set_speeds(pids, v_next[idx])
+        self.adapter.set_speeds(pids, v_next)

@@ -15,6 +15,7 @@ import json
 import os
 import re
 import signal
+import sys
 import time
 from collections.abc import Callable, Sequence
 from dataclasses import asdict, dataclass, field, fields, replace
@@ -36,8 +37,18 @@ from platoonctl.sumo.controller import (
 from platoonctl.sumo.recorder import Recorder, column
 from platoonctl.sumo.scenario import REQUIRED_VTYPES
 
-DEFAULT_SCENARIO = Path(__file__).resolve().parents[2] / "sumo_scenarios" / "default"
+
+def _default_scenario() -> Path:
+    """sumo_scenarios/default of the working directory, else of the source checkout."""
+    local = Path("sumo_scenarios") / "default"
+    return local if local.is_dir() else (
+        Path(__file__).resolve().parents[2] / "sumo_scenarios" / "default")
+
+
+DEFAULT_SCENARIO = _default_scenario()
 SUMMARY_VERSION = 1
+#: between full state reads the run loop derives positions from speeds (Euler); resync period
+RESYNC_MS = 1000
 
 
 @dataclass(frozen=True)
@@ -123,9 +134,10 @@ def _ms(name: str, value: float, step_ms: int) -> int:
 # ------------------------------------------------------------------------------ SUMO outputs
 
 
-_EB_RE = re.compile(r"Vehicle '([^']+)' performs emergency braking .*?decel=([-\d.]+).*?"
-                    r"time=([\d.]+)")
-_COLL_RE = re.compile(r'<collision [^>]*time="([\d.]+)"[^>]*collider="([^"]+)"[^>]*'
+_NUM = r"(-?\d+(?:\.\d+)?)"
+_EB_RE = re.compile(r"Vehicle '([^']+)' performs emergency braking .*?decel=" + _NUM
+                    + r".*?time=" + _NUM)
+_COLL_RE = re.compile(r'<collision [^>]*time="' + _NUM + r'"[^>]*collider="([^"]+)"[^>]*'
                       r'victim="([^"]+)"')
 
 
@@ -286,7 +298,7 @@ def run(cfg: RunConfig, listeners: Sequence[Callable[[float], None]] = (),
     end_s = cfg.end_s or files.end_s
     if end_s is None:
         raise ValueError("end: the scenario has no <end>; give --end")
-    ctrl_ms = _ms("control_interval", cfg.control_interval_s, step_ms)
+    _ms("control_interval", cfg.control_interval_s, step_ms)
     sample_ms = _ms("sample_interval", cfg.sample_interval_s or step_ms / 1000, step_ms)
     if cfg.fcd_period_s:
         _ms("fcd_period", cfg.fcd_period_s, step_ms)
@@ -364,6 +376,7 @@ def run(cfg: RunConfig, listeners: Sequence[Callable[[float], None]] = (),
         n_ids = -1
         prev_ms, prev_ids, prev_speed, prev_pos = -1, None, None, None
         euler = not files.ballistic
+        full_ms = -RESYNC_MS
         for k in range(1, n_steps + 1):
             adapter.step()
             t_ms = k * step_ms
@@ -375,12 +388,13 @@ def run(cfg: RunConfig, listeners: Sequence[Callable[[float], None]] = (),
                     ids = list(adapter.vehicle_ids())
                     n_ids = n
                 follows = prev_ms == t_ms - step_ms and prev_ids is ids
-                if follows and euler and t_ms % ctrl_ms:
-                    # between control rounds: one getter per vehicle.  SUMO's Euler update is
-                    # x += v dt and a = dv/dt, reproduced bit for bit (resynced every round)
+                if follows and euler and t_ms - full_ms < RESYNC_MS:
+                    # one getter per vehicle: SUMO's Euler update is x += v dt and a = dv/dt,
+                    # reproduced bit for bit (tested); positions are re-read every RESYNC_MS
                     spd = adapter.read_speeds(ids)
                     state = VehicleState(ids, prev_pos + spd * dt, spd, (spd - prev_speed) / dt)
                 else:
+                    full_ms = t_ms
                     state = adapter.read_state(ids, with_accel=sample and not follows)
                     if follows and state.ids is ids:
                         state.accel = (state.speed - prev_speed) / dt
@@ -406,6 +420,8 @@ def run(cfg: RunConfig, listeners: Sequence[Callable[[float], None]] = (),
         complete = True
     except KeyboardInterrupt:
         error = f"interrupted at t={t_now:g} s"
+        print(f"{error}: partial outputs in {out}/ (summary.json complete=false)",
+              file=adapter.console() if adapter.running else sys.stderr)
         raise
     except TraCIException as exc:
         error = f"SUMO error at t={t_now:g} s: {exc}"

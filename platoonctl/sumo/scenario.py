@@ -98,9 +98,12 @@ def vtypes_xml(params: ModelParams | None = None) -> str:
     )
     lines = [
         # the front vehicle is driven by setSpeed (the disturbance profile); it holds 20 m/s
-        # by itself through maxSpeed, so the bare `sumo` binary runs the same steady state
+        # by itself through maxSpeed, so the bare `sumo` binary runs the same steady state.
+        # decel must equal the followers': SUMO's safe-speed cap uses the leader's (apparent)
+        # decel, and a leader braking harder than its followers makes ACC/CACC followers
+        # brake at 9 m/s^2 to open a Krauss-safe gap
         f'    <vType id="{LEADER_VTYPE}" carFollowModel="Krauss" sigma="0" tau="1" '
-        f'length="{p.length_m:g}" minGap="{idm.s0:g}" accel="2.6" decel="4.5" '
+        f'length="{p.length_m:g}" minGap="{idm.s0:g}" accel="2.6" decel="{idm.b:g}" '
         f'emergencyDecel="9" maxSpeed="20" speedFactor="1" speedDev="0" color="white"/>'
     ]
     colors = {VehicleType.CAV: "0,0.6,1", VehicleType.CHV: "0,0.8,0.2",
