@@ -32,6 +32,8 @@ from platoonctl.errors import PolicyError
 class Policy(Protocol):
     name: str
     scheme: Scheme  # topology scheme the actions are applied with
+    # act() is a deterministic function of obs (the controller skips a round whose inputs
+    # repeat the last one's); a policy that is not sets ``deterministic = False``
 
     def act(self, obs: NDArray[np.float32]) -> NDArray[np.int8]:
         """(n, 11) float32 observations of C vehicles -> (n,) actions in {0, 1}."""

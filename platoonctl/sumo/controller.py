@@ -222,6 +222,8 @@ class PlatoonController:
         self.topo_cfg = TopologyConfig(scheme=getattr(policy, "scheme", "ps2"), l_max=cfg.l_max,
                                        comm_range_m=cfg.comm_range_m, bridging=cfg.bridging)
         self._headways = cfg.params.headways()
+        # a policy may declare deterministic = False (e.g. time-varying): never skip its rounds
+        self._cacheable = bool(getattr(policy, "deterministic", True))
         self._paper = cfg.dynamics == Dynamics.PAPER
         self._ctrl_ms = round(cfg.control_interval_s * 1000)
         self._type_of: dict[str, int] = {}
@@ -322,7 +324,7 @@ class PlatoonController:
         self.n_rounds += 1
         pos = state.pos
         in_range = self._has_ctv & (pos[np.maximum(self._ctv, 0)] - pos < self.cfg.comm_range_m)
-        if (self._stable and self._in_range is not None
+        if (self._stable and self._cacheable and self._in_range is not None
                 and np.array_equal(in_range, self._in_range)):
             self._ramp()
             return

@@ -26,7 +26,7 @@ import numpy as np
 from platoonctl.core.models import ModelParams
 from platoonctl.core.topology import Bridging
 from platoonctl.errors import PlatoonctlError, ScenarioError
-from platoonctl.policy.base import resolve_policy
+from platoonctl.policy.base import Policy, resolve_policy
 from platoonctl.sumo.controller import (
     FCD_PARAMS,
     ControllerConfig,
@@ -280,12 +280,15 @@ class RunResult:
 
 
 def run(cfg: RunConfig, listeners: Sequence[Callable[[float], None]] = (),
-        progress: bool = True) -> RunResult:
-    """Run one co-simulation; KeyboardInterrupt (Ctrl-C, SIGTERM) flushes and re-raises."""
+        progress: bool = True, policy: Policy | None = None) -> RunResult:
+    """Run one co-simulation; KeyboardInterrupt (Ctrl-C, SIGTERM) flushes and re-raises.
+
+    ``listeners`` are called with the simulated time after every step; ``policy`` overrides
+    ``cfg.policy`` with a Policy object (library use; cfg.policy is then only a label)."""
     from platoonctl.sumo.adapter import SumoAdapter, TraCIException, VehicleState, preflight
 
     files = preflight(cfg.scenario, REQUIRED_VTYPES)
-    policy = resolve_policy(cfg.policy)
+    policy = policy if policy is not None else resolve_policy(cfg.policy)
     meta_path = files.cfg.parent / "scenario.json"
     meta = json.loads(meta_path.read_text()) if meta_path.is_file() else {}
     start = cfg.disturbance_start_s
