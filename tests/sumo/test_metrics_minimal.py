@@ -18,7 +18,7 @@ def test_vtmicro_reference_points() -> None:
     cases = {"v20_a0": (20, 0), "v0_a0": (0, 0), "v20_a+1": (20, 1), "v20_a-1": (20, -1)}
     for key, (v, a) in cases.items():
         r = vtmicro_rates(np.array([float(v)]), np.array([float(a)]))
-        assert r["fuel_mL_s"][0] == pytest.approx(ref[key]["fuel_mL_per_s"], rel=1e-3)
+        assert r["fuel_mL_s"][0] == pytest.approx(ref[key]["fuel_mL_per_s"], abs=1e-3)
         assert r["co2_mg_s"][0] / 1000 == pytest.approx(ref[key]["CO2_g_per_s"], rel=1e-3)
         if "NOx_mg_per_s" in ref[key]:
             assert r["nox_mg_s"][0] == pytest.approx(ref[key]["NOx_mg_per_s"], abs=0.05)
