@@ -31,7 +31,7 @@ from typing import TYPE_CHECKING
 import numpy as np
 from numpy.typing import NDArray
 
-from platoonctl.core.models import ModelParams, pattern_accel
+from platoonctl.core.models import ModelParams, acc_accel, cacc_accel, pattern_accel
 from platoonctl.core.observation import build_observations
 from platoonctl.core.topology import Bridging, Topology, TopologyConfig, build_topology
 from platoonctl.core.types import (
@@ -189,7 +189,15 @@ def paper_speeds(
     ahead = idx - 1
     gap = pos[ahead] - pos[idx] - cfg.params.length_m  # bumper-to-bumper [m]
     v = speed[idx]
-    acc = pattern_accel(model[idx], gap, v, speed[ahead] - v, tau[idx], cfg.params)
+    m = model[idx]
+    dv = speed[ahead] - v
+    T = tau[idx]
+    if (m == Model.IDM).any():  # general path (the controller never sends IDM vehicles here)
+        acc = pattern_accel(m, gap, v, dv, T, cfg.params)
+    else:  # the same core laws without pattern_accel's masking: this runs every step
+        net = gap - cfg.params.s0
+        acc = np.where(m == Model.ACC, acc_accel(net, v, dv, T, cfg.params.acc),
+                       cacc_accel(net, v, dv, T, cfg.params.cacc))
     clipped = np.clip(acc, -cfg.decel_max, cfg.accel_max)
     n_clip = int(np.count_nonzero(clipped != acc))
     return np.maximum(v + clipped * dt, 0.0), clipped, n_clip

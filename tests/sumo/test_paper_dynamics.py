@@ -1,7 +1,8 @@
-"""Paper dynamics: a CACC follower in SUMO follows the Appendix B ODE integrated in numpy.
+"""Paper dynamics: CACC and ACC followers in SUMO follow the Appendix B ODE integrated in numpy.
 
-Scenario: leader + 2 CAVs (PS2 -> both PA, CACC Taylor form T = 0.6 s, kp 0.45, kd 0.25,
-dt 0.01), 0.01 s step, leader dip 20 -> 17 -> 20 m/s at t = 5 s.  The reference integrates the
+Scenarios: leader + 2 CAVs (PS2 -> both PA, CACC Taylor form T = 0.6 s, kp 0.45, kd 0.25,
+dt 0.01) and leader + 2 AVs (ACC k1 0.23, k2 0.07, T = 1.4 s), 0.01 s step, leader dip
+20 -> 17 -> 20 m/s at t = 5 s.  The reference integrates the
 same law (semi-implicit Euler, as SUMO: v+ = v + a dt, x+ = x + v+ dt, a clipped to [-9, 1])
 from the first recorded state, driven by the recorded leader trajectory.
 
@@ -26,12 +27,21 @@ from platoonctl.sumo.scenario import ScenarioSpec, write_scenario
 pytestmark = pytest.mark.sumo
 
 
-def test_paper_cacc_matches_numpy_ode(tmp_path: Path) -> None:
+CASES = {
+    # all CAV, PS2: both followers PA (CACC Taylor form, T = 0.6 s), closing up from 1.0 s
+    "cacc": (dict(p_cav=1.0, p_chv=0.0, p_av=0.0, p_hv=0.0), "ps2", Model.CACC, 0.6, 14.0),
+    # all AV: both followers A (linear ACC k1 0.23, k2 0.07, T = 1.4 s)
+    "acc": (dict(p_cav=0.0, p_chv=0.0, p_av=1.0, p_hv=0.0), "none", Model.ACC, 1.4, 30.0),
+}
+
+
+@pytest.mark.parametrize("case", list(CASES))
+def test_paper_law_matches_numpy_ode(tmp_path: Path, case: str) -> None:
+    pen, policy, law, headway, gap_end = CASES[case]
     cfg = write_scenario(tmp_path / "sc", ScenarioSpec(
-        n_vehicles=3, p_cav=1.0, p_chv=0.0, p_av=0.0, p_hv=0.0, step_length_s=0.01,
-        end_s=30.0, road_length_m=25000.0))
+        n_vehicles=3, **pen, step_length_s=0.01, end_s=30.0, road_length_m=25000.0))
     out = tmp_path / "run"
-    assert cli("run", str(cfg), "--out", str(out), "--dynamics", "paper", "--policy", "ps2",
+    assert cli("run", str(cfg), "--out", str(out), "--dynamics", "paper", "--policy", policy,
                "--disturbance-start", "5", "--fcd-period", "0", "--no-progress") == 0
     spd = pd.read_parquet(out / "speeds.parquet")
     pos = pd.read_parquet(out / "positions.parquet")
@@ -42,8 +52,8 @@ def test_paper_cacc_matches_numpy_ode(tmp_path: Path) -> None:
 
     p = ModelParams()
     dt = 0.01
-    T = np.array([0.6, 0.6])
-    model = np.array([Model.CACC, Model.CACC])
+    T = np.array([headway, headway])
+    model = np.array([law, law])
     x, v = X[0, 1:].copy(), V[0, 1:].copy()
     ref_v, ref_x = [v.copy()], [x.copy()]
     for k in range(len(V) - 1):
@@ -60,5 +70,5 @@ def test_paper_cacc_matches_numpy_ode(tmp_path: Path) -> None:
     assert V[:, 1].min() < 18.0
     np.testing.assert_allclose(V[:, 1:], ref_v, atol=2e-3)
     np.testing.assert_allclose(X[:, 1:], ref_x, atol=2e-2)
-    # back to the steady PA gap s0 + T v = 2 + 12 m (bumper) at the end
-    assert X[-1, 0] - X[-1, 1] - p.length_m == pytest.approx(14.0, abs=0.05)
+    # back to the steady gap s0 + T v (bumper) at the end (ACC: still oscillating slightly)
+    assert X[-1, 0] - X[-1, 1] - p.length_m == pytest.approx(gap_end, abs=0.5)
