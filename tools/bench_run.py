@@ -10,8 +10,8 @@ Cases (issue 3 targets):
 Both sides run without FCD (the bare binary writes none either); `platoonctl run` uses policy
 PS2, sumo dynamics, control every 0.1 s, all its other outputs (parquet/CSV/summary/log).
 Each repetition runs bare then ours, side by side; the ratio is of medians.  CPU time
-(process time of ours; rusage of the child for sumo) is the primary figure because the machine
-is shared; wall time is reported too.
+(ours: process time plus the preflight `sumo` child; bare: rusage of the child) is the primary
+figure because the machine is shared; wall time is reported too.
 """
 
 from __future__ import annotations
@@ -54,10 +54,14 @@ def bare(cfg: Path, end: float | None) -> tuple[float, float]:
 def ours(cfg: Path, sample: float | None, end: float | None) -> tuple[float, float]:
     out = Path(tempfile.mkdtemp(prefix="bench-run-"))
     try:
+        r0 = resource.getrusage(resource.RUSAGE_CHILDREN)  # the preflight `sumo` check
         c0, w0 = time.process_time(), time.perf_counter()
         run(RunConfig(scenario=cfg, policy="ps2", out=out, end_s=end, sample_interval_s=sample,
                       fcd_period_s=0), progress=False)
-        return time.process_time() - c0, time.perf_counter() - w0
+        c1, w1 = time.process_time(), time.perf_counter()
+        r1 = resource.getrusage(resource.RUSAGE_CHILDREN)
+        child = r1.ru_utime + r1.ru_stime - r0.ru_utime - r0.ru_stime
+        return c1 - c0 + child, w1 - w0
     finally:
         shutil.rmtree(out, ignore_errors=True)
 
