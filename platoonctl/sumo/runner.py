@@ -189,7 +189,7 @@ def _peaks(ts: np.ndarray, mask: np.ndarray) -> dict[str, float | None]:
 
 def build_summary(cfg: RunConfig, rec: Recorder, profile: LeaderProfile, dt_sample: float,
                   complete: bool, t_end: float, out: Path, ctrl: PlatoonController | None,
-                  error: str | None) -> dict:
+                  error: str | None, scenario_label: str) -> dict:
     ts = rec.timeseries()
     t = column(ts, "t")
     after = t >= profile.start_s
@@ -208,7 +208,7 @@ def build_summary(cfg: RunConfig, rec: Recorder, profile: LeaderProfile, dt_samp
         "summary_version": SUMMARY_VERSION,
         "complete": complete,
         "error": error,
-        "scenario": cfg.scenario.name if cfg.scenario.is_file() else str(cfg.scenario.name),
+        "scenario": scenario_label,
         "policy": cfg.policy if "/" not in cfg.policy else Path(cfg.policy).name,
         "dynamics": cfg.dynamics.value,
         "simulated_until_s": round(t_end, 6),
@@ -439,7 +439,7 @@ def run(cfg: RunConfig, listeners: Sequence[Callable[[float], None]] = (),
             if in_main:
                 signal.signal(signal.SIGTERM, old_term)
         summary = build_summary(cfg, rec, profile, sample_ms / 1000, complete, t_now, out, ctrl,
-                                error)
+                                error, f"{files.cfg.parent.name}/{files.cfg.name}")
         _atomic_json(out / "summary.json", summary)
     return RunResult(out, summary, time.perf_counter() - wall0)
 
