@@ -1,0 +1,220 @@
+"""One replay: read the run, write the replay files, run sumo-gui (imperative shell)."""
+
+from __future__ import annotations
+
+import os
+from collections.abc import Callable
+from dataclasses import dataclass
+from pathlib import Path
+
+import numpy as np
+
+from platoonctl.errors import PlatoonctlError
+from platoonctl.replay.colours import assign_roles, road_order
+from platoonctl.replay.fcd import Fcd, read_fcd, subset
+from platoonctl.replay.files import (
+    ReplayFiles,
+    View,
+    net_boundary,
+    type_changes,
+    write_replay_files,
+)
+from platoonctl.replay.run_dir import find_fcd, find_net
+
+#: vehicle exaggeration grows with metres per pixel so cars stay visible, capped so that
+#: exaggerated cars at the tightest spacing (CACC 0.6 s at 20 m/s: 19 m front to front) do not
+#: overlap (3 x 5 m = 15 m)
+EXAGGERATION_PER_M_PX = 2.0
+EXAGGERATION_MIN = 2.0
+EXAGGERATION_MAX = 3.0
+
+
+@dataclass(frozen=True)
+class ReplayOptions:
+    run_dir: Path
+    gui_binary: Path
+    net: Path | None = None
+    begin: float | None = None
+    end: float | None = None
+    delay_ms: float = 20.0
+    screenshot: Path | None = None
+    screenshot_time: float | None = None
+    size: tuple[int, int] = (1600, 400)
+    view_width_m: float | None = None
+    out_dir: Path | None = None
+    #: extra sumo-gui arguments (tests: --fcd-output to read back what the GUI showed)
+    extra_args: tuple[str, ...] = ()
+    #: keep sumo-gui open after the last step until the user closes it (interactive replay)
+    wait_for_exit: bool = True
+
+
+@dataclass(frozen=True)
+class ReplayResult:
+    files: ReplayFiles
+    screenshot: Path | None
+    screenshot_time: float | None
+
+
+def compute_view(fcd: Fcd, t_index: int, size: tuple[int, int], view_width_m: float | None) -> View:
+    """Frame the vehicles of timestep ``t_index``: all of them, or ``view_width_m`` of road from
+    the front vehicle backwards; aspect ratio of ``size``."""
+    rows = road_order(fcd, np.flatnonzero(fcd.t_idx == t_index))
+    if rows.size == 0:
+        raise PlatoonctlError(f"no vehicles at t = {fcd.times[t_index]:g} s to frame")
+    if view_width_m is not None:
+        front = rows[0]
+        dist = np.hypot(fcd.x[rows] - fcd.x[front], fcd.y[rows] - fcd.y[front])
+        rows = rows[dist <= view_width_m]
+    xs, ys = fcd.x[rows], fcd.y[rows]
+    x0, x1, y0, y1 = float(xs.min()), float(xs.max()), float(ys.min()), float(ys.max())
+    span = max(x1 - x0, y1 - y0, view_width_m or 0.0, 40.0)
+    margin = 0.05 * span + 10.0
+    w_px, h_px = size
+    width = max(x1 - x0, view_width_m or 0.0) + 2 * margin
+    height = (y1 - y0) + 2 * margin
+    aspect = w_px / h_px
+    if width / height > aspect:
+        height = width / aspect
+    else:
+        width = height * aspect
+    if view_width_m is not None and x1 - x0 < view_width_m:
+        # keep the front vehicle near the front edge of the frame
+        direction = 1.0 if fcd.x[rows[0]] >= fcd.x[rows[-1]] else -1.0
+        cx = float(fcd.x[rows[0]]) - direction * (width / 2 - margin)
+    else:
+        cx = (x0 + x1) / 2
+    cy = (y0 + y1) / 2
+    m_per_px = width / w_px
+    ex = float(np.clip(EXAGGERATION_PER_M_PX * m_per_px, EXAGGERATION_MIN, EXAGGERATION_MAX))
+    return View(cx - width / 2, cy - height / 2, cx + width / 2, cy + height / 2, ex)
+
+
+def _progress_reader(path: Path) -> tuple[Callable[[int], None], Callable[[], None]]:
+    from tqdm import tqdm
+
+    bar = tqdm(
+        total=path.stat().st_size,
+        unit="B",
+        unit_scale=True,
+        desc="reading FCD",
+        leave=False,
+        disable=None,
+    )
+
+    def update(pos: int) -> None:
+        bar.update(max(0, pos - bar.n))
+
+    return update, bar.close
+
+
+def replay(opts: ReplayOptions, log: Callable[[str], None] = lambda _m: None) -> ReplayResult:
+    from platoonctl.replay.display import display_for
+    from platoonctl.replay.legend import draw_legend
+    from platoonctl.sumo.gui_adapter import Screenshot, run_gui
+
+    run_dir = opts.run_dir
+    fcd_path = find_fcd(run_dir)
+    net = opts.net if opts.net is not None else find_net(run_dir)
+    if not net.is_file():
+        raise PlatoonctlError(f"--net: {net} not found")
+    net_boundary(net)  # validates the net before the long FCD read
+    out_dir = opts.out_dir if opts.out_dir is not None else run_dir / "replay"
+    try:
+        out_dir.mkdir(parents=True, exist_ok=True)
+    except OSError as exc:
+        raise PlatoonctlError(f"{out_dir}: cannot create the replay directory: {exc}") from None
+
+    update, close = _progress_reader(fcd_path)
+    try:
+        fcd = read_fcd(fcd_path, opts.begin, opts.end, progress=update)
+    finally:
+        close()
+    step = fcd.period()  # validated again by write_replay_files
+    gui = str(opts.gui_binary)
+    w, h = opts.size
+
+    if opts.screenshot is not None:
+        t_req = float(fcd.times[-1]) if opts.screenshot_time is None else opts.screenshot_time
+        if not (fcd.times[0] - 1e-9 <= t_req <= fcd.times[-1] + 1e-9):
+            raise PlatoonctlError(
+                f"--screenshot-time {t_req:g} s is outside the FCD window "
+                f"{fcd.times[0]:g}..{fcd.times[-1]:g} s"
+            )
+        k = int(np.searchsorted(fcd.times, t_req + 1e-9)) - 1
+        t_shot = float(fcd.times[k])
+        # two periods of lead-in are enough: the device places vehicles exactly on their records
+        window = subset(fcd, float(fcd.times[max(0, k - 2)]), t_shot)
+        roles = assign_roles(window)
+        view = compute_view(window, window.times.shape[0] - 1, opts.size, opts.view_width_m)
+        files = write_replay_files(
+            window, roles.cls, net, out_dir, view=view, delay_ms=0.0, end=t_shot + 3 * step
+        )
+        changes = [(c.time, c.veh_id, c.type_id) for c in type_changes(window, roles.cls)]
+        png = opts.screenshot.resolve()
+        tmp = png.with_name(png.stem + ".partial.png")
+        tmp.unlink(missing_ok=True)
+        with display_for(True, w + 200, h + 300) as disp:
+            run_gui(
+                [
+                    gui,
+                    "-c",
+                    str(files.sumocfg),
+                    "--start",
+                    "--quit-on-end",
+                    "--delay",
+                    "0",
+                    "--window-size",
+                    f"{w + 100},{h + 200}",
+                    *opts.extra_args,
+                ],
+                begin=files.begin,
+                end=files.end,
+                step=files.step,
+                changes=changes,
+                screenshot=Screenshot(
+                    tmp, t_shot, w, h, (view.xmin, view.ymin, view.xmax, view.ymax)
+                ),
+                env=dict(os.environ, DISPLAY=disp),
+                log=out_dir / "sumo-gui.log",
+            )
+        if not tmp.is_file() or tmp.stat().st_size == 0:
+            raise PlatoonctlError(f"sumo-gui wrote no screenshot (log: {out_dir / 'sumo-gui.log'})")
+        draw_legend(tmp, f"platoonctl replay  t = {t_shot:.1f} s")
+        os.replace(tmp, png)
+        return ReplayResult(files, png, t_shot)
+
+    roles = assign_roles(fcd)
+    view = compute_view(fcd, 0, opts.size, opts.view_width_m)
+    files = write_replay_files(fcd, roles.cls, net, out_dir, view=view, delay_ms=opts.delay_ms)
+    changes = [(c.time, c.veh_id, c.type_id) for c in type_changes(fcd, roles.cls)]
+    first = road_order(fcd, np.flatnonzero(fcd.t_idx == 0))
+    track = fcd.veh_ids[fcd.veh[first[len(first) // 2]]]
+    with display_for(False, w, h) as disp:
+        log(
+            f"replaying {fcd.times[0]:g}..{fcd.times[-1]:g} s ({len(fcd.veh_ids)} vehicles, "
+            f"{len(changes)} colour changes) in sumo-gui; close its window to stop"
+        )
+        run_gui(
+            [
+                gui,
+                "-c",
+                str(files.sumocfg),
+                "--start",
+                "--delay",
+                f"{opts.delay_ms:g}",
+                "--window-size",
+                f"{w},{max(h, 600)}",
+                *opts.extra_args,
+            ],
+            begin=files.begin,
+            end=files.end,
+            step=files.step,
+            changes=changes,
+            env=dict(os.environ, DISPLAY=disp),
+            log=out_dir / "sumo-gui.log",
+            track=track,
+            boundary=(view.xmin, view.ymin, view.xmax, view.ymax),
+            wait_for_exit=opts.wait_for_exit,
+            delay_s=opts.delay_ms / 1000.0,
+        )
+    return ReplayResult(files, None, None)
