@@ -88,7 +88,7 @@ def register(sub: argparse._SubParsersAction) -> None:
         "--size",
         type=_size,
         metavar="WxH",
-        default=(1600, 400),
+        default=(1600, 300),
         help="screenshot size [px]",
     )
     p.add_argument(

@@ -39,7 +39,7 @@ class ReplayOptions:
     delay_ms: float = 20.0
     screenshot: Path | None = None
     screenshot_time: float | None = None
-    size: tuple[int, int] = (1600, 400)
+    size: tuple[int, int] = (1600, 300)
     view_width_m: float | None = None
     out_dir: Path | None = None
     #: extra sumo-gui arguments (tests: --fcd-output to read back what the GUI showed)
@@ -109,7 +109,7 @@ def _progress_reader(path: Path) -> tuple[Callable[[int], None], Callable[[], No
 
 def replay(opts: ReplayOptions, log: Callable[[str], None] = lambda _m: None) -> ReplayResult:
     from platoonctl.replay.display import display_for
-    from platoonctl.replay.legend import draw_legend
+    from platoonctl.replay.image import finish_screenshot
     from platoonctl.sumo.gui_adapter import Screenshot, run_gui
 
     run_dir = opts.run_dir
@@ -153,8 +153,10 @@ def replay(opts: ReplayOptions, log: Callable[[str], None] = lambda _m: None) ->
         png = opts.screenshot.resolve()
         tmp = png.with_name(png.stem + ".partial.png")
         tmp.unlink(missing_ok=True)
-        with display_for(True, w + 200, h + 300) as disp:
-            run_gui(
+        wanted = (view.xmin, view.ymin, view.xmax, view.ymax)
+        # window = canvas + sumo-gui's menus and tool bars (~10 x 190 px): canvas >= size
+        with display_for(True, w + 300, h + 500) as disp:
+            visible = run_gui(
                 [
                     gui,
                     "-c",
@@ -164,23 +166,28 @@ def replay(opts: ReplayOptions, log: Callable[[str], None] = lambda _m: None) ->
                     "--delay",
                     "0",
                     "--window-size",
-                    f"{w + 100},{h + 200}",
+                    f"{w + 20},{h + 220}",
                     *opts.extra_args,
                 ],
                 begin=files.begin,
                 end=files.end,
                 step=files.step,
                 changes=changes,
-                screenshot=Screenshot(
-                    tmp, t_shot, w, h, (view.xmin, view.ymin, view.xmax, view.ymax)
-                ),
+                screenshot=Screenshot(tmp, t_shot, wanted),
                 env=dict(os.environ, DISPLAY=disp),
                 log=out_dir / "sumo-gui.log",
             )
-        if not tmp.is_file() or tmp.stat().st_size == 0:
+        if visible is None or not tmp.is_file() or tmp.stat().st_size == 0:
             raise PlatoonctlError(f"sumo-gui wrote no screenshot (log: {out_dir / 'sumo-gui.log'})")
-        draw_legend(tmp, f"platoonctl replay  t = {t_shot:.1f} s")
-        os.replace(tmp, png)
+        finish_screenshot(
+            tmp,
+            png,
+            visible,
+            wanted,
+            opts.size,
+            f"platoonctl replay  t = {t_shot:.1f} s  (vehicles drawn x{view.exaggeration:.1f})",
+        )
+        tmp.unlink(missing_ok=True)
         return ReplayResult(files, png, t_shot)
 
     roles = assign_roles(fcd)

@@ -29,13 +29,15 @@ VIEW_ID = "View #0"
 
 @dataclass(frozen=True)
 class Screenshot:
-    """Take ``file`` (PNG, ``width`` x ``height`` px) when the replay reaches ``time`` [s],
-    showing ``boundary`` = (xmin, ymin, xmax, ymax) [m]; the replay then ends."""
+    """Take ``file`` (PNG of the whole view canvas) when the replay reaches ``time`` [s], after
+    fitting ``boundary`` = (xmin, ymin, xmax, ymax) [m] into the view; the replay then ends.
+
+    sumo-gui renders a screenshot of a given pixel size at the canvas' scale (it crops rather
+    than fits), so the canvas is captured whole and the caller crops ``boundary`` out of it
+    using the visible boundary that :func:`run_gui` returns."""
 
     file: Path
     time: float
-    width: int
-    height: int
     boundary: tuple[float, float, float, float]
 
 
@@ -70,7 +72,7 @@ def run_gui(
     track: str | None = None,
     wait_for_exit: bool = False,
     delay_s: float = 0.0,
-) -> None:
+) -> tuple[float, float, float, float] | None:
     """Run ``cmd`` (a sumo-gui command line without --remote-port) from ``begin`` to ``end``.
 
     ``changes``: (time, vehicle id, vType id), applied just before the step that reaches time.
@@ -78,7 +80,8 @@ def run_gui(
     ``wait_for_exit``: after the last step keep sumo-gui open until the user closes it.
     ``delay_s``: minimum wall time per step (sumo-gui ignores its own delay under TraCI).
     Closing the GUI window ends the replay quietly.  Raises PlatoonctlError when sumo-gui does
-    not start or fails (its last error line from ``log``).
+    not start or fails (its last error line from ``log``).  Returns the boundary the view showed
+    at the screenshot (xmin, ymin, xmax, ymax) [m], or None without a screenshot.
     """
     n_steps = max(0, round((end - begin) / step))
     by_step: dict[int, list[tuple[str, str]]] = defaultdict(list)
@@ -96,6 +99,7 @@ def run_gui(
         )
     conn = None
     ok = False
+    visible: tuple[float, float, float, float] | None = None
     try:
         try:
             # traci prints every retry on stdout; keep the command's output clean
@@ -138,9 +142,9 @@ def run_gui(
             if shot_step is not None and k >= shot_step:
                 assert screenshot is not None
                 conn.gui.setBoundary(VIEW_ID, *screenshot.boundary)
-                conn.gui.screenshot(
-                    VIEW_ID, str(screenshot.file), screenshot.width, screenshot.height
-                )
+                (x0, y0), (x1, y1) = conn.gui.getBoundary(VIEW_ID)
+                visible = (float(x0), float(y0), float(x1), float(y1))
+                conn.gui.screenshot(VIEW_ID, str(screenshot.file))
                 conn.simulationStep()  # the screenshot is written during the next step
                 break
         ok = True
@@ -163,6 +167,7 @@ def run_gui(
     except BaseException:
         _stop(proc)
         raise
+    return visible
 
 
 def _stop(proc: subprocess.Popen) -> None:

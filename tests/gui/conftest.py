@@ -7,7 +7,7 @@ ids, or from the platoon / z params when ``params=True``):
     | v5 cav_PA | v6 av_A free | v7 chv_H free | v8 cav_CA lead | v9 cav_PA | v10 hv_H free
     | v11 chv_CH free
 
-At t = SPLIT_TIME v2 becomes cav_CA: it leads a new platoon (v2..v5) and v1 becomes free.
+From about t = SPLIT_TIME v2 is cav_CA: it leads a new platoon (v2..v5) and v1 becomes free.
 """
 
 from __future__ import annotations
@@ -34,12 +34,15 @@ PARAMS_BEFORE = {"v1": (1, 1), "v2": (1, 2), "v3": (1, 3), "v4": (1, 4), "v5": (
                  "v8": (8, 1), "v9": (8, 2)}  # fmt: skip
 PARAMS_AFTER = {"v2": (2, 1), "v3": (2, 2), "v4": (2, 3), "v5": (2, 4), "v8": (8, 1), "v9": (8, 2)}
 
-_SIM = r'''
-import sys, libsumo as ls
+# run in a child process: libsumo allows one simulation per process
+_SIM = r"""
+import json, sys
+import libsumo as ls
 cfg, params = sys.argv[1], sys.argv[2] == "1"
-before, after, split = eval(sys.argv[3]), eval(sys.argv[4]), float(sys.argv[5])
+before, after = (json.loads(a) for a in sys.argv[3:5])
+split, end = float(sys.argv[5]), float(sys.argv[6])
 ls.start(["sumo", "-c", cfg])
-while ls.simulation.getMinExpectedNumber() > 0 and ls.simulation.getTime() < %(end)r - 1e-9:
+while ls.simulation.getMinExpectedNumber() > 0 and ls.simulation.getTime() < end - 1e-9:
     t = ls.simulation.getTime()
     if abs(t - (split - 0.1)) < 1e-6:
         ls.vehicle.setType("v2", "cav_CA")
@@ -51,7 +54,7 @@ while ls.simulation.getMinExpectedNumber() > 0 and ls.simulation.getTime() < %(e
             ls.vehicle.setParameter(vid, "z", str(z))
     ls.simulationStep()
 ls.close()
-''' % {"end": END_TIME}
+"""
 
 
 def make_run(run_dir: Path, params: bool) -> Path:
@@ -98,7 +101,7 @@ def make_run(run_dir: Path, params: bool) -> Path:
     )
     subprocess.run(
         [sys.executable, "-c", _SIM, str(scen / "scenario.sumocfg"), "1" if params else "0",
-         repr(PARAMS_BEFORE), repr(PARAMS_AFTER), str(SPLIT_TIME)],
+         json.dumps(PARAMS_BEFORE), json.dumps(PARAMS_AFTER), str(SPLIT_TIME), str(END_TIME)],
         check=True, capture_output=True, timeout=120,
     )  # fmt: skip
     (run_dir / "config.json").write_text(
