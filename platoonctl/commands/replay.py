@@ -88,7 +88,7 @@ def register(sub: argparse._SubParsersAction) -> None:
         "--size",
         type=_size,
         metavar="WxH",
-        default=(1600, 300),
+        default=(1600, 400),
         help="screenshot size [px]",
     )
     p.add_argument(
@@ -98,6 +98,14 @@ def register(sub: argparse._SubParsersAction) -> None:
         default=None,
         help="length of road shown in the screenshot [m], from the front vehicle backwards; "
         "default: fit all vehicles",
+    )
+    p.add_argument(
+        "--rows",
+        type=int,
+        metavar="N",
+        default=None,
+        help="fold the road into N rows in the screenshot, front of the traffic first; "
+        "default: as few rows as keep <= 0.6 m per pixel",
     )
     p.add_argument(
         "--out-dir",
@@ -157,6 +165,7 @@ def run(args: argparse.Namespace) -> int:
         screenshot_time=args.screenshot_time,
         size=args.size,
         view_width_m=args.view_width,
+        rows=args.rows,
         out_dir=args.out_dir,
     )
     result = replay(opts, log=lambda msg: print(msg, file=sys.stderr))

@@ -7,8 +7,8 @@ Each FCD record gets one class ``<family>_<role>``:
 - role: ``lead`` (platoon leader), ``member`` (in a platoon behind its leader, bridged H vehicles
   included) or ``free`` (not in a platoon of two or more).
 
-The role comes from the vehicle params ``platoon`` / ``z`` when every vehicle of the timestep has
-them; otherwise it is reconstructed from the patterns in the vType ids (SPEC §4): a PA / PH
+The role comes from the vehicle param ``z`` (0 = none, 1 = platoon leader, 2.. = member) when
+every vehicle of the timestep has it; otherwise it is reconstructed from the patterns in the vType ids (SPEC §4): a PA / PH
 follower belongs to the platoon of the vehicle ahead, and the H vehicles (AV, HV) between it and
 the nearest C vehicle ahead are bridged members.  A platoon's first vehicle is its leader.
 """
@@ -122,13 +122,16 @@ def assign_roles(fcd: Fcd) -> Roles:
         if has[rows].all():
             from_params[fcd.t_idx[a]] = True
             z = fcd.z[rows]
-            inp = (z >= 1) & (fcd.platoon[rows] >= 0)
+            inp = z >= 1
             role[rows[inp]] = member_i
             role[rows[inp & (z == 1)]] = lead_i
             continue
         types = fcd.vtype[rows].tolist()
         fam = [parsed[t][0] for t in types]
         pat = [parsed[t][1] for t in types]
+        for i, p in enumerate(fcd.pattern[rows].tolist()):
+            if pat[i] is None and p >= 0:  # the vType id has no pattern: use the param
+                pat[i] = fcd.patterns[p].upper()
         inp, linked = _roles_from_patterns(fam, pat)
         role[rows[inp]] = member_i
         role[rows[inp & ~linked]] = lead_i

@@ -1,8 +1,10 @@
 """Read SUMO's standard ``--fcd-output`` into struct-of-arrays (pure: no SUMO needed).
 
 One record per (timestep, vehicle) line.  Required attributes: ``id``, ``x``, ``y``, ``type``;
-``angle``, ``speed``, ``pos``, ``lane`` are used when present.  ``platoon`` and ``z`` (written
-by ``--fcd-output.params platoon,z``) are optional and may be missing on some records.
+``angle``, ``speed``, ``pos``, ``lane`` are used when present.  The vehicle params written by
+``--fcd-output.params`` are optional and may be missing on some records: ``z`` (position in the
+platoon, 0 = none, 1 = leader), ``platoon`` (platoon id: any text, e.g. the leader's id or an
+index; "-1" / "" / "none" = none), ``pattern`` and ``platoonctl.type``.
 Malformed XML or a file without vehicles raises :class:`FcdError` (one line, CLI exit 2).
 """
 
@@ -39,11 +41,16 @@ class Fcd:
     pos: NDArray[np.float64]  # (R,) position on the lane [m], NaN if absent
     lane: NDArray[np.int32]  # (R,) index into lanes, -1 if absent
     vtype: NDArray[np.int32]  # (R,) index into vtypes
-    platoon: NDArray[np.int32]  # (R,) platoon id param, -2 if absent (-1 = "no platoon")
+    platoon: NDArray[np.int32]  # (R,) index into platoons; -1 = absent or "no platoon"
     z: NDArray[np.int32]  # (R,) position-in-platoon param, -1 if absent
+    pattern: NDArray[np.int32]  # (R,) index into patterns (``pattern`` param), -1 if absent
+    ptype: NDArray[np.int32]  # (R,) index into ptypes (``platoonctl.type`` param), -1 if absent
     veh_ids: tuple[str, ...]
     lanes: tuple[str, ...]
     vtypes: tuple[str, ...]
+    platoons: tuple[str, ...] = ()
+    patterns: tuple[str, ...] = ()
+    ptypes: tuple[str, ...] = ()
 
     @property
     def n_records(self) -> int:
@@ -56,12 +63,12 @@ class Fcd:
         return float(np.median(np.diff(self.times)))
 
     def has_params(self) -> NDArray[np.bool_]:
-        """(R,) the record carries both ``platoon`` and ``z``."""
-        return (self.platoon != -2) & (self.z != -1)
+        """(R,) the record carries the ``z`` param (its platoon role)."""
+        return self.z != ABSENT_Z
 
 
-ABSENT_PLATOON = -2
 ABSENT_Z = -1
+NO_PLATOON = frozenset({"", "-1", "none", "None"})
 
 
 def _open(path: Path):
@@ -105,9 +112,19 @@ def read_fcd(
         raise FcdError(f"{p}: FCD file not found")
     where = str(p)
     times: list[float] = []
-    keys = ("t", "veh", "x", "y", "angle", "speed", "pos", "lane", "vtype", "platoon", "z")
+    keys = ("t", "veh", "x", "y", "angle", "speed", "pos", "lane", "vtype", "platoon", "z",
+            "pattern", "ptype")  # fmt: skip
     cols: dict[str, list] = {k: [] for k in keys}
-    names: dict[str, dict[str, int]] = {"veh": {}, "lane": {}, "vtype": {}}
+    names: dict[str, dict[str, int]] = {
+        k: {} for k in ("veh", "lane", "vtype", "platoon", "pattern", "ptype")
+    }
+
+    def name_index(table: str, text: str | None) -> int:
+        if text is None:
+            return -1
+        t = names[table]
+        return t.setdefault(text, len(t))
+
     root_seen = False
     keep = False
     t = t_last = -math.inf
@@ -164,13 +181,16 @@ def read_fcd(
                 cols["angle"].append(_float(a, "angle", rid, where))
                 cols["speed"].append(_float(a, "speed", rid, where))
                 cols["pos"].append(_float(a, "pos", rid, where))
-                lane = a.get("lane")
-                cols["lane"].append(
-                    -1 if lane is None else names["lane"].setdefault(lane, len(names["lane"]))
-                )
-                cols["vtype"].append(names["vtype"].setdefault(a["type"], len(names["vtype"])))
-                cols["platoon"].append(_int(a, "platoon", ABSENT_PLATOON, rid, where))
+                cols["lane"].append(name_index("lane", a.get("lane")))
+                cols["vtype"].append(name_index("vtype", a["type"]))
+                platoon = a.get("platoon")
+                cols["platoon"].append(
+                    -1 if platoon is None or platoon.strip() in NO_PLATOON
+                    else name_index("platoon", platoon)
+                )  # fmt: skip
                 cols["z"].append(_int(a, "z", ABSENT_Z, rid, where))
+                cols["pattern"].append(name_index("pattern", a.get("pattern")))
+                cols["ptype"].append(name_index("ptype", a.get("platoonctl.type")))
     except ET.ParseError as exc:
         raise FcdError(f"{where}: malformed XML: {exc}") from None
     except (OSError, EOFError) as exc:
@@ -197,9 +217,14 @@ def read_fcd(
         vtype=arr("vtype", np.int32),
         platoon=arr("platoon", np.int32),
         z=arr("z", np.int32),
+        pattern=arr("pattern", np.int32),
+        ptype=arr("ptype", np.int32),
         veh_ids=tuple(names["veh"]),
         lanes=tuple(names["lane"]),
         vtypes=tuple(names["vtype"]),
+        platoons=tuple(names["platoon"]),
+        patterns=tuple(names["pattern"]),
+        ptypes=tuple(names["ptype"]),
     )
 
 
@@ -223,7 +248,12 @@ def subset(fcd: Fcd, t0: float, t1: float) -> Fcd:
         vtype=fcd.vtype[rows],
         platoon=fcd.platoon[rows],
         z=fcd.z[rows],
+        pattern=fcd.pattern[rows],
+        ptype=fcd.ptype[rows],
         veh_ids=fcd.veh_ids,
         lanes=fcd.lanes,
         vtypes=fcd.vtypes,
+        platoons=fcd.platoons,
+        patterns=fcd.patterns,
+        ptypes=fcd.ptypes,
     )

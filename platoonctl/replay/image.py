@@ -1,15 +1,15 @@
-"""Post-process a sumo-gui screenshot (Pillow, a matplotlib dependency): crop the requested
-boundary out of the captured canvas at the requested size, and draw the colour legend."""
+"""Compose the screenshot (Pillow, a matplotlib dependency): crop the captured strip out of the
+sumo-gui canvas, fold it into rows (front first, see layout.py) and draw the legend band."""
 
 from __future__ import annotations
 
 from pathlib import Path
 
 from platoonctl.replay.colours import PALETTE, ROLES
+from platoonctl.replay.layout import LEGEND_H, Layout
 
 FAMILY_LABELS = {"cav": "CAV", "chv": "CHV", "av": "AV", "hv": "HV"}
-ROLE_LABELS = {"lead": "platoon leader", "member": "platoon member", "free": "no platoon"}
-
+SHADES_TEXT = "shade: dark = platoon leader, full = platoon member, light = no platoon"
 
 Box = tuple[float, float, float, float]  # xmin, ymin, xmax, ymax [m]
 
@@ -29,52 +29,54 @@ def crop_box(visible: Box, wanted: Box, img_w: int, img_h: int) -> tuple[int, in
     return left, top, right, bottom
 
 
-def finish_screenshot(
-    png: Path, out: Path, visible: Box, wanted: Box, size: tuple[int, int], title: str
-) -> None:
-    """Crop ``wanted`` out of the canvas capture ``png``, scale it to ``size`` (nearest
-    neighbour: the class colours stay exact), draw the legend, write ``out`` atomically."""
-    from PIL import Image
+def finish_screenshot(raw: Path, out: Path, visible: Box, layout: Layout, title: str) -> None:
+    """``raw``: the sumo-gui canvas capture showing ``visible``.  Writes ``out`` atomically,
+    exactly ``layout.size`` px.  Scaling is nearest-neighbour so the class colours stay exact."""
+    from PIL import Image, ImageDraw, ImageFont
 
-    with Image.open(png) as im:
-        img = im.convert("RGB")
-    box = crop_box(visible, wanted, img.width, img.height)
-    img = img.crop(box)
-    if img.size != size:
-        img = img.resize(size, Image.Resampling.NEAREST)
-    draw_legend(img, title)
+    with Image.open(raw) as im:
+        canvas = im.convert("RGB")
+    s = layout.strip
+    strip = canvas.crop(crop_box(visible, (s.xmin, s.ymin, s.xmax, s.ymax), *canvas.size))
+    if strip.size != layout.canvas:
+        strip = strip.resize(layout.canvas, Image.Resampling.NEAREST)
+    w, h = layout.size
+    img = Image.new("RGB", (w, h), (255, 255, 255))
+    draw = ImageDraw.Draw(img)
+    font = ImageFont.load_default()
+    for row in range(layout.rows):
+        k = layout.rows - 1 - row if layout.front_at_max_x else row
+        seg = strip.crop((k * w, 0, (k + 1) * w, layout.row_h))
+        y = LEGEND_H + row * layout.row_h
+        img.paste(seg, (0, y))
+        if layout.rows > 1:
+            a, b = layout.segment_x(row)
+            draw.line([(0, y), (w, y)], fill=(200, 200, 200))
+            draw.text(
+                (4, y + 2), f"row {row + 1}: x = {a:.0f}..{b:.0f} m", fill=(90, 90, 90), font=font
+            )
+    draw_legend(draw, font, title, w)
     tmp = out.with_name(out.name + ".tmp.png")
     img.save(tmp, format="PNG")
     tmp.replace(out)
 
 
-def draw_legend(img, title: str) -> None:
-    """Overlay a legend box (top-left) on the Pillow image ``img`` in place."""
-    from PIL import ImageDraw, ImageFont
-
-    draw = ImageDraw.Draw(img)
-    font = ImageFont.load_default()
-    sw, row_h, pad = 12, 15, 6
-    col_w = 34
-    label_w = max(int(draw.textlength(ROLE_LABELS[r], font=font)) for r in ROLES) + 8
-    fams = list(FAMILY_LABELS)
-    box_w = pad * 2 + label_w + col_w * len(fams) + 70
-    box_h = pad * 2 + row_h * (len(ROLES) + 2)
-    box_w = min(box_w, img.width)
-    box_h = min(box_h, img.height)
-    draw.rectangle([0, 0, box_w, box_h], fill=(255, 255, 255), outline=(90, 90, 90))
-    y = pad
-    draw.text((pad, y), title, fill=(0, 0, 0), font=font)
-    y += row_h
-    for j, fam in enumerate(fams):
-        draw.text((pad + label_w + j * col_w, y), FAMILY_LABELS[fam], fill=(0, 0, 0), font=font)
-    draw.text((pad + label_w + len(fams) * col_w, y), "leader", fill=(0, 0, 0), font=font)
-    for i, role in enumerate(ROLES):
-        yy = y + row_h * (i + 1)
-        draw.text((pad, yy), ROLE_LABELS[role], fill=(0, 0, 0), font=font)
-        for j, fam in enumerate(fams):
-            x0 = pad + label_w + j * col_w
-            draw.rectangle([x0, yy + 1, x0 + sw * 2, yy + sw - 1], fill=PALETTE[fam][role])
-        if i == 0:
-            x0 = pad + label_w + len(fams) * col_w
-            draw.rectangle([x0, yy + 1, x0 + sw * 2, yy + sw - 1], fill=PALETTE["leader"]["lead"])
+def draw_legend(draw, font, title: str, width: int) -> None:
+    """The legend band (LEGEND_H px) at the top: title, then the swatches per type and role."""
+    draw.rectangle([0, 0, width - 1, LEGEND_H - 1], fill=(255, 255, 255))
+    draw.line([(0, LEGEND_H - 1), (width, LEGEND_H - 1)], fill=(90, 90, 90))
+    draw.text((6, 4), title, fill=(0, 0, 0), font=font)
+    x, y = 6, 24
+    sw, gap = 18, 3
+    for fam, label in FAMILY_LABELS.items():
+        draw.text((x, y), label, fill=(0, 0, 0), font=font)
+        x += int(draw.textlength(label, font=font)) + 5
+        for role in ROLES:
+            draw.rectangle([x, y + 1, x + sw, y + 11], fill=PALETTE[fam][role])
+            x += sw + gap
+        x += 12
+    draw.text((x, y), "leader", fill=(0, 0, 0), font=font)
+    x += int(draw.textlength("leader", font=font)) + 5
+    draw.rectangle([x, y + 1, x + sw, y + 11], fill=PALETTE["leader"]["lead"])
+    x += sw + 16
+    draw.text((x, y), SHADES_TEXT, fill=(60, 60, 60), font=font)

@@ -11,22 +11,10 @@ import numpy as np
 
 from platoonctl.errors import PlatoonctlError
 from platoonctl.replay.colours import assign_roles, road_order
-from platoonctl.replay.fcd import Fcd, read_fcd, subset
-from platoonctl.replay.files import (
-    ReplayFiles,
-    View,
-    net_boundary,
-    type_changes,
-    write_replay_files,
-)
+from platoonctl.replay.fcd import read_fcd, subset
+from platoonctl.replay.files import ReplayFiles, net_boundary, type_changes, write_replay_files
+from platoonctl.replay.layout import screenshot_layout
 from platoonctl.replay.run_dir import find_fcd, find_net
-
-#: vehicle exaggeration grows with metres per pixel so cars stay visible, capped so that
-#: exaggerated cars at the tightest spacing (CACC 0.6 s at 20 m/s: 19 m front to front) do not
-#: overlap (3 x 5 m = 15 m)
-EXAGGERATION_PER_M_PX = 2.0
-EXAGGERATION_MIN = 2.0
-EXAGGERATION_MAX = 3.0
 
 
 @dataclass(frozen=True)
@@ -39,8 +27,9 @@ class ReplayOptions:
     delay_ms: float = 20.0
     screenshot: Path | None = None
     screenshot_time: float | None = None
-    size: tuple[int, int] = (1600, 300)
+    size: tuple[int, int] = (1600, 400)
     view_width_m: float | None = None
+    rows: int | None = None
     out_dir: Path | None = None
     #: extra sumo-gui arguments (tests: --fcd-output to read back what the GUI showed)
     extra_args: tuple[str, ...] = ()
@@ -53,40 +42,6 @@ class ReplayResult:
     files: ReplayFiles
     screenshot: Path | None
     screenshot_time: float | None
-
-
-def compute_view(fcd: Fcd, t_index: int, size: tuple[int, int], view_width_m: float | None) -> View:
-    """Frame the vehicles of timestep ``t_index``: all of them, or ``view_width_m`` of road from
-    the front vehicle backwards; aspect ratio of ``size``."""
-    rows = road_order(fcd, np.flatnonzero(fcd.t_idx == t_index))
-    if rows.size == 0:
-        raise PlatoonctlError(f"no vehicles at t = {fcd.times[t_index]:g} s to frame")
-    if view_width_m is not None:
-        front = rows[0]
-        dist = np.hypot(fcd.x[rows] - fcd.x[front], fcd.y[rows] - fcd.y[front])
-        rows = rows[dist <= view_width_m]
-    xs, ys = fcd.x[rows], fcd.y[rows]
-    x0, x1, y0, y1 = float(xs.min()), float(xs.max()), float(ys.min()), float(ys.max())
-    span = max(x1 - x0, y1 - y0, view_width_m or 0.0, 40.0)
-    margin = 0.05 * span + 10.0
-    w_px, h_px = size
-    width = max(x1 - x0, view_width_m or 0.0) + 2 * margin
-    height = (y1 - y0) + 2 * margin
-    aspect = w_px / h_px
-    if width / height > aspect:
-        height = width / aspect
-    else:
-        width = height * aspect
-    if view_width_m is not None and x1 - x0 < view_width_m:
-        # keep the front vehicle near the front edge of the frame
-        direction = 1.0 if fcd.x[rows[0]] >= fcd.x[rows[-1]] else -1.0
-        cx = float(fcd.x[rows[0]]) - direction * (width / 2 - margin)
-    else:
-        cx = (x0 + x1) / 2
-    cy = (y0 + y1) / 2
-    m_per_px = width / w_px
-    ex = float(np.clip(EXAGGERATION_PER_M_PX * m_per_px, EXAGGERATION_MIN, EXAGGERATION_MAX))
-    return View(cx - width / 2, cy - height / 2, cx + width / 2, cy + height / 2, ex)
 
 
 def _progress_reader(path: Path) -> tuple[Callable[[int], None], Callable[[], None]]:
@@ -145,7 +100,10 @@ def replay(opts: ReplayOptions, log: Callable[[str], None] = lambda _m: None) ->
         # two periods of lead-in are enough: the device places vehicles exactly on their records
         window = subset(fcd, float(fcd.times[max(0, k - 2)]), t_shot)
         roles = assign_roles(window)
-        view = compute_view(window, window.times.shape[0] - 1, opts.size, opts.view_width_m)
+        layout = screenshot_layout(
+            window, window.times.shape[0] - 1, opts.size, opts.view_width_m, opts.rows
+        )
+        view = layout.strip
         files = write_replay_files(
             window, roles.cls, net, out_dir, view=view, delay_ms=0.0, end=t_shot + 3 * step
         )
@@ -154,8 +112,11 @@ def replay(opts: ReplayOptions, log: Callable[[str], None] = lambda _m: None) ->
         tmp = png.with_name(png.stem + ".partial.png")
         tmp.unlink(missing_ok=True)
         wanted = (view.xmin, view.ymin, view.xmax, view.ymax)
-        # window = canvas + sumo-gui's menus and tool bars (~10 x 190 px): canvas >= size
-        with display_for(True, w + 300, h + 500) as disp:
+        cw, ch = layout.canvas
+        # window = canvas + sumo-gui's frame, menus and tool bars (10 x 186 px measured): the
+        # canvas gets exactly the strip's width and some spare height, so the strip fits by width
+        # and is captured at 1:1 scale
+        with display_for(True, cw + 300, ch + 600) as disp:
             visible = run_gui(
                 [
                     gui,
@@ -166,7 +127,7 @@ def replay(opts: ReplayOptions, log: Callable[[str], None] = lambda _m: None) ->
                     "--delay",
                     "0",
                     "--window-size",
-                    f"{w + 20},{h + 220}",
+                    f"{cw + 10},{ch + 240}",
                     *opts.extra_args,
                 ],
                 begin=files.begin,
@@ -179,19 +140,17 @@ def replay(opts: ReplayOptions, log: Callable[[str], None] = lambda _m: None) ->
             )
         if visible is None or not tmp.is_file() or tmp.stat().st_size == 0:
             raise PlatoonctlError(f"sumo-gui wrote no screenshot (log: {out_dir / 'sumo-gui.log'})")
-        finish_screenshot(
-            tmp,
-            png,
-            visible,
-            wanted,
-            opts.size,
-            f"platoonctl replay  t = {t_shot:.1f} s  (vehicles drawn x{view.exaggeration:.1f})",
+        title = (
+            f"platoonctl replay   t = {t_shot:.1f} s   front of the traffic in row 1, driving "
+            f"{'right' if layout.front_at_max_x else 'left'}   (vehicles drawn "
+            f"x{view.exaggeration:.0f} size)"
         )
+        finish_screenshot(tmp, png, visible, layout, title)
         tmp.unlink(missing_ok=True)
         return ReplayResult(files, png, t_shot)
 
     roles = assign_roles(fcd)
-    view = compute_view(fcd, 0, opts.size, opts.view_width_m)
+    view = screenshot_layout(fcd, 0, opts.size, opts.view_width_m, rows=1).strip
     files = write_replay_files(fcd, roles.cls, net, out_dir, view=view, delay_ms=opts.delay_ms)
     changes = [(c.time, c.veh_id, c.type_id) for c in type_changes(fcd, roles.cls)]
     first = road_order(fcd, np.flatnonzero(fcd.t_idx == 0))

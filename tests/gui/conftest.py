@@ -29,7 +29,8 @@ SPACING_M = 30.0
 SPEED_MPS = 15.0
 SPLIT_TIME = 2.0
 END_TIME = 4.0
-#: platoon params (platoon id = index of its leader, z = position) before / after the split
+#: platoon params before / after the split: (index of the platoon's leader, z = position);
+#: written like platoonctl run does: platoon = the leader's id for members only, z = 0 for others
 PARAMS_BEFORE = {"v1": (1, 1), "v2": (1, 2), "v3": (1, 3), "v4": (1, 4), "v5": (1, 5),
                  "v8": (8, 1), "v9": (8, 2)}  # fmt: skip
 PARAMS_AFTER = {"v2": (2, 1), "v3": (2, 2), "v4": (2, 3), "v5": (2, 4), "v8": (8, 1), "v9": (8, 2)}
@@ -48,9 +49,10 @@ while ls.simulation.getMinExpectedNumber() > 0 and ls.simulation.getTime() < end
         ls.vehicle.setType("v2", "cav_CA")
     if params:
         table = before if t < split - 0.1 - 1e-6 else after
-        for vid in ls.vehicle.getIDList():
+        for vid in ls.vehicle.getIDList():  # as platoonctl run writes them
             p, z = table.get(vid, (-1, 0))
-            ls.vehicle.setParameter(vid, "platoon", str(p))
+            if p >= 0:
+                ls.vehicle.setParameter(vid, "platoon", f"v{p}")
             ls.vehicle.setParameter(vid, "z", str(z))
     ls.simulationStep()
 ls.close()

@@ -15,6 +15,7 @@ import pytest
 from platoonctl.cli import main
 from platoonctl.replay.colours import PALETTE
 from platoonctl.replay.fcd import read_fcd
+from platoonctl.replay.layout import LEGEND_H
 
 pytestmark = pytest.mark.sumo
 
@@ -59,7 +60,7 @@ def test_screenshot(run_params: Path, tmp_path: Path, capsys: pytest.CaptureFixt
     with Image.open(png) as im:
         assert im.size == (1200, 300)
         rgb = np.asarray(im.convert("RGB")).astype(np.int16)
-    road = rgb[110:, :, :]  # below the legend box (top-left, ~90 px high)
+    road = rgb[LEGEND_H:, :, :]  # below the legend band
     non_white = np.any(road < 250, axis=-1).mean()
     assert non_white > 0.01, "screenshot is blank"
     flat = road.reshape(-1, 3)
@@ -70,6 +71,44 @@ def test_screenshot(run_params: Path, tmp_path: Path, capsys: pytest.CaptureFixt
     # a class that is not on the road at t = 3 s (no AV is in a platoon) must not appear
     absent = np.array(PALETTE["av"]["member"])
     assert np.all(np.abs(flat - absent) <= 2, axis=1).sum() == 0
+
+
+@needs_x
+def test_screenshot_folds_rows_front_first(
+    run_params: Path, tmp_path: Path, capsys: pytest.CaptureFixture
+) -> None:
+    """--rows 2: the road is folded into two rows; the scenario leader (front) is in row 1 at
+    the right (driving towards +x), the last vehicles are in row 2."""
+    png = tmp_path / "rows.png"
+    code = main(
+        ["replay", str(run_params), "--screenshot", str(png), "--screenshot-time", "1",
+         "--size", "800x300", "--rows", "2", "--gui-binary", GUI,
+         "--out-dir", str(tmp_path / "replay")]
+    )  # fmt: skip
+    assert code == 0
+    from PIL import Image
+
+    with Image.open(png) as im:
+        assert im.size == (800, 300)
+        rgb = np.asarray(im.convert("RGB")).astype(np.int16)
+    row_h = (300 - LEGEND_H) // 2
+    rows = [rgb[LEGEND_H + i * row_h : LEGEND_H + (i + 1) * row_h] for i in range(2)]
+
+    def hits(img: np.ndarray, fam: str, role: str) -> np.ndarray:
+        return np.all(np.abs(img - np.array(PALETTE[fam][role])) <= 2, axis=-1)
+
+    red = [hits(r, "leader", "lead") for r in rows]
+    assert red[0].sum() >= 20 and red[1].sum() == 0
+    assert np.flatnonzero(red[0].any(axis=0)).min() > 400  # right half of row 1
+    # before the split v1 leads a platoon and v8 leads another (dark blue in both rows)
+    assert hits(rows[0], "cav", "lead").sum() >= 20 and hits(rows[1], "cav", "lead").sum() >= 20
+    assert hits(rows[1], "chv", "free").sum() >= 20  # v7 / v11 at the back
+    err = _one_line_error(
+        capsys,
+        _cli(["replay", str(run_params), "--screenshot", str(png), "--rows", "9",
+              "--gui-binary", GUI]),
+    )  # fmt: skip
+    assert "--rows" in err
 
 
 @needs_x
