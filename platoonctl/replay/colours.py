@@ -8,7 +8,7 @@ Each FCD record gets one class ``<family>_<role>``:
   included) or ``free`` (not in a platoon of two or more).
 
 The role comes from the vehicle param ``z`` (0 = none, 1 = platoon leader, 2.. = member) when
-every vehicle of the timestep has it; otherwise it is reconstructed from the patterns in the vType ids (SPEC §4): a PA / PH
+every vehicle of the timestep has it (the scenario leader may lack it); otherwise it is reconstructed from the patterns in the vType ids (SPEC §4): a PA / PH
 follower belongs to the platoon of the vehicle ahead, and the H vehicles (AV, HV) between it and
 the nearest C vehicle ahead are bridged members.  A platoon's first vehicle is its leader.
 """
@@ -39,6 +39,7 @@ PALETTE: dict[str, dict[str, tuple[int, int, int]]] = {
 }
 
 CLASSES: tuple[str, ...] = tuple(f"{f}_{r}" for f in FAMILIES for r in ROLES)
+LEADER = FAMILIES.index("leader")
 
 
 def class_index(family: str, role: str) -> int:
@@ -119,7 +120,7 @@ def assign_roles(fcd: Fcd) -> Roles:
     lead_i, member_i = ROLES.index("lead"), ROLES.index("member")
     for a, b in zip(starts.tolist(), stops.tolist(), strict=True):
         rows = road_order(fcd, np.arange(a, b))
-        if has[rows].all():
+        if (has[rows] | (family[rows] == LEADER)).all():
             from_params[fcd.t_idx[a]] = True
             z = fcd.z[rows]
             inp = z >= 1

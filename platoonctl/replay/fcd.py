@@ -87,16 +87,6 @@ def _float(attrs: dict, key: str, rid: str, where: str) -> float:
         raise FcdError(f"{where}: vehicle {rid!r}: {key}={text!r} is not a number") from None
 
 
-def _int(attrs: dict, key: str, absent: int, rid: str, where: str) -> int:
-    text = attrs.get(key)
-    if text is None or text == "":
-        return absent
-    try:
-        return int(float(text))
-    except ValueError:
-        raise FcdError(f"{where}: vehicle {rid!r}: {key}={text!r} is not a number") from None
-
-
 def read_fcd(
     path: str | Path,
     begin: float | None = None,
@@ -112,22 +102,14 @@ def read_fcd(
         raise FcdError(f"{p}: FCD file not found")
     where = str(p)
     times: list[float] = []
-    keys = ("t", "veh", "x", "y", "angle", "speed", "pos", "lane", "vtype", "platoon", "z",
-            "pattern", "ptype")  # fmt: skip
-    cols: dict[str, list] = {k: [] for k in keys}
-    names: dict[str, dict[str, int]] = {
-        k: {} for k in ("veh", "lane", "vtype", "platoon", "pattern", "ptype")
-    }
-
-    def name_index(table: str, text: str | None) -> int:
-        if text is None:
-            return -1
-        t = names[table]
-        return t.setdefault(text, len(t))
-
+    # one raw tuple per record, converted column-wise at the end (C speed): the per-record
+    # Python work is what limits reading a 900 s, 100-vehicle FCD
+    recs: list[tuple] = []
+    append = recs.append
     root_seen = False
     keep = False
     t = t_last = -math.inf
+    n_t = -1
     try:
         with _open(p) as fh:
             for event, elem in ET.iterparse(fh, events=("start", "end")):
@@ -153,6 +135,7 @@ def read_fcd(
                         )
                         if keep:
                             times.append(t)
+                            n_t += 1
                     continue
                 if tag == "timestep":
                     elem.clear()
@@ -162,69 +145,98 @@ def read_fcd(
                 if tag != "vehicle" or not keep:
                     continue  # persons, containers: cleared with their timestep
                 a = elem.attrib
-                rid = a.get("id")
-                if rid is None:
-                    raise FcdError(f"{where}: <vehicle> without id at time {t}")
-                for key in ("x", "y", "type"):
-                    if key not in a:
-                        raise FcdError(
-                            f"{where}: vehicle {rid!r} at time {t}: attribute {key!r} missing"
-                        )
-                x = _float(a, "x", rid, where)
-                y = _float(a, "y", rid, where)
-                if not (math.isfinite(x) and math.isfinite(y)):
-                    raise FcdError(f"{where}: vehicle {rid!r} at time {t}: x/y not finite")
-                cols["t"].append(len(times) - 1)
-                cols["veh"].append(names["veh"].setdefault(rid, len(names["veh"])))
-                cols["x"].append(x)
-                cols["y"].append(y)
-                cols["angle"].append(_float(a, "angle", rid, where))
-                cols["speed"].append(_float(a, "speed", rid, where))
-                cols["pos"].append(_float(a, "pos", rid, where))
-                cols["lane"].append(name_index("lane", a.get("lane")))
-                cols["vtype"].append(name_index("vtype", a["type"]))
-                platoon = a.get("platoon")
-                cols["platoon"].append(
-                    -1 if platoon is None or platoon.strip() in NO_PLATOON
-                    else name_index("platoon", platoon)
-                )  # fmt: skip
-                cols["z"].append(_int(a, "z", ABSENT_Z, rid, where))
-                cols["pattern"].append(name_index("pattern", a.get("pattern")))
-                cols["ptype"].append(name_index("ptype", a.get("platoonctl.type")))
+                g = a.get
+                try:
+                    append(
+                        (n_t, a["id"], a["x"], a["y"], g("angle", "nan"), g("speed", "nan"),
+                         g("pos", "nan"), g("lane"), a["type"], g("platoon"), g("z", "-1"),
+                         g("pattern"), g("platoonctl.type"))
+                    )  # fmt: skip
+                except KeyError as exc:
+                    raise FcdError(
+                        f"{where}: vehicle {g('id')!r} at time {t}: attribute {exc} missing"
+                    ) from None
     except ET.ParseError as exc:
         raise FcdError(f"{where}: malformed XML: {exc}") from None
     except (OSError, EOFError) as exc:
         raise FcdError(f"{where}: cannot read: {exc}") from None
     if not root_seen:
         raise FcdError(f"{where}: empty file")
-    if not cols["t"]:
+    if not recs:
         span = "" if begin is None and end is None else f" between {begin} and {end} s"
         raise FcdError(f"{where}: no vehicle records{span}")
+    return _columns(times, recs, where)
 
-    def arr(key: str, dtype) -> NDArray:
-        return np.asarray(cols[key], dtype=dtype)
 
+def _numbers(col: tuple, ids: tuple, times: list[float], t_idx: tuple, key: str, where: str):
+    try:
+        return np.fromiter(map(float, col), dtype=np.float64, count=len(col))
+    except ValueError:
+        for i, text in enumerate(col):
+            try:
+                float(text)
+            except ValueError:
+                raise FcdError(
+                    f"{where}: vehicle {ids[i]!r} at time {times[t_idx[i]]}: "
+                    f"{key}={text!r} is not a number"
+                ) from None
+        raise
+
+
+def _factorize(col: tuple, none: frozenset[str] = frozenset()) -> tuple[NDArray, tuple[str, ...]]:
+    """Codes in order of first appearance; None (absent) and ``none`` values -> -1."""
+    table: dict[str, int] = {}
+    codes = np.fromiter(
+        (-1 if v is None or v in none else table.setdefault(v, len(table)) for v in col),
+        dtype=np.int32,
+        count=len(col),
+    )
+    return codes, tuple(table)
+
+
+def _columns(times: list[float], recs: list[tuple], where: str) -> Fcd:
+    (t_idx, ids, xs, ys, angle, speed, pos, lane, vtype, platoon, z, pattern, ptype) = zip(
+        *recs, strict=True
+    )
+
+    def num(col: tuple, key: str) -> NDArray[np.float64]:
+        return _numbers(col, ids, times, t_idx, key, where)
+
+    x, y = num(xs, "x"), num(ys, "y")
+    bad = ~(np.isfinite(x) & np.isfinite(y))
+    if bad.any():
+        i = int(np.flatnonzero(bad)[0])
+        raise FcdError(f"{where}: vehicle {ids[i]!r} at time {times[t_idx[i]]}: x/y not finite")
+    veh, veh_ids = _factorize(ids)
+    lane_c, lanes = _factorize(lane)
+    vt_c, vtypes = _factorize(vtype)
+    pl_c, platoons = _factorize(
+        tuple(None if v is None else v.strip() for v in platoon), NO_PLATOON
+    )
+    pat_c, patterns = _factorize(pattern)
+    pt_c, ptypes = _factorize(ptype)
+    zf = num(z, "z")
     return Fcd(
         times=np.asarray(times, dtype=np.float64),
-        t_idx=arr("t", np.int32),
-        veh=arr("veh", np.int32),
-        x=arr("x", np.float64),
-        y=arr("y", np.float64),
-        angle=arr("angle", np.float64),
-        speed=arr("speed", np.float64),
-        pos=arr("pos", np.float64),
-        lane=arr("lane", np.int32),
-        vtype=arr("vtype", np.int32),
-        platoon=arr("platoon", np.int32),
-        z=arr("z", np.int32),
-        pattern=arr("pattern", np.int32),
-        ptype=arr("ptype", np.int32),
-        veh_ids=tuple(names["veh"]),
-        lanes=tuple(names["lane"]),
-        vtypes=tuple(names["vtype"]),
-        platoons=tuple(names["platoon"]),
-        patterns=tuple(names["pattern"]),
-        ptypes=tuple(names["ptype"]),
+        t_idx=np.asarray(t_idx, dtype=np.int32),
+        veh=veh,
+        x=x,
+        y=y,
+        angle=num(angle, "angle"),
+        speed=num(speed, "speed"),
+        pos=num(pos, "pos"),
+        lane=lane_c,
+        vtype=vt_c,
+        platoon=pl_c,
+        z=np.where(np.isfinite(zf), zf, ABSENT_Z).astype(np.int32),
+        pattern=pat_c,
+        ptype=pt_c,
+        veh_ids=veh_ids,
+        lanes=lanes,
+        vtypes=vtypes,
+        platoons=platoons,
+        patterns=patterns,
+        ptypes=ptypes,
     )
 
 
@@ -257,3 +269,22 @@ def subset(fcd: Fcd, t0: float, t1: float) -> Fcd:
         patterns=fcd.patterns,
         ptypes=fcd.ptypes,
     )
+
+
+def last_time(path: str | Path, tail_bytes: int = 1 << 20) -> float | None:
+    """Time of the last ``<timestep>`` in the file, read from its tail (plain XML only; None if
+    not found there, e.g. gzip)."""
+    import re
+
+    p = Path(path)
+    with open(p, "rb") as fh:
+        if fh.read(2) == b"\x1f\x8b":
+            return None
+        size = p.stat().st_size
+        fh.seek(max(0, size - tail_bytes))
+        tail = fh.read()
+    found = re.findall(rb'<timestep time="([^"]+)"', tail)
+    try:
+        return float(found[-1]) if found else None
+    except ValueError:
+        return None

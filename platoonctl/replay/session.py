@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import math
 import os
 from collections.abc import Callable
 from dataclasses import dataclass
@@ -11,10 +12,13 @@ import numpy as np
 
 from platoonctl.errors import PlatoonctlError
 from platoonctl.replay.colours import assign_roles, road_order
-from platoonctl.replay.fcd import read_fcd, subset
+from platoonctl.replay.fcd import FcdError, last_time, read_fcd, subset
 from platoonctl.replay.files import ReplayFiles, net_boundary, type_changes, write_replay_files
 from platoonctl.replay.layout import screenshot_layout
 from platoonctl.replay.run_dir import find_fcd, find_net
+
+#: FCD read before the screenshot time [s]: the screenshot needs only the last records
+SCREENSHOT_LEAD_S = 1.0
 
 
 @dataclass(frozen=True)
@@ -79,18 +83,44 @@ def replay(opts: ReplayOptions, log: Callable[[str], None] = lambda _m: None) ->
     except OSError as exc:
         raise PlatoonctlError(f"{out_dir}: cannot create the replay directory: {exc}") from None
 
+    gui = str(opts.gui_binary)
+    w, h = opts.size
+    begin, end = opts.begin, opts.end
+    if opts.screenshot is not None:
+        # read only a short window before the screenshot time: a 900 s FCD is ~10^6 records
+        t_req = opts.screenshot_time
+        if t_req is None:
+            t_last = last_time(fcd_path)
+            t_req = t_last if end is None or t_last is None else min(end, t_last)
+        if t_req is not None:
+            if begin is not None and t_req < begin:
+                raise PlatoonctlError(
+                    f"--screenshot-time {t_req:g} s is before --begin {begin:g} s"
+                )
+            if end is not None and t_req > end:
+                raise PlatoonctlError(f"--screenshot-time {t_req:g} s is after --end {end:g} s")
+            begin, end = max(begin or -math.inf, t_req - SCREENSHOT_LEAD_S), t_req
+
     update, close = _progress_reader(fcd_path)
     try:
-        fcd = read_fcd(fcd_path, opts.begin, opts.end, progress=update)
+        fcd = read_fcd(fcd_path, begin, end, progress=update)
+    except FcdError as exc:
+        if opts.screenshot is not None and "no vehicle records" in str(exc):
+            t_last = last_time(fcd_path)
+            span = "" if t_last is None else f" (its last timestep is at {t_last:g} s)"
+            raise PlatoonctlError(
+                f"--screenshot-time {t_req:g} s is outside the FCD: no records in the "
+                f"{SCREENSHOT_LEAD_S:g} s before it{span}"
+            ) from None
+        raise
     finally:
         close()
     step = fcd.period()  # validated again by write_replay_files
-    gui = str(opts.gui_binary)
-    w, h = opts.size
 
     if opts.screenshot is not None:
-        t_req = float(fcd.times[-1]) if opts.screenshot_time is None else opts.screenshot_time
-        if not (fcd.times[0] - 1e-9 <= t_req <= fcd.times[-1] + 1e-9):
+        if t_req is None:
+            t_req = float(fcd.times[-1])
+        if not (fcd.times[0] - 1e-9 <= t_req <= fcd.times[-1] + step + 1e-9):
             raise PlatoonctlError(
                 f"--screenshot-time {t_req:g} s is outside the FCD window "
                 f"{fcd.times[0]:g}..{fcd.times[-1]:g} s"
