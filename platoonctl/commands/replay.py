@@ -68,7 +68,8 @@ def register(sub: argparse._SubParsersAction) -> None:
         type=float,
         metavar="MS",
         default=20.0,
-        help="sumo-gui delay per simulation step [ms] (0 = as fast as possible)",
+        help="wall time per simulation step of the interactive replay [ms] (0 = as fast as "
+        "possible)",
     )
     p.add_argument(
         "--gui-binary",
@@ -88,7 +89,7 @@ def register(sub: argparse._SubParsersAction) -> None:
         "--size",
         type=_size,
         metavar="WxH",
-        default=(1600, 400),
+        default="1600x400",
         help="screenshot size [px]",
     )
     p.add_argument(
@@ -96,8 +97,8 @@ def register(sub: argparse._SubParsersAction) -> None:
         type=float,
         metavar="M",
         default=None,
-        help="length of road shown in the screenshot [m], from the front vehicle backwards; "
-        "default: fit all vehicles",
+        help="length of road shown [m], from the front vehicle backwards; default: all "
+        "vehicles in the screenshot, 0.6 m per pixel of --size width in the interactive replay",
     )
     p.add_argument(
         "--rows",

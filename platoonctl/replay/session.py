@@ -14,7 +14,7 @@ from platoonctl.errors import PlatoonctlError
 from platoonctl.replay.colours import assign_roles, road_order
 from platoonctl.replay.fcd import FcdError, last_time, read_fcd, subset
 from platoonctl.replay.files import ReplayFiles, net_boundary, type_changes, write_replay_files
-from platoonctl.replay.layout import screenshot_layout
+from platoonctl.replay.layout import TARGET_M_PER_PX, screenshot_layout
 from platoonctl.replay.run_dir import find_fcd, find_net
 
 #: FCD read before the screenshot time [s]: the screenshot needs only the last records
@@ -180,11 +180,15 @@ def replay(opts: ReplayOptions, log: Callable[[str], None] = lambda _m: None) ->
         return ReplayResult(files, png, t_shot)
 
     roles = assign_roles(fcd)
-    view = screenshot_layout(fcd, 0, opts.size, opts.view_width_m, rows=1).strip
+    # start on the front of the traffic at a readable scale (the user can zoom out), following
+    # the vehicle in the middle of that stretch so the view moves with the traffic
+    view_w = opts.view_width_m if opts.view_width_m is not None else w * TARGET_M_PER_PX
+    view = screenshot_layout(fcd, 0, opts.size, view_w, rows=1).strip
     files = write_replay_files(fcd, roles.cls, net, out_dir, view=view, delay_ms=opts.delay_ms)
     changes = [(c.time, c.veh_id, c.type_id) for c in type_changes(fcd, roles.cls)]
     first = road_order(fcd, np.flatnonzero(fcd.t_idx == 0))
-    track = fcd.veh_ids[fcd.veh[first[len(first) // 2]]]
+    centre_x = (view.xmin + view.xmax) / 2
+    track = fcd.veh_ids[fcd.veh[first[int(np.argmin(np.abs(fcd.x[first] - centre_x)))]]]
     with display_for(False, w, h) as disp:
         log(
             f"replaying {fcd.times[0]:g}..{fcd.times[-1]:g} s ({len(fcd.veh_ids)} vehicles, "
