@@ -183,10 +183,11 @@ def replay(opts: ReplayOptions, log: Callable[[str], None] = lambda _m: None) ->
     # start on the front of the traffic at a readable scale (the user can zoom out), following
     # the vehicle in the middle of that stretch so the view moves with the traffic
     view_w = opts.view_width_m if opts.view_width_m is not None else w * TARGET_M_PER_PX
-    view = screenshot_layout(fcd, 0, opts.size, view_w, rows=1).strip
+    t0 = int(fcd.t_idx[0])  # the first timestep with vehicles
+    view = screenshot_layout(fcd, t0, opts.size, view_w, rows=1).strip
     files = write_replay_files(fcd, roles.cls, net, out_dir, view=view, delay_ms=opts.delay_ms)
     changes = [(c.time, c.veh_id, c.type_id) for c in type_changes(fcd, roles.cls)]
-    first = road_order(fcd, np.flatnonzero(fcd.t_idx == 0))
+    first = road_order(fcd, np.flatnonzero(fcd.t_idx == t0))
     centre_x = (view.xmin + view.xmax) / 2
     track = fcd.veh_ids[fcd.veh[first[int(np.argmin(np.abs(fcd.x[first] - centre_x)))]]]
     with display_for(False, w, h) as disp:
@@ -201,7 +202,7 @@ def replay(opts: ReplayOptions, log: Callable[[str], None] = lambda _m: None) ->
                 str(files.sumocfg),
                 "--start",
                 "--delay",
-                f"{opts.delay_ms:g}",
+                "0",  # sumo-gui ignores it under TraCI; run_gui paces the steps (delay_s)
                 "--window-size",
                 f"{w},{max(h, 600)}",
                 *opts.extra_args,
