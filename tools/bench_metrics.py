@@ -54,15 +54,25 @@ def naive(v: np.ndarray, a: np.ndarray) -> list[dict[str, float]]:
     return [vtmicro_rates_naive(x, y) for x, y in zip(v.tolist(), a.tolist(), strict=True)]
 
 
-def timeit(fn, *args, calls: int, repeats: int) -> float:
-    """Median over ``repeats`` of the mean time of one call [s]."""
-    times = []
+def _calibrate(fn, args, target_s: float = 0.05) -> int:
+    """Calls per timing so that one timing lasts about ``target_s``."""
+    fn(*args)
+    t0 = time.perf_counter()
+    fn(*args)
+    return max(3, int(target_s / max(time.perf_counter() - t0, 1e-7)))
+
+
+def timeit(variants: dict, calls: dict, repeats: int) -> dict[str, float]:
+    """Median over ``repeats`` of the mean time of one call [s] per variant.  The variants are
+    interleaved within each repeat so a busy machine slows them alike (fair ratios)."""
+    times: dict[str, list[float]] = {k: [] for k in variants}
     for _ in range(repeats):
-        t0 = time.perf_counter()
-        for _ in range(calls):
-            fn(*args)
-        times.append((time.perf_counter() - t0) / calls)
-    return statistics.median(times)
+        for name, (fn, args) in variants.items():
+            t0 = time.perf_counter()
+            for _ in range(calls[name]):
+                fn(*args)
+            times[name].append((time.perf_counter() - t0) / calls[name])
+    return {k: statistics.median(v) for k, v in times.items()}
 
 
 def main() -> None:
@@ -82,14 +92,15 @@ def main() -> None:
         ref = vtmicro_rates(v, a)
         for fn in (npsum, horner):
             np.testing.assert_allclose(fn(v, a)["fuel_mL_s"], ref["fuel_mL_s"], rtol=1e-10)
-        calls = max(20, 20000 // n)
-        t = {
-            "naive": timeit(naive, v, a, calls=max(2, calls // 50), repeats=args.repeats),
-            "npsum": timeit(npsum, v, a, calls=calls, repeats=args.repeats),
-            "horner": timeit(horner, v, a, calls=calls, repeats=args.repeats),
-            "rates": timeit(vtmicro_rates, v, a, calls=calls, repeats=args.repeats),
-            "sample": timeit(sample_metrics, pos, v, a, calls=calls, repeats=args.repeats),
+        variants = {
+            "naive": (naive, (v, a)),
+            "npsum": (npsum, (v, a)),
+            "horner": (horner, (v, a)),
+            "rates": (vtmicro_rates, (v, a)),
+            "sample": (sample_metrics, (pos, v, a)),
         }
+        n_calls = {k: _calibrate(fn, fargs) for k, (fn, fargs) in variants.items()}
+        t = timeit(variants, n_calls, args.repeats)
         row = " ".join(f"{t[c] * 1e6:>12.1f}" for c in cols)
         ratios = (
             f"{t['naive'] / t['rates']:>12.1f} {t['npsum'] / t['rates']:>12.1f} "
