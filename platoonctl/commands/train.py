@@ -1,0 +1,91 @@
+"""``platoonctl train``: train a platooning policy on the analytic model (PPO-CTDE)."""
+
+from __future__ import annotations
+
+import argparse
+import dataclasses
+import shutil
+from pathlib import Path
+
+#: --algo name -> module with ``Args`` (frozen dataclass) and ``train(args) -> Path``
+ALGOS: dict[str, str] = {"ppo": "platoonctl.train.ppo"}
+
+
+def register(sub: argparse._SubParsersAction) -> None:
+    p = sub.add_parser(
+        "train",
+        help="train a DRL join/leave policy on the analytic 1000-vehicle model",
+        description="Train the shared join/leave policy of the C vehicles with PPO and a "
+        "centralized critic (CTDE) on the paper's analytic model (no SUMO).  Writes "
+        "args.json, progress.csv (one row per iteration), curves.png, checkpoint.pt and "
+        "policy.safetensors + policy.json into --out.  Ctrl-C writes a checkpoint; --resume "
+        "continues from it.",
+        formatter_class=argparse.ArgumentDefaultsHelpFormatter,
+    )
+    p.add_argument("--algo", choices=sorted(ALGOS), default="ppo", help="training algorithm")
+    p.add_argument("--out", default="runs/ppo", help="output folder")
+    p.add_argument("--iterations", type=int, default=300, help="training iterations")
+    p.add_argument("--time-budget", type=float, default=0.0,
+                   help="stop after this much training wall time [s]; 0 = no limit")
+    p.add_argument("--seed", type=int, default=1, help="random seed (sequences, init, sampling)")
+    p.add_argument("--resume", action="store_true", help="continue from OUT/checkpoint.pt")
+    p.add_argument("--export", default=None,
+                   help="also copy the trained policy to this stem, e.g. policies/drl_v1")
+    p.add_argument("--no-progress", action="store_true", help="no progress bar")
+    g = p.add_argument_group("environment")
+    g.add_argument("--v-ref", type=float, default=20.0, help="reference speed v_e [m/s]")
+    g.add_argument("--n", type=int, default=1000, help="vehicles per sequence")
+    g.add_argument("--episodes-per-iter", type=int, default=32, help="episodes per iteration")
+    g.add_argument("--rounds", type=int, default=4, help="decision rounds per episode")
+    g.add_argument("--p-cav", type=float, default=0.25, help="share of CAVs [0-1]")
+    g.add_argument("--p-chv", type=float, default=0.25, help="share of CHVs [0-1]")
+    g.add_argument("--p-av", type=float, default=0.25, help="share of AVs [0-1]")
+    g.add_argument("--p-hv", type=float, default=0.25, help="share of HVs [0-1]")
+    g.add_argument("--random-penetration", action="store_true",
+                   help="draw P_CAV = P_CHV ~ U[0, 0.5] per episode (P_AV = P_HV = 0.5 - P_CAV)")
+    g.add_argument("--l-max", type=int, default=None, help="maximum platoon size; unbounded if unset")
+    g.add_argument("--range", dest="comm_range", type=float, default=300.0,
+                   help="V2V communication range [m]")
+    g = p.add_argument_group("PPO (defaults: the paper's Table 4)")
+    g.add_argument("--lr", type=float, default=3e-4, help="Adam learning rate")
+    g.add_argument("--gamma", type=float, default=0.99, help="discount factor")
+    g.add_argument("--gae-lambda", type=float, default=0.95, help="GAE lambda")
+    g.add_argument("--clip", type=float, default=0.2, help="PPO clipping epsilon")
+    g.add_argument("--vf-coef", type=float, default=0.5, help="value loss weight c1")
+    g.add_argument("--ent-coef", type=float, default=0.01, help="entropy weight c2")
+    g.add_argument("--update-epochs", type=int, default=4, help="PPO epochs per iteration")
+    g.add_argument("--minibatches", type=int, default=4, help="minibatches per epoch")
+    g.add_argument("--hidden", type=int, default=32, help="actor hidden width (2 layers)")
+    g.add_argument("--threads", type=int, default=2, help="torch CPU threads")
+    p.set_defaults(func=run)
+
+
+def run(args: argparse.Namespace) -> int:
+    import importlib
+
+    mod = importlib.import_module(ALGOS[args.algo])
+    fields = {f.name for f in dataclasses.fields(mod.Args)}
+    given = {
+        "out": args.out, "iterations": args.iterations, "time_budget_s": args.time_budget,
+        "seed": args.seed, "resume": args.resume, "progress": not args.no_progress,
+        "v_ref": args.v_ref, "n_vehicles": args.n, "episodes_per_iter": args.episodes_per_iter,
+        "rounds": args.rounds, "p_cav": args.p_cav, "p_chv": args.p_chv, "p_av": args.p_av,
+        "p_hv": args.p_hv, "random_penetration": args.random_penetration, "l_max": args.l_max,
+        "comm_range_m": args.comm_range, "lr": args.lr, "gamma": args.gamma,
+        "gae_lambda": args.gae_lambda, "clip_coef": args.clip, "vf_coef": args.vf_coef,
+        "ent_coef": args.ent_coef, "update_epochs": args.update_epochs,
+        "minibatches": args.minibatches, "hidden": args.hidden, "threads": args.threads,
+    }
+    out = mod.train(mod.Args(**{k: v for k, v in given.items() if k in fields}))
+    print(f"trained: {out}/policy.safetensors (+ policy.json), log {out}/progress.csv, "
+          f"curves {out}/curves.png")
+    if args.export:
+        from platoonctl.policy.drl import paths
+
+        dst_w, dst_j = paths(args.export)
+        dst_w.parent.mkdir(parents=True, exist_ok=True)
+        src_w, src_j = paths(Path(out) / "policy")
+        shutil.copyfile(src_w, dst_w)
+        shutil.copyfile(src_j, dst_j)
+        print(f"exported: {dst_w} + {dst_j.name}")
+    return 0

@@ -1,0 +1,178 @@
+"""Trained DRL policy files: numpy inference of the shared actor (no torch at runtime).
+
+A policy is two files with one stem:
+
+* ``<stem>.safetensors``: the actor MLP, tensors ``layers.<i>.weight`` (out, in) and
+  ``layers.<i>.bias`` (out,), float32, ReLU between layers, sigmoid on the single output
+  (P(join));
+* ``<stem>.json``: the sidecar: ``format``, ``obs_version`` (must equal
+  ``platoonctl.core.observation.OBS_VERSION``), ``obs_dim``, ``hidden`` sizes, the training
+  args, the git sha and evaluation figures.
+
+``act`` is deterministic: join iff P(join) > 0.5 (i.e. the logit is > 0).  Any unreadable,
+corrupted, mismatched or other-version file raises PolicyError (CLI: one line, exit 2).
+"""
+
+from __future__ import annotations
+
+import json
+import os
+import tempfile
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+from numpy.typing import NDArray
+
+from platoonctl.core.observation import OBS_DIM, OBS_VERSION
+from platoonctl.core.topology import Scheme
+from platoonctl.errors import PolicyError
+
+FORMAT = "platoonctl-drl-actor"
+FORMAT_VERSION = 1
+
+
+@dataclass(frozen=True)
+class DRLPolicy:
+    """Shared actor MLP.  ``weights[i]`` is (out, in), ``biases[i]`` (out,)."""
+
+    weights: tuple[NDArray[np.float32], ...]
+    biases: tuple[NDArray[np.float32], ...]
+    meta: dict[str, Any] = field(default_factory=dict)
+    name: str = "drl"
+    scheme: Scheme = Scheme.PS2  # the DRL acts under the hybrid (PS2) topology rules
+
+    def __post_init__(self) -> None:
+        check_shapes(self.weights, self.biases)
+
+    def logits(self, obs: NDArray) -> NDArray[np.float32]:
+        x = np.asarray(obs, dtype=np.float32)
+        if x.ndim != 2 or x.shape[1] != OBS_DIM:
+            raise ValueError(f"obs: expected shape (n, {OBS_DIM}), got {x.shape}")
+        last = len(self.weights) - 1
+        for i, (w, b) in enumerate(zip(self.weights, self.biases, strict=True)):
+            x = x @ w.T + b
+            if i < last:
+                np.maximum(x, 0.0, out=x)
+        return x[:, 0]
+
+    def prob(self, obs: NDArray) -> NDArray[np.float32]:
+        """P(join) of each row."""
+        z = self.logits(obs)
+        return (1.0 / (1.0 + np.exp(-z))).astype(np.float32)
+
+    def act(self, obs: NDArray) -> NDArray[np.int8]:
+        """Deterministic action: 1 iff P(join) > 0.5."""
+        return (self.logits(obs) > 0).astype(np.int8)
+
+
+def check_shapes(weights: tuple[NDArray, ...], biases: tuple[NDArray, ...]) -> None:
+    if not weights or len(weights) != len(biases):
+        raise PolicyError("policy: need matching, non-empty weight and bias lists")
+    n_in = OBS_DIM
+    for i, (w, b) in enumerate(zip(weights, biases, strict=True)):
+        if w.ndim != 2 or w.shape[1] != n_in or b.shape != (w.shape[0],):
+            raise PolicyError(
+                f"policy: layer {i}: weight {w.shape} / bias {b.shape} do not fit input {n_in}"
+            )
+        n_in = w.shape[0]
+    if n_in != 1:
+        raise PolicyError(f"policy: the last layer must have 1 output (P(join)), has {n_in}")
+
+
+def paths(path: str | Path) -> tuple[Path, Path]:
+    """(weights, sidecar) for a path given as either file or the common stem."""
+    p = Path(path)
+    stem = p.with_suffix("") if p.suffix in (".safetensors", ".json") else p
+    return stem.with_suffix(".safetensors"), stem.with_suffix(".json")
+
+
+def _atomic_write(path: Path, data: bytes) -> None:
+    fd, tmp = tempfile.mkstemp(dir=path.parent, prefix=f".{path.name}.", suffix=".tmp")
+    try:
+        with os.fdopen(fd, "wb") as f:
+            f.write(data)
+        os.replace(tmp, path)
+    except BaseException:
+        Path(tmp).unlink(missing_ok=True)
+        raise
+
+
+def save_policy(
+    path: str | Path, weights: list[NDArray], biases: list[NDArray], meta: dict[str, Any]
+) -> Path:
+    """Write ``<stem>.safetensors`` + ``<stem>.json`` atomically; returns the weights path."""
+    from safetensors.numpy import save
+
+    w = tuple(np.ascontiguousarray(x, dtype=np.float32) for x in weights)
+    b = tuple(np.ascontiguousarray(x, dtype=np.float32) for x in biases)
+    check_shapes(w, b)
+    wpath, jpath = paths(path)
+    wpath.parent.mkdir(parents=True, exist_ok=True)
+    tensors = {f"layers.{i}.weight": x for i, x in enumerate(w)}
+    tensors |= {f"layers.{i}.bias": x for i, x in enumerate(b)}
+    side = {
+        "format": FORMAT,
+        "format_version": FORMAT_VERSION,
+        "obs_version": OBS_VERSION,
+        "obs_dim": OBS_DIM,
+        "hidden": [int(x.shape[0]) for x in w[:-1]],
+        "activation": "relu",
+        "output": "sigmoid P(join); act = P(join) > 0.5",
+        "weights_file": wpath.name,
+        **meta,
+    }
+    _atomic_write(wpath, save(tensors, metadata={"format": FORMAT}))
+    _atomic_write(jpath, (json.dumps(side, indent=2, default=str) + "\n").encode())
+    return wpath
+
+
+def update_sidecar(path: str | Path, key: str, value: Any) -> None:
+    """Set one top-level key of a policy's JSON sidecar (e.g. evaluation figures)."""
+    _, jpath = paths(path)
+    side = json.loads(jpath.read_text())
+    side[key] = value
+    _atomic_write(jpath, (json.dumps(side, indent=2, default=str) + "\n").encode())
+
+
+def load_policy(path: str | Path) -> DRLPolicy:
+    """Load a policy (path to the .safetensors, the .json or their stem)."""
+    wpath, jpath = paths(path)
+    try:
+        side = json.loads(jpath.read_text())
+    except FileNotFoundError:
+        raise PolicyError(f"policy: {jpath}: sidecar JSON not found") from None
+    except (OSError, UnicodeDecodeError, json.JSONDecodeError) as exc:
+        raise PolicyError(f"policy: {jpath}: unreadable sidecar ({exc})") from None
+    if not isinstance(side, dict) or side.get("format") != FORMAT:
+        raise PolicyError(f"policy: {jpath}: not a platoonctl DRL policy (format != {FORMAT})")
+    if side.get("obs_version") != OBS_VERSION:
+        raise PolicyError(
+            f"policy: {jpath}: observation version {side.get('obs_version')!r}, "
+            f"this platoonctl builds version {OBS_VERSION}"
+        )
+    if side.get("obs_dim") != OBS_DIM:
+        raise PolicyError(f"policy: {jpath}: obs_dim {side.get('obs_dim')!r} != {OBS_DIM}")
+    try:
+        from safetensors.numpy import load
+
+        tensors = load(wpath.read_bytes())
+    except FileNotFoundError:
+        raise PolicyError(f"policy: {wpath}: weights file not found") from None
+    except Exception as exc:  # safetensors raises its own error types on corruption
+        raise PolicyError(f"policy: {wpath}: corrupted weights ({exc})") from None
+    n = len(side.get("hidden", [])) + 1
+    try:
+        w = tuple(tensors[f"layers.{i}.weight"].astype(np.float32) for i in range(n))
+        b = tuple(tensors[f"layers.{i}.bias"].astype(np.float32) for i in range(n))
+    except KeyError as exc:
+        raise PolicyError(f"policy: {wpath}: missing tensor {exc}") from None
+    if len(tensors) != 2 * n:
+        raise PolicyError(f"policy: {wpath}: {len(tensors)} tensors, sidecar describes {2 * n}")
+    if [int(x.shape[0]) for x in w[:-1]] != list(side["hidden"]):
+        raise PolicyError(f"policy: {wpath}: layer sizes do not match the sidecar's hidden")
+    for x in (*w, *b):
+        if not np.isfinite(x).all():
+            raise PolicyError(f"policy: {wpath}: non-finite weights")
+    return DRLPolicy(w, b, side)

@@ -1,0 +1,195 @@
+"""Utilities shared by the trainers (PPO now; IPPO and MADDPG later).  Side effects: files.
+
+* ``atomic_torch_save`` / ``load_checkpoint``: checkpoints written to a temp file in the same
+  folder and ``os.replace``d, loaded with ``weights_only=True``;
+* ``CsvLog``: one row per iteration, flushed at once, truncated to the checkpoint on resume;
+* ``plot_curves``: the paper's Figs. 3-4 as one 6-panel PNG (moving average over 20 rows);
+* ``rng_state`` / ``set_rng_state``: np.random.Generator state through JSON (its 128-bit ints
+  do not pass torch's weights-only unpickler);
+* ``git_sha``, ``env_config_from``: metadata and the Args -> EnvConfig mapping.
+"""
+
+from __future__ import annotations
+
+import csv
+import json
+import os
+import subprocess
+import tempfile
+from collections.abc import Sequence
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+#: columns of the per-iteration log, in order (trainers may log a superset)
+LOG_FIELDS: tuple[str, ...] = (
+    "iteration",
+    "episodes",
+    "agent_decisions",
+    "wall_s",
+    "reward",
+    "r_capacity",
+    "r_stability",
+    "r_penalty",
+    "penalty_rate",
+    "capacity",
+    "capacity_base",
+    "gh",
+    "gh_base",
+    "mean_size",
+    "mean_size_base",
+    "max_size",
+    "max_size_base",
+    "n_platoons",
+    "n_platoons_base",
+    "join_rate",
+    "episode_return",
+    "entropy",
+    "policy_loss",
+    "value_loss",
+    "approx_kl",
+    "clip_frac",
+)
+
+
+def atomic_torch_save(obj: Any, path: Path) -> None:
+    import torch
+
+    path.parent.mkdir(parents=True, exist_ok=True)
+    fd, tmp = tempfile.mkstemp(dir=path.parent, prefix=f".{path.name}.", suffix=".tmp")
+    os.close(fd)
+    try:
+        torch.save(obj, tmp)
+        os.replace(tmp, path)
+    except BaseException:
+        Path(tmp).unlink(missing_ok=True)
+        raise
+
+
+def load_checkpoint(path: Path) -> dict[str, Any]:
+    import torch
+
+    return torch.load(path, map_location="cpu", weights_only=True)
+
+
+def rng_state(rng: np.random.Generator) -> str:
+    return json.dumps(rng.bit_generator.state)
+
+
+def set_rng_state(rng: np.random.Generator, state: str) -> None:
+    rng.bit_generator.state = json.loads(state)
+
+
+class CsvLog:
+    """Append-only CSV, one flushed row per call.  ``keep`` rows survive a resume."""
+
+    def __init__(self, path: Path, fields: Sequence[str], keep: int | None = None) -> None:
+        self.path = path
+        self.fields = list(fields)
+        rows: list[dict[str, str]] = []
+        if keep is not None and path.exists():
+            with path.open(newline="") as f:
+                rows = [r for r in csv.DictReader(f) if int(r["iteration"]) < keep]
+        tmp = path.with_suffix(".csv.tmp")
+        with tmp.open("w", newline="") as f:
+            w = csv.DictWriter(f, self.fields, extrasaction="ignore")
+            w.writeheader()
+            w.writerows(rows)
+        os.replace(tmp, path)
+        self._f = path.open("a", newline="")
+        self._w = csv.DictWriter(self._f, self.fields, extrasaction="ignore")
+
+    def write(self, row: dict[str, Any]) -> None:
+        self._w.writerow({k: _fmt(v) for k, v in row.items()})
+        self._f.flush()
+
+    def close(self) -> None:
+        self._f.close()
+
+
+def _fmt(v: Any) -> Any:
+    if isinstance(v, float | np.floating):
+        return f"{float(v):.10g}"
+    return v
+
+
+def read_log(path: Path) -> dict[str, np.ndarray]:
+    with path.open(newline="") as f:
+        rows = list(csv.DictReader(f))
+    if not rows:
+        return {}
+    return {k: np.array([float(r[k]) if r[k] != "" else np.nan for r in rows]) for k in rows[0]}
+
+
+def moving_average(x: np.ndarray, window: int = 20) -> np.ndarray:
+    out = np.empty_like(x, dtype=np.float64)
+    c = np.cumsum(np.insert(x.astype(np.float64), 0, 0.0))
+    for i in range(len(x)):
+        lo = max(0, i + 1 - window)
+        out[i] = (c[i + 1] - c[lo]) / (i + 1 - lo)
+    return out
+
+
+PANELS = (
+    ("reward", None, "reward [%-points vs PS2]"),
+    ("capacity", "capacity_base", "lane capacity [veh/h]"),
+    ("gh", "gh_base", "G_h [-]"),
+    ("mean_size", "mean_size_base", "average platoon size"),
+    ("max_size", "max_size_base", "maximum platoon size"),
+    ("n_platoons", "n_platoons_base", "number of platoons"),
+)
+
+
+def plot_curves(csv_path: Path, png_path: Path, title: str = "") -> Path:
+    """6-panel training curves (Figs. 3-4): raw (light), moving average, PS2 reference."""
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    log = read_log(csv_path)
+    fig, axes = plt.subplots(2, 3, figsize=(13, 6.5))
+    if log:
+        x = log["episodes"]
+        for ax, (key, base, label) in zip(axes.flat, PANELS, strict=True):
+            ax.plot(x, log[key], color="C0", alpha=0.3, lw=0.8)
+            ax.plot(x, moving_average(log[key]), color="C0", lw=1.6, label="DRL (MA 20)")
+            ref = np.zeros_like(x) if base is None else log[base]
+            ax.plot(x, moving_average(ref), color="C3", ls="--", lw=1.2, label="PS2")
+            ax.set_xlabel("episodes")
+            ax.set_ylabel(label)
+            ax.grid(alpha=0.3)
+        axes.flat[0].legend(loc="lower right")
+    fig.suptitle(title)
+    fig.tight_layout()
+    png_path.parent.mkdir(parents=True, exist_ok=True)
+    tmp = png_path.with_suffix(".tmp.png")
+    fig.savefig(tmp, dpi=110)
+    plt.close(fig)
+    os.replace(tmp, png_path)
+    return png_path
+
+
+def git_sha(cwd: Path | None = None) -> str:
+    try:
+        out = subprocess.run(
+            ["git", "rev-parse", "HEAD"], cwd=cwd or Path(__file__).parent,
+            capture_output=True, text=True, timeout=5, check=False,
+        )
+        sha = out.stdout.strip()
+        dirty = subprocess.run(
+            ["git", "status", "--porcelain", "--untracked-files=no"],
+            cwd=cwd or Path(__file__).parent, capture_output=True, text=True, timeout=5,
+            check=False,
+        ).stdout.strip()
+        return (sha + ("-dirty" if dirty else "")) or "unknown"
+    except (OSError, subprocess.SubprocessError):
+        return "unknown"
+
+
+def atomic_write_text(path: Path, text: str) -> None:
+    path.parent.mkdir(parents=True, exist_ok=True)
+    tmp = path.with_suffix(path.suffix + ".tmp")
+    tmp.write_text(text)
+    os.replace(tmp, path)

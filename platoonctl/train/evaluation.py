@@ -1,0 +1,110 @@
+"""Evaluation of join policies on the analytic model (pure numpy; no torch).
+
+``rollout_policy`` runs a policy's own decision rounds as in training: round 0 observes the
+empty topology (no platoons), each next round observes the topology of the round before; the
+result is the topology of the final round.  ``scheme_metrics`` gives PS1 / PS2 / any fixed
+actions.  ``evaluate_sequences`` puts DRL, PS2, PS1 and (when importable) the oracle side by
+side, every metric per sequence, rewards against PS2 on the same sequence.
+"""
+
+from __future__ import annotations
+
+import importlib
+from collections.abc import Callable
+from dataclasses import dataclass
+
+import numpy as np
+from numpy.typing import NDArray
+
+from platoonctl.core.metrics import MetricConfig, RewardConfig, reward_terms
+from platoonctl.core.observation import build_observations
+from platoonctl.core.topology import Scheme, Topology, TopologyConfig, build_topology
+from platoonctl.core.types import IS_CONNECTED
+from platoonctl.train.env import topology_metrics
+
+METRICS = ("reward", "r_capacity", "r_stability", "r_penalty", "capacity", "gh",
+           "mean_size", "max_size", "n_platoons")
+
+ActFn = Callable[[NDArray[np.float32]], NDArray[np.integer]]
+
+
+@dataclass(frozen=True)
+class EvalSetting:
+    v_ref: float = 20.0
+    rounds: int = 4
+    topology: TopologyConfig = TopologyConfig()
+    reward: RewardConfig = RewardConfig()
+
+    def __post_init__(self) -> None:
+        if int(self.rounds) != self.rounds or self.rounds < 1:
+            raise ValueError(f"rounds: must be an integer >= 1, got {self.rounds!r}")
+        MetricConfig(self.v_ref)
+
+
+def rollout_policy(act: ActFn, types: NDArray, s: EvalSetting) -> tuple[Topology, NDArray]:
+    """Final-round topology and actions (E, N) of a policy acting for K rounds."""
+    t = np.asarray(types, dtype=np.int8)
+    t = t[None] if t.ndim == 1 else t
+    mask = IS_CONNECTED[t]
+    cfg = TopologyConfig(Scheme.PS2, s.topology.l_max, s.topology.comm_range_m,
+                         s.topology.bridging)
+    a = np.zeros(t.shape, dtype=np.int8)
+    topo = build_topology(t, a, cfg, v_ref=s.v_ref)
+    for _ in range(s.rounds):
+        obs = build_observations(t, topo.z, topo.headway_s)
+        a = np.zeros(t.shape, dtype=np.int8)
+        a[mask] = np.asarray(act(obs[mask]), dtype=np.int8)
+        topo = build_topology(t, a, cfg, v_ref=s.v_ref)
+    return topo, a
+
+
+def metrics_of(topo: Topology, base: dict[str, NDArray] | None, s: EvalSetting) -> dict[str, NDArray]:
+    m = topology_metrics(topo, MetricConfig(s.v_ref))
+    out = {"capacity": m.capacity, "gh": m.gh, "mean_size": m.mean_size,
+           "max_size": m.max_size.astype(float), "n_platoons": m.n_platoons.astype(float)}
+    b = out if base is None else base
+    rt = reward_terms(m.capacity, m.gh, b["capacity"], b["gh"], s.reward)
+    out |= {"reward": rt.reward, "r_capacity": rt.r_capacity, "r_stability": rt.r_stability,
+            "r_penalty": rt.r_penalty}
+    return out
+
+
+def scheme_metrics(types: NDArray, scheme: str, s: EvalSetting,
+                   base: dict[str, NDArray] | None = None) -> dict[str, NDArray]:
+    cfg = TopologyConfig(Scheme(scheme), s.topology.l_max, s.topology.comm_range_m,
+                         s.topology.bridging)
+    return metrics_of(build_topology(types, None, cfg, v_ref=s.v_ref), base, s)
+
+
+def oracle_available() -> bool:
+    try:
+        mod = importlib.import_module("platoonctl.core.oracle")
+    except ImportError:
+        return False
+    return hasattr(mod, "solve_oracle")
+
+
+def oracle_metrics(types: NDArray, s: EvalSetting, base: dict[str, NDArray]) -> dict[str, NDArray]:
+    """The exact optimum of the episode reward per sequence (platoonctl.core.oracle)."""
+    from platoonctl.core.oracle import solve_oracle  # type: ignore[import-not-found]
+
+    cfg = TopologyConfig(Scheme.PS2, s.topology.l_max, s.topology.comm_range_m,
+                         s.topology.bridging)
+    actions = np.zeros(types.shape, dtype=np.int8)
+    for i in range(types.shape[0]):
+        res = solve_oracle(types[i], cfg, MetricConfig(s.v_ref), s.reward)
+        actions[i] = np.asarray(res.actions, dtype=np.int8).reshape(-1)
+    return metrics_of(build_topology(types, actions, cfg, v_ref=s.v_ref), base, s)
+
+
+def evaluate_sequences(types: NDArray, policies: dict[str, ActFn], s: EvalSetting,
+                       with_oracle: bool = True) -> dict[str, dict[str, NDArray]]:
+    """{method: {metric: (E,) per-sequence values}} for PS2, PS1, each policy, oracle."""
+    t = np.asarray(types, dtype=np.int8)
+    ps2 = scheme_metrics(t, "ps2", s)
+    out = {"ps2": ps2, "ps1": scheme_metrics(t, "ps1", s, ps2)}
+    for name, act in policies.items():
+        out[name] = metrics_of(rollout_policy(act, t, s)[0], ps2, s)
+    if with_oracle and oracle_available():
+        out["oracle"] = oracle_metrics(t, s, ps2)
+    return out

@@ -1,0 +1,349 @@
+"""PPO with centralized training and decentralized execution (CTDE), CleanRL style, one file.
+
+* Agents: every C vehicle of every episode; one shared actor (parameter sharing).
+* Actor: MLP over the 11-dim local observation, ReLU, sigmoid output = P(join).
+* Critic (training only): per-agent embedding (Linear + ReLU), mean-pooled over the C agents of an
+  episode, concatenated with round / K, MLP -> V(s) for that episode and round.
+* The reward is global and shared, so the advantage of an (episode, round) from GAE over the
+  K rounds applies to every agent's action in it; losses average over agent samples.
+* Seeding: the env's np.random.Generator and one torch.Generator (init, sampling, minibatch
+  permutations); no global RNG.  ``torch.set_num_threads(args.threads)`` (default 2).
+* Outputs in ``args.out``: ``args.json``, ``progress.csv`` (one row per iteration),
+  ``curves.png``, ``checkpoint.pt`` (atomic), ``policy.safetensors`` + ``policy.json``.
+  ``resume=True`` continues from ``checkpoint.pt`` bit for bit; Ctrl-C writes a checkpoint.
+
+Call ``train(Args(...))`` in-process (tests) or ``platoonctl train`` (CLI).
+"""
+
+from __future__ import annotations
+
+import copy
+import dataclasses
+import json
+import time
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+import torch
+from torch import nn
+
+from platoonctl.core.metrics import RewardConfig
+from platoonctl.core.observation import OBS_DIM, OBS_VERSION
+from platoonctl.core.sampling import Penetration
+from platoonctl.core.topology import TopologyConfig
+from platoonctl.train import common
+from platoonctl.train.env import EnvConfig, TopoVecEnv
+
+
+@dataclass(frozen=True)
+class Args:
+    """PPO-CTDE settings; defaults = the paper's Table 4 where it gives one."""
+
+    out: str = "runs/ppo"  # output folder
+    seed: int = 1  # seeds the env sequences, network init and action sampling
+    iterations: int = 300  # PPO iterations (each = episodes_per_iter episodes of K rounds)
+    time_budget_s: float = 0.0  # stop after this much training wall time [s]; 0 = no limit
+    # --- environment (SPEC §6-7)
+    n_vehicles: int = 1000  # N vehicles per sequence
+    episodes_per_iter: int = 32  # E episodes rolled out per iteration
+    rounds: int = 4  # K decision rounds per episode
+    p_cav: float = 0.25
+    p_chv: float = 0.25
+    p_av: float = 0.25
+    p_hv: float = 0.25
+    random_penetration: bool = False  # P_CAV = P_CHV ~ U[0, 0.5] per episode
+    v_ref: float = 20.0  # reference speed v_e [m/s]
+    l_max: int | None = None  # maximum platoon size; None = unbounded
+    comm_range_m: float = 300.0  # V2V range [m]
+    bridging: str = "table2"
+    # --- PPO (Table 4)
+    gamma: float = 0.99
+    gae_lambda: float = 0.95
+    lr: float = 3e-4
+    clip_coef: float = 0.2
+    vf_coef: float = 0.5  # c1
+    ent_coef: float = 0.01  # c2
+    update_epochs: int = 4
+    minibatches: int = 4  # minibatches of (episode, round) units per epoch
+    max_grad_norm: float = 0.5
+    norm_adv: bool = True
+    hidden: int = 32  # width of the actor's two hidden layers
+    critic_hidden: int = 64  # width of the critic's agent embedding and value head
+    # --- infrastructure
+    threads: int = 2  # torch.set_num_threads
+    checkpoint_every: int = 10  # iterations between checkpoints
+    resume: bool = False
+    progress: bool = True  # tqdm bar
+    plot: bool = True  # write curves.png at the end
+
+    def __post_init__(self) -> None:
+        positive = ("iterations", "n_vehicles", "episodes_per_iter", "rounds", "update_epochs",
+                    "minibatches", "hidden", "critic_hidden", "threads", "checkpoint_every")
+        for k in positive:
+            if int(getattr(self, k)) < 1:
+                raise ValueError(f"{k}: must be >= 1, got {getattr(self, k)!r}")
+        for k in ("gamma", "gae_lambda"):
+            if not 0.0 <= getattr(self, k) <= 1.0:
+                raise ValueError(f"{k}: must be in [0, 1], got {getattr(self, k)!r}")
+        for k in ("lr", "clip_coef"):
+            if not getattr(self, k) > 0:
+                raise ValueError(f"{k}: must be > 0, got {getattr(self, k)!r}")
+        if self.time_budget_s < 0:
+            raise ValueError(f"time_budget_s: must be >= 0, got {self.time_budget_s!r}")
+        self.env_config()  # validates the env fields
+
+    def env_config(self) -> EnvConfig:
+        return EnvConfig(
+            n_episodes=self.episodes_per_iter,
+            n_vehicles=self.n_vehicles,
+            rounds=self.rounds,
+            penetration=Penetration(self.p_cav, self.p_chv, self.p_av, self.p_hv),
+            random_penetration=self.random_penetration,
+            v_ref=self.v_ref,
+            topology=TopologyConfig("ps2", self.l_max, self.comm_range_m, self.bridging),
+            reward=RewardConfig(),
+        )
+
+
+# ============================================================================ networks
+def mlp(sizes: list[int], gen: torch.Generator, out_std: float) -> nn.Sequential:
+    """Linear/ReLU stack, orthogonal init (CleanRL) drawn from ``gen``."""
+    layers: list[nn.Module] = []
+    for i in range(len(sizes) - 1):
+        lin = nn.Linear(sizes[i], sizes[i + 1])
+        last = i == len(sizes) - 2
+        nn.init.orthogonal_(lin.weight, out_std if last else float(np.sqrt(2)), generator=gen)
+        nn.init.zeros_(lin.bias)
+        layers.append(lin)
+        if not last:
+            layers.append(nn.ReLU())
+    return nn.Sequential(*layers)
+
+
+class Actor(nn.Module):
+    """o_i (11) -> logit of P(join); shared by all agents, runs decentralized."""
+
+    def __init__(self, hidden: int, gen: torch.Generator) -> None:
+        super().__init__()
+        self.net = mlp([OBS_DIM, hidden, hidden, 1], gen, 0.01)
+
+    def forward(self, x: torch.Tensor) -> torch.Tensor:
+        return self.net(x).squeeze(-1)
+
+    def numpy_layers(self) -> tuple[list[np.ndarray], list[np.ndarray]]:
+        lins = [m for m in self.net if isinstance(m, nn.Linear)]
+        return (
+            [m.weight.detach().numpy().copy() for m in lins],
+            [m.bias.detach().numpy().copy() for m in lins],
+        )
+
+
+class Critic(nn.Module):
+    """Centralized V(s): mean over an episode's agents of phi(o_i), with round / K -> value."""
+
+    def __init__(self, hidden: int, gen: torch.Generator) -> None:
+        super().__init__()
+        # one layer per agent: the embedding runs on every agent sample, the head once per unit
+        self.embed = mlp([OBS_DIM, hidden], gen, float(np.sqrt(2)))
+        self.head = mlp([hidden + 1, hidden, 1], gen, 1.0)
+
+    def forward(self, x: torch.Tensor, unit: torch.Tensor, n_units: int,
+                round_frac: torch.Tensor) -> torch.Tensor:
+        """x (M, 11) agent observations, unit (M,) in [0, n_units): their (episode, round)."""
+        e = torch.relu(self.embed(x))
+        pooled = torch.zeros(n_units, e.shape[1]).index_add_(0, unit, e)
+        cnt = torch.zeros(n_units).index_add_(0, unit, torch.ones_like(unit, dtype=torch.float32))
+        pooled = pooled / cnt.clamp(min=1.0)[:, None]
+        return self.head(torch.cat([pooled, round_frac[:, None]], dim=1)).squeeze(-1)
+
+
+# ============================================================================ GAE
+def gae(rewards: np.ndarray, values: np.ndarray, dones: np.ndarray, last_value: np.ndarray,
+        gamma: float, lam: float) -> tuple[np.ndarray, np.ndarray]:
+    """Advantages and returns; arrays (T, E); dones[t] = episode ended after step t."""
+    T = rewards.shape[0]
+    adv = np.zeros_like(rewards)
+    last = np.zeros(rewards.shape[1:])
+    for t in reversed(range(T)):
+        nxt = last_value if t == T - 1 else values[t + 1]
+        nonterm = 1.0 - dones[t]
+        delta = rewards[t] + gamma * nxt * nonterm - values[t]
+        last = delta + gamma * lam * nonterm * last
+        adv[t] = last
+    return adv, adv + values
+
+
+# ============================================================================ training
+def train(args: Args) -> Path:
+    out = Path(args.out)
+    out.mkdir(parents=True, exist_ok=True)
+    torch.set_num_threads(args.threads)
+    cfg = args.env_config()
+    env = TopoVecEnv(cfg, seed=args.seed)
+    gen = torch.Generator().manual_seed(args.seed)
+    actor, critic = Actor(args.hidden, gen), Critic(args.critic_hidden, gen)
+    params = list(actor.parameters()) + list(critic.parameters())
+    opt = torch.optim.Adam(params, lr=args.lr, eps=1e-5)
+    start, wall = 0, 0.0
+    ckpt_path = out / "checkpoint.pt"
+    if args.resume and ckpt_path.exists():
+        ck = common.load_checkpoint(ckpt_path)
+        actor.load_state_dict(ck["actor"])
+        critic.load_state_dict(ck["critic"])
+        opt.load_state_dict(ck["opt"])
+        gen.set_state(ck["torch_gen"])
+        common.set_rng_state(env.rng, ck["np_rng"])
+        start, wall = int(ck["iteration"]), float(ck["wall_s"])
+    common.atomic_write_text(out / "args.json", json.dumps(dataclasses.asdict(args), indent=2))
+    log = common.CsvLog(out / "progress.csv", common.LOG_FIELDS, keep=start)
+
+    def snapshot(iteration: int, wall_s: float) -> dict[str, Any]:
+        return {
+            "actor": copy.deepcopy(actor.state_dict()), "critic": copy.deepcopy(critic.state_dict()),
+            "opt": copy.deepcopy(opt.state_dict()), "torch_gen": gen.get_state(),
+            "np_rng": common.rng_state(env.rng), "iteration": iteration, "wall_s": wall_s,
+        }
+
+    bar = None
+    if args.progress:
+        from tqdm import tqdm
+
+        bar = tqdm(total=args.iterations, initial=start, desc="ppo", unit="it")
+    last = snapshot(start, wall)
+    it = start
+    try:
+        while it < args.iterations:
+            if args.time_budget_s and wall >= args.time_budget_s:
+                break
+            t0 = time.perf_counter()
+            row = iteration(args, env, actor, critic, opt, gen)
+            wall += time.perf_counter() - t0
+            it += 1
+            row |= {"iteration": it - 1, "episodes": it * args.episodes_per_iter, "wall_s": wall}
+            log.write(row)
+            last = snapshot(it, wall)
+            if it % args.checkpoint_every == 0 or it == args.iterations:
+                common.atomic_torch_save(last, ckpt_path)
+            if bar is not None:
+                bar.update(1)
+                bar.set_postfix(reward=f"{row['reward']:.2f}", cap=f"{row['r_capacity']:.2f}%",
+                                gh=f"{row['gh']:.3f}")
+    except KeyboardInterrupt:
+        common.atomic_torch_save(last, ckpt_path)  # the last completed iteration
+        raise
+    finally:
+        if bar is not None:
+            bar.close()
+        log.close()
+    common.atomic_torch_save(last, ckpt_path)
+    export(actor, args, out / "policy", {"iterations": it, "wall_s": wall})
+    if args.plot:
+        common.plot_curves(out / "progress.csv", out / "curves.png",
+                           f"PPO-CTDE, v_e = {args.v_ref} m/s, N = {args.n_vehicles}")
+    return out
+
+
+def export(actor: Actor, args: Args, stem: Path, extra: dict[str, Any]) -> Path:
+    from platoonctl.policy.drl import save_policy
+
+    w, b = actor.numpy_layers()
+    meta = {
+        "algo": "ppo-ctde",
+        "training_args": dataclasses.asdict(args),
+        "training": extra,
+        "git_sha": common.git_sha(),
+        "obs_version_trained": OBS_VERSION,
+    }
+    return save_policy(stem, w, b, meta)
+
+
+def iteration(args: Args, env: TopoVecEnv, actor: Actor, critic: Critic,
+              opt: torch.optim.Optimizer, gen: torch.Generator) -> dict[str, float]:
+    """One rollout of E episodes x K rounds, then PPO epochs; returns the log row."""
+    E, K = args.episodes_per_iter, args.rounds
+    # ---------------------------------------------------------------- rollout
+    obs, _ = env.reset()
+    xs, units, acts, logps = [], [], [], []
+    values = np.zeros((K, E))
+    rewards = np.zeros((K, E))
+    dones = np.zeros((K, E))
+    infos: list[dict[str, np.ndarray]] = []
+    for k in range(K):
+        mask = env.agent_mask
+        ep = np.nonzero(mask)[0]
+        x = torch.from_numpy(obs[mask])
+        u = torch.from_numpy(ep + k * E)
+        with torch.no_grad():
+            logit = actor(x)
+            p = torch.sigmoid(logit)
+            a = (torch.rand(p.shape, generator=gen) < p).float()
+            logp = -nn.functional.binary_cross_entropy_with_logits(logit, a, reduction="none")
+            v = critic(x, torch.from_numpy(ep), E, torch.full((E,), k / K))
+        full = np.zeros(mask.shape, dtype=np.int8)
+        full[mask] = a.numpy().astype(np.int8)
+        obs, r, term, trunc, info = env.step(full)
+        xs.append(x)
+        units.append(u)
+        acts.append(a)
+        logps.append(logp)
+        values[k], rewards[k], dones[k] = v.numpy(), r, (term | trunc)
+        infos.append(info)
+    adv, ret = gae(rewards, values, dones, np.zeros(E), args.gamma, args.gae_lambda)
+    X, U, A, LP = torch.cat(xs), torch.cat(units), torch.cat(acts), torch.cat(logps)
+    adv_u = torch.from_numpy(adv.reshape(-1)).float()  # unit index = k * E + e
+    ret_u = torch.from_numpy(ret.reshape(-1)).float()
+    if args.norm_adv:
+        adv_u = (adv_u - adv_u.mean()) / (adv_u.std() + 1e-8)
+    round_frac = torch.arange(K * E).div(E, rounding_mode="floor").float() / K
+    # ---------------------------------------------------------------- update
+    n_units = K * E
+    mb = max(1, n_units // args.minibatches)
+    stats = {"policy_loss": [], "value_loss": [], "entropy": [], "approx_kl": [], "clip_frac": []}
+    order = torch.argsort(U)  # agents sorted by unit: a unit's agents are contiguous
+    Xs, Us, As, LPs = X[order], U[order], A[order], LP[order]
+    bounds = torch.searchsorted(Us, torch.arange(n_units + 1))
+    for _ in range(args.update_epochs):
+        perm = torch.randperm(n_units, generator=gen)
+        for s in range(0, n_units, mb):
+            sel_units = perm[s : s + mb]
+            idx = torch.cat([torch.arange(bounds[j], bounds[j + 1]) for j in sel_units.tolist()])
+            local = torch.empty(n_units, dtype=torch.long)
+            local[sel_units] = torch.arange(len(sel_units))
+            x, uu, a, lp_old = Xs[idx], Us[idx], As[idx], LPs[idx]
+            logit = actor(x)
+            lp = -nn.functional.binary_cross_entropy_with_logits(logit, a, reduction="none")
+            ratio = torch.exp(lp - lp_old)
+            adv_a = adv_u[uu]
+            pg = torch.max(-adv_a * ratio,
+                           -adv_a * ratio.clamp(1 - args.clip_coef, 1 + args.clip_coef)).mean()
+            p = torch.sigmoid(logit)
+            ent = nn.functional.binary_cross_entropy_with_logits(logit, p, reduction="none").mean()
+            v = critic(x, local[uu], len(sel_units), round_frac[sel_units])
+            v_loss = 0.5 * ((v - ret_u[sel_units]) ** 2).mean()
+            loss = pg - args.ent_coef * ent + args.vf_coef * v_loss
+            opt.zero_grad()
+            loss.backward()
+            # clipped separately: the critic's gradient (rewards of order 100 when penalised)
+            # would otherwise dominate the joint norm and starve the actor
+            nn.utils.clip_grad_norm_(actor.parameters(), args.max_grad_norm)
+            nn.utils.clip_grad_norm_(critic.parameters(), args.max_grad_norm)
+            opt.step()
+            with torch.no_grad():
+                stats["policy_loss"].append(float(pg))
+                stats["value_loss"].append(float(v_loss))
+                stats["entropy"].append(float(ent))
+                stats["approx_kl"].append(float(((ratio - 1) - (lp - lp_old)).mean()))
+                stats["clip_frac"].append(float(((ratio - 1).abs() > args.clip_coef).float().mean()))
+    # ---------------------------------------------------------------- log row (final round)
+    fin = infos[-1]
+    row: dict[str, float] = {k: float(np.mean(fin[k])) for k in (
+        "reward", "r_capacity", "r_stability", "r_penalty", "capacity", "capacity_base", "gh",
+        "gh_base", "mean_size", "mean_size_base", "max_size", "max_size_base", "n_platoons",
+        "n_platoons_base", "join_rate")}
+    row["penalty_rate"] = float(np.mean(fin["r_penalty"] < 0))
+    row["episode_return"] = float(rewards.sum(axis=0).mean())
+    row["agent_decisions"] = float(len(X))
+    row |= {k: float(np.mean(v)) for k, v in stats.items()}
+    return row
