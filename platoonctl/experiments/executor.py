@@ -189,6 +189,9 @@ def run_tasks(
     )
 
     def done(task: Task, res: dict[str, Any], elapsed: float) -> None:
+        # round-trip through the cache's JSON form: a fresh result is then exactly what a
+        # rerun loads (key order, lists for tuples, floats), so outputs do not depend on caching
+        res = json.loads(canonical_json(res))
         if cdir is not None:
             store(cdir, task, res, elapsed)
         results[task.key] = (res, elapsed)

@@ -56,6 +56,7 @@ PANELS = (
     ("n_platoons", "number of platoons [-]"),
 )
 TASK_FN = "platoonctl.experiments.generalization:run_chunk"
+POLICY_ORDER = ("drl", "ps2", "ps1", "oracle")
 
 
 @dataclass(frozen=True)
@@ -226,7 +227,11 @@ def collect(results: list[dict[str, Any]]) -> Any:
         start = cols["trial"][0]
         frames.setdefault(start, {}).update(cols)
     df = pd.concat([pd.DataFrame(frames[s]) for s in sorted(frames)], ignore_index=True)
-    return df
+    pols = [c.split(".")[0] for c in df.columns if "." in c]
+    order = ["trial", "p_cav"] + [
+        f"{p}.{m}" for p in dict.fromkeys(q for q in POLICY_ORDER if q in pols) for m in METRICS
+    ]
+    return df[order]
 
 
 def binned(df: Any, policies: tuple[str, ...], bins: int, p_max: float) -> Any:

@@ -20,7 +20,7 @@ from platoonctl.experiments.executor import ExecOptions
 EXPERIMENTS = ("generalization", "sensitivity", "disturbance")
 #: --quick sizes: seconds, not minutes (used by the tests)
 QUICK = {
-    "trials": 200, "chunk": 50, "n_veh": 1000,
+    "trials": 100, "chunk": 50, "n_veh": 300,
     "v_values": (18.0, 20.0, 21.0, 22.0), "l_values": (2, 10, None), "sequences": 5,
     "penetrations": (0.1,), "end_margin_s": 40.0, "train_sequences": 20,
 }
@@ -45,6 +45,7 @@ def run_all(args: argparse.Namespace, opts: ExecOptions) -> Path:
                                      str(pfile) if pfile else None)
         cfg = G.GeneralizationConfig(
             trials=QUICK["trials"] if q else 10_000, chunk=QUICK["chunk"] if q else 250,
+            n_veh=QUICK["n_veh"] if q else 1000,
             seed=args.seed, policies=kept, policy_file=str(pfile) if "drl" in kept else None,
         )
         t0 = time.perf_counter()
@@ -59,7 +60,7 @@ def run_all(args: argparse.Namespace, opts: ExecOptions) -> Path:
                                    policy_file=str(pfile) if "drl" in kept else None)
         if q:
             scfg = replace(scfg, v_values=QUICK["v_values"], l_values=QUICK["l_values"],
-                           sequences=QUICK["sequences"])
+                           sequences=QUICK["sequences"], n_veh=QUICK["n_veh"])
         t0 = time.perf_counter()
         S.run(scfg, out, replace(opts, desc="sensitivity"), n)
         wall["sensitivity"] = time.perf_counter() - t0
@@ -95,7 +96,8 @@ def run_all(args: argparse.Namespace, opts: ExecOptions) -> Path:
     write_json(out / "all_summary.json", {"quick": q, "wall_s": wall, "notes": notes})
     t0 = time.perf_counter()
     R.run_training_eval(out, args.policy, replace(opts, desc="training eval"),
-                        sequences=QUICK["train_sequences"] if q else 200, seed=args.seed)
+                        sequences=QUICK["train_sequences"] if q else 200, seed=args.seed,
+                        n_veh=QUICK["n_veh"] if q else 1000)
     path = R.write_report(out, policy=args.policy, run_eval=False,
                           wall={**wall, "report": time.perf_counter() - t0,
                                 "all": time.perf_counter() - t_all})
