@@ -10,9 +10,10 @@ The run is written to ``<dir>.partial`` and renamed when complete, so an interru
 no directory that looks finished.
 
 Peak values are maxima over t >= disturbance start.  % change of A vs B = (A - B) / B x 100
-(negative = A lower, i.e. a reduction).  Recovery time: from the disturbance start until the
-last time any vehicle's speed deviates from v_e by more than ``recovery_tol`` [m/s] (the run's
-``dev_max`` column); None when the run ends before that (not recovered within the window).
+(negative = A lower, i.e. a reduction).  Peaks, recovery time (all vehicles back within a
+tolerance of v_e for a hold time, from the disturbance start; None = not within the run),
+collisions and emergency brakings are taken from the run's summary.json (``platoonctl run``);
+the local ``peaks``/``recovery_time`` are fallbacks for run directories without those fields.
 """
 
 from __future__ import annotations
@@ -23,7 +24,7 @@ import json
 import os
 import shutil
 import time
-from dataclasses import dataclass, field
+from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
@@ -76,6 +77,7 @@ PEAKS = (
     ("co2_mg_s_mean", "peak average CO2 [mg/s]", -1.2, None),
     ("nox_mg_s_mean", "peak average NOx [mg/s]", -7.1, -2.1),
 )
+HEAT_BEFORE_S = 30.0  # heatmaps start this long before the disturbance [s]
 PAPER_PS1_RECOVERY_S = {0.1: 300.0, 0.2: 265.0, 0.3: 240.0, 0.4: 190.0}
 
 
@@ -92,7 +94,8 @@ class DisturbanceConfig:
     v_ref: float = 20.0  # [m/s]
     recovery_tol: float = 0.1  # [m/s]
     plot_dt_s: float = 1.0  # resolution of the plotted series and heatmaps [s]
-    extra_args: tuple[str, ...] = field(default_factory=tuple)  # passed to platoonctl run
+    # passed to platoonctl run; FCD at 1 s keeps fcd.xml small (the plots use speeds.parquet)
+    extra_args: tuple[str, ...] = ("--fcd-period", "1")
 
     def __post_init__(self) -> None:
         for d in self.dynamics:
@@ -185,18 +188,12 @@ def pct(a: float, b: float) -> float:
 # --------------------------------------------------------------------------- task
 
 
-def _find_count(summary: dict[str, Any], *words: str) -> int | None:
-    """The first integer field whose key contains all ``words`` (summary.json layout may vary)."""
-    stack: list[dict[str, Any]] = [summary]
-    while stack:
-        d = stack.pop(0)
-        for k, v in d.items():
-            if isinstance(v, dict):
-                stack.append(v)
-            elif all(w in k.lower() for w in words) and isinstance(v, int | float):
-                if not isinstance(v, bool):
-                    return int(v)
-    return None
+def _count(summary: dict[str, Any], key: str) -> int | None:
+    """summary[key]["count"] (SUMO branch layout) or summary[key] when it is a number."""
+    v = summary.get(key)
+    if isinstance(v, dict):
+        v = v.get("count")
+    return int(v) if isinstance(v, int | float) and not isinstance(v, bool) else None
 
 
 def read_timeseries(run_dir: Path) -> dict[str, NDArray]:
@@ -241,14 +238,29 @@ def analyse_run(run_dir: Path, cfg: dict[str, Any]) -> dict[str, Any]:
             "t": np.round(htr, 3).tolist(), "n_veh": len(ids),
             "speed": np.where(np.isfinite(hsp), np.round(hsp, 3), np.nan).tolist(),
         }
-    rec = recovery_time(t, ts["dev_max"], t0, cfg["recovery_tol"]) if "dev_max" in ts else None
+    # the run's own summary.json is the source of truth (SUMO branch: summary_version 1);
+    # the local computations are fallbacks for run directories without those fields
+    dist = summ.get("disturbance") or {}
+    t0 = float(dist.get("start_s", t0))
+    rec_d = summ.get("recovery") or {}
+    if "time_s" in rec_d:
+        rec = rec_d["time_s"]
+        rec_def = rec_d.get("definition", "")
+    else:
+        rec = recovery_time(t, ts["dev_max"], t0, cfg["recovery_tol"]) if "dev_max" in ts else None
+        rec_def = f"max |v - v_e| <= {cfg['recovery_tol']} m/s until the end of the run"
+    pk = peaks(ts, t0)
+    for k, v in (summ.get("peaks_after_disturbance") or {}).items():
+        if k in pk and isinstance(v, int | float):
+            pk[k] = float(v)
     return {
         "t_dist": t0,
-        "peaks": peaks(ts, t0),
+        "peaks": pk,
         "recovery_s": rec,
+        "recovery_definition": rec_def,
         "window_s": float(t[-1] - t0) if t.size else 0.0,
-        "collisions": _find_count(summ, "collision"),
-        "emergency_brakings": _find_count(summ, "emergency"),
+        "collisions": _count(summ, "collisions"),
+        "emergency_brakings": _count(summ, "emergency_brakings"),
         "min_gap_m": float(np.nanmin(ts["gap_min"])) if "gap_min" in ts else None,
         "series": series,
         "heatmap": heat,
@@ -272,6 +284,12 @@ def run_one(cfg: dict[str, Any]) -> dict[str, Any]:
         shutil.rmtree(final, ignore_errors=True)
         os.replace(part, final)
     sim_s = time.perf_counter() - t0
+    summ = final / "summary.json"
+    if summ.exists() and json.loads(summ.read_text()).get("complete") is False:
+        # an incomplete run must not be cached as a result: move it aside and fail the task
+        shutil.rmtree(final.with_name(final.name + ".incomplete"), ignore_errors=True)
+        os.replace(final, final.with_name(final.name + ".incomplete"))
+        raise RuntimeError(f"SUMO run {final.name} did not complete (see its summary.json)")
     out = analyse_run(final, cfg)
     out["sim_wall_s"] = sim_s
     out["run_dir"] = str(final)
@@ -449,9 +467,19 @@ def plot_heatmaps(sub: dict, cfg: DisturbanceConfig, path: Path, tag: str) -> Pa
     pens, pols = cfg.penetrations, cfg.policies
     fig, axes = plt.subplots(len(pens), len(pols), figsize=(4.2 * len(pols), 2.9 * len(pens)),
                              squeeze=False, sharex=True, sharey=True)
+    def window(r: dict[str, Any]) -> tuple[NDArray, NDArray]:
+        """The heatmap from HEAT_BEFORE_S before the disturbance on: (t, speed (veh, t))."""
+        h = r["heatmap"]
+        if not h.get("speed"):
+            return np.empty(0), np.empty((0, 0))
+        t = np.asarray(h["t"], dtype=np.float64)
+        sp = np.asarray(h["speed"], dtype=np.float64).T
+        keep = t >= (r.get("t_dist") or t[0]) - HEAT_BEFORE_S
+        return t[keep], sp[:, keep]
+
     vmin, vmax = np.inf, -np.inf
     for r in sub.values():
-        s = np.asarray(r["heatmap"].get("speed", []), dtype=np.float64)
+        _, s = window(r)
         if s.size and np.isfinite(s).any():
             vmin, vmax = min(vmin, np.nanmin(s)), max(vmax, np.nanmax(s))
     if not np.isfinite(vmin):
@@ -460,10 +488,8 @@ def plot_heatmaps(sub: dict, cfg: DisturbanceConfig, path: Path, tag: str) -> Pa
     for i, p in enumerate(pens):
         for j, s in enumerate(pols):
             ax = axes[i, j]
-            h = sub[(p, s)]["heatmap"]
-            if h.get("speed"):
-                t = np.asarray(h["t"])
-                sp = np.asarray(h["speed"], dtype=np.float64).T  # (vehicle, time)
+            t, sp = window(sub[(p, s)])  # sp: (vehicle, time)
+            if t.size:
                 im = ax.imshow(sp, aspect="auto", origin="upper", cmap="jet_r", vmin=vmin,
                                vmax=vmax, extent=(t[0], t[-1], sp.shape[0] - 0.5, -0.5),
                                interpolation="nearest")
@@ -478,7 +504,7 @@ def plot_heatmaps(sub: dict, cfg: DisturbanceConfig, path: Path, tag: str) -> Pa
     if im is not None:
         cb = fig.colorbar(im, ax=axes, shrink=0.8, pad=0.01)
         cb.set_label("speed [m/s]")
-    fig.suptitle(f"Velocity response to the leader's braking ({tag} dynamics)")
+    fig.suptitle(f"Velocity response to the leader's braking ({tag} dynamics)", y=1.0 + 0.03 / len(pens))
     return save_fig(fig, path)
 
 
@@ -503,8 +529,8 @@ def plot_series(sub: dict, cfg: DisturbanceConfig, col: str, label: str, path: P
             t_dist = t_dist or _t_dist(r)
         if t_dist is not None:
             ax.axvline(t_dist, color="gray", lw=0.8, ls=":")
-            lo = max(t_dist - 30.0, float(np.min(t)) if len(t) else t_dist)
-            ax.set_xlim(lo, None)
+            lo = max(t_dist - HEAT_BEFORE_S, float(np.min(t)) if len(t) else t_dist)
+            ax.set_xlim(lo, float(np.max(t)) if len(t) else None)
         ax.set_title(f"P_CAV = {p:g}")
         ax.set_xlabel("time [s]")
         ax.set_ylabel(label)
@@ -539,7 +565,9 @@ def plot_events(sub: dict, cfg: DisturbanceConfig, path: Path, tag: str) -> Path
             win = [sub[(p, s)]["window_s"] for p in pens]
             y = np.array([np.nan if v is None else v for v in vals], dtype=np.float64)
             xs = x + (j - (len(pols) - 1) / 2) * w
-            ax.bar(xs, np.nan_to_num(y), w, color=COLORS[s], label=LABELS[s])
+            bars = ax.bar(xs, np.nan_to_num(y), w, color=COLORS[s], label=LABELS[s])
+            if key != "recovery_s":
+                ax.bar_label(bars, labels=[_f0(v) for v in y], fontsize=7)
             for xi, yi, wi in zip(xs, y, win, strict=True):
                 if np.isnan(yi):  # not recovered / not reported: hatch up to the window
                     h = wi if key == "recovery_s" else 0.0
@@ -549,17 +577,25 @@ def plot_events(sub: dict, cfg: DisturbanceConfig, path: Path, tag: str) -> Path
         if key == "recovery_s":
             pr = [PAPER_PS1_RECOVERY_S.get(round(p, 2), np.nan) for p in pens]
             ax.plot(x, pr, "k*", ms=10, label="paper PS1")
+        if key != "recovery_s":
+            top = max([1.0] + [float(sub[(p, s)][key] or 0) for p in pens for s in pols])
+            ax.set_ylim(0, top * 1.25)
         ax.set_xticks(x, [f"{p:g}" for p in pens])
         ax.set_xlabel("P_CAV = P_CHV [-]")
         ax.set_ylabel(label)
         ax.grid(alpha=0.3, axis="y")
         ax.legend(fontsize=8)
+    defn = next(iter(sub.values())).get("recovery_definition", "")
     fig.suptitle(
-        f"Recovery (max |v - v_e| <= {cfg.recovery_tol} m/s; hatched: not recovered within the "
-        f"run), collisions and emergency brakings ({tag} dynamics)"
+        f"Recovery time ({defn}; hatched: not recovered within the run),\n"
+        f"collisions and emergency brakings ({tag} dynamics)"
     )
     fig.tight_layout()
     return save_fig(fig, path)
+
+
+def _f0(v: float) -> str:
+    return "n/a" if not np.isfinite(v) else f"{v:.0f}"
 
 
 # --------------------------------------------------------------------------- CLI glue

@@ -139,9 +139,14 @@ def _run_sumo(
     out = Path(out_dir)
     argv = [
         "run", str(scenario), "--policy", policy, "--dynamics", dynamics, "--seed", str(seed),
-        "--out", str(out), *extra_args,
+        "--out", str(out), "--no-progress", *extra_args,
     ]
-    rc = main(argv)
+    import contextlib
+
+    out.mkdir(parents=True, exist_ok=True)
+    # the run's printed summary goes to a file in its run dir, not into the progress bars
+    with (out / "run_stdout.log").open("w") as log, contextlib.redirect_stdout(log):
+        rc = main(argv)
     if rc != 0:
-        raise RuntimeError(f"platoonctl {' '.join(argv)} exited with {rc}")
+        raise RuntimeError(f"platoonctl {' '.join(argv)} exited with {rc} (see {out}/sumo.log)")
     return out
