@@ -55,6 +55,7 @@ PANELS = (
     ("max_size", "max platoon size [veh]"),
     ("n_platoons", "number of platoons [-]"),
 )
+LOG_PANELS = ("mean_size", "max_size")
 TASK_FN = "platoonctl.experiments.generalization:run_chunk"
 POLICY_ORDER = ("drl", "ps2", "ps1", "oracle")
 
@@ -150,22 +151,25 @@ def evaluate_policies(
 
 def run_chunk(cfg: dict[str, Any]) -> dict[str, Any]:
     """Executor task: trials [start, start+count) -> columns of the trial table (lists)."""
-    t0 = time.perf_counter()
+    t0, c0 = time.perf_counter(), time.process_time()
     p, types = sample_trials(cfg["seed"], cfg["start"], cfg["count"], cfg["n_veh"], cfg["p_max"])
-    t_sample = time.perf_counter() - t0
+    t_sample, c_sample = time.perf_counter() - t0, time.process_time() - c0
     topo = TopologyConfig(**cfg["topology"])
     rew = RewardConfig(**cfg["reward"])
     cols: dict[str, Any] = {
         "trial": list(range(cfg["start"], cfg["start"] + cfg["count"])), "p_cav": p.tolist(),
     }
     timing = {"sample": t_sample}
+    cpu = {"sample": c_sample}
     for pol in cfg["policies"]:
-        t1 = time.perf_counter()
+        t1, c1 = time.perf_counter(), time.process_time()
         res = evaluate_policies(types, [pol], topo, cfg["v_ref"], rew, cfg.get("policy_file"))
         for k, v in res[pol].items():
             cols[f"{pol}.{k}"] = np.asarray(v, dtype=np.float64).tolist()
         timing[pol] = time.perf_counter() - t1
-    return {"columns": cols, "timing_s": timing}
+        cpu[pol] = time.process_time() - c1
+    # wall and CPU seconds of the task's parts (CPU: what an unloaded core would need)
+    return {"columns": cols, "timing_s": timing, "cpu_s": cpu}
 
 
 # --------------------------------------------------------------------------- shell
@@ -286,12 +290,24 @@ def plot(bdf: Any, policies: tuple[str, ...], path: Path, title: str) -> Path:
             ax.plot(x, mu, STYLES[pol], color=COLORS[pol], label=LABELS[pol], lw=1.8)
             ax.fill_between(x, mu - sd, mu + sd, color=COLORS[pol], alpha=0.15, lw=0)
         ax.set_xlabel("P_CAV = P_CHV [-]")
-        ax.set_ylabel(label)
+        ax.set_ylabel(label + (" (log)" if m in LOG_PANELS else ""))
+        if m in LOG_PANELS:  # unbounded PS2 platoons grow to hundreds near P_CAV = 0.5
+            ax.set_yscale("symlog", linthresh=1.0)
+            ax.set_ylim(bottom=0)
         ax.grid(alpha=0.3)
     axes[0, 0].legend(title="strategy (mean ± sd)", fontsize=9)
     fig.suptitle(title)
     fig.tight_layout()
     return save_fig(fig, path)
+
+
+def _loadavg() -> float | None:
+    try:
+        import os
+
+        return os.getloadavg()[0]
+    except OSError:
+        return None
 
 
 def run(
@@ -316,10 +332,13 @@ def run(
     )
     # compute seconds per policy, summed over tasks (from each task's own timer)
     per_policy: dict[str, float] = {}
+    cpu_policy: dict[str, float] = {}
     for t, r in zip(tasks, rep.results, strict=True):
         pol = t.config["policies"][0]
-        per_policy[pol] = per_policy.get(pol, 0.0) + float(r["timing_s"].get(pol, 0.0))
-        per_policy["sample"] = per_policy.get("sample", 0.0) + float(r["timing_s"]["sample"])
+        for acc, key in ((per_policy, "timing_s"), (cpu_policy, "cpu_s")):
+            d = r.get(key, {})
+            acc[pol] = acc.get(pol, 0.0) + float(d.get(pol, 0.0))
+            acc["sample"] = acc.get("sample", 0.0) + float(d.get("sample", 0.0))
     summary = {
         "experiment": "generalization",
         "config": cfg,
@@ -330,6 +349,8 @@ def run(
         },
         "wall_s": {"tasks": wall_tasks, "total": time.perf_counter() - t0},
         "compute_s_by_policy": per_policy,
+        "cpu_s_by_policy": cpu_policy,
+        "load_avg_1min": _loadavg(),
         "headline": headline(df, cfg.policies),
         "environment": environment(),
         "files": {

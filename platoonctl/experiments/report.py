@@ -192,10 +192,14 @@ def section_generalization(out: Path) -> str:
     )]
     for n in s.get("notes", []):
         lines.append(f"> note: {n}\n")
-    cps = s.get("compute_s_by_policy", {})
+    cps = s.get("cpu_s_by_policy") or {}
     if cps:
-        lines.append("Compute time summed over tasks [s]: " + ", ".join(
-            f"{k} {v:.1f}" for k, v in cps.items()) + ".\n")
+        tot = sum(cps.values())
+        lines.append(
+            f"CPU time summed over tasks: {tot:.1f} s (" + ", ".join(
+                f"{k} {v:.1f} s" for k, v in cps.items()) + f"), i.e. {tot / 2:.1f} s of wall "
+            "time on 2 unloaded cores; the 1-min load average during the run was "
+            f"{_f(s.get('load_avg_1min'), '.1f')}.\n")
     rows = []
     for ref in ("ps2", "ps1"):
         k = f"gh_gain_drl_vs_{ref}_pct"

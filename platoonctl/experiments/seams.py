@@ -3,7 +3,7 @@
 Every experiment reaches the DRL policy, the oracle and the SUMO co-simulation only through the
 functions here, one each, so that a change in those APIs is fixed in one place:
 
-- ``_drl_actions``  -> ``platoonctl.train`` rollout + ``platoonctl.policy.drl.load_policy`` (branch drl)
+- ``_drl_actions``  -> ``platoonctl.train.evaluation.rollout_policy`` + ``platoonctl.policy.drl.load_policy`` (branch drl)
 - ``_oracle``       -> ``platoonctl.core.oracle.solve_oracle``                           (branch oracle)
 - ``_run_sumo``     -> the ``platoonctl run`` command                                     (branch sumo)
 
@@ -25,7 +25,8 @@ from numpy.typing import NDArray
 from platoonctl.core import MetricConfig, RewardConfig, TopologyConfig
 
 _TARGETS: dict[str, tuple[tuple[str, str], ...]] = {
-    "drl": (("platoonctl.policy.drl", "load_policy"), ("platoonctl.train.env", "TopoVecEnv")),
+    "drl": (("platoonctl.policy.drl", "load_policy"),
+            ("platoonctl.train.evaluation", "rollout_policy")),
     "oracle": (("platoonctl.core.oracle", "solve_oracle"),),
     "sumo": (("platoonctl.commands.run", "register"), ("platoonctl.sumo.adapter", "__name__")),
 }
@@ -56,13 +57,13 @@ def _load_policy(path: str, mtime_ns: int) -> Any:
 
 
 def policy_rounds(policy: Any) -> int:
-    """Decision rounds K the policy was trained with (its sidecar), else the env default."""
-    from platoonctl.train.env import EnvConfig
-
+    """Decision rounds K the policy was trained with (sidecar ``training_args.rounds``)."""
     meta = getattr(policy, "meta", {}) or {}
-    for d in (meta, meta.get("env", {}), meta.get("env_config", {}), meta.get("args", {})):
+    for d in (meta.get("training_args", {}), meta, meta.get("env", {})):
         if isinstance(d, dict) and isinstance(d.get("rounds"), int) and d["rounds"] >= 1:
             return int(d["rounds"])
+    from platoonctl.train.env import EnvConfig
+
     return EnvConfig().rounds
 
 
@@ -71,28 +72,18 @@ def _drl_actions(
 ) -> NDArray[np.int8]:
     """(E, N) types -> (E, N) 0/1 join actions of the DRL policy in its last decision round.
 
-    SEAM (branch drl): the policy acts in K rounds from an empty topology, each round seeing
-    the topology of the round before.  The rounds are stepped by the training env itself
-    (``platoonctl.train.env.TopoVecEnv``: ``reset(types=...)``, ``step(actions)``), so
-    evaluation and training cannot drift apart; the agents are the env's ``agent_mask``.
+    SEAM (branch drl): ``platoonctl.train.evaluation.rollout_policy(act, types, EvalSetting)``
+    runs the policy's K rounds as in training (round 0 sees no platoons, each next round the
+    topology of the round before) and returns (final topology, final actions); K comes from
+    the policy's sidecar, so evaluation and training cannot drift apart.
     """
-    from platoonctl.train.env import EnvConfig, TopoVecEnv
+    from platoonctl.train.evaluation import EvalSetting, rollout_policy
 
     p = Path(policy_path)
     policy = _load_policy(str(p), p.stat().st_mtime_ns)
-    t = np.asarray(types, dtype=np.int8)
-    E, N = t.shape
-    env = TopoVecEnv(EnvConfig(
-        n_episodes=E, n_vehicles=N, rounds=policy_rounds(policy), v_ref=v_ref, topology=topo_cfg,
-    ))
-    obs, _ = env.reset(types=t)
-    act = np.zeros((E, N), dtype=np.int8)
-    for _ in range(env.cfg.rounds):
-        act = np.zeros((E, N), dtype=np.int8)
-        m = env.agent_mask
-        act[m] = policy.act(obs[m])
-        obs, *_ = env.step(act)
-    return act
+    setting = EvalSetting(v_ref=v_ref, rounds=policy_rounds(policy), topology=topo_cfg)
+    _, act = rollout_policy(policy.act, np.asarray(types, dtype=np.int8), setting)
+    return np.asarray(act, dtype=np.int8)
 
 
 # --------------------------------------------------------------------------- oracle (branch oracle)
