@@ -170,6 +170,8 @@ def section_training(out: Path) -> str:
     side = s.get("policy_sidecar") or {}
     if side:
         keep = {k: v for k, v in side.items() if not isinstance(v, dict | list)}
+        tr = side.get("training") if isinstance(side.get("training"), dict) else {}
+        keep |= {f"training.{k}": v for k, v in tr.items() if not isinstance(v, dict | list)}
         lines.append("\nPolicy sidecar: " + ", ".join(f"{k} = {v}" for k, v in keep.items()
                                                    if k not in ("format", "weights_file")) + "\n")
     return "\n".join(lines)
@@ -300,6 +302,13 @@ def section_sensitivity(out: Path) -> str:
     if rows:
         lines.append(_table(["strategy", "reward at v_e = 20 [%]", "best reward [%]",
                              "at v_e [m/s]"], rows))
+    roots = h.get("v_e_where_ps2_gh_equals_paper")
+    if roots is not None:
+        lines.append(
+            "\nv_e at which our PS2 G_h equals the paper's -2.15: "
+            + (", ".join(f"{r:.3f} m/s" for r in roots) if roots else "none in [15, 25] m/s")
+            + " (the paper does not state v_e; see docs/oracle.md for the full v_e study).\n"
+        )
     lines.append("\n" + _img(out, "sensitivity/fig_sensitivity.png", "sensitivity"))
     return "\n".join(lines)
 

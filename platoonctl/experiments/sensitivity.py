@@ -16,6 +16,7 @@ from typing import Any
 import numpy as np
 
 from platoonctl.core import MetricConfig, Penetration, RewardConfig, TopologyConfig, sample_types
+from platoonctl.experiments import seams
 from platoonctl.experiments.common import (
     COLORS,
     LABELS,
@@ -35,6 +36,7 @@ from platoonctl.experiments.executor import ExecOptions, Task, run_tasks
 from platoonctl.experiments.generalization import evaluate_policies, resolve_policies
 
 TASK_FN = "platoonctl.experiments.sensitivity:run_point"
+PAPER_PS2_GH = -2.15  # the paper's PS2 G_h at 25 % of each type (SPEC §7)
 QUANTITIES = (
     ("gh", "G_h [-]"),
     ("capacity", "lane capacity C [veh/h]"),
@@ -175,13 +177,19 @@ def run(
         rows.append({"axis": axis, "v_e": v, "l_max": np.nan if lm is None else lm, **r})
     df = pd.DataFrame(rows)
     write_csv(df, sdir / "points.csv")
+    head = headline(df, cfg.policies)
+    # where does PS2's G_h equal the paper's -2.15?  (the paper does not state v_e)
+    types = sample_types(np.random.default_rng(cfg.seed), cfg.sequences, cfg.n_veh, Penetration())
+    roots = seams._ve_for_ps2_gh(types, PAPER_PS2_GH, TopologyConfig())
+    if roots is not None:
+        head["v_e_where_ps2_gh_equals_paper"] = roots
     plot(df, cfg.policies, sdir / "fig_sensitivity.png", cfg)
     summary = {
         "experiment": "sensitivity", "config": cfg, "notes": notes or [],
         "executor": {"workers": opts.n_workers(), "ray": opts.ray_address, "tasks": len(items),
                      "cached": rep.n_cached, "computed": rep.n_computed},
         "wall_s": {"total": time.perf_counter() - t0},
-        "headline": headline(df, cfg.policies),
+        "headline": head,
         "environment": environment(),
         "files": {"points": "points.csv", "figure": "fig_sensitivity.png"},
     }
