@@ -7,7 +7,7 @@ Side by side in one run, median of --repeats timings, for N vehicles per sample:
   rates   ``vtmicro_rates`` (the shipped form: one (2P, 16) @ (16, N) monomial product)
   sample  ``sample_metrics`` (TTCI, speed SD, VT-Micro, aggregates) per sample
 
-    PYTHONPATH=$PWD python tools/bench_metrics.py [--n 100 1000] [--repeats 5]
+    PYTHONPATH=$PWD python tools/bench_metrics.py [--n 100 1000 200000] [--repeats 5]
 """
 
 from __future__ import annotations
@@ -77,14 +77,21 @@ def timeit(variants: dict, calls: dict, repeats: int) -> dict[str, float]:
 
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawTextHelpFormatter)
-    ap.add_argument("--n", type=int, nargs="+", default=[100, 1000], help="vehicles per sample")
+    ap.add_argument(
+        "--n",
+        type=int,
+        nargs="+",
+        default=[100, 1000, 200_000],
+        help="vehicles per call (200 000 = a chunk of 2000 samples x 100 vehicles; the naive "
+        "loop is skipped above 10 000)",
+    )
     ap.add_argument("--repeats", type=int, default=5, help="timings per variant (median taken)")
     args = ap.parse_args()
     rng = np.random.default_rng(0)
     default_model()  # parse the JSON outside the timings
     cols = ("naive", "npsum", "horner", "rates", "sample")
     head = " ".join(f"{c + ' [us]':>12}" for c in cols)
-    print(f"{'N':>6} {head} {'naive/rates':>12} {'npsum/rates':>12} {'horner/rates':>13}")
+    print(f"{'N':>7} {head} {'naive/rates':>12} {'npsum/rates':>12} {'horner/rates':>13}")
     for n in args.n:
         v = rng.uniform(0, 33, n)
         a = rng.uniform(-3, 3, n)
@@ -99,14 +106,17 @@ def main() -> None:
             "rates": (vtmicro_rates, (v, a)),
             "sample": (sample_metrics, (pos, v, a)),
         }
+        if n > 10_000:  # the Python loop would take minutes
+            del variants["naive"]
         n_calls = {k: _calibrate(fn, fargs) for k, (fn, fargs) in variants.items()}
         t = timeit(variants, n_calls, args.repeats)
+        t.setdefault("naive", float("nan"))
         row = " ".join(f"{t[c] * 1e6:>12.1f}" for c in cols)
         ratios = (
             f"{t['naive'] / t['rates']:>12.1f} {t['npsum'] / t['rates']:>12.1f} "
             f"{t['horner'] / t['rates']:>13.1f}"
         )
-        print(f"{n:>6} {row} {ratios}")
+        print(f"{n:>7} {row} {ratios}")
 
 
 if __name__ == "__main__":

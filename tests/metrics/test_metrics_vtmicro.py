@@ -113,3 +113,16 @@ def test_bad_envelope_and_file(tmp_path) -> None:
     bad.write_text(json.dumps({"fuel": {"L": [[0]], "M": [[0]]}}))
     with pytest.raises(ValueError, match="fuel"):
         load_vtmicro(bad)
+
+
+def test_blocks_do_not_change_results() -> None:
+    from platoonctl.metrics.vtmicro import BLOCK
+
+    rng = np.random.default_rng(2)
+    n = 2 * BLOCK + 5
+    v, a = rng.uniform(0, 33, n), rng.uniform(-2, 3, n)
+    whole = vtmicro_rates(v, a)["nox_mg_s"]
+    pieces = np.concatenate(
+        [vtmicro_rates(v[i : i + 7], a[i : i + 7])["nox_mg_s"] for i in range(0, n, 7)]
+    )
+    np.testing.assert_allclose(whole, pieces, rtol=1e-13)
