@@ -110,7 +110,7 @@ def run_gui(
                     proc=proc,
                     waitBetweenRetries=0.25,
                 )
-        except (FatalTraCIError, OSError) as exc:
+        except (FatalTraCIError, TraCIException, OSError) as exc:
             proc.poll()
             raise PlatoonctlError(
                 f"sumo-gui did not start: {_log_tail(log) or exc} (log: {log})"
@@ -148,10 +148,12 @@ def run_gui(
                 conn.simulationStep()  # the screenshot is written during the next step
                 break
         ok = True
-    except FatalTraCIError:
+    except (FatalTraCIError, OSError):  # the socket closed: sumo-gui ended
         if screenshot is not None or proc.poll() not in (0, None):
             raise PlatoonctlError(f"sumo-gui stopped: {_log_tail(log)} (log: {log})") from None
         ok = True  # the user closed the window: a normal end of an interactive replay
+    except TraCIException as exc:
+        raise PlatoonctlError(f"sumo-gui refused a command: {exc} (log: {log})") from None
     finally:
         if conn is not None:
             try:

@@ -213,6 +213,22 @@ def test_bad_options(run_params: Path, tmp_path: Path, capsys: pytest.CaptureFix
     assert "outside" in err
 
 
+@needs_x
+def test_failing_gui_binary(
+    run_params: Path, tmp_path: Path, capsys: pytest.CaptureFixture
+) -> None:
+    fake = tmp_path / "sumo-gui"
+    fake.write_text('#!/bin/sh\necho "Error: cannot open display" >&2\nexit 1\n')
+    fake.chmod(0o755)
+    err = _one_line_error(
+        capsys,
+        main(["replay", str(run_params), "--screenshot", str(tmp_path / "s.png"),
+              "--gui-binary", str(fake), "--out-dir", str(tmp_path / "replay")]),
+    )  # fmt: skip
+    assert "sumo-gui did not start" in err and "cannot open display" in err
+    assert not (tmp_path / "s.png").exists()
+
+
 def test_no_display_without_screenshot(
     run_params: Path, monkeypatch: pytest.MonkeyPatch, capsys: pytest.CaptureFixture
 ) -> None:
