@@ -214,6 +214,23 @@ def test_bad_options(run_params: Path, tmp_path: Path, capsys: pytest.CaptureFix
 
 
 @needs_x
+def test_screenshot_from_gzipped_fcd(
+    run_patterns: Path, tmp_path: Path, capsys: pytest.CaptureFixture
+) -> None:
+    import gzip
+
+    run = tmp_path / "run"
+    shutil.copytree(run_patterns, run, ignore=shutil.ignore_patterns("replay", "fcd.xml"))
+    with open(run_patterns / "fcd.xml", "rb") as src, gzip.open(run / "fcd.xml.gz", "wb") as dst:
+        shutil.copyfileobj(src, dst)
+    png = tmp_path / "gz.png"
+    assert main(["replay", str(run), "--screenshot", str(png), "--gui-binary", GUI]) == 0
+    last = float(read_fcd(run_patterns / "fcd.xml").times[-1])
+    assert f"t = {last:g} s" in capsys.readouterr().out  # default: the last FCD time
+    assert png.stat().st_size > 0
+
+
+@needs_x
 def test_failing_gui_binary(
     run_params: Path, tmp_path: Path, capsys: pytest.CaptureFixture
 ) -> None:
