@@ -213,6 +213,39 @@ def test_bad_options(run_params: Path, tmp_path: Path, capsys: pytest.CaptureFix
     assert "outside" in err
 
 
+@needs_x
+def test_screenshot_from_gzipped_fcd(
+    run_patterns: Path, tmp_path: Path, capsys: pytest.CaptureFixture
+) -> None:
+    import gzip
+
+    run = tmp_path / "run"
+    shutil.copytree(run_patterns, run, ignore=shutil.ignore_patterns("replay", "fcd.xml"))
+    with open(run_patterns / "fcd.xml", "rb") as src, gzip.open(run / "fcd.xml.gz", "wb") as dst:
+        shutil.copyfileobj(src, dst)
+    png = tmp_path / "gz.png"
+    assert main(["replay", str(run), "--screenshot", str(png), "--gui-binary", GUI]) == 0
+    last = float(read_fcd(run_patterns / "fcd.xml").times[-1])
+    assert f"t = {last:g} s" in capsys.readouterr().out  # default: the last FCD time
+    assert png.stat().st_size > 0
+
+
+@needs_x
+def test_failing_gui_binary(
+    run_params: Path, tmp_path: Path, capsys: pytest.CaptureFixture
+) -> None:
+    fake = tmp_path / "sumo-gui"
+    fake.write_text('#!/bin/sh\necho "Error: cannot open display" >&2\nexit 1\n')
+    fake.chmod(0o755)
+    err = _one_line_error(
+        capsys,
+        main(["replay", str(run_params), "--screenshot", str(tmp_path / "s.png"),
+              "--gui-binary", str(fake), "--out-dir", str(tmp_path / "replay")]),
+    )  # fmt: skip
+    assert "sumo-gui did not start" in err and "cannot open display" in err
+    assert not (tmp_path / "s.png").exists()
+
+
 def test_no_display_without_screenshot(
     run_params: Path, monkeypatch: pytest.MonkeyPatch, capsys: pytest.CaptureFixture
 ) -> None:
