@@ -77,23 +77,20 @@ def vtmicro_matrix(speed_mps: NDArray[np.float64], accel_mps2: NDArray[np.float6
 
 def _matrix(speed_mps: NDArray[np.float64], accel_mps2: NDArray[np.float64]
             ) -> NDArray[np.float64]:
-    a_mps2 = np.clip(np.asarray(accel_mps2, dtype=np.float64).ravel(), *ACCEL_CLAMP_MPS2)
-    v = np.clip(np.asarray(speed_mps, dtype=np.float64).ravel(),
-                SPEED_CLAMP_KMH[0] / 3.6, SPEED_CLAMP_KMH[1] / 3.6) * 3.6
+    a_mps2 = np.clip(accel_mps2, *ACCEL_CLAMP_MPS2)
+    v = np.clip(speed_mps, SPEED_CLAMP_KMH[0] / 3.6, SPEED_CLAMP_KMH[1] / 3.6) * 3.6
     a = a_mps2 * 3.6
     pos = a_mps2 >= 0  # L regime; M for decelerations
     out = np.empty((v.size, len(OUTPUTS)))
-    all_pos = bool(pos.all())
-    if all_pos:
-        vp, ap = v, a
-    else:
-        vp, ap, vn, an = v[pos], a[pos], v[~pos], a[~pos]
+    n_pos = int(np.count_nonzero(pos))
     for k, (L, M) in enumerate(_coefficients()):
-        if all_pos:
-            out[:, k] = _log_rate(L, vp, ap)
+        # both regimes on the whole block and a select: cheaper than boolean gathers
+        if n_pos == v.size:
+            out[:, k] = _log_rate(L, v, a)
+        elif n_pos == 0:
+            out[:, k] = _log_rate(M, v, a)
         else:
-            out[pos, k] = _log_rate(L, vp, ap)
-            out[~pos, k] = _log_rate(M, vn, an)
+            out[:, k] = np.where(pos, _log_rate(L, v, a), _log_rate(M, v, a))
     return np.exp(out, out=out)
 
 

@@ -45,6 +45,8 @@ TS_COLUMNS: tuple[str, ...] = (
     "platoon_max_size",
 )
 _COL = {c: k for k, c in enumerate(TS_COLUMNS)}
+#: keys of platoonctl.metrics.vtmicro.vtmicro_rates used here
+_RATE_KEYS = ("fuel_mL_s", "co2_mg_s", "nox_mg_s")
 
 
 def chunk_metrics(t: NDArray, P: NDArray, V: NDArray, A: NDArray, topo_stats: NDArray,
@@ -64,6 +66,9 @@ def chunk_metrics(t: NDArray, P: NDArray, V: NDArray, A: NDArray, topo_stats: ND
         order = np.argsort(-np.where(present, P, -np.inf), axis=1, kind="stable")
         P, V, A = (np.take_along_axis(x, order, axis=1) for x in (P, V, A))
         present = np.take_along_axis(present, order, axis=1)
+    if present.all():  # the usual case: no masking needed
+        _fill_dense(out, P, V, A, v_ref, length_m)
+        return out
     cnt = present.sum(axis=1)
     out[:, _COL["n_veh"]] = cnt
     with np.errstate(invalid="ignore", divide="ignore"):
@@ -89,6 +94,30 @@ def chunk_metrics(t: NDArray, P: NDArray, V: NDArray, A: NDArray, topo_stats: ND
             out[:, _COL[key + "_total"]] = tot
             out[:, _COL[key + "_mean"]] = tot / cnt
     return out
+
+
+def _fill_dense(out: NDArray, P: NDArray, V: NDArray, A: NDArray, v_ref: float,
+                length_m: float) -> None:
+    """chunk_metrics for rows with every vehicle present and in road order."""
+    m, n = P.shape
+    out[:, _COL["n_veh"]] = n
+    tt = ttci(P, V)
+    rates = vtmicro_rates(V, A)  # the agreed interface: dict of (m, n) arrays
+    tot = np.stack([rates[k].sum(axis=1) for k in _RATE_KEYS], axis=1)  # (m, 3)
+    mean = V.mean(axis=1)
+    out[:, _COL["leader_speed"]] = V[:, 0]
+    out[:, _COL["speed_mean"]] = mean
+    out[:, _COL["speed_sd"]] = V.std(axis=1)
+    vmin = V.min(axis=1)
+    out[:, _COL["speed_min"]] = vmin
+    out[:, _COL["dev_max"]] = np.maximum(V.max(axis=1) - v_ref, v_ref - vmin)
+    out[:, _COL["ttci_mean"]] = tt.mean(axis=1)
+    out[:, _COL["ttci_max"]] = tt.max(axis=1)
+    if n > 1:
+        out[:, _COL["gap_min"]] = (P[:, :-1] - P[:, 1:]).min(axis=1) - length_m
+    for k, key in enumerate(("fuel_mL_s", "co2_mg_s", "nox_mg_s")):
+        out[:, _COL[key + "_total"]] = tot[:, k]
+        out[:, _COL[key + "_mean"]] = tot[:, k] / n
 
 
 class Recorder:
