@@ -13,6 +13,7 @@
 
 from __future__ import annotations
 
+import functools
 import os
 import shutil
 import subprocess
@@ -178,6 +179,10 @@ class SumoAdapter:
         self._getacc = getattr(raw, "vehicle_getAcceleration", v.getAcceleration)
         self._setspeed = getattr(raw, "vehicle_setSpeed", v.setSpeed)
         self._step = libsumo.simulationStep  # keeps libsumo's step listeners working
+        #: one step without libsumo's Python step-listener dispatch (the run loop calls its
+        #: own listeners); falls back to simulationStep
+        self.raw_step = (functools.partial(raw.simulation_step, 0.0)
+                         if hasattr(raw, "simulation_step") else libsumo.simulationStep)
 
     # -- lifecycle
     @property

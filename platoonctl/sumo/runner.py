@@ -301,7 +301,7 @@ def run(cfg: RunConfig, listeners: Sequence[Callable[[float], None]] = (),
     end_s = cfg.end_s or files.end_s
     if end_s is None:
         raise ValueError("end: the scenario has no <end>; give --end")
-    _ms("control_interval", cfg.control_interval_s, step_ms)
+    ctrl_ms = _ms("control_interval", cfg.control_interval_s, step_ms)
     sample_ms = _ms("sample_interval", cfg.sample_interval_s or step_ms / 1000, step_ms)
     if cfg.fcd_period_s:
         _ms("fcd_period", cfg.fcd_period_s, step_ms)
@@ -380,13 +380,18 @@ def run(cfg: RunConfig, listeners: Sequence[Callable[[float], None]] = (),
         prev_ms, prev_ids, prev_speed, prev_pos = -1, None, None, None
         euler = not files.ballistic
         full_ms = -RESYNC_MS
+        # the hot loop: locals only, one SUMO step, and state reads only when needed
+        step = adapter.raw_step
+        n_vehicles = adapter.n_vehicles
+        every_step = cfg.dynamics == Dynamics.PAPER
+        cbs = tuple(listeners)
         for k in range(1, n_steps + 1):
-            adapter.step()
+            step()
             t_ms = k * step_ms
             t_now = t_ms / 1000
             sample = t_ms % sample_ms == 0
-            if sample or ctrl.needs_state(t_ms):
-                n = adapter.n_vehicles()
+            if sample or every_step or t_ms % ctrl_ms == 0 or ctrl.topology is None:
+                n = n_vehicles()
                 if n != n_ids:
                     ids = list(adapter.vehicle_ids())
                     n_ids = n
@@ -409,14 +414,14 @@ def run(cfg: RunConfig, listeners: Sequence[Callable[[float], None]] = (),
                 if sample:
                     rec.sample(t_now, state.ids, state.pos, state.speed, state.accel,
                                ctrl.topology)
-            if ctrl.leader_id is not None and (last_leader_cmd is None or lead_lo <= t_now
-                                               <= lead_hi):
+            if (lead_lo <= t_now <= lead_hi or last_leader_cmd is None) and ctrl.leader_id:
                 v_cmd = profile.speed_at(t_now + dt)
                 if v_cmd != last_leader_cmd:
                     adapter.set_speed(ctrl.leader_id, v_cmd)
                     last_leader_cmd = v_cmd
-            for cb in listeners:
-                cb(t_now)
+            if cbs:
+                for cb in cbs:
+                    cb(t_now)
             if bar is not None and t_ms >= bar_next:
                 bar.update(round(t_ms / 1000) - bar.n)
                 bar_next = t_ms + 1000
