@@ -178,6 +178,11 @@ class SumoAdapter:
         self._getspeed = getattr(raw, "vehicle_getSpeed", v.getSpeed)
         self._getacc = getattr(raw, "vehicle_getAcceleration", v.getAcceleration)
         self._setspeed = getattr(raw, "vehicle_setSpeed", v.setSpeed)
+        sim = libsumo.simulation
+        self._departed = getattr(raw, "simulation_getDepartedNumber", sim.getDepartedNumber)
+        self._arrived = getattr(raw, "simulation_getArrivedNumber", sim.getArrivedNumber)
+        self._teleported = getattr(raw, "simulation_getStartingTeleportNumber",
+                                   sim.getStartingTeleportNumber)
         self._step = libsumo.simulationStep  # keeps libsumo's step listeners working
         #: one step without libsumo's Python step-listener dispatch (the run loop calls its
         #: own listeners); falls back to simulationStep
@@ -261,7 +266,12 @@ class SumoAdapter:
 
     # -- state
     def n_vehicles(self) -> int:
-        return libsumo.vehicle.getIDCount()
+        return libsumo.vehicle.getIDCount()  # O(vehicles) in libsumo: not per step
+
+    def fleet_changed(self) -> bool:
+        """Did any vehicle depart, arrive or start teleporting in the last step?  (Cheap,
+        unlike getIDCount, which builds the whole id list.)"""
+        return bool(self._departed() or self._arrived() or self._teleported())
 
     def vehicle_ids(self) -> tuple[str, ...]:
         return libsumo.vehicle.getIDList()

@@ -47,6 +47,9 @@ TS_COLUMNS: tuple[str, ...] = (
 _COL = {c: k for k, c in enumerate(TS_COLUMNS)}
 #: keys of platoonctl.metrics.vtmicro.vtmicro_rates used here
 _RATE_KEYS = ("fuel_mL_s", "co2_mg_s", "nox_mg_s")
+_BLOCK_VALUES = 32768
+#: per-chunk buffer budget (values per (chunk, vehicles) array): large fleets get shorter chunks
+_CHUNK_VALUES = 262144
 
 
 def chunk_metrics(t: NDArray, P: NDArray, V: NDArray, A: NDArray, topo_stats: NDArray,
@@ -101,9 +104,16 @@ def _fill_dense(out: NDArray, P: NDArray, V: NDArray, A: NDArray, v_ref: float,
     """chunk_metrics for rows with every vehicle present and in road order."""
     m, n = P.shape
     out[:, _COL["n_veh"]] = n
-    tt = ttci(P, V)
-    rates = vtmicro_rates(V, A)  # the agreed interface: dict of (m, n) arrays
-    tot = np.stack([rates[k].sum(axis=1) for k in _RATE_KEYS], axis=1)  # (m, 3)
+    # row blocks of ~32k values keep the elementwise temporaries in cache
+    rb = max(1, _BLOCK_VALUES // max(n, 1))
+    tt = np.empty((m, n))
+    tot = np.empty((m, len(_RATE_KEYS)))
+    for r0 in range(0, m, rb):
+        r1 = min(m, r0 + rb)
+        tt[r0:r1] = ttci(P[r0:r1], V[r0:r1])
+        rates = vtmicro_rates(V[r0:r1], A[r0:r1])  # the agreed interface: dict of arrays
+        for k, key in enumerate(_RATE_KEYS):
+            tot[r0:r1, k] = rates[key].sum(axis=1)
     mean = V.mean(axis=1)
     out[:, _COL["leader_speed"]] = V[:, 0]
     out[:, _COL["speed_mean"]] = mean
@@ -156,6 +166,9 @@ class Recorder:
             self._ids_ref = ids  # the caller reuses this list while the order holds
             self._col_of = {v: k for k, v in enumerate(ids)}
             nv = len(ids)
+            self.chunk = max(1, min(self.chunk, max(64, _CHUNK_VALUES // max(nv, 1))))
+            self._t = np.empty(self.chunk)
+            self._topo = np.zeros((self.chunk, 3))
             self._P, self._V, self._A = (np.empty((self.chunk, nv)) for _ in range(3))
             self.first_pos = np.asarray(pos, dtype=np.float64).copy()
             self.last_pos = self.first_pos.copy()

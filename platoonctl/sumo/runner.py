@@ -376,25 +376,26 @@ def run(cfg: RunConfig, listeners: Sequence[Callable[[float], None]] = (),
         lead_lo, lead_hi = profile.start_s - 2 * dt, profile.end_s + 2 * dt
         bar_next = 1000
         ids: list[str] = []
-        n_ids = -1
         prev_ms, prev_ids, prev_speed, prev_pos = -1, None, None, None
         euler = not files.ballistic
         full_ms = -RESYNC_MS
         # the hot loop: locals only, one SUMO step, and state reads only when needed
         step = adapter.raw_step
-        n_vehicles = adapter.n_vehicles
+        fleet_changed = adapter.fleet_changed
+        stale = True  # the id list must be (re)read
         every_step = cfg.dynamics == Dynamics.PAPER
         cbs = tuple(listeners)
         for k in range(1, n_steps + 1):
             step()
             t_ms = k * step_ms
             t_now = t_ms / 1000
+            if fleet_changed():
+                stale = True
             sample = t_ms % sample_ms == 0
             if sample or every_step or t_ms % ctrl_ms == 0 or ctrl.topology is None:
-                n = n_vehicles()
-                if n != n_ids:
+                if stale:
                     ids = list(adapter.vehicle_ids())
-                    n_ids = n
+                    stale = False
                 follows = prev_ms == t_ms - step_ms and prev_ids is ids
                 if follows and euler and t_ms - full_ms < RESYNC_MS:
                     # one getter per vehicle: SUMO's Euler update is x += v dt and a = dv/dt,
