@@ -49,7 +49,7 @@ _COL = {c: k for k, c in enumerate(TS_COLUMNS)}
 _RATE_KEYS = ("fuel_mL_s", "co2_mg_s", "nox_mg_s")
 _BLOCK_VALUES = 32768
 #: per-chunk buffer budget (values per (chunk, vehicles) array): large fleets get shorter chunks
-_CHUNK_VALUES = 262144
+_CHUNK_VALUES = 1_000_000
 
 
 def chunk_metrics(t: NDArray, P: NDArray, V: NDArray, A: NDArray, topo_stats: NDArray,
