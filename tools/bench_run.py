@@ -75,6 +75,8 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--json", type=Path, default=None, help="also write results here")
     a = ap.parse_args(argv)
     # warm imports (pandas/pyarrow/libsumo) outside the timed region
+    import pandas  # noqa: F401  (pyarrow imports it on first array conversion)
+    import pyarrow.csv  # noqa: F401
     import pyarrow.parquet  # noqa: F401
 
     import platoonctl.sumo.adapter  # noqa: F401  (imports libsumo)
