@@ -5,7 +5,7 @@ recorded trajectory (exact positions, speeds and angles).  It needs a vType for 
 in the FCD and rejects unknown attributes (the ``platoon`` / ``z`` params), so the run's FCD is
 rewritten with one replay vType per colour class (``pc_<family>_<role>``, see colours.py).
 The device reads a vehicle's type only when it first appears; later class changes are applied
-during the replay by :mod:`platoonctl.sumo.gui_adapter` (``vehicle.setType``).
+during the replay by :mod:`platoonctl.sumo.adapter` (``vehicle.setType``).
 
 Files written into the replay directory: ``fcd_replay.xml``, ``types.add.xml``, ``view.xml``
 (GUI settings) and ``replay.sumocfg`` (``sumo-gui -c replay.sumocfg`` replays it by hand, with

@@ -69,7 +69,7 @@ def _progress_reader(path: Path) -> tuple[Callable[[int], None], Callable[[], No
 def replay(opts: ReplayOptions, log: Callable[[str], None] = lambda _m: None) -> ReplayResult:
     from platoonctl.replay.display import display_for
     from platoonctl.replay.image import finish_screenshot
-    from platoonctl.sumo.gui_adapter import Screenshot, run_gui
+    from platoonctl.sumo.adapter import Screenshot, run_gui
 
     run_dir = opts.run_dir
     fcd_path = find_fcd(run_dir)

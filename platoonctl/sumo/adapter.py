@@ -1,4 +1,4 @@
-"""The only module that imports libsumo (ruff TID251 and tests/sumo/test_imports.py enforce it).
+"""The only module that imports libsumo and traci (ruff TID251 and tests/sumo/test_imports.py enforce it).
 
 - ``preflight(cfg)``: checks a scenario before libsumo sees it (files exist relative to the cfg,
   XML parses with file:line:col, ``sumo -c cfg -X always --end 0`` as a subprocess, the required
@@ -13,23 +13,30 @@
 
 from __future__ import annotations
 
+import contextlib
 import functools
+import io
 import os
 import shutil
 import subprocess
 import sys
 import tempfile
+import time
 import xml.etree.ElementTree as ET
-from collections.abc import Iterable, Sequence
+from collections import defaultdict
+from collections.abc import Callable, Iterable, Sequence
 from dataclasses import dataclass
 from pathlib import Path
 from typing import IO
 
-import libsumo  # noqa: E402  (the one allowed import)
+import libsumo  # the one module allowed to import SUMO's Python APIs
 import numpy as np
+import traci  # sumo-gui replay socket (libsumo cannot drive sumo-gui)
+import traci.connection
+import traci.main
 from numpy.typing import NDArray
 
-from platoonctl.errors import ScenarioError
+from platoonctl.errors import PlatoonctlError, ScenarioError
 
 TraCIException = libsumo.TraCIException
 INVALID = libsumo.INVALID_DOUBLE_VALUE
@@ -364,3 +371,178 @@ class ListenerAdapter(libsumo.StepListener):
     def step(self, t: float) -> bool:  # noqa: D401 - libsumo signature
         self._target.step(libsumo.simulation.getTime())
         return True
+
+
+# ------------------------------------------------------------------------------ sumo-gui replay
+# libsumo cannot drive sumo-gui, so ``platoonctl replay`` starts the sumo-gui binary and talks
+# to it over a TraCI socket; that code lives here too, so this stays the one module that imports
+# SUMO's Python APIs.  Positions come from SUMO's fcd-replay device (no per-vehicle calls); this
+# part only (1) applies the colour-class changes of the vehicles (``vehicle.setType``, a handful
+# per control interval), (2) frames the view and takes the screenshot, (3) steps the simulation.
+
+
+# Importing libsumo first leaves traci's modules bound to two copies of its exception classes
+# (traci.main raises a different TraCIException than traci.exceptions exports), so catch all.
+_GuiFatalError = tuple(
+    {m.FatalTraCIError for m in (traci, traci.exceptions, traci.main, traci.connection)}
+)
+_GuiTraCIError = tuple({m.TraCIException for m in (traci, traci.exceptions, traci.main)})
+
+VIEW_ID = "View #0"
+
+
+@dataclass(frozen=True)
+class Screenshot:
+    """Take ``file`` (PNG of the whole view canvas) when the replay reaches ``time`` [s], after
+    fitting ``boundary`` = (xmin, ymin, xmax, ymax) [m] into the view; the replay then ends.
+
+    sumo-gui renders a screenshot of a given pixel size at the canvas' scale (it crops rather
+    than fits), so the canvas is captured whole and the caller crops ``boundary`` out of it
+    using the visible boundary that :func:`run_gui` returns."""
+
+    file: Path
+    time: float
+    boundary: tuple[float, float, float, float]
+
+
+def _gui_free_port() -> int:
+    from sumolib.miscutils import getFreeSocketPort
+
+    return int(getFreeSocketPort())
+
+
+def _gui_log_tail(log: Path) -> str:
+    try:
+        lines = [ln.strip() for ln in log.read_text(errors="replace").splitlines() if ln.strip()]
+    except OSError:
+        return ""
+    errors = [ln for ln in lines if ln.startswith("Error")]
+    return (errors or lines or [""])[-1]
+
+
+def run_gui(
+    cmd: Sequence[str],
+    *,
+    begin: float,
+    end: float,
+    step: float,
+    changes: Sequence[tuple[float, str, str]] = (),
+    screenshot: Screenshot | None = None,
+    env: dict[str, str] | None = None,
+    log: Path,
+    on_step: Callable[[int, int], None] | None = None,
+    connect_timeout_s: float = 30.0,
+    boundary: tuple[float, float, float, float] | None = None,
+    track: str | None = None,
+    wait_for_exit: bool = False,
+    delay_s: float = 0.0,
+) -> tuple[float, float, float, float] | None:
+    """Run ``cmd`` (a sumo-gui command line without --remote-port) from ``begin`` to ``end``.
+
+    ``changes``: (time, vehicle id, vType id), applied just before the step that reaches time.
+    ``boundary`` frames the view at the start; ``track`` makes the view follow that vehicle.
+    ``wait_for_exit``: after the last step keep sumo-gui open until the user closes it.
+    ``delay_s``: minimum wall time per step (sumo-gui ignores its own delay under TraCI).
+    Closing the GUI window ends the replay quietly.  Raises PlatoonctlError when sumo-gui does
+    not start or fails (its last error line from ``log``).  Returns the boundary the view showed
+    at the screenshot (xmin, ymin, xmax, ymax) [m], or None without a screenshot.
+    """
+    n_steps = max(0, round((end - begin) / step))
+    by_step: dict[int, list[tuple[str, str]]] = defaultdict(list)
+    for t, vid, tid in changes:
+        by_step[round((t - begin) / step)].append((vid, tid))
+    shot_step = None if screenshot is None else max(0, round((screenshot.time - begin) / step))
+
+    port = _gui_free_port()
+    with open(log, "wb") as log_fh:
+        proc = subprocess.Popen(
+            [*cmd, "--remote-port", str(port)],
+            stdout=log_fh,
+            stderr=subprocess.STDOUT,
+            env=env if env is not None else dict(os.environ),
+        )
+    conn = None
+    ok = False
+    visible: tuple[float, float, float, float] | None = None
+    try:
+        try:
+            # traci prints every retry on stdout; keep the command's output clean
+            with contextlib.redirect_stdout(io.StringIO()):
+                conn = traci.connect(
+                    port=port,
+                    numRetries=int(connect_timeout_s * 4),
+                    proc=proc,
+                    waitBetweenRetries=0.25,
+                )
+        except (*_GuiFatalError, *_GuiTraCIError, OSError) as exc:
+            proc.poll()
+            raise PlatoonctlError(
+                f"sumo-gui did not start: {_gui_log_tail(log) or exc} (log: {log})"
+            ) from None
+        if boundary is not None:
+            conn.gui.setBoundary(VIEW_ID, *boundary)
+        if screenshot is not None:
+            conn.gui.setBoundary(VIEW_ID, *screenshot.boundary)
+        tracking = track is None
+        next_wall = time.monotonic()
+        for k in range(1, n_steps + 1):
+            if delay_s > 0:
+                next_wall += delay_s
+                time.sleep(max(0.0, next_wall - time.monotonic()))
+            for vid, tid in by_step.get(k, ()):
+                try:
+                    conn.vehicle.setType(vid, tid)
+                except _GuiTraCIError:
+                    pass  # the vehicle left the network (arrived) before its recorded change
+            conn.simulationStep()
+            if not tracking:
+                try:  # the vehicle exists once the device inserted it (first step)
+                    conn.gui.trackVehicle(VIEW_ID, track)
+                    tracking = True
+                except _GuiTraCIError:
+                    pass
+            if on_step is not None:
+                on_step(k, n_steps)
+            if shot_step is not None and k >= shot_step:
+                assert screenshot is not None
+                conn.gui.setBoundary(VIEW_ID, *screenshot.boundary)
+                (x0, y0), (x1, y1) = conn.gui.getBoundary(VIEW_ID)
+                visible = (float(x0), float(y0), float(x1), float(y1))
+                conn.gui.screenshot(VIEW_ID, str(screenshot.file))
+                conn.simulationStep()  # the screenshot is written during the next step
+                break
+        ok = True
+    except (*_GuiFatalError, OSError):  # the socket closed: sumo-gui ended
+        if screenshot is not None or proc.poll() not in (0, None):
+            raise PlatoonctlError(f"sumo-gui stopped: {_gui_log_tail(log)} (log: {log})") from None
+        ok = True  # the user closed the window: a normal end of an interactive replay
+    except _GuiTraCIError as exc:
+        raise PlatoonctlError(f"sumo-gui refused a command: {exc} (log: {log})") from None
+    finally:
+        if conn is not None:
+            try:
+                conn.close(wait=False)
+            except (*_GuiFatalError, OSError):
+                pass
+        if not ok:
+            _gui_stop(proc)  # an error or Ctrl-C: do not leave our sumo-gui behind
+    try:
+        proc.wait(timeout=None if wait_for_exit else 30)
+    except subprocess.TimeoutExpired:
+        _gui_stop(proc)
+    except BaseException:
+        _gui_stop(proc)
+        raise
+    return visible
+
+
+def _gui_stop(proc: subprocess.Popen) -> None:
+    """Terminate the sumo-gui we started ourselves (by its pid), then kill if needed."""
+    if proc.poll() is not None:
+        return
+    proc.terminate()
+    try:
+        proc.wait(timeout=10)
+    except subprocess.TimeoutExpired:
+        proc.kill()
+        proc.wait()
