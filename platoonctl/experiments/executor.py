@@ -100,6 +100,11 @@ def execute(fn: str, config: dict[str, Any]) -> tuple[dict[str, Any], float]:
 
 
 def _worker_init() -> None:
+    # Ctrl-C is the parent's business: it stops the pool and terminates the workers, so a
+    # worker does not print its own KeyboardInterrupt traceback
+    import signal
+
+    signal.signal(signal.SIGINT, signal.SIG_IGN)
     # one BLAS / torch thread per worker: the pool already uses every core
     for var in ("OMP_NUM_THREADS", "MKL_NUM_THREADS", "OPENBLAS_NUM_THREADS"):
         os.environ.setdefault(var, "1")
@@ -238,7 +243,13 @@ def _run_pool(
                 res, el = f.result()
                 done(t, res, el)
     except BaseException:
+        # stop now: queued tasks are cancelled, running ones killed (their results were not
+        # finished, so nothing computed is lost); finished ones are already in the cache
+        procs = list(getattr(ex, "_processes", {}).values())
         ex.shutdown(wait=False, cancel_futures=True)
+        for pr in procs:
+            if pr.is_alive():
+                pr.terminate()
         raise
     ex.shutdown(wait=True)
 
@@ -275,7 +286,8 @@ def _run_ray(
 
 
 def _ray_execute(fn: str, config: dict[str, Any]) -> tuple[dict[str, Any], float]:
-    _worker_init()
+    for var in ("OMP_NUM_THREADS", "MKL_NUM_THREADS", "OPENBLAS_NUM_THREADS"):
+        os.environ.setdefault(var, "1")
     return execute(fn, config)
 
 
