@@ -167,6 +167,11 @@ def section_training(out: Path) -> str:
             "the paper's figure, that part of the gap comes from the metric definitions, not "
             "from training.\n"
         )
+    lines.append(
+        "\nNote: the paper's 23.30 % reward equals r_cap + r_stab = -4.6 + 27.9, i.e. weights 1, "
+        "not the stated 0.5 (found by the oracle study, docs/oracle.md); our reward uses the "
+        "stated 0.5.\n"
+    )
     side = s.get("policy_sidecar") or {}
     if side:
         keep = {k: v for k, v in side.items() if not isinstance(v, dict | list)}
