@@ -93,7 +93,8 @@ class DisturbanceConfig:
     disturbance_start_s: float = 600.0  # read from scenario.json when present
     v_ref: float = 20.0  # [m/s]
     recovery_tol: float = 0.1  # [m/s]
-    plot_dt_s: float = 1.0  # resolution of the plotted series and heatmaps [s]
+    plot_dt_s: float = 0.1  # resolution of the plotted time series [s]
+    heat_dt_s: float = 1.0  # resolution of the speed heatmaps [s]
     # passed to platoonctl run; FCD at 1 s keeps fcd.xml small (the plots use speeds.parquet)
     extra_args: tuple[str, ...] = ("--fcd-period", "1")
 
@@ -111,8 +112,8 @@ class DisturbanceConfig:
             raise ValueError("policy_file: needed for the drl strategy")
         if self.end_s is not None and not self.end_s > 0:
             raise ValueError(f"end: must be > 0 s, got {self.end_s}")
-        if not self.plot_dt_s > 0 or not self.recovery_tol > 0:
-            raise ValueError("plot_dt_s/recovery_tol: must be > 0")
+        if not (self.plot_dt_s > 0 and self.heat_dt_s > 0 and self.recovery_tol > 0):
+            raise ValueError("plot_dt_s/heat_dt_s/recovery_tol: must be > 0")
 
 
 def scenario_name(p_cav: float) -> str:
@@ -220,28 +221,29 @@ def analyse_run(run_dir: Path, cfg: dict[str, Any]) -> dict[str, Any]:
     summ: dict[str, Any] = {}
     if (run_dir / "summary.json").exists():
         summ = json.loads((run_dir / "summary.json").read_text())
-    t0 = float(cfg["disturbance_start_s"])
-    dt = float(cfg["plot_dt_s"])
+    t0 = float((summ.get("disturbance") or {}).get("start_s", cfg["disturbance_start_s"]))
     t = ts["t"]
+    # plots show HEAT_BEFORE_S before the disturbance to the end: keep only that window
+    win = t >= t0 - HEAT_BEFORE_S
     cols = [c for c, *_ in SERIES if c in ts] + [
         c for c in ("dev_max", "speed_mean", "leader_speed", "gap_min") if c in ts
     ]
-    tr, block = resample(t, np.stack([ts[c] for c in cols], axis=1), dt)
+    tr, block = resample(t[win], np.stack([ts[c][win] for c in cols], axis=1),
+                         float(cfg["plot_dt_s"]))
     series = {"t": np.round(tr, 3).tolist()}
     for k, c in enumerate(cols):
         series[c] = [None if not np.isfinite(x) else float(f"{x:.6g}") for x in block[:, k]]
     heat: dict[str, Any] = {}
     if (run_dir / "speeds.parquet").exists():
         st, sp, ids = read_speeds(run_dir)
-        htr, hsp = resample(st, sp, dt)
+        hw = st >= t0 - HEAT_BEFORE_S
+        htr, hsp = resample(st[hw], sp[hw], float(cfg.get("heat_dt_s", 1.0)))
         heat = {
             "t": np.round(htr, 3).tolist(), "n_veh": len(ids),
             "speed": np.where(np.isfinite(hsp), np.round(hsp, 3), np.nan).tolist(),
         }
     # the run's own summary.json is the source of truth (SUMO branch: summary_version 1);
     # the local computations are fallbacks for run directories without those fields
-    dist = summ.get("disturbance") or {}
-    t0 = float(dist.get("start_s", t0))
     rec_d = summ.get("recovery") or {}
     if "time_s" in rec_d:
         rec = rec_d["time_s"]
@@ -281,9 +283,15 @@ def run_one(cfg: dict[str, Any]) -> dict[str, Any]:
             extra += ["--end", str(cfg["end_s"])]
         seams._run_sumo(cfg["scenario"], cfg["policy_arg"], cfg["dynamics"], cfg["seed"], part,
                         tuple(extra))
+        # the SUMO wall time, kept with the run: a re-analysis (new plot settings) reuses the
+        # run directory and still reports what the simulation cost
+        atomic_write_text(part / "sim_wall_s.txt", f"{time.perf_counter() - t0:.3f}\n")
         shutil.rmtree(final, ignore_errors=True)
         os.replace(part, final)
-    sim_s = time.perf_counter() - t0
+    try:
+        sim_s = float((final / "sim_wall_s.txt").read_text())
+    except (OSError, ValueError):
+        sim_s = time.perf_counter() - t0
     summ = final / "summary.json"
     if summ.exists() and json.loads(summ.read_text()).get("complete") is False:
         # an incomplete run must not be cached as a result: move it aside and fail the task
@@ -319,6 +327,7 @@ def make_tasks(cfg: DisturbanceConfig, out_dir: Path) -> list[tuple[str, float, 
                     "p_cav": p, "policy": pol, "dynamics": dyn, "seed": cfg.seed,
                     "end_s": cfg.end_s, "disturbance_start_s": t_dist,
                     "recovery_tol": cfg.recovery_tol, "plot_dt_s": cfg.plot_dt_s,
+                    "heat_dt_s": cfg.heat_dt_s,
                     "extra_args": list(cfg.extra_args), "policy_arg": pol,
                     "run_dir": str(runs / f"{dyn}_{scenario_name(p)}_{pol}"),
                 }
@@ -466,7 +475,7 @@ def plot_heatmaps(sub: dict, cfg: DisturbanceConfig, path: Path, tag: str) -> Pa
     plt = pyplot()
     pens, pols = cfg.penetrations, cfg.policies
     fig, axes = plt.subplots(len(pens), len(pols), figsize=(4.2 * len(pols), 2.9 * len(pens)),
-                             squeeze=False, sharex=True, sharey=True)
+                             squeeze=False, sharex=True, sharey=True, layout="constrained")
     def window(r: dict[str, Any]) -> tuple[NDArray, NDArray]:
         """The heatmap from HEAT_BEFORE_S before the disturbance on: (t, speed (veh, t))."""
         h = r["heatmap"]
@@ -502,9 +511,9 @@ def plot_heatmaps(sub: dict, cfg: DisturbanceConfig, path: Path, tag: str) -> Pa
             if i == len(pens) - 1:
                 ax.set_xlabel("time [s]")
     if im is not None:
-        cb = fig.colorbar(im, ax=axes, shrink=0.8, pad=0.01)
+        cb = fig.colorbar(im, ax=axes, shrink=0.6, pad=0.02)
         cb.set_label("speed [m/s]")
-    fig.suptitle(f"Velocity response to the leader's braking ({tag} dynamics)", y=1.0 + 0.03 / len(pens))
+    fig.suptitle(f"Velocity response to the leader's braking ({tag} dynamics)")
     return save_fig(fig, path)
 
 
@@ -525,12 +534,13 @@ def plot_series(sub: dict, cfg: DisturbanceConfig, col: str, label: str, path: P
                 continue
             t = np.asarray(ser["t"], dtype=np.float64)
             y = np.asarray([np.nan if v is None else v for v in ser[col]], dtype=np.float64)
-            ax.plot(t, y, STYLES[s], color=COLORS[s], label=LABELS[s], lw=1.3)
-            t_dist = t_dist or _t_dist(r)
+            td = _t_dist(r)
+            t_dist = t_dist if t_dist is not None else td
+            # plot only the window shown, so the start-up transient does not set the y range
+            keep = t >= (td - HEAT_BEFORE_S) if td is not None else np.ones(t.size, bool)
+            ax.plot(t[keep], y[keep], STYLES[s], color=COLORS[s], label=LABELS[s], lw=1.3)
         if t_dist is not None:
             ax.axvline(t_dist, color="gray", lw=0.8, ls=":")
-            lo = max(t_dist - HEAT_BEFORE_S, float(np.min(t)) if len(t) else t_dist)
-            ax.set_xlim(lo, float(np.max(t)) if len(t) else None)
         ax.set_title(f"P_CAV = {p:g}")
         ax.set_xlabel("time [s]")
         ax.set_ylabel(label)
