@@ -90,6 +90,10 @@ def _load(path: Path) -> dict[str, Any] | None:
         return None
 
 
+def _finite(v: Any) -> bool:
+    return isinstance(v, int | float) and not isinstance(v, bool) and bool(np.isfinite(v))
+
+
 def _f(v: Any, fmt: str = ".4g") -> str:
     if v is None or (isinstance(v, float) and not np.isfinite(v)):
         return "–"
@@ -241,7 +245,8 @@ def section_disturbance(out: Path) -> str:
     ex = s["executor"]
     lines = [head, (
         f"Dynamics {', '.join(c['dynamics'])}; P_CAV {', '.join(str(p) for p in c['penetrations'])}; "
-        f"strategies {', '.join(c['policies'])}; end {c['end_s'] or 'scenario default'} s. "
+        f"strategies {', '.join(c['policies'])}; end "
+        + (f"{c['end_s']:g} s" if c["end_s"] else "as in the scenario") + ". "
         f"Grid wall time {s['wall_s']['total']:.1f} s on {ex['workers']} workers "
         f"({ex['computed']} runs computed, {ex['cached']} from cache).\n"
     )]
@@ -266,11 +271,11 @@ def section_disturbance(out: Path) -> str:
                     if f"drl_vs_{ref}_pct" not in r:
                         continue
                     paper = r.get(f"paper_drl_vs_{ref}_pct")
-                    if paper is None:
+                    if not _finite(paper):  # the paper gives no figure for this row
                         continue
-                    rows.append([f"{r['quantity']}, DRL vs {ref.upper()}", _f(paper, "+.4g"),
-                                 _f(r[f"drl_vs_{ref}_pct"], "+.4g"),
-                                 _gap(r[f"drl_vs_{ref}_pct"], paper, "+.3g")])
+                    rows.append([f"{r['quantity']}, DRL vs {ref.upper()}", _f(paper, "+.2f"),
+                                 _f(r[f"drl_vs_{ref}_pct"], "+.2f"),
+                                 _gap(r[f"drl_vs_{ref}_pct"], paper, "+.2f")])
             lines.append("\nPeak values at P_CAV = 0.1, % change of DRL (negative = reduction):\n")
             lines.append(_table(["quantity", "paper %", "our %", "gap [pp]"], rows))
         elif pk:
