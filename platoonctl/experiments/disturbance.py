@@ -623,6 +623,12 @@ def config_from_args(args: argparse.Namespace) -> tuple[DisturbanceConfig, list[
     dyn = tuple(parse_list(args.dynamics.replace("both", "sumo,paper"), ("sumo", "paper"),
                            "dynamics"))
     pols = parse_list(args.policies, STRATEGIES, "policies")
+    pens = tuple(parse_floats(args.penetrations, "penetrations"))
+    for p in pens:
+        if not (0 <= p <= 0.5):
+            raise ValueError(f"penetrations: P_CAV must be in [0, 0.5], got {p}")
+    if args.end is not None and not args.end > 0:
+        raise ValueError(f"end: must be > 0 s, got {args.end}")
     ok, why = seams.available("sumo")
     if not ok:
         raise ValueError(f"disturbance: the SUMO co-simulation is not available: {why}")
@@ -633,7 +639,7 @@ def config_from_args(args: argparse.Namespace) -> tuple[DisturbanceConfig, list[
     if not pols:
         raise ValueError("policies: none of the requested strategies is available")
     cfg = DisturbanceConfig(
-        dynamics=dyn, penetrations=tuple(parse_floats(args.penetrations, "penetrations")),
+        dynamics=dyn, penetrations=pens,
         policies=tuple(pols), policy_file=str(pfile) if "drl" in pols else None,
         scenarios_dir=str(args.scenarios or default_scenarios_dir()), end_s=args.end,
         seed=args.seed,

@@ -66,3 +66,19 @@ def test_bad_input_is_one_line_exit_2(tmp_path, capsys, args, msg):
     rc = main(["experiment", "generalization", "--out", str(tmp_path), "--no-progress", *args])
     err = capsys.readouterr().err.strip().splitlines()
     assert rc == 2 and len(err) >= 1 and msg in err[-1] and "Traceback" not in "".join(err)
+
+
+@pytest.mark.parametrize(
+    "args, msg",
+    [
+        (["--penetrations", "0.7"], "penetrations"),
+        (["--penetrations", "a,b"], "penetrations"),
+        (["--policies", "drl,foo"], "policies"),
+        (["--dynamics", "fast"], "dynamics"),
+        (["--end", "-5"], "end"),
+    ],
+)
+def test_disturbance_bad_input_is_one_line_exit_2(tmp_path, capsys, args, msg):
+    rc = main(["experiment", "disturbance", "--out", str(tmp_path), "--no-progress", *args])
+    err = capsys.readouterr().err.strip().splitlines()
+    assert rc == 2 and msg in err[-1] and "Traceback" not in "".join(err)
