@@ -5,6 +5,7 @@ from __future__ import annotations
 import argparse
 from pathlib import Path
 
+from platoonctl.commands.fault_options import add_fault_options, faults_from
 from platoonctl.core.topology import Bridging
 
 
@@ -65,6 +66,7 @@ def register(sub: argparse._SubParsersAction) -> None:
                    help="PS2 two-H bridge rule")
     g.add_argument("--headway-ramp", type=_nonneg_float, default=0.05, metavar="S/S",
                    help="maximum rate of a headway increase [s of headway per s]; 0 = jump")
+    add_fault_options(p)
     p.add_argument("--no-progress", action="store_true", help="no progress bar")
     p.set_defaults(func=run_command)
 
@@ -79,7 +81,7 @@ def config_from(args: argparse.Namespace):
         disturbance_start_s=args.disturbance_start, disturbance_decel=args.disturbance_decel,
         disturbance_duration_s=args.disturbance_duration, v_ref=args.v_ref, l_max=args.l_max,
         comm_range_m=args.comm_range, bridging=args.bridging,
-        headway_ramp_s_per_s=args.headway_ramp,
+        headway_ramp_s_per_s=args.headway_ramp, faults=faults_from(args),
     )
 
 
@@ -112,6 +114,13 @@ def print_summary(res) -> None:
         ("collisions", s["collisions"]["count"]),
         ("emergency brakings", s["emergency_brakings"]["count"]),
     ]
+    f = s.get("faults")
+    if f:
+        rows.append(("demoted [veh-s]", f["demoted_vehicle_s"]))
+    if f and f["enabled"]:
+        rows += [("fault dissolutions", f["dissolutions"]),
+                 ("fault-blocked joins", f["blocked_joins"]),
+                 ("fault fallback [veh-s]", f["fault_fallback_vehicle_s"])]
     print(f"\n{s['scenario']}  policy={s['policy']}  dynamics={s['dynamics']}  "
           f"(peaks after the disturbance at {s['disturbance']['start_s']:g} s)")
     for k, v in rows:

@@ -99,6 +99,7 @@ def build_topology(
     spacing_m: ArrayLike | None = None,
     v_ref: float = 20.0,
     headways_s: ArrayLike | None = None,
+    observable: ArrayLike | None = None,
 ) -> Topology:
     """Build platoons for a batch of sequences.
 
@@ -109,6 +110,9 @@ def build_topology(
         column 0 is ignored.  None = the analytic model: v_ref times the joined headways.
     v_ref: reference speed for the analytic range check [m/s].
     headways_s: the six pattern headways [s] (default SPEC §4).
+    observable: (E, N) bool, the integrity rule under faults (``platoonctl.core.faults``):
+        False where vehicle e cannot observe every state between its CTV and itself this
+        interval, so e does not join (the platoon splits there).  None = all observable.
     """
     cfg = config or TopologyConfig()
     arr = np.asarray(types)
@@ -170,6 +174,12 @@ def build_topology(
     in_range = dist < cfg.comm_range_m
 
     wanted = has_ctv & allowed & act & in_range
+    if observable is not None:
+        ob = np.asarray(observable, dtype=bool)
+        ob = ob[None, :] if ob.ndim == 1 else ob
+        if ob.shape != (E, N):
+            raise ValueError(f"observable: shape {ob.shape} does not match types {(E, N)}")
+        wanted &= ob
 
     if cfg.l_max is None:
         joined = wanted

@@ -31,6 +31,7 @@ from typing import TYPE_CHECKING
 import numpy as np
 from numpy.typing import NDArray
 
+from platoonctl.core.faults import FaultConfig
 from platoonctl.core.models import ModelParams, pattern_accel
 from platoonctl.core.observation import build_observations
 from platoonctl.core.topology import Bridging, Topology, TopologyConfig, build_topology
@@ -110,6 +111,9 @@ class ControllerConfig:
     accel_max: float = 1.0  # paper dynamics: acceleration bound [m/s^2] (the vTypes' accel)
     decel_max: float = 9.0  # paper dynamics: deceleration bound [m/s^2] (emergencyDecel)
     params: ModelParams = field(default_factory=ModelParams)
+    # V2V/sensing faults (platoonctl.sumo.faults); None = no fault machinery at all,
+    # FaultConfig() = no faults but the fault counters of the summary
+    faults: FaultConfig | None = None
 
     def __post_init__(self) -> None:
         object.__setattr__(self, "dynamics", Dynamics(self.dynamics))
@@ -143,9 +147,16 @@ def decide(
     policy: Policy,
     topo_cfg: TopologyConfig,
     spacing_m: NDArray[np.float64],
+    observable: NDArray[np.bool_] | None = None,
+    obs: NDArray[np.float32] | None = None,
 ) -> Topology:
-    """One control round: observations from the previous topology -> actions -> new topology."""
-    obs = build_observations(types, prev.z, prev.headway_s)
+    """One control round: observations from the previous topology -> actions -> new topology.
+
+    observable / obs: the fault hooks (``platoonctl.sumo.faults``): the integrity-rule join
+    mask and the observations as the members see them (latency); None = ideal.
+    """
+    if obs is None:
+        obs = build_observations(types, prev.z, prev.headway_s)
     c_rows = IS_CONNECTED[types]
     actions = np.zeros(len(types), dtype=np.int8)
     if c_rows.any():
@@ -155,7 +166,7 @@ def decide(
                 f"policy {getattr(policy, 'name', policy)!r}: act() must return "
                 f"{int(c_rows.sum())} actions in {{0, 1}}, got shape {a.shape}")
         actions[c_rows] = a
-    return build_topology(types, actions, topo_cfg, spacing_m=spacing_m)
+    return build_topology(types, actions, topo_cfg, spacing_m=spacing_m, observable=observable)
 
 
 def paper_speeds(
@@ -165,19 +176,25 @@ def paper_speeds(
     tau: NDArray[np.float64],
     dt: float,
     cfg: ControllerConfig,
+    gap_err: NDArray[np.float64] | None = None,
+    lead_speed: NDArray[np.float64] | None = None,
 ) -> tuple[NDArray[np.float64], NDArray[np.float64], int]:
     """Commanded speeds for the next step under the Appendix B laws (road order, [0] ignored).
 
     Returns (v_next, accel, n_clipped); semi-implicit Euler as SUMO integrates:
-    v_{k+1} = v_k + a_k dt, x_{k+1} = x_k + v_{k+1} dt."""
+    v_{k+1} = v_k + a_k dt, x_{k+1} = x_k + v_{k+1} dt.
+    Fault hooks (``platoonctl.sumo.faults``; None = exact): gap_err [m] added to each measured
+    gap, lead_speed[k] = the leader speed row k's law sees (noisy / delayed) [m/s]."""
     n = len(pos)
     if n < 2:
         return speed.copy(), np.zeros(n), 0
     gap = np.empty(n)
     gap[0] = np.inf
     gap[1:] = pos[:-1] - pos[1:] - cfg.params.length_m  # bumper-to-bumper [m]
+    if gap_err is not None:
+        gap[1:] += gap_err[1:]
     dv = np.zeros(n)
-    dv[1:] = speed[:-1] - speed[1:]
+    dv[1:] = (speed[:-1] if lead_speed is None else lead_speed[1:]) - speed[1:]
     acc = pattern_accel(model[1:], gap[1:], speed[1:], dv[1:], tau[1:], cfg.params)
     clipped = np.clip(acc, -cfg.decel_max, cfg.accel_max)
     n_clip = int(np.count_nonzero(clipped != acc))
@@ -220,6 +237,11 @@ class PlatoonController:
         self.n_commands = 0
         self.n_clipped = 0
         self.n_rounds = 0
+        self.faults = None  # FaultMonitor when cfg.faults is set
+        if cfg.faults is not None:
+            from platoonctl.sumo.faults import FaultMonitor
+
+            self.faults = FaultMonitor(cfg.faults, cfg.control_interval_s, cfg.dynamics.value)
 
     # -- per vehicle type, read once
     def _types_for(self, ids: list[str]) -> NDArray[np.int8]:
@@ -272,8 +294,12 @@ class PlatoonController:
         prev = self.topology
         if prev is None or len(prev.z) != len(ids):
             prev = build_topology(types, np.zeros(len(ids), dtype=np.int8), self.topo_cfg)
-        topo = decide(types, prev, self.policy, self.topo_cfg,
-                      spacing_front_to_front(state.pos))
+        if self.faults is None:
+            topo = decide(types, prev, self.policy, self.topo_cfg,
+                          spacing_front_to_front(state.pos))
+        else:
+            topo = self.faults.round(types, prev, self.policy, self.topo_cfg,
+                                     spacing_front_to_front(state.pos), state.speed)
         self.topology = topo
         self.n_rounds += 1
         self._apply(ids, types, topo)
@@ -357,7 +383,12 @@ class PlatoonController:
         mask[0] = False
         if not mask.any():
             return
-        v_next, _acc, n_clip = paper_speeds(model, state.pos, state.speed, tau, dt, self.cfg)
+        if self.faults is not None and self.faults.perturbs_dynamics:
+            gap_err, lead = self.faults.paper_inputs(state.speed, model)
+            v_next, _acc, n_clip = paper_speeds(model, state.pos, state.speed, tau, dt, self.cfg,
+                                                gap_err, lead)
+        else:
+            v_next, _acc, n_clip = paper_speeds(model, state.pos, state.speed, tau, dt, self.cfg)
         self.n_clipped += n_clip
         idx = np.flatnonzero(mask)
         self.adapter.set_speeds([ids[k] for k in idx], v_next[idx])

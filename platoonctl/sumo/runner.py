@@ -22,6 +22,7 @@ from pathlib import Path
 
 import numpy as np
 
+from platoonctl.core.faults import FaultConfig
 from platoonctl.core.models import ModelParams
 from platoonctl.core.topology import Bridging
 from platoonctl.errors import PlatoonctlError, ScenarioError
@@ -70,6 +71,7 @@ class RunConfig:
     recovery: RecoveryRule = field(default_factory=RecoveryRule)
     chunk_samples: int = 2000
     write_wide: bool = True
+    faults: FaultConfig = field(default_factory=FaultConfig)  # V2V/sensing faults; default none
 
     def __post_init__(self) -> None:
         object.__setattr__(self, "scenario", Path(self.scenario))
@@ -243,6 +245,7 @@ def build_summary(cfg: RunConfig, rec: Recorder, profile: LeaderProfile, dt_samp
             "max_decel_mps2": max((d for _v, d, _t in ebs), default=None),
             "first": [{"vehicle": v, "decel": d, "time": tt} for v, d, tt in ebs[:10]],
         },
+        "faults": ctrl.faults.summary() if ctrl and ctrl.faults else None,
         "control": {
             "rounds": ctrl.n_rounds if ctrl else 0,
             "pattern_commands": ctrl.n_commands if ctrl else 0,
@@ -318,7 +321,7 @@ def run(cfg: RunConfig, listeners: Sequence[Callable[[float], None]] = (),
     ccfg = ControllerConfig(dynamics=cfg.dynamics, control_interval_s=cfg.control_interval_s,
                             l_max=cfg.l_max, comm_range_m=cfg.comm_range_m,
                             bridging=cfg.bridging, headway_ramp_s_per_s=cfg.headway_ramp_s_per_s,
-                            params=params)
+                            params=params, faults=cfg.faults)
     _atomic_json(out / "config.json", {
         "run": cfg.to_json(), "resolved": {
             "scenario_cfg": str(files.cfg), "step_length_s": step_ms / 1000, "end_s": end_s,
@@ -329,7 +332,7 @@ def run(cfg: RunConfig, listeners: Sequence[Callable[[float], None]] = (),
             "controller": {f.name: (getattr(ccfg, f.name).value
                                     if hasattr(getattr(ccfg, f.name), "value")
                                     else getattr(ccfg, f.name))
-                           for f in fields(ccfg) if f.name != "params"},
+                           for f in fields(ccfg) if f.name not in ("params", "faults")},
         }, "scenario_meta": meta})
 
     adapter = SumoAdapter()

@@ -21,6 +21,7 @@ from dataclasses import dataclass, field, replace
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
+from platoonctl.core.faults import FaultConfig, FaultProcess, faulted_topology
 from platoonctl.core.metrics import (
     MetricConfig,
     RewardConfig,
@@ -68,6 +69,7 @@ class EnvConfig:
     topology: TopologyConfig = field(default_factory=TopologyConfig)  # scheme must be ps2
     reward: RewardConfig = field(default_factory=RewardConfig)
     params: ModelParams = field(default_factory=ModelParams)
+    faults: FaultConfig | None = None  # V2V/sensing faults per round; None = ideal (the paper)
 
     def __post_init__(self) -> None:
         for k, lo in (("n_episodes", 1), ("n_vehicles", 2), ("rounds", 1)):
@@ -136,6 +138,7 @@ class TopoVecEnv:
         self.round = 0
         self._base: StepMetrics | None = None
         self._obs = np.zeros((self.cfg.n_episodes, self.cfg.n_vehicles, OBS_DIM), np.float32)
+        self._faults: FaultProcess | None = None  # per-reset fault draws (cfg.faults enabled)
 
     # ------------------------------------------------------------------ api
     def reset(
@@ -158,6 +161,11 @@ class TopoVecEnv:
         self.round = 0
         m = topology_metrics(empty, self._mcfg)
         obs = build_observations(t, empty.z, empty.headway_s, out=self._obs)
+        fc = self.cfg.faults
+        if fc is not None and fc.enabled:
+            # own stream, spawned from the env's: the type draws are the same with or without faults
+            self._faults = FaultProcess(fc, self.rng.spawn(1)[0])
+            obs = self._faults.observe(obs)
         return obs, self._info(m, np.zeros(t.shape, bool))
 
     def step(
@@ -169,11 +177,18 @@ class TopoVecEnv:
         if a.shape != self.types.shape:
             raise ValueError(f"actions: expected shape {self.types.shape}, got {a.shape}")
         act = (a != 0) & self.agent_mask
-        topo = build_topology(self.types, act.view(np.int8), self.cfg.topology, v_ref=self.cfg.v_ref)
+        fp = self._faults
+        if fp is None:
+            topo = build_topology(self.types, act.view(np.int8), self.cfg.topology, v_ref=self.cfg.v_ref)
+        else:
+            topo = faulted_topology(self.types, act.view(np.int8), self.cfg.topology,
+                                    fp.draw(self.types.shape), v_ref=self.cfg.v_ref)
         m = topology_metrics(topo, self._mcfg)
         info = self._info(m, act)
         self.round += 1
         obs = build_observations(self.types, topo.z, topo.headway_s, out=self._obs)
+        if fp is not None:
+            obs = fp.observe(obs)
         done = np.full(self.cfg.n_episodes, self.round >= self.cfg.rounds)
         return obs, info["reward"], done, np.zeros_like(done), info
 

@@ -1,0 +1,158 @@
+"""Faults in a SUMO run: per-interval fault draws for the controller, and the summary counters.
+
+``FaultMonitor.round`` replaces ``controller.decide`` when a run has a ``FaultConfig``:
+
+- no faults (``FaultConfig()``): exactly ``decide``'s call (no random draws, bit for bit the
+  fault-free result), plus counting the time C vehicles spend demoted;
+- with faults: the interval's draws (``platoonctl.core.faults``) -> the observations as the
+  members see them (latency) -> the policy -> the topology under the integrity rule (and the
+  noisy distances), and for the counters the topology the *same actions* give without faults.
+
+Counters (``summary()``; vehicle-intervals are converted to vehicle-seconds):
+
+- ``links_lost``: C vehicle-intervals whose message from its CTV was lost;
+- ``relays_lost``: C vehicle-intervals with a bridged H whose state no adjacent CAV relayed;
+- ``blocked_joins``: joins the fault-free topology had and the faulty one did not;
+- ``dissolutions``: of those, links of a platoon that existed in the previous interval (a live
+  platoon split by a fault; it re-forms by the normal join rules when the fault clears);
+- ``demoted_vehicle_s``: time C vehicles spent in their demoted patterns (CAV in A, CHV in H);
+- ``fault_fallback_vehicle_s``: time vehicles spent in a pattern other than the fault-free one.
+
+Under the ``paper`` dynamics the faults also reach the ACC/CACC laws (``perturbs_dynamics``):
+gap noise on every law, speed noise on the leader speed each law sees, and the latency on the
+leader speed of CACC laws (V2V).  SUMO's native models cannot be fed perturbed inputs, so under
+the ``sumo`` dynamics faults act through the topology and observations only.
+"""
+
+from __future__ import annotations
+
+from collections import deque
+
+import numpy as np
+from numpy.typing import NDArray
+
+from platoonctl.core.faults import (
+    FaultConfig,
+    FaultProcess,
+    ctv_index,
+    noisy_spacing,
+    observable_mask,
+)
+from platoonctl.core.observation import build_observations
+from platoonctl.core.topology import Topology, TopologyConfig, build_topology
+from platoonctl.core.types import IS_CONNECTED, Model, Pattern, VehicleType
+
+#: demoted pattern of each vehicle type (SPEC §4: CAV -> A (ACC), CHV -> H); -1 = none
+_DEMOTED = np.array([Pattern.A, Pattern.H, -1, -1], dtype=np.int8)
+
+COUNTERS = ("rounds", "links_lost", "relays_lost", "blocked_joins", "dissolutions")
+
+
+class _Recording:
+    """Wraps a policy and keeps its last actions (to rebuild the fault-free topology)."""
+
+    def __init__(self, policy) -> None:
+        self.policy = policy
+        self.name = getattr(policy, "name", "policy")
+        self.scheme = getattr(policy, "scheme", None)
+        self.last: NDArray | None = None
+
+    def act(self, obs):
+        self.last = np.asarray(self.policy.act(obs))
+        return self.last
+
+
+class FaultMonitor:
+    def __init__(self, cfg: FaultConfig, control_interval_s: float, dynamics: str = "sumo"):
+        self.cfg = cfg
+        self.dt = float(control_interval_s)
+        self.proc = FaultProcess(cfg) if cfg.enabled else None
+        self.counts = dict.fromkeys(COUNTERS, 0)
+        self._demoted = 0  # vehicle-intervals
+        self._fallback = 0
+        self.perturbs_dynamics = bool(
+            dynamics == "paper" and cfg.enabled and (cfg.noisy or cfg.v2v_latency > 0))
+        self._speeds: deque[NDArray[np.float64]] = deque(maxlen=cfg.v2v_latency + 1)
+
+    # -- one control interval
+    def round(self, types: NDArray[np.int8], prev: Topology, policy,
+              topo_cfg: TopologyConfig, spacing_m: NDArray[np.float64],
+              speed: NDArray[np.float64] | None = None) -> Topology:
+        from platoonctl.sumo.controller import decide
+
+        self.counts["rounds"] += 1
+        if self.proc is None:
+            topo = decide(types, prev, policy, topo_cfg, spacing_m)
+            self._demoted += int(np.count_nonzero(is_demoted(types, topo.pattern)))
+            return topo
+        n = len(types)
+        draw = self.proc.draw((1, n))
+        t2 = types[None]
+        obs = self.proc.observe(build_observations(types, prev.z, prev.headway_s))
+        ob = draw.observable(t2)
+        rec = _Recording(policy)
+        topo = decide(types, prev, rec, topo_cfg, noisy_spacing(spacing_m, draw.spacing_err_m),
+                      observable=None if ob is None else ob[0], obs=obs)
+        actions = np.zeros(n, dtype=np.int8)
+        c = IS_CONNECTED[types]
+        if rec.last is not None:
+            actions[c] = rec.last
+        ref = build_topology(types, actions, topo_cfg, spacing_m=spacing_m)
+        self._count(types, prev, topo, ref, draw)
+        if self.perturbs_dynamics and self.cfg.v2v_latency > 0 and speed is not None:
+            if self._speeds and self._speeds[0].shape != speed.shape:
+                self._speeds.clear()
+            self._speeds.append(np.array(speed, dtype=np.float64))
+        return topo
+
+    def _count(self, types, prev: Topology, topo: Topology, ref: Topology, draw) -> None:
+        cnt = self.counts
+        c = IS_CONNECTED[types]
+        has = c & (ctv_index(types[None])[0] >= 0)
+        if draw.link_ok is not None:
+            cnt["links_lost"] += int(np.count_nonzero(has & ~draw.link_ok[0]))
+        if draw.sensor_ok is not None:
+            relay = observable_mask(types[None], None, draw.sensor_ok)  # relays on their own
+            cnt["relays_lost"] += int(np.count_nonzero(has & ~relay[0]))
+        blocked = ref.joined & ~topo.joined
+        cnt["blocked_joins"] += int(np.count_nonzero(blocked))
+        if len(prev.joined) == len(types):
+            cnt["dissolutions"] += int(np.count_nonzero(blocked & prev.joined))
+        self._demoted += int(np.count_nonzero(is_demoted(types, topo.pattern)))
+        self._fallback += int(np.count_nonzero(topo.pattern != ref.pattern))
+
+    # -- paper dynamics, every simulation step
+    def paper_inputs(self, speed: NDArray[np.float64], model: NDArray[np.int8]
+                     ) -> tuple[NDArray[np.float64] | None, NDArray[np.float64]]:
+        """(gap error [m] or None, leader speed each row's law sees [m/s]) for this step."""
+        cfg, rng = self.cfg, self.proc.rng
+        n = len(speed)
+        lead = np.empty(n)
+        lead[0] = speed[0]
+        lead[1:] = speed[:-1]
+        if cfg.v2v_latency > 0 and self._speeds and self._speeds[0].shape == speed.shape:
+            old = self._speeds[0]
+            cacc = np.zeros(n, dtype=bool)
+            cacc[1:] = model[1:] == Model.CACC
+            lead[1:] = np.where(cacc[1:], old[:-1], lead[1:])
+        gap_err = rng.normal(0.0, cfg.obs_noise_m, n) if cfg.obs_noise_m > 0 else None
+        if cfg.obs_noise_mps > 0:
+            lead = lead + rng.normal(0.0, cfg.obs_noise_mps, n)
+        return gap_err, lead
+
+    # -- summary.json
+    def summary(self) -> dict:
+        c = self.counts
+        return {
+            "enabled": self.cfg.enabled,
+            "config": self.cfg.to_dict(),
+            "mean_loss": self.cfg.mean_loss,
+            **{k: int(v) for k, v in c.items()},
+            "demoted_vehicle_s": round(self._demoted * self.dt, 6),
+            "fault_fallback_vehicle_s": round(self._fallback * self.dt, 6),
+        }
+
+
+def is_demoted(types: NDArray[np.int8], pattern: NDArray[np.int8]) -> NDArray[np.bool_]:
+    """C vehicles in their demoted pattern (CAV in A, CHV in H)."""
+    return (pattern == _DEMOTED[types]) & (types <= VehicleType.CHV) & (pattern >= 0)
