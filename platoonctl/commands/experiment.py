@@ -162,6 +162,10 @@ def register(sub: argparse._SubParsersAction) -> None:
     _policy_option(a)
     _exec_options(a)
     a.set_defaults(func=cmd_all)
+
+    from platoonctl.commands.experiment_faults import register_faults  # issue 7 (branch faults)
+
+    register_faults(es, HELP_FMT, _exec_options, _policy_option)
     p.set_defaults(func=lambda args: (p.print_help(), 2)[1])
 
 
