@@ -71,7 +71,8 @@ class RunConfig:
     recovery: RecoveryRule = field(default_factory=RecoveryRule)
     chunk_samples: int = 2000
     write_wide: bool = True
-    faults: FaultConfig = field(default_factory=FaultConfig)  # V2V/sensing faults; default none
+    # V2V/sensing faults; default none (FaultConfig()); None = no fault machinery at all
+    faults: FaultConfig | None = field(default_factory=FaultConfig)
 
     def __post_init__(self) -> None:
         object.__setattr__(self, "scenario", Path(self.scenario))
