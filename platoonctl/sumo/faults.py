@@ -40,10 +40,11 @@ from platoonctl.core.faults import (
 )
 from platoonctl.core.observation import build_observations
 from platoonctl.core.topology import Topology, TopologyConfig, build_topology
-from platoonctl.core.types import IS_CONNECTED, Model, Pattern, VehicleType
+from platoonctl.core.types import IS_CONNECTED, Model, Pattern
 
-#: demoted pattern of each vehicle type (SPEC §4: CAV -> A (ACC), CHV -> H); -1 = none
-_DEMOTED = np.array([Pattern.A, Pattern.H, -1, -1], dtype=np.int8)
+#: demoted pattern of each vehicle type (SPEC §4: CAV -> A (ACC), CHV -> H); -2 = none (no
+#: pattern, NO_PATTERN = -1 included, ever equals it)
+_DEMOTED = np.array([Pattern.A, Pattern.H, -2, -2], dtype=np.int8)
 
 COUNTERS = ("rounds", "links_lost", "relays_lost", "blocked_joins", "dissolutions")
 
@@ -73,6 +74,14 @@ class FaultMonitor:
         self.perturbs_dynamics = bool(
             dynamics == "paper" and cfg.enabled and (cfg.noisy or cfg.v2v_latency > 0))
         self._speeds: deque[NDArray[np.float64]] = deque(maxlen=cfg.v2v_latency + 1)
+        self._dem_types: NDArray[np.int8] | None = None  # the types _dem was made for
+        self._dem = _DEMOTED[:0]
+
+    def _n_demoted(self, types: NDArray[np.int8], pattern: NDArray[np.int8]) -> int:
+        # the controller keeps one types array until the vehicle set changes: cache per array
+        if types is not self._dem_types:
+            self._dem_types, self._dem = types, _DEMOTED[types]
+        return int(np.count_nonzero(pattern == self._dem))
 
     # -- one control interval
     def round(self, types: NDArray[np.int8], prev: Topology, policy,
@@ -83,7 +92,7 @@ class FaultMonitor:
         self.counts["rounds"] += 1
         if self.proc is None:
             topo = decide(types, prev, policy, topo_cfg, spacing_m)
-            self._demoted += int(np.count_nonzero(is_demoted(types, topo.pattern)))
+            self._demoted += self._n_demoted(types, topo.pattern)
             return topo
         n = len(types)
         draw = self.proc.draw((1, n))
@@ -118,7 +127,7 @@ class FaultMonitor:
         cnt["blocked_joins"] += int(np.count_nonzero(blocked))
         if len(prev.joined) == len(types):
             cnt["dissolutions"] += int(np.count_nonzero(blocked & prev.joined))
-        self._demoted += int(np.count_nonzero(is_demoted(types, topo.pattern)))
+        self._demoted += self._n_demoted(types, topo.pattern)
         self._fallback += int(np.count_nonzero(topo.pattern != ref.pattern))
 
     # -- paper dynamics, every simulation step
@@ -155,4 +164,4 @@ class FaultMonitor:
 
 def is_demoted(types: NDArray[np.int8], pattern: NDArray[np.int8]) -> NDArray[np.bool_]:
     """C vehicles in their demoted pattern (CAV in A, CHV in H)."""
-    return (pattern == _DEMOTED[types]) & (types <= VehicleType.CHV) & (pattern >= 0)
+    return pattern == _DEMOTED[types]
