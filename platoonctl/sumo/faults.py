@@ -76,12 +76,19 @@ class FaultMonitor:
         self._speeds: deque[NDArray[np.float64]] = deque(maxlen=cfg.v2v_latency + 1)
         self._dem_types: NDArray[np.int8] | None = None  # the types _dem was made for
         self._dem = _DEMOTED[:0]
+        self._last_demoted = 0
+
+    def repeat(self) -> None:
+        """A round the controller skipped (same inputs, no faults): same topology again."""
+        self.counts["rounds"] += 1
+        self._demoted += self._last_demoted
 
     def _n_demoted(self, types: NDArray[np.int8], pattern: NDArray[np.int8]) -> int:
         # the controller keeps one types array until the vehicle set changes: cache per array
         if types is not self._dem_types:
             self._dem_types, self._dem = types, _DEMOTED[types]
-        return int(np.count_nonzero(pattern == self._dem))
+        self._last_demoted = int(np.count_nonzero(pattern == self._dem))
+        return self._last_demoted
 
     # -- one control interval
     def round(self, types: NDArray[np.int8], prev: Topology, policy,

@@ -15,6 +15,7 @@ import json
 import os
 import re
 import signal
+import sys
 import time
 from collections.abc import Callable, Sequence
 from dataclasses import asdict, dataclass, field, fields, replace
@@ -37,8 +38,18 @@ from platoonctl.sumo.controller import (
 from platoonctl.sumo.recorder import Recorder, column
 from platoonctl.sumo.scenario import REQUIRED_VTYPES
 
-DEFAULT_SCENARIO = Path(__file__).resolve().parents[2] / "sumo_scenarios" / "default"
+
+def _default_scenario() -> Path:
+    """sumo_scenarios/default of the working directory, else of the source checkout."""
+    local = Path("sumo_scenarios") / "default"
+    return local if local.is_dir() else (
+        Path(__file__).resolve().parents[2] / "sumo_scenarios" / "default")
+
+
+DEFAULT_SCENARIO = _default_scenario()
 SUMMARY_VERSION = 1
+#: between full state reads the run loop derives positions from speeds (Euler); resync period
+RESYNC_MS = 1000
 
 
 @dataclass(frozen=True)
@@ -126,9 +137,10 @@ def _ms(name: str, value: float, step_ms: int) -> int:
 # ------------------------------------------------------------------------------ SUMO outputs
 
 
-_EB_RE = re.compile(r"Vehicle '([^']+)' performs emergency braking .*?decel=([-\d.]+).*?"
-                    r"time=([\d.]+)")
-_COLL_RE = re.compile(r'<collision [^>]*time="([\d.]+)"[^>]*collider="([^"]+)"[^>]*'
+_NUM = r"(-?\d+(?:\.\d+)?)"
+_EB_RE = re.compile(r"Vehicle '([^']+)' performs emergency braking .*?decel=" + _NUM
+                    + r".*?time=" + _NUM)
+_COLL_RE = re.compile(r'<collision [^>]*time="' + _NUM + r'"[^>]*collider="([^"]+)"[^>]*'
                       r'victim="([^"]+)"')
 
 
@@ -274,7 +286,7 @@ class RunResult:
 def run(cfg: RunConfig, listeners: Sequence[Callable[[float], None]] = (),
         progress: bool = True) -> RunResult:
     """Run one co-simulation; KeyboardInterrupt (Ctrl-C, SIGTERM) flushes and re-raises."""
-    from platoonctl.sumo.adapter import SumoAdapter, TraCIException, preflight
+    from platoonctl.sumo.adapter import SumoAdapter, TraCIException, VehicleState, preflight
 
     files = preflight(cfg.scenario, REQUIRED_VTYPES)
     policy = resolve_policy(cfg.policy)
@@ -290,12 +302,11 @@ def run(cfg: RunConfig, listeners: Sequence[Callable[[float], None]] = (),
     end_s = cfg.end_s or files.end_s
     if end_s is None:
         raise ValueError("end: the scenario has no <end>; give --end")
-    ctrl_ms = _ms("control_interval", cfg.control_interval_s, step_ms)
+    _ms("control_interval", cfg.control_interval_s, step_ms)
     sample_ms = _ms("sample_interval", cfg.sample_interval_s or step_ms / 1000, step_ms)
     if cfg.fcd_period_s:
         _ms("fcd_period", cfg.fcd_period_s, step_ms)
     n_steps = round(end_s * 1000) // step_ms
-    del ctrl_ms
 
     out = cfg.out or Path("runs") / (
         f"{files.cfg.parent.name}_{policy.name if hasattr(policy, 'name') else 'policy'}_"
@@ -363,9 +374,13 @@ def run(cfg: RunConfig, listeners: Sequence[Callable[[float], None]] = (),
                             f"{cfg.dynamics.value}", dynamic_ncols=True, leave=True)
         dt = step_ms / 1000
         last_leader_cmd = None
+        lead_lo, lead_hi = profile.start_s - 2 * dt, profile.end_s + 2 * dt
         bar_next = 1000
         ids: list[str] = []
         n_ids = -1
+        prev_ms, prev_ids, prev_speed, prev_pos = -1, None, None, None
+        euler = not files.ballistic
+        full_ms = -RESYNC_MS
         for k in range(1, n_steps + 1):
             adapter.step()
             t_ms = k * step_ms
@@ -376,14 +391,28 @@ def run(cfg: RunConfig, listeners: Sequence[Callable[[float], None]] = (),
                 if n != n_ids:
                     ids = list(adapter.vehicle_ids())
                     n_ids = n
-                state = adapter.read_state(ids, with_accel=sample)
+                follows = prev_ms == t_ms - step_ms and prev_ids is ids
+                if follows and euler and t_ms - full_ms < RESYNC_MS:
+                    # one getter per vehicle: SUMO's Euler update is x += v dt and a = dv/dt,
+                    # reproduced bit for bit (tested); positions are re-read every RESYNC_MS
+                    spd = adapter.read_speeds(ids)
+                    state = VehicleState(ids, prev_pos + spd * dt, spd, (spd - prev_speed) / dt)
+                else:
+                    full_ms = t_ms
+                    state = adapter.read_state(ids, with_accel=sample and not follows)
+                    if follows and state.ids is ids:
+                        state.accel = (state.speed - prev_speed) / dt
+                    elif sample and follows:
+                        state = adapter.read_state(ids, with_accel=True)
                 ids = state.ids
+                prev_ms, prev_ids, prev_speed, prev_pos = t_ms, ids, state.speed, state.pos
                 ctrl.update(t_now, state, dt)
                 if sample:
                     rec.sample(t_now, state.ids, state.pos, state.speed, state.accel,
                                ctrl.topology)
-            if ctrl.leader_id is not None:
-                v_cmd = profile.speed(t_now + dt)
+            if ctrl.leader_id is not None and (last_leader_cmd is None or lead_lo <= t_now
+                                               <= lead_hi):
+                v_cmd = profile.speed_at(t_now + dt)
                 if v_cmd != last_leader_cmd:
                     adapter.set_speed(ctrl.leader_id, v_cmd)
                     last_leader_cmd = v_cmd
@@ -395,6 +424,8 @@ def run(cfg: RunConfig, listeners: Sequence[Callable[[float], None]] = (),
         complete = True
     except KeyboardInterrupt:
         error = f"interrupted at t={t_now:g} s"
+        print(f"{error}: partial outputs in {out}/ (summary.json complete=false)",
+              file=adapter.console() if adapter.running else sys.stderr)
         raise
     except TraCIException as exc:
         error = f"SUMO error at t={t_now:g} s: {exc}"
