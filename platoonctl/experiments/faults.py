@@ -375,13 +375,15 @@ PANELS = (
     ("sumo", "peak_ttci_mean", "peak average TTCI after disturbance [1/s] (SUMO)"),
     ("sumo", "peak_ttci_max", "peak maximum TTCI after disturbance [1/s] (SUMO)"),
     ("sumo", "collisions", "collisions / emergency brakings (SUMO)"),
+    ("sumo", "recovery_s", "recovery time [s] (SUMO; no point = not recovered)"),
+    ("sumo", "fault_fallback_vehicle_s", "time in a fault fallback pattern [veh-s] (SUMO)"),
 )
 
 
 def plot(frames: dict[str, Any], cfg: FaultsExperimentConfig, path: Path) -> Path:
     plt = pyplot()
     panels = [p for p in PANELS if p[0] in frames]
-    ncol = 3
+    ncol = 4 if len(panels) > 6 else 3
     nrow = max(1, -(-len(panels) // ncol))
     fig, axes = plt.subplots(nrow, ncol, figsize=(4.6 * ncol, 3.5 * nrow), squeeze=False)
     for ax in axes.flat[len(panels):]:
@@ -391,7 +393,8 @@ def plot(frames: dict[str, Any], cfg: FaultsExperimentConfig, path: Path) -> Pat
         for s in cfg.policies:
             d = df[df["strategy"] == s].sort_values("loss")
             x = d["loss"].to_numpy() * 100
-            ax.plot(x, d[col], STYLES[s], color=COLORS[s], marker="o", ms=4, label=LABELS[s])
+            y = d[col].to_numpy(dtype=np.float64)
+            ax.plot(x, y, STYLES[s], color=COLORS[s], marker="o", ms=4, label=LABELS[s])
             if col == "collisions":
                 ax.plot(x, d["emergency_brakings"], ":", color=COLORS[s], marker="x", ms=4,
                         label=f"{LABELS[s]} emerg. brakings")
@@ -404,7 +407,9 @@ def plot(frames: dict[str, Any], cfg: FaultsExperimentConfig, path: Path) -> Pat
         ax.legend(fontsize=7)
     kind = (f"bursty, mean burst {cfg.burst_length:g} intervals" if cfg.burst_length
             else "Bernoulli per link and interval")
-    fig.suptitle(f"Platoon integrity under V2V loss ({kind}), P_CAV = P_CHV = {cfg.p_cav:g}",
-                 fontsize=10)
+    drl = (f"; DRL = {Path(cfg.policy_file).parent.name}/{Path(cfg.policy_file).name}"
+           if "drl" in cfg.policies and cfg.policy_file else "")
+    fig.suptitle(f"Platoon integrity under V2V loss ({kind}), P_CAV = P_CHV = {cfg.p_cav:g}"
+                 f"{drl}", fontsize=10)
     fig.tight_layout()
     return save_fig(fig, path)
