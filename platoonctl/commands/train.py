@@ -57,6 +57,9 @@ def register(sub: argparse._SubParsersAction) -> None:
     g.add_argument("--minibatches", type=int, default=4, help="minibatches per epoch")
     g.add_argument("--hidden", type=int, default=32, help="actor hidden width (2 layers)")
     g.add_argument("--threads", type=int, default=2, help="torch CPU threads")
+    from platoonctl.commands.fault_options import add_fault_options  # issue 7 (branch faults)
+
+    add_fault_options(p)
     p.set_defaults(func=run)
 
 
@@ -76,6 +79,10 @@ def run(args: argparse.Namespace) -> int:
         "ent_coef": args.ent_coef, "update_epochs": args.update_epochs,
         "minibatches": args.minibatches, "hidden": args.hidden, "threads": args.threads,
     }
+    from platoonctl.commands.fault_options import faults_from
+
+    fc = faults_from(args)
+    given["faults"] = fc if fc.enabled else None
     out = mod.train(mod.Args(**{k: v for k, v in given.items() if k in fields}))
     print(f"trained: {out}/policy.safetensors (+ policy.json), log {out}/progress.csv, "
           f"curves {out}/curves.png")

@@ -29,6 +29,7 @@ import numpy as np
 import torch
 from torch import nn
 
+from platoonctl.core.faults import FaultConfig
 from platoonctl.core.metrics import RewardConfig
 from platoonctl.core.observation import OBS_DIM, OBS_VERSION
 from platoonctl.core.sampling import Penetration
@@ -58,6 +59,7 @@ class Args:
     l_max: int | None = None  # maximum platoon size; None = unbounded
     comm_range_m: float = 300.0  # V2V range [m]
     bridging: str = "table2"
+    faults: FaultConfig | None = None  # train under V2V/sensing faults (issue 7); None = ideal
     # --- PPO (Table 4)
     gamma: float = 0.99
     gae_lambda: float = 0.95
@@ -104,6 +106,7 @@ class Args:
             v_ref=self.v_ref,
             topology=TopologyConfig("ps2", self.l_max, self.comm_range_m, self.bridging),
             reward=RewardConfig(),
+            faults=self.faults,
         )
 
 

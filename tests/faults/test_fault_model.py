@@ -145,3 +145,24 @@ def test_latency_delays_the_neighbour_fields():
         seen.append(proc.observe(obs))
     assert [float(s[0, 0, 0]) for s in seen] == [0, 1, 2, 3, 4]  # own fields: now
     assert [float(s[0, 0, 5]) for s in seen] == [0, 0, 0, 1, 2]  # neighbours: 2 intervals old
+
+
+def test_train_cli_passes_faults_to_the_env(tmp_path, monkeypatch):
+    ppo = pytest.importorskip("platoonctl.train.ppo")
+    from platoonctl.cli import main
+
+    seen = {}
+
+    def fake_train(args):
+        seen["args"] = args
+        (tmp_path / "policy.safetensors").write_bytes(b"")
+        return tmp_path
+
+    monkeypatch.setattr(ppo, "train", fake_train)
+    rc = main(["train", "--out", str(tmp_path), "--no-progress", "--v2v-loss", "0.4",
+               "--sensor-dropout", "0.1"])
+    assert rc == 0
+    env_cfg = seen["args"].env_config()
+    assert env_cfg.faults == FaultConfig(v2v_loss=0.4, sensor_dropout=0.1)
+    assert main(["train", "--out", str(tmp_path), "--no-progress"]) == 0
+    assert seen["args"].env_config().faults is None  # no fault options: the ideal env
