@@ -401,6 +401,7 @@ def plot(frames: dict[str, Any], cfg: FaultsExperimentConfig, path: Path) -> Pat
             elif f"{col}_sd" in d:
                 sd = d[f"{col}_sd"].to_numpy() / np.sqrt(max(cfg.sequences, 1))
                 ax.fill_between(x, d[col] - 2 * sd, d[col] + 2 * sd, color=COLORS[s], alpha=0.15)
+        ax.set_xlim(-2.0, max(cfg.losses) * 100 + 2.0)  # same axis when points are missing
         ax.set_xlabel("V2V message loss rate [%]")
         ax.set_ylabel(label, fontsize=8)
         ax.grid(alpha=0.3)
