@@ -10,7 +10,8 @@ Fault model (``FaultConfig``; every probability is per control interval):
 - **V2V message loss** on the link e <- f from a C vehicle f to the C vehicle e behind it (its
   CTV, SPEC §3): Bernoulli(``v2v_loss``) per link, or bursty with a two-state Gilbert-Elliott
   chain per link (good -> bad with ``p_good_to_bad``, bad -> good with ``p_bad_to_good``; loss
-  ``v2v_loss`` in the good state, ``loss_bad`` in the bad state).
+  ``v2v_loss`` in the good state, ``loss_bad`` in the bad state; each chain starts in its
+  stationary distribution).
 - **V2V latency** ``v2v_latency`` = d control intervals: the neighbour fields of a member's
   observation (and, under the paper dynamics in SUMO, the CACC leader speed) are d intervals old.
 - **CAV sensor dropout** ``sensor_dropout``: per CAV and interval its sensing of the H vehicles
@@ -96,12 +97,17 @@ class FaultConfig:
         return self.lossy or self.v2v_latency > 0 or self.sensor_dropout > 0 or self.noisy
 
     @property
+    def pi_bad(self) -> float:
+        """Stationary probability of the Gilbert-Elliott bad state (0 without bursts)."""
+        if not self.bursty:
+            return 0.0
+        return float(self.p_good_to_bad / (self.p_good_to_bad + self.p_bad_to_good))
+
+    @property
     def mean_loss(self) -> float:
         """Long-run message loss rate (stationary Gilbert-Elliott mix)."""
-        if not self.bursty:
-            return float(self.v2v_loss)
-        pi_bad = self.p_good_to_bad / (self.p_good_to_bad + self.p_bad_to_good)
-        return float((1 - pi_bad) * self.v2v_loss + pi_bad * self.loss_bad)
+        pi = self.pi_bad
+        return float((1 - pi) * self.v2v_loss + pi * self.loss_bad)
 
     def to_dict(self) -> dict:
         return asdict(self)
@@ -215,7 +221,8 @@ class FaultProcess:
         if cfg.lossy:
             if cfg.bursty:
                 if self._bad is None or self._bad.shape != shape:
-                    self._bad = np.zeros(shape, dtype=bool)
+                    # start in the stationary mix, so a short episode sees the nominal rate
+                    self._bad = rng.random(shape) < cfg.pi_bad
                 link_ok, self._bad = gilbert_elliott_step(rng, self._bad, cfg)
             else:
                 link_ok = rng.random(shape) >= cfg.v2v_loss

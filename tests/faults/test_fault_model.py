@@ -166,3 +166,9 @@ def test_train_cli_passes_faults_to_the_env(tmp_path, monkeypatch):
     assert env_cfg.faults == FaultConfig(v2v_loss=0.4, sensor_dropout=0.1)
     assert main(["train", "--out", str(tmp_path), "--no-progress"]) == 0
     assert seen["args"].env_config().faults is None  # no fault options: the ideal env
+
+
+def test_gilbert_elliott_starts_stationary():
+    fc = FaultConfig(p_good_to_bad=0.02, p_bad_to_good=0.08, loss_bad=1.0)  # pi_bad = 0.2
+    first = ~FaultProcess(fc).draw((1, 20000)).link_ok
+    assert abs(first.mean() - 0.2) < 0.015  # the nominal rate from the first interval on
