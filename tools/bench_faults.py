@@ -41,15 +41,16 @@ def _load_old_topology(rev: str):
     return mod.build_topology
 
 
-def _interleaved(fns: dict, repeats: int, inner: int) -> dict[str, float]:
+def _interleaved(fns: dict, repeats: int, inner: int, stat=statistics.median) -> dict[str, float]:
     times: dict[str, list[float]] = {k: [] for k in fns}
-    for _ in range(repeats):
-        for k, f in fns.items():
+    for r in range(repeats):
+        items = list(fns.items())
+        for k, f in (items if r % 2 == 0 else items[::-1]):
             t0 = time.perf_counter()
             for _ in range(inner):
                 f()
             times[k].append((time.perf_counter() - t0) / inner)
-    return {k: statistics.median(v) for k, v in times.items()}
+    return {k: stat(v) for k, v in times.items()}
 
 
 def bench_analytic(repeats: int, rev: str) -> dict:
@@ -103,9 +104,11 @@ def bench_control_round(repeats: int) -> dict:
     sp = np.full(100, 33.0)
     pol = BUILTIN_POLICIES["ps2"]
     mon = FaultMonitor(FaultConfig(), 0.1)
-    r = _interleaved({"decide": lambda: decide(t, prev, pol, cfg, sp),
-                      "monitor": lambda: mon.round(t, prev, pol, cfg, sp)}, max(repeats, 5), 2000)
-    return {"round_s": r, "extra_per_round_s": r["monitor"] - r["decide"]}
+    fns = {"decide": lambda: decide(t, prev, pol, cfg, sp),
+           "monitor": lambda: mon.round(t, prev, pol, cfg, sp)}
+    # min over many short repeats: the least-disturbed estimate on a shared machine
+    r = _interleaved(fns, max(repeats, 5) * 6, 300, stat=min)
+    return {"round_s_min": r, "extra_per_round_s": r["monitor"] - r["decide"]}
 
 
 def bench_sumo(repeats: int, end: float, scenario: Path) -> dict:
@@ -118,19 +121,26 @@ def bench_sumo(repeats: int, end: float, scenario: Path) -> dict:
     cpu: dict[str, list[float]] = {k: [] for k in variants}
     summaries: dict[str, dict] = {}
     with tempfile.TemporaryDirectory() as tmp:
+        def one(k: str, tag: str) -> None:
+            cfg = RunConfig(scenario=scenario, policy="ps2", out=Path(tmp) / f"{k}_{tag}",
+                            end_s=end, fcd_period_s=0, faults=variants[k], write_wide=False,
+                            sample_interval_s=0.1)
+            c0 = time.process_time()
+            res = run(cfg, progress=False)
+            cpu[k].append(time.process_time() - c0)
+            times[k].append(res.wall_s)
+            summaries[k] = res.summary
+
+        one("no_machinery", "warmup")  # the first run in a process pays imports and caches
+        times["no_machinery"].clear()
+        cpu["no_machinery"].clear()
+        # the comparison that matters, A B B A ...: each variant as often first as second
         for r in range(repeats):
-            order = list(variants.items())
-            if r % 2:
-                order.reverse()  # alternate the order against drifts in machine load
-            for k, fc in order:
-                cfg = RunConfig(scenario=scenario, policy="ps2", out=Path(tmp) / f"{k}_{r}",
-                                end_s=end, fcd_period_s=0, faults=fc, write_wide=False,
-                                sample_interval_s=0.1)
-                c0 = time.process_time()
-                res = run(cfg, progress=False)
-                cpu[k].append(time.process_time() - c0)
-                times[k].append(res.wall_s)
-                summaries[k] = res.summary
+            pair = ["no_machinery", "default_no_faults"]
+            for k in (pair if r % 2 == 0 else pair[::-1]):
+                one(k, str(r))
+        for r in range(repeats):  # for information: the cost of real faults
+            one("loss_10pct", str(r))
     med = {k: statistics.median(v) for k, v in times.items()}
     cmed = {k: statistics.median(v) for k, v in cpu.items()}
     rounds = summaries["default_no_faults"]["control"]["rounds"]
@@ -169,8 +179,8 @@ def main() -> int:
           f" ms, FaultConfig() {an['env_episode_s']['faults_default'] * 1e3:.1f} ms, "
           f"ratio {an['env_ratio']:.3f}")
     out["control_round"] = cr = bench_control_round(a.repeats)
-    print(f"SUMO control round, 100 vehicles: decide {cr['round_s']['decide'] * 1e6:.1f} us, "
-          f"with the disabled FaultMonitor {cr['round_s']['monitor'] * 1e6:.1f} us "
+    print(f"SUMO control round, 100 vehicles (min): decide {cr['round_s_min']['decide'] * 1e6:.1f}"
+          f" us, with the disabled FaultMonitor {cr['round_s_min']['monitor'] * 1e6:.1f} us "
           f"(+{cr['extra_per_round_s'] * 1e6:.1f} us per round)")
     if not a.no_sumo:
         out["sumo"] = s = bench_sumo(a.repeats, a.end, a.scenario)
