@@ -32,7 +32,7 @@ import numpy as np
 from numpy.typing import NDArray
 
 from platoonctl.core.faults import FaultConfig
-from platoonctl.core.models import ModelParams, pattern_accel
+from platoonctl.core.models import ModelParams, acc_accel, cacc_accel, pattern_accel
 from platoonctl.core.observation import build_observations
 from platoonctl.core.topology import Bridging, Topology, TopologyConfig, build_topology
 from platoonctl.core.types import (
@@ -207,8 +207,15 @@ def paper_speeds(
     if gap_err is not None:
         gap = gap + gap_err[idx]
     v = speed[idx]
-    lead = speed[ahead] if lead_speed is None else lead_speed[idx]
-    acc = pattern_accel(model[idx], gap, v, lead - v, tau[idx], cfg.params)
+    m = model[idx]
+    dv = (speed[ahead] if lead_speed is None else lead_speed[idx]) - v
+    T = tau[idx]
+    if (m == Model.IDM).any():  # general path (the controller never sends IDM vehicles here)
+        acc = pattern_accel(m, gap, v, dv, T, cfg.params)
+    else:  # the same core laws without pattern_accel's masking: this runs every step
+        net = gap - cfg.params.s0
+        acc = np.where(m == Model.ACC, acc_accel(net, v, dv, T, cfg.params.acc),
+                       cacc_accel(net, v, dv, T, cfg.params.cacc))
     clipped = np.clip(acc, -cfg.decel_max, cfg.accel_max)
     n_clip = int(np.count_nonzero(clipped != acc))
     return np.maximum(v + clipped * dt, 0.0), clipped, n_clip
@@ -241,6 +248,8 @@ class PlatoonController:
         self.topo_cfg = TopologyConfig(scheme=getattr(policy, "scheme", "ps2"), l_max=cfg.l_max,
                                        comm_range_m=cfg.comm_range_m, bridging=cfg.bridging)
         self._headways = cfg.params.headways()
+        # a policy may declare deterministic = False (e.g. time-varying): never skip its rounds
+        self._cacheable = bool(getattr(policy, "deterministic", True))
         self._paper = cfg.dynamics == Dynamics.PAPER
         self._ctrl_ms = round(cfg.control_interval_s * 1000)
         self._type_of: dict[str, int] = {}
@@ -348,7 +357,7 @@ class PlatoonController:
         self.n_rounds += 1
         pos = state.pos
         in_range = self._has_ctv & (pos[np.maximum(self._ctv, 0)] - pos < self.cfg.comm_range_m)
-        if (self._stable and self._in_range is not None
+        if (self._stable and self._cacheable and self._in_range is not None
                 and np.array_equal(in_range, self._in_range)):
             if self.faults is not None:
                 self.faults.repeat()  # same topology as the last round: count it again

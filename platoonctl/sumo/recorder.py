@@ -45,6 +45,11 @@ TS_COLUMNS: tuple[str, ...] = (
     "platoon_max_size",
 )
 _COL = {c: k for k, c in enumerate(TS_COLUMNS)}
+#: keys of platoonctl.metrics.vtmicro.vtmicro_rates used here
+_RATE_KEYS = ("fuel_mL_s", "co2_mg_s", "nox_mg_s")
+_BLOCK_VALUES = 32768
+#: per-chunk buffer budget (values per (chunk, vehicles) array): large fleets get shorter chunks
+_CHUNK_VALUES = 1_000_000
 
 
 def chunk_metrics(t: NDArray, P: NDArray, V: NDArray, A: NDArray, topo_stats: NDArray,
@@ -64,6 +69,9 @@ def chunk_metrics(t: NDArray, P: NDArray, V: NDArray, A: NDArray, topo_stats: ND
         order = np.argsort(-np.where(present, P, -np.inf), axis=1, kind="stable")
         P, V, A = (np.take_along_axis(x, order, axis=1) for x in (P, V, A))
         present = np.take_along_axis(present, order, axis=1)
+    if present.all():  # the usual case: no masking needed
+        _fill_dense(out, P, V, A, v_ref, length_m)
+        return out
     cnt = present.sum(axis=1)
     out[:, _COL["n_veh"]] = cnt
     with np.errstate(invalid="ignore", divide="ignore"):
@@ -91,6 +99,37 @@ def chunk_metrics(t: NDArray, P: NDArray, V: NDArray, A: NDArray, topo_stats: ND
     return out
 
 
+def _fill_dense(out: NDArray, P: NDArray, V: NDArray, A: NDArray, v_ref: float,
+                length_m: float) -> None:
+    """chunk_metrics for rows with every vehicle present and in road order."""
+    m, n = P.shape
+    out[:, _COL["n_veh"]] = n
+    # row blocks of ~32k values keep the elementwise temporaries in cache
+    rb = max(1, _BLOCK_VALUES // max(n, 1))
+    tt = np.empty((m, n))
+    tot = np.empty((m, len(_RATE_KEYS)))
+    for r0 in range(0, m, rb):
+        r1 = min(m, r0 + rb)
+        tt[r0:r1] = ttci(P[r0:r1], V[r0:r1])
+        rates = vtmicro_rates(V[r0:r1], A[r0:r1])  # the agreed interface: dict of arrays
+        for k, key in enumerate(_RATE_KEYS):
+            tot[r0:r1, k] = rates[key].sum(axis=1)
+    mean = V.mean(axis=1)
+    out[:, _COL["leader_speed"]] = V[:, 0]
+    out[:, _COL["speed_mean"]] = mean
+    out[:, _COL["speed_sd"]] = V.std(axis=1)
+    vmin = V.min(axis=1)
+    out[:, _COL["speed_min"]] = vmin
+    out[:, _COL["dev_max"]] = np.maximum(V.max(axis=1) - v_ref, v_ref - vmin)
+    out[:, _COL["ttci_mean"]] = tt.mean(axis=1)
+    out[:, _COL["ttci_max"]] = tt.max(axis=1)
+    if n > 1:
+        out[:, _COL["gap_min"]] = (P[:, :-1] - P[:, 1:]).min(axis=1) - length_m
+    for k, key in enumerate(("fuel_mL_s", "co2_mg_s", "nox_mg_s")):
+        out[:, _COL[key + "_total"]] = tot[:, k]
+        out[:, _COL[key + "_mean"]] = tot[:, k] / n
+
+
 class Recorder:
     def __init__(self, out_dir: Path, v_ref: float, length_m: float, chunk: int = 2000,
                  write_wide: bool = True) -> None:
@@ -102,6 +141,7 @@ class Recorder:
         self._n = 0
         self._chunks: list[NDArray[np.float64]] = []
         self._ids: list[str] | None = None
+        self._ids_ref: list[str] | None = None
         self._col_of: dict[str, int] = {}
         self._t = np.empty(self.chunk)
         self._topo = np.zeros((self.chunk, 3))
@@ -123,14 +163,18 @@ class Recorder:
         """Store one sample (cheap: row copies); metrics are computed per chunk."""
         if self._ids is None:
             self._ids = list(ids)
+            self._ids_ref = ids  # the caller reuses this list while the order holds
             self._col_of = {v: k for k, v in enumerate(ids)}
             nv = len(ids)
+            self.chunk = max(1, min(self.chunk, max(64, _CHUNK_VALUES // max(nv, 1))))
+            self._t = np.empty(self.chunk)
+            self._topo = np.zeros((self.chunk, 3))
             self._P, self._V, self._A = (np.empty((self.chunk, nv)) for _ in range(3))
             self.first_pos = np.asarray(pos, dtype=np.float64).copy()
             self.last_pos = self.first_pos.copy()
         k = self._n
         self._t[k] = t
-        if ids is self._ids or ids == self._ids:
+        if ids is self._ids_ref or ids == self._ids:
             self._P[k] = pos
             self._V[k] = speed
             self._A[k] = accel
@@ -163,7 +207,7 @@ class Recorder:
         if self._n == 0:
             return
         import pyarrow as pa
-        import pyarrow.parquet as pq
+        import pyarrow.csv as pcsv
 
         m = self._n
         if self.last_pos is not None and self.last_pos.base is not None:
@@ -171,25 +215,32 @@ class Recorder:
         block = chunk_metrics(self._t[:m], self._P[:m], self._V[:m], self._A[:m],
                               self._topo[:m], self.v_ref, self.length_m)
         self._chunks.append(block)
-        table = pa.table({c: block[:, k] for k, c in enumerate(TS_COLUMNS)})
-        self._write(pq, "timeseries", table)
-        with (self.out_dir / "timeseries.csv").open("a") as f:
+        # Table.from_arrays on contiguous columns: pa.table(dict) is ~100x slower here
+        cols = np.ascontiguousarray(block.T)
+        table = pa.Table.from_arrays([pa.array(c) for c in cols], names=list(TS_COLUMNS))
+        self._write("timeseries", table)
+        with (self.out_dir / "timeseries.csv").open("ab") as f:
             if not self._csv_started:
-                f.write(",".join(TS_COLUMNS) + "\n")
+                f.write((",".join(TS_COLUMNS) + "\n").encode())
                 self._csv_started = True
-            np.savetxt(f, block, delimiter=",", fmt="%.9g")
+            pcsv.write_csv(table, f, pcsv.WriteOptions(include_header=False))
         if self.write_wide and self._ids is not None:
+            t = pa.array(self._t[:m].copy())
+            names = ["t", *self._ids]
             for name, arr in (("speeds", self._V), ("positions", self._P)):
-                wide = arr[:m].astype(np.float32)
-                cols = {"t": self._t[:m].copy()}
-                cols.update({vid: wide[:, j] for j, vid in enumerate(self._ids)})
-                self._write(pq, name, pa.table(cols))
+                wide = np.ascontiguousarray(arr[:m].T, dtype=np.float32)
+                self._write(name, pa.Table.from_arrays([t, *(pa.array(c) for c in wide)],
+                                                       names=names))
         self._n = 0
 
-    def _write(self, pq, name: str, table) -> None:
+    def _write(self, name: str, table) -> None:
+        import pyarrow.parquet as pq
+
         w = self._writers.get(name)
         if w is None:
-            w = pq.ParquetWriter(self.out_dir / f"{name}.parquet", table.schema)
+            # float columns: dictionary encoding only costs time (4x) and saves nothing
+            w = pq.ParquetWriter(self.out_dir / f"{name}.parquet", table.schema,
+                                 use_dictionary=False)
             self._writers[name] = w
         w.write_table(table)
 

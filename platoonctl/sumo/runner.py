@@ -27,7 +27,7 @@ from platoonctl.core.faults import FaultConfig
 from platoonctl.core.models import ModelParams
 from platoonctl.core.topology import Bridging
 from platoonctl.errors import PlatoonctlError, ScenarioError
-from platoonctl.policy.base import resolve_policy
+from platoonctl.policy.base import Policy, resolve_policy
 from platoonctl.sumo.controller import (
     FCD_PARAMS,
     ControllerConfig,
@@ -192,7 +192,7 @@ def _peaks(ts: np.ndarray, mask: np.ndarray) -> dict[str, float | None]:
 
 def build_summary(cfg: RunConfig, rec: Recorder, profile: LeaderProfile, dt_sample: float,
                   complete: bool, t_end: float, out: Path, ctrl: PlatoonController | None,
-                  error: str | None) -> dict:
+                  error: str | None, scenario_label: str) -> dict:
     ts = rec.timeseries()
     t = column(ts, "t")
     after = t >= profile.start_s
@@ -211,7 +211,7 @@ def build_summary(cfg: RunConfig, rec: Recorder, profile: LeaderProfile, dt_samp
         "summary_version": SUMMARY_VERSION,
         "complete": complete,
         "error": error,
-        "scenario": cfg.scenario.name if cfg.scenario.is_file() else str(cfg.scenario.name),
+        "scenario": scenario_label,
         "policy": cfg.policy if "/" not in cfg.policy else Path(cfg.policy).name,
         "dynamics": cfg.dynamics.value,
         "simulated_until_s": round(t_end, 6),
@@ -284,12 +284,15 @@ class RunResult:
 
 
 def run(cfg: RunConfig, listeners: Sequence[Callable[[float], None]] = (),
-        progress: bool = True) -> RunResult:
-    """Run one co-simulation; KeyboardInterrupt (Ctrl-C, SIGTERM) flushes and re-raises."""
+        progress: bool = True, policy: Policy | None = None) -> RunResult:
+    """Run one co-simulation; KeyboardInterrupt (Ctrl-C, SIGTERM) flushes and re-raises.
+
+    ``listeners`` are called with the simulated time after every step; ``policy`` overrides
+    ``cfg.policy`` with a Policy object (library use; cfg.policy is then only a label)."""
     from platoonctl.sumo.adapter import SumoAdapter, TraCIException, VehicleState, preflight
 
     files = preflight(cfg.scenario, REQUIRED_VTYPES)
-    policy = resolve_policy(cfg.policy)
+    policy = policy if policy is not None else resolve_policy(cfg.policy)
     meta_path = files.cfg.parent / "scenario.json"
     meta = json.loads(meta_path.read_text()) if meta_path.is_file() else {}
     start = cfg.disturbance_start_s
@@ -302,7 +305,7 @@ def run(cfg: RunConfig, listeners: Sequence[Callable[[float], None]] = (),
     end_s = cfg.end_s or files.end_s
     if end_s is None:
         raise ValueError("end: the scenario has no <end>; give --end")
-    _ms("control_interval", cfg.control_interval_s, step_ms)
+    ctrl_ms = _ms("control_interval", cfg.control_interval_s, step_ms)
     sample_ms = _ms("sample_interval", cfg.sample_interval_s or step_ms / 1000, step_ms)
     if cfg.fcd_period_s:
         _ms("fcd_period", cfg.fcd_period_s, step_ms)
@@ -377,20 +380,26 @@ def run(cfg: RunConfig, listeners: Sequence[Callable[[float], None]] = (),
         lead_lo, lead_hi = profile.start_s - 2 * dt, profile.end_s + 2 * dt
         bar_next = 1000
         ids: list[str] = []
-        n_ids = -1
         prev_ms, prev_ids, prev_speed, prev_pos = -1, None, None, None
         euler = not files.ballistic
         full_ms = -RESYNC_MS
+        # the hot loop: locals only, one SUMO step, and state reads only when needed
+        step = adapter.raw_step
+        fleet_changed = adapter.fleet_changed
+        stale = True  # the id list must be (re)read
+        every_step = cfg.dynamics == Dynamics.PAPER
+        cbs = tuple(listeners)
         for k in range(1, n_steps + 1):
-            adapter.step()
+            step()
             t_ms = k * step_ms
             t_now = t_ms / 1000
+            if fleet_changed():
+                stale = True
             sample = t_ms % sample_ms == 0
-            if sample or ctrl.needs_state(t_ms):
-                n = adapter.n_vehicles()
-                if n != n_ids:
+            if sample or every_step or t_ms % ctrl_ms == 0 or ctrl.topology is None:
+                if stale:
                     ids = list(adapter.vehicle_ids())
-                    n_ids = n
+                    stale = False
                 follows = prev_ms == t_ms - step_ms and prev_ids is ids
                 if follows and euler and t_ms - full_ms < RESYNC_MS:
                     # one getter per vehicle: SUMO's Euler update is x += v dt and a = dv/dt,
@@ -410,14 +419,14 @@ def run(cfg: RunConfig, listeners: Sequence[Callable[[float], None]] = (),
                 if sample:
                     rec.sample(t_now, state.ids, state.pos, state.speed, state.accel,
                                ctrl.topology)
-            if ctrl.leader_id is not None and (last_leader_cmd is None or lead_lo <= t_now
-                                               <= lead_hi):
+            if (lead_lo <= t_now <= lead_hi or last_leader_cmd is None) and ctrl.leader_id:
                 v_cmd = profile.speed_at(t_now + dt)
                 if v_cmd != last_leader_cmd:
                     adapter.set_speed(ctrl.leader_id, v_cmd)
                     last_leader_cmd = v_cmd
-            for cb in listeners:
-                cb(t_now)
+            if cbs:
+                for cb in cbs:
+                    cb(t_now)
             if bar is not None and t_ms >= bar_next:
                 bar.update(round(t_ms / 1000) - bar.n)
                 bar_next = t_ms + 1000
@@ -440,7 +449,7 @@ def run(cfg: RunConfig, listeners: Sequence[Callable[[float], None]] = (),
             if in_main:
                 signal.signal(signal.SIGTERM, old_term)
         summary = build_summary(cfg, rec, profile, sample_ms / 1000, complete, t_now, out, ctrl,
-                                error)
+                                error, f"{files.cfg.parent.name}/{files.cfg.name}")
         _atomic_json(out / "summary.json", summary)
     return RunResult(out, summary, time.perf_counter() - wall0)
 
