@@ -90,10 +90,8 @@ def oracle_metrics(types: NDArray, s: EvalSetting, base: dict[str, NDArray]) -> 
 
     cfg = TopologyConfig(Scheme.PS2, s.topology.l_max, s.topology.comm_range_m,
                          s.topology.bridging)
-    actions = np.zeros(types.shape, dtype=np.int8)
-    for i in range(types.shape[0]):
-        res = solve_oracle(types[i], cfg, MetricConfig(s.v_ref), s.reward)
-        actions[i] = np.asarray(res.actions, dtype=np.int8).reshape(-1)
+    res = solve_oracle(types, cfg, MetricConfig(s.v_ref), s.reward)  # batched (E, N)
+    actions = np.asarray(res.actions, dtype=np.int8).reshape(types.shape)
     return metrics_of(build_topology(types, actions, cfg, v_ref=s.v_ref), base, s)
 
 

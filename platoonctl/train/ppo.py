@@ -226,6 +226,7 @@ def train(args: Args) -> Path:
             last = snapshot(it, wall)
             if it % args.checkpoint_every == 0 or it == args.iterations:
                 common.atomic_torch_save(last, ckpt_path)
+                export(actor, args, out / "policy", {"iterations": it, "wall_s": wall})
             if bar is not None:
                 bar.update(1)
                 bar.set_postfix(reward=f"{row['reward']:.2f}", cap=f"{row['r_capacity']:.2f}%",
