@@ -50,6 +50,9 @@ def register(sub: argparse._SubParsersAction) -> None:
     p.add_argument("--rounds", type=int, default=None,
                    help="decision rounds; default: the policy's training rounds")
     p.add_argument("--no-oracle", action="store_true", help="skip the oracle")
+    p.add_argument("--sampled", action="store_true",
+                   help="also report the stochastic policy (each C vehicle joins with "
+                   "probability P(join), seeded), as acted during training")
     p.add_argument("--out", default=None, help="output folder (default: no files)")
     p.add_argument("--record", action="store_true",
                    help="store the summary in the policy's JSON sidecar under 'evaluation'")
@@ -76,7 +79,11 @@ def run(args: argparse.Namespace) -> int:
             pen = Penetration.paper(pc)
             rng = np.random.default_rng(np.random.SeedSequence([args.seed, EVAL_STREAM]))
             types = sample_types(rng, args.seeds, args.n, pen)
-            res = evaluate_sequences(types, {"drl": pol.act}, s, with_oracle)
+            acts = {"drl": pol.act}
+            if args.sampled:
+                srng = np.random.default_rng(np.random.SeedSequence([args.seed, EVAL_STREAM, 1]))
+                acts["drl_sampled"] = lambda o, r=srng: (r.random(len(o)) < pol.prob(o))
+            res = evaluate_sequences(types, acts, s, with_oracle)
             summary += summarise(res, v, pc)
             for method, d in res.items():
                 for i in range(args.seeds):
@@ -124,10 +131,11 @@ def summarise(res: dict[str, dict[str, np.ndarray]], v: float, pc: float) -> lis
 
 
 def print_table(res: dict, v: float, pc: float, n_seq: int, rounds: int, oracle: bool) -> None:
-    methods = [m for m in ("drl", "ps2", "ps1", "oracle") if m in res]
+    methods = [m for m in ("drl", "drl_sampled", "ps2", "ps1", "oracle") if m in res]
     print(f"\nv_e = {v} m/s, P_CAV = P_CHV = {pc}, {n_seq} held-out sequences, "
           f"DRL after {rounds} rounds (final round){'' if oracle else ', oracle not available'}")
-    print(f"{'metric':<20}" + "".join(f"{m.upper():>24}" for m in methods))
+    names = {"drl_sampled": "DRL(SAMPLED)"}
+    print(f"{'metric':<20}" + "".join(f"{names.get(m, m.upper()):>24}" for m in methods))
     for k, label in LABELS.items():
         cells = []
         for m in methods:
@@ -144,6 +152,13 @@ def print_table(res: dict, v: float, pc: float, n_seq: int, rounds: int, oracle:
         go, gd = float(np.mean(res["oracle"]["reward"])), float(np.mean(res["drl"]["reward"]))
         share = f"{gd / go * 100:.1f} %" if go > 0 else "n/a (oracle gain 0)"
         print(f"oracle gain over PS2 {go:.3f} pts; DRL gain {gd:.3f} pts = {share} of it")
+    if "drl" in res:
+        d = res["drl"]
+        from platoonctl.core.metrics import RewardConfig
+
+        nopen = float(np.mean(d["reward"] - RewardConfig().w_penalty * d["r_penalty"]))
+        print(f"DRL reward without the penalty term: {nopen:.3f} pts; capacity "
+              f"{float(np.mean(d['r_capacity'])):+.2f} % vs PS2")
 
 
 def write_csv(path: Path, rows: list[dict]) -> None:
