@@ -189,6 +189,7 @@ def train(args: Args) -> Path:
     start, wall = 0, 0.0
     ckpt_path = out / "checkpoint.pt"
     if args.resume and ckpt_path.exists():
+        check_resume_args(args, out / "args.json")
         ck = common.load_checkpoint(ckpt_path)
         actor.load_state_dict(ck["actor"])
         critic.load_state_dict(ck["critic"])
@@ -244,6 +245,23 @@ def train(args: Args) -> Path:
         common.plot_curves(out / "progress.csv", out / "curves.png",
                            f"PPO-CTDE, v_e = {args.v_ref} m/s, N = {args.n_vehicles}")
     return out
+
+
+#: Args fields that may change between a run and its resumption
+RESUMABLE = frozenset({"out", "iterations", "time_budget_s", "resume", "progress", "plot",
+                       "checkpoint_every"})
+
+
+def check_resume_args(args: Args, path: Path) -> None:
+    """A resumed run must use the settings of the checkpointed one (else: ValueError)."""
+    if not path.exists():
+        return
+    saved = json.loads(path.read_text())
+    diff = [k for k, v in dataclasses.asdict(args).items()
+            if k not in RESUMABLE and k in saved and saved[k] != v]
+    if diff:
+        raise ValueError(f"resume: settings differ from the checkpointed run: {', '.join(diff)} "
+                         f"(see {path})")
 
 
 def export(actor: Actor, args: Args, stem: Path, extra: dict[str, Any]) -> Path:

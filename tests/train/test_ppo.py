@@ -53,7 +53,7 @@ def rows(out):
 def test_same_seed_same_result_other_seed_differs(tmp_path):
     a = ppo.train(tiny(tmp_path, "a", plot=True))
     b = ppo.train(tiny(tmp_path, "b"))
-    c = ppo.train(tiny(tmp_path, "c", seed=2))
+    c = ppo.train(tiny(tmp_path, "c", seed=2, iterations=4))
     assert (a / "policy.safetensors").read_bytes() == (b / "policy.safetensors").read_bytes()
     assert rows(a) == rows(b) and len(rows(a)) == 4
     assert (a / "policy.safetensors").read_bytes() != (c / "policy.safetensors").read_bytes()
@@ -67,6 +67,8 @@ def test_resume_is_bit_for_bit(tmp_path):
     resumed = ppo.train(tiny(tmp_path, "part", resume=True))
     assert (full / "policy.safetensors").read_bytes() == (resumed / "policy.safetensors").read_bytes()
     assert rows(full) == rows(resumed)
+    with pytest.raises(ValueError, match="lr"):
+        ppo.train(tiny(tmp_path, "part", resume=True, lr=1e-2, iterations=6))
 
 
 def test_ctrl_c_writes_checkpoint_of_last_completed_iteration(tmp_path, monkeypatch):
