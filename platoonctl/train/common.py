@@ -50,6 +50,9 @@ LOG_FIELDS: tuple[str, ...] = (
     "value_loss",
     "approx_kl",
     "clip_frac",
+    "val_reward",
+    "val_r_capacity",
+    "val_penalty_rate",
 )
 
 

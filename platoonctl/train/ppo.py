@@ -9,7 +9,9 @@
 * Seeding: the env's np.random.Generator and one torch.Generator (init, sampling, minibatch
   permutations); no global RNG.  ``torch.set_num_threads(args.threads)`` (default 2).
 * Outputs in ``args.out``: ``args.json``, ``progress.csv`` (one row per iteration),
-  ``curves.png``, ``checkpoint.pt`` (atomic), ``policy.safetensors`` + ``policy.json``.
+  ``curves.png``, ``checkpoint.pt`` (atomic), ``policy.safetensors`` + ``policy.json`` (the
+  deterministic policy with the best validation reward, checked every ``val_every``
+  iterations on ``val_episodes`` sequences of a separate stream) and ``policy_last.*``.
   ``resume=True`` continues from ``checkpoint.pt`` bit for bit; Ctrl-C writes a checkpoint.
 
 Call ``train(Args(...))`` in-process (tests) or ``platoonctl train`` (CLI).
@@ -34,7 +36,12 @@ from platoonctl.core.observation import OBS_DIM, OBS_VERSION
 from platoonctl.core.sampling import Penetration
 from platoonctl.core.topology import TopologyConfig
 from platoonctl.train import common
-from platoonctl.train.env import EnvConfig, TopoVecEnv
+from platoonctl.train.env import EnvConfig, TopoVecEnv, draw_types
+from platoonctl.train.evaluation import EvalSetting, metrics_of, rollout_policy, scheme_metrics
+
+#: validation sequences: SeedSequence([seed, VAL_STREAM]); training uses default_rng(seed),
+#: evaluation SeedSequence([seed, 0xE7A1])
+VAL_STREAM = 0x7A1
 
 
 @dataclass(frozen=True)
@@ -76,11 +83,14 @@ class Args:
     checkpoint_every: int = 10  # iterations between checkpoints
     resume: bool = False
     progress: bool = True  # tqdm bar
+    val_every: int = 5  # iterations between validations of the deterministic policy
+    val_episodes: int = 64  # validation sequences (own stream, never trained on)
+    select_best: bool = True  # policy.* = best validated deterministic policy (else: last)
     plot: bool = True  # write curves.png at the end
 
     def __post_init__(self) -> None:
         positive = ("iterations", "n_vehicles", "episodes_per_iter", "rounds", "update_epochs",
-                    "minibatches", "hidden", "critic_hidden", "threads", "checkpoint_every")
+                    "minibatches", "hidden", "critic_hidden", "threads", "val_every", "val_episodes", "checkpoint_every")
         for k in positive:
             if int(getattr(self, k)) < 1:
                 raise ValueError(f"{k}: must be >= 1, got {getattr(self, k)!r}")
@@ -187,6 +197,12 @@ def train(args: Args) -> Path:
     params = list(actor.parameters()) + list(critic.parameters())
     opt = torch.optim.Adam(params, lr=args.lr, eps=1e-5)
     start, wall = 0, 0.0
+    # validation: the deterministic policy (P(join) > 0.5, as deployed) on fixed sequences
+    vrng = np.random.default_rng(np.random.SeedSequence([args.seed, VAL_STREAM]))
+    val_types = draw_types(vrng, cfg, args.val_episodes)
+    val_setting = EvalSetting(args.v_ref, args.rounds, cfg.topology, cfg.reward)
+    val_base = scheme_metrics(val_types, "ps2", val_setting)
+    best: dict[str, Any] = {"reward": -np.inf, "iteration": -1, "actor": None, "wall_s": 0.0}
     ckpt_path = out / "checkpoint.pt"
     if args.resume and ckpt_path.exists():
         check_resume_args(args, out / "args.json")
@@ -197,6 +213,8 @@ def train(args: Args) -> Path:
         gen.set_state(ck["torch_gen"])
         common.set_rng_state(env.rng, ck["np_rng"])
         start, wall = int(ck["iteration"]), float(ck["wall_s"])
+        best = {"reward": float(ck["best_reward"]), "iteration": int(ck["best_iteration"]),
+                "actor": ck["best_actor"] or None, "wall_s": float(ck["best_wall_s"])}
     common.atomic_write_text(out / "args.json", json.dumps(dataclasses.asdict(args), indent=2))
     log = common.CsvLog(out / "progress.csv", common.LOG_FIELDS, keep=start)
 
@@ -205,6 +223,8 @@ def train(args: Args) -> Path:
             "actor": copy.deepcopy(actor.state_dict()), "critic": copy.deepcopy(critic.state_dict()),
             "opt": copy.deepcopy(opt.state_dict()), "torch_gen": gen.get_state(),
             "np_rng": common.rng_state(env.rng), "iteration": iteration, "wall_s": wall_s,
+            "best_reward": float(best["reward"]), "best_iteration": int(best["iteration"]),
+            "best_actor": best["actor"] or {}, "best_wall_s": float(best["wall_s"]),
         }
 
     bar = None
@@ -223,11 +243,17 @@ def train(args: Args) -> Path:
             wall += time.perf_counter() - t0
             it += 1
             row |= {"iteration": it - 1, "episodes": it * args.episodes_per_iter, "wall_s": wall}
+            if it % args.val_every == 0:  # not tied to the end: resumed runs stay identical
+                v = validate(actor, val_types, val_setting, val_base)
+                row |= v
+                if v["val_reward"] > best["reward"]:
+                    best = {"reward": v["val_reward"], "iteration": it,
+                            "actor": copy.deepcopy(actor.state_dict()), "wall_s": wall}
             log.write(row)
             last = snapshot(it, wall)
             if it % args.checkpoint_every == 0 or it == args.iterations:
                 common.atomic_torch_save(last, ckpt_path)
-                export(actor, args, out / "policy", {"iterations": it, "wall_s": wall})
+                export(actor, args, out / "policy_last", {"iterations": it, "wall_s": wall})
             if bar is not None:
                 bar.update(1)
                 bar.set_postfix(reward=f"{row['reward']:.2f}", cap=f"{row['r_capacity']:.2f}%",
@@ -240,7 +266,14 @@ def train(args: Args) -> Path:
             bar.close()
         log.close()
     common.atomic_torch_save(last, ckpt_path)
-    export(actor, args, out / "policy", {"iterations": it, "wall_s": wall})
+    info = {"iterations": it, "wall_s": wall}
+    export(actor, args, out / "policy_last", info)
+    if args.select_best and best["actor"] is not None:
+        actor.load_state_dict(best["actor"])
+        info = {"iterations": it, "wall_s": wall, "selected": "best validation reward",
+                "selected_iteration": best["iteration"], "selected_wall_s": best["wall_s"],
+                "val_reward": best["reward"], "val_episodes": args.val_episodes}
+    export(actor, args, out / "policy", info)
     if args.plot:
         common.plot_curves(out / "progress.csv", out / "curves.png",
                            f"PPO-CTDE, v_e = {args.v_ref} m/s, N = {args.n_vehicles}")
@@ -262,6 +295,20 @@ def check_resume_args(args: Args, path: Path) -> None:
     if diff:
         raise ValueError(f"resume: settings differ from the checkpointed run: {', '.join(diff)} "
                          f"(see {path})")
+
+
+def validate(actor: Actor, types: np.ndarray, s: EvalSetting,
+             base: dict[str, np.ndarray]) -> dict[str, float]:
+    """Deterministic policy (join iff logit > 0) on the validation sequences, final round."""
+
+    def act(obs: np.ndarray) -> np.ndarray:
+        with torch.no_grad():
+            return (actor(torch.from_numpy(obs)) > 0).numpy()
+
+    m = metrics_of(rollout_policy(act, types, s)[0], base, s)
+    return {"val_reward": float(np.mean(m["reward"])),
+            "val_r_capacity": float(np.mean(m["r_capacity"])),
+            "val_penalty_rate": float(np.mean(m["r_penalty"] < 0))}
 
 
 def export(actor: Actor, args: Args, stem: Path, extra: dict[str, Any]) -> Path:

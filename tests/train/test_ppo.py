@@ -17,7 +17,8 @@ from platoonctl.train.common import load_checkpoint  # noqa: E402
 def tiny(tmp_path, name, **kw):
     base = dict(out=str(tmp_path / name), n_vehicles=40, episodes_per_iter=4, rounds=2,
                 iterations=4, checkpoint_every=2, progress=False, threads=1, hidden=8,
-                critic_hidden=8, update_epochs=2, minibatches=2, plot=False)
+                critic_hidden=8, update_epochs=2, minibatches=2, plot=False, val_every=2,
+                val_episodes=3)
     return ppo.Args(**{**base, **kw})
 
 
@@ -58,6 +59,10 @@ def test_same_seed_same_result_other_seed_differs(tmp_path):
     assert rows(a) == rows(b) and len(rows(a)) == 4
     assert (a / "policy.safetensors").read_bytes() != (c / "policy.safetensors").read_bytes()
     assert (a / "curves.png").stat().st_size > 1000
+    side = (a / "policy.json").read_text()
+    assert '"selected_iteration"' in side and (a / "policy_last.safetensors").exists()
+    vals = [r["val_reward"] for r in rows(a)]
+    assert vals[0] == "" and vals[1] != ""  # validated every val_every = 2 iterations
 
 
 def test_resume_is_bit_for_bit(tmp_path):
