@@ -50,6 +50,9 @@ LOG_FIELDS: tuple[str, ...] = (
     "value_loss",
     "approx_kl",
     "clip_frac",
+    "val_reward",
+    "val_r_capacity",
+    "val_penalty_rate",
 )
 
 
@@ -61,6 +64,7 @@ def atomic_torch_save(obj: Any, path: Path) -> None:
     os.close(fd)
     try:
         torch.save(obj, tmp)
+        os.chmod(tmp, 0o644)
         os.replace(tmp, path)
     except BaseException:
         Path(tmp).unlink(missing_ok=True)
