@@ -214,17 +214,32 @@ def drl_point(t, policy_file: str, fc: FaultConfig, rounds: int, seed: int,
 # --------------------------------------------------------------------------- SUMO task
 
 
+def _reusable(run_dir: Path, c: dict[str, Any]) -> bool:
+    """A complete earlier run of exactly this policy and these run options?"""
+    try:
+        summ = json.loads((run_dir / "summary.json").read_text())
+        args = json.loads((run_dir / "run_args.json").read_text())
+    except (OSError, ValueError):
+        return False
+    return bool(summ.get("complete")) and args == _run_args(c)
+
+
+def _run_args(c: dict[str, Any]) -> list[str]:
+    return [c["scenario"], c["policy_arg"], c["dynamics"], str(c["seed"]),
+            c.get("policy_sha256", ""), *c["extra_args"]]
+
+
 def sumo_point(c: dict[str, Any]) -> dict[str, Any]:
     """Executor task: one SUMO run (skipped if its complete run dir exists) -> its numbers."""
     final = Path(c["run_dir"])
     t0 = time.perf_counter()
-    if not (final / "summary.json").exists() or not json.loads(
-            (final / "summary.json").read_text()).get("complete"):
+    if not _reusable(final, c):
         part = final.with_name(final.name + ".partial")
         shutil.rmtree(part, ignore_errors=True)
         part.parent.mkdir(parents=True, exist_ok=True)
         seams._run_sumo(c["scenario"], c["policy_arg"], c["dynamics"], c["seed"], part,
                         tuple(c["extra_args"]))
+        (part / "run_args.json").write_text(json.dumps(_run_args(c)) + "\n")
         shutil.rmtree(final, ignore_errors=True)
         os.replace(part, final)
     s = json.loads((final / "summary.json").read_text())
@@ -297,10 +312,12 @@ def make_tasks(cfg: FaultsExperimentConfig, out_dir: Path) -> list[tuple[str, fl
                     extra += ["--end", repr(cfg.end_s)]
                 if cfg.disturbance_start_s is not None:
                     extra += ["--disturbance-start", repr(cfg.disturbance_start_s)]
+                # the DRL's run directory names its weights: another policy file runs anew
+                tag = f"drl-{pol_sha[:10]}" if pol == "drl" else pol
                 c = {"scenario": str(scen.resolve()), "scenario_sha256": dir_sha256(scen.parent),
                      "loss": loss, "policy": pol, "policy_arg": pol, "dynamics": cfg.dynamics,
                      "seed": cfg.sumo_seed, "extra_args": extra,
-                     "run_dir": str(runs / f"{cfg.dynamics}_loss{round(loss * 100):02d}_{pol}")}
+                     "run_dir": str(runs / f"{cfg.dynamics}_loss{round(loss * 100):02d}_{tag}")}
                 if pol == "drl":
                     c["policy_arg"] = str(Path(cfg.policy_file).resolve())
                     c["policy_sha256"] = pol_sha
