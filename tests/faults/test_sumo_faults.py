@@ -144,3 +144,21 @@ def test_experiment_faults_analytic(tmp_path, capsys):
         assert d["c_in_platoon"].is_monotonic_decreasing
         assert d["c_in_platoon"].iloc[-1] < 0.05
     assert FaultsExperimentConfig(burst_length=4, policies=("ps2",)).fault(0.2).mean_loss == pytest.approx(0.2)
+
+
+@pytest.mark.sumo
+def test_experiment_faults_sumo_half(tmp_path):
+    import pandas as pd
+
+    argv = ["experiment", "faults", "--out", str(tmp_path), "--no-analytic", "--workers", "1",
+            "--no-progress", "--losses", "0,0.99", "--policies", "ps2",
+            "--scenario", str(TINY), "--end", "8", "--disturbance-start", "4"]
+    assert cli(*argv) == 0
+    df = pd.read_csv(tmp_path / "faults" / "sumo.csv").sort_values("loss")
+    assert list(df["loss"]) == [0.0, 0.99]
+    assert df["max_platoon"].iloc[0] >= 2 and df["dissolutions"].iloc[0] == 0
+    assert df["blocked_joins"].iloc[1] > 0 and df["fault_fallback_vehicle_s"].iloc[1] > 0
+    # a rerun is served from the cache and gives the same table
+    assert cli(*argv) == 0
+    pd.testing.assert_frame_equal(df.reset_index(drop=True), pd.read_csv(
+        tmp_path / "faults" / "sumo.csv").sort_values("loss").reset_index(drop=True))
