@@ -85,7 +85,8 @@ def paths(path: str | Path) -> tuple[Path, Path]:
     """(weights, sidecar) for a path given as either file or the common stem."""
     p = Path(path)
     stem = p.with_suffix("") if p.suffix in (".safetensors", ".json") else p
-    return stem.with_suffix(".safetensors"), stem.with_suffix(".json")
+    # append, not with_suffix: stems may contain dots (drl_v1_ve20.87)
+    return stem.with_name(stem.name + ".safetensors"), stem.with_name(stem.name + ".json")
 
 
 def _atomic_write(path: Path, data: bytes) -> None:

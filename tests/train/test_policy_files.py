@@ -52,6 +52,10 @@ def test_round_trip_and_loading_by_any_name(tmp_path):
         for a, c in zip(pol.weights, w, strict=True):
             np.testing.assert_array_equal(a, c)
     assert pol.meta["note"] == "t" and pol.scheme.value == "ps2"
+    save_policy(tmp_path / "drl_ve20.87", w, b, {})  # a dotted stem
+    assert (tmp_path / "drl_ve20.87.json").exists()
+    for name in ("drl_ve20.87", "drl_ve20.87.json", "drl_ve20.87.safetensors"):
+        load_policy(tmp_path / name)
     with pytest.raises(ValueError, match="obs"):
         pol.act(np.zeros((3, 10), np.float32))
 
