@@ -427,7 +427,8 @@ def plot(frames: dict[str, Any], cfg: FaultsExperimentConfig, path: Path) -> Pat
             else "Bernoulli per link and interval")
     drl = (f"; DRL = {Path(cfg.policy_file).parent.name}/{Path(cfg.policy_file).name}"
            if "drl" in cfg.policies and cfg.policy_file else "")
-    fig.suptitle(f"Platoon integrity under V2V loss ({kind}), P_CAV = P_CHV = {cfg.p_cav:g}"
+    fig.suptitle(f"Platoon integrity under V2V loss ({kind}), P_CAV = P_CHV = {cfg.p_cav:g}, "
+                 f"v_e = {cfg.v_ref:g} m/s"
                  f"{drl}", fontsize=10)
     fig.tight_layout()
     return save_fig(fig, path)
