@@ -114,6 +114,7 @@ def build_topology(
     spacing_m: ArrayLike | None = None,
     v_ref: float = 20.0,
     headways_s: ArrayLike | None = None,
+    observable: ArrayLike | None = None,
 ) -> Topology:
     """Build platoons for a batch of sequences.
 
@@ -124,6 +125,9 @@ def build_topology(
         column 0 is ignored.  None = the analytic model: v_ref times the joined headways.
     v_ref: reference speed for the analytic range check [m/s].
     headways_s: the six pattern headways [s] (default SPEC §4).
+    observable: (E, N) bool, the integrity rule under faults (``platoonctl.core.faults``):
+        False where vehicle e cannot observe every state between its CTV and itself this
+        interval, so e does not join (the platoon splits there).  None = all observable.
     """
     cfg = config or TopologyConfig()
     arr = np.asarray(types)
@@ -187,6 +191,12 @@ def build_topology(
     wanted = has_ctv & allowed
     if a_c is not None:
         wanted &= a_c.take(gc)
+    if observable is not None:
+        ob = np.asarray(observable, dtype=bool)
+        ob = ob[None, :] if ob.ndim == 1 else ob
+        if ob.shape != (E, N):
+            raise ValueError(f"observable: shape {ob.shape} does not match types {(E, N)}")
+        wanted &= ob.ravel().take(gc)
 
     # Distance f -> e summed directly over the (at most 3) spacings of an allowed structure,
     # front to back.  (Not cumsum differences: those depend on the position along the road

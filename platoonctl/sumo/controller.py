@@ -31,6 +31,7 @@ from typing import TYPE_CHECKING
 import numpy as np
 from numpy.typing import NDArray
 
+from platoonctl.core.faults import FaultConfig
 from platoonctl.core.models import ModelParams, acc_accel, cacc_accel, pattern_accel
 from platoonctl.core.observation import build_observations
 from platoonctl.core.topology import Bridging, Topology, TopologyConfig, build_topology
@@ -120,6 +121,9 @@ class ControllerConfig:
     accel_max: float = 1.0  # paper dynamics: acceleration bound [m/s^2] (the vTypes' accel)
     decel_max: float = 9.0  # paper dynamics: deceleration bound [m/s^2] (emergencyDecel)
     params: ModelParams = field(default_factory=ModelParams)
+    # V2V/sensing faults (platoonctl.sumo.faults); None = no fault machinery at all,
+    # FaultConfig() = no faults but the fault counters of the summary
+    faults: FaultConfig | None = None
 
     def __post_init__(self) -> None:
         object.__setattr__(self, "dynamics", Dynamics(self.dynamics))
@@ -153,9 +157,16 @@ def decide(
     policy: Policy,
     topo_cfg: TopologyConfig,
     spacing_m: NDArray[np.float64],
+    observable: NDArray[np.bool_] | None = None,
+    obs: NDArray[np.float32] | None = None,
 ) -> Topology:
-    """One control round: observations from the previous topology -> actions -> new topology."""
-    obs = build_observations(types, prev.z, prev.headway_s)
+    """One control round: observations from the previous topology -> actions -> new topology.
+
+    observable / obs: the fault hooks (``platoonctl.sumo.faults``): the integrity-rule join
+    mask and the observations as the members see them (latency); None = ideal.
+    """
+    if obs is None:
+        obs = build_observations(types, prev.z, prev.headway_s)
     c_rows = IS_CONNECTED[types]
     actions = np.zeros(len(types), dtype=np.int8)
     if c_rows.any():
@@ -165,7 +176,7 @@ def decide(
                 f"policy {getattr(policy, 'name', policy)!r}: act() must return "
                 f"{int(c_rows.sum())} actions in {{0, 1}}, got shape {a.shape}")
         actions[c_rows] = a
-    return build_topology(types, actions, topo_cfg, spacing_m=spacing_m)
+    return build_topology(types, actions, topo_cfg, spacing_m=spacing_m, observable=observable)
 
 
 def paper_speeds(
@@ -176,21 +187,28 @@ def paper_speeds(
     dt: float,
     cfg: ControllerConfig,
     idx: NDArray[np.intp] | None = None,
+    gap_err: NDArray[np.float64] | None = None,
+    lead_speed: NDArray[np.float64] | None = None,
 ) -> tuple[NDArray[np.float64], NDArray[np.float64], int]:
     """Commanded next-step speeds of the vehicles ``idx`` (road positions >= 1; default all
     but the first) under the Appendix B laws of their ``model``.
 
     Returns (v_next, accel, n_clipped) for ``idx``; semi-implicit Euler as SUMO integrates:
-    v_{k+1} = v_k + a_k dt, x_{k+1} = x_k + v_{k+1} dt."""
+    v_{k+1} = v_k + a_k dt, x_{k+1} = x_k + v_{k+1} dt.
+    Fault hooks (``platoonctl.sumo.faults``; None = exact), arrays over all road positions:
+    gap_err [m] added to each measured gap, lead_speed[k] = the leader speed row k's law sees
+    (noisy / delayed) [m/s]."""
     if idx is None:
         idx = np.arange(1, len(pos))
     if idx.size == 0:
         return np.zeros(0), np.zeros(0), 0
     ahead = idx - 1
     gap = pos[ahead] - pos[idx] - cfg.params.length_m  # bumper-to-bumper [m]
+    if gap_err is not None:
+        gap = gap + gap_err[idx]
     v = speed[idx]
     m = model[idx]
-    dv = speed[ahead] - v
+    dv = (speed[ahead] if lead_speed is None else lead_speed[idx]) - v
     T = tau[idx]
     if (m == Model.IDM).any():  # general path (the controller never sends IDM vehicles here)
         acc = pattern_accel(m, gap, v, dv, T, cfg.params)
@@ -254,6 +272,13 @@ class PlatoonController:
         self.n_clipped = 0
         self.n_rounds = 0
         self.n_decisions = 0
+        self.faults = None  # FaultMonitor when cfg.faults is set
+        # fresh fault draws every round: no round may be skipped as "same inputs"
+        self._may_skip = cfg.faults is None or not cfg.faults.enabled
+        if cfg.faults is not None:
+            from platoonctl.sumo.faults import FaultMonitor
+
+            self.faults = FaultMonitor(cfg.faults, cfg.control_interval_s, cfg.dynamics.value)
 
     # -- per vehicle type, read once
     def _types_for(self, ids: list[str]) -> NDArray[np.int8]:
@@ -334,15 +359,21 @@ class PlatoonController:
         in_range = self._has_ctv & (pos[np.maximum(self._ctv, 0)] - pos < self.cfg.comm_range_m)
         if (self._stable and self._cacheable and self._in_range is not None
                 and np.array_equal(in_range, self._in_range)):
+            if self.faults is not None:
+                self.faults.repeat()  # same topology as the last round: count it again
             self._ramp()
             return
         prev = self.topology
         if prev is None:
             prev = build_topology(self.types, np.zeros(len(ids), dtype=np.int8), self.topo_cfg)
-        topo = decide(self.types, prev, self.policy, self.topo_cfg,
-                      spacing_front_to_front(pos))
+        if self.faults is None:
+            topo = decide(self.types, prev, self.policy, self.topo_cfg,
+                          spacing_front_to_front(pos))
+        else:
+            topo = self.faults.round(self.types, prev, self.policy, self.topo_cfg,
+                                     spacing_front_to_front(pos), state.speed)
         self.n_decisions += 1
-        self._stable = (self.topology is not None
+        self._stable = (self._may_skip and self.topology is not None
                         and np.array_equal(topo.z, prev.z)
                         and np.array_equal(topo.pattern, prev.pattern)
                         and np.array_equal(topo.platoon_id, prev.platoon_id))
@@ -430,7 +461,12 @@ class PlatoonController:
         model, idx, pids = self._paper_cache
         if idx.size == 0:
             return
-        v_next, _acc, n_clip = paper_speeds(model, state.pos, state.speed, self._tau, dt,
-                                            self.cfg, idx)
+        if self.faults is not None and self.faults.perturbs_dynamics:
+            gap_err, lead = self.faults.paper_inputs(state.speed, model)
+            v_next, _acc, n_clip = paper_speeds(model, state.pos, state.speed, self._tau, dt,
+                                                self.cfg, idx, gap_err, lead)
+        else:
+            v_next, _acc, n_clip = paper_speeds(model, state.pos, state.speed, self._tau, dt,
+                                                self.cfg, idx)
         self.n_clipped += n_clip
         self.adapter.set_speeds(pids, v_next)
