@@ -8,6 +8,10 @@ Built-ins (``BUILTIN_POLICIES``):
 - ``ps2``: every C vehicle joins, scheme PS2 (hybrid platooning, H bridging by Table 2);
 - ``none``: nobody joins, so there are no platoons at all (baseline).
 
+Shipped trained policies are named too (``SHIPPED_POLICIES``): ``drl`` is
+``policies/drl_v1.safetensors`` (PPO-CTDE trained at v_e = 20 m/s), ``drl-ve20.87`` the one
+trained at the v_e where PS2's G_h equals the paper's -2.15.
+
 A trained policy file is loaded by ``load_policy_file``, which defers to
 ``platoonctl.policy.load_policy(path)`` (the DRL loader) and turns every failure into
 PolicyError (one line on the CLI, exit 2).
@@ -87,13 +91,33 @@ def load_policy_file(path: str | Path) -> Policy:
     return pol
 
 
+#: the repository's policies/ folder (an editable install or a checkout)
+POLICY_DIR = Path(__file__).resolve().parents[2] / "policies"
+#: names of the shipped trained policies -> file in POLICY_DIR
+SHIPPED_POLICIES = {
+    "drl": "drl_v1.safetensors",
+    "drl-ve20.87": "drl_v1_ve20.87.safetensors",
+}
+
+
+def shipped_policy_path(name: str) -> Path:
+    """Path of a shipped policy by name; PolicyError if it is not installed here."""
+    path = POLICY_DIR / SHIPPED_POLICIES[name]
+    if not path.is_file():
+        raise PolicyError(f"policy: {name}: shipped policy file {path} is not installed")
+    return path
+
+
 def resolve_policy(spec: str) -> Policy:
-    """A built-in name (ps1, ps2, none) or a path to a policy file."""
+    """A built-in name (ps1, ps2, none), a shipped policy name (drl, ...) or a policy file."""
     if spec in BUILTIN_POLICIES:
         return BUILTIN_POLICIES[spec]
+    if spec in SHIPPED_POLICIES:
+        return load_policy_file(shipped_policy_path(spec))
     looks_like_path = any(c in spec for c in "/\\.") or Path(spec).exists()
     if not looks_like_path:
         raise PolicyError(
-            f"policy: unknown policy {spec!r} (expected {', '.join(BUILTIN_POLICIES)} or a file)"
+            f"policy: unknown policy {spec!r} (expected "
+            f"{', '.join([*BUILTIN_POLICIES, *SHIPPED_POLICIES])} or a file)"
         )
     return load_policy_file(spec)
