@@ -56,6 +56,8 @@ def register(sub: argparse._SubParsersAction) -> None:
     g.add_argument("--update-epochs", type=int, default=4, help="PPO epochs per iteration")
     g.add_argument("--minibatches", type=int, default=4, help="minibatches per epoch")
     g.add_argument("--hidden", type=int, default=32, help="actor hidden width (2 layers)")
+    g.add_argument("--init-join-prob", type=float, default=0.5,
+                   help="P(join) of the untrained actor (0.5 = neutral; near 1 = start near PS2)")
     g.add_argument("--threads", type=int, default=2, help="torch CPU threads")
     p.set_defaults(func=run)
 
@@ -75,6 +77,7 @@ def run(args: argparse.Namespace) -> int:
         "gae_lambda": args.gae_lambda, "clip_coef": args.clip, "vf_coef": args.vf_coef,
         "ent_coef": args.ent_coef, "update_epochs": args.update_epochs,
         "minibatches": args.minibatches, "hidden": args.hidden, "threads": args.threads,
+        "init_join_prob": args.init_join_prob,
     }
     out = mod.train(mod.Args(**{k: v for k, v in given.items() if k in fields}))
     print(f"trained: {out}/policy.safetensors (+ policy.json), log {out}/progress.csv, "

@@ -77,6 +77,7 @@ class Args:
     max_grad_norm: float = 0.5
     norm_adv: bool = True
     hidden: int = 32  # width of the actor's two hidden layers
+    init_join_prob: float = 0.5  # P(join) of the initial actor (output bias = its logit)
     critic_hidden: int = 64  # width of the critic's agent embedding and value head
     # --- infrastructure
     threads: int = 2  # torch.set_num_threads
@@ -100,6 +101,8 @@ class Args:
         for k in ("lr", "clip_coef"):
             if not getattr(self, k) > 0:
                 raise ValueError(f"{k}: must be > 0, got {getattr(self, k)!r}")
+        if not 0.0 < self.init_join_prob < 1.0:
+            raise ValueError(f"init_join_prob: must be in (0, 1), got {self.init_join_prob!r}")
         if self.time_budget_s < 0:
             raise ValueError(f"time_budget_s: must be >= 0, got {self.time_budget_s!r}")
         self.env_config()  # validates the env fields
@@ -194,6 +197,8 @@ def train(args: Args) -> Path:
     env = TopoVecEnv(cfg, seed=args.seed)
     gen = torch.Generator().manual_seed(args.seed)
     actor, critic = Actor(args.hidden, gen), Critic(args.critic_hidden, gen)
+    with torch.no_grad():  # start near PS2 (all join) if asked: p -> logit
+        actor.net[-1].bias.fill_(float(np.log(args.init_join_prob / (1 - args.init_join_prob))))
     params = list(actor.parameters()) + list(critic.parameters())
     opt = torch.optim.Adam(params, lr=args.lr, eps=1e-5)
     start, wall = 0, 0.0
