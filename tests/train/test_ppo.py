@@ -102,6 +102,13 @@ def test_args_validation_names_the_field():
         ppo.Args(gamma=1.5)
     with pytest.raises(ValueError, match="rounds"):
         ppo.Args(rounds=0)
+    with pytest.raises(ValueError, match="init_join_prob"):
+        ppo.Args(init_join_prob=1.0)
+
+
+def test_init_join_prob_sets_the_initial_policy(tmp_path):
+    out = ppo.train(tiny(tmp_path, "init", init_join_prob=0.9, iterations=1))
+    assert float(rows(out)[0]["join_rate"]) > 0.8
 
 
 def test_learns_to_avoid_the_capacity_penalty(tmp_path):
