@@ -1,0 +1,158 @@
+"""The training loop shared by the IPPO and MADDPG trainers (PPO-CTDE has its own in ppo.py).
+
+Same outputs and guarantees as ``platoonctl.train.ppo.train``, built on ``platoonctl.train.common``:
+
+* ``args.json`` (the resolved settings), ``progress.csv`` (one flushed row per iteration, the
+  PPO columns plus ``env_steps`` and the algorithm's own), ``curves.png``, ``checkpoint.pt``
+  (atomic: temp file + ``os.replace``, loaded with ``weights_only=True``), and the exported actor
+  ``policy.safetensors`` + ``policy.json`` (``platoonctl.policy.drl`` format, so ``evaluate`` and
+  ``run --policy`` take it);
+* ``resume=True`` continues from ``checkpoint.pt`` bit for bit (the checkpoint holds the
+  networks, optimizers, target networks, replay buffer and both RNG states); Ctrl-C writes the
+  last completed iteration's checkpoint.
+
+An *environment step* here is one decision round of one sequence (an episode of K rounds is K
+steps); every trainer consumes ``episodes_per_iter * rounds`` of them per iteration, which is
+what the comparison holds equal.
+"""
+
+from __future__ import annotations
+
+import copy
+import dataclasses
+import json
+import time
+from collections.abc import Callable
+from pathlib import Path
+from typing import Any, Protocol
+
+import numpy as np
+
+from platoonctl.core.metrics import RewardConfig
+from platoonctl.core.observation import OBS_VERSION
+from platoonctl.core.sampling import Penetration
+from platoonctl.core.topology import TopologyConfig
+from platoonctl.train import common
+from platoonctl.train.env import EnvConfig
+
+#: metrics copied from the final round's info into every log row (per-episode mean)
+ROW_METRICS = (
+    "reward", "r_capacity", "r_stability", "r_penalty", "capacity", "capacity_base", "gh",
+    "gh_base", "mean_size", "mean_size_base", "max_size", "max_size_base", "n_platoons",
+    "n_platoons_base", "join_rate",
+)
+
+
+def env_config_of(a: Any) -> EnvConfig:
+    """EnvConfig from any Args with the PPO-CTDE environment fields (the same mapping)."""
+    return EnvConfig(
+        n_episodes=a.episodes_per_iter,
+        n_vehicles=a.n_vehicles,
+        rounds=a.rounds,
+        penetration=Penetration(a.p_cav, a.p_chv, a.p_av, a.p_hv),
+        random_penetration=a.random_penetration,
+        v_ref=a.v_ref,
+        topology=TopologyConfig("ps2", a.l_max, a.comm_range_m, a.bridging),
+        reward=RewardConfig(),
+    )
+
+
+def episode_row(infos: list[dict[str, np.ndarray]], rewards: np.ndarray,
+                n_decisions: int) -> dict[str, float]:
+    """Log row of one rollout: final-round metrics (mean over episodes), return, decisions."""
+    fin = infos[-1]
+    row = {k: float(np.mean(fin[k])) for k in ROW_METRICS if k in fin}
+    row["penalty_rate"] = float(np.mean(fin["r_penalty"] < 0))
+    row["episode_return"] = float(rewards.sum(axis=0).mean())
+    row["agent_decisions"] = float(n_decisions)
+    return row
+
+
+class Trainer(Protocol):
+    """What ``run`` drives: one algorithm's state and its iteration."""
+
+    algo: str  # name written to the policy sidecar
+    log_fields: tuple[str, ...]
+
+    def iteration(self) -> dict[str, float]: ...
+    def state_dict(self) -> dict[str, Any]: ...
+    def load_state_dict(self, state: dict[str, Any]) -> None: ...
+    def actor_layers(self) -> tuple[list[np.ndarray], list[np.ndarray]]: ...
+
+
+def run(args: Any, make: Callable[[], Trainer], title: str) -> Path:
+    """Train ``make()``'s algorithm for ``args.iterations``; returns the output folder."""
+    import torch
+
+    out = Path(args.out)
+    out.mkdir(parents=True, exist_ok=True)
+    torch.set_num_threads(args.threads)
+    tr = make()
+    start, wall = 0, 0.0
+    ckpt_path = out / "checkpoint.pt"
+    if args.resume and ckpt_path.exists():
+        ck = common.load_checkpoint(ckpt_path)
+        if ck.get("algo") != tr.algo:
+            raise ValueError(f"resume: {ckpt_path} is a {ck.get('algo')!r} checkpoint, not {tr.algo}")
+        tr.load_state_dict(ck["trainer"])
+        start, wall = int(ck["iteration"]), float(ck["wall_s"])
+    common.atomic_write_text(out / "args.json",
+                             json.dumps({"algo": tr.algo, **dataclasses.asdict(args)}, indent=2))
+    log = common.CsvLog(out / "progress.csv", tr.log_fields, keep=start)
+    steps_per_iter = args.episodes_per_iter * args.rounds
+
+    def snapshot(it: int, wall_s: float) -> dict[str, Any]:
+        return {"algo": tr.algo, "trainer": copy.deepcopy(tr.state_dict()),
+                "iteration": it, "wall_s": wall_s}
+
+    bar = None
+    if args.progress:
+        from tqdm import tqdm
+
+        bar = tqdm(total=args.iterations, initial=start, desc=tr.algo, unit="it")
+    last = snapshot(start, wall)
+    it = start
+    try:
+        while it < args.iterations:
+            if args.time_budget_s and wall >= args.time_budget_s:
+                break
+            t0 = time.perf_counter()
+            row = tr.iteration()
+            wall += time.perf_counter() - t0
+            it += 1
+            row |= {"iteration": it - 1, "episodes": it * args.episodes_per_iter,
+                    "env_steps": it * steps_per_iter, "wall_s": wall}
+            log.write(row)
+            last = snapshot(it, wall)
+            if it % args.checkpoint_every == 0 or it == args.iterations:
+                common.atomic_torch_save(last, ckpt_path)
+            if bar is not None:
+                bar.update(1)
+                bar.set_postfix(reward=f"{row['reward']:.2f}", cap=f"{row['r_capacity']:.2f}%",
+                                gh=f"{row['gh']:.3f}")
+    except KeyboardInterrupt:
+        common.atomic_torch_save(last, ckpt_path)  # the last completed iteration
+        raise
+    finally:
+        if bar is not None:
+            bar.close()
+        log.close()
+    common.atomic_torch_save(last, ckpt_path)
+    export(tr, args, out / "policy", {"iterations": it, "wall_s": wall})
+    common.plot_curves(out / "progress.csv", out / "curves.png", title)
+    return out
+
+
+def export(tr: Trainer, args: Any, stem: Path, extra: dict[str, Any]) -> Path:
+    """The deterministic actor (join iff P(join) > 0.5) in the platoonctl.policy.drl format."""
+    from platoonctl.policy.drl import save_policy
+
+    w, b = tr.actor_layers()
+    meta = {
+        "algo": tr.algo,
+        "training_args": dataclasses.asdict(args),
+        "training": extra,
+        "git_sha": common.git_sha(),
+        "obs_version_trained": OBS_VERSION,
+    }
+    return save_policy(stem, w, b, meta)
