@@ -22,6 +22,7 @@ COMMAND_MODULES = (
     "platoonctl.commands.train",
     "platoonctl.commands.evaluate",
     "platoonctl.commands.experiment",
+    "platoonctl.commands.compare",
 )
 
 

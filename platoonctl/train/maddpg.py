@@ -41,7 +41,7 @@ from platoonctl.core.observation import OBS_DIM
 from platoonctl.train import common, marl, ppo
 from platoonctl.train.env import EnvConfig, TopoVecEnv
 
-LOG_FIELDS = (*common.LOG_FIELDS, "env_steps", "q_mean", "buffer_units")
+LOG_FIELDS = (*common.LOG_FIELDS, "env_steps", "buffer_units")
 
 
 @dataclass(frozen=True)
@@ -73,10 +73,12 @@ class Args:
     temperature: float = 1.0  # relaxed-Bernoulli temperature (gradient only; see module doc)
     logit_reg: float = 1e-3  # weight of mean(logit^2) in the actor loss
     explore_offset: float = 2.0  # per-episode logit offset ~ U(-x, x) in rollouts (see doc)
+    explore_random: float = 0.25  # share of rollout episodes acting with P(join) = q ~ U(0, 1)
     buffer_units: int = 512  # replay capacity in (episode, round) transitions
     batch_units: int = 16  # transitions per gradient step (each with all its agents)
     updates_per_iter: int = 16  # gradient steps per iteration
     learning_starts: int = 64  # transitions in the buffer before the first update
+    critic_warmup: int = 100  # critic-only gradient steps before the actor starts to move
     max_grad_norm: float = 0.5  # actor
     critic_max_grad_norm: float = 10.0
     hidden: int = 32  # width of the actor's two hidden layers
@@ -101,8 +103,12 @@ class Args:
                   "critic_max_grad_norm"):
             if not getattr(self, k) > 0:
                 raise ValueError(f"{k}: must be > 0, got {getattr(self, k)!r}")
-        if self.explore_offset < 0 or self.logit_reg < 0 or self.learning_starts < 0 or self.time_budget_s < 0:
-            raise ValueError("explore_offset, logit_reg, learning_starts, time_budget_s: must be >= 0")
+        if not 0.0 <= self.explore_random <= 1.0:
+            raise ValueError(f"explore_random: must be in [0, 1], got {self.explore_random!r}")
+        if min(self.explore_offset, self.logit_reg, self.learning_starts, self.critic_warmup,
+               self.time_budget_s) < 0:
+            raise ValueError("explore_offset, logit_reg, learning_starts, critic_warmup, "
+                             "time_budget_s: must be >= 0")
         if self.batch_units > self.buffer_units:
             raise ValueError(f"batch_units: must be <= buffer_units ({self.buffer_units})")
         self.env_config()
@@ -211,6 +217,7 @@ class MADDPG:
         self.opt_a = torch.optim.Adam(self.actor.parameters(), lr=args.actor_lr, eps=1e-5)
         self.opt_c = torch.optim.Adam(self.critic.parameters(), lr=args.critic_lr, eps=1e-5)
         self.buf = Replay(args.buffer_units, args.n_vehicles)
+        self.n_updates = 0  # gradient steps so far (the actor waits for critic_warmup)
 
     # ------------------------------------------------------------ state
     def state_dict(self) -> dict[str, Any]:
@@ -218,9 +225,10 @@ class MADDPG:
                 "actor_t": self.actor_t.state_dict(), "critic_t": self.critic_t.state_dict(),
                 "opt_a": self.opt_a.state_dict(), "opt_c": self.opt_c.state_dict(),
                 "buffer": self.buf.state_dict(), "torch_gen": self.gen.get_state(),
-                "np_rng": common.rng_state(self.env.rng)}
+                "np_rng": common.rng_state(self.env.rng), "n_updates": self.n_updates}
 
     def load_state_dict(self, s: dict[str, Any]) -> None:
+        self.n_updates = int(s["n_updates"])
         for k in ("actor", "critic", "actor_t", "critic_t", "opt_a", "opt_c"):
             getattr(self, k).load_state_dict(s[k])
         self.buf.load_state_dict(s["buffer"])
@@ -231,7 +239,7 @@ class MADDPG:
         return self.actor.numpy_layers()
 
     # ------------------------------------------------------------ iteration
-    def rollout(self) -> tuple[list[dict[str, np.ndarray]], np.ndarray, int, float]:
+    def rollout(self) -> tuple[list[dict[str, np.ndarray]], np.ndarray, int, float, np.ndarray]:
         """E episodes x K rounds with a_i ~ Bernoulli(P(join)); transitions into the buffer."""
         a_, env = self.args, self.env
         K, E = a_.rounds, a_.episodes_per_iter
@@ -243,13 +251,18 @@ class MADDPG:
         # one logit offset per episode: spreads the episodes' join shares so the critic sees
         # both sides of the 5 % capacity-loss step (independent per-agent noise alone averages
         # out over ~N/2 agents and leaves the critic blind to it)
+        # and a share of episodes ignores the actor (join with probability q ~ U(0, 1)): the
+        # actor's logits may saturate, the critic must still see every join share
         offset = (torch.rand(E, generator=self.gen) * 2.0 - 1.0) * a_.explore_offset
-        off_agents = offset[torch.from_numpy(np.nonzero(mask)[0])]
+        rnd = torch.rand(E, generator=self.gen) < a_.explore_random
+        q = torch.rand(E, generator=self.gen)
+        ep = torch.from_numpy(np.nonzero(mask)[0])
+        off_agents, rnd_agents, q_agents = offset[ep], rnd[ep], q[ep]
         for k in range(K):
             x = torch.from_numpy(obs[mask])
             with torch.no_grad():
                 logit = self.actor(x)
-                p = torch.sigmoid(logit + off_agents)
+                p = torch.where(rnd_agents, q_agents, torch.sigmoid(logit + off_agents))
                 a = (torch.rand(p.shape, generator=self.gen) < p).numpy().astype(np.int8)
                 p0 = torch.sigmoid(logit)
                 ents.append(float(nn.functional.binary_cross_entropy_with_logits(
@@ -264,15 +277,13 @@ class MADDPG:
             rewards[k] = r
             infos.append(info)
             n_dec += len(a)
-        return infos, rewards, n_dec, float(np.mean(ents))
+        return infos, rewards, n_dec, float(np.mean(ents)), ~rnd.numpy()
 
-    def update(self) -> dict[str, float]:
-        """One critic and one actor gradient step on a replay minibatch, then soft updates."""
-        a_, gen = self.args, self.gen
-        B = a_.batch_units
-        s = self.buf.sample(B, gen)
+    def critic_step(self, s: dict[str, torch.Tensor]) -> float:
+        """One TD step of the critic on batch ``s``; returns its loss before the step."""
+        a_, B = self.args, len(s["r"])
         with torch.no_grad():
-            an = relaxed_bernoulli_st(self.actor_t(s["xn"]), a_.temperature, gen)
+            an = relaxed_bernoulli_st(self.actor_t(s["xn"]), a_.temperature, self.gen)
             qn = self.critic_t(s["xn"], an, s["unit"], B, s["next_glob"])
             y = s["r"] + a_.gamma * (1.0 - s["done"]) * qn
         q = self.critic(s["x"], s["a"], s["unit"], B, s["glob"])
@@ -281,29 +292,49 @@ class MADDPG:
         c_loss.backward()
         nn.utils.clip_grad_norm_(self.critic.parameters(), a_.critic_max_grad_norm)
         self.opt_c.step()
+        return float(c_loss.detach())
+
+    def actor_loss(self, s: dict[str, torch.Tensor]) -> torch.Tensor:
+        """-Q(s, a_ST(mu(o))) + logit_reg * mean(logit^2) on batch ``s``."""
         logit = self.actor(s["x"])
-        a_st = relaxed_bernoulli_st(logit, a_.temperature, gen)
-        q_pi = self.critic(s["x"], a_st, s["unit"], B, s["glob"])
-        a_loss = -q_pi.mean() + a_.logit_reg * (logit**2).mean()
+        a_st = relaxed_bernoulli_st(logit, self.args.temperature, self.gen)
+        q_pi = self.critic(s["x"], a_st, s["unit"], len(s["r"]), s["glob"])
+        return -q_pi.mean() + self.args.logit_reg * (logit**2).mean()
+
+    def actor_step(self, s: dict[str, torch.Tensor]) -> float:
+        a_loss = self.actor_loss(s)
         self.opt_a.zero_grad()
         a_loss.backward()
-        nn.utils.clip_grad_norm_(self.actor.parameters(), a_.max_grad_norm)
+        nn.utils.clip_grad_norm_(self.actor.parameters(), self.args.max_grad_norm)
         self.opt_a.step()
+        return float(a_loss.detach())
+
+    def soft_update(self) -> None:
         with torch.no_grad():
             for net, tgt in ((self.actor, self.actor_t), (self.critic, self.critic_t)):
                 for p, pt in zip(net.parameters(), tgt.parameters(), strict=True):
-                    pt.mul_(1.0 - a_.polyak).add_(p, alpha=a_.polyak)
-        return {"policy_loss": float(a_loss.detach()), "value_loss": float(c_loss.detach()),
-                "q_mean": float(q.detach().mean())}
+                    pt.mul_(1.0 - self.args.polyak).add_(p, alpha=self.args.polyak)
+
+    def update(self) -> dict[str, float]:
+        """A critic step (and, after the warm-up, an actor step) on one replay minibatch,
+        then the soft target updates."""
+        s = self.buf.sample(self.args.batch_units, self.gen)
+        out = {"value_loss": self.critic_step(s)}
+        self.n_updates += 1
+        if self.n_updates > self.args.critic_warmup:
+            out["policy_loss"] = self.actor_step(s)
+        self.soft_update()
+        return out
 
     def iteration(self) -> dict[str, float]:
-        infos, rewards, n_dec, ent = self.rollout()
-        stats: dict[str, list[float]] = {"policy_loss": [], "value_loss": [], "q_mean": []}
+        infos, rewards, n_dec, ent, actor_eps = self.rollout()
+        stats: dict[str, list[float]] = {"policy_loss": [], "value_loss": []}
         if self.buf.size >= max(self.args.learning_starts, self.args.batch_units):
             for _ in range(self.args.updates_per_iter):
                 for k, v in self.update().items():
                     stats[k].append(v)
-        row = marl.episode_row(infos, rewards, n_dec)
+        # logged metrics: the episodes the actor played (not the random-exploration ones)
+        row = marl.episode_row(infos, rewards, n_dec, actor_eps)
         row |= {k: float(np.mean(v)) if v else float("nan") for k, v in stats.items()}
         row |= {"entropy": ent, "buffer_units": float(self.buf.size)}
         return row

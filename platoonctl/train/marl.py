@@ -57,13 +57,15 @@ def env_config_of(a: Any) -> EnvConfig:
     )
 
 
-def episode_row(infos: list[dict[str, np.ndarray]], rewards: np.ndarray,
-                n_decisions: int) -> dict[str, float]:
-    """Log row of one rollout: final-round metrics (mean over episodes), return, decisions."""
+def episode_row(infos: list[dict[str, np.ndarray]], rewards: np.ndarray, n_decisions: int,
+                episodes: np.ndarray | None = None) -> dict[str, float]:
+    """Log row of one rollout: final-round metrics (mean over the selected ``episodes``, a
+    boolean (E,) mask; all if None), return, decisions."""
     fin = infos[-1]
-    row = {k: float(np.mean(fin[k])) for k in ROW_METRICS if k in fin}
-    row["penalty_rate"] = float(np.mean(fin["r_penalty"] < 0))
-    row["episode_return"] = float(rewards.sum(axis=0).mean())
+    sel = np.ones(rewards.shape[1], bool) if episodes is None or not episodes.any() else episodes
+    row = {k: float(np.mean(fin[k][sel])) for k in ROW_METRICS if k in fin}
+    row["penalty_rate"] = float(np.mean(fin["r_penalty"][sel] < 0))
+    row["episode_return"] = float(rewards[:, sel].sum(axis=0).mean())
     row["agent_decisions"] = float(n_decisions)
     return row
 
