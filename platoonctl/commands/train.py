@@ -8,7 +8,7 @@ import shutil
 from pathlib import Path
 
 #: --algo name -> module with ``Args`` (frozen dataclass) and ``train(args) -> Path``
-ALGOS: dict[str, str] = {"ppo": "platoonctl.train.ppo"}
+ALGOS: dict[str, str] = {"ppo": "platoonctl.train.ppo", "ippo": "platoonctl.train.ippo", "maddpg": "platoonctl.train.maddpg"}
 
 
 def register(sub: argparse._SubParsersAction) -> None:

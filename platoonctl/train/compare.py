@@ -122,6 +122,15 @@ def _train_one(cfg: CompareConfig, algo: str, seed: int) -> tuple[str, int, floa
     return algo, seed, time.perf_counter() - t0
 
 
+def run_wall(cfg: CompareConfig, algo: str, seed: int) -> float:
+    """Training wall time of a finished run [s] (the trainer's own, summed over resumes)."""
+    try:
+        side = json.loads((run_dir(cfg, algo, seed) / "policy.json").read_text())
+        return float(side["training"]["wall_s"])
+    except (OSError, KeyError, ValueError, TypeError):
+        return float("nan")
+
+
 def train_all(cfg: CompareConfig, progress: bool = True) -> dict[str, float]:
     """Train every (algo, seed) not finished yet; {run: wall seconds}."""
     todo = [(a, s) for s in range(1, cfg.seeds + 1) for a in cfg.algos if not finished(cfg, a, s)]
@@ -209,7 +218,7 @@ def tables(cfg: CompareConfig, finals: dict[str, dict[str, np.ndarray]],
             row |= {f"eval_{m}": ev[f"{a}/seed{s}"][m] for m in EVAL_METRICS}
             row["eval_gap_to_oracle"] = ev["oracle"]["reward"] - row["eval_reward"] if \
                 "oracle" in ev else float("nan")
-            row["wall_s"] = walls.get(f"{a}/seed{s}", float("nan"))
+            row["wall_s"] = run_wall(cfg, a, s)
             per_seed.append(row)
         rows = [r for r in per_seed if r["algo"] == a]
         summ: dict[str, Any] = {"method": LABELS[a]}

@@ -67,7 +67,7 @@ class Args:
     bridging: str = "table2"
     # --- MADDPG
     gamma: float = 0.99
-    actor_lr: float = 3e-4
+    lr: float = 3e-4  # actor Adam learning rate (the CLI's --lr)
     critic_lr: float = 1e-3
     polyak: float = 0.01  # soft target update: target <- (1 - polyak) target + polyak online
     temperature: float = 1.0  # relaxed-Bernoulli temperature (gradient only; see module doc)
@@ -88,6 +88,7 @@ class Args:
     checkpoint_every: int = 10
     resume: bool = False
     progress: bool = True
+    plot: bool = True  # write curves.png at the end
 
     def __post_init__(self) -> None:
         positive = ("iterations", "n_vehicles", "episodes_per_iter", "rounds", "buffer_units",
@@ -99,7 +100,7 @@ class Args:
         for k in ("gamma", "polyak"):
             if not 0.0 <= getattr(self, k) <= 1.0:
                 raise ValueError(f"{k}: must be in [0, 1], got {getattr(self, k)!r}")
-        for k in ("actor_lr", "critic_lr", "temperature", "max_grad_norm",
+        for k in ("lr", "critic_lr", "temperature", "max_grad_norm",
                   "critic_max_grad_norm"):
             if not getattr(self, k) > 0:
                 raise ValueError(f"{k}: must be > 0, got {getattr(self, k)!r}")
@@ -147,7 +148,7 @@ def relaxed_bernoulli_st(logit: torch.Tensor, temperature: float,
     u = torch.rand(logit.shape, generator=gen).clamp(1e-6, 1 - 1e-6)
     y = torch.sigmoid((logit + torch.log(u) - torch.log1p(-u)) / temperature)
     hard = (y > 0.5).float()
-    return hard + y - y.detach()
+    return hard + (y - y.detach())  # exactly hard forward (x - x == 0), dy backward
 
 
 # ============================================================================ replay
@@ -214,7 +215,7 @@ class MADDPG:
         self.critic = JointCritic(args.critic_hidden, self.gen)
         self.actor_t = copy.deepcopy(self.actor).requires_grad_(False)
         self.critic_t = copy.deepcopy(self.critic).requires_grad_(False)
-        self.opt_a = torch.optim.Adam(self.actor.parameters(), lr=args.actor_lr, eps=1e-5)
+        self.opt_a = torch.optim.Adam(self.actor.parameters(), lr=args.lr, eps=1e-5)
         self.opt_c = torch.optim.Adam(self.critic.parameters(), lr=args.critic_lr, eps=1e-5)
         self.buf = Replay(args.buffer_units, args.n_vehicles)
         self.n_updates = 0  # gradient steps so far (the actor waits for critic_warmup)

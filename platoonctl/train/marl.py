@@ -141,7 +141,8 @@ def run(args: Any, make: Callable[[], Trainer], title: str) -> Path:
         log.close()
     common.atomic_torch_save(last, ckpt_path)
     export(tr, args, out / "policy", {"iterations": it, "wall_s": wall})
-    common.plot_curves(out / "progress.csv", out / "curves.png", title)
+    if getattr(args, "plot", True):
+        common.plot_curves(out / "progress.csv", out / "curves.png", title)
     return out
 
 
