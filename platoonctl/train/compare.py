@@ -60,6 +60,7 @@ class CompareConfig:
     jobs: int = 2  # training runs in parallel (processes)
     threads: int = 1  # torch threads per run
     smooth: int = 10  # moving-average window (iterations) of the curves
+    run_plots: bool = True  # each run also writes its own curves.png
 
     def __post_init__(self) -> None:
         bad = [a for a in self.algos if a not in ALGOS]
@@ -101,7 +102,7 @@ def make_args(cfg: CompareConfig, algo: str, seed: int) -> Any:
     return mod.Args(out=str(run_dir(cfg, algo, seed)), seed=seed, iterations=cfg.iterations,
                     n_vehicles=cfg.n_vehicles, episodes_per_iter=cfg.episodes_per_iter,
                     rounds=cfg.rounds, v_ref=cfg.v_ref, threads=cfg.threads, resume=True,
-                    progress=False)
+                    progress=False, plot=cfg.run_plots)
 
 
 def finished(cfg: CompareConfig, algo: str, seed: int) -> bool:
@@ -177,12 +178,26 @@ def load_curves(cfg: CompareConfig, algo: str) -> dict[str, np.ndarray]:
     return out
 
 
-def final_training(curves: dict[str, np.ndarray]) -> dict[str, np.ndarray]:
-    """Per seed, each metric averaged over the last 10 % of iterations (at least 1)."""
+def final_training(curves: dict[str, np.ndarray], smooth: int = 10) -> dict[str, np.ndarray]:
+    """Per seed, each metric averaged over the last 10 % of iterations (at least 1), and
+    ``steps_to_90_<m>`` for reward and capacity: the first env step at which the metric's moving
+    average has covered 90 % of its way from the first iteration to that final value (a
+    convergence-speed measure)."""
+    from platoonctl.train.common import moving_average
+
     n = curves["reward"].shape[1]
     tail = max(1, n // 10)
-    return {m: curves[m][:, -tail:].mean(axis=1) for m in (*METRICS, "join_rate", "penalty_rate")
-            if m in curves}
+    out = {m: curves[m][:, -tail:].mean(axis=1) for m in (*METRICS, "join_rate", "penalty_rate")
+           if m in curves}
+    for m in ("reward", "capacity"):
+        steps = []
+        for row, fin in zip(curves[m], out[m], strict=True):
+            ma = moving_average(row, smooth)
+            goal = ma[0] + 0.9 * (fin - ma[0])
+            hit = np.nonzero(ma >= goal)[0] if fin >= ma[0] else np.nonzero(ma <= goal)[0]
+            steps.append(curves["env_steps"][hit[0]] if len(hit) else np.nan)
+        out[f"steps_to_90_{m}"] = np.array(steps, dtype=float)
+    return out
 
 
 def evaluate_policies(cfg: CompareConfig) -> dict[str, Any]:
@@ -264,15 +279,19 @@ def markdown(cfg: CompareConfig, summary: list[dict], total_wall: float | None) 
         f"rounds), N = {cfg.n_vehicles}, v_e = {cfg.v_ref} m/s, {cfg.seeds} seeds; mean ± sd "
         "over seeds.",
         "",
-        "**Training** (behaviour policy, mean of the last 10 % of iterations, final round):",
+        "**Training** (behaviour policy, mean of the last 10 % of iterations, final round; "
+        "env steps to 90 %: first step at which the metric's moving average covered 90 % of its "
+        "way from the first iteration to its final value):",
         "",
-        hdr + " | join rate |",
-        "|" + "---|" * (len(cols) + 2),
+        hdr + " | join rate | env steps to 90 %: reward | capacity |",
+        "|" + "---|" * (len(cols) + 4),
     ]
     for r in summary:
         if "train_reward" in r:
             lines.append(f"| {r['method']} | " + " | ".join(cell(r, f"train_{c}", d)
-                         for c, d in cols) + f" | {cell(r, 'train_join_rate', 3)} |")
+                         for c, d in cols) + f" | {cell(r, 'train_join_rate', 3)} | "
+                         f"{cell(r, 'train_steps_to_90_reward', 0)} | "
+                         f"{cell(r, 'train_steps_to_90_capacity', 0)} |")
     lines += [
         "",
         f"**Held-out evaluation** ({cfg.eval_sequences} sequences of seed {cfg.eval_seed}, "
@@ -346,7 +365,7 @@ def compare(cfg: CompareConfig, progress: bool = True) -> Path:
         timing["runs"] |= walls
         timing["train_wall_s"] = timing.get("train_wall_s", 0.0) + time.perf_counter() - t0
     curves = {a: load_curves(cfg, a) for a in cfg.algos}
-    finals = {a: final_training(curves[a]) for a in cfg.algos}
+    finals = {a: final_training(curves[a], cfg.smooth) for a in cfg.algos}
     t1 = time.perf_counter()
     ev = evaluate_policies(cfg)
     timing["eval_wall_s"] = time.perf_counter() - t1
