@@ -14,7 +14,7 @@ def register(sub: argparse._SubParsersAction) -> None:
             "Train each algorithm --seeds times for the same number of environment steps (one "
             "step = one decision round of one N-vehicle sequence) on the analytic env, then "
             "write compare.png (six panels of Fig. 5, mean +- sd over seeds), final_values.csv/"
-            ".md (last-10%% training values and the deterministic policies on held-out "
+            ".md (last-10% training values and the deterministic policies on held-out "
             "sequences beside PS2, PS1 and the oracle) and config.json.  Re-running with the "
             "same --out resumes unfinished runs and skips finished ones."
         ),
@@ -23,7 +23,7 @@ def register(sub: argparse._SubParsersAction) -> None:
     p.add_argument("--algos", default="ppo,ippo,maddpg",
                    help="comma-separated algorithms out of ppo, ippo, maddpg")
     p.add_argument("--seeds", type=int, default=3, help="training seeds per algorithm (1..S)")
-    p.add_argument("--env-steps", type=int, default=25600,
+    p.add_argument("--env-steps", type=int, default=19200,
                    help="budget per run in environment steps (sequence-rounds); iterations = "
                         "env-steps / (episodes-per-iter * rounds)")
     p.add_argument("--episodes-per-iter", type=int, default=32,

@@ -50,7 +50,7 @@ class CompareConfig:
     out: str = "runs/compare"
     algos: tuple[str, ...] = ALGOS
     seeds: int = 3  # training seeds 1..seeds per algorithm
-    env_steps: int = 25600  # per run: decision rounds of single sequences
+    env_steps: int = 19200  # per run: decision rounds of single sequences
     episodes_per_iter: int = 32
     rounds: int = 4
     n_vehicles: int = 1000

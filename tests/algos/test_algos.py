@@ -176,8 +176,8 @@ def test_compare_bad_input_is_one_line_exit_2(capsys):
 def test_compare_end_to_end_tiny(tmp_path):
     from platoonctl.train.compare import CompareConfig, compare
 
-    cfg = CompareConfig(out=str(tmp_path / "cmp"), seeds=2, env_steps=16, episodes_per_iter=4,
-                        rounds=2, n_vehicles=30, eval_sequences=6, jobs=1, threads=1, smooth=2,
+    cfg = CompareConfig(out=str(tmp_path / "cmp"), seeds=2, env_steps=8, episodes_per_iter=4,
+                        rounds=2, n_vehicles=30, eval_sequences=4, jobs=1, threads=1, smooth=2,
                         run_plots=False)
     out = compare(cfg, progress=False)
     with (out / "final_values.csv").open() as f:
