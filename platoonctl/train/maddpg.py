@@ -88,12 +88,15 @@ class Args:
     checkpoint_every: int = 10
     resume: bool = False
     progress: bool = True
+    val_every: int = 5  # iterations between validations of the deterministic policy
+    val_episodes: int = 64  # validation sequences (own stream, never trained on)
+    select_best: bool = True  # policy.* = best validated deterministic policy (else: last)
     plot: bool = True  # write curves.png at the end
 
     def __post_init__(self) -> None:
         positive = ("iterations", "n_vehicles", "episodes_per_iter", "rounds", "buffer_units",
                     "batch_units", "updates_per_iter", "hidden", "critic_hidden", "threads",
-                    "checkpoint_every")
+                    "checkpoint_every", "val_every", "val_episodes")
         for k in positive:
             if int(getattr(self, k)) < 1:
                 raise ValueError(f"{k}: must be >= 1, got {getattr(self, k)!r}")

@@ -7,6 +7,8 @@ Same outputs and guarantees as ``platoonctl.train.ppo.train``, built on ``platoo
   (atomic: temp file + ``os.replace``, loaded with ``weights_only=True``), and the exported actor
   ``policy.safetensors`` + ``policy.json`` (``platoonctl.policy.drl`` format, so ``evaluate`` and
   ``run --policy`` take it);
+* validation of the deterministic policy every ``val_every`` iterations (PPO-CTDE's
+  ``validate`` on its separate stream), ``policy.*`` = best validated, ``policy_last.*`` = last;
 * ``resume=True`` continues from ``checkpoint.pt`` bit for bit (the checkpoint holds the
   networks, optimizers, target networks, replay buffer and both RNG states); Ctrl-C writes the
   last completed iteration's checkpoint.
@@ -75,6 +77,7 @@ class Trainer(Protocol):
 
     algo: str  # name written to the policy sidecar
     log_fields: tuple[str, ...]
+    actor: Any  # the shared torch actor (validated and exported)
 
     def iteration(self) -> dict[str, float]: ...
     def state_dict(self) -> dict[str, Any]: ...
@@ -83,21 +86,39 @@ class Trainer(Protocol):
 
 
 def run(args: Any, make: Callable[[], Trainer], title: str) -> Path:
-    """Train ``make()``'s algorithm for ``args.iterations``; returns the output folder."""
+    """Train ``make()``'s algorithm for ``args.iterations``; returns the output folder.
+
+    As PPO-CTDE: every ``val_every`` iterations the deterministic policy is validated on
+    ``val_episodes`` sequences of a separate stream (``ppo.validate``, ``ppo.VAL_STREAM``);
+    ``policy.*`` is the best validated policy if ``select_best``, ``policy_last.*`` the last.
+    """
     import torch
+
+    from platoonctl.train import ppo
+    from platoonctl.train.env import draw_types
+    from platoonctl.train.evaluation import EvalSetting, scheme_metrics
 
     out = Path(args.out)
     out.mkdir(parents=True, exist_ok=True)
     torch.set_num_threads(args.threads)
     tr = make()
+    cfg = args.env_config()
+    vrng = np.random.default_rng(np.random.SeedSequence([args.seed, ppo.VAL_STREAM]))
+    val_types = draw_types(vrng, cfg, args.val_episodes)
+    val_setting = EvalSetting(args.v_ref, args.rounds, cfg.topology, cfg.reward)
+    val_base = scheme_metrics(val_types, "ps2", val_setting)
+    best: dict[str, Any] = {"reward": -np.inf, "iteration": -1, "actor": None, "wall_s": 0.0}
     start, wall = 0, 0.0
     ckpt_path = out / "checkpoint.pt"
     if args.resume and ckpt_path.exists():
+        ppo.check_resume_args(args, out / "args.json")
         ck = common.load_checkpoint(ckpt_path)
         if ck.get("algo") != tr.algo:
             raise ValueError(f"resume: {ckpt_path} is a {ck.get('algo')!r} checkpoint, not {tr.algo}")
         tr.load_state_dict(ck["trainer"])
         start, wall = int(ck["iteration"]), float(ck["wall_s"])
+        best = {"reward": float(ck["best_reward"]), "iteration": int(ck["best_iteration"]),
+                "actor": ck["best_actor"] or None, "wall_s": float(ck["best_wall_s"])}
     common.atomic_write_text(out / "args.json",
                              json.dumps({"algo": tr.algo, **dataclasses.asdict(args)}, indent=2))
     log = common.CsvLog(out / "progress.csv", tr.log_fields, keep=start)
@@ -105,7 +126,9 @@ def run(args: Any, make: Callable[[], Trainer], title: str) -> Path:
 
     def snapshot(it: int, wall_s: float) -> dict[str, Any]:
         return {"algo": tr.algo, "trainer": copy.deepcopy(tr.state_dict()),
-                "iteration": it, "wall_s": wall_s}
+                "iteration": it, "wall_s": wall_s, "best_reward": float(best["reward"]),
+                "best_iteration": int(best["iteration"]), "best_actor": best["actor"] or {},
+                "best_wall_s": float(best["wall_s"])}
 
     bar = None
     if args.progress:
@@ -124,10 +147,17 @@ def run(args: Any, make: Callable[[], Trainer], title: str) -> Path:
             it += 1
             row |= {"iteration": it - 1, "episodes": it * args.episodes_per_iter,
                     "env_steps": it * steps_per_iter, "wall_s": wall}
+            if it % args.val_every == 0:  # not tied to the end: resumed runs stay identical
+                v = ppo.validate(tr.actor, val_types, val_setting, val_base)
+                row |= v
+                if v["val_reward"] > best["reward"]:
+                    best = {"reward": v["val_reward"], "iteration": it,
+                            "actor": copy.deepcopy(tr.actor.state_dict()), "wall_s": wall}
             log.write(row)
             last = snapshot(it, wall)
             if it % args.checkpoint_every == 0 or it == args.iterations:
                 common.atomic_torch_save(last, ckpt_path)
+                export(tr, args, out / "policy_last", {"iterations": it, "wall_s": wall})
             if bar is not None:
                 bar.update(1)
                 bar.set_postfix(reward=f"{row['reward']:.2f}", cap=f"{row['r_capacity']:.2f}%",
@@ -140,7 +170,14 @@ def run(args: Any, make: Callable[[], Trainer], title: str) -> Path:
             bar.close()
         log.close()
     common.atomic_torch_save(last, ckpt_path)
-    export(tr, args, out / "policy", {"iterations": it, "wall_s": wall})
+    info: dict[str, Any] = {"iterations": it, "wall_s": wall}
+    export(tr, args, out / "policy_last", info)
+    if args.select_best and best["actor"] is not None:
+        tr.actor.load_state_dict(best["actor"])  # after the last checkpoint: it keeps the last
+        info = {**info, "selected": "best validation reward",
+                "selected_iteration": best["iteration"], "selected_wall_s": best["wall_s"],
+                "val_reward": best["reward"], "val_episodes": args.val_episodes}
+    export(tr, args, out / "policy", info)
     if getattr(args, "plot", True):
         common.plot_curves(out / "progress.csv", out / "curves.png", title)
     return out

@@ -24,7 +24,7 @@ torch.set_num_threads(1)
 def tiny(mod, tmp_path, name, **kw):
     base = dict(out=str(tmp_path / name), n_vehicles=30, episodes_per_iter=4, rounds=2,
                 iterations=4, checkpoint_every=2, progress=False, threads=1, hidden=8,
-                critic_hidden=8, plot=False)
+                critic_hidden=8, plot=False, val_every=2, val_episodes=3)
     if mod is maddpg:
         base |= dict(buffer_units=32, batch_units=4, learning_starts=4, updates_per_iter=2,
                      critic_warmup=1)
@@ -97,11 +97,11 @@ def test_maddpg_critic_fits_and_actor_ascends_q():
         tr.critic_step(tr.buf.sample(16, tr.gen))
     assert tr.critic_step(fixed) < 0.5 * l0
     p0 = p_join(tr.actor, args.env_config())
-    q0 = -float(tr.actor_loss(fixed))
+    q0 = -float(tr.actor_loss(fixed).detach())
     for _ in range(30):
         tr.actor_step(tr.buf.sample(16, tr.gen))
     assert p_join(tr.actor, args.env_config()) > p0 + 0.2
-    assert -float(tr.actor_loss(fixed)) > q0
+    assert -float(tr.actor_loss(fixed).detach()) > q0
 
 
 def test_maddpg_trainer_learns_to_join(tmp_path):
@@ -139,8 +139,13 @@ def test_resume_refuses_another_algorithms_checkpoint(tmp_path):
 @pytest.mark.parametrize("mod,cls", [(ippo, ippo.IPPO), (maddpg, maddpg.MADDPG)],
                          ids=["ippo", "maddpg"])
 def test_exported_policy_round_trip(tmp_path, mod, cls):
-    out = mod.train(tiny(mod, tmp_path, "p", iterations=2))
-    pol = load_policy(out / "policy.safetensors")
+    out = mod.train(tiny(mod, tmp_path, "p", iterations=4, val_every=1))
+    # policy.* is the best validated policy, policy_last.* the last iterate (= checkpoint)
+    side = json.loads((out / "policy.json").read_text())
+    vals = [float(r["val_reward"]) for r in rows(out)]
+    assert side["training"]["val_reward"] == pytest.approx(max(vals), rel=1e-8)
+    assert side["training"]["selected_iteration"] == 1 + int(np.argmax(vals))
+    pol = load_policy(out / "policy_last.safetensors")
     assert pol.meta["algo"] == cls.algo
     tr = cls(tiny(mod, tmp_path, "q", iterations=2))
     tr.load_state_dict(load_checkpoint(out / "checkpoint.pt")["trainer"])
