@@ -336,6 +336,9 @@ def plot(cfg: CompareConfig, curves: dict[str, dict[str, np.ndarray]], png: Path
             ax.axhline(0.0, color="k", ls="--", lw=1.1, label="PS2")
         ax.set_xlabel("environment steps (sequence-rounds)")
         ax.set_ylabel(label)
+        if key == "reward":  # -100 (penalty) and the few %-points above PS2 on one axis
+            ax.set_yscale("symlog", linthresh=1.0)
+            ax.set_ylabel(label + " (symlog)")
         ax.grid(alpha=0.3)
         ax.ticklabel_format(axis="x", style="sci", scilimits=(0, 3))
     axes.flat[0].legend(loc="lower right", fontsize=8)
