@@ -49,6 +49,12 @@ class LocalCritic(nn.Module):
         return self.net(x).squeeze(-1)
 
 
+def init_bias(actor: ppo.Actor, p: float) -> None:
+    """Initial P(join) = p (as PPO-CTDE's ``init_join_prob``: output bias = its logit)."""
+    with torch.no_grad():
+        actor.net[-1].bias.fill_(float(np.log(p / (1 - p))))
+
+
 class IPPO:
     algo = "ippo"
     log_fields = LOG_FIELDS
@@ -58,6 +64,7 @@ class IPPO:
         self.env = TopoVecEnv(args.env_config(), seed=args.seed)
         self.gen = torch.Generator().manual_seed(args.seed)
         self.actor = ppo.Actor(args.hidden, self.gen)
+        init_bias(self.actor, args.init_join_prob)
         self.critic = LocalCritic(args.critic_hidden, self.gen)
         params = list(self.actor.parameters()) + list(self.critic.parameters())
         self.opt = torch.optim.Adam(params, lr=args.lr, eps=1e-5)

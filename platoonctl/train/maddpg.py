@@ -40,6 +40,7 @@ from torch import nn
 from platoonctl.core.observation import OBS_DIM
 from platoonctl.train import common, marl, ppo
 from platoonctl.train.env import EnvConfig, TopoVecEnv
+from platoonctl.train.ippo import init_bias
 
 LOG_FIELDS = (*common.LOG_FIELDS, "env_steps", "buffer_units")
 
@@ -82,6 +83,7 @@ class Args:
     max_grad_norm: float = 0.5  # actor
     critic_max_grad_norm: float = 10.0
     hidden: int = 32  # width of the actor's two hidden layers
+    init_join_prob: float = 0.5  # P(join) of the initial actor (output bias = its logit)
     critic_hidden: int = 64  # width of the critic's agent embedding and Q head
     # --- infrastructure
     threads: int = 2
@@ -107,6 +109,8 @@ class Args:
                   "critic_max_grad_norm"):
             if not getattr(self, k) > 0:
                 raise ValueError(f"{k}: must be > 0, got {getattr(self, k)!r}")
+        if not 0.0 < self.init_join_prob < 1.0:
+            raise ValueError(f"init_join_prob: must be in (0, 1), got {self.init_join_prob!r}")
         if not 0.0 <= self.explore_random <= 1.0:
             raise ValueError(f"explore_random: must be in [0, 1], got {self.explore_random!r}")
         if min(self.explore_offset, self.logit_reg, self.learning_starts, self.critic_warmup,
@@ -215,6 +219,7 @@ class MADDPG:
         self.env = TopoVecEnv(args.env_config(), seed=args.seed)
         self.gen = torch.Generator().manual_seed(args.seed)
         self.actor = ppo.Actor(args.hidden, self.gen)
+        init_bias(self.actor, args.init_join_prob)
         self.critic = JointCritic(args.critic_hidden, self.gen)
         self.actor_t = copy.deepcopy(self.actor).requires_grad_(False)
         self.critic_t = copy.deepcopy(self.critic).requires_grad_(False)

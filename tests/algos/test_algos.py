@@ -199,3 +199,12 @@ def test_compare_end_to_end_tiny(tmp_path):
     before = (out / "runs" / "ippo" / "seed1" / "policy.safetensors").stat().st_mtime_ns
     compare(dataclasses.replace(cfg), progress=False)  # finished runs are skipped
     assert (out / "runs" / "ippo" / "seed1" / "policy.safetensors").stat().st_mtime_ns == before
+
+
+@pytest.mark.parametrize("mod,cls", [(ippo, ippo.IPPO), (maddpg, maddpg.MADDPG)],
+                         ids=["ippo", "maddpg"])
+def test_init_join_prob_sets_the_initial_policy(tmp_path, mod, cls):
+    tr = cls(tiny(mod, tmp_path, "i", init_join_prob=0.9))
+    assert abs(p_join(tr.actor, tr.args.env_config()) - 0.9) < 0.02
+    with pytest.raises(ValueError, match="init_join_prob"):
+        tiny(mod, tmp_path, "j", init_join_prob=1.0)
