@@ -14,6 +14,7 @@ rows; ``close()`` flushes the partial chunk and closes the parquet footers (also
 
 from __future__ import annotations
 
+from functools import lru_cache
 from pathlib import Path
 
 import numpy as np
@@ -21,7 +22,7 @@ from numpy.typing import NDArray
 
 from platoonctl.core.topology import Topology
 from platoonctl.metrics.safety import ttci
-from platoonctl.metrics.vtmicro import vtmicro_rates
+from platoonctl.metrics.vtmicro import VTMicroModel, default_model, vtmicro_rates
 
 TS_COLUMNS: tuple[str, ...] = (
     "t",  # simulated time [s]
@@ -48,6 +49,17 @@ _COL = {c: k for k, c in enumerate(TS_COLUMNS)}
 #: keys of platoonctl.metrics.vtmicro.vtmicro_rates used here
 _RATE_KEYS = ("fuel_mL_s", "co2_mg_s", "nox_mg_s")
 _BLOCK_VALUES = 32768
+
+
+@lru_cache(maxsize=1)
+def _rates_model() -> VTMicroModel:
+    """The default VT-Micro model cut to the pollutants written here (_RATE_KEYS): the same
+    coefficient rows, so the same numbers (the product's rows are independent), but 3 of 5
+    exponentials and a smaller product per value."""
+    m = default_model()
+    rows = [m.keys.index(k) for k in _RATE_KEYS]
+    coef = m.coef.reshape(len(m.keys), 2, 4, 4)[rows].reshape(-1, 4, 4)
+    return VTMicroModel(_RATE_KEYS, coef, m.scale[rows], m.envelope)
 #: per-chunk buffer budget (values per (chunk, vehicles) array): large fleets get shorter chunks
 _CHUNK_VALUES = 1_000_000
 
@@ -77,7 +89,7 @@ def chunk_metrics(t: NDArray, P: NDArray, V: NDArray, A: NDArray, topo_stats: ND
     with np.errstate(invalid="ignore", divide="ignore"):
         Vz = np.where(present, V, 0.0)
         tt = np.where(present, ttci(np.where(present, P, -np.inf), Vz), 0.0)
-        rates = vtmicro_rates(Vz, np.where(present, A, 0.0))
+        rates = vtmicro_rates(Vz, np.where(present, A, 0.0), _rates_model())
         mean = Vz.sum(axis=1) / cnt
         d = np.where(present, V - mean[:, None], 0.0)
         out[:, _COL["leader_speed"]] = V[:, 0]
@@ -104,6 +116,7 @@ def _fill_dense(out: NDArray, P: NDArray, V: NDArray, A: NDArray, v_ref: float,
     """chunk_metrics for rows with every vehicle present and in road order."""
     m, n = P.shape
     out[:, _COL["n_veh"]] = n
+    model = _rates_model()
     # row blocks of ~32k values keep the elementwise temporaries in cache
     rb = max(1, _BLOCK_VALUES // max(n, 1))
     tt = np.empty((m, n))
@@ -111,7 +124,7 @@ def _fill_dense(out: NDArray, P: NDArray, V: NDArray, A: NDArray, v_ref: float,
     for r0 in range(0, m, rb):
         r1 = min(m, r0 + rb)
         tt[r0:r1] = ttci(P[r0:r1], V[r0:r1])
-        rates = vtmicro_rates(V[r0:r1], A[r0:r1])  # the agreed interface: dict of arrays
+        rates = vtmicro_rates(V[r0:r1], A[r0:r1], model)  # the agreed interface: dict
         for k, key in enumerate(_RATE_KEYS):
             tot[r0:r1, k] = rates[key].sum(axis=1)
     mean = V.mean(axis=1)
