@@ -251,9 +251,17 @@ class Recorder:
 
         w = self._writers.get(name)
         if w is None:
-            # float columns: dictionary encoding only costs time (4x) and saves nothing
+            # float columns: dictionary encoding only costs time (4x) and saves nothing.
+            # Wide tables: min/max statistics only for t (per-vehicle ones cost a third of
+            # the write), and positions uncompressed (snappy saves < 1 % on them, 25 % on
+            # speeds, which keep it)
+            kw: dict = {}
+            if name in ("speeds", "positions"):
+                kw["write_statistics"] = ["t"]
+            if name == "positions":
+                kw["compression"] = "none"
             w = pq.ParquetWriter(self.out_dir / f"{name}.parquet", table.schema,
-                                 use_dictionary=False)
+                                 use_dictionary=False, **kw)
             self._writers[name] = w
         w.write_table(table)
 
