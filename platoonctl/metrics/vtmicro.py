@@ -141,11 +141,16 @@ def clamp_to_envelope(
     env = envelope or Envelope()
     v = np.asarray(speed_mps, dtype=np.float64)
     a = np.asarray(accel_mps2, dtype=np.float64)
-    vc = np.clip(v, 0.0, env.speed_max_mps)
-    ac = np.clip(a, env.accel_min_mps2, env.accel_max(vc))
+    vc, ac = _clamp(v, a, env)
     clamped = (vc != v) | (ac != a)
     clamped &= ~(np.isnan(v) | np.isnan(a))
     return vc, ac, clamped
+
+
+def _clamp(v: NDArray, a: NDArray, env: Envelope) -> tuple[NDArray, NDArray]:
+    """The clamp of :func:`clamp_to_envelope` without the mask (the hot path discards it)."""
+    vc = np.clip(v, 0.0, env.speed_max_mps)
+    return vc, np.clip(a, env.accel_min_mps2, env.accel_max(vc))
 
 
 def _horner_exponents(s: NDArray, a: NDArray, coef: NDArray) -> NDArray[np.float64]:
@@ -215,7 +220,8 @@ def vtmicro_rates(
     ``co2_mg_s``, ``nox_mg_s``, ``hc_mg_s``, ``co_mg_s`` [mg/s].
     """
     m = model or default_model()
-    v, a, _ = clamp_to_envelope(speed_mps, accel_mps2, m.envelope)
+    v, a = _clamp(np.asarray(speed_mps, dtype=np.float64),
+                  np.asarray(accel_mps2, dtype=np.float64), m.envelope)
     v, a = np.broadcast_arrays(v, a)
     shape = v.shape
     r = rates_matrix(v.reshape(-1), a.reshape(-1), m)
