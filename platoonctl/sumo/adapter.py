@@ -280,6 +280,13 @@ class SumoAdapter:
         unlike getIDCount, which builds the whole id list.)"""
         return bool(self._departed() or self._arrived() or self._teleported())
 
+    def hot_path(self) -> tuple[Callable[[], int], Callable[[], int], Callable[[], int],
+                                Callable[[str], float]]:
+        """(departed, arrived, starting-teleport counters, speed getter) as the raw SWIG
+        callables, for a run loop that calls them per step without a method layer each;
+        ``fleet_changed`` is ``departed() or arrived() or teleported()``."""
+        return self._departed, self._arrived, self._teleported, self._getspeed
+
     def vehicle_ids(self) -> tuple[str, ...]:
         return libsumo.vehicle.getIDList()
 

@@ -383,7 +383,8 @@ def run(cfg: RunConfig, listeners: Sequence[Callable[[float], None]] = (),
         full_ms = -RESYNC_MS
         # the hot loop: locals only, one SUMO step, and state reads only when needed
         step = adapter.raw_step
-        fleet_changed = adapter.fleet_changed
+        departed, arrived, teleported, get_speed = adapter.hot_path()
+        fromiter, f64 = np.fromiter, np.float64
         stale = True  # the id list must be (re)read
         every_step = cfg.dynamics == Dynamics.PAPER
         cbs = tuple(listeners)
@@ -396,7 +397,7 @@ def run(cfg: RunConfig, listeners: Sequence[Callable[[float], None]] = (),
             step()
             t_ms = k * step_ms
             t_now = t_ms / 1000
-            if fleet_changed():
+            if departed() or arrived() or teleported():  # adapter.fleet_changed, inlined
                 stale = True
             sample = t_ms % sample_ms == 0
             if sample or every_step or t_ms % ctrl_ms == 0 or ctrl.topology is None:
@@ -407,7 +408,7 @@ def run(cfg: RunConfig, listeners: Sequence[Callable[[float], None]] = (),
                 if follows and euler and t_ms - full_ms < RESYNC_MS:
                     # one getter per vehicle: SUMO's Euler update is x += v dt and a = dv/dt,
                     # reproduced bit for bit (tested); positions are re-read every RESYNC_MS
-                    spd = adapter.read_speeds(ids)
+                    spd = fromiter(map(get_speed, ids), f64, len(ids))  # read_speeds
                     state = VehicleState(ids, prev_pos + spd * dt, spd, (spd - prev_speed) / dt)
                 else:
                     full_ms = t_ms
