@@ -48,8 +48,10 @@ def _default_scenario() -> Path:
 
 DEFAULT_SCENARIO = _default_scenario()
 SUMMARY_VERSION = 1
-#: between full state reads the run loop derives positions from speeds (Euler); resync period
-RESYNC_MS = 1000
+#: between full state reads the run loop derives positions from speeds (Euler); resync period.
+#: The derivation is bit-exact (tests/sumo/test_scenarios.py), so this is only a safety net; at
+#: 1 s it cost 10 % of a 1000-vehicle run at a 0.1 s step (a position getter every 10th step)
+RESYNC_MS = 10_000
 
 
 @dataclass(frozen=True)
