@@ -163,9 +163,12 @@ class Recorder:
         self._csv_started = False
         self.first_pos: NDArray[np.float64] | None = None
         self.last_pos: NDArray[np.float64] | None = None
+        #: buffer row holding the latest positions (-1: last_pos is current); resolved lazily,
+        #: so the per-sample path does not build a row view every time
+        self._last_row = -1
         self.closed = False
         self._topo_key: Topology | None = None
-        self._topo_stats: tuple[int, float, int] = (0, 0.0, 0)
+        self._topo_stats = np.zeros(3)  # (n_platoons, mean size, max size) of _topo_key
 
     @property
     def vehicle_ids(self) -> list[str]:
@@ -191,8 +194,9 @@ class Recorder:
             self._P[k] = pos
             self._V[k] = speed
             self._A[k] = accel
-            self.last_pos = self._P[k]
+            self._last_row = k
         else:
+            self._sync_last()
             cols = np.array([self._col_of.get(v, -1) for v in ids], dtype=np.int64)
             ok = cols >= 0
             for buf, val in ((self._P, pos), (self._V, speed), (self._A, accel)):
@@ -205,8 +209,9 @@ class Recorder:
             if topo is not self._topo_key:
                 leaders = topo.z == 1
                 npl = int(np.count_nonzero(leaders))
-                self._topo_stats = (npl, float(topo.size[leaders].mean()) if npl else 0.0,
-                                    int(topo.size.max()) if len(ids) else 0)
+                self._topo_stats = np.array(
+                    (npl, float(topo.size[leaders].mean()) if npl else 0.0,
+                     int(topo.size.max()) if len(ids) else 0), dtype=np.float64)
                 self._topo_key = topo
             self._topo[k] = self._topo_stats
         else:
@@ -214,6 +219,11 @@ class Recorder:
         self._n = k + 1
         if self._n == self.chunk:
             self.flush()
+
+    def _sync_last(self) -> None:
+        if self._last_row >= 0:
+            self.last_pos = self._P[self._last_row].copy()
+            self._last_row = -1
 
     # -- output
     def flush(self) -> None:
@@ -223,8 +233,7 @@ class Recorder:
         import pyarrow.csv as pcsv
 
         m = self._n
-        if self.last_pos is not None and self.last_pos.base is not None:
-            self.last_pos = self.last_pos.copy()  # it views the buffer about to be reused
+        self._sync_last()  # before the buffer is reused
         block = chunk_metrics(self._t[:m], self._P[:m], self._V[:m], self._A[:m],
                               self._topo[:m], self.v_ref, self.length_m)
         self._chunks.append(block)
@@ -282,6 +291,7 @@ class Recorder:
         return np.concatenate(self._chunks)
 
     def vehicle_km(self) -> float:
+        self._sync_last()
         if self.first_pos is None:
             return 0.0
         return float(np.nansum(self.last_pos - self.first_pos) / 1000.0)
