@@ -11,7 +11,6 @@ seed gives an identical file.
 
 from __future__ import annotations
 
-import gc
 import json
 import os
 import re
@@ -365,7 +364,6 @@ def run(cfg: RunConfig, listeners: Sequence[Callable[[float], None]] = (),
     if in_main:
         signal.signal(signal.SIGTERM, _term)
     bar = None
-    gc_was_enabled = False
     try:
         adapter.start(args, stderr_path=out / "sumo.stderr")
         ctrl = PlatoonController(adapter, policy, ccfg, profile)
@@ -390,11 +388,6 @@ def run(cfg: RunConfig, listeners: Sequence[Callable[[float], None]] = (),
         stale = True  # the id list must be (re)read
         every_step = cfg.dynamics == Dynamics.PAPER
         cbs = tuple(listeners)
-        # the loop makes no reference cycles worth collecting, but its small allocations
-        # trigger full collections over every object pandas/pyarrow/libsumo created (5-9 %
-        # of the run's CPU); collection resumes in the finally block
-        gc_was_enabled = gc.isenabled()
-        gc.disable()
         for k in range(1, n_steps + 1):
             step()
             t_ms = k * step_ms
@@ -446,8 +439,6 @@ def run(cfg: RunConfig, listeners: Sequence[Callable[[float], None]] = (),
         error = f"SUMO error at t={t_now:g} s: {exc}"
         raise PlatoonctlError(error) from None
     finally:
-        if gc_was_enabled:
-            gc.enable()
         if bar is not None:
             bar.close()
         try:
