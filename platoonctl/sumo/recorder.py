@@ -14,6 +14,7 @@ rows; ``close()`` flushes the partial chunk and closes the parquet footers (also
 
 from __future__ import annotations
 
+from functools import lru_cache
 from pathlib import Path
 
 import numpy as np
@@ -21,7 +22,7 @@ from numpy.typing import NDArray
 
 from platoonctl.core.topology import Topology
 from platoonctl.metrics.safety import ttci
-from platoonctl.metrics.vtmicro import vtmicro_rates
+from platoonctl.metrics.vtmicro import VTMicroModel, default_model, vtmicro_rates
 
 TS_COLUMNS: tuple[str, ...] = (
     "t",  # simulated time [s]
@@ -48,6 +49,17 @@ _COL = {c: k for k, c in enumerate(TS_COLUMNS)}
 #: keys of platoonctl.metrics.vtmicro.vtmicro_rates used here
 _RATE_KEYS = ("fuel_mL_s", "co2_mg_s", "nox_mg_s")
 _BLOCK_VALUES = 32768
+
+
+@lru_cache(maxsize=1)
+def _rates_model() -> VTMicroModel:
+    """The default VT-Micro model cut to the pollutants written here (_RATE_KEYS): the same
+    coefficient rows, so the same numbers (the product's rows are independent), but 3 of 5
+    exponentials and a smaller product per value."""
+    m = default_model()
+    rows = [m.keys.index(k) for k in _RATE_KEYS]
+    coef = m.coef.reshape(len(m.keys), 2, 4, 4)[rows].reshape(-1, 4, 4)
+    return VTMicroModel(_RATE_KEYS, coef, m.scale[rows], m.envelope)
 #: per-chunk buffer budget (values per (chunk, vehicles) array): large fleets get shorter chunks
 _CHUNK_VALUES = 1_000_000
 
@@ -77,7 +89,7 @@ def chunk_metrics(t: NDArray, P: NDArray, V: NDArray, A: NDArray, topo_stats: ND
     with np.errstate(invalid="ignore", divide="ignore"):
         Vz = np.where(present, V, 0.0)
         tt = np.where(present, ttci(np.where(present, P, -np.inf), Vz), 0.0)
-        rates = vtmicro_rates(Vz, np.where(present, A, 0.0))
+        rates = vtmicro_rates(Vz, np.where(present, A, 0.0), _rates_model())
         mean = Vz.sum(axis=1) / cnt
         d = np.where(present, V - mean[:, None], 0.0)
         out[:, _COL["leader_speed"]] = V[:, 0]
@@ -104,6 +116,7 @@ def _fill_dense(out: NDArray, P: NDArray, V: NDArray, A: NDArray, v_ref: float,
     """chunk_metrics for rows with every vehicle present and in road order."""
     m, n = P.shape
     out[:, _COL["n_veh"]] = n
+    model = _rates_model()
     # row blocks of ~32k values keep the elementwise temporaries in cache
     rb = max(1, _BLOCK_VALUES // max(n, 1))
     tt = np.empty((m, n))
@@ -111,7 +124,7 @@ def _fill_dense(out: NDArray, P: NDArray, V: NDArray, A: NDArray, v_ref: float,
     for r0 in range(0, m, rb):
         r1 = min(m, r0 + rb)
         tt[r0:r1] = ttci(P[r0:r1], V[r0:r1])
-        rates = vtmicro_rates(V[r0:r1], A[r0:r1])  # the agreed interface: dict of arrays
+        rates = vtmicro_rates(V[r0:r1], A[r0:r1], model)  # the agreed interface: dict
         for k, key in enumerate(_RATE_KEYS):
             tot[r0:r1, k] = rates[key].sum(axis=1)
     mean = V.mean(axis=1)
@@ -150,9 +163,12 @@ class Recorder:
         self._csv_started = False
         self.first_pos: NDArray[np.float64] | None = None
         self.last_pos: NDArray[np.float64] | None = None
+        #: buffer row holding the latest positions (-1: last_pos is current); resolved lazily,
+        #: so the per-sample path does not build a row view every time
+        self._last_row = -1
         self.closed = False
         self._topo_key: Topology | None = None
-        self._topo_stats: tuple[int, float, int] = (0, 0.0, 0)
+        self._topo_stats = np.zeros(3)  # (n_platoons, mean size, max size) of _topo_key
 
     @property
     def vehicle_ids(self) -> list[str]:
@@ -178,8 +194,9 @@ class Recorder:
             self._P[k] = pos
             self._V[k] = speed
             self._A[k] = accel
-            self.last_pos = self._P[k]
+            self._last_row = k
         else:
+            self._sync_last()
             cols = np.array([self._col_of.get(v, -1) for v in ids], dtype=np.int64)
             ok = cols >= 0
             for buf, val in ((self._P, pos), (self._V, speed), (self._A, accel)):
@@ -192,8 +209,9 @@ class Recorder:
             if topo is not self._topo_key:
                 leaders = topo.z == 1
                 npl = int(np.count_nonzero(leaders))
-                self._topo_stats = (npl, float(topo.size[leaders].mean()) if npl else 0.0,
-                                    int(topo.size.max()) if len(ids) else 0)
+                self._topo_stats = np.array(
+                    (npl, float(topo.size[leaders].mean()) if npl else 0.0,
+                     int(topo.size.max()) if len(ids) else 0), dtype=np.float64)
                 self._topo_key = topo
             self._topo[k] = self._topo_stats
         else:
@@ -201,6 +219,11 @@ class Recorder:
         self._n = k + 1
         if self._n == self.chunk:
             self.flush()
+
+    def _sync_last(self) -> None:
+        if self._last_row >= 0:
+            self.last_pos = self._P[self._last_row].copy()
+            self._last_row = -1
 
     # -- output
     def flush(self) -> None:
@@ -210,8 +233,7 @@ class Recorder:
         import pyarrow.csv as pcsv
 
         m = self._n
-        if self.last_pos is not None and self.last_pos.base is not None:
-            self.last_pos = self.last_pos.copy()  # it views the buffer about to be reused
+        self._sync_last()  # before the buffer is reused
         block = chunk_metrics(self._t[:m], self._P[:m], self._V[:m], self._A[:m],
                               self._topo[:m], self.v_ref, self.length_m)
         self._chunks.append(block)
@@ -238,9 +260,17 @@ class Recorder:
 
         w = self._writers.get(name)
         if w is None:
-            # float columns: dictionary encoding only costs time (4x) and saves nothing
+            # float columns: dictionary encoding only costs time (4x) and saves nothing.
+            # Wide tables: min/max statistics only for t (per-vehicle ones cost a third of
+            # the write), and positions uncompressed (snappy saves < 1 % on them, 25 % on
+            # speeds, which keep it)
+            kw: dict = {}
+            if name in ("speeds", "positions"):
+                kw["write_statistics"] = ["t"]
+            if name == "positions":
+                kw["compression"] = "none"
             w = pq.ParquetWriter(self.out_dir / f"{name}.parquet", table.schema,
-                                 use_dictionary=False)
+                                 use_dictionary=False, **kw)
             self._writers[name] = w
         w.write_table(table)
 
@@ -261,6 +291,7 @@ class Recorder:
         return np.concatenate(self._chunks)
 
     def vehicle_km(self) -> float:
+        self._sync_last()
         if self.first_pos is None:
             return 0.0
         return float(np.nansum(self.last_pos - self.first_pos) / 1000.0)
