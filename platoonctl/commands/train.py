@@ -59,6 +59,18 @@ def register(sub: argparse._SubParsersAction) -> None:
     g.add_argument("--init-join-prob", type=float, default=0.5,
                    help="P(join) of the untrained actor (0.5 = neutral; near 1 = start near PS2)")
     g.add_argument("--threads", type=int, default=2, help="torch CPU threads")
+    g.add_argument("--val-episodes", type=int, default=64,
+                   help="validation sequences (best-policy selection, --tune-threshold)")
+    g = p.add_argument_group("oracle-guided initialisation (docs/training.md; off by default)")
+    g.add_argument("--bc-warmstart", type=int, default=0,
+                   help="DAgger rounds of behaviour cloning on the oracle's actions before PPO "
+                   "(0 = off); with it --iterations 0 = BC only")
+    g.add_argument("--bc-sequences", type=int, default=256,
+                   help="sequences labelled by the oracle for behaviour cloning")
+    g.add_argument("--bc-steps", type=int, default=300, help="Adam steps per DAgger round")
+    g.add_argument("--tune-threshold", action="store_true",
+                   help="deploy with the P(join) threshold that is best on the validation "
+                   "sequences (stored as join_threshold in the policy JSON) instead of 0.5")
     from platoonctl.commands.fault_options import add_fault_options  # issue 7 (branch faults)
 
     add_fault_options(p)
@@ -80,7 +92,9 @@ def run(args: argparse.Namespace) -> int:
         "gae_lambda": args.gae_lambda, "clip_coef": args.clip, "vf_coef": args.vf_coef,
         "ent_coef": args.ent_coef, "update_epochs": args.update_epochs,
         "minibatches": args.minibatches, "hidden": args.hidden, "threads": args.threads,
-        "init_join_prob": args.init_join_prob,
+        "init_join_prob": args.init_join_prob, "val_episodes": args.val_episodes,
+        "bc_warmstart": args.bc_warmstart, "bc_sequences": args.bc_sequences,
+        "bc_steps": args.bc_steps, "tune_threshold": args.tune_threshold,
     }
     from platoonctl.commands.fault_options import faults_from
 

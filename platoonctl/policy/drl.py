@@ -9,7 +9,9 @@ A policy is two files with one stem:
   ``platoonctl.core.observation.OBS_VERSION``), ``obs_dim``, ``hidden`` sizes, the training
   args, the git sha and evaluation figures.
 
-``act`` is deterministic: join iff P(join) > 0.5 (i.e. the logit is > 0).  Any unreadable,
+``act`` is deterministic: join iff P(join) > ``join_threshold`` from the sidecar (0.5 when the
+file has none, e.g. drl_v1; oracle-initialised policies store the threshold chosen on validation
+sequences, see docs/training.md).  Any unreadable,
 corrupted, mismatched or other-version file raises PolicyError (CLI: one line, exit 2).
 """
 
@@ -62,9 +64,15 @@ class DRLPolicy:
         z = self.logits(obs)
         return (1.0 / (1.0 + np.exp(-z))).astype(np.float32)
 
+    @property
+    def threshold(self) -> float:
+        """Deployment threshold on P(join) (sidecar ``join_threshold``; default 0.5)."""
+        return float(self.meta.get("join_threshold", 0.5))
+
     def act(self, obs: NDArray) -> NDArray[np.int8]:
-        """Deterministic action: 1 iff P(join) > 0.5."""
-        return (self.logits(obs) > 0).astype(np.int8)
+        """Deterministic action: 1 iff P(join) > threshold (compared as logits: exact)."""
+        t = self.threshold
+        return (self.logits(obs) > np.log(t / (1.0 - t))).astype(np.int8)
 
 
 def check_shapes(weights: tuple[NDArray, ...], biases: tuple[NDArray, ...]) -> None:
@@ -121,7 +129,7 @@ def save_policy(
         "obs_dim": OBS_DIM,
         "hidden": [int(x.shape[0]) for x in w[:-1]],
         "activation": "relu",
-        "output": "sigmoid P(join); act = P(join) > 0.5",
+        "output": "sigmoid P(join); act = P(join) > join_threshold (default 0.5)",
         "weights_file": wpath.name,
         **meta,
     }
@@ -177,4 +185,7 @@ def load_policy(path: str | Path) -> DRLPolicy:
     for x in (*w, *b):
         if not np.isfinite(x).all():
             raise PolicyError(f"policy: {wpath}: non-finite weights")
+    thr = side.get("join_threshold", 0.5)
+    if isinstance(thr, bool) or not isinstance(thr, int | float) or not 0.0 < thr < 1.0:
+        raise PolicyError(f"policy: {jpath}: join_threshold must be in (0, 1), got {thr!r}")
     return DRLPolicy(w, b, side)

@@ -36,13 +36,15 @@ from platoonctl.core.metrics import RewardConfig
 from platoonctl.core.observation import OBS_DIM, OBS_VERSION
 from platoonctl.core.sampling import Penetration
 from platoonctl.core.topology import TopologyConfig
-from platoonctl.train import common
+from platoonctl.train import bc, common
 from platoonctl.train.env import EnvConfig, TopoVecEnv, draw_types
 from platoonctl.train.evaluation import EvalSetting, metrics_of, rollout_policy, scheme_metrics
 
 #: validation sequences: SeedSequence([seed, VAL_STREAM]); training uses default_rng(seed),
 #: evaluation SeedSequence([seed, 0xE7A1])
 VAL_STREAM = 0x7A1
+#: behaviour-cloning sequences (oracle-labelled): SeedSequence([seed, BC_STREAM])
+BC_STREAM = 0xBC
 
 
 @dataclass(frozen=True)
@@ -81,6 +83,12 @@ class Args:
     hidden: int = 32  # width of the actor's two hidden layers
     init_join_prob: float = 0.5  # P(join) of the initial actor (output bias = its logit)
     critic_hidden: int = 64  # width of the critic's agent embedding and value head
+    # --- oracle-guided initialisation (platoonctl/train/bc.py); 0 / False = off (the paper)
+    bc_warmstart: int = 0  # DAgger rounds of behaviour cloning on the oracle's actions
+    bc_sequences: int = 256  # training sequences the oracle labels for BC
+    bc_steps: int = 300  # full-batch Adam steps per DAgger round
+    bc_lr: float = 3e-3  # BC learning rate
+    tune_threshold: bool = False  # deploy with the P(join) threshold best on validation
     # --- infrastructure
     threads: int = 2  # torch.set_num_threads
     checkpoint_every: int = 10  # iterations between checkpoints
@@ -92,15 +100,21 @@ class Args:
     plot: bool = True  # write curves.png at the end
 
     def __post_init__(self) -> None:
-        positive = ("iterations", "n_vehicles", "episodes_per_iter", "rounds", "update_epochs",
-                    "minibatches", "hidden", "critic_hidden", "threads", "val_every", "val_episodes", "checkpoint_every")
+        if self.iterations < (0 if self.bc_warmstart else 1):
+            raise ValueError(f"iterations: must be >= 1 (>= 0 with bc_warmstart), "
+                             f"got {self.iterations!r}")
+        if self.bc_warmstart < 0:
+            raise ValueError(f"bc_warmstart: must be >= 0, got {self.bc_warmstart!r}")
+        positive = ("n_vehicles", "episodes_per_iter", "rounds", "update_epochs",
+                    "minibatches", "hidden", "critic_hidden", "threads", "val_every", "val_episodes", "checkpoint_every",
+                    "bc_sequences", "bc_steps")
         for k in positive:
             if int(getattr(self, k)) < 1:
                 raise ValueError(f"{k}: must be >= 1, got {getattr(self, k)!r}")
         for k in ("gamma", "gae_lambda"):
             if not 0.0 <= getattr(self, k) <= 1.0:
                 raise ValueError(f"{k}: must be in [0, 1], got {getattr(self, k)!r}")
-        for k in ("lr", "clip_coef"):
+        for k in ("lr", "clip_coef", "bc_lr"):
             if not getattr(self, k) > 0:
                 raise ValueError(f"{k}: must be > 0, got {getattr(self, k)!r}")
         if not 0.0 < self.init_join_prob < 1.0:
@@ -223,6 +237,15 @@ def train(args: Args) -> Path:
         start, wall = int(ck["iteration"]), float(ck["wall_s"])
         best = {"reward": float(ck["best_reward"]), "iteration": int(ck["best_iteration"]),
                 "actor": ck["best_actor"] or None, "wall_s": float(ck["best_wall_s"])}
+    threshold = 0.5
+    bc_info: dict[str, Any] = {}
+    if args.bc_warmstart and start == 0:  # a resumed run has its warm start in the checkpoint
+        t0 = time.perf_counter()
+        bc_info = bc_warmstart(args, cfg, actor, gen, val_setting)
+        wall += time.perf_counter() - t0
+        bc_info["wall_s"] = wall
+    if args.tune_threshold:
+        threshold, _ = bc.choose_threshold(actor, val_types, val_setting)
     common.atomic_write_text(out / "args.json", json.dumps(dataclasses.asdict(args), indent=2))
     log = common.CsvLog(out / "progress.csv", common.LOG_FIELDS, keep=start)
 
@@ -252,7 +275,7 @@ def train(args: Args) -> Path:
             it += 1
             row |= {"iteration": it - 1, "episodes": it * args.episodes_per_iter, "wall_s": wall}
             if it % args.val_every == 0:  # not tied to the end: resumed runs stay identical
-                v = validate(actor, val_types, val_setting, val_base)
+                v = validate(actor, val_types, val_setting, val_base, threshold)
                 row |= v
                 if v["val_reward"] > best["reward"]:
                     best = {"reward": v["val_reward"], "iteration": it,
@@ -261,7 +284,8 @@ def train(args: Args) -> Path:
             last = snapshot(it, wall)
             if it % args.checkpoint_every == 0 or it == args.iterations:
                 common.atomic_torch_save(last, ckpt_path)
-                export(actor, args, out / "policy_last", {"iterations": it, "wall_s": wall})
+                export(actor, args, out / "policy_last", {"iterations": it, "wall_s": wall},
+                       threshold)
             if bar is not None:
                 bar.update(1)
                 bar.set_postfix(reward=f"{row['reward']:.2f}", cap=f"{row['r_capacity']:.2f}%",
@@ -274,14 +298,20 @@ def train(args: Args) -> Path:
             bar.close()
         log.close()
     common.atomic_torch_save(last, ckpt_path)
-    info = {"iterations": it, "wall_s": wall}
-    export(actor, args, out / "policy_last", info)
+    info = {"iterations": it, "wall_s": wall, "bc": bc_info}
+    export(actor, args, out / "policy_last", info, threshold)
     if args.select_best and best["actor"] is not None:
         actor.load_state_dict(best["actor"])
-        info = {"iterations": it, "wall_s": wall, "selected": "best validation reward",
+        info = {"iterations": it, "wall_s": wall, "bc": bc_info,
+                "selected": "best validation reward",
                 "selected_iteration": best["iteration"], "selected_wall_s": best["wall_s"],
                 "val_reward": best["reward"], "val_episodes": args.val_episodes}
-    export(actor, args, out / "policy", info)
+    if args.tune_threshold:  # the threshold of the exported weights, on the validation set
+        t0 = time.perf_counter()
+        threshold, table = bc.choose_threshold(actor, val_types, val_setting)
+        info |= {"threshold_val": table[threshold],
+                 "wall_s_with_threshold": wall + time.perf_counter() - t0}
+    export(actor, args, out / "policy", info, threshold)
     if args.plot:
         common.plot_curves(out / "progress.csv", out / "curves.png",
                            f"PPO-CTDE, v_e = {args.v_ref} m/s, N = {args.n_vehicles}")
@@ -305,13 +335,34 @@ def check_resume_args(args: Args, path: Path) -> None:
                          f"(see {path})")
 
 
+def bc_warmstart(args: Args, cfg: EnvConfig, actor: Actor, gen: torch.Generator,
+                 s: EvalSetting) -> dict[str, Any]:
+    """Oracle-guided initialisation: ``bc_warmstart`` DAgger rounds of behaviour cloning on the
+    oracle's actions for ``bc_sequences`` sequences of a separate stream (BC_STREAM)."""
+    rng = np.random.default_rng(np.random.SeedSequence([args.seed, BC_STREAM]))
+    types = draw_types(rng, cfg, args.bc_sequences)
+    labels = bc.oracle_labels(types, s)
+    xs, ys, losses = [], [], []
+    for r in range(args.bc_warmstart):
+        x, y = bc.dagger_dataset(actor if r else None, types, labels, s)
+        xs.append(x)
+        ys.append(y)
+        losses.append(bc.bc_fit(actor, np.concatenate(xs), np.concatenate(ys), gen,
+                                args.bc_steps, args.bc_lr))
+    return {"rounds": args.bc_warmstart, "sequences": args.bc_sequences,
+            "loss_first": losses[0][0], "loss_last": losses[-1][-1],
+            "oracle_join_rate": float(labels[types < 2].mean())}
+
+
 def validate(actor: Actor, types: np.ndarray, s: EvalSetting,
-             base: dict[str, np.ndarray]) -> dict[str, float]:
-    """Deterministic policy (join iff logit > 0) on the validation sequences, final round."""
+             base: dict[str, np.ndarray], threshold: float = 0.5) -> dict[str, float]:
+    """Deterministic policy (join iff P(join) > threshold) on the validation sequences, final
+    round."""
+    zt = float(np.log(threshold / (1.0 - threshold)))
 
     def act(obs: np.ndarray) -> np.ndarray:
         with torch.no_grad():
-            return (actor(torch.from_numpy(obs)) > 0).numpy()
+            return (actor(torch.from_numpy(obs)) > zt).numpy()
 
     m = metrics_of(rollout_policy(act, types, s)[0], base, s)
     return {"val_reward": float(np.mean(m["reward"])),
@@ -319,7 +370,8 @@ def validate(actor: Actor, types: np.ndarray, s: EvalSetting,
             "val_penalty_rate": float(np.mean(m["r_penalty"] < 0))}
 
 
-def export(actor: Actor, args: Args, stem: Path, extra: dict[str, Any]) -> Path:
+def export(actor: Actor, args: Args, stem: Path, extra: dict[str, Any],
+           threshold: float = 0.5) -> Path:
     from platoonctl.policy.drl import save_policy
 
     w, b = actor.numpy_layers()
@@ -329,6 +381,7 @@ def export(actor: Actor, args: Args, stem: Path, extra: dict[str, Any]) -> Path:
         "training": extra,
         "git_sha": common.git_sha(),
         "obs_version_trained": OBS_VERSION,
+        "join_threshold": float(threshold),
     }
     return save_policy(stem, w, b, meta)
 
