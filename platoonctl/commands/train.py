@@ -67,6 +67,9 @@ def register(sub: argparse._SubParsersAction) -> None:
                    "(0 = off); with it --iterations 0 = BC only")
     g.add_argument("--bc-sequences", type=int, default=256,
                    help="sequences labelled by the oracle for behaviour cloning")
+    g.add_argument("--bc-budgets", type=float, nargs="*", default=[],
+                   help="extra capacity-loss budgets (fractions, e.g. 0.01 0.02 0.03 0.04): the "
+                   "BC target is the share of budgets at which the oracle joins")
     g.add_argument("--bc-steps", type=int, default=300, help="Adam steps per DAgger round")
     g.add_argument("--tune-threshold", action="store_true",
                    help="deploy with the P(join) threshold that is best on the validation "
@@ -94,7 +97,7 @@ def run(args: argparse.Namespace) -> int:
         "minibatches": args.minibatches, "hidden": args.hidden, "threads": args.threads,
         "init_join_prob": args.init_join_prob, "val_episodes": args.val_episodes,
         "bc_warmstart": args.bc_warmstart, "bc_sequences": args.bc_sequences,
-        "bc_steps": args.bc_steps, "tune_threshold": args.tune_threshold,
+        "bc_steps": args.bc_steps, "bc_budgets": tuple(args.bc_budgets), "tune_threshold": args.tune_threshold,
     }
     from platoonctl.commands.fault_options import faults_from
 

@@ -21,6 +21,7 @@ The oracle gives a per-vehicle label instead: its join decision on the same sequ
 from __future__ import annotations
 
 from collections.abc import Sequence
+from dataclasses import replace
 
 import numpy as np
 import torch
@@ -39,12 +40,24 @@ def _cfg(s: EvalSetting) -> TopologyConfig:
                           s.topology.bridging)
 
 
-def oracle_labels(types: NDArray, s: EvalSetting) -> NDArray[np.int8]:
-    """(E, N) oracle join decisions (the exact optimum of the episode reward per sequence)."""
+def oracle_labels(types: NDArray, s: EvalSetting,
+                  budgets: Sequence[float] = ()) -> tuple[NDArray[np.int8], NDArray[np.float32]]:
+    """The oracle's join decisions (E, N) at the setting's reward (the exact optimum per
+    sequence), and the soft BC targets: the share of the capacity-loss budgets
+    ``budgets`` (penalty thresholds, plus the setting's own) at which the oracle joins.  A vehicle
+    that stays out already at a small budget is an efficient leaver; the soft target orders the
+    observation classes by that, so the deployment threshold cuts them in the right order."""
     from platoonctl.core.oracle import solve_oracle
 
-    res = solve_oracle(types, _cfg(s), MetricConfig(s.v_ref), s.reward)
-    return np.asarray(res.actions, dtype=np.int8).reshape(types.shape)
+    def solve(rc) -> NDArray[np.int8]:
+        res = solve_oracle(types, _cfg(s), MetricConfig(s.v_ref), rc)
+        return np.asarray(res.actions, dtype=np.int8).reshape(types.shape)
+
+    hard = solve(s.reward)
+    soft = hard.astype(np.float32)
+    for b in budgets:
+        soft += solve(replace(s.reward, penalty_threshold=float(b)))
+    return hard, soft / (1 + len(budgets))
 
 
 def _actor_act(actor: nn.Module, threshold: float = 0.5):
@@ -57,16 +70,16 @@ def _actor_act(actor: nn.Module, threshold: float = 0.5):
     return act
 
 
-def dagger_dataset(actor: nn.Module | None, types: NDArray, labels: NDArray,
+def dagger_dataset(actor: nn.Module | None, types: NDArray, hard: NDArray, soft: NDArray,
                    s: EvalSetting) -> tuple[NDArray[np.float32], NDArray[np.float32]]:
-    """C-vehicle observations (M, 11) and oracle labels (M,) of the states the actor visits in its
-    K rounds (all rounds' inputs) and of the oracle's own topology.  ``actor=None``: only the
-    empty topology and the oracle's topology."""
+    """C-vehicle observations (M, 11) and BC targets (M,) of the states the actor visits in its
+    K rounds (all rounds' inputs) and of the oracle's own topology (from ``hard``).
+    ``actor=None``: only the empty topology and the oracle's topology."""
     t = np.asarray(types, dtype=np.int8)
     mask = IS_CONNECTED[t]
     cfg = _cfg(s)
     topos = [build_topology(t, np.zeros(t.shape, np.int8), cfg, v_ref=s.v_ref),
-             build_topology(t, labels, cfg, v_ref=s.v_ref)]
+             build_topology(t, hard, cfg, v_ref=s.v_ref)]
     if actor is not None:
         act = _actor_act(actor)
         topo = topos[0]
@@ -77,7 +90,7 @@ def dagger_dataset(actor: nn.Module | None, types: NDArray, labels: NDArray,
             topo = build_topology(t, a, cfg, v_ref=s.v_ref)
             topos.append(topo)
     xs = [build_observations(t, tp.z, tp.headway_s)[mask] for tp in topos]
-    ys = [labels[mask].astype(np.float32)] * len(topos)
+    ys = [np.asarray(soft, dtype=np.float32)[mask]] * len(topos)
     return np.concatenate(xs), np.concatenate(ys)
 
 

@@ -88,6 +88,7 @@ class Args:
     bc_sequences: int = 256  # training sequences the oracle labels for BC
     bc_steps: int = 300  # full-batch Adam steps per DAgger round
     bc_lr: float = 3e-3  # BC learning rate
+    bc_budgets: tuple[float, ...] = ()  # extra capacity-loss budgets for soft oracle targets
     tune_threshold: bool = False  # deploy with the P(join) threshold best on validation
     # --- infrastructure
     threads: int = 2  # torch.set_num_threads
@@ -328,7 +329,8 @@ def check_resume_args(args: Args, path: Path) -> None:
     if not path.exists():
         return
     saved = json.loads(path.read_text())
-    diff = [k for k, v in dataclasses.asdict(args).items()
+    now = json.loads(json.dumps(dataclasses.asdict(args)))  # tuples -> lists, as saved
+    diff = [k for k, v in now.items()
             if k not in RESUMABLE and k in saved and saved[k] != v]
     if diff:
         raise ValueError(f"resume: settings differ from the checkpointed run: {', '.join(diff)} "
@@ -341,17 +343,17 @@ def bc_warmstart(args: Args, cfg: EnvConfig, actor: Actor, gen: torch.Generator,
     oracle's actions for ``bc_sequences`` sequences of a separate stream (BC_STREAM)."""
     rng = np.random.default_rng(np.random.SeedSequence([args.seed, BC_STREAM]))
     types = draw_types(rng, cfg, args.bc_sequences)
-    labels = bc.oracle_labels(types, s)
+    hard, soft = bc.oracle_labels(types, s, args.bc_budgets)
     xs, ys, losses = [], [], []
     for r in range(args.bc_warmstart):
-        x, y = bc.dagger_dataset(actor if r else None, types, labels, s)
+        x, y = bc.dagger_dataset(actor if r else None, types, hard, soft, s)
         xs.append(x)
         ys.append(y)
         losses.append(bc.bc_fit(actor, np.concatenate(xs), np.concatenate(ys), gen,
                                 args.bc_steps, args.bc_lr))
     return {"rounds": args.bc_warmstart, "sequences": args.bc_sequences,
             "loss_first": losses[0][0], "loss_last": losses[-1][-1],
-            "oracle_join_rate": float(labels[types < 2].mean())}
+            "oracle_join_rate": float(hard[types < 2].mean())}
 
 
 def validate(actor: Actor, types: np.ndarray, s: EvalSetting,
