@@ -10,7 +10,8 @@ Built-ins (``BUILTIN_POLICIES``):
 
 Shipped trained policies are named too (``SHIPPED_POLICIES``): ``drl`` is
 ``policies/drl_v1.safetensors`` (PPO-CTDE trained at v_e = 20 m/s), ``drl-ve20.87`` the one
-trained at the v_e where PS2's G_h equals the paper's -2.15.
+trained at the v_e where PS2's G_h equals the paper's -2.15, ``drl-v2-ve20.87`` its
+oracle-initialised successor (docs/training.md §5).
 
 A trained policy file is loaded by ``load_policy_file``, which defers to
 ``platoonctl.policy.load_policy(path)`` (the DRL loader) and turns every failure into
@@ -97,6 +98,7 @@ POLICY_DIR = Path(__file__).resolve().parents[2] / "policies"
 SHIPPED_POLICIES = {
     "drl": "drl_v1.safetensors",
     "drl-ve20.87": "drl_v1_ve20.87.safetensors",
+    "drl-v2-ve20.87": "drl_v2_ve20.87.safetensors",  # oracle BC + validated threshold
 }
 
 

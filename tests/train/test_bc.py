@@ -99,7 +99,9 @@ def test_old_policy_file_without_threshold_loads_with_half(tmp_path):
 
 
 def test_shipped_v1_policy_still_loads_with_half():
-    pol = load_policy("policies/drl_v1_ve20.87")
+    from platoonctl.policy.base import POLICY_DIR
+
+    pol = load_policy(POLICY_DIR / "drl_v1_ve20.87")
     assert "join_threshold" not in pol.meta and pol.threshold == 0.5
 
 
@@ -131,3 +133,10 @@ def test_defaults_unchanged_and_iterations_zero_needs_bc():
         ppo.Args(iterations=0)
     with pytest.raises(ValueError, match="bc_warmstart"):
         ppo.Args(bc_warmstart=-1)
+
+
+def test_shipped_v2_policy_has_its_threshold_and_a_name():
+    from platoonctl.policy.base import POLICY_DIR, SHIPPED_POLICIES
+
+    pol = load_policy(POLICY_DIR / SHIPPED_POLICIES["drl-v2-ve20.87"])
+    assert 0 < pol.threshold < 0.5 and pol.meta["training_args"]["bc_warmstart"] > 0
