@@ -16,7 +16,7 @@ import json
 import os
 import subprocess
 import tempfile
-from collections.abc import Sequence
+from collections.abc import Callable, Sequence
 from pathlib import Path
 from typing import Any
 
@@ -197,3 +197,71 @@ def atomic_write_text(path: Path, text: str) -> None:
     tmp = path.with_suffix(path.suffix + ".tmp")
     tmp.write_text(text)
     os.replace(tmp, path)
+
+
+def run_iterations(
+    *,
+    desc: str,
+    args: Any,
+    start: int,
+    wall: float,
+    step: Callable[[], dict[str, Any]],
+    validate: Callable[[], dict[str, float]],
+    actor: Any,
+    best: dict[str, Any],
+    snapshot: Callable[[int, float], dict[str, Any]],
+    export_last: Callable[[int, float], Any],
+    log: CsvLog,
+    ckpt_path: Path,
+    steps_per_iter: int | None = None,
+) -> tuple[int, float]:
+    """The iteration loop every trainer shares (PPO-CTDE, IPPO, MADDPG): time budget, per-iteration
+    log row, validation every ``val_every`` with the best actor kept in ``best`` (updated in place,
+    so the caller's ``snapshot`` sees it), atomic checkpoints, a checkpoint on Ctrl-C, progress bar.
+    Returns the iteration count and the training wall time [s]."""
+    import copy
+    import time
+
+    bar = None
+    if args.progress:
+        from tqdm import tqdm
+
+        bar = tqdm(total=args.iterations, initial=start, desc=desc, unit="it")
+    last = snapshot(start, wall)
+    it = start
+    try:
+        while it < args.iterations:
+            if args.time_budget_s and wall >= args.time_budget_s:
+                break
+            t0 = time.perf_counter()
+            row = step()
+            wall += time.perf_counter() - t0
+            it += 1
+            row |= {"iteration": it - 1, "episodes": it * args.episodes_per_iter}
+            if steps_per_iter is not None:
+                row["env_steps"] = it * steps_per_iter
+            row["wall_s"] = wall
+            if it % args.val_every == 0:  # not tied to the end: resumed runs stay identical
+                v = validate()
+                row |= v
+                if v["val_reward"] > best["reward"]:
+                    best.update(reward=v["val_reward"], iteration=it,
+                                actor=copy.deepcopy(actor.state_dict()), wall_s=wall)
+            log.write(row)
+            last = snapshot(it, wall)
+            if it % args.checkpoint_every == 0 or it == args.iterations:
+                atomic_torch_save(last, ckpt_path)
+                export_last(it, wall)
+            if bar is not None:
+                bar.update(1)
+                bar.set_postfix(reward=f"{row['reward']:.2f}", cap=f"{row['r_capacity']:.2f}%",
+                                gh=f"{row['gh']:.3f}")
+    except KeyboardInterrupt:
+        atomic_torch_save(last, ckpt_path)  # the last completed iteration
+        raise
+    finally:
+        if bar is not None:
+            bar.close()
+        log.close()
+    atomic_torch_save(last, ckpt_path)
+    return it, wall

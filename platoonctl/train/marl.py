@@ -23,7 +23,6 @@ from __future__ import annotations
 import copy
 import dataclasses
 import json
-import time
 from collections.abc import Callable
 from pathlib import Path
 from typing import Any, Protocol
@@ -130,46 +129,14 @@ def run(args: Any, make: Callable[[], Trainer], title: str) -> Path:
                 "best_iteration": int(best["iteration"]), "best_actor": best["actor"] or {},
                 "best_wall_s": float(best["wall_s"])}
 
-    bar = None
-    if args.progress:
-        from tqdm import tqdm
-
-        bar = tqdm(total=args.iterations, initial=start, desc=tr.algo, unit="it")
-    last = snapshot(start, wall)
-    it = start
-    try:
-        while it < args.iterations:
-            if args.time_budget_s and wall >= args.time_budget_s:
-                break
-            t0 = time.perf_counter()
-            row = tr.iteration()
-            wall += time.perf_counter() - t0
-            it += 1
-            row |= {"iteration": it - 1, "episodes": it * args.episodes_per_iter,
-                    "env_steps": it * steps_per_iter, "wall_s": wall}
-            if it % args.val_every == 0:  # not tied to the end: resumed runs stay identical
-                v = ppo.validate(tr.actor, val_types, val_setting, val_base)
-                row |= v
-                if v["val_reward"] > best["reward"]:
-                    best = {"reward": v["val_reward"], "iteration": it,
-                            "actor": copy.deepcopy(tr.actor.state_dict()), "wall_s": wall}
-            log.write(row)
-            last = snapshot(it, wall)
-            if it % args.checkpoint_every == 0 or it == args.iterations:
-                common.atomic_torch_save(last, ckpt_path)
-                export(tr, args, out / "policy_last", {"iterations": it, "wall_s": wall})
-            if bar is not None:
-                bar.update(1)
-                bar.set_postfix(reward=f"{row['reward']:.2f}", cap=f"{row['r_capacity']:.2f}%",
-                                gh=f"{row['gh']:.3f}")
-    except KeyboardInterrupt:
-        common.atomic_torch_save(last, ckpt_path)  # the last completed iteration
-        raise
-    finally:
-        if bar is not None:
-            bar.close()
-        log.close()
-    common.atomic_torch_save(last, ckpt_path)
+    it, wall = common.run_iterations(
+        desc=tr.algo, args=args, start=start, wall=wall, step=tr.iteration,
+        validate=lambda: ppo.validate(tr.actor, val_types, val_setting, val_base),
+        actor=tr.actor, best=best, snapshot=snapshot,
+        export_last=lambda it, w: export(tr, args, out / "policy_last",
+                                         {"iterations": it, "wall_s": w}),
+        log=log, ckpt_path=ckpt_path, steps_per_iter=steps_per_iter,
+    )
     info: dict[str, Any] = {"iterations": it, "wall_s": wall}
     export(tr, args, out / "policy_last", info)
     if args.select_best and best["actor"] is not None:

@@ -259,46 +259,15 @@ def train(args: Args) -> Path:
             "best_actor": best["actor"] or {}, "best_wall_s": float(best["wall_s"]),
         }
 
-    bar = None
-    if args.progress:
-        from tqdm import tqdm
-
-        bar = tqdm(total=args.iterations, initial=start, desc="ppo", unit="it")
-    last = snapshot(start, wall)
-    it = start
-    try:
-        while it < args.iterations:
-            if args.time_budget_s and wall >= args.time_budget_s:
-                break
-            t0 = time.perf_counter()
-            row = iteration(args, env, actor, critic, opt, gen)
-            wall += time.perf_counter() - t0
-            it += 1
-            row |= {"iteration": it - 1, "episodes": it * args.episodes_per_iter, "wall_s": wall}
-            if it % args.val_every == 0:  # not tied to the end: resumed runs stay identical
-                v = validate(actor, val_types, val_setting, val_base, threshold)
-                row |= v
-                if v["val_reward"] > best["reward"]:
-                    best = {"reward": v["val_reward"], "iteration": it,
-                            "actor": copy.deepcopy(actor.state_dict()), "wall_s": wall}
-            log.write(row)
-            last = snapshot(it, wall)
-            if it % args.checkpoint_every == 0 or it == args.iterations:
-                common.atomic_torch_save(last, ckpt_path)
-                export(actor, args, out / "policy_last", {"iterations": it, "wall_s": wall},
-                       threshold)
-            if bar is not None:
-                bar.update(1)
-                bar.set_postfix(reward=f"{row['reward']:.2f}", cap=f"{row['r_capacity']:.2f}%",
-                                gh=f"{row['gh']:.3f}")
-    except KeyboardInterrupt:
-        common.atomic_torch_save(last, ckpt_path)  # the last completed iteration
-        raise
-    finally:
-        if bar is not None:
-            bar.close()
-        log.close()
-    common.atomic_torch_save(last, ckpt_path)
+    it, wall = common.run_iterations(
+        desc="ppo", args=args, start=start, wall=wall,
+        step=lambda: iteration(args, env, actor, critic, opt, gen),
+        validate=lambda: validate(actor, val_types, val_setting, val_base, threshold),
+        actor=actor, best=best, snapshot=snapshot,
+        export_last=lambda it, w: export(actor, args, out / "policy_last",
+                                         {"iterations": it, "wall_s": w}, threshold),
+        log=log, ckpt_path=ckpt_path,
+    )
     info = {"iterations": it, "wall_s": wall, "bc": bc_info}
     export(actor, args, out / "policy_last", info, threshold)
     if args.select_best and best["actor"] is not None:
