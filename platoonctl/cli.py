@@ -2,7 +2,9 @@
 
 Each command module defines ``register(subparsers) -> None`` which adds its parser and sets
 ``func`` (called with the parsed namespace, returns an exit code).  Bad input raises
-``PlatoonctlError`` or ``ValueError``: one line on stderr, exit code 2, no traceback.
+``PlatoonctlError``, ``ValueError`` or ``OSError``: one line on stderr, exit code 2, no
+traceback.  SIGINT and SIGTERM raise ``Interrupted`` in every command (each flushes its outputs:
+checkpoint, summary with complete=false): one line, exit 130 / 143.  See docs/errors.md.
 """
 
 from __future__ import annotations
@@ -10,9 +12,13 @@ from __future__ import annotations
 import argparse
 import importlib
 import importlib.util
+import signal
 import sys
+import threading
+from collections.abc import Iterator
+from contextlib import contextmanager
 
-from platoonctl.errors import PlatoonctlError
+from platoonctl.errors import Interrupted, PlatoonctlError
 
 #: sub-command modules, in --help order; a module that does not exist yet is skipped
 COMMAND_MODULES = (
@@ -44,6 +50,29 @@ def build_parser() -> argparse.ArgumentParser:
     return parser
 
 
+@contextmanager
+def _signals_interrupt() -> Iterator[None]:
+    """SIGINT and SIGTERM both raise Interrupted(signum) while a command runs."""
+    if threading.current_thread() is not threading.main_thread():
+        yield
+        return
+
+    def handler(signum: int, _frame: object) -> None:
+        raise Interrupted(signum)
+
+    old = {s: signal.signal(s, handler) for s in (signal.SIGINT, signal.SIGTERM)}
+    try:
+        yield
+    finally:
+        for s, h in old.items():
+            signal.signal(s, h)
+
+
+def _kept(exc: BaseException) -> str:
+    kept = getattr(exc, "kept", None)
+    return f"; partial outputs kept in {kept}/ (complete=false)" if kept else ""
+
+
 def main(argv: list[str] | None = None) -> int:
     parser = build_parser()
     args = parser.parse_args(argv)
@@ -51,14 +80,20 @@ def main(argv: list[str] | None = None) -> int:
         parser.print_help()
         return 2
     try:
-        return int(args.func(args) or 0)
-    except (PlatoonctlError, ValueError) as exc:
-        msg = str(exc).strip().splitlines()[0] if str(exc).strip() else type(exc).__name__
-        print(f"platoonctl {args.command}: error: {msg}", file=sys.stderr)
+        with _signals_interrupt():
+            return int(args.func(args) or 0)
+    except (PlatoonctlError, ValueError, OSError) as exc:
+        text = str(exc).strip()
+        msg = " ".join(text.split()) if text else type(exc).__name__
+        print(f"platoonctl {args.command}: error: {msg}{_kept(exc)}", file=sys.stderr)
         return 2
-    except KeyboardInterrupt:
-        print(f"platoonctl {args.command}: interrupted", file=sys.stderr)
-        return 130
+    except KeyboardInterrupt as exc:
+        code = exc.exit_code if isinstance(exc, Interrupted) else 130
+        how = f" by {exc.signame}" if isinstance(exc, Interrupted) else ""
+        detail = getattr(exc, "detail", "")
+        print(f"platoonctl {args.command}: interrupted{how}{detail}{_kept(exc)}",
+              file=sys.stderr)
+        return code
 
 
 if __name__ == "__main__":

@@ -7,6 +7,7 @@ from pathlib import Path
 
 from platoonctl.commands.fault_options import add_fault_options, faults_from
 from platoonctl.core.topology import Bridging
+from platoonctl.errors import PlatoonctlError
 
 
 def _nonneg_float(text: str) -> float:
@@ -44,7 +45,12 @@ def register(sub: argparse._SubParsersAction) -> None:
                    help="metrics sampling period [s]; default every simulation step")
     p.add_argument("--seed", type=int, default=None, help="SUMO --seed (default: the scenario's)")
     p.add_argument("--out", type=Path, default=None,
-                   help="run directory (default runs/<scenario>_<policy>_<dynamics>_<time>)")
+                   help="run directory; default a new runs/<scenario>_<policy>_<dynamics>_"
+                   "<YYYYmmdd-HHMMSS-ms>_<random>. Written as DIR.partial/ and renamed to DIR "
+                   "when the run is complete; an existing DIR is refused (see --overwrite)")
+    p.add_argument("--overwrite", action="store_true",
+                   help="replace an existing --out, but only once the new run has succeeded "
+                   "(until then the old result stays untouched)")
     p.add_argument("--end", type=_nonneg_float, default=None, metavar="S",
                    help="simulated end time [s] (default: the scenario's)")
     p.add_argument("--fcd-period", type=_nonneg_float, default=0.1, metavar="S",
@@ -133,10 +139,27 @@ def print_summary(res) -> None:
     print(f"wall time {res.wall_s:.1f} s")
 
 
+def default_stem(cfg) -> str:
+    """<scenario>_<policy>_<dynamics> of the default run directory name."""
+    scen = Path(cfg.scenario)
+    scen_name = scen.name if scen.suffix != ".sumocfg" else scen.resolve().parent.name
+    pol = cfg.policy if not any(c in cfg.policy for c in "/\\") else Path(cfg.policy).name
+    pol = pol.removesuffix(".safetensors").removesuffix(".json")
+    return f"{scen_name}_{pol}_{cfg.dynamics.value}"
+
+
 def run_command(args: argparse.Namespace) -> int:
+    from dataclasses import replace
+
+    from platoonctl import outdir
     from platoonctl.sumo.runner import run
 
-    cfg = config_from(args)
-    res = run(cfg, progress=not args.no_progress)
+    cfg = config_from(args)  # validates every option value (no directory created yet)
+    od = outdir.prepare(cfg.out, default_stem=default_stem(cfg), overwrite=args.overwrite)
+    with outdir.session(od):
+        res = run(replace(cfg, out=od.final), progress=not args.no_progress, out_dir=od.work)
+        if not res.summary.get("complete"):
+            raise PlatoonctlError(f"run incomplete: {res.summary.get('error')}")
+    res.out = od.final
     print_summary(res)
     return 0

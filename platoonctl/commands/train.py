@@ -23,12 +23,21 @@ def register(sub: argparse._SubParsersAction) -> None:
         formatter_class=argparse.ArgumentDefaultsHelpFormatter,
     )
     p.add_argument("--algo", choices=sorted(ALGOS), default="ppo", help="training algorithm")
-    p.add_argument("--out", default="runs/ppo", help="output folder")
+    p.add_argument("--out", default=None,
+                   help="output folder; default a new runs/<algo>_<YYYYmmdd-HHMMSS-ms>_<random>. "
+                   "Written as OUT.partial/ (renamed to OUT when done); an existing OUT is "
+                   "refused unless --resume or --overwrite")
     p.add_argument("--iterations", type=int, default=300, help="training iterations")
     p.add_argument("--time-budget", type=float, default=0.0,
                    help="stop after this much training wall time [s]; 0 = no limit")
     p.add_argument("--seed", type=int, default=1, help="random seed (sequences, init, sampling)")
-    p.add_argument("--resume", action="store_true", help="continue from OUT/checkpoint.pt")
+    p.add_argument("--resume", action="store_true",
+                   help="continue from the checkpoint in OUT.partial/ (an interrupted run) or "
+                   "OUT/ (a finished one, replaced once the continuation is done); an error if "
+                   "there is none")
+    p.add_argument("--overwrite", action="store_true",
+                   help="start afresh into an existing OUT; it is replaced only once the new "
+                   "training has finished")
     p.add_argument("--export", default=None,
                    help="also copy the trained policy to this stem, e.g. policies/drl_v1")
     p.add_argument("--no-progress", action="store_true", help="no progress bar")
@@ -103,7 +112,14 @@ def run(args: argparse.Namespace) -> int:
 
     fc = faults_from(args)
     given["faults"] = fc if fc.enabled else None
-    out = mod.train(mod.Args(**{k: v for k, v in given.items() if k in fields}))
+    from platoonctl import outdir
+
+    targs = mod.Args(**{k: v for k, v in given.items() if k in fields})  # validates the values
+    od = outdir.prepare_training(targs, args.algo, args.out, overwrite=args.overwrite,
+                                 export=args.export)
+    with outdir.session(od):
+        mod.train(dataclasses.replace(targs, out=str(od.work)))
+    out = od.final
     print(f"trained: {out}/policy.safetensors (+ policy.json), log {out}/progress.csv, "
           f"curves {out}/curves.png")
     if args.export:

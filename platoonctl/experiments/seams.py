@@ -145,14 +145,19 @@ def _run_sumo(
     out = Path(out_dir)
     argv = [
         "run", str(scenario), "--policy", policy, "--dynamics", dynamics, "--seed", str(seed),
-        "--out", str(out), "--no-progress", *extra_args,
+        "--out", str(out), "--overwrite", "--no-progress", *extra_args,
     ]
     import contextlib
+    import os
 
-    out.mkdir(parents=True, exist_ok=True)
-    # the run's printed summary goes to a file in its run dir, not into the progress bars
-    with (out / "run_stdout.log").open("w") as log, contextlib.redirect_stdout(log):
+    # the run's printed summary goes to a file in its run dir, not into the progress bars;
+    # the run writes OUT.partial/ and renames it to OUT when complete (docs/errors.md)
+    out.parent.mkdir(parents=True, exist_ok=True)
+    log_path = out.with_name(out.name + ".stdout.log")
+    with log_path.open("w") as log, contextlib.redirect_stdout(log):
         rc = main(argv)
     if rc != 0:
-        raise RuntimeError(f"platoonctl {' '.join(argv)} exited with {rc} (see {out}/sumo.log)")
+        raise RuntimeError(f"platoonctl {' '.join(argv)} exited with {rc} "
+                           f"(see {out}.partial/summary.json)")
+    os.replace(log_path, out / "run_stdout.log")
     return out

@@ -149,11 +149,17 @@ def _sumo_check(cfg: Path) -> None:
 
 
 def _first_error(text: str) -> str:
+    """SUMO's whole error, on one line: every line from the first 'Error:' on (SUMO continues
+    a message on indented lines, e.g. "While processing option 'seed':" + the reason), without
+    the 'Error:' prefixes and 'Quitting (on error).'; else the first line of ``text``."""
     lines = [ln.strip() for ln in text.splitlines() if ln.strip()]
-    for ln in lines:
-        if ln.startswith("Error:") and "Quitting" not in ln:
-            return ln[len("Error:"):].strip()
-    return lines[0] if lines else "unknown error"
+    first = next((i for i, ln in enumerate(lines)
+                  if ln.startswith("Error:") and "Quitting" not in ln), None)
+    if first is None:
+        return lines[0] if lines else "unknown error"
+    parts = [ln.removeprefix("Error:").strip() for ln in lines[first:]
+             if not ln.startswith("Warning:")]
+    return " ".join(p for p in parts if p and not p.startswith("Quitting"))
 
 
 # ------------------------------------------------------------------------------ adapter
@@ -209,8 +215,8 @@ class SumoAdapter:
 
     def start(self, args: Sequence[str], stderr_path: Path | None = None) -> None:
         """Start SUMO with ``args`` (without the binary).  SUMO's stderr goes to stderr_path
-        (a temp file if None) until close(); a start failure raises ScenarioError with the
-        first 'Error:' line SUMO printed."""
+        (a temp file if None) until close(); a start failure raises ScenarioError with all
+        of SUMO's error lines."""
         if self._running:
             raise RuntimeError("SumoAdapter.start: already running; close() first")
         if stderr_path is None:

@@ -26,7 +26,7 @@ import numpy as np
 from platoonctl.core.faults import FaultConfig
 from platoonctl.core.models import ModelParams
 from platoonctl.core.topology import Bridging
-from platoonctl.errors import PlatoonctlError, ScenarioError
+from platoonctl.errors import Interrupted, PlatoonctlError, ScenarioError
 from platoonctl.policy.base import Policy, resolve_policy
 from platoonctl.sumo.controller import (
     FCD_PARAMS,
@@ -286,11 +286,13 @@ class RunResult:
 
 
 def run(cfg: RunConfig, listeners: Sequence[Callable[[float], None]] = (),
-        progress: bool = True, policy: Policy | None = None) -> RunResult:
+        progress: bool = True, policy: Policy | None = None,
+        out_dir: Path | None = None) -> RunResult:
     """Run one co-simulation; KeyboardInterrupt (Ctrl-C, SIGTERM) flushes and re-raises.
 
     ``listeners`` are called with the simulated time after every step; ``policy`` overrides
-    ``cfg.policy`` with a Policy object (library use; cfg.policy is then only a label)."""
+    ``cfg.policy`` with a Policy object (library use; cfg.policy is then only a label);
+    ``out_dir`` is where to write (the CLI's ``DIR.partial``; default cfg.out)."""
     from platoonctl.sumo.adapter import SumoAdapter, TraCIException, VehicleState, preflight
 
     files = preflight(cfg.scenario, REQUIRED_VTYPES)
@@ -307,15 +309,20 @@ def run(cfg: RunConfig, listeners: Sequence[Callable[[float], None]] = (),
     end_s = cfg.end_s or files.end_s
     if end_s is None:
         raise ValueError("end: the scenario has no <end>; give --end")
+    if cfg.disturbance_start_s is not None and cfg.disturbance_start_s >= end_s:
+        raise ValueError(f"disturbance_start: {cfg.disturbance_start_s:g} s is not before the "
+                         f"run's end {end_s:g} s")
     ctrl_ms = _ms("control_interval", cfg.control_interval_s, step_ms)
     sample_ms = _ms("sample_interval", cfg.sample_interval_s or step_ms / 1000, step_ms)
     if cfg.fcd_period_s:
         _ms("fcd_period", cfg.fcd_period_s, step_ms)
     n_steps = round(end_s * 1000) // step_ms
 
-    out = cfg.out or Path("runs") / (
+    from platoonctl.outdir import unique_name
+
+    out = out_dir or cfg.out or Path("runs") / unique_name(
         f"{files.cfg.parent.name}_{policy.name if hasattr(policy, 'name') else 'policy'}_"
-        f"{cfg.dynamics.value}_{time.strftime('%Y%m%d-%H%M%S')}")
+        f"{cfg.dynamics.value}")
     try:
         out.mkdir(parents=True, exist_ok=True)
         (out / ".write_test").write_text("")
@@ -362,7 +369,7 @@ def run(cfg: RunConfig, listeners: Sequence[Callable[[float], None]] = (),
     old_term = signal.getsignal(signal.SIGTERM)
 
     def _term(_sig, _frm):
-        raise KeyboardInterrupt
+        raise Interrupted(signal.SIGTERM)
 
     in_main = _is_main_thread()
     if in_main:
@@ -434,14 +441,21 @@ def run(cfg: RunConfig, listeners: Sequence[Callable[[float], None]] = (),
                 bar.update(round(t_ms / 1000) - bar.n)
                 bar_next = t_ms + 1000
         complete = True
-    except KeyboardInterrupt:
-        error = f"interrupted at t={t_now:g} s"
-        print(f"{error}: partial outputs in {out}/ (summary.json complete=false)",
-              file=adapter.console() if adapter.running else sys.stderr)
+    except KeyboardInterrupt as exc:
+        how = f" by {exc.signame}" if isinstance(exc, Interrupted) else ""
+        error = f"interrupted{how} at t={t_now:g} s"
+        if isinstance(exc, Interrupted):  # the CLI prints it, in its one line
+            exc.detail = f" at t={t_now:g} s"  # type: ignore[attr-defined]
+        else:
+            print(f"{error}: partial outputs in {out}/ (summary.json complete=false)",
+                  file=adapter.console() if adapter.running else sys.stderr)
         raise
     except TraCIException as exc:
-        error = f"SUMO error at t={t_now:g} s: {exc}"
+        error = f"SUMO error at t={t_now:g} s: {' '.join(str(exc).split())}"
         raise PlatoonctlError(error) from None
+    except PlatoonctlError as exc:  # SUMO refused to start (all its error lines)
+        error = str(exc)
+        raise
     finally:
         if bar is not None:
             bar.close()

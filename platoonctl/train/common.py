@@ -72,9 +72,35 @@ def atomic_torch_save(obj: Any, path: Path) -> None:
 
 
 def load_checkpoint(path: Path) -> dict[str, Any]:
+    """torch.load(weights_only=True); a missing, empty, truncated, foreign or pickled (refused)
+    file raises PlatoonctlError with one line (CLI: exit 2)."""
+    import pickle
+    import warnings
+
     import torch
 
-    return torch.load(path, map_location="cpu", weights_only=True)
+    from platoonctl.errors import PlatoonctlError
+
+    try:
+        with warnings.catch_warnings():  # torch warns about foreign pickle protocols
+            warnings.simplefilter("ignore")
+            ck = torch.load(path, map_location="cpu", weights_only=True)
+    except FileNotFoundError:
+        raise PlatoonctlError(f"resume: {path}: no checkpoint") from None
+    except Exception as exc:  # noqa: BLE001 - torch/pickle/zip raise many types
+        if Path(path).is_file() and Path(path).stat().st_size == 0:
+            why = "empty file"
+        elif isinstance(exc, pickle.UnpicklingError):
+            why = "not a weights-only torch checkpoint: other data, or a pickle (refused)"
+        elif "zip archive" in str(exc) or isinstance(exc, EOFError):
+            why = "truncated or not a torch file"
+        else:
+            first = next((ln.strip() for ln in str(exc).splitlines() if ln.strip()), "")
+            why = f"{type(exc).__name__}: {first[:120]}"
+        raise PlatoonctlError(f"resume: {path}: unreadable checkpoint ({why})") from None
+    if not isinstance(ck, dict) or "iteration" not in ck:
+        raise PlatoonctlError(f"resume: {path}: not a platoonctl training checkpoint")
+    return ck
 
 
 def rng_state(rng: np.random.Generator) -> str:

@@ -3,6 +3,8 @@ loss 1, reproducibility, Gilbert-Elliott statistics, latency (analytic side, no 
 
 from __future__ import annotations
 
+from pathlib import Path
+
 import numpy as np
 import pytest
 
@@ -155,16 +157,16 @@ def test_train_cli_passes_faults_to_the_env(tmp_path, monkeypatch):
 
     def fake_train(args):
         seen["args"] = args
-        (tmp_path / "policy.safetensors").write_bytes(b"")
-        return tmp_path
+        (Path(args.out) / "policy.safetensors").write_bytes(b"")
+        return Path(args.out)
 
     monkeypatch.setattr(ppo, "train", fake_train)
-    rc = main(["train", "--out", str(tmp_path), "--no-progress", "--v2v-loss", "0.4",
+    rc = main(["train", "--out", str(tmp_path / "a"), "--no-progress", "--v2v-loss", "0.4",
                "--sensor-dropout", "0.1"])
     assert rc == 0
     env_cfg = seen["args"].env_config()
     assert env_cfg.faults == FaultConfig(v2v_loss=0.4, sensor_dropout=0.1)
-    assert main(["train", "--out", str(tmp_path), "--no-progress"]) == 0
+    assert main(["train", "--out", str(tmp_path / "b"), "--no-progress"]) == 0
     assert seen["args"].env_config().faults is None  # no fault options: the ideal env
 
 
