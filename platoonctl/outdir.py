@@ -235,3 +235,27 @@ def prepare_training(targs: object, algo: str, out: str | Path | None, *, overwr
     resume = bool(getattr(targs, "resume", False))
     return prepare(out, default_stem=algo, overwrite=overwrite, resume=resume, resumable=True,
                    check_resume=lambda d: check_training_resumable(d, algo, targs))
+
+
+def worker_signals() -> None:
+    """Pool-worker initializer: SIGTERM raises Interrupted there too (a trainer checkpoints)."""
+    import signal
+
+    def handler(signum: int, _frame: object) -> None:
+        raise Interrupted(signum)
+
+    signal.signal(signal.SIGTERM, handler)
+
+
+@contextmanager
+def stop_pool_on_interrupt(pool: object) -> Iterator[None]:
+    """On SIGINT/SIGTERM in the parent: SIGTERM every worker (each flushes), cancel the rest,
+    instead of waiting for the running tasks to finish."""
+    try:
+        yield
+    except KeyboardInterrupt:
+        for proc in list((getattr(pool, "_processes", None) or {}).values()):
+            if proc.is_alive():
+                proc.terminate()
+        pool.shutdown(wait=True, cancel_futures=True)  # type: ignore[attr-defined]
+        raise

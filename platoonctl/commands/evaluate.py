@@ -9,7 +9,7 @@ from pathlib import Path
 
 import numpy as np
 
-DEFAULT_POLICY = "policies/drl_v1.safetensors"
+DEFAULT_POLICY = "drl"  # a shipped policy name (platoonctl.policy.base.SHIPPED_POLICIES)
 #: evaluation sequences come from SeedSequence([seed, EVAL_STREAM]); training draws from
 #: default_rng(seed) directly, so the two never share a stream
 EVAL_STREAM = 0xE7A1
@@ -39,7 +39,10 @@ def register(sub: argparse._SubParsersAction) -> None:
         "vs PS2 and writes summary.csv, per_sequence.csv and evaluation.json to --out.",
         formatter_class=argparse.ArgumentDefaultsHelpFormatter,
     )
-    p.add_argument("--policy", default=DEFAULT_POLICY, help="policy file (.safetensors/.json)")
+    p.add_argument("--policy", default=DEFAULT_POLICY,
+                   help="a shipped policy name (drl, drl-ve20.87, drl-v2-ve20.87; as in `run "
+                   "--policy`, independent of the working directory) or a policy file "
+                   "(.safetensors/.json or their stem)")
     p.add_argument("--seeds", type=int, default=200, help="number of held-out sequences")
     p.add_argument("--seed", type=int, default=0, help="seed of the held-out sequences")
     p.add_argument("--v-ref", type=float, nargs="+", default=[20.0],
@@ -53,13 +56,36 @@ def register(sub: argparse._SubParsersAction) -> None:
     p.add_argument("--sampled", action="store_true",
                    help="also report the stochastic policy (each C vehicle joins with "
                    "probability P(join), seeded), as acted during training")
-    p.add_argument("--out", default=None, help="output folder (default: no files)")
+    p.add_argument("--out", default=None,
+                   help="output folder (default: no files); written as OUT.partial/ and renamed "
+                   "when done; an existing OUT is refused unless --overwrite")
+    p.add_argument("--overwrite", action="store_true",
+                   help="replace an existing --out once the new evaluation has finished")
     p.add_argument("--record", action="store_true",
                    help="store the summary in the policy's JSON sidecar under 'evaluation'")
     p.set_defaults(func=run)
 
 
 def run(args: argparse.Namespace) -> int:
+    """Check every input (values, policy, --out, --record) before computing anything."""
+    from platoonctl import outdir
+    from platoonctl.policy.base import trained_policy_path
+    from platoonctl.policy.drl import load_policy
+
+    if args.rounds is not None and args.rounds < 1:
+        raise ValueError(f"rounds: need at least 1 decision round, got {args.rounds}")
+    args.policy = str(trained_policy_path(args.policy))  # drl, ... -> the shipped file
+    load_policy(args.policy)
+    if args.record:
+        outdir.check_writable_dir(Path(args.policy).parent, "record")
+    if not args.out:
+        return _run(args, None)
+    od = outdir.prepare(args.out, overwrite=args.overwrite)
+    with outdir.session(od):  # SIGINT/SIGTERM: the partial folder is marked, exit 130/143
+        return _run(args, od.work)
+
+
+def _run(args: argparse.Namespace, work: Path | None) -> int:
     from platoonctl.core.sampling import Penetration, sample_types
     from platoonctl.policy.drl import load_policy, update_sidecar
     from platoonctl.train.evaluation import EvalSetting, evaluate_sequences, oracle_available
@@ -97,13 +123,11 @@ def run(args: argparse.Namespace) -> int:
                    "v_ref": args.v_ref, "p_cav": args.p_cav, "oracle": with_oracle},
         "summary": summary,
     }
-    if args.out:
-        out = Path(args.out)
-        out.mkdir(parents=True, exist_ok=True)
-        write_csv(out / "summary.csv", summary)
-        write_csv(out / "per_sequence.csv", per_seq)
-        (out / "evaluation.json").write_text(json.dumps(doc, indent=2) + "\n")
-        print(f"wrote {out}/summary.csv, per_sequence.csv, evaluation.json")
+    if work is not None:
+        write_csv(work / "summary.csv", summary)
+        write_csv(work / "per_sequence.csv", per_seq)
+        (work / "evaluation.json").write_text(json.dumps(doc, indent=2) + "\n")
+        print(f"wrote {args.out}/summary.csv, per_sequence.csv, evaluation.json")
     if args.record:
         update_sidecar(args.policy, "evaluation", doc)
         print(f"recorded the evaluation in the sidecar of {args.policy}")

@@ -171,7 +171,9 @@ def register(sub: argparse._SubParsersAction) -> None:
 
 def _opts(args: argparse.Namespace, desc: str) -> Any:
     from platoonctl.experiments.executor import ExecOptions
+    from platoonctl.outdir import check_writable_dir
 
+    check_writable_dir(args.out)  # before any task runs (issue 13)
     return ExecOptions(
         workers=args.workers, ray_address=args.ray, progress=not args.no_progress, desc=desc
     )

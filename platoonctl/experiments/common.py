@@ -49,7 +49,9 @@ def parse_floats(text: str, field: str) -> list[float]:
 def find_policy(path: str | Path | None) -> Path | None:
     """The DRL policy file: as given, else policies/drl_v1.safetensors in CWD or the checkout."""
     if path is not None:
-        p = Path(path)
+        from platoonctl.policy.base import trained_policy_path
+
+        p = trained_policy_path(path)  # shipped names (drl, ...) as in `run --policy`
         if not p.is_file():
             raise ValueError(f"policy: file not found: {p}")
         return p.resolve()

@@ -110,6 +110,19 @@ def shipped_policy_path(name: str) -> Path:
     return path
 
 
+def trained_policy_path(spec: str | Path) -> Path:
+    """The file of a trained policy named as in ``run --policy``: a shipped name (drl, ...,
+    found in POLICY_DIR whatever the working directory) or a path (stem, .safetensors or .json).
+    A built-in rule (ps1, ps2, none) is no trained policy: PolicyError."""
+    s = str(spec)
+    if s in SHIPPED_POLICIES:
+        return shipped_policy_path(s)
+    if s in BUILTIN_POLICIES:
+        raise PolicyError(f"policy: {s} is a built-in rule, not a trained policy (give "
+                          f"{', '.join(SHIPPED_POLICIES)} or a policy file)")
+    return Path(s)
+
+
 def resolve_policy(spec: str) -> Policy:
     """A built-in name (ps1, ps2, none), a shipped policy name (drl, ...) or a policy file."""
     if spec in BUILTIN_POLICIES:

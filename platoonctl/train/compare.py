@@ -151,7 +151,10 @@ def train_all(cfg: CompareConfig, progress: bool = True) -> dict[str, float]:
     else:
         import multiprocessing as mp
 
-        with ProcessPoolExecutor(cfg.jobs, mp_context=mp.get_context("spawn")) as pool:
+        from platoonctl.outdir import stop_pool_on_interrupt, worker_signals
+
+        with ProcessPoolExecutor(cfg.jobs, mp_context=mp.get_context("spawn"),
+                                 initializer=worker_signals) as pool, stop_pool_on_interrupt(pool):
             futs = [pool.submit(_train_one, cfg, a, s) for a, s in todo]
             for f in as_completed(futs):
                 a, s, w = f.result()
