@@ -143,6 +143,8 @@ def prepare(out: str | Path | None, *, default_parent: str | Path = "runs",
             raise PlatoonctlError("resume: give --out DIR, the directory of the run to resume")
         return reserve_unique(Path(default_parent), default_stem)
     final = Path(out)
+    if final.name in ("", ".", ".."):  # "--out ." names the folder itself
+        final = final.resolve()
     work = partial_of(final)
     has_final, has_partial = _holds_result(final), work.exists()
     if resume:
