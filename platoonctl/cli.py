@@ -9,6 +9,7 @@ checkpoint, summary with complete=false): one line, exit 130 / 143.  See docs/er
 
 from __future__ import annotations
 
+import _thread
 import argparse
 import importlib
 import importlib.util
@@ -60,10 +61,23 @@ def _signals_interrupt() -> Iterator[None]:
     def handler(signum: int, _frame: object) -> None:
         raise Interrupted(signum)
 
+    old_hook = sys.unraisablehook
+
+    def unraisable(u: object) -> None:
+        # a signal landing in a weakref callback or __del__ (e.g. the import lock's) has its
+        # exception swallowed there: deliver the signal again, once that code has returned
+        exc = getattr(u, "exc_value", None)
+        if isinstance(exc, Interrupted):  # from another thread: not inside this callback
+            threading.Timer(0.01, _thread.interrupt_main, (exc.signum,)).start()
+        else:
+            old_hook(u)  # type: ignore[arg-type]
+
     old = {s: signal.signal(s, handler) for s in (signal.SIGINT, signal.SIGTERM)}
+    sys.unraisablehook = unraisable
     try:
         yield
     finally:
+        sys.unraisablehook = old_hook
         for s, h in old.items():
             signal.signal(s, h)
 

@@ -156,6 +156,10 @@ def _run_sumo(
     log_path = out.with_name(out.name + ".stdout.log")
     with log_path.open("w") as log, contextlib.redirect_stdout(log):
         rc = main(argv)
+    if rc in (130, 143):  # SIGINT/SIGTERM reached the run: pass the interruption on
+        from platoonctl.errors import Interrupted
+
+        raise Interrupted(rc - 128)
     if rc != 0:
         raise RuntimeError(f"platoonctl {' '.join(argv)} exited with {rc} "
                            f"(see {out}.partial/summary.json)")
