@@ -49,8 +49,46 @@ def _bad_policy(t: Path) -> str:
     return str(f)
 
 
+def _scenario(edit):
+    """A broken copy of the tiny scenario (``edit(folder)``), given as the run's scenario."""
+    def make(t: Path, p: Path) -> list:
+        d = t / "scen"
+        shutil.copytree(TINY, d)
+        edit(d)
+        return [d / "scenario.sumocfg", "--out", t / "n"]
+    return make
+
+
+def _sub(name: str, old: str, new: str, count: int = 1):
+    def edit(d: Path) -> None:
+        f = d / name
+        f.write_text(f.read_text().replace(old, new, count))
+    return edit
+
+
+def _drop_vtype(d: Path) -> None:
+    r = d / "routes.rou.xml"
+    r.write_text("\n".join(ln for ln in r.read_text().splitlines() if 'id="cav_PA"' not in ln))
+
+
 # (id, argv builder (tmp, prev) -> argv, stderr match, directories expected afterwards)
+SCEN = {"prev", "scen"}
 CASES = [
+    ("malformed-sumocfg", _scenario(_sub("scenario.sumocfg", "</input>", "</inpt>")),
+     "malformed XML", SCEN),
+    ("missing-net", _scenario(lambda d: (d / "net.net.xml").unlink()), "net.net.xml not found",
+     SCEN),
+    ("route-typo-sumo-rejects", _scenario(_sub("routes.rou.xml", 'departSpeed="20"',
+                                               'departSpeeed="20"')),
+     "SUMO rejects the scenario", SCEN),
+    ("missing-vtype", _scenario(_drop_vtype), "lacks required vTypes cav_PA", SCEN),
+    *[(f"bad-value{o[0]}={o[1]}", lambda t, p, o=o: ["--out", t / "n", *o], m, {"prev"})
+      for o, m in [(("--control-interval", "-0.1"), "control_interval"),
+                   (("--sample-interval", "0"), "sample_interval"),
+                   (("--end", "-5"), "end"), (("--l-max", "1"), "l_max"),
+                   (("--fcd-period", "0.05"), "fcd_period"),
+                   (("--disturbance-decel", "-1"), "disturbance_decel"),
+                   (("--v-ref", "0"), "v_ref"), (("--control-interval", "abc"), "not a number")]],
     ("existing-out", lambda t, p: ["--out", p], "already holds a result", {"prev"}),
     ("overwrite-then-sumo-fails", lambda t, p: ["--out", p, "--overwrite", "--seed",
                                                 "99999999999999999999"],
