@@ -81,11 +81,20 @@ def run(args: argparse.Namespace) -> int:
     if not args.out:
         return _run(args, None)
     od = outdir.prepare(args.out, overwrite=args.overwrite)
+    summary: list[dict[str, object]] = []
+    per_seq: list[dict[str, object]] = []
     with outdir.session(od):  # SIGINT/SIGTERM: the partial folder is marked, exit 130/143
-        return _run(args, od.work)
+        try:
+            return _run(args, od.work, summary, per_seq)
+        except KeyboardInterrupt:  # flush the settings evaluated so far
+            if summary:
+                write_csv(od.work / "summary.csv", summary)
+                write_csv(od.work / "per_sequence.csv", per_seq)
+            raise
 
 
-def _run(args: argparse.Namespace, work: Path | None) -> int:
+def _run(args: argparse.Namespace, work: Path | None, summary: list | None = None,
+         per_seq: list | None = None) -> int:
     from platoonctl.core.sampling import Penetration, sample_types
     from platoonctl.policy.drl import load_policy, update_sidecar
     from platoonctl.train.evaluation import EvalSetting, evaluate_sequences, oracle_available
@@ -97,8 +106,8 @@ def _run(args: argparse.Namespace, work: Path | None) -> int:
     pol = load_policy(args.policy)
     rounds = args.rounds or int(pol.meta.get("training_args", {}).get("rounds", 4))
     with_oracle = not args.no_oracle and oracle_available()
-    summary: list[dict[str, object]] = []
-    per_seq: list[dict[str, object]] = []
+    summary = [] if summary is None else summary  # the caller's lists: flushed on Ctrl-C
+    per_seq = [] if per_seq is None else per_seq
     for v in args.v_ref:
         s = EvalSetting(v_ref=v, rounds=rounds)
         for pc in args.p_cav:

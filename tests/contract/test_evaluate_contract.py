@@ -92,3 +92,21 @@ def test_signal_leaves_the_old_result(prev: Path, sig, code):
     one_error_line(err, f"interrupted by {signal.Signals(sig).name}")
     assert snapshot(prev) == before
     assert not part.exists()  # nothing was written yet: no partial folder left behind
+
+
+def test_signal_after_a_setting_flushes_it(prev: Path):
+    before = snapshot(prev)
+    part = prev.with_name("prev.partial")
+    proc = popen("evaluate", "--policy", "drl", "--seeds", "20", "--n", "100", "--no-oracle",
+                 "--v-ref", "19", *(["20"] * 2000), "--out", prev, "--overwrite",
+                 cwd=prev.parent)
+    for line in proc.stdout:  # the first table is printed once its setting is evaluated
+        if line.startswith("v_e = 19.0"):
+            break
+    rc, _out, err = interrupt(proc, signal.SIGTERM)
+    assert rc == 143, err
+    one_error_line(err, "interrupted by SIGTERM; partial outputs kept in")
+    rows = (part / "summary.csv").read_text().splitlines()
+    assert rows[1].startswith("19.0,") and len(rows) >= 4  # drl, ps2, ps1 of setting 1
+    assert '"complete": false' in (part / "status.json").read_text()
+    assert snapshot(prev) == before
