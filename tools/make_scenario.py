@@ -3,6 +3,9 @@
     python tools/make_scenario.py OUT_DIR --n 100 --p-cav 0.1 --seed 1 --step 0.01 --end 900
     python tools/make_scenario.py --paper      # regenerate everything shipped in sumo_scenarios/
 
+netconvert and sumo come from the installed eclipse-sumo wheel (``sumo.SUMO_HOME``), so the
+venv need not be on PATH.
+
 The paper family (--paper-p-cav P) sets P_CAV = P_CHV = P, P_AV = P_HV = 0.5 - P.
 """
 
@@ -17,7 +20,11 @@ ROOT = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(ROOT))
 
 from platoonctl.core.sampling import Penetration  # noqa: E402
-from platoonctl.sumo.scenario import ScenarioSpec, write_scenario  # noqa: E402
+from platoonctl.sumo.scenario import (  # noqa: E402
+    ScenarioSpec,
+    netconvert_binary,
+    write_scenario,
+)
 
 #: shipped scenarios: directory -> spec
 SHIPPED = {
@@ -38,9 +45,15 @@ SHIPPED = {
 }
 
 
+def sumo_binary() -> str:
+    """sumo of the installed eclipse-sumo wheel (no PATH needed), else PATH's."""
+    exe = Path(netconvert_binary()).with_name("sumo")
+    return str(exe) if exe.is_file() else "sumo"
+
+
 def validate(cfg: Path) -> None:
     r = subprocess.run(
-        ["sumo", "-c", str(cfg), "-X", "always", "--xml-validation.net", "always", "--end", "0",
+        [sumo_binary(), "-c", str(cfg), "-X", "always", "--xml-validation.net", "always", "--end", "0",
          "--no-step-log"], capture_output=True, text=True,
     )
     if r.returncode != 0:

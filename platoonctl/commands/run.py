@@ -23,8 +23,9 @@ def register(sub: argparse._SubParsersAction) -> None:
         help="co-simulate a SUMO scenario with PS1/PS2/none or a trained policy",
         description="Run a SUMO scenario (libsumo, in-process) with the platoon controller: "
         "every control interval the topology is rebuilt from measured distances, the policy "
-        "decides joins, and vehicles are switched to their pattern's headway/model. The leader "
-        "performs the paper's disturbance. Writes time series (TTCI, speed SD, VT-Micro fuel/"
+        "decides joins, and CAV/CHV vehicles are switched to their pattern's headway/model "
+        "(vTypes derived from the scenario's own). Any single-lane scenario runs: vehicle "
+        "types come from platoonctl.type params or --type-map. Writes time series (TTCI, speed SD, VT-Micro fuel/"
         "CO2/NOx, platoons), per-vehicle speeds, summary.json, config.json, SUMO's log and FCD.",
         formatter_class=argparse.ArgumentDefaultsHelpFormatter,
     )
@@ -49,16 +50,29 @@ def register(sub: argparse._SubParsersAction) -> None:
                    help="simulated end time [s] (default: the scenario's)")
     p.add_argument("--fcd-period", type=_nonneg_float, default=0.1, metavar="S",
                    help="FCD output period [s]; 0 = no FCD")
-    g = p.add_argument_group("disturbance (leader speed profile)")
+    g = p.add_argument_group("vehicle types (CAV, CHV, AV, HV)")
+    g.add_argument("--type-map", default="", metavar="MAP",
+                   help="vType -> type, after the platoonctl.type params of vehicles and vTypes: "
+                   "'car*=HV,cav=CAV,acc=AV,conn=CHV' (vType ids may be shell globs, first "
+                   "match wins) or @FILE (TOML/JSON table of the same entries)")
+    g.add_argument("--unmapped", choices=["error", "HV", "AV"], default="error",
+                   help="type of vehicles nothing maps (error: refuse to run, naming the vTypes)")
+    g = p.add_argument_group("disturbance (speed dip of one vehicle)")
+    g.add_argument("--disturbance", dest="disturbance_vehicle", default=None,
+                   metavar="VEHICLE_ID|first|none",
+                   help="vehicle that drives the dip (first = the first vehicle inserted); "
+                   "default: the scenario.json suggestion (shipped scenarios: their leader), "
+                   "else none")
     g.add_argument("--disturbance-start", type=_nonneg_float, default=None, metavar="S",
-                   help="start of the leader's deceleration [s] (default: the scenario's "
+                   help="start of the deceleration [s] (default: the scenario's "
                    "suggestion in scenario.json, else 600)")
     g.add_argument("--disturbance-decel", type=_nonneg_float, default=1.0, metavar="M/S2",
-                   help="leader deceleration and re-acceleration [m/s^2]")
+                   help="deceleration and re-acceleration [m/s^2]; the dip starts from the "
+                   "vehicle's speed at the start and returns to it")
     g.add_argument("--disturbance-duration", type=_nonneg_float, default=3.0, metavar="S",
-                   help="how long the leader decelerates [s]")
+                   help="how long the vehicle decelerates [s]")
     g.add_argument("--v-ref", type=_nonneg_float, default=20.0, metavar="M/S",
-                   help="steady speed of the leader and recovery reference [m/s]")
+                   help="recovery reference speed (and dev_max) [m/s]")
     g = p.add_argument_group("topology")
     g.add_argument("--l-max", type=int, default=None,
                    help="maximum platoon size [vehicles]; unbounded if unset")
@@ -84,6 +98,8 @@ def config_from(args: argparse.Namespace):
         disturbance_duration_s=args.disturbance_duration, v_ref=args.v_ref, l_max=args.l_max,
         comm_range_m=args.comm_range, bridging=args.bridging,
         headway_ramp_s_per_s=args.headway_ramp, faults=faults_from(args),
+        type_map=args.type_map, unmapped=args.unmapped,
+        disturbance_vehicle=args.disturbance_vehicle,
     )
 
 
@@ -97,12 +113,19 @@ def _fmt(v: object) -> str:
 
 def print_summary(res) -> None:
     s = res.summary
-    pk = s["peaks_after_disturbance"]
+    ran = s["disturbance"]["ran"]
+    pk = s["peaks_after_disturbance"] if ran else s["peaks_whole_run"]
     rows = [
         ("complete", s["complete"]),
         ("simulated [s]", s["simulated_until_s"]),
+        ("SUMO seed", s["sumo_seed"]),
         ("vehicles", s["n_vehicles"]),
-        ("recovery time [s]", s["recovery"]["time_s"]),
+    ]
+    if s["vehicles"]["network_emptied_s"] is not None:
+        rows.append(("network emptied [s]", s["vehicles"]["network_emptied_s"]))
+    if ran:
+        rows.append(("recovery time [s]", s["recovery"]["time_s"]))
+    rows += [
         ("peak mean TTCI [1/s]", pk["ttci_mean"]),
         ("peak max TTCI [1/s]", pk["ttci_max"]),
         ("peak speed SD [m/s]", pk["speed_sd"]),
@@ -123,10 +146,18 @@ def print_summary(res) -> None:
         rows += [("fault dissolutions", f["dissolutions"]),
                  ("fault-blocked joins", f["blocked_joins"]),
                  ("fault fallback [veh-s]", f["fault_fallback_vehicle_s"])]
-    print(f"\n{s['scenario']}  policy={s['policy']}  dynamics={s['dynamics']}  "
-          f"(peaks after the disturbance at {s['disturbance']['start_s']:g} s)")
+    where = (f"peaks after the disturbance of {s['disturbance']['vehicle']} at "
+             f"{s['disturbance']['start_s']:g} s" if ran else "no disturbance: whole-run peaks")
+    print(f"\n{s['scenario']}  policy={s['policy']}  dynamics={s['dynamics']}  ({where})")
+    types = ", ".join(f"{vt}={d['type']}" for vt, d in s["types"].items())
+    print(f"  types: {types}")
     for k, v in rows:
         print(f"  {k:<24}{_fmt(v)}")
+    if s["vehicles"]["network_emptied_s"] is not None:
+        print(f"  note: every vehicle had left the road at {s['vehicles']['network_emptied_s']:g} s"
+              f" (before --end): metrics cover the vehicles present until then")
+    for w in s["warnings"]:
+        print(f"  note: {w}")
     print(f"\noutputs: {res.out}/ (summary.json, timeseries.parquet/.csv, speeds.parquet, "
           "fcd.xml, sumo.log)")
     print(f"replay:  platoonctl replay {res.out}")

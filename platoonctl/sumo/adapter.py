@@ -1,8 +1,8 @@
 """The only module that imports libsumo and traci (ruff TID251 and tests/sumo/test_imports.py enforce it).
 
-- ``preflight(cfg)``: checks a scenario before libsumo sees it (files exist relative to the cfg,
-  XML parses with file:line:col, ``sumo -c cfg -X always --end 0`` as a subprocess, the required
-  vTypes are declared) and raises ScenarioError with one readable line.
+- ``sumo_check(cfg, extra)``: ``sumo -c cfg -X always --end 0`` as a subprocess, before libsumo
+  sees the scenario (``platoonctl.sumo.inputs`` reads the files first); ScenarioError with
+  SUMO's own error line.
 - ``SumoAdapter``: start / step / close (idempotent) around libsumo's singleton, SUMO's stderr
   captured to a file from ``start`` to ``close`` (fd 2 redirect: libsumo's exceptions often say
   only "Process Error"; the real message is on stderr), bulk state reads as numpy arrays in
@@ -22,9 +22,8 @@ import subprocess
 import sys
 import tempfile
 import time
-import xml.etree.ElementTree as ET
 from collections import defaultdict
-from collections.abc import Callable, Iterable, Sequence
+from collections.abc import Callable, Sequence
 from dataclasses import dataclass
 from pathlib import Path
 from typing import IO
@@ -42,90 +41,7 @@ TraCIException = libsumo.TraCIException
 INVALID = libsumo.INVALID_DOUBLE_VALUE
 
 
-# ------------------------------------------------------------------------------ preflight
-
-
-def _parse_xml(path: Path) -> ET.ElementTree:
-    try:
-        return ET.parse(path)
-    except ET.ParseError as exc:
-        line, col = exc.position
-        raise ScenarioError(f"{path}:{line}:{col}: malformed XML ({exc.msg})") from None
-    except OSError as exc:
-        raise ScenarioError(f"{path}: cannot read ({exc.strerror})") from None
-
-
-def _cfg_files(cfg: Path, root: ET.Element, key: str) -> list[Path]:
-    out: list[Path] = []
-    for el in root.iter(key):
-        val = el.get("value")
-        if val:
-            out += [cfg.parent / v.strip() for v in val.split(",") if v.strip()]
-    return out
-
-
-@dataclass(frozen=True)
-class ScenarioFiles:
-    cfg: Path
-    net: Path
-    routes: tuple[Path, ...]
-    additional: tuple[Path, ...]
-    vtypes: frozenset[str]
-    step_length_s: float
-    end_s: float | None
-    ballistic: bool  # --step-method.ballistic (else SUMO's semi-implicit Euler)
-
-
-def preflight(
-    cfg: Path | str, required_vtypes: Iterable[str] = (), run_sumo: bool = True
-) -> ScenarioFiles:
-    """Check a scenario; ScenarioError (one line, naming the file) on the first problem."""
-    cfg = Path(cfg)
-    if cfg.is_dir():
-        cands = sorted(cfg.glob("*.sumocfg"))
-        if len(cands) != 1:
-            raise ScenarioError(f"{cfg}: expected exactly one .sumocfg in the folder")
-        cfg = cands[0]
-    if not cfg.is_file():
-        raise ScenarioError(f"{cfg}: scenario file not found")
-    root = _parse_xml(cfg).getroot()
-    nets = _cfg_files(cfg, root, "net-file")
-    if len(nets) != 1:
-        raise ScenarioError(f"{cfg}: needs exactly one <net-file>, found {len(nets)}")
-    routes = _cfg_files(cfg, root, "route-files")
-    adds = _cfg_files(cfg, root, "additional-files")
-    for f in [*nets, *routes, *adds]:
-        if not f.is_file():
-            raise ScenarioError(f"{cfg}: referenced file {f} not found")
-    vtypes: set[str] = set()
-    for f in [*nets, *adds, *routes]:
-        tree = _parse_xml(f)
-        if f in routes or f in adds:
-            vtypes |= {el.get("id", "") for el in tree.getroot().iter("vType")}
-
-    def _time(key: str, default: float | None) -> float | None:
-        el = next(iter(root.iter(key)), None)
-        if el is None or el.get("value") is None:
-            return default
-        try:
-            return float(el.get("value"))
-        except ValueError:
-            raise ScenarioError(f"{cfg}: <{key}> is not a number: {el.get('value')!r}") from None
-
-    step = _time("step-length", 1.0)
-    end = _time("end", None)
-    missing = [v for v in required_vtypes if v not in vtypes]
-    if missing:
-        raise ScenarioError(
-            f"{cfg}: scenario lacks required vTypes {', '.join(missing)} "
-            "(write scenarios with tools/make_scenario.py)"
-        )
-    if run_sumo:
-        _sumo_check(cfg)
-    bal = next(iter(root.iter("step-method.ballistic")), None)
-    ballistic = bal is not None and str(bal.get("value", "")).lower() in ("true", "1", "yes")
-    return ScenarioFiles(cfg.resolve(), nets[0], tuple(routes), tuple(adds), frozenset(vtypes),
-                         float(step or 1.0), end, ballistic)
+# ------------------------------------------------------------------------------ SUMO's check
 
 
 def sumo_binary() -> str:
@@ -136,10 +52,12 @@ def sumo_binary() -> str:
     return exe
 
 
-def _sumo_check(cfg: Path) -> None:
-    """SUMO's own validation, offline: schema checks on every file, load, zero steps."""
-    cmd = [sumo_binary(), "-c", str(cfg), "-X", "always", "--xml-validation.net", "always",
-           "--end", "0", "--no-step-log", "--duration-log.disable"]
+def sumo_check(cfg: Path, extra_args: Sequence[str] = ()) -> None:
+    """SUMO's own validation, offline: schema checks on every file (the scenario's and the
+    ``extra_args``' additional files), load, zero steps.  ScenarioError with SUMO's line."""
+    cmd = [sumo_binary(), "-c", str(cfg), *extra_args, "-X", "always",
+           "--xml-validation.net", "always", "--end", "0", "--no-step-log",
+           "--duration-log.disable"]
     try:
         r = subprocess.run(cmd, capture_output=True, text=True, timeout=120)
     except subprocess.TimeoutExpired:
@@ -182,6 +100,10 @@ class SumoAdapter:
         raw = getattr(libsumo, "_libsumo", None)
         v = libsumo.vehicle
         self._getpos = getattr(raw, "vehicle_getLanePosition", v.getLanePosition)
+        self._getroad = getattr(raw, "vehicle_getRoadID", v.getRoadID)
+        #: edge -> offset along the road [m] (multi-edge roads); None = positions are lane
+        #: positions of the one edge
+        self._offsets: dict[str, float] | None = None
         self._getspeed = getattr(raw, "vehicle_getSpeed", v.getSpeed)
         self._getacc = getattr(raw, "vehicle_getAcceleration", v.getAcceleration)
         self._setspeed = getattr(raw, "vehicle_setSpeed", v.setSpeed)
@@ -290,12 +212,40 @@ class SumoAdapter:
     def vehicle_ids(self) -> tuple[str, ...]:
         return libsumo.vehicle.getIDList()
 
-    def read_state(self, ids: Sequence[str], with_accel: bool = True) -> VehicleState:
-        """Positions, speeds (and accelerations) of ``ids``, sorted front to back.
+    def departed_ids(self) -> tuple[str, ...]:
+        """Vehicles inserted in the last step (bulk list, in insertion order)."""
+        return libsumo.simulation.getDepartedIDList()
 
-        Per-vehicle getters: in libsumo they are cheaper than subscriptions."""
+    def arrived_ids(self) -> tuple[str, ...]:
+        """Vehicles that left the network in the last step (bulk list)."""
+        return libsumo.simulation.getArrivedIDList()
+
+    def teleporting_ids(self) -> tuple[str, ...]:
+        return libsumo.simulation.getStartingTeleportIDList()
+
+    def pending(self) -> int:
+        """Vehicles still expected: on the road, waiting for insertion or yet to depart."""
+        return libsumo.simulation.getMinExpectedNumber()
+
+    def use_road(self, offsets: dict[str, float] | None) -> None:
+        """Positions along a multi-edge road: offset of the vehicle's edge + lane position."""
+        self._offsets = offsets if offsets and len(offsets) > 1 else None
+
+    def positions(self, ids: Sequence[str]) -> NDArray[np.float64]:
+        """Distance along the road of each vehicle's front bumper [m]."""
         n = len(ids)
         pos = np.fromiter(map(self._getpos, ids), dtype=np.float64, count=n)
+        if self._offsets is not None:
+            off = self._offsets.get
+            pos += np.fromiter((off(e, 0.0) for e in map(self._getroad, ids)),
+                               dtype=np.float64, count=n)
+        return pos
+
+    def read_state(self, ids: Sequence[str], with_accel: bool = True) -> VehicleState:
+        """Positions along the road, speeds (and accelerations) of ``ids``, sorted front to
+        back.  Per-vehicle getters: in libsumo they are cheaper than subscriptions."""
+        n = len(ids)
+        pos = self.positions(ids)
         spd = np.fromiter(map(self._getspeed, ids), dtype=np.float64, count=n)
         if with_accel:
             acc = np.fromiter(map(self._getacc, ids), dtype=np.float64, count=n)
@@ -310,7 +260,7 @@ class SumoAdapter:
         return np.fromiter(map(self._getspeed, ids), dtype=np.float64, count=len(ids))
 
     def read_positions(self, ids: Sequence[str]) -> NDArray[np.float64]:
-        return np.fromiter(map(self._getpos, ids), dtype=np.float64, count=len(ids))
+        return self.positions(ids)
 
     def vehicle_param(self, vid: str, key: str) -> str:
         return libsumo.vehicle.getParameter(vid, key)
@@ -364,9 +314,10 @@ class SumoAdapter:
 
 
 class ListenerAdapter(libsumo.StepListener):
-    """Run ``target.step(t)`` after every libsumo simulationStep, e.g.::
+    """Run ``target.step(t)`` after every libsumo simulationStep (see
+    docs/examples/own_loop.py for a whole loop)::
 
-        ctrl = PlatoonController(SumoAdapter(), ...)     # SUMO already started by you
+        ctrl = plan.controller(policy)      # platoonctl.sumo.plugin.prepare(...)
         libsumo.addStepListener(ListenerAdapter(ctrl))
         while ...: libsumo.simulationStep()
     """

@@ -6,7 +6,13 @@ training code (``platoonctl.core.observation``, built from the topology of the p
 -> policy actions for C rows -> patterns -> commands, only for vehicles whose pattern changed.
 
 Dynamics:
-- ``sumo``: SUMO's own IDM/ACC/CACC; a pattern change is a ``setType`` to the pattern's vType.
+Vehicle types come from the ``Catalog`` (``platoonctl.sumo.vtypes``): the type of a new vehicle
+is resolved once, when it first appears (vehicle param, vType param, --type-map, --unmapped).
+AV and HV vehicles are never switched (they keep the user's vType); the disturbance vehicle
+(``leader_id``, set by the run loop) is never commanded.
+
+- ``sumo``: SUMO's own IDM/ACC/CACC; a pattern change is a ``setType`` to the pattern vType
+  derived from the vehicle's own vType (``<vType>.<PATTERN>``).
   A CAV in a CACC pattern gets caccCommunicationsOverrideMode 3 (CACC law even behind an H
   inside its platoon or behind a CHV, which SUMO would otherwise treat as a non-CACC leader).
   Headway *increases* are ramped with ``setTau`` at ``headway_ramp_s_per_s`` (a jump from 0.6 s
@@ -33,19 +39,22 @@ from numpy.typing import NDArray
 
 from platoonctl.core.faults import FaultConfig
 from platoonctl.core.models import ModelParams, acc_accel, cacc_accel, pattern_accel
-from platoonctl.core.observation import build_observations
 from platoonctl.core.topology import Bridging, Topology, TopologyConfig, build_topology
 from platoonctl.core.types import (
     IS_CONNECTED,
     NO_PATTERN,
     PATTERN_MODEL,
     PATTERN_NAMES,
+    TYPE_NAMES,
     Model,
-    VehicleType,
 )
-from platoonctl.errors import PolicyError, ScenarioError
 from platoonctl.policy.base import Policy
-from platoonctl.sumo.scenario import TYPE_PARAM, vtype_id
+from platoonctl.sumo.decision import decide
+from platoonctl.sumo.inputs import TYPE_PARAM
+from platoonctl.sumo.vtypes import Catalog, derived_id
+
+__all__ = ["decide", "PlatoonController", "ControllerConfig", "Dynamics", "LeaderProfile",
+           "Fleet", "paper_speeds", "spacing_front_to_front", "FCD_PARAMS"]
 
 if TYPE_CHECKING:
     from platoonctl.sumo.adapter import SumoAdapter, VehicleState
@@ -151,34 +160,6 @@ def spacing_front_to_front(pos: NDArray[np.float64]) -> NDArray[np.float64]:
     return sp
 
 
-def decide(
-    types: NDArray[np.int8],
-    prev: Topology,
-    policy: Policy,
-    topo_cfg: TopologyConfig,
-    spacing_m: NDArray[np.float64],
-    observable: NDArray[np.bool_] | None = None,
-    obs: NDArray[np.float32] | None = None,
-) -> Topology:
-    """One control round: observations from the previous topology -> actions -> new topology.
-
-    observable / obs: the fault hooks (``platoonctl.sumo.faults``): the integrity-rule join
-    mask and the observations as the members see them (latency); None = ideal.
-    """
-    if obs is None:
-        obs = build_observations(types, prev.z, prev.headway_s)
-    c_rows = IS_CONNECTED[types]
-    actions = np.zeros(len(types), dtype=np.int8)
-    if c_rows.any():
-        a = np.asarray(policy.act(obs[c_rows]))
-        if a.shape != (int(c_rows.sum()),) or not np.isin(a, (0, 1)).all():
-            raise PolicyError(
-                f"policy {getattr(policy, 'name', policy)!r}: act() must return "
-                f"{int(c_rows.sum())} actions in {{0, 1}}, got shape {a.shape}")
-        actions[c_rows] = a
-    return build_topology(types, actions, topo_cfg, spacing_m=spacing_m, observable=observable)
-
-
 def paper_speeds(
     model: NDArray[np.int8],
     pos: NDArray[np.float64],
@@ -189,6 +170,8 @@ def paper_speeds(
     idx: NDArray[np.intp] | None = None,
     gap_err: NDArray[np.float64] | None = None,
     lead_speed: NDArray[np.float64] | None = None,
+    length: NDArray[np.float64] | None = None,
+    min_gap: NDArray[np.float64] | None = None,
 ) -> tuple[NDArray[np.float64], NDArray[np.float64], int]:
     """Commanded next-step speeds of the vehicles ``idx`` (road positions >= 1; default all
     but the first) under the Appendix B laws of their ``model``.
@@ -197,13 +180,15 @@ def paper_speeds(
     v_{k+1} = v_k + a_k dt, x_{k+1} = x_k + v_{k+1} dt.
     Fault hooks (``platoonctl.sumo.faults``; None = exact), arrays over all road positions:
     gap_err [m] added to each measured gap, lead_speed[k] = the leader speed row k's law sees
-    (noisy / delayed) [m/s]."""
+    (noisy / delayed) [m/s]; length / min_gap: per-vehicle length and standstill gap s0 [m]
+    (None = the ModelParams values)."""
     if idx is None:
         idx = np.arange(1, len(pos))
     if idx.size == 0:
         return np.zeros(0), np.zeros(0), 0
     ahead = idx - 1
-    gap = pos[ahead] - pos[idx] - cfg.params.length_m  # bumper-to-bumper [m]
+    lead_len = cfg.params.length_m if length is None else length[ahead]
+    gap = pos[ahead] - pos[idx] - lead_len  # bumper-to-bumper [m]
     if gap_err is not None:
         gap = gap + gap_err[idx]
     v = speed[idx]
@@ -213,7 +198,7 @@ def paper_speeds(
     if (m == Model.IDM).any():  # general path (the controller never sends IDM vehicles here)
         acc = pattern_accel(m, gap, v, dv, T, cfg.params)
     else:  # the same core laws without pattern_accel's masking: this runs every step
-        net = gap - cfg.params.s0
+        net = gap - (cfg.params.s0 if min_gap is None else min_gap[idx])
         acc = np.where(m == Model.ACC, acc_accel(net, v, dv, T, cfg.params.acc),
                        cacc_accel(net, v, dv, T, cfg.params.cacc))
     clipped = np.clip(acc, -cfg.decel_max, cfg.accel_max)
@@ -228,22 +213,48 @@ def _same(a: list[str], b: list[str]) -> bool:
     return a is b or a == b
 
 
+class Fleet:
+    """The vehicles in the simulation, kept from SUMO's bulk departed / arrived id lists."""
+
+    def __init__(self, ids: list[str] | None = None) -> None:
+        self.ids: list[str] = list(ids or [])
+        self.n_seen = len(self.ids)
+        self.first: str | None = self.ids[0] if self.ids else None
+
+    def update(self, departed: tuple[str, ...], arrived: tuple[str, ...]) -> bool:
+        """Apply one step's lists; True if the set changed (``ids`` is then a new list)."""
+        if not departed and not arrived:
+            return False
+        ids = self.ids
+        if arrived:
+            gone = set(arrived)
+            ids = [v for v in ids if v not in gone]
+        if departed:
+            if self.first is None:
+                self.first = departed[0]
+            ids = ids + list(departed)
+            self.n_seen += len(departed)
+        self.ids = ids
+        return True
+
+
 class PlatoonController:
     """Stateful shell around the pure logic.  Call ``step(t)`` after every simulation step
     (or wrap it with ``adapter.ListenerAdapter``); ``update(t, state)`` when the caller
     already read the vehicle state this step (the run loop does, to read it only once).
 
     Per-vehicle state is a struct of arrays aligned with the road order of the last control
-    round (re-permuted in the rare case the order changes).  A round whose inputs are the same
+    round (re-permuted when vehicles enter or leave).  A round whose inputs are the same
     as the last one's (same topology, same range checks) is skipped: the policy is a
     deterministic function of the observations, so it would decide the same.
     """
 
     def __init__(self, adapter: SumoAdapter, policy: Policy, cfg: ControllerConfig,
-                 leader: LeaderProfile | None = None) -> None:
+                 leader: LeaderProfile | None = None, *, catalog: Catalog) -> None:
         self.adapter = adapter
         self.policy = policy
         self.cfg = cfg
+        self.catalog = catalog
         self.leader_profile = leader
         self.topo_cfg = TopologyConfig(scheme=getattr(policy, "scheme", "ps2"), l_max=cfg.l_max,
                                        comm_range_m=cfg.comm_range_m, bridging=cfg.bridging)
@@ -252,9 +263,15 @@ class PlatoonController:
         self._cacheable = bool(getattr(policy, "deterministic", True))
         self._paper = cfg.dynamics == Dynamics.PAPER
         self._ctrl_ms = round(cfg.control_interval_s * 1000)
-        self._type_of: dict[str, int] = {}
+        #: vehicle -> (type code, its own vType, length, minGap, tau of its own vType)
+        self._info: dict[str, tuple[int, str, float, float, float]] = {}
         self._ids: list[str] = []
+        self._fleet: Fleet | None = None  # step(): the vehicles, from departed/arrived lists
         self.types = np.zeros(0, dtype=np.int8)
+        self.length = np.zeros(0)
+        self.min_gap = np.zeros(0)
+        self._base: list[str] = []
+        self._tau0 = np.zeros(0)
         self._pattern = np.zeros(0, dtype=np.int8)
         self._tau = np.zeros(0)
         self._target = np.zeros(0)
@@ -266,6 +283,7 @@ class PlatoonController:
         self._in_range: NDArray[np.bool_] | None = None
         self._stable = False
         self._paper_cache: tuple[NDArray, NDArray, list[str]] | None = None
+        #: the disturbance vehicle: never commanded (set by the run loop; None = none)
         self.leader_id: str | None = None
         self.topology: Topology | None = None
         self.n_commands = 0
@@ -280,26 +298,33 @@ class PlatoonController:
 
             self.faults = FaultMonitor(cfg.faults, cfg.control_interval_s, cfg.dynamics.value)
 
-    # -- per vehicle type, read once
-    def _types_for(self, ids: list[str]) -> NDArray[np.int8]:
-        out = np.empty(len(ids), dtype=np.int8)
-        for k, vid in enumerate(ids):
-            code = self._type_of.get(vid)
-            if code is None:
-                name = self.adapter.vehicle_param(vid, TYPE_PARAM)
-                try:
-                    code = int(VehicleType[name.upper()])
-                except KeyError:
-                    raise ScenarioError(
-                        f"vehicle {vid!r}: parameter {TYPE_PARAM!r} must be one of CAV, CHV, AV, "
-                        f"HV, got {name!r} (write scenarios with tools/make_scenario.py)"
-                    ) from None
-                self._type_of[vid] = code
-            out[k] = code
-        return out
+    # -- per vehicle, resolved once when it first appears
+    def _vehicle(self, vid: str) -> tuple[int, str, float, float, float]:
+        info = self._info.get(vid)
+        if info is None:
+            a = self.adapter
+            vt = a.type_id(vid)
+            own = a.vehicle_param(vid, TYPE_PARAM) if self.catalog.vehicle_params else ""
+            code = self.catalog.type_of(vid, vt, own)
+            if not own:  # FCD and replay read the type from the param
+                a.set_parameter(vid, TYPE_PARAM, TYPE_NAMES[code])
+            length, min_gap, tau = self.catalog.geometry(vt)
+            info = (code, vt, length, min_gap, tau)
+            self._info[vid] = info
+        return info
+
+    def length_of(self, vid: str) -> float:
+        """Length of a vehicle's own vType [m]."""
+        return self._vehicle(vid)[2]
+
+    def set_leader(self, vid: str) -> None:
+        """Exempt ``vid`` (the disturbance vehicle) from all commands."""
+        self.leader_id = vid
+        self.adapter.set_parameter(vid, "pattern", "leader")
+        self.topology = None  # re-plan with it exempt
 
     def _reorder(self, ids: list[str]) -> None:
-        """New road order (first call, arrivals, overlap after a collision): permute state."""
+        """New road order (vehicles entered or left, overlap after a collision): permute."""
         old = {v: k for k, v in enumerate(self._ids)}
         src = np.array([old.get(v, -1) for v in ids], dtype=np.int64)
         have = src >= 0
@@ -309,14 +334,25 @@ class PlatoonController:
             out[have] = arr[src[have]]
             return out
 
+        # platoon ids are road indices: map the old indices to the new ones (-3 = gone)
+        new_of_old = np.full(len(self._ids) + 1, -3, dtype=np.int64)
+        new_of_old[src[have]] = np.flatnonzero(have)
+        pid = perm(self._pid, -2)  # -2: never told, so the first round sets the param
+        ok = pid >= 0
+        pid[ok] = new_of_old[pid[ok]]
+        self._pid = pid
         self._pattern = perm(self._pattern, NO_PATTERN)
         self._tau = perm(self._tau, 0.0)
         self._target = perm(self._target, 0.0)
-        self._pid = perm(self._pid, -2)  # -2: never told, so the first round sets the param
         self._z = perm(self._z, -1)
         self._is_paper = perm(self._is_paper, False)
         self._ids = ids  # the caller's list: an identity check is enough while it is reused
-        self.types = self._types_for(self._ids)
+        info = [self._vehicle(v) for v in ids]
+        self.types = np.array([i[0] for i in info], dtype=np.int8)
+        self._base = [i[1] for i in info]
+        self.length = np.array([i[2] for i in info], dtype=np.float64)
+        self.min_gap = np.array([i[3] for i in info], dtype=np.float64)
+        self._tau0 = np.array([i[4] for i in info], dtype=np.float64)
         pos_idx = np.arange(len(ids))
         is_c = IS_CONNECTED[self.types]
         last_c = np.maximum.accumulate(np.where(is_c, pos_idx, -1))
@@ -329,8 +365,14 @@ class PlatoonController:
         self._paper_cache = None
 
     def step(self, t: float) -> None:
-        ids = list(self.adapter.vehicle_ids())
-        state = self.adapter.read_state(ids, with_accel=False)
+        """Plugin use (``ListenerAdapter``): read the state and run ``update``."""
+        a = self.adapter
+        if self._fleet is None:
+            self._fleet = Fleet(list(a.vehicle_ids()))
+        else:
+            self._fleet.update(a.departed_ids(), a.arrived_ids())
+        state = a.read_state(self._fleet.ids, with_accel=False)
+        self._fleet.ids = state.ids
         self.update(t, state)
 
     def needs_state(self, t_ms: int) -> bool:
@@ -340,10 +382,9 @@ class PlatoonController:
     def update(self, t: float, state: VehicleState, dt: float | None = None) -> None:
         ids = state.ids
         if not ids:
+            if self._ids:
+                self._reorder(ids)
             return
-        if self.leader_id is None:
-            self.leader_id = ids[0]
-            self.adapter.set_parameter(self.leader_id, "pattern", "leader")
         if self.topology is None or round(t * 1000) % self._ctrl_ms == 0 or not _same(ids, self._ids):
             self._control(state)
         if self._paper:
@@ -384,8 +425,10 @@ class PlatoonController:
 
     def _apply(self, ids: list[str], topo: Topology) -> None:
         a = self.adapter
-        lead = np.array([v == self.leader_id for v in ids]) if ids[0] != self.leader_id \
-            else np.arange(len(ids)) == 0
+        lead = np.zeros(len(ids), dtype=bool)
+        if self.leader_id is not None:
+            lead = np.array([v == self.leader_id for v in ids]) if ids[0] != self.leader_id \
+                else np.arange(len(ids)) == 0
         pid = topo.platoon_id
         for k in np.flatnonzero((pid != self._pid) & ~lead).tolist():
             a.set_parameter(ids[k], "platoon", ids[pid[k]] if pid[k] >= 0 else "")
@@ -402,18 +445,24 @@ class PlatoonController:
             vid = ids[k]
             pat = int(new[k])
             old = int(self._pattern[k])
+            self._pattern[k] = pat
+            if not IS_CONNECTED[self.types[k]]:  # AV, HV: the user's vType, untouched
+                a.set_parameter(vid, "pattern", PATTERN_NAMES[pat])
+                self._tau[k] = self._target[k] = float(self._headways[pat])  # paper law's T
+                if self._paper and PATTERN_MODEL[pat] != Model.IDM and not self._is_paper[k]:
+                    self._is_paper[k] = True  # paper dynamics: the Appendix B ACC law
+                    a.set_speed_mode(vid, PAPER_SPEED_MODE)
+                continue
             self.n_commands += 1
             target = float(self._headways[pat])
-            # first command: the scenario inserted the vehicle loose (no platoons), so its
-            # first pattern can only keep or tighten the headway - nothing to ramp
-            cur = target if old == NO_PATTERN else float(self._tau[k])
-            a.set_type(vid, vtype_id(int(self.types[k]), pat))
+            # first command: ramp up from the headway of the vehicle's own vType
+            cur = float(self._tau0[k]) if old == NO_PATTERN else float(self._tau[k])
+            a.set_type(vid, derived_id(self._base[k], pat))
             a.set_parameter(vid, "pattern", PATTERN_NAMES[pat])
             if ramp and target > cur + 1e-9:
                 a.set_tau(vid, cur)
             else:
                 cur = target
-            self._pattern[k] = pat
             self._tau[k] = cur
             self._target[k] = target
             if PATTERN_MODEL[pat] == Model.CACC:
@@ -438,7 +487,7 @@ class PlatoonController:
             pat = int(self._pattern[k])
             if new >= self._target[k] - 1e-12:
                 # back on the clean pattern vType (drops the private copy setTau made)
-                a.set_type(vid, vtype_id(int(self.types[k]), pat))
+                a.set_type(vid, derived_id(self._base[k], pat))
             else:
                 a.set_tau(vid, new)
             if PATTERN_MODEL[pat] == Model.CACC:
@@ -463,10 +512,10 @@ class PlatoonController:
             return
         if self.faults is not None and self.faults.perturbs_dynamics:
             gap_err, lead = self.faults.paper_inputs(state.speed, model)
-            v_next, _acc, n_clip = paper_speeds(model, state.pos, state.speed, self._tau, dt,
-                                                self.cfg, idx, gap_err, lead)
         else:
-            v_next, _acc, n_clip = paper_speeds(model, state.pos, state.speed, self._tau, dt,
-                                                self.cfg, idx)
+            gap_err, lead = None, None
+        v_next, _acc, n_clip = paper_speeds(model, state.pos, state.speed, self._tau, dt,
+                                            self.cfg, idx, gap_err, lead, self.length,
+                                            self.min_gap)
         self.n_clipped += n_clip
         self.adapter.set_speeds(pids, v_next)

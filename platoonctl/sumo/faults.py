@@ -1,6 +1,6 @@
 """Faults in a SUMO run: per-interval fault draws for the controller, and the summary counters.
 
-``FaultMonitor.round`` replaces ``controller.decide`` when a run has a ``FaultConfig``:
+``FaultMonitor.round`` replaces ``decision.decide`` when a run has a ``FaultConfig``:
 
 - no faults (``FaultConfig()``): exactly ``decide``'s call (no random draws, bit for bit the
   fault-free result), plus counting the time C vehicles spend demoted;
@@ -38,9 +38,9 @@ from platoonctl.core.faults import (
     noisy_spacing,
     observable_mask,
 )
-from platoonctl.core.observation import build_observations
 from platoonctl.core.topology import Topology, TopologyConfig, build_topology
 from platoonctl.core.types import IS_CONNECTED, Model, Pattern
+from platoonctl.sumo.decision import decide, observe
 
 #: demoted pattern of each vehicle type (SPEC §4: CAV -> A (ACC), CHV -> H); -2 = none (no
 #: pattern, NO_PATTERN = -1 included, ever equals it)
@@ -94,8 +94,6 @@ class FaultMonitor:
     def round(self, types: NDArray[np.int8], prev: Topology, policy,
               topo_cfg: TopologyConfig, spacing_m: NDArray[np.float64],
               speed: NDArray[np.float64] | None = None) -> Topology:
-        from platoonctl.sumo.controller import decide
-
         self.counts["rounds"] += 1
         if self.proc is None:
             topo = decide(types, prev, policy, topo_cfg, spacing_m)
@@ -104,7 +102,7 @@ class FaultMonitor:
         n = len(types)
         draw = self.proc.draw((1, n))
         t2 = types[None]
-        obs = self.proc.observe(build_observations(types, prev.z, prev.headway_s))
+        obs = self.proc.observe(observe(types, prev))
         ob = draw.observable(t2)
         rec = _Recording(policy)
         topo = decide(types, prev, rec, topo_cfg, noisy_spacing(spacing_m, draw.spacing_err_m),

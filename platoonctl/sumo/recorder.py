@@ -3,17 +3,24 @@
 Files (in the run directory):
 - ``timeseries.parquet`` + ``timeseries.csv``: one row per sample, columns ``TS_COLUMNS``;
 - ``speeds.parquet`` / ``positions.parquet``: wide tables, ``t`` then one float32 column per
-  vehicle id (road order at the first sample, front first) - speed [m/s] / lane position [m],
-  for time-space and velocity-response plots.
+  vehicle id (in order of first appearance; vehicles present at the first sample in road order,
+  front first) - speed [m/s] / position along the road [m], NaN while a vehicle is not in the
+  simulation; for time-space and velocity-response plots.
+
+The vehicle set may change between samples (departures, arrivals): every per-sample aggregate
+is over the vehicles present in that sample; a sample without vehicles has n_veh = 0 and NaN
+aggregates (no metric is computed from an empty sample).
 
 Hot path: ``sample()`` only copies the state into preallocated (chunk, vehicles) buffers; the
 metrics (TTCI, speed SD, VT-Micro, ...) are computed for a whole chunk at once in ``flush()``,
 vectorised over samples and vehicles.  Each chunk is appended as a parquet row group and CSV
-rows; ``close()`` flushes the partial chunk and closes the parquet footers (also on Ctrl-C).
+rows; the wide tables are written by ``close()`` (their columns, all vehicles ever seen, are
+known only then), which also closes the parquet footers (also on Ctrl-C).
 """
 
 from __future__ import annotations
 
+from collections.abc import Callable
 from functools import lru_cache
 from pathlib import Path
 
@@ -65,9 +72,10 @@ _CHUNK_VALUES = 1_000_000
 
 
 def chunk_metrics(t: NDArray, P: NDArray, V: NDArray, A: NDArray, topo_stats: NDArray,
-                  v_ref: float, length_m: float) -> NDArray[np.float64]:
+                  v_ref: float, length_m: float | NDArray) -> NDArray[np.float64]:
     """(m,) times and (m, n) positions/speeds/accelerations (NaN = vehicle absent) ->
-    (m, len(TS_COLUMNS)) rows.  Columns need not be in road order; each row is sorted."""
+    (m, len(TS_COLUMNS)) rows.  Columns need not be in road order; each row is sorted.
+    length_m: vehicle length [m], one value or one per column (the gap uses the leader's)."""
     m, n = P.shape
     out = np.full((m, len(TS_COLUMNS)), np.nan)
     out[:, _COL["t"]] = t
@@ -77,12 +85,14 @@ def chunk_metrics(t: NDArray, P: NDArray, V: NDArray, A: NDArray, topo_stats: ND
         return out
     present = ~np.isnan(P)
     sorted_rows = present.all() and (n < 2 or bool((P[:, :-1] >= P[:, 1:]).all()))
-    if not sorted_rows:  # rare: a vehicle missing or an overlap after a collision
+    L = np.broadcast_to(np.asarray(length_m, dtype=np.float64), (n,))
+    if not sorted_rows:  # a vehicle missing (demand over time) or an overlap after a collision
         order = np.argsort(-np.where(present, P, -np.inf), axis=1, kind="stable")
         P, V, A = (np.take_along_axis(x, order, axis=1) for x in (P, V, A))
         present = np.take_along_axis(present, order, axis=1)
+        L = L[order]
     if present.all():  # the usual case: no masking needed
-        _fill_dense(out, P, V, A, v_ref, length_m)
+        _fill_dense(out, P, V, A, v_ref, length_m if np.ndim(length_m) == 0 else L)
         return out
     cnt = present.sum(axis=1)
     out[:, _COL["n_veh"]] = cnt
@@ -100,7 +110,8 @@ def chunk_metrics(t: NDArray, P: NDArray, V: NDArray, A: NDArray, topo_stats: ND
         out[:, _COL["ttci_mean"]] = tt.sum(axis=1) / cnt
         out[:, _COL["ttci_max"]] = tt.max(axis=1)
         if n > 1:
-            gaps = P[:, :-1] - P[:, 1:] - length_m
+            lead_len = L[..., :-1]
+            gaps = P[:, :-1] - P[:, 1:] - lead_len
             ok = present[:, :-1] & present[:, 1:]
             g = np.where(ok, gaps, np.inf).min(axis=1)
             out[:, _COL["gap_min"]] = np.where(np.isfinite(g), g, np.nan)
@@ -108,11 +119,14 @@ def chunk_metrics(t: NDArray, P: NDArray, V: NDArray, A: NDArray, topo_stats: ND
             tot = np.where(present, rates[key], 0.0).sum(axis=1)
             out[:, _COL[key + "_total"]] = tot
             out[:, _COL[key + "_mean"]] = tot / cnt
+    empty = cnt == 0
+    if empty.any():  # no vehicle: no aggregate (n_veh = 0, platoon stats 0)
+        out[np.ix_(empty, range(_COL["leader_speed"], _COL["n_platoons"]))] = np.nan
     return out
 
 
 def _fill_dense(out: NDArray, P: NDArray, V: NDArray, A: NDArray, v_ref: float,
-                length_m: float) -> None:
+                length_m: float | NDArray) -> None:
     """chunk_metrics for rows with every vehicle present and in road order."""
     m, n = P.shape
     out[:, _COL["n_veh"]] = n
@@ -137,7 +151,10 @@ def _fill_dense(out: NDArray, P: NDArray, V: NDArray, A: NDArray, v_ref: float,
     out[:, _COL["ttci_mean"]] = tt.mean(axis=1)
     out[:, _COL["ttci_max"]] = tt.max(axis=1)
     if n > 1:
-        out[:, _COL["gap_min"]] = (P[:, :-1] - P[:, 1:]).min(axis=1) - length_m
+        if np.ndim(length_m) == 0:
+            out[:, _COL["gap_min"]] = (P[:, :-1] - P[:, 1:]).min(axis=1) - length_m
+        else:  # per row: the leader's length
+            out[:, _COL["gap_min"]] = (P[:, :-1] - P[:, 1:] - length_m[..., :-1]).min(axis=1)
     for k, key in enumerate(("fuel_mL_s", "co2_mg_s", "nox_mg_s")):
         out[:, _COL[key + "_total"]] = tot[:, k]
         out[:, _COL[key + "_mean"]] = tot[:, k] / n
@@ -145,66 +162,91 @@ def _fill_dense(out: NDArray, P: NDArray, V: NDArray, A: NDArray, v_ref: float,
 
 class Recorder:
     def __init__(self, out_dir: Path, v_ref: float, length_m: float, chunk: int = 2000,
-                 write_wide: bool = True) -> None:
+                 write_wide: bool = True,
+                 length_of: Callable[[str], float] | None = None) -> None:
         self.out_dir = Path(out_dir)
         self.v_ref = v_ref
         self.length_m = length_m
+        self.length_of = length_of  # vehicle -> length [m]; None = length_m for all
         self.chunk = max(1, int(chunk))
+        self._chunk_fixed = False
         self.write_wide = write_wide
         self._n = 0
         self._chunks: list[NDArray[np.float64]] = []
-        self._ids: list[str] | None = None
-        self._ids_ref: list[str] | None = None
+        # chunk-local columns: the vehicles seen in the current chunk
+        self._col_ids: list[str] = []
         self._col_of: dict[str, int] = {}
+        self._col_len: list[float] = []
+        self._ids_ref: list[str] | None = None  # the caller reuses this list while it holds
+        self._cols = np.zeros(0, dtype=np.int64)
+        self._direct = False  # _cols is 0..n-1 over all chunk columns: plain row copies
         self._t = np.empty(self.chunk)
         self._topo = np.zeros((self.chunk, 3))
         self._P = self._V = self._A = np.empty((self.chunk, 0))
         self._writers: dict[str, object] = {}
         self._csv_started = False
-        self.first_pos: NDArray[np.float64] | None = None
-        self.last_pos: NDArray[np.float64] | None = None
-        #: buffer row holding the latest positions (-1: last_pos is current); resolved lazily,
-        #: so the per-sample path does not build a row view every time
-        self._last_row = -1
+        self._wide: list[tuple[NDArray, list[str], NDArray, NDArray]] = []
+        self._seen: dict[str, int] = {}  # every vehicle ever sampled -> wide column
+        self.first_pos: dict[str, float] = {}
+        self.last_pos: dict[str, float] = {}
         self.closed = False
         self._topo_key: Topology | None = None
         self._topo_stats = np.zeros(3)  # (n_platoons, mean size, max size) of _topo_key
 
     @property
     def vehicle_ids(self) -> list[str]:
-        return list(self._ids or [])
+        """Every vehicle sampled so far, in order of first appearance."""
+        return list(self._seen)
+
+    def _length(self, vid: str) -> float:
+        return self.length_m if self.length_of is None else float(self.length_of(vid))
+
+    def _map(self, ids: list[str]) -> None:
+        """Chunk-local columns for a new id list (new vehicles get new columns)."""
+        col_of = self._col_of
+        nc_old = len(self._col_ids)
+        for v in ids:
+            if v not in col_of:
+                col_of[v] = len(self._col_ids)
+                self._col_ids.append(v)
+                self._col_len.append(self._length(v))
+        nc = len(self._col_ids)
+        if not self._chunk_fixed:  # the first sample fixes the chunk length for the fleet
+            self._chunk_fixed = True
+            self.chunk = max(1, min(self.chunk, max(64, _CHUNK_VALUES // max(nc, 1))))
+            self._t = np.empty(self.chunk)
+            self._topo = np.zeros((self.chunk, 3))
+        if self._P.shape[1] < nc:
+            cap = nc if self._P.shape[1] == 0 else max(nc, 2 * self._P.shape[1])
+            for name in ("_P", "_V", "_A"):
+                old = getattr(self, name)
+                new = np.full((self.chunk, cap), np.nan)
+                new[: self._n, : old.shape[1]] = old[: self._n]
+                setattr(self, name, new)
+        elif self._n and nc > nc_old:  # new columns of a partly filled chunk: absent so far
+            for arr in (self._P, self._V, self._A):
+                arr[: self._n, nc_old:nc] = np.nan
+        self._cols = np.fromiter((col_of[v] for v in ids), dtype=np.int64, count=len(ids))
+        self._direct = len(ids) == nc and bool((self._cols == np.arange(nc)).all())
+        self._ids_ref = ids
 
     def sample(self, t: float, ids: list[str], pos: NDArray, speed: NDArray, accel: NDArray,
                topo: Topology | None) -> None:
         """Store one sample (cheap: row copies); metrics are computed per chunk."""
-        if self._ids is None:
-            self._ids = list(ids)
-            self._ids_ref = ids  # the caller reuses this list while the order holds
-            self._col_of = {v: k for k, v in enumerate(ids)}
-            nv = len(ids)
-            self.chunk = max(1, min(self.chunk, max(64, _CHUNK_VALUES // max(nv, 1))))
-            self._t = np.empty(self.chunk)
-            self._topo = np.zeros((self.chunk, 3))
-            self._P, self._V, self._A = (np.empty((self.chunk, nv)) for _ in range(3))
-            self.first_pos = np.asarray(pos, dtype=np.float64).copy()
-            self.last_pos = self.first_pos.copy()
+        if ids is not self._ids_ref:
+            self._map(ids)
         k = self._n
         self._t[k] = t
-        if ids is self._ids_ref or ids == self._ids:
-            self._P[k] = pos
-            self._V[k] = speed
-            self._A[k] = accel
-            self._last_row = k
+        if self._direct:
+            n = len(ids)
+            self._P[k, :n] = pos
+            self._V[k, :n] = speed
+            self._A[k, :n] = accel
         else:
-            self._sync_last()
-            cols = np.array([self._col_of.get(v, -1) for v in ids], dtype=np.int64)
-            ok = cols >= 0
+            cols = self._cols
             for buf, val in ((self._P, pos), (self._V, speed), (self._A, accel)):
                 buf[k] = np.nan
-                buf[k, cols[ok]] = np.asarray(val)[ok]
-            last = self.last_pos.copy()
-            last[cols[ok]] = np.asarray(pos)[ok]
-            self.last_pos = last
+                buf[k, cols] = val
         if topo is not None and len(topo.z) == len(ids):
             if topo is not self._topo_key:
                 leaders = topo.z == 1
@@ -220,11 +262,6 @@ class Recorder:
         if self._n == self.chunk:
             self.flush()
 
-    def _sync_last(self) -> None:
-        if self._last_row >= 0:
-            self.last_pos = self._P[self._last_row].copy()
-            self._last_row = -1
-
     # -- output
     def flush(self) -> None:
         if self._n == 0:
@@ -232,10 +269,11 @@ class Recorder:
         import pyarrow as pa
         import pyarrow.csv as pcsv
 
-        m = self._n
-        self._sync_last()  # before the buffer is reused
-        block = chunk_metrics(self._t[:m], self._P[:m], self._V[:m], self._A[:m],
-                              self._topo[:m], self.v_ref, self.length_m)
+        m, nc = self._n, len(self._col_ids)
+        P, V, A = self._P[:m, :nc], self._V[:m, :nc], self._A[:m, :nc]
+        lengths = (self.length_m if self.length_of is None
+                   else np.asarray(self._col_len, dtype=np.float64))
+        block = chunk_metrics(self._t[:m], P, V, A, self._topo[:m], self.v_ref, lengths)
         self._chunks.append(block)
         # Table.from_arrays on contiguous columns: pa.table(dict) is ~100x slower here
         cols = np.ascontiguousarray(block.T)
@@ -246,14 +284,51 @@ class Recorder:
                 f.write((",".join(TS_COLUMNS) + "\n").encode())
                 self._csv_started = True
             pcsv.write_csv(table, f, pcsv.WriteOptions(include_header=False))
-        if self.write_wide and self._ids is not None:
-            t = pa.array(self._t[:m].copy())
-            names = ["t", *self._ids]
-            for name, arr in (("speeds", self._V), ("positions", self._P)):
-                wide = np.ascontiguousarray(arr[:m].T, dtype=np.float32)
-                self._write(name, pa.Table.from_arrays([t, *(pa.array(c) for c in wide)],
-                                                       names=names))
+        self._track(P)
+        if self.write_wide:
+            self._wide.append((self._t[:m].copy(), list(self._col_ids),
+                               V.astype(np.float32), P.astype(np.float32)))
         self._n = 0
+        # the next chunk starts with the vehicles of the last sample
+        ids = self._ids_ref or []
+        self._col_ids, self._col_of, self._col_len = [], {}, []
+        self._ids_ref = None
+        if ids:
+            self._map(ids)
+
+    def _track(self, P: NDArray) -> None:
+        """First and last sampled position of every vehicle of the chunk (vehicle-km)."""
+        has = ~np.isnan(P)
+        m = P.shape[0]
+        cols = np.arange(P.shape[1])
+        first = P[has.argmax(axis=0), cols]
+        last = P[m - 1 - has[::-1].argmax(axis=0), cols]
+        for c, vid in enumerate(self._col_ids):
+            if not has[:, c].any():
+                continue
+            if vid not in self._seen:
+                self._seen[vid] = len(self._seen)
+                self.first_pos[vid] = float(first[c])
+            self.last_pos[vid] = float(last[c])
+
+    def _write_wide(self) -> None:
+        import pyarrow as pa
+
+        names = ["t", *self._seen]
+        n = len(self._seen)
+        for t, ids, V, P in self._wide:
+            cols = np.fromiter((self._seen[v] for v in ids), dtype=np.int64, count=len(ids))
+            direct = len(ids) == n and bool((cols == np.arange(n)).all())
+            ta = pa.array(t)
+            for name, arr in (("speeds", V), ("positions", P)):
+                if direct:
+                    wide = np.ascontiguousarray(arr.T)
+                else:
+                    wide = np.full((n, arr.shape[0]), np.nan, dtype=np.float32)
+                    wide[cols] = arr.T
+                self._write(name, pa.Table.from_arrays([ta, *(pa.array(c) for c in wide)],
+                                                       names=names))
+        self._wide.clear()
 
     def _write(self, name: str, table) -> None:
         import pyarrow.parquet as pq
@@ -279,6 +354,8 @@ class Recorder:
             return
         try:
             self.flush()
+            if self.write_wide and self._seen:
+                self._write_wide()
         finally:
             for w in self._writers.values():
                 w.close()
@@ -291,10 +368,8 @@ class Recorder:
         return np.concatenate(self._chunks)
 
     def vehicle_km(self) -> float:
-        self._sync_last()
-        if self.first_pos is None:
-            return 0.0
-        return float(np.nansum(self.last_pos - self.first_pos) / 1000.0)
+        """Distance driven between each vehicle's first and last sample, summed [km]."""
+        return float(sum(self.last_pos[v] - self.first_pos[v] for v in self.first_pos) / 1000.0)
 
 
 def column(ts: NDArray[np.float64], name: str) -> NDArray[np.float64]:

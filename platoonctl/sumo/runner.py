@@ -1,9 +1,15 @@
 """``platoonctl run``: one co-simulation, from a scenario to a run directory.
 
+Phases of ``run`` (each one function): ``plan_run`` reads and checks everything (scenario,
+types, policy, disturbance, times; nothing written) -> ``make_run_dir`` chooses/creates the run
+directory -> ``write_inputs`` writes the derived pattern vTypes and config.json and lets SUMO
+check the scenario with them -> ``simulate`` (the loop) -> ``record_error`` / ``finish``
+(summary.json).
+
 Run directory: config.json (resolved RunConfig + scenario facts), summary.json, timeseries
-.parquet/.csv, speeds.parquet, positions.parquet, fcd.xml (SUMO's FCD with vehicle params
-platoonctl.type/pattern/platoon/z), collisions.xml, sumo.log (SUMO's messages, warnings
-included), sumo.stderr.
+.parquet/.csv, speeds.parquet, positions.parquet, platoonctl.vtypes.add.xml (the derived
+pattern vTypes), fcd.xml (SUMO's FCD with vehicle params platoonctl.type/pattern/platoon/z),
+collisions.xml, sumo.log (SUMO's messages, warnings included), sumo.stderr.
 
 summary.json is a pure function of the inputs (no wall-clock, no absolute paths), so the same
 seed gives an identical file.
@@ -26,17 +32,33 @@ import numpy as np
 from platoonctl.core.faults import FaultConfig
 from platoonctl.core.models import ModelParams
 from platoonctl.core.topology import Bridging
+from platoonctl.core.types import VehicleType
 from platoonctl.errors import PlatoonctlError, ScenarioError
 from platoonctl.policy.base import Policy, resolve_policy
 from platoonctl.sumo.controller import (
     FCD_PARAMS,
     ControllerConfig,
     Dynamics,
+    Fleet,
     LeaderProfile,
     PlatoonController,
 )
+from platoonctl.sumo.inputs import Scenario, read_scenario, vehicle_ids_known
+from platoonctl.sumo.plugin import VTYPES_FILE
 from platoonctl.sumo.recorder import Recorder, column
-from platoonctl.sumo.scenario import REQUIRED_VTYPES
+from platoonctl.sumo.vtypes import (
+    UNMAPPED_CHOICES,
+    Catalog,
+    TypeMap,
+    derived_vtypes_xml,
+    resolve_types,
+)
+
+#: SUMO's default --seed (used when neither the option nor the cfg sets one)
+SUMO_DEFAULT_SEED = 23423
+#: the paper's models, which the analytic capacity and G_h assume, per type
+PAPER_MODEL = {VehicleType.HV: "IDM", VehicleType.CHV: "IDM", VehicleType.AV: "ACC",
+               VehicleType.CAV: "ACC"}
 
 
 def _default_scenario() -> Path:
@@ -86,6 +108,12 @@ class RunConfig:
     write_wide: bool = True
     # V2V/sensing faults; default none (FaultConfig()); None = no fault machinery at all
     faults: FaultConfig | None = field(default_factory=FaultConfig)
+    # vType -> platoonctl type: 'car*=HV,cav=CAV' or '@file.toml|json' ("" = params only)
+    type_map: str = ""
+    unmapped: str = "error"  # type of vehicles nothing maps: error, HV or AV
+    # disturbance vehicle: an id, "first" (first vehicle inserted) or "none";
+    # None = the scenario.json suggestion (shipped scenarios: their leader), else none
+    disturbance_vehicle: str | None = None
 
     def __post_init__(self) -> None:
         object.__setattr__(self, "scenario", Path(self.scenario))
@@ -117,6 +145,13 @@ class RunConfig:
             raise ValueError(f"l_max: must be >= 2, got {self.l_max!r}")
         if self.chunk_samples < 1:
             raise ValueError(f"chunk_samples: must be >= 1, got {self.chunk_samples!r}")
+        if self.unmapped not in UNMAPPED_CHOICES:
+            raise ValueError(f"unmapped: must be one of {', '.join(UNMAPPED_CHOICES)}, got "
+                             f"{self.unmapped!r}")
+        for k in ("disturbance_start_s", "end_s"):
+            v = getattr(self, k)
+            if v is not None and v > 1e7:
+                raise ValueError(f"{k.removesuffix('_s')}: {v!r} s is beyond any simulation")
 
     def to_json(self) -> dict:
         d = asdict(self)
@@ -192,36 +227,20 @@ def _peaks(ts: np.ndarray, mask: np.ndarray) -> dict[str, float | None]:
     return out
 
 
-def build_summary(cfg: RunConfig, rec: Recorder, profile: LeaderProfile, dt_sample: float,
-                  complete: bool, t_end: float, out: Path, ctrl: PlatoonController | None,
-                  error: str | None, scenario_label: str) -> dict:
-    ts = rec.timeseries()
-    t = column(ts, "t")
-    after = t >= profile.start_s
-    ebs = parse_emergency_brakings(out / "sumo.log")
-    colls = parse_collisions(out / "collisions.xml")
-    fuel_mL = float(np.nansum(column(ts, "fuel_mL_s_total")) * dt_sample)
-    vkm = rec.vehicle_km()
-    means = {k: (float(np.nanmean(column(ts, k))) if len(ts) else None)
-             for k in ("ttci_mean", "speed_sd", "fuel_mL_s_mean", "co2_mg_s_mean",
-                       "nox_mg_s_mean", "n_platoons", "platoon_mean_size")}
+def _disturbance_part(cfg: RunConfig, dist: DisturbanceRun | None, ts: np.ndarray,
+                      t: np.ndarray) -> dict:
+    if dist is None or dist.profile is None:
+        why = ("none configured" if dist is None else
+               f"vehicle {dist.vehicle!r} did not drive it")
+        return {"disturbance": {"ran": False, "note": why}, "recovery": None,
+                "peaks_after_disturbance": None}
+    profile = dist.profile
     pre = t < profile.start_s
-    eb_veh: dict[str, int] = {}
-    for vid, _d, _t in ebs:
-        eb_veh[vid] = eb_veh.get(vid, 0) + 1
     return {
-        "summary_version": SUMMARY_VERSION,
-        "complete": complete,
-        "error": error,
-        "scenario": scenario_label,
-        "policy": cfg.policy if "/" not in cfg.policy else Path(cfg.policy).name,
-        "dynamics": cfg.dynamics.value,
-        "simulated_until_s": round(t_end, 6),
-        "n_samples": len(ts),
-        "sample_interval_s": dt_sample,
-        "n_vehicles": len(rec.vehicle_ids),
-        "disturbance": {"start_s": profile.start_s, "decel_mps2": profile.decel,
-                        "duration_s": profile.duration_s, "leader_back_s": profile.end_s},
+        "disturbance": {"ran": True, "vehicle": dist.vehicle_id, "start_s": profile.start_s,
+                        "speed_at_start_mps": profile.v_ref, "decel_mps2": profile.decel,
+                        "duration_s": profile.duration_s, "leader_back_s": profile.end_s,
+                        "source": dist.source},
         "recovery": {
             "definition": f"all vehicles within {cfg.recovery.tol_mps} m/s of v_ref="
                           f"{cfg.v_ref} m/s for {cfg.recovery.hold_s} s, measured from the "
@@ -231,11 +250,71 @@ def build_summary(cfg: RunConfig, rec: Recorder, profile: LeaderProfile, dt_samp
             "dev_max_before_disturbance_mps": (float(column(ts, "dev_max")[pre][-1])
                                                if pre.any() else None),
         },
-        "peaks_after_disturbance": _peaks(ts, after),
+        "peaks_after_disturbance": _peaks(ts, t >= profile.start_s),
+    }
+
+
+def _nan_stat(fn, col: np.ndarray) -> float | None:
+    col = col[~np.isnan(col)]
+    return float(fn(col)) if col.size else None
+
+
+def _peaks(ts: np.ndarray, mask: np.ndarray) -> dict[str, float | None]:
+    keys = ("ttci_mean", "ttci_max", "speed_sd", "fuel_mL_s_mean", "co2_mg_s_mean",
+            "nox_mg_s_mean", "dev_max")
+    mask = mask & (column(ts, "n_veh") > 0)
+    return {k: _nan_stat(np.max, column(ts, k)[mask]) for k in keys}
+
+
+def build_summary(cfg: RunConfig, plan: Plan, rec: Recorder, res: LoopResult, out: Path,
+                  ctrl: PlatoonController | None) -> dict:
+    ts = rec.timeseries()
+    t = column(ts, "t")
+    dt_sample = plan.sample_ms / 1000
+    ebs = parse_emergency_brakings(out / "sumo.log")
+    colls = parse_collisions(out / "collisions.xml")
+    fuel_mL = float(np.nansum(column(ts, "fuel_mL_s_total")) * dt_sample)
+    vkm = rec.vehicle_km()
+    present = column(ts, "n_veh") > 0
+    means = {k: _nan_stat(np.mean, column(ts, k)[present])
+             for k in ("ttci_mean", "speed_sd", "fuel_mL_s_mean", "co2_mg_s_mean",
+                       "nox_mg_s_mean", "n_platoons", "platoon_mean_size")}
+    eb_veh: dict[str, int] = {}
+    for vid, _d, _t in ebs:
+        eb_veh[vid] = eb_veh.get(vid, 0) + 1
+    last = np.flatnonzero(present)
+    n_veh = column(ts, "n_veh")
+    return {
+        "summary_version": SUMMARY_VERSION,
+        "complete": res.complete,
+        "error": res.error,
+        "end_reason": res.end_reason,
+        "scenario": f"{plan.scenario.cfg.parent.name}/{plan.scenario.cfg.name}",
+        "policy": cfg.policy if "/" not in cfg.policy else Path(cfg.policy).name,
+        "dynamics": cfg.dynamics.value,
+        "sumo_seed": plan.sumo_seed,
+        "simulated_until_s": round(res.t_end, 6),
+        "n_samples": len(ts),
+        "sample_interval_s": dt_sample,
+        "n_vehicles": len(rec.vehicle_ids),
+        "vehicles": {
+            "definition": "every aggregate is over the vehicles present in the sample; samples "
+                          "without vehicles have no aggregates and count in no peak or mean",
+            "seen": len(rec.vehicle_ids),
+            "max_present": int(np.nanmax(n_veh)) if len(ts) else 0,
+            "samples_without_vehicles": int(np.count_nonzero(~present)),
+            "last_sample_with_vehicles_s": float(t[last[-1]]) if last.size else None,
+            "network_emptied_s": res.emptied_s,
+        },
+        "types": plan.catalog.summary(),
+        "type_map": plan.type_map.source or None,
+        "unmapped": cfg.unmapped,
+        "warnings": list(plan.warnings),
+        **_disturbance_part(cfg, res.disturbance, ts, t),
         "peaks_whole_run": _peaks(ts, np.ones(len(ts), dtype=bool)),
         "means_whole_run": means,
-        "min_gap_m": float(np.nanmin(column(ts, "gap_min"))) if len(ts) else None,
-        "min_speed_mps": float(np.nanmin(column(ts, "speed_min"))) if len(ts) else None,
+        "min_gap_m": _nan_stat(np.min, column(ts, "gap_min")),
+        "min_speed_mps": _nan_stat(np.min, column(ts, "speed_min")),
         "platoons": {
             "max_size": int(np.nanmax(column(ts, "platoon_max_size"))) if len(ts) else 0,
             "final_count": int(column(ts, "n_platoons")[-1]) if len(ts) else 0,
@@ -275,6 +354,308 @@ def _atomic_json(path: Path, data: dict) -> None:
     os.replace(tmp, path)
 
 
+# ------------------------------------------------------------------------------ phase 1: plan
+
+
+@dataclass(frozen=True)
+class DisturbanceSpec:
+    vehicle: str  # an id or "first"
+    start_s: float
+    source: str  # "option" | "scenario.json"
+
+
+@dataclass(frozen=True)
+class Plan:
+    """Everything resolved before anything is written or SUMO starts."""
+
+    scenario: Scenario
+    policy: Policy
+    catalog: Catalog
+    type_map: TypeMap
+    disturbance: DisturbanceSpec | None
+    params: ModelParams
+    ccfg: ControllerConfig
+    step_ms: int
+    ctrl_ms: int
+    sample_ms: int
+    end_s: float
+    n_steps: int
+    sumo_seed: int
+    warnings: tuple[str, ...]
+
+    @property
+    def policy_name(self) -> str:
+        return getattr(self.policy, "name", "policy")
+
+
+def _disturbance_spec(cfg: RunConfig, sc: Scenario) -> DisturbanceSpec | None:
+    vid, source = cfg.disturbance_vehicle, "option"
+    if vid is None:
+        vid, source = sc.meta.get("disturbance_vehicle"), "scenario.json"
+        if vid is None and "disturbance_start_s" in sc.meta:
+            vid = "first"  # shipped scenarios written before the field existed
+    if vid is None or vid == "none":
+        return None
+    if vid != "first" and not vehicle_ids_known(sc, vid):
+        raise ScenarioError(f"disturbance: vehicle {vid!r} never departs (no <vehicle>/<trip> "
+                            "of that id and no <flow> that makes it)")
+    start = cfg.disturbance_start_s
+    if start is None:
+        start = float(sc.meta.get("disturbance_start_s", 600.0))
+    # validates decel/duration against v_ref now; the run uses the measured speed at start
+    LeaderProfile(cfg.v_ref, start, cfg.disturbance_decel, cfg.disturbance_duration_s)
+    return DisturbanceSpec(vid, start, source)
+
+
+def _model_notes(catalog: Catalog) -> list[str]:
+    """Uncontrolled vehicles whose model is not the paper's (the analytics assume it)."""
+    notes = []
+    for vt, t in sorted(catalog.resolution.vtype_class.items()):
+        model = catalog.vtypes[vt].cf_model if vt in catalog.vtypes else "?"
+        if t in (VehicleType.AV, VehicleType.HV) and model != PAPER_MODEL[t]:
+            notes.append(f"vType {vt!r} ({t.name}) drives {model}, not the paper's "
+                         f"{PAPER_MODEL[t]}: analytic capacity / G_h assume {PAPER_MODEL[t]}")
+    return notes
+
+
+def plan_run(cfg: RunConfig, policy: Policy | None = None) -> Plan:
+    sc = read_scenario(cfg.scenario)
+    policy = policy if policy is not None else resolve_policy(cfg.policy)
+    tmap = TypeMap.parse(cfg.type_map)
+    res = resolve_types(sc, tmap, cfg.unmapped)
+    catalog = Catalog(res, sc.vtypes)
+    step_ms = round(sc.step_length_s * 1000)
+    if step_ms < 1:
+        raise ScenarioError(f"{sc.cfg}: step-length must be >= 0.001 s")
+    end_s = cfg.end_s or sc.end_s
+    if end_s is None:
+        raise ValueError("end: the scenario has no <end>; give --end")
+    ctrl_ms = _ms("control_interval", cfg.control_interval_s, step_ms)
+    sample_ms = _ms("sample_interval", cfg.sample_interval_s or step_ms / 1000, step_ms)
+    if cfg.fcd_period_s:
+        _ms("fcd_period", cfg.fcd_period_s, step_ms)
+    dist = _disturbance_spec(cfg, sc)
+    params = ModelParams()
+    ccfg = ControllerConfig(dynamics=cfg.dynamics, control_interval_s=cfg.control_interval_s,
+                            l_max=cfg.l_max, comm_range_m=cfg.comm_range_m,
+                            bridging=cfg.bridging, headway_ramp_s_per_s=cfg.headway_ramp_s_per_s,
+                            params=params, faults=cfg.faults)
+    seed = cfg.seed if cfg.seed is not None else (sc.seed if sc.seed is not None
+                                                  else SUMO_DEFAULT_SEED)
+    return Plan(sc, policy, catalog, tmap, dist, params, ccfg, step_ms, ctrl_ms, sample_ms,
+                float(end_s), round(end_s * 1000) // step_ms, int(seed),
+                (*res.warnings, *_model_notes(catalog)))
+
+
+# ------------------------------------------------------------------------------ phase 2: dir
+
+
+def make_run_dir(cfg: RunConfig, plan: Plan) -> Path:
+    """Choose and create the run directory (probed for writing; stale results removed)."""
+    out = cfg.out or Path("runs") / (
+        f"{plan.scenario.cfg.parent.name}_{plan.policy_name}_{cfg.dynamics.value}_"
+        f"{time.strftime('%Y%m%d-%H%M%S')}")
+    try:
+        out.mkdir(parents=True, exist_ok=True)
+        (out / ".write_test").write_text("")
+        (out / ".write_test").unlink()
+    except OSError as exc:
+        raise PlatoonctlError(f"out: cannot write to {out} ({exc.strerror})") from None
+    for stale in ("timeseries.csv", "summary.json"):
+        (out / stale).unlink(missing_ok=True)
+    return out
+
+
+# ------------------------------------------------------------------------------ phase 3: inputs
+
+
+def sumo_args(cfg: RunConfig, plan: Plan, out: Path) -> list[str]:
+    sc = plan.scenario
+    adds = [str(p.resolve()) for p in sc.additional] + [str((out / VTYPES_FILE).resolve())]
+    args = ["-c", str(sc.cfg), "--end", f"{plan.end_s:g}", "--additional-files", ",".join(adds),
+            "--log", str(out / "sumo.log"), "--collision-output", str(out / "collisions.xml"),
+            "--collision.action", "warn", "--collision.mingap-factor", "0",
+            "--time-to-teleport", "-1", "--no-step-log", "true"]
+    if cfg.seed is not None:
+        args += ["--seed", str(cfg.seed)]
+    if cfg.fcd_period_s:
+        args += ["--fcd-output", str(out / "fcd.xml"), "--device.fcd.period",
+                 f"{cfg.fcd_period_s:g}", "--fcd-output.params", ",".join(FCD_PARAMS)]
+    return args
+
+
+def write_inputs(cfg: RunConfig, plan: Plan, out: Path, args: list[str]) -> None:
+    """Derived pattern vTypes and config.json into the run directory; SUMO checks them."""
+    from platoonctl.sumo.adapter import sumo_check
+
+    f = out / VTYPES_FILE
+    tmp = f.with_name(f.name + ".tmp")
+    tmp.write_text(derived_vtypes_xml(plan.scenario, plan.catalog.resolution, plan.params))
+    os.replace(tmp, f)
+    ccfg = plan.ccfg
+    scheme = getattr(plan.policy, "scheme", None)
+    _atomic_json(out / "config.json", {
+        "run": cfg.to_json(), "resolved": {
+            "scenario_cfg": str(plan.scenario.cfg), "step_length_s": plan.step_ms / 1000,
+            "end_s": plan.end_s, "sample_interval_s": plan.sample_ms / 1000,
+            "sumo_seed": plan.sumo_seed,
+            "disturbance": asdict(plan.disturbance) if plan.disturbance else None,
+            "disturbance_start_s": plan.disturbance.start_s if plan.disturbance else None,
+            "types": plan.catalog.summary(), "type_map": [
+                [p, t.name] for p, t in plan.type_map.entries],
+            "derived_vtypes": {b: [f"{b}.{n}" for n in _pattern_names(pats)]
+                               for b, pats in plan.catalog.resolution.bases},
+            "road": {"edges": list(plan.scenario.road.edges),
+                     "length_m": plan.scenario.road.length_m},
+            "warnings": list(plan.warnings),
+            "policy_scheme": scheme.value if hasattr(scheme, "value") else "ps2",
+            "sumo_args": args, "model_params": asdict(plan.params),
+            "controller": {f.name: (getattr(ccfg, f.name).value
+                                    if hasattr(getattr(ccfg, f.name), "value")
+                                    else getattr(ccfg, f.name))
+                           for f in fields(ccfg) if f.name not in ("params", "faults")},
+        }, "scenario_meta": plan.scenario.meta})
+    sumo_check(plan.scenario.cfg, ["--additional-files", args[args.index("--additional-files")
+                                                             + 1]])
+
+
+def _pattern_names(pats: tuple[int, ...]) -> list[str]:
+    from platoonctl.core.types import PATTERN_NAMES
+
+    return [PATTERN_NAMES[p] for p in pats]
+
+
+# ------------------------------------------------------------------------------ phase 4: loop
+
+
+@dataclass
+class DisturbanceRun:
+    """The disturbance as it happens: its vehicle once departed, its profile once started."""
+
+    vehicle: str
+    start_s: float
+    source: str
+    vehicle_id: str | None = None
+    profile: LeaderProfile | None = None
+
+
+@dataclass
+class LoopResult:
+    complete: bool = False
+    error: str | None = None
+    end_reason: str = "error"  # end | network_empty | interrupted | error
+    t_end: float = 0.0
+    emptied_s: float | None = None
+    disturbance: DisturbanceRun | None = None
+
+
+def _start_profile(cfg: RunConfig, dist: DisturbanceRun, v0: float) -> LeaderProfile:
+    try:
+        return LeaderProfile(v0, dist.start_s, cfg.disturbance_decel, cfg.disturbance_duration_s)
+    except ValueError:
+        raise ScenarioError(
+            f"disturbance: vehicle {dist.vehicle_id!r} drives {v0:.3g} m/s at the start; "
+            "decel * duration must stay below that (no stop)") from None
+
+
+def simulate(cfg: RunConfig, plan: Plan, adapter, ctrl: PlatoonController, rec: Recorder,
+             res: LoopResult, listeners: Sequence[Callable[[float], None]], bar) -> None:
+    """The hot loop: locals only, one SUMO step, and state reads only when needed."""
+    from platoonctl.sumo.adapter import VehicleState
+
+    step_ms, sample_ms, ctrl_ms = plan.step_ms, plan.sample_ms, plan.ctrl_ms
+    dt = step_ms / 1000
+    spec = plan.disturbance
+    dist = res.disturbance = (None if spec is None else
+                              DisturbanceRun(spec.vehicle, spec.start_s, spec.source))
+    d_lo = spec.start_s - 2 * dt if spec else float("inf")
+    d_hi = float("inf")
+    released = False
+    last_cmd = None
+    bar_next = 1000
+    ids: list[str] = []
+    fleet = Fleet()
+    prev_ms, prev_ids, prev_speed, prev_pos = -1, None, None, None
+    euler = not plan.scenario.ballistic
+    full_ms = -RESYNC_MS
+    step = adapter.raw_step
+    departed, arrived, teleported, get_speed = adapter.hot_path()
+    dep_ids, arr_ids = adapter.departed_ids, adapter.arrived_ids
+    fromiter, f64 = np.fromiter, np.float64
+    every_step = cfg.dynamics == Dynamics.PAPER
+    cbs = tuple(listeners)
+    for k in range(1, plan.n_steps + 1):
+        step()
+        t_ms = k * step_ms
+        res.t_end = t_now = t_ms / 1000
+        if departed() or arrived() or teleported():  # adapter.fleet_changed, inlined
+            if teleported():
+                fleet = Fleet(list(adapter.vehicle_ids()))
+            else:
+                new = dep_ids()
+                fleet.update(new, arr_ids())
+                if dist is not None and dist.vehicle_id is None and new:
+                    want = fleet.first if dist.vehicle == "first" else dist.vehicle
+                    if want in new:
+                        dist.vehicle_id = want
+                        ctrl.set_leader(want)
+            ids = fleet.ids
+            if not ids and adapter.pending() == 0:
+                res.emptied_s = t_now
+                rec.sample(t_now, ids, np.zeros(0), np.zeros(0), np.zeros(0), None)
+                res.end_reason = "network_empty"
+                break
+        sample = t_ms % sample_ms == 0
+        if sample or every_step or t_ms % ctrl_ms == 0 or ctrl.topology is None:
+            follows = prev_ms == t_ms - step_ms and prev_ids is ids
+            if follows and euler and t_ms - full_ms < RESYNC_MS:
+                # one getter per vehicle: SUMO's Euler update is x += v dt and a = dv/dt,
+                # reproduced bit for bit (tested); positions are re-read every RESYNC_MS
+                spd = fromiter(map(get_speed, ids), f64, len(ids))  # read_speeds
+                state = VehicleState(ids, prev_pos + spd * dt, spd, (spd - prev_speed) / dt)
+            else:
+                full_ms = t_ms
+                state = adapter.read_state(ids, with_accel=sample and not follows)
+                if follows and state.ids is ids:
+                    state.accel = (state.speed - prev_speed) / dt
+                elif sample and follows:
+                    state = adapter.read_state(ids, with_accel=True)
+            fleet.ids = ids = state.ids
+            prev_ms, prev_ids, prev_speed, prev_pos = t_ms, ids, state.speed, state.pos
+            ctrl.update(t_now, state, dt)
+            if sample:
+                rec.sample(t_now, state.ids, state.pos, state.speed, state.accel,
+                           ctrl.topology)
+        if t_now >= d_lo and not released:
+            if dist.profile is None:  # the disturbance starts: from the vehicle's speed now
+                vid = dist.vehicle_id
+                if vid is None or vid not in ids:
+                    raise ScenarioError(
+                        f"disturbance: vehicle {dist.vehicle!r} is not on the road at the "
+                        f"disturbance start ({dist.start_s:g} s)")
+                dist.profile = _start_profile(cfg, dist, float(get_speed(vid)))
+                d_hi = dist.profile.end_s + 2 * dt
+            vid = dist.vehicle_id
+            if t_now > d_hi or vid not in ids:
+                released = True
+                if vid in ids:
+                    adapter.set_speed(vid, -1.0)  # back to its own model
+            else:
+                v_cmd = dist.profile.speed_at(t_now + dt)
+                if v_cmd != last_cmd:
+                    adapter.set_speed(vid, v_cmd)
+                    last_cmd = v_cmd
+        if cbs:
+            for cb in cbs:
+                cb(t_now)
+        if bar is not None and t_ms >= bar_next:
+            bar.update(round(t_ms / 1000) - bar.n)
+            bar_next = t_ms + 1000
+    else:
+        res.end_reason = "end"
+    res.complete = True
+
+
 # ------------------------------------------------------------------------------ the run
 
 
@@ -285,79 +666,39 @@ class RunResult:
     wall_s: float
 
 
+def record_error(res: LoopResult, reason: str, message: str) -> str:
+    """Note why the run stopped (summary.json "error" / "end_reason"); returns the message."""
+    res.error = message
+    res.end_reason = reason
+    return message
+
+
+def finish(cfg: RunConfig, plan: Plan, rec: Recorder, res: LoopResult, out: Path,
+           ctrl: PlatoonController | None) -> dict:
+    summary = build_summary(cfg, plan, rec, res, out, ctrl)
+    _atomic_json(out / "summary.json", summary)
+    return summary
+
+
 def run(cfg: RunConfig, listeners: Sequence[Callable[[float], None]] = (),
         progress: bool = True, policy: Policy | None = None) -> RunResult:
     """Run one co-simulation; KeyboardInterrupt (Ctrl-C, SIGTERM) flushes and re-raises.
 
     ``listeners`` are called with the simulated time after every step; ``policy`` overrides
     ``cfg.policy`` with a Policy object (library use; cfg.policy is then only a label)."""
-    from platoonctl.sumo.adapter import SumoAdapter, TraCIException, VehicleState, preflight
+    from platoonctl.sumo.adapter import SumoAdapter, TraCIException
 
-    files = preflight(cfg.scenario, REQUIRED_VTYPES)
-    policy = policy if policy is not None else resolve_policy(cfg.policy)
-    meta_path = files.cfg.parent / "scenario.json"
-    meta = json.loads(meta_path.read_text()) if meta_path.is_file() else {}
-    start = cfg.disturbance_start_s
-    if start is None:
-        start = float(meta.get("disturbance_start_s", 600.0))
-    profile = LeaderProfile(cfg.v_ref, start, cfg.disturbance_decel, cfg.disturbance_duration_s)
-    step_ms = round(files.step_length_s * 1000)
-    if step_ms < 1:
-        raise ScenarioError(f"{files.cfg}: step-length must be >= 0.001 s")
-    end_s = cfg.end_s or files.end_s
-    if end_s is None:
-        raise ValueError("end: the scenario has no <end>; give --end")
-    ctrl_ms = _ms("control_interval", cfg.control_interval_s, step_ms)
-    sample_ms = _ms("sample_interval", cfg.sample_interval_s or step_ms / 1000, step_ms)
-    if cfg.fcd_period_s:
-        _ms("fcd_period", cfg.fcd_period_s, step_ms)
-    n_steps = round(end_s * 1000) // step_ms
-
-    out = cfg.out or Path("runs") / (
-        f"{files.cfg.parent.name}_{policy.name if hasattr(policy, 'name') else 'policy'}_"
-        f"{cfg.dynamics.value}_{time.strftime('%Y%m%d-%H%M%S')}")
-    try:
-        out.mkdir(parents=True, exist_ok=True)
-        (out / ".write_test").write_text("")
-        (out / ".write_test").unlink()
-    except OSError as exc:
-        raise PlatoonctlError(f"out: cannot write to {out} ({exc.strerror})") from None
-    for stale in ("timeseries.csv", "summary.json"):
-        (out / stale).unlink(missing_ok=True)
-
-    args = ["-c", str(files.cfg), "--end", f"{end_s:g}",
-            "--log", str(out / "sumo.log"), "--collision-output", str(out / "collisions.xml"),
-            "--collision.action", "warn", "--collision.mingap-factor", "0",
-            "--time-to-teleport", "-1", "--no-step-log", "true"]
-    if cfg.seed is not None:
-        args += ["--seed", str(cfg.seed)]
-    if cfg.fcd_period_s:
-        args += ["--fcd-output", str(out / "fcd.xml"), "--device.fcd.period",
-                 f"{cfg.fcd_period_s:g}", "--fcd-output.params", ",".join(FCD_PARAMS)]
-    params = ModelParams()
-    ccfg = ControllerConfig(dynamics=cfg.dynamics, control_interval_s=cfg.control_interval_s,
-                            l_max=cfg.l_max, comm_range_m=cfg.comm_range_m,
-                            bridging=cfg.bridging, headway_ramp_s_per_s=cfg.headway_ramp_s_per_s,
-                            params=params, faults=cfg.faults)
-    _atomic_json(out / "config.json", {
-        "run": cfg.to_json(), "resolved": {
-            "scenario_cfg": str(files.cfg), "step_length_s": step_ms / 1000, "end_s": end_s,
-            "sample_interval_s": sample_ms / 1000, "disturbance_start_s": start,
-            "policy_scheme": getattr(policy, "scheme", "ps2").value
-            if hasattr(getattr(policy, "scheme", None), "value") else "ps2",
-            "sumo_args": args, "model_params": asdict(params),
-            "controller": {f.name: (getattr(ccfg, f.name).value
-                                    if hasattr(getattr(ccfg, f.name), "value")
-                                    else getattr(ccfg, f.name))
-                           for f in fields(ccfg) if f.name not in ("params", "faults")},
-        }, "scenario_meta": meta})
+    plan = plan_run(cfg, policy)
+    out = make_run_dir(cfg, plan)
+    args = sumo_args(cfg, plan, out)
+    write_inputs(cfg, plan, out, args)
 
     adapter = SumoAdapter()
-    rec = Recorder(out, cfg.v_ref, params.length_m, cfg.chunk_samples, cfg.write_wide)
+    adapter.use_road(plan.scenario.road.offsets)
     ctrl: PlatoonController | None = None
-    complete = False
-    error: str | None = None
-    t_now = 0.0
+    rec = Recorder(out, cfg.v_ref, plan.params.length_m, cfg.chunk_samples, cfg.write_wide,
+                   length_of=lambda v: ctrl.length_of(v))
+    res = LoopResult()
     wall0 = time.perf_counter()
     old_term = signal.getsignal(signal.SIGTERM)
 
@@ -370,78 +711,25 @@ def run(cfg: RunConfig, listeners: Sequence[Callable[[float], None]] = (),
     bar = None
     try:
         adapter.start(args, stderr_path=out / "sumo.stderr")
-        ctrl = PlatoonController(adapter, policy, ccfg, profile)
+        ctrl = PlatoonController(adapter, plan.policy, plan.ccfg, catalog=plan.catalog)
         if progress:
             from tqdm import tqdm
 
-            bar = tqdm(total=round(end_s), unit="sim-s", file=adapter.console(),
-                       desc=f"{policy.name if hasattr(policy, 'name') else 'policy'}/"
-                            f"{cfg.dynamics.value}", dynamic_ncols=True, leave=True)
-        dt = step_ms / 1000
-        last_leader_cmd = None
-        lead_lo, lead_hi = profile.start_s - 2 * dt, profile.end_s + 2 * dt
-        bar_next = 1000
-        ids: list[str] = []
-        prev_ms, prev_ids, prev_speed, prev_pos = -1, None, None, None
-        euler = not files.ballistic
-        full_ms = -RESYNC_MS
-        # the hot loop: locals only, one SUMO step, and state reads only when needed
-        step = adapter.raw_step
-        departed, arrived, teleported, get_speed = adapter.hot_path()
-        fromiter, f64 = np.fromiter, np.float64
-        stale = True  # the id list must be (re)read
-        every_step = cfg.dynamics == Dynamics.PAPER
-        cbs = tuple(listeners)
-        for k in range(1, n_steps + 1):
-            step()
-            t_ms = k * step_ms
-            t_now = t_ms / 1000
-            if departed() or arrived() or teleported():  # adapter.fleet_changed, inlined
-                stale = True
-            sample = t_ms % sample_ms == 0
-            if sample or every_step or t_ms % ctrl_ms == 0 or ctrl.topology is None:
-                if stale:
-                    ids = list(adapter.vehicle_ids())
-                    stale = False
-                follows = prev_ms == t_ms - step_ms and prev_ids is ids
-                if follows and euler and t_ms - full_ms < RESYNC_MS:
-                    # one getter per vehicle: SUMO's Euler update is x += v dt and a = dv/dt,
-                    # reproduced bit for bit (tested); positions are re-read every RESYNC_MS
-                    spd = fromiter(map(get_speed, ids), f64, len(ids))  # read_speeds
-                    state = VehicleState(ids, prev_pos + spd * dt, spd, (spd - prev_speed) / dt)
-                else:
-                    full_ms = t_ms
-                    state = adapter.read_state(ids, with_accel=sample and not follows)
-                    if follows and state.ids is ids:
-                        state.accel = (state.speed - prev_speed) / dt
-                    elif sample and follows:
-                        state = adapter.read_state(ids, with_accel=True)
-                ids = state.ids
-                prev_ms, prev_ids, prev_speed, prev_pos = t_ms, ids, state.speed, state.pos
-                ctrl.update(t_now, state, dt)
-                if sample:
-                    rec.sample(t_now, state.ids, state.pos, state.speed, state.accel,
-                               ctrl.topology)
-            if (lead_lo <= t_now <= lead_hi or last_leader_cmd is None) and ctrl.leader_id:
-                v_cmd = profile.speed_at(t_now + dt)
-                if v_cmd != last_leader_cmd:
-                    adapter.set_speed(ctrl.leader_id, v_cmd)
-                    last_leader_cmd = v_cmd
-            if cbs:
-                for cb in cbs:
-                    cb(t_now)
-            if bar is not None and t_ms >= bar_next:
-                bar.update(round(t_ms / 1000) - bar.n)
-                bar_next = t_ms + 1000
-        complete = True
+            bar = tqdm(total=round(plan.end_s), unit="sim-s", file=adapter.console(),
+                       desc=f"{plan.policy_name}/{cfg.dynamics.value}", dynamic_ncols=True,
+                       leave=True)
+        simulate(cfg, plan, adapter, ctrl, rec, res, listeners, bar)
     except KeyboardInterrupt:
-        error = f"interrupted at t={t_now:g} s"
-        print(f"{error}: partial outputs in {out}/ (summary.json complete=false)",
+        msg = record_error(res, "interrupted", f"interrupted at t={res.t_end:g} s")
+        print(f"{msg}: partial outputs in {out}/ (summary.json complete=false)",
               file=adapter.console() if adapter.running else sys.stderr)
         raise
     except TraCIException as exc:
-        error = f"SUMO error at t={t_now:g} s: {exc}"
-        raise PlatoonctlError(error) from None
+        raise PlatoonctlError(record_error(res, "error",
+                                           f"SUMO error at t={res.t_end:g} s: {exc}")) from None
+    except PlatoonctlError as exc:
+        record_error(res, "error", str(exc))
+        raise
     finally:
         if bar is not None:
             bar.close()
@@ -451,9 +739,7 @@ def run(cfg: RunConfig, listeners: Sequence[Callable[[float], None]] = (),
             adapter.close()
             if in_main:
                 signal.signal(signal.SIGTERM, old_term)
-        summary = build_summary(cfg, rec, profile, sample_ms / 1000, complete, t_now, out, ctrl,
-                                error, f"{files.cfg.parent.name}/{files.cfg.name}")
-        _atomic_json(out / "summary.json", summary)
+        summary = finish(cfg, plan, rec, res, out, ctrl)
     return RunResult(out, summary, time.perf_counter() - wall0)
 
 
@@ -465,4 +751,3 @@ def _is_main_thread() -> bool:
 
 def with_overrides(cfg: RunConfig, **kw) -> RunConfig:
     return replace(cfg, **kw)
-

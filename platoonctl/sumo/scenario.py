@@ -1,14 +1,16 @@
 """Scenario files for the disturbance experiment (SPEC §8.2): one straight single-lane road,
-vTypes for every (vehicle type, pattern), vehicles inserted at t = 0 at equilibrium spacing.
+one vType per vehicle type, vehicles inserted at t = 0 at equilibrium spacing.
 
 Pure file writing (no libsumo): used by ``tools/make_scenario.py`` and the tests.  netconvert
-is run as a subprocess to turn the plain .nod/.edg files into the .net.xml SUMO reads.
+(from the installed eclipse-sumo wheel, see ``netconvert_binary``) turns the plain .nod/.edg
+files into the .net.xml SUMO reads.
 
-Naming contract with the controller (platoonctl.sumo.controller):
-- vType ids are ``<type>_<pattern>`` in lower-case type names, e.g. ``cav_PA``; the front
-  vehicle uses ``leader``.  ``REQUIRED_VTYPES`` lists them all.
-- every vehicle carries ``<param key="platoonctl.type" value="CAV"/>`` (its VehicleType), so the
-  controller never parses type ids (a ``setTau`` turns ``cav_PA`` into ``cav_PA@v003``).
+These are ordinary SUMO scenarios: ``platoonctl run`` treats them like any user's scenario.
+- vTypes ``cav``, ``chv``, ``av``, ``hv`` carry ``<param key="platoonctl.type" .../>``; each
+  is the Appendix B model of its type's no-platoon pattern (CAV/AV: ACC 1.4 s, CHV/HV: IDM
+  1.8 s).  The per-pattern vTypes are derived at run time (``platoonctl.sumo.vtypes``).
+- the front vehicle uses vType ``leader`` (Krauss, sigma 0, maxSpeed 20) and its own
+  ``platoonctl.type`` param (its drawn type); scenario.json names it as the disturbance vehicle.
 """
 
 from __future__ import annotations
@@ -31,30 +33,37 @@ from platoonctl.core.types import (
     Pattern,
     VehicleType,
 )
+from platoonctl.sumo.inputs import TYPE_PARAM
 
-TYPE_PARAM = "platoonctl.type"
 LEADER_VTYPE = "leader"
 EDGE_ID = "road"
-
-#: the patterns each vehicle type can take (SPEC §4)
-TYPE_PATTERNS: dict[VehicleType, tuple[Pattern, ...]] = {
-    VehicleType.CAV: (Pattern.PA, Pattern.CA, Pattern.A),
-    VehicleType.CHV: (Pattern.PH, Pattern.CH, Pattern.H),
-    VehicleType.AV: (Pattern.A,),
-    VehicleType.HV: (Pattern.H,),
+#: the pattern each type's base vType drives (its pattern without platoons)
+BASE_PATTERN: dict[VehicleType, Pattern] = {
+    VehicleType.CAV: Pattern.A, VehicleType.CHV: Pattern.H,
+    VehicleType.AV: Pattern.A, VehicleType.HV: Pattern.H,
 }
-
-
-def vtype_id(vtype: int, pattern: int) -> str:
-    """vType id of a vehicle type in a pattern, e.g. (CAV, PA) -> ``cav_PA``."""
-    return f"{TYPE_NAMES[vtype].lower()}_{Pattern(pattern).name}"
-
-
-REQUIRED_VTYPES: tuple[str, ...] = (LEADER_VTYPE,) + tuple(
-    vtype_id(t, p) for t, pats in TYPE_PATTERNS.items() for p in pats
-)
-
 _MODEL_NAME = {Model.IDM: "IDM", Model.ACC: "ACC", Model.CACC: "CACC"}
+
+
+def base_vtype(vtype: int) -> str:
+    """vType id of a vehicle type in the shipped scenarios, e.g. CAV -> ``cav``."""
+    return TYPE_NAMES[vtype].lower()
+
+
+def netconvert_binary() -> str:
+    """netconvert of the installed eclipse-sumo wheel (``sumo.SUMO_HOME``), else PATH."""
+    try:
+        import sumo  # the eclipse-sumo package: data only, no simulation API
+
+        exe = Path(sumo.SUMO_HOME) / "bin" / "netconvert"
+        if exe.is_file():
+            return str(exe)
+    except ImportError:
+        pass
+    found = shutil.which("netconvert")
+    if found is None:
+        raise RuntimeError("netconvert not found (pip install eclipse-sumo)")
+    return found
 
 
 @dataclass(frozen=True)
@@ -89,7 +98,7 @@ class ScenarioSpec:
 
 
 def vtypes_xml(params: ModelParams | None = None) -> str:
-    """All vTypes: Appendix B parameters, one per (type, pattern), plus the leader."""
+    """The leader's and one base vType per vehicle type: Appendix B parameters."""
     p = params or ModelParams()
     idm = p.idm
     common = (
@@ -97,31 +106,25 @@ def vtypes_xml(params: ModelParams | None = None) -> str:
         f'emergencyDecel="9" maxSpeed="{idm.v0:g}" speedFactor="1" speedDev="0"'
     )
     lines = [
-        # the front vehicle is driven by setSpeed (the disturbance profile); it holds 20 m/s
-        # by itself through maxSpeed, so the bare `sumo` binary runs the same steady state.
-        # decel must equal the followers': SUMO's safe-speed cap uses the leader's (apparent)
-        # decel, and a leader braking harder than its followers makes ACC/CACC followers
-        # brake at 9 m/s^2 to open a Krauss-safe gap
+        # the front vehicle drives its own Krauss at maxSpeed 20 (the bare `sumo` binary runs
+        # the same steady state) and the disturbance profile by setSpeed.  decel must equal
+        # the followers': SUMO's safe-speed cap uses the leader's (apparent) decel, and a
+        # leader braking harder than its followers makes ACC/CACC followers brake at 9 m/s^2
         f'    <vType id="{LEADER_VTYPE}" carFollowModel="Krauss" sigma="0" tau="1" '
         f'length="{p.length_m:g}" minGap="{idm.s0:g}" accel="2.6" decel="{idm.b:g}" '
         f'emergencyDecel="9" maxSpeed="20" speedFactor="1" speedDev="0" color="white"/>'
     ]
     colors = {VehicleType.CAV: "0,0.6,1", VehicleType.CHV: "0,0.8,0.2",
               VehicleType.AV: "1,0.6,0", VehicleType.HV: "0.6,0.6,0.6"}
-    for t, pats in TYPE_PATTERNS.items():
-        for pat in pats:
-            model = Model(PATTERN_MODEL[pat])
-            tau = p.headways_s[pat]
-            extra = ""
-            if model == Model.IDM:
-                extra = f' delta="{idm.delta:g}" stepping="0.25"'
-            elif model == Model.CACC:
-                # the ACC fallback behind non-CACC leaders keeps the pattern's headway too
-                extra = f' tauCACCToACC="{tau:g}"'
-            lines.append(
-                f'    <vType id="{vtype_id(t, pat)}" carFollowModel="{_MODEL_NAME[model]}" '
-                f'tau="{tau:g}" {common}{extra} color="{colors[t]}"/>'
-            )
+    for t, pat in BASE_PATTERN.items():
+        model = Model(PATTERN_MODEL[pat])
+        tau = p.headways_s[pat]
+        extra = f' delta="{idm.delta:g}" stepping="0.25"' if model == Model.IDM else ""
+        lines.append(
+            f'    <vType id="{base_vtype(t)}" carFollowModel="{_MODEL_NAME[model]}" '
+            f'tau="{tau:g}" {common}{extra} color="{colors[t]}">\n'
+            f'        <param key="{TYPE_PARAM}" value="{TYPE_NAMES[t]}"/>\n    </vType>'
+        )
     return "\n".join(lines)
 
 
@@ -151,7 +154,7 @@ def write_scenario(out_dir: Path, spec: ScenarioSpec, params: ModelParams | None
     out_dir = Path(out_dir)
     out_dir.mkdir(parents=True, exist_ok=True)
     types = draw_types(spec)
-    pattern, spacing = initial_layout(types, spec.v_init_mps, p)
+    _pattern, spacing = initial_layout(types, spec.v_init_mps, p)
     offsets = np.cumsum(spacing)  # distance behind the front vehicle [m]
     margin = 100.0
     front_pos = float(offsets[-1] + margin)
@@ -176,11 +179,8 @@ def write_scenario(out_dir: Path, spec: ScenarioSpec, params: ModelParams | None
         f'speed="{p.idm.v0:g}" priority="1"/>\n'
         "</edges>\n"
     )
-    netconvert = shutil.which("netconvert")
-    if netconvert is None:
-        raise RuntimeError("netconvert not found on PATH (pip install eclipse-sumo)")
     subprocess.run(
-        [netconvert, "--node-files", "road.nod.xml", "--edge-files", "road.edg.xml",
+        [netconvert_binary(), "--node-files", "road.nod.xml", "--edge-files", "road.edg.xml",
          "--output-file", "net.net.xml", "--no-turnarounds", "true", "--no-warnings",
          "--output.street-names", "false"],
         cwd=out_dir, check=True, capture_output=True, text=True,
@@ -189,14 +189,15 @@ def write_scenario(out_dir: Path, spec: ScenarioSpec, params: ModelParams | None
     width = len(str(spec.n_vehicles - 1))
     veh_lines = []
     for i, t in enumerate(types):
-        vt = LEADER_VTYPE if i == 0 else vtype_id(int(t), int(pattern[i]))
         pos = front_pos - offsets[i]
-        veh_lines.append(
-            f'    <vehicle id="v{i:0{width}d}" type="{vt}" route="r0" depart="0" '
-            f'departPos="{pos:.3f}" departSpeed="{spec.v_init_mps:g}" insertionChecks="none">\n'
-            f'        <param key="{TYPE_PARAM}" value="{TYPE_NAMES[int(t)]}"/>\n'
-            "    </vehicle>"
-        )
+        head = (f'    <vehicle id="v{i:0{width}d}" type="{{}}" route="r0" depart="0" '
+                f'departPos="{pos:.3f}" departSpeed="{spec.v_init_mps:g}" insertionChecks="none"')
+        if i == 0:  # the leader: its own vType, its drawn type as a vehicle param
+            veh_lines.append(head.format(LEADER_VTYPE) + ">\n"
+                             f'        <param key="{TYPE_PARAM}" value="{TYPE_NAMES[int(t)]}"/>\n'
+                             "    </vehicle>")
+        else:
+            veh_lines.append(head.format(base_vtype(int(t))) + "/>")
     (out_dir / "routes.rou.xml").write_text(
         '<?xml version="1.0" encoding="UTF-8"?>\n'
         "<!-- generated by tools/make_scenario.py; vehicle order = road order, front first -->\n"
@@ -238,8 +239,8 @@ def write_scenario(out_dir: Path, spec: ScenarioSpec, params: ModelParams | None
         "spec": asdict(spec),
         "road_length_m": length,
         "types": " ".join(TYPE_NAMES[int(t)] for t in types),
-        "required_vtypes": list(REQUIRED_VTYPES),
         "disturbance_start_s": spec.disturbance_start_s,
+        "disturbance_vehicle": f"v{0:0{width}d}",
     }
     (out_dir / "scenario.json").write_text(json.dumps(meta, indent=2) + "\n")
     return cfg

@@ -49,14 +49,6 @@ def test_route_attribute_typo_caught_by_sumo(tiny_copy: Path, capsys):
     _fails(capsys, str(tiny_copy / "scenario.sumocfg"), match="SUMO rejects the scenario")
 
 
-def test_missing_vtype(tiny_copy: Path, capsys):
-    r = tiny_copy / "routes.rou.xml"
-    # cav_PA is used by no vehicle at insertion, so SUMO itself would not notice
-    lines = [ln for ln in r.read_text().splitlines() if 'id="cav_PA"' not in ln]
-    r.write_text("\n".join(lines) + "\n")
-    _fails(capsys, str(tiny_copy / "scenario.sumocfg"), match="lacks required vTypes cav_PA")
-
-
 def test_unknown_policy(capsys):
     _fails(capsys, str(TINY), "--policy", "ps3", match="unknown policy 'ps3'")
 

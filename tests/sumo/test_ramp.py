@@ -37,7 +37,7 @@ def test_headway_ramp_prevents_emergency_braking(tmp_path: Path, ramp: float,
                     fcd_period_s=0, end_s=50, disturbance_start_s=45)
     s = run(cfg, progress=False, policy=JoinThenLeave()).summary
     assert s["collisions"]["count"] == 0
-    assert s["control"]["pattern_commands"] > 10  # joined, then left
+    assert s["control"]["pattern_commands"] >= 8  # C vehicles joined, then left
     if expect_eb:
         assert s["emergency_brakings"]["count"] > 0
         assert s["emergency_brakings"]["max_decel_mps2"] == pytest.approx(9.0)

@@ -100,21 +100,21 @@ def test_listener_adapter_in_foreign_loop(tmp_path: Path) -> None:
     """The controller runs as a libsumo StepListener inside somebody else's loop."""
     import libsumo
 
-    from platoonctl.policy.base import BUILTIN_POLICIES
-    from platoonctl.sumo.adapter import ListenerAdapter, SumoAdapter
-    from platoonctl.sumo.controller import ControllerConfig, PlatoonController
+    from platoonctl.sumo.adapter import ListenerAdapter
+    from platoonctl.sumo.plugin import prepare
 
-    ad = SumoAdapter()
-    ad.start(["-c", str(TINY / "scenario.sumocfg"), "--no-step-log"],
-             stderr_path=tmp_path / "err.txt")
+    plugin = prepare(TINY, tmp_path / "work")
+    libsumo.start(["sumo", "-c", str(TINY / "scenario.sumocfg"), *plugin.sumo_args,
+                   "--no-step-log"])
     try:
-        ctrl = PlatoonController(ad, BUILTIN_POLICIES["ps2"], ControllerConfig())
-        libsumo.addStepListener(ListenerAdapter(ctrl))
+        ctrl = plugin.controller("ps2")
+        lid = libsumo.addStepListener(ListenerAdapter(ctrl))
         for _ in range(20):
             libsumo.simulationStep()
         types = {v: libsumo.vehicle.getTypeID(v) for v in libsumo.vehicle.getIDList()}
+        libsumo.removeStepListener(lid)
     finally:
-        ad.close()
-        ad.close()  # idempotent
+        libsumo.close()
     assert ctrl.n_rounds >= 19
-    assert any(t.startswith("cav_PA") for t in types.values())
+    assert any(t.startswith("cav.PA") for t in types.values())
+    assert (tmp_path / "work" / "platoonctl.vtypes.add.xml").is_file()

@@ -9,7 +9,7 @@ from pathlib import Path
 import pytest
 from _sumo_helpers import ROOT
 
-from platoonctl.sumo.scenario import REQUIRED_VTYPES, ScenarioSpec, write_scenario
+from platoonctl.sumo.scenario import ScenarioSpec, write_scenario
 
 pytestmark = pytest.mark.sumo
 SHIPPED = sorted((ROOT / "sumo_scenarios").glob("*/scenario.sumocfg"))
@@ -25,9 +25,6 @@ def test_sumo_strict_validation(cfg: Path) -> None:
     r = subprocess.run(["sumo", "-c", str(cfg), "-X", "always", "--xml-validation.net", "always",
                         "--end", "0", "--no-step-log"], capture_output=True, text=True)
     assert r.returncode == 0, r.stderr
-    routes = (cfg.parent / "routes.rou.xml").read_text()
-    for vt in REQUIRED_VTYPES:
-        assert f'id="{vt}"' in routes
     meta = json.loads((cfg.parent / "scenario.json").read_text())
     assert meta["road_length_m"] >= 25000
 

@@ -1,0 +1,49 @@
+"""One control round as pure functions: observations -> policy actions -> topology.
+
+``observe`` is the one place a SUMO run builds the policy's observations (the controller's
+``decide`` and the fault monitor both call it), from the previous round's topology.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+from numpy.typing import NDArray
+
+from platoonctl.core.observation import build_observations
+from platoonctl.core.topology import Topology, TopologyConfig, build_topology
+from platoonctl.core.types import IS_CONNECTED
+from platoonctl.errors import PolicyError
+from platoonctl.policy.base import Policy
+
+
+def observe(types: NDArray[np.int8], prev: Topology) -> NDArray[np.float32]:
+    """The observations of every vehicle (road order) for this round's policy call."""
+    return build_observations(types, prev.z, prev.headway_s)
+
+
+def decide(
+    types: NDArray[np.int8],
+    prev: Topology,
+    policy: Policy,
+    topo_cfg: TopologyConfig,
+    spacing_m: NDArray[np.float64],
+    observable: NDArray[np.bool_] | None = None,
+    obs: NDArray[np.float32] | None = None,
+) -> Topology:
+    """One control round: observations from the previous topology -> actions -> new topology.
+
+    observable / obs: the fault hooks (``platoonctl.sumo.faults``): the integrity-rule join
+    mask and the observations as the members see them (latency); None = ideal.
+    """
+    if obs is None:
+        obs = observe(types, prev)
+    c_rows = IS_CONNECTED[types]
+    actions = np.zeros(len(types), dtype=np.int8)
+    if c_rows.any():
+        a = np.asarray(policy.act(obs[c_rows]))
+        if a.shape != (int(c_rows.sum()),) or not np.isin(a, (0, 1)).all():
+            raise PolicyError(
+                f"policy {getattr(policy, 'name', policy)!r}: act() must return "
+                f"{int(c_rows.sum())} actions in {{0, 1}}, got shape {a.shape}")
+        actions[c_rows] = a
+    return build_topology(types, actions, topo_cfg, spacing_m=spacing_m, observable=observable)

@@ -1,0 +1,403 @@
+"""Read a SUMO scenario as its author wrote it (pure: XML only, no libsumo, nothing written).
+
+``read_scenario(cfg)`` resolves the files a .sumocfg names (relative to its folder) and reads:
+
+- the vTypes of the route and additional files (``refId`` chains and ``carFollowing-*`` child
+  elements merged into plain attributes), their ``<param>`` children, vTypeDistributions;
+- the demand: every ``<vehicle>``, ``<flow>`` and ``<trip>`` with its vType, its own
+  ``platoonctl.type`` param and its edges (route, or from/via/to);
+- the road: the demand's edges must form one chain of single-lane edges (junctions between
+  them allowed); each edge and internal junction lane gets its offset along that chain, so a
+  vehicle's distance along the road is ``offset[edge] + lane position``.
+
+Every problem is a ``ScenarioError`` with one line naming the file, edge or element.
+"""
+
+from __future__ import annotations
+
+import gzip
+import json
+import xml.etree.ElementTree as ET
+from dataclasses import dataclass, field
+from pathlib import Path
+
+from platoonctl.errors import ScenarioError
+
+TYPE_PARAM = "platoonctl.type"
+DEFAULT_VTYPE = "DEFAULT_VEHTYPE"
+
+
+def parse_xml(path: Path) -> ET.ElementTree:
+    try:
+        if path.suffix == ".gz":
+            with gzip.open(path, "rb") as fh:
+                return ET.parse(fh)
+        return ET.parse(path)
+    except ET.ParseError as exc:
+        line, col = exc.position
+        raise ScenarioError(f"{path}:{line}:{col}: malformed XML ({exc.msg})") from None
+    except OSError as exc:
+        raise ScenarioError(f"{path}: cannot read ({exc.strerror or exc})") from None
+
+
+def _cfg_files(cfg: Path, root: ET.Element, key: str) -> list[Path]:
+    out: list[Path] = []
+    for el in root.iter(key):
+        val = el.get("value")
+        if val:
+            out += [cfg.parent / v.strip() for v in val.split(",") if v.strip()]
+    return out
+
+
+@dataclass(frozen=True)
+class VType:
+    """A user vType: its attributes (without id/refId), <param>s and car-following model."""
+
+    id: str
+    attrs: dict[str, str]
+    params: dict[str, str]
+    source: str
+
+    @property
+    def cf_model(self) -> str:
+        return self.attrs.get("carFollowModel", "Krauss")
+
+    def num(self, key: str, default: float) -> float:
+        try:
+            return float(self.attrs.get(key, default))
+        except ValueError:
+            return default
+
+
+@dataclass(frozen=True)
+class DemandItem:
+    kind: str  # vehicle | flow | trip
+    id: str
+    vtype: str  # a vType or vTypeDistribution id
+    ptype: str | None  # its own platoonctl.type param
+    edges: tuple[str, ...]  # route edges, or (from, *via, to) of a trip/flow without route
+    routed: bool  # edges are a full route (False: from/via/to, completed through the net)
+    depart: str = "0"
+
+
+@dataclass(frozen=True)
+class Road:
+    """The chain of single-lane edges the demand drives on, front = the chain's end."""
+
+    edges: tuple[str, ...]
+    offsets: dict[str, float]  # edge / internal edge id -> distance of its start [m]
+    length_m: float
+
+    @property
+    def single_edge(self) -> bool:
+        return len(self.edges) == 1
+
+
+@dataclass(frozen=True)
+class Scenario:
+    cfg: Path
+    net: Path
+    routes: tuple[Path, ...]
+    additional: tuple[Path, ...]
+    step_length_s: float
+    end_s: float | None
+    seed: int | None  # <random_number><seed> of the cfg
+    ballistic: bool
+    vtypes: dict[str, VType]
+    distributions: dict[str, tuple[str, ...]]
+    demand: tuple[DemandItem, ...]
+    road: Road
+    meta: dict = field(default_factory=dict)  # scenario.json next to the cfg, if any
+
+    def members(self, vtype_or_dist: str) -> tuple[str, ...]:
+        """The concrete vType ids behind a vehicle's ``type`` (a distribution's members)."""
+        return self.distributions.get(vtype_or_dist, (vtype_or_dist,))
+
+    def used_vtypes(self) -> dict[str, bool]:
+        """vType id -> some vehicle of it has no own platoonctl.type param (needs a mapping)."""
+        out: dict[str, bool] = {}
+        for d in self.demand:
+            for vt in self.members(d.vtype):
+                out[vt] = out.get(vt, False) or d.ptype is None
+        return out
+
+    @property
+    def vehicle_params(self) -> bool:
+        """Does any demand element carry its own platoonctl.type param?"""
+        return any(d.ptype is not None for d in self.demand)
+
+
+# ------------------------------------------------------------------------------ vTypes
+
+
+def _params(el: ET.Element) -> dict[str, str]:
+    return {p.get("key", ""): p.get("value", "") for p in el.findall("param")}
+
+
+def _raw_vtype(el: ET.Element) -> tuple[dict[str, str], dict[str, str]]:
+    attrs = {k: v for k, v in el.attrib.items() if k != "id"}
+    for child in el:
+        if child.tag.startswith("carFollowing-"):
+            attrs.setdefault("carFollowModel", child.tag[len("carFollowing-"):])
+            for k, v in child.attrib.items():
+                attrs.setdefault(k, v)
+    return attrs, _params(el)
+
+
+def _read_vtypes(files: list[Path]) -> tuple[dict[str, VType], dict[str, tuple[str, ...]]]:
+    raw: dict[str, tuple[dict[str, str], dict[str, str], str]] = {}
+    dists: dict[str, tuple[str, ...]] = {}
+    for f in files:
+        root = parse_xml(f).getroot()
+        for el in root.iter("vType"):
+            vid = el.get("id")
+            if vid:
+                attrs, params = _raw_vtype(el)
+                raw[vid] = (attrs, params, f.name)
+        for d in root.iter("vTypeDistribution"):
+            members = [v.get("id", "") for v in d.findall("vType")]
+            members += (d.get("vTypes") or "").split()
+            if d.get("id"):
+                dists[d.get("id", "")] = tuple(m for m in members if m)
+
+    def resolved(vid: str, seen: tuple[str, ...] = ()) -> tuple[dict[str, str], dict[str, str]]:
+        attrs, params, _src = raw[vid]
+        ref = attrs.get("refId")
+        if ref is None:
+            return attrs, params
+        if ref not in raw or ref in seen:
+            raise ScenarioError(f"vType {vid!r}: refId {ref!r} is not a vType of the scenario")
+        base_a, base_p = resolved(ref, (*seen, vid))
+        a = {**base_a, **{k: v for k, v in attrs.items() if k != "refId"}}
+        return a, {**base_p, **params}
+
+    out = {}
+    for vid, (_a, _p, src) in raw.items():
+        a, p = resolved(vid)
+        out[vid] = VType(vid, a, p, src)
+    return out, dists
+
+
+# ------------------------------------------------------------------------------ demand
+
+
+def _read_demand(files: list[Path]) -> tuple[DemandItem, ...]:
+    routes: dict[str, tuple[str, ...]] = {}
+    items: list[DemandItem] = []
+    for f in files:
+        root = parse_xml(f).getroot()
+        for r in root.iter("route"):
+            if r.get("id") and r.get("edges") is not None:
+                routes[r.get("id", "")] = tuple(r.get("edges", "").split())
+        for rd in root.iter("routeDistribution"):
+            first = rd.find("route")
+            if rd.get("id") and first is not None:  # one member stands for all (same road)
+                routes.setdefault(rd.get("id", ""), tuple(
+                    first.get("edges", "").split() or routes.get(first.get("refId", ""), ())))
+        for el in root:
+            if el.tag not in ("vehicle", "flow", "trip"):
+                continue
+            inner = el.find("route")
+            ptype = _params(el).get(TYPE_PARAM)
+            if inner is not None and inner.get("edges"):
+                edges, routed = tuple(inner.get("edges", "").split()), True
+            elif el.get("route"):
+                rid = el.get("route", "")
+                if rid not in routes:
+                    raise ScenarioError(f"{f}: {el.tag} {el.get('id')!r}: route {rid!r} not found")
+                edges, routed = routes[rid], True
+            elif el.get("from") and el.get("to"):
+                edges = (el.get("from", ""), *(el.get("via") or "").split(), el.get("to", ""))
+                routed = False
+            else:
+                raise ScenarioError(f"{f}: {el.tag} {el.get('id')!r}: needs a route or from/to "
+                                    "edges (junction-based demand is not supported)")
+            items.append(DemandItem(el.tag, el.get("id", ""), el.get("type") or DEFAULT_VTYPE,
+                                    ptype, edges, routed, el.get("depart") or el.get("begin")
+                                    or "0"))
+    return tuple(items)
+
+
+# ------------------------------------------------------------------------------ net / road
+
+
+@dataclass(frozen=True)
+class _Net:
+    lanes: dict[str, int]  # edge -> number of lanes (normal edges)
+    length: dict[str, float]  # edge (normal and internal) -> length of its first lane [m]
+    via: dict[tuple[str, str], list[str]]  # (from, to) -> internal edges between them
+    succ: dict[str, set[str]]
+
+
+def _read_net(path: Path) -> _Net:
+    root = parse_xml(path).getroot()
+    lanes: dict[str, int] = {}
+    length: dict[str, float] = {}
+    for e in root.iter("edge"):
+        eid = e.get("id", "")
+        ls = e.findall("lane")
+        if ls:
+            length[eid] = float(ls[0].get("length", "0"))
+        if e.get("function") != "internal":
+            lanes[eid] = len(ls)
+    lane_edge = {}
+    for e in root.iter("edge"):
+        for ln in e.findall("lane"):
+            lane_edge[ln.get("id", "")] = e.get("id", "")
+    via: dict[tuple[str, str], list[str]] = {}
+    succ: dict[str, set[str]] = {}
+    internal_next: dict[str, str] = {}
+    for c in root.iter("connection"):
+        frm, to = c.get("from", ""), c.get("to", "")
+        if frm.startswith(":"):
+            if to.startswith(":"):
+                internal_next[frm] = to
+            continue
+        succ.setdefault(frm, set()).add(to)
+        chain: list[str] = []
+        v = c.get("via")
+        if v:
+            ie = lane_edge.get(v, v.rsplit("_", 1)[0])
+            while ie and ie not in chain:
+                chain.append(ie)
+                ie = internal_next.get(ie, "")
+        via.setdefault((frm, to), chain)
+    return _Net(lanes, length, via, succ)
+
+
+def _complete(items: tuple[DemandItem, ...], net: _Net) -> list[tuple[str, ...]]:
+    """Edge sequences of the demand; trips' from/via/to completed along the net's unique
+    successors (a single-lane road has no choice to make)."""
+    seqs = []
+    for d in items:
+        for e in d.edges:
+            if e not in net.lanes:
+                raise ScenarioError(f"{d.kind} {d.id!r}: edge {e!r} is not in the net")
+        if d.routed:
+            seqs.append(d.edges)
+            continue
+        path = [d.edges[0]]
+        for target in d.edges[1:]:
+            while path[-1] != target:
+                nxt = sorted(net.succ.get(path[-1], ()))
+                if len(nxt) != 1 or len(path) > len(net.lanes):
+                    raise ScenarioError(
+                        f"{d.kind} {d.id!r}: no unique single-lane path from {path[-1]!r} to "
+                        f"{target!r} (give it a route)")
+                path.append(nxt[0])
+        seqs.append(tuple(path))
+    return seqs
+
+
+def build_road(items: tuple[DemandItem, ...], net: _Net) -> Road:
+    seqs = _complete(items, net)
+    used = sorted({e for s in seqs for e in s})
+    for e in used:
+        if net.lanes.get(e, 1) != 1:
+            raise ScenarioError(f"edge {e!r} has {net.lanes[e]} lanes: platoonctl drives "
+                                "single-lane roads only")
+    nxt: dict[str, str] = {}
+    prv: dict[str, str] = {}
+    for s in seqs:
+        for a, b in zip(s, s[1:], strict=False):
+            if (a, b) not in net.via and b not in net.succ.get(a, ()):
+                raise ScenarioError(f"route edges {a!r} -> {b!r}: no connection in the net")
+            if nxt.setdefault(a, b) != b or prv.setdefault(b, a) != a:
+                raise ScenarioError(f"the routes do not form one road: edge {a!r} or {b!r} "
+                                    "branches (platoonctl drives one single-lane road)")
+    starts = [e for e in used if e not in prv]
+    if len(starts) != 1:
+        raise ScenarioError(f"the routes do not form one road ({len(starts)} separate pieces or "
+                            "a ring; platoonctl drives one single-lane road)")
+    order = [starts[0]]
+    while order[-1] in nxt and len(order) <= len(used):
+        order.append(nxt[order[-1]])
+    offsets: dict[str, float] = {}
+    x = 0.0
+    for k, e in enumerate(order):
+        offsets[e] = x
+        x += net.length.get(e, 0.0)
+        if k + 1 < len(order):
+            for ie in net.via.get((e, order[k + 1]), []):
+                offsets[ie] = x
+                x += net.length.get(ie, 0.0)
+    return Road(tuple(order), offsets, x)
+
+
+# ------------------------------------------------------------------------------ scenario
+
+
+def find_cfg(path: Path | str) -> Path:
+    cfg = Path(path)
+    if cfg.is_dir():
+        cands = sorted(cfg.glob("*.sumocfg"))
+        if len(cands) != 1:
+            raise ScenarioError(f"{cfg}: expected exactly one .sumocfg in the folder")
+        cfg = cands[0]
+    if not cfg.is_file():
+        raise ScenarioError(f"{cfg}: scenario file not found")
+    return cfg
+
+
+def read_scenario(path: Path | str) -> Scenario:
+    """Read and check a scenario; ScenarioError (one line) on the first problem."""
+    cfg = find_cfg(path)
+    root = parse_xml(cfg).getroot()
+    nets = _cfg_files(cfg, root, "net-file")
+    if len(nets) != 1:
+        raise ScenarioError(f"{cfg}: needs exactly one <net-file>, found {len(nets)}")
+    routes = _cfg_files(cfg, root, "route-files")
+    adds = _cfg_files(cfg, root, "additional-files")
+    for f in [*nets, *routes, *adds]:
+        if not f.is_file():
+            raise ScenarioError(f"{cfg}: referenced file {f} not found")
+
+    def _value(key: str) -> str | None:
+        el = next(iter(root.iter(key)), None)
+        return None if el is None else el.get("value")
+
+    def _time(key: str, default: float | None) -> float | None:
+        v = _value(key)
+        if v is None:
+            return default
+        try:
+            return float(v)
+        except ValueError:
+            raise ScenarioError(f"{cfg}: <{key}> is not a number: {v!r}") from None
+
+    step = _time("step-length", 1.0) or 1.0
+    end = _time("end", None)
+    seed_txt = _value("seed")
+    seed = int(seed_txt) if seed_txt and seed_txt.isdigit() else None
+    bal = str(_value("step-method.ballistic") or "").lower() in ("true", "1", "yes")
+    net = _read_net(nets[0])
+    vtypes, dists = _read_vtypes([*adds, *routes])
+    demand = _read_demand([*adds, *routes])
+    if not demand:
+        raise ScenarioError(f"{cfg}: the route files hold no <vehicle>, <flow> or <trip>")
+    for d in demand:
+        for vt in dists.get(d.vtype, (d.vtype,)):
+            if vt not in vtypes and vt != DEFAULT_VTYPE:
+                raise ScenarioError(f"{d.kind} {d.id!r}: vType {vt!r} is not defined")
+    if any(vt == DEFAULT_VTYPE for d in demand for vt in dists.get(d.vtype, (d.vtype,))):
+        vtypes.setdefault(DEFAULT_VTYPE, VType(DEFAULT_VTYPE, {}, {}, "SUMO default"))
+    road = build_road(demand, net)
+    meta_path = cfg.parent / "scenario.json"
+    try:
+        meta = json.loads(meta_path.read_text()) if meta_path.is_file() else {}
+    except (json.JSONDecodeError, UnicodeDecodeError) as exc:
+        raise ScenarioError(f"{meta_path}: malformed JSON ({exc})") from None
+    return Scenario(cfg.resolve(), nets[0], tuple(routes), tuple(adds), float(step), end, seed,
+                    bal, vtypes, dists, demand, road, meta)
+
+
+def vehicle_ids_known(sc: Scenario, vid: str) -> bool:
+    """Can a vehicle with this id ever depart? (a <vehicle>/<trip> id or ``<flow id>.<n>``)"""
+    for d in sc.demand:
+        if d.kind == "flow":
+            head, _, n = vid.rpartition(".")
+            if head == d.id and n.isdigit():
+                return True
+        elif d.id == vid:
+            return True
+    return False
