@@ -1,0 +1,151 @@
+"""A plain SUMO scenario (tests/sumo/data/own_flows: the author's own vType names, four
+<flow>s, no platoonctl params) runs with --type-map; platoons form and dissolve as vehicles
+enter and leave; every listed bad input is one line and exit 2."""
+
+from __future__ import annotations
+
+import json
+import re
+import shutil
+from pathlib import Path
+
+import numpy as np
+import pandas as pd
+import pytest
+from _sumo_helpers import ROOT, cli
+
+pytestmark = pytest.mark.sumo
+OWN = ROOT / "tests" / "sumo" / "data" / "own_flows"
+MAP = "car=HV,acc_*=AV,cacc_car=CAV,conn_*=CHV"
+
+
+def _run(tmp: Path, name: str, *extra: str, scenario: Path = OWN / "own.sumocfg") -> dict:
+    out = tmp / name
+    assert cli("run", str(scenario), "--out", str(out), "--no-progress", *extra) == 0
+    return json.loads((out / "summary.json").read_text())
+
+
+def _fcd_steps(path: Path) -> list[tuple[float, dict[str, dict[str, str]]]]:
+    steps = []
+    for m in re.finditer(r'<timestep time="([^"]+)">(.*?)</timestep>', path.read_text(), re.S):
+        vehs = {}
+        for v in re.finditer(r"<vehicle ([^>]*)/>", m.group(2)):
+            a = dict(re.findall(r'([\w.]+)="([^"]*)"', v.group(1)))
+            vehs[a["id"]] = a
+        steps.append((float(m.group(1)), vehs))
+    return steps
+
+
+@pytest.mark.parametrize("policy", ["ps1", "ps2", "none", "drl"])
+def test_policies_run_on_a_plain_scenario(tmp_path: Path, policy: str) -> None:
+    s = _run(tmp_path, policy, "--type-map", MAP, "--policy", policy, "--fcd-period", "0")
+    assert s["complete"] and s["collisions"]["count"] == 0
+    assert s["types"]["car"] == {"type": "HV", "from": "--type-map 'car'",
+                                 "carFollowModel": "Krauss"}
+    assert s["types"]["cacc_car"]["type"] == "CAV"
+    assert s["disturbance"]["ran"] is False and s["recovery"] is None
+    assert s["vehicles"]["seen"] >= 15 and s["vehicles"]["network_emptied_s"] is not None
+    assert s["end_reason"] == "network_empty" and s["sumo_seed"] == 23423
+    if policy == "none":
+        assert s["platoons"]["max_size"] == 0
+    else:
+        assert s["platoons"]["max_size"] >= 2
+    # the user's files are untouched; the derived vTypes live in the run directory
+    derived = (tmp_path / policy / "platoonctl.vtypes.add.xml").read_text()
+    assert 'id="cacc_car.PA"' in derived and 'id="conn_car.PH"' in derived
+    assert 'id="car.' not in derived and 'id="acc_car.' not in derived  # HV/AV untouched
+
+
+def test_platoons_form_and_dissolve_as_vehicles_enter_and_leave(tmp_path: Path) -> None:
+    _run(tmp_path, "r", "--type-map", MAP, "--policy", "ps2")
+    out = tmp_path / "r"
+    ts = pd.read_parquet(out / "timeseries.parquet")
+    steps = _fcd_steps(out / "fcd.xml")
+    first = set(steps[0][1])
+    joined_late: set[str] = set()  # vehicles that entered after the start and joined
+    platoons = []  # per step: platoon id (its leader) -> members
+    prev: dict[str, dict[str, str]] = {}
+    for _t, vehs in steps:
+        groups: dict[str, set[str]] = {}
+        for vid, a in vehs.items():
+            # a platoon never contains a vehicle that is no longer in the simulation (the FCD
+            # of a step is written before the controller re-plans after it: one step of lag)
+            if a.get("platoon"):
+                assert a["platoon"] in vehs or a["platoon"] in prev, (vid, a["platoon"])
+                groups.setdefault(a["platoon"], set()).add(vid)
+            # params are set right after the insertion step (the FCD of that step lacks them)
+            assert a.get("platoonctl.type") in ("CAV", "CHV", "AV", "HV") or vid not in prev
+            if vid not in first and int(a.get("z", "0")) >= 1:
+                joined_late.add(vid)
+        platoons.append((set(vehs), groups))
+        prev = vehs
+    # a platoon dissolves because its leader left the road: it is gone two steps later
+    dissolved = [p for k in range(len(platoons) - 2) for p in platoons[k][1]
+                 if p not in platoons[k + 1][0] and p not in platoons[k + 2][1]]
+    assert joined_late and dissolved
+    n = ts["n_platoons"].to_numpy()
+    k_max = int(np.argmax(n))
+    assert n[k_max] >= 1 and n[-1] == 0 and ts["n_veh"].iloc[-1] == 0
+    assert ts["n_veh"].max() > ts["n_veh"].iloc[0]  # vehicles entered over time
+    spd = pd.read_parquet(out / "speeds.parquet")
+    assert spd.shape[1] - 1 == json.loads((out / "summary.json").read_text())["n_vehicles"]
+    assert spd.iloc[:, 1:].isna().any().all()  # each vehicle absent at some sample
+
+
+def test_type_map_files_and_unmapped(tmp_path: Path) -> None:
+    (tmp_path / "m.toml").write_text('[type_map]\n"car" = "HV"\n"acc_*" = "AV"\n'
+                                     '"cacc_car" = "CAV"\n"conn_*" = "CHV"\n')
+    (tmp_path / "m.json").write_text(json.dumps(dict(p.split("=") for p in MAP.split(","))))
+    a = _run(tmp_path, "toml", "--type-map", f"@{tmp_path / 'm.toml'}", "--end", "30")
+    b = _run(tmp_path, "json", "--type-map", f"@{tmp_path / 'm.json'}", "--end", "30")
+    assert {k: v["type"] for k, v in a["types"].items()} == \
+        {k: v["type"] for k, v in b["types"].items()}
+    c = _run(tmp_path, "unm", "--type-map", "cacc_car=CAV,nothing*=AV", "--unmapped", "HV",
+             "--end", "30")
+    assert c["types"]["car"]["type"] == "HV" and c["types"]["car"]["from"] == "--unmapped HV"
+    assert any("nothing*" in w and "matches no vType" in w for w in c["warnings"])
+
+
+def test_disturbance_first_on_a_plain_scenario(tmp_path: Path) -> None:
+    s = _run(tmp_path, "d", "--type-map", MAP, "--disturbance", "first",
+             "--disturbance-start", "30", "--disturbance-decel", "2", "--fcd-period", "0")
+    d = s["disturbance"]
+    assert d["ran"] and d["vehicle"] == "h.0" and d["start_s"] == 30
+    assert s["peaks_after_disturbance"]["speed_sd"] > 0 and "recovery" in s
+    assert s["collisions"]["count"] == 0
+
+
+def _fails(capsys, *argv: str, match: str) -> None:
+    rc = cli("run", *argv, "--no-progress")
+    err = capsys.readouterr().err
+    lines = [ln for ln in err.splitlines() if ln.strip()]
+    assert rc == 2 and len(lines) == 1 and "Traceback" not in err, err
+    assert match in lines[0], lines[0]
+
+
+def _copy(tmp: Path) -> Path:
+    dst = tmp / "sc"
+    shutil.copytree(OWN, dst)
+    return dst
+
+
+def test_bad_inputs(tmp_path: Path, capsys) -> None:
+    cfg = str(OWN / "own.sumocfg")
+    _fails(capsys, cfg, match="vTypes without a platoonctl type: acc_car, cacc_car, car, conn_car")
+    _fails(capsys, cfg, "--type-map", "car=XV", match="unknown type 'XV' for 'car'")
+    _fails(capsys, cfg, "--type-map", "car", match="not VTYPE=TYPE")
+    _fails(capsys, cfg, "--type-map", f"@{tmp_path / 'none.toml'}", match="cannot read")
+    _fails(capsys, cfg, "--type-map", MAP, "--disturbance", "ghost", match="'ghost' never departs")
+    _fails(capsys, cfg, "--unmapped", "CAV", match="invalid choice")
+    sc = _copy(tmp_path)
+    r = sc / "demand.rou.xml"
+    r.write_text(r.read_text().replace('carFollowModel="CACC"', 'carFollowModel="Rail"'))
+    _fails(capsys, str(sc / "own.sumocfg"), "--type-map", MAP,
+           match="vType 'cacc_car': carFollowModel 'Rail' cannot be replaced")
+    net = sc / "road.net.xml"
+    text = net.read_text()
+    lane = re.search(r'(<lane id="main_0"[^>]*/>)', text).group(1)
+    net.write_text(text.replace(lane, lane + lane.replace("main_0", "main_1")))
+    _fails(capsys, str(sc / "own.sumocfg"), "--type-map", MAP,
+           match="edge 'main' has 2 lanes")
+    assert r.read_text().count("<flow") == 4  # nothing of the user's was rewritten by us
