@@ -2,10 +2,12 @@
 
     python tools/bench_run.py [--reps 3] [--end S]
 
-Cases (issue 3 targets):
+Cases (issue 3 and issue 10 targets):
   A  100 vehicles, 0.01 s step, 900 s, metrics every step        target <= 2.0x
   B  100 vehicles, 0.01 s step, 900 s, metrics every 0.1 s       target <= 1.3x
   C  1000 vehicles, 0.1 s step, 900 s, metrics every step        target <= 2.0x
+  D  flows_mixed: 4 flows over 300 s (100 vehicles enter, then leave), 0.1 s step, 600 s,
+     --type-map from its types.toml, metrics every step          target <= 2.0x
 
 Both sides run without FCD (the bare binary writes none either); `platoonctl run` uses policy
 PS2, sumo dynamics, control every 0.1 s, all its other outputs (parquet/CSV/summary/log).
@@ -36,7 +38,10 @@ CASES = {
     "A": ("paper_p10", None, 2.0, "100 veh, 0.01 s step, metrics every step"),
     "B": ("paper_p10", 0.1, 1.3, "100 veh, 0.01 s step, metrics every 0.1 s"),
     "C": ("bench_1000", None, 2.0, "1000 veh, 0.1 s step, metrics every step"),
+    "D": ("flows_mixed", None, 2.0, "flows over 300 s, 0.1 s step, metrics every step"),
 }
+#: scenario -> --type-map (scenarios with their own vType names)
+TYPE_MAPS = {"flows_mixed": "@" + str(ROOT / "sumo_scenarios" / "flows_mixed" / "types.toml")}
 
 
 def bare(cfg: Path, end: float | None) -> tuple[float, float]:
@@ -52,12 +57,13 @@ def bare(cfg: Path, end: float | None) -> tuple[float, float]:
 
 
 def ours(cfg: Path, sample: float | None, end: float | None) -> tuple[float, float]:
+    tmap = TYPE_MAPS.get(cfg.parent.name, "")
     out = Path(tempfile.mkdtemp(prefix="bench-run-"))
     try:
         r0 = resource.getrusage(resource.RUSAGE_CHILDREN)  # the preflight `sumo` check
         c0, w0 = time.process_time(), time.perf_counter()
         run(RunConfig(scenario=cfg, policy="ps2", out=out, end_s=end, sample_interval_s=sample,
-                      fcd_period_s=0), progress=False)
+                      fcd_period_s=0, type_map=tmap), progress=False)
         c1, w1 = time.process_time(), time.perf_counter()
         r1 = resource.getrusage(resource.RUSAGE_CHILDREN)
         child = r1.ru_utime + r1.ru_stime - r0.ru_utime - r0.ru_stime
@@ -71,7 +77,7 @@ def main(argv: list[str] | None = None) -> int:
                                  formatter_class=argparse.RawDescriptionHelpFormatter)
     ap.add_argument("--reps", type=int, default=3)
     ap.add_argument("--end", type=float, default=None, help="simulated end [s] (default 900)")
-    ap.add_argument("--cases", default="ABC")
+    ap.add_argument("--cases", default="ABCD")
     ap.add_argument("--json", type=Path, default=None, help="also write results here")
     a = ap.parse_args(argv)
     # warm imports (pandas/pyarrow/libsumo) outside the timed region

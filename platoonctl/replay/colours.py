@@ -2,8 +2,10 @@
 
 Each FCD record gets one class ``<family>_<role>``:
 
-- family from the vType id ``<type>_<pattern>[@vehicle]`` (the FCD contract): cav, chv, av, hv;
-  ``leader`` is the scenario's lead (disturbance) vehicle; anything else is ``other``;
+- family from the vehicle param ``platoonctl.type`` (CAV, CHV, AV, HV: every ``platoonctl run``
+  sets it, on any scenario), else from the vType id ``<type>_<pattern>[@vehicle]`` of older
+  runs; ``leader`` is the disturbance vehicle (param ``pattern="leader"``, or vType ``leader``);
+  anything else is ``other``;
 - role: ``lead`` (platoon leader), ``member`` (in a platoon behind its leader, bridged H vehicles
   included) or ``free`` (not in a platoon of two or more).
 
@@ -51,9 +53,17 @@ def class_colour(index: int) -> tuple[int, int, int]:
     return PALETTE[family][role]
 
 
+_PATTERNS = frozenset({"PA", "CA", "A", "PH", "CH", "H"})
+
+
 def parse_vtype(vtype_id: str) -> tuple[str, str | None]:
-    """``"cav_PA@v3"`` -> ("cav", "PA"); ``"leader"`` -> ("leader", None); unknown -> "other"."""
+    """``"cav_PA@v3"`` -> ("cav", "PA"); ``"leader"`` -> ("leader", None); a derived pattern
+    vType ``"<user vType>.PA"`` -> ("other", "PA"); unknown -> ("other", None)."""
     base = vtype_id.split("@", 1)[0]
+    head_d, dot, pat_d = base.rpartition(".")
+    if dot and pat_d in _PATTERNS:
+        fam = head_d.lower() if head_d.lower() in FAMILIES[:4] else "other"
+        return fam, pat_d
     head, _, pattern = base.partition("_")
     family = head.lower()
     if family == "leader":
@@ -110,6 +120,19 @@ def assign_roles(fcd: Fcd) -> Roles:
     parsed = [parse_vtype(v) for v in fcd.vtypes]
     fam_of_type = np.array([FAMILIES.index(f) for f, _ in parsed], dtype=np.int8)
     family = fam_of_type[fcd.vtype]
+    # the platoonctl.type param names the family on any scenario's vType names
+    fam_of_ptype = np.array([FAMILIES.index(t.lower()) if t.lower() in FAMILIES[:4]
+                             else FAMILIES.index("other") for t in fcd.ptypes] + [0],
+                            dtype=np.int8)
+    # a vehicle's type does not change: its first record (written in its insertion step,
+    # before the controller set the param) takes the type of its later ones
+    veh_pt = np.full(len(fcd.veh_ids), -1, dtype=np.int64)
+    np.maximum.at(veh_pt, fcd.veh, fcd.ptype)
+    ptype = veh_pt[fcd.veh]
+    has_pt = ptype >= 0
+    family = np.where(has_pt, fam_of_ptype[ptype], family).astype(np.int8)
+    if "leader" in fcd.patterns:
+        family[fcd.pattern == fcd.patterns.index("leader")] = LEADER
     role = np.full(n, ROLES.index("free"), dtype=np.int8)
     has = fcd.has_params()
     from_params = np.zeros(fcd.times.shape[0], dtype=bool)
@@ -128,7 +151,7 @@ def assign_roles(fcd: Fcd) -> Roles:
             role[rows[inp & (z == 1)]] = lead_i
             continue
         types = fcd.vtype[rows].tolist()
-        fam = [parsed[t][0] for t in types]
+        fam = [FAMILIES[f] for f in family[rows].tolist()]
         pat = [parsed[t][1] for t in types]
         for i, p in enumerate(fcd.pattern[rows].tolist()):
             if pat[i] is None and p >= 0:  # the vType id has no pattern: use the param

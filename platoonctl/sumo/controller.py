@@ -283,6 +283,7 @@ class PlatoonController:
         self._in_range: NDArray[np.bool_] | None = None
         self._stable = False
         self._paper_cache: tuple[NDArray, NDArray, list[str]] | None = None
+        self._carry: Topology | None = None  # last topology, re-ordered (vehicles came/left)
         #: the disturbance vehicle: never commanded (set by the run loop; None = none)
         self.leader_id: str | None = None
         self.topology: Topology | None = None
@@ -321,7 +322,7 @@ class PlatoonController:
         """Exempt ``vid`` (the disturbance vehicle) from all commands."""
         self.leader_id = vid
         self.adapter.set_parameter(vid, "pattern", "leader")
-        self.topology = None  # re-plan with it exempt
+        self._carry, self.topology = self.topology, None  # re-plan with it exempt
 
     def _reorder(self, ids: list[str]) -> None:
         """New road order (vehicles entered or left, overlap after a collision): permute."""
@@ -359,6 +360,23 @@ class PlatoonController:
         self._ctv = np.full(len(ids), -1, dtype=np.int64)
         self._ctv[1:] = last_c[:-1]
         self._has_ctv = is_c & (self._ctv >= 0)
+        # the last topology in the new order (entering vehicles: no platoon): the next round's
+        # observations see the platoons as they were, not a road without platoons
+        topo = self.topology
+        self._carry = None
+        if topo is not None and len(topo.z) == len(old):
+            def tp(arr: NDArray, fill: float) -> NDArray:
+                return perm(arr, fill)
+
+            cpid = tp(topo.platoon_id, -1)
+            okp = cpid >= 0
+            cpid[okp] = new_of_old[cpid[okp]]
+            cpid[cpid < 0] = -1
+            self._carry = Topology(platoon_id=cpid.astype(topo.platoon_id.dtype),
+                                   z=tp(topo.z, 0), size=tp(topo.size, 0),
+                                   pattern=tp(topo.pattern, NO_PATTERN),
+                                   headway_s=tp(topo.headway_s, 0.0),
+                                   joined=tp(topo.joined, False))
         self._in_range = None
         self._stable = False
         self.topology = None
@@ -404,9 +422,12 @@ class PlatoonController:
                 self.faults.repeat()  # same topology as the last round: count it again
             self._ramp()
             return
-        prev = self.topology
+        carried = self.topology is None and self._carry is not None
+        prev = self.topology if self.topology is not None else self._carry
         if prev is None:
             prev = build_topology(self.types, np.zeros(len(ids), dtype=np.int8), self.topo_cfg)
+        else:
+            self._carry = None
         if self.faults is None:
             topo = decide(self.types, prev, self.policy, self.topo_cfg,
                           spacing_front_to_front(pos))
@@ -414,7 +435,7 @@ class PlatoonController:
             topo = self.faults.round(self.types, prev, self.policy, self.topo_cfg,
                                      spacing_front_to_front(pos), state.speed)
         self.n_decisions += 1
-        self._stable = (self._may_skip and self.topology is not None
+        self._stable = (self._may_skip and (self.topology is not None or carried)
                         and np.array_equal(topo.z, prev.z)
                         and np.array_equal(topo.pattern, prev.pattern)
                         and np.array_equal(topo.platoon_id, prev.platoon_id))

@@ -485,7 +485,8 @@ def sumo_args(cfg: RunConfig, plan: Plan, out: Path) -> list[str]:
 
 
 def write_inputs(cfg: RunConfig, plan: Plan, out: Path, args: list[str]) -> None:
-    """Derived pattern vTypes and config.json into the run directory; SUMO checks them."""
+    """Derived pattern vTypes and config.json into the run directory; SUMO checks them
+    (``sumo -X always`` as a subprocess: libsumo's own start does not validate schemas)."""
     from platoonctl.sumo.adapter import sumo_check
 
     f = out / VTYPES_FILE

@@ -149,3 +149,35 @@ def test_bad_inputs(tmp_path: Path, capsys) -> None:
     _fails(capsys, str(sc / "own.sumocfg"), "--type-map", MAP,
            match="edge 'main' has 2 lanes")
     assert r.read_text().count("<flow") == 4  # nothing of the user's was rewritten by us
+
+
+def test_replay_colours_platoons_of_a_plain_scenario(tmp_path: Path) -> None:
+    from platoonctl.replay.colours import FAMILIES, ROLES, assign_roles
+    from platoonctl.replay.fcd import read_fcd
+
+    _run(tmp_path, "r", "--type-map", MAP, "--policy", "ps2", "--end", "60")
+    fcd = read_fcd(tmp_path / "r" / "fcd.xml")
+    roles = assign_roles(fcd)
+    fam = {FAMILIES[f] for f in roles.family.tolist()}
+    assert fam <= {"cav", "chv", "av", "hv"} and {"cav", "chv"} <= fam  # no "other"
+    cav = roles.family == FAMILIES.index("cav")
+    for r in ("lead", "member"):
+        assert (roles.role[cav] == ROLES.index(r)).any() or \
+            (roles.role == ROLES.index(r)).any()
+    assert (roles.role == ROLES.index("member")).any() and roles.from_params.mean() > 0.5
+
+
+def test_metrics_of_a_changing_vehicle_set() -> None:
+    """Aggregates are over the vehicles present; an empty sample has none (pure)."""
+    from platoonctl.sumo.recorder import TS_COLUMNS, chunk_metrics
+
+    nan = np.nan
+    P = np.array([[100.0, 50.0, nan], [nan, nan, nan], [nan, 70.0, 40.0]])
+    V = np.array([[20.0, 22.0, nan], [nan, nan, nan], [nan, 20.0, 24.0]])
+    out = chunk_metrics(np.arange(3.0), P, V, np.zeros_like(P), np.zeros((3, 3)), 20.0,
+                        np.array([5.0, 4.0, 4.5]))
+    col = {c: out[:, k] for k, c in enumerate(TS_COLUMNS)}
+    np.testing.assert_array_equal(col["n_veh"], [2, 0, 2])
+    assert np.isnan(col["speed_mean"][1]) and np.isnan(col["fuel_mL_s_mean"][1])
+    np.testing.assert_allclose(col["speed_mean"][[0, 2]], [21.0, 22.0])
+    np.testing.assert_allclose(col["gap_min"][[0, 2]], [45.0, 26.0])  # leader's length
