@@ -181,3 +181,33 @@ def test_metrics_of_a_changing_vehicle_set() -> None:
     assert np.isnan(col["speed_mean"][1]) and np.isnan(col["fuel_mL_s_mean"][1])
     np.testing.assert_allclose(col["speed_mean"][[0, 2]], [21.0, 22.0])
     np.testing.assert_allclose(col["gap_min"][[0, 2]], [45.0, 26.0])  # leader's length
+
+
+def test_multi_edge_route_is_one_road(tmp_path: Path) -> None:
+    """Three single-lane edges with junctions: positions are distances along the route,
+    continuous across the junctions, and the order (gaps) stays right on every edge."""
+    s = _run(tmp_path, "me", "--end", "150", "--fcd-period", "0",
+             scenario=ROOT / "sumo_scenarios" / "multi_edge")
+    assert s["collisions"]["count"] == 0 and s["platoons"]["max_size"] >= 2
+    pos = pd.read_parquet(tmp_path / "me" / "positions.parquet").iloc[:, 1:].to_numpy()
+    assert np.nanmax(pos) > 3000  # on e3
+    step = np.diff(pos, axis=0)
+    assert np.nanmin(step) >= -1e-3 and np.nanmax(step) < 4.0  # no jumps (<= 40 m/s)
+    ts = pd.read_parquet(tmp_path / "me" / "timeseries.parquet")
+    assert ts["gap_min"].min() > 0
+    cfg = json.loads((tmp_path / "me" / "config.json").read_text())
+    assert cfg["resolved"]["road"]["edges"] == ["e1", "e2", "e3"]
+
+
+def test_plugin_example_runs_in_its_own_libsumo_loop(tmp_path: Path) -> None:
+    """docs/examples/own_loop.py, executed as the user would (a separate process)."""
+    import subprocess
+    import sys
+
+    r = subprocess.run([sys.executable, str(ROOT / "docs" / "examples" / "own_loop.py"),
+                        str(OWN / "own.sumocfg"), MAP, str(tmp_path / "work")],
+                       capture_output=True, text=True, timeout=300)
+    assert r.returncode == 0, r.stderr
+    m = re.search(r"control rounds=(\d+)\s+largest platoon=(\d+)", r.stdout)
+    assert m and int(m.group(1)) > 100 and int(m.group(2)) >= 2, r.stdout
+    assert (tmp_path / "work" / "platoonctl.vtypes.add.xml").is_file()
