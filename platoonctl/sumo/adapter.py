@@ -52,18 +52,61 @@ def sumo_binary() -> str:
     return exe
 
 
-def sumo_check(cfg: Path, extra_args: Sequence[str] = ()) -> None:
+def _check_key(cmd: Sequence[str], files: Sequence[Path]) -> str | None:
+    """Hash of the check: the sumo binary (path, size, mtime), the command without the file
+    paths of the run directory, and every file's bytes (in order)."""
+    import hashlib
+
+    h = hashlib.sha256()
+    try:
+        st = os.stat(cmd[0])
+        h.update(f"{cmd[0]}\0{st.st_size}\0{st.st_mtime_ns}\0".encode())
+        h.update("\0".join(cmd[1:]).encode())
+        for f in files:
+            data = Path(f).read_bytes()
+            h.update(f"{len(data)}\0".encode() + data)
+    except OSError:
+        return None
+    return h.hexdigest()
+
+
+def _check_cache_dir() -> Path | None:
+    if os.environ.get("PLATOONCTL_NO_CHECK_CACHE"):
+        return None
+    base = os.environ.get("XDG_CACHE_HOME") or os.path.join(os.path.expanduser("~"), ".cache")
+    return Path(base) / "platoonctl" / "sumo-check"
+
+
+def sumo_check(cfg: Path, extra_args: Sequence[str] = (), files: Sequence[Path] = ()) -> None:
     """SUMO's own validation, offline: schema checks on every file (the scenario's and the
-    ``extra_args``' additional files), load, zero steps.  ScenarioError with SUMO's line."""
+    ``extra_args``' additional files), load, zero steps.  ScenarioError with SUMO's line.
+
+    ``files``: every input of the check; when given, a check that passed for exactly these
+    bytes (same sumo binary, same command) is remembered under ~/.cache/platoonctl/sumo-check
+    and not repeated (it costs a SUMO start, ~0.12 s CPU; PLATOONCTL_NO_CHECK_CACHE=1 turns
+    the memory off).  Failures are never remembered."""
     cmd = [sumo_binary(), "-c", str(cfg), *extra_args, "-X", "always",
            "--xml-validation.net", "always", "--end", "0", "--no-step-log",
            "--duration-log.disable"]
+    cache = _check_cache_dir() if files else None
+    stable_cmd = [cmd[0], "-c", str(cfg), *cmd[3 + len(extra_args):]]
+    key = _check_key(stable_cmd, files) if cache is not None else None
+    if key is not None and (cache / key).is_file():
+        return
     try:
         r = subprocess.run(cmd, capture_output=True, text=True, timeout=120)
     except subprocess.TimeoutExpired:
         raise ScenarioError(f"{cfg}: SUMO check timed out") from None
     if r.returncode != 0:
         raise ScenarioError(f"{cfg}: SUMO rejects the scenario: {_first_error(r.stderr)}")
+    if key is not None:
+        try:
+            cache.mkdir(parents=True, exist_ok=True)
+            tmp = cache / f"{key}.{os.getpid()}.tmp"
+            tmp.write_text(str(cfg) + "\n")
+            os.replace(tmp, cache / key)
+        except OSError:
+            pass  # a read-only home: check every time
 
 
 def _first_error(text: str) -> str:

@@ -48,7 +48,7 @@ from platoonctl.core.types import (
     TYPE_NAMES,
     Model,
 )
-from platoonctl.policy.base import Policy
+from platoonctl.policy.base import ConstantPolicy, Policy
 from platoonctl.sumo.decision import decide
 from platoonctl.sumo.inputs import TYPE_PARAM
 from platoonctl.sumo.vtypes import Catalog, derived_id
@@ -261,6 +261,9 @@ class PlatoonController:
         self._headways = cfg.params.headways()
         # a policy may declare deterministic = False (e.g. time-varying): never skip its rounds
         self._cacheable = bool(getattr(policy, "deterministic", True))
+        # PS1 / PS2 / none ignore the observations: the topology is a function of the types
+        # and the range checks only, so a round with the same range checks decides the same
+        self._obs_free = isinstance(policy, ConstantPolicy)
         self._paper = cfg.dynamics == Dynamics.PAPER
         self._ctrl_ms = round(cfg.control_interval_s * 1000)
         #: vehicle -> (type code, its own vType, length, minGap, tau of its own vType)
@@ -279,7 +282,9 @@ class PlatoonController:
         self._z = np.zeros(0, dtype=np.int32)
         self._is_paper = np.zeros(0, dtype=bool)
         self._ctv = np.zeros(0, dtype=np.int64)
+        self._ctv0 = np.zeros(0, dtype=np.int64)
         self._has_ctv = np.zeros(0, dtype=bool)
+        self._n_ramping = 0  # vehicles whose headway is still ramping up; -1 = recount
         self._in_range: NDArray[np.bool_] | None = None
         self._stable = False
         self._paper_cache: tuple[NDArray, NDArray, list[str]] | None = None
@@ -360,6 +365,7 @@ class PlatoonController:
         self._ctv = np.full(len(ids), -1, dtype=np.int64)
         self._ctv[1:] = last_c[:-1]
         self._has_ctv = is_c & (self._ctv >= 0)
+        self._ctv0 = np.maximum(self._ctv, 0)
         # the last topology in the new order (entering vehicles: no platoon): the next round's
         # observations see the platoons as they were, not a road without platoons
         topo = self.topology
@@ -379,6 +385,7 @@ class PlatoonController:
                                    joined=tp(topo.joined, False))
         self._in_range = None
         self._stable = False
+        self._n_ramping = -1
         self.topology = None
         self._paper_cache = None
 
@@ -415,7 +422,7 @@ class PlatoonController:
             self._reorder(ids)
         self.n_rounds += 1
         pos = state.pos
-        in_range = self._has_ctv & (pos[np.maximum(self._ctv, 0)] - pos < self.cfg.comm_range_m)
+        in_range = self._has_ctv & (pos[self._ctv0] - pos < self.cfg.comm_range_m)
         if (self._stable and self._cacheable and self._in_range is not None
                 and np.array_equal(in_range, self._in_range)):
             if self.faults is not None:
@@ -435,10 +442,12 @@ class PlatoonController:
             topo = self.faults.round(self.types, prev, self.policy, self.topo_cfg,
                                      spacing_front_to_front(pos), state.speed)
         self.n_decisions += 1
-        self._stable = (self._may_skip and (self.topology is not None or carried)
+        self._stable = self._may_skip and self._obs_free or (
+                        self._may_skip and (self.topology is not None or carried)
                         and np.array_equal(topo.z, prev.z)
                         and np.array_equal(topo.pattern, prev.pattern)
                         and np.array_equal(topo.platoon_id, prev.platoon_id))
+        self._n_ramping = -1  # recount
         self._in_range = in_range
         self.topology = topo
         self._apply(ids, topo)
@@ -495,9 +504,10 @@ class PlatoonController:
 
     def _ramp(self) -> None:
         inc = self.cfg.headway_ramp_s_per_s * self.cfg.control_interval_s
-        if inc <= 0:
+        if inc <= 0 or self._n_ramping == 0:
             return
         idx = np.flatnonzero(self._tau < self._target - 1e-12)
+        self._n_ramping = idx.size
         if idx.size == 0:
             return
         a = self.adapter

@@ -516,8 +516,9 @@ def write_inputs(cfg: RunConfig, plan: Plan, out: Path, args: list[str]) -> None
                                     else getattr(ccfg, f.name))
                            for f in fields(ccfg) if f.name not in ("params", "faults")},
         }, "scenario_meta": plan.scenario.meta})
-    sumo_check(plan.scenario.cfg, ["--additional-files", args[args.index("--additional-files")
-                                                             + 1]])
+    sc = plan.scenario
+    sumo_check(sc.cfg, ["--additional-files", args[args.index("--additional-files") + 1]],
+               files=[sc.cfg, sc.net, *sc.routes, *sc.additional, f])
 
 
 def _pattern_names(pats: tuple[int, ...]) -> list[str]:
