@@ -236,21 +236,28 @@ def _disturbance_part(cfg: RunConfig, dist: DisturbanceRun | None, ts: np.ndarra
                 "peaks_after_disturbance": None}
     profile = dist.profile
     pre = t < profile.start_s
+    # measured relative to the disturbance only while its vehicle is on the road: after it
+    # left, the vehicles behind it accelerate to their free speed (the road's end, not the dip)
+    window = (t >= profile.start_s) & (t < (dist.left_s if dist.left_s is not None
+                                            else np.inf))
+    tw, dw = t[t < (dist.left_s or np.inf)], column(ts, "dev_max")[t < (dist.left_s or np.inf)]
     return {
         "disturbance": {"ran": True, "vehicle": dist.vehicle_id, "start_s": profile.start_s,
                         "speed_at_start_mps": profile.v_ref, "decel_mps2": profile.decel,
                         "duration_s": profile.duration_s, "leader_back_s": profile.end_s,
+                        "vehicle_left_s": dist.left_s,
+                        "window": "from the start until the end of the run or until its "
+                                  "vehicle left the road (vehicle_left_s)",
                         "source": dist.source},
         "recovery": {
             "definition": f"all vehicles within {cfg.recovery.tol_mps} m/s of v_ref="
                           f"{cfg.v_ref} m/s for {cfg.recovery.hold_s} s, measured from the "
                           "disturbance start",
-            "time_s": recovery_time(t, column(ts, "dev_max"), profile.start_s, profile.end_s,
-                                    cfg.recovery),
+            "time_s": recovery_time(tw, dw, profile.start_s, profile.end_s, cfg.recovery),
             "dev_max_before_disturbance_mps": (float(column(ts, "dev_max")[pre][-1])
                                                if pre.any() else None),
         },
-        "peaks_after_disturbance": _peaks(ts, t >= profile.start_s),
+        "peaks_after_disturbance": _peaks(ts, window),
     }
 
 
@@ -304,6 +311,7 @@ def build_summary(cfg: RunConfig, plan: Plan, rec: Recorder, res: LoopResult, ou
             "max_present": int(np.nanmax(n_veh)) if len(ts) else 0,
             "samples_without_vehicles": int(np.count_nonzero(~present)),
             "last_sample_with_vehicles_s": float(t[last[-1]]) if last.size else None,
+            "first_arrival_s": res.first_arrival_s,
             "network_emptied_s": res.emptied_s,
         },
         "types": plan.catalog.summary(),
@@ -539,6 +547,7 @@ class DisturbanceRun:
     source: str
     vehicle_id: str | None = None
     profile: LeaderProfile | None = None
+    left_s: float | None = None  # when its vehicle left the road (arrived)
 
 
 @dataclass
@@ -548,6 +557,7 @@ class LoopResult:
     end_reason: str = "error"  # end | network_empty | interrupted | error
     t_end: float = 0.0
     emptied_s: float | None = None
+    first_arrival_s: float | None = None
     disturbance: DisturbanceRun | None = None
 
 
@@ -594,8 +604,13 @@ def simulate(cfg: RunConfig, plan: Plan, adapter, ctrl: PlatoonController, rec: 
             if teleported():
                 fleet = Fleet(list(adapter.vehicle_ids()))
             else:
-                new = dep_ids()
-                fleet.update(new, arr_ids())
+                new, gone = dep_ids(), arr_ids()
+                fleet.update(new, gone)
+                if gone:
+                    if res.first_arrival_s is None:
+                        res.first_arrival_s = t_now
+                    if dist is not None and dist.vehicle_id in gone:
+                        dist.left_s = t_now
                 if dist is not None and dist.vehicle_id is None and new:
                     want = fleet.first if dist.vehicle == "first" else dist.vehicle
                     if want in new:

@@ -211,3 +211,24 @@ def test_plugin_example_runs_in_its_own_libsumo_loop(tmp_path: Path) -> None:
     m = re.search(r"control rounds=(\d+)\s+largest platoon=(\d+)", r.stdout)
     assert m and int(m.group(1)) > 100 and int(m.group(2)) >= 2, r.stdout
     assert (tmp_path / "work" / "platoonctl.vtypes.add.xml").is_file()
+
+
+def test_run_whose_vehicles_all_leave_before_end(tmp_path: Path) -> None:
+    """tiny's 25 km road is empty after ~1243 s: the run stops there and says so, and the
+    disturbance peaks are not polluted by the road's end (vehicles speeding up once the
+    vehicles ahead left)."""
+    from _sumo_helpers import TINY
+
+    short = _run(tmp_path, "short", "--end", "60", "--fcd-period", "0", "--sample-interval",
+                 "0.5", scenario=TINY)
+    s = _run(tmp_path, "long", "--end", "1500", "--fcd-period", "0", "--sample-interval",
+             "0.5", scenario=TINY)
+    v = s["vehicles"]
+    assert s["complete"] and s["end_reason"] == "network_empty"
+    assert v["network_emptied_s"] == s["simulated_until_s"] < 1500 and v["seen"] == 10
+    assert s["disturbance"]["vehicle_left_s"] == v["first_arrival_s"]  # the leader left first
+    assert s["peaks_after_disturbance"]["fuel_mL_s_mean"] == pytest.approx(
+        short["peaks_after_disturbance"]["fuel_mL_s_mean"])
+    assert s["recovery"]["time_s"] == short["recovery"]["time_s"]
+    assert s["peaks_whole_run"]["fuel_mL_s_mean"] > 2 * s["peaks_after_disturbance"][
+        "fuel_mL_s_mean"]  # the road's end, reported only in the whole-run peaks
