@@ -670,6 +670,9 @@ def simulate(cfg: RunConfig, plan: Plan, adapter, ctrl: PlatoonController, rec: 
             bar_next = t_ms + 1000
     else:
         res.end_reason = "end"
+    if dist is not None and dist.vehicle_id is None:
+        raise ScenarioError(f"disturbance: vehicle {dist.vehicle!r} never departed before the "
+                            f"run's end ({res.t_end:g} s)")
     res.complete = True
 
 

@@ -232,3 +232,22 @@ def test_run_whose_vehicles_all_leave_before_end(tmp_path: Path) -> None:
     assert s["recovery"]["time_s"] == short["recovery"]["time_s"]
     assert s["peaks_whole_run"]["fuel_mL_s_mean"] > 2 * s["peaks_after_disturbance"][
         "fuel_mL_s_mean"]  # the road's end, reported only in the whole-run peaks
+
+
+def test_sumo_seed_changes_a_run_with_human_randomness(tmp_path: Path) -> None:
+    a = _run(tmp_path, "s1", "--type-map", MAP, "--seed", "1", "--fcd-period", "0")
+    b = _run(tmp_path, "s2", "--type-map", MAP, "--seed", "2", "--fcd-period", "0")
+    assert (a["sumo_seed"], b["sumo_seed"]) == (1, 2)
+    assert a["energy"]["fuel_total_mL"] != b["energy"]["fuel_total_mL"]
+
+
+def test_disturbance_vehicle_that_never_departs(tmp_path: Path, capsys) -> None:
+    # h.99 could be made by flow h, but the flow makes only a few vehicles
+    _fails(capsys, str(OWN / "own.sumocfg"), "--type-map", MAP, "--disturbance", "h.99",
+           "--disturbance-start", "400", "--end", "100", "--out", str(tmp_path / "a"),
+           match="'h.99' never departed before the run's end")
+    s = json.loads((tmp_path / "a" / "summary.json").read_text())
+    assert s["complete"] is False and "never departed" in s["error"]
+    _fails(capsys, str(OWN / "own.sumocfg"), "--type-map", MAP, "--disturbance", "h.99",
+           "--disturbance-start", "20", "--out", str(tmp_path / "b"),
+           match="'h.99' is not on the road at the disturbance start")
