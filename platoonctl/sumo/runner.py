@@ -19,7 +19,6 @@ from __future__ import annotations
 
 import json
 import os
-import re
 import signal
 import sys
 import time
@@ -45,7 +44,14 @@ from platoonctl.sumo.controller import (
 )
 from platoonctl.sumo.inputs import Scenario, read_scenario, vehicle_ids_known
 from platoonctl.sumo.plugin import VTYPES_FILE
-from platoonctl.sumo.recorder import Recorder, column
+from platoonctl.sumo.recorder import Recorder
+from platoonctl.sumo.summary import (  # noqa: F401  (re-exported)
+    SUMMARY_VERSION,
+    build_summary,
+    parse_collisions,
+    parse_emergency_brakings,
+    recovery_time,
+)
 from platoonctl.sumo.vtypes import (
     UNMAPPED_CHOICES,
     Catalog,
@@ -69,7 +75,6 @@ def _default_scenario() -> Path:
 
 
 DEFAULT_SCENARIO = _default_scenario()
-SUMMARY_VERSION = 1
 #: between full state reads the run loop derives positions from speeds (Euler); resync period.
 #: The derivation is bit-exact (tests/sumo/test_scenarios.py), so this is only a safety net; at
 #: 1 s it cost 10 % of a 1000-vehicle run at a 0.1 s step (a position getter every 10th step)
@@ -169,191 +174,6 @@ def _ms(name: str, value: float, step_ms: int) -> int:
         raise ValueError(
             f"{name}: {value:g} s is not a whole multiple of the step length {step_ms / 1000:g} s")
     return round(ms)
-
-
-# ------------------------------------------------------------------------------ SUMO outputs
-
-
-_NUM = r"(-?\d+(?:\.\d+)?)"
-_EB_RE = re.compile(r"Vehicle '([^']+)' performs emergency braking .*?decel=" + _NUM
-                    + r".*?time=" + _NUM)
-_COLL_RE = re.compile(r'<collision [^>]*time="' + _NUM + r'"[^>]*collider="([^"]+)"[^>]*'
-                      r'victim="([^"]+)"')
-
-
-def parse_emergency_brakings(log: Path) -> list[tuple[str, float, float]]:
-    """(vehicle, decel, time) of every 'performs emergency braking' warning in SUMO's log."""
-    if not log.is_file():
-        return []
-    out = []
-    for m in _EB_RE.finditer(log.read_text(errors="replace")):
-        out.append((m.group(1), float(m.group(2)), float(m.group(3))))
-    return out
-
-
-def parse_collisions(path: Path) -> list[tuple[float, str, str]]:
-    """(time, collider, victim) from --collision-output (regex: survives a cut-off file)."""
-    if not path.is_file():
-        return []
-    return [(float(m.group(1)), m.group(2), m.group(3))
-            for m in _COLL_RE.finditer(path.read_text(errors="replace"))]
-
-
-# ------------------------------------------------------------------------------ summary
-
-
-def recovery_time(t: np.ndarray, dev: np.ndarray, start: float, leader_back: float,
-                  rule: RecoveryRule) -> float | None:
-    """Seconds from the disturbance start until all vehicles are within rule.tol of v_ref
-    for rule.hold_s (searched from when the leader is back at v_ref); None if never."""
-    if len(t) == 0 or t[-1] < leader_back:
-        return None
-    ok = dev < rule.tol_mps
-    # time of the next not-ok sample at or after each index (inf if none)
-    bad_t = np.where(ok, np.inf, t)
-    next_bad = np.minimum.accumulate(bad_t[::-1])[::-1]
-    cand = (t >= leader_back - 1e-9) & ok & (np.minimum(next_bad, t[-1] + 1e-9) - t >= rule.hold_s)
-    idx = np.flatnonzero(cand)
-    return float(round(t[idx[0]] - start, 6)) if idx.size else None
-
-
-def _peaks(ts: np.ndarray, mask: np.ndarray) -> dict[str, float | None]:
-    keys = ("ttci_mean", "ttci_max", "speed_sd", "fuel_mL_s_mean", "co2_mg_s_mean",
-            "nox_mg_s_mean", "dev_max")
-    out: dict[str, float | None] = {}
-    for k in keys:
-        col = column(ts, k)[mask]
-        out[k] = float(np.nanmax(col)) if col.size else None
-    return out
-
-
-def _disturbance_part(cfg: RunConfig, dist: DisturbanceRun | None, ts: np.ndarray,
-                      t: np.ndarray) -> dict:
-    if dist is None or dist.profile is None:
-        why = ("none configured" if dist is None else
-               f"vehicle {dist.vehicle!r} did not drive it")
-        return {"disturbance": {"ran": False, "note": why}, "recovery": None,
-                "peaks_after_disturbance": None}
-    profile = dist.profile
-    pre = t < profile.start_s
-    # measured relative to the disturbance only while its vehicle is on the road: after it
-    # left, the vehicles behind it accelerate to their free speed (the road's end, not the dip)
-    window = (t >= profile.start_s) & (t < (dist.left_s if dist.left_s is not None
-                                            else np.inf))
-    tw, dw = t[t < (dist.left_s or np.inf)], column(ts, "dev_max")[t < (dist.left_s or np.inf)]
-    return {
-        "disturbance": {"ran": True, "vehicle": dist.vehicle_id, "start_s": profile.start_s,
-                        "speed_at_start_mps": profile.v_ref, "decel_mps2": profile.decel,
-                        "duration_s": profile.duration_s, "leader_back_s": profile.end_s,
-                        "vehicle_left_s": dist.left_s,
-                        "window": "from the start until the end of the run or until its "
-                                  "vehicle left the road (vehicle_left_s)",
-                        "source": dist.source},
-        "recovery": {
-            "definition": f"all vehicles within {cfg.recovery.tol_mps} m/s of v_ref="
-                          f"{cfg.v_ref} m/s for {cfg.recovery.hold_s} s, measured from the "
-                          "disturbance start",
-            "time_s": recovery_time(tw, dw, profile.start_s, profile.end_s, cfg.recovery),
-            "dev_max_before_disturbance_mps": (float(column(ts, "dev_max")[pre][-1])
-                                               if pre.any() else None),
-        },
-        "peaks_after_disturbance": _peaks(ts, window),
-    }
-
-
-def _nan_stat(fn, col: np.ndarray) -> float | None:
-    col = col[~np.isnan(col)]
-    return float(fn(col)) if col.size else None
-
-
-def _peaks(ts: np.ndarray, mask: np.ndarray) -> dict[str, float | None]:
-    keys = ("ttci_mean", "ttci_max", "speed_sd", "fuel_mL_s_mean", "co2_mg_s_mean",
-            "nox_mg_s_mean", "dev_max")
-    mask = mask & (column(ts, "n_veh") > 0)
-    return {k: _nan_stat(np.max, column(ts, k)[mask]) for k in keys}
-
-
-def build_summary(cfg: RunConfig, plan: Plan, rec: Recorder, res: LoopResult, out: Path,
-                  ctrl: PlatoonController | None) -> dict:
-    ts = rec.timeseries()
-    t = column(ts, "t")
-    dt_sample = plan.sample_ms / 1000
-    ebs = parse_emergency_brakings(out / "sumo.log")
-    colls = parse_collisions(out / "collisions.xml")
-    fuel_mL = float(np.nansum(column(ts, "fuel_mL_s_total")) * dt_sample)
-    vkm = rec.vehicle_km()
-    present = column(ts, "n_veh") > 0
-    means = {k: _nan_stat(np.mean, column(ts, k)[present])
-             for k in ("ttci_mean", "speed_sd", "fuel_mL_s_mean", "co2_mg_s_mean",
-                       "nox_mg_s_mean", "n_platoons", "platoon_mean_size")}
-    eb_veh: dict[str, int] = {}
-    for vid, _d, _t in ebs:
-        eb_veh[vid] = eb_veh.get(vid, 0) + 1
-    last = np.flatnonzero(present)
-    n_veh = column(ts, "n_veh")
-    return {
-        "summary_version": SUMMARY_VERSION,
-        "complete": res.complete,
-        "error": res.error,
-        "end_reason": res.end_reason,
-        "scenario": f"{plan.scenario.cfg.parent.name}/{plan.scenario.cfg.name}",
-        "policy": cfg.policy if "/" not in cfg.policy else Path(cfg.policy).name,
-        "dynamics": cfg.dynamics.value,
-        "sumo_seed": plan.sumo_seed,
-        "simulated_until_s": round(res.t_end, 6),
-        "n_samples": len(ts),
-        "sample_interval_s": dt_sample,
-        "n_vehicles": len(rec.vehicle_ids),
-        "vehicles": {
-            "definition": "every aggregate is over the vehicles present in the sample; samples "
-                          "without vehicles have no aggregates and count in no peak or mean",
-            "seen": len(rec.vehicle_ids),
-            "max_present": int(np.nanmax(n_veh)) if len(ts) else 0,
-            "samples_without_vehicles": int(np.count_nonzero(~present)),
-            "last_sample_with_vehicles_s": float(t[last[-1]]) if last.size else None,
-            "first_arrival_s": res.first_arrival_s,
-            "network_emptied_s": res.emptied_s,
-        },
-        "types": plan.catalog.summary(),
-        "type_map": plan.type_map.source or None,
-        "unmapped": cfg.unmapped,
-        "warnings": list(plan.warnings),
-        **_disturbance_part(cfg, res.disturbance, ts, t),
-        "peaks_whole_run": _peaks(ts, np.ones(len(ts), dtype=bool)),
-        "means_whole_run": means,
-        "min_gap_m": _nan_stat(np.min, column(ts, "gap_min")),
-        "min_speed_mps": _nan_stat(np.min, column(ts, "speed_min")),
-        "platoons": {
-            "max_size": int(np.nanmax(column(ts, "platoon_max_size"))) if len(ts) else 0,
-            "final_count": int(column(ts, "n_platoons")[-1]) if len(ts) else 0,
-            "final_mean_size": float(column(ts, "platoon_mean_size")[-1]) if len(ts) else 0.0,
-        },
-        "energy": {
-            "fuel_total_mL": fuel_mL,
-            "co2_total_g": float(np.nansum(column(ts, "co2_mg_s_total")) * dt_sample / 1000),
-            "nox_total_g": float(np.nansum(column(ts, "nox_mg_s_total")) * dt_sample / 1000),
-            "vehicle_km": vkm,
-            "fuel_mL_per_vehicle_km": fuel_mL / vkm if vkm > 0 else None,
-            "fuel_L_per_100km": fuel_mL / vkm / 10.0 if vkm > 0 else None,
-        },
-        "collisions": {
-            "count": len(colls),
-            "vehicles": sorted({v for _t, a, b in colls for v in (a, b)}),
-            "first": [{"time": a, "collider": b, "victim": c} for a, b, c in colls[:10]],
-        },
-        "emergency_brakings": {
-            "count": len(ebs),
-            "vehicles": len(eb_veh),
-            "max_decel_mps2": max((d for _v, d, _t in ebs), default=None),
-            "first": [{"vehicle": v, "decel": d, "time": tt} for v, d, tt in ebs[:10]],
-        },
-        "faults": ctrl.faults.summary() if ctrl and ctrl.faults else None,
-        "control": {
-            "rounds": ctrl.n_rounds if ctrl else 0,
-            "pattern_commands": ctrl.n_commands if ctrl else 0,
-            "paper_accel_clipped": ctrl.n_clipped if ctrl else 0,
-        },
-    }
 
 
 def _atomic_json(path: Path, data: dict) -> None:
