@@ -91,6 +91,13 @@ def chunk_metrics(t: NDArray, P: NDArray, V: NDArray, A: NDArray, topo_stats: ND
         P, V, A = (np.take_along_axis(x, order, axis=1) for x in (P, V, A))
         present = np.take_along_axis(present, order, axis=1)
         L = L[order]
+        k = int(present.sum(axis=1).max())  # present vehicles come first: drop the rest
+        if k == 0:
+            out[:, _COL["n_veh"]] = 0
+            return out
+        if k < n:
+            P, V, A, present, L = P[:, :k], V[:, :k], A[:, :k], present[:, :k], L[:, :k]
+            n = k
     if present.all():  # the usual case: no masking needed
         _fill_dense(out, P, V, A, v_ref, length_m if np.ndim(length_m) == 0 else L)
         return out
@@ -99,7 +106,10 @@ def chunk_metrics(t: NDArray, P: NDArray, V: NDArray, A: NDArray, topo_stats: ND
     with np.errstate(invalid="ignore", divide="ignore"):
         Vz = np.where(present, V, 0.0)
         tt = np.where(present, ttci(np.where(present, P, -np.inf), Vz), 0.0)
-        rates = vtmicro_rates(Vz, np.where(present, A, 0.0), _rates_model())
+        # VT-Micro only for the vehicles present (a chunk's columns include vehicles that
+        # entered late or left early), summed per sample
+        rows = np.nonzero(present)[0]
+        rates = vtmicro_rates(V[present], A[present], _rates_model())
         mean = Vz.sum(axis=1) / cnt
         d = np.where(present, V - mean[:, None], 0.0)
         out[:, _COL["leader_speed"]] = V[:, 0]
@@ -116,7 +126,7 @@ def chunk_metrics(t: NDArray, P: NDArray, V: NDArray, A: NDArray, topo_stats: ND
             g = np.where(ok, gaps, np.inf).min(axis=1)
             out[:, _COL["gap_min"]] = np.where(np.isfinite(g), g, np.nan)
         for key in ("fuel_mL_s", "co2_mg_s", "nox_mg_s"):
-            tot = np.where(present, rates[key], 0.0).sum(axis=1)
+            tot = np.bincount(rows, weights=rates[key], minlength=m)
             out[:, _COL[key + "_total"]] = tot
             out[:, _COL[key + "_mean"]] = tot / cnt
     empty = cnt == 0
