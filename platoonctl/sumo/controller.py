@@ -69,6 +69,9 @@ class Dynamics(StrEnum):
 FCD_PARAMS = (TYPE_PARAM, "pattern", "platoon", "z")
 #: speed mode for vehicles driven by the paper laws: 0 = no safe-speed, accel or decel checks
 PAPER_SPEED_MODE = 0
+#: bound on how fast the distance between a vehicle and its CTV can change [m/s]: a range
+#: check m metres from the range is re-done after m / (V_REL_MAX_MPS * interval) rounds only
+V_REL_MAX_MPS = 70.0
 
 
 @dataclass(frozen=True)
@@ -285,6 +288,7 @@ class PlatoonController:
         self._ctv0 = np.zeros(0, dtype=np.int64)
         self._has_ctv = np.zeros(0, dtype=bool)
         self._n_ramping = 0  # vehicles whose headway is still ramping up; -1 = recount
+        self._skip = 0  # rounds whose range checks cannot differ from the last computed ones
         self._in_range: NDArray[np.bool_] | None = None
         self._stable = False
         self._paper_cache: tuple[NDArray, NDArray, list[str]] | None = None
@@ -328,6 +332,7 @@ class PlatoonController:
         self.leader_id = vid
         self.adapter.set_parameter(vid, "pattern", "leader")
         self._carry, self.topology = self.topology, None  # re-plan with it exempt
+        self._stable, self._skip = False, 0
 
     def _reorder(self, ids: list[str]) -> None:
         """New road order (vehicles entered or left, overlap after a collision): permute."""
@@ -385,6 +390,7 @@ class PlatoonController:
                                    joined=tp(topo.joined, False))
         self._in_range = None
         self._stable = False
+        self._skip = 0
         self._n_ramping = -1
         self.topology = None
         self._paper_cache = None
@@ -422,9 +428,24 @@ class PlatoonController:
             self._reorder(ids)
         self.n_rounds += 1
         pos = state.pos
-        in_range = self._has_ctv & (pos[self._ctv0] - pos < self.cfg.comm_range_m)
-        if (self._stable and self._cacheable and self._in_range is not None
-                and np.array_equal(in_range, self._in_range)):
+        stable = self._stable and self._cacheable and self._in_range is not None
+        if stable and self._skip > 0:
+            # the range checks cannot have changed yet (see _skip): same inputs, same topology
+            self._skip -= 1
+            if self.faults is not None:
+                self.faults.repeat()
+            self._ramp()
+            return
+        dist = pos[self._ctv0] - pos
+        R = self.cfg.comm_range_m
+        in_range = self._has_ctv & (dist < R)
+        if self._has_ctv.any():
+            margin = float(np.abs(dist[self._has_ctv] - R).min())
+            per_round = V_REL_MAX_MPS * self.cfg.control_interval_s
+            self._skip = min(10**6, max(0, int(margin / per_round) - 1))
+        else:
+            self._skip = 10**6
+        if stable and np.array_equal(in_range, self._in_range):
             if self.faults is not None:
                 self.faults.repeat()  # same topology as the last round: count it again
             self._ramp()
