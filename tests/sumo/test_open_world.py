@@ -54,6 +54,15 @@ def test_policies_run_on_a_plain_scenario(tmp_path: Path, policy: str) -> None:
     derived = (tmp_path / policy / "platoonctl.vtypes.add.xml").read_text()
     assert 'id="cacc_car.PA"' in derived and 'id="conn_car.PH"' in derived
     assert 'id="car.' not in derived and 'id="acc_car.' not in derived  # HV/AV untouched
+    if policy == "ps2":  # the generated file passes SUMO's strict check with the scenario
+        import subprocess
+
+        from platoonctl.sumo.adapter import sumo_binary
+
+        r = subprocess.run([sumo_binary(), "-c", str(OWN / "own.sumocfg"), "--additional-files",
+                            str(tmp_path / policy / "platoonctl.vtypes.add.xml"), "-X", "always",
+                            "--end", "0", "--no-step-log"], capture_output=True, text=True)
+        assert r.returncode == 0, r.stderr
 
 
 def test_platoons_form_and_dissolve_as_vehicles_enter_and_leave(tmp_path: Path) -> None:
@@ -77,6 +86,8 @@ def test_platoons_form_and_dissolve_as_vehicles_enter_and_leave(tmp_path: Path) 
             assert a.get("platoonctl.type") in ("CAV", "CHV", "AV", "HV") or vid not in prev
             if vid not in first and int(a.get("z", "0")) >= 1:
                 joined_late.add(vid)
+            if a.get("platoonctl.type") in ("HV", "AV"):  # never switched: the user's vType
+                assert a["type"] in ("car", "acc_car"), a
         platoons.append((set(vehs), groups))
         prev = vehs
     # a platoon dissolves because its leader left the road: it is gone two steps later
@@ -251,3 +262,12 @@ def test_disturbance_vehicle_that_never_departs(tmp_path: Path, capsys) -> None:
     _fails(capsys, str(OWN / "own.sumocfg"), "--type-map", MAP, "--disturbance", "h.99",
            "--disturbance-start", "20", "--out", str(tmp_path / "b"),
            match="'h.99' is not on the road at the disturbance start")
+
+
+def test_make_scenario_finds_netconvert_without_path(tmp_path: Path, monkeypatch) -> None:
+    from platoonctl.sumo.scenario import ScenarioSpec, netconvert_binary, write_scenario
+
+    monkeypatch.setenv("PATH", "/usr/bin:/bin")
+    assert Path(netconvert_binary()).is_file()
+    cfg = write_scenario(tmp_path, ScenarioSpec(n_vehicles=3, end_s=10, road_length_m=25000.0))
+    assert (cfg.parent / "net.net.xml").is_file()
