@@ -13,7 +13,7 @@ from platoonctl.core.observation import build_observations
 from platoonctl.core.topology import Topology, TopologyConfig, build_topology
 from platoonctl.core.types import IS_CONNECTED
 from platoonctl.errors import PolicyError
-from platoonctl.policy.base import Policy
+from platoonctl.policy.base import ConstantPolicy, Policy
 
 
 def observe(types: NDArray[np.int8], prev: Topology) -> NDArray[np.float32]:
@@ -35,10 +35,14 @@ def decide(
     observable / obs: the fault hooks (``platoonctl.sumo.faults``): the integrity-rule join
     mask and the observations as the members see them (latency); None = ideal.
     """
-    if obs is None:
-        obs = observe(types, prev)
     c_rows = IS_CONNECTED[types]
     actions = np.zeros(len(types), dtype=np.int8)
+    if isinstance(policy, ConstantPolicy) and observable is None:
+        # PS1 / PS2 / none: the same action for every C row, whatever it observes
+        actions[c_rows] = policy.action
+        return build_topology(types, actions, topo_cfg, spacing_m=spacing_m)
+    if obs is None:
+        obs = observe(types, prev)
     if c_rows.any():
         a = np.asarray(policy.act(obs[c_rows]))
         if a.shape != (int(c_rows.sum()),) or not np.isin(a, (0, 1)).all():
