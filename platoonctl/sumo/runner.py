@@ -390,6 +390,49 @@ def _start_profile(cfg: RunConfig, dist: DisturbanceRun, v0: float) -> LeaderPro
             "decel * duration must stay below that (no stop)") from None
 
 
+class Disturber:
+    """Drives the disturbance vehicle: found when it departs, the dip from its speed at the
+    start (``act`` runs only from ``lo`` on: the loop compares one float per step)."""
+
+    def __init__(self, cfg: RunConfig, spec: DisturbanceSpec, adapter, ctrl: PlatoonController,
+                 dt: float) -> None:
+        self.cfg, self.adapter, self.ctrl, self.dt = cfg, adapter, ctrl, dt
+        self.run = DisturbanceRun(spec.vehicle, spec.start_s, spec.source)
+        self.lo = spec.start_s - 2 * dt  # first step that commands
+        self.hi = float("inf")
+        self.last_cmd: float | None = None
+
+    def fleet(self, new: tuple[str, ...], gone: tuple[str, ...], fleet: Fleet,
+              t_now: float) -> None:
+        d = self.run
+        if gone and d.vehicle_id in gone:
+            d.left_s = t_now
+        if d.vehicle_id is None and new:
+            want = fleet.first if d.vehicle == "first" else d.vehicle
+            if want in new:
+                d.vehicle_id = want
+                self.ctrl.set_leader(want)
+
+    def act(self, t_now: float, ids: list[str]) -> None:
+        d, a = self.run, self.adapter
+        vid = d.vehicle_id
+        if d.profile is None:  # the disturbance starts: from the vehicle's speed now
+            if vid is None or vid not in ids:
+                raise ScenarioError(f"disturbance: vehicle {d.vehicle!r} is not on the road at "
+                                    f"the disturbance start ({d.start_s:g} s)")
+            d.profile = _start_profile(self.cfg, d, float(a.hot_path()[3](vid)))
+            self.hi = d.profile.end_s + 2 * self.dt
+        if t_now > self.hi or vid not in ids:
+            self.lo = float("inf")  # done
+            if vid in ids:
+                a.set_speed(vid, -1.0)  # back to its own model
+            return
+        v_cmd = d.profile.speed_at(t_now + self.dt)
+        if v_cmd != self.last_cmd:
+            a.set_speed(vid, v_cmd)
+            self.last_cmd = v_cmd
+
+
 def simulate(cfg: RunConfig, plan: Plan, adapter, ctrl: PlatoonController, rec: Recorder,
              res: LoopResult, listeners: Sequence[Callable[[float], None]], bar) -> None:
     """The hot loop: locals only, one SUMO step, and state reads only when needed."""
@@ -397,13 +440,9 @@ def simulate(cfg: RunConfig, plan: Plan, adapter, ctrl: PlatoonController, rec: 
 
     step_ms, sample_ms, ctrl_ms = plan.step_ms, plan.sample_ms, plan.ctrl_ms
     dt = step_ms / 1000
-    spec = plan.disturbance
-    dist = res.disturbance = (None if spec is None else
-                              DisturbanceRun(spec.vehicle, spec.start_s, spec.source))
-    d_lo = spec.start_s - 2 * dt if spec else float("inf")
-    d_hi = float("inf")
-    released = False
-    last_cmd = None
+    dist = None if plan.disturbance is None else Disturber(cfg, plan.disturbance, adapter,
+                                                            ctrl, dt)
+    res.disturbance = dist.run if dist else None
     bar_next = 1000
     ids: list[str] = []
     fleet = Fleet()
@@ -412,88 +451,74 @@ def simulate(cfg: RunConfig, plan: Plan, adapter, ctrl: PlatoonController, rec: 
     full_ms = -RESYNC_MS
     step = adapter.raw_step
     departed, arrived, teleported, get_speed = adapter.hot_path()
-    dep_ids, arr_ids = adapter.departed_ids, adapter.arrived_ids
     fromiter, f64 = np.fromiter, np.float64
     every_step = cfg.dynamics == Dynamics.PAPER
     cbs = tuple(listeners)
-    for k in range(1, plan.n_steps + 1):
-        step()
-        t_ms = k * step_ms
-        res.t_end = t_now = t_ms / 1000
-        if departed() or arrived() or teleported():  # adapter.fleet_changed, inlined
-            if teleported():
-                fleet = Fleet(list(adapter.vehicle_ids()))
-            else:
-                new, gone = dep_ids(), arr_ids()
-                fleet.update(new, gone)
-                if gone:
-                    if res.first_arrival_s is None:
-                        res.first_arrival_s = t_now
-                    if dist is not None and dist.vehicle_id in gone:
-                        dist.left_s = t_now
-                if dist is not None and dist.vehicle_id is None and new:
-                    want = fleet.first if dist.vehicle == "first" else dist.vehicle
-                    if want in new:
-                        dist.vehicle_id = want
-                        ctrl.set_leader(want)
-            ids = fleet.ids
-            if not ids and adapter.pending() == 0:
-                res.emptied_s = t_now
-                rec.sample(t_now, ids, np.zeros(0), np.zeros(0), np.zeros(0), None)
-                res.end_reason = "network_empty"
-                break
-        sample = t_ms % sample_ms == 0
-        if sample or every_step or t_ms % ctrl_ms == 0 or ctrl.topology is None:
-            follows = prev_ms == t_ms - step_ms and prev_ids is ids
-            if follows and euler and t_ms - full_ms < RESYNC_MS:
-                # one getter per vehicle: SUMO's Euler update is x += v dt and a = dv/dt,
-                # reproduced bit for bit (tested); positions are re-read every RESYNC_MS
-                spd = fromiter(map(get_speed, ids), f64, len(ids))  # read_speeds
-                state = VehicleState(ids, prev_pos + spd * dt, spd, (spd - prev_speed) / dt)
-            else:
-                full_ms = t_ms
-                state = adapter.read_state(ids, with_accel=sample and not follows)
-                if follows and state.ids is ids:
-                    state.accel = (state.speed - prev_speed) / dt
-                elif sample and follows:
-                    state = adapter.read_state(ids, with_accel=True)
-            fleet.ids = ids = state.ids
-            prev_ms, prev_ids, prev_speed, prev_pos = t_ms, ids, state.speed, state.pos
-            ctrl.update(t_now, state, dt)
-            if sample:
-                rec.sample(t_now, state.ids, state.pos, state.speed, state.accel,
-                           ctrl.topology)
-        if t_now >= d_lo and not released:
-            if dist.profile is None:  # the disturbance starts: from the vehicle's speed now
-                vid = dist.vehicle_id
-                if vid is None or vid not in ids:
-                    raise ScenarioError(
-                        f"disturbance: vehicle {dist.vehicle!r} is not on the road at the "
-                        f"disturbance start ({dist.start_s:g} s)")
-                dist.profile = _start_profile(cfg, dist, float(get_speed(vid)))
-                d_hi = dist.profile.end_s + 2 * dt
-            vid = dist.vehicle_id
-            if t_now > d_hi or vid not in ids:
-                released = True
-                if vid in ids:
-                    adapter.set_speed(vid, -1.0)  # back to its own model
-            else:
-                v_cmd = dist.profile.speed_at(t_now + dt)
-                if v_cmd != last_cmd:
-                    adapter.set_speed(vid, v_cmd)
-                    last_cmd = v_cmd
-        if cbs:
-            for cb in cbs:
-                cb(t_now)
-        if bar is not None and t_ms >= bar_next:
-            bar.update(round(t_ms / 1000) - bar.n)
-            bar_next = t_ms + 1000
-    else:
-        res.end_reason = "end"
-    if dist is not None and dist.vehicle_id is None:
-        raise ScenarioError(f"disturbance: vehicle {dist.vehicle!r} never departed before the "
-                            f"run's end ({res.t_end:g} s)")
+    t_now = 0.0
+    try:
+        for k in range(1, plan.n_steps + 1):
+            step()
+            t_ms = k * step_ms
+            t_now = t_ms / 1000
+            if departed() or arrived() or teleported():  # adapter.fleet_changed, inlined
+                fleet = _fleet_changed(adapter, fleet, dist, res, t_now)
+                ids = fleet.ids
+                if not ids and adapter.pending() == 0:
+                    res.emptied_s = t_now
+                    rec.sample(t_now, ids, np.zeros(0), np.zeros(0), np.zeros(0), None)
+                    res.end_reason = "network_empty"
+                    break
+            sample = t_ms % sample_ms == 0
+            if sample or every_step or t_ms % ctrl_ms == 0 or ctrl.topology is None:
+                follows = prev_ms == t_ms - step_ms and prev_ids is ids
+                if follows and euler and t_ms - full_ms < RESYNC_MS:
+                    # one getter per vehicle: SUMO's Euler update is x += v dt and a = dv/dt,
+                    # reproduced bit for bit (tested); positions are re-read every RESYNC_MS
+                    spd = fromiter(map(get_speed, ids), f64, len(ids))  # read_speeds
+                    state = VehicleState(ids, prev_pos + spd * dt, spd, (spd - prev_speed) / dt)
+                else:
+                    full_ms = t_ms
+                    state = adapter.read_state(ids, with_accel=sample and not follows)
+                    if follows and state.ids is ids:
+                        state.accel = (state.speed - prev_speed) / dt
+                    elif sample and follows:
+                        state = adapter.read_state(ids, with_accel=True)
+                fleet.ids = ids = state.ids
+                prev_ms, prev_ids, prev_speed, prev_pos = t_ms, ids, state.speed, state.pos
+                ctrl.update(t_now, state, dt)
+                if sample:
+                    rec.sample(t_now, state.ids, state.pos, state.speed, state.accel,
+                               ctrl.topology)
+            if dist is not None and t_now >= dist.lo:
+                dist.act(t_now, ids)
+            if cbs:
+                for cb in cbs:
+                    cb(t_now)
+            if bar is not None and t_ms >= bar_next:
+                bar.update(round(t_ms / 1000) - bar.n)
+                bar_next = t_ms + 1000
+        else:
+            res.end_reason = "end"
+    finally:
+        res.t_end = t_now
+    if dist is not None and dist.run.vehicle_id is None:
+        raise ScenarioError(f"disturbance: vehicle {dist.run.vehicle!r} never departed before "
+                            f"the run's end ({res.t_end:g} s)")
     res.complete = True
+
+
+def _fleet_changed(adapter, fleet: Fleet, dist: Disturber | None, res: LoopResult,
+                   t_now: float) -> Fleet:
+    """Vehicles departed, arrived or started teleporting in the last step (bulk id lists)."""
+    if adapter.teleporting_ids():
+        return Fleet(list(adapter.vehicle_ids()))
+    new, gone = adapter.departed_ids(), adapter.arrived_ids()
+    fleet.update(new, gone)
+    if gone and res.first_arrival_s is None:
+        res.first_arrival_s = t_now
+    if dist is not None:
+        dist.fleet(new, gone, fleet, t_now)
+    return fleet
 
 
 # ------------------------------------------------------------------------------ the run
