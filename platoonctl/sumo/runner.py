@@ -556,7 +556,6 @@ def run(cfg: RunConfig, listeners: Sequence[Callable[[float], None]] = (),
     plan = plan_run(cfg, policy)
     out = make_run_dir(cfg, plan)
     args = sumo_args(cfg, plan, out)
-    write_inputs(cfg, plan, out, args)
 
     adapter = SumoAdapter()
     adapter.use_road(plan.scenario.road.offsets)
@@ -575,6 +574,7 @@ def run(cfg: RunConfig, listeners: Sequence[Callable[[float], None]] = (),
         signal.signal(signal.SIGTERM, _term)
     bar = None
     try:
+        write_inputs(cfg, plan, out, args)  # SUMO's check of the scenario: errors recorded
         adapter.start(args, stderr_path=out / "sumo.stderr")
         ctrl = PlatoonController(adapter, plan.policy, plan.ccfg, catalog=plan.catalog)
         if progress:
