@@ -190,6 +190,7 @@ class Recorder:
         self._ids_ref: list[str] | None = None  # the caller reuses this list while it holds
         self._cols = np.zeros(0, dtype=np.int64)
         self._direct = False  # _cols is 0..n-1 over all chunk columns: plain row copies
+        self._block: tuple[int, int] | None = None  # _cols is c0..c1-1: slice copies
         self._t = np.empty(self.chunk)
         self._topo = np.zeros((self.chunk, 3))
         self._P = self._V = self._A = np.empty((self.chunk, 0))
@@ -238,6 +239,11 @@ class Recorder:
                 arr[: self._n, nc_old:nc] = np.nan
         self._cols = np.fromiter((col_of[v] for v in ids), dtype=np.int64, count=len(ids))
         self._direct = len(ids) == nc and bool((self._cols == np.arange(nc)).all())
+        # vehicles left at the front, entered at the back: one block of columns c0..c1
+        n = len(ids)
+        c0 = int(self._cols[0]) if n else 0
+        self._block = (c0, c0 + n) if n and not self._direct and bool(
+            (self._cols == np.arange(c0, c0 + n)).all()) else None
         self._ids_ref = ids
 
     def sample(self, t: float, ids: list[str], pos: NDArray, speed: NDArray, accel: NDArray,
@@ -252,6 +258,13 @@ class Recorder:
             self._P[k, :n] = pos
             self._V[k, :n] = speed
             self._A[k, :n] = accel
+        elif self._block is not None:
+            c0, c1 = self._block
+            for buf, val in ((self._P, pos), (self._V, speed), (self._A, accel)):
+                row = buf[k]
+                row[:c0] = np.nan
+                row[c0:c1] = val
+                row[c1:] = np.nan
         else:
             cols = self._cols
             for buf, val in ((self._P, pos), (self._V, speed), (self._A, accel)):
