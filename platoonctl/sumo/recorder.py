@@ -294,8 +294,11 @@ class Recorder:
 
         m, nc = self._n, len(self._col_ids)
         P, V, A = self._P[:m, :nc], self._V[:m, :nc], self._A[:m, :nc]
-        lengths = (self.length_m if self.length_of is None
-                   else np.asarray(self._col_len, dtype=np.float64))
+        lengths: float | NDArray = self.length_m
+        if self.length_of is not None and self._col_len:
+            lens = np.asarray(self._col_len, dtype=np.float64)
+            # one length for all (the shipped scenarios): the scalar path
+            lengths = float(lens[0]) if (lens == lens[0]).all() else lens
         block = chunk_metrics(self._t[:m], P, V, A, self._topo[:m], self.v_ref, lengths)
         self._chunks.append(block)
         # Table.from_arrays on contiguous columns: pa.table(dict) is ~100x slower here
