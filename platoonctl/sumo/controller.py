@@ -229,14 +229,14 @@ class Fleet:
         if not departed and not arrived:
             return False
         ids = self.ids
-        if arrived:
-            gone = set(arrived)
-            ids = [v for v in ids if v not in gone]
         if departed:
             if self.first is None:
                 self.first = departed[0]
             ids = ids + list(departed)
             self.n_seen += len(departed)
+        if arrived:  # after the departures: a vehicle may enter and leave in one step
+            gone = set(arrived)
+            ids = [v for v in ids if v not in gone]
         self.ids = ids
         return True
 

@@ -271,3 +271,14 @@ def test_make_scenario_finds_netconvert_without_path(tmp_path: Path, monkeypatch
     assert Path(netconvert_binary()).is_file()
     cfg = write_scenario(tmp_path, ScenarioSpec(n_vehicles=3, end_s=10, road_length_m=25000.0))
     assert (cfg.parent / "net.net.xml").is_file()
+
+
+def test_fleet_from_bulk_lists() -> None:
+    from platoonctl.sumo.controller import Fleet
+
+    f = Fleet()
+    assert not f.update((), ())
+    assert f.update(("a", "b"), ()) and f.ids == ["a", "b"] and f.first == "a"
+    before = f.ids
+    assert f.update(("c", "d"), ("a", "d")) and f.ids == ["b", "c"]  # d: in and out at once
+    assert f.ids is not before and f.n_seen == 4
