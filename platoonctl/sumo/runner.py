@@ -303,6 +303,7 @@ def sumo_args(cfg: RunConfig, plan: Plan, out: Path) -> list[str]:
     args = ["-c", str(sc.cfg), "--end", f"{plan.end_s:g}", "--additional-files", ",".join(adds),
             "--log", str(out / "sumo.log"), "--collision-output", str(out / "collisions.xml"),
             "--collision.action", "warn", "--collision.mingap-factor", "0",
+            "--collision.check-junctions", "true",
             "--time-to-teleport", "-1", "--no-step-log", "true"]
     if cfg.seed is not None:
         args += ["--seed", str(cfg.seed)]
