@@ -1,9 +1,15 @@
 """``platoonctl run``: one co-simulation, from a scenario to a run directory.
 
+Phases of ``run`` (each one function): ``plan_run`` reads and checks everything (scenario,
+types, policy, disturbance, times; nothing written) -> ``make_run_dir`` chooses/creates the run
+directory -> ``write_inputs`` writes the derived pattern vTypes and config.json and lets SUMO
+check the scenario with them -> ``simulate`` (the loop) -> ``record_error`` / ``finish``
+(summary.json).
+
 Run directory: config.json (resolved RunConfig + scenario facts), summary.json, timeseries
-.parquet/.csv, speeds.parquet, positions.parquet, fcd.xml (SUMO's FCD with vehicle params
-platoonctl.type/pattern/platoon/z), collisions.xml, sumo.log (SUMO's messages, warnings
-included), sumo.stderr.
+.parquet/.csv, speeds.parquet, positions.parquet, platoonctl.vtypes.add.xml (the derived
+pattern vTypes), fcd.xml (SUMO's FCD with vehicle params platoonctl.type/pattern/platoon/z),
+collisions.xml, sumo.log (SUMO's messages, warnings included), sumo.stderr.
 
 summary.json is a pure function of the inputs (no wall-clock, no absolute paths), so the same
 seed gives an identical file.
@@ -13,7 +19,6 @@ from __future__ import annotations
 
 import json
 import os
-import re
 import signal
 import sys
 import time
@@ -26,17 +31,40 @@ import numpy as np
 from platoonctl.core.faults import FaultConfig
 from platoonctl.core.models import ModelParams
 from platoonctl.core.topology import Bridging
+from platoonctl.core.types import VehicleType
 from platoonctl.errors import Interrupted, PlatoonctlError, ScenarioError
 from platoonctl.policy.base import Policy, resolve_policy
 from platoonctl.sumo.controller import (
     FCD_PARAMS,
     ControllerConfig,
     Dynamics,
+    Fleet,
     LeaderProfile,
     PlatoonController,
 )
-from platoonctl.sumo.recorder import Recorder, column
-from platoonctl.sumo.scenario import REQUIRED_VTYPES
+from platoonctl.sumo.inputs import Scenario, read_scenario, vehicle_ids_known
+from platoonctl.sumo.plugin import VTYPES_FILE
+from platoonctl.sumo.recorder import Recorder
+from platoonctl.sumo.summary import (  # noqa: F401  (re-exported)
+    SUMMARY_VERSION,
+    build_summary,
+    parse_collisions,
+    parse_emergency_brakings,
+    recovery_time,
+)
+from platoonctl.sumo.vtypes import (
+    UNMAPPED_CHOICES,
+    Catalog,
+    TypeMap,
+    derived_vtypes_xml,
+    resolve_types,
+)
+
+#: SUMO's default --seed (used when neither the option nor the cfg sets one)
+SUMO_DEFAULT_SEED = 23423
+#: the paper's models, which the analytic capacity and G_h assume, per type
+PAPER_MODEL = {VehicleType.HV: "IDM", VehicleType.CHV: "IDM", VehicleType.AV: "ACC",
+               VehicleType.CAV: "ACC"}
 
 
 def _default_scenario() -> Path:
@@ -47,7 +75,6 @@ def _default_scenario() -> Path:
 
 
 DEFAULT_SCENARIO = _default_scenario()
-SUMMARY_VERSION = 1
 #: between full state reads the run loop derives positions from speeds (Euler); resync period.
 #: The derivation is bit-exact (tests/sumo/test_scenarios.py), so this is only a safety net; at
 #: 1 s it cost 10 % of a 1000-vehicle run at a 0.1 s step (a position getter every 10th step)
@@ -86,6 +113,12 @@ class RunConfig:
     write_wide: bool = True
     # V2V/sensing faults; default none (FaultConfig()); None = no fault machinery at all
     faults: FaultConfig | None = field(default_factory=FaultConfig)
+    # vType -> platoonctl type: 'car*=HV,cav=CAV' or '@file.toml|json' ("" = params only)
+    type_map: str = ""
+    unmapped: str = "error"  # type of vehicles nothing maps: error, HV or AV
+    # disturbance vehicle: an id, "first" (first vehicle inserted) or "none";
+    # None = the scenario.json suggestion (shipped scenarios: their leader), else none
+    disturbance_vehicle: str | None = None
 
     def __post_init__(self) -> None:
         object.__setattr__(self, "scenario", Path(self.scenario))
@@ -117,6 +150,13 @@ class RunConfig:
             raise ValueError(f"l_max: must be >= 2, got {self.l_max!r}")
         if self.chunk_samples < 1:
             raise ValueError(f"chunk_samples: must be >= 1, got {self.chunk_samples!r}")
+        if self.unmapped not in UNMAPPED_CHOICES:
+            raise ValueError(f"unmapped: must be one of {', '.join(UNMAPPED_CHOICES)}, got "
+                             f"{self.unmapped!r}")
+        for k in ("disturbance_start_s", "end_s"):
+            v = getattr(self, k)
+            if v is not None and v > 1e7:
+                raise ValueError(f"{k.removesuffix('_s')}: {v!r} s is beyond any simulation")
 
     def to_json(self) -> dict:
         d = asdict(self)
@@ -136,193 +176,120 @@ def _ms(name: str, value: float, step_ms: int) -> int:
     return round(ms)
 
 
-# ------------------------------------------------------------------------------ SUMO outputs
-
-
-_NUM = r"(-?\d+(?:\.\d+)?)"
-_EB_RE = re.compile(r"Vehicle '([^']+)' performs emergency braking .*?decel=" + _NUM
-                    + r".*?time=" + _NUM)
-_COLL_RE = re.compile(r'<collision [^>]*time="' + _NUM + r'"[^>]*collider="([^"]+)"[^>]*'
-                      r'victim="([^"]+)"')
-
-
-def parse_emergency_brakings(log: Path) -> list[tuple[str, float, float]]:
-    """(vehicle, decel, time) of every 'performs emergency braking' warning in SUMO's log."""
-    if not log.is_file():
-        return []
-    out = []
-    for m in _EB_RE.finditer(log.read_text(errors="replace")):
-        out.append((m.group(1), float(m.group(2)), float(m.group(3))))
-    return out
-
-
-def parse_collisions(path: Path) -> list[tuple[float, str, str]]:
-    """(time, collider, victim) from --collision-output (regex: survives a cut-off file)."""
-    if not path.is_file():
-        return []
-    return [(float(m.group(1)), m.group(2), m.group(3))
-            for m in _COLL_RE.finditer(path.read_text(errors="replace"))]
-
-
-# ------------------------------------------------------------------------------ summary
-
-
-def recovery_time(t: np.ndarray, dev: np.ndarray, start: float, leader_back: float,
-                  rule: RecoveryRule) -> float | None:
-    """Seconds from the disturbance start until all vehicles are within rule.tol of v_ref
-    for rule.hold_s (searched from when the leader is back at v_ref); None if never."""
-    if len(t) == 0 or t[-1] < leader_back:
-        return None
-    ok = dev < rule.tol_mps
-    # time of the next not-ok sample at or after each index (inf if none)
-    bad_t = np.where(ok, np.inf, t)
-    next_bad = np.minimum.accumulate(bad_t[::-1])[::-1]
-    cand = (t >= leader_back - 1e-9) & ok & (np.minimum(next_bad, t[-1] + 1e-9) - t >= rule.hold_s)
-    idx = np.flatnonzero(cand)
-    return float(round(t[idx[0]] - start, 6)) if idx.size else None
-
-
-def _peaks(ts: np.ndarray, mask: np.ndarray) -> dict[str, float | None]:
-    keys = ("ttci_mean", "ttci_max", "speed_sd", "fuel_mL_s_mean", "co2_mg_s_mean",
-            "nox_mg_s_mean", "dev_max")
-    out: dict[str, float | None] = {}
-    for k in keys:
-        col = column(ts, k)[mask]
-        out[k] = float(np.nanmax(col)) if col.size else None
-    return out
-
-
-def build_summary(cfg: RunConfig, rec: Recorder, profile: LeaderProfile, dt_sample: float,
-                  complete: bool, t_end: float, out: Path, ctrl: PlatoonController | None,
-                  error: str | None, scenario_label: str) -> dict:
-    ts = rec.timeseries()
-    t = column(ts, "t")
-    after = t >= profile.start_s
-    ebs = parse_emergency_brakings(out / "sumo.log")
-    colls = parse_collisions(out / "collisions.xml")
-    fuel_mL = float(np.nansum(column(ts, "fuel_mL_s_total")) * dt_sample)
-    vkm = rec.vehicle_km()
-    means = {k: (float(np.nanmean(column(ts, k))) if len(ts) else None)
-             for k in ("ttci_mean", "speed_sd", "fuel_mL_s_mean", "co2_mg_s_mean",
-                       "nox_mg_s_mean", "n_platoons", "platoon_mean_size")}
-    pre = t < profile.start_s
-    eb_veh: dict[str, int] = {}
-    for vid, _d, _t in ebs:
-        eb_veh[vid] = eb_veh.get(vid, 0) + 1
-    return {
-        "summary_version": SUMMARY_VERSION,
-        "complete": complete,
-        "error": error,
-        "scenario": scenario_label,
-        "policy": cfg.policy if "/" not in cfg.policy else Path(cfg.policy).name,
-        "dynamics": cfg.dynamics.value,
-        "simulated_until_s": round(t_end, 6),
-        "n_samples": len(ts),
-        "sample_interval_s": dt_sample,
-        "n_vehicles": len(rec.vehicle_ids),
-        "disturbance": {"start_s": profile.start_s, "decel_mps2": profile.decel,
-                        "duration_s": profile.duration_s, "leader_back_s": profile.end_s},
-        "recovery": {
-            "definition": f"all vehicles within {cfg.recovery.tol_mps} m/s of v_ref="
-                          f"{cfg.v_ref} m/s for {cfg.recovery.hold_s} s, measured from the "
-                          "disturbance start",
-            "time_s": recovery_time(t, column(ts, "dev_max"), profile.start_s, profile.end_s,
-                                    cfg.recovery),
-            "dev_max_before_disturbance_mps": (float(column(ts, "dev_max")[pre][-1])
-                                               if pre.any() else None),
-        },
-        "peaks_after_disturbance": _peaks(ts, after),
-        "peaks_whole_run": _peaks(ts, np.ones(len(ts), dtype=bool)),
-        "means_whole_run": means,
-        "min_gap_m": float(np.nanmin(column(ts, "gap_min"))) if len(ts) else None,
-        "min_speed_mps": float(np.nanmin(column(ts, "speed_min"))) if len(ts) else None,
-        "platoons": {
-            "max_size": int(np.nanmax(column(ts, "platoon_max_size"))) if len(ts) else 0,
-            "final_count": int(column(ts, "n_platoons")[-1]) if len(ts) else 0,
-            "final_mean_size": float(column(ts, "platoon_mean_size")[-1]) if len(ts) else 0.0,
-        },
-        "energy": {
-            "fuel_total_mL": fuel_mL,
-            "co2_total_g": float(np.nansum(column(ts, "co2_mg_s_total")) * dt_sample / 1000),
-            "nox_total_g": float(np.nansum(column(ts, "nox_mg_s_total")) * dt_sample / 1000),
-            "vehicle_km": vkm,
-            "fuel_mL_per_vehicle_km": fuel_mL / vkm if vkm > 0 else None,
-            "fuel_L_per_100km": fuel_mL / vkm / 10.0 if vkm > 0 else None,
-        },
-        "collisions": {
-            "count": len(colls),
-            "vehicles": sorted({v for _t, a, b in colls for v in (a, b)}),
-            "first": [{"time": a, "collider": b, "victim": c} for a, b, c in colls[:10]],
-        },
-        "emergency_brakings": {
-            "count": len(ebs),
-            "vehicles": len(eb_veh),
-            "max_decel_mps2": max((d for _v, d, _t in ebs), default=None),
-            "first": [{"vehicle": v, "decel": d, "time": tt} for v, d, tt in ebs[:10]],
-        },
-        "faults": ctrl.faults.summary() if ctrl and ctrl.faults else None,
-        "control": {
-            "rounds": ctrl.n_rounds if ctrl else 0,
-            "pattern_commands": ctrl.n_commands if ctrl else 0,
-            "paper_accel_clipped": ctrl.n_clipped if ctrl else 0,
-        },
-    }
-
-
 def _atomic_json(path: Path, data: dict) -> None:
     tmp = path.with_suffix(path.suffix + ".tmp")
     tmp.write_text(json.dumps(data, indent=2, sort_keys=False) + "\n")
     os.replace(tmp, path)
 
 
-# ------------------------------------------------------------------------------ the run
+# ------------------------------------------------------------------------------ phase 1: plan
 
 
-@dataclass
-class RunResult:
-    out: Path
-    summary: dict
-    wall_s: float
+@dataclass(frozen=True)
+class DisturbanceSpec:
+    vehicle: str  # an id or "first"
+    start_s: float
+    source: str  # "option" | "scenario.json"
 
 
-def run(cfg: RunConfig, listeners: Sequence[Callable[[float], None]] = (),
-        progress: bool = True, policy: Policy | None = None,
-        out_dir: Path | None = None) -> RunResult:
-    """Run one co-simulation; KeyboardInterrupt (Ctrl-C, SIGTERM) flushes and re-raises.
+@dataclass(frozen=True)
+class Plan:
+    """Everything resolved before anything is written or SUMO starts."""
 
-    ``listeners`` are called with the simulated time after every step; ``policy`` overrides
-    ``cfg.policy`` with a Policy object (library use; cfg.policy is then only a label);
-    ``out_dir`` is where to write (the CLI's ``DIR.partial``; default cfg.out)."""
-    from platoonctl.sumo.adapter import SumoAdapter, TraCIException, VehicleState, preflight
+    scenario: Scenario
+    policy: Policy
+    catalog: Catalog
+    type_map: TypeMap
+    disturbance: DisturbanceSpec | None
+    params: ModelParams
+    ccfg: ControllerConfig
+    step_ms: int
+    ctrl_ms: int
+    sample_ms: int
+    end_s: float
+    n_steps: int
+    sumo_seed: int
+    warnings: tuple[str, ...]
 
-    files = preflight(cfg.scenario, REQUIRED_VTYPES)
-    policy = policy if policy is not None else resolve_policy(cfg.policy)
-    meta_path = files.cfg.parent / "scenario.json"
-    meta = json.loads(meta_path.read_text()) if meta_path.is_file() else {}
+    @property
+    def policy_name(self) -> str:
+        return getattr(self.policy, "name", "policy")
+
+
+def _disturbance_spec(cfg: RunConfig, sc: Scenario) -> DisturbanceSpec | None:
+    vid, source = cfg.disturbance_vehicle, "option"
+    if vid is None:
+        vid, source = sc.meta.get("disturbance_vehicle"), "scenario.json"
+        if vid is None and "disturbance_start_s" in sc.meta:
+            vid = "first"  # shipped scenarios written before the field existed
+    if vid is None or vid == "none":
+        return None
+    if vid != "first" and not vehicle_ids_known(sc, vid):
+        raise ScenarioError(f"disturbance: vehicle {vid!r} never departs (no <vehicle>/<trip> "
+                            "of that id and no <flow> that makes it)")
     start = cfg.disturbance_start_s
     if start is None:
-        start = float(meta.get("disturbance_start_s", 600.0))
-    profile = LeaderProfile(cfg.v_ref, start, cfg.disturbance_decel, cfg.disturbance_duration_s)
-    step_ms = round(files.step_length_s * 1000)
+        start = float(sc.meta.get("disturbance_start_s", 600.0))
+    # validates decel/duration against v_ref now; the run uses the measured speed at start
+    LeaderProfile(cfg.v_ref, start, cfg.disturbance_decel, cfg.disturbance_duration_s)
+    return DisturbanceSpec(vid, start, source)
+
+
+def _model_notes(catalog: Catalog) -> list[str]:
+    """Uncontrolled vehicles whose model is not the paper's (the analytics assume it)."""
+    notes = []
+    for vt, t in sorted(catalog.resolution.vtype_class.items()):
+        model = catalog.vtypes[vt].cf_model if vt in catalog.vtypes else "?"
+        if t in (VehicleType.AV, VehicleType.HV) and model != PAPER_MODEL[t]:
+            notes.append(f"vType {vt!r} ({t.name}) drives {model}, not the paper's "
+                         f"{PAPER_MODEL[t]}: analytic capacity / G_h assume {PAPER_MODEL[t]}")
+    return notes
+
+
+def plan_run(cfg: RunConfig, policy: Policy | None = None) -> Plan:
+    sc = read_scenario(cfg.scenario)
+    policy = policy if policy is not None else resolve_policy(cfg.policy)
+    tmap = TypeMap.parse(cfg.type_map)
+    res = resolve_types(sc, tmap, cfg.unmapped)
+    catalog = Catalog(res, sc.vtypes)
+    step_ms = round(sc.step_length_s * 1000)
     if step_ms < 1:
-        raise ScenarioError(f"{files.cfg}: step-length must be >= 0.001 s")
-    end_s = cfg.end_s or files.end_s
+        raise ScenarioError(f"{sc.cfg}: step-length must be >= 0.001 s")
+    end_s = cfg.end_s or sc.end_s
     if end_s is None:
         raise ValueError("end: the scenario has no <end>; give --end")
-    if cfg.disturbance_start_s is not None and cfg.disturbance_start_s >= end_s:
-        raise ValueError(f"disturbance_start: {cfg.disturbance_start_s:g} s is not before the "
-                         f"run's end {end_s:g} s")
     ctrl_ms = _ms("control_interval", cfg.control_interval_s, step_ms)
     sample_ms = _ms("sample_interval", cfg.sample_interval_s or step_ms / 1000, step_ms)
     if cfg.fcd_period_s:
         _ms("fcd_period", cfg.fcd_period_s, step_ms)
-    n_steps = round(end_s * 1000) // step_ms
+    if cfg.disturbance_start_s is not None and cfg.disturbance_start_s >= end_s:
+        raise ValueError(f"disturbance_start: {cfg.disturbance_start_s:g} s is not before the "
+                         f"run's end {end_s:g} s")
+    dist = _disturbance_spec(cfg, sc)
+    params = ModelParams()
+    ccfg = ControllerConfig(dynamics=cfg.dynamics, control_interval_s=cfg.control_interval_s,
+                            l_max=cfg.l_max, comm_range_m=cfg.comm_range_m,
+                            bridging=cfg.bridging, headway_ramp_s_per_s=cfg.headway_ramp_s_per_s,
+                            params=params, faults=cfg.faults)
+    seed = cfg.seed if cfg.seed is not None else (sc.seed if sc.seed is not None
+                                                  else SUMO_DEFAULT_SEED)
+    return Plan(sc, policy, catalog, tmap, dist, params, ccfg, step_ms, ctrl_ms, sample_ms,
+                float(end_s), round(end_s * 1000) // step_ms, int(seed),
+                (*res.warnings, *_model_notes(catalog)))
 
+
+# ------------------------------------------------------------------------------ phase 2: dir
+
+
+def make_run_dir(cfg: RunConfig, plan: Plan, out_dir: Path | None = None) -> Path:
+    """Choose and create the run directory (probed for writing; stale results removed).
+
+    ``out_dir`` (the CLI's ``DIR.partial``) wins over ``cfg.out``; the default is a new,
+    never reused name (platoonctl.outdir)."""
     from platoonctl.outdir import unique_name
 
     out = out_dir or cfg.out or Path("runs") / unique_name(
-        f"{files.cfg.parent.name}_{policy.name if hasattr(policy, 'name') else 'policy'}_"
-        f"{cfg.dynamics.value}")
+        f"{plan.scenario.cfg.parent.name}_{plan.policy_name}_{cfg.dynamics.value}")
     try:
         out.mkdir(parents=True, exist_ok=True)
         (out / ".write_test").write_text("")
@@ -331,85 +298,186 @@ def run(cfg: RunConfig, listeners: Sequence[Callable[[float], None]] = (),
         raise PlatoonctlError(f"out: cannot write to {out} ({exc.strerror})") from None
     for stale in ("timeseries.csv", "summary.json"):
         (out / stale).unlink(missing_ok=True)
+    return out
 
-    args = ["-c", str(files.cfg), "--end", f"{end_s:g}",
+
+# ------------------------------------------------------------------------------ phase 3: inputs
+
+
+def sumo_args(cfg: RunConfig, plan: Plan, out: Path) -> list[str]:
+    sc = plan.scenario
+    adds = [str(p.resolve()) for p in sc.additional] + [str((out / VTYPES_FILE).resolve())]
+    args = ["-c", str(sc.cfg), "--end", f"{plan.end_s:g}", "--additional-files", ",".join(adds),
             "--log", str(out / "sumo.log"), "--collision-output", str(out / "collisions.xml"),
             "--collision.action", "warn", "--collision.mingap-factor", "0",
+            "--collision.check-junctions", "true",
             "--time-to-teleport", "-1", "--no-step-log", "true"]
     if cfg.seed is not None:
         args += ["--seed", str(cfg.seed)]
     if cfg.fcd_period_s:
         args += ["--fcd-output", str(out / "fcd.xml"), "--device.fcd.period",
                  f"{cfg.fcd_period_s:g}", "--fcd-output.params", ",".join(FCD_PARAMS)]
-    params = ModelParams()
-    ccfg = ControllerConfig(dynamics=cfg.dynamics, control_interval_s=cfg.control_interval_s,
-                            l_max=cfg.l_max, comm_range_m=cfg.comm_range_m,
-                            bridging=cfg.bridging, headway_ramp_s_per_s=cfg.headway_ramp_s_per_s,
-                            params=params, faults=cfg.faults)
+    return args
+
+
+def write_inputs(cfg: RunConfig, plan: Plan, out: Path, args: list[str]) -> None:
+    """Derived pattern vTypes and config.json into the run directory; SUMO checks them
+    (``sumo -X always`` as a subprocess: libsumo's own start does not validate schemas)."""
+    from platoonctl.sumo.adapter import sumo_check
+
+    f = out / VTYPES_FILE
+    tmp = f.with_name(f.name + ".tmp")
+    tmp.write_text(derived_vtypes_xml(plan.scenario, plan.catalog.resolution, plan.params))
+    os.replace(tmp, f)
+    ccfg = plan.ccfg
+    scheme = getattr(plan.policy, "scheme", None)
     _atomic_json(out / "config.json", {
         "run": cfg.to_json(), "resolved": {
-            "scenario_cfg": str(files.cfg), "step_length_s": step_ms / 1000, "end_s": end_s,
-            "sample_interval_s": sample_ms / 1000, "disturbance_start_s": start,
-            "policy_scheme": getattr(policy, "scheme", "ps2").value
-            if hasattr(getattr(policy, "scheme", None), "value") else "ps2",
-            "sumo_args": args, "model_params": asdict(params),
+            "scenario_cfg": str(plan.scenario.cfg), "step_length_s": plan.step_ms / 1000,
+            "end_s": plan.end_s, "sample_interval_s": plan.sample_ms / 1000,
+            "sumo_seed": plan.sumo_seed,
+            "disturbance": asdict(plan.disturbance) if plan.disturbance else None,
+            "disturbance_start_s": plan.disturbance.start_s if plan.disturbance else None,
+            "types": plan.catalog.summary(), "type_map": [
+                [p, t.name] for p, t in plan.type_map.entries],
+            "derived_vtypes": {b: [f"{b}.{n}" for n in _pattern_names(pats)]
+                               for b, pats in plan.catalog.resolution.bases},
+            "road": {"edges": list(plan.scenario.road.edges),
+                     "length_m": plan.scenario.road.length_m},
+            "warnings": list(plan.warnings),
+            "policy_scheme": scheme.value if hasattr(scheme, "value") else "ps2",
+            "sumo_args": args, "model_params": asdict(plan.params),
             "controller": {f.name: (getattr(ccfg, f.name).value
                                     if hasattr(getattr(ccfg, f.name), "value")
                                     else getattr(ccfg, f.name))
                            for f in fields(ccfg) if f.name not in ("params", "faults")},
-        }, "scenario_meta": meta})
+        }, "scenario_meta": plan.scenario.meta})
+    sc = plan.scenario
+    sumo_check(sc.cfg, ["--additional-files", args[args.index("--additional-files") + 1]],
+               files=[sc.cfg, sc.net, *sc.routes, *sc.additional, f])
 
-    adapter = SumoAdapter()
-    rec = Recorder(out, cfg.v_ref, params.length_m, cfg.chunk_samples, cfg.write_wide)
-    ctrl: PlatoonController | None = None
-    complete = False
+
+def _pattern_names(pats: tuple[int, ...]) -> list[str]:
+    from platoonctl.core.types import PATTERN_NAMES
+
+    return [PATTERN_NAMES[p] for p in pats]
+
+
+# ------------------------------------------------------------------------------ phase 4: loop
+
+
+@dataclass
+class DisturbanceRun:
+    """The disturbance as it happens: its vehicle once departed, its profile once started."""
+
+    vehicle: str
+    start_s: float
+    source: str
+    vehicle_id: str | None = None
+    profile: LeaderProfile | None = None
+    left_s: float | None = None  # when its vehicle left the road (arrived)
+
+
+@dataclass
+class LoopResult:
+    complete: bool = False
     error: str | None = None
-    t_now = 0.0
-    wall0 = time.perf_counter()
-    old_term = signal.getsignal(signal.SIGTERM)
+    end_reason: str = "error"  # end | network_empty | interrupted | error
+    t_end: float = 0.0
+    emptied_s: float | None = None
+    first_arrival_s: float | None = None
+    disturbance: DisturbanceRun | None = None
 
-    def _term(_sig, _frm):
-        raise Interrupted(signal.SIGTERM)
 
-    in_main = _is_main_thread()
-    if in_main:
-        signal.signal(signal.SIGTERM, _term)
-    bar = None
+def _start_profile(cfg: RunConfig, dist: DisturbanceRun, v0: float) -> LeaderProfile:
     try:
-        adapter.start(args, stderr_path=out / "sumo.stderr")
-        ctrl = PlatoonController(adapter, policy, ccfg, profile)
-        if progress:
-            from tqdm import tqdm
+        return LeaderProfile(v0, dist.start_s, cfg.disturbance_decel, cfg.disturbance_duration_s)
+    except ValueError:
+        raise ScenarioError(
+            f"disturbance: vehicle {dist.vehicle_id!r} drives {v0:.3g} m/s at the start; "
+            "decel * duration must stay below that (no stop)") from None
 
-            bar = tqdm(total=round(end_s), unit="sim-s", file=adapter.console(),
-                       desc=f"{policy.name if hasattr(policy, 'name') else 'policy'}/"
-                            f"{cfg.dynamics.value}", dynamic_ncols=True, leave=True)
-        dt = step_ms / 1000
-        last_leader_cmd = None
-        lead_lo, lead_hi = profile.start_s - 2 * dt, profile.end_s + 2 * dt
-        bar_next = 1000
-        ids: list[str] = []
-        prev_ms, prev_ids, prev_speed, prev_pos = -1, None, None, None
-        euler = not files.ballistic
-        full_ms = -RESYNC_MS
-        # the hot loop: locals only, one SUMO step, and state reads only when needed
-        step = adapter.raw_step
-        departed, arrived, teleported, get_speed = adapter.hot_path()
-        fromiter, f64 = np.fromiter, np.float64
-        stale = True  # the id list must be (re)read
-        every_step = cfg.dynamics == Dynamics.PAPER
-        cbs = tuple(listeners)
-        for k in range(1, n_steps + 1):
+
+class Disturber:
+    """Drives the disturbance vehicle: found when it departs, the dip from its speed at the
+    start (``act`` runs only from ``lo`` on: the loop compares one float per step)."""
+
+    def __init__(self, cfg: RunConfig, spec: DisturbanceSpec, adapter, ctrl: PlatoonController,
+                 dt: float) -> None:
+        self.cfg, self.adapter, self.ctrl, self.dt = cfg, adapter, ctrl, dt
+        self.run = DisturbanceRun(spec.vehicle, spec.start_s, spec.source)
+        self.lo = spec.start_s - 2 * dt  # first step that commands
+        self.hi = float("inf")
+        self.last_cmd: float | None = None
+
+    def fleet(self, new: tuple[str, ...], gone: tuple[str, ...], fleet: Fleet,
+              t_now: float) -> None:
+        d = self.run
+        if gone and d.vehicle_id in gone:
+            d.left_s = t_now
+        if d.vehicle_id is None and new:
+            want = fleet.first if d.vehicle == "first" else d.vehicle
+            if want in new:
+                d.vehicle_id = want
+                self.ctrl.set_leader(want)
+
+    def act(self, t_now: float, ids: list[str]) -> None:
+        d, a = self.run, self.adapter
+        vid = d.vehicle_id
+        if d.profile is None:  # the disturbance starts: from the vehicle's speed now
+            if vid is None or vid not in ids:
+                raise ScenarioError(f"disturbance: vehicle {d.vehicle!r} is not on the road at "
+                                    f"the disturbance start ({d.start_s:g} s)")
+            d.profile = _start_profile(self.cfg, d, float(a.hot_path()[3](vid)))
+            self.hi = d.profile.end_s + 2 * self.dt
+        if t_now > self.hi or vid not in ids:
+            self.lo = float("inf")  # done
+            if vid in ids:
+                a.set_speed(vid, -1.0)  # back to its own model
+            return
+        v_cmd = d.profile.speed_at(t_now + self.dt)
+        if v_cmd != self.last_cmd:
+            a.set_speed(vid, v_cmd)
+            self.last_cmd = v_cmd
+
+
+def simulate(cfg: RunConfig, plan: Plan, adapter, ctrl: PlatoonController, rec: Recorder,
+             res: LoopResult, listeners: Sequence[Callable[[float], None]], bar) -> None:
+    """The hot loop: locals only, one SUMO step, and state reads only when needed."""
+    from platoonctl.sumo.adapter import VehicleState
+
+    step_ms, sample_ms, ctrl_ms = plan.step_ms, plan.sample_ms, plan.ctrl_ms
+    dt = step_ms / 1000
+    dist = None if plan.disturbance is None else Disturber(cfg, plan.disturbance, adapter,
+                                                            ctrl, dt)
+    res.disturbance = dist.run if dist else None
+    bar_next = 1000
+    ids: list[str] = []
+    fleet = Fleet()
+    prev_ms, prev_ids, prev_speed, prev_pos = -1, None, None, None
+    euler = not plan.scenario.ballistic
+    full_ms = -RESYNC_MS
+    step = adapter.raw_step
+    departed, arrived, teleported, get_speed = adapter.hot_path()
+    fromiter, f64 = np.fromiter, np.float64
+    every_step = cfg.dynamics == Dynamics.PAPER
+    cbs = tuple(listeners)
+    t_now = 0.0
+    try:
+        for k in range(1, plan.n_steps + 1):
             step()
             t_ms = k * step_ms
             t_now = t_ms / 1000
             if departed() or arrived() or teleported():  # adapter.fleet_changed, inlined
-                stale = True
+                fleet = _fleet_changed(adapter, fleet, dist, res, t_now)
+                ids = fleet.ids
+                if not ids and adapter.pending() == 0:
+                    res.emptied_s = t_now
+                    rec.sample(t_now, ids, np.zeros(0), np.zeros(0), np.zeros(0), None)
+                    res.end_reason = "network_empty"
+                    break
             sample = t_ms % sample_ms == 0
             if sample or every_step or t_ms % ctrl_ms == 0 or ctrl.topology is None:
-                if stale:
-                    ids = list(adapter.vehicle_ids())
-                    stale = False
                 follows = prev_ms == t_ms - step_ms and prev_ids is ids
                 if follows and euler and t_ms - full_ms < RESYNC_MS:
                     # one getter per vehicle: SUMO's Euler update is x += v dt and a = dv/dt,
@@ -423,38 +491,124 @@ def run(cfg: RunConfig, listeners: Sequence[Callable[[float], None]] = (),
                         state.accel = (state.speed - prev_speed) / dt
                     elif sample and follows:
                         state = adapter.read_state(ids, with_accel=True)
-                ids = state.ids
+                fleet.ids = ids = state.ids
                 prev_ms, prev_ids, prev_speed, prev_pos = t_ms, ids, state.speed, state.pos
                 ctrl.update(t_now, state, dt)
                 if sample:
                     rec.sample(t_now, state.ids, state.pos, state.speed, state.accel,
                                ctrl.topology)
-            if (lead_lo <= t_now <= lead_hi or last_leader_cmd is None) and ctrl.leader_id:
-                v_cmd = profile.speed_at(t_now + dt)
-                if v_cmd != last_leader_cmd:
-                    adapter.set_speed(ctrl.leader_id, v_cmd)
-                    last_leader_cmd = v_cmd
+            if dist is not None and t_now >= dist.lo:
+                dist.act(t_now, ids)
             if cbs:
                 for cb in cbs:
                     cb(t_now)
             if bar is not None and t_ms >= bar_next:
                 bar.update(round(t_ms / 1000) - bar.n)
                 bar_next = t_ms + 1000
-        complete = True
+        else:
+            res.end_reason = "end"
+    finally:
+        res.t_end = t_now
+    if dist is not None and dist.run.vehicle_id is None:
+        raise ScenarioError(f"disturbance: vehicle {dist.run.vehicle!r} never departed before "
+                            f"the run's end ({res.t_end:g} s)")
+    res.complete = True
+
+
+def _fleet_changed(adapter, fleet: Fleet, dist: Disturber | None, res: LoopResult,
+                   t_now: float) -> Fleet:
+    """Vehicles departed, arrived or started teleporting in the last step (bulk id lists)."""
+    if adapter.teleporting_ids():
+        return Fleet(list(adapter.vehicle_ids()))
+    new, gone = adapter.departed_ids(), adapter.arrived_ids()
+    fleet.update(new, gone)
+    if gone and res.first_arrival_s is None:
+        res.first_arrival_s = t_now
+    if dist is not None:
+        dist.fleet(new, gone, fleet, t_now)
+    return fleet
+
+
+# ------------------------------------------------------------------------------ the run
+
+
+@dataclass
+class RunResult:
+    out: Path
+    summary: dict
+    wall_s: float
+
+
+def record_error(res: LoopResult, reason: str, message: str) -> str:
+    """Note why the run stopped (summary.json "error" / "end_reason"); returns the message."""
+    res.error = message
+    res.end_reason = reason
+    return message
+
+
+def finish(cfg: RunConfig, plan: Plan, rec: Recorder, res: LoopResult, out: Path,
+           ctrl: PlatoonController | None) -> dict:
+    summary = build_summary(cfg, plan, rec, res, out, ctrl)
+    _atomic_json(out / "summary.json", summary)
+    return summary
+
+
+def run(cfg: RunConfig, listeners: Sequence[Callable[[float], None]] = (),
+        progress: bool = True, policy: Policy | None = None,
+        out_dir: Path | None = None) -> RunResult:
+    """Run one co-simulation; KeyboardInterrupt (Ctrl-C, SIGTERM) flushes and re-raises.
+
+    ``listeners`` are called with the simulated time after every step; ``policy`` overrides
+    ``cfg.policy`` with a Policy object (library use; cfg.policy is then only a label);
+    ``out_dir`` is where to write (the CLI's ``DIR.partial``; default cfg.out)."""
+    from platoonctl.sumo.adapter import SumoAdapter, TraCIException
+
+    plan = plan_run(cfg, policy)
+    out = make_run_dir(cfg, plan, out_dir)
+    args = sumo_args(cfg, plan, out)
+
+    adapter = SumoAdapter()
+    adapter.use_road(plan.scenario.road.offsets)
+    ctrl: PlatoonController | None = None
+    rec = Recorder(out, cfg.v_ref, plan.params.length_m, cfg.chunk_samples, cfg.write_wide,
+                   length_of=lambda v: ctrl.length_of(v))
+    res = LoopResult()
+    wall0 = time.perf_counter()
+    old_term = signal.getsignal(signal.SIGTERM)
+
+    def _term(_sig, _frm):
+        raise Interrupted(signal.SIGTERM)
+
+    in_main = _is_main_thread()
+    if in_main:
+        signal.signal(signal.SIGTERM, _term)
+    bar = None
+    try:
+        write_inputs(cfg, plan, out, args)  # SUMO's check of the scenario: errors recorded
+        adapter.start(args, stderr_path=out / "sumo.stderr")
+        ctrl = PlatoonController(adapter, plan.policy, plan.ccfg, catalog=plan.catalog)
+        if progress:
+            from tqdm import tqdm
+
+            bar = tqdm(total=round(plan.end_s), unit="sim-s", file=adapter.console(),
+                       desc=f"{plan.policy_name}/{cfg.dynamics.value}", dynamic_ncols=True,
+                       leave=True)
+        simulate(cfg, plan, adapter, ctrl, rec, res, listeners, bar)
     except KeyboardInterrupt as exc:
         how = f" by {exc.signame}" if isinstance(exc, Interrupted) else ""
-        error = f"interrupted{how} at t={t_now:g} s"
+        msg = record_error(res, "interrupted", f"interrupted{how} at t={res.t_end:g} s")
         if isinstance(exc, Interrupted):  # the CLI prints it, in its one line
-            exc.detail = f" at t={t_now:g} s"  # type: ignore[attr-defined]
+            exc.detail = f" at t={res.t_end:g} s"  # type: ignore[attr-defined]
         else:
-            print(f"{error}: partial outputs in {out}/ (summary.json complete=false)",
+            print(f"{msg}: partial outputs in {out}/ (summary.json complete=false)",
                   file=adapter.console() if adapter.running else sys.stderr)
         raise
     except TraCIException as exc:
-        error = f"SUMO error at t={t_now:g} s: {' '.join(str(exc).split())}"
-        raise PlatoonctlError(error) from None
-    except PlatoonctlError as exc:  # SUMO refused to start (all its error lines)
-        error = str(exc)
+        reason = " ".join(str(exc).split())  # all of SUMO's lines, on one line
+        raise PlatoonctlError(record_error(res, "error",
+                                           f"SUMO error at t={res.t_end:g} s: {reason}")) from None
+    except PlatoonctlError as exc:
+        record_error(res, "error", str(exc))
         raise
     finally:
         if bar is not None:
@@ -465,9 +619,7 @@ def run(cfg: RunConfig, listeners: Sequence[Callable[[float], None]] = (),
             adapter.close()
             if in_main:
                 signal.signal(signal.SIGTERM, old_term)
-        summary = build_summary(cfg, rec, profile, sample_ms / 1000, complete, t_now, out, ctrl,
-                                error, f"{files.cfg.parent.name}/{files.cfg.name}")
-        _atomic_json(out / "summary.json", summary)
+        summary = finish(cfg, plan, rec, res, out, ctrl)
     return RunResult(out, summary, time.perf_counter() - wall0)
 
 
@@ -479,4 +631,3 @@ def _is_main_thread() -> bool:
 
 def with_overrides(cfg: RunConfig, **kw) -> RunConfig:
     return replace(cfg, **kw)
-

@@ -68,7 +68,9 @@ def _sub(name: str, old: str, new: str, count: int = 1):
 
 def _drop_vtype(d: Path) -> None:
     r = d / "routes.rou.xml"
-    r.write_text("\n".join(ln for ln in r.read_text().splitlines() if 'id="cav_PA"' not in ln))
+    s = r.read_text()
+    i = s.index('type="cav"', s.index("<vehicle"))  # a vehicle of a vType nobody declares
+    r.write_text(s[:i] + 'type="ghost"' + s[i + len('type="cav"'):])
 
 
 # (id, argv builder (tmp, prev) -> argv, stderr match, directories expected afterwards)
@@ -80,8 +82,8 @@ CASES = [
      SCEN),
     ("route-typo-sumo-rejects", _scenario(_sub("routes.rou.xml", 'departSpeed="20"',
                                                'departSpeeed="20"')),
-     "SUMO rejects the scenario", SCEN),
-    ("missing-vtype", _scenario(_drop_vtype), "lacks required vTypes cav_PA", SCEN),
+     "SUMO rejects the scenario", SCEN | {"n.partial"}),  # summary.json keeps SUMO's error
+    ("missing-vtype", _scenario(_drop_vtype), "vType 'ghost' is not defined", SCEN),
     *[(f"bad-value{o[0]}={o[1]}", lambda t, p, o=o: ["--out", t / "n", *o], m, {"prev"})
       for o, m in [(("--control-interval", "-0.1"), "control_interval"),
                    (("--sample-interval", "0"), "sample_interval"),
@@ -98,7 +100,7 @@ CASES = [
     ("out-under-a-file", lambda t, p: ["--out", p / "summary.json" / "x"], "cannot create",
      {"prev"}),
     ("disturbance-start-1e300", lambda t, p: ["--out", t / "n", "--disturbance-start", "1e300"],
-     "disturbance_start: 1e+300 s is not before the run's end 10 s", {"prev"}),
+     "disturbance_start: 1e+300 s is beyond any simulation", {"prev"}),
     ("disturbance-start-at-end", lambda t, p: ["--out", t / "n", "--disturbance-start", "10"],
      "disturbance_start", {"prev"}),
     ("unknown-policy", lambda t, p: ["--out", t / "n", "--policy", "ps3"], "unknown policy",
