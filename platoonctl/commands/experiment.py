@@ -91,10 +91,13 @@ def register(sub: argparse._SubParsersAction) -> None:
     d = es.add_parser(
         "disturbance", formatter_class=HELP_FMT,
         help="Fig. 7 and Section 5.3-5.4: leader braking in SUMO, safety and emissions",
-        description="Runs the SUMO disturbance scenarios (one run per penetration, strategy "
-        "and dynamics), then plots vehicle-time speed heatmaps, average and maximum TTCI, "
-        "speed SD, average fuel, CO2 and NOx against time, recovery times, collisions and "
-        "emergency brakings, and a table of peak values with %% reductions.",
+        description="Runs the SUMO disturbance scenarios (R replications per penetration, "
+        "strategy and dynamics, paired across strategies), then plots vehicle-time speed "
+        "heatmaps, average and maximum TTCI, speed SD, fuel, CO2 and NOx against time (mean "
+        "and 95%% CI), recovery, collisions, emergency brakings and string amplification, "
+        "and tables of peak and integrated values (all vehicles and leader-excluded) with "
+        "paired %% changes, CIs and p-values. Run directories are named by the hash of "
+        "their full inputs, so a changed input never reuses an old run.",
     )
     d.add_argument(
         "--dynamics", default="sumo", help="car-following dynamics: sumo, paper, or both (comma)"
@@ -107,11 +110,37 @@ def register(sub: argparse._SubParsersAction) -> None:
         "--end", type=float, default=None,
         help="simulation end time [s]; default: the scenario's own end",
     )
-    d.add_argument("--seed", type=int, default=0, help="SUMO and scenario seed")
+    d.add_argument("--seed", type=int, default=0,
+                   help="master seed: replication r uses type-order seed 1 + r + 1000 seed and "
+                   "SUMO seed 42 + r + 1000 seed (seed 0, r 0 = the shipped scenario)")
     d.add_argument(
         "--scenarios", default=None, metavar="DIR",
-        help="directory of the disturbance scenarios; default sumo_scenarios/ of the checkout",
+        help="directory of the disturbance scenarios paper_pXX/ whose scenario.json spec each "
+        "replication regenerates; default sumo_scenarios/ of the checkout",
     )
+    d.add_argument("--replications", "-R", type=int, default=10,
+                   help="replications per (penetration, strategy), each with its own type "
+                   "order and SUMO seed, shared by the strategies (paired)")
+    d.add_argument("--drivers", choices=["human", "paper"], default="human",
+                   help="human: imperfect human drivers on the IDM vTypes (the three options "
+                   "below); paper: the paper's deterministic drivers")
+    d.add_argument("--human-speed-dev", type=float, default=0.1,
+                   help="SUMO speedDev of human drivers: spread of the desired speed [-]")
+    d.add_argument("--human-awareness", type=float, default=0.9,
+                   help="SUMO driver-state device awareness of human drivers, in (0, 1]; "
+                   "perception errors of gap and speed difference scale with 1 - awareness "
+                   "(1 = no device)")
+    d.add_argument("--human-sigma", type=float, default=0.5,
+                   help="SUMO sigma of human drivers [-] (written to the vTypes; SUMO 1.28's "
+                   "IDM ignores it)")
+    d.add_argument("--exclude-k", type=int, default=3,
+                   help="the leader-excluded metrics drop the leader and its first K followers")
+    d.add_argument("--warmup", type=float, default=None, metavar="S",
+                   help="disturbance start [s]; default the scenario's (600 s)")
+    d.add_argument("--quick", action="store_true",
+                   help="small grid: P_CAV 0.1,0.4, 3 replications, 240 s warm-up, end 90 s "
+                   "after the braking (explicit --penetrations/--replications/--warmup/--end "
+                   "win)")
     _policy_option(d)
     _exec_options(d)
     d.set_defaults(func=cmd_disturbance)

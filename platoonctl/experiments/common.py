@@ -156,3 +156,48 @@ def pyplot() -> Any:
     import matplotlib.pyplot as plt
 
     return plt
+
+
+# --------------------------------------------------------------------------- result identity
+
+
+def package_root() -> Path:
+    """The platoonctl package directory (for code fingerprints)."""
+    return Path(__file__).resolve().parents[1]
+
+
+def code_sha256(parts: tuple[str, ...]) -> str:
+    """Content hash of the platoonctl source that computes a result.
+
+    ``parts`` are paths relative to the package: a directory means every ``*.py`` under it
+    (sorted), a file itself.  Part of every cache key and SUMO run identity, so a change in the
+    code that produced a result makes it a new result instead of a stale hit.
+    """
+    root = package_root()
+    h = hashlib.sha256()
+    for part in parts:
+        p = root / part
+        files = sorted(p.rglob("*.py")) if p.is_dir() else [p]
+        for f in files:
+            h.update(str(f.relative_to(root)).encode())
+            h.update(file_sha256(f).encode())
+    return h.hexdigest()
+
+
+def sumo_versions() -> dict[str, str]:
+    """Installed SUMO distribution versions (package metadata: no libsumo import here)."""
+    from importlib import metadata
+
+    out = {}
+    for dist in ("eclipse-sumo", "libsumo"):
+        try:
+            out[dist] = metadata.version(dist)
+        except metadata.PackageNotFoundError:
+            out[dist] = "not installed"
+    return out
+
+
+def identity_key(identity: dict[str, Any]) -> str:
+    """Short SHA-256 of a canonical JSON identity (sorted keys)."""
+    blob = json.dumps(jsonable(identity), sort_keys=True, separators=(",", ":"))
+    return hashlib.sha256(blob.encode()).hexdigest()[:16]

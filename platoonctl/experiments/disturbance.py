@@ -1,19 +1,25 @@
-"""Disturbance propagation in SUMO (SPEC §8.2-8.4, the paper's Fig. 7 and Section 5.3-5.4).
+"""Disturbance propagation in SUMO (SPEC §8.2-8.4, the paper's Fig. 7 and Section 5.3-5.4),
+replicated: R runs per (dynamics, penetration, strategy), mean and 95 % CI, paired tests.
 
-One executor task per (dynamics, penetration, strategy): a ``platoonctl run`` of the scenario
-``SCENARIOS/paper_pXX/scenario.sumocfg`` into OUT/disturbance/runs/<dynamics>_pXX_<strategy>/.
-The task then reads its own run directory and returns everything the plots need (time series
-and the speed field resampled to ``plot_dt_s``, peaks, recovery time, collisions, emergency
-brakings), so the driver never needs the run directory: on a Ray cluster it stays on the node.
+Design (what a replication is):
+- replication r of penetration p regenerates the shipped scenario ``SCENARIOS/paper_pXX``
+  from its own spec (scenario.json) with r's type-order seed and SUMO seed
+  (``stats.replication_seeds``) and, with ``drivers = human`` (default), imperfect human
+  drivers on the IDM vTypes (speedDev, SUMO's driver-state device with awareness < 1, and
+  sigma); ``drivers = paper`` keeps the paper's deterministic drivers.  Every strategy of one
+  replication sees the same scenario and SUMO seed, so strategies are compared paired.
+- one executor task per (dynamics, p, replication, strategy): it writes the scenario, calls
+  ``platoonctl.sumo.runner.run(RunConfig(...))`` and analyses its own run directory.
 
-The run is written to ``<dir>.partial`` and renamed when complete, so an interrupted run leaves
-no directory that looks finished.
+Result identity: a run directory is named by the hash of its full resolved identity (scenario
+spec and driver settings, the shipped scenario's file hashes, policy name and file content
+hash, dynamics, SUMO seed, end, sample interval, SUMO version, the source of the code that
+simulates); ``identity.json`` inside must match before a run is reused.  The executor task's
+key covers the identity plus the analysis options and the analysis code, so a new analysis
+re-reads an identical run without simulating, and nothing else is ever reused.
 
-Peak values are maxima over t >= disturbance start.  % change of A vs B = (A - B) / B x 100
-(negative = A lower, i.e. a reduction).  Peaks, recovery time (all vehicles back within a
-tolerance of v_e for a hold time, from the disturbance start; None = not within the run),
-collisions and emergency brakings are taken from the run's summary.json (``platoonctl run``);
-the local ``peaks``/``recovery_time`` are fallbacks for run directories without those fields.
+A run is written to ``<dir>.partial`` and renamed when complete; a failed run's .partial is
+removed.  Peaks = maxima over t >= disturbance start.  % change of A vs B = (A - B) / B x 100.
 """
 
 from __future__ import annotations
@@ -24,26 +30,25 @@ import json
 import os
 import shutil
 import time
-from dataclasses import dataclass
+from dataclasses import asdict, dataclass, field, replace
 from pathlib import Path
 from typing import Any
 
 import numpy as np
 from numpy.typing import NDArray
 
+from platoonctl.experiments import dist_metrics as M
 from platoonctl.experiments import seams
 from platoonctl.experiments.common import (
-    COLORS,
-    LABELS,
-    STYLES,
+    code_sha256,
     environment,
     file_sha256,
     find_policy,
+    identity_key,
+    jsonable,
     parse_floats,
     parse_list,
-    pyplot,
-    save_fig,
-    write_csv,
+    sumo_versions,
     write_json,
 )
 from platoonctl.experiments.executor import (
@@ -54,9 +59,15 @@ from platoonctl.experiments.executor import (
     load_cached,
     run_tasks,
 )
+from platoonctl.experiments.stats import replication_seeds
 
 TASK_FN = "platoonctl.experiments.disturbance:run_one"
 STRATEGIES = ("drl", "ps2", "ps1", "none")
+IDENTITY_VERSION = 2
+#: source that decides what a SUMO run produces (part of every run identity)
+SIM_CODE = ("sumo", "core", "policy", "metrics")
+#: source that decides what a task returns from a run directory
+ANALYSIS_CODE = ("experiments/disturbance.py", "experiments/dist_metrics.py")
 
 #: time-series figures: (column in timeseries, file stem, axis label)
 SERIES = (
@@ -77,8 +88,36 @@ PEAKS = (
     ("co2_mg_s_mean", "peak average CO2 [mg/s]", -1.2, None),
     ("nox_mg_s_mean", "peak average NOx [mg/s]", -7.1, -2.1),
 )
-HEAT_BEFORE_S = 30.0  # heatmaps start this long before the disturbance [s]
+HEAT_BEFORE_S = 30.0  # heatmaps and curves start this long before the disturbance [s]
 PAPER_PS1_RECOVERY_S = {0.1: 300.0, 0.2: 265.0, 0.3: 240.0, 0.4: 190.0}
+#: --quick: two penetrations, 3 replications, a 240 s warm-up and 90 s after the braking
+QUICK = {"penetrations": (0.1, 0.4), "replications": 3, "warmup_s": 240.0, "after_s": 90.0}
+
+
+@dataclass(frozen=True)
+class DriverConfig:
+    """Human drivers (the IDM vTypes): ``human`` = imperfect, ``paper`` = deterministic."""
+
+    mode: str = "human"
+    sigma: float = 0.5  # SUMO sigma (written; SUMO 1.28's IDM ignores it, measured)
+    speed_dev: float = 0.1  # SUMO speedDev: desired-speed spread (passenger default) [-]
+    awareness: float = 0.9  # SUMO driver-state device awareness; errors scale with 1 - it
+
+    def __post_init__(self) -> None:
+        if self.mode not in ("human", "paper"):
+            raise ValueError(f"drivers: must be human or paper, got {self.mode!r}")
+        if not (self.sigma >= 0 and self.sigma <= 1):
+            raise ValueError(f"human-sigma: must be in [0, 1], got {self.sigma}")
+        if not (self.speed_dev >= 0 and self.speed_dev < 1):
+            raise ValueError(f"human-speed-dev: must be in [0, 1), got {self.speed_dev}")
+        if not (0 < self.awareness <= 1):
+            raise ValueError(f"human-awareness: must be in (0, 1], got {self.awareness}")
+
+    def scenario_kwargs(self) -> dict[str, float]:
+        if self.mode == "paper":
+            return {}
+        return {"human_sigma": self.sigma, "human_speed_dev": self.speed_dev,
+                "human_awareness": self.awareness}
 
 
 @dataclass(frozen=True)
@@ -88,15 +127,17 @@ class DisturbanceConfig:
     policies: tuple[str, ...] = ("drl", "ps2", "ps1")
     policy_file: str | None = None
     scenarios_dir: str = "sumo_scenarios"
+    replications: int = 10
+    drivers: DriverConfig = field(default_factory=DriverConfig)
     end_s: float | None = None  # simulation end [s]; None = the scenario's
-    seed: int = 0
-    disturbance_start_s: float = 600.0  # read from scenario.json when present
+    warmup_s: float | None = None  # disturbance start [s]; None = the scenario's
+    seed: int = 0  # master seed of the replications' type orders and SUMO seeds
+    exclude_k: int = 3  # leader-excluded metrics drop the leader and its first k followers
     v_ref: float = 20.0  # [m/s]
     recovery_tol: float = 0.1  # [m/s]
+    sample_interval_s: float = 0.1  # the runs' sample interval [s]
     plot_dt_s: float = 0.1  # resolution of the plotted time series [s]
     heat_dt_s: float = 1.0  # resolution of the speed heatmaps [s]
-    # passed to platoonctl run; FCD at 1 s keeps fcd.xml small (the plots use speeds.parquet)
-    extra_args: tuple[str, ...] = ("--fcd-period", "1")
 
     def __post_init__(self) -> None:
         for d in self.dynamics:
@@ -112,8 +153,17 @@ class DisturbanceConfig:
             raise ValueError("policy_file: needed for the drl strategy")
         if self.end_s is not None and not self.end_s > 0:
             raise ValueError(f"end: must be > 0 s, got {self.end_s}")
-        if not (self.plot_dt_s > 0 and self.heat_dt_s > 0 and self.recovery_tol > 0):
-            raise ValueError("plot_dt_s/heat_dt_s/recovery_tol: must be > 0")
+        if self.warmup_s is not None and not self.warmup_s > 0:
+            raise ValueError(f"warmup: must be > 0 s, got {self.warmup_s}")
+        if not 1 <= self.replications <= 1000:
+            raise ValueError(f"replications: must be in [1, 1000], got {self.replications}")
+        if self.seed < 0:
+            raise ValueError(f"seed: must be >= 0, got {self.seed}")
+        if self.exclude_k < 0:
+            raise ValueError(f"exclude-k: must be >= 0, got {self.exclude_k}")
+        if not (self.plot_dt_s > 0 and self.heat_dt_s > 0 and self.recovery_tol > 0
+                and self.sample_interval_s > 0):
+            raise ValueError("sample_interval_s/plot_dt_s/heat_dt_s/recovery_tol: must be > 0")
 
 
 def scenario_name(p_cav: float) -> str:
@@ -131,6 +181,10 @@ def dir_sha256(d: Path) -> str:
         h.update(f.name.encode())
         h.update(file_sha256(f).encode())
     return h.hexdigest()
+
+
+def file_hashes(d: Path) -> dict[str, str]:
+    return {f.name: file_sha256(f) for f in sorted(Path(d).iterdir()) if f.is_file()}
 
 
 # --------------------------------------------------------------------------- pure analysis
@@ -168,11 +222,7 @@ def recovery_time(t: NDArray, dev_max: NDArray, t0: float, tol: float) -> float 
 
 
 def resample(t: NDArray, values: NDArray, dt: float) -> tuple[NDArray, NDArray]:
-    """Sample-and-hold down to one value per ``dt`` (the sample at or after each grid time).
-
-    values: (n,) or (n, k).  Keeps the original samples (no averaging) so peaks stay visible
-    in the plotted curves as far as the grid allows.
-    """
+    """Sample-and-hold down to one value per ``dt`` (the sample at or after each grid time)."""
     t = np.asarray(t, dtype=np.float64)
     if t.size == 0:
         return t, np.asarray(values)
@@ -190,7 +240,6 @@ def pct(a: float, b: float) -> float:
 
 
 def _count(summary: dict[str, Any], key: str) -> int | None:
-    """summary[key]["count"] (SUMO branch layout) or summary[key] when it is a number."""
     v = summary.get(key)
     if isinstance(v, dict):
         v = v.get("count")
@@ -205,137 +254,187 @@ def read_timeseries(run_dir: Path) -> dict[str, NDArray]:
     return {c: df[c].to_numpy(dtype=np.float64) for c in df.columns}
 
 
-def read_speeds(run_dir: Path) -> tuple[NDArray, NDArray, list[str]]:
-    """(t (n,), speeds (n, n_veh) [m/s], vehicle ids in road order at the start)."""
+def _series(t: NDArray, ts: dict[str, NDArray], t0: float, dt: float) -> dict[str, Any]:
+    win = t >= t0 - HEAT_BEFORE_S
+    cols = [c for c, *_ in SERIES if c in ts] + [
+        c for c in ("dev_max", "speed_mean", "leader_speed", "gap_min") if c in ts]
+    tr, block = resample(t[win], np.stack([ts[c][win] for c in cols], axis=1), dt)
+    out: dict[str, Any] = {"t": np.round(tr, 3).tolist()}
+    for k, c in enumerate(cols):
+        out[c] = [None if not np.isfinite(x) else float(f"{x:.6g}") for x in block[:, k]]
+    return out
+
+
+def _heatmap(run_dir: Path, t0: float, dt: float) -> dict[str, Any]:
+    if not (run_dir / "speeds.parquet").exists():
+        return {}
     import pandas as pd
 
     df = pd.read_parquet(run_dir / "speeds.parquet")
     ids = [c for c in df.columns if c != "t"]
-    return df["t"].to_numpy(np.float64), df[ids].to_numpy(np.float32), ids
+    st, sp = df["t"].to_numpy(np.float64), df[ids].to_numpy(np.float32)
+    hw = st >= t0 - HEAT_BEFORE_S
+    htr, hsp = resample(st[hw], sp[hw], dt)
+    return {"t": np.round(htr, 3).tolist(), "n_veh": len(ids),
+            "speed": np.where(np.isfinite(hsp), np.round(hsp, 3), np.nan).tolist()}
 
 
 def analyse_run(run_dir: Path, cfg: dict[str, Any]) -> dict[str, Any]:
-    """Everything the plots and tables need from one run directory (JSON-able, resampled)."""
+    """Everything the tables and plots need from one run directory (JSON-able)."""
     run_dir = Path(run_dir)
     ts = read_timeseries(run_dir)
-    summ: dict[str, Any] = {}
-    if (run_dir / "summary.json").exists():
-        summ = json.loads((run_dir / "summary.json").read_text())
-    t0 = float((summ.get("disturbance") or {}).get("start_s", cfg["disturbance_start_s"]))
+    summ = json.loads((run_dir / "summary.json").read_text())
+    dist = summ.get("disturbance") or {}
+    t0 = float(dist.get("start_s", cfg["identity"]["disturbance_start_s"]))
+    back = float(dist.get("leader_back_s", t0))
     t = ts["t"]
-    # plots show HEAT_BEFORE_S before the disturbance to the end: keep only that window
-    win = t >= t0 - HEAT_BEFORE_S
-    cols = [c for c, *_ in SERIES if c in ts] + [
-        c for c in ("dev_max", "speed_mean", "leader_speed", "gap_min") if c in ts
-    ]
-    tr, block = resample(t[win], np.stack([ts[c][win] for c in cols], axis=1),
-                         float(cfg["plot_dt_s"]))
-    series = {"t": np.round(tr, 3).tolist()}
-    for k, c in enumerate(cols):
-        series[c] = [None if not np.isfinite(x) else float(f"{x:.6g}") for x in block[:, k]]
-    heat: dict[str, Any] = {}
-    if (run_dir / "speeds.parquet").exists():
-        st, sp, ids = read_speeds(run_dir)
-        hw = st >= t0 - HEAT_BEFORE_S
-        htr, hsp = resample(st[hw], sp[hw], float(cfg.get("heat_dt_s", 1.0)))
-        heat = {
-            "t": np.round(htr, 3).tolist(), "n_veh": len(ids),
-            "speed": np.where(np.isfinite(hsp), np.round(hsp, 3), np.nan).tolist(),
-        }
-    # the run's own summary.json is the source of truth (SUMO branch: summary_version 1);
-    # the local computations are fallbacks for run directories without those fields
-    rec_d = summ.get("recovery") or {}
-    if "time_s" in rec_d:
-        rec = rec_d["time_s"]
-        rec_def = rec_d.get("definition", "")
-    else:
-        rec = recovery_time(t, ts["dev_max"], t0, cfg["recovery_tol"]) if "dev_max" in ts else None
-        rec_def = f"max |v - v_e| <= {cfg['recovery_tol']} m/s until the end of the run"
     pk = peaks(ts, t0)
     for k, v in (summ.get("peaks_after_disturbance") or {}).items():
         if k in pk and isinstance(v, int | float):
             pk[k] = float(v)
+    rec_n, band = M.recovery_to_noise(t, ts["dev_max"], t0, back, cfg["recovery_tol"])
     return {
-        "t_dist": t0,
-        "peaks": pk,
-        "recovery_s": rec,
-        "recovery_definition": rec_def,
+        "rep": cfg["rep"], "t_dist": t0, "peaks": pk,
+        "metrics": M.run_metrics(run_dir, ts, t0, int(cfg["exclude_k"])),
+        "recovery_s": (summ.get("recovery") or {}).get("time_s"),
+        "recovery_definition": (summ.get("recovery") or {}).get("definition", ""),
+        "recovery_noise_s": rec_n, "noise_band_mps": band,
         "window_s": float(t[-1] - t0) if t.size else 0.0,
         "collisions": _count(summ, "collisions"),
         "emergency_brakings": _count(summ, "emergency_brakings"),
-        "min_gap_m": float(np.nanmin(ts["gap_min"])) if "gap_min" in ts else None,
-        "series": series,
-        "heatmap": heat,
-        "run_summary": summ,
+        "min_gap_m": summ.get("min_gap_m"),
+        "series": _series(t, ts, t0, float(cfg["plot_dt_s"])),
+        "heatmap": _heatmap(run_dir, t0, float(cfg["heat_dt_s"])) if cfg["heatmap"] else {},
+        "policy_label": summ.get("policy"),
     }
 
 
+def _reusable(run_dir: Path, identity: dict[str, Any]) -> bool:
+    """A complete run of exactly this identity?"""
+    try:
+        have = json.loads((run_dir / "identity.json").read_text())
+        summ = json.loads((run_dir / "summary.json").read_text())
+    except (OSError, ValueError):
+        return False
+    return have.get("identity") == jsonable(identity) and summ.get("complete") is True
+
+
+def simulate(cfg: dict[str, Any], part: Path) -> None:
+    """Write the replication's scenario into part/scenario/ and run SUMO into part/."""
+    from platoonctl.sumo.runner import RunConfig
+    from platoonctl.sumo.runner import run as run_sumo
+    from platoonctl.sumo.scenario import ScenarioSpec, write_scenario
+
+    ident = cfg["identity"]
+    spec = ScenarioSpec(**ident["scenario_spec"])
+    scen = write_scenario(part / "scenario", spec, **ident["drivers"])
+    rc = RunConfig(
+        scenario=scen, policy=cfg["policy_arg"], dynamics=ident["dynamics"],
+        seed=ident["sumo_seed"], out=part, end_s=ident["end_s"],
+        sample_interval_s=ident["sample_interval_s"], fcd_period_s=0.0,
+        disturbance_start_s=ident["disturbance_start_s"], v_ref=ident["v_ref"],
+    )
+    run_sumo(rc, progress=False)
+
+
 def run_one(cfg: dict[str, Any]) -> dict[str, Any]:
-    """Executor task: one SUMO run (skipped if its complete run dir exists) + its analysis."""
+    """Executor task: one SUMO run (reused only if its identity matches) + its analysis."""
     final = Path(cfg["run_dir"])
     t0 = time.perf_counter()
-    if not (final / "timeseries.parquet").exists() and not (final / "timeseries.csv").exists():
+    reused = _reusable(final, cfg["identity"])
+    if not reused:
         part = final.with_name(final.name + ".partial")
         shutil.rmtree(part, ignore_errors=True)
-        part.parent.mkdir(parents=True, exist_ok=True)
-        extra = list(cfg.get("extra_args", []))
-        if cfg.get("end_s") is not None:
-            extra += ["--end", str(cfg["end_s"])]
-        seams._run_sumo(cfg["scenario"], cfg["policy_arg"], cfg["dynamics"], cfg["seed"], part,
-                        tuple(extra))
-        # the SUMO wall time, kept with the run: a re-analysis (new plot settings) reuses the
-        # run directory and still reports what the simulation cost
-        atomic_write_text(part / "sim_wall_s.txt", f"{time.perf_counter() - t0:.3f}\n")
+        part.mkdir(parents=True)
+        try:
+            simulate(cfg, part)
+            summ = json.loads((part / "summary.json").read_text())
+            if summ.get("complete") is not True:
+                raise RuntimeError(f"SUMO run {final.name} did not complete: {summ.get('error')}")
+            write_json(part / "identity.json", {
+                "identity": cfg["identity"], "key": final.name.rsplit("_", 1)[-1],
+                "scenario_files": file_hashes(part / "scenario"),
+            })
+            atomic_write_text(part / "sim_wall_s.txt", f"{time.perf_counter() - t0:.3f}\n")
+        except BaseException:
+            shutil.rmtree(part, ignore_errors=True)  # never leave a half run behind
+            raise
         shutil.rmtree(final, ignore_errors=True)
         os.replace(part, final)
     try:
         sim_s = float((final / "sim_wall_s.txt").read_text())
     except (OSError, ValueError):
-        sim_s = time.perf_counter() - t0
-    summ = final / "summary.json"
-    if summ.exists() and json.loads(summ.read_text()).get("complete") is False:
-        # an incomplete run must not be cached as a result: move it aside and fail the task
-        shutil.rmtree(final.with_name(final.name + ".incomplete"), ignore_errors=True)
-        os.replace(final, final.with_name(final.name + ".incomplete"))
-        raise RuntimeError(f"SUMO run {final.name} did not complete (see its summary.json)")
+        sim_s = float("nan")
     out = analyse_run(final, cfg)
     out["sim_wall_s"] = sim_s
+    out["reused_run"] = reused
     out["run_dir"] = str(final)
+    out["scenario_files"] = json.loads((final / "identity.json").read_text())["scenario_files"]
     return out
 
 
 # --------------------------------------------------------------------------- shell
 
 
-def make_tasks(cfg: DisturbanceConfig, out_dir: Path) -> list[tuple[str, float, str, Task]]:
+def base_spec(cfg: DisturbanceConfig, p: float) -> tuple[dict[str, Any], str]:
+    """The shipped scenario's spec (its scenario.json) and its directory's content hash."""
+    scen = scenario_file(cfg.scenarios_dir, p)
+    meta = scen.parent / "scenario.json"
+    if not scen.is_file():
+        raise ValueError(f"scenarios: {scen} not found (make it with tools/make_scenario.py)")
+    if not meta.is_file():
+        raise ValueError(f"scenarios: {meta} not found (replications regenerate the scenario "
+                         "from the spec in it; make it with tools/make_scenario.py)")
+    try:
+        spec = dict(json.loads(meta.read_text())["spec"])
+    except (ValueError, KeyError, TypeError) as exc:
+        raise ValueError(f"scenarios: {meta}: no readable spec ({exc})") from None
+    return spec, dir_sha256(scen.parent)
+
+
+def run_identity(cfg: DisturbanceConfig, dyn: str, p: float, rep: int, pol: str,
+                 spec0: dict[str, Any], scen_sha: str, pol_sha: str | None,
+                 env: dict[str, Any]) -> dict[str, Any]:
+    """Everything a SUMO run's outputs depend on (hashed into its directory name)."""
+    type_seed, sumo_seed = replication_seeds(cfg.seed, rep)
+    spec = dict(spec0, seed=type_seed, sumo_seed=sumo_seed)
+    if cfg.warmup_s is not None:
+        spec["disturbance_start_s"] = cfg.warmup_s
+    if cfg.end_s is not None:
+        spec["end_s"] = cfg.end_s
+    return {
+        "version": IDENTITY_VERSION, "scenario_spec": spec,
+        "drivers": cfg.drivers.scenario_kwargs(), "base_scenario_sha256": scen_sha,
+        "policy": pol, "policy_sha256": pol_sha, "dynamics": dyn, "sumo_seed": sumo_seed,
+        "end_s": float(spec["end_s"]), "disturbance_start_s": float(spec["disturbance_start_s"]),
+        "sample_interval_s": cfg.sample_interval_s, "v_ref": cfg.v_ref, **env,
+    }
+
+
+def make_tasks(cfg: DisturbanceConfig, out_dir: Path) -> list[tuple[str, float, str, int, Task]]:
     runs = Path(out_dir).resolve() / "disturbance" / "runs"
+    env = {"sumo": sumo_versions(), "sim_code_sha256": code_sha256(SIM_CODE)}
+    analysis_sha = code_sha256(ANALYSIS_CODE)
+    pol_sha = file_sha256(cfg.policy_file) if cfg.policy_file and "drl" in cfg.policies else None
     items = []
     for dyn in cfg.dynamics:
         for p in cfg.penetrations:
-            scen = scenario_file(cfg.scenarios_dir, p)
-            if not scen.is_file():
-                raise ValueError(
-                    f"scenarios: {scen} not found (make it with tools/make_scenario.py)"
-                )
-            t_dist = cfg.disturbance_start_s
-            meta = scen.parent / "scenario.json"
-            if meta.is_file():
-                t_dist = float(json.loads(meta.read_text()).get("disturbance_start_s", t_dist))
-            for pol in cfg.policies:
-                c: dict[str, Any] = {
-                    "scenario": str(scen.resolve()), "scenario_sha256": dir_sha256(scen.parent),
-                    "p_cav": p, "policy": pol, "dynamics": dyn, "seed": cfg.seed,
-                    "end_s": cfg.end_s, "disturbance_start_s": t_dist,
-                    "recovery_tol": cfg.recovery_tol, "plot_dt_s": cfg.plot_dt_s,
-                    "heat_dt_s": cfg.heat_dt_s,
-                    "extra_args": list(cfg.extra_args), "policy_arg": pol,
-                    "run_dir": str(runs / f"{dyn}_{scenario_name(p)}_{pol}"),
-                }
-                if pol == "drl":
-                    assert cfg.policy_file
-                    c["policy_arg"] = str(Path(cfg.policy_file).resolve())
-                    c["policy_sha256"] = file_sha256(cfg.policy_file)
-                items.append((dyn, p, pol, Task(TASK_FN, c)))
+            spec0, scen_sha = base_spec(cfg, p)
+            for rep in range(cfg.replications):
+                for pol in cfg.policies:
+                    ident = run_identity(cfg, dyn, p, rep, pol, spec0, scen_sha,
+                                         pol_sha if pol == "drl" else None, env)
+                    key = identity_key(ident)
+                    c: dict[str, Any] = {
+                        "identity": ident, "p_cav": p, "rep": rep,
+                        "policy_arg": str(Path(cfg.policy_file).resolve()) if pol == "drl"
+                        else pol,
+                        "run_dir": str(runs / f"{dyn}_{scenario_name(p)}_{pol}_r{rep:02d}_{key}"),
+                        "exclude_k": cfg.exclude_k, "recovery_tol": cfg.recovery_tol,
+                        "plot_dt_s": cfg.plot_dt_s, "heat_dt_s": cfg.heat_dt_s,
+                        "heatmap": rep == 0, "analysis_sha256": analysis_sha,
+                    }
+                    items.append((dyn, p, pol, rep, Task(TASK_FN, c)))
     return items
 
 
@@ -353,6 +452,8 @@ def _drop_stale(cache_dir: Path, tasks: list[Task]) -> None:
 def run(
     cfg: DisturbanceConfig, out_dir: Path, opts: ExecOptions, notes: list[str] | None = None
 ) -> dict[str, Any]:
+    from platoonctl.experiments import dist_plots, dist_tables
+
     out_dir = Path(out_dir)
     ddir = out_dir / "disturbance"
     ddir.mkdir(parents=True, exist_ok=True)
@@ -362,250 +463,47 @@ def run(
     _drop_stale(out_dir / "cache", tasks)
     rep = run_tasks(tasks, out_dir / "cache", opts)
     wall_tasks = time.perf_counter() - t0
-    res = {(d, p, s): r for (d, p, s, _), r in zip(items, rep.results, strict=True)}
+    res: dict[tuple[str, float, str], list[dict[str, Any]]] = {}
+    for (d, p, s, _r, _), r in zip(items, rep.results, strict=True):
+        res.setdefault((d, p, s), []).append(r)
     files: dict[str, Any] = {}
     tables: dict[str, Any] = {}
     for dyn in cfg.dynamics:
         sub = {(p, s): r for (d, p, s), r in res.items() if d == dyn}
-        tag = dyn
-        files[dyn] = plot_all(sub, cfg, ddir, tag)
-        tables[dyn] = write_tables(sub, cfg, ddir, tag)
+        files[dyn] = dist_plots.plot_all(sub, cfg, ddir, dyn)
+        tables[dyn] = dist_tables.write_tables(sub, cfg, ddir, dyn)
+    sims = [r["sim_wall_s"] for rs in res.values() for r in rs if not r.get("reused_run")]
     summary = {
         "experiment": "disturbance", "config": cfg, "notes": notes or [],
+        "design": design_text(cfg),
+        "policy_file": cfg.policy_file,
+        "policy_sha256": file_sha256(cfg.policy_file) if cfg.policy_file else None,
         "executor": {"workers": opts.n_workers(), "ray": opts.ray_address, "tasks": len(tasks),
                      "cached": rep.n_cached, "computed": rep.n_computed},
         "wall_s": {"tasks": wall_tasks, "total": time.perf_counter() - t0,
-                   "sim_per_run": {f"{d}_{scenario_name(p)}_{s}": r["sim_wall_s"]
-                                   for (d, p, s), r in res.items()}},
+                   "sim_per_run_median": float(np.median(sims)) if sims else None,
+                   "sim_runs_timed": len(sims)},
         "headline": tables,
         "files": files,
-        "environment": environment(),
+        "environment": environment() | {"sumo": sumo_versions()},
     }
     write_json(ddir / "summary.json", summary)
     return summary
 
 
-# --------------------------------------------------------------------------- tables
-
-
-def peak_table(sub: dict[tuple[float, str], dict[str, Any]], cfg: DisturbanceConfig) -> Any:
-    """One row per (penetration, quantity): peak per strategy, % DRL vs PS1 / PS2, paper's %."""
-    import pandas as pd
-
-    rows = []
-    for p in cfg.penetrations:
-        for col, label, paper1, paper2 in PEAKS:
-            row: dict[str, Any] = {"p_cav": p, "quantity": label, "column": col}
-            for s in cfg.policies:
-                row[s] = sub[(p, s)]["peaks"].get(col, float("nan"))
-            if "drl" in cfg.policies:
-                for ref, paper in (("ps1", paper1), ("ps2", paper2)):
-                    if ref in cfg.policies:
-                        row[f"drl_vs_{ref}_pct"] = pct(row["drl"], row[ref])
-                        row[f"paper_drl_vs_{ref}_pct"] = paper if np.isclose(p, 0.1) else None
-            rows.append(row)
-    return pd.DataFrame(rows)
-
-
-def event_table(sub: dict[tuple[float, str], dict[str, Any]], cfg: DisturbanceConfig) -> Any:
-    import pandas as pd
-
-    rows = []
-    for p in cfg.penetrations:
-        for s in cfg.policies:
-            r = sub[(p, s)]
-            rows.append({
-                "p_cav": p, "strategy": s, "recovery_s": r["recovery_s"],
-                "window_s": r["window_s"], "collisions": r["collisions"],
-                "emergency_brakings": r["emergency_brakings"], "min_gap_m": r["min_gap_m"],
-                "paper_recovery_s": PAPER_PS1_RECOVERY_S.get(round(p, 2)) if s == "ps1" else None,
-                "sim_wall_s": r["sim_wall_s"],
-            })
-    return pd.DataFrame(rows)
-
-
-def _md(df: Any, floatfmt: str = ".4g") -> str:
-    cols = list(df.columns)
-    lines = ["| " + " | ".join(cols) + " |", "|" + "---|" * len(cols)]
-    for _, r in df.iterrows():
-        cells = []
-        for c in cols:
-            v = r[c]
-            if v is None or (isinstance(v, float) and np.isnan(v)):
-                cells.append("–")
-            elif isinstance(v, float):
-                cells.append(format(v, floatfmt))
-            else:
-                cells.append(str(v))
-        lines.append("| " + " | ".join(cells) + " |")
-    return "\n".join(lines) + "\n"
-
-
-def write_tables(sub: dict, cfg: DisturbanceConfig, ddir: Path, tag: str) -> dict[str, Any]:
-    pk = peak_table(sub, cfg)
-    ev = event_table(sub, cfg)
-    write_csv(pk, ddir / f"peaks_{tag}.csv")
-    write_csv(ev, ddir / f"events_{tag}.csv")
-    md = (
-        f"### Peak values after the disturbance ({tag} dynamics)\n\n"
-        "% = (DRL - reference) / reference x 100; negative = DRL lower. "
-        "Paper's values are for P_CAV = 0.1.\n\n" + _md(pk.drop(columns=["column"]))
-        + f"\n### Recovery, collisions, emergency brakings ({tag} dynamics)\n\n"
-        + _md(ev.drop(columns=["sim_wall_s"]))
+def design_text(cfg: DisturbanceConfig) -> str:
+    d = cfg.drivers
+    drv = ("deterministic drivers (the paper's setting: sigma 0, speedDev 0)" if d.mode == "paper"
+           else f"imperfect human drivers on the IDM vTypes (speedDev {d.speed_dev:g}, SUMO "
+           f"driver-state awareness {d.awareness:g}, sigma {d.sigma:g})")
+    return (
+        f"R = {cfg.replications} replications per point, each with its own type-order draw "
+        f"and SUMO seed (master seed {cfg.seed}), shared by the strategies (paired); {drv}. "
+        "Mean ± half-width of the 95 % Student-t CI over replications; DRL vs reference: "
+        "paired differences by replication, t CI, two-sided paired t-test (p < 0.05 = "
+        f"significant). 'excl.' = leader and its first {cfg.exclude_k} followers excluded; "
+        "'int' = integrated over [disturbance start, end of run]."
     )
-    atomic_write_text(ddir / f"tables_{tag}.md", md)
-    return {
-        "peaks": pk.to_dict(orient="records"), "events": ev.to_dict(orient="records"),
-        "markdown": f"tables_{tag}.md",
-    }
-
-
-# --------------------------------------------------------------------------- figures
-
-
-def plot_all(sub: dict, cfg: DisturbanceConfig, ddir: Path, tag: str) -> dict[str, str]:
-    files = {"fig7": plot_heatmaps(sub, cfg, ddir / f"fig7_speed_heatmaps_{tag}.png", tag).name}
-    for col, stem, label in SERIES:
-        files[stem] = plot_series(sub, cfg, col, label, ddir / f"{stem}_{tag}.png", tag).name
-    files["events"] = plot_events(sub, cfg, ddir / f"recovery_safety_{tag}.png", tag).name
-    return files
-
-
-def plot_heatmaps(sub: dict, cfg: DisturbanceConfig, path: Path, tag: str) -> Path:
-    plt = pyplot()
-    pens, pols = cfg.penetrations, cfg.policies
-    fig, axes = plt.subplots(len(pens), len(pols), figsize=(4.2 * len(pols), 2.9 * len(pens)),
-                             squeeze=False, sharex=True, sharey=True, layout="constrained")
-    def window(r: dict[str, Any]) -> tuple[NDArray, NDArray]:
-        """The heatmap from HEAT_BEFORE_S before the disturbance on: (t, speed (veh, t))."""
-        h = r["heatmap"]
-        if not h.get("speed"):
-            return np.empty(0), np.empty((0, 0))
-        t = np.asarray(h["t"], dtype=np.float64)
-        sp = np.asarray(h["speed"], dtype=np.float64).T
-        keep = t >= (r.get("t_dist") or t[0]) - HEAT_BEFORE_S
-        return t[keep], sp[:, keep]
-
-    vmin, vmax = np.inf, -np.inf
-    for r in sub.values():
-        _, s = window(r)
-        if s.size and np.isfinite(s).any():
-            vmin, vmax = min(vmin, np.nanmin(s)), max(vmax, np.nanmax(s))
-    if not np.isfinite(vmin):
-        vmin, vmax = 0.0, cfg.v_ref
-    im = None
-    for i, p in enumerate(pens):
-        for j, s in enumerate(pols):
-            ax = axes[i, j]
-            t, sp = window(sub[(p, s)])  # sp: (vehicle, time)
-            if t.size:
-                im = ax.imshow(sp, aspect="auto", origin="upper", cmap="jet_r", vmin=vmin,
-                               vmax=vmax, extent=(t[0], t[-1], sp.shape[0] - 0.5, -0.5),
-                               interpolation="nearest")
-            else:
-                ax.text(0.5, 0.5, "no speeds.parquet", ha="center", transform=ax.transAxes)
-            if i == 0:
-                ax.set_title(LABELS[s])
-            if j == 0:
-                ax.set_ylabel(f"P_CAV = {p:g}\nvehicle (0 = leader)")
-            if i == len(pens) - 1:
-                ax.set_xlabel("time [s]")
-    if im is not None:
-        cb = fig.colorbar(im, ax=axes, shrink=0.6, pad=0.02)
-        cb.set_label("speed [m/s]")
-    fig.suptitle(f"Velocity response to the leader's braking ({tag} dynamics)")
-    return save_fig(fig, path)
-
-
-def plot_series(sub: dict, cfg: DisturbanceConfig, col: str, label: str, path: Path,
-                tag: str) -> Path:
-    plt = pyplot()
-    n = len(cfg.penetrations)
-    nc = 2 if n > 1 else 1
-    nr = int(np.ceil(n / nc))
-    fig, axes = plt.subplots(nr, nc, figsize=(7 * nc, 3.6 * nr), squeeze=False)
-    for k, p in enumerate(cfg.penetrations):
-        ax = axes.ravel()[k]
-        t_dist = None
-        for s in cfg.policies:
-            r = sub[(p, s)]
-            ser = r["series"]
-            if col not in ser:
-                continue
-            t = np.asarray(ser["t"], dtype=np.float64)
-            y = np.asarray([np.nan if v is None else v for v in ser[col]], dtype=np.float64)
-            td = _t_dist(r)
-            t_dist = t_dist if t_dist is not None else td
-            # plot only the window shown, so the start-up transient does not set the y range
-            keep = t >= (td - HEAT_BEFORE_S) if td is not None else np.ones(t.size, bool)
-            ax.plot(t[keep], y[keep], STYLES[s], color=COLORS[s], label=LABELS[s], lw=1.3)
-        if t_dist is not None:
-            ax.axvline(t_dist, color="gray", lw=0.8, ls=":")
-        ax.set_title(f"P_CAV = {p:g}")
-        ax.set_xlabel("time [s]")
-        ax.set_ylabel(label)
-        ax.grid(alpha=0.3)
-        ax.legend(fontsize=8)
-    for ax in axes.ravel()[n:]:
-        ax.set_visible(False)
-    fig.suptitle(f"{label} against time ({tag} dynamics; dotted line: disturbance start)")
-    fig.tight_layout()
-    return save_fig(fig, path)
-
-
-def _t_dist(r: dict[str, Any]) -> float | None:
-    v = r.get("t_dist")
-    return float(v) if isinstance(v, int | float) else None
-
-
-def plot_events(sub: dict, cfg: DisturbanceConfig, path: Path, tag: str) -> Path:
-    plt = pyplot()
-    pens, pols = cfg.penetrations, cfg.policies
-    fig, axes = plt.subplots(1, 3, figsize=(16, 4.2))
-    x = np.arange(len(pens))
-    w = 0.8 / max(1, len(pols))
-    panels = (
-        ("recovery_s", "recovery time [s]"),
-        ("collisions", "collisions [-]"),
-        ("emergency_brakings", "emergency brakings [-]"),
-    )
-    for ax, (key, label) in zip(axes, panels, strict=True):
-        for j, s in enumerate(pols):
-            vals = [sub[(p, s)][key] for p in pens]
-            win = [sub[(p, s)]["window_s"] for p in pens]
-            y = np.array([np.nan if v is None else v for v in vals], dtype=np.float64)
-            xs = x + (j - (len(pols) - 1) / 2) * w
-            bars = ax.bar(xs, np.nan_to_num(y), w, color=COLORS[s], label=LABELS[s])
-            if key != "recovery_s":
-                ax.bar_label(bars, labels=[_f0(v) for v in y], fontsize=7)
-            for xi, yi, wi in zip(xs, y, win, strict=True):
-                if np.isnan(yi):  # not recovered / not reported: hatch up to the window
-                    h = wi if key == "recovery_s" else 0.0
-                    ax.bar(xi, h, w, color="none", edgecolor=COLORS[s], hatch="//")
-                    ax.text(xi, h, ">" if key == "recovery_s" else "n/a", ha="center",
-                            va="bottom", fontsize=7)
-        if key == "recovery_s":
-            pr = [PAPER_PS1_RECOVERY_S.get(round(p, 2), np.nan) for p in pens]
-            ax.plot(x, pr, "k*", ms=10, label="paper PS1")
-        if key != "recovery_s":
-            top = max([1.0] + [float(sub[(p, s)][key] or 0) for p in pens for s in pols])
-            ax.set_ylim(0, top * 1.25)
-        ax.set_xticks(x, [f"{p:g}" for p in pens])
-        ax.set_xlabel("P_CAV = P_CHV [-]")
-        ax.set_ylabel(label)
-        ax.grid(alpha=0.3, axis="y")
-        ax.legend(fontsize=8)
-    defn = next(iter(sub.values())).get("recovery_definition", "")
-    fig.suptitle(
-        f"Recovery time ({defn}; hatched: not recovered within the run),\n"
-        f"collisions and emergency brakings ({tag} dynamics)"
-    )
-    fig.tight_layout()
-    return save_fig(fig, path)
-
-
-def _f0(v: float) -> str:
-    return "n/a" if not np.isfinite(v) else f"{v:.0f}"
 
 
 # --------------------------------------------------------------------------- CLI glue
@@ -616,6 +514,13 @@ def default_scenarios_dir() -> Path:
         if (base / "sumo_scenarios").is_dir():
             return base / "sumo_scenarios"
     return Path("sumo_scenarios")
+
+
+def validate_policy(pfile: Path) -> None:
+    """Load the policy file once in this process: a broken file fails before any worker."""
+    from platoonctl.policy.base import load_policy_file
+
+    load_policy_file(pfile)
 
 
 def config_from_args(args: argparse.Namespace) -> tuple[DisturbanceConfig, list[str]]:
@@ -629,6 +534,8 @@ def config_from_args(args: argparse.Namespace) -> tuple[DisturbanceConfig, list[
             raise ValueError(f"penetrations: P_CAV must be in [0, 0.5], got {p}")
     if args.end is not None and not args.end > 0:
         raise ValueError(f"end: must be > 0 s, got {args.end}")
+    drivers = DriverConfig(args.drivers, args.human_sigma, args.human_speed_dev,
+                           args.human_awareness)
     ok, why = seams.available("sumo")
     if not ok:
         raise ValueError(f"disturbance: the SUMO co-simulation is not available: {why}")
@@ -636,12 +543,35 @@ def config_from_args(args: argparse.Namespace) -> tuple[DisturbanceConfig, list[
     if "drl" in pols and pfile is None:
         pols.remove("drl")
         notes.append("skipped drl: no policy file (give --policy FILE)")
+    if "drl" in pols and pfile is not None:
+        validate_policy(pfile)
     if not pols:
         raise ValueError("policies: none of the requested strategies is available")
     cfg = DisturbanceConfig(
-        dynamics=dyn, penetrations=pens,
-        policies=tuple(pols), policy_file=str(pfile) if "drl" in pols else None,
+        dynamics=dyn, penetrations=pens, policies=tuple(pols),
+        policy_file=str(pfile) if "drl" in pols else None,
         scenarios_dir=str(args.scenarios or default_scenarios_dir()), end_s=args.end,
-        seed=args.seed,
+        seed=args.seed, replications=args.replications, drivers=drivers,
+        exclude_k=args.exclude_k, warmup_s=args.warmup,
     )
+    if args.quick:
+        cfg = quick(cfg, explicit_pens=args.penetrations != "0.1,0.2,0.3,0.4",
+                    explicit_reps=args.replications != 10)
+    for p in cfg.penetrations:  # fail now, not in a worker
+        base_spec(cfg, p)
     return cfg, notes
+
+
+def quick(cfg: DisturbanceConfig, explicit_pens: bool = False,
+          explicit_reps: bool = False) -> DisturbanceConfig:
+    """The --quick grid: QUICK sizes unless given explicitly."""
+    warm = cfg.warmup_s if cfg.warmup_s is not None else QUICK["warmup_s"]
+    return replace(
+        cfg, penetrations=cfg.penetrations if explicit_pens else QUICK["penetrations"],
+        replications=cfg.replications if explicit_reps else QUICK["replications"],
+        warmup_s=warm, end_s=cfg.end_s if cfg.end_s is not None else warm + QUICK["after_s"],
+    )
+
+
+def config_dict(cfg: DisturbanceConfig) -> dict[str, Any]:
+    return asdict(cfg)

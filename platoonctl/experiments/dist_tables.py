@@ -1,0 +1,269 @@
+"""Tables of the replicated disturbance grid: mean ± 95 % CI per strategy, DRL vs PS1/PS2
+paired by replication (% change of the means, its CI, paired t-test p, verdict).
+
+Files per dynamics: ``peaks_<dyn>.csv`` (every metric family x quantity x penetration),
+``events_<dyn>.csv`` (recovery, collisions, emergency brakings, string amplification),
+``tables_<dyn>.md`` (both, readable), and the ``claims`` / ``findings`` in summary.json.
+"""
+
+from __future__ import annotations
+
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from platoonctl.experiments import stats
+from platoonctl.experiments.common import write_csv
+from platoonctl.experiments.dist_metrics import QUANTITIES
+from platoonctl.experiments.executor import atomic_write_text
+
+#: metric families: (key, label)
+FAMILIES = (
+    ("peak", "peak, all vehicles (paper)"),
+    ("peak_x", "peak, leader + first k followers excluded"),
+    ("int", "integrated over the recovery window, all vehicles"),
+    ("int_x", "integrated, leader + first k followers excluded"),
+)
+#: string / recovery rows: (key, label)
+STRING_ROWS = (
+    ("amp_tail", "speed-deviation amplification, last vehicle / first follower [-]"),
+    ("amp_max", "max amplification along the string [-]"),
+    ("recovery_noise_s", "recovery to the pre-disturbance band [s]"),
+)
+LABEL = {"drl": "DRL", "ps2": "PS2", "ps1": "PS1", "none": "no control"}
+
+
+def _paper() -> dict[str, tuple[float | None, float | None]]:
+    from platoonctl.experiments.disturbance import PEAKS
+
+    return {c: (p1, p2) for c, _l, p1, p2 in PEAKS}
+
+
+def _by_rep(rs: list[dict[str, Any]]) -> list[dict[str, Any]]:
+    return sorted(rs, key=lambda r: r["rep"])
+
+
+def values(rs: list[dict[str, Any]], family: str, col: str) -> list[float]:
+    """One value per replication (in replication order); NaN where missing."""
+    out = []
+    for r in _by_rep(rs):
+        if family == "peak":
+            v = r["peaks"].get(col)
+        elif family == "string":
+            v = r["metrics"].get(col) if col.startswith("amp") else r.get(col)
+        else:
+            v = r["metrics"].get(family, {}).get(col)
+        out.append(float("nan") if v is None else float(v))
+    return out
+
+
+def compare_row(sub: dict, p: float, policies: tuple[str, ...], family: str, col: str,
+                label: str) -> dict[str, Any]:
+    row: dict[str, Any] = {"p_cav": p, "family": family, "quantity": label, "column": col}
+    vals = {s: values(sub[(p, s)], family, col) for s in policies}
+    for s in policies:
+        c = stats.mean_ci(vals[s])
+        row[f"{s}.mean"], row[f"{s}.ci"], row[f"{s}.n"] = c.mean, c.half, c.n
+    if "drl" in policies:
+        paper = _paper().get(col, (None, None))
+        for ref, pap in zip(("ps1", "ps2"), paper, strict=True):
+            if ref not in policies:
+                continue
+            pr = stats.paired(vals["drl"], vals[ref])
+            row[f"drl_vs_{ref}.pct"] = pr.pct
+            row[f"drl_vs_{ref}.lo"] = pr.pct_lo
+            row[f"drl_vs_{ref}.hi"] = pr.pct_hi
+            row[f"drl_vs_{ref}.p"] = pr.p
+            row[f"drl_vs_{ref}.verdict"] = pr.verdict
+            row[f"paper_drl_vs_{ref}_pct"] = (
+                pap if family == "peak" and np.isclose(p, 0.1) else None)
+    return row
+
+
+def peak_table(sub: dict, cfg: Any) -> Any:
+    import pandas as pd
+
+    rows = []
+    for p in cfg.penetrations:
+        for fam, _ in FAMILIES:
+            for col, label, unit, iunit in QUANTITIES:
+                u = unit if fam.startswith("peak") else f"{iunit}; ∫ {unit} dt"
+                rows.append(compare_row(sub, p, cfg.policies, fam, col, f"{label} [{u}]"))
+        for col, label in STRING_ROWS:
+            rows.append(compare_row(sub, p, cfg.policies, "string", col, label))
+    return pd.DataFrame(rows)
+
+
+def event_table(sub: dict, cfg: Any) -> Any:
+    import pandas as pd
+
+    from platoonctl.experiments.disturbance import PAPER_PS1_RECOVERY_S
+
+    rows = []
+    for p in cfg.penetrations:
+        for s in cfg.policies:
+            rs = _by_rep(sub[(p, s)])
+            rec = [r["recovery_s"] for r in rs]
+            recn = [r["recovery_noise_s"] for r in rs]
+            c_rec = stats.mean_ci([v for v in rec if v is not None])
+            c_recn = stats.mean_ci([v for v in recn if v is not None])
+            rows.append({
+                "p_cav": p, "strategy": s, "replications": len(rs),
+                "recovered_tol": sum(v is not None for v in rec),
+                "recovery_s.mean": c_rec.mean, "recovery_s.ci": c_rec.half,
+                "recovered_noise_band": sum(v is not None for v in recn),
+                "recovery_noise_s.mean": c_recn.mean, "recovery_noise_s.ci": c_recn.half,
+                "noise_band_mps.mean": float(np.mean([r["noise_band_mps"] for r in rs])),
+                "window_s": rs[0]["window_s"],
+                "collisions": sum(int(r["collisions"] or 0) for r in rs),
+                "emergency_brakings": sum(int(r["emergency_brakings"] or 0) for r in rs),
+                "min_gap_m": min((r["min_gap_m"] for r in rs if r["min_gap_m"] is not None),
+                                 default=None),
+                "paper_recovery_s": PAPER_PS1_RECOVERY_S.get(round(p, 2)) if s == "ps1" else None,
+                "sim_wall_s.median": float(np.nanmedian([r["sim_wall_s"] for r in rs])),
+            })
+    return pd.DataFrame(rows)
+
+
+# --------------------------------------------------------------------------- words
+
+
+def _cell(row: dict[str, Any], s: str) -> str:
+    c = stats.CI(row[f"{s}.mean"], row[f"{s}.mean"] - row[f"{s}.ci"],
+                 row[f"{s}.mean"] + row[f"{s}.ci"], float("nan"), int(row[f"{s}.n"]))
+    return stats.fmt_ci(c)
+
+
+def _cmp(row: dict[str, Any], ref: str) -> tuple[str, str, str]:
+    if f"drl_vs_{ref}.pct" not in row:
+        return "–", "–", "–"
+    pr = stats.Paired(stats.CI(0, 0, 0, 0, 0), row[f"drl_vs_{ref}.pct"],
+                      row[f"drl_vs_{ref}.lo"], row[f"drl_vs_{ref}.hi"], row[f"drl_vs_{ref}.p"],
+                      0, row[f"drl_vs_{ref}.verdict"])
+    return stats.fmt_pct(pr), stats.fmt_p(pr.p), pr.verdict
+
+
+def claims(pk: Any, cfg: Any) -> list[dict[str, Any]]:
+    """The paper's peak claims (P_CAV = 0.1) with ours: paper metric and leader-excluded."""
+    if "drl" not in cfg.policies:
+        return []
+    out = []
+    from platoonctl.experiments.disturbance import PEAKS
+
+    p = next((q for q in cfg.penetrations if np.isclose(q, 0.1)), None)
+    if p is None:
+        return []
+    for col, label, p1, p2 in PEAKS:
+        for ref, paper in (("ps1", p1), ("ps2", p2)):
+            if paper is None or ref not in cfg.policies:
+                continue
+            rec: dict[str, Any] = {"quantity": label, "column": col, "ref": ref, "paper_pct": paper}
+            for fam in ("peak", "peak_x", "int_x"):
+                r = pk[(pk["p_cav"] == p) & (pk["family"] == fam) & (pk["column"] == col)]
+                if r.empty:
+                    continue
+                row = r.iloc[0].to_dict()
+                rec[fam] = {
+                    "drl": _cell(row, "drl"), "ref": _cell(row, ref),
+                    "pct": row[f"drl_vs_{ref}.pct"], "lo": row[f"drl_vs_{ref}.lo"],
+                    "hi": row[f"drl_vs_{ref}.hi"], "p": row[f"drl_vs_{ref}.p"],
+                    "verdict": row[f"drl_vs_{ref}.verdict"],
+                }
+            out.append(rec)
+    return out
+
+
+def findings(pk: Any, cfg: Any) -> list[str]:
+    """Sentences: every significant DRL difference, and how many are within noise."""
+    if "drl" not in cfg.policies:
+        return ["DRL is not in the grid: no DRL comparisons."]
+    out = []
+    fam_words = {"peak": "peak", "peak_x": "leader-excluded peak", "int": "integrated",
+                 "int_x": "leader-excluded integrated", "string": ""}
+    for p in cfg.penetrations:
+        sig, noise, same = [], 0, 0
+        for _, row in pk[pk["p_cav"] == p].iterrows():
+            for ref in ("ps1", "ps2"):
+                v = row.get(f"drl_vs_{ref}.verdict")
+                if v is None or (isinstance(v, float) and np.isnan(v)):
+                    continue
+                if v == "significant":
+                    what = f"{fam_words[row['family']]} {row['quantity']}".strip()
+                    sig.append(f"{what} {row[f'drl_vs_{ref}.pct']:+.1f} % vs {ref.upper()} "
+                               f"(p {stats.fmt_p(row[f'drl_vs_{ref}.p'])})")
+                elif v == "identical":
+                    same += 1
+                else:
+                    noise += 1
+        head = f"P_CAV = {p:g}: "
+        if sig:
+            head += "DRL differs significantly in " + "; ".join(sig) + ". "
+        else:
+            head += "no DRL difference is significant. "
+        head += f"{noise} comparisons are within noise"
+        head += f", {same} identical (the same runs)." if same else "."
+        out.append(head)
+    return out
+
+
+def markdown(pk: Any, ev: Any, cfg: Any, tag: str) -> str:
+    from platoonctl.experiments.disturbance import design_text
+
+    pols = cfg.policies
+    lines = [f"### Replicated disturbance grid ({tag} dynamics)\n", design_text(cfg) + "\n",
+             "% = (DRL - reference) / reference x 100 of the means, [95 % CI of the paired "
+             "difference], p = paired t-test.\n"]
+    for p in cfg.penetrations:
+        lines.append(f"\n#### P_CAV = {p:g}\n")
+        hdr = ["metric", "quantity"] + [LABEL[s] for s in pols]
+        refs = [r for r in ("ps1", "ps2") if "drl" in pols and r in pols]
+        for r in refs:
+            hdr += [f"DRL vs {r.upper()}", "p", "verdict"]
+        lines.append("| " + " | ".join(hdr) + " |")
+        lines.append("|" + "---|" * len(hdr))
+        for _, row in pk[pk["p_cav"] == p].iterrows():
+            d = row.to_dict()
+            cells = [d["family"], d["quantity"]] + [_cell(d, s) for s in pols]
+            for r in refs:
+                cells += list(_cmp(d, r))
+            lines.append("| " + " | ".join(cells) + " |")
+    lines.append(f"\n### Recovery, collisions, emergency brakings ({tag} dynamics)\n")
+    lines.append("recovery (tol): all vehicles within 0.1 m/s of v_e for 10 s (the runner's rule; "
+                 "rarely met with noisy drivers); recovery (band): back within the "
+                 "pre-disturbance band of max |v - v_e| for 10 s. Counts summed over "
+                 "replications.\n")
+    hdr = ["P_CAV", "strategy", "R", "recovered (tol)", "recovery (tol) [s]",
+           "recovered (band)", "recovery (band) [s]", "collisions", "emergency brakings",
+           "min gap [m]", "paper PS1 [s]"]
+    lines.append("| " + " | ".join(hdr) + " |")
+    lines.append("|" + "---|" * len(hdr))
+    for _, e in ev.iterrows():
+        def ci(k: str, e=e) -> str:
+            m, h = e[f"{k}.mean"], e[f"{k}.ci"]
+            if not np.isfinite(m):
+                return "–"
+            return f"{m:.4g}" + (f" ± {h:.2g}" if np.isfinite(h) else "")
+        lines.append("| " + " | ".join([
+            f"{e['p_cav']:g}", LABEL[e["strategy"]], str(e["replications"]),
+            str(e["recovered_tol"]), ci("recovery_s"), str(e["recovered_noise_band"]),
+            ci("recovery_noise_s"), str(e["collisions"]), str(e["emergency_brakings"]),
+            "–" if e["min_gap_m"] is None or not np.isfinite(e["min_gap_m"])
+            else f"{e['min_gap_m']:.3g}",
+            "–" if e["paper_recovery_s"] is None or not np.isfinite(e["paper_recovery_s"])
+            else f"{e['paper_recovery_s']:g}",
+        ]) + " |")
+    return "\n".join(lines) + "\n"
+
+
+def write_tables(sub: dict, cfg: Any, ddir: Path, tag: str) -> dict[str, Any]:
+    pk = peak_table(sub, cfg)
+    ev = event_table(sub, cfg)
+    write_csv(pk, ddir / f"peaks_{tag}.csv")
+    write_csv(ev, ddir / f"events_{tag}.csv")
+    atomic_write_text(ddir / f"tables_{tag}.md", markdown(pk, ev, cfg, tag))
+    return {
+        "claims": claims(pk, cfg), "findings": findings(pk, cfg),
+        "events": ev.to_dict(orient="records"), "markdown": f"tables_{tag}.md",
+        "peaks_csv": f"peaks_{tag}.csv",
+    }
