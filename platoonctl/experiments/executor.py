@@ -291,6 +291,75 @@ def _ray_execute(fn: str, config: dict[str, Any]) -> tuple[dict[str, Any], float
     return execute(fn, config)
 
 
+#: how long a Ray address may take to answer before the run fails with one line [s]
+RAY_CONNECT_TIMEOUT_S = 20.0
+
+
+def _split_address(address: str) -> tuple[str, int] | None:
+    """(host, port) of ``host:port`` or ``ray://host:port``; None for ``auto`` and the like."""
+    a = address.removeprefix("ray://")
+    host, sep, port = a.rpartition(":")
+    if not sep or not port.isdigit():
+        return None
+    return host.strip("[]") or "127.0.0.1", int(port)
+
+
+def probe_ray_address(address: str, timeout_s: float = 5.0) -> None:
+    """Fail with a one-line ValueError unless something listens at the Ray address.
+
+    ``ray.init`` retries an unreachable GCS address for many minutes and a ``ray://`` client
+    raises a long traceback; a plain TCP connect answers in milliseconds (refused) or within
+    ``timeout_s`` (filtered), so an unreachable address fails fast.
+    """
+    import socket
+
+    hp = _split_address(address)
+    if hp is None:
+        return
+    try:
+        with socket.create_connection(hp, timeout=timeout_s):
+            pass
+    except OSError as exc:
+        why = exc.strerror or type(exc).__name__
+        raise ValueError(f"ray: cannot reach {address} ({why}); is the cluster running "
+                         "(ray start --head) and the address right?") from None
+
+
+def _init_with_timeout(ray: Any, address: str, timeout_s: float, **kw: Any) -> None:
+    """ray.init in a daemon thread; a one-line ValueError if it fails or does not return."""
+    import threading
+
+    box: dict[str, BaseException] = {}
+
+    def target() -> None:
+        try:
+            ray.init(address=address, **kw)
+        except BaseException as exc:  # reported below as one line
+            box["exc"] = exc
+
+    import logging
+
+    class _NoSigtermNote(logging.Filter):  # ray.init off the main thread says so; harmless
+        def filter(self, record: logging.LogRecord) -> bool:
+            return "SIGTERM handler is not set" not in record.getMessage()
+
+    flt = _NoSigtermNote()
+    loggers = [logging.getLogger(n) for n in ("ray", "ray._private.worker")]
+    for lg in loggers:
+        lg.addFilter(flt)
+        for h in lg.handlers:
+            h.addFilter(flt)
+    th = threading.Thread(target=target, name="ray-connect", daemon=True)
+    th.start()
+    th.join(timeout_s)
+    if th.is_alive():
+        raise ValueError(f"ray: no answer from {address} within {timeout_s:g} s")
+    if "exc" in box:
+        msg = str(box["exc"]).strip().splitlines()
+        raise ValueError(f"ray: cannot connect to {address} "
+                         f"({type(box['exc']).__name__}: {msg[0] if msg else ''})") from None
+
+
 def _ray_connect(ray: Any, opts: ExecOptions) -> None:
     import platoonctl
 
@@ -305,6 +374,6 @@ def _ray_connect(ray: Any, opts: ExecOptions) -> None:
         )
     else:
         # a cluster: ship this checkout of platoonctl to every worker (its deps must be installed)
-        ray.init(
-            address=opts.ray_address, log_to_driver=False, runtime_env={"py_modules": [pkg]}
-        )
+        probe_ray_address(opts.ray_address)
+        _init_with_timeout(ray, opts.ray_address, RAY_CONNECT_TIMEOUT_S, log_to_driver=False,
+                           runtime_env={"py_modules": [pkg]})

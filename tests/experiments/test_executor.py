@@ -101,3 +101,23 @@ def test_ray_local_instance(tmp_path):
     assert rep.n_computed == 4
     again = run_tasks(_tasks(4), tmp_path / "cache", _quiet(ray="local"))
     assert again.n_computed == 0  # resumed from the cache without even starting Ray
+
+
+@pytest.mark.parametrize("address", ["127.0.0.1:1", "ray://127.0.0.1:1"])
+def test_unreachable_ray_address_is_one_line_exit_2(tmp_path, capsys, address):
+    pytest.importorskip("ray")
+    from platoonctl.cli import main
+
+    rc = main(["experiment", "generalization", "--trials", "4", "--chunk", "4", "--n", "20",
+               "--policies", "ps2", "--out", str(tmp_path), "--ray", address, "--no-progress"])
+    err = capsys.readouterr().err.strip().splitlines()
+    assert rc == 2 and len(err) == 1 and "ray: cannot reach" in err[0] and address in err[0]
+    assert not list((tmp_path / "cache").glob("*.json"))
+
+
+def test_ray_address_parsing():
+    from platoonctl.experiments.executor import _split_address
+
+    assert _split_address("ray://head:10001") == ("head", 10001)
+    assert _split_address("10.0.0.2:6379") == ("10.0.0.2", 6379)
+    assert _split_address("auto") is None
