@@ -21,7 +21,7 @@ import numpy as np
 sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 
 from platoonctl.core import Penetration, RewardConfig, TopologyConfig, sample_types  # noqa: E402
-from platoonctl.sensitivity import (  # noqa: E402
+from platoonctl.experiments.sensitivity import (  # noqa: E402
     PAPER_PS2_GH,
     find_ve_for_ps2_gh,
     max_gh_gain,

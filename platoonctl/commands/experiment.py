@@ -174,6 +174,9 @@ def register(sub: argparse._SubParsersAction) -> None:
         "the paper beside ours, from whatever experiments OUT holds.",
     )
     r.add_argument("--out", default="experiments", help="experiment output directory")
+    r.add_argument("--v-ref", type=float, default=None,
+                   help="v_e of the training-result table [m/s]; default the policy's own v_e "
+                   "(its sidecar's training_args.v_ref), else 20")
     _policy_option(r)
     r.set_defaults(func=cmd_report)
 
@@ -257,7 +260,7 @@ def cmd_sensitivity(args: argparse.Namespace) -> int:
 def cmd_report(args: argparse.Namespace) -> int:
     from platoonctl.experiments import report as R
 
-    path = R.write_report(args.out, policy=args.policy)
+    path = R.write_report(args.out, policy=args.policy, v_ref=args.v_ref)
     print(f"report: {path}")
     return 0
 

@@ -26,7 +26,7 @@ from platoonctl.core import (
     sequence_metrics,
 )
 from platoonctl.core.types import N_TYPES
-from platoonctl.experiments import seams
+from platoonctl.experiments import seams, stats
 from platoonctl.experiments.common import (
     COLORS,
     LABELS,
@@ -256,11 +256,12 @@ def binned(df: Any, policies: tuple[str, ...], bins: int, p_max: float) -> Any:
                 v = part[f"{pol}.{m}"]
                 row[f"{pol}.{m}.mean"] = v.mean()
                 row[f"{pol}.{m}.sd"] = v.std(ddof=0)
+                row[f"{pol}.{m}.ci"] = stats.mean_ci(v.to_numpy()).half  # 95 % t, of the mean
         rows.append(row)
     return pd.DataFrame(rows)
 
 
-def headline(df: Any, policies: tuple[str, ...]) -> dict[str, Any]:
+def headline(df: Any, policies: tuple[str, ...], threshold_pct: float = 5.0) -> dict[str, Any]:
     """Paper's headline: G_h gain of DRL over PS2 and PS1 for P_CAV > 0.1 (mean of per-trial %)."""
     out: dict[str, Any] = {"n_trials": len(df)}
     sel = df[df["p_cav"] > 0.1]
@@ -276,7 +277,48 @@ def headline(df: Any, policies: tuple[str, ...]) -> dict[str, Any]:
             )
         for m in ("reward", "capacity", "gh", "mean_size", "max_size", "n_platoons"):
             out[f"{pol}.{m}.mean_all"] = float(df[f"{pol}.{m}"].mean())
+    if "drl" in policies and "ps2" in policies:
+        g, gb = sel["drl.gh"], sel["ps2.gh"]
+        out["gh_gain_drl_vs_ps2_pct_ci"] = stats.mean_ci((g - gb) / gb.abs() * 100).to_dict()
+        out["drl_penalty"] = penalty_by_band(df, threshold_pct)
+    if "drl" in policies and "oracle" in policies:
+        beyond = df["drl.gh"] > df["oracle.gh"] + 1e-9
+        viol = beyond & (df["drl.r_capacity"] < -threshold_pct)
+        out["drl_gh_beyond_oracle"] = {
+            "trials": int(beyond.sum()), "of_which_capacity_loss_beyond_limit": int(viol.sum()),
+            "share_violating": float(viol.sum() / beyond.sum()) if beyond.any() else None,
+            "threshold_pct": threshold_pct,
+        }
     return out
+
+
+def penalty_by_band(df: Any, threshold_pct: float, width: float = 0.1) -> dict[str, Any]:
+    """Per P_CAV band: share of trials where DRL loses more than the capacity limit (the
+    reward's penalty fires), DRL's mean reward (t CI) and G_h gain vs PS2 (t CI), and the
+    lowest P_CAV from which on DRL is penalised in more than half of the trials."""
+    bands = []
+    edges = np.arange(0.0, df["p_cav"].max() + width, width)
+    for lo in edges[:-1] if edges.size > 1 else edges:
+        part = df[(df["p_cav"] >= lo) & (df["p_cav"] < lo + width)]
+        if part.empty:
+            continue
+        pen = part["drl.r_capacity"] < -threshold_pct
+        gain = (part["drl.gh"] - part["ps2.gh"]) / part["ps2.gh"].abs() * 100
+        bands.append({
+            "p_cav_lo": float(lo), "p_cav_hi": float(lo + width), "trials": len(part),
+            "share_penalised": float(pen.mean()),
+            "reward": stats.mean_ci(part["drl.reward"]).to_dict(),
+            "gh_gain_vs_ps2_pct": stats.mean_ci(gain).to_dict(),
+            "reward_vs_ps2": stats.verdict(stats.paired_p(part["drl.reward"].to_numpy()),
+                                           part["drl.reward"].to_numpy()),
+        })
+    start = None
+    for b in reversed(bands):  # the band from which on every band is mostly penalised
+        if b["share_penalised"] > 0.5:
+            start = b["p_cav_lo"]
+        else:
+            break
+    return {"threshold_pct": threshold_pct, "bands": bands, "mostly_penalised_from": start}
 
 
 def plot(bdf: Any, policies: tuple[str, ...], path: Path, title: str) -> Path:
@@ -351,7 +393,7 @@ def run(
         "compute_s_by_policy": per_policy,
         "cpu_s_by_policy": cpu_policy,
         "load_avg_1min": _loadavg(),
-        "headline": headline(df, cfg.policies),
+        "headline": headline(df, cfg.policies, cfg.reward.penalty_threshold * 100),
         "environment": environment(),
         "files": {
             "trials": "trials.csv", "binned": "binned.csv", "figure": "fig6_generalization.png",

@@ -52,11 +52,31 @@ def training_eval(cfg: dict[str, Any]) -> dict[str, Any]:
     }
 
 
+def policy_v_e(pfile: Path | None) -> float | None:
+    """The v_e the policy was trained at (sidecar ``training_args.v_ref``), if recorded."""
+    if pfile is None or not pfile.with_suffix(".json").is_file():
+        return None
+    try:
+        side = json.loads(pfile.with_suffix(".json").read_text())
+    except (OSError, json.JSONDecodeError):
+        return None
+    for d in (side.get("training_args"), side.get("training"), side):
+        if isinstance(d, dict) and isinstance(d.get("v_ref"), int | float):
+            return float(d["v_ref"])
+    return None
+
+
 def run_training_eval(
     out_dir: Path, policy: str | None, opts: ExecOptions, sequences: int = 200, seed: int = 0,
-    v_ref: float = 20.0, n_veh: int = 1000,
+    v_ref: float | None = None, n_veh: int = 1000,
 ) -> dict[str, Any]:
+    """The training-result table at 25 % of each type; v_ref None = the policy's own v_e
+    (from its sidecar), else 20 m/s."""
     pfile = find_policy(policy)
+    if v_ref is None:
+        v_ref = policy_v_e(pfile) or 20.0
+    if not (np.isfinite(v_ref) and v_ref > 0):
+        raise ValueError(f"v_ref: must be > 0 m/s, got {v_ref}")
     kept, notes = resolve_policies(("drl", "ps2", "ps1", "oracle"), str(pfile) if pfile else None)
     cfg: dict[str, Any] = {
         "seed": seed, "sequences": sequences, "n_veh": n_veh, "v_ref": v_ref,
@@ -232,8 +252,67 @@ def section_generalization(out: Path) -> str:
     lines.append("\nMeans over all trials:\n")
     lines.append(_table(["strategy", "reward [%]", "capacity [veh/h]", "G_h", "mean size",
                          "max size", "platoons"], mean_rows))
+    lines += generalization_words(h, c)
     lines.append("\n" + _img(out, "generalization/fig6_generalization.png", "Fig. 6"))
     return "\n".join(lines)
+
+
+def generalization_words(h: dict[str, Any], c: dict[str, Any]) -> list[str]:
+    """What the generalization numbers say, in words: penalty, capacity limit, noise."""
+    out = []
+    ci = h.get("gh_gain_drl_vs_ps2_pct_ci")
+    if ci and ci.get("n"):
+        lo, hi = ci["lo"], ci["hi"]
+        sig = not (lo <= 0 <= hi)
+        out.append(
+            f"\n**G_h gain of DRL vs PS2** (P_CAV > 0.1, mean of per-trial %): "
+            f"{_f(ci['mean'], '+.3g')} % (95 % t CI [{_f(lo, '+.3g')}, {_f(hi, '+.3g')}], "
+            f"n = {ci['n']} trials): "
+            + ("significantly different from 0." if sig else "within noise (the CI holds 0).")
+            + f" The paper claims {PAPER_GH_GAIN_PCT:+.2f} %.\n")
+    pen = h.get("drl_penalty")
+    if pen and pen.get("bands"):
+        thr = pen["threshold_pct"]
+        rows = [[f"[{b['p_cav_lo']:.1f}, {b['p_cav_hi']:.1f})", str(b["trials"]),
+                 f"{100 * b['share_penalised']:.0f} %",
+                 _ci(b["reward"]), _ci(b["gh_gain_vs_ps2_pct"])] for b in pen["bands"]]
+        start = pen.get("mostly_penalised_from")
+        worst = [b for b in pen["bands"] if b["share_penalised"] > 0.5]
+        if start is not None:
+            out.append(
+                f"\n**Where the DRL is penalised:** from P_CAV ≈ {start:.1f} on, DRL loses more "
+                f"than the {thr:g} % capacity limit against PS2 on most trials (the reward's "
+                "penalty fires: "
+                + ", ".join(f"{100 * b['share_penalised']:.0f} % of trials in "
+                            f"[{b['p_cav_lo']:.1f}, {b['p_cav_hi']:.1f})" for b in worst)
+                + "), so its mean reward there is negative: it is worse than PS2 by the "
+                "paper's own objective.\n")
+        else:
+            out.append(f"\n**Penalty:** in no P_CAV band does DRL lose more than {thr:g} % "
+                       "capacity on most trials.\n")
+        out.append(_table(["P_CAV band", "trials", f"DRL penalised (capacity loss > {thr:g} %)",
+                           "DRL reward [%] (95 % CI)", "DRL G_h gain vs PS2 [%] (95 % CI)"],
+                          rows))
+    bo = h.get("drl_gh_beyond_oracle")
+    if bo and bo.get("trials"):
+        share = bo.get("share_violating") or 0.0
+        out.append(
+            f"\n**Gains beyond the oracle break the capacity constraint:** on {bo['trials']} "
+            f"trials DRL's G_h exceeds the oracle's (the reward optimum, which respects the "
+            f"{bo['threshold_pct']:g} % capacity limit); on "
+            f"{bo['of_which_capacity_loss_beyond_limit']} of them ({100 * share:.0f} %) DRL loses "
+            f"more than {bo['threshold_pct']:g} % capacity, i.e. that G_h gain is bought by "
+            "violating the constraint, not by better platooning.\n")
+    elif bo is not None:
+        out.append("\nDRL's G_h never exceeds the oracle's.\n")
+    return out
+
+
+def _ci(d: dict[str, Any]) -> str:
+    if not d or not _finite(d.get("mean")):
+        return "–"
+    h = d.get("half")
+    return f"{d['mean']:+.3g}" + (f" ± {h:.2g}" if _finite(h) else "")
 
 
 def section_disturbance(out: Path) -> str:
@@ -243,52 +322,106 @@ def section_disturbance(out: Path) -> str:
         return head + _not_run(out, "disturbance")
     c = s["config"]
     ex = s["executor"]
+    if "design" not in s:
+        return head + "\n*outputs of an older platoonctl (one run per point, no CIs): rerun " \
+            "`platoonctl experiment disturbance`*\n"
+    pol = (f"policy file `{Path(s['policy_file']).name}` (sha256 "
+           f"{str(s.get('policy_sha256'))[:12]}); " if s.get("policy_file") else "")
     lines = [head, (
         f"Dynamics {', '.join(c['dynamics'])}; P_CAV {', '.join(str(p) for p in c['penetrations'])}; "
-        f"strategies {', '.join(c['policies'])}; end "
+        f"strategies {', '.join(c['policies'])}; {pol}end "
         + (f"{c['end_s']:g} s" if c["end_s"] else "as in the scenario") + ". "
-        f"Grid wall time {s['wall_s']['total']:.1f} s on {ex['workers']} workers "
-        f"({ex['computed']} runs computed, {ex['cached']} from cache).\n"
+        + s["design"] + f" Grid wall time {s['wall_s']['total']:.1f} s on {ex['workers']} "
+        f"workers ({ex['computed']} tasks computed, {ex['cached']} from cache).\n"
     )]
     for n in s.get("notes", []):
         lines.append(f"> note: {n}\n")
     for dyn in c["dynamics"]:
         tab = s["headline"][dyn]
         lines.append(f"\n### {dyn} dynamics\n")
+        lines += _claims_table(tab.get("claims") or [])
+        lines += _claims_words(tab.get("claims") or [])
+        if tab.get("findings"):
+            lines.append("\n**All penetrations** (every metric family; significant = paired "
+                         "t-test p < 0.05 over replications):\n")
+            lines += [f"- {f}" for f in tab["findings"]]
+            lines.append("")
         ev = [e for e in tab["events"] if e["strategy"] == "ps1"]
         if ev:
             rows = [[f"{e['p_cav']:g}", _f(e["paper_recovery_s"]),
-                     _f(e["recovery_s"]) if e["recovery_s"] is not None
-                     else f"> {_f(e['window_s'])}",
-                     _gap(e["recovery_s"], e["paper_recovery_s"], "+.0f")] for e in ev]
-            lines.append("PS1 recovery time [s]:\n")
-            lines.append(_table(["P_CAV", "paper", "ours", "gap [s]"], rows))
-        pk = [r for r in tab["peaks"] if np.isclose(r["p_cav"], 0.1)]
-        if pk and any("drl_vs_ps1_pct" in r or "drl_vs_ps2_pct" in r for r in pk):
-            rows = []
-            for r in pk:
-                for ref in ("ps1", "ps2"):
-                    if f"drl_vs_{ref}_pct" not in r:
-                        continue
-                    paper = r.get(f"paper_drl_vs_{ref}_pct")
-                    if not _finite(paper):  # the paper gives no figure for this row
-                        continue
-                    rows.append([f"{r['quantity']}, DRL vs {ref.upper()}", _f(paper, "+.2f"),
-                                 _f(r[f"drl_vs_{ref}_pct"], "+.2f"),
-                                 _gap(r[f"drl_vs_{ref}_pct"], paper, "+.2f")])
-            lines.append("\nPeak values at P_CAV = 0.1, % change of DRL (negative = reduction):\n")
-            lines.append(_table(["quantity", "paper %", "our %", "gap [pp]"], rows))
-        elif pk:
-            lines.append("\n*DRL not in the grid: no % reductions.*\n")
-        lines.append(f"\nFull tables: [tables_{dyn}.md](disturbance/tables_{dyn}.md).\n")
+                     f"{_f(e['recovery_noise_s.mean'])} ± {_f(e['recovery_noise_s.ci'], '.2g')}"
+                     f" ({e['recovered_noise_band']}/{e['replications']})",
+                     f"{e['recovered_tol']}/{e['replications']}"] for e in ev]
+            lines.append("PS1 recovery time [s] (ours: back within the pre-disturbance band "
+                         "for 10 s, mean ± 95 % CI over the recovered replications; the "
+                         "0.1 m/s rule cannot hold with noisy drivers):\n")
+            lines.append(_table(["P_CAV", "paper", "ours (band)", "recovered (0.1 m/s rule)"],
+                                rows))
+        lines.append(f"\nFull tables (every penetration, peak and integrated, all vehicles and "
+                     f"leader-excluded, string amplification): "
+                     f"[tables_{dyn}.md](disturbance/tables_{dyn}.md).\n")
         files = s["files"][dyn]
         for key, alt in (("fig7", "Fig. 7 speed heatmaps"), ("ttci_mean", "average TTCI"),
                          ("ttci_max", "maximum TTCI"), ("speed_sd", "speed SD"),
                          ("fuel", "fuel"), ("co2", "CO2"), ("nox", "NOx"),
+                         ("amplification", "string amplification"),
                          ("events", "recovery, collisions, emergency brakings")):
             if key in files:
                 lines.append(_img(out, f"disturbance/{files[key]}", alt))
     return "\n".join(lines)
+
+
+def _pct_cell(d: dict[str, Any] | None) -> list[str]:
+    if not d:
+        return ["–"] * 5
+    ci = (f"{d['pct']:+.2f} % [{d['lo']:+.2f}, {d['hi']:+.2f}]" if _finite(d.get("lo"))
+          else _f(d.get("pct"), "+.2f"))
+    p = d.get("p")
+    ps = "–" if not _finite(p) else ("< 1e-4" if p < 1e-4 else f"{p:.3g}")
+    return [d["drl"], d["ref"], ci, ps, d["verdict"]]
+
+
+def _claims_table(claims: list[dict[str, Any]]) -> list[str]:
+    if not claims:
+        return ["\n*DRL or P_CAV = 0.1 not in the grid: no paper claims to compare.*\n"]
+    rows = []
+    for r in claims:
+        ref = r["ref"].upper()
+        rows.append([f"{r['quantity']}, DRL vs {ref}", f"{r['paper_pct']:+.2f}",
+                     *_pct_cell(r.get("peak")), *_pct_cell(r.get("peak_x"))])
+    return [
+        "\nThe paper's peak claims at P_CAV = 0.1. Values: mean ± 95 % CI over replications; "
+        "% of the means with the 95 % CI of the paired difference; p: paired t-test.\n",
+        _table(["claim", "paper %", "DRL", "ref", "our %", "p", "verdict",
+                "DRL (excl.)", "ref (excl.)", "our % (excl.)", "p (excl.)", "verdict (excl.)"],
+               rows),
+    ]
+
+
+def _claims_words(claims: list[dict[str, Any]]) -> list[str]:
+    """One sentence per claim: the paper's, then ours with its verdict, in words."""
+    out = []
+    for r in claims:
+        name = r["quantity"].split(" [")[0]
+        ref = r["ref"].upper()
+        words = f"- Paper: DRL lowers the {name} by {abs(r['paper_pct']):.2f} % vs {ref}. Ours: "
+        parts = []
+        for fam, what in (("peak", "paper's metric"), ("peak_x", "leader-excluded"),
+                          ("int_x", "leader-excluded, integrated")):
+            d = r.get(fam)
+            if not d or not _finite(d.get("pct")):
+                continue
+            v = d["verdict"]
+            if v == "significant":
+                how = ("significantly lower" if d["pct"] < 0 else
+                       "significantly higher (DRL is worse)")
+                parts.append(f"{what} {d['pct']:+.2f} %, {how}")
+            elif v == "identical":
+                parts.append(f"{what}: identical runs (DRL forms the same platoons as {ref})")
+            else:
+                parts.append(f"{what} {d['pct']:+.2f} %, within noise (p {d['p']:.2g})")
+        out.append(words + ("; ".join(parts) or "not measured") + ".")
+    return (["\n**In words:**\n", *out, ""] if out else [])
 
 
 def section_sensitivity(out: Path) -> str:
@@ -325,13 +458,16 @@ def section_sensitivity(out: Path) -> str:
 
 def write_report(out_dir: str | Path, policy: str | None = None,
                  opts: ExecOptions | None = None, wall: dict[str, float] | None = None,
-                 run_eval: bool = True) -> Path:
-    """Write OUT/report.md from what OUT holds (runs the small training evaluation if needed)."""
+                 run_eval: bool = True, v_ref: float | None = None) -> Path:
+    """Write OUT/report.md from what OUT holds (runs the small training evaluation if needed).
+
+    ``v_ref`` of the training-result table: None = the policy's own v_e from its sidecar."""
     out = Path(out_dir)
     if not out.is_dir():
         raise ValueError(f"out: directory not found: {out}")
     if run_eval:  # the training-result rows (a cached task, cheap)
-        run_training_eval(out, policy, opts or ExecOptions(workers=1, progress=False))
+        run_training_eval(out, policy, opts or ExecOptions(workers=1, progress=False),
+                          v_ref=v_ref)
     env = environment()
     parts = [
         "# platoonctl: reproduction of the paper's evaluation\n",

@@ -107,21 +107,6 @@ def _oracle(
     return np.asarray(res.actions, dtype=np.int8)
 
 
-def _ve_for_ps2_gh(
-    types: NDArray[np.int8], target: float, topo_cfg: TopologyConfig
-) -> list[float] | None:
-    """Every v_e in [15, 25] m/s where PS2's mean G_h equals ``target``; None if unavailable.
-
-    SEAM (branch oracle): ``platoonctl.sensitivity.find_ve_for_ps2_gh`` (the v_e study of
-    tools/ve_study.py).
-    """
-    try:
-        from platoonctl.sensitivity import find_ve_for_ps2_gh
-    except ImportError:
-        return None
-    return [float(v) for v in find_ve_for_ps2_gh(types, target, 15.0, 25.0, topo_cfg)]
-
-
 # --------------------------------------------------------------------------- SUMO (branch sumo)
 
 

@@ -3,20 +3,31 @@
 Every point uses the same random sequences (25 % of each type; common random numbers, so the
 curves differ by the parameter, not by sampling noise).  One executor task per point.
 Outputs in OUT/sensitivity/: points.csv, fig_sensitivity.png, summary.json.
+
+Also the pure reference-speed study (formerly ``platoonctl.sensitivity``, used by
+``tools/ve_study.py``): how much any policy can gain over PS2 depends strongly on the v_e at
+which G_h and capacity are evaluated, and the paper does not state v_e.  ``ve_point`` /
+``ve_sweep`` evaluate PS1, PS2, the oracle and further policies on the same sequences for a
+grid of v_e; ``find_ve_for_ps2_gh`` finds the v_e at which PS2's mean G_h equals a target
+(the paper's -2.15 at 25 % of each type); ``max_gh_gain`` is the exact best G_h change under a
+capacity-loss limit.
 """
 
 from __future__ import annotations
 
 import argparse
 import time
-from dataclasses import dataclass
+from collections.abc import Callable, Mapping, Sequence
+from dataclasses import dataclass, replace
 from pathlib import Path
 from typing import Any
 
 import numpy as np
+from numpy.typing import NDArray
 
 from platoonctl.core import MetricConfig, Penetration, RewardConfig, TopologyConfig, sample_types
-from platoonctl.experiments import seams
+from platoonctl.core.metrics import reward_terms, sequence_metrics
+from platoonctl.core.topology import Scheme, build_topology
 from platoonctl.experiments.common import (
     COLORS,
     LABELS,
@@ -180,7 +191,8 @@ def run(
     head = headline(df, cfg.policies)
     # where does PS2's G_h equal the paper's -2.15?  (the paper does not state v_e)
     types = sample_types(np.random.default_rng(cfg.seed), cfg.sequences, cfg.n_veh, Penetration())
-    roots = seams._ve_for_ps2_gh(types, PAPER_PS2_GH, TopologyConfig())
+    roots = [float(v) for v in find_ve_for_ps2_gh(types, PAPER_PS2_GH, 15.0, 25.0,
+                                                  TopologyConfig())]
     if roots is not None:
         head["v_e_where_ps2_gh_equals_paper"] = roots
     plot(df, cfg.policies, sdir / "fig_sensitivity.png", cfg)
@@ -218,3 +230,130 @@ def config_from_args(args: argparse.Namespace) -> tuple[SensitivityConfig, list[
         v_ref=args.v_ref, policies=kept, policy_file=str(pfile) if "drl" in kept else None,
     )
     return cfg, notes
+
+
+# --------------------------------------------------------------------------- v_e study (pure)
+
+
+#: a policy for the study: (types (E, N), metric config) -> actions (E, N)
+PolicyFn = Callable[[NDArray[np.int8], MetricConfig], NDArray]
+
+
+
+def _scheme_metrics(types, topo_cfg: TopologyConfig, scheme: Scheme, mc: MetricConfig):
+    topo = build_topology(types, None, replace(topo_cfg, scheme=scheme), v_ref=mc.v_ref)
+    return sequence_metrics(topo, mc)
+
+
+def ps2_gh(types: NDArray, v_e: float, topo_cfg: TopologyConfig | None = None) -> float:
+    """Mean over the sequences of PS2's G_h at reference speed v_e [m/s]."""
+    mc = MetricConfig(v_ref=float(v_e))
+    return float(_scheme_metrics(types, topo_cfg or TopologyConfig(), Scheme.PS2, mc).gh.mean())
+
+
+def find_ve_for_ps2_gh(
+    types: NDArray,
+    target: float = PAPER_PS2_GH,
+    lo: float = 15.0,
+    hi: float = 25.0,
+    topo_cfg: TopologyConfig | None = None,
+    tol: float = 1e-6,
+) -> list[float]:
+    """Every v_e in [lo, hi] at which PS2's mean G_h equals ``target`` (grid scan + bisection)."""
+    grid = np.linspace(lo, hi, 101)
+    f = np.array([ps2_gh(types, v, topo_cfg) - target for v in grid])
+    roots: list[float] = []
+    for a, b, fa, fb in zip(grid[:-1], grid[1:], f[:-1], f[1:], strict=True):
+        if fa == 0:
+            roots.append(float(a))
+        if fa * fb >= 0:
+            continue
+        while b - a > tol:
+            m = 0.5 * (a + b)
+            fm = ps2_gh(types, m, topo_cfg) - target
+            if (fm < 0) == (fa < 0):
+                a, fa = m, fm
+            else:
+                b = m
+        roots.append(0.5 * (a + b))
+    if f[-1] == 0:
+        roots.append(float(grid[-1]))
+    return roots
+
+
+def ve_point(
+    types: NDArray,
+    v_e: float,
+    topo_cfg: TopologyConfig | None = None,
+    reward_cfg: RewardConfig | None = None,
+    policies: Mapping[str, PolicyFn] | None = None,
+) -> dict[str, float]:
+    """Means over the sequences at one v_e: capacity, G_h and platoon statistics of PS1, PS2,
+    the oracle (and ``policies``), with each policy's reward and terms against PS2."""
+    tc = topo_cfg or TopologyConfig()
+    rc = reward_cfg or RewardConfig()
+    mc = MetricConfig(v_ref=float(v_e))
+    out: dict[str, float] = {"v_e": float(v_e)}
+    base = _scheme_metrics(types, tc, Scheme.PS2, mc)
+    runs: dict[str, object] = {"ps2": base, "ps1": _scheme_metrics(types, tc, Scheme.PS1, mc)}
+    from platoonctl.core.oracle import solve_oracle
+
+    orc = solve_oracle(types, tc, mc, rc)
+    topo = build_topology(types, orc.actions, tc, v_ref=mc.v_ref)
+    runs["oracle"] = sequence_metrics(topo, mc)
+    for name, fn in (policies or {}).items():
+        acts = np.asarray(fn(types, mc))
+        runs[name] = sequence_metrics(build_topology(types, acts, tc, v_ref=mc.v_ref), mc)
+    for name, m in runs.items():
+        for k in ("capacity", "gh", "mean_size", "max_size", "n_platoons"):
+            out[f"{name}_{k}"] = float(np.mean(getattr(m, k)))
+        rt = reward_terms(m.capacity, m.gh, base.capacity, base.gh, rc)
+        out[f"{name}_reward"] = float(rt.reward.mean())
+        out[f"{name}_reward_median"] = float(np.median(rt.reward))
+        out[f"{name}_r_capacity"] = float(rt.r_capacity.mean())
+        out[f"{name}_r_stability"] = float(rt.r_stability.mean())
+        out[f"{name}_penalized_share"] = float((rt.r_penalty < 0).mean())
+    return out
+
+
+def ve_sweep(
+    types: NDArray,
+    v_grid: Sequence[float],
+    topo_cfg: TopologyConfig | None = None,
+    reward_cfg: RewardConfig | None = None,
+    policies: Mapping[str, PolicyFn] | None = None,
+    progress: bool = False,
+) -> list[dict[str, float]]:
+    """``ve_point`` for every v_e of the grid (one row each)."""
+    it: Sequence[float] = v_grid
+    if progress:
+        from tqdm import tqdm
+
+        it = tqdm(v_grid, desc="v_e sweep", unit="v_e")
+    return [ve_point(types, v, topo_cfg, reward_cfg, policies) for v in it]
+
+
+def max_gh_gain(
+    types: NDArray,
+    v_e: float,
+    capacity_loss: float,
+    topo_cfg: TopologyConfig | None = None,
+) -> dict[str, float]:
+    """The exact largest mean G_h change [% of |PS2 G_h|] any join policy can reach while losing
+    at most ``capacity_loss`` (fraction) of PS2's capacity on every sequence.
+
+    It is the oracle of the objective r_stab subject to r_cap >= -100 capacity_loss (a penalty
+    large enough to be a hard constraint)."""
+    rc = RewardConfig(
+        w_capacity=0.0, w_stability=1.0, w_penalty=1e9, penalty_threshold=float(capacity_loss)
+    )
+    from platoonctl.core.oracle import solve_oracle
+
+    res = solve_oracle(types, topo_cfg or TopologyConfig(), MetricConfig(v_ref=float(v_e)), rc)
+    return {
+        "v_e": float(v_e),
+        "capacity_loss_limit_pct": 100.0 * float(capacity_loss),
+        "r_stability": float(res.r_stability.mean()),
+        "r_capacity": float(res.r_capacity.mean()),
+        "gh": float(res.gh.mean()),
+    }

@@ -22,7 +22,7 @@ EXPERIMENTS = ("generalization", "sensitivity", "disturbance")
 QUICK = {
     "trials": 100, "chunk": 50, "n_veh": 300,
     "v_values": (18.0, 20.0, 21.0, 22.0), "l_values": (2, 10, None), "sequences": 5,
-    "penetrations": (0.1,), "end_margin_s": 40.0, "train_sequences": 20,
+    "train_sequences": 20,
 }
 
 
@@ -86,8 +86,9 @@ def run_all(args: argparse.Namespace, opts: ExecOptions) -> Path:
                                        policy_file=str(pfile) if pfile else None,
                                        scenarios_dir=str(scen), seed=args.seed)
             if q:
-                dcfg = replace(dcfg, penetrations=QUICK["penetrations"],
-                               end_s=dcfg.disturbance_start_s + QUICK["end_margin_s"])
+                dcfg = D.quick(dcfg)
+            if pfile is not None:
+                D.validate_policy(pfile)
             t0 = time.perf_counter()
             D.run(dcfg, out, replace(opts, desc="disturbance"), n)
             wall["disturbance"] = time.perf_counter() - t0

@@ -6,7 +6,7 @@ import numpy as np
 import pytest
 
 from platoonctl.core import Penetration, sample_types
-from platoonctl.sensitivity import find_ve_for_ps2_gh, max_gh_gain, ps2_gh, ve_point
+from platoonctl.experiments.sensitivity import find_ve_for_ps2_gh, max_gh_gain, ps2_gh, ve_point
 
 
 @pytest.fixture(scope="module")
