@@ -41,11 +41,14 @@ from platoonctl.experiments.common import (
     COLORS,
     LABELS,
     STYLES,
+    code_sha256,
     environment,
     file_sha256,
+    identity_key,
     metric_from,
     pyplot,
     save_fig,
+    sumo_versions,
     write_csv,
     write_json,
 )
@@ -226,7 +229,9 @@ def _reusable(run_dir: Path, c: dict[str, Any]) -> bool:
 
 def _run_args(c: dict[str, Any]) -> list[str]:
     return [c["scenario"], c["policy_arg"], c["dynamics"], str(c["seed"]),
-            c.get("policy_sha256", ""), *c["extra_args"]]
+            c.get("policy_sha256", ""), c.get("scenario_sha256", ""),
+            json.dumps(c.get("sumo"), sort_keys=True), c.get("sim_code_sha256", ""),
+            *c["extra_args"]]
 
 
 def sumo_point(c: dict[str, Any]) -> dict[str, Any]:
@@ -295,7 +300,7 @@ def make_tasks(cfg: FaultsExperimentConfig, out_dir: Path) -> list[tuple[str, fl
                     c["policy_sha256"] = pol_sha
                 items.append(("analytic", loss, pol, Task(ANALYTIC_FN, c)))
     if cfg.sumo:
-        from platoonctl.experiments.disturbance import dir_sha256
+        from platoonctl.experiments.disturbance import SIM_CODE, dir_sha256
 
         scen = Path(cfg.scenario) if cfg.scenario else default_scenario(cfg.p_cav)
         if scen.is_dir():
@@ -303,6 +308,7 @@ def make_tasks(cfg: FaultsExperimentConfig, out_dir: Path) -> list[tuple[str, fl
         if not scen.is_file():
             raise ValueError(f"scenario: {scen} not found (make it with tools/make_scenario.py)")
         runs = Path(out_dir).resolve() / "faults" / "runs"
+        sim_env = {"sumo": sumo_versions(), "sim_code_sha256": code_sha256(SIM_CODE)}
         for loss in cfg.losses:
             fc = cfg.fault(loss)
             for pol in cfg.policies:
@@ -316,11 +322,13 @@ def make_tasks(cfg: FaultsExperimentConfig, out_dir: Path) -> list[tuple[str, fl
                 tag = f"drl-{pol_sha[:10]}" if pol == "drl" else pol
                 c = {"scenario": str(scen.resolve()), "scenario_sha256": dir_sha256(scen.parent),
                      "loss": loss, "policy": pol, "policy_arg": pol, "dynamics": cfg.dynamics,
-                     "seed": cfg.sumo_seed, "extra_args": extra,
-                     "run_dir": str(runs / f"{cfg.dynamics}_loss{round(loss * 100):02d}_{tag}")}
+                     "seed": cfg.sumo_seed, "extra_args": extra, **sim_env}
                 if pol == "drl":
                     c["policy_arg"] = str(Path(cfg.policy_file).resolve())
                     c["policy_sha256"] = pol_sha
+                # the directory is named by the hash of everything the run depends on
+                c["run_dir"] = str(runs / f"{cfg.dynamics}_loss{round(loss * 100):02d}_{tag}_"
+                                   f"{identity_key(c)}")
                 items.append(("sumo", loss, pol, Task(SUMO_FN, c)))
     return items
 
