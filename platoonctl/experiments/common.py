@@ -184,6 +184,11 @@ def code_sha256(parts: tuple[str, ...]) -> str:
     return h.hexdigest()
 
 
+#: source behind every analytic (non-SUMO) result: part of those experiments' cache keys
+ANALYTIC_CODE = ("core", "policy", "train", "metrics", "experiments/generalization.py",
+                 "experiments/seams.py")
+
+
 def sumo_versions() -> dict[str, str]:
     """Installed SUMO distribution versions (package metadata: no libsumo import here)."""
     from importlib import metadata

@@ -38,6 +38,7 @@ from platoonctl.core.sampling import Penetration, sample_types
 from platoonctl.core.topology import build_topology
 from platoonctl.experiments import seams
 from platoonctl.experiments.common import (
+    ANALYTIC_CODE,
     COLORS,
     LABELS,
     STYLES,
@@ -294,7 +295,8 @@ def make_tasks(cfg: FaultsExperimentConfig, out_dir: Path) -> list[tuple[str, fl
             if cfg.analytic:
                 c = {"loss": loss, "policy": pol, "fault": fc.to_dict(), "p_cav": cfg.p_cav,
                      "sequences": cfg.sequences, "n_veh": cfg.n_veh, "rounds": rounds,
-                     "v_ref": cfg.v_ref, "seed": cfg.seed}
+                     "v_ref": cfg.v_ref, "seed": cfg.seed,
+                     "code_sha256": code_sha256(ANALYTIC_CODE + ("experiments/faults.py",))}
                 if pol == "drl":
                     c["policy_file"] = str(Path(cfg.policy_file).resolve())
                     c["policy_sha256"] = pol_sha

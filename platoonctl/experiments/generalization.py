@@ -28,9 +28,11 @@ from platoonctl.core import (
 from platoonctl.core.types import N_TYPES
 from platoonctl.experiments import seams, stats
 from platoonctl.experiments.common import (
+    ANALYTIC_CODE,
     COLORS,
     LABELS,
     STYLES,
+    code_sha256,
     environment,
     file_sha256,
     metric_from,
@@ -204,6 +206,7 @@ def make_tasks(cfg: GeneralizationConfig) -> list[Task]:
             "w_penalty": cfg.reward.w_penalty, "penalty_threshold": cfg.reward.penalty_threshold,
         },
     }
+    base["code_sha256"] = code_sha256(ANALYTIC_CODE)  # a code change is a new result
     if "drl" in cfg.policies and cfg.policy_file:
         base["policy_file"] = cfg.policy_file
         # the file's content, not its name, identifies the policy in the cache key

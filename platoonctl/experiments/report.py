@@ -16,6 +16,8 @@ import numpy as np
 
 from platoonctl.core import Penetration, RewardConfig, TopologyConfig, sample_types
 from platoonctl.experiments.common import (
+    ANALYTIC_CODE,
+    code_sha256,
     environment,
     file_sha256,
     find_policy,
@@ -81,6 +83,7 @@ def run_training_eval(
     cfg: dict[str, Any] = {
         "seed": seed, "sequences": sequences, "n_veh": n_veh, "v_ref": v_ref,
         "policies": list(kept), "topology": topo_dict(TopologyConfig()),
+        "code_sha256": code_sha256(ANALYTIC_CODE),
     }
     if "drl" in kept and pfile is not None:
         cfg["policy_file"] = str(pfile)

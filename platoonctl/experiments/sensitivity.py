@@ -29,9 +29,11 @@ from platoonctl.core import MetricConfig, Penetration, RewardConfig, TopologyCon
 from platoonctl.core.metrics import reward_terms, sequence_metrics
 from platoonctl.core.topology import Scheme, build_topology
 from platoonctl.experiments.common import (
+    ANALYTIC_CODE,
     COLORS,
     LABELS,
     STYLES,
+    code_sha256,
     environment,
     file_sha256,
     find_policy,
@@ -99,6 +101,7 @@ def make_tasks(cfg: SensitivityConfig) -> list[tuple[str, float, int | None, Tas
     base: dict[str, Any] = {
         "seed": cfg.seed, "sequences": cfg.sequences, "n_veh": cfg.n_veh,
         "policies": list(cfg.policies),
+        "code_sha256": code_sha256(ANALYTIC_CODE + ("experiments/sensitivity.py",)),
     }
     if "drl" in cfg.policies and cfg.policy_file:
         base["policy_file"] = cfg.policy_file

@@ -108,6 +108,14 @@ def test_changed_inputs_never_reuse_a_result(tmp_path, scen):
     n = len(_runs(out))
     assert main(_argv(scen, out, *base, "--policy", str(POL_B), "--seed", "5")) == 0
     assert _summary(out)["executor"]["computed"] == 1 and len(_runs(out)) == n + 1
+    # the report puts the paper's claims beside ours, with a verdict per row
+    assert main(_argv(scen, out, "--policies", "drl,ps2", "--replications", "1", "--drivers",
+                      "paper", "--policy", str(POL_B), "--seed", "5")) == 0
+    assert _summary(out)["executor"]["computed"] == 1  # DRL's run is reused, PS2's is new
+    assert main(["experiment", "report", "--out", str(out), "--policy", str(POL_B)]) == 0
+    md = (out / "report.md").read_text()
+    assert "-52.95" in md and "In words" in md and "n/a (one replication)" in md
+    assert "v_e = 20.87 m/s" in md  # the training table at the policy's own v_e
 
 
 def test_truncated_policy_fails_up_front(tmp_path, scen, capsys):
