@@ -137,6 +137,8 @@ def register(sub: argparse._SubParsersAction) -> None:
                    help="the leader-excluded metrics drop the leader and its first K followers")
     d.add_argument("--warmup", type=float, default=None, metavar="S",
                    help="disturbance start [s]; default the scenario's (600 s)")
+    d.add_argument("--no-plots", action="store_true",
+                   help="write the tables and summary only (no figures)")
     d.add_argument("--quick", action="store_true",
                    help="small grid: P_CAV 0.1,0.4, 3 replications, 240 s warm-up, end 90 s "
                    "after the braking (explicit --penetrations/--replications/--warmup/--end "
@@ -242,7 +244,7 @@ def cmd_disturbance(args: argparse.Namespace) -> int:
 
     cfg, notes = D.config_from_args(args)
     _note(notes)
-    s = D.run(cfg, args.out, _opts(args, "disturbance"), notes)
+    s = D.run(cfg, args.out, _opts(args, "disturbance"), notes, plots=not args.no_plots)
     _print_summary(s)
     return 0
 

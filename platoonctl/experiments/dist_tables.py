@@ -182,7 +182,7 @@ def findings(pk: Any, cfg: Any) -> list[str]:
     fam_words = {"peak": "peak", "peak_x": "leader-excluded peak", "int": "integrated",
                  "int_x": "leader-excluded integrated", "string": ""}
     for p in cfg.penetrations:
-        sig, noise, same = [], 0, 0
+        sig, noise, same, untested = [], 0, 0, 0
         for _, row in pk[pk["p_cav"] == p].iterrows():
             for ref in ("ps1", "ps2"):
                 v = row.get(f"drl_vs_{ref}.verdict")
@@ -194,15 +194,18 @@ def findings(pk: Any, cfg: Any) -> list[str]:
                                f"(p {stats.fmt_p(row[f'drl_vs_{ref}.p'])})")
                 elif v == "identical":
                     same += 1
-                else:
+                elif v == "within noise":
                     noise += 1
+                else:
+                    untested += 1
         head = f"P_CAV = {p:g}: "
         if sig:
             head += "DRL differs significantly in " + "; ".join(sig) + ". "
         else:
             head += "no DRL difference is significant. "
         head += f"{noise} comparisons are within noise"
-        head += f", {same} identical (the same runs)." if same else "."
+        head += f", {same} identical (the same runs)" if same else ""
+        head += f", {untested} untested (one replication)." if untested else "."
         out.append(head)
     return out
 

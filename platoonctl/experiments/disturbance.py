@@ -450,8 +450,10 @@ def _drop_stale(cache_dir: Path, tasks: list[Task]) -> None:
 
 
 def run(
-    cfg: DisturbanceConfig, out_dir: Path, opts: ExecOptions, notes: list[str] | None = None
+    cfg: DisturbanceConfig, out_dir: Path, opts: ExecOptions, notes: list[str] | None = None,
+    plots: bool = True,
 ) -> dict[str, Any]:
+    """Run (or resume) the grid, write tables, figures (unless ``plots`` is False), summary."""
     from platoonctl.experiments import dist_plots, dist_tables
 
     out_dir = Path(out_dir)
@@ -470,7 +472,7 @@ def run(
     tables: dict[str, Any] = {}
     for dyn in cfg.dynamics:
         sub = {(p, s): r for (d, p, s), r in res.items() if d == dyn}
-        files[dyn] = dist_plots.plot_all(sub, cfg, ddir, dyn)
+        files[dyn] = dist_plots.plot_all(sub, cfg, ddir, dyn) if plots else {}
         tables[dyn] = dist_tables.write_tables(sub, cfg, ddir, dyn)
     sims = [r["sim_wall_s"] for rs in res.values() for r in rs if not r.get("reused_run")]
     summary = {

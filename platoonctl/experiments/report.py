@@ -421,6 +421,8 @@ def _claims_words(claims: list[dict[str, Any]]) -> list[str]:
                 parts.append(f"{what} {d['pct']:+.2f} %, {how}")
             elif v == "identical":
                 parts.append(f"{what}: identical runs (DRL forms the same platoons as {ref})")
+            elif not _finite(d.get("p")):
+                parts.append(f"{what} {d['pct']:+.2f} % (one replication: no test)")
             else:
                 parts.append(f"{what} {d['pct']:+.2f} %, within noise (p {d['p']:.2g})")
         out.append(words + ("; ".join(parts) or "not measured") + ".")

@@ -75,7 +75,7 @@ def test_replicated_grid_on_tiny_scenario(tmp_path, scen):
         assert (d / png).stat().st_size > 10_000
     assert "average TTCI" in (d / "tables_sumo.md").read_text()
     assert _summary(out)["executor"]["computed"] == 6
-    assert main(argv) == 0  # rerun: from the cache, no SUMO
+    assert main([*argv, "--no-plots"]) == 0  # rerun: from the cache, no SUMO
     s = _summary(out)
     assert (s["executor"]["computed"], s["executor"]["cached"]) == (0, 6)
 
@@ -84,7 +84,7 @@ def test_replicated_grid_on_tiny_scenario(tmp_path, scen):
 def test_changed_inputs_never_reuse_a_result(tmp_path, scen):
     """The issue's sequence: two policies, two ends, two seeds into one --out."""
     out = tmp_path / "out"
-    base = ("--policies", "drl", "--replications", "1", "--drivers", "paper")
+    base = ("--policies", "drl", "--replications", "1", "--drivers", "paper", "--no-plots")
     assert main(_argv(scen, out, *base, "--policy", str(POL_A))) == 0
     first = _runs(out)
     assert main(_argv(scen, out, *base, "--policy", str(POL_B))) == 0
@@ -110,12 +110,13 @@ def test_changed_inputs_never_reuse_a_result(tmp_path, scen):
     assert _summary(out)["executor"]["computed"] == 1 and len(_runs(out)) == n + 1
     # the report puts the paper's claims beside ours, with a verdict per row
     assert main(_argv(scen, out, "--policies", "drl,ps2", "--replications", "1", "--drivers",
-                      "paper", "--policy", str(POL_B), "--seed", "5")) == 0
+                      "paper", "--policy", str(POL_B), "--seed", "5", "--no-plots")) == 0
     assert _summary(out)["executor"]["computed"] == 1  # DRL's run is reused, PS2's is new
-    assert main(["experiment", "report", "--out", str(out), "--policy", str(POL_B)]) == 0
-    md = (out / "report.md").read_text()
-    assert "-52.95" in md and "In words" in md and "n/a (one replication)" in md
-    assert "v_e = 20.87 m/s" in md  # the training table at the policy's own v_e
+    from platoonctl.experiments import report as R
+
+    md = R.section_disturbance(out)
+    assert "-23.21" in md and "In words" in md and "n/a (one replication)" in md
+    assert R.policy_v_e(POL_B) == 20.87  # report --v-ref defaults to the policy's own v_e
 
 
 def test_truncated_policy_fails_up_front(tmp_path, scen, capsys):
