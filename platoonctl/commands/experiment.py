@@ -94,9 +94,9 @@ def register(sub: argparse._SubParsersAction) -> None:
         description="Runs the SUMO disturbance scenarios (R replications per penetration, "
         "strategy and dynamics, paired across strategies), then plots vehicle-time speed "
         "heatmaps, average and maximum TTCI, speed SD, fuel, CO2 and NOx against time (mean "
-        "and 95%% CI), recovery, collisions, emergency brakings and string amplification, "
+        "and 95% CI), recovery, collisions, emergency brakings and string amplification, "
         "and tables of peak and integrated values (all vehicles and leader-excluded) with "
-        "paired %% changes, CIs and p-values. Run directories are named by the hash of "
+        "paired % changes, CIs and p-values. Run directories are named by the hash of "
         "their full inputs, so a changed input never reuses an old run.",
     )
     d.add_argument(
