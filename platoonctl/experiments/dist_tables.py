@@ -205,7 +205,11 @@ def findings(pk: Any, cfg: Any) -> list[str]:
             head += "no DRL difference is significant. "
         head += f"{noise} comparisons are within noise"
         head += f", {same} identical (the same runs)" if same else ""
-        head += f", {untested} untested (one replication)." if untested else "."
+        head += f", {untested} untested (one replication)" if untested else ""
+        tested = len(sig) + noise
+        head += (f". Of these {tested} tests about {stats.ALPHA * tested:.1f} would come out "
+                 "'significant' at p < 0.05 by chance alone (no multiple-comparison "
+                 "correction): isolated hits are weak evidence." if tested else ".")
         out.append(head)
     return out
 

@@ -187,6 +187,10 @@ def resolve_policies(requested: tuple[str, ...], policy_file: str | None) -> tup
             ok, why = seams.available("drl")
             if ok and policy_file is None:
                 ok, why = False, "no policy file (give --policy FILE)"
+            if ok and policy_file is not None:  # a broken file fails here, before any worker
+                from platoonctl.policy.base import load_policy_file
+
+                load_policy_file(policy_file)
         elif p == "oracle":
             ok, why = seams.available("oracle")
         else:

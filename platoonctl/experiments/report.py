@@ -349,6 +349,7 @@ def section_disturbance(out: Path) -> str:
                          "t-test p < 0.05 over replications):\n")
             lines += [f"- {f}" for f in tab["findings"]]
             lines.append("")
+            lines += _capacity_link(out, c["penetrations"])
         ev = [e for e in tab["events"] if e["strategy"] == "ps1"]
         if ev:
             rows = [[f"{e['p_cav']:g}", _f(e["paper_recovery_s"]),
@@ -372,6 +373,23 @@ def section_disturbance(out: Path) -> str:
             if key in files:
                 lines.append(_img(out, f"disturbance/{files[key]}", alt))
     return "\n".join(lines)
+
+
+def _capacity_link(out: Path, pens: list[float]) -> list[str]:
+    """Tie the SUMO gains to the capacity limit the generalization found DRL breaking."""
+    g = _load(out / "generalization" / "summary.json") or {}
+    pen = (g.get("headline") or {}).get("drl_penalty") or {}
+    start = pen.get("mostly_penalised_from")
+    if start is None:
+        return []
+    hi = [p for p in pens if p >= start - 1e-9]
+    if not hi:
+        return []
+    return [
+        f"At P_CAV ≥ {start:.1f} ({', '.join(f'{p:g}' for p in hi)} here) the analytic "
+        f"evaluation (§2) finds the DRL losing more than the {pen['threshold_pct']:g} % "
+        "capacity limit against PS2 on most trials: any safety or emission gain there is "
+        "bought with capacity the paper's reward forbids, not a free improvement.\n"]
 
 
 def _pct_cell(d: dict[str, Any] | None) -> list[str]:

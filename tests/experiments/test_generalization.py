@@ -1,4 +1,5 @@
 import json
+from pathlib import Path
 
 import numpy as np
 import pandas as pd
@@ -82,3 +83,16 @@ def test_disturbance_bad_input_is_one_line_exit_2(tmp_path, capsys, args, msg):
     rc = main(["experiment", "disturbance", "--out", str(tmp_path), "--no-progress", *args])
     err = capsys.readouterr().err.strip().splitlines()
     assert rc == 2 and msg in err[-1] and "Traceback" not in "".join(err)
+
+
+def test_truncated_policy_fails_before_any_worker(tmp_path, capsys):
+    root = Path(__file__).resolve().parents[2] / "policies"
+    bad = tmp_path / "cut.safetensors"
+    bad.write_bytes((root / "drl_v1.safetensors").read_bytes()[:100])
+    (tmp_path / "cut.json").write_text((root / "drl_v1.json").read_text())  # a valid sidecar
+    rc = main(["experiment", "generalization", "--trials", "4", "--chunk", "4", "--n", "20",
+               "--policy", str(bad), "--out", str(tmp_path / "o"), "--workers", "2",
+               "--no-progress"])
+    err = capsys.readouterr().err.strip().splitlines()
+    assert rc == 2 and len(err) == 1 and "policy" in err[0] and "Traceback" not in err[0]
+    assert not (tmp_path / "o" / "cache").exists()  # failed before any task ran
