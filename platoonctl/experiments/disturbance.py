@@ -30,7 +30,7 @@ import json
 import os
 import shutil
 import time
-from dataclasses import asdict, dataclass, field, replace
+from dataclasses import dataclass, field, replace
 from pathlib import Path
 from typing import Any
 
@@ -574,6 +574,3 @@ def quick(cfg: DisturbanceConfig, explicit_pens: bool = False,
         warmup_s=warm, end_s=cfg.end_s if cfg.end_s is not None else warm + QUICK["after_s"],
     )
 
-
-def config_dict(cfg: DisturbanceConfig) -> dict[str, Any]:
-    return asdict(cfg)
