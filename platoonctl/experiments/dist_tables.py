@@ -183,11 +183,14 @@ def findings(pk: Any, cfg: Any) -> list[str]:
                  "int_x": "leader-excluded integrated", "string": ""}
     for p in cfg.penetrations:
         sig, noise, same, untested = [], 0, 0, 0
+        pvals = []
         for _, row in pk[pk["p_cav"] == p].iterrows():
             for ref in ("ps1", "ps2"):
                 v = row.get(f"drl_vs_{ref}.verdict")
                 if v is None or (isinstance(v, float) and np.isnan(v)):
                     continue
+                if v in ("significant", "within noise"):
+                    pvals.append(float(row[f"drl_vs_{ref}.p"]))
                 if v == "significant":
                     what = f"{fam_words[row['family']]} {row['quantity']}".strip()
                     sig.append(f"{what} {row[f'drl_vs_{ref}.pct']:+.1f} % vs {ref.upper()} "
@@ -207,9 +210,10 @@ def findings(pk: Any, cfg: Any) -> list[str]:
         head += f", {same} identical (the same runs)" if same else ""
         head += f", {untested} untested (one replication)" if untested else ""
         tested = len(sig) + noise
+        n_holm = sum(q < stats.ALPHA for q in stats.holm(pvals))
         head += (f". Of these {tested} tests about {stats.ALPHA * tested:.1f} would come out "
-                 "'significant' at p < 0.05 by chance alone (no multiple-comparison "
-                 "correction): isolated hits are weak evidence." if tested else ".")
+                 "'significant' at p < 0.05 by chance alone; after a Holm correction over the "
+                 f"{tested}, {n_holm} remain significant." if tested else ".")
         out.append(head)
     return out
 

@@ -214,6 +214,19 @@ def paired_p(d: np.ndarray) -> float:
     return 2.0 * (1.0 - t_cdf(abs(t), n - 1))
 
 
+def holm(pvals: Sequence[float]) -> list[float]:
+    """Holm-Bonferroni adjusted p-values (step-down; controls the family-wise error rate)."""
+    p = np.asarray(pvals, dtype=np.float64)
+    m = p.size
+    order = np.argsort(p, kind="stable")
+    adj = np.empty(m)
+    run = 0.0
+    for rank, i in enumerate(order):
+        run = max(run, min(1.0, (m - rank) * p[i]))
+        adj[i] = run
+    return adj.tolist()
+
+
 def verdict(p: float, d: np.ndarray | None = None, alpha: float = ALPHA) -> str:
     if d is not None and d.size and np.all(d == 0):
         return "identical"

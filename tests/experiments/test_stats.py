@@ -43,3 +43,10 @@ def test_replication_seeds():
     assert stats.replication_seeds(0, 0) == (1, 42)  # the shipped paper_pXX scenarios
     seeds = {stats.replication_seeds(s, r) for s in range(3) for r in range(10)}
     assert len(seeds) == 30
+
+
+def test_holm_adjustment():
+    adj = stats.holm([0.01, 0.04, 0.03, 0.5])
+    # sorted 0.01, 0.03, 0.04, 0.5 -> 4*0.01, max(., 3*0.03), max(., 2*0.04), max(., 0.5)
+    assert adj == pytest.approx([0.04, 0.09, 0.09, 0.5])
+    assert stats.holm([]) == []
