@@ -85,14 +85,21 @@ def test_changed_inputs_never_reuse_a_result(tmp_path, scen):
     """The issue's sequence: two policies, two ends, two seeds into one --out."""
     out = tmp_path / "out"
     base = ("--policies", "drl", "--replications", "1", "--drivers", "paper", "--no-plots")
+    def drl_speed_sd():
+        pk = pd.read_csv(out / "disturbance" / "peaks_sumo.csv")
+        return pk[(pk["family"] == "peak") & (pk["column"] == "speed_sd")]["drl.mean"].item()
+
     assert main(_argv(scen, out, *base, "--policy", str(POL_A))) == 0
-    first = _runs(out)
+    first, sd_a = _runs(out), drl_speed_sd()
     assert main(_argv(scen, out, *base, "--policy", str(POL_B))) == 0
     s = _summary(out)
     assert s["executor"]["computed"] == 1  # a new run, not the first policy's
     (new,) = set(_runs(out)) - set(first)
     run = json.loads((out / "disturbance" / "runs" / new / "summary.json").read_text())
     assert run["policy"] == POL_B.name
+    # two different results: the table is the second policy's own run, not the first's
+    assert drl_speed_sd() == pytest.approx(run["peaks_after_disturbance"]["speed_sd"])
+    assert drl_speed_sd() != sd_a
     ident = json.loads((out / "disturbance" / "runs" / new / "identity.json").read_text())
     assert ident["identity"]["policy_sha256"] != json.loads(
         (out / "disturbance" / "runs" / first[0] / "identity.json").read_text()
