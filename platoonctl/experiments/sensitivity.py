@@ -28,6 +28,7 @@ from numpy.typing import NDArray
 from platoonctl.core import MetricConfig, Penetration, RewardConfig, TopologyConfig, sample_types
 from platoonctl.core.metrics import reward_terms, sequence_metrics
 from platoonctl.core.topology import Scheme, build_topology
+from platoonctl.experiments import stats
 from platoonctl.experiments.common import (
     ANALYTIC_CODE,
     COLORS,
@@ -81,7 +82,8 @@ class SensitivityConfig:
 
 
 def run_point(cfg: dict[str, Any]) -> dict[str, Any]:
-    """Executor task: one (v_e, l_max) point -> mean and sd per policy and quantity."""
+    """Executor task: one (v_e, l_max) point -> mean, sd and the 95 % t CI half-width of the
+    mean (over the sequences) per policy and quantity."""
     rng = np.random.default_rng(cfg["seed"])
     types = sample_types(rng, cfg["sequences"], cfg["n_veh"], Penetration())
     topo = TopologyConfig(**cfg["topology"])
@@ -94,6 +96,7 @@ def run_point(cfg: dict[str, Any]) -> dict[str, Any]:
             v = np.asarray(v, dtype=np.float64)
             out[f"{pol}.{k}.mean"] = float(np.nanmean(v))
             out[f"{pol}.{k}.sd"] = float(np.nanstd(v))
+            out[f"{pol}.{k}.ci"] = stats.mean_ci(v).half
     return out
 
 
