@@ -13,6 +13,7 @@ import _thread
 import argparse
 import importlib
 import importlib.util
+import os
 import signal
 import sys
 import threading
@@ -96,6 +97,10 @@ def main(argv: list[str] | None = None) -> int:
     try:
         with _signals_interrupt():
             return int(args.func(args) or 0)
+    except BrokenPipeError:  # `platoonctl ... | head`: the reader left; not an error of ours
+        devnull = os.open(os.devnull, os.O_WRONLY)
+        os.dup2(devnull, sys.stdout.fileno())  # no second EPIPE when Python flushes at exit
+        return 128 + signal.SIGPIPE
     except (PlatoonctlError, ValueError, OSError) as exc:
         text = str(exc).strip()
         msg = " ".join(text.split()) if text else type(exc).__name__
