@@ -9,10 +9,13 @@ from pathlib import Path
 
 import numpy as np
 
-DEFAULT_POLICY = "policies/drl_v1.safetensors"
-#: evaluation sequences come from SeedSequence([seed, EVAL_STREAM]); training draws from
-#: default_rng(seed) directly, so the two never share a stream
+#: the shipped generalist (a name of platoonctl.policy.base.SHIPPED_POLICIES, or a file)
+DEFAULT_POLICY = "drl"
+#: reported sequences come from SeedSequence([seed, EVAL_STREAM]); training draws from
+#: default_rng(seed) directly, so the two never share a stream; threshold and variant choices
+#: use the selection stream SeedSequence([selection_seed, SELECT_STREAM])
 EVAL_STREAM = 0xE7A1
+SELECT_STREAM = 0x5E1EC7
 
 LABELS = {
     "reward": "reward [pts]",
@@ -39,13 +42,39 @@ def register(sub: argparse._SubParsersAction) -> None:
         "vs PS2 and writes summary.csv, per_sequence.csv and evaluation.json to --out.",
         formatter_class=argparse.ArgumentDefaultsHelpFormatter,
     )
-    p.add_argument("--policy", default=DEFAULT_POLICY, help="policy file (.safetensors/.json)")
-    p.add_argument("--seeds", type=int, default=200, help="number of held-out sequences")
-    p.add_argument("--seed", type=int, default=0, help="seed of the held-out sequences")
-    p.add_argument("--v-ref", type=float, nargs="+", default=[20.0],
-                   help="reference speed(s) v_e [m/s]")
-    p.add_argument("--p-cav", type=float, nargs="+", default=[0.25],
-                   help="P_CAV = P_CHV of the paper's family (P_AV = P_HV = 0.5 - P_CAV)")
+    p.add_argument("--policy", nargs="+", default=[DEFAULT_POLICY],
+                   help="policy name (drl = the shipped generalist policies/drl_general, drl-v1, "
+                   "drl-ve20.87, drl-v2-ve20.87) or file (.safetensors/.json); several = choose "
+                   "the best on the selection stream, report it on the reporting stream")
+    p.add_argument("--seeds", type=int, default=200,
+                   help="held-out (reporting) sequences per v_e and mix")
+    p.add_argument("--seed", type=int, default=0, help="seed of the reporting stream")
+    p.add_argument("--selection-seed", type=int, default=1,
+                   help="seed of the selection stream (threshold / variant choices)")
+    p.add_argument("--selection-seeds", type=int, default=64,
+                   help="selection sequences per v_e and mix (--mix-sweep: a quarter of the "
+                   "sweep's per-bin counts)")
+    p.add_argument("--v-ref", type=float, nargs="+", default=None,
+                   help="reference speed(s) v_e [m/s] (default 20; with --mix-sweep "
+                   "20 20.5 20.87 21.5)")
+    p.add_argument("--p-cav", type=float, nargs="+", default=None,
+                   help="P_CAV = P_CHV of the paper's family (P_AV = P_HV = 0.5 - P_CAV) "
+                   "[share] (default 0.25 unless --mix or --mix-sweep)")
+    p.add_argument("--mix", action="append", default=[], metavar="CAV,CHV,AV,HV",
+                   help="a traffic mix as four shares summing to 1, e.g. 0.4,0.2,0.2,0.2 "
+                   "(repeat for several)")
+    p.add_argument("--mix-sweep", action="store_true",
+                   help="the generalist benchmark: at every v_e, the paper's family P_CAV = "
+                   "P_CHV = 0.05, 0.10 .. 0.45 (--sweep-per-p sequences each) and "
+                   "--sweep-dirichlet Dirichlet(1,1,1,1) mixes binned by connected share; "
+                   "reported per bin, per v_e and overall")
+    p.add_argument("--sweep-per-p", type=int, default=56,
+                   help="--mix-sweep: sequences per family p and v_e")
+    p.add_argument("--sweep-dirichlet", type=int, default=50,
+                   help="--mix-sweep: Dirichlet mixes (one sequence each) per v_e")
+    p.add_argument("--tune-threshold", action="store_true",
+                   help="choose the deployment threshold on P(join) on the selection stream "
+                   "(best mean reward) and report with it")
     p.add_argument("--n", type=int, default=1000, help="vehicles per sequence")
     p.add_argument("--rounds", type=int, default=None,
                    help="decision rounds; default: the policy's training rounds")
@@ -59,58 +88,204 @@ def register(sub: argparse._SubParsersAction) -> None:
     p.set_defaults(func=run)
 
 
-def run(args: argparse.Namespace) -> int:
-    from platoonctl.core.sampling import Penetration, sample_types
-    from platoonctl.policy.drl import load_policy, update_sidecar
-    from platoonctl.train.evaluation import EvalSetting, evaluate_sequences, oracle_available
+def _load(spec: str):
+    from platoonctl.policy.base import SHIPPED_POLICIES, shipped_policy_path
+    from platoonctl.policy.drl import load_policy
 
+    return load_policy(shipped_policy_path(spec) if spec in SHIPPED_POLICIES else spec)
+
+
+def _mixes(args: argparse.Namespace) -> list[tuple[str, np.ndarray]]:
+    from platoonctl.core.sampling import Penetration
+    from platoonctl.train.distribution import parse_mix
+
+    pcs = args.p_cav if args.p_cav is not None else ([] if args.mix else [0.25])
+    out = [(f"p={pc:g}", Penetration.paper(pc).as_array()) for pc in pcs]
+    for m in args.mix:
+        sh = parse_mix(m)
+        out.append(("mix=" + ",".join(f"{x:g}" for x in sh), np.array(sh)))
+    return out
+
+
+def _cells(args: argparse.Namespace, selection: bool, v_list: list[float]) -> list:
+    from platoonctl.train import benchmark as bm
+
+    seed, stream = (args.selection_seed, SELECT_STREAM) if selection else (args.seed, EVAL_STREAM)
+    if args.mix_sweep:
+        per_p, n_dir = args.sweep_per_p, args.sweep_dirichlet
+        if selection:
+            per_p, n_dir = max(2, per_p // 4), max(4, n_dir // 4)
+        return bm.sweep_cells(seed, stream, v_list, per_p, n_dir, args.n)
+    n = args.selection_seeds if selection else args.seeds
+    return bm.fixed_cells(seed, stream, v_list, _mixes(args), n, args.n)
+
+
+def _check(args: argparse.Namespace) -> None:
     if args.seeds < 1:
         raise ValueError(f"seeds: need at least 1, got {args.seeds}")
+    if args.selection_seeds < 1:
+        raise ValueError(f"selection_seeds: need at least 1, got {args.selection_seeds}")
     if args.n < 2:
         raise ValueError(f"n: need at least 2 vehicles, got {args.n}")
-    pol = load_policy(args.policy)
-    rounds = args.rounds or int(pol.meta.get("training_args", {}).get("rounds", 4))
+    if args.v_ref is not None and not args.v_ref:
+        raise ValueError("v_ref: empty list of reference speeds")
+    for v in args.v_ref or []:
+        from platoonctl.core.metrics import MetricConfig
+
+        MetricConfig(v)
+    if args.mix_sweep and (args.sweep_per_p < 0 or args.sweep_dirichlet < 0
+                           or args.sweep_per_p + args.sweep_dirichlet < 1):
+        raise ValueError("sweep: need --sweep-per-p and --sweep-dirichlet >= 0, not both 0")
+    if args.mix_sweep and (args.mix or args.p_cav):
+        raise ValueError("mix_sweep: give either --mix-sweep or --mix / --p-cav, not both")
+    if not args.mix_sweep:
+        _mixes(args)  # validates every --mix / --p-cav before any work
+
+
+def _choose(args, pols: dict, s, v_list: list[float]) -> tuple[str, object, dict]:
+    """(spec, policy, selection record): threshold (if --tune-threshold) and variant (if several
+    policies) chosen on the selection stream."""
+    from platoonctl.train import benchmark as bm
+
+    info: dict[str, object] = {"used": False}
+    if not args.tune_threshold and len(pols) == 1:
+        spec, pol = next(iter(pols.items()))
+        return spec, pol, info
+    cells = _cells(args, True, v_list)
+    scores: dict[str, float] = {}
+    tuned = {}
+    for spec, pol in pols.items():
+        if args.tune_threshold:
+            thr, table = bm.select_threshold(pol, cells, s)
+            pol = bm.with_threshold(pol, thr)
+            info[f"threshold_table:{spec}"] = {f"{k:.6g}": v for k, v in sorted(table.items())}
+            scores[spec] = table[thr]
+        else:
+            res = bm.evaluate_cells(cells, {"drl": pol.act}, {"drl": pol.obs_version}, s, False)
+            scores[spec] = float(np.mean(np.concatenate([r["drl"]["reward"] for r in res])))
+        tuned[spec] = pol
+    best = max(scores, key=lambda k: scores[k])
+    info |= {"used": True, "sequences": int(sum(len(c.types) for c in cells)),
+             "mean_reward": scores, "chosen": best,
+             "join_threshold": float(tuned[best].threshold)}
+    return best, tuned[best], info
+
+
+def run(args: argparse.Namespace) -> int:
+    from platoonctl.policy.drl import update_sidecar
+    from platoonctl.train import benchmark as bm
+    from platoonctl.train.evaluation import EvalSetting, oracle_available
+
+    _check(args)
+    pols = {spec: _load(spec) for spec in args.policy}
+    first = next(iter(pols.values()))
+    rounds = args.rounds or int(first.meta.get("training_args", {}).get("rounds", 4))
+    s = EvalSetting(rounds=rounds)
+    v_list = list(args.v_ref) if args.v_ref else (list(bm.SWEEP_V) if args.mix_sweep else [20.0])
     with_oracle = not args.no_oracle and oracle_available()
+    spec, pol, sel = _choose(args, pols, s, v_list)
+    streams = {
+        "reporting": {"seed": args.seed, "stream": f"SeedSequence([{args.seed}, {EVAL_STREAM:#x}])"},
+        "selection": {"seed": args.selection_seed,
+                      "stream": f"SeedSequence([{args.selection_seed}, {SELECT_STREAM:#x}])",
+                      **sel},
+    }
+    print(f"policy {spec}: reporting stream seed {args.seed} "
+          f"(SeedSequence([{args.seed}, {EVAL_STREAM:#x}])); selection stream seed "
+          f"{args.selection_seed} (SeedSequence([{args.selection_seed}, {SELECT_STREAM:#x}]))"
+          + (f", used for: {'threshold ' if args.tune_threshold else ''}"
+             f"{'variant ' if len(pols) > 1 else ''}choice on {sel['sequences']} sequences, "
+             f"join_threshold {sel['join_threshold']:.6g}" if sel["used"] else ", not used"))
+    cells = _cells(args, False, v_list)
+    acts = {"drl": pol.act}
+    if args.sampled:
+        srng = np.random.default_rng(np.random.SeedSequence([args.seed, EVAL_STREAM, 1]))
+        acts["drl_sampled"] = lambda o, r=srng: (r.random(len(o)) < pol.prob(o))
+    versions = dict.fromkeys(acts, pol.obs_version)
+    res = bm.evaluate_cells(cells, acts, versions, s, with_oracle)
     summary: list[dict[str, object]] = []
     per_seq: list[dict[str, object]] = []
-    for v in args.v_ref:
-        s = EvalSetting(v_ref=v, rounds=rounds)
-        for pc in args.p_cav:
-            pen = Penetration.paper(pc)
-            rng = np.random.default_rng(np.random.SeedSequence([args.seed, EVAL_STREAM]))
-            types = sample_types(rng, args.seeds, args.n, pen)
-            acts = {"drl": pol.act}
-            if args.sampled:
-                srng = np.random.default_rng(np.random.SeedSequence([args.seed, EVAL_STREAM, 1]))
-                acts["drl_sampled"] = lambda o, r=srng: (r.random(len(o)) < pol.prob(o))
-            res = evaluate_sequences(types, acts, s, with_oracle)
-            summary += summarise(res, v, pc)
-            for method, d in res.items():
-                for i in range(args.seeds):
-                    per_seq.append({"v_ref": v, "p_cav": pc, "seq": i, "method": method,
-                                    **{k: float(d[k][i]) for k in LABELS}})
-            print_table(res, v, pc, args.seeds, rounds, with_oracle)
+    for c, r in zip(cells, res, strict=True):
+        pc = float(c.shares[0, 0]) if c.kind == "paper" else None
+        summary += [row | {"bin": c.label} for row in summarise(r, c.v_ref, pc)]
+        for method, d in r.items():
+            for i in range(len(c.types)):
+                per_seq.append({"v_ref": c.v_ref, "p_cav": pc, "bin": c.label, "seq": i,
+                                "method": method, "shares": ",".join(f"{x:.4f}" for x in c.shares[i]),
+                                **{k: float(d[k][i]) for k in LABELS}})
+        if not args.mix_sweep:
+            print_table(r, c.v_ref, c.label, len(c.types), rounds, with_oracle)
+    groups = {g: bm.summary_rows(cells, res, g) for g in ("cell", "kind", "v_ref", "all")}
+    if args.mix_sweep or len(cells) > 1:
+        print_groups(groups, args.mix_sweep)
     doc = {
-        "policy": str(args.policy),
-        "obs_version": pol.meta.get("obs_version"),
-        "config": {"seeds": args.seeds, "seed": args.seed, "n": args.n, "rounds": rounds,
-                   "v_ref": args.v_ref, "p_cav": args.p_cav, "oracle": with_oracle},
+        "policy": str(spec),
+        "policies_considered": list(pols),
+        "obs_version": pol.obs_version,
+        "join_threshold": pol.threshold,
+        "streams": streams,
+        "config": {"seeds": args.seeds, "seed": args.seed, "selection_seed": args.selection_seed,
+                   "n": args.n, "rounds": rounds, "v_ref": v_list, "p_cav": args.p_cav,
+                   "mix": args.mix, "mix_sweep": args.mix_sweep,
+                   "sweep_per_p": args.sweep_per_p if args.mix_sweep else None,
+                   "sweep_dirichlet": args.sweep_dirichlet if args.mix_sweep else None,
+                   "tune_threshold": args.tune_threshold, "oracle": with_oracle},
         "summary": summary,
+        "groups": groups,
     }
     if args.out:
         out = Path(args.out)
         out.mkdir(parents=True, exist_ok=True)
         write_csv(out / "summary.csv", summary)
         write_csv(out / "per_sequence.csv", per_seq)
-        (out / "evaluation.json").write_text(json.dumps(doc, indent=2) + "\n")
-        print(f"wrote {out}/summary.csv, per_sequence.csv, evaluation.json")
+        write_csv(out / "groups.csv", [r for g in groups.values() for r in g])
+        tmp = out / "evaluation.json.tmp"
+        tmp.write_text(json.dumps(doc, indent=2) + "\n")
+        tmp.replace(out / "evaluation.json")
+        print(f"wrote {out}/summary.csv, per_sequence.csv, groups.csv, evaluation.json")
     if args.record:
-        update_sidecar(args.policy, "evaluation", doc)
-        print(f"recorded the evaluation in the sidecar of {args.policy}")
+        target = spec if spec not in _shipped() else str(_shipped_path(spec))
+        update_sidecar(target, "evaluation", doc)
+        print(f"recorded the evaluation in the sidecar of {target}")
     return 0
 
 
-def summarise(res: dict[str, dict[str, np.ndarray]], v: float, pc: float) -> list[dict]:
+def _shipped() -> dict[str, str]:
+    from platoonctl.policy.base import SHIPPED_POLICIES
+
+    return SHIPPED_POLICIES
+
+
+def _shipped_path(spec: str) -> Path:
+    from platoonctl.policy.base import shipped_policy_path
+
+    return shipped_policy_path(spec)
+
+
+def print_groups(groups: dict[str, list[dict]], sweep: bool) -> None:
+    """Compact per-bin / per-v_e / overall table: DRL vs PS2 and the oracle."""
+    print(f"\n{'v_e':>6} {'bin':<18} {'n':>5} {'DRL':>9} {'oracle':>9} {'% oracle':>9} "
+          f"{'DRL pen.':>9} {'DRL cap %':>10} {'DRL G_h %':>10}")
+    for g in ("cell", "kind", "v_ref", "all") if sweep else ("v_ref", "all"):
+        rows = {(r["v_ref"], r["kind"], r["bin"]): {} for r in groups[g]}
+        for r in groups[g]:
+            rows[(r["v_ref"], r["kind"], r["bin"])][r["method"]] = r
+        for (v, kind, label), m in rows.items():
+            d = m.get("drl")
+            if d is None:
+                continue
+            o = m.get("oracle")
+            share = d.get("share_of_oracle_gain")
+            name = label if g == "cell" else (f"{kind} (all)" if g == "kind" else "all")
+            vs = f"{v:>6}" if isinstance(v, str) else f"{v:>6.2f}"
+            print(f"{vs} {name:<18} {d['n']:>5} {d['reward']:>9.3f} "
+                  f"{(o['reward'] if o else float('nan')):>9.3f} "
+                  f"{(share * 100 if share is not None else float('nan')):>8.1f}% "
+                  f"{d['penalty_rate'] * 100:>8.2f}% {d['r_capacity']:>10.2f} "
+                  f"{d['r_stability']:>10.2f}")
+
+
+def summarise(res: dict[str, dict[str, np.ndarray]], v: float, pc: float | None) -> list[dict]:
     rows = []
     ps2 = res["ps2"]
     for method, d in res.items():
@@ -130,9 +305,10 @@ def summarise(res: dict[str, dict[str, np.ndarray]], v: float, pc: float) -> lis
     return rows
 
 
-def print_table(res: dict, v: float, pc: float, n_seq: int, rounds: int, oracle: bool) -> None:
+def print_table(res: dict, v: float, pc: object, n_seq: int, rounds: int, oracle: bool) -> None:
     methods = [m for m in ("drl", "drl_sampled", "ps2", "ps1", "oracle") if m in res]
-    print(f"\nv_e = {v} m/s, P_CAV = P_CHV = {pc}, {n_seq} held-out sequences, "
+    what = f"P_CAV = P_CHV = {str(pc)[2:]}" if str(pc).startswith("p=") else str(pc)
+    print(f"\nv_e = {v} m/s, {what}, {n_seq} held-out sequences, "
           f"DRL after {rounds} rounds (final round){'' if oracle else ', oracle not available'}")
     names = {"drl_sampled": "DRL(SAMPLED)"}
     print(f"{'metric':<20}" + "".join(f"{names.get(m, m.upper()):>24}" for m in methods))

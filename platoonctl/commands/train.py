@@ -33,7 +33,14 @@ def register(sub: argparse._SubParsersAction) -> None:
                    help="also copy the trained policy to this stem, e.g. policies/drl_v1")
     p.add_argument("--no-progress", action="store_true", help="no progress bar")
     g = p.add_argument_group("environment")
-    g.add_argument("--v-ref", type=float, default=20.0, help="reference speed v_e [m/s]")
+    g.add_argument("--v-ref", type=float, default=None,
+                   help="train at this one reference speed v_e [m/s] (instead of --v-ref-range)")
+    g.add_argument("--v-ref-range", type=float, nargs=2, default=[20.0, 21.5],
+                   metavar=("LO", "HI"),
+                   help="draw v_e ~ U[LO, HI] per episode on a grid of --v-ref-step [m/s] "
+                   "(ppo; ignored when --v-ref is given)")
+    g.add_argument("--v-ref-step", type=float, default=0.05,
+                   help="grid of the drawn v_e [m/s]; 0 = continuous")
     g.add_argument("--n", type=int, default=1000, help="vehicles per sequence")
     g.add_argument("--episodes-per-iter", type=int, default=32, help="episodes per iteration")
     g.add_argument("--rounds", type=int, default=4, help="decision rounds per episode")
@@ -43,6 +50,21 @@ def register(sub: argparse._SubParsersAction) -> None:
     g.add_argument("--p-hv", type=float, default=0.25, help="share of HVs [0-1]")
     g.add_argument("--random-penetration", action="store_true",
                    help="draw P_CAV = P_CHV ~ U[0, 0.5] per episode (P_AV = P_HV = 0.5 - P_CAV)")
+    g.add_argument("--mix", choices=["general", "paper", "dirichlet", "fixed", "uniform"],
+                   default="general",
+                   help="per-episode traffic mix (ppo): general = the paper's family "
+                   "P_CAV = P_CHV ~ U[--p-range] or (share --dirichlet-share) a Dirichlet mix; "
+                   "paper / dirichlet = only one of them; fixed = the --p-* shares; uniform = "
+                   "--random-penetration")
+    g.add_argument("--p-range", type=float, nargs=2, default=[0.05, 0.45], metavar=("LO", "HI"),
+                   help="range of P_CAV = P_CHV of the paper's family [share]")
+    g.add_argument("--dirichlet-alpha", type=float, default=1.0,
+                   help="concentration of the Dirichlet mixes (1 = uniform on the simplex)")
+    g.add_argument("--dirichlet-share", type=float, default=0.3,
+                   help="share of episodes with a Dirichlet mix (--mix general) [0-1]")
+    g.add_argument("--obs-version", type=int, default=2,
+                   help="observation version: 1 = the paper's 11 fields, 2 = + v_e and the "
+                   "local mix within communication range (ppo)")
     g.add_argument("--l-max", type=int, default=None, help="maximum platoon size; unbounded if unset")
     g.add_argument("--range", dest="comm_range", type=float, default=300.0,
                    help="V2V communication range [m]")
@@ -71,6 +93,19 @@ def register(sub: argparse._SubParsersAction) -> None:
                    help="extra capacity-loss budgets (fractions, e.g. 0.01 0.02 0.03 0.04): the "
                    "BC target is the share of budgets at which the oracle joins")
     g.add_argument("--bc-steps", type=int, default=300, help="Adam steps per DAgger round")
+    g.add_argument("--bc-margin", type=float, default=0.0,
+                   help="oracle labels computed with the 5 %% capacity-loss threshold lowered by "
+                   "this margin (fraction, e.g. 0.005)")
+    g = p.add_argument_group("credit assignment and the capacity constraint (ppo)")
+    g.add_argument("--credit", choices=["shared", "difference"], default="shared",
+                   help="shared: GAE on the episode's shared reward (the paper); difference: each "
+                   "agent's exact counterfactual advantage from the analytic model, with the "
+                   "5 %% cliff as a hinge below --margin (docs/training.md)")
+    g.add_argument("--margin", type=float, default=0.005,
+                   help="difference credit: capacity-loss margin below the 5 %% cliff (fraction)")
+    g.add_argument("--hinge-weight", type=float, default=20.0,
+                   help="difference credit: points per %%-point of capacity loss beyond "
+                   "5 %% - margin")
     g.add_argument("--tune-threshold", action="store_true",
                    help="deploy with the P(join) threshold that is best on the validation "
                    "sequences (stored as join_threshold in the policy JSON) instead of 0.5")
@@ -85,10 +120,23 @@ def run(args: argparse.Namespace) -> int:
 
     mod = importlib.import_module(ALGOS[args.algo])
     fields = {f.name for f in dataclasses.fields(mod.Args)}
+    lo, hi = args.v_ref_range
+    if not (lo <= hi) or lo <= 0:
+        raise ValueError(f"v_ref_range: empty or invalid v_e range {lo:g}..{hi:g} m/s "
+                         "(need 0 < LO <= HI)")
+    mix = "uniform" if args.random_penetration and args.mix == "general" else args.mix
+    if "mix" not in fields and args.v_ref is None:
+        args.v_ref = 20.0  # trainers without the distribution: one v_e (their old default)
     given = {
         "out": args.out, "iterations": args.iterations, "time_budget_s": args.time_budget,
         "seed": args.seed, "resume": args.resume, "progress": not args.no_progress,
-        "v_ref": args.v_ref, "n_vehicles": args.n, "episodes_per_iter": args.episodes_per_iter,
+        "v_ref": 20.0 if args.v_ref is None else args.v_ref,
+        "v_ref_range": None if args.v_ref is not None else (lo, hi),
+        "v_ref_step": args.v_ref_step, "mix": mix, "p_range": tuple(args.p_range),
+        "dirichlet_alpha": args.dirichlet_alpha, "dirichlet_share": args.dirichlet_share,
+        "obs_version": args.obs_version, "credit": args.credit, "margin": args.margin,
+        "hinge_weight": args.hinge_weight, "bc_margin": args.bc_margin,
+        "n_vehicles": args.n, "episodes_per_iter": args.episodes_per_iter,
         "rounds": args.rounds, "p_cav": args.p_cav, "p_chv": args.p_chv, "p_av": args.p_av,
         "p_hv": args.p_hv, "random_penetration": args.random_penetration, "l_max": args.l_max,
         "comm_range_m": args.comm_range, "lr": args.lr, "gamma": args.gamma,

@@ -1,4 +1,16 @@
-"""The 11-dim local observation of a connected vehicle (SPEC §7), shared by SUMO and training.
+"""The local observation of a connected vehicle (SPEC §7), shared by SUMO and training.
+
+Two versions (``OBS_VERSIONS``); one function, ``build_observations``, builds both for the
+analytic training env, the evaluation and the SUMO controller.
+
+* **version 1** (the paper's 11 fields, below), dim 11;
+* **version 2** (dim 16) = version 1 + the context a connected vehicle knows or can observe:
+  ``v_e`` (the operating speed it is told, encoded (v_e - 15) / 10 clipped to [0, 1]) and
+  ``mix_CAV, mix_CHV, mix_AV, mix_HV``: the shares of the four types among the vehicles within
+  communication range of it (front-to-front distance < ``comm_range_m`` ahead or behind, itself
+  included) -- a local estimate of the traffic mix.  The distances are the measured ones in SUMO
+  (``spacing_m``) and, in the analytic model, the equilibrium spacing of each vehicle's current
+  pattern, v_e T + s0 + L (the capacity model's pair spacing).
 
 o_i = (Y_i, Z_i, dT_i, Y_{i+2}, Z_{i+2}, Y_{i+1}, Z_{i+1}, Y_{i-1}, Z_{i-1}, Y_{i-2}, Z_{i-2})
 
@@ -24,7 +36,11 @@ from numpy.typing import NDArray
 from platoonctl.core.topology import Topology
 from platoonctl.core.types import check_types
 
-OBS_VERSION = 1
+#: the newest observation version this platoonctl builds (and the default of new policies)
+OBS_VERSION = 2
+#: every version the loader and ``build_observations`` know
+OBS_VERSIONS: tuple[int, ...] = (1, 2)
+#: the paper's 11 fields (version 1; the first 11 fields of every version)
 OBS_DIM = 11
 Z_CLIP = 32
 DT_SCALE_S = 2.0
@@ -42,6 +58,13 @@ OBS_FIELDS: tuple[str, ...] = (
     "Y_i-2",
     "Z_i-2",
 )
+#: context fields version 2 appends
+CONTEXT_FIELDS: tuple[str, ...] = ("v_e", "mix_CAV", "mix_CHV", "mix_AV", "mix_HV")
+FIELDS_BY_VERSION: dict[int, tuple[str, ...]] = {1: OBS_FIELDS, 2: OBS_FIELDS + CONTEXT_FIELDS}
+#: v_e encoding: (v_e - VE_LO) / (VE_HI - VE_LO), clipped to [0, 1] [m/s]
+VE_LO_MS, VE_HI_MS = 15.0, 25.0
+#: s0 + L of the analytic spacing (ModelParams defaults: 2 m + 5 m)
+STANDSTILL_PLUS_LENGTH_M = 7.0
 OBS_LOW = np.zeros(OBS_DIM, dtype=np.float32)
 OBS_HIGH = np.ones(OBS_DIM, dtype=np.float32)
 
@@ -57,33 +80,96 @@ def encode_z(z: NDArray[np.integer]) -> NDArray[np.float32]:
     return (np.minimum(np.asarray(z), Z_CLIP) / Z_CLIP).astype(np.float32)
 
 
+def obs_dim(version: int) -> int:
+    """Width of an observation of this version; ValueError for an unknown version."""
+    check_version(version)
+    return len(FIELDS_BY_VERSION[version])
+
+
+def check_version(version: object) -> int:
+    if isinstance(version, bool) or version not in OBS_VERSIONS:
+        known = ", ".join(map(str, OBS_VERSIONS))
+        raise ValueError(f"obs_version: unknown observation version {version!r} (known: {known})")
+    return int(version)  # type: ignore[call-overload]
+
+
+def encode_ve(v_ref: NDArray[np.floating] | float) -> NDArray[np.float32]:
+    v = np.asarray(v_ref, dtype=np.float64)
+    return np.clip((v - VE_LO_MS) / (VE_HI_MS - VE_LO_MS), 0.0, 1.0).astype(np.float32)
+
+
+def local_mix(
+    types: NDArray[np.int8], spacing_m: NDArray[np.float64], comm_range_m: float
+) -> NDArray[np.float32]:
+    """(E, N, 4) shares of CAV, CHV, AV, HV among the vehicles within ``comm_range_m`` of each
+    vehicle (front-to-front distance, ahead or behind, itself included).  ``spacing_m[:, j]`` is
+    the distance of vehicle j to the one ahead (column 0 ignored)."""
+    E, N = types.shape
+    sp = np.asarray(spacing_m, dtype=np.float64).copy()
+    sp[:, 0] = 0.0
+    x = np.cumsum(sp, axis=1)  # distance behind the front vehicle, non-decreasing
+    span = float(x[:, -1].max(initial=0.0)) + 2.0 * comm_range_m + 1.0
+    flat = (x + span * np.arange(E)[:, None]).ravel()
+    r = comm_range_m * (1.0 - 1e-12)  # strictly below the range
+    lo = np.searchsorted(flat, flat - r, side="left")
+    hi = np.searchsorted(flat, flat + r, side="right")
+    onehot = np.zeros((E * N + 1, 4), dtype=np.int64)
+    onehot[1 + np.arange(E * N), types.ravel()] = 1
+    csum = np.cumsum(onehot, axis=0)
+    counts = (csum[hi] - csum[lo]).astype(np.float64)
+    return (counts / counts.sum(axis=1, keepdims=True)).reshape(E, N, 4).astype(np.float32)
+
+
+def analytic_spacing(headway_s: NDArray[np.floating], v_ref: NDArray | float) -> NDArray:
+    """Equilibrium front-to-front spacing v_e T + s0 + L of each vehicle's pattern [m]."""
+    v = np.asarray(v_ref, dtype=np.float64)
+    v = v[:, None] if v.ndim == 1 else v
+    return v * np.asarray(headway_s, dtype=np.float64) + STANDSTILL_PLUS_LENGTH_M
+
+
 def build_observations(
     types: NDArray[np.integer],
     z: NDArray[np.integer],
     headway_s: NDArray[np.floating],
     out: NDArray[np.float32] | None = None,
+    *,
+    version: int = 1,
+    v_ref: float | NDArray[np.floating] | None = None,
+    spacing_m: NDArray[np.floating] | None = None,
+    comm_range_m: float = 300.0,
 ) -> NDArray[np.float32]:
-    """(E, N) types, platoon positions and headways -> (E, N, 11) float32 observations.
+    """(E, N) types, platoon positions and headways -> (E, N, D) float32 observations, D =
+    ``obs_dim(version)``.
 
-    Rows of H vehicles are computed too (cheaper than gathering); callers pick C rows.
+    Version 2 needs ``v_ref`` (the operating speed v_e [m/s]; a scalar or one per row (E,));
+    ``spacing_m`` (E, N) are measured front-to-front distances to the vehicle ahead (SUMO), None
+    = the analytic equilibrium spacing of the current patterns at v_ref; ``comm_range_m`` is the
+    radius of the local mix estimate.  Rows of H vehicles are computed too (cheaper than
+    gathering); callers pick C rows.
     """
+    version = check_version(version)
     t = np.asarray(types)
     zz = np.asarray(z)
     hw = np.asarray(headway_s, dtype=np.float64)
     if t.ndim == 1:
         one = None if out is None else out[None]
-        return build_observations(t[None], zz[None], hw[None], one)[0]
+        vr = v_ref if v_ref is None or np.ndim(v_ref) == 0 else np.asarray(v_ref)[None]
+        sp1 = None if spacing_m is None else np.asarray(spacing_m)[None]
+        return build_observations(t[None], zz[None], hw[None], one, version=version, v_ref=vr,
+                                  spacing_m=sp1, comm_range_m=comm_range_m)[0]
     t = check_types(t)
     E, N = t.shape
     if zz.shape != (E, N) or hw.shape != (E, N):
         raise ValueError(f"z/headway_s: shapes {zz.shape}, {hw.shape} do not match types {(E, N)}")
     if zz.size and zz.min() < 0:
         raise ValueError("z: platoon positions must be >= 0")
-    if out is not None and (out.shape != (E, N, OBS_DIM) or out.dtype != np.float32):
-        raise ValueError(f"out: need a float32 array of shape {(E, N, OBS_DIM)}")
+    dim = obs_dim(version)
+    if out is not None and (out.shape != (E, N, dim) or out.dtype != np.float32):
+        raise ValueError(f"out: need a float32 array of shape {(E, N, dim)}")
+    ctx = _context(t, hw, version, v_ref, spacing_m, comm_range_m)
     y = encode_type(t)
     ze = encode_z(zz)
-    obs = np.zeros((E, N, OBS_DIM), dtype=np.float32) if out is None else out
+    obs = np.zeros((E, N, dim), dtype=np.float32) if out is None else out
     if out is not None:
         obs.fill(0.0)
     obs[:, :, 0] = y
@@ -98,9 +184,55 @@ def build_observations(
         else:
             obs[:, -off:, fy] = y[:, : N + off]
             obs[:, -off:, fz] = ze[:, : N + off]
+    if ctx is not None:
+        obs[:, :, OBS_DIM:] = ctx
     return obs
 
 
-def observe(types: NDArray[np.integer], topo: Topology) -> NDArray[np.float32]:
-    """Observations of every vehicle given the current topology."""
-    return build_observations(types, topo.z, topo.headway_s)
+def _context(t: NDArray[np.int8], hw: NDArray[np.float64], version: int,
+             v_ref: float | NDArray | None, spacing_m: NDArray | None,
+             comm_range_m: float) -> NDArray[np.float32] | None:
+    """The version-2 context fields (E, N, 5), None for version 1."""
+    if version == 1:
+        return None
+    E, N = t.shape
+    if v_ref is None:
+        raise ValueError("v_ref: observation version 2 needs the operating speed v_e [m/s]")
+    v = np.asarray(v_ref, dtype=np.float64)
+    if v.shape not in ((), (E,)) or not (np.isfinite(v).all() and (v > 0).all()):
+        raise ValueError(f"v_ref: need a positive speed [m/s] or one per row ({E},), got {v_ref!r}")
+    if not (np.isfinite(comm_range_m) and comm_range_m >= 0):
+        raise ValueError(f"comm_range_m: must be a finite number >= 0 [m], got {comm_range_m!r}")
+    if spacing_m is None:
+        sp = analytic_spacing(hw, v if v.ndim else float(v))
+    else:
+        sp = np.asarray(spacing_m, dtype=np.float64)
+        if sp.shape != (E, N):
+            raise ValueError(f"spacing_m: shape {sp.shape} does not match types {(E, N)}")
+        if N > 1 and (np.isnan(sp[:, 1:]).any() or (sp[:, 1:] < 0).any()):
+            raise ValueError("spacing_m: distances must be >= 0 and not NaN")
+    ctx = np.empty((E, N, 5), dtype=np.float32)
+    ctx[:, :, 0] = encode_ve(v)[:, None] if v.ndim else encode_ve(v)
+    ctx[:, :, 1:] = local_mix(t, sp, float(comm_range_m))
+    return ctx
+
+
+def observe(types: NDArray[np.integer], topo: Topology, **context: object) -> NDArray[np.float32]:
+    """Observations of every vehicle given the current topology (``context``: the keyword
+    arguments of ``build_observations``: version, v_ref, spacing_m, comm_range_m)."""
+    return build_observations(types, topo.z, topo.headway_s, **context)  # type: ignore[arg-type]
+
+
+def obs_context(policy: object, v_ref: float | None, spacing_m: NDArray | None = None,
+                comm_range_m: float = 300.0) -> dict[str, object]:
+    """Keyword arguments of ``build_observations`` for a policy (duck-typed: its
+    ``obs_version``, 1 if it has none): {} for version 1, else the version, the operating speed
+    v_e, the measured front-to-front distances (None = analytic) and the range of the local mix.
+    The SUMO controller calls this with the run's v_ref and the measured spacings."""
+    version = check_version(int(getattr(policy, "obs_version", 1)))
+    if version == 1:
+        return {}
+    if v_ref is None:
+        raise ValueError("v_ref: observation version 2 needs the operating speed v_e [m/s]")
+    return {"version": version, "v_ref": float(v_ref), "spacing_m": spacing_m,
+            "comm_range_m": float(comm_range_m)}

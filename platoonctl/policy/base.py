@@ -55,8 +55,8 @@ class ConstantPolicy:
 
     def act(self, obs: NDArray[np.float32]) -> NDArray[np.int8]:
         obs = np.asarray(obs)
-        if obs.ndim != 2 or obs.shape[1] != OBS_DIM:
-            raise ValueError(f"obs: expected shape (n, {OBS_DIM}), got {obs.shape}")
+        if obs.ndim != 2 or obs.shape[1] < OBS_DIM:  # any version: the fields are ignored
+            raise ValueError(f"obs: expected shape (n, >= {OBS_DIM}), got {obs.shape}")
         return np.full(obs.shape[0], self.action, dtype=np.int8)
 
 

@@ -5,9 +5,13 @@ A policy is two files with one stem:
 * ``<stem>.safetensors``: the actor MLP, tensors ``layers.<i>.weight`` (out, in) and
   ``layers.<i>.bias`` (out,), float32, ReLU between layers, sigmoid on the single output
   (P(join));
-* ``<stem>.json``: the sidecar: ``format``, ``obs_version`` (must equal
-  ``platoonctl.core.observation.OBS_VERSION``), ``obs_dim``, ``hidden`` sizes, the training
-  args, the git sha and evaluation figures.
+* ``<stem>.json``: the sidecar: ``format``, ``obs_version`` (one of
+  ``platoonctl.core.observation.OBS_VERSIONS``: 1 = the paper's 11 fields, 2 = + v_e and the local
+  mix), ``obs_dim``, ``obs_fields`` (version 2 files; checked against the version's fields),
+  ``hidden`` sizes, the training args, the git sha and evaluation figures.
+
+Callers build the observation of the policy's ``obs_version`` (``policy_observations``); an
+observation of another width raises PolicyError ("context fields do not match").
 
 ``act`` is deterministic: join iff P(join) > ``join_threshold`` from the sidecar (0.5 when the
 file has none, e.g. drl_v1; oracle-initialised policies store the threshold chosen on validation
@@ -27,12 +31,22 @@ from typing import Any
 import numpy as np
 from numpy.typing import NDArray
 
-from platoonctl.core.observation import OBS_DIM, OBS_VERSION
+from platoonctl.core.observation import (
+    FIELDS_BY_VERSION,
+    OBS_DIM,
+    OBS_VERSION,
+    OBS_VERSIONS,
+    obs_dim,
+)
 from platoonctl.core.topology import Scheme
 from platoonctl.errors import PolicyError
 
 FORMAT = "platoonctl-drl-actor"
 FORMAT_VERSION = 1
+
+
+class ObservationMismatch(PolicyError, ValueError):
+    """An observation whose width does not match the policy's observation version."""
 
 
 @dataclass(frozen=True)
@@ -46,12 +60,26 @@ class DRLPolicy:
     scheme: Scheme = Scheme.PS2  # the DRL acts under the hybrid (PS2) topology rules
 
     def __post_init__(self) -> None:
-        check_shapes(self.weights, self.biases)
+        check_shapes(self.weights, self.biases, obs_dim(self.obs_version))
+
+    @property
+    def obs_version(self) -> int:
+        """Observation version the actor was trained on (sidecar ``obs_version``; 1 if absent)."""
+        return int(self.meta.get("obs_version", 1))
+
+    @property
+    def obs_dim(self) -> int:
+        return obs_dim(self.obs_version)
 
     def logits(self, obs: NDArray) -> NDArray[np.float32]:
         x = np.asarray(obs, dtype=np.float32)
-        if x.ndim != 2 or x.shape[1] != OBS_DIM:
-            raise ValueError(f"obs: expected shape (n, {OBS_DIM}), got {x.shape}")
+        if x.ndim != 2 or x.shape[1] != self.obs_dim:
+            width = x.shape[1] if x.ndim == 2 else None
+            raise ObservationMismatch(
+                f"policy: observation has {width} fields, the policy's context fields are "
+                f"version {self.obs_version} ({self.obs_dim}: "
+                f"{', '.join(FIELDS_BY_VERSION[self.obs_version][OBS_DIM:]) or 'none beyond the 11'})"
+            )
         last = len(self.weights) - 1
         for i, (w, b) in enumerate(zip(self.weights, self.biases, strict=True)):
             x = x @ w.T + b
@@ -75,10 +103,10 @@ class DRLPolicy:
         return (self.logits(obs) > np.log(t / (1.0 - t))).astype(np.int8)
 
 
-def check_shapes(weights: tuple[NDArray, ...], biases: tuple[NDArray, ...]) -> None:
+def check_shapes(weights: tuple[NDArray, ...], biases: tuple[NDArray, ...],
+                 n_in: int = OBS_DIM) -> None:
     if not weights or len(weights) != len(biases):
         raise PolicyError("policy: need matching, non-empty weight and bias lists")
-    n_in = OBS_DIM
     for i, (w, b) in enumerate(zip(weights, biases, strict=True)):
         if w.ndim != 2 or w.shape[1] != n_in or b.shape != (w.shape[0],):
             raise PolicyError(
@@ -117,7 +145,9 @@ def save_policy(
 
     w = tuple(np.ascontiguousarray(x, dtype=np.float32) for x in weights)
     b = tuple(np.ascontiguousarray(x, dtype=np.float32) for x in biases)
-    check_shapes(w, b)
+    by_dim = {obs_dim(v): v for v in OBS_VERSIONS}
+    version = int(meta.get("obs_version", by_dim.get(int(w[0].shape[1]), OBS_VERSION)))
+    check_shapes(w, b, obs_dim(version))
     wpath, jpath = paths(path)
     wpath.parent.mkdir(parents=True, exist_ok=True)
     tensors = {f"layers.{i}.weight": x for i, x in enumerate(w)}
@@ -125,13 +155,14 @@ def save_policy(
     side = {
         "format": FORMAT,
         "format_version": FORMAT_VERSION,
-        "obs_version": OBS_VERSION,
-        "obs_dim": OBS_DIM,
+        "obs_version": version,
+        "obs_dim": obs_dim(version),
+        "obs_fields": list(FIELDS_BY_VERSION[version]),
         "hidden": [int(x.shape[0]) for x in w[:-1]],
         "activation": "relu",
         "output": "sigmoid P(join); act = P(join) > join_threshold (default 0.5)",
         "weights_file": wpath.name,
-        **meta,
+        **{k: v for k, v in meta.items() if k != "obs_version"},
     }
     _atomic_write(wpath, save(tensors, metadata={"format": FORMAT}))
     _atomic_write(jpath, (json.dumps(side, indent=2, default=str) + "\n").encode())
@@ -157,13 +188,19 @@ def load_policy(path: str | Path) -> DRLPolicy:
         raise PolicyError(f"policy: {jpath}: unreadable sidecar ({exc})") from None
     if not isinstance(side, dict) or side.get("format") != FORMAT:
         raise PolicyError(f"policy: {jpath}: not a platoonctl DRL policy (format != {FORMAT})")
-    if side.get("obs_version") != OBS_VERSION:
+    ver = side.get("obs_version")
+    if isinstance(ver, bool) or ver not in OBS_VERSIONS:
         raise PolicyError(
-            f"policy: {jpath}: observation version {side.get('obs_version')!r}, "
-            f"this platoonctl builds version {OBS_VERSION}"
+            f"policy: {jpath}: unknown observation version {ver!r} "
+            f"(this platoonctl knows {', '.join(map(str, OBS_VERSIONS))})"
         )
-    if side.get("obs_dim") != OBS_DIM:
-        raise PolicyError(f"policy: {jpath}: obs_dim {side.get('obs_dim')!r} != {OBS_DIM}")
+    if side.get("obs_dim") != obs_dim(ver):
+        raise PolicyError(f"policy: {jpath}: obs_dim {side.get('obs_dim')!r} does not match "
+                          f"observation version {ver} ({obs_dim(ver)} fields)")
+    fields = side.get("obs_fields")
+    if fields is not None and list(fields) != list(FIELDS_BY_VERSION[ver]):
+        raise PolicyError(f"policy: {jpath}: context fields {fields!r} do not match observation "
+                          f"version {ver} ({', '.join(FIELDS_BY_VERSION[ver])})")
     try:
         from safetensors.numpy import load
 
@@ -188,4 +225,13 @@ def load_policy(path: str | Path) -> DRLPolicy:
     thr = side.get("join_threshold", 0.5)
     if isinstance(thr, bool) or not isinstance(thr, int | float) or not 0.0 < thr < 1.0:
         raise PolicyError(f"policy: {jpath}: join_threshold must be in (0, 1), got {thr!r}")
-    return DRLPolicy(w, b, side)
+    try:
+        return DRLPolicy(w, b, side)
+    except PolicyError as exc:
+        raise PolicyError(f"policy: {wpath}: {str(exc).removeprefix('policy: ')}") from None
+
+
+def policy_obs_version(policy: object) -> int:
+    """Observation version a policy acts on: its ``obs_version`` (DRL files), else 1 (built-ins
+    accept any width: they ignore the observation)."""
+    return int(getattr(policy, "obs_version", 1))

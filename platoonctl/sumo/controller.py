@@ -33,7 +33,7 @@ from numpy.typing import NDArray
 
 from platoonctl.core.faults import FaultConfig
 from platoonctl.core.models import ModelParams, acc_accel, cacc_accel, pattern_accel
-from platoonctl.core.observation import build_observations
+from platoonctl.core.observation import build_observations, obs_context
 from platoonctl.core.topology import Bridging, Topology, TopologyConfig, build_topology
 from platoonctl.core.types import (
     IS_CONNECTED,
@@ -159,14 +159,16 @@ def decide(
     spacing_m: NDArray[np.float64],
     observable: NDArray[np.bool_] | None = None,
     obs: NDArray[np.float32] | None = None,
+    v_ref: float | None = None,
 ) -> Topology:
     """One control round: observations from the previous topology -> actions -> new topology.
 
     observable / obs: the fault hooks (``platoonctl.sumo.faults``): the integrity-rule join
     mask and the observations as the members see them (latency); None = ideal.
     """
-    if obs is None:
-        obs = build_observations(types, prev.z, prev.headway_s)
+    if obs is None:  # v_ref: the run's operating speed (observation version 2 policies)
+        obs = build_observations(types, prev.z, prev.headway_s,
+                                 **obs_context(policy, v_ref, spacing_m, topo_cfg.comm_range_m))
     c_rows = IS_CONNECTED[types]
     actions = np.zeros(len(types), dtype=np.int8)
     if c_rows.any():
@@ -366,12 +368,14 @@ class PlatoonController:
         prev = self.topology
         if prev is None:
             prev = build_topology(self.types, np.zeros(len(ids), dtype=np.int8), self.topo_cfg)
+        v_ref = (self.leader_profile.v_ref if self.leader_profile is not None
+                 else float(np.mean(state.speed)))  # v_e of observation-version-2 policies
         if self.faults is None:
             topo = decide(self.types, prev, self.policy, self.topo_cfg,
-                          spacing_front_to_front(pos))
+                          spacing_front_to_front(pos), v_ref=v_ref)
         else:
             topo = self.faults.round(self.types, prev, self.policy, self.topo_cfg,
-                                     spacing_front_to_front(pos), state.speed)
+                                     spacing_front_to_front(pos), state.speed, v_ref=v_ref)
         self.n_decisions += 1
         self._stable = (self._may_skip and self.topology is not None
                         and np.array_equal(topo.z, prev.z)

@@ -38,7 +38,7 @@ from platoonctl.core.faults import (
     noisy_spacing,
     observable_mask,
 )
-from platoonctl.core.observation import build_observations
+from platoonctl.core.observation import build_observations, obs_context
 from platoonctl.core.topology import Topology, TopologyConfig, build_topology
 from platoonctl.core.types import IS_CONNECTED, Model, Pattern
 
@@ -93,18 +93,20 @@ class FaultMonitor:
     # -- one control interval
     def round(self, types: NDArray[np.int8], prev: Topology, policy,
               topo_cfg: TopologyConfig, spacing_m: NDArray[np.float64],
-              speed: NDArray[np.float64] | None = None) -> Topology:
+              speed: NDArray[np.float64] | None = None, v_ref: float | None = None) -> Topology:
         from platoonctl.sumo.controller import decide
 
         self.counts["rounds"] += 1
         if self.proc is None:
-            topo = decide(types, prev, policy, topo_cfg, spacing_m)
+            topo = decide(types, prev, policy, topo_cfg, spacing_m, v_ref=v_ref)
             self._demoted += self._n_demoted(types, topo.pattern)
             return topo
         n = len(types)
         draw = self.proc.draw((1, n))
         t2 = types[None]
-        obs = self.proc.observe(build_observations(types, prev.z, prev.headway_s))
+        obs = self.proc.observe(build_observations(
+            types, prev.z, prev.headway_s,
+            **obs_context(policy, v_ref, spacing_m, topo_cfg.comm_range_m)))
         ob = draw.observable(t2)
         rec = _Recording(policy)
         topo = decide(types, prev, rec, topo_cfg, noisy_spacing(spacing_m, draw.spacing_err_m),

@@ -32,7 +32,7 @@ from platoonctl.core.metrics import MetricConfig
 from platoonctl.core.observation import build_observations
 from platoonctl.core.topology import Scheme, TopologyConfig, build_topology
 from platoonctl.core.types import IS_CONNECTED
-from platoonctl.train.evaluation import EvalSetting, metrics_of, rollout_policy, scheme_metrics
+from platoonctl.train.evaluation import EvalSetting, policy_rows
 
 
 def _cfg(s: EvalSetting) -> TopologyConfig:
@@ -71,7 +71,8 @@ def _actor_act(actor: nn.Module, threshold: float = 0.5):
 
 
 def dagger_dataset(actor: nn.Module | None, types: NDArray, hard: NDArray, soft: NDArray,
-                   s: EvalSetting) -> tuple[NDArray[np.float32], NDArray[np.float32]]:
+                   s: EvalSetting, obs_version: int = 1
+                   ) -> tuple[NDArray[np.float32], NDArray[np.float32]]:
     """C-vehicle observations (M, 11) and BC targets (M,) of the states the actor visits in its
     K rounds (all rounds' inputs) and of the oracle's own topology (from ``hard``).
     ``actor=None``: only the empty topology and the oracle's topology."""
@@ -80,16 +81,19 @@ def dagger_dataset(actor: nn.Module | None, types: NDArray, hard: NDArray, soft:
     cfg = _cfg(s)
     topos = [build_topology(t, np.zeros(t.shape, np.int8), cfg, v_ref=s.v_ref),
              build_topology(t, hard, cfg, v_ref=s.v_ref)]
+    ctx = {} if obs_version == 1 else {"version": obs_version, "v_ref": s.v_ref,
+                                       "comm_range_m": s.topology.comm_range_m}
     if actor is not None:
         act = _actor_act(actor)
         topo = topos[0]
         for _ in range(s.rounds - 1):  # inputs of rounds 1..K-1
-            obs = build_observations(t, topo.z, topo.headway_s)
+            obs = build_observations(t, topo.z, topo.headway_s, **ctx)  # type: ignore[arg-type]
             a = np.zeros(t.shape, dtype=np.int8)
             a[mask] = act(obs[mask])
             topo = build_topology(t, a, cfg, v_ref=s.v_ref)
             topos.append(topo)
-    xs = [build_observations(t, tp.z, tp.headway_s)[mask] for tp in topos]
+    xs = [build_observations(t, tp.z, tp.headway_s, **ctx)[mask]  # type: ignore[arg-type]
+          for tp in topos]
     ys = [np.asarray(soft, dtype=np.float32)[mask]] * len(topos)
     return np.concatenate(xs), np.concatenate(ys)
 
@@ -103,17 +107,31 @@ def unique_rows(x: NDArray, y: NDArray) -> tuple[NDArray[np.float32], NDArray[np
     return u.astype(np.float32), (ysum / cnt).astype(np.float32), cnt.astype(np.float32)
 
 
+#: above this many rows, ``bc_fit`` takes uniform minibatches of MINIBATCH rows instead of the
+#: full batch of distinct rows (version-2 observations have too many distinct rows)
+FULL_BATCH_MAX = 200_000
+MINIBATCH = 8192
+
+
 def bc_fit(actor: nn.Module, x: NDArray, y: NDArray, gen: torch.Generator, steps: int = 300,
            lr: float = 3e-3) -> list[float]:
     """Cross-entropy of the actor's P(join) on the labels (full batch over the distinct
     observations, weighted by their counts); returns the loss at every step."""
-    u, ym, w = unique_rows(x, y)
-    X, Y, W = torch.from_numpy(u), torch.from_numpy(ym), torch.from_numpy(w / w.sum())
+    big = len(x) > FULL_BATCH_MAX  # observation version 2: many distinct rows (the local mix)
+    if big:
+        X, Y = torch.from_numpy(np.ascontiguousarray(x)), torch.from_numpy(y.astype(np.float32))
+    else:
+        u, ym, w = unique_rows(x, y)
+        X, Y, W = torch.from_numpy(u), torch.from_numpy(ym), torch.from_numpy(w / w.sum())
     opt = torch.optim.Adam(actor.parameters(), lr=lr)
     losses = []
     for _ in range(steps):
-        loss = (nn.functional.binary_cross_entropy_with_logits(
-            actor(X), Y, reduction="none") * W).sum()
+        if big:  # uniform minibatches of the raw rows: the same expected gradient
+            i = torch.randint(len(X), (MINIBATCH,), generator=gen)
+            loss = nn.functional.binary_cross_entropy_with_logits(actor(X[i]), Y[i])
+        else:
+            loss = (nn.functional.binary_cross_entropy_with_logits(
+                actor(X), Y, reduction="none") * W).sum()
         opt.zero_grad()
         loss.backward()
         opt.step()
@@ -128,12 +146,14 @@ def bc_loss(actor: nn.Module, x: NDArray, y: NDArray) -> float:
 
 
 def threshold_rewards(actor: nn.Module, types: NDArray, s: EvalSetting,
-                      thresholds: Sequence[float]) -> dict[float, dict[str, float]]:
-    """Mean final-round reward, capacity change and penalty rate per candidate threshold."""
-    base = scheme_metrics(types, "ps2", s)
+                      thresholds: Sequence[float], v_rows: NDArray | None = None,
+                      obs_version: int = 1) -> dict[float, dict[str, float]]:
+    """Mean final-round reward, capacity change and penalty rate per candidate threshold
+    (``v_rows``: each sequence's v_e, default s.v_ref)."""
+    v = np.full(len(types), s.v_ref) if v_rows is None else v_rows
     out = {}
     for thr in thresholds:
-        m = metrics_of(rollout_policy(_actor_act(actor, thr), types, s)[0], base, s)
+        m = policy_rows(_actor_act(actor, thr), types, v, s, obs_version)
         out[float(thr)] = {"reward": float(np.mean(m["reward"])),
                            "r_capacity": float(np.mean(m["r_capacity"])),
                            "penalty_rate": float(np.mean(m["r_penalty"] < 0))}
@@ -148,11 +168,12 @@ THRESHOLDS: tuple[float, ...] = tuple(float(1.0 / (1.0 + np.exp(-z)))
 
 def choose_threshold(actor: nn.Module, types: NDArray, s: EvalSetting,
                      thresholds: Sequence[float] = THRESHOLDS,
-                     refine: float = 0.025) -> tuple[float, dict]:
+                     refine: float = 0.025, v_rows: NDArray | None = None,
+                     obs_version: int = 1) -> tuple[float, dict]:
     """The threshold with the best mean validation reward (ties: the one closest to 0.5): a
     coarse scan of ``thresholds``, then logit steps of ``refine`` within one coarse step of the
     best (0 = no refinement)."""
-    table = threshold_rewards(actor, types, s, thresholds)
+    table = threshold_rewards(actor, types, s, thresholds, v_rows, obs_version)
 
     def best_of(tab: dict) -> float:
         return max(tab, key=lambda k: (round(tab[k]["reward"], 9), -abs(k - 0.5)))
@@ -161,6 +182,6 @@ def choose_threshold(actor: nn.Module, types: NDArray, s: EvalSetting,
     if refine > 0:
         z = float(np.log(best / (1.0 - best)))
         fine = [float(1.0 / (1.0 + np.exp(-x))) for x in np.arange(z - 0.25, z + 0.2501, refine)]
-        table |= threshold_rewards(actor, types, s, fine)
+        table |= threshold_rewards(actor, types, s, fine, v_rows, obs_version)
         best = best_of(table)
     return best, table

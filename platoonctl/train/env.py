@@ -31,11 +31,12 @@ from platoonctl.core.metrics import (
     platoon_stats,
     reward_terms,
 )
-from platoonctl.core.models import ModelParams
-from platoonctl.core.observation import OBS_DIM, build_observations
+from platoonctl.core.models import ModelParams, stability_terms
+from platoonctl.core.observation import OBS_DIM, build_observations, check_version, obs_dim
 from platoonctl.core.sampling import Penetration, sample_types
 from platoonctl.core.topology import Scheme, Topology, TopologyConfig, build_topology
 from platoonctl.core.types import IS_CONNECTED
+from platoonctl.train.distribution import TrainDistribution
 
 #: keys of the per-episode ``info`` arrays (each shaped (E,))
 INFO_KEYS: tuple[str, ...] = (
@@ -73,6 +74,9 @@ class EnvConfig:
     reward: RewardConfig = field(default_factory=RewardConfig)
     params: ModelParams = field(default_factory=ModelParams)
     faults: FaultConfig | None = None  # V2V/sensing faults per round; None = ideal (the paper)
+    #: per-sequence mix and v_e (overrides penetration / random_penetration / v_ref); None = those
+    distribution: TrainDistribution | None = None
+    obs_version: int = 1  # observation version (platoonctl.core.observation)
 
     def __post_init__(self) -> None:
         for k, lo in (("n_episodes", 1), ("n_vehicles", 2), ("rounds", 1)):
@@ -82,6 +86,11 @@ class EnvConfig:
         if self.topology.scheme != Scheme.PS2:
             raise ValueError("topology.scheme: the DRL acts under the PS2 (hybrid) rules")
         MetricConfig(self.v_ref, self.params)  # validates v_ref
+        check_version(self.obs_version)
+        d = self.distribution
+        if d is not None and d.v_ref_range is not None:
+            for v in d.v_ref_range:
+                MetricConfig(float(v), self.params)
 
     @property
     def metric(self) -> MetricConfig:
@@ -114,9 +123,47 @@ def topology_metrics(topo: Topology, mcfg: MetricConfig) -> StepMetrics:
     )
 
 
+def row_metrics(topo: Topology, v: NDArray[np.float64], params: ModelParams) -> StepMetrics:
+    """``topology_metrics`` with one reference speed per sequence (v (E,))."""
+    counts = pattern_counts(topo.pattern).astype(np.float64)
+    total = np.maximum(counts.sum(axis=1), 1.0)
+    spacing = v[:, None] * params.headways()[None, :] + params.s0 + params.length_m
+    cap = 3600.0 * v / ((counts * spacing).sum(axis=1) / total)
+    gh = (counts * terms_rows(v, params)).sum(axis=1) / total
+    st = platoon_stats(topo)
+    return StepMetrics(cap, gh, st.n_platoons, st.mean_size, st.max_size)
+
+
+def terms_rows(v: NDArray[np.float64], params: ModelParams) -> NDArray[np.float64]:
+    """(E, 6) G_h terms of the six patterns at each row's v_e."""
+    u, inv = np.unique(v, return_inverse=True)
+    tab = np.stack([stability_terms(float(x), params) for x in u])
+    return tab[inv.reshape(-1)]
+
+
+def draw_context(rng: np.random.Generator, cfg: EnvConfig,
+                 n_seq: int | None = None) -> tuple[NDArray[np.int8], NDArray[np.float64]]:
+    """(types (n_seq, N), v_e (n_seq,)) from the config's distribution (or its fixed fields)."""
+    E = cfg.n_episodes if n_seq is None else n_seq
+    if cfg.distribution is None:
+        return draw_types(rng, cfg, E), np.full(E, float(cfg.v_ref))
+    shares, v = cfg.distribution.draw(rng, E)
+    return sample_types(rng, E, cfg.n_vehicles, shares), v
+
+
+def analytic_range_spacing(types: NDArray[np.int8], v: NDArray[np.float64],
+                           params: ModelParams) -> NDArray[np.float64]:
+    """The spacings ``build_topology``'s analytic range check uses, with one v_e per row."""
+    from platoonctl.core.topology import joined_headways
+
+    return v[:, None] * joined_headways(types, params.headways())
+
+
 def draw_types(rng: np.random.Generator, cfg: EnvConfig, n_seq: int | None = None) -> NDArray:
     """(n_seq, N) vehicle types with the config's penetration (or random per sequence)."""
     E = cfg.n_episodes if n_seq is None else n_seq
+    if cfg.distribution is not None:
+        return draw_context(rng, cfg, E)[0]
     if cfg.random_penetration:
         p = rng.uniform(0.0, 0.5, size=E)
         pen = np.stack([p, p, 0.5 - p, 0.5 - p], axis=1)
@@ -126,8 +173,9 @@ def draw_types(rng: np.random.Generator, cfg: EnvConfig, n_seq: int | None = Non
 
 class TopoVecEnv:
     """The batched env.  ``reset`` -> (obs, info); ``step(actions)`` -> (obs, reward,
-    terminated, truncated, info).  obs is (E, N, 11) float32 for every vehicle (read the C rows
-    through ``agent_mask``); actions are (E, N) in {0, 1} (H rows ignored).
+    terminated, truncated, info).  obs is (E, N, D) float32 for every vehicle (D = 11 for
+    observation version 1, 16 for version 2; read the C rows through ``agent_mask``); actions
+    are (E, N) in {0, 1} (H rows ignored).  ``v_e`` (E,) holds each episode's reference speed.
 
     Stepping after termination raises; call ``reset`` (the Gymnasium face auto-resets).
     """
@@ -138,32 +186,47 @@ class TopoVecEnv:
         self.rng = np.random.default_rng(seed)
         self.types: NDArray[np.int8] = np.zeros((0, 0), dtype=np.int8)
         self.agent_mask: NDArray[np.bool_] = np.zeros((0, 0), dtype=bool)
+        self.v_e: NDArray[np.float64] = np.zeros(0)
         self.round = 0
         self._base: StepMetrics | None = None
-        self._obs = np.zeros((self.cfg.n_episodes, self.cfg.n_vehicles, OBS_DIM), np.float32)
+        self._per_row = self.cfg.distribution is not None
+        dim = obs_dim(self.cfg.obs_version)
+        self._obs = np.zeros((self.cfg.n_episodes, self.cfg.n_vehicles, dim), np.float32)
         self._faults: FaultProcess | None = None  # per-reset fault draws (cfg.faults enabled)
+        self._spacing: NDArray[np.float64] | None = None  # per-row analytic range spacings
+        self.last_topology: Topology | None = None
 
     # ------------------------------------------------------------------ api
     def reset(
-        self, seed: int | None = None, types: ArrayLike | None = None
+        self, seed: int | None = None, types: ArrayLike | None = None,
+        v_e: ArrayLike | None = None,
     ) -> tuple[NDArray[np.float32], dict[str, NDArray]]:
-        """New sequences (drawn, or given as ``types`` (E, N)); returns round-0 observations."""
+        """New sequences (drawn, or given as ``types`` (E, N) and optionally ``v_e`` (E,));
+        returns round-0 observations."""
         if seed is not None:
             self.rng = np.random.default_rng(seed)
+        E = self.cfg.n_episodes
         if types is None:
-            t = draw_types(self.rng, self.cfg)
+            t, v = draw_context(self.rng, self.cfg) if self._per_row else (
+                draw_types(self.rng, self.cfg), np.full(E, float(self.cfg.v_ref)))
         else:
             t = np.asarray(types, dtype=np.int8)
-            if t.shape != (self.cfg.n_episodes, self.cfg.n_vehicles):
+            if t.shape != (E, self.cfg.n_vehicles):
                 raise ValueError(f"types: expected shape {self._obs.shape[:2]}, got {t.shape}")
-        self.types = t
+            v = np.full(E, float(self.cfg.v_ref))
+        if v_e is not None:
+            v = np.asarray(v_e, dtype=np.float64).reshape(E)
+            self._per_row = True
+        self.types, self.v_e = t, v
         self.agent_mask = IS_CONNECTED[t]
-        base = build_topology(t, None, self.cfg.topology, v_ref=self.cfg.v_ref)
-        self._base = topology_metrics(base, self._mcfg)
-        empty = build_topology(t, np.zeros(t.shape, np.int8), self.cfg.topology, v_ref=self.cfg.v_ref)
+        self._spacing = analytic_range_spacing(t, v, self.cfg.params) if self._per_row else None
+        base = self._topology(None)
+        self._base = self._metrics(base)
+        empty = self._topology(np.zeros(t.shape, np.int8))
         self.round = 0
-        m = topology_metrics(empty, self._mcfg)
-        obs = build_observations(t, empty.z, empty.headway_s, out=self._obs)
+        self.last_topology = empty
+        m = self._metrics(empty)
+        obs = self._observe(empty)
         fc = self.cfg.faults
         if fc is not None and fc.enabled:
             # own stream, spawned from the env's: the type draws are the same with or without faults
@@ -182,20 +245,37 @@ class TopoVecEnv:
         act = (a != 0) & self.agent_mask
         fp = self._faults
         if fp is None:
-            topo = build_topology(self.types, act.view(np.int8), self.cfg.topology, v_ref=self.cfg.v_ref)
+            topo = self._topology(act.view(np.int8))
         else:
             topo = faulted_topology(self.types, act.view(np.int8), self.cfg.topology,
-                                    fp.draw(self.types.shape), v_ref=self.cfg.v_ref)
-        m = topology_metrics(topo, self._mcfg)
+                                    fp.draw(self.types.shape), v_ref=self.cfg.v_ref,
+                                    spacing_m=self._spacing)
+        self.last_topology = topo
+        m = self._metrics(topo)
         info = self._info(m, act)
         self.round += 1
-        obs = build_observations(self.types, topo.z, topo.headway_s, out=self._obs)
+        obs = self._observe(topo)
         if fp is not None:
             obs = fp.observe(obs)
         done = np.full(self.cfg.n_episodes, self.round >= self.cfg.rounds)
         return obs, info["reward"], done, np.zeros_like(done), info
 
     # -------------------------------------------------------------- helpers
+    def _topology(self, actions: NDArray[np.int8] | None) -> Topology:
+        return build_topology(self.types, actions, self.cfg.topology, v_ref=self.cfg.v_ref,
+                              spacing_m=self._spacing)
+
+    def _metrics(self, topo: Topology) -> StepMetrics:
+        if self._per_row:
+            return row_metrics(topo, self.v_e, self.cfg.params)
+        return topology_metrics(topo, self._mcfg)
+
+    def _observe(self, topo: Topology) -> NDArray[np.float32]:
+        ver = self.cfg.obs_version
+        ctx = {} if ver == 1 else {"version": ver, "v_ref": self.v_e,
+                                   "comm_range_m": self.cfg.topology.comm_range_m}
+        return build_observations(self.types, topo.z, topo.headway_s, out=self._obs, **ctx)
+
     def _info(self, m: StepMetrics, act: NDArray[np.bool_]) -> dict[str, NDArray]:
         b = self._base
         assert b is not None

@@ -11,7 +11,7 @@ from __future__ import annotations
 
 import importlib
 from collections.abc import Callable
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 
 import numpy as np
 from numpy.typing import NDArray
@@ -41,8 +41,10 @@ class EvalSetting:
         MetricConfig(self.v_ref)
 
 
-def rollout_policy(act: ActFn, types: NDArray, s: EvalSetting) -> tuple[Topology, NDArray]:
-    """Final-round topology and actions (E, N) of a policy acting for K rounds."""
+def rollout_policy(act: ActFn, types: NDArray, s: EvalSetting,
+                   obs_version: int = 1) -> tuple[Topology, NDArray]:
+    """Final-round topology and actions (E, N) of a policy acting for K rounds on observations
+    of ``obs_version`` (2: with v_e = s.v_ref and the local mix within the comm range)."""
     t = np.asarray(types, dtype=np.int8)
     t = t[None] if t.ndim == 1 else t
     mask = IS_CONNECTED[t]
@@ -50,8 +52,10 @@ def rollout_policy(act: ActFn, types: NDArray, s: EvalSetting) -> tuple[Topology
                          s.topology.bridging)
     a = np.zeros(t.shape, dtype=np.int8)
     topo = build_topology(t, a, cfg, v_ref=s.v_ref)
+    ctx = {} if obs_version == 1 else {"version": obs_version, "v_ref": s.v_ref,
+                                       "comm_range_m": s.topology.comm_range_m}
     for _ in range(s.rounds):
-        obs = build_observations(t, topo.z, topo.headway_s)
+        obs = build_observations(t, topo.z, topo.headway_s, **ctx)  # type: ignore[arg-type]
         a = np.zeros(t.shape, dtype=np.int8)
         a[mask] = np.asarray(act(obs[mask]), dtype=np.int8)
         topo = build_topology(t, a, cfg, v_ref=s.v_ref)
@@ -96,13 +100,43 @@ def oracle_metrics(types: NDArray, s: EvalSetting, base: dict[str, NDArray]) -> 
 
 
 def evaluate_sequences(types: NDArray, policies: dict[str, ActFn], s: EvalSetting,
-                       with_oracle: bool = True) -> dict[str, dict[str, NDArray]]:
-    """{method: {metric: (E,) per-sequence values}} for PS2, PS1, each policy, oracle."""
+                       with_oracle: bool = True,
+                       obs_versions: dict[str, int] | None = None) -> dict[str, dict[str, NDArray]]:
+    """{method: {metric: (E,) per-sequence values}} for PS2, PS1, each policy, oracle.
+    ``obs_versions``: the observation version of each policy (default 1)."""
     t = np.asarray(types, dtype=np.int8)
     ps2 = scheme_metrics(t, "ps2", s)
     out = {"ps2": ps2, "ps1": scheme_metrics(t, "ps1", s, ps2)}
+    vers = obs_versions or {}
     for name, act in policies.items():
-        out[name] = metrics_of(rollout_policy(act, t, s)[0], ps2, s)
+        out[name] = metrics_of(rollout_policy(act, t, s, vers.get(name, 1))[0], ps2, s)
     if with_oracle and oracle_available():
         out["oracle"] = oracle_metrics(t, s, ps2)
     return out
+
+
+def by_speed(fn: Callable[[NDArray, EvalSetting, NDArray], dict[str, NDArray]], types: NDArray,
+             v_rows: NDArray, s: EvalSetting) -> dict[str, NDArray]:
+    """Per-row metrics when the rows have different v_e: ``fn(types_g, s_g, idx_g)`` per group
+    of equal v_e (s_g = s with that v_ref), scattered back into (E,) arrays."""
+    t = np.asarray(types, dtype=np.int8)
+    v = np.asarray(v_rows, dtype=np.float64).reshape(len(t))
+    out: dict[str, NDArray] = {}
+    for val in np.unique(v):
+        idx = np.flatnonzero(v == val)
+        res = fn(t[idx], replace(s, v_ref=float(val)), idx)
+        for k, x in res.items():
+            if k not in out:
+                out[k] = np.zeros(len(t), dtype=np.float64)
+            out[k][idx] = x
+    return out
+
+
+def policy_rows(act: ActFn, types: NDArray, v_rows: NDArray, s: EvalSetting,
+                obs_version: int = 1) -> dict[str, NDArray]:
+    """A policy's final-round metrics per row (rewards vs PS2 on the same sequence and v_e)."""
+    def one(t: NDArray, sg: EvalSetting, _idx: NDArray) -> dict[str, NDArray]:
+        base = scheme_metrics(t, "ps2", sg)
+        return metrics_of(rollout_policy(act, t, sg, obs_version)[0], base, sg)
+
+    return by_speed(one, types, v_rows, s)

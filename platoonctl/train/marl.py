@@ -30,7 +30,6 @@ from typing import Any, Protocol
 import numpy as np
 
 from platoonctl.core.metrics import RewardConfig
-from platoonctl.core.observation import OBS_VERSION
 from platoonctl.core.sampling import Penetration
 from platoonctl.core.topology import TopologyConfig
 from platoonctl.train import common
@@ -160,6 +159,6 @@ def export(tr: Trainer, args: Any, stem: Path, extra: dict[str, Any]) -> Path:
         "training_args": dataclasses.asdict(args),
         "training": extra,
         "git_sha": common.git_sha(),
-        "obs_version_trained": OBS_VERSION,
+        "obs_version_trained": 1,
     }
     return save_policy(stem, w, b, meta)

@@ -33,12 +33,14 @@ from torch import nn
 
 from platoonctl.core.faults import FaultConfig
 from platoonctl.core.metrics import RewardConfig
-from platoonctl.core.observation import OBS_DIM, OBS_VERSION
+from platoonctl.core.observation import OBS_DIM, check_version, obs_dim
 from platoonctl.core.sampling import Penetration
 from platoonctl.core.topology import TopologyConfig
 from platoonctl.train import bc, common
-from platoonctl.train.env import EnvConfig, TopoVecEnv, draw_types
-from platoonctl.train.evaluation import EvalSetting, metrics_of, rollout_policy, scheme_metrics
+from platoonctl.train.credit import Objective, flip_model, flip_values
+from platoonctl.train.distribution import TrainDistribution
+from platoonctl.train.env import EnvConfig, TopoVecEnv, draw_context
+from platoonctl.train.evaluation import EvalSetting, policy_rows
 
 #: validation sequences: SeedSequence([seed, VAL_STREAM]); training uses default_rng(seed),
 #: evaluation SeedSequence([seed, 0xE7A1])
@@ -64,7 +66,15 @@ class Args:
     p_av: float = 0.25
     p_hv: float = 0.25
     random_penetration: bool = False  # P_CAV = P_CHV ~ U[0, 0.5] per episode
-    v_ref: float = 20.0  # reference speed v_e [m/s]
+    v_ref: float = 20.0  # reference speed v_e [m/s] (when v_ref_range is None)
+    # --- training distribution (platoonctl/train/distribution.py); "fixed" + no range = the above
+    mix: str = "fixed"  # fixed | paper | dirichlet | general | uniform
+    p_range: tuple[float, float] = (0.05, 0.45)  # paper family P_CAV = P_CHV range
+    dirichlet_alpha: float = 1.0
+    dirichlet_share: float = 0.3  # general: share of episodes with a Dirichlet mix
+    v_ref_range: tuple[float, float] | None = None  # v_e ~ U[range] per episode [m/s]
+    v_ref_step: float = 0.05  # grid of the drawn v_e [m/s]
+    obs_version: int = 1  # 1 = the paper's 11 fields, 2 = + v_e and the local mix
     l_max: int | None = None  # maximum platoon size; None = unbounded
     comm_range_m: float = 300.0  # V2V range [m]
     bridging: str = "table2"
@@ -83,12 +93,17 @@ class Args:
     hidden: int = 32  # width of the actor's two hidden layers
     init_join_prob: float = 0.5  # P(join) of the initial actor (output bias = its logit)
     critic_hidden: int = 64  # width of the critic's agent embedding and value head
+    # --- credit assignment / constraint (platoonctl/train/credit.py)
+    credit: str = "shared"  # shared: GAE on the episode reward; difference: exact counterfactual
+    margin: float = 0.005  # difference: capacity-loss margin below the 5 % cliff (fraction)
+    hinge_weight: float = 20.0  # difference: points per %-point of loss beyond 5 % - margin
     # --- oracle-guided initialisation (platoonctl/train/bc.py); 0 / False = off (the paper)
     bc_warmstart: int = 0  # DAgger rounds of behaviour cloning on the oracle's actions
     bc_sequences: int = 256  # training sequences the oracle labels for BC
     bc_steps: int = 300  # full-batch Adam steps per DAgger round
     bc_lr: float = 3e-3  # BC learning rate
     bc_budgets: tuple[float, ...] = ()  # extra capacity-loss budgets for soft oracle targets
+    bc_margin: float = 0.0  # oracle labels with the penalty threshold lowered by this (fraction)
     tune_threshold: bool = False  # deploy with the P(join) threshold best on validation
     # --- infrastructure
     threads: int = 2  # torch.set_num_threads
@@ -122,7 +137,26 @@ class Args:
             raise ValueError(f"init_join_prob: must be in (0, 1), got {self.init_join_prob!r}")
         if self.time_budget_s < 0:
             raise ValueError(f"time_budget_s: must be >= 0, got {self.time_budget_s!r}")
+        if self.credit not in ("shared", "difference"):
+            raise ValueError(f"credit: must be shared or difference, got {self.credit!r}")
+        if not 0.0 <= self.bc_margin < 0.05:
+            raise ValueError(f"bc_margin: must be in [0, 0.05), got {self.bc_margin!r}")
+        check_version(self.obs_version)
+        self.objective()  # validates margin / hinge_weight
         self.env_config()  # validates the env fields
+
+    def objective(self) -> Objective:
+        return Objective(RewardConfig(), self.margin, self.hinge_weight)
+
+    def distribution(self) -> TrainDistribution | None:
+        if self.mix == "fixed" and self.v_ref_range is None:
+            return None
+        return TrainDistribution(
+            mix=self.mix, fixed=(self.p_cav, self.p_chv, self.p_av, self.p_hv),
+            p_range=tuple(self.p_range), dirichlet_alpha=self.dirichlet_alpha,  # type: ignore[arg-type]
+            dirichlet_share=self.dirichlet_share, v_ref=self.v_ref,
+            v_ref_range=None if self.v_ref_range is None else tuple(self.v_ref_range),  # type: ignore[arg-type]
+            v_ref_step=self.v_ref_step)
 
     def env_config(self) -> EnvConfig:
         return EnvConfig(
@@ -135,6 +169,8 @@ class Args:
             topology=TopologyConfig("ps2", self.l_max, self.comm_range_m, self.bridging),
             reward=RewardConfig(),
             faults=self.faults,
+            distribution=self.distribution(),
+            obs_version=self.obs_version,
         )
 
 
@@ -154,11 +190,12 @@ def mlp(sizes: list[int], gen: torch.Generator, out_std: float) -> nn.Sequential
 
 
 class Actor(nn.Module):
-    """o_i (11) -> logit of P(join); shared by all agents, runs decentralized."""
+    """o_i (11, or 16 for observation version 2) -> logit of P(join); shared by all agents,
+    runs decentralized."""
 
-    def __init__(self, hidden: int, gen: torch.Generator) -> None:
+    def __init__(self, hidden: int, gen: torch.Generator, n_in: int = OBS_DIM) -> None:
         super().__init__()
-        self.net = mlp([OBS_DIM, hidden, hidden, 1], gen, 0.01)
+        self.net = mlp([n_in, hidden, hidden, 1], gen, 0.01)
 
     def forward(self, x: torch.Tensor) -> torch.Tensor:
         return self.net(x).squeeze(-1)
@@ -174,10 +211,10 @@ class Actor(nn.Module):
 class Critic(nn.Module):
     """Centralized V(s): mean over an episode's agents of phi(o_i), with round / K -> value."""
 
-    def __init__(self, hidden: int, gen: torch.Generator) -> None:
+    def __init__(self, hidden: int, gen: torch.Generator, n_in: int = OBS_DIM) -> None:
         super().__init__()
         # one layer per agent: the embedding runs on every agent sample, the head once per unit
-        self.embed = mlp([OBS_DIM, hidden], gen, float(np.sqrt(2)))
+        self.embed = mlp([n_in, hidden], gen, float(np.sqrt(2)))
         self.head = mlp([hidden + 1, hidden, 1], gen, 1.0)
 
     def forward(self, x: torch.Tensor, unit: torch.Tensor, n_units: int,
@@ -214,7 +251,8 @@ def train(args: Args) -> Path:
     cfg = args.env_config()
     env = TopoVecEnv(cfg, seed=args.seed)
     gen = torch.Generator().manual_seed(args.seed)
-    actor, critic = Actor(args.hidden, gen), Critic(args.critic_hidden, gen)
+    n_in = obs_dim(args.obs_version)
+    actor, critic = Actor(args.hidden, gen, n_in), Critic(args.critic_hidden, gen, n_in)
     with torch.no_grad():  # start near PS2 (all join) if asked: p -> logit
         actor.net[-1].bias.fill_(float(np.log(args.init_join_prob / (1 - args.init_join_prob))))
     params = list(actor.parameters()) + list(critic.parameters())
@@ -222,9 +260,8 @@ def train(args: Args) -> Path:
     start, wall = 0, 0.0
     # validation: the deterministic policy (P(join) > 0.5, as deployed) on fixed sequences
     vrng = np.random.default_rng(np.random.SeedSequence([args.seed, VAL_STREAM]))
-    val_types = draw_types(vrng, cfg, args.val_episodes)
+    val_types, val_v = draw_context(vrng, cfg, args.val_episodes)
     val_setting = EvalSetting(args.v_ref, args.rounds, cfg.topology, cfg.reward)
-    val_base = scheme_metrics(val_types, "ps2", val_setting)
     best: dict[str, Any] = {"reward": -np.inf, "iteration": -1, "actor": None, "wall_s": 0.0}
     ckpt_path = out / "checkpoint.pt"
     if args.resume and ckpt_path.exists():
@@ -246,7 +283,8 @@ def train(args: Args) -> Path:
         wall += time.perf_counter() - t0
         bc_info["wall_s"] = wall
     if args.tune_threshold:
-        threshold, _ = bc.choose_threshold(actor, val_types, val_setting)
+        threshold, _ = bc.choose_threshold(actor, val_types, val_setting, v_rows=val_v,
+                                           obs_version=args.obs_version)
     common.atomic_write_text(out / "args.json", json.dumps(dataclasses.asdict(args), indent=2))
     log = common.CsvLog(out / "progress.csv", common.LOG_FIELDS, keep=start)
 
@@ -261,8 +299,11 @@ def train(args: Args) -> Path:
 
     it, wall = common.run_iterations(
         desc="ppo", args=args, start=start, wall=wall,
-        step=lambda: iteration(args, env, actor, critic, opt, gen),
-        validate=lambda: validate(actor, val_types, val_setting, val_base, threshold),
+        step=lambda: (iteration_difference(args, env, actor, opt, gen)
+                      if args.credit == "difference"
+                      else iteration(args, env, actor, critic, opt, gen)),
+        validate=lambda: validate(actor, val_types, val_setting, None, threshold,
+                                  v_rows=val_v, obs_version=args.obs_version),
         actor=actor, best=best, snapshot=snapshot,
         export_last=lambda it, w: export(actor, args, out / "policy_last",
                                          {"iterations": it, "wall_s": w}, threshold),
@@ -278,7 +319,8 @@ def train(args: Args) -> Path:
                 "val_reward": best["reward"], "val_episodes": args.val_episodes}
     if args.tune_threshold:  # the threshold of the exported weights, on the validation set
         t0 = time.perf_counter()
-        threshold, table = bc.choose_threshold(actor, val_types, val_setting)
+        threshold, table = bc.choose_threshold(actor, val_types, val_setting, v_rows=val_v,
+                                               obs_version=args.obs_version)
         info |= {"threshold_val": table[threshold],
                  "wall_s_with_threshold": wall + time.perf_counter() - t0}
     export(actor, args, out / "policy", info, threshold)
@@ -311,31 +353,42 @@ def bc_warmstart(args: Args, cfg: EnvConfig, actor: Actor, gen: torch.Generator,
     """Oracle-guided initialisation: ``bc_warmstart`` DAgger rounds of behaviour cloning on the
     oracle's actions for ``bc_sequences`` sequences of a separate stream (BC_STREAM)."""
     rng = np.random.default_rng(np.random.SeedSequence([args.seed, BC_STREAM]))
-    types = draw_types(rng, cfg, args.bc_sequences)
-    hard, soft = bc.oracle_labels(types, s, args.bc_budgets)
+    types, v = draw_context(rng, cfg, args.bc_sequences)
+    lab = dataclasses.replace(s, reward=dataclasses.replace(
+        s.reward, penalty_threshold=s.reward.penalty_threshold - args.bc_margin))
+    groups = [(np.flatnonzero(v == val), dataclasses.replace(lab, v_ref=float(val)))
+              for val in np.unique(v)]
+    labels = [bc.oracle_labels(types[idx], sg, args.bc_budgets) for idx, sg in groups]
     xs, ys, losses = [], [], []
     for r in range(args.bc_warmstart):
-        x, y = bc.dagger_dataset(actor if r else None, types, hard, soft, s)
-        xs.append(x)
-        ys.append(y)
+        for (idx, sg), (hard, soft) in zip(groups, labels, strict=True):
+            x, y = bc.dagger_dataset(actor if r else None, types[idx], hard, soft, sg,
+                                     args.obs_version)
+            xs.append(x)
+            ys.append(y)
         losses.append(bc.bc_fit(actor, np.concatenate(xs), np.concatenate(ys), gen,
                                 args.bc_steps, args.bc_lr))
+    hard_all = np.concatenate([h for h, _ in labels])
+    t_all = np.concatenate([types[idx] for idx, _ in groups])
     return {"rounds": args.bc_warmstart, "sequences": args.bc_sequences,
+            "label_margin": args.bc_margin,
             "loss_first": losses[0][0], "loss_last": losses[-1][-1],
-            "oracle_join_rate": float(hard[types < 2].mean())}
+            "oracle_join_rate": float(hard_all[t_all < 2].mean())}
 
 
 def validate(actor: Actor, types: np.ndarray, s: EvalSetting,
-             base: dict[str, np.ndarray], threshold: float = 0.5) -> dict[str, float]:
+             base: dict[str, np.ndarray] | None = None, threshold: float = 0.5, *,
+             v_rows: np.ndarray | None = None, obs_version: int = 1) -> dict[str, float]:
     """Deterministic policy (join iff P(join) > threshold) on the validation sequences, final
-    round."""
+    round (``v_rows``: each sequence's v_e; default s.v_ref; ``base`` is recomputed)."""
     zt = float(np.log(threshold / (1.0 - threshold)))
 
     def act(obs: np.ndarray) -> np.ndarray:
         with torch.no_grad():
             return (actor(torch.from_numpy(obs)) > zt).numpy()
 
-    m = metrics_of(rollout_policy(act, types, s)[0], base, s)
+    v = np.full(len(types), s.v_ref) if v_rows is None else v_rows
+    m = policy_rows(act, types, v, s, obs_version)
     return {"val_reward": float(np.mean(m["reward"])),
             "val_r_capacity": float(np.mean(m["r_capacity"])),
             "val_penalty_rate": float(np.mean(m["r_penalty"] < 0))}
@@ -351,7 +404,8 @@ def export(actor: Actor, args: Args, stem: Path, extra: dict[str, Any],
         "training_args": dataclasses.asdict(args),
         "training": extra,
         "git_sha": common.git_sha(),
-        "obs_version_trained": OBS_VERSION,
+        "obs_version": args.obs_version,
+        "obs_version_trained": args.obs_version,
         "join_threshold": float(threshold),
     }
     return save_policy(stem, w, b, meta)
@@ -443,5 +497,85 @@ def iteration(args: Args, env: TopoVecEnv, actor: Actor, critic: Critic,
     row["penalty_rate"] = float(np.mean(fin["r_penalty"] < 0))
     row["episode_return"] = float(rewards.sum(axis=0).mean())
     row["agent_decisions"] = float(len(X))
+    row |= {k: float(np.mean(v)) for k, v in stats.items()}
+    return row
+
+
+def iteration_difference(args: Args, env: TopoVecEnv, actor: Actor,
+                         opt: torch.optim.Optimizer, gen: torch.Generator) -> dict[str, float]:
+    """One PPO iteration with the exact counterfactual advantage of every agent
+    (``platoonctl.train.credit``): rollout of E episodes x K rounds (sampled actions), each
+    agent's advantage A_i = (1 - pi(a_i)) (J(a) - J(a with a_i flipped)) of the training
+    objective J (hinge below the cliff), scaled by its standard deviation; clipped surrogate +
+    entropy over minibatches of agent samples.  The centralized critic is the analytic model
+    (no learned value function)."""
+    K = args.rounds
+    obj = args.objective()
+    obs, _ = env.reset()
+    fm = flip_model(env.types, env.v_e, env.cfg.topology, env.cfg.params, env._spacing)
+    mask = env.agent_mask
+    xs, acts, logps, advs = [], [], [], []
+    rewards = np.zeros((K, env.cfg.n_episodes))
+    infos: list[dict[str, np.ndarray]] = []
+    for k in range(K):
+        x = torch.from_numpy(obs[mask])
+        with torch.no_grad():
+            logit = actor(x)
+            p = torch.sigmoid(logit)
+            a = (torch.rand(p.shape, generator=gen) < p).float()
+            logp = -nn.functional.binary_cross_entropy_with_logits(logit, a, reduction="none")
+        full = np.zeros(mask.shape, dtype=np.int8)
+        full[mask] = a.numpy().astype(np.int8)
+        obs, r, _, _, info = env.step(full)
+        topo = env.last_topology
+        assert topo is not None
+        now, flip = flip_values(fm, topo, info["capacity_base"], info["gh_base"], obj)
+        ep = np.nonzero(mask)[0]
+        diff = now[ep] - flip[mask]
+        p_taken = torch.where(a > 0, p, 1 - p).numpy().astype(np.float64)
+        advs.append(torch.from_numpy((1.0 - p_taken) * diff).float())
+        xs.append(x)
+        acts.append(a)
+        logps.append(logp)
+        rewards[k] = r
+        infos.append(info)
+    X, A, LP, ADV = torch.cat(xs), torch.cat(acts), torch.cat(logps), torch.cat(advs)
+    ADV = ADV / (ADV.std() + 1e-8)
+    M = len(X)
+    mb = max(1, M // args.minibatches)
+    stats: dict[str, list[float]] = {"policy_loss": [], "value_loss": [], "entropy": [],
+                                     "approx_kl": [], "clip_frac": []}
+    for _ in range(args.update_epochs):
+        perm = torch.randperm(M, generator=gen)
+        for s0 in range(0, M, mb):
+            idx = perm[s0 : s0 + mb]
+            logit = actor(X[idx])
+            lp = -nn.functional.binary_cross_entropy_with_logits(logit, A[idx], reduction="none")
+            ratio = torch.exp(lp - LP[idx])
+            adv = ADV[idx]
+            pg = torch.max(-adv * ratio,
+                           -adv * ratio.clamp(1 - args.clip_coef, 1 + args.clip_coef)).mean()
+            pj = torch.sigmoid(logit)
+            ent = nn.functional.binary_cross_entropy_with_logits(logit, pj, reduction="none").mean()
+            loss = pg - args.ent_coef * ent
+            opt.zero_grad()
+            loss.backward()
+            nn.utils.clip_grad_norm_(actor.parameters(), args.max_grad_norm)
+            opt.step()
+            with torch.no_grad():
+                stats["policy_loss"].append(float(pg))
+                stats["value_loss"].append(0.0)
+                stats["entropy"].append(float(ent))
+                stats["approx_kl"].append(float(((ratio - 1) - (lp - LP[idx])).mean()))
+                stats["clip_frac"].append(float(((ratio - 1).abs() > args.clip_coef)
+                                                .float().mean()))
+    fin = infos[-1]
+    row: dict[str, float] = {k: float(np.mean(fin[k])) for k in (
+        "reward", "r_capacity", "r_stability", "r_penalty", "capacity", "capacity_base", "gh",
+        "gh_base", "mean_size", "mean_size_base", "max_size", "max_size_base", "n_platoons",
+        "n_platoons_base", "join_rate")}
+    row["penalty_rate"] = float(np.mean(fin["r_penalty"] < 0))
+    row["episode_return"] = float(rewards.sum(axis=0).mean())
+    row["agent_decisions"] = float(M)
     row |= {k: float(np.mean(v)) for k, v in stats.items()}
     return row
