@@ -106,6 +106,9 @@ def register(sub: argparse._SubParsersAction) -> None:
     g.add_argument("--hinge-weight", type=float, default=20.0,
                    help="difference credit: points per %%-point of capacity loss beyond "
                    "5 %% - margin")
+    g.add_argument("--temperature", type=float, default=1.0,
+                   help="difference credit: sample actions from sigmoid(logit / T); T < 1 keeps "
+                   "the rollouts close to the deployed deterministic rule")
     g.add_argument("--tune-threshold", action="store_true",
                    help="deploy with the P(join) threshold that is best on the validation "
                    "sequences (stored as join_threshold in the policy JSON) instead of 0.5")
@@ -136,6 +139,7 @@ def run(args: argparse.Namespace) -> int:
         "dirichlet_alpha": args.dirichlet_alpha, "dirichlet_share": args.dirichlet_share,
         "obs_version": args.obs_version, "credit": args.credit, "margin": args.margin,
         "hinge_weight": args.hinge_weight, "bc_margin": args.bc_margin,
+        "temperature": args.temperature,
         "n_vehicles": args.n, "episodes_per_iter": args.episodes_per_iter,
         "rounds": args.rounds, "p_cav": args.p_cav, "p_chv": args.p_chv, "p_av": args.p_av,
         "p_hv": args.p_hv, "random_penetration": args.random_penetration, "l_max": args.l_max,

@@ -97,6 +97,8 @@ class Args:
     credit: str = "shared"  # shared: GAE on the episode reward; difference: exact counterfactual
     margin: float = 0.005  # difference: capacity-loss margin below the 5 % cliff (fraction)
     hinge_weight: float = 20.0  # difference: points per %-point of loss beyond 5 % - margin
+    temperature: float = 1.0  # difference: behaviour policy sigmoid(logit / T); < 1 = closer
+    #                           to the deployed deterministic rule
     # --- oracle-guided initialisation (platoonctl/train/bc.py); 0 / False = off (the paper)
     bc_warmstart: int = 0  # DAgger rounds of behaviour cloning on the oracle's actions
     bc_sequences: int = 256  # training sequences the oracle labels for BC
@@ -137,6 +139,8 @@ class Args:
             raise ValueError(f"init_join_prob: must be in (0, 1), got {self.init_join_prob!r}")
         if self.time_budget_s < 0:
             raise ValueError(f"time_budget_s: must be >= 0, got {self.time_budget_s!r}")
+        if not (np.isfinite(self.temperature) and self.temperature > 0):
+            raise ValueError(f"temperature: must be > 0, got {self.temperature!r}")
         if self.credit not in ("shared", "difference"):
             raise ValueError(f"credit: must be shared or difference, got {self.credit!r}")
         if not 0.0 <= self.bc_margin < 0.05:
@@ -509,7 +513,7 @@ def iteration_difference(args: Args, env: TopoVecEnv, actor: Actor,
     objective J (hinge below the cliff), scaled by its standard deviation; clipped surrogate +
     entropy over minibatches of agent samples.  The centralized critic is the analytic model
     (no learned value function)."""
-    K = args.rounds
+    K, T = args.rounds, args.temperature
     obj = args.objective()
     obs, _ = env.reset()
     fm = flip_model(env.types, env.v_e, env.cfg.topology, env.cfg.params, env._spacing)
@@ -520,7 +524,7 @@ def iteration_difference(args: Args, env: TopoVecEnv, actor: Actor,
     for k in range(K):
         x = torch.from_numpy(obs[mask])
         with torch.no_grad():
-            logit = actor(x)
+            logit = actor(x) / T
             p = torch.sigmoid(logit)
             a = (torch.rand(p.shape, generator=gen) < p).float()
             logp = -nn.functional.binary_cross_entropy_with_logits(logit, a, reduction="none")
@@ -549,7 +553,7 @@ def iteration_difference(args: Args, env: TopoVecEnv, actor: Actor,
         perm = torch.randperm(M, generator=gen)
         for s0 in range(0, M, mb):
             idx = perm[s0 : s0 + mb]
-            logit = actor(X[idx])
+            logit = actor(X[idx]) / T
             lp = -nn.functional.binary_cross_entropy_with_logits(logit, A[idx], reduction="none")
             ratio = torch.exp(lp - LP[idx])
             adv = ADV[idx]
