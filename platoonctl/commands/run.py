@@ -32,7 +32,7 @@ def register(sub: argparse._SubParsersAction) -> None:
                    help="scenario .sumocfg (or its folder); default sumo_scenarios/default")
     p.add_argument("--policy", default="ps2",
                    help="ps1 (connected platooning), ps2 (hybrid), none (no platoons), "
-                   "drl (the shipped PPO-CTDE policy, policies/drl_v1), drl-ve20.87 (trained at "
+                   "drl (the shipped generalist, policies/drl_general), drl-v1, drl-ve20.87 (trained at "
                    "v_e = 20.87 m/s), drl-v2-ve20.87 (its oracle-initialised successor) or a trained "
                    "policy file (.safetensors + .json)")
     p.add_argument("--dynamics", choices=["sumo", "paper"], default="sumo",

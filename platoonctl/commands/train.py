@@ -96,6 +96,9 @@ def register(sub: argparse._SubParsersAction) -> None:
     g.add_argument("--bc-margin", type=float, default=0.0,
                    help="oracle labels computed with the 5 %% capacity-loss threshold lowered by "
                    "this margin (fraction, e.g. 0.005)")
+    g.add_argument("--bc-canonical", action="store_true",
+                   help="relabel the oracle's optimum inside each decision class by a fixed "
+                   "local priority (same reward), so a deterministic local rule can reproduce it")
     g = p.add_argument_group("credit assignment and the capacity constraint (ppo)")
     g.add_argument("--credit", choices=["shared", "difference"], default="shared",
                    help="shared: GAE on the episode's shared reward (the paper); difference: each "
@@ -109,6 +112,12 @@ def register(sub: argparse._SubParsersAction) -> None:
     g.add_argument("--temperature", type=float, default=1.0,
                    help="difference credit: sample actions from sigmoid(logit / T); T < 1 keeps "
                    "the rollouts close to the deployed deterministic rule")
+    g.add_argument("--threshold-by-ve", action="store_true",
+                   help="observation version 2: also choose one deployment threshold per v_e "
+                   "bin (0.25 m/s) on the validation sequences (join_threshold_by_ve)")
+    g.add_argument("--select-margin", type=float, default=0.003,
+                   help="--threshold-by-ve: choose with the 5 %% cliff moved this much closer "
+                   "(capacity-loss fraction), to keep distance to it on unseen sequences")
     g.add_argument("--tune-threshold", action="store_true",
                    help="deploy with the P(join) threshold that is best on the validation "
                    "sequences (stored as join_threshold in the policy JSON) instead of 0.5")
@@ -139,7 +148,8 @@ def run(args: argparse.Namespace) -> int:
         "dirichlet_alpha": args.dirichlet_alpha, "dirichlet_share": args.dirichlet_share,
         "obs_version": args.obs_version, "credit": args.credit, "margin": args.margin,
         "hinge_weight": args.hinge_weight, "bc_margin": args.bc_margin,
-        "temperature": args.temperature,
+        "temperature": args.temperature, "bc_canonical": args.bc_canonical,
+        "threshold_by_ve": args.threshold_by_ve, "select_margin": args.select_margin,
         "n_vehicles": args.n, "episodes_per_iter": args.episodes_per_iter,
         "rounds": args.rounds, "p_cav": args.p_cav, "p_chv": args.p_chv, "p_av": args.p_av,
         "p_hv": args.p_hv, "random_penetration": args.random_penetration, "l_max": args.l_max,

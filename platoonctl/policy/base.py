@@ -8,8 +8,10 @@ Built-ins (``BUILTIN_POLICIES``):
 - ``ps2``: every C vehicle joins, scheme PS2 (hybrid platooning, H bridging by Table 2);
 - ``none``: nobody joins, so there are no platoons at all (baseline).
 
-Shipped trained policies are named too (``SHIPPED_POLICIES``): ``drl`` is
-``policies/drl_v1.safetensors`` (PPO-CTDE trained at v_e = 20 m/s), ``drl-ve20.87`` the one
+Shipped trained policies are named too (``SHIPPED_POLICIES``): ``drl`` (= ``drl-general``) is
+``policies/drl_general.safetensors``, the generalist trained over mixes and v_e 20-21.5 m/s with
+observation version 2 (docs/training.md §6); ``drl-v1`` is ``policies/drl_v1.safetensors``
+(PPO-CTDE trained at v_e = 20 m/s, the old default), ``drl-ve20.87`` the one
 trained at the v_e where PS2's G_h equals the paper's -2.15, ``drl-v2-ve20.87`` its
 oracle-initialised successor (docs/training.md §5).
 
@@ -96,7 +98,9 @@ def load_policy_file(path: str | Path) -> Policy:
 POLICY_DIR = Path(__file__).resolve().parents[2] / "policies"
 #: names of the shipped trained policies -> file in POLICY_DIR
 SHIPPED_POLICIES = {
-    "drl": "drl_v1.safetensors",
+    "drl": "drl_general.safetensors",  # the generalist (issue 11): every mix, v_e 20-21.5
+    "drl-general": "drl_general.safetensors",
+    "drl-v1": "drl_v1.safetensors",  # PPO-CTDE at v_e = 20 m/s, 25 % each (the old "drl")
     "drl-ve20.87": "drl_v1_ve20.87.safetensors",
     "drl-v2-ve20.87": "drl_v2_ve20.87.safetensors",  # oracle BC + validated threshold
 }

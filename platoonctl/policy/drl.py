@@ -36,6 +36,8 @@ from platoonctl.core.observation import (
     OBS_DIM,
     OBS_VERSION,
     OBS_VERSIONS,
+    VE_HI_MS,
+    VE_LO_MS,
     obs_dim,
 )
 from platoonctl.core.topology import Scheme
@@ -98,9 +100,16 @@ class DRLPolicy:
         return float(self.meta.get("join_threshold", 0.5))
 
     def act(self, obs: NDArray) -> NDArray[np.int8]:
-        """Deterministic action: 1 iff P(join) > threshold (compared as logits: exact)."""
+        """Deterministic action: 1 iff P(join) > threshold (compared as logits: exact).  With a
+        per-v_e table (sidecar ``join_threshold_by_ve``, version-2 files) the threshold logit is
+        interpolated at the row's v_e field (constant beyond the table's ends)."""
+        z = self.logits(obs)
+        table = self.meta.get("join_threshold_by_ve")
+        if table and self.obs_version >= 2:
+            v = VE_LO_MS + np.asarray(obs, dtype=np.float64)[:, OBS_DIM] * (VE_HI_MS - VE_LO_MS)
+            return (z > np.interp(v, table["v_e"], table["logit"])).astype(np.int8)
         t = self.threshold
-        return (self.logits(obs) > np.log(t / (1.0 - t))).astype(np.int8)
+        return (z > np.log(t / (1.0 - t))).astype(np.int8)
 
 
 def check_shapes(weights: tuple[NDArray, ...], biases: tuple[NDArray, ...],
@@ -222,6 +231,19 @@ def load_policy(path: str | Path) -> DRLPolicy:
     for x in (*w, *b):
         if not np.isfinite(x).all():
             raise PolicyError(f"policy: {wpath}: non-finite weights")
+    table = side.get("join_threshold_by_ve")
+    if table is not None:
+        try:
+            tv = np.asarray(table["v_e"], dtype=np.float64)
+            tz = np.asarray(table["logit"], dtype=np.float64)
+            ok = (tv.ndim == 1 and tv.shape == tz.shape and len(tv) >= 1
+                  and np.isfinite(tv).all() and np.isfinite(tz).all()
+                  and (np.diff(tv) > 0).all() and ver >= 2)
+        except (KeyError, TypeError, ValueError):
+            ok = False
+        if not ok:
+            raise PolicyError(f"policy: {jpath}: join_threshold_by_ve must hold increasing v_e "
+                              "and finite logit lists of one length (observation version 2)")
     thr = side.get("join_threshold", 0.5)
     if isinstance(thr, bool) or not isinstance(thr, int | float) or not 0.0 < thr < 1.0:
         raise PolicyError(f"policy: {jpath}: join_threshold must be in (0, 1), got {thr!r}")

@@ -185,3 +185,81 @@ def choose_threshold(actor: nn.Module, types: NDArray, s: EvalSetting,
         table |= threshold_rewards(actor, types, s, fine, v_rows, obs_version)
         best = best_of(table)
     return best, table
+
+
+#: a fixed pseudo-random order of the 125 codes of (type of i-2, i+1, i+2; 4 = missing)
+_PRIORITY = np.random.default_rng(0x11C0DE).permutation(125)
+
+
+def canonical_labels(types: NDArray, hard: NDArray, s: EvalSetting) -> NDArray[np.int8]:
+    """The oracle's optimum re-expressed so that a local rule can reproduce it.
+
+    Without l_max the reward depends only on how many eligible vehicles of each of the four
+    decision classes (CAV / CHV, behind a C / an H vehicle) stay out (docs/oracle.md): the
+    optimum is unique only up to permutations inside a class.  The DP's choice inside a class is
+    arbitrary (its tie-breaking), so BC would learn a fraction, not a rule.  Here, per sequence and
+    class, the same number of vehicles stays out, but they are the ones with the highest
+    priority -- a fixed pseudo-random order of the types of i-2, i+1, i+2, which the vehicle
+    observes -- so "stay out iff priority > cutoff(context)" reproduces the optimum exactly.  Same
+    reward as ``hard`` by construction (C vehicles that cannot join get 1: their action has no
+    effect).  With l_max (classes are coupled) ``hard`` is returned."""
+    if s.topology.l_max is not None:
+        return np.asarray(hard, dtype=np.int8)
+    t = np.asarray(types, dtype=np.int8)
+    E, N = t.shape
+    free = build_topology(t, None, _cfg(s), v_ref=s.v_ref)
+    elig = free.joined & IS_CONNECTED[t]
+    prev_c = np.zeros((E, N), dtype=np.int64)
+    prev_c[:, 1:] = IS_CONNECTED[t[:, :-1]]
+    cls = 2 * (t == 1).astype(np.int64) + (1 - prev_c)
+    pad = np.full((E, N + 4), 4, dtype=np.int64)
+    pad[:, 2:-2] = t
+    code = pad[:, :-4] * 25 + pad[:, 3:-1] * 5 + pad[:, 4:]  # i-2, i+1, i+2
+    prio = _PRIORITY[code]
+    out = elig & (np.asarray(hard) == 0)
+    rows = np.repeat(np.arange(E), N).reshape(E, N)
+    key_cls = np.where(elig, cls, 4)  # non-eligible: their own group, never relabelled
+    order = np.lexsort((np.arange(E * N), -prio.ravel(), key_cls.ravel(), rows.ravel()))
+    grp = rows.ravel()[order] * 5 + key_cls.ravel()[order]
+    start = np.r_[0, np.flatnonzero(np.diff(grp)) + 1]
+    rank = np.arange(E * N) - np.repeat(start, np.diff(np.r_[start, E * N]))
+    n_out = np.zeros(E * 5, dtype=np.int64)
+    np.add.at(n_out, (rows * 5 + key_cls).ravel(), out.ravel())
+    stay = np.zeros(E * N, dtype=bool)
+    stay[order] = rank < n_out[grp]
+    stay = stay.reshape(E, N) & elig
+    labels = np.where(IS_CONNECTED[t], 1, 0).astype(np.int8)
+    labels[stay] = 0
+    return labels  # C vehicles that cannot join at all: 1 (no effect; the PS2 default)
+
+
+def choose_threshold_by_ve(actor: nn.Module, types: NDArray, s: EvalSetting, v_rows: NDArray,
+                           obs_version: int, bin_width: float = 0.25,
+                           select_margin: float = 0.0, step: float = 0.25,
+                           lo: float = -10.0, hi: float = 4.0) -> dict:
+    """A deployment threshold per v_e bin (the vehicle is told v_e, so a per-v_e threshold is
+    a local rule): every candidate logit of lo..hi (``step``) is rolled out once on all the
+    validation sequences; each bin of ``bin_width`` m/s takes the candidate with its best mean
+    reward, the reward computed with the cliff moved ``select_margin`` (capacity-loss fraction)
+    closer, so the choice keeps that much distance to it.  Returns {"v_e": bin centres,
+    "logit": chosen logits, "reward": their validation rewards, "table": ...}."""
+    v = np.asarray(v_rows, dtype=np.float64)
+    strict = replace(s, reward=replace(s.reward, penalty_threshold=s.reward.penalty_threshold
+                                       - select_margin))
+    v0 = float(v.min())
+    b = np.floor((v - v0) / bin_width + 1e-9).astype(int)
+    zs = np.arange(lo, hi + 1e-9, step)
+    rewards = np.zeros((len(zs), len(v)))
+    for j, z in enumerate(zs):
+        thr = float(1.0 / (1.0 + np.exp(-z)))
+        rewards[j] = policy_rows(_actor_act(actor, thr), types, v, strict, obs_version)["reward"]
+    centres, logits, best_r = [], [], []
+    for k in np.unique(b):
+        m = b == k
+        mean = rewards[:, m].mean(axis=1)
+        j = int(np.argmax(np.round(mean, 9)))
+        centres.append(float(v[m].mean()))
+        logits.append(float(zs[j]))
+        best_r.append(float(mean[j]))
+    return {"v_e": centres, "logit": logits, "reward": best_r, "bin_width": bin_width,
+            "select_margin": select_margin, "candidates": zs.tolist()}

@@ -42,9 +42,12 @@ class EvalSetting:
 
 
 def rollout_policy(act: ActFn, types: NDArray, s: EvalSetting,
-                   obs_version: int = 1) -> tuple[Topology, NDArray]:
+                   obs_version: int | None = None) -> tuple[Topology, NDArray]:
     """Final-round topology and actions (E, N) of a policy acting for K rounds on observations
-    of ``obs_version`` (2: with v_e = s.v_ref and the local mix within the comm range)."""
+    of ``obs_version`` (2: with v_e = s.v_ref and the local mix within the comm range; None =
+    the ``obs_version`` of the object ``act`` is bound to, e.g. ``DRLPolicy.act``, else 1)."""
+    if obs_version is None:
+        obs_version = int(getattr(getattr(act, "__self__", None), "obs_version", 1))
     t = np.asarray(types, dtype=np.int8)
     t = t[None] if t.ndim == 1 else t
     mask = IS_CONNECTED[t]
@@ -109,7 +112,7 @@ def evaluate_sequences(types: NDArray, policies: dict[str, ActFn], s: EvalSettin
     out = {"ps2": ps2, "ps1": scheme_metrics(t, "ps1", s, ps2)}
     vers = obs_versions or {}
     for name, act in policies.items():
-        out[name] = metrics_of(rollout_policy(act, t, s, vers.get(name, 1))[0], ps2, s)
+        out[name] = metrics_of(rollout_policy(act, t, s, vers.get(name))[0], ps2, s)
     if with_oracle and oracle_available():
         out["oracle"] = oracle_metrics(t, s, ps2)
     return out
@@ -133,7 +136,7 @@ def by_speed(fn: Callable[[NDArray, EvalSetting, NDArray], dict[str, NDArray]], 
 
 
 def policy_rows(act: ActFn, types: NDArray, v_rows: NDArray, s: EvalSetting,
-                obs_version: int = 1) -> dict[str, NDArray]:
+                obs_version: int | None = None) -> dict[str, NDArray]:
     """A policy's final-round metrics per row (rewards vs PS2 on the same sequence and v_e)."""
     def one(t: NDArray, sg: EvalSetting, _idx: NDArray) -> dict[str, NDArray]:
         base = scheme_metrics(t, "ps2", sg)

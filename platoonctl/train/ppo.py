@@ -106,7 +106,10 @@ class Args:
     bc_lr: float = 3e-3  # BC learning rate
     bc_budgets: tuple[float, ...] = ()  # extra capacity-loss budgets for soft oracle targets
     bc_margin: float = 0.0  # oracle labels with the penalty threshold lowered by this (fraction)
+    bc_canonical: bool = False  # relabel the optimum within decision classes by a local priority
     tune_threshold: bool = False  # deploy with the P(join) threshold best on validation
+    threshold_by_ve: bool = False  # + one threshold per v_e bin (version 2), chosen on validation
+    select_margin: float = 0.003  # threshold choice: cliff moved this much closer (fraction)
     # --- infrastructure
     threads: int = 2  # torch.set_num_threads
     checkpoint_every: int = 10  # iterations between checkpoints
@@ -289,6 +292,14 @@ def train(args: Args) -> Path:
     if args.tune_threshold:
         threshold, _ = bc.choose_threshold(actor, val_types, val_setting, v_rows=val_v,
                                            obs_version=args.obs_version)
+    if bc_info:  # the warm start's own validation figure: what PPO has to improve on
+        bc_info["threshold"] = threshold
+        bc_info |= {f"start_{k}": v for k, v in validate(
+            actor, val_types, val_setting, None, threshold, v_rows=val_v,
+            obs_version=args.obs_version).items()}
+        export(actor, args, out / "policy_bc", {"iterations": 0, "bc": bc_info,
+                                                "note": "the BC/DAgger start, before PPO"},
+               threshold, by_ve(actor, args, val_types, val_setting, val_v))
     common.atomic_write_text(out / "args.json", json.dumps(dataclasses.asdict(args), indent=2))
     log = common.CsvLog(out / "progress.csv", common.LOG_FIELDS, keep=start)
 
@@ -327,7 +338,12 @@ def train(args: Args) -> Path:
                                                obs_version=args.obs_version)
         info |= {"threshold_val": table[threshold],
                  "wall_s_with_threshold": wall + time.perf_counter() - t0}
-    export(actor, args, out / "policy", info, threshold)
+    t0 = time.perf_counter()
+    table = by_ve(actor, args, val_types, val_setting, val_v)
+    if table is not None:
+        info["wall_s_with_threshold"] = info.get("wall_s_with_threshold", wall) \
+            + time.perf_counter() - t0
+    export(actor, args, out / "policy", info, threshold, table)
     if args.plot:
         common.plot_curves(out / "progress.csv", out / "curves.png",
                            f"PPO-CTDE, v_e = {args.v_ref} m/s, N = {args.n_vehicles}")
@@ -337,6 +353,15 @@ def train(args: Args) -> Path:
 #: Args fields that may change between a run and its resumption
 RESUMABLE = frozenset({"out", "iterations", "time_budget_s", "resume", "progress", "plot",
                        "checkpoint_every"})
+
+
+def by_ve(actor: Actor, args: Args, types: np.ndarray, s: EvalSetting,
+          v: np.ndarray) -> dict[str, Any] | None:
+    """The per-v_e deployment thresholds (``bc.choose_threshold_by_ve``) if asked for."""
+    if not (args.threshold_by_ve and args.obs_version >= 2):
+        return None
+    return bc.choose_threshold_by_ve(actor, types, s, v, args.obs_version,
+                                     select_margin=args.select_margin)
 
 
 def check_resume_args(args: Args, path: Path) -> None:
@@ -363,6 +388,10 @@ def bc_warmstart(args: Args, cfg: EnvConfig, actor: Actor, gen: torch.Generator,
     groups = [(np.flatnonzero(v == val), dataclasses.replace(lab, v_ref=float(val)))
               for val in np.unique(v)]
     labels = [bc.oracle_labels(types[idx], sg, args.bc_budgets) for idx, sg in groups]
+    if args.bc_canonical:
+        labels = [(c, c.astype(np.float32)) for c in
+                  (bc.canonical_labels(types[idx], h, sg)
+                   for (idx, sg), (h, _) in zip(groups, labels, strict=True))]
     xs, ys, losses = [], [], []
     for r in range(args.bc_warmstart):
         for (idx, sg), (hard, soft) in zip(groups, labels, strict=True):
@@ -375,7 +404,7 @@ def bc_warmstart(args: Args, cfg: EnvConfig, actor: Actor, gen: torch.Generator,
     hard_all = np.concatenate([h for h, _ in labels])
     t_all = np.concatenate([types[idx] for idx, _ in groups])
     return {"rounds": args.bc_warmstart, "sequences": args.bc_sequences,
-            "label_margin": args.bc_margin,
+            "label_margin": args.bc_margin, "canonical_labels": args.bc_canonical,
             "loss_first": losses[0][0], "loss_last": losses[-1][-1],
             "oracle_join_rate": float(hard_all[t_all < 2].mean())}
 
@@ -399,7 +428,7 @@ def validate(actor: Actor, types: np.ndarray, s: EvalSetting,
 
 
 def export(actor: Actor, args: Args, stem: Path, extra: dict[str, Any],
-           threshold: float = 0.5) -> Path:
+           threshold: float = 0.5, by_ve: dict[str, Any] | None = None) -> Path:
     from platoonctl.policy.drl import save_policy
 
     w, b = actor.numpy_layers()
@@ -412,6 +441,8 @@ def export(actor: Actor, args: Args, stem: Path, extra: dict[str, Any],
         "obs_version_trained": args.obs_version,
         "join_threshold": float(threshold),
     }
+    if by_ve is not None:
+        meta["join_threshold_by_ve"] = by_ve
     return save_policy(stem, w, b, meta)
 
 

@@ -227,3 +227,26 @@ def test_evaluate_mix_sweep_streams_and_selection(tmp_path, capsys):
     assert rc == 0
     doc = json.loads((tmp_path / "ev2" / "evaluation.json").read_text())
     assert doc["streams"]["selection"]["used"] and doc["config"]["mix"] == ["0.4,0.2,0.2,0.2"]
+
+
+def test_sumo_decide_builds_the_v2_observation_from_measured_spacing(tmp_path):
+    from platoonctl.sumo.controller import decide
+
+    class Recorder:
+        name, scheme, obs_version = "rec", "ps2", 2
+        seen: list = []
+
+        def act(self, obs):
+            self.seen.append(obs)
+            return np.ones(len(obs), dtype=np.int8)
+
+    t = _seq(4)[0]
+    prev = build_topology(t, np.zeros(len(t), np.int8))
+    sp = np.full(len(t), 25.0)
+    rec = Recorder()
+    topo = decide(t, prev, rec, TopologyConfig(), sp, v_ref=20.87)
+    want = build_observations(t, prev.z, prev.headway_s, version=2, v_ref=20.87, spacing_m=sp)
+    np.testing.assert_array_equal(rec.seen[0], want[t <= 1])
+    assert topo.joined.any()
+    with pytest.raises(ValueError, match="v_ref"):
+        decide(t, prev, rec, TopologyConfig(), sp)
