@@ -314,7 +314,7 @@ def train(args: Args) -> Path:
 
     it, wall = common.run_iterations(
         desc="ppo", args=args, start=start, wall=wall,
-        step=lambda: (iteration_difference(args, env, actor, opt, gen)
+        step=lambda: (iteration_difference(args, env, actor, opt, gen, threshold)
                       if args.credit == "difference"
                       else iteration(args, env, actor, critic, opt, gen)),
         validate=lambda: validate(actor, val_types, val_setting, None, threshold,
@@ -537,14 +537,18 @@ def iteration(args: Args, env: TopoVecEnv, actor: Actor, critic: Critic,
 
 
 def iteration_difference(args: Args, env: TopoVecEnv, actor: Actor,
-                         opt: torch.optim.Optimizer, gen: torch.Generator) -> dict[str, float]:
+                         opt: torch.optim.Optimizer, gen: torch.Generator,
+                         threshold: float = 0.5) -> dict[str, float]:
     """One PPO iteration with the exact counterfactual advantage of every agent
     (``platoonctl.train.credit``): rollout of E episodes x K rounds (sampled actions), each
     agent's advantage A_i = (1 - pi(a_i)) (J(a) - J(a with a_i flipped)) of the training
     objective J (hinge below the cliff), scaled by its standard deviation; clipped surrogate +
     entropy over minibatches of agent samples.  The centralized critic is the analytic model
-    (no learned value function)."""
+    (no learned value function).  The behaviour policy is sigmoid((logit - z_thr) / T), z_thr =
+    the deployment threshold's logit: its mode is the deployed deterministic rule, and T < 1
+    keeps the rollouts close to it."""
     K, T = args.rounds, args.temperature
+    z_thr = float(np.log(threshold / (1.0 - threshold)))
     obj = args.objective()
     obs, _ = env.reset()
     fm = flip_model(env.types, env.v_e, env.cfg.topology, env.cfg.params, env._spacing)
@@ -555,7 +559,7 @@ def iteration_difference(args: Args, env: TopoVecEnv, actor: Actor,
     for k in range(K):
         x = torch.from_numpy(obs[mask])
         with torch.no_grad():
-            logit = actor(x) / T
+            logit = (actor(x) - z_thr) / T
             p = torch.sigmoid(logit)
             a = (torch.rand(p.shape, generator=gen) < p).float()
             logp = -nn.functional.binary_cross_entropy_with_logits(logit, a, reduction="none")
@@ -584,7 +588,7 @@ def iteration_difference(args: Args, env: TopoVecEnv, actor: Actor,
         perm = torch.randperm(M, generator=gen)
         for s0 in range(0, M, mb):
             idx = perm[s0 : s0 + mb]
-            logit = actor(X[idx]) / T
+            logit = (actor(X[idx]) - z_thr) / T
             lp = -nn.functional.binary_cross_entropy_with_logits(logit, A[idx], reduction="none")
             ratio = torch.exp(lp - LP[idx])
             adv = ADV[idx]
