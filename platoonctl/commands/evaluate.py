@@ -84,7 +84,8 @@ def register(sub: argparse._SubParsersAction) -> None:
                    "probability P(join), seeded), as acted during training")
     p.add_argument("--out", default=None, help="output folder (default: no files)")
     p.add_argument("--record", action="store_true",
-                   help="store the summary in the policy's JSON sidecar under 'evaluation'")
+                   help="store the summary in the policy's JSON sidecar under 'evaluation' "
+                   "('evaluation_sweep' with --mix-sweep)")
     p.set_defaults(func=run)
 
 
@@ -245,7 +246,8 @@ def run(args: argparse.Namespace) -> int:
         print(f"wrote {out}/summary.csv, per_sequence.csv, groups.csv, evaluation.json")
     if args.record:
         target = spec if spec not in _shipped() else str(_shipped_path(spec))
-        update_sidecar(target, "evaluation", doc)
+        # the benchmark and the classic per-mix evaluation have their own keys
+        update_sidecar(target, "evaluation_sweep" if args.mix_sweep else "evaluation", doc)
         print(f"recorded the evaluation in the sidecar of {target}")
     return 0
 

@@ -29,6 +29,8 @@ SELECT_STREAM = 0x5E1EC7
 P_GRID: tuple[float, ...] = (0.05, 0.10, 0.15, 0.20, 0.25, 0.30, 0.35, 0.40, 0.45)
 C_SHARE_BINS: tuple[float, ...] = (0.0, 0.25, 0.5, 0.75, 1.0 + 1e-9)
 SWEEP_V: tuple[float, ...] = (20.0, 20.5, 20.87, 21.5)
+#: oracle gains below this [points] have no meaningful "share of the oracle's gain"
+MIN_GAIN = 0.01
 
 
 @dataclass(frozen=True)
@@ -110,8 +112,9 @@ def summary_rows(cells: list[Cell], res: list[dict], group: str) -> list[dict]:
             row |= {k: float(np.mean(d[k])) for k in METRICS}
             row["penalty_rate"] = float(np.mean(d["r_penalty"] < 0))
             row["reward_vs_ps2"] = float(np.mean(d["reward"] - cat["ps2"]["reward"]))
+            # no share where the oracle gains < 0.01 points (PS2 is optimal there)
             row["share_of_oracle_gain"] = (float(np.mean(d["reward"])) / go
-                                           if go is not None and go > 1e-9 else None)
+                                           if go is not None and go >= MIN_GAIN else None)
             rows.append(row)
     return rows
 

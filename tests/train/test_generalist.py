@@ -250,3 +250,20 @@ def test_sumo_decide_builds_the_v2_observation_from_measured_spacing(tmp_path):
     assert topo.joined.any()
     with pytest.raises(ValueError, match="v_ref"):
         decide(t, prev, rec, TopologyConfig(), sp)
+
+
+def test_per_ve_threshold_table_is_used_and_checked(tmp_path):
+    w = [np.zeros((1, 16), np.float32)]
+    b = [np.zeros(1, np.float32)]  # logit 0 everywhere
+    table = {"v_e": [20.0, 21.0], "logit": [-1.0, 1.0]}
+    save_policy(tmp_path / "t", w, b, {"join_threshold_by_ve": table})
+    pol = load_policy(tmp_path / "t")
+    obs = np.zeros((3, 16), np.float32)
+    obs[:, OBS_DIM] = encode_ve(np.array([20.0, 20.4, 21.0]))
+    # logit 0 > threshold -1 (20.0) and -0.2 (20.4): join; not > +1 at 21.0
+    assert pol.act(obs).tolist() == [1, 1, 0]
+    side = json.loads((tmp_path / "t.json").read_text())
+    side["join_threshold_by_ve"] = {"v_e": [21.0, 20.0], "logit": [0.0, 0.0]}
+    (tmp_path / "t.json").write_text(json.dumps(side))
+    with pytest.raises(PolicyError, match="join_threshold_by_ve"):
+        load_policy(tmp_path / "t")
