@@ -110,8 +110,9 @@ def register(sub: argparse._SubParsersAction) -> None:
                    help="difference credit: points per %%-point of capacity loss beyond "
                    "5 %% - margin")
     g.add_argument("--temperature", type=float, default=1.0,
-                   help="difference credit: sample actions from sigmoid(logit / T); T < 1 keeps "
-                   "the rollouts close to the deployed deterministic rule")
+                   help="difference credit: sample actions from sigmoid((logit - z) / T), z = the "
+                   "deployment threshold's logit after BC; T < 1 keeps the rollouts close to the "
+                   "deployed deterministic rule")
     g.add_argument("--threshold-by-ve", action="store_true",
                    help="observation version 2: also choose one deployment threshold per v_e "
                    "bin (0.25 m/s) on the validation sequences (join_threshold_by_ve)")
