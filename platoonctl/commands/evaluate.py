@@ -320,7 +320,8 @@ def print_table(res: dict, v: float, pc: object, n_seq: int, rounds: int, oracle
             x = float(np.mean(res[m][k]))
             if k in PCT and m != "ps2":
                 b = float(np.mean(res["ps2"][k]))
-                cells.append(f"{x:>12.3f} ({(x - b) / abs(b) * 100:+6.1f} %)")
+                pct = f"{(x - b) / abs(b) * 100:+6.1f} %" if b else "   n/a  "
+                cells.append(f"{x:>12.3f} ({pct})")
             else:
                 cells.append(f"{x:>12.3f}" + " " * 11)
         print(f"{label:<20}" + "".join(f"{c:>24}" for c in cells))

@@ -267,3 +267,11 @@ def test_per_ve_threshold_table_is_used_and_checked(tmp_path):
     (tmp_path / "t.json").write_text(json.dumps(side))
     with pytest.raises(PolicyError, match="join_threshold_by_ve"):
         load_policy(tmp_path / "t")
+
+
+def test_evaluate_a_mix_without_connected_vehicles(tmp_path, capsys):
+    # no C vehicles: PS2 has no platoons; the % columns must not divide by zero
+    p = _v2_policy(tmp_path)
+    assert main(["evaluate", "--policy", str(p), "--mix", "0,0,0.5,0.5", "--seeds", "2",
+                 "--n", "30", "--no-oracle"]) == 0
+    assert "n/a" in capsys.readouterr().out
