@@ -14,12 +14,12 @@ import gymnasium as gym
 import numpy as np
 from gymnasium.vector import AutoresetMode, VectorEnv
 
-from platoonctl.core.observation import OBS_DIM
+from platoonctl.core.observation import obs_dim
 from platoonctl.train.env import EnvConfig, TopoVecEnv
 
 
-def _spaces(n: int) -> tuple[gym.spaces.Box, gym.spaces.MultiBinary]:
-    obs = gym.spaces.Box(0.0, 1.0, shape=(n, OBS_DIM), dtype=np.float32)
+def _spaces(n: int, dim: int = 11) -> tuple[gym.spaces.Box, gym.spaces.MultiBinary]:
+    obs = gym.spaces.Box(0.0, 1.0, shape=(n, dim), dtype=np.float32)
     return obs, gym.spaces.MultiBinary(n)
 
 
@@ -31,7 +31,8 @@ class PlatoonVectorEnv(VectorEnv):
     def __init__(self, cfg: EnvConfig | None = None, seed: int | None = None) -> None:
         self.env = TopoVecEnv(cfg, seed)
         self.num_envs = self.env.cfg.n_episodes
-        self.single_observation_space, self.single_action_space = _spaces(self.env.cfg.n_vehicles)
+        self.single_observation_space, self.single_action_space = _spaces(
+            self.env.cfg.n_vehicles, obs_dim(self.env.cfg.obs_version))
         self.observation_space = gym.vector.utils.batch_space(
             self.single_observation_space, self.num_envs
         )
@@ -61,7 +62,7 @@ class PlatoonEnv(gym.Env):
     def __init__(self, cfg: EnvConfig | None = None) -> None:
         cfg = (cfg or EnvConfig()).with_(n_episodes=1)
         self.env = TopoVecEnv(cfg)
-        self.observation_space, self.action_space = _spaces(cfg.n_vehicles)
+        self.observation_space, self.action_space = _spaces(cfg.n_vehicles, obs_dim(cfg.obs_version))
 
     def reset(self, *, seed: int | None = None, options: dict | None = None):
         super().reset(seed=seed)

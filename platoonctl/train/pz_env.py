@@ -14,7 +14,7 @@ import gymnasium as gym
 import numpy as np
 from pettingzoo import ParallelEnv
 
-from platoonctl.core.observation import OBS_DIM
+from platoonctl.core.observation import obs_dim
 from platoonctl.train.env import STATE_DIM, EnvConfig, TopoVecEnv, global_state
 
 
@@ -24,14 +24,15 @@ class PlatoonParallelEnv(ParallelEnv):
     def __init__(self, cfg: EnvConfig | None = None, seed: int | None = None) -> None:
         cfg = (cfg or EnvConfig()).with_(n_episodes=1)
         self.env = TopoVecEnv(cfg, seed)
-        self._obs_space = gym.spaces.Box(0.0, 1.0, shape=(OBS_DIM,), dtype=np.float32)
+        self._obs_space = gym.spaces.Box(0.0, 1.0, shape=(obs_dim(cfg.obs_version),), dtype=np.float32)
         self._act_space = gym.spaces.Discrete(2)
-        self.state_space = gym.spaces.Box(0.0, 1.0, shape=(STATE_DIM,), dtype=np.float32)
+        self.state_space = gym.spaces.Box(  # STATE_DIM for version 1
+            0.0, 1.0, shape=(obs_dim(cfg.obs_version) + STATE_DIM - 11,), dtype=np.float32)
         self._episode = -1
         self._pos: np.ndarray = np.zeros(0, dtype=np.int64)
         self.possible_agents: list[str] = []
         self.agents: list[str] = []
-        self._obs: np.ndarray = np.zeros((1, cfg.n_vehicles, OBS_DIM), np.float32)
+        self._obs: np.ndarray = np.zeros((1, cfg.n_vehicles, obs_dim(cfg.obs_version)), np.float32)
 
     def observation_space(self, agent: str) -> gym.spaces.Box:
         return self._obs_space

@@ -275,3 +275,23 @@ def test_evaluate_a_mix_without_connected_vehicles(tmp_path, capsys):
     assert main(["evaluate", "--policy", str(p), "--mix", "0,0,0.5,0.5", "--seeds", "2",
                  "--n", "30", "--no-oracle"]) == 0
     assert "n/a" in capsys.readouterr().out
+
+
+def test_gym_and_pettingzoo_faces_with_observation_version_2():
+    import warnings
+
+    from gymnasium.utils.env_checker import check_env
+    from pettingzoo.test import parallel_api_test
+
+    from platoonctl.train.gym_env import PlatoonEnv
+    from platoonctl.train.pz_env import PlatoonParallelEnv
+
+    cfg = EnvConfig(n_episodes=2, n_vehicles=30, rounds=2, obs_version=2,
+                    distribution=TrainDistribution())
+    with warnings.catch_warnings():
+        warnings.simplefilter("error")
+        check_env(PlatoonEnv(cfg), skip_render_check=True)
+        env = PlatoonParallelEnv(cfg, seed=0)
+        parallel_api_test(env, num_cycles=4)
+    env.reset(seed=1)
+    assert env.state().shape == env.state_space.shape == (18,)
