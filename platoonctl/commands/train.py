@@ -162,6 +162,8 @@ def run(args: argparse.Namespace) -> int:
         "bc_warmstart": args.bc_warmstart, "bc_sequences": args.bc_sequences,
         "bc_steps": args.bc_steps, "bc_budgets": tuple(args.bc_budgets), "tune_threshold": args.tune_threshold,
     }
+    if args.algo != "ppo":  # IPPO / MADDPG: the paper's fixed context (observation version 1)
+        given |= {"mix": "fixed", "v_ref_range": None, "obs_version": 1}
     from platoonctl.commands.fault_options import faults_from
 
     fc = faults_from(args)

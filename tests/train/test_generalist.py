@@ -295,3 +295,14 @@ def test_gym_and_pettingzoo_faces_with_observation_version_2():
         parallel_api_test(env, num_cycles=4)
     env.reset(seed=1)
     assert env.state().shape == env.state_space.shape == (18,)
+
+
+def test_train_cli_ippo_keeps_the_paper_context(tmp_path):
+    # IPPO's Args inherit PPO's distribution fields; the CLI's generalist defaults must not
+    # reach it (its actor is the 11-field version-1 one)
+    out = tmp_path / "ippo"
+    assert main(["train", "--algo", "ippo", "--out", str(out), "--iterations", "1", "--n", "30",
+                 "--episodes-per-iter", "2", "--rounds", "1", "--threads", "1", "--val-episodes",
+                 "2", "--no-progress"]) == 0
+    side = json.loads((out / "policy.json").read_text())
+    assert side["obs_version"] == 1 and side["training_args"]["mix"] == "fixed"
