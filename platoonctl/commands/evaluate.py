@@ -247,7 +247,13 @@ def run(args: argparse.Namespace) -> int:
     if args.record:
         target = spec if spec not in _shipped() else str(_shipped_path(spec))
         # the benchmark and the classic per-mix evaluation have their own keys
-        update_sidecar(target, "evaluation_sweep" if args.mix_sweep else "evaluation", doc)
+        # compact: per v_e, family / Dirichlet and overall (per-cell rows stay in --out)
+        rec = {k: doc[k] for k in ("policy", "obs_version", "join_threshold", "streams", "config")}
+        rec["groups"] = {g: [r for r in doc["groups"][g] if r["method"] in ("drl", "ps2", "oracle")]
+                         for g in ("kind", "v_ref", "all")}
+        if not args.mix_sweep:
+            rec["summary"] = doc["summary"]
+        update_sidecar(target, "evaluation_sweep" if args.mix_sweep else "evaluation", rec)
         print(f"recorded the evaluation in the sidecar of {target}")
     return 0
 
