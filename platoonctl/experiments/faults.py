@@ -199,7 +199,8 @@ def drl_point(t, policy_file: str, fc: FaultConfig, rounds: int, seed: int,
     policy = seams._load_policy(policy_file, Path(policy_file).stat().st_mtime_ns)
     E, N = t.shape
     env = TopoVecEnv(EnvConfig(n_episodes=E, n_vehicles=N, rounds=rounds, v_ref=v_ref,
-                               faults=fc if fc.enabled else None), seed=seed)
+                               faults=fc if fc.enabled else None,
+                               obs_version=int(getattr(policy, "obs_version", 1))), seed=seed)
     obs, info = env.reset(types=t)
     for _ in range(rounds):
         act = np.zeros((E, N), dtype=np.int8)

@@ -301,8 +301,11 @@ class PlatoonController:
         self.n_rounds = 0
         self.n_decisions = 0
         self.faults = None  # FaultMonitor when cfg.faults is set
-        # fresh fault draws every round: no round may be skipped as "same inputs"
-        self._may_skip = cfg.faults is None or not cfg.faults.enabled
+        # fresh fault draws every round: no round may be skipped as "same inputs"; nor for an
+        # observation-version-2 policy, whose inputs (measured mean speed, local mix within
+        # range) change with every round even when the topology and range checks do not
+        self._may_skip = (cfg.faults is None or not cfg.faults.enabled) and (
+            self._obs_free or int(getattr(policy, "obs_version", 1)) == 1)
         if cfg.faults is not None:
             from platoonctl.sumo.faults import FaultMonitor
 
@@ -456,12 +459,14 @@ class PlatoonController:
             prev = build_topology(self.types, np.zeros(len(ids), dtype=np.int8), self.topo_cfg)
         else:
             self._carry = None
+        # v_e told to observation-version-2 policies: the measured mean speed on the road
+        v_ref = float(np.mean(state.speed)) if len(state.speed) else None
         if self.faults is None:
             topo = decide(self.types, prev, self.policy, self.topo_cfg,
-                          spacing_front_to_front(pos))
+                          spacing_front_to_front(pos), v_ref=v_ref)
         else:
             topo = self.faults.round(self.types, prev, self.policy, self.topo_cfg,
-                                     spacing_front_to_front(pos), state.speed)
+                                     spacing_front_to_front(pos), state.speed, v_ref=v_ref)
         self.n_decisions += 1
         self._stable = self._may_skip and self._obs_free or (
                         self._may_skip and (self.topology is not None or carried)

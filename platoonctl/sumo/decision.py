@@ -9,16 +9,23 @@ from __future__ import annotations
 import numpy as np
 from numpy.typing import NDArray
 
-from platoonctl.core.observation import build_observations
+from platoonctl.core.observation import build_observations, obs_context
 from platoonctl.core.topology import Topology, TopologyConfig, build_topology
 from platoonctl.core.types import IS_CONNECTED
 from platoonctl.errors import PolicyError
 from platoonctl.policy.base import ConstantPolicy, Policy
 
 
-def observe(types: NDArray[np.int8], prev: Topology) -> NDArray[np.float32]:
-    """The observations of every vehicle (road order) for this round's policy call."""
-    return build_observations(types, prev.z, prev.headway_s)
+def observe(types: NDArray[np.int8], prev: Topology, policy: Policy,
+            spacing_m: NDArray[np.float64], comm_range_m: float,
+            v_ref: float | None) -> NDArray[np.float32]:
+    """The observations of every vehicle (road order) for this round's policy call.
+
+    The policy's observation version decides the fields (core.observation.obs_context):
+    version 2 adds v_ref, the operating speed [m/s], and the local type mix within
+    comm_range_m of the measured front-to-front distances."""
+    return build_observations(types, prev.z, prev.headway_s,
+                              **obs_context(policy, v_ref, spacing_m, comm_range_m))
 
 
 def decide(
@@ -29,11 +36,13 @@ def decide(
     spacing_m: NDArray[np.float64],
     observable: NDArray[np.bool_] | None = None,
     obs: NDArray[np.float32] | None = None,
+    v_ref: float | None = None,
 ) -> Topology:
     """One control round: observations from the previous topology -> actions -> new topology.
 
     observable / obs: the fault hooks (``platoonctl.sumo.faults``): the integrity-rule join
     mask and the observations as the members see them (latency); None = ideal.
+    v_ref: the operating speed [m/s] for observation-version-2 policies.
     """
     c_rows = IS_CONNECTED[types]
     actions = np.zeros(len(types), dtype=np.int8)
@@ -42,7 +51,7 @@ def decide(
         actions[c_rows] = policy.action
         return build_topology(types, actions, topo_cfg, spacing_m=spacing_m)
     if obs is None:
-        obs = observe(types, prev)
+        obs = observe(types, prev, policy, spacing_m, topo_cfg.comm_range_m, v_ref)
     if c_rows.any():
         a = np.asarray(policy.act(obs[c_rows]))
         if a.shape != (int(c_rows.sum()),) or not np.isin(a, (0, 1)).all():

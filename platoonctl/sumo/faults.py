@@ -93,16 +93,17 @@ class FaultMonitor:
     # -- one control interval
     def round(self, types: NDArray[np.int8], prev: Topology, policy,
               topo_cfg: TopologyConfig, spacing_m: NDArray[np.float64],
-              speed: NDArray[np.float64] | None = None) -> Topology:
+              speed: NDArray[np.float64] | None = None, v_ref: float | None = None) -> Topology:
         self.counts["rounds"] += 1
         if self.proc is None:
-            topo = decide(types, prev, policy, topo_cfg, spacing_m)
+            topo = decide(types, prev, policy, topo_cfg, spacing_m, v_ref=v_ref)
             self._demoted += self._n_demoted(types, topo.pattern)
             return topo
         n = len(types)
         draw = self.proc.draw((1, n))
         t2 = types[None]
-        obs = self.proc.observe(observe(types, prev))
+        obs = self.proc.observe(observe(types, prev, policy, spacing_m, topo_cfg.comm_range_m,
+                                        v_ref))
         ob = draw.observable(t2)
         rec = _Recording(policy)
         topo = decide(types, prev, rec, topo_cfg, noisy_spacing(spacing_m, draw.spacing_err_m),
