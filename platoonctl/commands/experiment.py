@@ -47,7 +47,8 @@ def _topology_options(p: argparse.ArgumentParser) -> None:
 def _policy_option(p: argparse.ArgumentParser) -> None:
     p.add_argument(
         "--policy", default=None, metavar="FILE",
-        help="DRL policy file (.safetensors); default policies/drl_v1.safetensors if present",
+        help="DRL policy: a shipped name (drl = policies/drl_general, the generalist; drl-v1, "
+        "drl-ve20.87, drl-v2-ve20.87) or a file (.safetensors); default drl",
     )
 
 

@@ -25,7 +25,7 @@ COLORS = {
 }
 STYLES = {"drl": "-", "ps2": "--", "ps1": "-.", "oracle": ":", "none": ":"}
 
-DEFAULT_POLICY = Path("policies") / "drl_v1.safetensors"
+DEFAULT_POLICY = "drl"  # the shipped generalist (platoonctl.policy.base.SHIPPED_POLICIES)
 
 
 def parse_list(text: str, allowed: tuple[str, ...] | None = None, field: str = "list") -> list[str]:
@@ -47,19 +47,21 @@ def parse_floats(text: str, field: str) -> list[float]:
 
 
 def find_policy(path: str | Path | None) -> Path | None:
-    """The DRL policy file: as given, else policies/drl_v1.safetensors in CWD or the checkout."""
-    if path is not None:
-        from platoonctl.policy.base import trained_policy_path
+    """The DRL policy file: as given (a shipped name such as ``drl`` or a file), else the
+    shipped default ``drl`` (policies/drl_general, the generalist), found in the checkout
+    whatever the working directory; None if it is not installed."""
+    from platoonctl.errors import PolicyError
+    from platoonctl.policy.base import trained_policy_path
 
-        p = trained_policy_path(path)  # shipped names (drl, ...) as in `run --policy`
-        if not p.is_file():
-            raise ValueError(f"policy: file not found: {p}")
-        return p.resolve()
-    for base in (Path.cwd(), Path(__file__).resolve().parents[2]):
-        p = base / DEFAULT_POLICY
-        if p.is_file():
-            return p.resolve()
-    return None
+    if path is None:
+        try:
+            return trained_policy_path(DEFAULT_POLICY).resolve()
+        except PolicyError:
+            return None
+    p = trained_policy_path(path)  # shipped names (drl, ...) as in `run --policy`
+    if not p.is_file():
+        raise ValueError(f"policy: file not found: {p}")
+    return p.resolve()
 
 
 def file_sha256(path: str | Path) -> str:
