@@ -147,7 +147,8 @@ def print_summary(res) -> None:
     ]
     f = s.get("faults")
     if f:
-        rows.append(("demoted [veh-s]", f["demoted_vehicle_s"]))
+        # C vehicles in their stand-alone pattern (CAV in A, CHV in H): by choice or by faults
+        rows.append(("C alone (A/H) [veh-s]", f["demoted_vehicle_s"]))
     if f and f["enabled"]:
         rows += [("fault dissolutions", f["dissolutions"]),
                  ("fault-blocked joins", f["blocked_joins"]),
