@@ -299,13 +299,18 @@ def generalization_words(h: dict[str, Any], c: dict[str, Any]) -> list[str]:
     bo = h.get("drl_gh_beyond_oracle")
     if bo and bo.get("trials"):
         share = bo.get("share_violating") or 0.0
+        thr_pct, k = bo["threshold_pct"], bo["of_which_capacity_loss_beyond_limit"]
+        head = ("Gains beyond the oracle break the capacity constraint" if share >= 0.5
+                else "Gains beyond the oracle's G_h")
+        tail = ("i.e. that G_h gain is bought by violating the constraint, not by better "
+                "platooning" if share >= 0.5 else
+                f"those ({100 * share:.0f} %) buy G_h by violating the constraint; on the rest "
+                f"DRL stays within the limit and gives up more capacity for G_h than the reward "
+                f"optimum does (its reward is lower than the oracle's there)")
         out.append(
-            f"\n**Gains beyond the oracle break the capacity constraint:** on {bo['trials']} "
-            f"trials DRL's G_h exceeds the oracle's (the reward optimum, which respects the "
-            f"{bo['threshold_pct']:g} % capacity limit); on "
-            f"{bo['of_which_capacity_loss_beyond_limit']} of them ({100 * share:.0f} %) DRL loses "
-            f"more than {bo['threshold_pct']:g} % capacity, i.e. that G_h gain is bought by "
-            "violating the constraint, not by better platooning.\n")
+            f"\n**{head}:** on {bo['trials']} trials DRL's G_h exceeds the oracle's (the reward "
+            f"optimum, which respects the {thr_pct:g} % capacity limit); on {k} of them "
+            f"({100 * share:.0f} %) DRL loses more than {thr_pct:g} % capacity: {tail}.\n")
     elif bo is not None:
         out.append("\nDRL's G_h never exceeds the oracle's.\n")
     return out
