@@ -304,6 +304,8 @@ def generalization_words(h: dict[str, Any], c: dict[str, Any]) -> list[str]:
                 else "Gains beyond the oracle's G_h")
         tail = ("i.e. that G_h gain is bought by violating the constraint, not by better "
                 "platooning" if share >= 0.5 else
+                "none breaks the constraint; there DRL gives up more capacity for G_h than the "
+                "reward optimum does (its reward is lower than the oracle's)" if not k else
                 f"those ({100 * share:.0f} %) buy G_h by violating the constraint; on the rest "
                 f"DRL stays within the limit and gives up more capacity for G_h than the reward "
                 f"optimum does (its reward is lower than the oracle's there)")
