@@ -20,7 +20,7 @@ import threading
 from collections.abc import Iterator
 from contextlib import contextmanager
 
-from platoonctl.errors import Interrupted, PlatoonctlError
+from platoonctl.errors import Interrupted, PlatoonctlError, note_signal
 
 #: sub-command modules, in --help order; a module that does not exist yet is skipped
 COMMAND_MODULES = (
@@ -60,6 +60,7 @@ def _signals_interrupt() -> Iterator[None]:
         return
 
     def handler(signum: int, _frame: object) -> None:
+        note_signal(signum)  # kept in case the exception is swallowed (errors.raise_pending)
         raise Interrupted(signum)
 
     old_hook = sys.unraisablehook
@@ -75,9 +76,11 @@ def _signals_interrupt() -> Iterator[None]:
 
     old = {s: signal.signal(s, handler) for s in (signal.SIGINT, signal.SIGTERM)}
     sys.unraisablehook = unraisable
+    note_signal(None)
     try:
         yield
     finally:
+        note_signal(None)
         sys.unraisablehook = old_hook
         for s, h in old.items():
             signal.signal(s, h)

@@ -37,3 +37,23 @@ class Interrupted(KeyboardInterrupt):
     @property
     def exit_code(self) -> int:
         return 128 + self.signum
+
+
+class PendingSignal:
+    """The signal a handler raised ``Interrupted`` for, until the command ends.
+
+    Python drops an exception raised where it cannot propagate (a ``__del__``, a weakref or gc
+    callback, code that swallows BaseException); long loops call ``raise_pending`` between their
+    units of work so an interruption is never lost.  Process-wide by nature, as signals are."""
+
+    signum: int | None = None
+
+
+def note_signal(signum: int | None) -> None:
+    PendingSignal.signum = signum
+
+
+def raise_pending() -> None:
+    """Raise ``Interrupted`` for a signal that arrived but whose exception was swallowed."""
+    if PendingSignal.signum is not None:
+        raise Interrupted(PendingSignal.signum)

@@ -208,6 +208,7 @@ def run(args: argparse.Namespace) -> int:
 
 def _run(args: argparse.Namespace, pols: dict, work: Path | None,
          summary: list | None = None, per_seq: list | None = None) -> int:
+    from platoonctl.errors import raise_pending
     from platoonctl.policy.base import trained_policy_path
     from platoonctl.policy.drl import update_sidecar
     from platoonctl.train import benchmark as bm
@@ -242,6 +243,7 @@ def _run(args: argparse.Namespace, pols: dict, work: Path | None,
     res = []
     for c in cells:  # cell by cell, so an interruption keeps the cells done
         r = bm.evaluate_cells([c], acts, versions, s, with_oracle)[0]
+        raise_pending()  # a signal whose exception a library swallowed during the cell
         res.append(r)
         pc = float(c.shares[0, 0]) if c.kind == "paper" else None
         summary += [row | {"bin": c.label} for row in summarise(r, c.v_ref, pc)]

@@ -22,6 +22,8 @@ from typing import Any
 
 import numpy as np
 
+from platoonctl.errors import raise_pending
+
 #: columns of the per-iteration log, in order (trainers may log a superset)
 LOG_FIELDS: tuple[str, ...] = (
     "iteration",
@@ -262,6 +264,7 @@ def run_iterations(
             t0 = time.perf_counter()
             row = step()
             wall += time.perf_counter() - t0
+            raise_pending()  # a signal whose exception a library swallowed during the step
             it += 1
             row |= {"iteration": it - 1, "episodes": it * args.episodes_per_iter}
             if steps_per_iter is not None:
@@ -275,6 +278,7 @@ def run_iterations(
                                 actor=copy.deepcopy(actor.state_dict()), wall_s=wall)
             log.write(row)
             last = snapshot(it, wall)
+            raise_pending()
             if it % args.checkpoint_every == 0 or it == args.iterations:
                 atomic_torch_save(last, ckpt_path)
                 export_last(it, wall)
