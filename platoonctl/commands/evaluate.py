@@ -282,7 +282,7 @@ def _run(args: argparse.Namespace, pols: dict, work: Path | None,
         tmp.replace(work / "evaluation.json")
         print(f"wrote {args.out}/summary.csv, per_sequence.csv, groups.csv, evaluation.json")
     if args.record:
-        target = spec if spec not in _shipped() else str(_shipped_path(spec))
+        target = str(trained_policy_path(spec))  # a shipped name's file, or the file
         # the benchmark and the classic per-mix evaluation have their own keys
         # compact: per v_e, family / Dirichlet and overall (per-cell rows stay in --out)
         rec = {k: doc[k] for k in ("obs_version", "join_threshold", "streams", "config")}
@@ -294,18 +294,6 @@ def _run(args: argparse.Namespace, pols: dict, work: Path | None,
         update_sidecar(target, "evaluation_sweep" if args.mix_sweep else "evaluation", rec)
         print(f"recorded the evaluation in the sidecar of {target}")
     return 0
-
-
-def _shipped() -> dict[str, str]:
-    from platoonctl.policy.base import SHIPPED_POLICIES
-
-    return SHIPPED_POLICIES
-
-
-def _shipped_path(spec: str) -> Path:
-    from platoonctl.policy.base import shipped_policy_path
-
-    return shipped_policy_path(spec)
 
 
 def print_groups(groups: dict[str, list[dict]], sweep: bool) -> None:

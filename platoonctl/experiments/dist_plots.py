@@ -104,12 +104,16 @@ def _band(Y: NDArray) -> tuple[NDArray, NDArray]:
     return mu, h
 
 
-def plot_series(sub: dict, cfg: Any, col: str, label: str, path: Path, tag: str) -> Path:
+
+def _penetration_grid(n: int, row_height_in: float) -> tuple[Any, Any]:
+    """One panel per penetration, two columns (one if there is one penetration)."""
     plt = pyplot()
-    n = len(cfg.penetrations)
     nc = 2 if n > 1 else 1
     nr = int(np.ceil(n / nc))
-    fig, axes = plt.subplots(nr, nc, figsize=(7 * nc, 3.6 * nr), squeeze=False)
+    return plt.subplots(nr, nc, figsize=(7 * nc, row_height_in * nr), squeeze=False)
+
+def plot_series(sub: dict, cfg: Any, col: str, label: str, path: Path, tag: str) -> Path:
+    fig, axes = _penetration_grid(len(cfg.penetrations), 3.6)
     for k, p in enumerate(cfg.penetrations):
         ax = axes.ravel()[k]
         t_dist = None
@@ -129,7 +133,7 @@ def plot_series(sub: dict, cfg: Any, col: str, label: str, path: Path, tag: str)
         ax.set_ylabel(label)
         ax.grid(alpha=0.3)
         ax.legend(fontsize=8)
-    for ax in axes.ravel()[n:]:
+    for ax in axes.ravel()[len(cfg.penetrations):]:
         ax.set_visible(False)
     R = cfg.replications
     fig.suptitle(f"{label}: mean of {R} replications, band = 95 % t CI ({tag} dynamics; "
@@ -174,11 +178,7 @@ def plot_events(sub: dict, cfg: Any, path: Path, tag: str) -> Path:
 
 def plot_amplification(sub: dict, cfg: Any, path: Path, tag: str) -> Path:
     """A_i = max |dv_i| / max |dv_1| against the vehicle index (mean ± CI)."""
-    plt = pyplot()
-    n = len(cfg.penetrations)
-    nc = 2 if n > 1 else 1
-    nr = int(np.ceil(n / nc))
-    fig, axes = plt.subplots(nr, nc, figsize=(7 * nc, 3.4 * nr), squeeze=False)
+    fig, axes = _penetration_grid(len(cfg.penetrations), 3.4)
     for k, p in enumerate(cfg.penetrations):
         ax = axes.ravel()[k]
         for s in cfg.policies:
@@ -197,7 +197,7 @@ def plot_amplification(sub: dict, cfg: Any, path: Path, tag: str) -> Path:
         ax.set_ylabel("max |Δv_i| / max |Δv_1| [-]")
         ax.grid(alpha=0.3)
         ax.legend(fontsize=8)
-    for ax in axes.ravel()[n:]:
+    for ax in axes.ravel()[len(cfg.penetrations):]:
         ax.set_visible(False)
     fig.suptitle(f"String amplification of the speed dip ({tag} dynamics; > 1: grows "
                  "upstream; mean ± 95 % CI)")

@@ -304,8 +304,8 @@ class PlatoonController:
         # fresh fault draws every round: no round may be skipped as "same inputs"; nor for an
         # observation-version-2 policy, whose inputs (measured mean speed, local mix within
         # range) change with every round even when the topology and range checks do not
-        self._may_skip = (cfg.faults is None or not cfg.faults.enabled) and (
-            self._obs_free or int(getattr(policy, "obs_version", 1)) == 1)
+        self._contextual = not self._obs_free and int(getattr(policy, "obs_version", 1)) >= 2
+        self._may_skip = (cfg.faults is None or not cfg.faults.enabled) and not self._contextual
         if cfg.faults is not None:
             from platoonctl.sumo.faults import FaultMonitor
 
@@ -460,7 +460,7 @@ class PlatoonController:
         else:
             self._carry = None
         # v_e told to observation-version-2 policies: the measured mean speed on the road
-        v_ref = float(np.mean(state.speed)) if len(state.speed) else None
+        v_ref = float(np.mean(state.speed)) if self._contextual and len(state.speed) else None
         if self.faults is None:
             topo = decide(self.types, prev, self.policy, self.topo_cfg,
                           spacing_front_to_front(pos), v_ref=v_ref)

@@ -524,14 +524,24 @@ def iteration(args: Args, env: TopoVecEnv, actor: Actor, critic: Critic,
                 stats["approx_kl"].append(float(((ratio - 1) - (lp - lp_old)).mean()))
                 stats["clip_frac"].append(float(((ratio - 1).abs() > args.clip_coef).float().mean()))
     # ---------------------------------------------------------------- log row (final round)
+    return _log_row(infos, rewards, len(X), stats)
+
+
+
+#: env info keys logged (mean over episodes of the final round) in every iteration's row
+_ROW_KEYS = ("reward", "r_capacity", "r_stability", "r_penalty", "capacity", "capacity_base",
+             "gh", "gh_base", "mean_size", "mean_size_base", "max_size", "max_size_base",
+             "n_platoons", "n_platoons_base", "join_rate")
+
+
+def _log_row(infos: list[dict], rewards: np.ndarray, n_decisions: int,
+             stats: dict[str, list[float]]) -> dict[str, float]:
+    """One iteration's log row: the final round's metrics, the return and the update stats."""
     fin = infos[-1]
-    row: dict[str, float] = {k: float(np.mean(fin[k])) for k in (
-        "reward", "r_capacity", "r_stability", "r_penalty", "capacity", "capacity_base", "gh",
-        "gh_base", "mean_size", "mean_size_base", "max_size", "max_size_base", "n_platoons",
-        "n_platoons_base", "join_rate")}
+    row: dict[str, float] = {k: float(np.mean(fin[k])) for k in _ROW_KEYS}
     row["penalty_rate"] = float(np.mean(fin["r_penalty"] < 0))
     row["episode_return"] = float(rewards.sum(axis=0).mean())
-    row["agent_decisions"] = float(len(X))
+    row["agent_decisions"] = float(n_decisions)
     row |= {k: float(np.mean(v)) for k, v in stats.items()}
     return row
 
@@ -608,13 +618,4 @@ def iteration_difference(args: Args, env: TopoVecEnv, actor: Actor,
                 stats["approx_kl"].append(float(((ratio - 1) - (lp - LP[idx])).mean()))
                 stats["clip_frac"].append(float(((ratio - 1).abs() > args.clip_coef)
                                                 .float().mean()))
-    fin = infos[-1]
-    row: dict[str, float] = {k: float(np.mean(fin[k])) for k in (
-        "reward", "r_capacity", "r_stability", "r_penalty", "capacity", "capacity_base", "gh",
-        "gh_base", "mean_size", "mean_size_base", "max_size", "max_size_base", "n_platoons",
-        "n_platoons_base", "join_rate")}
-    row["penalty_rate"] = float(np.mean(fin["r_penalty"] < 0))
-    row["episode_return"] = float(rewards.sum(axis=0).mean())
-    row["agent_decisions"] = float(M)
-    row |= {k: float(np.mean(v)) for k, v in stats.items()}
-    return row
+    return _log_row(infos, rewards, M, stats)

@@ -2,7 +2,6 @@
 
 from __future__ import annotations
 
-import shutil
 import signal
 from pathlib import Path
 
@@ -21,12 +20,6 @@ def previous(tmp_path_factory) -> Path:
     assert cli("compare", *CMP, "--out", out) == 0
     return out
 
-
-@pytest.fixture
-def prev(previous: Path, tmp_path: Path) -> Path:
-    dst = tmp_path / "prev"
-    shutil.copytree(previous, dst)
-    return dst
 
 
 CMP_CASES = [

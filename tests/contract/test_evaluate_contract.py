@@ -5,7 +5,6 @@ signals (issue 13).  Error cases: exit 2, one stderr line, no traceback, nothing
 from __future__ import annotations
 
 import json
-import shutil
 import signal
 from pathlib import Path
 
@@ -22,12 +21,6 @@ def previous(tmp_path_factory) -> Path:
     assert cli("evaluate", "--policy", "drl", *SMALL, "--out", out) == 0
     return out
 
-
-@pytest.fixture
-def prev(previous: Path, tmp_path: Path) -> Path:
-    dst = tmp_path / "prev"
-    shutil.copytree(previous, dst)
-    return dst
 
 
 CASES = [

@@ -35,13 +35,6 @@ def previous(tmp_path_factory) -> Path:
     return out
 
 
-@pytest.fixture
-def prev(previous: Path, tmp_path: Path) -> Path:
-    """A private copy of a finished run: the 'previous result' of each case."""
-    dst = tmp_path / "prev"
-    shutil.copytree(previous, dst)
-    return dst
-
 
 def _bad_policy(t: Path) -> str:
     f = t / "policy.safetensors"

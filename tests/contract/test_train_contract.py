@@ -26,12 +26,6 @@ def previous(tmp_path_factory) -> Path:
     return out
 
 
-@pytest.fixture
-def prev(previous: Path, tmp_path: Path) -> Path:
-    dst = tmp_path / "prev"
-    shutil.copytree(previous, dst)
-    return dst
-
 
 def _ckpt(content: bytes | None):
     def make(t: Path, p: Path) -> list:
