@@ -212,7 +212,9 @@ def write_json(path: Path, data: dict) -> None:
 
 
 def check_training_resumable(d: Path, algo: str, args: object | None = None) -> None:
-    """``d`` holds a loadable checkpoint of ``algo`` whose settings match ``args``."""
+    """``d`` holds a loadable, well-formed checkpoint of ``algo`` whose settings (args.json, else
+    the checkpoint's own copy) and actor shape match ``args`` (platoonctl.schema)."""
+    from platoonctl.schema import check_checkpoint, check_resume_settings
     from platoonctl.train.common import load_checkpoint
 
     ck_path = Path(d) / "checkpoint.pt"
@@ -223,10 +225,9 @@ def check_training_resumable(d: Path, algo: str, args: object | None = None) -> 
     found = ck.get("algo", "ppo" if "actor" in ck else "unknown")
     if found != algo:
         raise PlatoonctlError(f"resume: {ck_path} is a {found} checkpoint, not {algo}")
+    check_checkpoint(ck, ck_path)
     if args is not None:
-        from platoonctl.train.ppo import check_resume_args
-
-        check_resume_args(args, Path(d) / "args.json")  # type: ignore[arg-type]
+        check_resume_settings(Path(d), ck, args)
 
 
 def prepare_training(targs: object, algo: str, out: str | Path | None, *, overwrite: bool,

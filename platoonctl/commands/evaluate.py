@@ -211,6 +211,7 @@ def _run(args: argparse.Namespace, pols: dict, work: Path | None,
     from platoonctl.errors import raise_pending
     from platoonctl.policy.base import trained_policy_path
     from platoonctl.policy.drl import update_sidecar
+    from platoonctl.policy.identity import policy_identity
     from platoonctl.train import benchmark as bm
     from platoonctl.train.evaluation import EvalSetting, oracle_available
 
@@ -260,6 +261,9 @@ def _run(args: argparse.Namespace, pols: dict, work: Path | None,
     doc = {
         "policy": str(trained_policy_path(spec)),  # the file, whatever name it was given by
         "policy_spec": str(spec),
+        # the evaluated content (weights + sidecar; platoonctl.policy.identity); with
+        # --tune-threshold the threshold below was chosen here and is not the file's
+        "policy_identity": policy_identity(trained_policy_path(spec)),
         "policies_considered": list(pols),
         "obs_version": pol.obs_version,
         "join_threshold": pol.threshold,
@@ -285,7 +289,8 @@ def _run(args: argparse.Namespace, pols: dict, work: Path | None,
         target = str(trained_policy_path(spec))  # a shipped name's file, or the file
         # the benchmark and the classic per-mix evaluation have their own keys
         # compact: per v_e, family / Dirichlet and overall (per-cell rows stay in --out)
-        rec = {k: doc[k] for k in ("obs_version", "join_threshold", "streams", "config")}
+        rec = {k: doc[k] for k in ("policy_identity", "obs_version", "join_threshold", "streams",
+                                   "config")}
         rec["policy"] = Path(str(doc["policy"])).name  # no absolute path in a shipped sidecar
         rec["groups"] = {g: [r for r in doc["groups"][g] if r["method"] in ("drl", "ps2", "oracle")]
                          for g in ("kind", "v_ref", "all")}

@@ -12,9 +12,9 @@ Design (what a replication is):
   ``platoonctl.sumo.runner.run(RunConfig(...))`` and analyses its own run directory.
 
 Result identity: a run directory is named by the hash of its full resolved identity (scenario
-spec and driver settings, the shipped scenario's file hashes, policy name and file content
-hash, dynamics, SUMO seed, end, sample interval, SUMO version, the source of the code that
-simulates); ``identity.json`` inside must match before a run is reused.  The executor task's
+spec and driver settings, the shipped scenario's file hashes, policy name and its content
+identity (``platoonctl.policy.identity.policy_identity``: weights + whole sidecar), dynamics,
+SUMO seed, end, sample interval, SUMO version, the source of the code that simulates); ``identity.json`` inside must match before a run is reused.  The executor task's
 key covers the identity plus the analysis options and the analysis code, so a new analysis
 re-reads an identical run without simulating, and nothing else is ever reused.
 
@@ -60,10 +60,11 @@ from platoonctl.experiments.executor import (
     run_tasks,
 )
 from platoonctl.experiments.stats import replication_seeds
+from platoonctl.policy.identity import policy_identity
 
 TASK_FN = "platoonctl.experiments.disturbance:run_one"
 STRATEGIES = ("drl", "ps2", "ps1", "none")
-IDENTITY_VERSION = 2
+IDENTITY_VERSION = 3  # 3: the policy by its whole content (policy_identity), not one file
 #: source that decides what a SUMO run produces (part of every run identity)
 SIM_CODE = ("sumo", "core", "policy", "metrics")
 #: source that decides what a task returns from a run directory
@@ -393,7 +394,7 @@ def base_spec(cfg: DisturbanceConfig, p: float) -> tuple[dict[str, Any], str]:
 
 
 def run_identity(cfg: DisturbanceConfig, dyn: str, p: float, rep: int, pol: str,
-                 spec0: dict[str, Any], scen_sha: str, pol_sha: str | None,
+                 spec0: dict[str, Any], scen_sha: str, pol_id: str | None,
                  env: dict[str, Any]) -> dict[str, Any]:
     """Everything a SUMO run's outputs depend on (hashed into its directory name)."""
     type_seed, sumo_seed = replication_seeds(cfg.seed, rep)
@@ -405,7 +406,7 @@ def run_identity(cfg: DisturbanceConfig, dyn: str, p: float, rep: int, pol: str,
     return {
         "version": IDENTITY_VERSION, "scenario_spec": spec,
         "drivers": cfg.drivers.scenario_kwargs(), "base_scenario_sha256": scen_sha,
-        "policy": pol, "policy_sha256": pol_sha, "dynamics": dyn, "sumo_seed": sumo_seed,
+        "policy": pol, "policy_identity": pol_id, "dynamics": dyn, "sumo_seed": sumo_seed,
         "end_s": float(spec["end_s"]), "disturbance_start_s": float(spec["disturbance_start_s"]),
         "sample_interval_s": cfg.sample_interval_s, "v_ref": cfg.v_ref, **env,
     }
@@ -415,7 +416,8 @@ def make_tasks(cfg: DisturbanceConfig, out_dir: Path) -> list[tuple[str, float, 
     runs = Path(out_dir).resolve() / "disturbance" / "runs"
     env = {"sumo": sumo_versions(), "sim_code_sha256": code_sha256(SIM_CODE)}
     analysis_sha = code_sha256(ANALYSIS_CODE)
-    pol_sha = file_sha256(cfg.policy_file) if cfg.policy_file and "drl" in cfg.policies else None
+    pol_id = (policy_identity(cfg.policy_file) if cfg.policy_file and "drl" in cfg.policies
+              else None)
     items = []
     for dyn in cfg.dynamics:
         for p in cfg.penetrations:
@@ -423,7 +425,7 @@ def make_tasks(cfg: DisturbanceConfig, out_dir: Path) -> list[tuple[str, float, 
             for rep in range(cfg.replications):
                 for pol in cfg.policies:
                     ident = run_identity(cfg, dyn, p, rep, pol, spec0, scen_sha,
-                                         pol_sha if pol == "drl" else None, env)
+                                         pol_id if pol == "drl" else None, env)
                     key = identity_key(ident)
                     c: dict[str, Any] = {
                         "identity": ident, "p_cav": p, "rep": rep,
@@ -479,7 +481,7 @@ def run(
         "experiment": "disturbance", "config": cfg, "notes": notes or [],
         "design": design_text(cfg),
         "policy_file": cfg.policy_file,
-        "policy_sha256": file_sha256(cfg.policy_file) if cfg.policy_file else None,
+        "policy_identity": policy_identity(cfg.policy_file) if cfg.policy_file else None,
         "executor": {"workers": opts.n_workers(), "ray": opts.ray_address, "tasks": len(tasks),
                      "cached": rep.n_cached, "computed": rep.n_computed},
         "wall_s": {"tasks": wall_tasks, "total": time.perf_counter() - t0,

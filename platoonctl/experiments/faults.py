@@ -44,7 +44,6 @@ from platoonctl.experiments.common import (
     STYLES,
     code_sha256,
     environment,
-    file_sha256,
     identity_key,
     metric_from,
     pyplot,
@@ -54,6 +53,7 @@ from platoonctl.experiments.common import (
     write_json,
 )
 from platoonctl.experiments.executor import ExecOptions, Task, run_tasks
+from platoonctl.policy.identity import policy_identity
 
 STRATEGIES = ("drl", "ps2", "ps1")
 ANALYTIC_FN = "platoonctl.experiments.faults:analytic_point"
@@ -196,7 +196,7 @@ def drl_point(t, policy_file: str, fc: FaultConfig, rounds: int, seed: int,
     draws: evaluation under the training conditions); metrics of its last round."""
     from platoonctl.train.env import EnvConfig, TopoVecEnv
 
-    policy = seams._load_policy(policy_file, Path(policy_file).stat().st_mtime_ns)
+    policy = seams._load_policy(policy_file, policy_identity(policy_file))
     E, N = t.shape
     env = TopoVecEnv(EnvConfig(n_episodes=E, n_vehicles=N, rounds=rounds, v_ref=v_ref,
                                faults=fc if fc.enabled else None,
@@ -231,7 +231,7 @@ def _reusable(run_dir: Path, c: dict[str, Any]) -> bool:
 
 def _run_args(c: dict[str, Any]) -> list[str]:
     return [c["scenario"], c["policy_arg"], c["dynamics"], str(c["seed"]),
-            c.get("policy_sha256", ""), c.get("scenario_sha256", ""),
+            c.get("policy_identity", ""), c.get("scenario_sha256", ""),
             json.dumps(c.get("sumo"), sort_keys=True), c.get("sim_code_sha256", ""),
             *c["extra_args"]]
 
@@ -289,7 +289,8 @@ def default_scenario(p_cav: float) -> Path:
 def make_tasks(cfg: FaultsExperimentConfig, out_dir: Path) -> list[tuple[str, float, str, Task]]:
     items: list[tuple[str, float, str, Task]] = []
     rounds = _rounds(cfg) if cfg.analytic else DEFAULT_ROUNDS
-    pol_sha = file_sha256(cfg.policy_file) if cfg.policy_file and "drl" in cfg.policies else None
+    pol_sha = (policy_identity(cfg.policy_file) if cfg.policy_file and "drl" in cfg.policies
+               else None)
     for loss in cfg.losses:
         fc = cfg.fault(loss)
         for pol in cfg.policies:
@@ -300,7 +301,7 @@ def make_tasks(cfg: FaultsExperimentConfig, out_dir: Path) -> list[tuple[str, fl
                      "code_sha256": code_sha256(ANALYTIC_CODE + ("experiments/faults.py",))}
                 if pol == "drl":
                     c["policy_file"] = str(Path(cfg.policy_file).resolve())
-                    c["policy_sha256"] = pol_sha
+                    c["policy_identity"] = pol_sha
                 items.append(("analytic", loss, pol, Task(ANALYTIC_FN, c)))
     if cfg.sumo:
         from platoonctl.experiments.disturbance import SIM_CODE, dir_sha256
@@ -328,7 +329,7 @@ def make_tasks(cfg: FaultsExperimentConfig, out_dir: Path) -> list[tuple[str, fl
                      "seed": cfg.sumo_seed, "extra_args": extra, **sim_env}
                 if pol == "drl":
                     c["policy_arg"] = str(Path(cfg.policy_file).resolve())
-                    c["policy_sha256"] = pol_sha
+                    c["policy_identity"] = pol_sha
                 # the directory is named by the hash of everything the run depends on
                 c["run_dir"] = str(runs / f"{cfg.dynamics}_loss{round(loss * 100):02d}_{tag}_"
                                    f"{identity_key(c)}")

@@ -34,7 +34,6 @@ from platoonctl.experiments.common import (
     STYLES,
     code_sha256,
     environment,
-    file_sha256,
     metric_from,
     pyplot,
     save_fig,
@@ -44,6 +43,7 @@ from platoonctl.experiments.common import (
     write_json,
 )
 from platoonctl.experiments.executor import ExecOptions, Task, run_tasks
+from platoonctl.policy.identity import policy_identity
 
 #: per-policy columns of the trial table
 METRICS = ("reward", "r_capacity", "r_stability", "capacity", "gh", "mean_size", "max_size",
@@ -213,8 +213,8 @@ def make_tasks(cfg: GeneralizationConfig) -> list[Task]:
     base["code_sha256"] = code_sha256(ANALYTIC_CODE)  # a code change is a new result
     if "drl" in cfg.policies and cfg.policy_file:
         base["policy_file"] = cfg.policy_file
-        # the file's content, not its name, identifies the policy in the cache key
-        base["policy_sha256"] = file_sha256(cfg.policy_file)
+        # the policy's whole content (weights + sidecar), not its name, identifies it
+        base["policy_identity"] = policy_identity(cfg.policy_file)
     tasks = []
     for start in range(0, cfg.trials, cfg.chunk):
         count = min(cfg.chunk, cfg.trials - start)
@@ -223,7 +223,7 @@ def make_tasks(cfg: GeneralizationConfig) -> list[Task]:
             c = dict(base, start=start, count=count, policies=[pol])
             if pol != "drl":
                 c.pop("policy_file", None)
-                c.pop("policy_sha256", None)
+                c.pop("policy_identity", None)
             tasks.append(Task(TASK_FN, c))
     return tasks
 

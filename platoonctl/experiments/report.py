@@ -19,13 +19,13 @@ from platoonctl.experiments.common import (
     ANALYTIC_CODE,
     code_sha256,
     environment,
-    file_sha256,
     find_policy,
     topo_dict,
     write_json,
 )
 from platoonctl.experiments.executor import ExecOptions, Task, atomic_write_text, run_tasks
 from platoonctl.experiments.generalization import evaluate_policies, resolve_policies
+from platoonctl.policy.identity import policy_identity
 
 TASK_FN = "platoonctl.experiments.report:training_eval"
 
@@ -87,7 +87,7 @@ def run_training_eval(
     }
     if "drl" in kept and pfile is not None:
         cfg["policy_file"] = str(pfile)
-        cfg["policy_sha256"] = file_sha256(pfile)
+        cfg["policy_identity"] = policy_identity(pfile)
     rep = run_tasks([Task(TASK_FN, cfg)], Path(out_dir) / "cache", opts)
     side: dict[str, Any] = {}
     if pfile is not None and pfile.with_suffix(".json").is_file():
@@ -335,8 +335,8 @@ def section_disturbance(out: Path) -> str:
     if "design" not in s:
         return head + "\n*outputs of an older platoonctl (one run per point, no CIs): rerun " \
             "`platoonctl experiment disturbance`*\n"
-    pol = (f"policy file `{Path(s['policy_file']).name}` (sha256 "
-           f"{str(s.get('policy_sha256'))[:12]}); " if s.get("policy_file") else "")
+    pol = (f"policy file `{Path(s['policy_file']).name}` (identity "
+           f"{str(s.get('policy_identity'))[:12]}); " if s.get("policy_file") else "")
     lines = [head, (
         f"Dynamics {', '.join(c['dynamics'])}; P_CAV {', '.join(str(p) for p in c['penetrations'])}; "
         f"strategies {', '.join(c['policies'])}; {pol}end "

@@ -50,7 +50,9 @@ def available(name: str) -> tuple[bool, str]:
 
 
 @lru_cache(maxsize=4)
-def _load_policy(path: str, mtime_ns: int) -> Any:
+def _load_policy(path: str, identity: str) -> Any:
+    """The loaded policy, memoised by its path and content identity (policy_identity: weights
+    and sidecar, so a changed threshold alone is a new policy)."""
     from platoonctl.policy.drl import load_policy
 
     return load_policy(path)
@@ -77,10 +79,11 @@ def _drl_actions(
     topology of the round before) and returns (final topology, final actions); K comes from
     the policy's sidecar, so evaluation and training cannot drift apart.
     """
+    from platoonctl.policy.identity import policy_identity
     from platoonctl.train.evaluation import EvalSetting, rollout_policy
 
     p = Path(policy_path)
-    policy = _load_policy(str(p), p.stat().st_mtime_ns)
+    policy = _load_policy(str(p), policy_identity(p))
     setting = EvalSetting(v_ref=v_ref, rounds=policy_rounds(policy), topology=topo_cfg)
     _, act = rollout_policy(policy.act, np.asarray(types, dtype=np.int8), setting)
     return np.asarray(act, dtype=np.int8)

@@ -36,7 +36,6 @@ from platoonctl.experiments.common import (
     STYLES,
     code_sha256,
     environment,
-    file_sha256,
     find_policy,
     parse_floats,
     parse_list,
@@ -48,6 +47,7 @@ from platoonctl.experiments.common import (
 )
 from platoonctl.experiments.executor import ExecOptions, Task, run_tasks
 from platoonctl.experiments.generalization import evaluate_policies, resolve_policies
+from platoonctl.policy.identity import policy_identity
 
 TASK_FN = "platoonctl.experiments.sensitivity:run_point"
 PAPER_PS2_GH = -2.15  # the paper's PS2 G_h at 25 % of each type (SPEC §7)
@@ -108,7 +108,7 @@ def make_tasks(cfg: SensitivityConfig) -> list[tuple[str, float, int | None, Tas
     }
     if "drl" in cfg.policies and cfg.policy_file:
         base["policy_file"] = cfg.policy_file
-        base["policy_sha256"] = file_sha256(cfg.policy_file)
+        base["policy_identity"] = policy_identity(cfg.policy_file)
     out = []
     for v in cfg.v_values:
         c = dict(base, v_ref=float(v), topology=topo_dict(TopologyConfig()))

@@ -195,21 +195,9 @@ def load_policy(path: str | Path) -> DRLPolicy:
         raise PolicyError(f"policy: {jpath}: sidecar JSON not found") from None
     except (OSError, UnicodeDecodeError, json.JSONDecodeError) as exc:
         raise PolicyError(f"policy: {jpath}: unreadable sidecar ({exc})") from None
-    if not isinstance(side, dict) or side.get("format") != FORMAT:
-        raise PolicyError(f"policy: {jpath}: not a platoonctl DRL policy (format != {FORMAT})")
-    ver = side.get("obs_version")
-    if isinstance(ver, bool) or ver not in OBS_VERSIONS:
-        raise PolicyError(
-            f"policy: {jpath}: unknown observation version {ver!r} "
-            f"(this platoonctl knows {', '.join(map(str, OBS_VERSIONS))})"
-        )
-    if side.get("obs_dim") != obs_dim(ver):
-        raise PolicyError(f"policy: {jpath}: obs_dim {side.get('obs_dim')!r} does not match "
-                          f"observation version {ver} ({obs_dim(ver)} fields)")
-    fields = side.get("obs_fields")
-    if fields is not None and list(fields) != list(FIELDS_BY_VERSION[ver]):
-        raise PolicyError(f"policy: {jpath}: context fields {fields!r} do not match observation "
-                          f"version {ver} ({', '.join(FIELDS_BY_VERSION[ver])})")
+    from platoonctl.schema import check_sidecar, check_weights
+
+    side = check_sidecar(side, jpath)  # types, ranges, versions: one line naming the field
     try:
         from safetensors.numpy import load
 
@@ -218,6 +206,7 @@ def load_policy(path: str | Path) -> DRLPolicy:
         raise PolicyError(f"policy: {wpath}: weights file not found") from None
     except Exception as exc:  # safetensors raises its own error types on corruption
         raise PolicyError(f"policy: {wpath}: corrupted weights ({exc})") from None
+    check_weights(tensors, wpath)  # finite, float, sane magnitudes (names the tensor)
     n = len(side.get("hidden", [])) + 1
     try:
         w = tuple(tensors[f"layers.{i}.weight"].astype(np.float32) for i in range(n))
@@ -226,27 +215,8 @@ def load_policy(path: str | Path) -> DRLPolicy:
         raise PolicyError(f"policy: {wpath}: missing tensor {exc}") from None
     if len(tensors) != 2 * n:
         raise PolicyError(f"policy: {wpath}: {len(tensors)} tensors, sidecar describes {2 * n}")
-    if [int(x.shape[0]) for x in w[:-1]] != list(side["hidden"]):
+    if [x.shape[:1] for x in w[:-1]] != [(h,) for h in side.get("hidden", [])]:
         raise PolicyError(f"policy: {wpath}: layer sizes do not match the sidecar's hidden")
-    for x in (*w, *b):
-        if not np.isfinite(x).all():
-            raise PolicyError(f"policy: {wpath}: non-finite weights")
-    table = side.get("join_threshold_by_ve")
-    if table is not None:
-        try:
-            tv = np.asarray(table["v_e"], dtype=np.float64)
-            tz = np.asarray(table["logit"], dtype=np.float64)
-            ok = (tv.ndim == 1 and tv.shape == tz.shape and len(tv) >= 1
-                  and np.isfinite(tv).all() and np.isfinite(tz).all()
-                  and (np.diff(tv) > 0).all() and ver >= 2)
-        except (KeyError, TypeError, ValueError):
-            ok = False
-        if not ok:
-            raise PolicyError(f"policy: {jpath}: join_threshold_by_ve must hold increasing v_e "
-                              "and finite logit lists of one length (observation version 2)")
-    thr = side.get("join_threshold", 0.5)
-    if isinstance(thr, bool) or not isinstance(thr, int | float) or not 0.0 < thr < 1.0:
-        raise PolicyError(f"policy: {jpath}: join_threshold must be in (0, 1), got {thr!r}")
     try:
         return DRLPolicy(w, b, side)
     except PolicyError as exc:

@@ -120,13 +120,14 @@ def run(args: Any, make: Callable[[], Trainer], title: str) -> Path:
     common.atomic_write_text(out / "args.json",
                              json.dumps({"algo": tr.algo, **dataclasses.asdict(args)}, indent=2))
     log = common.CsvLog(out / "progress.csv", tr.log_fields, keep=start)
+    args_json = json.dumps({"algo": tr.algo, **dataclasses.asdict(args)})
     steps_per_iter = args.episodes_per_iter * args.rounds
 
     def snapshot(it: int, wall_s: float) -> dict[str, Any]:
         return {"algo": tr.algo, "trainer": copy.deepcopy(tr.state_dict()),
                 "iteration": it, "wall_s": wall_s, "best_reward": float(best["reward"]),
                 "best_iteration": int(best["iteration"]), "best_actor": best["actor"] or {},
-                "best_wall_s": float(best["wall_s"])}
+                "best_wall_s": float(best["wall_s"]), "args_json": args_json}
 
     it, wall = common.run_iterations(
         desc=tr.algo, args=args, start=start, wall=wall, step=tr.iteration,

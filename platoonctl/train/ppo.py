@@ -302,6 +302,7 @@ def train(args: Args) -> Path:
                threshold, by_ve(actor, args, val_types, val_setting, val_v))
     common.atomic_write_text(out / "args.json", json.dumps(dataclasses.asdict(args), indent=2))
     log = common.CsvLog(out / "progress.csv", common.LOG_FIELDS, keep=start)
+    args_json = json.dumps(dataclasses.asdict(args))
 
     def snapshot(iteration: int, wall_s: float) -> dict[str, Any]:
         return {
@@ -310,6 +311,7 @@ def train(args: Args) -> Path:
             "np_rng": common.rng_state(env.rng), "iteration": iteration, "wall_s": wall_s,
             "best_reward": float(best["reward"]), "best_iteration": int(best["iteration"]),
             "best_actor": best["actor"] or {}, "best_wall_s": float(best["wall_s"]),
+            "args_json": args_json,  # the settings, for a resume whose args.json is gone
         }
 
     it, wall = common.run_iterations(
@@ -369,6 +371,8 @@ def check_resume_args(args: Args, path: Path) -> None:
     if not path.exists():
         return
     saved = json.loads(path.read_text())
+    if not isinstance(saved, dict):
+        raise ValueError(f"resume: {path}: the settings must be a JSON object")
     now = json.loads(json.dumps(dataclasses.asdict(args)))  # tuples -> lists, as saved
     diff = [k for k, v in now.items()
             if k not in RESUMABLE and k in saved and saved[k] != v]
