@@ -86,6 +86,17 @@ def _signals_interrupt() -> Iterator[None]:
             signal.signal(s, h)
 
 
+class _PathLoop(RuntimeError):
+    """Stands for pathlib's RuntimeError on a symlink loop (Python < 3.13; later an OSError)."""
+
+
+def _as_path_loop(exc: RuntimeError) -> RuntimeError:
+    if str(exc).startswith("Symlink loop"):  # Path.resolve(): a path that cannot be resolved
+        return _PathLoop(f"cannot resolve {str(exc).removeprefix('Symlink loop from ')} "
+                         "(a symlink loop)")
+    return exc
+
+
 def _kept(exc: BaseException) -> str:
     kept = getattr(exc, "kept", None)
     return f"; partial outputs kept in {kept}/ (complete=false)" if kept else ""
@@ -98,13 +109,19 @@ def main(argv: list[str] | None = None) -> int:
         parser.print_help()
         return 2
     try:
-        with _signals_interrupt():
-            return int(args.func(args) or 0)
+        try:
+            with _signals_interrupt():
+                return int(args.func(args) or 0)
+        except RuntimeError as exc:
+            loop = _as_path_loop(exc)
+            if loop is exc:
+                raise
+            raise loop from None
     except BrokenPipeError:  # `platoonctl ... | head`: the reader left; not an error of ours
         devnull = os.open(os.devnull, os.O_WRONLY)
         os.dup2(devnull, sys.stdout.fileno())  # no second EPIPE when Python flushes at exit
         return 128 + signal.SIGPIPE
-    except (PlatoonctlError, ValueError, OSError) as exc:
+    except (PlatoonctlError, ValueError, OSError, _PathLoop) as exc:
         text = str(exc).strip()
         msg = " ".join(text.split()) if text else type(exc).__name__
         print(f"platoonctl {args.command}: error: {msg}{_kept(exc)}", file=sys.stderr)

@@ -108,6 +108,7 @@ class Scenario:
     demand: tuple[DemandItem, ...]
     road: Road
     meta: dict = field(default_factory=dict)  # scenario.json next to the cfg, if any
+    warnings: tuple[str, ...] = ()  # legal but suspicious input (e.g. a flow of no vehicle)
 
     def members(self, vtype_or_dist: str) -> tuple[str, ...]:
         """The concrete vType ids behind a vehicle's ``type`` (a distribution's members)."""
@@ -181,11 +182,59 @@ def _read_vtypes(files: list[Path]) -> tuple[dict[str, VType], dict[str, tuple[s
 # ------------------------------------------------------------------------------ demand
 
 
-def _read_demand(files: list[Path]) -> tuple[DemandItem, ...]:
+#: departures that wait for a person or container plan (SUMO's depart="triggered" forms)
+TRIGGERED = ("triggered", "containerTriggered")
+
+
+def _num(text: str | None) -> float | None:
+    try:
+        return float(text) if text is not None else None
+    except ValueError:  # a time as h:m:s, a distribution: SUMO checks it
+        return None
+
+
+def flow_without_vehicles(el: ET.Element) -> str | None:
+    """Why a ``<flow>`` yields no vehicle at all (as SUMO counts them), else None."""
+    number = _num(el.get("number"))
+    if el.get("number") is not None:
+        return f'number="{el.get("number")}"' if number is not None and number <= 0 else None
+    for key in ("vehsPerHour", "period", "probability"):
+        v = _num(el.get(key))
+        if v is not None and v <= 0 and key != "period":
+            return f'{key}="{el.get(key)}"'
+    begin, end = _num(el.get("begin") or "0"), _num(el.get("end"))
+    if begin is not None and end is not None and end <= begin:
+        return f'begin="{el.get("begin")}" = end="{el.get("end")}"' if end == begin else \
+            f'end="{el.get("end")}" before begin="{el.get("begin")}"'
+    return None
+
+
+def check_demand_element(f: Path, el: ET.Element, has_plans: bool) -> None:
+    """What SUMO would accept but can never work: a platoonctl.type param that names no type,
+    a triggered departure without any person/container plan in the route files."""
+    from platoonctl.core.types import TYPE_NAMES
+
+    own = _params(el).get(TYPE_PARAM)
+    if own is not None and own.strip().upper() not in TYPE_NAMES:
+        raise ScenarioError(f"{f}: {el.tag} {el.get('id')!r}: param {TYPE_PARAM}={own!r} is not "
+                            f"{', '.join(TYPE_NAMES[:-1])} or {TYPE_NAMES[-1]}")
+    dep = el.get("depart") or ""
+    if dep in TRIGGERED and not has_plans:
+        who = "person" if dep == "triggered" else "container"
+        raise ScenarioError(f"{f}: {el.tag} {el.get('id')!r}: depart=\"{dep}\" waits for a "
+                            f"{who} to board, and the route files hold no <{who}>: it would "
+                            "never depart (give a departure time)")
+
+
+def _read_demand(files: list[Path],
+                 empty: list[str] | None = None) -> tuple[DemandItem, ...]:
+    """The demand elements; ``empty`` collects the flows that yield no vehicle (left out)."""
     routes: dict[str, tuple[str, ...]] = {}
     items: list[DemandItem] = []
-    for f in files:
-        root = parse_xml(f).getroot()
+    trees = [(f, parse_xml(f).getroot()) for f in files]
+    has_plans = any(r.find(t) is not None for _, r in trees for t in ("person", "container",
+                                                                    "personFlow"))
+    for f, root in trees:
         for r in root.iter("route"):
             if r.get("id") and r.get("edges") is not None:
                 routes[r.get("id", "")] = tuple(r.get("edges", "").split())
@@ -196,6 +245,12 @@ def _read_demand(files: list[Path]) -> tuple[DemandItem, ...]:
                     first.get("edges", "").split() or routes.get(first.get("refId", ""), ())))
         for el in root:
             if el.tag not in ("vehicle", "flow", "trip"):
+                continue
+            check_demand_element(f, el, has_plans)
+            why = flow_without_vehicles(el) if el.tag == "flow" else None
+            if why is not None:
+                if empty is not None:
+                    empty.append(f"flow {el.get('id')!r} ({why})")
                 continue
             inner = el.find("route")
             ptype = _params(el).get(TYPE_PARAM)
@@ -372,7 +427,11 @@ def read_scenario(path: Path | str) -> Scenario:
     bal = str(_value("step-method.ballistic") or "").lower() in ("true", "1", "yes")
     net = _read_net(nets[0])
     vtypes, dists = _read_vtypes([*adds, *routes])
-    demand = _read_demand([*adds, *routes])
+    empty: list[str] = []
+    demand = _read_demand([*adds, *routes], empty)
+    if not demand and empty:  # the same rule as an empty route file
+        raise ScenarioError(f"{cfg}: the route files yield no vehicle (as an empty route "
+                            f"file): {', '.join(empty)}")
     if not demand:
         raise ScenarioError(f"{cfg}: the route files hold no <vehicle>, <flow> or <trip>")
     for d in demand:
@@ -387,8 +446,9 @@ def read_scenario(path: Path | str) -> Scenario:
         meta = json.loads(meta_path.read_text()) if meta_path.is_file() else {}
     except (json.JSONDecodeError, UnicodeDecodeError) as exc:
         raise ScenarioError(f"{meta_path}: malformed JSON ({exc})") from None
+    warnings = tuple(f"{e} yields no vehicle: left out" for e in empty)
     return Scenario(cfg.resolve(), nets[0], tuple(routes), tuple(adds), float(step), end, seed,
-                    bal, vtypes, dists, demand, road, meta)
+                    bal, vtypes, dists, demand, road, meta, warnings)
 
 
 def vehicle_ids_known(sc: Scenario, vid: str) -> bool:

@@ -275,7 +275,7 @@ def plan_run(cfg: RunConfig, policy: Policy | None = None) -> Plan:
                                                   else SUMO_DEFAULT_SEED)
     return Plan(sc, policy, catalog, tmap, dist, params, ccfg, step_ms, ctrl_ms, sample_ms,
                 float(end_s), round(end_s * 1000) // step_ms, int(seed),
-                (*res.warnings, *_model_notes(catalog)))
+                (*sc.warnings, *res.warnings, *_model_notes(catalog)))
 
 
 # ------------------------------------------------------------------------------ phase 2: dir

@@ -131,6 +131,24 @@ class TypeMap:
     def unused(self, vtypes: list[str]) -> list[str]:
         return [p for p, _t in self.entries if not any(fnmatch.fnmatchcase(v, p) for v in vtypes)]
 
+    def shadowed(self, vtypes: list[str]) -> list[str]:
+        """Warnings for entries that can never apply: a repeated pattern, or one whose every
+        matching vType an earlier entry already takes (the first match wins)."""
+        out = []
+        for i, (pat, t) in enumerate(self.entries):
+            earlier = self.entries[:i]
+            same = next((e for e in earlier if e[0] == pat), None)
+            if same is not None:
+                verdict = "repeats" if same[1] == t else f"contradicts (first wins: {same[1].name})"
+                out.append(f"--type-map entry '{pat}={t.name}' {verdict} the earlier "
+                           f"'{same[0]}={same[1].name}': it is ignored")
+                continue
+            hit = [v for v in vtypes if fnmatch.fnmatchcase(v, pat)]
+            if hit and all(any(fnmatch.fnmatchcase(v, p) for p, _ in earlier) for v in hit):
+                out.append(f"--type-map entry '{pat}={t.name}' is shadowed: every vType it matches "
+                           f"({', '.join(hit)}) is taken by an earlier entry (first match wins)")
+        return out
+
 
 def _type_name(pattern: str, name: str) -> VehicleType:
     try:
@@ -207,7 +225,8 @@ def resolve_types(sc: Scenario, type_map: TypeMap, unmapped: str = "error") -> T
             f"'{missing[0]}=HV,...' with CAV/CHV/AV/HV, a platoonctl.type param, or --unmapped "
             "HV|AV)")
     warnings = tuple(f"--type-map entry {p!r} matches no vType of the scenario"
-                     for p in type_map.unused(sorted(sc.vtypes)))
+                     for p in type_map.unused(sorted(sc.vtypes))) \
+        + tuple(type_map.shadowed(sorted(sc.vtypes)))
     # bases of CAV/CHV vehicles: mapped vTypes of those classes and the vTypes of vehicles
     # whose own param says CAV/CHV
     classes: dict[str, set[VehicleType]] = {}
