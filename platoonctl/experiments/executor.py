@@ -213,7 +213,7 @@ def run_tasks(
                 res, el = execute(t.fn, t.config)
                 done(t, res, el)
         else:
-            _run_pool(todo, opts, done)
+            _run_pool(todo, opts, done, f" in {cdir}/" if cdir is not None else "")
     finally:
         bar.close()
     keys = [t.key for t in tasks]
@@ -223,34 +223,123 @@ def run_tasks(
     )
 
 
+#: how long stopped workers get to exit on SIGTERM before they are killed [s]
+STOP_GRACE_S = 0.5
+
+
+def task_label(task: Task) -> str:
+    """A task as a user can find it: its function, key and run directory when it has one."""
+    where = task.config.get("run_dir")
+    return (f"{task.fn.rpartition(':')[2]} task {task.key}"
+            + (f" (run {Path(str(where)).name})" if where else ""))
+
+
+def _execute_marked(fn: str, config: dict[str, Any], key: str,
+                    marks: str) -> tuple[dict[str, Any], float]:
+    """``execute`` in a pool worker, leaving ``marks/<pid>`` = the task key while it runs (so
+    the parent can name the task of a worker that died)."""
+    mark = Path(marks) / str(os.getpid())
+    try:
+        mark.write_text(key)
+    except OSError:
+        pass
+    try:
+        return execute(fn, config)
+    finally:
+        mark.unlink(missing_ok=True)
+
+
+def stop_processes(procs: Sequence[Any], grace_s: float = STOP_GRACE_S) -> None:
+    """SIGTERM every live process, SIGKILL those still alive after ``grace_s``, reap them all
+    (a worker blocked on a full result pipe never reads a signal-free request to stop)."""
+    live = [pr for pr in procs if pr.is_alive()]
+    for pr in live:
+        pr.terminate()
+    deadline = time.monotonic() + grace_s
+    for pr in live:
+        pr.join(max(0.0, deadline - time.monotonic()))
+    for pr in live:
+        if pr.is_alive():
+            pr.kill()
+            pr.join(2.0)
+
+
+def _died(procs: dict[int, Any], marks: Path, task_of: dict[str, Task], n_done: int,
+          cache_note: str) -> str:
+    """One line: which task's worker died, how, and what is kept."""
+    import signal as _signal
+
+    dead = [(pid, pr.exitcode) for pid, pr in procs.items()
+            if pr.exitcode is not None and pr.exitcode != 0]
+    names = []
+    for pid, code in dead:
+        try:
+            key = (marks / str(pid)).read_text().strip()
+        except OSError:
+            key = ""
+        how = (f"killed by {_signal.Signals(-code).name}" if code < 0 and
+               -code in _signal.Signals._value2member_map_ else f"exit code {code}")
+        what = task_label(task_of[key]) if key in task_of else "a task"
+        names.append(f"{what}: its worker process {pid} was {how}")
+    head = "; ".join(names) or "a worker process died unexpectedly"
+    return (f"{head}; the experiment stopped (not retried), {n_done} finished task(s) are "
+            f"kept{cache_note}: rerun to continue")
+
+
 def _run_pool(
-    todo: list[Task], opts: ExecOptions, done: Callable[[Task, dict[str, Any], float], None]
+    todo: list[Task], opts: ExecOptions, done: Callable[[Task, dict[str, Any], float], None],
+    cache_note: str = "",
 ) -> None:
+    """Run on a spawn process pool.  SIGINT/SIGTERM in the parent stop every worker at once
+    (SIGTERM, SIGKILL after STOP_GRACE_S): finished tasks are cached, running ones are lost.
+    A worker that dies (e.g. SIGKILL, out of memory) fails the run with one line naming its
+    task; the tasks finished before stay cached (no retry: a task that kills its worker would
+    likely kill the next one too)."""
     import multiprocessing as mp
     from concurrent.futures import FIRST_COMPLETED, ProcessPoolExecutor, wait
+    from concurrent.futures.process import BrokenProcessPool
+
+    from platoonctl.errors import PlatoonctlError
 
     # spawn: no fork of a process that may hold libsumo / torch / Ray threads
     ex = ProcessPoolExecutor(
         max_workers=min(opts.n_workers(), len(todo)), mp_context=mp.get_context("spawn"),
         initializer=_worker_init,
     )
+    marks = Path(tempfile.mkdtemp(prefix="platoonctl-tasks-"))
+    seen: dict[int, Any] = {}  # every worker process the pool ever had (pid -> Process)
+
+    def note_procs() -> None:
+        seen.update(getattr(ex, "_processes", None) or {})
+
+    task_of = {t.key: t for t in todo}
+    n_done = 0
     try:
-        futs = {ex.submit(execute, t.fn, t.config): t for t in todo}
+        futs = {ex.submit(_execute_marked, t.fn, t.config, t.key, str(marks)): t for t in todo}
+        note_procs()
         while futs:
             finished, _ = wait(futs, return_when=FIRST_COMPLETED)
+            note_procs()
             for f in finished:
                 t = futs.pop(f)
-                res, el = f.result()
+                try:
+                    res, el = f.result()
+                except BrokenProcessPool:
+                    line = _died(seen, marks, task_of, n_done, cache_note)  # before the stop
+                    raise PlatoonctlError(line) from None
                 done(t, res, el)
+                n_done += 1
     except BaseException:
-        # stop now: queued tasks are cancelled, running ones killed (their results were not
-        # finished, so nothing computed is lost); finished ones are already in the cache
-        procs = list(getattr(ex, "_processes", {}).values())
+        # stop now: running workers are killed (their results were not finished, so nothing
+        # computed is lost), queued tasks cancelled; finished ones are already in the cache
+        note_procs()
+        stop_processes(list(seen.values()))
         ex.shutdown(wait=False, cancel_futures=True)
-        for pr in procs:
-            if pr.is_alive():
-                pr.terminate()
         raise
+    finally:
+        import shutil
+
+        shutil.rmtree(marks, ignore_errors=True)
     ex.shutdown(wait=True)
 
 
