@@ -20,7 +20,8 @@ import json
 import os
 import tempfile
 import time
-from collections.abc import Callable, Sequence
+from collections.abc import Callable, Iterator, Sequence
+from contextlib import contextmanager
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
@@ -414,6 +415,42 @@ def probe_ray_address(address: str, timeout_s: float = 5.0) -> None:
                          "(ray start --head) and the address right?") from None
 
 
+@contextmanager
+def _ray_logs_held() -> Iterator[list[bool]]:
+    """Hold Ray's log records while connecting: shown once the connection works, dropped on
+    the error path (the CLI's error is then its only line).  ray.init off the main thread
+    also notes that it set no SIGTERM handler: harmless, always dropped."""
+    import logging
+
+    held: list[tuple[logging.Handler, logging.LogRecord]] = []
+
+    class _Hold(logging.Filter):
+        def __init__(self, handler: logging.Handler) -> None:
+            super().__init__()
+            self.handler = handler
+
+        def filter(self, record: logging.LogRecord) -> bool:
+            if "SIGTERM handler is not set" not in record.getMessage():
+                held.append((self.handler, record))
+            return False
+
+    hooks: list[tuple[logging.Handler, logging.Filter]] = []
+    for name in ("ray", "ray._private.worker", "ray.util.client", "ray._private"):
+        for h in logging.getLogger(name).handlers:
+            f = _Hold(h)
+            h.addFilter(f)
+            hooks.append((h, f))
+    show = [False]  # the caller sets show[0] once the connection works
+    try:
+        yield show
+    finally:
+        for h, f in hooks:
+            h.removeFilter(f)
+        if show[0]:
+            for h, record in held:
+                h.handle(record)
+
+
 def _init_with_timeout(ray: Any, address: str, timeout_s: float, **kw: Any) -> None:
     """ray.init in a daemon thread; a one-line ValueError if it fails or does not return."""
     import threading
@@ -426,21 +463,11 @@ def _init_with_timeout(ray: Any, address: str, timeout_s: float, **kw: Any) -> N
         except BaseException as exc:  # reported below as one line
             box["exc"] = exc
 
-    import logging
-
-    class _NoSigtermNote(logging.Filter):  # ray.init off the main thread says so; harmless
-        def filter(self, record: logging.LogRecord) -> bool:
-            return "SIGTERM handler is not set" not in record.getMessage()
-
-    flt = _NoSigtermNote()
-    loggers = [logging.getLogger(n) for n in ("ray", "ray._private.worker")]
-    for lg in loggers:
-        lg.addFilter(flt)
-        for h in lg.handlers:
-            h.addFilter(flt)
-    th = threading.Thread(target=target, name="ray-connect", daemon=True)
-    th.start()
-    th.join(timeout_s)
+    with _ray_logs_held() as show:
+        th = threading.Thread(target=target, name="ray-connect", daemon=True)
+        th.start()
+        th.join(timeout_s)
+        show[0] = not th.is_alive() and "exc" not in box  # else: the held lines are dropped
     if th.is_alive():
         raise ValueError(f"ray: no answer from {address} within {timeout_s:g} s")
     if "exc" in box:
@@ -457,10 +484,12 @@ def _ray_connect(ray: Any, opts: ExecOptions) -> None:
         # a local instance: workers share this machine's filesystem, PYTHONPATH reaches them
         src = str(Path(pkg).parent)
         env = {"PYTHONPATH": os.pathsep.join(filter(None, [src, os.environ.get("PYTHONPATH")]))}
-        ray.init(
-            num_cpus=opts.n_workers(), include_dashboard=False, log_to_driver=False,
-            runtime_env={"env_vars": env},
-        )
+        with _ray_logs_held() as show:
+            ray.init(
+                num_cpus=opts.n_workers(), include_dashboard=False, log_to_driver=False,
+                runtime_env={"env_vars": env},
+            )
+            show[0] = True
     else:
         # a cluster: ship this checkout of platoonctl to every worker (its deps must be installed)
         probe_ray_address(opts.ray_address)
