@@ -288,6 +288,12 @@ def run_iterations(
                                 gh=f"{row['gh']:.3f}")
     except KeyboardInterrupt:
         atomic_torch_save(last, ckpt_path)  # the last completed iteration
+        # policy_last.* of that iteration too (docs/errors.md): the actor may be half-way
+        # through the interrupted update, so it is exported from the checkpoint's copy
+        state = last.get("actor") if "actor" in last else (last.get("trainer") or {}).get("actor")
+        if state:
+            actor.load_state_dict(state)
+            export_last(int(last["iteration"]), float(last["wall_s"]))
         raise
     finally:
         if bar is not None:
