@@ -265,3 +265,25 @@ def check_resume_settings(d: Path, ck: Mapping[str, Any], args: object) -> None:
             raise ValueError(
                 f"resume: {Path(d) / 'checkpoint.pt'}: its actor has {n_in} inputs and hidden "
                 f"widths {widths}, these settings ask for {want_in} inputs and --hidden {hidden}")
+
+
+# --------------------------------------------------------------------------- warnings
+
+
+def training_range_warnings(meta: Mapping[str, Any], v_values: list[float],
+                            name: str) -> list[str]:
+    """Legal but suspicious: reference speeds outside the v_e range the policy was trained on
+    (sidecar ``training_args.v_ref_range``, else its single ``v_ref``)."""
+    t = meta.get("training_args") or {}
+    rng = t.get("v_ref_range")
+    if not rng and _is_num(t.get("v_ref")):
+        rng = [t["v_ref"], t["v_ref"]]
+    if not rng:
+        return []
+    lo, hi = float(rng[0]), float(rng[1])
+    out = sorted({float(v) for v in v_values if v < lo - 1e-9 or v > hi + 1e-9})
+    if not out:
+        return []
+    trained = f"{lo:g} m/s" if lo == hi else f"{lo:g}-{hi:g} m/s"
+    return [f"v_e {', '.join(f'{v:g}' for v in out)} m/s is outside the v_e policy {name} was "
+            f"trained on ({trained}): its decisions there are an extrapolation"]

@@ -5,6 +5,7 @@ from __future__ import annotations
 import argparse
 import csv
 import json
+import sys
 from pathlib import Path
 
 import numpy as np
@@ -212,6 +213,7 @@ def _run(args: argparse.Namespace, pols: dict, work: Path | None,
     from platoonctl.policy.base import trained_policy_path
     from platoonctl.policy.drl import update_sidecar
     from platoonctl.policy.identity import policy_identity
+    from platoonctl.schema import training_range_warnings
     from platoonctl.train import benchmark as bm
     from platoonctl.train.evaluation import EvalSetting, oracle_available
 
@@ -220,6 +222,10 @@ def _run(args: argparse.Namespace, pols: dict, work: Path | None,
     s = EvalSetting(rounds=rounds)
     v_list = list(args.v_ref) if args.v_ref else (list(bm.SWEEP_V) if args.mix_sweep else [20.0])
     with_oracle = not args.no_oracle and oracle_available()
+    warnings = [w for sp, p in pols.items()
+                for w in training_range_warnings(p.meta, v_list, str(sp))]
+    for w in warnings:  # legal but suspicious: said before the work, kept in evaluation.json
+        print(f"warning: {w}", file=sys.stderr)
     spec, pol, sel = _choose(args, pols, s, v_list)
     streams = {
         "reporting": {"seed": args.seed, "stream": f"SeedSequence([{args.seed}, {EVAL_STREAM:#x}])"},
@@ -256,6 +262,12 @@ def _run(args: argparse.Namespace, pols: dict, work: Path | None,
         if not args.mix_sweep:
             print_table(r, c.v_ref, c.label, len(c.types), rounds, with_oracle)
     groups = {g: bm.summary_rows(cells, res, g) for g in ("cell", "kind", "v_ref", "all")}
+    drl_rows = [r for r in summary if r["method"] == "drl"]
+    if drl_rows and all(r["n_platoons"] == 0 and r["mean_size"] <= 1 for r in drl_rows):
+        w = (f"policy {spec} formed no platoon in any evaluated sequence (it never joins in "
+             f"its {rounds} rounds): check its thresholds and weights")
+        print(f"warning: {w}", file=sys.stderr)
+        warnings.append(w)
     if args.mix_sweep or len(cells) > 1:
         print_groups(groups, args.mix_sweep)
     doc = {
@@ -276,6 +288,7 @@ def _run(args: argparse.Namespace, pols: dict, work: Path | None,
                    "tune_threshold": args.tune_threshold, "oracle": with_oracle},
         "summary": summary,
         "groups": groups,
+        "warnings": warnings,
     }
     if work is not None:
         write_csv(work / "summary.csv", summary)
