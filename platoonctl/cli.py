@@ -11,6 +11,7 @@ from __future__ import annotations
 
 import _thread
 import argparse
+import errno
 import importlib
 import importlib.util
 import os
@@ -19,6 +20,7 @@ import sys
 import threading
 from collections.abc import Iterator
 from contextlib import contextmanager
+from pathlib import Path
 
 from platoonctl.errors import Interrupted, PlatoonctlError, note_signal
 
@@ -97,9 +99,28 @@ def _as_path_loop(exc: RuntimeError) -> RuntimeError:
     return exc
 
 
-def _kept(exc: BaseException) -> str:
+_DISK_ERRNOS = (errno.ENOSPC, errno.EROFS, errno.EDQUOT, errno.EFBIG)
+
+
+def _disk_message(exc: OSError, args: argparse.Namespace) -> str:
+    """A full or read-only disk: say so and name the file, else the folder being written."""
+    why = exc.strerror or os.strerror(exc.errno or 0)
+    where = exc.filename or getattr(exc, "kept", None) or getattr(args, "out", None)
+    return f"cannot write {where}: {why}" if where else why
+
+
+def _kept(exc: BaseException, args: argparse.Namespace | None = None) -> str:
     kept = getattr(exc, "kept", None)
-    return f"; partial outputs kept in {kept}/ (complete=false)" if kept else ""
+    if kept:
+        return f"; partial outputs kept in {kept}/ (complete=false)"
+    disk = isinstance(exc, OSError) and exc.errno in _DISK_ERRNOS
+    if args is not None and args.command == "experiment" and (
+            disk or isinstance(exc, KeyboardInterrupt)):
+        cache = Path(str(getattr(args, "out", "") or ".")) / "cache"
+        n = len(list(cache.glob("*.json"))) if cache.is_dir() else 0
+        if n:
+            return f"; {n} finished task(s) kept in {cache}/ (a rerun reuses them)"
+    return ""
 
 
 def main(argv: list[str] | None = None) -> int:
@@ -124,13 +145,15 @@ def main(argv: list[str] | None = None) -> int:
     except (PlatoonctlError, ValueError, OSError, _PathLoop) as exc:
         text = str(exc).strip()
         msg = " ".join(text.split()) if text else type(exc).__name__
-        print(f"platoonctl {args.command}: error: {msg}{_kept(exc)}", file=sys.stderr)
+        if isinstance(exc, OSError) and exc.errno in _DISK_ERRNOS:
+            msg = _disk_message(exc, args)
+        print(f"platoonctl {args.command}: error: {msg}{_kept(exc, args)}", file=sys.stderr)
         return 2
     except KeyboardInterrupt as exc:
         code = exc.exit_code if isinstance(exc, Interrupted) else 130
         how = f" by {exc.signame}" if isinstance(exc, Interrupted) else ""
         detail = getattr(exc, "detail", "")
-        print(f"platoonctl {args.command}: interrupted{how}{detail}{_kept(exc)}",
+        print(f"platoonctl {args.command}: interrupted{how}{detail}{_kept(exc, args)}",
               file=sys.stderr)
         return code
 

@@ -32,6 +32,90 @@ from platoonctl.errors import Interrupted, PlatoonctlError
 
 PARTIAL = ".partial"
 STATUS = "status.json"
+#: who writes a ``.partial`` folder: pid, host, process start time (removed when complete)
+OWNER = ".owner.json"
+
+
+# --------------------------------------------------------------------------- ownership
+
+
+def _start_ticks(pid: int) -> str | None:
+    """The process's start time (Linux /proc, clock ticks since boot): tells a reused pid."""
+    try:
+        stat = Path(f"/proc/{pid}/stat").read_text()
+    except OSError:
+        return None
+    fields = stat.rsplit(")", 1)[-1].split()
+    return fields[19] if len(fields) > 19 else None
+
+
+def owner_record() -> dict:
+    import socket
+
+    return {"pid": os.getpid(), "host": socket.gethostname(), "start": _start_ticks(os.getpid()),
+            "started": time.strftime("%Y-%m-%d %H:%M:%S")}
+
+
+def claim(work: Path) -> None:
+    """Mark ``work`` as written by this process (pid, host, start time).  Written in place
+    (a reader of a half-written record sees "unknown"), so no temp file is ever left."""
+    (work / OWNER).write_text(json.dumps(owner_record()) + "\n")
+
+
+def owner_state(work: Path) -> tuple[str, dict]:
+    """("live" | "dead" | "elsewhere" | "unknown", owner record) of a ``.partial`` folder.
+
+    "live": its owner process runs on this host; "dead": it does not (killed or crashed);
+    "elsewhere": another host's (cannot tell); "unknown": no readable owner record (an older
+    platoonctl's folder).  Read only: no process is signalled."""
+    import socket
+
+    try:
+        rec = json.loads((Path(work) / OWNER).read_text())
+        pid = int(rec["pid"])
+    except (OSError, ValueError, KeyError, TypeError):
+        return "unknown", {}
+    if rec.get("host") != socket.gethostname():
+        return "elsewhere", rec
+    if pid == os.getpid():  # an earlier command of this process (library use): it has ended
+        return "dead", rec
+    if not Path("/proc").is_dir():  # no /proc: ask the kernel (signal 0 delivers nothing)
+        try:
+            os.kill(pid, 0)
+        except ProcessLookupError:
+            return "dead", rec
+        except OSError:
+            return "live", rec
+        return "live", rec
+    now = _start_ticks(pid)
+    alive = now is not None and (rec.get("start") in (None, now))
+    return ("live" if alive else "dead"), rec
+
+
+def describe_partial(work: Path, alt: str) -> str:
+    """Why an existing ``.partial`` blocks a command, and what recovers it."""
+    state, rec = owner_state(work)
+    who = f"pid {rec.get('pid')} on {rec.get('host')}, started {rec.get('started')}"
+    if state == "live":
+        return (f"out: {work} is being written by a running command ({who}); wait for it to "
+                "finish or choose another --out")
+    if state == "dead":
+        return (f"out: {work} was left by a command that is no longer running ({who}: killed "
+                f"or crashed); pass {alt} to recover, or remove it")
+    if state == "elsewhere":
+        return (f"out: {work} belongs to a command on another host ({who}); if it is not "
+                f"running any more pass {alt}, or remove it")
+    return (f"out: {work} exists (an interrupted or still running command); remove it or "
+            f"pass {alt}")
+
+
+def _refuse_live(work: Path) -> None:
+    """--overwrite / --resume never take a folder a running command writes."""
+    if work.is_dir() and owner_state(work)[0] == "live":
+        _state, rec = owner_state(work)
+        raise PlatoonctlError(f"out: {work} is being written by a running command (pid "
+                              f"{rec.get('pid')} on {rec.get('host')}, started "
+                              f"{rec.get('started')}); wait for it or choose another --out")
 
 
 def partial_of(path: Path) -> Path:
@@ -58,6 +142,7 @@ class OutputDir:
     def finish(self) -> Path:
         """Move the finished work into place (replacing the old result if asked)."""
         (self.work / STATUS).unlink(missing_ok=True)
+        (self.work / OWNER).unlink(missing_ok=True)
         if self.work == self.final:
             return self.final
         if self.final.is_dir() and any(self.final.iterdir()):
@@ -80,8 +165,9 @@ class OutputDir:
         """Keep the work in ``.partial`` with status.json; an empty work dir is removed."""
         if not self.work.is_dir():
             return
-        if not any(self.work.iterdir()) and self.work != self.final:
-            self.work.rmdir()
+        content = [p for p in self.work.iterdir() if p.name != OWNER]
+        if not content and self.work != self.final:
+            shutil.rmtree(self.work, ignore_errors=True)  # nothing but the owner record
             return
         if isinstance(exc, Interrupted):
             reason = f"interrupted by {exc.signame}"
@@ -89,8 +175,12 @@ class OutputDir:
             reason = "interrupted"
         else:
             reason = f"error: {one_line(exc)}"
-        write_json(self.work / STATUS, {"complete": False, "reason": reason,
-                                        "final_dir": str(self.final)})
+        status = {"complete": False, "reason": reason, "final_dir": str(self.final),
+                  "owner": owner_record()}
+        try:
+            write_json(self.work / STATUS, status)
+        except OSError:  # a full or read-only disk: the .partial name still says it
+            pass
         exc.kept = self.work  # type: ignore[attr-defined]  # the CLI names it in its line
 
 
@@ -118,6 +208,7 @@ def reserve_unique(parent: Path, stem: str) -> OutputDir:
             _mkdir(partial_of(final))
         except FileExistsError:
             continue
+        _claim_new(partial_of(final))
         return OutputDir(final, partial_of(final))
     raise PlatoonctlError(f"out: could not reserve a new directory under {parent}")
 
@@ -151,20 +242,25 @@ def prepare(out: str | Path | None, *, default_parent: str | Path = "runs",
         src = work if has_partial else final if has_final else None
         if src is None:
             raise PlatoonctlError(f"resume: nothing to resume: neither {final} nor {work} exists")
+        _refuse_live(work)
         if check_resume is not None:
             check_resume(src)
         if src == work:
+            claim(work)
             return OutputDir(final, work, replace=True)
         try:
             shutil.copytree(final, work, symlinks=True)
         except OSError as exc:
             shutil.rmtree(work, ignore_errors=True)
             raise PlatoonctlError(f"out: cannot copy {final} to {work} ({exc})") from None
+        _claim_new(work)
         return OutputDir(final, work, replace=True)
     if overwrite:
         if has_partial:
+            _refuse_live(work)
             shutil.rmtree(work)
         _mkdir(work)
+        _claim_new(work)
         return OutputDir(final, work, replace=True)
     alt = "--overwrite (replaces it once the new run has succeeded)" + (
         " or --resume" if resumable else "")
@@ -174,9 +270,22 @@ def prepare(out: str | Path | None, *, default_parent: str | Path = "runs",
     try:
         _mkdir(work)
     except FileExistsError:
-        raise PlatoonctlError(f"out: {work} exists (an interrupted or still running command); "
-                              f"remove it or pass {alt}") from None
+        raise PlatoonctlError(describe_partial(work, alt)) from None
+    _claim_new(work)
     return OutputDir(final, work)
+
+
+def _claim_new(work: Path) -> None:
+    """Claim a just-created work folder; if even that cannot be written (a full disk), remove
+    it again and say so (nothing is left behind)."""
+    try:
+        claim(work)
+    except OSError as exc:
+        shutil.rmtree(work, ignore_errors=True)
+        raise PlatoonctlError(f"out: cannot write to {work} ({exc.strerror})") from None
+    except BaseException:  # a signal right now: the folder holds nothing yet
+        shutil.rmtree(work, ignore_errors=True)
+        raise
 
 
 @contextmanager
@@ -201,14 +310,24 @@ def check_writable_dir(path: str | Path, what: str = "out") -> None:
     if not probe.is_dir():
         raise PlatoonctlError(f"{what}: cannot create {p} ({probe} is not a directory)")
     if not os.access(probe, os.W_OK | os.X_OK):
-        raise PlatoonctlError(f"{what}: cannot write to {probe} (permission denied)")
+        try:
+            ro = bool(os.statvfs(probe).f_flag & os.ST_RDONLY)
+        except (OSError, AttributeError):
+            ro = False
+        why = "read-only file system" if ro else "permission denied"
+        raise PlatoonctlError(f"{what}: cannot write to {probe} ({why})")
 
 
 def write_json(path: Path, data: dict) -> None:
-    """Atomic JSON write (temp file in the same folder + os.replace)."""
+    """Atomic JSON write (temp file in the same folder + os.replace); an OSError names
+    ``path`` and leaves no temp file."""
     tmp = path.with_name(f".{path.name}.{secrets.token_hex(3)}.tmp")
-    tmp.write_text(json.dumps(data, indent=2) + "\n")
-    os.replace(tmp, path)
+    try:
+        tmp.write_text(json.dumps(data, indent=2) + "\n")
+        os.replace(tmp, path)
+    except OSError as exc:
+        tmp.unlink(missing_ok=True)
+        raise OSError(exc.errno, exc.strerror, str(path)) from None
 
 
 def check_training_resumable(d: Path, algo: str, args: object | None = None) -> None:
@@ -262,3 +381,44 @@ def stop_pool_on_interrupt(pool: object) -> Iterator[None]:
                 proc.terminate()
         pool.shutdown(wait=True, cancel_futures=True)  # type: ignore[attr-defined]
         raise
+
+
+#: folders this process holds the experiment lock of (path -> descriptor, kept open)
+_LOCKS: dict[str, int] = {}
+LOCK = ".lock"
+
+
+def hold_folder_lock(folder: str | Path, what: str = "out") -> None:
+    """Take the exclusive lock of a resumable folder (``experiment --out``) for the rest of
+    this process, or refuse with one line naming its holder: two concurrent experiments would
+    otherwise simulate the same task into the same run directory.  The kernel releases the
+    lock when the holder exits, however it ends (a SIGKILL included)."""
+    import fcntl
+
+    p = Path(folder)
+    key = str(p.resolve())
+    if key in _LOCKS:
+        return
+    try:
+        p.mkdir(parents=True, exist_ok=True)
+        fd = os.open(p / LOCK, os.O_RDWR | os.O_CREAT, 0o644)
+    except OSError as exc:
+        raise PlatoonctlError(f"{what}: cannot create {p / LOCK} ({exc.strerror})") from None
+    try:
+        fcntl.flock(fd, fcntl.LOCK_EX | fcntl.LOCK_NB)
+    except OSError:
+        try:
+            rec = json.loads(os.pread(fd, 4096, 0) or b"{}")
+        except ValueError:
+            rec = {}
+        os.close(fd)
+        who = (f" (pid {rec.get('pid')} on {rec.get('host')}, started {rec.get('started')})"
+               if rec else "")
+        raise PlatoonctlError(f"{what}: {p} is in use by another running experiment{who}; "
+                              "wait for it to finish or choose another --out") from None
+    try:
+        os.ftruncate(fd, 0)
+        os.pwrite(fd, (json.dumps(owner_record()) + "\n").encode(), 0)
+    except OSError:
+        pass  # the lock holds; only the holder's description is missing
+    _LOCKS[key] = fd

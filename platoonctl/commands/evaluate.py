@@ -5,7 +5,6 @@ from __future__ import annotations
 import argparse
 import csv
 import json
-import sys
 from pathlib import Path
 
 import numpy as np
@@ -225,7 +224,7 @@ def _run(args: argparse.Namespace, pols: dict, work: Path | None,
     warnings = [w for sp, p in pols.items()
                 for w in training_range_warnings(p.meta, v_list, str(sp))]
     for w in warnings:  # legal but suspicious: said before the work, kept in evaluation.json
-        print(f"warning: {w}", file=sys.stderr)
+        print(f"warning: {w}")  # stdout, with the tables: stderr stays for the one error line
     spec, pol, sel = _choose(args, pols, s, v_list)
     streams = {
         "reporting": {"seed": args.seed, "stream": f"SeedSequence([{args.seed}, {EVAL_STREAM:#x}])"},
@@ -266,7 +265,7 @@ def _run(args: argparse.Namespace, pols: dict, work: Path | None,
     if drl_rows and all(r["n_platoons"] == 0 and r["mean_size"] <= 1 for r in drl_rows):
         w = (f"policy {spec} formed no platoon in any evaluated sequence (it never joins in "
              f"its {rounds} rounds): check its thresholds and weights")
-        print(f"warning: {w}", file=sys.stderr)
+        print(f"warning: {w}")
         warnings.append(w)
     if args.mix_sweep or len(cells) > 1:
         print_groups(groups, args.mix_sweep)

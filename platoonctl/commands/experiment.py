@@ -206,9 +206,10 @@ def register(sub: argparse._SubParsersAction) -> None:
 
 def _opts(args: argparse.Namespace, desc: str) -> Any:
     from platoonctl.experiments.executor import ExecOptions
-    from platoonctl.outdir import check_writable_dir
+    from platoonctl.outdir import check_writable_dir, hold_folder_lock
 
     check_writable_dir(args.out)  # before any task runs (issue 13)
+    hold_folder_lock(args.out)  # a second experiment into this --out is refused (issue 20)
     return ExecOptions(
         workers=args.workers, ray_address=args.ray, progress=not args.no_progress, desc=desc
     )

@@ -94,6 +94,10 @@ def cmd_faults(args: argparse.Namespace) -> int:
         raise ValueError("faults: nothing to do (both halves skipped)")
     for m in notes:
         print(f"note: {m}", file=sys.stderr)
+    from platoonctl.outdir import check_writable_dir, hold_folder_lock
+
+    check_writable_dir(args.out)
+    hold_folder_lock(args.out)  # a second experiment into this --out is refused (issue 20)
     opts = ExecOptions(workers=args.workers, ray_address=args.ray,
                        progress=not args.no_progress, desc="faults")
     s = F.run(cfg, args.out, opts, notes)

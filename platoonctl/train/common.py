@@ -14,6 +14,7 @@ from __future__ import annotations
 import csv
 import json
 import os
+import shutil
 import subprocess
 import tempfile
 from collections.abc import Callable, Sequence
@@ -68,6 +69,15 @@ def atomic_torch_save(obj: Any, path: Path) -> None:
         torch.save(obj, tmp)
         os.chmod(tmp, 0o644)
         os.replace(tmp, path)
+    except RuntimeError as exc:  # torch's writer reports a failed write (full disk) this way
+        Path(tmp).unlink(missing_ok=True)
+        if "write" not in str(exc).lower():
+            raise
+        import errno
+
+        free = shutil.disk_usage(path.parent).free if path.parent.is_dir() else 0
+        code = errno.ENOSPC if free < (1 << 20) else errno.EIO
+        raise OSError(code, os.strerror(code), str(path)) from None
     except BaseException:
         Path(tmp).unlink(missing_ok=True)
         raise
@@ -223,8 +233,12 @@ def git_sha(cwd: Path | None = None) -> str:
 def atomic_write_text(path: Path, text: str) -> None:
     path.parent.mkdir(parents=True, exist_ok=True)
     tmp = path.with_suffix(path.suffix + ".tmp")
-    tmp.write_text(text)
-    os.replace(tmp, path)
+    try:
+        tmp.write_text(text)
+        os.replace(tmp, path)
+    except OSError as exc:
+        tmp.unlink(missing_ok=True)
+        raise OSError(exc.errno, exc.strerror, str(path)) from None
 
 
 def run_iterations(
