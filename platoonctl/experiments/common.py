@@ -59,6 +59,10 @@ def find_policy(path: str | Path | None) -> Path | None:
         except PolicyError:
             return None
     p = trained_policy_path(path)  # shipped names (drl, ...) as in `run --policy`
+    if not p.is_file():  # the stem of X.safetensors + X.json names it too (as in evaluate)
+        from platoonctl.policy.drl import paths
+
+        p = paths(p)[0] if paths(p)[0].is_file() and paths(p)[1].is_file() else p
     if not p.is_file():
         raise ValueError(f"policy: file not found: {p}")
     return p.resolve()
