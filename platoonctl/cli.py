@@ -138,6 +138,10 @@ def main(argv: list[str] | None = None) -> int:
             if loop is exc:
                 raise
             raise loop from None
+        finally:
+            od = sys.modules.get("platoonctl.outdir")
+            if od is not None:  # experiment --out locks end with the command
+                od.release_folder_locks()
     except BrokenPipeError:  # `platoonctl ... | head`: the reader left; not an error of ours
         devnull = os.open(os.devnull, os.O_WRONLY)
         os.dup2(devnull, sys.stdout.fileno())  # no second EPIPE when Python flushes at exit

@@ -315,7 +315,8 @@ def check_writable_dir(path: str | Path, what: str = "out") -> None:
         except (OSError, AttributeError):
             ro = False
         why = "read-only file system" if ro else "permission denied"
-        raise PlatoonctlError(f"{what}: cannot write to {probe} ({why})")
+        at = "" if probe == p else f" at {probe}"
+        raise PlatoonctlError(f"{what}: cannot write to {p} ({why}{at})")
 
 
 def write_json(path: Path, data: dict) -> None:
@@ -389,8 +390,8 @@ LOCK = ".lock"
 
 
 def hold_folder_lock(folder: str | Path, what: str = "out") -> None:
-    """Take the exclusive lock of a resumable folder (``experiment --out``) for the rest of
-    this process, or refuse with one line naming its holder: two concurrent experiments would
+    """Take the exclusive lock of a resumable folder (``experiment --out``) until the command
+    ends (``release_folder_locks``), or refuse with one line naming its holder: two concurrent experiments would
     otherwise simulate the same task into the same run directory.  The kernel releases the
     lock when the holder exits, however it ends (a SIGKILL included)."""
     import fcntl
@@ -422,3 +423,13 @@ def hold_folder_lock(folder: str | Path, what: str = "out") -> None:
     except OSError:
         pass  # the lock holds; only the holder's description is missing
     _LOCKS[key] = fd
+
+
+def release_folder_locks() -> None:
+    """Release the locks this process holds (the CLI calls it when a command ends)."""
+    while _LOCKS:
+        _key, fd = _LOCKS.popitem()
+        try:
+            os.close(fd)  # closing the descriptor releases its flock
+        except OSError:
+            pass

@@ -4,7 +4,6 @@ from __future__ import annotations
 
 import argparse
 import csv
-import json
 from pathlib import Path
 
 import numpy as np
@@ -293,9 +292,9 @@ def _run(args: argparse.Namespace, pols: dict, work: Path | None,
         write_csv(work / "summary.csv", summary)
         write_csv(work / "per_sequence.csv", per_seq)
         write_csv(work / "groups.csv", [r for g in groups.values() for r in g])
-        tmp = work / "evaluation.json.tmp"
-        tmp.write_text(json.dumps(doc, indent=2) + "\n")
-        tmp.replace(work / "evaluation.json")
+        from platoonctl.outdir import write_json
+
+        write_json(work / "evaluation.json", doc)  # atomic; a full disk names the file
         print(f"wrote {args.out}/summary.csv, per_sequence.csv, groups.csv, evaluation.json")
     if args.record:
         target = str(trained_policy_path(spec))  # a shipped name's file, or the file
@@ -394,8 +393,12 @@ def write_csv(path: Path, rows: list[dict]) -> None:
     for r in rows:
         keys += [k for k in r if k not in keys]
     tmp = path.with_suffix(".csv.tmp")
-    with tmp.open("w", newline="") as f:
-        w = csv.DictWriter(f, keys)
-        w.writeheader()
-        w.writerows(rows)
-    tmp.replace(path)
+    try:
+        with tmp.open("w", newline="") as f:
+            w = csv.DictWriter(f, keys)
+            w.writeheader()
+            w.writerows(rows)
+        tmp.replace(path)
+    except OSError as exc:  # a full or read-only disk: no temp file left, the file named
+        tmp.unlink(missing_ok=True)
+        raise OSError(exc.errno, exc.strerror, str(path)) from None

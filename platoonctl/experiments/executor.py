@@ -231,6 +231,43 @@ def run_tasks(
 
 #: how long stopped workers get to exit on SIGTERM before they are killed [s]
 STOP_GRACE_S = 0.5
+#: how often the scheduling loop looks for a deferred signal [s]
+POLL_S = 0.1
+
+
+@contextmanager
+def deferred_signals() -> Iterator[list[int]]:
+    """SIGINT/SIGTERM only noted while the pool / Ray loop waits; the loop raises Interrupted
+    at a safe point (``raise_noted``).  Raised inside concurrent.futures' own locking, the
+    exception can leave a future's lock held, and the pool's manager thread then blocks the
+    interpreter's exit for ever (seen: a SIGTERM that never ended the command)."""
+    import signal
+    import threading
+
+    noted: list[int] = []
+    if threading.current_thread() is not threading.main_thread():
+        yield noted
+        return
+
+    def note(signum: int, _frame: object) -> None:
+        from platoonctl.errors import note_signal
+
+        note_signal(signum)
+        noted.append(signum)
+
+    old = {sig: signal.signal(sig, note) for sig in (signal.SIGINT, signal.SIGTERM)}
+    try:
+        yield noted
+    finally:
+        for sig, h in old.items():
+            signal.signal(sig, h)
+
+
+def raise_noted(noted: list[int]) -> None:
+    if noted:
+        from platoonctl.errors import Interrupted
+
+        raise Interrupted(noted[0])
 
 
 def task_label(task: Task) -> str:
@@ -321,20 +358,24 @@ def _run_pool(
     task_of = {t.key: t for t in todo}
     n_done = 0
     try:
-        futs = {ex.submit(_execute_marked, t.fn, t.config, t.key, str(marks)): t for t in todo}
-        note_procs()
-        while futs:
-            finished, _ = wait(futs, return_when=FIRST_COMPLETED)
+        with deferred_signals() as noted:
+            futs = {ex.submit(_execute_marked, t.fn, t.config, t.key, str(marks)): t
+                    for t in todo}
             note_procs()
-            for f in finished:
-                t = futs.pop(f)
-                try:
-                    res, el = f.result()
-                except BrokenProcessPool:
-                    line = _died(seen, marks, task_of, n_done, cache_note)  # before the stop
-                    raise PlatoonctlError(line) from None
-                done(t, res, el)
-                n_done += 1
+            while futs:
+                raise_noted(noted)
+                finished, _ = wait(futs, timeout=POLL_S, return_when=FIRST_COMPLETED)
+                note_procs()
+                raise_noted(noted)
+                for f in finished:
+                    t = futs.pop(f)
+                    try:
+                        res, el = f.result()
+                    except BrokenProcessPool:
+                        line = _died(seen, marks, task_of, n_done, cache_note)  # before the stop
+                        raise PlatoonctlError(line) from None
+                    done(t, res, el)
+                    n_done += 1
     except BaseException:
         # stop now: running workers are killed (their results were not finished, so nothing
         # computed is lost), queued tasks cancelled; finished ones are already in the cache
@@ -365,12 +406,15 @@ def _run_ray(
     try:
         remote = ray.remote(num_cpus=1)(_ray_execute)
         refs = {remote.remote(t.fn, t.config): t for t in todo}
-        while refs:
-            ready, _ = ray.wait(list(refs), num_returns=1)
-            for r in ready:
-                t = refs.pop(r)
-                res, el = ray.get(r)
-                done(t, res, el)
+        with deferred_signals() as noted:  # a signal: cancel the tasks at once (below)
+            while refs:
+                raise_noted(noted)
+                ready, _ = ray.wait(list(refs), num_returns=1, timeout=POLL_S)
+                raise_noted(noted)
+                for r in ready:
+                    t = refs.pop(r)
+                    res, el = ray.get(r)
+                    done(t, res, el)
     except BaseException:
         for r in refs:
             ray.cancel(r, force=True)

@@ -14,7 +14,6 @@ from __future__ import annotations
 import csv
 import json
 import os
-import shutil
 import subprocess
 import tempfile
 from collections.abc import Callable, Sequence
@@ -60,24 +59,25 @@ LOG_FIELDS: tuple[str, ...] = (
 
 
 def atomic_torch_save(obj: Any, path: Path) -> None:
+    """torch.save through memory, then an atomic file write: a full or read-only disk is an
+    OSError naming ``path`` (torch's own writer reports it as an opaque RuntimeError), and no
+    temp file is left."""
+    import io
+
     import torch
 
     path.parent.mkdir(parents=True, exist_ok=True)
+    buf = io.BytesIO()
+    torch.save(obj, buf)
     fd, tmp = tempfile.mkstemp(dir=path.parent, prefix=f".{path.name}.", suffix=".tmp")
-    os.close(fd)
     try:
-        torch.save(obj, tmp)
+        with os.fdopen(fd, "wb") as f:
+            f.write(buf.getbuffer())
         os.chmod(tmp, 0o644)
         os.replace(tmp, path)
-    except RuntimeError as exc:  # torch's writer reports a failed write (full disk) this way
+    except OSError as exc:
         Path(tmp).unlink(missing_ok=True)
-        if "write" not in str(exc).lower():
-            raise
-        import errno
-
-        free = shutil.disk_usage(path.parent).free if path.parent.is_dir() else 0
-        code = errno.ENOSPC if free < (1 << 20) else errno.EIO
-        raise OSError(code, os.strerror(code), str(path)) from None
+        raise OSError(exc.errno, exc.strerror, str(path)) from None
     except BaseException:
         Path(tmp).unlink(missing_ok=True)
         raise
