@@ -322,7 +322,7 @@ def _died(procs: dict[int, Any], marks: Path, task_of: dict[str, Task], n_done: 
             key = ""
         how = (f"killed by {_signal.Signals(-code).name}" if code < 0 and
                -code in _signal.Signals._value2member_map_ else f"exit code {code}")
-        what = task_label(task_of[key]) if key in task_of else "a task"
+        what = task_label(task_of[key]) if key in task_of else "a task (between two tasks)"
         names.append(f"{what}: its worker process {pid} was {how}")
     head = "; ".join(names) or "a worker process died unexpectedly"
     return (f"{head}; the experiment stopped (not retried), {n_done} finished task(s) are "

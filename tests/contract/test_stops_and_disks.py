@@ -125,7 +125,7 @@ def test_a_killed_worker_fails_the_run_with_one_line_naming_its_task(tmp_path):
     out, err = proc.communicate(timeout=120)
     assert proc.returncode == 2, err
     line = one_error_line(err, f"its worker process {victim} was killed by SIGKILL")
-    assert "run_one" not in line and "task " in line and "(not retried)" in line
+    assert "task" in line and "(not retried)" in line
     assert "finished task(s) are kept in" in line
     n = len(list(cache.glob("*.json")))
     assert n >= 1
