@@ -101,9 +101,9 @@ def test_changed_inputs_never_reuse_a_result(tmp_path, scen):
     assert drl_speed_sd() == pytest.approx(run["peaks_after_disturbance"]["speed_sd"])
     assert drl_speed_sd() != sd_a
     ident = json.loads((out / "disturbance" / "runs" / new / "identity.json").read_text())
-    assert ident["identity"]["policy_sha256"] != json.loads(
+    assert ident["identity"]["policy_identity"] != json.loads(
         (out / "disturbance" / "runs" / first[0] / "identity.json").read_text()
-    )["identity"]["policy_sha256"]
+    )["identity"]["policy_identity"]
     assert s["policy_file"] == str(POL_B)
 
     ends = []
