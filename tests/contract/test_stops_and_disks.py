@@ -328,13 +328,16 @@ def test_a_second_experiment_into_one_out_is_refused(tmp_path, capsys):
     cache = tmp_path / "e" / "cache"
     try:
         wait_for(lambda: cache.is_dir() and any(cache.glob("*.json")), proc)
-        before = snapshot(tmp_path / "e")
+        def finished() -> dict[str, bytes]:  # the running experiment's temp files come and go
+            return {k: v for k, v in snapshot(tmp_path / "e").items() if not k.endswith(".tmp")}
+
+        before = finished()
         rc = cli("experiment", "generalization", "--trials", "4", "--n", "20", "--policies",
                  "ps2", "--workers", "1", "--no-progress", "--out", tmp_path / "e")
         err = capsys.readouterr().err
         assert rc == 2, err
         one_error_line(err, f"is in use by another running experiment (pid {proc.pid}")
-        after = snapshot(tmp_path / "e")
+        after = finished()
         assert set(before) <= set(after)  # only the running experiment adds to it
         assert all(after[k] == v for k, v in before.items() if k.startswith("cache/"))
     finally:
