@@ -27,6 +27,7 @@ COMMAND_MODULES = (
     "platoonctl.commands.run",
     "platoonctl.commands.replay",
     "platoonctl.commands.analyze",
+    "platoonctl.commands.calibrate",
     "platoonctl.commands.train",
     "platoonctl.commands.evaluate",
     "platoonctl.commands.experiment",

@@ -7,6 +7,7 @@ shares P_j are shares of car-following *pairs* (N - 1 per sequence of N vehicles
 from __future__ import annotations
 
 from dataclasses import dataclass
+from typing import TYPE_CHECKING
 
 import numpy as np
 from numpy.typing import NDArray
@@ -15,22 +16,42 @@ from platoonctl.core.models import ModelParams, stability_terms
 from platoonctl.core.topology import Topology
 from platoonctl.core.types import N_PATTERNS
 
+if TYPE_CHECKING:
+    from platoonctl.core.profile import ModelProfile
+
 
 @dataclass(frozen=True)
 class MetricConfig:
-    """Reference speed and model parameters for capacity and G_h."""
+    """Reference speed and traffic model for capacity and G_h.
+
+    ``profile`` None (or the analytic ``paper`` profile) is the paper's model computed from
+    ``params``; any other profile (``platoonctl.core.profile``) gives each pattern's G_h term
+    and equilibrium spacing from its table at v_ref."""
 
     v_ref: float = 20.0  # reference (equilibrium) speed v_e [m/s]
     params: ModelParams = ModelParams()
+    profile: ModelProfile | None = None
 
     def __post_init__(self) -> None:
         if not (np.isfinite(self.v_ref) and 0 < self.v_ref < self.params.idm.v0):
             raise ValueError(
                 f"v_ref: must be in (0, v0={self.params.idm.v0}) m/s, got {self.v_ref!r}"
             )
+        if self.profile is not None and not self.profile.analytic:
+            self.profile.check_speed(float(self.v_ref))
+
+    @property
+    def calibrated(self) -> ModelProfile | None:
+        """The profile whose tables are used (None: the paper's analytic model)."""
+        p = self.profile
+        return None if p is None or p.analytic else p
 
     def pair_spacing(self) -> NDArray[np.float64]:
-        """v T_j + s0 + L of each pattern [m] (the capacity denominator's terms)."""
+        """Front-to-front equilibrium spacing of each pattern [m] (the capacity denominator's
+        terms): v T_j + s0 + L in the paper's model, else the profile's."""
+        prof = self.calibrated
+        if prof is not None:
+            return prof.spacings(self.v_ref)
         p = self.params
         return self.v_ref * p.headways() + p.s0 + p.length_m
 
@@ -38,7 +59,9 @@ class MetricConfig:
         """The G_h term of each pattern at v_ref, shape (6,) (cached: the config is frozen)."""
         cached = self.__dict__.get("_terms")
         if cached is None:
-            cached = stability_terms(self.v_ref, self.params)
+            prof = self.calibrated
+            cached = (stability_terms(self.v_ref, self.params) if prof is None
+                      else prof.terms(self.v_ref))
             cached.flags.writeable = False
             object.__setattr__(self, "_terms", cached)
         return cached

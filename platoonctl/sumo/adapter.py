@@ -355,6 +355,65 @@ class SumoAdapter:
     def set_acceleration(self, vid: str, accel: float, duration: float) -> None:
         libsumo.vehicle.setAcceleration(vid, float(accel), float(duration))
 
+    # -- probing car-following laws (platoonctl calibrate, experiment validate)
+    def add_probe(self, vid: str, route_id: str, edges: Sequence[str], vtype: str,
+                  speed: float, pos: float) -> None:
+        """Insert one vehicle now at ``pos`` of the route's first edge (a probe: no demand)."""
+        try:
+            if route_id not in libsumo.route.getIDList():
+                libsumo.route.add(route_id, list(edges))
+            libsumo.vehicle.add(vid, route_id, typeID=vtype, depart="now",
+                                departPos=f"{pos:g}", departSpeed=f"{speed:g}", departLane="0")
+        except libsumo.TraCIException as exc:
+            raise ScenarioError(f"vType {vtype!r}: cannot insert a probe vehicle ({exc})"
+                                ) from None
+
+    def remove_vehicle(self, vid: str) -> None:
+        libsumo.vehicle.remove(vid)
+
+    def follow_speed(self, vid: str, speed: float, gap: float, leader_speed: float,
+                     leader_max_decel: float, leader_id: str = "") -> float:
+        """The vehicle's car-following law: its next speed [m/s] for a gap (net of minGap) [m],
+        own and leader speed [m/s] (SUMO's getFollowSpeed; no state is changed)."""
+        try:
+            return libsumo.vehicle.getFollowSpeed(vid, float(speed), float(gap),
+                                                  float(leader_speed), float(leader_max_decel),
+                                                  leader_id)
+        except libsumo.TraCIException as exc:
+            raise ScenarioError(f"vehicle {vid!r}: SUMO's follow speed failed ({exc})") from None
+
+    def try_cacc_override(self, vid: str, mode: int) -> bool:
+        """``set_cacc_override`` where the vehicle's model has it; False where not."""
+        try:
+            self.set_cacc_override(vid, mode)
+        except libsumo.TraCIException:
+            return False
+        return True
+
+    def set_previous_speed(self, vid: str, speed: float, accel: float) -> None:
+        """Set the speed and acceleration of the last step (laws that read their own state)."""
+        libsumo.vehicle.setPreviousSpeed(vid, float(speed), float(accel))
+
+    def set_speed_factor(self, vid: str, factor: float) -> None:
+        libsumo.vehicle.setSpeedFactor(vid, float(factor))
+
+    def vtype_values(self, vtype: str) -> dict[str, float | str]:
+        """The vType's values SUMO uses (after its defaults): geometry, limits, model."""
+        vt = libsumo.vehicletype
+        return {"length": vt.getLength(vtype), "minGap": vt.getMinGap(vtype),
+                "tau": vt.getTau(vtype), "accel": vt.getAccel(vtype),
+                "decel": vt.getDecel(vtype), "maxSpeed": vt.getMaxSpeed(vtype),
+                "speedFactor": vt.getSpeedFactor(vtype)}
+
+    def lane_speed(self, edge: str) -> float:
+        return libsumo.lane.getMaxSpeed(f"{edge}_0")
+
+    def lane_length(self, edge: str) -> float:
+        return libsumo.lane.getLength(f"{edge}_0")
+
+    def version(self) -> str:
+        return str(libsumo.getVersion()[1])
+
     def add_step_listener(self, listener: object) -> int:
         return libsumo.addStepListener(listener)
 

@@ -28,7 +28,6 @@ import torch
 from numpy.typing import NDArray
 from torch import nn
 
-from platoonctl.core.metrics import MetricConfig
 from platoonctl.core.observation import build_observations
 from platoonctl.core.topology import Scheme, TopologyConfig, build_topology
 from platoonctl.core.types import IS_CONNECTED
@@ -50,7 +49,7 @@ def oracle_labels(types: NDArray, s: EvalSetting,
     from platoonctl.core.oracle import solve_oracle
 
     def solve(rc) -> NDArray[np.int8]:
-        res = solve_oracle(types, _cfg(s), MetricConfig(s.v_ref), rc)
+        res = solve_oracle(types, _cfg(s), s.metric, rc)
         return np.asarray(res.actions, dtype=np.int8).reshape(types.shape)
 
     hard = solve(s.reward)

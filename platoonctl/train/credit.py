@@ -31,9 +31,10 @@ from numpy.typing import NDArray
 
 from platoonctl.core.metrics import RewardConfig, pattern_counts
 from platoonctl.core.models import ModelParams
+from platoonctl.core.profile import ModelProfile, is_paper
 from platoonctl.core.topology import Topology, TopologyConfig, build_topology
 from platoonctl.core.types import IS_CONNECTED, PATTERN_TABLE
-from platoonctl.train.env import terms_rows
+from platoonctl.train.env import spacing_rows, terms_rows
 
 
 @dataclass(frozen=True)
@@ -72,7 +73,8 @@ class FlipModel:
 
 
 def flip_model(types: NDArray[np.int8], v: NDArray[np.float64], topo_cfg: TopologyConfig,
-               params: ModelParams, spacing_m: NDArray | None = None) -> FlipModel:
+               params: ModelParams, spacing_m: NDArray | None = None,
+               profile: ModelProfile | None = None) -> FlipModel:
     t = np.asarray(types, dtype=np.int8)
     v = np.asarray(v, dtype=np.float64)
     free = build_topology(t, None, replace(topo_cfg, l_max=None), spacing_m=spacing_m,
@@ -81,13 +83,16 @@ def flip_model(types: NDArray[np.int8], v: NDArray[np.float64], topo_cfg: Topolo
     prev_c[:, 1:] = IS_CONNECTED[t[:, :-1]]
     out_p = PATTERN_TABLE[t, 0, prev_c]
     in_p = PATTERN_TABLE[t, 1, prev_c]
-    hw = params.headways()
-    terms = terms_rows(v, params)
+    terms = terms_rows(v, params, profile)
+    spacing = spacing_rows(v, params, profile)
     rows = np.arange(len(t))[:, None]
     elig = free.joined & IS_CONNECTED[t]
-    dD = np.where(elig, v[:, None] * (hw[out_p] - hw[in_p]), 0.0)
+    if is_paper(profile):  # the paper's spacing differs between patterns by v (T_out - T_in)
+        hw = params.headways()
+        dD = np.where(elig, v[:, None] * (hw[out_p] - hw[in_p]), 0.0)
+    else:
+        dD = np.where(elig, spacing[rows, out_p] - spacing[rows, in_p], 0.0)
     dS = np.where(elig, terms[rows, out_p] - terms[rows, in_p], 0.0)
-    spacing = v[:, None] * hw[None, :] + params.s0 + params.length_m
     return FlipModel(elig, dD, dS, v, spacing, terms)
 
 

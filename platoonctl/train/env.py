@@ -33,6 +33,7 @@ from platoonctl.core.metrics import (
 )
 from platoonctl.core.models import ModelParams, stability_terms
 from platoonctl.core.observation import OBS_DIM, build_observations, check_version, obs_dim
+from platoonctl.core.profile import ModelProfile, is_paper
 from platoonctl.core.sampling import Penetration, sample_types
 from platoonctl.core.topology import Scheme, Topology, TopologyConfig, build_topology
 from platoonctl.core.types import IS_CONNECTED
@@ -77,6 +78,8 @@ class EnvConfig:
     #: per-sequence mix and v_e (overrides penetration / random_penetration / v_ref); None = those
     distribution: TrainDistribution | None = None
     obs_version: int = 1  # observation version (platoonctl.core.observation)
+    #: the traffic model capacity and G_h come from (None: the paper's, from ``params``)
+    profile: ModelProfile | None = None
 
     def __post_init__(self) -> None:
         for k, lo in (("n_episodes", 1), ("n_vehicles", 2), ("rounds", 1)):
@@ -85,16 +88,16 @@ class EnvConfig:
                 raise ValueError(f"{k}: must be an integer >= {lo}, got {v!r}")
         if self.topology.scheme != Scheme.PS2:
             raise ValueError("topology.scheme: the DRL acts under the PS2 (hybrid) rules")
-        MetricConfig(self.v_ref, self.params)  # validates v_ref
+        MetricConfig(self.v_ref, self.params, self.profile)  # validates v_ref
         check_version(self.obs_version)
         d = self.distribution
         if d is not None and d.v_ref_range is not None:
             for v in d.v_ref_range:
-                MetricConfig(float(v), self.params)
+                MetricConfig(float(v), self.params, self.profile)
 
     @property
     def metric(self) -> MetricConfig:
-        return MetricConfig(self.v_ref, self.params)
+        return MetricConfig(self.v_ref, self.params, self.profile)
 
     def with_(self, **kw: object) -> EnvConfig:
         return replace(self, **kw)  # type: ignore[arg-type]
@@ -123,22 +126,38 @@ def topology_metrics(topo: Topology, mcfg: MetricConfig) -> StepMetrics:
     )
 
 
-def row_metrics(topo: Topology, v: NDArray[np.float64], params: ModelParams) -> StepMetrics:
+def row_metrics(topo: Topology, v: NDArray[np.float64], params: ModelParams,
+                profile: ModelProfile | None = None) -> StepMetrics:
     """``topology_metrics`` with one reference speed per sequence (v (E,))."""
     counts = pattern_counts(topo.pattern).astype(np.float64)
     total = np.maximum(counts.sum(axis=1), 1.0)
-    spacing = v[:, None] * params.headways()[None, :] + params.s0 + params.length_m
+    spacing = spacing_rows(v, params, profile)
     cap = 3600.0 * v / ((counts * spacing).sum(axis=1) / total)
-    gh = (counts * terms_rows(v, params)).sum(axis=1) / total
+    gh = (counts * terms_rows(v, params, profile)).sum(axis=1) / total
     st = platoon_stats(topo)
     return StepMetrics(cap, gh, st.n_platoons, st.mean_size, st.max_size)
 
 
-def terms_rows(v: NDArray[np.float64], params: ModelParams) -> NDArray[np.float64]:
+def terms_rows(v: NDArray[np.float64], params: ModelParams,
+               profile: ModelProfile | None = None) -> NDArray[np.float64]:
     """(E, 6) G_h terms of the six patterns at each row's v_e."""
     u, inv = np.unique(v, return_inverse=True)
-    tab = np.stack([stability_terms(float(x), params) for x in u])
+    if is_paper(profile):
+        tab = np.stack([stability_terms(float(x), params) for x in u])
+    else:
+        assert profile is not None
+        tab = np.stack([profile.terms(float(x)) for x in u])
     return tab[inv.reshape(-1)]
+
+
+def spacing_rows(v: NDArray[np.float64], params: ModelParams,
+                 profile: ModelProfile | None = None) -> NDArray[np.float64]:
+    """(E, 6) equilibrium front-to-front spacings of the six patterns at each row's v_e [m]."""
+    if is_paper(profile):
+        return v[:, None] * params.headways()[None, :] + params.s0 + params.length_m
+    assert profile is not None
+    u, inv = np.unique(v, return_inverse=True)
+    return np.stack([profile.spacings(float(x)) for x in u])[inv.reshape(-1)]
 
 
 def draw_context(rng: np.random.Generator, cfg: EnvConfig,
@@ -267,7 +286,7 @@ class TopoVecEnv:
 
     def _metrics(self, topo: Topology) -> StepMetrics:
         if self._per_row:
-            return row_metrics(topo, self.v_e, self.cfg.params)
+            return row_metrics(topo, self.v_e, self.cfg.params, self.cfg.profile)
         return topology_metrics(topo, self._mcfg)
 
     def _observe(self, topo: Topology) -> NDArray[np.float32]:

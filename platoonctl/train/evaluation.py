@@ -18,6 +18,7 @@ from numpy.typing import NDArray
 
 from platoonctl.core.metrics import MetricConfig, RewardConfig, reward_terms
 from platoonctl.core.observation import build_observations
+from platoonctl.core.profile import ModelProfile
 from platoonctl.core.topology import Scheme, Topology, TopologyConfig, build_topology
 from platoonctl.core.types import IS_CONNECTED
 from platoonctl.train.env import topology_metrics
@@ -34,11 +35,17 @@ class EvalSetting:
     rounds: int = 4
     topology: TopologyConfig = TopologyConfig()
     reward: RewardConfig = RewardConfig()
+    #: the traffic model capacity and G_h come from (None: the paper's)
+    profile: ModelProfile | None = None
 
     def __post_init__(self) -> None:
         if int(self.rounds) != self.rounds or self.rounds < 1:
             raise ValueError(f"rounds: must be an integer >= 1, got {self.rounds!r}")
-        MetricConfig(self.v_ref)
+        MetricConfig(self.v_ref, profile=self.profile)
+
+    @property
+    def metric(self) -> MetricConfig:
+        return MetricConfig(self.v_ref, profile=self.profile)
 
 
 def rollout_policy(act: ActFn, types: NDArray, s: EvalSetting,
@@ -66,7 +73,7 @@ def rollout_policy(act: ActFn, types: NDArray, s: EvalSetting,
 
 
 def metrics_of(topo: Topology, base: dict[str, NDArray] | None, s: EvalSetting) -> dict[str, NDArray]:
-    m = topology_metrics(topo, MetricConfig(s.v_ref))
+    m = topology_metrics(topo, s.metric)
     out = {"capacity": m.capacity, "gh": m.gh, "mean_size": m.mean_size,
            "max_size": m.max_size.astype(float), "n_platoons": m.n_platoons.astype(float)}
     b = out if base is None else base
@@ -97,7 +104,7 @@ def oracle_metrics(types: NDArray, s: EvalSetting, base: dict[str, NDArray]) -> 
 
     cfg = TopologyConfig(Scheme.PS2, s.topology.l_max, s.topology.comm_range_m,
                          s.topology.bridging)
-    res = solve_oracle(types, cfg, MetricConfig(s.v_ref), s.reward)  # batched (E, N)
+    res = solve_oracle(types, cfg, s.metric, s.reward)  # batched (E, N)
     actions = np.asarray(res.actions, dtype=np.int8).reshape(types.shape)
     return metrics_of(build_topology(types, actions, cfg, v_ref=s.v_ref), base, s)
 

@@ -561,7 +561,8 @@ def iteration_difference(args: Args, env: TopoVecEnv, actor: Actor,
     z_thr = float(np.log(threshold / (1.0 - threshold)))
     obj = args.objective()
     obs, _ = env.reset()
-    fm = flip_model(env.types, env.v_e, env.cfg.topology, env.cfg.params, env._spacing)
+    fm = flip_model(env.types, env.v_e, env.cfg.topology, env.cfg.params, env._spacing,
+                    env.cfg.profile)
     mask = env.agent_mask
     xs, acts, logps, advs = [], [], [], []
     rewards = np.zeros((K, env.cfg.n_episodes))
