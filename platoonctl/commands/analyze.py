@@ -15,6 +15,7 @@ from platoonctl.core import (
     sample_types,
     sequence_metrics,
 )
+from platoonctl.commands.model_option import add_model_option, metric_profile, profile_from
 from platoonctl.core.topology import Bridging, Scheme
 
 METRIC_LABELS = {
@@ -79,6 +80,7 @@ def register(sub: argparse._SubParsersAction) -> None:
         "--scheme", choices=["ps1", "ps2", "both"], default="both", help="schemes to analyse"
     )
     p.add_argument("--json", action="store_true", help="print JSON instead of a table")
+    add_model_option(p)
     p.set_defaults(func=run)
 
 
@@ -88,7 +90,7 @@ def analyze(args: argparse.Namespace) -> dict[str, dict[str, dict[str, float]]]:
     if args.seeds < 1:
         raise ValueError(f"seeds: need at least 1, got {args.seeds}")
     pen = penetration_from(args)
-    mcfg = MetricConfig(v_ref=args.v_ref)
+    mcfg = MetricConfig(v_ref=args.v_ref, profile=metric_profile(args))
     rng = np.random.default_rng(args.seed)
     types = sample_types(rng, args.seeds, args.n, pen)
     schemes = ["ps1", "ps2"] if args.scheme == "both" else [args.scheme]
@@ -106,13 +108,16 @@ def analyze(args: argparse.Namespace) -> dict[str, dict[str, dict[str, float]]]:
 def run(args: argparse.Namespace) -> int:
     res = analyze(args)
     if args.json:
-        print(json.dumps({"config": vars_json(args), "results": res}, indent=2))
+        print(json.dumps({"config": vars_json(args),
+                          "model_profile": profile_from(args).record(args.model),
+                          "results": res}, indent=2))
         return 0
     schemes = list(res)
     print(
         f"N = {args.n}, {args.seeds} seeds, P = (CAV {args.p_cav}, CHV {args.p_chv}, "
         f"AV {args.p_av}, HV {args.p_hv}), v_ref = {args.v_ref} m/s, "
-        f"l_max = {args.l_max or 'unbounded'}, range = {args.comm_range} m"
+        f"l_max = {args.l_max or 'unbounded'}, range = {args.comm_range} m, "
+        f"model {args.model}"
     )
     print(f"{'metric':<22}" + "".join(f"{s.upper():>22}" for s in schemes))
     for k, label in METRIC_LABELS.items():

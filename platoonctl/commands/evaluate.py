@@ -80,6 +80,9 @@ def register(sub: argparse._SubParsersAction) -> None:
     p.add_argument("--rounds", type=int, default=None,
                    help="decision rounds; default: the policy's training rounds")
     p.add_argument("--no-oracle", action="store_true", help="skip the oracle")
+    from platoonctl.commands.model_option import add_model_option
+
+    add_model_option(p)
     p.add_argument("--sampled", action="store_true",
                    help="also report the stochastic policy (each C vehicle joins with "
                    "probability P(join), seeded), as acted during training")
@@ -139,10 +142,13 @@ def _check(args: argparse.Namespace) -> None:
         raise ValueError(f"n: need at least 2 vehicles, got {args.n}")
     if args.v_ref is not None and not args.v_ref:
         raise ValueError("v_ref: empty list of reference speeds")
+    from platoonctl.commands.model_option import metric_profile
+
+    prof = metric_profile(args)  # a bad --model fails here, before any work
     for v in args.v_ref or []:
         from platoonctl.core.metrics import MetricConfig
 
-        MetricConfig(v)
+        MetricConfig(v, profile=prof)
     if args.mix_sweep and (args.sweep_per_p < 0 or args.sweep_dirichlet < 0
                            or args.sweep_per_p + args.sweep_dirichlet < 1):
         raise ValueError("sweep: need --sweep-per-p and --sweep-dirichlet >= 0, not both 0")
@@ -214,9 +220,17 @@ def _run(args: argparse.Namespace, pols: dict, work: Path | None,
     from platoonctl.train import benchmark as bm
     from platoonctl.train.evaluation import EvalSetting, oracle_available
 
+    from platoonctl.commands.model_option import profile_from
+
     first = next(iter(pols.values()))
     rounds = args.rounds or int(first.meta.get("training_args", {}).get("rounds", 4))
-    s = EvalSetting(rounds=rounds)
+    prof = profile_from(args)
+    s = EvalSetting(rounds=rounds, profile=None if prof.analytic else prof)
+    trained_on = (first.meta.get("model_profile") or {"name": "paper"})
+    if trained_on.get("hash", prof.hash if trained_on.get("name") == "paper" and prof.analytic
+                      else None) != prof.hash:
+        print(f"note: the policy was trained on model profile {trained_on.get('name')!r}, "
+              f"evaluated on {prof.name!r} ({args.model})")
     v_list = list(args.v_ref) if args.v_ref else (list(bm.SWEEP_V) if args.mix_sweep else [20.0])
     with_oracle = not args.no_oracle and oracle_available()
     spec, pol, sel = _choose(args, pols, s, v_list)
@@ -264,6 +278,7 @@ def _run(args: argparse.Namespace, pols: dict, work: Path | None,
         "obs_version": pol.obs_version,
         "join_threshold": pol.threshold,
         "streams": streams,
+        "model_profile": prof.record(args.model),
         "config": {"seeds": args.seeds, "seed": args.seed, "selection_seed": args.selection_seed,
                    "n": args.n, "rounds": rounds, "v_ref": v_list, "p_cav": args.p_cav,
                    "mix": args.mix, "mix_sweep": args.mix_sweep,
@@ -285,7 +300,8 @@ def _run(args: argparse.Namespace, pols: dict, work: Path | None,
         target = str(trained_policy_path(spec))  # a shipped name's file, or the file
         # the benchmark and the classic per-mix evaluation have their own keys
         # compact: per v_e, family / Dirichlet and overall (per-cell rows stay in --out)
-        rec = {k: doc[k] for k in ("obs_version", "join_threshold", "streams", "config")}
+        rec = {k: doc[k] for k in ("obs_version", "join_threshold", "streams", "config",
+                                   "model_profile")}
         rec["policy"] = Path(str(doc["policy"])).name  # no absolute path in a shipped sidecar
         rec["groups"] = {g: [r for r in doc["groups"][g] if r["method"] in ("drl", "ps2", "oracle")]
                          for g in ("kind", "v_ref", "all")}

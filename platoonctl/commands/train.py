@@ -75,6 +75,9 @@ def register(sub: argparse._SubParsersAction) -> None:
                    help="observation version: 1 = the paper's 11 fields, 2 = + v_e and the "
                    "local mix within communication range (ppo)")
     g.add_argument("--l-max", type=int, default=None, help="maximum platoon size; unbounded if unset")
+    from platoonctl.commands.model_option import add_model_option
+
+    add_model_option(g)
     g.add_argument("--range", dest="comm_range", type=float, default=300.0,
                    help="V2V communication range [m]")
     g = p.add_argument_group("PPO (defaults: the paper's Table 4)")
@@ -170,7 +173,14 @@ def run(args: argparse.Namespace) -> int:
         "init_join_prob": args.init_join_prob, "val_episodes": args.val_episodes,
         "bc_warmstart": args.bc_warmstart, "bc_sequences": args.bc_sequences,
         "bc_steps": args.bc_steps, "bc_budgets": tuple(args.bc_budgets), "tune_threshold": args.tune_threshold,
+        "model": args.model,
     }
+    from platoonctl.core.profile import resolve_profile
+
+    resolve_profile(args.model)  # a bad --model: one line before anything is created
+    if args.algo != "ppo" and args.model != "paper":
+        raise ValueError(f"model: --algo {args.algo} trains on the paper's model only; "
+                         "--model needs --algo ppo")
     if args.algo != "ppo":  # IPPO / MADDPG: the paper's fixed context (observation version 1)
         given |= {"mix": "fixed", "v_ref_range": None, "obs_version": 1}
     from platoonctl.commands.fault_options import faults_from

@@ -34,6 +34,7 @@ from torch import nn
 from platoonctl.core.faults import FaultConfig
 from platoonctl.core.metrics import RewardConfig
 from platoonctl.core.observation import OBS_DIM, check_version, obs_dim
+from platoonctl.core.profile import ModelProfile, resolve_profile
 from platoonctl.core.sampling import Penetration
 from platoonctl.core.topology import TopologyConfig
 from platoonctl.train import bc, common
@@ -67,6 +68,8 @@ class Args:
     p_hv: float = 0.25
     random_penetration: bool = False  # P_CAV = P_CHV ~ U[0, 0.5] per episode
     v_ref: float = 20.0  # reference speed v_e [m/s] (when v_ref_range is None)
+    #: traffic model of capacity and G_h: "paper", "sumo" or a profile JSON (core/profile.py)
+    model: str = "paper"
     # --- training distribution (platoonctl/train/distribution.py); "fixed" + no range = the above
     mix: str = "fixed"  # fixed | paper | dirichlet | general | uniform
     p_range: tuple[float, float] = (0.05, 0.45)  # paper family P_CAV = P_CHV range
@@ -178,7 +181,13 @@ class Args:
             faults=self.faults,
             distribution=self.distribution(),
             obs_version=self.obs_version,
+            profile=self.profile(),
         )
+
+    def profile(self) -> ModelProfile | None:
+        """The --model profile; None = the paper's analytic model (the exact old path)."""
+        prof = resolve_profile(self.model)
+        return None if prof.analytic else prof
 
 
 # ============================================================================ networks
@@ -268,7 +277,8 @@ def train(args: Args) -> Path:
     # validation: the deterministic policy (P(join) > 0.5, as deployed) on fixed sequences
     vrng = np.random.default_rng(np.random.SeedSequence([args.seed, VAL_STREAM]))
     val_types, val_v = draw_context(vrng, cfg, args.val_episodes)
-    val_setting = EvalSetting(args.v_ref, args.rounds, cfg.topology, cfg.reward)
+    val_setting = EvalSetting(args.v_ref, args.rounds, cfg.topology, cfg.reward,
+                              cfg.profile)
     best: dict[str, Any] = {"reward": -np.inf, "iteration": -1, "actor": None, "wall_s": 0.0}
     ckpt_path = out / "checkpoint.pt"
     if args.resume and ckpt_path.exists():
@@ -440,6 +450,7 @@ def export(actor: Actor, args: Args, stem: Path, extra: dict[str, Any],
         "obs_version": args.obs_version,
         "obs_version_trained": args.obs_version,
         "join_threshold": float(threshold),
+        "model_profile": resolve_profile(args.model).record(args.model),
     }
     if by_ve is not None:
         meta["join_threshold_by_ve"] = by_ve
