@@ -198,6 +198,38 @@ def register(sub: argparse._SubParsersAction) -> None:
     _exec_options(a)
     a.set_defaults(func=cmd_all)
 
+    v = es.add_parser(
+        "validate", formatter_class=HELP_FMT,
+        help="where the analytic model (a profile) predicts SUMO: string gains, spacing",
+        description="Per pattern, a homogeneous string behind a front vehicle driven by a "
+        "multisine (0.025-0.8 rad/s) and a dip: measured per-vehicle gain per frequency beside "
+        "the profile's |H(iw)|, the stability verdict beside the sign of lambda, and the "
+        "equilibrium spacing beside the profile's; paper dynamics against the paper profile, "
+        "sumo dynamics against --model. Writes gains.csv, spacing.csv, summary.csv, "
+        "gains_<dynamics>.png, validate.md and config.json to --out (docs/model.md).",
+    )
+    v.add_argument("--dynamics", choices=["paper", "sumo", "both"], default="both",
+                   help="dynamics to validate")
+    v.add_argument("--model", default="sumo", metavar="sumo|FILE",
+                   help="the profile the sumo dynamics is checked against (paper dynamics: "
+                   "always the paper profile)")
+    v.add_argument("--scenario", default=None,
+                   help="scenario whose vTypes drive the patterns (default: the bundled default)")
+    v.add_argument("--type-map", default=None, help="VTYPE=TYPE entries or @file, as for run")
+    v.add_argument("--unmapped", choices=["error", "HV", "AV"], default="error",
+                   help="type of vTypes without a platoonctl type")
+    v.add_argument("--patterns", default="PA,PH,CA,CH,A,H",
+                   help="comma-separated patterns to validate")
+    v.add_argument("--followers", type=int, default=30, help="followers per string")
+    v.add_argument("--v-e", type=float, default=20.0, help="equilibrium speed [m/s]")
+    v.add_argument("--step-length", type=float, default=0.1, help="simulation step [s]")
+    v.add_argument("--amplitude", type=float, default=0.02,
+                   help="multisine amplitude per tone [m/s]")
+    v.add_argument("--quick", action="store_true", help="10 followers: a smoke test")
+    v.add_argument("--out", default="validate", help="output directory")
+    v.add_argument("--overwrite", action="store_true", help="replace an existing --out")
+    v.set_defaults(func=cmd_validate)
+
     from platoonctl.commands.experiment_faults import register_faults  # issue 7 (branch faults)
 
     register_faults(es, HELP_FMT, _exec_options, _policy_option)
@@ -249,6 +281,51 @@ def cmd_disturbance(args: argparse.Namespace) -> int:
     _note(notes)
     s = D.run(cfg, args.out, _opts(args, "disturbance"), notes, plots=not args.no_plots)
     _print_summary(s)
+    return 0
+
+
+def cmd_validate(args: argparse.Namespace) -> int:
+    import os
+    import shutil
+    from pathlib import Path
+
+    from platoonctl.core.profile import resolve_profile
+    from platoonctl.core.types import PATTERN_NAMES
+    from platoonctl.experiments.validate import GAIN_TOL, ValidateConfig, validate
+
+    pats = []
+    for name in (x.strip().upper() for x in args.patterns.split(",") if x.strip()):
+        if name not in PATTERN_NAMES:
+            raise ValueError(f"patterns: unknown pattern {name!r} (one of "
+                             f"{', '.join(PATTERN_NAMES)})")
+        pats.append(PATTERN_NAMES.index(name))
+    resolve_profile(args.model)  # a bad --model: one line before any work
+    out = Path(args.out)
+    if out.exists() and not args.overwrite:
+        raise ValueError(f"--out {args.out} exists (give --overwrite or another --out)")
+    work = out.with_name(out.name + ".partial")
+    shutil.rmtree(work, ignore_errors=True)
+    cfg = ValidateConfig(work, ("paper", "sumo") if args.dynamics == "both"
+                         else (args.dynamics,), args.model,
+                         Path(args.scenario) if args.scenario else None, args.type_map,
+                         args.unmapped, tuple(pats), 10 if args.quick else args.followers,
+                         args.v_e, args.step_length, args.amplitude)
+    res = validate(cfg, progress=lambda s: print(f"validate: {s}", flush=True))
+    if out.exists():
+        shutil.rmtree(out)
+    os.replace(work, out)
+    print(f"{'dynamics':<9}{'pattern':<8}{'lambda':>8}{'profile':>9}{'measured':>10}"
+          f"{'verdict':>18}{'spacing':>9}")
+    for r in res["summary"]:
+        ok = "" if r["gain_within_tol"] else " !"
+        print(f"{r['dynamics']:<9}{r['pattern']:<8}{r['lambda']:>+8.3f}"
+              f"{r['max_gain_profile_tones']:>9.4f}{r['max_gain_measured_tones']:>10.4f}{ok}"
+              f"{r['verdict_profile'] + '/' + r['verdict_measured']:>18}"
+              f"{100 * r['spacing_rel_error']:>+8.2f}%")
+    n = len(res["summary"])
+    print(f"gains within ±{GAIN_TOL}: {sum(r['gain_within_tol'] for r in res['summary'])}/{n}; "
+          f"verdicts right: {sum(r['verdict_agrees'] for r in res['summary'])}/{n}; "
+          f"wrote {args.out}/validate.md")
     return 0
 
 

@@ -363,7 +363,8 @@ class SumoAdapter:
             if route_id not in libsumo.route.getIDList():
                 libsumo.route.add(route_id, list(edges))
             libsumo.vehicle.add(vid, route_id, typeID=vtype, depart="now",
-                                departPos=f"{pos:g}", departSpeed=f"{speed:g}", departLane="0")
+                                departPos=f"{pos:.6f}", departSpeed=f"{speed:g}",
+                                departLane="0")
         except libsumo.TraCIException as exc:
             raise ScenarioError(f"vType {vtype!r}: cannot insert a probe vehicle ({exc})"
                                 ) from None
