@@ -326,8 +326,8 @@ def calibrate(cfg: CalibrateConfig, adapter=None,
 def _probe(ad, m: Member, k: int, cfg: CalibrateConfig, dt: float, edge: str,
            lane_len: float, lane_speed: float) -> None:
     vid = f"platoonctl.probe{k}"
-    v_first = float(cfg.v_grid[0])
-    ad.add_probe(vid, "platoonctl.probe", [edge], m.vtype, v_first, min(50.0, lane_len / 2))
+    # inserted standing: its state is set per evaluation (setPreviousSpeed)
+    ad.add_probe(vid, "platoonctl.probe", [edge], m.vtype, 0.0, min(50.0, lane_len / 2))
     ad.step()
     if vid not in ad.vehicle_ids():
         raise ScenarioError(f"vType {m.vtype!r}: a probe vehicle could not be inserted on edge "

@@ -1,0 +1,69 @@
+"""calibrate (libsumo getFollowSpeed) and a small experiment validate, on real SUMO."""
+
+from __future__ import annotations
+
+import csv
+import json
+from pathlib import Path
+
+import pytest
+
+from platoonctl.core.profile import load_profile, resolve_profile
+from tests.contract._contract import cli, one_error_line
+
+ROOT = Path(__file__).resolve().parents[2]
+pytestmark = pytest.mark.sumo
+
+
+def test_calibrate_default_reproduces_the_builtin_sumo_profile(tmp_path, capsys):
+    out = tmp_path / "sumo.json"
+    assert cli("calibrate", ROOT / "sumo_scenarios" / "default", "--name", "sumo",
+               "--out", out) == 0
+    assert "wrote" in capsys.readouterr().out
+    assert load_profile(out).hash == resolve_profile("sumo").hash
+
+
+def test_calibrate_a_user_scenario_with_a_type_map(tmp_path):
+    out = tmp_path / "fm.json"
+    fm = ROOT / "sumo_scenarios" / "flows_mixed"
+    assert cli("calibrate", fm, "--type-map", f"@{fm / 'types.toml'}", "--v-e", "16:21:1",
+               "--out", out) == 0
+    prof = load_profile(out)
+    assert prof.v_e == (16.0, 17.0, 18.0, 19.0, 20.0, 21.0)
+    assert prof.step_length_s == pytest.approx(0.1)
+    assert set(prof.source["members"])  # the probed vTypes are recorded
+
+
+@pytest.mark.parametrize(("argv", "match"), [
+    (["sumo_scenarios/flows_mixed"], "without a platoonctl type"),
+    (["sumo_scenarios/default", "--v-e", "40"], "no equilibrium at v_e 40"),
+    (["sumo_scenarios/nothere"], "not found"),
+    (["sumo_scenarios/default", "--exclude", "bogus"], "unknown vType 'bogus'"),
+])
+def test_calibrate_bad_input_one_line_exit_2(tmp_path, capsys, argv, match):
+    argv = [str(ROOT / argv[0]), *argv[1:]]
+    assert cli("calibrate", *argv, "--out", tmp_path / "p.json") == 2
+    one_error_line(capsys.readouterr().err, match)
+    assert not (tmp_path / "p.json").exists()
+
+
+def test_small_validate_gain_matches_the_profile(tmp_path, capsys):
+    """Two patterns, both dynamics, short strings: fails when the measured per-vehicle gain
+    departs from the profile's |H| by more than the tolerance, or a verdict is wrong."""
+    out = tmp_path / "val"
+    assert cli("experiment", "validate", "--patterns", "PA,A", "--followers", "8",
+               "--out", out) == 0
+    rows = list(csv.DictReader((out / "summary.csv").open()))
+    assert len(rows) == 4
+    for r in rows:
+        assert r["verdict_agrees"] == "True", r
+        assert r["collision"] == "False", r
+        if (r["dynamics"], r["pattern"]) != ("paper", "A"):  # paper's A: strongly unstable
+            assert abs(float(r["gain_diff"])) <= 0.005, r
+    sp = {(r["dynamics"], r["pattern"]): float(r["rel_error"])
+          for r in csv.DictReader((out / "spacing.csv").open())}
+    assert all(abs(e) < 0.01 for e in sp.values()), sp
+    assert (out / "gains_sumo.png").stat().st_size > 0
+    conf = json.loads((out / "config.json").read_text())
+    assert conf["profiles"]["sumo"]["hash"] == resolve_profile("sumo").hash
+    assert "(a) per-vehicle gain" in (out / "validate.md").read_text()
