@@ -7,6 +7,7 @@ import json
 
 import numpy as np
 
+from platoonctl.commands.model_option import add_model_option, metric_profile, profile_from
 from platoonctl.core import (
     MetricConfig,
     Penetration,
@@ -15,7 +16,6 @@ from platoonctl.core import (
     sample_types,
     sequence_metrics,
 )
-from platoonctl.commands.model_option import add_model_option, metric_profile, profile_from
 from platoonctl.core.topology import Bridging, Scheme
 
 METRIC_LABELS = {

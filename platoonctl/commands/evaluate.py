@@ -214,13 +214,12 @@ def run(args: argparse.Namespace) -> int:
 
 def _run(args: argparse.Namespace, pols: dict, work: Path | None,
          summary: list | None = None, per_seq: list | None = None) -> int:
+    from platoonctl.commands.model_option import profile_from
     from platoonctl.errors import raise_pending
     from platoonctl.policy.base import trained_policy_path
     from platoonctl.policy.drl import update_sidecar
     from platoonctl.train import benchmark as bm
     from platoonctl.train.evaluation import EvalSetting, oracle_available
-
-    from platoonctl.commands.model_option import profile_from
 
     first = next(iter(pols.values()))
     rounds = args.rounds or int(first.meta.get("training_args", {}).get("rounds", 4))
