@@ -225,9 +225,25 @@ def register(sub: argparse._SubParsersAction) -> None:
     v.add_argument("--step-length", type=float, default=0.1, help="simulation step [s]")
     v.add_argument("--amplitude", type=float, default=0.02,
                    help="multisine amplitude per tone [m/s]")
-    v.add_argument("--quick", action="store_true", help="10 followers: a smoke test")
+    v.add_argument("--quick", action="store_true",
+                   help="10 followers; strategy grid P_CAV 0.4, 2 replications, deterministic "
+                   "drivers, 240 s warm-up + 90 s: a smoke test in minutes")
+    g = v.add_argument_group("(c) throughput and (d) strategy order: the replicated grid")
+    g.add_argument("--no-orders", action="store_true", help="skip (c) and (d)")
+    g.add_argument("--strategies", default="drl,ps2,ps1,none", help="strategies compared")
+    g.add_argument("--penetrations", default="0.3,0.4", help="P_CAV values")
+    g.add_argument("--replications", type=int, default=10, help="replications R per cell")
+    g.add_argument("--drivers", default="paper,human",
+                   help="paper = deterministic drivers, human = imperfect (comma list)")
+    g.add_argument("--policy", default=None,
+                   help="DRL policy (shipped name or file; default: the shipped drl)")
+    g.add_argument("--keep-runs", action="store_true",
+                   help="keep the grid's SUMO run directories (large; default: tables only)")
+    g.add_argument("--workers", type=int, default=None,
+                   help="worker processes of the grid; default = all cores")
     v.add_argument("--out", default="validate", help="output directory")
     v.add_argument("--overwrite", action="store_true", help="replace an existing --out")
+    v.add_argument("--no-progress", action="store_true", help="hide the progress bars")
     v.set_defaults(func=cmd_validate)
 
     from platoonctl.commands.experiment_faults import register_faults  # issue 7 (branch faults)
@@ -310,7 +326,38 @@ def cmd_validate(args: argparse.Namespace) -> int:
                          Path(args.scenario) if args.scenario else None, args.type_map,
                          args.unmapped, tuple(pats), 10 if args.quick else args.followers,
                          args.v_e, args.step_length, args.amplitude)
-    res = validate(cfg, progress=lambda s: print(f"validate: {s}", flush=True))
+    opts = None
+    if not args.no_orders:
+        from dataclasses import replace as _replace
+
+        from platoonctl.experiments.common import find_policy, parse_floats, parse_list
+        from platoonctl.experiments.executor import ExecOptions
+        from platoonctl.experiments.orders import STRATEGIES, OrdersConfig
+
+        strat = tuple(parse_list(args.strategies, STRATEGIES, "strategies"))
+        pfile = find_policy(args.policy) if "drl" in strat else None
+        if "drl" in strat and pfile is None:
+            raise ValueError("policy: no DRL policy installed (give --policy FILE)")
+        if pfile is not None:
+            from platoonctl.experiments.disturbance import validate_policy
+
+            validate_policy(pfile)
+        oc = OrdersConfig(dynamics=cfg.dynamics,
+                          penetrations=tuple(parse_floats(args.penetrations, "penetrations")),
+                          strategies=strat, policy_file=str(pfile) if pfile else None,
+                          replications=args.replications,
+                          drivers=tuple(parse_list(args.drivers, ("paper", "human"), "drivers")),
+                          v_e=args.v_e)
+        if args.quick:
+            oc = _replace(oc, penetrations=(0.4,) if args.penetrations == "0.3,0.4"
+                          else oc.penetrations,
+                          replications=2 if args.replications == 10 else oc.replications,
+                          drivers=("paper",) if args.drivers == "paper,human" else oc.drivers,
+                          warmup_s=240.0, end_s=330.0)
+        cfg = _replace(cfg, orders=oc, keep_runs=args.keep_runs)
+        opts = ExecOptions(workers=args.workers, progress=not args.no_progress,
+                           desc="validate grid")
+    res = validate(cfg, progress=lambda s: print(f"validate: {s}", flush=True), opts=opts)
     if out.exists():
         shutil.rmtree(out)
     os.replace(work, out)
@@ -323,6 +370,10 @@ def cmd_validate(args: argparse.Namespace) -> int:
               f"{r['verdict_profile'] + '/' + r['verdict_measured']:>18}"
               f"{100 * r['spacing_rel_error']:>+8.2f}%")
     n = len(res["summary"])
+    for o in res["orders"]:
+        print(f"order {o['drivers']:<6} {o['dynamics']:<6} P_CAV {o['p_cav']:g}: "
+              f"tau(G_h, -speed SD) {o['tau_gh_sd']:+.2f}, tau(G_h, -amplification) "
+              f"{o['tau_gh_amp']:+.2f}")
     print(f"gains within ±{GAIN_TOL}: {sum(r['gain_within_tol'] for r in res['summary'])}/{n}; "
           f"verdicts right: {sum(r['verdict_agrees'] for r in res['summary'])}/{n}; "
           f"wrote {args.out}/validate.md")

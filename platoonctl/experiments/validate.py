@@ -14,9 +14,13 @@ and each of the six patterns, with the profile that describes that dynamics (``p
 (b) spacing: one follower started 3 m off the profile's spacing settles behind a front vehicle
     at v_e for 400 s: measured equilibrium spacing beside the profile's.
 
-Tables (gains.csv, spacing.csv, summary.csv), a figure per dynamics (gains_<dyn>.png), a report
-(validate.md) and the resolved config (config.json) go to --out.  (c) throughput per strategy
-and (d) strategy orders are not part of this command yet (docs/model.md).
+(c) throughput and (d) strategy order (``experiments/orders.py``): the replicated disturbance
+    grid per dynamics x penetration x drivers; the settled string's flow beside the profile's
+    capacity, and Kendall tau between the profile's G_h and the measured speed SD.
+
+Tables (gains.csv, spacing.csv, summary.csv, orders_runs.csv, orders.csv), a figure per
+dynamics (gains_<dyn>.png), a report (validate.md) and the resolved config (config.json) go
+to --out.
 """
 
 from __future__ import annotations
@@ -31,6 +35,7 @@ from numpy.typing import NDArray
 
 from platoonctl.core.profile import ModelProfile, resolve_profile
 from platoonctl.core.types import N_PATTERNS, PATTERN_NAMES
+from platoonctl.experiments.orders import OrdersConfig
 
 #: base frequency of the multisine [rad/s]; tones are integer multiples of it
 BASE_W = 0.025
@@ -60,6 +65,8 @@ class ValidateConfig:
     dip_mps: float = 0.5
     periods: int = 2  # base periods simulated (the last is analysed)
     seed: int = 0  # tone phases
+    orders: OrdersConfig | None = None  # (c) + (d); None = not run
+    keep_runs: bool = False  # keep the grid's SUMO run directories (large)
     extra: dict = field(default_factory=dict)
 
     def __post_init__(self) -> None:
@@ -130,7 +137,7 @@ def _members(cfg: ValidateConfig):
     return sc, first, _vtypes_file
 
 
-def validate(cfg: ValidateConfig, progress=None) -> dict:
+def validate(cfg: ValidateConfig, progress=None, opts=None) -> dict:
     """Run (a) and (b); write the tables, figures, report; return the summary."""
     from platoonctl.sumo.strings import StringSetup, run_string, settle_spacing
 
@@ -200,10 +207,27 @@ def validate(cfg: ValidateConfig, progress=None) -> dict:
                 })
     out = cfg.out
     out.mkdir(parents=True, exist_ok=True)
+    runs: list[dict] = []
+    orders: list[dict] = []
+    if cfg.orders is not None:
+        import shutil
+
+        from platoonctl.experiments.orders import run_orders
+
+        if progress:
+            progress("strategy grid (c, d)")
+        runs, orders = run_orders(cfg.orders, out / "orders", profiles, opts)
+        if not cfg.keep_runs:
+            for d in (out / "orders").glob("drivers_*/disturbance/runs"):
+                shutil.rmtree(d, ignore_errors=True)
+        _write_csv(out / "orders_runs.csv", runs)
+        _write_csv(out / "orders.csv", orders)
     _write_csv(out / "gains.csv", gains)
     _write_csv(out / "spacing.csv", spacing)
     _write_csv(out / "summary.csv", summary)
     conf = {k: (str(v) if isinstance(v, Path) else v) for k, v in asdict(cfg).items()}
+    if conf.get("orders") and conf["orders"].get("policy_file"):
+        conf["orders"]["policy_file"] = Path(conf["orders"]["policy_file"]).name
     conf["out"] = "."
     conf["profiles"] = {d: profiles[d].record(cfg.model if d == "sumo" else "paper")
                         for d in cfg.dynamics}
@@ -212,8 +236,15 @@ def validate(cfg: ValidateConfig, progress=None) -> dict:
     for dyn in cfg.dynamics:
         _plot(out / f"gains_{dyn}.png", [g for g in gains if g["dynamics"] == dyn], dyn,
               profiles[dyn])
-    (out / "validate.md").write_text(report(summary, spacing, cfg, profiles))
-    return {"summary": summary, "spacing": spacing, "gains": gains}
+    text = report(summary, spacing, cfg, profiles)
+    if orders:
+        from platoonctl.experiments.orders import orders_markdown, throughput_markdown
+
+        text += "\n" + throughput_markdown(orders, cfg.orders.strategies)
+        text += "\n" + orders_markdown(orders, cfg.orders.strategies)
+    (out / "validate.md").write_text(text)
+    return {"summary": summary, "spacing": spacing, "gains": gains, "orders": orders,
+            "runs": runs}
 
 
 def _write_csv(path: Path, rows: list[dict]) -> None:

@@ -1,0 +1,199 @@
+"""(d) of ``experiment validate``: does the profile order the strategies as SUMO does?
+
+Per dynamics x penetration x drivers, the replicated disturbance grid (``experiments/
+disturbance``: R replications, each a new type order and SUMO seed, all strategies paired on
+it; runs are cached by their full identity) gives each strategy's measured leader-excluded
+integrated speed SD and string amplification.  Beside them, the profile's prediction for the
+same replication: the strategy's analytic topology on the replication's type order (PS1, PS2,
+none = PS2 rules with nobody joining, DRL = the policy's own decision rounds at v_e), scored
+with the profile of that dynamics (paper -> ``paper``, sumo -> ``--model``): G_h and capacity.
+
+Kendall tau over the strategies between the mean predicted G_h and the mean measured speed
+SD (sign flipped: a higher G_h should mean a smaller SD), so +1 = the profile orders the
+strategies exactly as SUMO measured.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, replace
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from platoonctl.core.metrics import (
+    MetricConfig,
+    capacity_from_counts,
+    gh_from_counts,
+    pattern_counts,
+)
+from platoonctl.core.profile import ModelProfile
+from platoonctl.core.topology import Scheme, TopologyConfig, build_topology
+
+STRATEGIES = ("drl", "ps2", "ps1", "none")
+
+
+@dataclass(frozen=True)
+class OrdersConfig:
+    dynamics: tuple[str, ...] = ("paper", "sumo")
+    penetrations: tuple[float, ...] = (0.3, 0.4)
+    strategies: tuple[str, ...] = STRATEGIES
+    policy_file: str | None = None
+    replications: int = 10
+    drivers: tuple[str, ...] = ("paper", "human")
+    end_s: float | None = None
+    warmup_s: float | None = None
+    seed: int = 0
+    v_e: float = 20.0
+
+    def __post_init__(self) -> None:
+        for s in self.strategies:
+            if s not in STRATEGIES:
+                raise ValueError(f"strategies: unknown {s!r}")
+        for d in self.drivers:
+            if d not in ("paper", "human"):
+                raise ValueError(f"drivers: must be paper or human, got {d!r}")
+        if len(self.strategies) < 2:
+            raise ValueError("strategies: an order needs at least two")
+
+
+def kendall_tau(x: list[float], y: list[float]) -> float:
+    """Kendall's tau-b of two equally long lists (ties count as neither)."""
+    n = len(x)
+    c = d = tx = ty = 0
+    for i in range(n):
+        for j in range(i + 1, n):
+            a, b = np.sign(x[i] - x[j]), np.sign(y[i] - y[j])
+            if a == 0 and b == 0:
+                continue
+            if a == 0:
+                tx += 1
+            elif b == 0:
+                ty += 1
+            elif a == b:
+                c += 1
+            else:
+                d += 1
+    den = np.sqrt((c + d + tx) * (c + d + ty))
+    return float((c - d) / den) if den > 0 else float("nan")
+
+
+def predicted(types: np.ndarray, strategy: str, policy_file: str | None, v_e: float,
+              profile: ModelProfile | None) -> tuple[float, float]:
+    """(G_h, capacity [veh/h]) of the strategy's analytic topology on one type order."""
+    from platoonctl.experiments.seams import _drl_actions
+
+    t = np.asarray(types, dtype=np.int8)[None, :]
+    cfg = TopologyConfig()
+    if strategy in ("ps1", "ps2"):
+        topo = build_topology(t, None, replace(cfg, scheme=Scheme(strategy)), v_ref=v_e)
+    elif strategy == "none":
+        topo = build_topology(t, np.zeros_like(t), cfg, v_ref=v_e)
+    else:
+        assert policy_file is not None
+        topo = build_topology(t, _drl_actions(t, policy_file, cfg, v_e), cfg, v_ref=v_e)
+    counts = pattern_counts(topo.pattern)
+    mc = MetricConfig(v_e, profile=profile)
+    return float(gh_from_counts(counts, mc)[0]), float(capacity_from_counts(counts, mc)[0])
+
+
+def settled_flow(run_dir: Path, t0: float, window_s: float = 10.0) -> float:
+    """(c) The flow the settled string carries before the disturbance [veh/h]:
+    3600 x mean speed / mean front-to-front spacing of the followers over the last
+    ``window_s`` before t0 (the capacity branch of the fundamental diagram at that speed)."""
+    from platoonctl.experiments.dist_metrics import read_wide
+
+    t, V, P = read_wide(run_dir)
+    sel = (t >= t0 - window_s) & (t < t0)
+    if not sel.any() or V.shape[1] < 3:
+        return float("nan")
+    sp = P[sel][:, :-1] - P[sel][:, 1:]  # front to back columns
+    return float(3600.0 * np.nanmean(V[sel][:, 1:]) / np.nanmean(sp))
+
+
+def run_orders(cfg: OrdersConfig, out_dir: Path, profiles: dict[str, ModelProfile],
+               opts: Any) -> tuple[list[dict], list[dict]]:
+    """(per-run rows, per (drivers, dynamics, p) order rows)."""
+    from platoonctl.experiments import disturbance as D
+    from platoonctl.experiments.executor import run_tasks
+    from platoonctl.sumo.scenario import ScenarioSpec, draw_types
+
+    runs: list[dict] = []
+    for drv in cfg.drivers:
+        dcfg = D.DisturbanceConfig(
+            dynamics=cfg.dynamics, penetrations=cfg.penetrations, policies=cfg.strategies,
+            policy_file=cfg.policy_file, scenarios_dir=str(D.default_scenarios_dir()),
+            replications=cfg.replications, drivers=D.DriverConfig(mode=drv),
+            end_s=cfg.end_s, warmup_s=cfg.warmup_s, seed=cfg.seed, v_ref=cfg.v_e)
+        base = out_dir / f"drivers_{drv}"
+        items = D.make_tasks(dcfg, base)
+        rep = run_tasks([t for *_, t in items], base / "cache", opts)
+        for (dyn, p, pol, r, task), res in zip(items, rep.results, strict=True):
+            spec = ScenarioSpec(**task.config["identity"]["scenario_spec"])
+            prof = profiles[dyn]
+            gh, cap = predicted(draw_types(spec), pol, cfg.policy_file, cfg.v_e,
+                                None if prof.analytic else prof)
+            m = res["metrics"]
+            flow = settled_flow(Path(res["run_dir"]), float(res["t_dist"]))
+            runs.append({"drivers": drv, "dynamics": dyn, "p_cav": p, "strategy": pol,
+                         "rep": r, "gh_profile": gh, "capacity_profile": cap,
+                         "flow_measured": flow, "capacity_error": flow / cap - 1.0,
+                         "speed_sd_int_x": m["int_x"].get("speed_sd", np.nan),
+                         "amp_max": m.get("amp_max", np.nan),
+                         "collisions": res.get("collisions")})
+    orders = []
+    keys = sorted({(r["drivers"], r["dynamics"], r["p_cav"]) for r in runs})
+    for drv, dyn, p in keys:
+        rows = [r for r in runs if (r["drivers"], r["dynamics"], r["p_cav"]) == (drv, dyn, p)]
+        means = {}
+        for s in cfg.strategies:
+            sub = [r for r in rows if r["strategy"] == s]
+            sd = np.array([r["speed_sd_int_x"] for r in sub], dtype=float)
+            half = (1.96 * sd.std(ddof=1) / np.sqrt(len(sd))) if len(sd) > 1 else np.nan
+            means[s] = {"gh": float(np.mean([r["gh_profile"] for r in sub])),
+                        "cap": float(np.mean([r["capacity_profile"] for r in sub])),
+                        "sd": float(sd.mean()), "sd_half": float(half),
+                        "amp": float(np.nanmean([r["amp_max"] for r in sub])),
+                        "flow": float(np.nanmean([r["flow_measured"] for r in sub]))}
+        ss = list(cfg.strategies)
+        tau = kendall_tau([means[s]["gh"] for s in ss], [-means[s]["sd"] for s in ss])
+        tau_amp = kendall_tau([means[s]["gh"] for s in ss], [-means[s]["amp"] for s in ss])
+        orders.append({"drivers": drv, "dynamics": dyn, "p_cav": p,
+                       "profile": profiles[dyn].name, "tau_gh_sd": tau, "tau_gh_amp": tau_amp,
+                       "replications": cfg.replications,
+                       **{f"{k}_{s}": means[s][k] for s in ss for k in means[s]}})
+    return runs, orders
+
+
+def throughput_markdown(orders: list[dict], strategies: tuple[str, ...]) -> str:
+    lines = ["## (c) throughput: the settled string's flow beside the profile's capacity", "",
+             "Flow = 3600 x mean speed / mean front-to-front spacing of the followers in the "
+             "10 s before the disturbance (the string has formed its platoons and settled at "
+             "v_e); capacity = the profile's on the strategy's analytic topology of the same "
+             "type order.  Cells: capacity / measured flow [veh/h] (error).", "",
+             "| drivers | dynamics | P_CAV | " + " | ".join(strategies) + " |",
+             "|---|---|---|" + "---|" * len(strategies)]
+    for o in orders:
+        cells = " | ".join(f"{o[f'cap_{s}']:.0f} / {o[f'flow_{s}']:.0f} "
+                           f"({100 * (o[f'flow_{s}'] / o[f'cap_{s}'] - 1):+.1f} %)"
+                           for s in strategies)
+        lines.append(f"| {o['drivers']} | {o['dynamics']} ({o['profile']}) | {o['p_cav']:g} | "
+                     f"{cells} |")
+    return "\n".join(lines) + "\n"
+
+
+def orders_markdown(orders: list[dict], strategies: tuple[str, ...]) -> str:
+    lines = ["## (d) strategy order: the profile's G_h beside SUMO's measured speed SD", "",
+             "Kendall tau over the strategies between the profile's mean G_h and the measured "
+             "mean leader-excluded integrated speed SD (sign flipped: +1 = same order). "
+             "Per strategy: G_h / capacity [veh/h] predicted, speed SD [m/s*s] measured "
+             "(mean ± 95 % CI half-width over replications).", "",
+             "| drivers | dynamics | P_CAV | tau (SD) | tau (amplification) | "
+             + " | ".join(strategies) + " |",
+             "|---|---|---|---|---|" + "---|" * len(strategies)]
+    for o in orders:
+        cells = " | ".join(f"{o[f'gh_{s}']:+.3f} / {o[f'cap_{s}']:.0f} / "
+                           f"{o[f'sd_{s}']:.2f} ± {o[f'sd_half_{s}']:.2f}" for s in strategies)
+        lines.append(f"| {o['drivers']} | {o['dynamics']} ({o['profile']}) | {o['p_cav']:g} | "
+                     f"{o['tau_gh_sd']:+.2f} | {o['tau_gh_amp']:+.2f} | {cells} |")
+    return "\n".join(lines) + "\n"
