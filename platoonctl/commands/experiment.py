@@ -87,6 +87,9 @@ def register(sub: argparse._SubParsersAction) -> None:
     _policy_option(g)
     _topology_options(g)
     _exec_options(g)
+    from platoonctl.commands.model_option import add_model_option
+
+    add_model_option(g)
     g.set_defaults(func=cmd_generalization)
 
     d = es.add_parser(
@@ -168,6 +171,7 @@ def register(sub: argparse._SubParsersAction) -> None:
     s.add_argument("--policies", default="drl,ps2,ps1,oracle", help="strategies")
     _policy_option(s)
     _exec_options(s)
+    add_model_option(s)
     s.set_defaults(func=cmd_sensitivity)
 
     r = es.add_parser(
@@ -283,7 +287,7 @@ def cmd_generalization(args: argparse.Namespace) -> int:
         v_ref=args.v_ref, policies=kept, policy_file=str(pfile) if "drl" in kept else None,
         topology=TopologyConfig(l_max=args.l_max, comm_range_m=args.comm_range,
                                 bridging=args.bridging),
-        reward=RewardConfig(), chunk=args.chunk, bins=args.bins,
+        reward=RewardConfig(), chunk=args.chunk, bins=args.bins, model=args.model,
     )
     s = G.run(cfg, args.out, _opts(args, "generalization"), notes)
     _print_summary(s)

@@ -9,6 +9,7 @@ import subprocess
 import sys
 from dataclasses import asdict, is_dataclass
 from enum import Enum
+from functools import lru_cache
 from pathlib import Path
 from typing import Any
 
@@ -104,8 +105,33 @@ def topo_from(d: dict[str, Any], scheme: str | None = None) -> TopologyConfig:
     return TopologyConfig(**d)
 
 
-def metric_from(v_ref: float) -> MetricConfig:
-    return MetricConfig(v_ref=float(v_ref))
+def metric_from(v_ref: float, model: str = "paper") -> MetricConfig:
+    """The metric config at v_ref under the ``--model`` profile (paper: the analytic path)."""
+    return MetricConfig(v_ref=float(v_ref), profile=model_profile(model))
+
+
+def model_profile(model: str = "paper") -> Any:
+    """The profile of ``--model`` (None for the paper's analytic model); loaded once per
+    process and file version (workers call this per task)."""
+    if model == "paper":
+        return None
+    p = Path(model)
+    stamp = p.stat().st_mtime_ns if model != "sumo" and p.is_file() else 0
+    return _profile(model, stamp)
+
+
+@lru_cache(maxsize=8)
+def _profile(model: str, _stamp: int) -> Any:
+    from platoonctl.core.profile import resolve_profile
+
+    return resolve_profile(model)
+
+
+def model_identity(model: str = "paper") -> dict[str, Any]:
+    """What a task key records of the model: nothing for the paper (keys stay as they were),
+    else the profile's spelling and content hash (a changed profile is a new result)."""
+    prof = model_profile(model)
+    return {} if prof is None else {"model": model, "model_sha256": prof.hash}
 
 
 def reward_dict(cfg: RewardConfig) -> dict[str, float]:

@@ -36,6 +36,7 @@ from platoonctl.experiments.common import (
     environment,
     file_sha256,
     metric_from,
+    model_identity,
     pyplot,
     save_fig,
     topo_dict,
@@ -75,6 +76,7 @@ class GeneralizationConfig:
     reward: RewardConfig = field(default_factory=RewardConfig)
     chunk: int = 250  # trials per task
     bins: int = 20
+    model: str = "paper"  # traffic model of capacity and G_h (--model)
 
     def __post_init__(self) -> None:
         if self.trials < 1:
@@ -87,7 +89,7 @@ class GeneralizationConfig:
             raise ValueError(f"chunk: need at least 1, got {self.chunk}")
         if self.bins < 1:
             raise ValueError(f"bins: need at least 1, got {self.bins}")
-        metric_from(self.v_ref)  # validates v_ref
+        metric_from(self.v_ref, self.model)  # validates v_ref and the model
         for p in self.policies:
             if p not in ("drl", "ps2", "ps1", "oracle"):
                 raise ValueError(f"policies: unknown {p!r}")
@@ -121,9 +123,10 @@ def evaluate_policies(
     v_ref: float,
     reward: RewardConfig,
     policy_file: str | None = None,
+    model: str = "paper",
 ) -> dict[str, dict[str, NDArray]]:
     """Metrics of each policy on a batch of sequences; the reward's baseline is PS2."""
-    mcfg = metric_from(v_ref)
+    mcfg = metric_from(v_ref, model)
     ps2_cfg = topo_from(topo_dict(topo), "ps2")
     base = sequence_metrics(build_topology(types, config=ps2_cfg, v_ref=v_ref), mcfg)
     out: dict[str, dict[str, NDArray]] = {}
@@ -165,7 +168,8 @@ def run_chunk(cfg: dict[str, Any]) -> dict[str, Any]:
     cpu = {"sample": c_sample}
     for pol in cfg["policies"]:
         t1, c1 = time.perf_counter(), time.process_time()
-        res = evaluate_policies(types, [pol], topo, cfg["v_ref"], rew, cfg.get("policy_file"))
+        res = evaluate_policies(types, [pol], topo, cfg["v_ref"], rew, cfg.get("policy_file"),
+                                cfg.get("model", "paper"))
         for k, v in res[pol].items():
             cols[f"{pol}.{k}"] = np.asarray(v, dtype=np.float64).tolist()
         timing[pol] = time.perf_counter() - t1
@@ -211,6 +215,7 @@ def make_tasks(cfg: GeneralizationConfig) -> list[Task]:
         },
     }
     base["code_sha256"] = code_sha256(ANALYTIC_CODE)  # a code change is a new result
+    base |= model_identity(cfg.model)
     if "drl" in cfg.policies and cfg.policy_file:
         base["policy_file"] = cfg.policy_file
         # the file's content, not its name, identifies the policy in the cache key

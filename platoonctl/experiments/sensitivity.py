@@ -38,6 +38,8 @@ from platoonctl.experiments.common import (
     environment,
     file_sha256,
     find_policy,
+    model_identity,
+    model_profile,
     parse_floats,
     parse_list,
     pyplot,
@@ -68,6 +70,7 @@ class SensitivityConfig:
     v_ref: float = 20.0  # v_e of the l_max sweep [m/s]
     policies: tuple[str, ...] = ("drl", "ps2", "ps1", "oracle")
     policy_file: str | None = None
+    model: str = "paper"  # traffic model of capacity and G_h (--model)
 
     def __post_init__(self) -> None:
         if self.sequences < 1 or self.n_veh < 2:
@@ -76,7 +79,7 @@ class SensitivityConfig:
         if not self.v_values and not self.l_values:
             raise ValueError("v_values/l_values: both empty")
         for v in (*self.v_values, self.v_ref):
-            MetricConfig(v_ref=float(v))  # raises naming v_ref
+            MetricConfig(v_ref=float(v), profile=model_profile(self.model))  # names v_ref
         for v in self.l_values:
             TopologyConfig(l_max=v)
 
@@ -88,8 +91,8 @@ def run_point(cfg: dict[str, Any]) -> dict[str, Any]:
     types = sample_types(rng, cfg["sequences"], cfg["n_veh"], Penetration())
     topo = TopologyConfig(**cfg["topology"])
     res = evaluate_policies(
-        types, cfg["policies"], topo, cfg["v_ref"], RewardConfig(), cfg.get("policy_file")
-    )
+        types, cfg["policies"], topo, cfg["v_ref"], RewardConfig(), cfg.get("policy_file"),
+        cfg.get("model", "paper"))
     out: dict[str, Any] = {}
     for pol, d in res.items():
         for k, v in d.items():
@@ -105,6 +108,7 @@ def make_tasks(cfg: SensitivityConfig) -> list[tuple[str, float, int | None, Tas
         "seed": cfg.seed, "sequences": cfg.sequences, "n_veh": cfg.n_veh,
         "policies": list(cfg.policies),
         "code_sha256": code_sha256(ANALYTIC_CODE + ("experiments/sensitivity.py",)),
+        **model_identity(cfg.model),
     }
     if "drl" in cfg.policies and cfg.policy_file:
         base["policy_file"] = cfg.policy_file
@@ -234,6 +238,7 @@ def config_from_args(args: argparse.Namespace) -> tuple[SensitivityConfig, list[
         v_values=tuple(parse_floats(args.v_values, "v-values")) if args.v_values else (),
         l_values=tuple(lv), sequences=args.sequences, n_veh=args.n_veh, seed=args.seed,
         v_ref=args.v_ref, policies=kept, policy_file=str(pfile) if "drl" in kept else None,
+        model=getattr(args, "model", "paper"),
     )
     return cfg, notes
 
