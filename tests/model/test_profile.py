@@ -128,3 +128,18 @@ def test_paper_max_gain_matches_the_models_note():
     p = paper_profile()
     g = [p.point(j, 20.0).max_gain for j in range(N_PATTERNS)]
     assert g == pytest.approx([1.0, 1.0073, 1.0, 1.0040, 1.350, 1.0007], abs=1e-4)
+
+
+def test_train_records_the_profile_in_the_sidecar(tmp_path):
+    out = tmp_path / "tr"
+    assert cli("train", "--iterations", "1", "--n", "40", "--episodes-per-iter", "4",
+               "--val-episodes", "4", "--model", "sumo", "--no-progress", "--out", out) == 0
+    meta = json.loads((out / "policy.json").read_text())
+    assert meta["model_profile"]["hash"] == resolve_profile("sumo").hash
+    assert json.loads((out / "args.json").read_text())["model"] == "sumo"
+
+
+def test_train_other_algorithms_refuse_a_profile(tmp_path, capsys):
+    assert cli("train", "--algo", "ippo", "--model", "sumo", "--out", tmp_path / "x") == 2
+    one_error_line(capsys.readouterr().err, "--model needs --algo ppo")
+    assert not (tmp_path / "x").exists()

@@ -1,0 +1,42 @@
+"""Pieces of validate's strategy grid that need no SUMO: Kendall tau, the predicted scores."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+from platoonctl.core import sample_types
+from platoonctl.core.metrics import MetricConfig, sequence_metrics
+from platoonctl.core.profile import resolve_profile
+from platoonctl.core.topology import Scheme, TopologyConfig, build_topology
+from platoonctl.experiments.common import model_identity, model_profile
+from platoonctl.experiments.orders import kendall_tau, predicted
+
+
+@pytest.mark.parametrize(("x", "y", "tau"), [
+    ([1, 2, 3, 4], [10, 20, 30, 40], 1.0),
+    ([1, 2, 3, 4], [40, 30, 20, 10], -1.0),
+    ([1, 2, 3], [1, 3, 2], 1 / 3),
+    ([1, 2, 3, 4], [1, 2, 4, 3], 2 / 3),
+])
+def test_kendall_tau(x, y, tau):
+    assert kendall_tau(x, y) == pytest.approx(tau)
+
+
+@pytest.mark.parametrize("model", ["paper", "sumo"])
+def test_predicted_scores_are_the_cores(model):
+    prof = model_profile(model)
+    types = sample_types(np.random.default_rng(5), 1, 100, (0.4, 0.1, 0.25, 0.25))[0]
+    for s in ("ps1", "ps2"):
+        gh, cap = predicted(types, s, None, 20.0, prof)
+        topo = build_topology(types[None], None, TopologyConfig(Scheme(s)), v_ref=20.0)
+        m = sequence_metrics(topo, MetricConfig(20.0, profile=prof))
+        assert (gh, cap) == (float(m.gh[0]), float(m.capacity[0]))
+    gh0, _ = predicted(types, "none", None, 20.0, prof)
+    assert np.isfinite(gh0)
+
+
+def test_model_identity_keeps_paper_keys_and_names_the_profile():
+    assert model_identity("paper") == {}
+    ident = model_identity("sumo")
+    assert ident == {"model": "sumo", "model_sha256": resolve_profile("sumo").hash}
