@@ -239,6 +239,10 @@ def register(sub: argparse._SubParsersAction) -> None:
     g.add_argument("--replications", type=int, default=10, help="replications R per cell")
     g.add_argument("--drivers", default="paper,human",
                    help="paper = deterministic drivers, human = imperfect (comma list)")
+    g.add_argument("--warmup", type=float, default=300.0,
+                   help="disturbance start of the grid's runs [s] (platoons form and settle)")
+    g.add_argument("--end", type=float, default=500.0,
+                   help="end of the grid's runs [s] (speed SD integrated from the disturbance)")
     g.add_argument("--policy", default=None,
                    help="DRL policy (shipped name or file; default: the shipped drl)")
     g.add_argument("--keep-runs", action="store_true",
@@ -351,13 +355,14 @@ def cmd_validate(args: argparse.Namespace) -> int:
                           strategies=strat, policy_file=str(pfile) if pfile else None,
                           replications=args.replications,
                           drivers=tuple(parse_list(args.drivers, ("paper", "human"), "drivers")),
-                          v_e=args.v_e)
+                          v_e=args.v_e, warmup_s=args.warmup, end_s=args.end)
         if args.quick:
             oc = _replace(oc, penetrations=(0.4,) if args.penetrations == "0.3,0.4"
                           else oc.penetrations,
                           replications=2 if args.replications == 10 else oc.replications,
                           drivers=("paper",) if args.drivers == "paper,human" else oc.drivers,
-                          warmup_s=240.0, end_s=330.0)
+                          warmup_s=240.0 if args.warmup == 300.0 else args.warmup,
+                          end_s=330.0 if args.end == 500.0 else args.end)
         cfg = _replace(cfg, orders=oc, keep_runs=args.keep_runs)
         opts = ExecOptions(workers=args.workers, progress=not args.no_progress,
                            desc="validate grid")

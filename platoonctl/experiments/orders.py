@@ -47,6 +47,9 @@ class OrdersConfig:
     v_e: float = 20.0
 
     def __post_init__(self) -> None:
+        if self.warmup_s is not None and self.end_s is not None and self.end_s <= self.warmup_s:
+            raise ValueError(f"end: must be after the warm-up ({self.warmup_s:g} s), got "
+                             f"{self.end_s:g}")
         for s in self.strategies:
             if s not in STRATEGIES:
                 raise ValueError(f"strategies: unknown {s!r}")
