@@ -266,10 +266,13 @@ def _plot(path: Path, rows: list[dict], dyn: str, prof: ModelProfile) -> None:
     import matplotlib.pyplot as plt
 
     pats = list(dict.fromkeys(r["pattern"] for r in rows))
-    fig, axes = plt.subplots(1, max(len(pats), 1), figsize=(3.2 * max(len(pats), 1), 3.0),
-                             squeeze=False)
+    ncol = min(max(len(pats), 1), 3)
+    nrow = -(-max(len(pats), 1) // ncol)
+    fig, axes = plt.subplots(nrow, ncol, figsize=(3.6 * ncol, 3.0 * nrow), squeeze=False)
+    for ax in axes.flat[len(pats):]:
+        ax.set_visible(False)
     wf = np.geomspace(0.01, 1.0, 300)
-    for ax, p in zip(axes[0], pats, strict=False):
+    for ax, p in zip(axes.flat, pats, strict=False):
         rs = [r for r in rows if r["pattern"] == p]
         j = PATTERN_NAMES.index(p)
         pt = prof.point(j, 20.0)
