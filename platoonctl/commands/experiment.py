@@ -87,6 +87,9 @@ def register(sub: argparse._SubParsersAction) -> None:
     _policy_option(g)
     _topology_options(g)
     _exec_options(g)
+    from platoonctl.commands.model_option import add_model_option
+
+    add_model_option(g)
     g.set_defaults(func=cmd_generalization)
 
     d = es.add_parser(
@@ -168,6 +171,7 @@ def register(sub: argparse._SubParsersAction) -> None:
     s.add_argument("--policies", default="drl,ps2,ps1,oracle", help="strategies")
     _policy_option(s)
     _exec_options(s)
+    add_model_option(s)
     s.set_defaults(func=cmd_sensitivity)
 
     r = es.add_parser(
@@ -197,6 +201,58 @@ def register(sub: argparse._SubParsersAction) -> None:
     _policy_option(a)
     _exec_options(a)
     a.set_defaults(func=cmd_all)
+
+    v = es.add_parser(
+        "validate", formatter_class=HELP_FMT,
+        help="where the analytic model (a profile) predicts SUMO: string gains, spacing",
+        description="Per pattern, a homogeneous string behind a front vehicle driven by a "
+        "multisine (0.025-0.8 rad/s) and a dip: measured per-vehicle gain per frequency beside "
+        "the profile's |H(iw)|, the stability verdict beside the sign of lambda, and the "
+        "equilibrium spacing beside the profile's; paper dynamics against the paper profile, "
+        "sumo dynamics against --model. Writes gains.csv, spacing.csv, summary.csv, "
+        "gains_<dynamics>.png, validate.md and config.json to --out (docs/model.md).",
+    )
+    v.add_argument("--dynamics", choices=["paper", "sumo", "both"], default="both",
+                   help="dynamics to validate")
+    v.add_argument("--model", default="sumo", metavar="sumo|FILE",
+                   help="the profile the sumo dynamics is checked against (paper dynamics: "
+                   "always the paper profile)")
+    v.add_argument("--scenario", default=None,
+                   help="scenario whose vTypes drive the patterns (default: the bundled default)")
+    v.add_argument("--type-map", default=None, help="VTYPE=TYPE entries or @file, as for run")
+    v.add_argument("--unmapped", choices=["error", "HV", "AV"], default="error",
+                   help="type of vTypes without a platoonctl type")
+    v.add_argument("--patterns", default="PA,PH,CA,CH,A,H",
+                   help="comma-separated patterns to validate")
+    v.add_argument("--followers", type=int, default=30, help="followers per string")
+    v.add_argument("--v-e", type=float, default=20.0, help="equilibrium speed [m/s]")
+    v.add_argument("--step-length", type=float, default=0.1, help="simulation step [s]")
+    v.add_argument("--amplitude", type=float, default=0.02,
+                   help="multisine amplitude per tone [m/s]")
+    v.add_argument("--quick", action="store_true",
+                   help="10 followers; strategy grid P_CAV 0.4, 2 replications, deterministic "
+                   "drivers, 240 s warm-up + 90 s: a smoke test in minutes")
+    g = v.add_argument_group("(c) throughput and (d) strategy order: the replicated grid")
+    g.add_argument("--no-orders", action="store_true", help="skip (c) and (d)")
+    g.add_argument("--strategies", default="drl,ps2,ps1,none", help="strategies compared")
+    g.add_argument("--penetrations", default="0.3,0.4", help="P_CAV values")
+    g.add_argument("--replications", type=int, default=10, help="replications R per cell")
+    g.add_argument("--drivers", default="paper,human",
+                   help="paper = deterministic drivers, human = imperfect (comma list)")
+    g.add_argument("--warmup", type=float, default=300.0,
+                   help="disturbance start of the grid's runs [s] (platoons form and settle)")
+    g.add_argument("--end", type=float, default=500.0,
+                   help="end of the grid's runs [s] (speed SD integrated from the disturbance)")
+    g.add_argument("--policy", default=None,
+                   help="DRL policy (shipped name or file; default: the shipped drl)")
+    g.add_argument("--keep-runs", action="store_true",
+                   help="keep the grid's SUMO run directories (large; default: tables only)")
+    g.add_argument("--workers", type=int, default=None,
+                   help="worker processes of the grid; default = all cores")
+    v.add_argument("--out", default="validate", help="output directory")
+    v.add_argument("--overwrite", action="store_true", help="replace an existing --out")
+    v.add_argument("--no-progress", action="store_true", help="hide the progress bars")
+    v.set_defaults(func=cmd_validate)
 
     from platoonctl.commands.experiment_faults import register_faults  # issue 7 (branch faults)
 
@@ -236,7 +292,7 @@ def cmd_generalization(args: argparse.Namespace) -> int:
         v_ref=args.v_ref, policies=kept, policy_file=str(pfile) if "drl" in kept else None,
         topology=TopologyConfig(l_max=args.l_max, comm_range_m=args.comm_range,
                                 bridging=args.bridging),
-        reward=RewardConfig(), chunk=args.chunk, bins=args.bins,
+        reward=RewardConfig(), chunk=args.chunk, bins=args.bins, model=args.model,
     )
     s = G.run(cfg, args.out, _opts(args, "generalization"), notes)
     _print_summary(s)
@@ -250,6 +306,87 @@ def cmd_disturbance(args: argparse.Namespace) -> int:
     _note(notes)
     s = D.run(cfg, args.out, _opts(args, "disturbance"), notes, plots=not args.no_plots)
     _print_summary(s)
+    return 0
+
+
+def cmd_validate(args: argparse.Namespace) -> int:
+    import os
+    import shutil
+    from pathlib import Path
+
+    from platoonctl.core.profile import resolve_profile
+    from platoonctl.core.types import PATTERN_NAMES
+    from platoonctl.experiments.validate import GAIN_TOL, ValidateConfig, validate
+
+    pats = []
+    for name in (x.strip().upper() for x in args.patterns.split(",") if x.strip()):
+        if name not in PATTERN_NAMES:
+            raise ValueError(f"patterns: unknown pattern {name!r} (one of "
+                             f"{', '.join(PATTERN_NAMES)})")
+        pats.append(PATTERN_NAMES.index(name))
+    resolve_profile(args.model)  # a bad --model: one line before any work
+    out = Path(args.out)
+    if out.exists() and not args.overwrite:
+        raise ValueError(f"--out {args.out} exists (give --overwrite or another --out)")
+    work = out.with_name(out.name + ".partial")
+    shutil.rmtree(work, ignore_errors=True)
+    cfg = ValidateConfig(work, ("paper", "sumo") if args.dynamics == "both"
+                         else (args.dynamics,), args.model,
+                         Path(args.scenario) if args.scenario else None, args.type_map,
+                         args.unmapped, tuple(pats), 10 if args.quick else args.followers,
+                         args.v_e, args.step_length, args.amplitude)
+    opts = None
+    if not args.no_orders:
+        from dataclasses import replace as _replace
+
+        from platoonctl.experiments.common import find_policy, parse_floats, parse_list
+        from platoonctl.experiments.executor import ExecOptions
+        from platoonctl.experiments.orders import STRATEGIES, OrdersConfig
+
+        strat = tuple(parse_list(args.strategies, STRATEGIES, "strategies"))
+        pfile = find_policy(args.policy) if "drl" in strat else None
+        if "drl" in strat and pfile is None:
+            raise ValueError("policy: no DRL policy installed (give --policy FILE)")
+        if pfile is not None:
+            from platoonctl.experiments.disturbance import validate_policy
+
+            validate_policy(pfile)
+        oc = OrdersConfig(dynamics=cfg.dynamics,
+                          penetrations=tuple(parse_floats(args.penetrations, "penetrations")),
+                          strategies=strat, policy_file=str(pfile) if pfile else None,
+                          replications=args.replications,
+                          drivers=tuple(parse_list(args.drivers, ("paper", "human"), "drivers")),
+                          v_e=args.v_e, warmup_s=args.warmup, end_s=args.end)
+        if args.quick:
+            oc = _replace(oc, penetrations=(0.4,) if args.penetrations == "0.3,0.4"
+                          else oc.penetrations,
+                          replications=2 if args.replications == 10 else oc.replications,
+                          drivers=("paper",) if args.drivers == "paper,human" else oc.drivers,
+                          warmup_s=240.0 if args.warmup == 300.0 else args.warmup,
+                          end_s=330.0 if args.end == 500.0 else args.end)
+        cfg = _replace(cfg, orders=oc, keep_runs=args.keep_runs)
+        opts = ExecOptions(workers=args.workers, progress=not args.no_progress,
+                           desc="validate grid")
+    res = validate(cfg, progress=lambda s: print(f"validate: {s}", flush=True), opts=opts)
+    if out.exists():
+        shutil.rmtree(out)
+    os.replace(work, out)
+    print(f"{'dynamics':<9}{'pattern':<8}{'lambda':>8}{'profile':>9}{'measured':>10}"
+          f"{'verdict':>18}{'spacing':>9}")
+    for r in res["summary"]:
+        ok = "" if r["gain_within_tol"] else " !"
+        print(f"{r['dynamics']:<9}{r['pattern']:<8}{r['lambda']:>+8.3f}"
+              f"{r['max_gain_profile_tones']:>9.4f}{r['max_gain_measured_tones']:>10.4f}{ok}"
+              f"{r['verdict_profile'] + '/' + r['verdict_measured']:>18}"
+              f"{100 * r['spacing_rel_error']:>+8.2f}%")
+    n = len(res["summary"])
+    for o in res["orders"]:
+        print(f"order {o['drivers']:<6} {o['dynamics']:<6} P_CAV {o['p_cav']:g}: "
+              f"tau(G_h, -speed SD) {o['tau_gh_sd']:+.2f}, tau(G_h, -amplification) "
+              f"{o['tau_gh_amp']:+.2f}")
+    print(f"gains within ±{GAIN_TOL}: {sum(r['gain_within_tol'] for r in res['summary'])}/{n}; "
+          f"verdicts right: {sum(r['verdict_agrees'] for r in res['summary'])}/{n}; "
+          f"wrote {args.out}/validate.md")
     return 0
 
 
