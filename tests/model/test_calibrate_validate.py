@@ -52,7 +52,7 @@ def test_small_validate_gain_matches_the_profile(tmp_path, capsys):
     departs from the profile's |H| by more than the tolerance, or a verdict is wrong."""
     out = tmp_path / "val"
     assert cli("experiment", "validate", "--patterns", "PA,A", "--followers", "8",
-               "--out", out) == 0
+               "--no-orders", "--out", out) == 0
     rows = list(csv.DictReader((out / "summary.csv").open()))
     assert len(rows) == 4
     for r in rows:
@@ -67,3 +67,21 @@ def test_small_validate_gain_matches_the_profile(tmp_path, capsys):
     conf = json.loads((out / "config.json").read_text())
     assert conf["profiles"]["sumo"]["hash"] == resolve_profile("sumo").hash
     assert "(a) per-vehicle gain" in (out / "validate.md").read_text()
+
+
+@pytest.mark.slow
+def test_tiny_strategy_grid_orders_and_throughput(tmp_path):
+    """(c) and (d) on a tiny grid: PS1 vs PS2, one replication, 90 s runs."""
+    out = tmp_path / "val"
+    assert cli("experiment", "validate", "--patterns", "CA", "--followers", "4",
+               "--strategies", "ps2,ps1", "--penetrations", "0.4", "--replications", "1",
+               "--drivers", "paper", "--warmup", "60", "--end", "90", "--workers", "1",
+               "--no-progress", "--out", out) == 0
+    orders = list(csv.DictReader((out / "orders.csv").open()))
+    assert {(o["dynamics"], o["p_cav"]) for o in orders} == {("paper", "0.4"), ("sumo", "0.4")}
+    runs = list(csv.DictReader((out / "orders_runs.csv").open()))
+    assert len(runs) == 4
+    for r in runs:  # the settled string carries about the profile's capacity
+        assert abs(float(r["capacity_error"])) < 0.1, r
+    assert not list((out / "orders").glob("drivers_*/disturbance/runs/*"))  # tables only
+    assert "(d) strategy order" in (out / "validate.md").read_text()
