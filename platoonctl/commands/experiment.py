@@ -327,8 +327,8 @@ def cmd_validate(args: argparse.Namespace) -> int:
     out = Path(args.out)
     if out.exists() and not args.overwrite:
         raise ValueError(f"--out {args.out} exists (give --overwrite or another --out)")
+    # OUT.partial of an interrupted validate is resumed: its grid cache holds finished runs
     work = out.with_name(out.name + ".partial")
-    shutil.rmtree(work, ignore_errors=True)
     cfg = ValidateConfig(work, ("paper", "sumo") if args.dynamics == "both"
                          else (args.dynamics,), args.model,
                          Path(args.scenario) if args.scenario else None, args.type_map,
