@@ -136,6 +136,20 @@ class VehicleState:
     accel: NDArray[np.float64]  # acceleration of the last step [m/s^2]
 
 
+@dataclass(frozen=True)
+class VTypeLimits:
+    """A vType's geometry and dynamic limits as SUMO holds them."""
+
+    length: float  # [m]
+    min_gap: float  # [m]
+    tau: float  # [s]
+    accel: float  # [m/s^2]
+    decel: float  # [m/s^2]
+    emergency_decel: float  # [m/s^2]
+    max_speed: float  # [m/s]
+    vclass: str
+
+
 class SumoAdapter:
     """libsumo session; one per process (libsumo is a singleton)."""
 
@@ -322,6 +336,48 @@ class SumoAdapter:
 
     def colliding_ids(self) -> tuple[str, ...]:
         return libsumo.simulation.getCollidingVehiclesIDList()
+
+    def vtype_limits(self, vtype: str) -> VTypeLimits:
+        """The vType's geometry and dynamic limits as SUMO holds them (vClass defaults
+        included; also for vTypes created while the simulation runs)."""
+        t = libsumo.vehicletype
+        return VTypeLimits(t.getLength(vtype), t.getMinGap(vtype), t.getTau(vtype),
+                           t.getAccel(vtype), t.getDecel(vtype), t.getEmergencyDecel(vtype),
+                           t.getMaxSpeed(vtype), t.getVehicleClass(vtype))
+
+    def vtype_param(self, vtype: str, key: str) -> str:
+        return libsumo.vehicletype.getParameter(vtype, key)
+
+    def allowed_speeds(self, ids: Sequence[str]) -> NDArray[np.float64]:
+        """Each vehicle's speed limit on its lane x its speedFactor, capped at its maxSpeed."""
+        get = libsumo.vehicle.getAllowedSpeed
+        return np.fromiter(map(get, ids), dtype=np.float64, count=len(ids))
+
+    def derive_vtype(self, template: str, new_id: str, like: str, tau: float) -> None:
+        """Create vType ``new_id`` while the simulation runs: a copy of ``template`` (which
+        carries the car-following model, that TraCI cannot set) given every generic attribute
+        of vType ``like`` (geometry, limits, vClass, emission class, speed factor, ...) and the
+        headway ``tau``."""
+        t = libsumo.vehicletype
+        t.copy(template, new_id)
+        t.setLength(new_id, t.getLength(like))
+        t.setMinGap(new_id, t.getMinGap(like))
+        t.setWidth(new_id, t.getWidth(like))
+        t.setHeight(new_id, t.getHeight(like))
+        t.setVehicleClass(new_id, t.getVehicleClass(like))
+        t.setShapeClass(new_id, t.getShapeClass(like))
+        t.setEmissionClass(new_id, t.getEmissionClass(like))
+        t.setAccel(new_id, t.getAccel(like))
+        t.setDecel(new_id, t.getDecel(like))
+        t.setEmergencyDecel(new_id, t.getEmergencyDecel(like))
+        t.setApparentDecel(new_id, t.getApparentDecel(like))
+        t.setMaxSpeed(new_id, t.getMaxSpeed(like))
+        t.setSpeedFactor(new_id, t.getSpeedFactor(like))
+        t.setSpeedDeviation(new_id, t.getSpeedDeviation(like))
+        t.setImperfection(new_id, t.getImperfection(like))
+        t.setActionStepLength(new_id, t.getActionStepLength(like))
+        t.setColor(new_id, t.getColor(like))
+        t.setTau(new_id, float(tau))
 
     # -- commands
     def set_type(self, vid: str, vtype: str) -> None:

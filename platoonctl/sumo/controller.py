@@ -47,17 +47,18 @@ from platoonctl.core.types import (
     PATTERN_NAMES,
     TYPE_NAMES,
     Model,
+    VehicleType,
 )
 from platoonctl.policy.base import ConstantPolicy, Policy
 from platoonctl.sumo.decision import decide
 from platoonctl.sumo.inputs import TYPE_PARAM
-from platoonctl.sumo.vtypes import Catalog, derived_id
+from platoonctl.sumo.vtypes import TYPE_PATTERNS, Catalog, derived_id, template_id
 
 __all__ = ["decide", "PlatoonController", "ControllerConfig", "Dynamics", "LeaderProfile",
            "Fleet", "paper_speeds", "spacing_front_to_front", "FCD_PARAMS"]
 
 if TYPE_CHECKING:
-    from platoonctl.sumo.adapter import SumoAdapter, VehicleState
+    from platoonctl.sumo.adapter import SumoAdapter, VehicleState, VTypeLimits
 
 
 class Dynamics(StrEnum):
@@ -69,6 +70,8 @@ class Dynamics(StrEnum):
 FCD_PARAMS = (TYPE_PARAM, "pattern", "platoon", "z")
 #: speed mode for vehicles driven by the paper laws: 0 = no safe-speed, accel or decel checks
 PAPER_SPEED_MODE = 0
+#: SUMO's default speed mode (all checks on)
+DEFAULT_SPEED_MODE = 31
 #: bound on how fast the distance between a vehicle and its CTV can change [m/s]: a range
 #: check m metres from the range is re-done after m / (V_REL_MAX_MPS * interval) rounds only
 V_REL_MAX_MPS = 70.0
@@ -130,8 +133,10 @@ class ControllerConfig:
     comm_range_m: float = 300.0
     bridging: Bridging = Bridging.TABLE2
     headway_ramp_s_per_s: float = 0.05  # how fast a headway may grow [s of T per s]; 0 = jump
-    accel_max: float = 1.0  # paper dynamics: acceleration bound [m/s^2] (the vTypes' accel)
-    decel_max: float = 9.0  # paper dynamics: deceleration bound [m/s^2] (emergencyDecel)
+    # paper_speeds without per-vehicle limits only (the controller uses each vehicle's
+    # vType accel / emergencyDecel / maxSpeed): the SPEC's fixed clip [m/s^2]
+    accel_max: float = 1.0
+    decel_max: float = 9.0
     params: ModelParams = field(default_factory=ModelParams)
     # V2V/sensing faults (platoonctl.sumo.faults); None = no fault machinery at all,
     # FaultConfig() = no faults but the fault counters of the summary
@@ -163,6 +168,42 @@ def spacing_front_to_front(pos: NDArray[np.float64]) -> NDArray[np.float64]:
     return sp
 
 
+#: free-road law of paper-driven vehicles: a = FREE_FLOW_GAIN * (v_des - v) [1/s] (SUMO's ACC
+#: speed-control gain, 0.4)
+FREE_FLOW_GAIN = 0.4
+
+
+@dataclass(frozen=True)
+class PaperLimits:
+    """Per road position: each vehicle's own limits for the paper laws (its vType's, as SUMO
+    holds them) and its free-road target speed."""
+
+    accel: NDArray[np.float64]  # vType accel [m/s^2]
+    emergency_decel: NDArray[np.float64]  # vType emergencyDecel [m/s^2]
+    max_speed: NDArray[np.float64]  # vType maxSpeed [m/s]
+    v_des: NDArray[np.float64]  # lane speed limit x speedFactor, capped at maxSpeed [m/s]
+
+
+@dataclass(frozen=True)
+class PaperStep:
+    v_next: NDArray[np.float64]
+    accel: NDArray[np.float64]
+    n_clipped: int  # law outside [-emergencyDecel, accel]
+    n_speed_capped: int  # v + a dt above maxSpeed
+    n_safety_capped: int  # v + a dt above the safe speed behind the leader
+
+
+def safe_speed(gap: NDArray[np.float64], v_lead: NDArray[np.float64],
+               b_follow: NDArray[np.float64], b_lead: NDArray[np.float64],
+               dt: float) -> NDArray[np.float64]:
+    """Largest next-step speed v+ from which the follower, braking at b_follow after this
+    step, stops behind a leader that brakes at b_lead from v_lead now (semi-implicit Euler:
+    v+ dt + v+^2 / (2 b_follow) <= gap + v_lead^2 / (2 b_lead) - v_lead dt / 2; gap
+    bumper-to-bumper [m]).  The Gipps/Krauss safe speed, with both vehicles' emergencyDecel."""
+    room = np.maximum(gap + v_lead * v_lead / (2.0 * b_lead) - 0.5 * v_lead * dt, 0.0)
+    return b_follow * (np.sqrt(dt * dt + 2.0 * room / b_follow) - dt)
+
+
 def paper_speeds(
     model: NDArray[np.int8],
     pos: NDArray[np.float64],
@@ -175,12 +216,21 @@ def paper_speeds(
     lead_speed: NDArray[np.float64] | None = None,
     length: NDArray[np.float64] | None = None,
     min_gap: NDArray[np.float64] | None = None,
-) -> tuple[NDArray[np.float64], NDArray[np.float64], int]:
-    """Commanded next-step speeds of the vehicles ``idx`` (road positions >= 1; default all
-    but the first) under the Appendix B laws of their ``model``.
+    limits: PaperLimits | None = None,
+) -> PaperStep:
+    """Commanded next-step speeds of the vehicles ``idx`` (road positions; default all but
+    the first) under the Appendix B laws of their ``model``.
 
-    Returns (v_next, accel, n_clipped) for ``idx``; semi-implicit Euler as SUMO integrates:
+    Returns a PaperStep for ``idx``; semi-implicit Euler as SUMO integrates:
     v_{k+1} = v_k + a_k dt, x_{k+1} = x_k + v_{k+1} dt.
+
+    With ``limits`` (the controller always gives them), per vehicle (docs/sumo.md):
+    a = clip(min(a_law, FREE_FLOW_GAIN (v_des - v)), -emergencyDecel, accel),
+    v+ = max(min(v + a dt, maxSpeed, v_safe), v - emergencyDecel dt, 0), v_safe =
+    ``safe_speed`` behind the vehicle ahead (true gap, the leader's emergencyDecel).  A
+    vehicle at road position 0 (no leader) drives the free-road law only.  Without
+    ``limits``: the SPEC's fixed clip [-cfg.decel_max, cfg.accel_max], no free-road law, no
+    speed caps.
     Fault hooks (``platoonctl.sumo.faults``; None = exact), arrays over all road positions:
     gap_err [m] added to each measured gap, lead_speed[k] = the leader speed row k's law sees
     (noisy / delayed) [m/s]; length / min_gap: per-vehicle length and standstill gap s0 [m]
@@ -188,12 +238,12 @@ def paper_speeds(
     if idx is None:
         idx = np.arange(1, len(pos))
     if idx.size == 0:
-        return np.zeros(0), np.zeros(0), 0
-    ahead = idx - 1
+        z = np.zeros(0)
+        return PaperStep(z, z, 0, 0, 0)
+    ahead = np.maximum(idx - 1, 0)
     lead_len = cfg.params.length_m if length is None else length[ahead]
-    gap = pos[ahead] - pos[idx] - lead_len  # bumper-to-bumper [m]
-    if gap_err is not None:
-        gap = gap + gap_err[idx]
+    true_gap = pos[ahead] - pos[idx] - lead_len  # bumper-to-bumper [m]
+    gap = true_gap if gap_err is None else true_gap + gap_err[idx]
     v = speed[idx]
     m = model[idx]
     dv = (speed[ahead] if lead_speed is None else lead_speed[idx]) - v
@@ -204,9 +254,27 @@ def paper_speeds(
         net = gap - (cfg.params.s0 if min_gap is None else min_gap[idx])
         acc = np.where(m == Model.ACC, acc_accel(net, v, dv, T, cfg.params.acc),
                        cacc_accel(net, v, dv, T, cfg.params.cacc))
-    clipped = np.clip(acc, -cfg.decel_max, cfg.accel_max)
+    if limits is None:
+        clipped = np.clip(acc, -cfg.decel_max, cfg.accel_max)
+        n_clip = int(np.count_nonzero(clipped != acc))
+        return PaperStep(np.maximum(v + clipped * dt, 0.0), clipped, n_clip, 0, 0)
+    has_lead = idx > 0
+    if not has_lead.all():
+        acc = np.where(has_lead, acc, np.inf)  # no vehicle ahead: the free-road law only
+    acc = np.minimum(acc, FREE_FLOW_GAIN * (limits.v_des[idx] - v))
+    b = limits.emergency_decel[idx]
+    clipped = np.clip(acc, -b, limits.accel[idx])
     n_clip = int(np.count_nonzero(clipped != acc))
-    return np.maximum(v + clipped * dt, 0.0), clipped, n_clip
+    v_law = v + clipped * dt
+    vmax = limits.max_speed[idx]
+    v_safe = safe_speed(true_gap, speed[ahead], b, limits.emergency_decel[ahead], dt)
+    if not has_lead.all():
+        v_safe = np.where(has_lead, v_safe, np.inf)
+    v_next = np.minimum(np.minimum(v_law, vmax), v_safe)
+    n_speed = int(np.count_nonzero(v_law > vmax))
+    n_safe = int(np.count_nonzero(np.minimum(v_law, vmax) > v_safe))
+    v_next = np.maximum(np.maximum(v_next, v + (-b) * dt), 0.0)
+    return PaperStep(v_next, (v_next - v) / dt, n_clip, n_speed, n_safe)
 
 
 # ------------------------------------------------------------------------------ controller
@@ -269,13 +337,23 @@ class PlatoonController:
         self._obs_free = isinstance(policy, ConstantPolicy)
         self._paper = cfg.dynamics == Dynamics.PAPER
         self._ctrl_ms = round(cfg.control_interval_s * 1000)
-        #: vehicle -> (type code, its own vType, length, minGap, tau of its own vType)
-        self._info: dict[str, tuple[int, str, float, float, float]] = {}
+        #: vehicle -> (type code, its own vType, its vType's limits as SUMO holds them)
+        self._info: dict[str, tuple[int, str, VTypeLimits]] = {}
+        self._limits: dict[str, VTypeLimits] = {}  # vType -> limits
+        #: (base vType, pattern) of every derived pattern vType loaded or created
+        self._derived: set[tuple[str, int]] = {
+            (b, p) for b, pats in catalog.resolution.bases for p in pats}
+        self.runtime_vtypes: dict[str, str] = {}  # vType created at run time -> type name
         self._ids: list[str] = []
         self._fleet: Fleet | None = None  # step(): the vehicles, from departed/arrived lists
         self.types = np.zeros(0, dtype=np.int8)
         self.length = np.zeros(0)
         self.min_gap = np.zeros(0)
+        self._accel = np.zeros(0)
+        self._edecel = np.zeros(0)
+        self._vmax = np.zeros(0)
+        self._vdes = np.zeros(0)
+        self._vdes_due = True  # re-read the lane speed limits (every control interval)
         self._base: list[str] = []
         self._tau0 = np.zeros(0)
         self._pattern = np.zeros(0, dtype=np.int8)
@@ -298,6 +376,8 @@ class PlatoonController:
         self.topology: Topology | None = None
         self.n_commands = 0
         self.n_clipped = 0
+        self.n_speed_capped = 0
+        self.n_safety_capped = 0
         self.n_rounds = 0
         self.n_decisions = 0
         self.faults = None  # FaultMonitor when cfg.faults is set
@@ -312,28 +392,53 @@ class PlatoonController:
             self.faults = FaultMonitor(cfg.faults, cfg.control_interval_s, cfg.dynamics.value)
 
     # -- per vehicle, resolved once when it first appears
-    def _vehicle(self, vid: str) -> tuple[int, str, float, float, float]:
+    def _vehicle(self, vid: str) -> tuple[int, str, VTypeLimits]:
         info = self._info.get(vid)
         if info is None:
             a = self.adapter
             vt = a.type_id(vid)
             own = a.vehicle_param(vid, TYPE_PARAM) if self.catalog.vehicle_params else ""
-            code = self.catalog.type_of(vid, vt, own)
+            if not own and not self.catalog.knows(vt):  # a vType created while running
+                code = self.catalog.type_of_runtime(vid, vt, a.vtype_param(vt, TYPE_PARAM))
+                self.runtime_vtypes.setdefault(vt, TYPE_NAMES[code])
+            else:
+                code = self.catalog.type_of(vid, vt, own)
             if not own:  # FCD and replay read the type from the param
                 a.set_parameter(vid, TYPE_PARAM, TYPE_NAMES[code])
-            length, min_gap, tau = self.catalog.geometry(vt)
-            info = (code, vt, length, min_gap, tau)
+            lim = self._limits.get(vt)
+            if lim is None:
+                lim = self._limits[vt] = a.vtype_limits(vt)
+            if IS_CONNECTED[code]:
+                self._ensure_derived(vt, code)
+            info = (code, vt, lim)
             self._info[vid] = info
         return info
 
+    def _ensure_derived(self, base: str, code: int) -> None:
+        """The pattern vTypes of a CAV/CHV's own vType; created now (libsumo vehicletype.copy
+        of the run's template + setters) if the run's additional file does not hold them (a
+        vType created at run time, or a vehicle whose own param makes it CAV/CHV)."""
+        for pat in TYPE_PATTERNS[VehicleType(code)]:
+            if (base, int(pat)) not in self._derived:
+                self.adapter.derive_vtype(template_id(int(pat)), derived_id(base, int(pat)),
+                                          base, float(self._headways[int(pat)]))
+                self._derived.add((base, int(pat)))
+
     def length_of(self, vid: str) -> float:
         """Length of a vehicle's own vType [m]."""
-        return self._vehicle(vid)[2]
+        return self._vehicle(vid)[2].length
+
+    def vehicle_types(self) -> dict[str, tuple[str, str]]:
+        """Every vehicle seen so far -> (platoonctl type name, its own vType)."""
+        return {v: (TYPE_NAMES[i[0]], i[1]) for v, i in self._info.items()}
 
     def set_leader(self, vid: str) -> None:
         """Exempt ``vid`` (the disturbance vehicle) from all commands."""
         self.leader_id = vid
         self.adapter.set_parameter(vid, "pattern", "leader")
+        if vid in self._ids and self._is_paper[self._ids.index(vid)]:
+            self.adapter.set_speed_mode(vid, DEFAULT_SPEED_MODE)  # SUMO's checks again
+        self._paper_cache = None
         self._carry, self.topology = self.topology, None  # re-plan with it exempt
         self._stable, self._skip = False, 0
 
@@ -364,9 +469,14 @@ class PlatoonController:
         info = [self._vehicle(v) for v in ids]
         self.types = np.array([i[0] for i in info], dtype=np.int8)
         self._base = [i[1] for i in info]
-        self.length = np.array([i[2] for i in info], dtype=np.float64)
-        self.min_gap = np.array([i[3] for i in info], dtype=np.float64)
-        self._tau0 = np.array([i[4] for i in info], dtype=np.float64)
+        self.length = np.array([i[2].length for i in info], dtype=np.float64)
+        self.min_gap = np.array([i[2].min_gap for i in info], dtype=np.float64)
+        self._tau0 = np.array([i[2].tau for i in info], dtype=np.float64)
+        self._accel = np.array([i[2].accel for i in info], dtype=np.float64)
+        self._edecel = np.array([i[2].emergency_decel for i in info], dtype=np.float64)
+        self._vmax = np.array([i[2].max_speed for i in info], dtype=np.float64)
+        self._vdes = self._vmax.copy()
+        self._vdes_due = True
         pos_idx = np.arange(len(ids))
         is_c = IS_CONNECTED[self.types]
         last_c = np.maximum.accumulate(np.where(is_c, pos_idx, -1))
@@ -430,6 +540,7 @@ class PlatoonController:
         if not _same(ids, self._ids):
             self._reorder(ids)
         self.n_rounds += 1
+        self._vdes_due = True
         pos = state.pos
         stable = self._stable and self._cacheable and self._in_range is not None
         if stable and self._skip > 0:
@@ -561,7 +672,6 @@ class PlatoonController:
                              ).astype(np.int8)
             if self.leader_id in ids:
                 model[ids.index(self.leader_id)] = Model.IDM
-            model[0] = Model.IDM
             idx = np.flatnonzero(model != Model.IDM)
             self._paper_cache = (model, idx, [ids[k] for k in idx.tolist()])
         model, idx, pids = self._paper_cache
@@ -571,8 +681,13 @@ class PlatoonController:
             gap_err, lead = self.faults.paper_inputs(state.speed, model)
         else:
             gap_err, lead = None, None
-        v_next, _acc, n_clip = paper_speeds(model, state.pos, state.speed, self._tau, dt,
-                                            self.cfg, idx, gap_err, lead, self.length,
-                                            self.min_gap)
-        self.n_clipped += n_clip
-        self.adapter.set_speeds(pids, v_next)
+        if self._vdes_due:  # lane limit x speedFactor, re-read every control interval
+            self._vdes[idx] = np.minimum(self.adapter.allowed_speeds(pids), self._vmax[idx])
+            self._vdes_due = False
+        lim = PaperLimits(self._accel, self._edecel, self._vmax, self._vdes)
+        st = paper_speeds(model, state.pos, state.speed, self._tau, dt, self.cfg, idx, gap_err,
+                          lead, self.length, self.min_gap, lim)
+        self.n_clipped += st.n_clipped
+        self.n_speed_capped += st.n_speed_capped
+        self.n_safety_capped += st.n_safety_capped
+        self.adapter.set_speeds(pids, st.v_next)

@@ -49,7 +49,8 @@ class Plugin:
 def prepare(scenario: Path | str, workdir: Path | str, type_map: str = "",
             unmapped: str = "error") -> Plugin:
     sc = read_scenario(scenario)
-    res = resolve_types(sc, TypeMap.parse(type_map), unmapped)
+    tmap = TypeMap.parse(type_map)
+    res = resolve_types(sc, tmap, unmapped)
     work = Path(workdir)
     work.mkdir(parents=True, exist_ok=True)
     f = work / VTYPES_FILE
@@ -57,4 +58,4 @@ def prepare(scenario: Path | str, workdir: Path | str, type_map: str = "",
     tmp.write_text(derived_vtypes_xml(sc, res))
     os.replace(tmp, f)
     adds = [str(p.resolve()) for p in sc.additional] + [str(f.resolve())]
-    return Plugin(sc, Catalog(res, sc.vtypes), f, ("--additional-files", ",".join(adds)))
+    return Plugin(sc, Catalog(res, sc.vtypes, tmap), f, ("--additional-files", ",".join(adds)))

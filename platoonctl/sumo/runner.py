@@ -251,7 +251,7 @@ def plan_run(cfg: RunConfig, policy: Policy | None = None) -> Plan:
     policy = policy if policy is not None else resolve_policy(cfg.policy)
     tmap = TypeMap.parse(cfg.type_map)
     res = resolve_types(sc, tmap, cfg.unmapped)
-    catalog = Catalog(res, sc.vtypes)
+    catalog = Catalog(res, sc.vtypes, tmap)
     step_ms = round(sc.step_length_s * 1000)
     if step_ms < 1:
         raise ScenarioError(f"{sc.cfg}: step-length must be >= 0.001 s")

@@ -76,6 +76,12 @@ def derived_id(base: str, pattern: int) -> str:
     return f"{base}.{Pattern(pattern).name}"
 
 
+def template_id(pattern: int) -> str:
+    """The run's template vType of a pattern (its model and headway only): copied, with the
+    generic attributes of the vehicle's vType, for vTypes created while the simulation runs."""
+    return f"platoonctl.template.{Pattern(pattern).name}"
+
+
 # ------------------------------------------------------------------------------ --type-map
 
 
@@ -234,10 +240,17 @@ def resolve_types(sc: Scenario, type_map: TypeMap, unmapped: str = "error") -> T
 
 @dataclass(frozen=True)
 class Catalog:
-    """What the controller needs about the vehicles' vTypes at run time."""
+    """What the controller needs about the vehicles' vTypes at run time.
+
+    vTypes the scenario's files do not map (created while the simulation runs, e.g. by
+    ``vehicletype.copy``, SUMO's DEFAULT_VEHTYPE of a ``vehicle.add``) go through the same
+    rules when their first vehicle appears: the vType's ``platoonctl.type`` param, the type map,
+    ``unmapped``; ``runtime`` records them (summary ``types``, "from" ending in "(run time)")."""
 
     resolution: TypeResolution
     vtypes: dict[str, VType]
+    type_map: TypeMap = field(default_factory=TypeMap)
+    runtime: dict[str, tuple[VehicleType, str]] = field(default_factory=dict)
 
     @property
     def vehicle_params(self) -> bool:
@@ -245,6 +258,34 @@ class Catalog:
 
     def type_of(self, vid: str, vtype: str, own: str) -> int:
         return self.resolution.of_vehicle(vid, vtype, own)
+
+    def knows(self, vtype: str) -> bool:
+        """Did the scenario's files resolve this vType?"""
+        return vtype in self.resolution.vtype_class
+
+    def type_of_runtime(self, vid: str, vtype: str, param: str) -> int:
+        """Type code of a vehicle without its own param whose vType the files do not map;
+        ``param``: the vType's platoonctl.type param as SUMO holds it ('' = none)."""
+        hit = self.runtime.get(vtype)
+        if hit is None:
+            if param:
+                try:
+                    hit = (VehicleType[param.strip().upper()], "vType param (run time)")
+                except KeyError:
+                    raise ScenarioError(f"vType {vtype!r}: param platoonctl.type={param!r} is "
+                                        "not CAV, CHV, AV or HV") from None
+            elif (m := self.type_map.lookup(vtype)) is not None:
+                hit = (m[0], f"--type-map {m[1]!r} (run time)")
+            elif self.resolution.unmapped != "error":
+                u = self.resolution.unmapped
+                hit = (VehicleType[u], f"--unmapped {u} (run time)")
+            else:
+                raise ScenarioError(
+                    f"vehicle {vid!r}: vType {vtype!r} (not mapped by the scenario's files: "
+                    f"created while the simulation runs?) has no platoonctl type (give "
+                    f"--type-map '{vtype}=HV,...', a platoonctl.type param, or --unmapped HV|AV)")
+            self.runtime[vtype] = hit
+        return int(hit[0])
 
     def geometry(self, vtype: str) -> tuple[float, float, float]:
         """(length, minGap, tau) of a vType [m, m, s]; SUMO's passenger defaults if unset."""
@@ -258,6 +299,9 @@ class Catalog:
         out = self.resolution.to_json()
         for vt, d in out.items():
             d["carFollowModel"] = self.vtypes[vt].cf_model if vt in self.vtypes else "?"
+        for vt, (t, src) in sorted(self.runtime.items()):
+            out[vt] = {"type": t.name, "from": src, "carFollowModel":
+                       self.vtypes[vt].cf_model if vt in self.vtypes else "(run time)"}
         return out
 
 
@@ -300,5 +344,10 @@ def derived_vtypes_xml(sc: Scenario, res: TypeResolution, params: ModelParams | 
                            for k, v in vt.params.items())
             lines.append(f"    <vType id={quoteattr(derived_id(b, pat))} {a}"
                          + (f">{kids}\n    </vType>" if kids else "/>"))
+    # templates for vTypes created while the simulation runs (TraCI cannot set a model)
+    for pat in Pattern:
+        attrs = pattern_attrs({}, int(pat), p)
+        a = " ".join(f"{k}={quoteattr(v)}" for k, v in attrs.items())
+        lines.append(f"    <vType id={quoteattr(template_id(int(pat)))} {a}/>")
     lines.append("</additional>")
     return "\n".join(lines) + "\n"
