@@ -66,7 +66,8 @@ def register(sub: argparse._SubParsersAction) -> None:
     g = p.add_argument_group("disturbance (speed dip of one vehicle)")
     g.add_argument("--disturbance", dest="disturbance_vehicle", default=None,
                    metavar="VEHICLE_ID|first|none",
-                   help="vehicle that drives the dip (first = the first vehicle inserted); "
+                   help="vehicle that drives the dip (first = the front vehicle on the road "
+                   "at the disturbance start; an id must be on the road then); "
                    "default: the scenario.json suggestion (shipped scenarios: their leader), "
                    "else none")
     g.add_argument("--disturbance-start", type=_nonneg_float, default=None, metavar="S",
@@ -77,8 +78,10 @@ def register(sub: argparse._SubParsersAction) -> None:
                    "vehicle's speed at the start and returns to it")
     g.add_argument("--disturbance-duration", type=_nonneg_float, default=3.0, metavar="S",
                    help="how long the vehicle decelerates [s]")
-    g.add_argument("--v-ref", type=_nonneg_float, default=20.0, metavar="M/S",
-                   help="recovery reference speed (and dev_max) [m/s]")
+    g.add_argument("--v-ref", type=_nonneg_float, default=None, metavar="M/S",
+                   help="recovery reference speed (and dev_max) [m/s]; default: the "
+                   "disturbance vehicle's measured speed just before the dip (20 without a "
+                   "disturbance)")
     g = p.add_argument_group("topology")
     g.add_argument("--l-max", type=int, default=None,
                    help="maximum platoon size [vehicles]; unbounded if unset")

@@ -56,6 +56,8 @@ _COL = {c: k for k, c in enumerate(TS_COLUMNS)}
 #: keys of platoonctl.metrics.vtmicro.vtmicro_rates used here
 _RATE_KEYS = ("fuel_mL_s", "co2_mg_s", "nox_mg_s")
 _BLOCK_VALUES = 32768
+#: dev_max reference of chunks whose reference never became known [m/s]
+PROVISIONAL_V_REF = 20.0
 
 
 @lru_cache(maxsize=1)
@@ -171,11 +173,16 @@ def _fill_dense(out: NDArray, P: NDArray, V: NDArray, A: NDArray, v_ref: float,
 
 
 class Recorder:
-    def __init__(self, out_dir: Path, v_ref: float, length_m: float, chunk: int = 2000,
+    def __init__(self, out_dir: Path, v_ref: float | None, length_m: float, chunk: int = 2000,
                  write_wide: bool = True,
                  length_of: Callable[[str], float] | None = None) -> None:
+        """``v_ref`` None: the reference of dev_max is not known yet (the disturbance
+        vehicle's speed at the dip's start): computed chunks wait in memory until
+        ``set_v_ref`` (or ``close``, which writes them against PROVISIONAL_V_REF)."""
         self.out_dir = Path(out_dir)
-        self.v_ref = v_ref
+        self._hold = v_ref is None
+        self.v_ref = PROVISIONAL_V_REF if v_ref is None else float(v_ref)
+        self._held: list[tuple[NDArray[np.float64], NDArray[np.float64]]] = []
         self.length_m = length_m
         self.length_of = length_of  # vehicle -> length [m]; None = length_m for all
         self.chunk = max(1, int(chunk))
@@ -289,9 +296,6 @@ class Recorder:
     def flush(self) -> None:
         if self._n == 0:
             return
-        import pyarrow as pa
-        import pyarrow.csv as pcsv
-
         m, nc = self._n, len(self._col_ids)
         P, V, A = self._P[:m, :nc], self._V[:m, :nc], self._A[:m, :nc]
         lengths: float | NDArray = self.length_m
@@ -300,16 +304,11 @@ class Recorder:
             # one length for all (the shipped scenarios): the scalar path
             lengths = float(lens[0]) if (lens == lens[0]).all() else lens
         block = chunk_metrics(self._t[:m], P, V, A, self._topo[:m], self.v_ref, lengths)
-        self._chunks.append(block)
-        # Table.from_arrays on contiguous columns: pa.table(dict) is ~100x slower here
-        cols = np.ascontiguousarray(block.T)
-        table = pa.Table.from_arrays([pa.array(c) for c in cols], names=list(TS_COLUMNS))
-        self._write("timeseries", table)
-        with (self.out_dir / "timeseries.csv").open("ab") as f:
-            if not self._csv_started:
-                f.write((",".join(TS_COLUMNS) + "\n").encode())
-                self._csv_started = True
-            pcsv.write_csv(table, f, pcsv.WriteOptions(include_header=False))
+        if self._hold:  # dev_max is re-based once the reference is known
+            self._held.append((block, np.where(np.isnan(V), -np.inf, V).max(axis=1)
+                               if V.shape[1] else np.full(m, np.nan)))
+        else:
+            self._emit(block)
         self._track(P)
         if self.write_wide:
             self._wide.append((self._t[:m].copy(), list(self._col_ids),
@@ -321,6 +320,33 @@ class Recorder:
         self._ids_ref = None
         if ids:
             self._map(ids)
+
+    def set_v_ref(self, v_ref: float) -> None:
+        """The reference of dev_max is now known: re-base the waiting chunks and write them
+        (max |v - v_ref| = max(v_max - v_ref, v_ref - v_min), the same numbers as computing
+        them against it)."""
+        self.v_ref = float(v_ref)
+        held, self._held, self._hold = self._held, [], False
+        for block, vmax in held:
+            block[:, _COL["dev_max"]] = np.maximum(vmax - self.v_ref,
+                                                   self.v_ref - block[:, _COL["speed_min"]])
+            self._emit(block)
+
+    def _emit(self, block: NDArray[np.float64]) -> None:
+        """Append a computed chunk to the time series files."""
+        import pyarrow as pa
+        import pyarrow.csv as pcsv
+
+        self._chunks.append(block)
+        # Table.from_arrays on contiguous columns: pa.table(dict) is ~100x slower here
+        cols = np.ascontiguousarray(block.T)
+        table = pa.Table.from_arrays([pa.array(c) for c in cols], names=list(TS_COLUMNS))
+        self._write("timeseries", table)
+        with (self.out_dir / "timeseries.csv").open("ab") as f:
+            if not self._csv_started:
+                f.write((",".join(TS_COLUMNS) + "\n").encode())
+                self._csv_started = True
+            pcsv.write_csv(table, f, pcsv.WriteOptions(include_header=False))
 
     def _track(self, P: NDArray) -> None:
         """First and last sampled position of every vehicle of the chunk (vehicle-km)."""
@@ -380,6 +406,8 @@ class Recorder:
             return
         try:
             self.flush()
+            if self._held:  # the reference never came (no dip): the provisional one
+                self.set_v_ref(self.v_ref)
             if self.write_wide and self._seen:
                 self._write_wide()
         finally:

@@ -62,6 +62,17 @@ from platoonctl.sumo.vtypes import (
 
 #: SUMO's default --seed (used when neither the option nor the cfg sets one)
 SUMO_DEFAULT_SEED = 23423
+#: dev_max reference without a disturbance and without --v-ref [m/s]
+NO_DISTURBANCE_V_REF = 20.0
+#: run-directory files a failed disturbance leaves out (the run's bulk; the summary, config
+#: and SUMO's log stay)
+BULK_OUTPUTS = ("fcd.xml", "speeds.parquet", "positions.parquet", "timeseries.parquet",
+                "timeseries.csv")
+
+
+class DisturbanceError(ScenarioError):
+    """The disturbance vehicle is not on the road when the disturbance starts (bad input
+    found while running: the run's bulky outputs are removed)."""
 #: the paper's models, which the analytic capacity and G_h assume, per type
 PAPER_MODEL = {VehicleType.HV: "IDM", VehicleType.CHV: "IDM", VehicleType.AV: "ACC",
                VehicleType.CAV: "ACC"}
@@ -103,7 +114,9 @@ class RunConfig:
     disturbance_start_s: float | None = None  # None = scenario.json suggestion or 600
     disturbance_decel: float = 1.0
     disturbance_duration_s: float = 3.0
-    v_ref: float = 20.0
+    # recovery reference (and dev_max) [m/s]; None = the disturbance vehicle's measured
+    # speed just before the dip (NO_DISTURBANCE_V_REF without a disturbance)
+    v_ref: float | None = None
     l_max: int | None = None
     comm_range_m: float = 300.0
     bridging: Bridging = Bridging.TABLE2
@@ -116,7 +129,7 @@ class RunConfig:
     # vType -> platoonctl type: 'car*=HV,cav=CAV' or '@file.toml|json' ("" = params only)
     type_map: str = ""
     unmapped: str = "error"  # type of vehicles nothing maps: error, HV or AV
-    # disturbance vehicle: an id, "first" (first vehicle inserted) or "none";
+    # disturbance vehicle: an id, "first" (the front vehicle on the road at the start) or "none";
     # None = the scenario.json suggestion (shipped scenarios: their leader), else none
     disturbance_vehicle: str | None = None
 
@@ -141,7 +154,7 @@ class RunConfig:
         pos("disturbance_start", self.disturbance_start_s, allow_none=True, zero=True)
         pos("disturbance_decel", self.disturbance_decel, zero=True)
         pos("disturbance_duration", self.disturbance_duration_s, zero=True)
-        pos("v_ref", self.v_ref)
+        pos("v_ref", self.v_ref, allow_none=True)
         pos("range", self.comm_range_m, zero=True)
         pos("headway_ramp", self.headway_ramp_s_per_s, zero=True)
         if self.seed is not None and (int(self.seed) != self.seed or self.seed < 0):
@@ -230,8 +243,16 @@ def _disturbance_spec(cfg: RunConfig, sc: Scenario) -> DisturbanceSpec | None:
     start = cfg.disturbance_start_s
     if start is None:
         start = float(sc.meta.get("disturbance_start_s", 600.0))
-    # validates decel/duration against v_ref now; the run uses the measured speed at start
-    LeaderProfile(cfg.v_ref, start, cfg.disturbance_decel, cfg.disturbance_duration_s)
+    depart = next((d.depart for d in sc.demand if d.kind != "flow" and d.id == vid), None)
+    try:
+        depart_s = float(depart) if depart is not None else None
+    except ValueError:  # "triggered", "containerTriggered", "begin", ...
+        depart_s = None
+    if depart_s is not None and depart_s > start:
+        raise ScenarioError(f"disturbance: vehicle {vid!r} departs at {depart_s:g} s, after the "
+                            f"disturbance start ({start:g} s): it is not yet inserted then")
+    # validates decel/duration against --v-ref now; the run uses the measured speed at start
+    LeaderProfile(cfg.v_ref or 1e9, start, cfg.disturbance_decel, cfg.disturbance_duration_s)
     return DisturbanceSpec(vid, start, source)
 
 
@@ -409,27 +430,51 @@ class Disturber:
         self.lo = spec.start_s - 2 * dt  # first step that commands
         self.hi = float("inf")
         self.last_cmd: float | None = None
+        #: called with the vehicle's measured speed when the dip starts
+        self.on_start: Callable[[float], None] | None = None
 
     def fleet(self, new: tuple[str, ...], gone: tuple[str, ...], fleet: Fleet,
               t_now: float) -> None:
         d = self.run
         if gone and d.vehicle_id in gone:
             d.left_s = t_now
-        if d.vehicle_id is None and new:
-            want = fleet.first if d.vehicle == "first" else d.vehicle
-            if want in new:
-                d.vehicle_id = want
-                self.ctrl.set_leader(want)
+        if d.vehicle_id is None and new and d.vehicle != "first" and d.vehicle in new:
+            d.vehicle_id = d.vehicle
+            self.ctrl.set_leader(d.vehicle)
+
+    def _choose(self, ids: list[str]) -> str:
+        """The disturbance vehicle at the start: ``first`` = the front vehicle on the road
+        now; an id must be on the road (else one line: not yet inserted / already left)."""
+        d = self.run
+        if d.vehicle == "first":
+            if not ids:
+                raise DisturbanceError(f"disturbance: no vehicle is on the road at the "
+                                       f"disturbance start ({d.start_s:g} s) (first = the front "
+                                       "vehicle then)")
+            vid = self.adapter.read_state(ids, with_accel=False).ids[0]
+            d.vehicle_id = vid
+            self.ctrl.set_leader(vid)
+            return vid
+        vid = d.vehicle_id
+        if vid is None:
+            why = "not yet inserted"
+        elif vid not in ids:
+            why = (f"it left the road at {d.left_s:g} s" if d.left_s is not None
+                   else "it is not on the road (teleporting)")
+        else:
+            return vid
+        raise DisturbanceError(f"disturbance: vehicle {d.vehicle!r} is not on the road at the "
+                               f"disturbance start ({d.start_s:g} s): {why}")
 
     def act(self, t_now: float, ids: list[str]) -> None:
         d, a = self.run, self.adapter
         vid = d.vehicle_id
         if d.profile is None:  # the disturbance starts: from the vehicle's speed now
-            if vid is None or vid not in ids:
-                raise ScenarioError(f"disturbance: vehicle {d.vehicle!r} is not on the road at "
-                                    f"the disturbance start ({d.start_s:g} s)")
+            vid = self._choose(ids)
             d.profile = _start_profile(self.cfg, d, float(a.hot_path()[3](vid)))
             self.hi = d.profile.end_s + 2 * self.dt
+            if self.on_start is not None:
+                self.on_start(d.profile.v_ref)
         if t_now > self.hi or vid not in ids:
             self.lo = float("inf")  # done
             if vid in ids:
@@ -450,6 +495,8 @@ def simulate(cfg: RunConfig, plan: Plan, adapter, ctrl: PlatoonController, rec: 
     dt = step_ms / 1000
     dist = None if plan.disturbance is None else Disturber(cfg, plan.disturbance, adapter,
                                                             ctrl, dt)
+    if dist is not None and cfg.v_ref is None:
+        dist.on_start = rec.set_v_ref  # recovery reference: the measured speed before the dip
     res.disturbance = dist.run if dist else None
     bar_next = 1000
     ids: list[str] = []
@@ -509,9 +556,14 @@ def simulate(cfg: RunConfig, plan: Plan, adapter, ctrl: PlatoonController, rec: 
             res.end_reason = "end"
     finally:
         res.t_end = t_now
-    if dist is not None and dist.run.vehicle_id is None:
-        raise ScenarioError(f"disturbance: vehicle {dist.run.vehicle!r} never departed before "
-                            f"the run's end ({res.t_end:g} s)")
+    if dist is not None and dist.run.profile is None:
+        d = dist.run
+        if d.vehicle != "first" and d.vehicle_id is None:
+            raise DisturbanceError(f"disturbance: vehicle {d.vehicle!r} never departed before "
+                                   f"the run's end ({res.t_end:g} s)")
+        raise DisturbanceError(f"disturbance: the run ended at {res.t_end:g} s (every vehicle "
+                               f"had left the road), before the disturbance start "
+                               f"({d.start_s:g} s)")
     res.complete = True
 
 
@@ -570,7 +622,11 @@ def run(cfg: RunConfig, listeners: Sequence[Callable[[float], None]] = (),
     adapter = SumoAdapter()
     adapter.use_road(plan.scenario.road.offsets)
     ctrl: PlatoonController | None = None
-    rec = Recorder(out, cfg.v_ref, plan.params.length_m, cfg.chunk_samples, cfg.write_wide,
+    v_ref = cfg.v_ref
+    if v_ref is None and plan.disturbance is None:
+        v_ref = NO_DISTURBANCE_V_REF
+    # v_ref None: the time series wait in memory for the measured speed at the dip's start
+    rec = Recorder(out, v_ref, plan.params.length_m, cfg.chunk_samples, cfg.write_wide,
                    length_of=lambda v: ctrl.length_of(v))
     res = LoopResult()
     wall0 = time.perf_counter()
@@ -583,6 +639,7 @@ def run(cfg: RunConfig, listeners: Sequence[Callable[[float], None]] = (),
     if in_main:
         signal.signal(signal.SIGTERM, _term)
     bar = None
+    drop_bulk = False
     try:
         write_inputs(cfg, plan, out, args)  # SUMO's check of the scenario: errors recorded
         adapter.start(args, stderr_path=out / "sumo.stderr")
@@ -609,6 +666,7 @@ def run(cfg: RunConfig, listeners: Sequence[Callable[[float], None]] = (),
                                            f"SUMO error at t={res.t_end:g} s: {reason}")) from None
     except PlatoonctlError as exc:
         record_error(res, "error", str(exc))
+        drop_bulk = isinstance(exc, DisturbanceError)
         raise
     finally:
         if bar is not None:
@@ -620,6 +678,9 @@ def run(cfg: RunConfig, listeners: Sequence[Callable[[float], None]] = (),
             if in_main:
                 signal.signal(signal.SIGTERM, old_term)
         summary = finish(cfg, plan, rec, res, out, ctrl)
+        if drop_bulk:  # bad input found while running: no bulk left behind
+            for name in BULK_OUTPUTS:
+                (out / name).unlink(missing_ok=True)
     return RunResult(out, summary, time.perf_counter() - wall0)
 
 

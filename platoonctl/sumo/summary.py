@@ -71,7 +71,7 @@ def recovery_time(t: np.ndarray, dev: np.ndarray, start: float, leader_back: flo
 
 
 def _disturbance_part(cfg: RunConfig, dist: DisturbanceRun | None, ts: np.ndarray,
-                      t: np.ndarray) -> dict:
+                      t: np.ndarray, v_ref: float) -> dict:
     if dist is None or dist.profile is None:
         why = ("none configured" if dist is None else
                f"vehicle {dist.vehicle!r} did not drive it")
@@ -94,8 +94,11 @@ def _disturbance_part(cfg: RunConfig, dist: DisturbanceRun | None, ts: np.ndarra
                         "source": dist.source},
         "recovery": {
             "definition": f"all vehicles within {cfg.recovery.tol_mps} m/s of v_ref="
-                          f"{cfg.v_ref} m/s for {cfg.recovery.hold_s} s, measured from the "
+                          f"{v_ref:g} m/s for {cfg.recovery.hold_s} s, measured from the "
                           "disturbance start",
+            "v_ref_mps": v_ref,
+            "v_ref_from": ("--v-ref" if cfg.v_ref is not None else
+                           f"speed of {dist.vehicle_id} just before the dip"),
             "time_s": recovery_time(tw, dw, profile.start_s, profile.end_s, cfg.recovery),
             "dev_max_before_disturbance_mps": (float(column(ts, "dev_max")[pre][-1])
                                                if pre.any() else None),
@@ -161,7 +164,7 @@ def build_summary(cfg: RunConfig, plan: Plan, rec: Recorder, res: LoopResult, ou
         "type_map": plan.type_map.source or None,
         "unmapped": cfg.unmapped,
         "warnings": list(plan.warnings),
-        **_disturbance_part(cfg, res.disturbance, ts, t),
+        **_disturbance_part(cfg, res.disturbance, ts, t, rec.v_ref),
         "peaks_whole_run": _peaks(ts, np.ones(len(ts), dtype=bool)),
         "means_whole_run": means,
         "min_gap_m": _nan_stat(np.min, column(ts, "gap_min")),
