@@ -161,6 +161,13 @@ def print_summary(res) -> None:
     print(f"\n{s['scenario']}  policy={s['policy']}  dynamics={s['dynamics']}  ({where})")
     types = ", ".join(f"{vt}={d['type']}" for vt, d in s["types"].items())
     print(f"  types: {types}")
+    vc = s.get("vehicle_counts") or {}
+    if vc.get("by_type"):
+        per = ", ".join(f"{t} {n}" for t, n in vc["by_type"].items())
+        mixed = [f"{vt}: " + "/".join(f"{t} {n}" for t, n in d.items())
+                 for vt, d in vc["by_vtype"].items() if len(d) > 1]
+        print(f"  vehicles per type: {per}" + (f" (vehicle params: {'; '.join(mixed)})"
+                                                if mixed else ""))
     for k, v in rows:
         print(f"  {k:<24}{_fmt(v)}")
     if s["vehicles"]["network_emptied_s"] is not None:

@@ -94,7 +94,7 @@ def _disturbance_part(cfg: RunConfig, dist: DisturbanceRun | None, ts: np.ndarra
                         "source": dist.source},
         "recovery": {
             "definition": f"all vehicles within {cfg.recovery.tol_mps} m/s of v_ref="
-                          f"{v_ref:g} m/s for {cfg.recovery.hold_s} s, measured from the "
+                          f"{round(v_ref, 4)} m/s for {cfg.recovery.hold_s} s, measured from the "
                           "disturbance start",
             "v_ref_mps": v_ref,
             "v_ref_from": ("--v-ref" if cfg.v_ref is not None else
@@ -117,6 +117,21 @@ def _peaks(ts: np.ndarray, mask: np.ndarray) -> dict[str, float | None]:
             "nox_mg_s_mean", "dev_max")
     mask = mask & (column(ts, "n_veh") > 0)
     return {k: _nan_stat(np.max, column(ts, k)[mask]) for k in keys}
+
+
+def vehicle_counts(vehicles: dict[str, tuple[str, str]]) -> dict:
+    """Vehicles seen per platoonctl type and per (own vType, type): vehicle-level
+    platoonctl.type params show as a second type under their vType."""
+    by_type: dict[str, int] = {}
+    by_vtype: dict[str, dict[str, int]] = {}
+    for t, vt in vehicles.values():
+        by_type[t] = by_type.get(t, 0) + 1
+        d = by_vtype.setdefault(vt, {})
+        d[t] = d.get(t, 0) + 1
+    order = ("CAV", "CHV", "AV", "HV")
+    return {"by_type": {t: by_type[t] for t in order if t in by_type},
+            "by_vtype": {vt: {t: d[t] for t in order if t in d}
+                         for vt, d in sorted(by_vtype.items())}}
 
 
 def build_summary(cfg: RunConfig, plan: Plan, rec: Recorder, res: LoopResult, out: Path,
@@ -161,6 +176,7 @@ def build_summary(cfg: RunConfig, plan: Plan, rec: Recorder, res: LoopResult, ou
             "network_emptied_s": res.emptied_s,
         },
         "types": plan.catalog.summary(),
+        "vehicle_counts": vehicle_counts(ctrl.vehicle_types() if ctrl else {}),
         "type_map": plan.type_map.source or None,
         "unmapped": cfg.unmapped,
         "warnings": list(plan.warnings),
@@ -198,6 +214,8 @@ def build_summary(cfg: RunConfig, plan: Plan, rec: Recorder, res: LoopResult, ou
             "rounds": ctrl.n_rounds if ctrl else 0,
             "pattern_commands": ctrl.n_commands if ctrl else 0,
             "paper_accel_clipped": ctrl.n_clipped if ctrl else 0,
+            "paper_speed_capped": ctrl.n_speed_capped if ctrl else 0,
+            "paper_safety_capped": ctrl.n_safety_capped if ctrl else 0,
         },
     }
 
