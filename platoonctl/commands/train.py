@@ -11,6 +11,19 @@ from pathlib import Path
 ALGOS: dict[str, str] = {"ppo": "platoonctl.train.ppo", "ippo": "platoonctl.train.ippo", "maddpg": "platoonctl.train.maddpg"}
 
 
+
+def _record_final_out(args_json: Path, final: Path) -> None:
+    """args.json names the directory the result ends up in (as given), not the .partial one
+    it was written in (an interrupted training keeps the .partial path, which is then true)."""
+    import json
+
+    from platoonctl.outdir import write_json
+
+    if args_json.is_file():
+        data = json.loads(args_json.read_text())
+        data["out"] = str(final)
+        write_json(args_json, data)
+
 def register(sub: argparse._SubParsersAction) -> None:
     p = sub.add_parser(
         "train",
@@ -184,6 +197,7 @@ def run(args: argparse.Namespace) -> int:
                                  export=args.export)
     with outdir.session(od):
         mod.train(dataclasses.replace(targs, out=str(od.work)))
+        _record_final_out(od.work / "args.json", od.final)
     out = od.final
     print(f"trained: {out}/policy.safetensors (+ policy.json), log {out}/progress.csv, "
           f"curves {out}/curves.png")

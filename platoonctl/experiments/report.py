@@ -8,6 +8,7 @@ Gap = ours - paper, in the unit of the row (percentage points for % rows).
 from __future__ import annotations
 
 import json
+import os
 import time
 from pathlib import Path
 from typing import Any
@@ -156,6 +157,13 @@ def _not_run(out: Path, name: str) -> str:
     return "\n*not run*" + (f": {'; '.join(why)}" if why else "") + "\n"
 
 
+def _shown(path: str | None, out: Path) -> str | None:
+    """A file named in the report: relative to the report's folder (no machine path)."""
+    if not path:
+        return path
+    return os.path.relpath(Path(path).resolve(), Path(out).resolve())
+
+
 def section_training(out: Path) -> str:
     s = _load(out / "training_eval" / "summary.json")
     lines = ["## 1. Training result (SPEC §7, 25 % of each type)\n"]
@@ -165,7 +173,7 @@ def section_training(out: Path) -> str:
     cfg = s["config"]
     lines.append(
         f"{cfg['sequences']} random sequences of N = {cfg['n_veh']} at v_e = {cfg['v_ref']} m/s "
-        f"(seed {cfg['seed']}); policy `{s.get('policy_file')}`. "
+        f"(seed {cfg['seed']}); policy `{_shown(s.get('policy_file'), out)}`. "
         "% = change of DRL vs PS2 (G_h: vs |PS2|).\n"
     )
     for n in s.get("notes", []):
@@ -501,7 +509,7 @@ def write_report(out_dir: str | Path, policy: str | None = None,
     env = environment()
     parts = [
         "# platoonctl: reproduction of the paper's evaluation\n",
-        f"Generated {time.strftime('%Y-%m-%d %H:%M:%S %Z')} from `{out}`; git commit "
+        f"Generated {time.strftime('%Y-%m-%d %H:%M:%S %Z')} from the outputs in this folder; git commit "
         f"`{env['git_commit'][:12] or 'unknown'}`, Python {env['python']}, numpy {env['numpy']}. "
         "Every number below is read from the experiment outputs next to this file; "
         "\"gap\" = ours - paper.\n",

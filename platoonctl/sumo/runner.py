@@ -352,9 +352,13 @@ def write_inputs(cfg: RunConfig, plan: Plan, out: Path, args: list[str]) -> None
     os.replace(tmp, f)
     ccfg = plan.ccfg
     scheme = getattr(plan.policy, "scheme", None)
+    final = Path(cfg.out) if cfg.out is not None else out  # where the run ends up
     _atomic_json(out / "config.json", {
         "run": cfg.to_json(), "resolved": {
-            "scenario_cfg": str(plan.scenario.cfg), "step_length_s": plan.step_ms / 1000,
+            "paths": "as given, or relative to the run directory (sumo_args: `cd RUN && sumo "
+                     "ARGS` repeats SUMO's side without the controller)",
+            "scenario_cfg": _rel(plan.scenario.cfg, final),
+            "step_length_s": plan.step_ms / 1000,
             "end_s": plan.end_s, "sample_interval_s": plan.sample_ms / 1000,
             "sumo_seed": plan.sumo_seed,
             "disturbance": asdict(plan.disturbance) if plan.disturbance else None,
@@ -367,7 +371,7 @@ def write_inputs(cfg: RunConfig, plan: Plan, out: Path, args: list[str]) -> None
                      "length_m": plan.scenario.road.length_m},
             "warnings": list(plan.warnings),
             "policy_scheme": scheme.value if hasattr(scheme, "value") else "ps2",
-            "sumo_args": args, "model_params": asdict(plan.params),
+            "sumo_args": recorded_args(args, out, final), "model_params": asdict(plan.params),
             "controller": {f.name: (getattr(ccfg, f.name).value
                                     if hasattr(getattr(ccfg, f.name), "value")
                                     else getattr(ccfg, f.name))
@@ -376,6 +380,28 @@ def write_inputs(cfg: RunConfig, plan: Plan, out: Path, args: list[str]) -> None
     sc = plan.scenario
     sumo_check(sc.cfg, ["--additional-files", args[args.index("--additional-files") + 1]],
                files=[sc.cfg, sc.net, *sc.routes, *sc.additional, f])
+
+
+def _rel(path: Path | str, run_dir: Path) -> str:
+    """``path`` relative to the run directory ``run_dir`` (true after the .partial rename)."""
+    return os.path.relpath(Path(path).resolve(), Path(run_dir).resolve())
+
+
+#: the options of ``sumo_args`` whose value is a file (or a comma-separated list of files)
+PATH_OPTIONS = frozenset({"-c", "--additional-files", "--log", "--collision-output",
+                          "--fcd-output"})
+
+
+def recorded_args(args: list[str], work: Path, final: Path) -> list[str]:
+    """SUMO's arguments as config.json records them: files of the run directory by their
+    name, every other file relative to the final run directory."""
+    work_abs = work.resolve()
+    out = list(args)
+    for k in range(1, len(args)):
+        if args[k - 1] in PATH_OPTIONS:
+            files = [Path(x).resolve() for x in args[k].split(",")]
+            out[k] = ",".join(f.name if f.parent == work_abs else _rel(f, final) for f in files)
+    return out
 
 
 def _pattern_names(pats: tuple[int, ...]) -> list[str]:
@@ -561,9 +587,10 @@ def simulate(cfg: RunConfig, plan: Plan, adapter, ctrl: PlatoonController, rec: 
         if d.vehicle != "first" and d.vehicle_id is None:
             raise DisturbanceError(f"disturbance: vehicle {d.vehicle!r} never departed before "
                                    f"the run's end ({res.t_end:g} s)")
-        raise DisturbanceError(f"disturbance: the run ended at {res.t_end:g} s (every vehicle "
-                               f"had left the road), before the disturbance start "
-                               f"({d.start_s:g} s)")
+        if res.end_reason == "network_empty":
+            raise DisturbanceError(f"disturbance: every vehicle had left the road at "
+                                   f"{res.t_end:g} s, before the disturbance start "
+                                   f"({d.start_s:g} s)")
     res.complete = True
 
 
