@@ -428,6 +428,10 @@ class PlatoonController:
         """Length of a vehicle's own vType [m]."""
         return self._vehicle(vid)[2].length
 
+    def vclass_of(self, vid: str) -> str:
+        """SUMO vClass of a vehicle's own vType."""
+        return self._vehicle(vid)[2].vclass
+
     def vehicle_types(self) -> dict[str, tuple[str, str]]:
         """Every vehicle seen so far -> (platoonctl type name, its own vType)."""
         return {v: (TYPE_NAMES[i[0]], i[1]) for v, i in self._info.items()}

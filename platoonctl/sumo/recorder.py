@@ -56,6 +56,10 @@ _COL = {c: k for k, c in enumerate(TS_COLUMNS)}
 #: keys of platoonctl.metrics.vtmicro.vtmicro_rates used here
 _RATE_KEYS = ("fuel_mL_s", "co2_mg_s", "nox_mg_s")
 _BLOCK_VALUES = 32768
+#: vClasses VT-Micro stands for (it was fitted to light-duty vehicles); vehicles of any other
+#: vClass (truck, trailer, bus, coach, two-wheelers, rail, ...) are left out of fuel/CO2/NOx
+LIGHT_DUTY = frozenset({"passenger", "private", "taxi", "evehicle", "delivery", "emergency",
+                        "authority", "army", "vip", "hov", "custom1", "custom2", "ignoring"})
 #: dev_max reference of chunks whose reference never became known [m/s]
 PROVISIONAL_V_REF = 20.0
 
@@ -137,6 +141,21 @@ def chunk_metrics(t: NDArray, P: NDArray, V: NDArray, A: NDArray, topo_stats: ND
     return out
 
 
+def emission_columns(V: NDArray, A: NDArray, cls: NDArray[np.int64], n_cls: int
+                     ) -> tuple[NDArray, NDArray, NDArray]:
+    """VT-Micro over the vehicles of an emission class only: ``cls`` (n,) the column's class
+    index, -1 = left out.  Returns (m, 3) totals per sample of fuel/CO2/NOx rates, (m,) the
+    number of vehicles counted, (n_cls, 3) rate sums per class."""
+    m = V.shape[0]
+    inc = ~np.isnan(V) & (cls >= 0)[None, :]
+    rows, cols = np.nonzero(inc)
+    rates = vtmicro_rates(V[inc], A[inc], _rates_model())
+    tot = np.stack([np.bincount(rows, weights=rates[k], minlength=m) for k in _RATE_KEYS], 1)
+    per = np.stack([np.bincount(cls[cols], weights=rates[k], minlength=n_cls)
+                    for k in _RATE_KEYS], 1)
+    return tot, inc.sum(axis=1), per
+
+
 def _fill_dense(out: NDArray, P: NDArray, V: NDArray, A: NDArray, v_ref: float,
                 length_m: float | NDArray) -> None:
     """chunk_metrics for rows with every vehicle present and in road order."""
@@ -175,7 +194,8 @@ def _fill_dense(out: NDArray, P: NDArray, V: NDArray, A: NDArray, v_ref: float,
 class Recorder:
     def __init__(self, out_dir: Path, v_ref: float | None, length_m: float, chunk: int = 2000,
                  write_wide: bool = True,
-                 length_of: Callable[[str], float] | None = None) -> None:
+                 length_of: Callable[[str], float] | None = None,
+                 vclass_of: Callable[[str], str] | None = None) -> None:
         """``v_ref`` None: the reference of dev_max is not known yet (the disturbance
         vehicle's speed at the dip's start): computed chunks wait in memory until
         ``set_v_ref`` (or ``close``, which writes them against PROVISIONAL_V_REF)."""
@@ -185,6 +205,13 @@ class Recorder:
         self._held: list[tuple[NDArray[np.float64], NDArray[np.float64]]] = []
         self.length_m = length_m
         self.length_of = length_of  # vehicle -> length [m]; None = length_m for all
+        self.vclass_of = vclass_of  # vehicle -> SUMO vClass; None = all light-duty
+        #: vehicle -> vClass of every vehicle sampled (vclass_of given)
+        self.vclass: dict[str, str] = {}
+        self._col_vc: list[str] = []
+        #: vClass -> summed fuel/CO2/NOx rates over the samples (sum x sample interval =
+        #: totals); kept only when the fleet has more than one vClass
+        self.vclass_rate_sums: dict[str, NDArray[np.float64]] = {}
         self.chunk = max(1, int(chunk))
         self._chunk_fixed = False
         self.write_wide = write_wide
@@ -228,6 +255,11 @@ class Recorder:
                 col_of[v] = len(self._col_ids)
                 self._col_ids.append(v)
                 self._col_len.append(self._length(v))
+                if self.vclass_of is not None:
+                    vc = self.vclass.get(v)
+                    if vc is None:
+                        vc = self.vclass[v] = self.vclass_of(v)
+                    self._col_vc.append(vc)
         nc = len(self._col_ids)
         if not self._chunk_fixed:  # the first sample fixes the chunk length for the fleet
             self._chunk_fixed = True
@@ -304,6 +336,9 @@ class Recorder:
             # one length for all (the shipped scenarios): the scalar path
             lengths = float(lens[0]) if (lens == lens[0]).all() else lens
         block = chunk_metrics(self._t[:m], P, V, A, self._topo[:m], self.v_ref, lengths)
+        if self._col_vc and len(set(self._col_vc)) > 1 or (
+                self._col_vc and self._col_vc[0] not in LIGHT_DUTY):
+            self._emissions_by_class(block, V, A)
         if self._hold:  # dev_max is re-based once the reference is known
             self._held.append((block, np.where(np.isnan(V), -np.inf, V).max(axis=1)
                                if V.shape[1] else np.full(m, np.nan)))
@@ -316,10 +351,27 @@ class Recorder:
         self._n = 0
         # the next chunk starts with the vehicles of the last sample
         ids = self._ids_ref or []
-        self._col_ids, self._col_of, self._col_len = [], {}, []
+        self._col_ids, self._col_of, self._col_len, self._col_vc = [], {}, [], []
         self._ids_ref = None
         if ids:
             self._map(ids)
+
+    def _emissions_by_class(self, block: NDArray, V: NDArray, A: NDArray) -> None:
+        """Fuel/CO2/NOx columns of a chunk over the light-duty vehicles only, and the rate
+        sums per vClass (a fleet of one light-duty vClass skips this: its totals are the
+        time series')."""
+        names = sorted(set(self._col_vc))
+        light = [vc for vc in names if vc in LIGHT_DUTY]
+        idx = {vc: k for k, vc in enumerate(light)}
+        cls = np.array([idx.get(vc, -1) for vc in self._col_vc], dtype=np.int64)
+        tot, cnt, per = emission_columns(V, A, cls, len(light))
+        with np.errstate(invalid="ignore", divide="ignore"):
+            for k, key in enumerate(_RATE_KEYS):
+                block[:, _COL[key + "_total"]] = np.where(block[:, _COL["n_veh"]] > 0,
+                                                          tot[:, k], np.nan)
+                block[:, _COL[key + "_mean"]] = np.where(cnt > 0, tot[:, k] / cnt, np.nan)
+        for vc, k in idx.items():
+            self.vclass_rate_sums[vc] = self.vclass_rate_sums.get(vc, 0.0) + per[k]
 
     def set_v_ref(self, v_ref: float) -> None:
         """The reference of dev_max is now known: re-base the waiting chunks and write them
@@ -421,9 +473,13 @@ class Recorder:
             return np.empty((0, len(TS_COLUMNS)))
         return np.concatenate(self._chunks)
 
-    def vehicle_km(self) -> float:
-        """Distance driven between each vehicle's first and last sample, summed [km]."""
-        return float(sum(self.last_pos[v] - self.first_pos[v] for v in self.first_pos) / 1000.0)
+    def vehicle_km(self, light_duty_only: bool = False) -> float:
+        """Distance driven between each vehicle's first and last sample, summed [km]
+        (``light_duty_only``: the vehicles VT-Micro counts)."""
+        vc = self.vclass
+        return float(sum(self.last_pos[v] - self.first_pos[v] for v in self.first_pos
+                         if not light_duty_only or vc.get(v, "passenger") in LIGHT_DUTY)
+                     / 1000.0)
 
 
 def column(ts: NDArray[np.float64], name: str) -> NDArray[np.float64]:

@@ -654,7 +654,7 @@ def run(cfg: RunConfig, listeners: Sequence[Callable[[float], None]] = (),
         v_ref = NO_DISTURBANCE_V_REF
     # v_ref None: the time series wait in memory for the measured speed at the dip's start
     rec = Recorder(out, v_ref, plan.params.length_m, cfg.chunk_samples, cfg.write_wide,
-                   length_of=lambda v: ctrl.length_of(v))
+                   length_of=lambda v: ctrl.length_of(v), vclass_of=lambda v: ctrl.vclass_of(v))
     res = LoopResult()
     wall0 = time.perf_counter()
     old_term = signal.getsignal(signal.SIGTERM)

@@ -10,7 +10,7 @@ from typing import TYPE_CHECKING
 
 import numpy as np
 
-from platoonctl.sumo.recorder import Recorder, column
+from platoonctl.sumo.recorder import LIGHT_DUTY, Recorder, column
 
 if TYPE_CHECKING:
     from platoonctl.sumo.controller import PlatoonController
@@ -119,6 +119,38 @@ def _peaks(ts: np.ndarray, mask: np.ndarray) -> dict[str, float | None]:
     return {k: _nan_stat(np.max, column(ts, k)[mask]) for k in keys}
 
 
+def _emissions(rec: Recorder, ts: np.ndarray, dt: float) -> tuple[dict, list[str]]:
+    """VT-Micro per vClass: light-duty vClasses counted, the others (trucks, buses, ...) left
+    out of every fuel/CO2/NOx figure, with a warning (VT-Micro is a light-duty model; SUMO's
+    own HBEFA/PHEMlight output would be a different model, so it is not mixed in)."""
+    n_by: dict[str, int] = {}
+    for vid in rec.vehicle_ids:
+        vc = rec.vclass.get(vid, "passenger")
+        n_by[vc] = n_by.get(vc, 0) + 1
+    by: dict[str, dict] = {}
+    light = [vc for vc in n_by if vc in LIGHT_DUTY]
+    for vc in sorted(n_by):
+        if vc not in LIGHT_DUTY:
+            by[vc] = {"vehicles": n_by[vc], "model": "excluded (not light-duty)"}
+            continue
+        if len(light) == 1:  # the whole time series
+            sums = [float(np.nansum(column(ts, k + "_total"))) for k in
+                    ("fuel_mL_s", "co2_mg_s", "nox_mg_s")]
+        else:
+            sums = [float(x) for x in rec.vclass_rate_sums.get(vc, np.zeros(3))]
+        by[vc] = {"vehicles": n_by[vc], "model": "VT-Micro", "fuel_total_mL": sums[0] * dt,
+                  "co2_total_g": sums[1] * dt / 1000, "nox_total_g": sums[2] * dt / 1000}
+    out = {"model": "VT-Micro for light-duty vClasses; other vClasses excluded",
+           "light_duty_vclasses": sorted(LIGHT_DUTY), "by_vclass": by}
+    left = {vc: n for vc, n in n_by.items() if vc not in LIGHT_DUTY}
+    warn = []
+    if left:
+        what = ", ".join(f"{n} of vClass {vc}" for vc, n in sorted(left.items()))
+        warn.append(f"VT-Micro is a light-duty model: {what} left out of every fuel/CO2/NOx "
+                    "figure (means per vehicle and per vehicle-km cover the light-duty ones)")
+    return out, warn
+
+
 def vehicle_counts(vehicles: dict[str, tuple[str, str]]) -> dict:
     """Vehicles seen per platoonctl type and per (own vType, type): vehicle-level
     platoonctl.type params show as a second type under their vType."""
@@ -142,7 +174,8 @@ def build_summary(cfg: RunConfig, plan: Plan, rec: Recorder, res: LoopResult, ou
     ebs = parse_emergency_brakings(out / "sumo.log")
     colls = parse_collisions(out / "collisions.xml")
     fuel_mL = float(np.nansum(column(ts, "fuel_mL_s_total")) * dt_sample)
-    vkm = rec.vehicle_km()
+    vkm = rec.vehicle_km(light_duty_only=True)
+    emissions, emission_warning = _emissions(rec, ts, dt_sample)
     present = column(ts, "n_veh") > 0
     means = {k: _nan_stat(np.mean, column(ts, k)[present])
              for k in ("ttci_mean", "speed_sd", "fuel_mL_s_mean", "co2_mg_s_mean",
@@ -179,7 +212,7 @@ def build_summary(cfg: RunConfig, plan: Plan, rec: Recorder, res: LoopResult, ou
         "vehicle_counts": vehicle_counts(ctrl.vehicle_types() if ctrl else {}),
         "type_map": plan.type_map.source or None,
         "unmapped": cfg.unmapped,
-        "warnings": list(plan.warnings),
+        "warnings": list(plan.warnings) + emission_warning,
         **_disturbance_part(cfg, res.disturbance, ts, t, rec.v_ref),
         "peaks_whole_run": _peaks(ts, np.ones(len(ts), dtype=bool)),
         "means_whole_run": means,
@@ -198,6 +231,7 @@ def build_summary(cfg: RunConfig, plan: Plan, rec: Recorder, res: LoopResult, ou
             "fuel_mL_per_vehicle_km": fuel_mL / vkm if vkm > 0 else None,
             "fuel_L_per_100km": fuel_mL / vkm / 10.0 if vkm > 0 else None,
         },
+        "emissions": emissions,
         "collisions": {
             "count": len(colls),
             "vehicles": sorted({v for _t, a, b in colls for v in (a, b)}),
