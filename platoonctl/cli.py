@@ -35,13 +35,40 @@ COMMAND_MODULES = (
 
 
 class _Parser(argparse.ArgumentParser):
+    """One-line usage errors; sub-commands read ``@FILE`` arguments (one option or value per
+    line, or ``--option value`` on one line split like a shell; blank lines and ``#``
+    comments skipped), except where ``@`` starts an option's value (``--type-map @x.toml``)."""
+
+    def __init__(self, *args, **kwargs) -> None:
+        kwargs.setdefault("fromfile_prefix_chars", "@")
+        super().__init__(*args, **kwargs)
+
     def error(self, message: str) -> None:  # argparse's own usage errors: one line, exit 2
         self.exit(2, f"{self.prog}: error: {message}\n")
+
+    def convert_arg_line_to_args(self, arg_line: str) -> list[str]:
+        import shlex
+
+        try:
+            return shlex.split(arg_line, comments=True)
+        except ValueError as exc:
+            self.error(f"options file: {arg_line.strip()!r}: {exc}")
+            raise  # not reached: error() exits
+
+    def _read_args_from_files(self, arg_strings: list[str]) -> list[str]:
+        out: list[str] = []
+        for k, arg in enumerate(arg_strings):
+            prev = self._option_string_actions.get(arg_strings[k - 1]) if k else None
+            if arg.startswith("@") and (prev is None or prev.nargs == 0):
+                out += super()._read_args_from_files([arg])  # unreadable: error(), exit 2
+            else:
+                out.append(arg)
+        return out
 
 
 def build_parser() -> argparse.ArgumentParser:
     parser = _Parser(
-        prog="platoonctl",
+        prog="platoonctl", fromfile_prefix_chars=None,
         description="Hybrid platooning of CAV, CHV, AV and HV in mixed traffic on SUMO.",
         formatter_class=argparse.ArgumentDefaultsHelpFormatter,
     )

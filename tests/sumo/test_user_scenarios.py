@@ -157,7 +157,8 @@ BULK = ("fcd.xml", "speeds.parquet", "positions.parquet", "timeseries.parquet",
         "timeseries.csv")
 
 
-def test_bad_disturbance_cases(tmp_path: Path, capsys) -> None:
+def test_bad_disturbance_cases(tmp_path: Path, capsys, monkeypatch) -> None:
+    monkeypatch.chdir(tmp_path)  # a default run directory would land here
     # an id that already left: found at the start, one line naming it and when it left
     line = _fails(capsys, "--disturbance", "t010", "--disturbance-start", "300", "--out",
                   str(tmp_path / "left"))
