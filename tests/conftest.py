@@ -8,8 +8,13 @@ HYPOTHESIS_PROFILE=dev python -m pytest tests/core
 from __future__ import annotations
 
 import os
+import tempfile
 
 from hypothesis import HealthCheck, settings
+from hypothesis.configuration import set_hypothesis_home_dir
+
+# hypothesis' own files (its constants cache) outside the checkout
+set_hypothesis_home_dir(os.path.join(tempfile.gettempdir(), f"platoonctl-hypothesis-{os.getuid()}"))
 
 settings.register_profile(
     "ci",

@@ -96,6 +96,10 @@ def test_default_out_is_new_each_time(tmp_path, monkeypatch, capsys):
     capsys.readouterr()
     dirs = sorted((tmp_path / "runs").iterdir())
     assert len(dirs) == 2 and all(d.name.startswith("ppo_") for d in dirs)
+    import json
+
+    for d in dirs:  # args.json names the final directory (as given), not the .partial one
+        assert json.loads((d / "args.json").read_text())["out"] == f"runs/{d.name}"
 
 
 def test_overwrite_replaces_and_resume_continues(prev: Path, capsys):

@@ -10,6 +10,13 @@ from _sumo_helpers import TINY, cli
 pytestmark = pytest.mark.sumo
 
 
+@pytest.fixture(autouse=True)
+def _cwd_in_tmp(tmp_path: Path, monkeypatch: pytest.MonkeyPatch) -> None:
+    """A run that fails after its default run directory was made keeps it (runs/….partial):
+    in the test's temporary folder, not in the checkout."""
+    monkeypatch.chdir(tmp_path)
+
+
 def _fails(capsys, *argv: str, match: str) -> str:
     rc = cli("run", *argv, "--no-progress")
     err = capsys.readouterr().err

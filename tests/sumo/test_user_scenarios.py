@@ -259,3 +259,59 @@ def test_runtime_vtype_in_run(tmp_path: Path, capsys) -> None:
     with pytest.raises(ScenarioError, match="vType 'odd' .* has no platoonctl type"):
         run(RunConfig(scenario=CFG, type_map=MAP, end_s=60.0, fcd_period_s=0.0,
                       out=tmp_path / "bad"), listeners=[add("odd")], progress=False)
+
+
+def test_records_true_after_the_rename(tmp_path: Path, monkeypatch) -> None:
+    """config.json/summary.json: paths as given or relative to the run directory, never the
+    .partial folder; sumo_args resolve from the run directory; emissions per vClass (trucks
+    left out of VT-Micro, with a warning)."""
+    import os
+
+    monkeypatch.chdir(tmp_path)
+    rel_cfg = os.path.relpath(CFG, tmp_path)
+    rel_map = "@" + os.path.relpath(TRUCKS / "types.toml", tmp_path)
+    assert cli("run", rel_cfg, "--type-map", rel_map, "--out", "out", "--end", "150",
+               "--no-progress") == 0
+    run_dir = tmp_path / "out"
+    assert not (tmp_path / "out.partial").exists()
+    cfg = json.loads((run_dir / "config.json").read_text())
+
+    def strings(x):
+        if isinstance(x, dict):
+            for v in x.values():
+                yield from strings(v)
+        elif isinstance(x, list):
+            for v in x:
+                yield from strings(v)
+        elif isinstance(x, str):
+            yield x
+
+    for text in strings(cfg):
+        assert ".partial" not in text and not text.startswith("/"), text
+    assert cfg["run"]["scenario"] == rel_cfg and cfg["run"]["out"] == "out"
+    assert (run_dir / cfg["resolved"]["scenario_cfg"]).resolve() == CFG.resolve()
+    args = cfg["resolved"]["sumo_args"]
+    for opt in ("-c", "--additional-files", "--log", "--collision-output", "--fcd-output"):
+        for f in args[args.index(opt) + 1].split(","):
+            assert (run_dir / f).is_file(), (opt, f)
+    s = json.loads((run_dir / "summary.json").read_text())
+    assert ".partial" not in json.dumps(s)
+    by = s["emissions"]["by_vclass"]
+    assert by["truck"]["model"].startswith("excluded") and by["passenger"]["model"] == "VT-Micro"
+    assert by["passenger"]["fuel_total_mL"] == pytest.approx(s["energy"]["fuel_total_mL"])
+    assert any("VT-Micro is a light-duty model" in w and "vClass truck" in w
+               for w in s["warnings"])
+    n_trucks = by["truck"]["vehicles"]
+    assert n_trucks >= 3 and by["passenger"]["vehicles"] + n_trucks == s["vehicles"]["seen"]
+
+
+def test_options_file(tmp_path: Path, monkeypatch) -> None:
+    """platoonctl run @options.txt: one option per line or --option value; a type-map @file
+    given as an option's value stays that value."""
+    monkeypatch.chdir(tmp_path)
+    (tmp_path / "opts.txt").write_text(f"# my run\n{CFG}\n--type-map {MAP}\n--policy\nps1\n"
+                                       "--end 20\n\n--fcd-period 0\n")
+    assert cli("run", "@opts.txt", "--out", "o", "--no-progress") == 0
+    s = json.loads((tmp_path / "o" / "summary.json").read_text())
+    assert s["policy"] == "ps1" and s["simulated_until_s"] == 20
+    assert cli("run", "@missing.txt") == 2
