@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import argparse
+import contextlib
 from pathlib import Path
 
 from platoonctl.commands.fault_options import add_fault_options, faults_from
@@ -92,6 +93,17 @@ def register(sub: argparse._SubParsersAction) -> None:
     g.add_argument("--headway-ramp", type=_nonneg_float, default=0.05, metavar="S/S",
                    help="maximum rate of a headway increase [s of headway per s]; 0 = jump")
     add_fault_options(p)
+    g = p.add_argument_group("live view (sumo-gui)")
+    g.add_argument("--gui", action="store_true",
+                   help="run the same co-simulation in sumo-gui over TraCI (instead of libsumo "
+                   "in-process), vehicles coloured as in the replay; needs a DISPLAY")
+    g.add_argument("--gui-delay", type=_nonneg_float, default=0.0, metavar="MS",
+                   help="minimum wall time per simulation step [ms] (--gui)")
+    g.add_argument("--gui-screenshot", type=Path, default=None, metavar="PNG",
+                   help="save the view at the run's last step (--gui); without a DISPLAY a "
+                   "private Xvfb is used")
+    g.add_argument("--gui-binary", type=Path, default=None, metavar="PATH",
+                   help="sumo-gui executable (default: the installed eclipse-sumo's)")
     p.add_argument("--no-progress", action="store_true", help="no progress bar")
     p.set_defaults(func=run_command)
 
@@ -109,6 +121,7 @@ def config_from(args: argparse.Namespace):
         headway_ramp_s_per_s=args.headway_ramp, faults=faults_from(args),
         type_map=args.type_map, unmapped=args.unmapped,
         disturbance_vehicle=args.disturbance_vehicle,
+        gui=args.gui, gui_delay_s=args.gui_delay / 1000.0, gui_screenshot=args.gui_screenshot,
     )
 
 
@@ -201,11 +214,25 @@ def run_command(args: argparse.Namespace) -> int:
     from platoonctl.sumo.runner import run
 
     cfg = config_from(args)  # validates every option value (no directory created yet)
-    od = outdir.prepare(cfg.out, default_stem=default_stem(cfg), overwrite=args.overwrite)
-    with outdir.session(od):
-        res = run(replace(cfg, out=od.final), progress=not args.no_progress, out_dir=od.work)
-        if not res.summary.get("complete"):
-            raise PlatoonctlError(f"run incomplete: {res.summary.get('error')}")
+    if not cfg.gui and (args.gui_screenshot or args.gui_delay or args.gui_binary):
+        raise PlatoonctlError("--gui-delay, --gui-screenshot and --gui-binary need --gui")
+    with contextlib.ExitStack() as stack:
+        env = None
+        if cfg.gui:
+            import os
+
+            from platoonctl.commands.replay import find_gui_binary
+            from platoonctl.replay.display import display_for
+
+            cfg = replace(cfg, gui_binary=str(find_gui_binary(args.gui_binary)))
+            disp = stack.enter_context(display_for(cfg.gui_screenshot is not None, 1600, 900))
+            env = {**os.environ, "DISPLAY": disp}
+        od = outdir.prepare(cfg.out, default_stem=default_stem(cfg), overwrite=args.overwrite)
+        with outdir.session(od):
+            res = run(replace(cfg, out=od.final), progress=not args.no_progress,
+                      out_dir=od.work, gui_env=env)
+            if not res.summary.get("complete"):
+                raise PlatoonctlError(f"run incomplete: {res.summary.get('error')}")
     res.out = od.final
     print_summary(res)
     return 0

@@ -150,10 +150,26 @@ class VTypeLimits:
     vclass: str
 
 
-class SumoAdapter:
-    """libsumo session; one per process (libsumo is a singleton)."""
+@dataclass(frozen=True)
+class GuiOptions:
+    """Run the co-simulation in sumo-gui over TraCI instead of in-process libsumo."""
 
-    def __init__(self) -> None:
+    binary: str  # the sumo-gui executable
+    delay_s: float = 0.0  # minimum wall time per step [s]
+    connect_timeout_s: float = 30.0
+    env: dict[str, str] | None = None  # sumo-gui's environment (DISPLAY); None = ours
+
+
+class SumoAdapter:
+    """libsumo session; one per process (libsumo is a singleton).
+
+    ``gui``: the same interface over a TraCI connection to a sumo-gui this adapter starts
+    (``platoonctl run --gui``); libsumo stays the default and the only headless path."""
+
+    def __init__(self, gui: GuiOptions | None = None) -> None:
+        self.gui = gui
+        self._api = libsumo  # the module, or the sumo-gui TraCI connection once started
+        self._proc: subprocess.Popen | None = None
         self._running = False
         self._saved_fd: int | None = None
         self._console: IO[str] | None = None
@@ -198,6 +214,9 @@ class SumoAdapter:
         of SUMO's error lines."""
         if self._running:
             raise RuntimeError("SumoAdapter.start: already running; close() first")
+        if self.gui is not None:
+            self._start_gui(args, stderr_path)
+            return
         if stderr_path is None:
             fd, name = tempfile.mkstemp(prefix="platoonctl-sumo-", suffix=".log")
             os.close(fd)
@@ -221,6 +240,66 @@ class SumoAdapter:
             raise ScenarioError(f"SUMO failed to start: {msg}") from None
         self._running = True
 
+    def _start_gui(self, args: Sequence[str], log: Path | None) -> None:
+        """sumo-gui with ``args`` on a TraCI socket; every per-call getter/setter and the step
+        then go to that connection."""
+        assert self.gui is not None
+        port = _gui_free_port()
+        self.stderr_path = Path(log) if log is not None else Path(
+            tempfile.mkstemp(prefix="platoonctl-sumo-gui-", suffix=".log")[1])
+        with open(self.stderr_path, "wb") as fh:
+            proc = subprocess.Popen([self.gui.binary, *args, "--start", "true",
+                                     "--quit-on-end", "true", "--remote-port", str(port)],
+                                    stdout=fh, stderr=subprocess.STDOUT, env=self.gui.env)
+        self._proc = proc
+        try:
+            with contextlib.redirect_stdout(io.StringIO()):  # traci prints every retry
+                conn = traci.connect(port=port, numRetries=int(self.gui.connect_timeout_s * 4),
+                                     proc=proc, waitBetweenRetries=0.25)
+        except (*_GuiFatalError, *_GuiTraCIError, OSError) as exc:
+            _gui_stop(proc)
+            self._proc = None
+            raise ScenarioError(f"sumo-gui did not start: "
+                                f"{_gui_log_tail(self.stderr_path) or exc}") from None
+        self._api = conn
+        v, sim = conn.vehicle, conn.simulation
+        self._getpos, self._getroad = v.getLanePosition, v.getRoadID
+        self._getspeed, self._getacc, self._setspeed = v.getSpeed, v.getAcceleration, v.setSpeed
+        self._departed, self._arrived = sim.getDepartedNumber, sim.getArrivedNumber
+        self._teleported = sim.getStartingTeleportNumber
+        delay = self.gui.delay_s
+        pace = [time.monotonic()]
+
+        def step() -> None:
+            if delay > 0:  # sumo-gui ignores its own --delay under TraCI
+                pace[0] += delay
+                time.sleep(max(0.0, pace[0] - time.monotonic()))
+            try:
+                conn.simulationStep()
+            except (*_GuiFatalError, OSError):  # the socket closed: the window was closed
+                self._running = False
+                raise PlatoonctlError("sumo-gui was closed: the run stopped there") from None
+
+        self._step = self.raw_step = step
+        self._running = True
+
+    def set_color(self, vid: str, rgb: tuple[int, int, int]) -> None:
+        self._api.vehicle.setColor(vid, (*rgb, 255))
+
+    def gui_frame(self, ids: Sequence[str], margin_m: float = 30.0) -> None:
+        """Fit the view to the vehicles ``ids`` (``--gui`` only)."""
+        xy = [self._api.vehicle.getPosition(v) for v in ids]
+        if not xy:
+            return
+        xs, ys = [p[0] for p in xy], [p[1] for p in xy]
+        half = max(max(xs) - min(xs), max(ys) - min(ys)) / 2 + margin_m
+        cx, cy = (max(xs) + min(xs)) / 2, (max(ys) + min(ys)) / 2
+        self._api.gui.setBoundary(VIEW_ID, cx - half, cy - half / 4, cx + half, cy + half / 4)
+
+    def gui_screenshot(self, path: Path) -> None:
+        """sumo-gui writes it during the next step (``--gui`` only)."""
+        self._api.gui.screenshot(VIEW_ID, str(path))
+
     def _restore_stderr(self) -> None:
         if self._saved_fd is not None:
             sys.stderr.flush()
@@ -234,11 +313,28 @@ class SumoAdapter:
     def close(self) -> None:
         """Close SUMO (flushes its outputs) and restore stderr; safe to call twice."""
         try:
-            if self._running:
+            if self.gui is not None:
+                self._close_gui()
+            elif self._running:
                 self._running = False
                 libsumo.close()
         finally:
             self._restore_stderr()
+
+    def _close_gui(self) -> None:
+        conn, proc = self._api, self._proc
+        self._running = False
+        self._api, self._proc = libsumo, None
+        if conn is not libsumo:
+            try:
+                conn.close(wait=False)
+            except (*_GuiFatalError, OSError):
+                pass
+        if proc is not None:
+            try:
+                proc.wait(timeout=30)
+            except subprocess.TimeoutExpired:
+                _gui_stop(proc)
 
     def __enter__(self) -> SumoAdapter:
         return self
@@ -251,14 +347,14 @@ class SumoAdapter:
         self._step()
 
     def time(self) -> float:
-        return libsumo.simulation.getTime()
+        return self._api.simulation.getTime()
 
     def step_length(self) -> float:
-        return libsumo.simulation.getDeltaT()
+        return self._api.simulation.getDeltaT()
 
     # -- state
     def n_vehicles(self) -> int:
-        return libsumo.vehicle.getIDCount()  # O(vehicles) in libsumo: not per step
+        return self._api.vehicle.getIDCount()  # O(vehicles) in libsumo: not per step
 
     def fleet_changed(self) -> bool:
         """Did any vehicle depart, arrive or start teleporting in the last step?  (Cheap,
@@ -273,22 +369,22 @@ class SumoAdapter:
         return self._departed, self._arrived, self._teleported, self._getspeed
 
     def vehicle_ids(self) -> tuple[str, ...]:
-        return libsumo.vehicle.getIDList()
+        return self._api.vehicle.getIDList()
 
     def departed_ids(self) -> tuple[str, ...]:
         """Vehicles inserted in the last step (bulk list, in insertion order)."""
-        return libsumo.simulation.getDepartedIDList()
+        return self._api.simulation.getDepartedIDList()
 
     def arrived_ids(self) -> tuple[str, ...]:
         """Vehicles that left the network in the last step (bulk list)."""
-        return libsumo.simulation.getArrivedIDList()
+        return self._api.simulation.getArrivedIDList()
 
     def teleporting_ids(self) -> tuple[str, ...]:
-        return libsumo.simulation.getStartingTeleportIDList()
+        return self._api.simulation.getStartingTeleportIDList()
 
     def pending(self) -> int:
         """Vehicles still expected: on the road, waiting for insertion or yet to depart."""
-        return libsumo.simulation.getMinExpectedNumber()
+        return self._api.simulation.getMinExpectedNumber()
 
     def use_road(self, offsets: dict[str, float] | None) -> None:
         """Positions along a multi-edge road: offset of the vehicle's edge + lane position."""
@@ -326,31 +422,31 @@ class SumoAdapter:
         return self.positions(ids)
 
     def vehicle_param(self, vid: str, key: str) -> str:
-        return libsumo.vehicle.getParameter(vid, key)
+        return self._api.vehicle.getParameter(vid, key)
 
     def type_id(self, vid: str) -> str:
-        return libsumo.vehicle.getTypeID(vid)
+        return self._api.vehicle.getTypeID(vid)
 
     def vtype_ids(self) -> tuple[str, ...]:
-        return libsumo.vehicletype.getIDList()
+        return self._api.vehicletype.getIDList()
 
     def colliding_ids(self) -> tuple[str, ...]:
-        return libsumo.simulation.getCollidingVehiclesIDList()
+        return self._api.simulation.getCollidingVehiclesIDList()
 
     def vtype_limits(self, vtype: str) -> VTypeLimits:
         """The vType's geometry and dynamic limits as SUMO holds them (vClass defaults
         included; also for vTypes created while the simulation runs)."""
-        t = libsumo.vehicletype
+        t = self._api.vehicletype
         return VTypeLimits(t.getLength(vtype), t.getMinGap(vtype), t.getTau(vtype),
                            t.getAccel(vtype), t.getDecel(vtype), t.getEmergencyDecel(vtype),
                            t.getMaxSpeed(vtype), t.getVehicleClass(vtype))
 
     def vtype_param(self, vtype: str, key: str) -> str:
-        return libsumo.vehicletype.getParameter(vtype, key)
+        return self._api.vehicletype.getParameter(vtype, key)
 
     def allowed_speeds(self, ids: Sequence[str]) -> NDArray[np.float64]:
         """Each vehicle's speed limit on its lane x its speedFactor, capped at its maxSpeed."""
-        get = libsumo.vehicle.getAllowedSpeed
+        get = self._api.vehicle.getAllowedSpeed
         return np.fromiter(map(get, ids), dtype=np.float64, count=len(ids))
 
     def derive_vtype(self, template: str, new_id: str, like: str, tau: float) -> None:
@@ -358,7 +454,7 @@ class SumoAdapter:
         carries the car-following model, that TraCI cannot set) given every generic attribute
         of vType ``like`` (geometry, limits, vClass, emission class, speed factor, ...) and the
         headway ``tau``."""
-        t = libsumo.vehicletype
+        t = self._api.vehicletype
         t.copy(template, new_id)
         t.setLength(new_id, t.getLength(like))
         t.setMinGap(new_id, t.getMinGap(like))
@@ -381,23 +477,23 @@ class SumoAdapter:
 
     # -- commands
     def set_type(self, vid: str, vtype: str) -> None:
-        libsumo.vehicle.setType(vid, vtype)
+        self._api.vehicle.setType(vid, vtype)
 
     def set_tau(self, vid: str, tau: float) -> None:
         if not (np.isfinite(tau) and tau > 0):  # libsumo accepts nonsense silently
             raise ValueError(f"tau: must be positive and finite, got {tau!r}")
-        libsumo.vehicle.setTau(vid, float(tau))
+        self._api.vehicle.setTau(vid, float(tau))
 
     def set_parameter(self, vid: str, key: str, value: str) -> None:
-        libsumo.vehicle.setParameter(vid, key, value)
+        self._api.vehicle.setParameter(vid, key, value)
 
     def set_cacc_override(self, vid: str, mode: int) -> None:
         """caccCommunicationsOverrideMode: 0 auto, 1 no leader, 2 ACC law, 3 CACC law."""
-        libsumo.vehicle.setParameter(
+        self._api.vehicle.setParameter(
             vid, "carFollowModel.caccCommunicationsOverrideMode", str(int(mode)))
 
     def set_speed_mode(self, vid: str, mode: int) -> None:
-        libsumo.vehicle.setSpeedMode(vid, int(mode))
+        self._api.vehicle.setSpeedMode(vid, int(mode))
 
     def set_speed(self, vid: str, speed: float) -> None:
         """Commanded speed for the next step; -1 hands the vehicle back to its model."""
@@ -409,13 +505,13 @@ class SumoAdapter:
             ss(vid, s)
 
     def set_acceleration(self, vid: str, accel: float, duration: float) -> None:
-        libsumo.vehicle.setAcceleration(vid, float(accel), float(duration))
+        self._api.vehicle.setAcceleration(vid, float(accel), float(duration))
 
     def add_step_listener(self, listener: object) -> int:
-        return libsumo.addStepListener(listener)
+        return self._api.addStepListener(listener)
 
     def remove_step_listener(self, listener_id: int) -> None:
-        libsumo.removeStepListener(listener_id)
+        self._api.removeStepListener(listener_id)
 
 
 class ListenerAdapter(libsumo.StepListener):
@@ -452,6 +548,8 @@ _GuiFatalError = tuple(
 _GuiTraCIError = tuple({m.TraCIException for m in (traci, traci.exceptions, traci.main)})
 
 VIEW_ID = "View #0"
+#: the errors a SUMO call raises, with libsumo or a sumo-gui TraCI connection
+SUMO_ERRORS = (libsumo.TraCIException, *_GuiTraCIError)
 
 
 @dataclass(frozen=True)

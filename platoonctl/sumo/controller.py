@@ -424,6 +424,11 @@ class PlatoonController:
                                           base, float(self._headways[int(pat)]))
                 self._derived.add((base, int(pat)))
 
+    @property
+    def ids(self) -> list[str]:
+        """The vehicles in road order of the last control round (aligned with ``types``)."""
+        return self._ids
+
     def length_of(self, vid: str) -> float:
         """Length of a vehicle's own vType [m]."""
         return self._vehicle(vid)[2].length

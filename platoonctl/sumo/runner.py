@@ -132,6 +132,13 @@ class RunConfig:
     # disturbance vehicle: an id, "first" (the front vehicle on the road at the start) or "none";
     # None = the scenario.json suggestion (shipped scenarios: their leader), else none
     disturbance_vehicle: str | None = None
+    # sumo-gui over TraCI instead of libsumo (--gui); the same co-simulation, coloured as the
+    # replay; gui_delay_s: minimum wall time per step; gui_screenshot: a PNG of the view at
+    # the run's last step
+    gui: bool = False
+    gui_binary: str = "sumo-gui"
+    gui_delay_s: float = 0.0
+    gui_screenshot: Path | None = None
 
     def __post_init__(self) -> None:
         object.__setattr__(self, "scenario", Path(self.scenario))
@@ -157,6 +164,9 @@ class RunConfig:
         pos("v_ref", self.v_ref, allow_none=True)
         pos("range", self.comm_range_m, zero=True)
         pos("headway_ramp", self.headway_ramp_s_per_s, zero=True)
+        pos("gui_delay", self.gui_delay_s, zero=True)
+        if self.gui_screenshot is not None:
+            object.__setattr__(self, "gui_screenshot", Path(self.gui_screenshot))
         if self.seed is not None and (int(self.seed) != self.seed or self.seed < 0):
             raise ValueError(f"seed: must be an integer >= 0, got {self.seed!r}")
         if self.l_max is not None and self.l_max < 2:
@@ -634,19 +644,21 @@ def finish(cfg: RunConfig, plan: Plan, rec: Recorder, res: LoopResult, out: Path
 
 def run(cfg: RunConfig, listeners: Sequence[Callable[[float], None]] = (),
         progress: bool = True, policy: Policy | None = None,
-        out_dir: Path | None = None) -> RunResult:
+        out_dir: Path | None = None, gui_env: dict[str, str] | None = None) -> RunResult:
     """Run one co-simulation; KeyboardInterrupt (Ctrl-C, SIGTERM) flushes and re-raises.
 
     ``listeners`` are called with the simulated time after every step; ``policy`` overrides
     ``cfg.policy`` with a Policy object (library use; cfg.policy is then only a label);
-    ``out_dir`` is where to write (the CLI's ``DIR.partial``; default cfg.out)."""
-    from platoonctl.sumo.adapter import SumoAdapter, TraCIException
+    ``out_dir`` is where to write (the CLI's ``DIR.partial``; default cfg.out); ``gui_env``:
+    the environment of sumo-gui (``cfg.gui``; None = this process's)."""
+    from platoonctl.sumo.adapter import SUMO_ERRORS, GuiOptions, SumoAdapter
 
     plan = plan_run(cfg, policy)
     out = make_run_dir(cfg, plan, out_dir)
     args = sumo_args(cfg, plan, out)
 
-    adapter = SumoAdapter()
+    adapter = SumoAdapter(GuiOptions(cfg.gui_binary, cfg.gui_delay_s, env=gui_env)
+                          if cfg.gui else None)
     adapter.use_road(plan.scenario.road.offsets)
     ctrl: PlatoonController | None = None
     v_ref = cfg.v_ref
@@ -671,6 +683,10 @@ def run(cfg: RunConfig, listeners: Sequence[Callable[[float], None]] = (),
         write_inputs(cfg, plan, out, args)  # SUMO's check of the scenario: errors recorded
         adapter.start(args, stderr_path=out / "sumo.stderr")
         ctrl = PlatoonController(adapter, plan.policy, plan.ccfg, catalog=plan.catalog)
+        shot = None
+        if cfg.gui:
+            shot = GuiView(adapter, ctrl, cfg.gui_screenshot, plan.end_s - plan.step_ms / 1000)
+            listeners = (*listeners, shot)
         if progress:
             from tqdm import tqdm
 
@@ -678,6 +694,8 @@ def run(cfg: RunConfig, listeners: Sequence[Callable[[float], None]] = (),
                        desc=f"{plan.policy_name}/{cfg.dynamics.value}", dynamic_ncols=True,
                        leave=True)
         simulate(cfg, plan, adapter, ctrl, rec, res, listeners, bar)
+        if shot is not None:
+            shot.finish()
     except KeyboardInterrupt as exc:
         how = f" by {exc.signame}" if isinstance(exc, Interrupted) else ""
         msg = record_error(res, "interrupted", f"interrupted{how} at t={res.t_end:g} s")
@@ -687,7 +705,7 @@ def run(cfg: RunConfig, listeners: Sequence[Callable[[float], None]] = (),
             print(f"{msg}: partial outputs in {out}/ (summary.json complete=false)",
                   file=adapter.console() if adapter.running else sys.stderr)
         raise
-    except TraCIException as exc:
+    except SUMO_ERRORS as exc:
         reason = " ".join(str(exc).split())  # all of SUMO's lines, on one line
         raise PlatoonctlError(record_error(res, "error",
                                            f"SUMO error at t={res.t_end:g} s: {reason}")) from None
@@ -709,6 +727,52 @@ def run(cfg: RunConfig, listeners: Sequence[Callable[[float], None]] = (),
             for name in BULK_OUTPUTS:
                 (out / name).unlink(missing_ok=True)
     return RunResult(out, summary, time.perf_counter() - wall0)
+
+
+class GuiView:
+    """``--gui``: colours the vehicles as the replay does (type hue x platoon role shade,
+    the disturbance vehicle red), only when a vehicle's class changes; takes the screenshot
+    one step before the end (sumo-gui writes it during the next step)."""
+
+    def __init__(self, adapter, ctrl: PlatoonController, screenshot: Path | None,
+                 shot_s: float) -> None:
+        self.adapter, self.ctrl, self.screenshot, self.shot_s = adapter, ctrl, screenshot, shot_s
+        self._topo: object = None
+        self._cls: dict[str, int] = {}
+        self._framed = False
+        self.shot_taken = False
+
+    def __call__(self, t: float) -> None:
+        from platoonctl.core.types import TYPE_NAMES
+        from platoonctl.replay.colours import class_colour, class_index
+
+        ctrl = self.ctrl
+        topo = ctrl.topology
+        if topo is not None and topo is not self._topo and len(topo.z) == len(ctrl.ids):
+            self._topo = topo
+            for k, vid in enumerate(ctrl.ids):
+                fam = "leader" if vid == ctrl.leader_id else TYPE_NAMES[ctrl.types[k]].lower()
+                z = int(topo.z[k])
+                role = "member" if z >= 2 else "lead" if z == 1 and topo.size[k] >= 2 else "free"
+                c = class_index(fam, role)
+                if self._cls.get(vid) != c:
+                    self._cls[vid] = c
+                    self.adapter.set_color(vid, class_colour(c))
+        if not self._framed and ctrl.ids:  # start with the vehicles in view
+            self.adapter.gui_frame(ctrl.ids)
+            self._framed = True
+        if self.screenshot is not None and not self.shot_taken and t >= self.shot_s - 1e-9:
+            self.adapter.gui_frame(ctrl.ids)
+            self.adapter.gui_screenshot(self.screenshot)
+            self.shot_taken = True
+
+    def finish(self) -> None:
+        """The run stopped early (the road emptied): take the screenshot now."""
+        if self.screenshot is not None and not self.shot_taken and self.adapter.running:
+            self.adapter.gui_frame(self.ctrl.ids)
+            self.adapter.gui_screenshot(self.screenshot)
+            self.shot_taken = True
+            self.adapter.step()
 
 
 def _is_main_thread() -> bool:

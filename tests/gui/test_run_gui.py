@@ -1,0 +1,51 @@
+"""``platoonctl run --gui``: the same co-simulation in sumo-gui over TraCI (under Xvfb), the
+vehicles coloured as in the replay, a screenshot at the run's last step."""
+
+from __future__ import annotations
+
+import json
+import os
+import shutil
+from pathlib import Path
+
+import numpy as np
+import pandas as pd
+import pytest
+
+from platoonctl.cli import main
+from platoonctl.replay.colours import PALETTE
+
+ROOT = Path(__file__).resolve().parents[2]
+TINY = ROOT / "sumo_scenarios" / "tiny"
+HAVE_X = bool(os.environ.get("DISPLAY")) or shutil.which("Xvfb") is not None
+pytestmark = [pytest.mark.sumo,
+              pytest.mark.skipif(not HAVE_X, reason="no DISPLAY and Xvfb is not installed")]
+
+
+def test_run_gui_same_run_coloured_screenshot(tmp_path: Path, capsys) -> None:
+    from PIL import Image
+
+    png = tmp_path / "view.png"
+    assert main(["run", str(TINY), "--gui", "--gui-screenshot", str(png), "--gui-delay", "1",
+                 "--end", "6", "--no-progress", "--out", str(tmp_path / "gui")]) == 0
+    assert main(["run", str(TINY), "--end", "6", "--no-progress", "--out",
+                 str(tmp_path / "lib")]) == 0
+    capsys.readouterr()
+    # the same co-simulation as libsumo's
+    a = pd.read_parquet(tmp_path / "gui" / "speeds.parquet")
+    b = pd.read_parquet(tmp_path / "lib" / "speeds.parquet")
+    np.testing.assert_array_equal(a.to_numpy(), b.to_numpy())
+    sa, sb = (json.loads((tmp_path / d / "summary.json").read_text()) for d in ("gui", "lib"))
+    assert sa["platoons"] == sb["platoons"] and sa["energy"] == sb["energy"]
+    assert json.loads((tmp_path / "gui" / "config.json").read_text())["run"]["gui"] is True
+    # the screenshot shows the vehicles in the replay's colours
+    im = np.asarray(Image.open(png).convert("RGB")).reshape(-1, 3)
+    colours = {tuple(int(c) for c in px) for px in np.unique(im, axis=0)}
+    assert PALETTE["leader"]["lead"] in colours  # the disturbance vehicle
+    cav = set(PALETTE["cav"].values())
+    assert colours & cav, "no CAV colour in the screenshot"
+
+
+def test_gui_options_need_gui(capsys) -> None:
+    assert main(["run", str(TINY), "--gui-delay", "5", "--no-progress"]) == 2
+    assert "need --gui" in capsys.readouterr().err
