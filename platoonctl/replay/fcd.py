@@ -271,9 +271,11 @@ def subset(fcd: Fcd, t0: float, t1: float) -> Fcd:
     )
 
 
-def last_time(path: str | Path, tail_bytes: int = 1 << 20) -> float | None:
-    """Time of the last ``<timestep>`` in the file, read from its tail (plain XML only; None if
-    not found there, e.g. gzip)."""
+def last_time(path: str | Path, tail_bytes: int = 1 << 20,
+              with_vehicles: bool = False) -> float | None:
+    """Time of the last ``<timestep>`` in the file (``with_vehicles``: the last one holding a
+    vehicle record, i.e. the last time with vehicles on the road), read from its tail (plain
+    XML only; None if not found there, e.g. gzip)."""
     import re
 
     p = Path(path)
@@ -283,7 +285,10 @@ def last_time(path: str | Path, tail_bytes: int = 1 << 20) -> float | None:
         size = p.stat().st_size
         fh.seek(max(0, size - tail_bytes))
         tail = fh.read()
-    found = re.findall(rb'<timestep time="([^"]+)"', tail)
+    if with_vehicles:  # an empty timestep is written as <timestep time="..."/>
+        found = re.findall(rb'<timestep time="([^"]+)"\s*>\s*<vehicle\b', tail)
+    else:
+        found = re.findall(rb'<timestep time="([^"]+)"', tail)
     try:
         return float(found[-1]) if found else None
     except ValueError:

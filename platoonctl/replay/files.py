@@ -31,10 +31,30 @@ from platoonctl.replay.fcd import Fcd
 
 REPLAY_TYPE_PREFIX = "pc_"
 VEHICLE_LENGTH_M = 5.0  # SPEC: L = 5 m; the FCD does not record lengths
+#: SUMO's default length per vClass [m] (a vType without ``length``)
+VCLASS_LENGTH_M = {"passenger": 5.0, "private": 5.0, "taxi": 5.0, "evehicle": 5.0,
+                   "delivery": 6.5, "truck": 7.1, "trailer": 16.5, "bus": 12.0, "coach": 14.0,
+                   "tram": 22.0, "motorcycle": 2.2, "moped": 2.1, "bicycle": 1.6,
+                   "emergency": 6.5}
 
 
-def replay_type_id(cls: int) -> str:
-    return REPLAY_TYPE_PREFIX + CLASSES[cls]
+@dataclass(frozen=True)
+class Geometry:
+    """How a vehicle is drawn: its vType's length [m], width [m] (None = SUMO's default),
+    vClass (SUMO's default shape for it) and guiShape (None = the vClass's)."""
+
+    length: float = VEHICLE_LENGTH_M
+    width: float | None = None
+    vclass: str = "passenger"
+    shape: str | None = None
+
+
+DEFAULT_GEOMETRY = Geometry()
+
+
+def replay_type_id(cls: int, group: int = 0) -> str:
+    """Replay vType of a colour class; ``group`` > 0: of the run's geometry group."""
+    return REPLAY_TYPE_PREFIX + CLASSES[cls] + (f"~g{group}" if group else "")
 
 
 @dataclass(frozen=True)
@@ -46,8 +66,11 @@ class TypeChange:
     type_id: str
 
 
-def type_changes(fcd: Fcd, cls: NDArray[np.int16]) -> list[TypeChange]:
-    """Records whose class differs from the same vehicle's previous record, in time order."""
+def type_changes(fcd: Fcd, cls: NDArray[np.int16],
+                 veh_group: NDArray[np.int32] | None = None) -> list[TypeChange]:
+    """Records whose class differs from the same vehicle's previous record, in time order
+    (``veh_group``: each vehicle's geometry group, see ``vehicle_geometry``)."""
+    grp = np.zeros(len(fcd.veh_ids), dtype=np.int32) if veh_group is None else veh_group
     order = np.lexsort((fcd.t_idx, fcd.veh))  # by vehicle, then time
     v, c = fcd.veh[order], cls[order]
     changed = np.zeros(order.shape[0], dtype=bool)
@@ -55,10 +78,47 @@ def type_changes(fcd: Fcd, cls: NDArray[np.int16]) -> list[TypeChange]:
     rows = np.sort(order[changed])
     return [
         TypeChange(
-            float(fcd.times[fcd.t_idx[r]]), fcd.veh_ids[fcd.veh[r]], replay_type_id(int(cls[r]))
+            float(fcd.times[fcd.t_idx[r]]), fcd.veh_ids[fcd.veh[r]],
+            replay_type_id(int(cls[r]), int(grp[fcd.veh[r]]))
         )
         for r in rows.tolist()
     ]
+
+
+def vehicle_geometry(fcd: Fcd, vtypes: dict[str, dict[str, str]]
+                     ) -> tuple[NDArray[np.int32], tuple[Geometry, ...]]:
+    """Each vehicle's geometry group (from the vType of its first record; a derived pattern
+    vType ``<vType>.<PATTERN>[@veh]`` is drawn as its ``<vType>``) and the groups, group 0 =
+    the default 5 m car.  ``vtypes``: vType id -> its attributes (the run's scenario)."""
+    groups: list[Geometry] = [DEFAULT_GEOMETRY]
+    index = {DEFAULT_GEOMETRY: 0}
+    out = np.zeros(len(fcd.veh_ids), dtype=np.int32)
+    first = np.full(len(fcd.veh_ids), -1, dtype=np.int64)
+    seen = np.zeros(len(fcd.veh_ids), dtype=bool)
+    for r, v in enumerate(fcd.veh.tolist()):
+        if not seen[v]:
+            seen[v], first[v] = True, r
+    for v in range(len(fcd.veh_ids)):
+        if first[v] < 0:
+            continue
+        tid = fcd.vtypes[fcd.vtype[first[v]]].split("@", 1)[0]
+        attrs = vtypes.get(tid)
+        if attrs is None and "." in tid:
+            attrs = vtypes.get(tid.rsplit(".", 1)[0])
+        if attrs is None:
+            continue
+        vc = attrs.get("vClass", "passenger")
+        try:
+            length = float(attrs.get("length", VCLASS_LENGTH_M.get(vc, VEHICLE_LENGTH_M)))
+            width = float(attrs["width"]) if "width" in attrs else None
+        except ValueError:
+            continue
+        g = Geometry(length, width, vc, attrs.get("guiShape"))
+        if g not in index:
+            index[g] = len(groups)
+            groups.append(g)
+        out[v] = index[g]
+    return out, tuple(groups)
 
 
 def net_boundary(net_file: Path) -> tuple[float, float, float, float]:
@@ -92,19 +152,25 @@ def _attr_strings(key: str, values: NDArray[np.float64], fmt: str) -> list[str]:
     return [f' {key}="{v:{fmt}}"' if v == v else "" for v in values.tolist()]
 
 
-def write_fcd_replay(fcd: Fcd, cls: NDArray[np.int16], path: Path) -> None:
+def write_fcd_replay(fcd: Fcd, cls: NDArray[np.int16], path: Path,
+                     veh_group: NDArray[np.int32] | None = None) -> None:
     """The FCD with replay vType ids and only the attributes the replay device accepts.
 
     Built column-wise (one string list per attribute, then one join per record): about 10x
     faster than formatting record by record, which matters for 10^6-record runs."""
     ids = [quoteattr(s) for s in fcd.veh_ids]
     lanes = [f" lane={quoteattr(s)}" for s in fcd.lanes] + [""]  # index -1 -> no lane
-    types = [quoteattr(replay_type_id(i)) for i in range(len(CLASSES))]
     col_id = [ids[i] for i in fcd.veh.tolist()]
     col_x = [f"{v:.2f}" for v in fcd.x.tolist()]
     col_y = [f"{v:.2f}" for v in fcd.y.tolist()]
     col_angle = _attr_strings("angle", fcd.angle, ".2f")
-    col_type = [types[i] for i in cls.tolist()]
+    if veh_group is None or not veh_group.any():
+        types = [quoteattr(replay_type_id(i)) for i in range(len(CLASSES))]
+        col_type = [types[i] for i in cls.tolist()]
+    else:
+        grp = veh_group[fcd.veh].tolist()
+        col_type = [quoteattr(replay_type_id(c, g)) for c, g in zip(cls.tolist(), grp,
+                                                                     strict=True)]
     col_speed = _attr_strings("speed", fcd.speed, ".2f")
     col_pos = _attr_strings("pos", fcd.pos, ".2f")
     col_lane = [lanes[i] for i in fcd.lane.tolist()]
@@ -136,17 +202,27 @@ def write_fcd_replay(fcd: Fcd, cls: NDArray[np.int16], path: Path) -> None:
     os.replace(tmp, path)
 
 
-def types_additional(step_s: float) -> str:
-    """One vType per colour class.  Huge decel and zero minGap so the device can insert the
-    vehicles at their recorded (tight) spacing; their own dynamics are never used."""
+def types_additional(step_s: float, groups: tuple[Geometry, ...] = (DEFAULT_GEOMETRY,)) -> str:
+    """One vType per colour class (and geometry group: the vehicles' own length, width, vClass
+    and shape).  Huge decel and zero minGap so the device can insert the vehicles at their
+    recorded (tight) spacing; their own dynamics are never used."""
     lines = ['<?xml version="1.0" encoding="UTF-8"?>', "<additional>"]
-    for i, name in enumerate(CLASSES):
-        r, g, b = class_colour(i)
-        lines.append(
-            f'    <vType id="{REPLAY_TYPE_PREFIX}{name}" color="{r},{g},{b}" '
-            f'length="{VEHICLE_LENGTH_M}" minGap="0" tau="{step_s:g}" accel="1000" '
-            f'decel="1000" emergencyDecel="1000" maxSpeed="100" speedFactor="1" sigma="0"/>'
-        )
+    for k, geo in enumerate(groups):
+        extra = ""
+        if k:
+            extra = f' vClass={quoteattr(geo.vclass)}'
+            if geo.width is not None:
+                extra += f' width="{geo.width:g}"'
+            if geo.shape:
+                extra += f" guiShape={quoteattr(geo.shape)}"
+        for i in range(len(CLASSES)):
+            r, g, b = class_colour(i)
+            lines.append(
+                f'    <vType id="{replay_type_id(i, k)}" color="{r},{g},{b}" '
+                f'length="{geo.length:g}" minGap="0" tau="{step_s:g}" accel="1000" '
+                f'decel="1000" emergencyDecel="1000" maxSpeed="100" speedFactor="1" '
+                f'sigma="0"{extra}/>'
+            )
     lines.append("</additional>")
     return "\n".join(lines) + "\n"
 
@@ -205,6 +281,7 @@ def write_replay_files(
     view: View | None = None,
     delay_ms: float = 0.0,
     end: float | None = None,
+    geometry: tuple[NDArray[np.int32], tuple[Geometry, ...]] | None = None,
 ) -> ReplayFiles:
     """Write the replay inputs into ``out_dir``; the replay runs from the first FCD time to
     ``end`` (default: one period after the last FCD time)."""
@@ -224,8 +301,9 @@ def write_replay_files(
         end=stop,
         step=step,
     )
-    write_fcd_replay(fcd, cls, paths.fcd)
-    _atomic_write(paths.types, types_additional(step))
+    veh_group, groups = geometry if geometry is not None else (None, (DEFAULT_GEOMETRY,))
+    write_fcd_replay(fcd, cls, paths.fcd, veh_group)
+    _atomic_write(paths.types, types_additional(step, groups))
     _atomic_write(paths.view, view_settings(view, delay_ms))
     cfg = f"""<?xml version="1.0" encoding="UTF-8"?>
 <!-- generated by platoonctl replay: sumo-gui -c {paths.sumocfg.name} -->

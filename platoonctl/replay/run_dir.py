@@ -85,3 +85,17 @@ def find_net(run_dir: Path) -> Path:
             if sumocfg is not None:
                 return net_from_sumocfg(sumocfg)
     raise PlatoonctlError(f"{cfg_path}: names no existing net or sumocfg file (pass --net FILE)")
+
+
+def find_sumocfg(run_dir: Path) -> Path | None:
+    """The scenario .sumocfg named in RUN_DIR/config.json (None if none is found)."""
+    try:
+        cfg = json.loads((run_dir / "config.json").read_text())
+    except (OSError, json.JSONDecodeError, UnicodeDecodeError):
+        return None
+    for _key, value in _strings(cfg):
+        if value.endswith(".sumocfg"):
+            found = _resolve(value, [run_dir, Path.cwd()])
+            if found is not None:
+                return found
+    return None

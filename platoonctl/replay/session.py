@@ -12,8 +12,14 @@ import numpy as np
 
 from platoonctl.errors import PlatoonctlError
 from platoonctl.replay.colours import assign_roles, road_order
-from platoonctl.replay.fcd import FcdError, last_time, read_fcd, subset
-from platoonctl.replay.files import ReplayFiles, net_boundary, type_changes, write_replay_files
+from platoonctl.replay.fcd import Fcd, FcdError, last_time, read_fcd, subset
+from platoonctl.replay.files import (
+    Geometry,
+    ReplayFiles,
+    net_boundary,
+    type_changes,
+    write_replay_files,
+)
 from platoonctl.replay.layout import TARGET_M_PER_PX, screenshot_layout
 from platoonctl.replay.run_dir import find_fcd, find_net
 
@@ -66,6 +72,24 @@ def _progress_reader(path: Path) -> tuple[Callable[[int], None], Callable[[], No
     return update, bar.close
 
 
+def run_geometry(run_dir: Path, fcd: Fcd
+                 ) -> tuple[np.ndarray, tuple[Geometry, ...]] | None:
+    """The vehicles' geometry groups from the run's scenario vTypes (length, width, vClass,
+    guiShape); None (every vehicle a 5 m car) when the scenario cannot be found or read."""
+    from platoonctl.replay.files import vehicle_geometry
+    from platoonctl.replay.run_dir import find_sumocfg
+    from platoonctl.sumo.inputs import read_scenario
+
+    cfg = find_sumocfg(run_dir)
+    if cfg is None:
+        return None
+    try:
+        sc = read_scenario(cfg)
+    except PlatoonctlError:
+        return None
+    return vehicle_geometry(fcd, {k: v.attrs for k, v in sc.vtypes.items()})
+
+
 def replay(opts: ReplayOptions, log: Callable[[str], None] = lambda _m: None) -> ReplayResult:
     from platoonctl.replay.display import display_for
     from platoonctl.replay.image import finish_screenshot
@@ -90,7 +114,7 @@ def replay(opts: ReplayOptions, log: Callable[[str], None] = lambda _m: None) ->
         # read only a short window before the screenshot time: a 900 s FCD is ~10^6 records
         t_req = opts.screenshot_time
         if t_req is None:
-            t_last = last_time(fcd_path)
+            t_last = last_time(fcd_path, with_vehicles=True)  # not after the road emptied
             t_req = t_last if end is None or t_last is None else min(end, t_last)
         if t_req is not None:
             if begin is not None and t_req < begin:
@@ -118,8 +142,8 @@ def replay(opts: ReplayOptions, log: Callable[[str], None] = lambda _m: None) ->
     step = fcd.period()  # validated again by write_replay_files
 
     if opts.screenshot is not None:
-        if t_req is None:
-            t_req = float(fcd.times[-1])
+        if t_req is None:  # the last time with vehicles
+            t_req = float(fcd.times[int(fcd.t_idx.max())])
         if not (fcd.times[0] - 1e-9 <= t_req <= fcd.times[-1] + step + 1e-9):
             raise PlatoonctlError(
                 f"--screenshot-time {t_req:g} s is outside the FCD window "
@@ -134,10 +158,13 @@ def replay(opts: ReplayOptions, log: Callable[[str], None] = lambda _m: None) ->
             window, window.times.shape[0] - 1, opts.size, opts.view_width_m, opts.rows
         )
         view = layout.strip
+        geo = run_geometry(run_dir, window)
         files = write_replay_files(
-            window, roles.cls, net, out_dir, view=view, delay_ms=0.0, end=t_shot + 3 * step
+            window, roles.cls, net, out_dir, view=view, delay_ms=0.0, end=t_shot + 3 * step,
+            geometry=geo,
         )
-        changes = [(c.time, c.veh_id, c.type_id) for c in type_changes(window, roles.cls)]
+        changes = [(c.time, c.veh_id, c.type_id) for c in
+                   type_changes(window, roles.cls, None if geo is None else geo[0])]
         png = opts.screenshot.resolve()
         tmp = png.with_name(png.stem + ".partial.png")
         tmp.unlink(missing_ok=True)
@@ -185,8 +212,11 @@ def replay(opts: ReplayOptions, log: Callable[[str], None] = lambda _m: None) ->
     view_w = opts.view_width_m if opts.view_width_m is not None else w * TARGET_M_PER_PX
     t0 = int(fcd.t_idx[0])  # the first timestep with vehicles
     view = screenshot_layout(fcd, t0, opts.size, view_w, rows=1).strip
-    files = write_replay_files(fcd, roles.cls, net, out_dir, view=view, delay_ms=opts.delay_ms)
-    changes = [(c.time, c.veh_id, c.type_id) for c in type_changes(fcd, roles.cls)]
+    geo = run_geometry(run_dir, fcd)
+    files = write_replay_files(fcd, roles.cls, net, out_dir, view=view, delay_ms=opts.delay_ms,
+                               geometry=geo)
+    changes = [(c.time, c.veh_id, c.type_id) for c in
+               type_changes(fcd, roles.cls, None if geo is None else geo[0])]
     first = road_order(fcd, np.flatnonzero(fcd.t_idx == t0))
     centre_x = (view.xmin + view.xmax) / 2
     track = fcd.veh_ids[fcd.veh[first[int(np.argmin(np.abs(fcd.x[first] - centre_x)))]]]

@@ -49,3 +49,29 @@ def test_run_gui_same_run_coloured_screenshot(tmp_path: Path, capsys) -> None:
 def test_gui_options_need_gui(capsys) -> None:
     assert main(["run", str(TINY), "--gui-delay", "5", "--no-progress"]) == 2
     assert "need --gui" in capsys.readouterr().err
+
+
+def test_replay_of_a_road_that_emptied_with_trucks(tmp_path: Path, capsys) -> None:
+    """The default screenshot time is the last time with vehicles (the FCD ends with an empty
+    timestep once the road emptied); trucks are drawn with their vType's 12 m and vClass."""
+    import re
+
+    trucks = ROOT / "tests" / "sumo" / "data" / "trucks"
+    run = tmp_path / "run"
+    assert main(["run", str(trucks / "trucks.sumocfg"), "--type-map", f"@{trucks / 'types.toml'}",
+                 "--end", "900", "--no-progress", "--out", str(run)]) == 0
+    s = json.loads((run / "summary.json").read_text())
+    assert s["end_reason"] == "network_empty"
+    last_with = s["vehicles"]["last_sample_with_vehicles_s"]
+    assert last_with < s["simulated_until_s"]
+    capsys.readouterr()
+    png = tmp_path / "shot.png"
+    assert main(["replay", str(run), "--screenshot", str(png)]) == 0
+    out = capsys.readouterr().out
+    t_shot = float(re.search(r"t = ([\d.]+) s", out).group(1))
+    assert abs(t_shot - last_with) <= 0.1 + 1e-9 and png.stat().st_size > 0
+    types = (run / "replay" / "types.add.xml").read_text()
+    truck_types = re.findall(r'<vType id="(pc_\w+~g\d+)"[^>]*length="12"[^>]*vClass="truck"', types)
+    assert truck_types
+    fcd = (run / "replay" / "fcd_replay.xml").read_text()
+    assert any(f'type="{t}"' in fcd for t in truck_types)  # a truck on the road then
