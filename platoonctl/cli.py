@@ -69,7 +69,9 @@ class _Parser(argparse.ArgumentParser):
 def build_parser() -> argparse.ArgumentParser:
     parser = _Parser(
         prog="platoonctl", fromfile_prefix_chars=None,
-        description="Hybrid platooning of CAV, CHV, AV and HV in mixed traffic on SUMO.",
+        description="Hybrid platooning of CAV, CHV, AV and HV in mixed traffic on SUMO. "
+        "Every COMMAND also reads its options from a file: platoonctl COMMAND @options.txt "
+        "(one option per line).",
         formatter_class=argparse.ArgumentDefaultsHelpFormatter,
     )
     sub = parser.add_subparsers(dest="command", metavar="COMMAND", parser_class=_Parser)

@@ -40,7 +40,9 @@ def register(sub: argparse._SubParsersAction) -> None:
                    "policy file (.safetensors + .json)")
     p.add_argument("--dynamics", choices=["sumo", "paper"], default="sumo",
                    help="sumo: SUMO's IDM/ACC/CACC per pattern vType; paper: the Appendix B "
-                   "ACC/CACC laws computed in Python each step (IDM native)")
+                   "ACC/CACC laws computed in Python each step (IDM native), within each "
+                   "vehicle's vType accel/emergencyDecel/maxSpeed, with a free-road law toward "
+                   "lane limit x speedFactor and a safe-speed cap (docs/sumo.md)")
     p.add_argument("--control-interval", type=_nonneg_float, default=0.1, metavar="S",
                    help="topology/policy period [s], a multiple of the step length")
     p.add_argument("--sample-interval", type=_nonneg_float, default=None, metavar="S",
@@ -147,6 +149,7 @@ def print_summary(res) -> None:
         rows.append(("network emptied [s]", s["vehicles"]["network_emptied_s"]))
     if ran:
         rows.append(("recovery time [s]", s["recovery"]["time_s"]))
+        rows.append(("recovery v_ref [m/s]", s["recovery"].get("v_ref_mps")))
     rows += [
         ("peak mean TTCI [1/s]", pk["ttci_mean"]),
         ("peak max TTCI [1/s]", pk["ttci_max"]),
