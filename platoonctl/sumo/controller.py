@@ -183,6 +183,31 @@ class PaperLimits:
     max_speed: NDArray[np.float64]  # vType maxSpeed [m/s]
     v_des: NDArray[np.float64]  # lane speed limit x speedFactor, capped at maxSpeed [m/s]
 
+    def rows(self, idx: NDArray[np.intp], dt: float) -> PaperRows:
+        """The limits of the rows ``idx`` (and of the vehicles ahead of them), precomputed
+        for a step of ``dt`` (the controller keeps them while the road order holds)."""
+        ahead = np.maximum(idx - 1, 0)
+        b = self.emergency_decel[idx]
+        return PaperRows(self.accel[idx], -b, -b * dt, self.max_speed[idx], self.v_des[idx],
+                         b, 2.0 / b, 0.5 / self.emergency_decel[ahead], bool((idx > 0).all()),
+                         dt)
+
+
+@dataclass
+class PaperRows:
+    """``PaperLimits`` of the rows a step computes (see ``PaperLimits.rows``)."""
+
+    accel: NDArray[np.float64]
+    lo: NDArray[np.float64]  # -emergencyDecel
+    lo_dt: NDArray[np.float64]  # -emergencyDecel * dt
+    max_speed: NDArray[np.float64]
+    v_des: NDArray[np.float64]
+    b: NDArray[np.float64]  # emergencyDecel
+    two_over_b: NDArray[np.float64]  # 2 / emergencyDecel
+    half_over_b_lead: NDArray[np.float64]  # 1 / (2 emergencyDecel of the vehicle ahead)
+    all_lead: bool  # every row has a vehicle ahead
+    dt: float
+
 
 @dataclass(frozen=True)
 class PaperStep:
@@ -200,8 +225,14 @@ def safe_speed(gap: NDArray[np.float64], v_lead: NDArray[np.float64],
     step, stops behind a leader that brakes at b_lead from v_lead now (semi-implicit Euler:
     v+ dt + v+^2 / (2 b_follow) <= gap + v_lead^2 / (2 b_lead) - v_lead dt / 2; gap
     bumper-to-bumper [m]).  The Gipps/Krauss safe speed, with both vehicles' emergencyDecel."""
-    room = np.maximum(gap + v_lead * v_lead / (2.0 * b_lead) - 0.5 * v_lead * dt, 0.0)
-    return b_follow * (np.sqrt(dt * dt + 2.0 * room / b_follow) - dt)
+    return _safe(gap, v_lead, b_follow, 2.0 / b_follow, 0.5 / b_lead, dt)
+
+
+def _safe(gap: NDArray[np.float64], v_lead: NDArray[np.float64], b: NDArray[np.float64],
+          two_over_b: NDArray[np.float64], half_over_b_lead: NDArray[np.float64],
+          dt: float) -> NDArray[np.float64]:
+    room = np.maximum(gap + v_lead * (v_lead * half_over_b_lead - 0.5 * dt), 0.0)
+    return b * (np.sqrt(dt * dt + two_over_b * room) - dt)
 
 
 def paper_speeds(
@@ -216,7 +247,7 @@ def paper_speeds(
     lead_speed: NDArray[np.float64] | None = None,
     length: NDArray[np.float64] | None = None,
     min_gap: NDArray[np.float64] | None = None,
-    limits: PaperLimits | None = None,
+    limits: PaperLimits | PaperRows | None = None,
 ) -> PaperStep:
     """Commanded next-step speeds of the vehicles ``idx`` (road positions; default all but
     the first) under the Appendix B laws of their ``model``.
@@ -246,7 +277,8 @@ def paper_speeds(
     gap = true_gap if gap_err is None else true_gap + gap_err[idx]
     v = speed[idx]
     m = model[idx]
-    dv = (speed[ahead] if lead_speed is None else lead_speed[idx]) - v
+    v_ahead = speed[ahead]
+    dv = (v_ahead if lead_speed is None else lead_speed[idx]) - v
     T = tau[idx]
     if (m == Model.IDM).any():  # general path (the controller never sends IDM vehicles here)
         acc = pattern_accel(m, gap, v, dv, T, cfg.params)
@@ -258,22 +290,25 @@ def paper_speeds(
         clipped = np.clip(acc, -cfg.decel_max, cfg.accel_max)
         n_clip = int(np.count_nonzero(clipped != acc))
         return PaperStep(np.maximum(v + clipped * dt, 0.0), clipped, n_clip, 0, 0)
-    has_lead = idx > 0
-    if not has_lead.all():
-        acc = np.where(has_lead, acc, np.inf)  # no vehicle ahead: the free-road law only
-    acc = np.minimum(acc, FREE_FLOW_GAIN * (limits.v_des[idx] - v))
-    b = limits.emergency_decel[idx]
-    clipped = np.clip(acc, -b, limits.accel[idx])
+    r = limits if isinstance(limits, PaperRows) else limits.rows(idx, dt)
+    if not r.all_lead:
+        acc = np.where(idx > 0, acc, np.inf)  # no vehicle ahead: the free-road law only
+    acc = np.minimum(acc, FREE_FLOW_GAIN * (r.v_des - v))
+    clipped = np.minimum(np.maximum(acc, r.lo), r.accel)  # np.clip, cheaper
     n_clip = int(np.count_nonzero(clipped != acc))
     v_law = v + clipped * dt
-    vmax = limits.max_speed[idx]
-    v_safe = safe_speed(true_gap, speed[ahead], b, limits.emergency_decel[ahead], dt)
-    if not has_lead.all():
-        v_safe = np.where(has_lead, v_safe, np.inf)
-    v_next = np.minimum(np.minimum(v_law, vmax), v_safe)
-    n_speed = int(np.count_nonzero(v_law > vmax))
-    n_safe = int(np.count_nonzero(np.minimum(v_law, vmax) > v_safe))
-    v_next = np.maximum(np.maximum(v_next, v + (-b) * dt), 0.0)
+    v_safe = _safe(true_gap, v_ahead, r.b, r.two_over_b, r.half_over_b_lead, dt)
+    if not r.all_lead:
+        v_safe = np.where(idx > 0, v_safe, np.inf)
+    cap = np.minimum(r.max_speed, v_safe)
+    over = v_law > cap
+    if not np.count_nonzero(over):  # the usual case: no bound binds, the law as it is
+        v_next = np.maximum(v_law, 0.0)
+        return PaperStep(v_next, clipped, n_clip, 0, 0)
+    n_speed = int(np.count_nonzero(v_law > r.max_speed))
+    n_safe = int(np.count_nonzero(np.minimum(v_law, r.max_speed) > v_safe))
+    # never brake harder than emergencyDecel (v_law >= v - emergencyDecel dt already)
+    v_next = np.maximum(np.where(over, np.maximum(cap, v + r.lo_dt), v_law), 0.0)
     return PaperStep(v_next, (v_next - v) / dt, n_clip, n_speed, n_safe)
 
 
@@ -369,7 +404,7 @@ class PlatoonController:
         self._skip = 0  # rounds whose range checks cannot differ from the last computed ones
         self._in_range: NDArray[np.bool_] | None = None
         self._stable = False
-        self._paper_cache: tuple[NDArray, NDArray, list[str]] | None = None
+        self._paper_cache: tuple[NDArray, NDArray, list[str], PaperRows] | None = None
         self._carry: Topology | None = None  # last topology, re-ordered (vehicles came/left)
         #: the disturbance vehicle: never commanded (set by the run loop; None = none)
         self.leader_id: str | None = None
@@ -682,8 +717,10 @@ class PlatoonController:
             if self.leader_id in ids:
                 model[ids.index(self.leader_id)] = Model.IDM
             idx = np.flatnonzero(model != Model.IDM)
-            self._paper_cache = (model, idx, [ids[k] for k in idx.tolist()])
-        model, idx, pids = self._paper_cache
+            rows = PaperLimits(self._accel, self._edecel, self._vmax, self._vdes).rows(idx, dt)
+            self._paper_cache = (model, idx, [ids[k] for k in idx.tolist()], rows)
+            self._vdes_due = True
+        model, idx, pids, rows = self._paper_cache
         if idx.size == 0:
             return
         if self.faults is not None and self.faults.perturbs_dynamics:
@@ -691,11 +728,10 @@ class PlatoonController:
         else:
             gap_err, lead = None, None
         if self._vdes_due:  # lane limit x speedFactor, re-read every control interval
-            self._vdes[idx] = np.minimum(self.adapter.allowed_speeds(pids), self._vmax[idx])
+            rows.v_des = np.minimum(self.adapter.allowed_speeds(pids), rows.max_speed)
             self._vdes_due = False
-        lim = PaperLimits(self._accel, self._edecel, self._vmax, self._vdes)
         st = paper_speeds(model, state.pos, state.speed, self._tau, dt, self.cfg, idx, gap_err,
-                          lead, self.length, self.min_gap, lim)
+                          lead, self.length, self.min_gap, rows)
         self.n_clipped += st.n_clipped
         self.n_speed_capped += st.n_speed_capped
         self.n_safety_capped += st.n_safety_capped
