@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import argparse
+import contextlib
 from pathlib import Path
 
 from platoonctl.commands.fault_options import add_fault_options, faults_from
@@ -39,7 +40,9 @@ def register(sub: argparse._SubParsersAction) -> None:
                    "policy file (.safetensors + .json)")
     p.add_argument("--dynamics", choices=["sumo", "paper"], default="sumo",
                    help="sumo: SUMO's IDM/ACC/CACC per pattern vType; paper: the Appendix B "
-                   "ACC/CACC laws computed in Python each step (IDM native)")
+                   "ACC/CACC laws computed in Python each step (IDM native), within each "
+                   "vehicle's vType accel/emergencyDecel/maxSpeed, with a free-road law toward "
+                   "lane limit x speedFactor and a safe-speed cap (docs/sumo.md)")
     p.add_argument("--control-interval", type=_nonneg_float, default=0.1, metavar="S",
                    help="topology/policy period [s], a multiple of the step length")
     p.add_argument("--sample-interval", type=_nonneg_float, default=None, metavar="S",
@@ -66,7 +69,8 @@ def register(sub: argparse._SubParsersAction) -> None:
     g = p.add_argument_group("disturbance (speed dip of one vehicle)")
     g.add_argument("--disturbance", dest="disturbance_vehicle", default=None,
                    metavar="VEHICLE_ID|first|none",
-                   help="vehicle that drives the dip (first = the first vehicle inserted); "
+                   help="vehicle that drives the dip (first = the front vehicle on the road "
+                   "at the disturbance start; an id must be on the road then); "
                    "default: the scenario.json suggestion (shipped scenarios: their leader), "
                    "else none")
     g.add_argument("--disturbance-start", type=_nonneg_float, default=None, metavar="S",
@@ -77,8 +81,10 @@ def register(sub: argparse._SubParsersAction) -> None:
                    "vehicle's speed at the start and returns to it")
     g.add_argument("--disturbance-duration", type=_nonneg_float, default=3.0, metavar="S",
                    help="how long the vehicle decelerates [s]")
-    g.add_argument("--v-ref", type=_nonneg_float, default=20.0, metavar="M/S",
-                   help="recovery reference speed (and dev_max) [m/s]")
+    g.add_argument("--v-ref", type=_nonneg_float, default=None, metavar="M/S",
+                   help="recovery reference speed (and dev_max) [m/s]; default: the "
+                   "disturbance vehicle's measured speed just before the dip (20 without a "
+                   "disturbance)")
     g = p.add_argument_group("topology")
     g.add_argument("--l-max", type=int, default=None,
                    help="maximum platoon size [vehicles]; unbounded if unset")
@@ -89,6 +95,17 @@ def register(sub: argparse._SubParsersAction) -> None:
     g.add_argument("--headway-ramp", type=_nonneg_float, default=0.05, metavar="S/S",
                    help="maximum rate of a headway increase [s of headway per s]; 0 = jump")
     add_fault_options(p)
+    g = p.add_argument_group("live view (sumo-gui)")
+    g.add_argument("--gui", action="store_true",
+                   help="run the same co-simulation in sumo-gui over TraCI (instead of libsumo "
+                   "in-process), vehicles coloured as in the replay; needs a DISPLAY")
+    g.add_argument("--gui-delay", type=_nonneg_float, default=0.0, metavar="MS",
+                   help="minimum wall time per simulation step [ms] (--gui)")
+    g.add_argument("--gui-screenshot", type=Path, default=None, metavar="PNG",
+                   help="save the view at the run's last step (--gui); without a DISPLAY a "
+                   "private Xvfb is used")
+    g.add_argument("--gui-binary", type=Path, default=None, metavar="PATH",
+                   help="sumo-gui executable (default: the installed eclipse-sumo's)")
     p.add_argument("--no-progress", action="store_true", help="no progress bar")
     p.set_defaults(func=run_command)
 
@@ -106,6 +123,7 @@ def config_from(args: argparse.Namespace):
         headway_ramp_s_per_s=args.headway_ramp, faults=faults_from(args),
         type_map=args.type_map, unmapped=args.unmapped,
         disturbance_vehicle=args.disturbance_vehicle,
+        gui=args.gui, gui_delay_s=args.gui_delay / 1000.0, gui_screenshot=args.gui_screenshot,
     )
 
 
@@ -131,6 +149,7 @@ def print_summary(res) -> None:
         rows.append(("network emptied [s]", s["vehicles"]["network_emptied_s"]))
     if ran:
         rows.append(("recovery time [s]", s["recovery"]["time_s"]))
+        rows.append(("recovery v_ref [m/s]", s["recovery"].get("v_ref_mps")))
     rows += [
         ("peak mean TTCI [1/s]", pk["ttci_mean"]),
         ("peak max TTCI [1/s]", pk["ttci_max"]),
@@ -158,6 +177,13 @@ def print_summary(res) -> None:
     print(f"\n{s['scenario']}  policy={s['policy']}  dynamics={s['dynamics']}  ({where})")
     types = ", ".join(f"{vt}={d['type']}" for vt, d in s["types"].items())
     print(f"  types: {types}")
+    vc = s.get("vehicle_counts") or {}
+    if vc.get("by_type"):
+        per = ", ".join(f"{t} {n}" for t, n in vc["by_type"].items())
+        mixed = [f"{vt}: " + "/".join(f"{t} {n}" for t, n in d.items())
+                 for vt, d in vc["by_vtype"].items() if len(d) > 1]
+        print(f"  vehicles per type: {per}" + (f" (vehicle params: {'; '.join(mixed)})"
+                                                if mixed else ""))
     for k, v in rows:
         print(f"  {k:<24}{_fmt(v)}")
     if s["vehicles"]["network_emptied_s"] is not None:
@@ -191,11 +217,25 @@ def run_command(args: argparse.Namespace) -> int:
     from platoonctl.sumo.runner import run
 
     cfg = config_from(args)  # validates every option value (no directory created yet)
-    od = outdir.prepare(cfg.out, default_stem=default_stem(cfg), overwrite=args.overwrite)
-    with outdir.session(od):
-        res = run(replace(cfg, out=od.final), progress=not args.no_progress, out_dir=od.work)
-        if not res.summary.get("complete"):
-            raise PlatoonctlError(f"run incomplete: {res.summary.get('error')}")
+    if not cfg.gui and (args.gui_screenshot or args.gui_delay or args.gui_binary):
+        raise PlatoonctlError("--gui-delay, --gui-screenshot and --gui-binary need --gui")
+    with contextlib.ExitStack() as stack:
+        env = None
+        if cfg.gui:
+            import os
+
+            from platoonctl.commands.replay import find_gui_binary
+            from platoonctl.replay.display import display_for
+
+            cfg = replace(cfg, gui_binary=str(find_gui_binary(args.gui_binary)))
+            disp = stack.enter_context(display_for(cfg.gui_screenshot is not None, 1600, 900))
+            env = {**os.environ, "DISPLAY": disp}
+        od = outdir.prepare(cfg.out, default_stem=default_stem(cfg), overwrite=args.overwrite)
+        with outdir.session(od):
+            res = run(replace(cfg, out=od.final), progress=not args.no_progress,
+                      out_dir=od.work, gui_env=env)
+            if not res.summary.get("complete"):
+                raise PlatoonctlError(f"run incomplete: {res.summary.get('error')}")
     res.out = od.final
     print_summary(res)
     return 0

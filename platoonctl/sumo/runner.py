@@ -62,6 +62,17 @@ from platoonctl.sumo.vtypes import (
 
 #: SUMO's default --seed (used when neither the option nor the cfg sets one)
 SUMO_DEFAULT_SEED = 23423
+#: dev_max reference without a disturbance and without --v-ref [m/s]
+NO_DISTURBANCE_V_REF = 20.0
+#: run-directory files a failed disturbance leaves out (the run's bulk; the summary, config
+#: and SUMO's log stay)
+BULK_OUTPUTS = ("fcd.xml", "speeds.parquet", "positions.parquet", "timeseries.parquet",
+                "timeseries.csv")
+
+
+class DisturbanceError(ScenarioError):
+    """The disturbance vehicle is not on the road when the disturbance starts (bad input
+    found while running: the run's bulky outputs are removed)."""
 #: the paper's models, which the analytic capacity and G_h assume, per type
 PAPER_MODEL = {VehicleType.HV: "IDM", VehicleType.CHV: "IDM", VehicleType.AV: "ACC",
                VehicleType.CAV: "ACC"}
@@ -103,7 +114,9 @@ class RunConfig:
     disturbance_start_s: float | None = None  # None = scenario.json suggestion or 600
     disturbance_decel: float = 1.0
     disturbance_duration_s: float = 3.0
-    v_ref: float = 20.0
+    # recovery reference (and dev_max) [m/s]; None = the disturbance vehicle's measured
+    # speed just before the dip (NO_DISTURBANCE_V_REF without a disturbance)
+    v_ref: float | None = None
     l_max: int | None = None
     comm_range_m: float = 300.0
     bridging: Bridging = Bridging.TABLE2
@@ -116,9 +129,16 @@ class RunConfig:
     # vType -> platoonctl type: 'car*=HV,cav=CAV' or '@file.toml|json' ("" = params only)
     type_map: str = ""
     unmapped: str = "error"  # type of vehicles nothing maps: error, HV or AV
-    # disturbance vehicle: an id, "first" (first vehicle inserted) or "none";
+    # disturbance vehicle: an id, "first" (the front vehicle on the road at the start) or "none";
     # None = the scenario.json suggestion (shipped scenarios: their leader), else none
     disturbance_vehicle: str | None = None
+    # sumo-gui over TraCI instead of libsumo (--gui); the same co-simulation, coloured as the
+    # replay; gui_delay_s: minimum wall time per step; gui_screenshot: a PNG of the view at
+    # the run's last step
+    gui: bool = False
+    gui_binary: str = "sumo-gui"
+    gui_delay_s: float = 0.0
+    gui_screenshot: Path | None = None
 
     def __post_init__(self) -> None:
         object.__setattr__(self, "scenario", Path(self.scenario))
@@ -141,9 +161,12 @@ class RunConfig:
         pos("disturbance_start", self.disturbance_start_s, allow_none=True, zero=True)
         pos("disturbance_decel", self.disturbance_decel, zero=True)
         pos("disturbance_duration", self.disturbance_duration_s, zero=True)
-        pos("v_ref", self.v_ref)
+        pos("v_ref", self.v_ref, allow_none=True)
         pos("range", self.comm_range_m, zero=True)
         pos("headway_ramp", self.headway_ramp_s_per_s, zero=True)
+        pos("gui_delay", self.gui_delay_s, zero=True)
+        if self.gui_screenshot is not None:
+            object.__setattr__(self, "gui_screenshot", Path(self.gui_screenshot))
         if self.seed is not None and (int(self.seed) != self.seed or self.seed < 0):
             raise ValueError(f"seed: must be an integer >= 0, got {self.seed!r}")
         if self.l_max is not None and self.l_max < 2:
@@ -230,8 +253,16 @@ def _disturbance_spec(cfg: RunConfig, sc: Scenario) -> DisturbanceSpec | None:
     start = cfg.disturbance_start_s
     if start is None:
         start = float(sc.meta.get("disturbance_start_s", 600.0))
-    # validates decel/duration against v_ref now; the run uses the measured speed at start
-    LeaderProfile(cfg.v_ref, start, cfg.disturbance_decel, cfg.disturbance_duration_s)
+    depart = next((d.depart for d in sc.demand if d.kind != "flow" and d.id == vid), None)
+    try:
+        depart_s = float(depart) if depart is not None else None
+    except ValueError:  # "triggered", "containerTriggered", "begin", ...
+        depart_s = None
+    if depart_s is not None and depart_s > start:
+        raise ScenarioError(f"disturbance: vehicle {vid!r} departs at {depart_s:g} s, after the "
+                            f"disturbance start ({start:g} s): it is not yet inserted then")
+    # validates decel/duration against --v-ref now; the run uses the measured speed at start
+    LeaderProfile(cfg.v_ref or 1e9, start, cfg.disturbance_decel, cfg.disturbance_duration_s)
     return DisturbanceSpec(vid, start, source)
 
 
@@ -251,7 +282,7 @@ def plan_run(cfg: RunConfig, policy: Policy | None = None) -> Plan:
     policy = policy if policy is not None else resolve_policy(cfg.policy)
     tmap = TypeMap.parse(cfg.type_map)
     res = resolve_types(sc, tmap, cfg.unmapped)
-    catalog = Catalog(res, sc.vtypes)
+    catalog = Catalog(res, sc.vtypes, tmap)
     step_ms = round(sc.step_length_s * 1000)
     if step_ms < 1:
         raise ScenarioError(f"{sc.cfg}: step-length must be >= 0.001 s")
@@ -331,9 +362,13 @@ def write_inputs(cfg: RunConfig, plan: Plan, out: Path, args: list[str]) -> None
     os.replace(tmp, f)
     ccfg = plan.ccfg
     scheme = getattr(plan.policy, "scheme", None)
+    final = Path(cfg.out) if cfg.out is not None else out  # where the run ends up
     _atomic_json(out / "config.json", {
         "run": cfg.to_json(), "resolved": {
-            "scenario_cfg": str(plan.scenario.cfg), "step_length_s": plan.step_ms / 1000,
+            "paths": "as given, or relative to the run directory (sumo_args: `cd RUN && sumo "
+                     "ARGS` repeats SUMO's side without the controller)",
+            "scenario_cfg": _rel(plan.scenario.cfg, final),
+            "step_length_s": plan.step_ms / 1000,
             "end_s": plan.end_s, "sample_interval_s": plan.sample_ms / 1000,
             "sumo_seed": plan.sumo_seed,
             "disturbance": asdict(plan.disturbance) if plan.disturbance else None,
@@ -346,7 +381,7 @@ def write_inputs(cfg: RunConfig, plan: Plan, out: Path, args: list[str]) -> None
                      "length_m": plan.scenario.road.length_m},
             "warnings": list(plan.warnings),
             "policy_scheme": scheme.value if hasattr(scheme, "value") else "ps2",
-            "sumo_args": args, "model_params": asdict(plan.params),
+            "sumo_args": recorded_args(args, out, final), "model_params": asdict(plan.params),
             "controller": {f.name: (getattr(ccfg, f.name).value
                                     if hasattr(getattr(ccfg, f.name), "value")
                                     else getattr(ccfg, f.name))
@@ -355,6 +390,28 @@ def write_inputs(cfg: RunConfig, plan: Plan, out: Path, args: list[str]) -> None
     sc = plan.scenario
     sumo_check(sc.cfg, ["--additional-files", args[args.index("--additional-files") + 1]],
                files=[sc.cfg, sc.net, *sc.routes, *sc.additional, f])
+
+
+def _rel(path: Path | str, run_dir: Path) -> str:
+    """``path`` relative to the run directory ``run_dir`` (true after the .partial rename)."""
+    return os.path.relpath(Path(path).resolve(), Path(run_dir).resolve())
+
+
+#: the options of ``sumo_args`` whose value is a file (or a comma-separated list of files)
+PATH_OPTIONS = frozenset({"-c", "--additional-files", "--log", "--collision-output",
+                          "--fcd-output"})
+
+
+def recorded_args(args: list[str], work: Path, final: Path) -> list[str]:
+    """SUMO's arguments as config.json records them: files of the run directory by their
+    name, every other file relative to the final run directory."""
+    work_abs = work.resolve()
+    out = list(args)
+    for k in range(1, len(args)):
+        if args[k - 1] in PATH_OPTIONS:
+            files = [Path(x).resolve() for x in args[k].split(",")]
+            out[k] = ",".join(f.name if f.parent == work_abs else _rel(f, final) for f in files)
+    return out
 
 
 def _pattern_names(pats: tuple[int, ...]) -> list[str]:
@@ -409,27 +466,51 @@ class Disturber:
         self.lo = spec.start_s - 2 * dt  # first step that commands
         self.hi = float("inf")
         self.last_cmd: float | None = None
+        #: called with the vehicle's measured speed when the dip starts
+        self.on_start: Callable[[float], None] | None = None
 
     def fleet(self, new: tuple[str, ...], gone: tuple[str, ...], fleet: Fleet,
               t_now: float) -> None:
         d = self.run
         if gone and d.vehicle_id in gone:
             d.left_s = t_now
-        if d.vehicle_id is None and new:
-            want = fleet.first if d.vehicle == "first" else d.vehicle
-            if want in new:
-                d.vehicle_id = want
-                self.ctrl.set_leader(want)
+        if d.vehicle_id is None and new and d.vehicle != "first" and d.vehicle in new:
+            d.vehicle_id = d.vehicle
+            self.ctrl.set_leader(d.vehicle)
+
+    def _choose(self, ids: list[str]) -> str:
+        """The disturbance vehicle at the start: ``first`` = the front vehicle on the road
+        now; an id must be on the road (else one line: not yet inserted / already left)."""
+        d = self.run
+        if d.vehicle == "first":
+            if not ids:
+                raise DisturbanceError(f"disturbance: no vehicle is on the road at the "
+                                       f"disturbance start ({d.start_s:g} s) (first = the front "
+                                       "vehicle then)")
+            vid = self.adapter.read_state(ids, with_accel=False).ids[0]
+            d.vehicle_id = vid
+            self.ctrl.set_leader(vid)
+            return vid
+        vid = d.vehicle_id
+        if vid is None:
+            why = "not yet inserted"
+        elif vid not in ids:
+            why = (f"it left the road at {d.left_s:g} s" if d.left_s is not None
+                   else "it is not on the road (teleporting)")
+        else:
+            return vid
+        raise DisturbanceError(f"disturbance: vehicle {d.vehicle!r} is not on the road at the "
+                               f"disturbance start ({d.start_s:g} s): {why}")
 
     def act(self, t_now: float, ids: list[str]) -> None:
         d, a = self.run, self.adapter
         vid = d.vehicle_id
         if d.profile is None:  # the disturbance starts: from the vehicle's speed now
-            if vid is None or vid not in ids:
-                raise ScenarioError(f"disturbance: vehicle {d.vehicle!r} is not on the road at "
-                                    f"the disturbance start ({d.start_s:g} s)")
+            vid = self._choose(ids)
             d.profile = _start_profile(self.cfg, d, float(a.hot_path()[3](vid)))
             self.hi = d.profile.end_s + 2 * self.dt
+            if self.on_start is not None:
+                self.on_start(d.profile.v_ref)
         if t_now > self.hi or vid not in ids:
             self.lo = float("inf")  # done
             if vid in ids:
@@ -450,6 +531,8 @@ def simulate(cfg: RunConfig, plan: Plan, adapter, ctrl: PlatoonController, rec: 
     dt = step_ms / 1000
     dist = None if plan.disturbance is None else Disturber(cfg, plan.disturbance, adapter,
                                                             ctrl, dt)
+    if dist is not None and cfg.v_ref is None:
+        dist.on_start = rec.set_v_ref  # recovery reference: the measured speed before the dip
     res.disturbance = dist.run if dist else None
     bar_next = 1000
     ids: list[str] = []
@@ -509,9 +592,15 @@ def simulate(cfg: RunConfig, plan: Plan, adapter, ctrl: PlatoonController, rec: 
             res.end_reason = "end"
     finally:
         res.t_end = t_now
-    if dist is not None and dist.run.vehicle_id is None:
-        raise ScenarioError(f"disturbance: vehicle {dist.run.vehicle!r} never departed before "
-                            f"the run's end ({res.t_end:g} s)")
+    if dist is not None and dist.run.profile is None:
+        d = dist.run
+        if d.vehicle != "first" and d.vehicle_id is None:
+            raise DisturbanceError(f"disturbance: vehicle {d.vehicle!r} never departed before "
+                                   f"the run's end ({res.t_end:g} s)")
+        if res.end_reason == "network_empty":
+            raise DisturbanceError(f"disturbance: every vehicle had left the road at "
+                                   f"{res.t_end:g} s, before the disturbance start "
+                                   f"({d.start_s:g} s)")
     res.complete = True
 
 
@@ -555,23 +644,29 @@ def finish(cfg: RunConfig, plan: Plan, rec: Recorder, res: LoopResult, out: Path
 
 def run(cfg: RunConfig, listeners: Sequence[Callable[[float], None]] = (),
         progress: bool = True, policy: Policy | None = None,
-        out_dir: Path | None = None) -> RunResult:
+        out_dir: Path | None = None, gui_env: dict[str, str] | None = None) -> RunResult:
     """Run one co-simulation; KeyboardInterrupt (Ctrl-C, SIGTERM) flushes and re-raises.
 
     ``listeners`` are called with the simulated time after every step; ``policy`` overrides
     ``cfg.policy`` with a Policy object (library use; cfg.policy is then only a label);
-    ``out_dir`` is where to write (the CLI's ``DIR.partial``; default cfg.out)."""
-    from platoonctl.sumo.adapter import SumoAdapter, TraCIException
+    ``out_dir`` is where to write (the CLI's ``DIR.partial``; default cfg.out); ``gui_env``:
+    the environment of sumo-gui (``cfg.gui``; None = this process's)."""
+    from platoonctl.sumo.adapter import SUMO_ERRORS, GuiOptions, SumoAdapter
 
     plan = plan_run(cfg, policy)
     out = make_run_dir(cfg, plan, out_dir)
     args = sumo_args(cfg, plan, out)
 
-    adapter = SumoAdapter()
+    adapter = SumoAdapter(GuiOptions(cfg.gui_binary, cfg.gui_delay_s, env=gui_env)
+                          if cfg.gui else None)
     adapter.use_road(plan.scenario.road.offsets)
     ctrl: PlatoonController | None = None
-    rec = Recorder(out, cfg.v_ref, plan.params.length_m, cfg.chunk_samples, cfg.write_wide,
-                   length_of=lambda v: ctrl.length_of(v))
+    v_ref = cfg.v_ref
+    if v_ref is None and plan.disturbance is None:
+        v_ref = NO_DISTURBANCE_V_REF
+    # v_ref None: the time series wait in memory for the measured speed at the dip's start
+    rec = Recorder(out, v_ref, plan.params.length_m, cfg.chunk_samples, cfg.write_wide,
+                   length_of=lambda v: ctrl.length_of(v), vclass_of=lambda v: ctrl.vclass_of(v))
     res = LoopResult()
     wall0 = time.perf_counter()
     old_term = signal.getsignal(signal.SIGTERM)
@@ -583,10 +678,15 @@ def run(cfg: RunConfig, listeners: Sequence[Callable[[float], None]] = (),
     if in_main:
         signal.signal(signal.SIGTERM, _term)
     bar = None
+    drop_bulk = False
     try:
         write_inputs(cfg, plan, out, args)  # SUMO's check of the scenario: errors recorded
         adapter.start(args, stderr_path=out / "sumo.stderr")
         ctrl = PlatoonController(adapter, plan.policy, plan.ccfg, catalog=plan.catalog)
+        shot = None
+        if cfg.gui:
+            shot = GuiView(adapter, ctrl, cfg.gui_screenshot, plan.end_s - plan.step_ms / 1000)
+            listeners = (*listeners, shot)
         if progress:
             from tqdm import tqdm
 
@@ -594,6 +694,8 @@ def run(cfg: RunConfig, listeners: Sequence[Callable[[float], None]] = (),
                        desc=f"{plan.policy_name}/{cfg.dynamics.value}", dynamic_ncols=True,
                        leave=True)
         simulate(cfg, plan, adapter, ctrl, rec, res, listeners, bar)
+        if shot is not None:
+            shot.finish()
     except KeyboardInterrupt as exc:
         how = f" by {exc.signame}" if isinstance(exc, Interrupted) else ""
         msg = record_error(res, "interrupted", f"interrupted{how} at t={res.t_end:g} s")
@@ -603,12 +705,13 @@ def run(cfg: RunConfig, listeners: Sequence[Callable[[float], None]] = (),
             print(f"{msg}: partial outputs in {out}/ (summary.json complete=false)",
                   file=adapter.console() if adapter.running else sys.stderr)
         raise
-    except TraCIException as exc:
+    except SUMO_ERRORS as exc:
         reason = " ".join(str(exc).split())  # all of SUMO's lines, on one line
         raise PlatoonctlError(record_error(res, "error",
                                            f"SUMO error at t={res.t_end:g} s: {reason}")) from None
     except PlatoonctlError as exc:
         record_error(res, "error", str(exc))
+        drop_bulk = isinstance(exc, DisturbanceError)
         raise
     finally:
         if bar is not None:
@@ -620,7 +723,56 @@ def run(cfg: RunConfig, listeners: Sequence[Callable[[float], None]] = (),
             if in_main:
                 signal.signal(signal.SIGTERM, old_term)
         summary = finish(cfg, plan, rec, res, out, ctrl)
+        if drop_bulk:  # bad input found while running: no bulk left behind
+            for name in BULK_OUTPUTS:
+                (out / name).unlink(missing_ok=True)
     return RunResult(out, summary, time.perf_counter() - wall0)
+
+
+class GuiView:
+    """``--gui``: colours the vehicles as the replay does (type hue x platoon role shade,
+    the disturbance vehicle red), only when a vehicle's class changes; takes the screenshot
+    one step before the end (sumo-gui writes it during the next step)."""
+
+    def __init__(self, adapter, ctrl: PlatoonController, screenshot: Path | None,
+                 shot_s: float) -> None:
+        self.adapter, self.ctrl, self.screenshot, self.shot_s = adapter, ctrl, screenshot, shot_s
+        self._topo: object = None
+        self._cls: dict[str, int] = {}
+        self._framed = False
+        self.shot_taken = False
+
+    def __call__(self, t: float) -> None:
+        from platoonctl.core.types import TYPE_NAMES
+        from platoonctl.replay.colours import class_colour, class_index
+
+        ctrl = self.ctrl
+        topo = ctrl.topology
+        if topo is not None and topo is not self._topo and len(topo.z) == len(ctrl.ids):
+            self._topo = topo
+            for k, vid in enumerate(ctrl.ids):
+                fam = "leader" if vid == ctrl.leader_id else TYPE_NAMES[ctrl.types[k]].lower()
+                z = int(topo.z[k])
+                role = "member" if z >= 2 else "lead" if z == 1 and topo.size[k] >= 2 else "free"
+                c = class_index(fam, role)
+                if self._cls.get(vid) != c:
+                    self._cls[vid] = c
+                    self.adapter.set_color(vid, class_colour(c))
+        if not self._framed and ctrl.ids:  # start with the vehicles in view
+            self.adapter.gui_frame(ctrl.ids)
+            self._framed = True
+        if self.screenshot is not None and not self.shot_taken and t >= self.shot_s - 1e-9:
+            self.adapter.gui_frame(ctrl.ids)
+            self.adapter.gui_screenshot(self.screenshot)
+            self.shot_taken = True
+
+    def finish(self) -> None:
+        """The run stopped early (the road emptied): take the screenshot now."""
+        if self.screenshot is not None and not self.shot_taken and self.adapter.running:
+            self.adapter.gui_frame(self.ctrl.ids)
+            self.adapter.gui_screenshot(self.screenshot)
+            self.shot_taken = True
+            self.adapter.step()
 
 
 def _is_main_thread() -> bool:

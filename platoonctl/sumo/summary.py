@@ -10,7 +10,7 @@ from typing import TYPE_CHECKING
 
 import numpy as np
 
-from platoonctl.sumo.recorder import Recorder, column
+from platoonctl.sumo.recorder import LIGHT_DUTY, Recorder, column
 
 if TYPE_CHECKING:
     from platoonctl.sumo.controller import PlatoonController
@@ -71,7 +71,7 @@ def recovery_time(t: np.ndarray, dev: np.ndarray, start: float, leader_back: flo
 
 
 def _disturbance_part(cfg: RunConfig, dist: DisturbanceRun | None, ts: np.ndarray,
-                      t: np.ndarray) -> dict:
+                      t: np.ndarray, v_ref: float) -> dict:
     if dist is None or dist.profile is None:
         why = ("none configured" if dist is None else
                f"vehicle {dist.vehicle!r} did not drive it")
@@ -94,8 +94,11 @@ def _disturbance_part(cfg: RunConfig, dist: DisturbanceRun | None, ts: np.ndarra
                         "source": dist.source},
         "recovery": {
             "definition": f"all vehicles within {cfg.recovery.tol_mps} m/s of v_ref="
-                          f"{cfg.v_ref} m/s for {cfg.recovery.hold_s} s, measured from the "
+                          f"{round(v_ref, 4)} m/s for {cfg.recovery.hold_s} s, measured from the "
                           "disturbance start",
+            "v_ref_mps": v_ref,
+            "v_ref_from": ("--v-ref" if cfg.v_ref is not None else
+                           f"speed of {dist.vehicle_id} just before the dip"),
             "time_s": recovery_time(tw, dw, profile.start_s, profile.end_s, cfg.recovery),
             "dev_max_before_disturbance_mps": (float(column(ts, "dev_max")[pre][-1])
                                                if pre.any() else None),
@@ -116,6 +119,53 @@ def _peaks(ts: np.ndarray, mask: np.ndarray) -> dict[str, float | None]:
     return {k: _nan_stat(np.max, column(ts, k)[mask]) for k in keys}
 
 
+def _emissions(rec: Recorder, ts: np.ndarray, dt: float) -> tuple[dict, list[str]]:
+    """VT-Micro per vClass: light-duty vClasses counted, the others (trucks, buses, ...) left
+    out of every fuel/CO2/NOx figure, with a warning (VT-Micro is a light-duty model; SUMO's
+    own HBEFA/PHEMlight output would be a different model, so it is not mixed in)."""
+    n_by: dict[str, int] = {}
+    for vid in rec.vehicle_ids:
+        vc = rec.vclass.get(vid, "passenger")
+        n_by[vc] = n_by.get(vc, 0) + 1
+    by: dict[str, dict] = {}
+    light = [vc for vc in n_by if vc in LIGHT_DUTY]
+    for vc in sorted(n_by):
+        if vc not in LIGHT_DUTY:
+            by[vc] = {"vehicles": n_by[vc], "model": "excluded (not light-duty)"}
+            continue
+        if len(light) == 1:  # the whole time series
+            sums = [float(np.nansum(column(ts, k + "_total"))) for k in
+                    ("fuel_mL_s", "co2_mg_s", "nox_mg_s")]
+        else:
+            sums = [float(x) for x in rec.vclass_rate_sums.get(vc, np.zeros(3))]
+        by[vc] = {"vehicles": n_by[vc], "model": "VT-Micro", "fuel_total_mL": sums[0] * dt,
+                  "co2_total_g": sums[1] * dt / 1000, "nox_total_g": sums[2] * dt / 1000}
+    out = {"model": "VT-Micro for light-duty vClasses; other vClasses excluded",
+           "light_duty_vclasses": sorted(LIGHT_DUTY), "by_vclass": by}
+    left = {vc: n for vc, n in n_by.items() if vc not in LIGHT_DUTY}
+    warn = []
+    if left:
+        what = ", ".join(f"{n} of vClass {vc}" for vc, n in sorted(left.items()))
+        warn.append(f"VT-Micro is a light-duty model: {what} left out of every fuel/CO2/NOx "
+                    "figure (means per vehicle and per vehicle-km cover the light-duty ones)")
+    return out, warn
+
+
+def vehicle_counts(vehicles: dict[str, tuple[str, str]]) -> dict:
+    """Vehicles seen per platoonctl type and per (own vType, type): vehicle-level
+    platoonctl.type params show as a second type under their vType."""
+    by_type: dict[str, int] = {}
+    by_vtype: dict[str, dict[str, int]] = {}
+    for t, vt in vehicles.values():
+        by_type[t] = by_type.get(t, 0) + 1
+        d = by_vtype.setdefault(vt, {})
+        d[t] = d.get(t, 0) + 1
+    order = ("CAV", "CHV", "AV", "HV")
+    return {"by_type": {t: by_type[t] for t in order if t in by_type},
+            "by_vtype": {vt: {t: d[t] for t in order if t in d}
+                         for vt, d in sorted(by_vtype.items())}}
+
+
 def build_summary(cfg: RunConfig, plan: Plan, rec: Recorder, res: LoopResult, out: Path,
                   ctrl: PlatoonController | None) -> dict:
     ts = rec.timeseries()
@@ -124,7 +174,8 @@ def build_summary(cfg: RunConfig, plan: Plan, rec: Recorder, res: LoopResult, ou
     ebs = parse_emergency_brakings(out / "sumo.log")
     colls = parse_collisions(out / "collisions.xml")
     fuel_mL = float(np.nansum(column(ts, "fuel_mL_s_total")) * dt_sample)
-    vkm = rec.vehicle_km()
+    vkm = rec.vehicle_km(light_duty_only=True)
+    emissions, emission_warning = _emissions(rec, ts, dt_sample)
     present = column(ts, "n_veh") > 0
     means = {k: _nan_stat(np.mean, column(ts, k)[present])
              for k in ("ttci_mean", "speed_sd", "fuel_mL_s_mean", "co2_mg_s_mean",
@@ -158,10 +209,11 @@ def build_summary(cfg: RunConfig, plan: Plan, rec: Recorder, res: LoopResult, ou
             "network_emptied_s": res.emptied_s,
         },
         "types": plan.catalog.summary(),
+        "vehicle_counts": vehicle_counts(ctrl.vehicle_types() if ctrl else {}),
         "type_map": plan.type_map.source or None,
         "unmapped": cfg.unmapped,
-        "warnings": list(plan.warnings),
-        **_disturbance_part(cfg, res.disturbance, ts, t),
+        "warnings": list(plan.warnings) + emission_warning,
+        **_disturbance_part(cfg, res.disturbance, ts, t, rec.v_ref),
         "peaks_whole_run": _peaks(ts, np.ones(len(ts), dtype=bool)),
         "means_whole_run": means,
         "min_gap_m": _nan_stat(np.min, column(ts, "gap_min")),
@@ -179,6 +231,7 @@ def build_summary(cfg: RunConfig, plan: Plan, rec: Recorder, res: LoopResult, ou
             "fuel_mL_per_vehicle_km": fuel_mL / vkm if vkm > 0 else None,
             "fuel_L_per_100km": fuel_mL / vkm / 10.0 if vkm > 0 else None,
         },
+        "emissions": emissions,
         "collisions": {
             "count": len(colls),
             "vehicles": sorted({v for _t, a, b in colls for v in (a, b)}),
@@ -195,6 +248,8 @@ def build_summary(cfg: RunConfig, plan: Plan, rec: Recorder, res: LoopResult, ou
             "rounds": ctrl.n_rounds if ctrl else 0,
             "pattern_commands": ctrl.n_commands if ctrl else 0,
             "paper_accel_clipped": ctrl.n_clipped if ctrl else 0,
+            "paper_speed_capped": ctrl.n_speed_capped if ctrl else 0,
+            "paper_safety_capped": ctrl.n_safety_capped if ctrl else 0,
         },
     }
 
