@@ -20,6 +20,7 @@ import threading
 from collections.abc import Iterator
 from contextlib import contextmanager
 
+from platoonctl import __version__
 from platoonctl.errors import Interrupted, PlatoonctlError, note_signal
 
 #: sub-command modules, in --help order; a module that does not exist yet is skipped
@@ -32,6 +33,7 @@ COMMAND_MODULES = (
     "platoonctl.commands.evaluate",
     "platoonctl.commands.experiment",
     "platoonctl.commands.compare",
+    "platoonctl.commands.scenarios",
 )
 
 
@@ -46,6 +48,7 @@ def build_parser() -> argparse.ArgumentParser:
         description="Hybrid platooning of CAV, CHV, AV and HV in mixed traffic on SUMO.",
         formatter_class=argparse.ArgumentDefaultsHelpFormatter,
     )
+    parser.add_argument("--version", action="version", version=f"platoonctl {__version__}")
     sub = parser.add_subparsers(dest="command", metavar="COMMAND", parser_class=_Parser)
     for name in COMMAND_MODULES:
         if importlib.util.find_spec(name) is not None:

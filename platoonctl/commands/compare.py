@@ -66,6 +66,9 @@ def main(args: argparse.Namespace) -> int:
     from dataclasses import replace
 
     from platoonctl import outdir
+    from platoonctl.extras import require
+
+    require("torch")
     from platoonctl.train.compare import CompareConfig, compare
 
     algos = tuple(a.strip() for a in args.algos.split(",") if a.strip())

@@ -120,7 +120,7 @@ def register(sub: argparse._SubParsersAction) -> None:
     d.add_argument(
         "--scenarios", default=None, metavar="DIR",
         help="directory of the disturbance scenarios paper_pXX/ whose scenario.json spec each "
-        "replication regenerates; default sumo_scenarios/ of the checkout",
+        "replication regenerates; default the bundled scenarios (platoonctl scenarios)",
     )
     d.add_argument("--replications", "-R", type=int, default=10,
                    help="replications per (penetration, strategy), each with its own type "

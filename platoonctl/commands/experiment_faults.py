@@ -44,7 +44,7 @@ def register_faults(es: argparse._SubParsersAction, fmt: type,
     g.add_argument("--no-analytic", action="store_true", help="skip the analytic half")
     s = f.add_argument_group("SUMO")
     s.add_argument("--scenario", default=None, metavar="SUMOCFG",
-                   help="scenario; default sumo_scenarios/paper_pXX for --p-cav")
+                   help="scenario; default the bundled paper_pXX for --p-cav")
     s.add_argument("--dynamics", choices=["sumo", "paper"], default="sumo",
                    help="car-following dynamics of the runs")
     s.add_argument("--end", type=float, default=None, metavar="S",

@@ -8,6 +8,7 @@ from pathlib import Path
 from platoonctl.commands.fault_options import add_fault_options, faults_from
 from platoonctl.core.topology import Bridging
 from platoonctl.errors import PlatoonctlError
+from platoonctl.resources import scenario_arg
 
 
 def _nonneg_float(text: str) -> float:
@@ -30,8 +31,9 @@ def register(sub: argparse._SubParsersAction) -> None:
         "CO2/NOx, platoons), per-vehicle speeds, summary.json, config.json, SUMO's log and FCD.",
         formatter_class=argparse.ArgumentDefaultsHelpFormatter,
     )
-    p.add_argument("scenario", nargs="?", type=Path, default=None,
-                   help="scenario .sumocfg (or its folder); default sumo_scenarios/default")
+    p.add_argument("scenario", nargs="?", type=scenario_arg, default=None,
+                   help="scenario .sumocfg (or its folder), or the name of a bundled scenario "
+                   "(platoonctl scenarios); default the bundled default")
     p.add_argument("--policy", default="ps2",
                    help="ps1 (connected platooning), ps2 (hybrid), none (no platoons), "
                    "drl (the shipped generalist, policies/drl_general), drl-v1, drl-ve20.87 (trained at "

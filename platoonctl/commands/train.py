@@ -143,6 +143,9 @@ def register(sub: argparse._SubParsersAction) -> None:
 def run(args: argparse.Namespace) -> int:
     import importlib
 
+    from platoonctl.extras import require
+
+    require("torch")
     mod = importlib.import_module(ALGOS[args.algo])
     fields = {f.name for f in dataclasses.fields(mod.Args)}
     lo, hi = args.v_ref_range

@@ -49,8 +49,8 @@ def parse_floats(text: str, field: str) -> list[float]:
 
 def find_policy(path: str | Path | None) -> Path | None:
     """The DRL policy file: as given (a shipped name such as ``drl`` or a file), else the
-    shipped default ``drl`` (policies/drl_general, the generalist), found in the checkout
-    whatever the working directory; None if it is not installed."""
+    shipped default ``drl`` (policies/drl_general, the generalist), found in the package
+    (platoonctl.resources) whatever the working directory; None if it is not installed."""
     from platoonctl.errors import PolicyError
     from platoonctl.policy.base import trained_policy_path
 

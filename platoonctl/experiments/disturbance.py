@@ -512,10 +512,10 @@ def design_text(cfg: DisturbanceConfig) -> str:
 
 
 def default_scenarios_dir() -> Path:
-    for base in (Path.cwd(), Path(__file__).resolve().parents[2]):
-        if (base / "sumo_scenarios").is_dir():
-            return base / "sumo_scenarios"
-    return Path("sumo_scenarios")
+    """The bundled scenarios (platoonctl.resources: any working directory)."""
+    from platoonctl.resources import scenarios_dir
+
+    return scenarios_dir()
 
 
 def validate_policy(pfile: Path) -> None:

@@ -82,7 +82,7 @@ class FaultsExperimentConfig:
     seed: int = 0
     # SUMO half
     sumo: bool = True
-    scenario: str = ""  # .sumocfg; "" = sumo_scenarios/paper_pXX of the checkout
+    scenario: str = ""  # .sumocfg; "" = the bundled paper_pXX (platoonctl.resources)
     dynamics: str = "sumo"
     end_s: float | None = None  # None = the scenario's
     disturbance_start_s: float | None = None  # None = the scenario's
@@ -282,8 +282,9 @@ def _rounds(cfg: FaultsExperimentConfig) -> int:
 
 def default_scenario(p_cav: float) -> Path:
     from platoonctl.experiments.disturbance import scenario_file
+    from platoonctl.resources import scenarios_dir
 
-    return scenario_file(Path(__file__).resolve().parents[2] / "sumo_scenarios", p_cav)
+    return scenario_file(scenarios_dir(), p_cav)
 
 
 def make_tasks(cfg: FaultsExperimentConfig, out_dir: Path) -> list[tuple[str, float, str, Task]]:

@@ -33,6 +33,7 @@ from numpy.typing import NDArray
 from platoonctl.core.observation import OBS_DIM
 from platoonctl.core.topology import Scheme
 from platoonctl.errors import PolicyError
+from platoonctl.resources import policies_dir
 
 
 @runtime_checkable
@@ -94,8 +95,9 @@ def load_policy_file(path: str | Path) -> Policy:
     return pol
 
 
-#: the repository's policies/ folder (an editable install or a checkout)
-POLICY_DIR = Path(__file__).resolve().parents[2] / "policies"
+#: the shipped policies' folder (platoonctl.resources: a checkout's policies/ or the installed
+#: package's copy, whatever the working directory)
+POLICY_DIR = policies_dir()
 #: names of the shipped trained policies -> file in POLICY_DIR
 SHIPPED_POLICIES = {
     "drl": "drl_general.safetensors",  # the generalist (issue 11): every mix, v_e 20-21.5

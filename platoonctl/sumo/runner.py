@@ -68,10 +68,10 @@ PAPER_MODEL = {VehicleType.HV: "IDM", VehicleType.CHV: "IDM", VehicleType.AV: "A
 
 
 def _default_scenario() -> Path:
-    """sumo_scenarios/default of the working directory, else of the source checkout."""
-    local = Path("sumo_scenarios") / "default"
-    return local if local.is_dir() else (
-        Path(__file__).resolve().parents[2] / "sumo_scenarios" / "default")
+    """The bundled default scenario (platoonctl.resources: any working directory)."""
+    from platoonctl.resources import default_scenario
+
+    return default_scenario()
 
 
 DEFAULT_SCENARIO = _default_scenario()

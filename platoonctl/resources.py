@@ -1,0 +1,111 @@
+"""The package's bundled files: SUMO scenarios, shipped policies, data files.
+
+Every lookup goes through ``importlib.resources`` on the ``platoonctl`` package, so it does not
+depend on the working directory and is the same in a checkout, an editable install and an
+installed wheel:
+
+- ``platoonctl/bundled/sumo_scenarios/`` and ``platoonctl/bundled/policies/`` are, in the source
+  tree, links to the checkout's ``sumo_scenarios/`` and ``policies/``; the wheel holds copies
+  (``[tool.setuptools.package-data]`` in pyproject.toml);
+- ``platoonctl/data/`` holds data files (e.g. the VT-Micro coefficients).
+
+SUMO and the policy loader need real files, so every function returns a filesystem ``Path``
+(pip installs wheels unpacked; a zipped install is refused with one line).
+"""
+
+from __future__ import annotations
+
+import shutil
+from importlib import resources
+from pathlib import Path
+
+from platoonctl.errors import PlatoonctlError
+
+#: the bundled scenario every command uses by default (``platoonctl run``)
+DEFAULT_SCENARIO_NAME = "default"
+#: the file of a bundled scenario that SUMO is started with
+SCENARIO_FILE = "scenario.sumocfg"
+
+
+class ResourceError(PlatoonctlError, ValueError):
+    """A bundled file that is not there (a broken install) or an unknown bundled name."""
+
+
+def _package_dir(*parts: str) -> Path:
+    t = resources.files("platoonctl").joinpath(*parts)
+    if not isinstance(t, Path):  # a zip import: SUMO cannot open files inside an archive
+        raise ResourceError(f"resources: platoonctl is installed as {t!s}, not as files on disk; "
+                            "reinstall it with pip (unpacked)")
+    # resolve: in a checkout the bundled folders are links to sumo_scenarios/ and policies/,
+    # so printed paths are the checkout's own
+    return t.resolve()
+
+
+def scenarios_dir() -> Path:
+    """The folder of the bundled SUMO scenarios (one sub-folder per scenario)."""
+    return _package_dir("bundled", "sumo_scenarios")
+
+
+def policies_dir() -> Path:
+    """The folder of the shipped trained policies (``<stem>.safetensors`` + ``<stem>.json``)."""
+    return _package_dir("bundled", "policies")
+
+
+def data_file(name: str) -> Path:
+    """A data file of the package (``platoonctl/data/NAME``)."""
+    p = _package_dir("data", name)
+    if not p.is_file():
+        raise ResourceError(f"resources: data file {name} is not installed ({p})")
+    return p
+
+
+def scenario_names() -> list[str]:
+    """Names of the bundled scenarios (folders holding a scenario.sumocfg), sorted."""
+    d = scenarios_dir()
+    if not d.is_dir():
+        return []
+    return sorted(p.name for p in d.iterdir() if (p / SCENARIO_FILE).is_file())
+
+
+def scenario_dir(name: str) -> Path:
+    """The folder of the bundled scenario NAME; ResourceError naming the known ones if absent."""
+    d = scenarios_dir() / name
+    if not name or "/" in name or name.startswith(".") or not (d / SCENARIO_FILE).is_file():
+        known = ", ".join(scenario_names()) or "none installed"
+        raise ResourceError(f"scenario: {name!r} is not a bundled scenario (bundled: {known})")
+    return d
+
+
+def scenario_file(name: str) -> Path:
+    """The .sumocfg of the bundled scenario NAME."""
+    return scenario_dir(name) / SCENARIO_FILE
+
+
+def default_scenario() -> Path:
+    """The folder of the bundled default scenario (30 vehicles, 240 s)."""
+    return scenarios_dir() / DEFAULT_SCENARIO_NAME
+
+
+def scenario_arg(spec: str | Path) -> Path:
+    """A scenario as given on the command line: an existing file or folder as it is, else the
+    name of a bundled scenario (``platoonctl run paper_p20`` from any folder)."""
+    p = Path(spec)
+    if p.exists() or str(spec) not in scenario_names():
+        return p  # the caller reports a missing path as it always has
+    return scenario_dir(str(spec))
+
+
+def copy_scenario(name: str, dest: str | Path, overwrite: bool = False) -> Path:
+    """Write the bundled scenario NAME into the new folder DEST (for a user to edit); returns
+    the copied .sumocfg.  An existing non-empty DEST is refused unless ``overwrite``."""
+    src = scenario_dir(name)
+    out = Path(dest)
+    if out.exists() and not out.is_dir():
+        raise ResourceError(f"scenarios copy: {out} exists and is not a folder")
+    if out.is_dir() and any(out.iterdir()) and not overwrite:
+        raise ResourceError(f"scenarios copy: {out} exists and is not empty (give --overwrite)")
+    out.mkdir(parents=True, exist_ok=True)
+    for f in sorted(src.iterdir()):
+        if f.is_file():
+            shutil.copyfile(f, out / f.name)
+    return out / SCENARIO_FILE
