@@ -43,7 +43,8 @@ def register(sub: argparse._SubParsersAction) -> None:
         formatter_class=argparse.ArgumentDefaultsHelpFormatter,
     )
     p.add_argument("scenario", nargs="?", default=str(DEFAULT_SCENARIO),
-                   help="the .sumocfg (or its folder) whose vTypes are calibrated")
+                   help="the .sumocfg (or its folder) whose vTypes are calibrated, or the name "
+                   "of a bundled scenario (platoonctl scenarios)")
     p.add_argument("--out", required=True, help="profile JSON to write")
     p.add_argument("--type-map", default=None,
                    help="VTYPE=TYPE entries or @file, as for run (docs/sumo.md)")
@@ -72,7 +73,9 @@ def run(args: argparse.Namespace) -> int:
         raise ValueError(f"--out {args.out}: folder {out.parent} does not exist")
     exclude = None if args.exclude is None else tuple(
         x.strip() for x in args.exclude.split(",") if x.strip())
-    cfg = CalibrateConfig(Path(args.scenario), args.type_map, args.unmapped, args.v_e,
+    from platoonctl.resources import scenario_arg
+
+    cfg = CalibrateConfig(scenario_arg(args.scenario), args.type_map, args.unmapped, args.v_e,
                           args.step_length, args.name or out.stem, exclude)
     cal = calibrate(cfg)
     prof = cal.profile

@@ -64,10 +64,11 @@ def test_package_data_globs_cover_every_bundled_file() -> None:
     bundled = pkg / "bundled"
     files = [p for d in ("sumo_scenarios", "policies") for p in (bundled / d).glob("**/*")
              if p.is_file() and "training" not in p.relative_to(bundled / d).parts]
+    files += [p for p in (pkg / "data").rglob("*") if p.is_file() and p.suffix != ".pyc"]
     assert len(files) > 50
     missing = [str(p.relative_to(pkg)) for p in files if not shipped(str(p.relative_to(pkg)))]
     assert missing == []
-    assert shipped("data/vt_micro_coefficients.json") and shipped("py.typed")
+    assert shipped("py.typed")
 
 
 def test_scenario_argument_takes_a_bundled_name(tmp_path: Path,
