@@ -15,14 +15,18 @@ Keyword arguments are ``platoonctl.train.env.EnvConfig`` fields (or ``cfg=EnvCon
 
 from __future__ import annotations
 
-from typing import Any
+from typing import TYPE_CHECKING, Any
+
+if TYPE_CHECKING:
+    from platoonctl.train.env import EnvConfig
+    from platoonctl.train.gym_env import PlatoonEnv, PlatoonVectorEnv
 
 #: the registered ids
 PLATOON_ID = "platoonctl/Platoon-v0"
 ENV_IDS = (PLATOON_ID,)
 
 
-def _config(cfg: Any = None, **kw: Any) -> Any:
+def _config(cfg: EnvConfig | None = None, **kw: Any) -> EnvConfig:
     from platoonctl.train.env import EnvConfig
 
     if cfg is not None and kw:
@@ -30,7 +34,7 @@ def _config(cfg: Any = None, **kw: Any) -> Any:
     return cfg if cfg is not None else EnvConfig(**kw)
 
 
-def make_env(cfg: Any = None, **kw: Any) -> Any:
+def make_env(cfg: EnvConfig | None = None, **kw: Any) -> PlatoonEnv:
     """One episode of the batched env as a ``gymnasium.Env`` (``PlatoonEnv``)."""
     from platoonctl.train.gym_env import PlatoonEnv
 
@@ -38,8 +42,8 @@ def make_env(cfg: Any = None, **kw: Any) -> Any:
     return PlatoonEnv(_config(cfg, **kw))
 
 
-def make_vector_env(num_envs: int = 64, cfg: Any = None, seed: int | None = None,
-                    **kw: Any) -> Any:
+def make_vector_env(num_envs: int = 64, cfg: EnvConfig | None = None, seed: int | None = None,
+                    **kw: Any) -> PlatoonVectorEnv:
     """``num_envs`` episodes in lock step (``PlatoonVectorEnv``, E = num_envs)."""
     from platoonctl.train.gym_env import PlatoonVectorEnv
 
