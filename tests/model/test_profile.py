@@ -143,3 +143,13 @@ def test_train_other_algorithms_refuse_a_profile(tmp_path, capsys):
     assert cli("train", "--algo", "ippo", "--model", "sumo", "--out", tmp_path / "x") == 2
     one_error_line(capsys.readouterr().err, "--model needs --algo ppo")
     assert not (tmp_path / "x").exists()
+
+
+@pytest.mark.slow
+def test_generalization_paper_equals_the_pre_profile_golden(tmp_path):
+    out = tmp_path / "gen"
+    assert cli("experiment", "generalization", "--trials", "40", "--n", "200", "--chunk", "20",
+               "--workers", "1", "--no-progress", "--model", "paper", "--out", out) == 0
+    got = pd.read_csv(out / "generalization" / "trials.csv")
+    want = pd.read_csv(GOLDEN / "generalization_trials40_n200.csv")
+    pd.testing.assert_frame_equal(got, want, check_exact=True)
