@@ -78,6 +78,38 @@ class OracleResult:
     gh: NDArray[np.float64]
 
 
+#: largest relative error of a spacing change on the common grid of a calibrated profile
+SPACING_GRID_TOL = 1e-3
+
+
+def _spacing_grid(dD: NDArray[np.float64]) -> tuple[float, NDArray[np.int64]]:
+    """A common step [m] for a profile's spacing changes dD (4 classes) and each change in
+    steps: the coarsest step d_min / k (k = 1 .. _MAX_UNITS) that puts every change within
+    SPACING_GRID_TOL of a whole number of steps.  A profile's spacings are not multiples of one
+    headway step, so the oracle is exact for the changes rounded to that grid (at most 0.1 % of
+    one decision's spacing change); the reward it reports is recomputed exactly."""
+    if (dD < -1e-9).any():
+        raise ValueError("profile: the oracle needs joined spacings no larger than the "
+                         f"non-joined ones (changes {np.round(dD, 4).tolist()} m)")
+    pos = dD[dD > 1e-9]
+    if pos.size == 0:
+        return 1.0, np.zeros(len(dD), dtype=np.int64)
+    d_min = float(pos.min())
+    best: tuple[float, float, NDArray[np.int64]] | None = None
+    for k in range(1, _MAX_UNITS + 1):
+        step = d_min / k
+        units = np.rint(dD / step).astype(np.int64)
+        if units.max() > _MAX_UNITS:
+            break
+        err = float(np.max(np.abs(units * step - dD) / np.maximum(dD, 1e-9)))
+        if best is None or err < best[0]:
+            best = (err, step, units)
+        if err <= SPACING_GRID_TOL:
+            return step, units
+    assert best is not None
+    return best[1], best[2]
+
+
 def _grid(dT: NDArray[np.float64]) -> tuple[float, NDArray[np.int64]]:
     """Common step q [s] of the headway differences and each difference in steps."""
     if (dT < -1e-12).any():
@@ -177,14 +209,18 @@ def _prepare(
     cls = 2 * (t == VehicleType.CHV).astype(np.int64) + (1 - prev_c).astype(np.int64)
     out_c = np.array([o for o, _ in _CLASSES])
     in_c = np.array([i for _, i in _CLASSES])
-    q, class_units = _grid(hw[out_c] - hw[in_c])
+    if metric_cfg.calibrated is None:  # the paper's model: spacing changes are v x (T_out - T_in)
+        q, class_units = _grid(hw[out_c] - hw[in_c])
+        step = v * q
+    else:  # a profile's spacings: their changes on a common grid (within SPACING_GRID_TOL)
+        step, class_units = _spacing_grid(spacing[out_c] - spacing[in_c])
     class_gain = terms[out_c] - terms[in_c]
     cls = np.where(eligible, cls, 0)
     units = np.where(eligible, class_units[cls], 0)
     gain = np.where(eligible, class_gain[cls], 0.0)
     class_count = np.stack([(eligible & (cls == c)).sum(axis=1) for c in range(4)], axis=1)
     return _Problem(
-        t, is_c, eligible, k, units, gain, cls, D0, S0, v * q, N - 1,
+        t, is_c, eligible, k, units, gain, cls, D0, S0, step, N - 1,
         bm.capacity, bm.gh, class_units, class_gain, class_count, v, reward_cfg,
     )  # fmt: skip
 

@@ -40,3 +40,29 @@ def test_model_identity_keeps_paper_keys_and_names_the_profile():
     assert model_identity("paper") == {}
     ident = model_identity("sumo")
     assert ident == {"model": "sumo", "model_sha256": resolve_profile("sumo").hash}
+
+
+def test_oracle_is_exact_under_a_calibrated_profile():
+    """The oracle's capacity grid follows the profile's spacings (not v x headway): brute force
+    over every join vector of small sequences agrees."""
+    import itertools
+
+    from platoonctl.core import RewardConfig
+    from platoonctl.core.metrics import reward_terms
+    from platoonctl.core.oracle import solve_oracle
+    from platoonctl.core.types import IS_CONNECTED
+
+    mc, rc, tc = MetricConfig(20.87, profile=resolve_profile("sumo")), RewardConfig(), TopologyConfig()
+    rng = np.random.default_rng(3)
+    for _ in range(12):
+        t = sample_types(rng, 1, 12, (0.35, 0.35, 0.15, 0.15))
+        got = solve_oracle(t, tc, mc, rc).reward[0]
+        base = sequence_metrics(build_topology(t, None, TopologyConfig(Scheme.PS2)), mc)
+        cidx = np.flatnonzero(IS_CONNECTED[t[0]])
+        best = -np.inf
+        for bits in itertools.product([0, 1], repeat=len(cidx)):
+            a = np.zeros_like(t)
+            a[0, cidx] = bits
+            m = sequence_metrics(build_topology(t, a, tc), mc)
+            best = max(best, reward_terms(m.capacity, m.gh, base.capacity, base.gh, rc).reward[0])
+        assert got == pytest.approx(best, abs=1e-9)
