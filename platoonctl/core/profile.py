@@ -41,8 +41,6 @@ from platoonctl.core.types import N_PATTERNS, PATTERN_MODEL, PATTERN_NAMES, Mode
 
 #: schema of the profile JSON files
 PROFILE_SCHEMA = 1
-#: names of the built-in profiles (``--model NAME``)
-BUILTIN_PROFILES = ("paper", "sumo")
 #: the v_e grid of the built-ins [m/s]
 DEFAULT_V_GRID: tuple[float, ...] = tuple(float(x) for x in np.round(np.arange(14.0, 26.01, 0.25), 2))
 #: frequencies the maximum of |H(iw)| is searched over [rad/s] (upper end: pi / dt when discrete)

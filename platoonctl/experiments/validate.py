@@ -25,7 +25,6 @@ to --out.
 
 from __future__ import annotations
 
-import json
 import tempfile
 from dataclasses import asdict, dataclass, field
 from pathlib import Path
@@ -35,6 +34,8 @@ from numpy.typing import NDArray
 
 from platoonctl.core.profile import ModelProfile, resolve_profile
 from platoonctl.core.types import N_PATTERNS, PATTERN_NAMES
+from platoonctl.experiments.common import pyplot, save_fig, write_csv, write_json
+from platoonctl.experiments.executor import atomic_write_text
 from platoonctl.experiments.orders import OrdersConfig
 
 #: base frequency of the multisine [rad/s]; tones are integer multiples of it
@@ -232,7 +233,7 @@ def validate(cfg: ValidateConfig, progress=None, opts=None) -> dict:
     conf["profiles"] = {d: profiles[d].record(cfg.model if d == "sumo" else "paper")
                         for d in cfg.dynamics}
     conf["tones_rad_s"] = w.tolist()
-    (out / "config.json").write_text(json.dumps(conf, indent=2) + "\n")
+    write_json(out / "config.json", conf)
     for dyn in cfg.dynamics:
         _plot(out / f"gains_{dyn}.png", [g for g in gains if g["dynamics"] == dyn], dyn,
               profiles[dyn])
@@ -242,29 +243,19 @@ def validate(cfg: ValidateConfig, progress=None, opts=None) -> dict:
 
         text += "\n" + throughput_markdown(orders, cfg.orders.strategies)
         text += "\n" + orders_markdown(orders, cfg.orders.strategies)
-    (out / "validate.md").write_text(text)
+    atomic_write_text(out / "validate.md", text)
     return {"summary": summary, "spacing": spacing, "gains": gains, "orders": orders,
             "runs": runs}
 
 
 def _write_csv(path: Path, rows: list[dict]) -> None:
-    import csv
+    import pandas as pd
 
-    if not rows:
-        path.write_text("")
-        return
-    with path.open("w", newline="") as f:
-        wr = csv.DictWriter(f, fieldnames=list(rows[0]))
-        wr.writeheader()
-        wr.writerows(rows)
+    write_csv(pd.DataFrame(rows), path)
 
 
 def _plot(path: Path, rows: list[dict], dyn: str, prof: ModelProfile) -> None:
-    import matplotlib
-
-    matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
-
+    plt = pyplot()
     pats = list(dict.fromkeys(r["pattern"] for r in rows))
     ncol = min(max(len(pats), 1), 3)
     nrow = -(-max(len(pats), 1) // ncol)
@@ -287,8 +278,7 @@ def _plot(path: Path, rows: list[dict], dyn: str, prof: ModelProfile) -> None:
         ax.tick_params(labelsize=7)
         ax.legend(fontsize=6)
     fig.tight_layout()
-    fig.savefig(path, dpi=110)
-    plt.close(fig)
+    save_fig(fig, path)
 
 
 def report(summary: list[dict], spacing: list[dict], cfg: ValidateConfig,

@@ -171,10 +171,10 @@ def _differs(a: np.ndarray, b: np.ndarray, tol: float) -> bool:
     return bool(np.any(np.abs(a - b) > tol * np.maximum(np.abs(a), np.abs(b)) + 1e-9))
 
 
-def operating_point(follow: Follow, v: float, dt: float, geometry: tuple[float, float, float],
+def operating_point(follow: Follow, v: float, dt: float, geometry: tuple[float, float],
                     where: str) -> tuple[OperatingPoint, float]:
     """The pattern's operating point at v from its law, and the FD step-check figure."""
-    length, min_gap, tau = geometry
+    length, min_gap = geometry
     g = equilibrium_gap(follow, v, where)
     worst = 0.0
 
@@ -226,8 +226,11 @@ def operating_point(follow: Follow, v: float, dt: float, geometry: tuple[float, 
         for (e, c), e_end in zip(more, ends, strict=True):
             lo, hi = sorted((sign * e, sign * e_end))
             regimes.append(lin(f"spacing error in [{lo:g}, {hi:g}] m", c, lo, hi))
+    if worst > STEP_CHECK_TOL:
+        raise ScenarioError(f"{where}: cannot be linearised at v_e {v:g} m/s: the finite "
+                            f"differences change by {worst:.1%} with a 10x smaller step "
+                            "(a law that is not smooth at this scale)")
     spacing = g + min_gap + length
-    del tau
     return OperatingPoint(tuple(regimes), gh, spacing, spacing), worst
 
 
@@ -343,7 +346,7 @@ def _probe(ad, m: Member, k: int, cfg: CalibrateConfig, dt: float, edge: str,
         ad.set_previous_speed(vid, v, a_prev)
         return ad.follow_speed(vid, v, gap, u, decel)
 
-    geo = (float(vals["length"]), float(vals["minGap"]), float(vals["tau"]))
+    geo = (float(vals["length"]), float(vals["minGap"]))
     v_max = min(float(vals["maxSpeed"]), lane_speed * float(vals["speedFactor"]))
     for v in cfg.v_grid:
         if v >= v_max:
@@ -351,10 +354,6 @@ def _probe(ad, m: Member, k: int, cfg: CalibrateConfig, dt: float, edge: str,
                                 f"is {v_max:g} m/s (maxSpeed, lane limit x speedFactor); "
                                 "give --v-e below it")
         pt, worst = operating_point(follow, float(v), dt, geo, where)
-        if worst > STEP_CHECK_TOL:
-            raise ScenarioError(f"{where}: cannot be linearised at v_e {v:g} m/s: the finite "
-                                f"differences change by {worst:.1%} with a 10x smaller step "
-                                "(a law that is not smooth at this scale)")
         m.points.append(pt)
         m.step_check = max(m.step_check, worst)
     ad.remove_vehicle(vid)

@@ -95,6 +95,7 @@ class StringSim:
                 self.ad.try_cacc_override(vid, 3)
             if self.paper:
                 self.ad.set_speed_mode(vid, PAPER_SPEED_MODE)
+        self._state = (self.ad.read_positions(self.ids), self.ad.read_speeds(self.ids))
         self.T = setup.params.headways_s[setup.pattern]
         self.model = np.full(n - 1, PATTERN_MODEL[setup.pattern], dtype=np.int8)
 
@@ -107,15 +108,15 @@ class StringSim:
         (positions, speeds) after the step, front first."""
         dt = self.s.step_length_s
         if self.paper:
-            pos = self.ad.read_positions(self.ids)
-            v = self.ad.read_speeds(self.ids)
+            pos, v = self._state
             gap = pos[:-1] - pos[1:] - self.length
             a = pattern_accel(self.model, gap + self.s.params.s0 - self.min_gap, v[1:],
                               v[:-1] - v[1:], self.T, self.s.params)
             self.ad.set_speeds(self.ids[1:], np.maximum(v[1:] + a * dt, 0.0))
         self.ad.set_speed(self.ids[0], float(lead_speed))
         self.ad.step()
-        return self.ad.read_positions(self.ids), self.ad.read_speeds(self.ids)
+        self._state = (self.ad.read_positions(self.ids), self.ad.read_speeds(self.ids))
+        return self._state
 
     def collided(self) -> bool:
         return bool(self.ad.colliding_ids())
