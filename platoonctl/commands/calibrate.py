@@ -46,6 +46,7 @@ def register(sub: argparse._SubParsersAction) -> None:
                    help="the .sumocfg (or its folder) whose vTypes are calibrated, or the name "
                    "of a bundled scenario (platoonctl scenarios)")
     p.add_argument("--out", required=True, help="profile JSON to write")
+    p.add_argument("--overwrite", action="store_true", help="replace an existing --out file")
     p.add_argument("--type-map", default=None,
                    help="VTYPE=TYPE entries or @file, as for run (docs/sumo.md)")
     p.add_argument("--unmapped", choices=UNMAPPED_CHOICES, default="error",
@@ -71,6 +72,8 @@ def run(args: argparse.Namespace) -> int:
         raise ValueError(f"--out {args.out}: is a directory; give a file name")
     if not out.parent.is_dir():
         raise ValueError(f"--out {args.out}: folder {out.parent} does not exist")
+    if out.exists() and not args.overwrite:
+        raise ValueError(f"--out {args.out} exists (give --overwrite or another --out)")
     exclude = None if args.exclude is None else tuple(
         x.strip() for x in args.exclude.split(",") if x.strip())
     from platoonctl.resources import scenario_arg

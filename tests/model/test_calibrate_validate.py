@@ -85,3 +85,14 @@ def test_tiny_strategy_grid_orders_and_throughput(tmp_path):
         assert abs(float(r["capacity_error"])) < 0.1, r
     assert not list((out / "orders").glob("drivers_*/disturbance/runs/*"))  # tables only
     assert "(d) strategy order" in (out / "validate.md").read_text()
+
+
+def test_calibrate_keeps_an_existing_profile_unless_overwrite(tmp_path, capsys):
+    out = tmp_path / "p.json"
+    out.write_text("{}")
+    assert cli("calibrate", ROOT / "sumo_scenarios" / "tiny", "--v-e", "20", "--out", out) == 2
+    one_error_line(capsys.readouterr().err, "exists")
+    assert out.read_text() == "{}"
+    assert cli("calibrate", ROOT / "sumo_scenarios" / "tiny", "--v-e", "20", "--out", out,
+               "--overwrite") == 0
+    assert load_profile(out).v_e == (20.0,)

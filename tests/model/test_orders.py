@@ -66,3 +66,20 @@ def test_oracle_is_exact_under_a_calibrated_profile():
             m = sequence_metrics(build_topology(t, a, tc), mc)
             best = max(best, reward_terms(m.capacity, m.gh, base.capacity, base.gh, rc).reward[0])
         assert got == pytest.approx(best, abs=1e-9)
+
+
+@pytest.mark.parametrize(("law", "match"), [
+    # a follow speed that jumps at the equilibrium gap: no reaction to the gap around it
+    (lambda g, v, u, a: v + (0.1 if g > 10.0 else -0.1), "does not react to the gap"),
+    # a kink finer than the finite-difference step: the step check catches it
+    (lambda g, v, u, a: v + 0.01 * (g - 10.0) + 0.5 * abs(((g - 10.0) * 1e3) % 2 - 1) * 1e-3,
+     "10x smaller step"),
+])
+def test_a_law_that_cannot_be_linearised_is_named(law, match):
+    """The calibrate checks on the law itself (the probe in SUMO supplies ``follow``)."""
+    from platoonctl.errors import ScenarioError
+    from platoonctl.sumo.calibrate import operating_point
+
+    with pytest.raises(ScenarioError, match="vType 'x': cannot be linearised at v_e 20") as exc:
+        operating_point(law, 20.0, 0.1, (5.0, 2.0), "vType 'x'")
+    assert match in str(exc.value)
