@@ -186,15 +186,20 @@ def update_sidecar(path: str | Path, key: str, value: Any) -> None:
     _atomic_write(jpath, (json.dumps(side, indent=2, default=str) + "\n").encode())
 
 
-def load_policy(path: str | Path) -> DRLPolicy:
-    """Load a policy (path to the .safetensors, the .json or their stem)."""
-    wpath, jpath = paths(path)
+def read_sidecar(jpath: Path) -> Any:
+    """The parsed sidecar JSON of a policy; PolicyError (one line) if missing or unreadable."""
     try:
-        side = json.loads(jpath.read_text())
+        return json.loads(jpath.read_text())
     except FileNotFoundError:
         raise PolicyError(f"policy: {jpath}: sidecar JSON not found") from None
     except (OSError, UnicodeDecodeError, json.JSONDecodeError) as exc:
         raise PolicyError(f"policy: {jpath}: unreadable sidecar ({exc})") from None
+
+
+def load_policy(path: str | Path) -> DRLPolicy:
+    """Load a policy (path to the .safetensors, the .json or their stem)."""
+    wpath, jpath = paths(path)
+    side = read_sidecar(jpath)
     from platoonctl.schema import check_sidecar, check_weights
 
     side = check_sidecar(side, jpath)  # types, ranges, versions: one line naming the field

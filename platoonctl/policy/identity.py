@@ -54,13 +54,10 @@ def policy_identity(spec: str | Path) -> str:
 
     ``spec``: a shipped name (``drl``, ``drl-v1``, ...), ``X.safetensors``, ``X.json`` or ``X``.
     PolicyError (one line) if either file is missing or the sidecar is not a JSON object."""
+    from platoonctl.policy.drl import read_sidecar
+
     wpath, jpath = policy_files(spec)
-    try:
-        side = json.loads(jpath.read_text())
-    except FileNotFoundError:
-        raise PolicyError(f"policy: {jpath}: sidecar JSON not found") from None
-    except (OSError, UnicodeDecodeError, json.JSONDecodeError) as exc:
-        raise PolicyError(f"policy: {jpath}: unreadable sidecar ({exc})") from None
+    side = read_sidecar(jpath)
     if not isinstance(side, dict):
         raise PolicyError(f"policy: {jpath}: the sidecar is a JSON {type(side).__name__}, "
                           "not an object")
