@@ -23,7 +23,7 @@ from contextlib import contextmanager
 from pathlib import Path
 
 from platoonctl import __version__
-from platoonctl.errors import Interrupted, PlatoonctlError, note_signal
+from platoonctl.errors import Interrupted, PendingSignal, PlatoonctlError, note_signal
 
 #: sub-command modules, in --help order; a module that does not exist yet is skipped
 COMMAND_MODULES = (
@@ -96,7 +96,8 @@ def _signals_interrupt() -> Iterator[None]:
 
     def handler(signum: int, _frame: object) -> None:
         note_signal(signum)  # kept in case the exception is swallowed (errors.raise_pending)
-        raise Interrupted(signum)
+        if not PendingSignal.deferred:  # else raised at the end of errors.signals_deferred
+            raise Interrupted(signum)
 
     old_hook = sys.unraisablehook
 

@@ -47,6 +47,7 @@ class PendingSignal:
     units of work so an interruption is never lost.  Process-wide by nature, as signals are."""
 
     signum: int | None = None
+    deferred: int = 0  # > 0 inside ``signals_deferred``: the handler notes, does not raise
 
 
 def note_signal(signum: int | None) -> None:
@@ -57,3 +58,19 @@ def raise_pending() -> None:
     """Raise ``Interrupted`` for a signal that arrived but whose exception was swallowed."""
     if PendingSignal.signum is not None:
         raise Interrupted(PendingSignal.signum)
+
+
+
+class signals_deferred:
+    """Hold SIGINT/SIGTERM while a few statements that must happen together run (a progress row
+    and the snapshot of the same iteration): the CLI's handler only notes a signal that arrives
+    meanwhile, and it is raised when the block ends.  A flag, not a signal mask: Python runs
+    handlers in the main thread whichever thread the kernel delivers to (torch's pool)."""
+
+    def __enter__(self) -> None:
+        PendingSignal.deferred += 1
+
+    def __exit__(self, *_exc: object) -> None:
+        PendingSignal.deferred -= 1
+        if not PendingSignal.deferred:
+            raise_pending()

@@ -22,7 +22,7 @@ from typing import Any
 
 import numpy as np
 
-from platoonctl.errors import raise_pending
+from platoonctl.errors import raise_pending, signals_deferred
 
 #: columns of the per-iteration log, in order (trainers may log a superset)
 LOG_FIELDS: tuple[str, ...] = (
@@ -290,8 +290,9 @@ def run_iterations(
                 if v["val_reward"] > best["reward"]:
                     best.update(reward=v["val_reward"], iteration=it,
                                 actor=copy.deepcopy(actor.state_dict()), wall_s=wall)
-            log.write(row)
-            last = snapshot(it, wall)
+            with signals_deferred():  # the row and the checkpoint's snapshot of one iteration
+                log.write(row)
+                last = snapshot(it, wall)
             raise_pending()
             if it % args.checkpoint_every == 0 or it == args.iterations:
                 atomic_torch_save(last, ckpt_path)

@@ -10,7 +10,7 @@ import weakref
 import pytest
 
 from platoonctl.cli import _signals_interrupt
-from platoonctl.errors import Interrupted
+from platoonctl.errors import Interrupted, signals_deferred
 
 
 @pytest.mark.parametrize("sig", [signal.SIGTERM, signal.SIGINT])
@@ -41,3 +41,18 @@ def test_handlers_are_restored_after_the_command():
     with _signals_interrupt():
         assert signal.getsignal(signal.SIGTERM) not in before
     assert (signal.getsignal(signal.SIGTERM), signal.getsignal(signal.SIGINT)) == before
+
+
+@pytest.mark.parametrize("sig", [signal.SIGTERM, signal.SIGINT])
+def test_a_signal_inside_a_deferred_block_is_raised_at_its_end(sig):
+    # train writes a progress row and snapshots the same iteration in one such block: a signal
+    # between the two once left a row the checkpoint did not hold
+    done = []
+    with pytest.raises(Interrupted) as exc, _signals_interrupt():
+        with signals_deferred():
+            os.kill(os.getpid(), sig)
+            sum(range(10_000))  # bytecode after the signal: the handler has run by now
+            done.append("row")
+            done.append("snapshot")
+        done.append("after")  # never reached: raised as the block ends
+    assert done == ["row", "snapshot"] and exc.value.signum == sig
