@@ -230,6 +230,80 @@ def git_sha(cwd: Path | None = None) -> str:
         return "unknown"
 
 
+def make_deterministic(threads: int) -> None:
+    """What torch lets us fix for a byte-identical rerun on the same machine: its thread count
+    and deterministic kernels.  Not fixable from here: the CPU's vector kernels (AVX2/AVX-512
+    change float sums) and the torch build -- ``reproducibility_record`` writes both down."""
+    import torch
+
+    torch.set_num_threads(threads)
+    torch.use_deterministic_algorithms(True)
+
+
+def reproducibility_record(threads: int) -> dict[str, Any]:
+    """The facts a retrain needs to land on the same weights, taken when training starts: the
+    code (git sha and whether the tree was clean), torch's build, kernel set and threads."""
+    import platform
+
+    import torch
+
+    sha = git_sha()
+    record: dict[str, Any] = {
+        "git_sha": sha.removesuffix("-dirty"),
+        "git_clean": None if sha == "unknown" else not sha.endswith("-dirty"),
+        "torch": torch.__version__,
+        "numpy": np.__version__,
+        "python": platform.python_version(),
+        "cpu_capability": torch.backends.cpu.get_cpu_capability(),
+        "aten_cpu_capability_env": os.environ.get("ATEN_CPU_CAPABILITY"),
+        "torch_threads": int(threads),
+        "deterministic_algorithms": bool(torch.are_deterministic_algorithms_enabled()),
+        "machine": platform.machine(),
+        "cpu": _cpu_model(),
+        "taken": "at training start",
+    }
+    return record
+
+
+def _cpu_model() -> str:
+    try:
+        for line in Path("/proc/cpuinfo").read_text().splitlines():
+            if line.startswith("model name"):
+                return line.split(":", 1)[1].strip()
+    except OSError:
+        pass
+    import platform
+
+    return platform.processor() or "unknown"
+
+
+def start_record(out: Path, threads: int) -> dict[str, Any]:
+    """The reproducibility record of the run in ``out``: written once at its start and kept as
+    it was through resumes (a resumed run keeps the commit it started from)."""
+    rec = run_record(out)
+    if rec is None:
+        rec = reproducibility_record(threads)
+        atomic_write_text(out / "reproducibility.json", json.dumps(rec, indent=2) + "\n")
+    return rec
+
+
+def run_record(out: Path) -> dict[str, Any] | None:
+    """The reproducibility record of the run in ``out`` (taken at its start), if it has one."""
+    try:
+        rec = json.loads((out / "reproducibility.json").read_text())
+    except (OSError, ValueError):
+        return None
+    return rec if isinstance(rec, dict) else None
+
+
+def start_sha(out: Path) -> str:
+    """The commit training started from ("-dirty" if the tree was not clean), else today's."""
+    rec = run_record(out)
+    if rec and rec.get("git_sha"):
+        return str(rec["git_sha"]) + ("" if rec.get("git_clean", True) else "-dirty")
+    return git_sha()
+
+
 def atomic_write_text(path: Path, text: str) -> None:
     path.parent.mkdir(parents=True, exist_ok=True)
     tmp = path.with_suffix(path.suffix + ".tmp")

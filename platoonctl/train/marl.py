@@ -90,7 +90,6 @@ def run(args: Any, make: Callable[[], Trainer], title: str) -> Path:
     ``val_episodes`` sequences of a separate stream (``ppo.validate``, ``ppo.VAL_STREAM``);
     ``policy.*`` is the best validated policy if ``select_best``, ``policy_last.*`` the last.
     """
-    import torch
 
     from platoonctl.train import ppo
     from platoonctl.train.env import draw_types
@@ -98,7 +97,8 @@ def run(args: Any, make: Callable[[], Trainer], title: str) -> Path:
 
     out = Path(args.out)
     out.mkdir(parents=True, exist_ok=True)
-    torch.set_num_threads(args.threads)
+    common.make_deterministic(args.threads)
+    common.start_record(out, args.threads)  # before any work: the commit training starts from
     tr = make()
     cfg = args.env_config()
     vrng = np.random.default_rng(np.random.SeedSequence([args.seed, ppo.VAL_STREAM]))
@@ -159,7 +159,8 @@ def export(tr: Trainer, args: Any, stem: Path, extra: dict[str, Any]) -> Path:
         "algo": tr.algo,
         "training_args": dataclasses.asdict(args),
         "training": extra,
-        "git_sha": common.git_sha(),
+        "git_sha": common.start_sha(stem.parent),
+        "reproducibility": common.run_record(stem.parent),
         "obs_version_trained": 1,
     }
     return save_policy(stem, w, b, meta)

@@ -263,7 +263,8 @@ def gae(rewards: np.ndarray, values: np.ndarray, dones: np.ndarray, last_value: 
 def train(args: Args) -> Path:
     out = Path(args.out)
     out.mkdir(parents=True, exist_ok=True)
-    torch.set_num_threads(args.threads)
+    common.make_deterministic(args.threads)
+    common.start_record(out, args.threads)  # before any work: the commit training starts from
     cfg = args.env_config()
     env = TopoVecEnv(cfg, seed=args.seed)
     gen = torch.Generator().manual_seed(args.seed)
@@ -450,7 +451,8 @@ def export(actor: Actor, args: Args, stem: Path, extra: dict[str, Any],
         "algo": "ppo-ctde",
         "training_args": dataclasses.asdict(args),
         "training": extra,
-        "git_sha": common.git_sha(),
+        "git_sha": common.start_sha(stem.parent),
+        "reproducibility": common.run_record(stem.parent),
         "obs_version": args.obs_version,
         "obs_version_trained": args.obs_version,
         "join_threshold": float(threshold),
