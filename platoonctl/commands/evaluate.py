@@ -192,6 +192,12 @@ def run(args: argparse.Namespace) -> int:
     from platoonctl.policy.base import trained_policy_path
 
     _check(args)
+    from platoonctl.commands.model_option import profile_from
+    from platoonctl.policy.base import SHIPPED_NAMES, profile_dynamics, shipped_name
+
+    # ``drl`` is the generalist of the model evaluated on (drl-paper / drl-sumo)
+    dyn = profile_dynamics(profile_from(args))
+    args.policy = [shipped_name(sp, dyn) if sp in SHIPPED_NAMES else sp for sp in args.policy]
     pols = {spec: _load(spec) for spec in args.policy}
     if args.record:
         for spec in pols:

@@ -279,10 +279,10 @@ def _note(msgs: list[str]) -> None:
 def cmd_generalization(args: argparse.Namespace) -> int:
     from platoonctl.core import RewardConfig, TopologyConfig
     from platoonctl.experiments import generalization as G
-    from platoonctl.experiments.common import find_policy, parse_list
+    from platoonctl.experiments.common import find_policy, model_dynamics, parse_list
 
     pols = tuple(parse_list(args.policies, ("drl", "ps2", "ps1", "oracle"), "policies"))
-    pfile = find_policy(args.policy)
+    pfile = find_policy(args.policy, model_dynamics(args.model))
     kept, notes = G.resolve_policies(pols, str(pfile) if pfile else None)
     _note(notes)
     if not kept:
@@ -339,21 +339,24 @@ def cmd_validate(args: argparse.Namespace) -> int:
     if not args.no_orders:
         from dataclasses import replace as _replace
 
-        from platoonctl.experiments.common import find_policy, parse_floats, parse_list
+        from platoonctl.experiments.common import parse_floats, parse_list
+        from platoonctl.experiments.disturbance import drl_policies, validate_policy
         from platoonctl.experiments.executor import ExecOptions
         from platoonctl.experiments.orders import STRATEGIES, OrdersConfig
 
         strat = tuple(parse_list(args.strategies, STRATEGIES, "strategies"))
-        pfile = find_policy(args.policy) if "drl" in strat else None
+        pnotes: list[str] = []
+        pfile, by_dyn = (drl_policies(args.policy, cfg.dynamics, pnotes) if "drl" in strat
+                         else (None, ()))
+        _note(pnotes)
         if "drl" in strat and pfile is None:
             raise ValueError("policy: no DRL policy installed (give --policy FILE)")
-        if pfile is not None:
-            from platoonctl.experiments.disturbance import validate_policy
-
-            validate_policy(pfile)
+        for f in {pfile, *(f for _d, f in by_dyn)} - {None}:
+            validate_policy(f)
         oc = OrdersConfig(dynamics=cfg.dynamics,
                           penetrations=tuple(parse_floats(args.penetrations, "penetrations")),
                           strategies=strat, policy_file=str(pfile) if pfile else None,
+                          policy_by_dynamics=by_dyn,
                           replications=args.replications,
                           drivers=tuple(parse_list(args.drivers, ("paper", "human"), "drivers")),
                           v_e=args.v_e, warmup_s=args.warmup, end_s=args.end)

@@ -176,7 +176,9 @@ def print_summary(res) -> None:
                  ("fault fallback [veh-s]", f["fault_fallback_vehicle_s"])]
     where = (f"peaks after the disturbance of {s['disturbance']['vehicle']} at "
              f"{s['disturbance']['start_s']:g} s" if ran else "no disturbance: whole-run peaks")
-    print(f"\n{s['scenario']}  policy={s['policy']}  dynamics={s['dynamics']}  ({where})")
+    used = s.get("policy_used")
+    pol = s["policy"] if not used or used["name"] == s["policy"] else f"{s['policy']} -> {used['name']}"
+    print(f"\n{s['scenario']}  policy={pol}  dynamics={s['dynamics']}  ({where})")
     types = ", ".join(f"{vt}={d['type']}" for vt, d in s["types"].items())
     print(f"  types: {types}")
     vc = s.get("vehicle_counts") or {}

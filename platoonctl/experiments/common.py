@@ -47,19 +47,20 @@ def parse_floats(text: str, field: str) -> list[float]:
         raise ValueError(f"{field}: expected comma-separated numbers, got {text!r}") from exc
 
 
-def find_policy(path: str | Path | None) -> Path | None:
+def find_policy(path: str | Path | None, dynamics: str | None = None) -> Path | None:
     """The DRL policy file: as given (a shipped name such as ``drl`` or a file), else the
-    shipped default ``drl`` (policies/drl_general, the generalist), found in the package
-    (platoonctl.resources) whatever the working directory; None if it is not installed."""
+    shipped default ``drl``; ``drl`` is the generalist of ``dynamics`` (drl-paper / drl-sumo:
+    platoonctl.policy.base.shipped_name), found in the package (platoonctl.resources) whatever
+    the working directory; None if it is not installed."""
     from platoonctl.errors import PolicyError
     from platoonctl.policy.base import trained_policy_path
 
     if path is None:
         try:
-            return trained_policy_path(DEFAULT_POLICY).resolve()
+            return trained_policy_path(DEFAULT_POLICY, dynamics).resolve()
         except PolicyError:
             return None
-    p = trained_policy_path(path)  # shipped names (drl, ...) as in `run --policy`
+    p = trained_policy_path(path, dynamics)  # shipped names (drl, ...) as in `run --policy`
     if not p.is_file():  # the stem of X.safetensors + X.json names it too (as in evaluate)
         from platoonctl.policy.drl import paths
 
@@ -129,6 +130,12 @@ def _profile(model: str, _stamp: int) -> Any:
     from platoonctl.core.profile import resolve_profile
 
     return resolve_profile(model)
+
+
+def model_dynamics(model: str = "paper") -> str:
+    """The dynamics ``--model`` describes ("paper" or "sumo"): which generalist ``drl`` is."""
+    prof = model_profile(model)
+    return "paper" if prof is None or prof.analytic else "sumo"
 
 
 def model_identity(model: str = "paper") -> dict[str, Any]:

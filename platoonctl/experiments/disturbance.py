@@ -127,6 +127,9 @@ class DisturbanceConfig:
     penetrations: tuple[float, ...] = (0.1, 0.2, 0.3, 0.4)
     policies: tuple[str, ...] = ("drl", "ps2", "ps1")
     policy_file: str | None = None
+    #: (dynamics, policy file) where a dynamics runs another policy than ``policy_file``
+    #: (``drl``: each dynamics its own generalist, drl-sumo / drl-paper)
+    policy_by_dynamics: tuple[tuple[str, str], ...] = ()
     scenarios_dir: str = "sumo_scenarios"
     replications: int = 10
     drivers: DriverConfig = field(default_factory=DriverConfig)
@@ -152,6 +155,9 @@ class DisturbanceConfig:
                 raise ValueError(f"policies: unknown {s!r} (choose from {', '.join(STRATEGIES)})")
         if "drl" in self.policies and not self.policy_file:
             raise ValueError("policy_file: needed for the drl strategy")
+        for d, _f in self.policy_by_dynamics:
+            if d not in self.dynamics:
+                raise ValueError(f"policy_by_dynamics: {d!r} is not one of the dynamics")
         if self.end_s is not None and not self.end_s > 0:
             raise ValueError(f"end: must be > 0 s, got {self.end_s}")
         if self.warmup_s is not None and not self.warmup_s > 0:
@@ -412,14 +418,24 @@ def run_identity(cfg: DisturbanceConfig, dyn: str, p: float, rep: int, pol: str,
     }
 
 
+def policy_for(cfg: DisturbanceConfig, dyn: str) -> str | None:
+    """The DRL policy file the runs of one dynamics use."""
+    return dict(cfg.policy_by_dynamics).get(dyn, cfg.policy_file)
+
+
+def policy_files(cfg: DisturbanceConfig) -> dict[str, str | None]:
+    """Dynamics -> its DRL policy file (None without the drl strategy)."""
+    return {d: policy_for(cfg, d) if "drl" in cfg.policies else None for d in cfg.dynamics}
+
+
 def make_tasks(cfg: DisturbanceConfig, out_dir: Path) -> list[tuple[str, float, str, int, Task]]:
     runs = Path(out_dir).resolve() / "disturbance" / "runs"
     env = {"sumo": sumo_versions(), "sim_code_sha256": code_sha256(SIM_CODE)}
     analysis_sha = code_sha256(ANALYSIS_CODE)
-    pol_id = (policy_identity(cfg.policy_file) if cfg.policy_file and "drl" in cfg.policies
-              else None)
+    ids = {d: policy_identity(f) if f else None for d, f in policy_files(cfg).items()}
     items = []
     for dyn in cfg.dynamics:
+        pol_id, pfile = ids[dyn], policy_for(cfg, dyn)
         for p in cfg.penetrations:
             spec0, scen_sha = base_spec(cfg, p)
             for rep in range(cfg.replications):
@@ -429,7 +445,7 @@ def make_tasks(cfg: DisturbanceConfig, out_dir: Path) -> list[tuple[str, float, 
                     key = identity_key(ident)
                     c: dict[str, Any] = {
                         "identity": ident, "p_cav": p, "rep": rep,
-                        "policy_arg": str(Path(cfg.policy_file).resolve()) if pol == "drl"
+                        "policy_arg": str(Path(pfile).resolve()) if pol == "drl" and pfile
                         else pol,
                         "run_dir": str(runs / f"{dyn}_{scenario_name(p)}_{pol}_r{rep:02d}_{key}"),
                         "exclude_k": cfg.exclude_k, "recovery_tol": cfg.recovery_tol,
@@ -482,6 +498,9 @@ def run(
         "design": design_text(cfg),
         "policy_file": cfg.policy_file,
         "policy_identity": policy_identity(cfg.policy_file) if cfg.policy_file else None,
+        "policy_by_dynamics": {d: {"file": Path(f).name, "identity": policy_identity(f),
+                                   "model_profile": _trained_profile(f)}
+                               for d, f in policy_files(cfg).items() if f},
         "executor": {"workers": opts.n_workers(), "ray": opts.ray_address, "tasks": len(tasks),
                      "cached": rep.n_cached, "computed": rep.n_computed},
         "wall_s": {"tasks": wall_tasks, "total": time.perf_counter() - t0,
@@ -527,6 +546,35 @@ def validate_policy(pfile: Path) -> None:
     load_policy_file(pfile)
 
 
+def _trained_profile(pfile: str | Path) -> str:
+    """The name of the model profile a policy file was trained on ("paper" before profiles)."""
+    from platoonctl.policy.drl import paths, read_sidecar
+
+    side = read_sidecar(paths(pfile)[1])
+    prof = side.get("model_profile") if isinstance(side, dict) else None
+    return str((prof or {}).get("name", "paper"))
+
+
+def drl_policies(policy: str | None, dynamics: tuple[str, ...],
+                 notes: list[str]) -> tuple[str | None, tuple[tuple[str, str], ...]]:
+    """(policy_file, policy_by_dynamics) for ``--policy``: ``drl`` (the default) is each
+    dynamics' own generalist; a file or another name is used under every dynamics, with a note
+    where its model profile does not describe the dynamics."""
+    from platoonctl.policy.base import dynamics_warning
+    from platoonctl.policy.drl import paths, read_sidecar
+
+    files = {d: find_policy(policy, d) for d in dynamics}
+    if any(f is None for f in files.values()):
+        return None, ()
+    for d, f in files.items():
+        side = read_sidecar(paths(f)[1])
+        w = dynamics_warning(side if isinstance(side, dict) else {}, d, Path(f).name)
+        if w:
+            notes.append(w)
+    first = str(files[dynamics[0]])
+    return first, tuple((d, str(f)) for d, f in files.items() if str(f) != first)
+
+
 def config_from_args(args: argparse.Namespace) -> tuple[DisturbanceConfig, list[str]]:
     notes: list[str] = []
     dyn = tuple(parse_list(args.dynamics.replace("both", "sumo,paper"), ("sumo", "paper"),
@@ -543,17 +591,19 @@ def config_from_args(args: argparse.Namespace) -> tuple[DisturbanceConfig, list[
     ok, why = seams.available("sumo")
     if not ok:
         raise ValueError(f"disturbance: the SUMO co-simulation is not available: {why}")
-    pfile = find_policy(args.policy)
+    pfile, by_dyn = drl_policies(args.policy, dyn, notes) if "drl" in pols else (None, ())
     if "drl" in pols and pfile is None:
         pols.remove("drl")
         notes.append("skipped drl: no policy file (give --policy FILE)")
     if "drl" in pols and pfile is not None:
-        validate_policy(pfile)
+        for f in {pfile, *(f for _d, f in by_dyn)}:
+            validate_policy(f)
     if not pols:
         raise ValueError("policies: none of the requested strategies is available")
     cfg = DisturbanceConfig(
         dynamics=dyn, penetrations=pens, policies=tuple(pols),
         policy_file=str(pfile) if "drl" in pols else None,
+        policy_by_dynamics=by_dyn if "drl" in pols else (),
         scenarios_dir=str(args.scenarios or default_scenarios_dir()), end_s=args.end,
         seed=args.seed, replications=args.replications, drivers=drivers,
         exclude_k=args.exclude_k, warmup_s=args.warmup,

@@ -39,6 +39,7 @@ class OrdersConfig:
     penetrations: tuple[float, ...] = (0.3, 0.4)
     strategies: tuple[str, ...] = STRATEGIES
     policy_file: str | None = None
+    policy_by_dynamics: tuple[tuple[str, str], ...] = ()  # as in DisturbanceConfig
     replications: int = 10
     drivers: tuple[str, ...] = ("paper", "human")
     end_s: float | None = None
@@ -125,7 +126,8 @@ def run_orders(cfg: OrdersConfig, out_dir: Path, profiles: dict[str, ModelProfil
     for drv in cfg.drivers:
         dcfg = D.DisturbanceConfig(
             dynamics=cfg.dynamics, penetrations=cfg.penetrations, policies=cfg.strategies,
-            policy_file=cfg.policy_file, scenarios_dir=str(D.default_scenarios_dir()),
+            policy_file=cfg.policy_file, policy_by_dynamics=cfg.policy_by_dynamics,
+            scenarios_dir=str(D.default_scenarios_dir()),
             replications=cfg.replications, drivers=D.DriverConfig(mode=drv),
             end_s=cfg.end_s, warmup_s=cfg.warmup_s, seed=cfg.seed, v_ref=cfg.v_e)
         base = out_dir / f"drivers_{drv}"
@@ -134,7 +136,7 @@ def run_orders(cfg: OrdersConfig, out_dir: Path, profiles: dict[str, ModelProfil
         for (dyn, p, pol, r, task), res in zip(items, rep.results, strict=True):
             spec = ScenarioSpec(**task.config["identity"]["scenario_spec"])
             prof = profiles[dyn]
-            gh, cap = predicted(draw_types(spec), pol, cfg.policy_file, cfg.v_e,
+            gh, cap = predicted(draw_types(spec), pol, D.policy_for(dcfg, dyn), cfg.v_e,
                                 None if prof.analytic else prof)
             m = res["metrics"]
             flow = settled_flow(Path(res["run_dir"]), float(res["t_dist"]))

@@ -75,7 +75,7 @@ def run_training_eval(
 ) -> dict[str, Any]:
     """The training-result table at 25 % of each type; v_ref None = the policy's own v_e
     (from its sidecar), else 20 m/s."""
-    pfile = find_policy(policy)
+    pfile = find_policy(policy, "paper")  # the training table is on the paper's model
     if v_ref is None:
         v_ref = policy_v_e(pfile) or 20.0
     if not (np.isfinite(v_ref) and v_ref > 0):
@@ -343,8 +343,14 @@ def section_disturbance(out: Path) -> str:
     if "design" not in s:
         return head + "\n*outputs of an older platoonctl (one run per point, no CIs): rerun " \
             "`platoonctl experiment disturbance`*\n"
-    pol = (f"policy file `{Path(s['policy_file']).name}` (identity "
-           f"{str(s.get('policy_identity'))[:12]}); " if s.get("policy_file") else "")
+    by_dyn = s.get("policy_by_dynamics") or {}
+    if len({v["identity"] for v in by_dyn.values()}) > 1:  # each dynamics its own generalist
+        pol = "DRL policy per dynamics: " + ", ".join(
+            f"{d} `{v['file']}` (profile {v['model_profile']}, identity {v['identity'][:12]})"
+            for d, v in by_dyn.items()) + "; "
+    else:
+        pol = (f"policy file `{Path(s['policy_file']).name}` (identity "
+               f"{str(s.get('policy_identity'))[:12]}); " if s.get("policy_file") else "")
     lines = [head, (
         f"Dynamics {', '.join(c['dynamics'])}; P_CAV {', '.join(str(p) for p in c['penetrations'])}; "
         f"strategies {', '.join(c['policies'])}; {pol}end "

@@ -37,6 +37,7 @@ from platoonctl.experiments.common import (
     code_sha256,
     environment,
     find_policy,
+    model_dynamics,
     model_identity,
     model_profile,
     parse_floats,
@@ -221,7 +222,7 @@ def run(
 
 def config_from_args(args: argparse.Namespace) -> tuple[SensitivityConfig, list[str]]:
     pols = tuple(parse_list(args.policies, ("drl", "ps2", "ps1", "oracle"), "policies"))
-    pfile = find_policy(args.policy)
+    pfile = find_policy(args.policy, model_dynamics(getattr(args, "model", "paper")))
     kept, notes = resolve_policies(pols, str(pfile) if pfile else None)
     if not kept:
         raise ValueError("policies: none of the requested strategies is available")

@@ -35,7 +35,7 @@ def run_all(args: argparse.Namespace, opts: ExecOptions) -> Path:
     out.mkdir(parents=True, exist_ok=True)
     skip = set(parse_list(args.skip, EXPERIMENTS, "skip")) if args.skip else set()
     q = bool(args.quick)
-    pfile = find_policy(args.policy)
+    pfile = find_policy(args.policy, "paper")  # the analytic parts run the paper's model
     wall: dict[str, float] = {}
     t_all = time.perf_counter()
     notes: dict[str, list[str]] = {}
@@ -82,13 +82,15 @@ def run_all(args: argparse.Namespace, opts: ExecOptions) -> Path:
             n = [] if pfile is not None else ["skipped drl: no policy file"]
             dyn = tuple(parse_list(args.dynamics.replace("both", "sumo,paper"),
                                    ("sumo", "paper"), "dynamics"))
+            dfile, by_dyn = (D.drl_policies(args.policy, dyn, n) if pfile is not None
+                             else (None, ()))
             dcfg = D.DisturbanceConfig(dynamics=dyn, policies=tuple(pols),
-                                       policy_file=str(pfile) if pfile else None,
+                                       policy_file=dfile, policy_by_dynamics=by_dyn,
                                        scenarios_dir=str(scen), seed=args.seed)
             if q:
                 dcfg = D.quick(dcfg)
-            if pfile is not None:
-                D.validate_policy(pfile)
+            for f in {dfile, *(f for _d, f in by_dyn)} - {None}:
+                D.validate_policy(f)
             t0 = time.perf_counter()
             D.run(dcfg, out, replace(opts, desc="disturbance"), n)
             wall["disturbance"] = time.perf_counter() - t0

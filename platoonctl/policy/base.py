@@ -8,9 +8,14 @@ Built-ins (``BUILTIN_POLICIES``):
 - ``ps2``: every C vehicle joins, scheme PS2 (hybrid platooning, H bridging by Table 2);
 - ``none``: nobody joins, so there are no platoons at all (baseline).
 
-Shipped trained policies are named too (``SHIPPED_POLICIES``): ``drl`` (= ``drl-general``) is
-``policies/drl_general.safetensors``, the generalist trained over mixes and v_e 20-21.5 m/s with
-observation version 2 (docs/training.md §6); ``drl-v1`` is ``policies/drl_v1.safetensors``
+Shipped trained policies are named too (``SHIPPED_POLICIES``).  ``drl`` names the generalist
+(every mix, v_e 20-21.5 m/s, observation version 2; docs/training.md §6-§7) of the model profile
+that describes the dynamics it will run under (``DRL_BY_DYNAMICS``): ``drl-paper``
+(``policies/drl_paper.safetensors``, trained on the paper's analytic model) under
+``--dynamics paper`` / ``--model paper``, ``drl-sumo`` (``policies/drl_sumo.safetensors``,
+trained on the profile calibrated from SUMO's own laws) under ``--dynamics sumo`` or a calibrated
+profile.  ``drl-general`` is the first generalist (paper model, kept for old results);
+``drl-v1`` is ``policies/drl_v1.safetensors``
 (PPO-CTDE trained at v_e = 20 m/s, the old default), ``drl-ve20.87`` the one
 trained at the v_e where PS2's G_h equals the paper's -2.15, ``drl-v2-ve20.87`` its
 oracle-initialised successor (docs/training.md §5).
@@ -100,45 +105,107 @@ def load_policy_file(path: str | Path) -> Policy:
 POLICY_DIR = policies_dir()
 #: names of the shipped trained policies -> file in POLICY_DIR
 SHIPPED_POLICIES = {
-    "drl": "drl_general.safetensors",  # the generalist (issue 11): every mix, v_e 20-21.5
-    "drl-general": "drl_general.safetensors",
+    "drl-paper": "drl_paper.safetensors",  # generalist on the paper's analytic model
+    "drl-sumo": "drl_sumo.safetensors",  # generalist on the profile of SUMO's own laws
+    "drl-general": "drl_general.safetensors",  # the first generalist (issue 11; paper model)
     "drl-v1": "drl_v1.safetensors",  # PPO-CTDE at v_e = 20 m/s, 25 % each (the old "drl")
     "drl-ve20.87": "drl_v1_ve20.87.safetensors",
     "drl-v2-ve20.87": "drl_v2_ve20.87.safetensors",  # oracle BC + validated threshold
 }
 
 
-def shipped_policy_path(name: str) -> Path:
+#: every name of a shipped policy: ``drl`` stands for DRL_BY_DYNAMICS[the run's dynamics]
+SHIPPED_NAMES = ("drl", *SHIPPED_POLICIES)
+#: the dynamics a model profile describes -> the generalist trained on it
+DRL_BY_DYNAMICS = {"paper": "drl-paper", "sumo": "drl-sumo"}
+#: ``drl`` where nothing says which dynamics will run: SUMO's own (run's default)
+DEFAULT_DYNAMICS = "sumo"
+
+
+def shipped_name(spec: str, dynamics: str | None = None) -> str:
+    """The shipped policy a name stands for: ``drl`` -> the generalist of ``dynamics`` ("paper"
+    or "sumo"; a profile's family, ``profile_dynamics``); every other name is itself."""
+    if spec != "drl":
+        return spec
+    d = dynamics or DEFAULT_DYNAMICS
+    if d not in DRL_BY_DYNAMICS:
+        raise PolicyError(f"policy: drl: no shipped generalist for dynamics {d!r} (expected "
+                          f"{', '.join(DRL_BY_DYNAMICS)})")
+    return DRL_BY_DYNAMICS[d]
+
+
+def profile_dynamics(profile: object) -> str:
+    """The dynamics a model profile (a ModelProfile or a sidecar's ``model_profile`` record)
+    describes: the analytic paper model -> "paper", a profile calibrated from SUMO -> "sumo".
+    A policy trained before profiles existed (no record) was trained on the paper's model."""
+    if profile is None:
+        return "paper"
+    analytic = (profile.get("analytic", True) if isinstance(profile, dict)
+                else getattr(profile, "analytic", True))
+    return "paper" if analytic else "sumo"
+
+
+def dynamics_warning(meta: dict, dynamics: str, label: str) -> str | None:
+    """A warning when a trained policy runs under dynamics its model profile does not describe
+    (its decisions were optimised for other car-following laws)."""
+    trained = profile_dynamics(meta.get("model_profile"))
+    if trained == dynamics:
+        return None
+    name = (meta.get("model_profile") or {}).get("name", "paper")
+    return (f"policy {label} was trained on model profile {name!r} ({trained} dynamics) but "
+            f"runs under {dynamics} dynamics: its decisions were optimised for other laws "
+            f"(the matching generalist is {DRL_BY_DYNAMICS.get(dynamics, '?')})")
+
+
+def policy_used(spec: str, dynamics: str, policy: object) -> dict | None:
+    """Which trained policy a run used (``drl`` resolved by the dynamics) and the model profile
+    it was trained on, for the run's summary; None for a built-in rule."""
+    meta = getattr(policy, "meta", None)
+    if meta is None:
+        return None
+    prof = meta.get("model_profile") or {"name": "paper", "analytic": True}
+    given = spec if spec in SHIPPED_NAMES else Path(spec).name
+    trained = profile_dynamics(meta.get("model_profile"))
+    return {"name": shipped_name(spec, dynamics) if spec in SHIPPED_NAMES else given,
+            "given": given, "weights_file": meta.get("weights_file"),
+            "model_profile": prof.get("name", "paper"), "model_profile_hash": prof.get("hash"),
+            "trained_for_dynamics": trained, "matches_dynamics": trained == dynamics}
+
+
+def shipped_policy_path(name: str, dynamics: str | None = None) -> Path:
     """Path of a shipped policy by name; PolicyError if it is not installed here."""
+    name = shipped_name(name, dynamics)
     path = POLICY_DIR / SHIPPED_POLICIES[name]
     if not path.is_file():
         raise PolicyError(f"policy: {name}: shipped policy file {path} is not installed")
     return path
 
 
-def trained_policy_path(spec: str | Path) -> Path:
+def trained_policy_path(spec: str | Path, dynamics: str | None = None) -> Path:
     """The file of a trained policy named as in ``run --policy``: a shipped name (drl, ...,
-    found in POLICY_DIR whatever the working directory) or a path (stem, .safetensors or .json).
-    A built-in rule (ps1, ps2, none) is no trained policy: PolicyError."""
+    found in POLICY_DIR whatever the working directory; ``drl`` by ``dynamics``) or a path
+    (stem, .safetensors or .json).  A built-in rule (ps1, ps2, none) is no trained policy:
+    PolicyError."""
     s = str(spec)
-    if s in SHIPPED_POLICIES:
-        return shipped_policy_path(s)
+    if s in SHIPPED_NAMES:
+        return shipped_policy_path(s, dynamics)
     if s in BUILTIN_POLICIES:
         raise PolicyError(f"policy: {s} is a built-in rule, not a trained policy (give "
-                          f"{', '.join(SHIPPED_POLICIES)} or a policy file)")
+                          f"{', '.join(SHIPPED_NAMES)} or a policy file)")
     return Path(s)
 
 
-def resolve_policy(spec: str) -> Policy:
-    """A built-in name (ps1, ps2, none), a shipped policy name (drl, ...) or a policy file."""
+def resolve_policy(spec: str, dynamics: str | None = None) -> Policy:
+    """A built-in name (ps1, ps2, none), a shipped policy name (drl, ...; ``drl`` is the
+    generalist of ``dynamics``) or a policy file."""
     if spec in BUILTIN_POLICIES:
         return BUILTIN_POLICIES[spec]
-    if spec in SHIPPED_POLICIES:
-        return load_policy_file(shipped_policy_path(spec))
+    if spec in SHIPPED_NAMES:
+        return load_policy_file(shipped_policy_path(spec, dynamics))
     looks_like_path = any(c in spec for c in "/\\.") or Path(spec).exists()
     if not looks_like_path:
         raise PolicyError(
             f"policy: unknown policy {spec!r} (expected "
-            f"{', '.join([*BUILTIN_POLICIES, *SHIPPED_POLICIES])} or a file)"
+            f"{', '.join([*BUILTIN_POLICIES, *SHIPPED_NAMES])} or a file)"
         )
     return load_policy_file(spec)

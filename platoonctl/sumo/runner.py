@@ -279,7 +279,7 @@ def _model_notes(catalog: Catalog) -> list[str]:
 
 def plan_run(cfg: RunConfig, policy: Policy | None = None) -> Plan:
     sc = read_scenario(cfg.scenario)
-    policy = policy if policy is not None else resolve_policy(cfg.policy)
+    policy = policy if policy is not None else resolve_policy(cfg.policy, cfg.dynamics.value)
     tmap = TypeMap.parse(cfg.type_map)
     res = resolve_types(sc, tmap, cfg.unmapped)
     catalog = Catalog(res, sc.vtypes, tmap)
@@ -306,7 +306,20 @@ def plan_run(cfg: RunConfig, policy: Policy | None = None) -> Plan:
                                                   else SUMO_DEFAULT_SEED)
     return Plan(sc, policy, catalog, tmap, dist, params, ccfg, step_ms, ctrl_ms, sample_ms,
                 float(end_s), round(end_s * 1000) // step_ms, int(seed),
-                (*sc.warnings, *res.warnings, *_model_notes(catalog)))
+                (*sc.warnings, *res.warnings, *_model_notes(catalog),
+                 *_policy_notes(cfg, policy)))
+
+
+
+def _policy_notes(cfg: RunConfig, policy: Policy) -> tuple[str, ...]:
+    meta = getattr(policy, "meta", None)
+    if meta is None:
+        return ()
+    from platoonctl.policy.base import dynamics_warning, policy_used
+
+    used = policy_used(cfg.policy, cfg.dynamics.value, policy) or {}
+    w = dynamics_warning(meta, cfg.dynamics.value, str(used.get("name", cfg.policy)))
+    return (w,) if w else ()
 
 
 # ------------------------------------------------------------------------------ phase 2: dir
