@@ -223,6 +223,36 @@ def observe(types: NDArray[np.integer], topo: Topology, **context: object) -> ND
     return build_observations(types, topo.z, topo.headway_s, **context)  # type: ignore[arg-type]
 
 
+def type_csum(types: NDArray[np.integer]) -> NDArray[np.int64]:
+    """(N + 1, 4) running counts of CAV, CHV, AV, HV along one road (row 0 = none): the part
+    of the local mix that depends on the types alone (``road_context``)."""
+    t = check_types(np.asarray(types)[None])[0]
+    onehot = np.zeros((t.size + 1, 4), dtype=np.int64)
+    onehot[1 + np.arange(t.size), t] = 1
+    return np.cumsum(onehot, axis=0)
+
+
+def road_context(csum: NDArray[np.int64], spacing_m: NDArray[np.float64], v_ref: float,
+                 comm_range_m: float) -> NDArray[np.float32]:
+    """The context fields (N, 5) of one road's version-2 observations -- v_e and the local
+    mix -- equal to the ones ``build_observations`` writes (the same float operations, tested),
+    without its batch and checks: the SUMO controller recomputes only these every round while
+    the topology, and so the first 11 fields, stays the same.  ``csum`` = ``type_csum(types)``."""
+    sp = np.array(spacing_m, dtype=np.float64)
+    n = sp.size
+    ctx = np.empty((n, 5), dtype=np.float32)
+    ctx[:, 0] = np.float32(min(max((float(v_ref) - VE_LO_MS) / (VE_HI_MS - VE_LO_MS), 0.0), 1.0))
+    if n == 0:
+        return ctx
+    sp[0] = 0.0
+    x = np.cumsum(sp)
+    r = comm_range_m * (1.0 - 1e-12)  # strictly below the range, as local_mix
+    counts = (csum[np.searchsorted(x, x + r, side="right")]
+              - csum[np.searchsorted(x, x - r, side="left")]).astype(np.float64)
+    ctx[:, 1:] = counts / counts.sum(axis=1, keepdims=True)
+    return ctx
+
+
 def obs_context(policy: object, v_ref: float | None, spacing_m: NDArray | None = None,
                 comm_range_m: float = 300.0) -> dict[str, object]:
     """Keyword arguments of ``build_observations`` for a policy (duck-typed: its

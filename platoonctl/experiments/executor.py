@@ -381,7 +381,14 @@ def _run_pool(
         # computed is lost), queued tasks cancelled; finished ones are already in the cache
         note_procs()
         stop_processes(list(seen.values()))
+        manager = getattr(ex, "_executor_manager_thread", None)
         ex.shutdown(wait=False, cancel_futures=True)
+        if manager is not None:
+            # let the pool's manager thread finish (it closes its wake-up pipe) before the
+            # interpreter exits: Python 3.11's exit hook writes to that pipe and, racing a
+            # closing one, prints "Exception ignored ... Bad file descriptor" after our line
+            manager.join(10.0)
+            del manager
         raise
     finally:
         import shutil

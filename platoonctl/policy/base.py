@@ -100,6 +100,22 @@ def load_policy_file(path: str | Path) -> Policy:
     return pol
 
 
+def v_e_grid(policy: object) -> tuple[float, float] | None:
+    """(lowest v_e, step) [m/s] of the grid a context-reading policy was trained on (its
+    sidecar's ``training_args`` v_ref_range / v_ref_step), or None (continuous or unknown).
+
+    The SUMO controller tells such a policy the measured mean speed on this grid: the values
+    it was trained on, and a round whose inputs repeat exactly can then be skipped."""
+    meta = getattr(policy, "meta", None)
+    ta = meta.get("training_args") if isinstance(meta, dict) else None
+    if not isinstance(ta, dict):
+        return None
+    step, rng = ta.get("v_ref_step"), ta.get("v_ref_range")
+    if not isinstance(step, int | float) or not step > 0 or not isinstance(rng, list | tuple):
+        return None
+    return float(rng[0]), float(step)
+
+
 #: the shipped policies' folder (platoonctl.resources: a checkout's policies/ or the installed
 #: package's copy, whatever the working directory)
 POLICY_DIR = policies_dir()

@@ -39,6 +39,7 @@ from numpy.typing import NDArray
 
 from platoonctl.core.faults import FaultConfig
 from platoonctl.core.models import ModelParams, acc_accel, cacc_accel, pattern_accel
+from platoonctl.core.observation import type_csum
 from platoonctl.core.topology import Bridging, Topology, TopologyConfig, build_topology
 from platoonctl.core.types import (
     IS_CONNECTED,
@@ -49,8 +50,8 @@ from platoonctl.core.types import (
     Model,
     VehicleType,
 )
-from platoonctl.policy.base import ConstantPolicy, Policy
-from platoonctl.sumo.decision import decide
+from platoonctl.policy.base import ConstantPolicy, Policy, v_e_grid
+from platoonctl.sumo.decision import decide, observe, observe_again
 from platoonctl.sumo.inputs import TYPE_PARAM
 from platoonctl.sumo.vtypes import TYPE_PATTERNS, Catalog, derived_id, template_id
 
@@ -421,6 +422,14 @@ class PlatoonController:
         # range) change with every round even when the topology and range checks do not
         self._contextual = not self._obs_free and int(getattr(policy, "obs_version", 1)) >= 2
         self._may_skip = (cfg.faults is None or not cfg.faults.enabled) and not self._contextual
+        # ... but on the v_e grid it was trained on, a contextual policy's observations repeat
+        # exactly once the road settles: such a round is answered from the last (_control)
+        self._v_grid = v_e_grid(policy) if self._contextual else None
+        self._last_obs: NDArray[np.float32] | None = None
+        self._obs_prev: Topology | None = None  # the topology _last_obs was observed on
+        self._csum: NDArray[np.int64] | None = None  # type_csum of self.types (local mix)
+        self.n_policy_calls = 0  # rounds that asked the policy
+        self.n_policy_reused = 0  # rounds answered from the last call: the same observations
         if cfg.faults is not None:
             from platoonctl.sumo.faults import FaultMonitor
 
@@ -488,6 +497,7 @@ class PlatoonController:
 
     def _reorder(self, ids: list[str]) -> None:
         """New road order (vehicles entered or left, overlap after a collision): permute."""
+        self._last_obs = self._csum = None  # other rows: the last round's say nothing now
         old = {v: k for k, v in enumerate(self._ids)}
         src = np.array([old.get(v, -1) for v in ids], dtype=np.int64)
         have = src >= 0
@@ -614,12 +624,47 @@ class PlatoonController:
             prev = build_topology(self.types, np.zeros(len(ids), dtype=np.int8), self.topo_cfg)
         else:
             self._carry = None
-        # v_e told to observation-version-2 policies: the measured mean speed on the road
+        # v_e told to observation-version-2 policies: the measured mean speed on the road,
+        # on the policy's training grid where it has one
         v_ref = float(np.mean(state.speed)) if self._contextual and len(state.speed) else None
-        if self.faults is None:
+        if v_ref is not None and self._v_grid is not None:
+            lo, step = self._v_grid
+            v_ref = lo + round((v_ref - lo) / step) * step
+        ideal = self.faults is None or self.faults.proc is None
+        if ideal and self._contextual:
+            spacing = spacing_front_to_front(pos)
+            if self._last_obs is not None and prev is self._obs_prev:  # same 11 fields
+                if self._csum is None:
+                    self._csum = type_csum(self.types)
+                obs = observe_again(self._last_obs, self._csum, spacing, R,
+                                    float(v_ref))  # type: ignore[arg-type]
+            else:
+                obs = observe(self.types, prev, self.policy, spacing, R, v_ref)
+            if (self._cacheable and self._last_obs is not None and prev is self.topology
+                    and self._in_range is not None and np.array_equal(in_range, self._in_range)
+                    and np.array_equal(obs, self._last_obs)):
+                # the last round decided on these very observations and range checks, and
+                # decide() depends on nothing else: it would build this same topology again
+                self.n_policy_reused += 1
+                self._obs_prev = prev  # obs == _last_obs, now observed on this topology
+                if self.faults is not None:
+                    self.faults.repeat()
+                self._ramp()
+                return
+            self.n_policy_calls += 1
+            self._last_obs, self._obs_prev = obs, prev
+            if self.faults is None:
+                topo = decide(self.types, prev, self.policy, self.topo_cfg, spacing, obs=obs,
+                              v_ref=v_ref)
+            else:
+                topo = self.faults.round(self.types, prev, self.policy, self.topo_cfg, spacing,
+                                         state.speed, v_ref=v_ref, obs=obs)
+        elif self.faults is None:
+            self.n_policy_calls += 0 if self._obs_free else 1
             topo = decide(self.types, prev, self.policy, self.topo_cfg,
                           spacing_front_to_front(pos), v_ref=v_ref)
         else:
+            self.n_policy_calls += 0 if self._obs_free else 1
             topo = self.faults.round(self.types, prev, self.policy, self.topo_cfg,
                                      spacing_front_to_front(pos), state.speed, v_ref=v_ref)
         self.n_decisions += 1

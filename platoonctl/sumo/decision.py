@@ -9,7 +9,7 @@ from __future__ import annotations
 import numpy as np
 from numpy.typing import NDArray
 
-from platoonctl.core.observation import build_observations, obs_context
+from platoonctl.core.observation import OBS_DIM, build_observations, obs_context, road_context
 from platoonctl.core.topology import Topology, TopologyConfig, build_topology
 from platoonctl.core.types import IS_CONNECTED
 from platoonctl.errors import PolicyError
@@ -26,6 +26,17 @@ def observe(types: NDArray[np.int8], prev: Topology, policy: Policy,
     comm_range_m of the measured front-to-front distances."""
     return build_observations(types, prev.z, prev.headway_s,
                               **obs_context(policy, v_ref, spacing_m, comm_range_m))
+
+
+def observe_again(last: NDArray[np.float32], csum: NDArray[np.int64],
+                  spacing_m: NDArray[np.float64], comm_range_m: float,
+                  v_ref: float) -> NDArray[np.float32]:
+    """``observe`` for a round whose previous topology is the one ``last`` was built from:
+    only the context fields (measured speed, local mix) can differ; equal to ``observe``.
+    ``csum``: ``core.observation.type_csum`` of the road's types."""
+    obs = last.copy()
+    obs[:, OBS_DIM:] = road_context(csum, spacing_m, v_ref, comm_range_m)
+    return obs
 
 
 def decide(

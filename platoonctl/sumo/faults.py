@@ -93,10 +93,13 @@ class FaultMonitor:
     # -- one control interval
     def round(self, types: NDArray[np.int8], prev: Topology, policy,
               topo_cfg: TopologyConfig, spacing_m: NDArray[np.float64],
-              speed: NDArray[np.float64] | None = None, v_ref: float | None = None) -> Topology:
+              speed: NDArray[np.float64] | None = None, v_ref: float | None = None,
+              obs: NDArray[np.float32] | None = None) -> Topology:
+        """One round; ``obs``: the ideal observations if the caller built them already (no
+        faults only: with faults the members see their own, noisy ones)."""
         self.counts["rounds"] += 1
         if self.proc is None:
-            topo = decide(types, prev, policy, topo_cfg, spacing_m, v_ref=v_ref)
+            topo = decide(types, prev, policy, topo_cfg, spacing_m, obs=obs, v_ref=v_ref)
             self._demoted += self._n_demoted(types, topo.pattern)
             return topo
         n = len(types)

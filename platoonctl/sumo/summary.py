@@ -248,6 +248,8 @@ def build_summary(cfg: RunConfig, plan: Plan, rec: Recorder, res: LoopResult, ou
         "faults": ctrl.faults.summary() if ctrl and ctrl.faults else None,
         "control": {
             "rounds": ctrl.n_rounds if ctrl else 0,
+            "policy_calls": ctrl.n_policy_calls if ctrl else 0,
+            "policy_calls_reused": ctrl.n_policy_reused if ctrl else 0,
             "pattern_commands": ctrl.n_commands if ctrl else 0,
             "paper_accel_clipped": ctrl.n_clipped if ctrl else 0,
             "paper_speed_capped": ctrl.n_speed_capped if ctrl else 0,
