@@ -157,17 +157,28 @@ class _Problem:
     class_count: NDArray[np.int64]  # (E, 4) eligible vehicles per class
     v: float
     reward_cfg: RewardConfig = field(repr=False)
+    #: largest relative error of a decision's spacing change on the grid (0: exact, the paper)
+    grid_err: float = 0.0
 
     def rewards(self, b: NDArray, S: NDArray, rows: NDArray | slice = slice(None)) -> NDArray:
-        """True reward (penalty included) at D = D0 + b step and the given S, broadcast (E, B)."""
+        """True reward (penalty included) at D = D0 + b step and the given S, broadcast (E, B).
+
+        On an inexact grid (a calibrated profile) the true D of a cell lies within grid_err of
+        its b steps: the capacity-loss penalty is judged at the cell's largest possible D, so
+        a point the DP takes as unpenalised is unpenalised (exact up to that margin)."""
         D = self.D0[rows, None] + b * self.step
         with np.errstate(divide="ignore", invalid="ignore"):
             cap = 3600.0 * self.v * self.pairs / D
             gh = S / self.pairs
-            rt = reward_terms(
-                cap, gh, self.cap_base[rows, None], self.gh_base[rows, None], self.reward_cfg
-            )
-        return np.where(np.isfinite(S), rt.reward, -np.inf)
+            base = self.cap_base[rows, None]
+            rt = reward_terms(cap, gh, base, self.gh_base[rows, None], self.reward_cfg)
+            r = rt.reward
+            if self.grid_err > 0:
+                D_hi = self.D0[rows, None] + b * self.step * (1.0 + 2.0 * self.grid_err)
+                rel = (3600.0 * self.v * self.pairs / D_hi - base) / base
+                r_pen = np.where(rel < -self.reward_cfg.penalty_threshold, -1.0, 0.0)
+                r = r + self.reward_cfg.w_penalty * (r_pen - rt.r_penalty)
+        return np.where(np.isfinite(S), r, -np.inf)
 
 
 def _prepare(
@@ -209,11 +220,16 @@ def _prepare(
     cls = 2 * (t == VehicleType.CHV).astype(np.int64) + (1 - prev_c).astype(np.int64)
     out_c = np.array([o for o, _ in _CLASSES])
     in_c = np.array([i for _, i in _CLASSES])
+    grid_err = 0.0
     if metric_cfg.calibrated is None:  # the paper's model: spacing changes are v x (T_out - T_in)
         q, class_units = _grid(hw[out_c] - hw[in_c])
         step = v * q
     else:  # a profile's spacings: their changes on a common grid (within SPACING_GRID_TOL)
-        step, class_units = _spacing_grid(spacing[out_c] - spacing[in_c])
+        dD = spacing[out_c] - spacing[in_c]
+        step, class_units = _spacing_grid(dD)
+        moved = dD > 1e-9
+        if moved.any():
+            grid_err = float(np.max(np.abs(class_units[moved] * step - dD[moved]) / dD[moved]))
     class_gain = terms[out_c] - terms[in_c]
     cls = np.where(eligible, cls, 0)
     units = np.where(eligible, class_units[cls], 0)
@@ -221,7 +237,7 @@ def _prepare(
     class_count = np.stack([(eligible & (cls == c)).sum(axis=1) for c in range(4)], axis=1)
     return _Problem(
         t, is_c, eligible, k, units, gain, cls, D0, S0, step, N - 1,
-        bm.capacity, bm.gh, class_units, class_gain, class_count, v, reward_cfg,
+        bm.capacity, bm.gh, class_units, class_gain, class_count, v, reward_cfg, grid_err,
     )  # fmt: skip
 
 
@@ -393,6 +409,15 @@ def solve_oracle(
             stay[r2] = _solve_rows(p, r2, full + 1, topo_cfg.l_max)
         actions = (p.eligible & ~stay).astype(np.int8)
     out = _result(t, actions, topo_cfg, metric_cfg, reward_cfg, sp)
+    if N >= 2 and E > 0 and p.grid_err > 0:
+        # never below every eligible vehicle joined (b = 0, on any grid): a guard, the cliff
+        # margin above already keeps the DP's choices on the right side of the threshold
+        joined = p.eligible.astype(np.int8)
+        alt = _result(t, joined, topo_cfg, metric_cfg, reward_cfg, sp)
+        worse = alt.reward > out.reward + 1e-9
+        if worse.any():
+            actions[worse] = joined[worse]
+            out = _result(t, actions, topo_cfg, metric_cfg, reward_cfg, sp)
     if squeeze:
         out = OracleResult(*(getattr(out, f)[0] for f in OracleResult.__dataclass_fields__))
     return out

@@ -144,3 +144,20 @@ def test_headways_off_grid_rejected():
     params = ModelParams(headways_s=(0.6, 0.8, 0.6 + np.pi / 10, 1.2, 1.4, 1.8))
     with pytest.raises(ValueError, match="headways_s"):
         solve_oracle(parse_types("CAV CAV CHV"), metric_cfg=MetricConfig(params=params))
+
+
+@pytest.mark.parametrize("v_e", [20.0, 20.87])
+def test_calibrated_profile_never_falls_off_the_capacity_cliff(v_e):
+    # a profile's spacing changes lie on the DP's grid only to 0.1 %: a point just below the
+    # 5 % capacity-loss threshold on the grid was truly above it (penalised, reward ~ -97)
+    # in 2-5 % of 1000-vehicle sequences; every eligible vehicle joined (reward 0) beats that
+    from platoonctl.core.profile import resolve_profile
+
+    mc = MetricConfig(v_ref=v_e, profile=resolve_profile("sumo"))
+    rng = np.random.default_rng(5)
+    t = rng.choice(4, size=(60, 1000), p=[0.3, 0.3, 0.2, 0.2]).astype(np.int8)
+    r = solve_oracle(t, TopologyConfig(), mc, RewardConfig())
+    assert (r.reward >= -1e-9).all()  # never worse than PS2 (all joined)
+    assert (r.r_penalty == 0).all()  # at these speeds the optimum stays above the cliff
+    joined = solve_oracle(t, TopologyConfig(), mc, RewardConfig(w_penalty=1e6))
+    np.testing.assert_allclose(r.reward, joined.reward, atol=1e-9)  # the penalty never binds
