@@ -42,7 +42,8 @@ def register(sub: argparse._SubParsersAction) -> None:
         formatter_class=argparse.ArgumentDefaultsHelpFormatter,
     )
     p.add_argument("--policy", nargs="+", default=[DEFAULT_POLICY],
-                   help="policy name (drl = the shipped generalist policies/drl_general, drl-v1, "
+                   help="policy name (drl = the shipped generalist of --model: drl-paper for the paper's "
+                   "model, drl-sumo for a calibrated profile; drl-general, drl-v1, "
                    "drl-ve20.87, drl-v2-ve20.87; as in `run --policy`, independent of the working "
                    "directory) or file (.safetensors/.json or their stem); several = choose "
                    "the best on the selection stream, report it on the reporting stream")

@@ -47,8 +47,9 @@ def _topology_options(p: argparse.ArgumentParser) -> None:
 def _policy_option(p: argparse.ArgumentParser) -> None:
     p.add_argument(
         "--policy", default=None, metavar="FILE",
-        help="DRL policy: a shipped name (drl = policies/drl_general, the generalist; drl-v1, "
-        "drl-ve20.87, drl-v2-ve20.87) or a file (.safetensors); default drl",
+        help="DRL policy: a shipped name (drl = the generalist of the dynamics / --model: "
+        "drl-sumo under sumo, drl-paper under paper; drl-general, drl-v1, drl-ve20.87, "
+        "drl-v2-ve20.87) or a file (.safetensors), used under every dynamics; default drl",
     )
 
 

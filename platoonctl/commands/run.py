@@ -37,7 +37,8 @@ def register(sub: argparse._SubParsersAction) -> None:
                    "(platoonctl scenarios); default the bundled default")
     p.add_argument("--policy", default="ps2",
                    help="ps1 (connected platooning), ps2 (hybrid), none (no platoons), "
-                   "drl (the shipped generalist, policies/drl_general), drl-v1, drl-ve20.87 (trained at "
+                   "drl (the shipped generalist of --dynamics: drl-sumo, trained on SUMO's calibrated laws, "
+                   "or drl-paper, on the paper's model), drl-general, drl-v1, drl-ve20.87 (trained at "
                    "v_e = 20.87 m/s), drl-v2-ve20.87 (its oracle-initialised successor) or a trained "
                    "policy file (.safetensors + .json)")
     p.add_argument("--dynamics", choices=["sumo", "paper"], default="sumo",
