@@ -272,8 +272,16 @@ def write_tables(sub: dict, cfg: Any, ddir: Path, tag: str) -> dict[str, Any]:
     ev = event_table(sub, cfg)
     write_csv(pk, ddir / f"peaks_{tag}.csv")
     write_csv(ev, ddir / f"events_{tag}.csv")
-    atomic_write_text(ddir / f"tables_{tag}.md", markdown(pk, ev, cfg, tag))
+    from platoonctl.experiments import dist_predict
+
+    pred = dist_predict.prediction_rows(sub, cfg, tag)
+    import pandas as pd
+
+    write_csv(pd.DataFrame(pred), ddir / f"predicted_{tag}.csv")
+    atomic_write_text(ddir / f"tables_{tag}.md",
+                      markdown(pk, ev, cfg, tag) + dist_predict.markdown(pred, tag))
     return {
+        "predicted": pred, "predicted_csv": f"predicted_{tag}.csv",
         "claims": claims(pk, cfg), "findings": findings(pk, cfg),
         "events": ev.to_dict(orient="records"), "markdown": f"tables_{tag}.md",
         "peaks_csv": f"peaks_{tag}.csv",

@@ -382,6 +382,10 @@ def section_disturbance(out: Path) -> str:
                          "0.1 m/s rule cannot hold with noisy drivers):\n")
             lines.append(_table(["P_CAV", "paper", "ours (band)", "recovered (0.1 m/s rule)"],
                                 rows))
+        if tab.get("predicted"):
+            from platoonctl.experiments import dist_predict
+
+            lines.append(dist_predict.markdown(tab["predicted"], dyn))
         lines.append(f"\nFull tables (every penetration, peak and integrated, all vehicles and "
                      f"leader-excluded, string amplification): "
                      f"[tables_{dyn}.md](disturbance/tables_{dyn}.md).\n")

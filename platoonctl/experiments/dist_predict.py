@@ -1,0 +1,109 @@
+"""What the model profile of a dynamics predicts for the disturbance grid, beside what SUMO
+measured: per penetration and strategy, the analytic G_h and capacity of the topology each
+strategy forms on each replication's own type order (``orders.predicted``: the paper's model
+for ``paper`` dynamics, the built-in ``sumo`` profile for ``sumo``), and the measured
+leader-excluded integrated speed SD of the same runs.
+
+A prediction is a model number, not a measurement: it says which strategy the profile expects
+to be more stable (G_h higher = more stable) and how much capacity it gives up; the measured
+column says what SUMO did.  ``predicted_<dyn>.csv`` and a markdown section of the tables.
+"""
+
+from __future__ import annotations
+
+from typing import Any
+
+import numpy as np
+
+from platoonctl.experiments import stats
+
+#: the measured quantity set beside the predictions (leader-excluded, integrated)
+MEASURED = ("int_x", "speed_sd")
+
+
+def _profile(dyn: str) -> Any:
+    if dyn == "paper":
+        return None
+    from platoonctl.core.profile import resolve_profile
+
+    return resolve_profile("sumo")
+
+
+def prediction_rows(sub: dict, cfg: Any, dyn: str) -> list[dict[str, Any]]:
+    """One row per (penetration, strategy): predicted G_h and capacity (mean over the
+    replications' type orders) and the measured SD, with DRL's changes vs PS1 / PS2."""
+    from platoonctl.experiments import disturbance as D
+    from platoonctl.experiments.dist_tables import values
+    from platoonctl.experiments.orders import predicted
+    from platoonctl.sumo.scenario import ScenarioSpec, draw_types
+
+    prof = _profile(dyn)
+    pfile = D.policy_for(cfg, dyn) if "drl" in cfg.policies else None
+    rows: list[dict[str, Any]] = []
+    for p in cfg.penetrations:
+        spec0, _sha = D.base_spec(cfg, p)
+        orders = []
+        for rep in range(cfg.replications):
+            ident = D.run_identity(cfg, dyn, p, rep, "ps2", spec0, "", None, {})
+            orders.append(draw_types(ScenarioSpec(**ident["scenario_spec"])))
+        pred: dict[str, np.ndarray] = {}
+        meas: dict[str, list[float]] = {}
+        for s in cfg.policies:
+            gc = np.array([predicted(t, s, pfile, cfg.v_ref, prof) for t in orders])
+            pred[s] = gc
+            meas[s] = values(sub.get((p, s), []), *MEASURED) if (p, s) in sub else []
+        for s in cfg.policies:
+            gh, cap = pred[s][:, 0], pred[s][:, 1]
+            row: dict[str, Any] = {"dynamics": dyn, "p_cav": p, "strategy": s,
+                                   "profile": "paper" if prof is None else prof.name,
+                                   "gh_predicted": float(gh.mean()),
+                                   "capacity_predicted_veh_h": float(cap.mean()),
+                                   "speed_sd_int_x_measured": float(np.nanmean(meas[s]))
+                                   if meas[s] else float("nan")}
+            for ref in ("ps1", "ps2"):
+                if s != "drl" or ref not in pred:
+                    continue
+                row[f"gh_vs_{ref}_pct"] = float(
+                    (gh.mean() - pred[ref][:, 0].mean()) / abs(pred[ref][:, 0].mean()) * 100)
+                row[f"capacity_vs_{ref}_pct"] = float(
+                    (cap.mean() - pred[ref][:, 1].mean()) / pred[ref][:, 1].mean() * 100)
+                if meas[s] and meas[ref]:
+                    pr = stats.paired(meas[s], meas[ref])
+                    row[f"sd_vs_{ref}_pct"] = float(pr.pct)
+                    row[f"sd_vs_{ref}_p"] = float(pr.p)
+            rows.append(row)
+    return rows
+
+
+def markdown(rows: list[dict[str, Any]], dyn: str) -> str:
+    if not rows:
+        return ""
+    lines = [f"\n### What the profile predicts beside what SUMO measured ({dyn} dynamics)\n",
+             f"Profile `{rows[0]['profile']}`: G_h (higher = more stable) and capacity of the "
+             "topology each strategy forms on each replication's type order, mean over "
+             "replications; measured: leader-excluded integrated speed SD (mean over "
+             "replications), DRL vs reference paired by replication.\n",
+             "| P_CAV | strategy | G_h predicted | capacity predicted [veh/h] | "
+             "DRL G_h vs PS1 / PS2 | DRL capacity vs PS1 / PS2 | speed SD measured | "
+             "DRL SD vs PS1 / PS2 (p) |", "|---|---|---|---|---|---|---|---|"]
+
+    def pct(r: dict, k: str) -> str:
+        v = r.get(k)
+        return "–" if v is None or not np.isfinite(v) else f"{v:+.1f} %"
+
+    def pp(r: dict, k: str) -> str:
+        v = r.get(k)
+        return "" if v is None or not np.isfinite(v) else f" ({v:.3f})"
+
+    for r in rows:
+        d = r["strategy"] == "drl"
+        lines.append(
+            f"| {r['p_cav']:g} | {r['strategy'].upper()} | {r['gh_predicted']:.3f} | "
+            f"{r['capacity_predicted_veh_h']:.0f} | "
+            + (f"{pct(r, 'gh_vs_ps1_pct')} / {pct(r, 'gh_vs_ps2_pct')}" if d else "")
+            + " | " + (f"{pct(r, 'capacity_vs_ps1_pct')} / {pct(r, 'capacity_vs_ps2_pct')}"
+                       if d else "")
+            + f" | {r['speed_sd_int_x_measured']:.4g} | "
+            + (f"{pct(r, 'sd_vs_ps1_pct')}{pp(r, 'sd_vs_ps1_p')} / "
+               f"{pct(r, 'sd_vs_ps2_pct')}{pp(r, 'sd_vs_ps2_p')}" if d else "") + " |")
+    return "\n".join(lines) + "\n"
