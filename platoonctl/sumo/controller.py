@@ -51,7 +51,7 @@ from platoonctl.core.types import (
     VehicleType,
 )
 from platoonctl.policy.base import ConstantPolicy, Policy, v_e_grid
-from platoonctl.sumo.decision import decide, observe, observe_again
+from platoonctl.sumo.decision import decide, join_actions, observe, observe_again
 from platoonctl.sumo.inputs import TYPE_PARAM
 from platoonctl.sumo.vtypes import TYPE_PATTERNS, Catalog, derived_id, template_id
 
@@ -428,6 +428,8 @@ class PlatoonController:
         self._last_obs: NDArray[np.float32] | None = None
         self._obs_prev: Topology | None = None  # the topology _last_obs was observed on
         self._csum: NDArray[np.int64] | None = None  # type_csum of self.types (local mix)
+        self._last_actions: NDArray[np.int8] | None = None  # of the current topology
+        self.n_same_decisions = 0  # policy calls that decided as the last round: no rebuild
         self.n_policy_calls = 0  # rounds that asked the policy
         self.n_policy_reused = 0  # rounds answered from the last call: the same observations
         if cfg.faults is not None:
@@ -497,7 +499,7 @@ class PlatoonController:
 
     def _reorder(self, ids: list[str]) -> None:
         """New road order (vehicles entered or left, overlap after a collision): permute."""
-        self._last_obs = self._csum = None  # other rows: the last round's say nothing now
+        self._last_obs = self._csum = self._last_actions = None  # other rows now
         old = {v: k for k, v in enumerate(self._ids)}
         src = np.array([old.get(v, -1) for v in ids], dtype=np.int64)
         have = src >= 0
@@ -653,12 +655,21 @@ class PlatoonController:
                 return
             self.n_policy_calls += 1
             self._last_obs, self._obs_prev = obs, prev
-            if self.faults is None:
-                topo = decide(self.types, prev, self.policy, self.topo_cfg, spacing, obs=obs,
-                              v_ref=v_ref)
-            else:
-                topo = self.faults.round(self.types, prev, self.policy, self.topo_cfg, spacing,
-                                         state.speed, v_ref=v_ref, obs=obs)
+            actions = join_actions(self.types, self.policy, obs)
+            if (self._last_actions is not None and prev is self.topology
+                    and np.array_equal(in_range, self._in_range)
+                    and np.array_equal(actions, self._last_actions)):
+                # other observations, the same decisions and range checks: the topology
+                # build_topology would give is the current one
+                self.n_same_decisions += 1
+                if self.faults is not None:
+                    self.faults.repeat()
+                self._ramp()
+                return
+            self._last_actions = actions
+            topo = build_topology(self.types, actions, self.topo_cfg, spacing_m=spacing)
+            if self.faults is not None:
+                self.faults.count_ideal(self.types, topo)
         elif self.faults is None:
             self.n_policy_calls += 0 if self._obs_free else 1
             topo = decide(self.types, prev, self.policy, self.topo_cfg,

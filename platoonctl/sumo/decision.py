@@ -55,14 +55,22 @@ def decide(
     mask and the observations as the members see them (latency); None = ideal.
     v_ref: the operating speed [m/s] for observation-version-2 policies.
     """
-    c_rows = IS_CONNECTED[types]
-    actions = np.zeros(len(types), dtype=np.int8)
     if isinstance(policy, ConstantPolicy) and observable is None:
         # PS1 / PS2 / none: the same action for every C row, whatever it observes
-        actions[c_rows] = policy.action
+        actions = np.zeros(len(types), dtype=np.int8)
+        actions[IS_CONNECTED[types]] = policy.action
         return build_topology(types, actions, topo_cfg, spacing_m=spacing_m)
     if obs is None:
         obs = observe(types, prev, policy, spacing_m, topo_cfg.comm_range_m, v_ref)
+    actions = join_actions(types, policy, obs)
+    return build_topology(types, actions, topo_cfg, spacing_m=spacing_m, observable=observable)
+
+
+def join_actions(types: NDArray[np.int8], policy: Policy,
+                 obs: NDArray[np.float32]) -> NDArray[np.int8]:
+    """The policy's 0/1 join action of every vehicle (road order; 0 for H rows), checked."""
+    c_rows = IS_CONNECTED[types]
+    actions = np.zeros(len(types), dtype=np.int8)
     if c_rows.any():
         a = np.asarray(policy.act(obs[c_rows]))
         if a.shape != (int(c_rows.sum()),) or not np.isin(a, (0, 1)).all():
@@ -70,4 +78,4 @@ def decide(
                 f"policy {getattr(policy, 'name', policy)!r}: act() must return "
                 f"{int(c_rows.sum())} actions in {{0, 1}}, got shape {a.shape}")
         actions[c_rows] = a
-    return build_topology(types, actions, topo_cfg, spacing_m=spacing_m, observable=observable)
+    return actions

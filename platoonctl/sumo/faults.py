@@ -90,6 +90,11 @@ class FaultMonitor:
         self._last_demoted = int(np.count_nonzero(pattern == self._dem))
         return self._last_demoted
 
+    def count_ideal(self, types: NDArray[np.int8], topo: Topology) -> None:
+        """A round without faults (no draws) that formed ``topo``: counted as ``round`` does."""
+        self.counts["rounds"] += 1
+        self._demoted += self._n_demoted(types, topo.pattern)
+
     # -- one control interval
     def round(self, types: NDArray[np.int8], prev: Topology, policy,
               topo_cfg: TopologyConfig, spacing_m: NDArray[np.float64],
@@ -97,11 +102,11 @@ class FaultMonitor:
               obs: NDArray[np.float32] | None = None) -> Topology:
         """One round; ``obs``: the ideal observations if the caller built them already (no
         faults only: with faults the members see their own, noisy ones)."""
-        self.counts["rounds"] += 1
         if self.proc is None:
             topo = decide(types, prev, policy, topo_cfg, spacing_m, obs=obs, v_ref=v_ref)
-            self._demoted += self._n_demoted(types, topo.pattern)
+            self.count_ideal(types, topo)
             return topo
+        self.counts["rounds"] += 1
         n = len(types)
         draw = self.proc.draw((1, n))
         t2 = types[None]

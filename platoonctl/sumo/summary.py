@@ -250,6 +250,7 @@ def build_summary(cfg: RunConfig, plan: Plan, rec: Recorder, res: LoopResult, ou
             "rounds": ctrl.n_rounds if ctrl else 0,
             "policy_calls": ctrl.n_policy_calls if ctrl else 0,
             "policy_calls_reused": ctrl.n_policy_reused if ctrl else 0,
+            "policy_calls_same_decisions": ctrl.n_same_decisions if ctrl else 0,
             "pattern_commands": ctrl.n_commands if ctrl else 0,
             "paper_accel_clipped": ctrl.n_clipped if ctrl else 0,
             "paper_speed_capped": ctrl.n_speed_capped if ctrl else 0,
