@@ -95,3 +95,15 @@ def test_disturbance_grid_gives_each_dynamics_its_generalist() -> None:
     first, by_dyn = drl_policies("drl-paper", ("sumo", "paper"), notes)  # one file for both
     assert by_dyn == () and Path(first).name == "drl_paper.safetensors"
     assert len(notes) == 1 and "runs under sumo dynamics" in notes[0]
+
+
+@pytest.mark.parametrize(("model", "name"), [("paper", "drl-paper"), ("sumo", "drl-sumo")])
+def test_evaluate_scores_the_generalist_of_its_model(tmp_path: Path, model: str,
+                                                     name: str) -> None:
+    out = tmp_path / "e"
+    assert cli("evaluate", "--policy", "drl", "--model", model, "--seeds", "2", "--n", "30",
+               "--no-oracle", "--v-ref", "20.5", "--out", str(out)) == 0
+    doc = json.loads((out / "evaluation.json").read_text())
+    assert doc["policy_spec"] == name
+    assert Path(doc["policy"]).name == name.replace("-", "_") + ".safetensors"
+    assert not [w for w in doc["warnings"] if "trained on model profile" in w]
