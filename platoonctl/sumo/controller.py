@@ -632,44 +632,11 @@ class PlatoonController:
         if v_ref is not None and self._v_grid is not None:
             lo, step = self._v_grid
             v_ref = lo + round((v_ref - lo) / step) * step
-        ideal = self.faults is None or self.faults.proc is None
-        if ideal and self._contextual:
-            spacing = spacing_front_to_front(pos)
-            if self._last_obs is not None and prev is self._obs_prev:  # same 11 fields
-                if self._csum is None:
-                    self._csum = type_csum(self.types)
-                obs = observe_again(self._last_obs, self._csum, spacing, R,
-                                    float(v_ref))  # type: ignore[arg-type]
-            else:
-                obs = observe(self.types, prev, self.policy, spacing, R, v_ref)
-            if (self._cacheable and self._last_obs is not None and prev is self.topology
-                    and self._in_range is not None and np.array_equal(in_range, self._in_range)
-                    and np.array_equal(obs, self._last_obs)):
-                # the last round decided on these very observations and range checks, and
-                # decide() depends on nothing else: it would build this same topology again
-                self.n_policy_reused += 1
-                self._obs_prev = prev  # obs == _last_obs, now observed on this topology
-                if self.faults is not None:
-                    self.faults.repeat()
+        if self._contextual and (self.faults is None or self.faults.proc is None):
+            topo = self._context_round(prev, pos, in_range, v_ref)
+            if topo is None:  # the same decisions as the last round: nothing to apply
                 self._ramp()
                 return
-            self.n_policy_calls += 1
-            self._last_obs, self._obs_prev = obs, prev
-            actions = join_actions(self.types, self.policy, obs)
-            if (self._last_actions is not None and prev is self.topology
-                    and np.array_equal(in_range, self._in_range)
-                    and np.array_equal(actions, self._last_actions)):
-                # other observations, the same decisions and range checks: the topology
-                # build_topology would give is the current one
-                self.n_same_decisions += 1
-                if self.faults is not None:
-                    self.faults.repeat()
-                self._ramp()
-                return
-            self._last_actions = actions
-            topo = build_topology(self.types, actions, self.topo_cfg, spacing_m=spacing)
-            if self.faults is not None:
-                self.faults.count_ideal(self.types, topo)
         elif self.faults is None:
             self.n_policy_calls += 0 if self._obs_free else 1
             topo = decide(self.types, prev, self.policy, self.topo_cfg,
@@ -689,6 +656,48 @@ class PlatoonController:
         self.topology = topo
         self._apply(ids, topo)
         self._ramp()
+
+    def _context_round(self, prev: Topology, pos: NDArray[np.float64],
+                       in_range: NDArray[np.bool_], v_ref: float | None) -> Topology | None:
+        """A context-reading policy's round without faults: the new topology, or None when it
+        is exactly the current one (the same observations, or the same decisions, and the
+        same range checks as the round that formed it)."""
+        R = self.cfg.comm_range_m
+        spacing = spacing_front_to_front(pos)
+        if self._last_obs is not None and prev is self._obs_prev:  # same 11 fields
+            if self._csum is None:
+                self._csum = type_csum(self.types)
+            obs = observe_again(self._last_obs, self._csum, spacing, R,
+                                float(v_ref))  # type: ignore[arg-type]
+        else:
+            obs = observe(self.types, prev, self.policy, spacing, R, v_ref)
+        same_range = (prev is self.topology and self._in_range is not None
+                      and np.array_equal(in_range, self._in_range))
+        if (same_range and self._cacheable and self._last_obs is not None
+                and np.array_equal(obs, self._last_obs)):
+            # the last round decided on these very observations and range checks, and the
+            # decision depends on nothing else: it would build this same topology again
+            self.n_policy_reused += 1
+            self._obs_prev = prev  # obs == _last_obs, now observed on this topology
+            if self.faults is not None:
+                self.faults.repeat()
+            return None
+        self.n_policy_calls += 1
+        self._last_obs, self._obs_prev = obs, prev
+        actions = join_actions(self.types, self.policy, obs)
+        if same_range and self._last_actions is not None and np.array_equal(
+                actions, self._last_actions):
+            # other observations, the same decisions and range checks: the topology
+            # build_topology would give is the current one
+            self.n_same_decisions += 1
+            if self.faults is not None:
+                self.faults.repeat()
+            return None
+        self._last_actions = actions
+        topo = build_topology(self.types, actions, self.topo_cfg, spacing_m=spacing)
+        if self.faults is not None:
+            self.faults.count_ideal(self.types, topo)
+        return topo
 
     def _apply(self, ids: list[str], topo: Topology) -> None:
         a = self.adapter
