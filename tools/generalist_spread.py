@@ -269,6 +269,8 @@ def report(s: dict, bins: list[dict]) -> str:
         mu2, hw2 = orp[m]
         if m == "bins_below_ps2":
             lines.append(f"| {m} | {mu:.2f} ± {hw:.2f} | ± {hw2:.2f} | {t} |")
+        elif "penalised" in m:
+            lines.append(f"| {m} | {mu * 100:.2f} % ± {hw * 100:.2f} | ± {hw2 * 100:.2f} | {t} |")
         else:
             lines.append(f"| {m} | {_pct(mu)} ± {hw * 100:.1f} | ± {hw2 * 100:.1f} | {t} |")
     lines += ["", "Per policy (mean over reporting seeds):", "",
