@@ -330,7 +330,7 @@ def test_suspicious_run_input_is_warned_and_recorded(tmp_path, capsys, make, ext
 
 EVAL_WARNINGS = [
     ("v-e-15-30", "drl", ("--v-ref", "15", "30"),
-     "v_e 15, 30 m/s is outside the v_e policy drl was trained on (20-21.5 m/s)"),
+     "v_e 15, 30 m/s is outside the v_e policy drl-paper was trained on (20-21.5 m/s)"),
     ("v-e-single-trained", "drl-v1", ("--v-ref", "21"),
      "v_e 21 m/s is outside the v_e policy drl-v1 was trained on (20 m/s)"),
     ("never-joins", _policy(V1, tensors=_scale("layers.2.bias", -1000.0)), (),
