@@ -74,8 +74,9 @@ def main(argv: list[str] | None = None) -> int:
               f"{med[a.policy][0]:.2f} s CPU ({med[a.policy][1]:.2f} wall): {r_cpu:.2f}x CPU, "
               f"{r_wall:.2f}x wall (target <= {TARGET}x) "
               f"{'ok' if r_cpu <= TARGET else 'MISSED'}; rounds {ctrl.get('rounds')}, "
-              f"decisions {ctrl.get('decisions')}, policy calls {ctrl.get('policy_calls')}, "
-              f"answered from the last call {ctrl.get('policy_calls_reused')}", flush=True)
+              f"policy calls {ctrl.get('policy_calls')} (deciding as the last one "
+              f"{ctrl.get('policy_calls_same_decisions')}), answered from the last call "
+              f"{ctrl.get('policy_calls_reused')}", flush=True)
     return 0 if all(r[2] <= TARGET for r in rows) else 1
 
 

@@ -42,6 +42,7 @@ ROOT = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(ROOT))
 
 from platoonctl.core.profile import resolve_profile  # noqa: E402
+from platoonctl.experiments.stats import mean_ci  # noqa: E402
 from platoonctl.policy.drl import load_policy  # noqa: E402
 from platoonctl.policy.identity import policy_identity  # noqa: E402
 from platoonctl.train import benchmark as bm  # noqa: E402
@@ -51,14 +52,12 @@ MIN_GAIN_PTS = 0.1  # oracle gains below this [points] carry no share (issue 22'
 BIN_TARGET = 0.70
 QUARTER = ("25 % each", np.full(4, 0.25))
 QUARTER_V = 20.87
-T975 = {1: 12.706, 2: 4.303, 3: 3.182, 4: 2.776, 5: 2.571, 6: 2.447, 7: 2.365, 8: 2.306}
 
 
 def _ci(x: list[float]) -> tuple[float, float]:
-    a = np.asarray(x, dtype=float)
-    if len(a) < 2:
-        return float(a.mean()), float("nan")
-    return float(a.mean()), float(T975.get(len(a) - 1, 1.96) * a.std(ddof=1) / np.sqrt(len(a)))
+    """(mean, half-width of the 95 % Student-t CI): experiments.stats.mean_ci."""
+    ci = mean_ci(x)
+    return ci.mean, (ci.hi - ci.lo) / 2.0
 
 
 def _code_sha() -> str:
