@@ -170,6 +170,8 @@ def main(argv: list[str] | None = None) -> int:
             for p in a.policies}
     refs = {Path(p).stem: p for p in a.reference}
     loaded = {k: load_policy(p) for k, p in {**pols, **refs}.items()}
+    # identities of what was loaded, now: a file replaced during the run must not be recorded
+    ids = {k: policy_identity(p) for k, p in {**pols, **refs}.items()}
     seeds = [int(x) for x in a.report_seeds.split(",")]
     t0 = time.perf_counter()
     # ---------------------------------------------------------------- selection stream
@@ -199,7 +201,7 @@ def main(argv: list[str] | None = None) -> int:
     agg = aggregate(per_seed, list(pols), seeds)
     summary = {
         "model": a.model, "model_profile": prof.record(a.model), "code_sha": code,
-        "policies": {k: {"file": str(p), "identity": policy_identity(p)}
+        "policies": {k: {"file": str(p), "identity": ids[k]}
                      for k, p in {**pols, **refs}.items()},
         "report_seeds": seeds, "selection_seed": a.selection_seed,
         "selection": selection, "chosen": chosen, "aggregate": agg,
