@@ -52,8 +52,9 @@ def main() -> int:
     cites = [m.group(1) for p in files for m in re.finditer(r"SPEC §\s*([0-9A-Za-z.]+)",
                                                             p.read_text())]
     spec = ROOT / "docs" / "spec.md"
-    have = set(re.findall(r"^#+\s*§?\s*([0-9A-Za-z.]+)", spec.read_text(), re.M)) \
-        if spec.exists() else set()
+    # "## 6. Title" and "### 8.2 Title" both name a section: strip the dot on both sides
+    have = {h.rstrip(".") for h in re.findall(r"^#+\s*§?\s*([0-9A-Za-z.]+)", spec.read_text(),
+                                               re.M)} if spec.exists() else set()
     missing = [c for c in cites if c.rstrip(".") not in have]
     print(f"os.replace/os.rename call sites: {sum(replace.values())} in {len(replace)} files")
     for f, c in replace.items():
