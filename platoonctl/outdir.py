@@ -28,6 +28,7 @@ from contextlib import contextmanager
 from dataclasses import dataclass
 from pathlib import Path
 
+from platoonctl.atomic import publish_dir, write_json
 from platoonctl.errors import Interrupted, PlatoonctlError
 
 PARTIAL = ".partial"
@@ -145,20 +146,11 @@ class OutputDir:
         (self.work / OWNER).unlink(missing_ok=True)
         if self.work == self.final:
             return self.final
-        if self.final.is_dir() and any(self.final.iterdir()):
-            if not self.replace:  # appeared meanwhile (another process): keep both
-                raise PlatoonctlError(f"out: {self.final} appeared while this run was writing; "
-                                      f"the result is in {self.work}")
-            old = self.final.with_name(f".{self.final.name}.old-{secrets.token_hex(3)}")
-            os.rename(self.final, old)
-            try:
-                os.rename(self.work, self.final)
-            except OSError:
-                os.rename(old, self.final)
-                raise
-            shutil.rmtree(old, ignore_errors=True)
-        else:  # absent or empty: rename replaces an empty directory
-            os.replace(self.work, self.final)
+        try:
+            publish_dir(self.work, self.final, overwrite=self.replace)
+        except FileExistsError:  # appeared meanwhile (another process): keep both
+            raise PlatoonctlError(f"out: {self.final} appeared while this run was writing; "
+                                  f"the result is in {self.work}") from None
         return self.final
 
     def mark_incomplete(self, exc: BaseException) -> None:
@@ -317,18 +309,6 @@ def check_writable_dir(path: str | Path, what: str = "out") -> None:
         why = "read-only file system" if ro else "permission denied"
         at = "" if probe == p else f" at {probe}"
         raise PlatoonctlError(f"{what}: cannot write to {p} ({why}{at})")
-
-
-def write_json(path: Path, data: dict) -> None:
-    """Atomic JSON write (temp file in the same folder + os.replace); an OSError names
-    ``path`` and leaves no temp file."""
-    tmp = path.with_name(f".{path.name}.{secrets.token_hex(3)}.tmp")
-    try:
-        tmp.write_text(json.dumps(data, indent=2) + "\n")
-        os.replace(tmp, path)
-    except OSError as exc:
-        tmp.unlink(missing_ok=True)
-        raise OSError(exc.errno, exc.strerror, str(path)) from None
 
 
 def check_training_resumable(d: Path, algo: str, args: object | None = None) -> None:

@@ -7,8 +7,8 @@ from pathlib import Path
 
 import numpy as np
 
+from platoonctl.atomic import write_json
 from platoonctl.core.profile import DEFAULT_V_GRID, describe
-from platoonctl.outdir import write_json
 
 
 def parse_speeds(text: str) -> tuple[float, ...]:

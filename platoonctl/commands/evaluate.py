@@ -8,6 +8,8 @@ from pathlib import Path
 
 import numpy as np
 
+from platoonctl.atomic import replacing
+
 #: the shipped generalist (a name of platoonctl.policy.base.SHIPPED_POLICIES, or a file)
 DEFAULT_POLICY = "drl"
 #: reported sequences come from SeedSequence([seed, EVAL_STREAM]); training draws from
@@ -313,7 +315,7 @@ def _run(args: argparse.Namespace, pols: dict, work: Path | None,
         write_csv(work / "summary.csv", summary)
         write_csv(work / "per_sequence.csv", per_seq)
         write_csv(work / "groups.csv", [r for g in groups.values() for r in g])
-        from platoonctl.outdir import write_json
+        from platoonctl.atomic import write_json
 
         write_json(work / "evaluation.json", doc)  # atomic; a full disk names the file
         print(f"wrote {args.out}/summary.csv, per_sequence.csv, groups.csv, evaluation.json")
@@ -413,13 +415,8 @@ def write_csv(path: Path, rows: list[dict]) -> None:
     keys: list[str] = []
     for r in rows:
         keys += [k for k in r if k not in keys]
-    tmp = path.with_suffix(".csv.tmp")
-    try:
-        with tmp.open("w", newline="") as f:
-            w = csv.DictWriter(f, keys)
-            w.writeheader()
-            w.writerows(rows)
-        tmp.replace(path)
-    except OSError as exc:  # a full or read-only disk: no temp file left, the file named
-        tmp.unlink(missing_ok=True)
-        raise OSError(exc.errno, exc.strerror, str(path)) from None
+    # atomic: a full or read-only disk leaves no temp file and names the file
+    with replacing(path) as tmp, tmp.open("w", newline="") as f:
+        w = csv.DictWriter(f, keys)
+        w.writeheader()
+        w.writerows(rows)

@@ -17,7 +17,7 @@ def _record_final_out(args_json: Path, final: Path) -> None:
     it was written in (an interrupted training keeps the .partial path, which is then true)."""
     import json
 
-    from platoonctl.outdir import write_json
+    from platoonctl.atomic import write_json
 
     if args_json.is_file():
         data = json.loads(args_json.read_text())

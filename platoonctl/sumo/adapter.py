@@ -35,6 +35,7 @@ import traci.connection
 import traci.main
 from numpy.typing import NDArray
 
+from platoonctl import atomic
 from platoonctl.errors import PlatoonctlError, ScenarioError
 
 TraCIException = libsumo.TraCIException
@@ -101,10 +102,7 @@ def sumo_check(cfg: Path, extra_args: Sequence[str] = (), files: Sequence[Path] 
         raise ScenarioError(f"{cfg}: SUMO rejects the scenario: {_first_error(r.stderr)}")
     if key is not None:
         try:
-            cache.mkdir(parents=True, exist_ok=True)
-            tmp = cache / f"{key}.{os.getpid()}.tmp"
-            tmp.write_text(str(cfg) + "\n")
-            os.replace(tmp, cache / key)
+            atomic.write_text(cache / key, str(cfg) + "\n")
         except OSError:
             pass  # a read-only home: check every time
 

@@ -16,10 +16,10 @@ listener (docs/examples/own_loop.py)::
 
 from __future__ import annotations
 
-import os
 from dataclasses import dataclass
 from pathlib import Path
 
+from platoonctl import atomic
 from platoonctl.policy.base import Policy, resolve_policy
 from platoonctl.sumo.controller import ControllerConfig, PlatoonController
 from platoonctl.sumo.inputs import Scenario, read_scenario
@@ -54,8 +54,6 @@ def prepare(scenario: Path | str, workdir: Path | str, type_map: str = "",
     work = Path(workdir)
     work.mkdir(parents=True, exist_ok=True)
     f = work / VTYPES_FILE
-    tmp = f.with_name(f.name + ".tmp")
-    tmp.write_text(derived_vtypes_xml(sc, res))
-    os.replace(tmp, f)
+    atomic.write_text(f, derived_vtypes_xml(sc, res))
     adds = [str(p.resolve()) for p in sc.additional] + [str(f.resolve())]
     return Plugin(sc, Catalog(res, sc.vtypes, tmap), f, ("--additional-files", ",".join(adds)))

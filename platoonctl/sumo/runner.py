@@ -17,7 +17,6 @@ seed gives an identical file.
 
 from __future__ import annotations
 
-import json
 import os
 import signal
 import sys
@@ -28,6 +27,7 @@ from pathlib import Path
 
 import numpy as np
 
+from platoonctl import atomic
 from platoonctl.core.faults import FaultConfig
 from platoonctl.core.models import ModelParams
 from platoonctl.core.topology import Bridging
@@ -199,12 +199,6 @@ def _ms(name: str, value: float, step_ms: int) -> int:
     return round(ms)
 
 
-def _atomic_json(path: Path, data: dict) -> None:
-    tmp = path.with_suffix(path.suffix + ".tmp")
-    tmp.write_text(json.dumps(data, indent=2, sort_keys=False) + "\n")
-    os.replace(tmp, path)
-
-
 # ------------------------------------------------------------------------------ phase 1: plan
 
 
@@ -370,13 +364,11 @@ def write_inputs(cfg: RunConfig, plan: Plan, out: Path, args: list[str]) -> None
     from platoonctl.sumo.adapter import sumo_check
 
     f = out / VTYPES_FILE
-    tmp = f.with_name(f.name + ".tmp")
-    tmp.write_text(derived_vtypes_xml(plan.scenario, plan.catalog.resolution, plan.params))
-    os.replace(tmp, f)
+    atomic.write_text(f, derived_vtypes_xml(plan.scenario, plan.catalog.resolution, plan.params))
     ccfg = plan.ccfg
     scheme = getattr(plan.policy, "scheme", None)
     final = Path(cfg.out) if cfg.out is not None else out  # where the run ends up
-    _atomic_json(out / "config.json", {
+    atomic.write_json(out / "config.json", {
         "run": cfg.to_json(), "resolved": {
             "paths": "as given, or relative to the run directory (sumo_args: `cd RUN && sumo "
                      "ARGS` repeats SUMO's side without the controller)",
@@ -651,7 +643,7 @@ def record_error(res: LoopResult, reason: str, message: str) -> str:
 def finish(cfg: RunConfig, plan: Plan, rec: Recorder, res: LoopResult, out: Path,
            ctrl: PlatoonController | None) -> dict:
     summary = build_summary(cfg, plan, rec, res, out, ctrl)
-    _atomic_json(out / "summary.json", summary)
+    atomic.write_json(out / "summary.json", summary)
     return summary
 
 
