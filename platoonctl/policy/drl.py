@@ -22,8 +22,6 @@ corrupted, mismatched or other-version file raises PolicyError (CLI: one line, e
 from __future__ import annotations
 
 import json
-import os
-import tempfile
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
@@ -31,6 +29,7 @@ from typing import Any
 import numpy as np
 from numpy.typing import NDArray
 
+from platoonctl import atomic
 from platoonctl.core.observation import (
     FIELDS_BY_VERSION,
     OBS_DIM,
@@ -134,18 +133,6 @@ def paths(path: str | Path) -> tuple[Path, Path]:
     return stem.with_name(stem.name + ".safetensors"), stem.with_name(stem.name + ".json")
 
 
-def _atomic_write(path: Path, data: bytes) -> None:
-    fd, tmp = tempfile.mkstemp(dir=path.parent, prefix=f".{path.name}.", suffix=".tmp")
-    try:
-        with os.fdopen(fd, "wb") as f:
-            f.write(data)
-        os.chmod(tmp, 0o644)  # mkstemp creates 0600; policy files are meant to be shared
-        os.replace(tmp, path)
-    except BaseException:
-        Path(tmp).unlink(missing_ok=True)
-        raise
-
-
 def save_policy(
     path: str | Path, weights: list[NDArray], biases: list[NDArray], meta: dict[str, Any]
 ) -> Path:
@@ -173,8 +160,8 @@ def save_policy(
         "weights_file": wpath.name,
         **{k: v for k, v in meta.items() if k != "obs_version"},
     }
-    _atomic_write(wpath, save(tensors, metadata={"format": FORMAT}))
-    _atomic_write(jpath, (json.dumps(side, indent=2, default=str) + "\n").encode())
+    atomic.write_bytes(wpath, save(tensors, metadata={"format": FORMAT}))
+    atomic.write_json(jpath, side, default=str)
     return wpath
 
 
@@ -183,7 +170,7 @@ def update_sidecar(path: str | Path, key: str, value: Any) -> None:
     _, jpath = paths(path)
     side = json.loads(jpath.read_text())
     side[key] = value
-    _atomic_write(jpath, (json.dumps(side, indent=2, default=str) + "\n").encode())
+    atomic.write_json(jpath, side, default=str)
 
 
 def read_sidecar(jpath: Path) -> Any:

@@ -1,7 +1,7 @@
 """Utilities shared by the trainers (PPO now; IPPO and MADDPG later).  Side effects: files.
 
-* ``atomic_torch_save`` / ``load_checkpoint``: checkpoints written to a temp file in the same
-  folder and ``os.replace``d, loaded with ``weights_only=True``;
+* ``load_checkpoint``: checkpoints (written by ``platoonctl.atomic.torch_save``) loaded with
+  ``weights_only=True``;
 * ``CsvLog``: one row per iteration, flushed at once, truncated to the checkpoint on resume;
 * ``plot_curves``: the paper's Figs. 3-4 as one 6-panel PNG (moving average over 20 rows);
 * ``rng_state`` / ``set_rng_state``: np.random.Generator state through JSON (its 128-bit ints
@@ -15,13 +15,13 @@ import csv
 import json
 import os
 import subprocess
-import tempfile
 from collections.abc import Callable, Sequence
 from pathlib import Path
 from typing import Any
 
 import numpy as np
 
+from platoonctl import atomic
 from platoonctl.errors import raise_pending, signals_deferred
 
 #: columns of the per-iteration log, in order (trainers may log a superset)
@@ -56,31 +56,6 @@ LOG_FIELDS: tuple[str, ...] = (
     "val_r_capacity",
     "val_penalty_rate",
 )
-
-
-def atomic_torch_save(obj: Any, path: Path) -> None:
-    """torch.save through memory, then an atomic file write: a full or read-only disk is an
-    OSError naming ``path`` (torch's own writer reports it as an opaque RuntimeError), and no
-    temp file is left."""
-    import io
-
-    import torch
-
-    path.parent.mkdir(parents=True, exist_ok=True)
-    buf = io.BytesIO()
-    torch.save(obj, buf)
-    fd, tmp = tempfile.mkstemp(dir=path.parent, prefix=f".{path.name}.", suffix=".tmp")
-    try:
-        with os.fdopen(fd, "wb") as f:
-            f.write(buf.getbuffer())
-        os.chmod(tmp, 0o644)
-        os.replace(tmp, path)
-    except OSError as exc:
-        Path(tmp).unlink(missing_ok=True)
-        raise OSError(exc.errno, exc.strerror, str(path)) from None
-    except BaseException:
-        Path(tmp).unlink(missing_ok=True)
-        raise
 
 
 def load_checkpoint(path: Path) -> dict[str, Any]:
@@ -133,12 +108,10 @@ class CsvLog:
         if keep is not None and path.exists():
             with path.open(newline="") as f:
                 rows = [r for r in csv.DictReader(f) if int(r["iteration"]) < keep]
-        tmp = path.with_suffix(".csv.tmp")
-        with tmp.open("w", newline="") as f:
+        with atomic.replacing(path) as tmp, tmp.open("w", newline="") as f:
             w = csv.DictWriter(f, self.fields, extrasaction="ignore")
             w.writeheader()
             w.writerows(rows)
-        os.replace(tmp, path)
         self._f = path.open("a", newline="")
         self._w = csv.DictWriter(self._f, self.fields, extrasaction="ignore")
 
@@ -205,11 +178,8 @@ def plot_curves(csv_path: Path, png_path: Path, title: str = "") -> Path:
         axes.flat[0].legend(loc="lower right")
     fig.suptitle(title)
     fig.tight_layout()
-    png_path.parent.mkdir(parents=True, exist_ok=True)
-    tmp = png_path.with_suffix(".tmp.png")
-    fig.savefig(tmp, dpi=110)
+    atomic.save_figure(fig, png_path, dpi=110)
     plt.close(fig)
-    os.replace(tmp, png_path)
     return png_path
 
 
@@ -283,7 +253,7 @@ def start_record(out: Path, threads: int) -> dict[str, Any]:
     rec = run_record(out)
     if rec is None:
         rec = reproducibility_record(threads)
-        atomic_write_text(out / "reproducibility.json", json.dumps(rec, indent=2) + "\n")
+        atomic.write_text(out / "reproducibility.json", json.dumps(rec, indent=2) + "\n")
     return rec
 
 
@@ -302,17 +272,6 @@ def start_sha(out: Path) -> str:
     if rec and rec.get("git_sha"):
         return str(rec["git_sha"]) + ("" if rec.get("git_clean", True) else "-dirty")
     return git_sha()
-
-
-def atomic_write_text(path: Path, text: str) -> None:
-    path.parent.mkdir(parents=True, exist_ok=True)
-    tmp = path.with_suffix(path.suffix + ".tmp")
-    try:
-        tmp.write_text(text)
-        os.replace(tmp, path)
-    except OSError as exc:
-        tmp.unlink(missing_ok=True)
-        raise OSError(exc.errno, exc.strerror, str(path)) from None
 
 
 def run_iterations(
@@ -369,14 +328,14 @@ def run_iterations(
                 last = snapshot(it, wall)
             raise_pending()
             if it % args.checkpoint_every == 0 or it == args.iterations:
-                atomic_torch_save(last, ckpt_path)
+                atomic.torch_save(last, ckpt_path)
                 export_last(it, wall)
             if bar is not None:
                 bar.update(1)
                 bar.set_postfix(reward=f"{row['reward']:.2f}", cap=f"{row['r_capacity']:.2f}%",
                                 gh=f"{row['gh']:.3f}")
     except KeyboardInterrupt:
-        atomic_torch_save(last, ckpt_path)  # the last completed iteration
+        atomic.torch_save(last, ckpt_path)  # the last completed iteration
         # policy_last.* of that iteration too (docs/errors.md): the actor may be half-way
         # through the interrupted update, so it is exported from the checkpoint's copy
         state = last.get("actor") if "actor" in last else (last.get("trainer") or {}).get("actor")
@@ -388,5 +347,5 @@ def run_iterations(
         if bar is not None:
             bar.close()
         log.close()
-    atomic_torch_save(last, ckpt_path)
+    atomic.torch_save(last, ckpt_path)
     return it, wall

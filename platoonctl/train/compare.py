@@ -29,6 +29,8 @@ from typing import Any
 
 import numpy as np
 
+from platoonctl import atomic
+
 ALGOS = ("ppo", "ippo", "maddpg")
 LABELS = {"ppo": "PPO-CTDE", "ippo": "IPPO", "maddpg": "MADDPG"}
 #: (log column, PS2 column, axis label) of the six panels (Fig. 5)
@@ -257,13 +259,11 @@ def write_csv(path: Path, rows: list[dict]) -> None:
     keys: list[str] = []
     for r in rows:
         keys += [k for k in r if k not in keys]
-    tmp = path.with_suffix(".csv.tmp")
-    with tmp.open("w", newline="") as f:
+    with atomic.replacing(path) as tmp, tmp.open("w", newline="") as f:
         w = csv.DictWriter(f, keys, restval="")
         w.writeheader()
         for r in rows:
             w.writerow({k: (f"{v:.6g}" if isinstance(v, float) else v) for k, v in r.items()})
-    os.replace(tmp, path)
 
 
 def markdown(cfg: CompareConfig, summary: list[dict], total_wall: float | None) -> str:
@@ -348,20 +348,16 @@ def plot(cfg: CompareConfig, curves: dict[str, dict[str, np.ndarray]], png: Path
     fig.suptitle(f"PPO-CTDE vs IPPO vs MADDPG: N = {cfg.n_vehicles}, v_e = {cfg.v_ref} m/s, "
                  f"{cfg.env_steps} env steps per run, MA {cfg.smooth} iterations")
     fig.tight_layout()
-    tmp = png.with_suffix(".tmp.png")
-    fig.savefig(tmp, dpi=110)
+    atomic.save_figure(fig, png, dpi=110)
     plt.close(fig)
-    os.replace(tmp, png)
     return png
 
 
 def compare(cfg: CompareConfig, progress: bool = True) -> Path:
     """Train (or resume) everything, then figure, tables and held-out evaluation."""
-    from platoonctl.train.common import atomic_write_text
-
     out = Path(cfg.out)
     out.mkdir(parents=True, exist_ok=True)
-    atomic_write_text(out / "config.json", json.dumps(
+    atomic.write_text(out / "config.json", json.dumps(
         {**asdict(cfg), "iterations": cfg.iterations}, indent=2))
     timing_path = out / "timing.json"
     timing = json.loads(timing_path.read_text()) if timing_path.exists() else {"runs": {}}
@@ -378,7 +374,7 @@ def compare(cfg: CompareConfig, progress: bool = True) -> Path:
     per_seed, summary = tables(cfg, finals, ev, timing["runs"])
     write_csv(out / "final_per_seed.csv", per_seed)
     write_csv(out / "final_values.csv", summary)
-    atomic_write_text(out / "final_values.md", markdown(cfg, summary, timing.get("train_wall_s")))
+    atomic.write_text(out / "final_values.md", markdown(cfg, summary, timing.get("train_wall_s")))
     plot(cfg, curves, out / "compare.png")
-    atomic_write_text(timing_path, json.dumps(timing, indent=2))
+    atomic.write_text(timing_path, json.dumps(timing, indent=2))
     return out

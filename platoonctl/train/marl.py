@@ -29,6 +29,7 @@ from typing import Any, Protocol
 
 import numpy as np
 
+from platoonctl import atomic
 from platoonctl.core.metrics import RewardConfig
 from platoonctl.core.sampling import Penetration
 from platoonctl.core.topology import TopologyConfig
@@ -117,8 +118,8 @@ def run(args: Any, make: Callable[[], Trainer], title: str) -> Path:
         start, wall = int(ck["iteration"]), float(ck["wall_s"])
         best = {"reward": float(ck["best_reward"]), "iteration": int(ck["best_iteration"]),
                 "actor": ck["best_actor"] or None, "wall_s": float(ck["best_wall_s"])}
-    common.atomic_write_text(out / "args.json",
-                             json.dumps({"algo": tr.algo, **dataclasses.asdict(args)}, indent=2))
+    atomic.write_text(out / "args.json",
+                      json.dumps({"algo": tr.algo, **dataclasses.asdict(args)}, indent=2))
     log = common.CsvLog(out / "progress.csv", tr.log_fields, keep=start)
     args_json = json.dumps({"algo": tr.algo, **dataclasses.asdict(args)})
     steps_per_iter = args.episodes_per_iter * args.rounds

@@ -31,6 +31,7 @@ import numpy as np
 import torch
 from torch import nn
 
+from platoonctl import atomic
 from platoonctl.core.faults import FaultConfig
 from platoonctl.core.metrics import RewardConfig
 from platoonctl.core.observation import OBS_DIM, check_version, obs_dim
@@ -311,7 +312,7 @@ def train(args: Args) -> Path:
         export(actor, args, out / "policy_bc", {"iterations": 0, "bc": bc_info,
                                                 "note": "the BC/DAgger start, before PPO"},
                threshold, by_ve(actor, args, val_types, val_setting, val_v))
-    common.atomic_write_text(out / "args.json", json.dumps(dataclasses.asdict(args), indent=2))
+    atomic.write_text(out / "args.json", json.dumps(dataclasses.asdict(args), indent=2))
     log = common.CsvLog(out / "progress.csv", common.LOG_FIELDS, keep=start)
     args_json = json.dumps(dataclasses.asdict(args))
 
