@@ -311,10 +311,9 @@ def cmd_disturbance(args: argparse.Namespace) -> int:
 
 
 def cmd_validate(args: argparse.Namespace) -> int:
-    import os
-    import shutil
     from pathlib import Path
 
+    from platoonctl import atomic
     from platoonctl.core.profile import resolve_profile
     from platoonctl.core.types import PATTERN_NAMES
     from platoonctl.experiments.validate import GAIN_TOL, ValidateConfig, validate
@@ -372,9 +371,7 @@ def cmd_validate(args: argparse.Namespace) -> int:
         opts = ExecOptions(workers=args.workers, progress=not args.no_progress,
                            desc="validate grid")
     res = validate(cfg, progress=lambda s: print(f"validate: {s}", flush=True), opts=opts)
-    if out.exists():
-        shutil.rmtree(out)
-    os.replace(work, out)
+    atomic.publish_dir(work, out, overwrite=True)  # --overwrite was checked before any work
     print(f"{'dynamics':<9}{'pattern':<8}{'lambda':>8}{'profile':>9}{'measured':>10}"
           f"{'verdict':>18}{'spacing':>9}")
     for r in res["summary"]:

@@ -15,8 +15,8 @@ from typing import Any
 
 import numpy as np
 
+from platoonctl import atomic
 from platoonctl.core import MetricConfig, RewardConfig, TopologyConfig
-from platoonctl.experiments.executor import atomic_write_text
 
 #: evaluation order and plot style of the strategies
 POLICIES = ("drl", "ps2", "ps1", "oracle")
@@ -165,27 +165,22 @@ def environment() -> dict[str, Any]:
 
 
 def write_json(path: Path, obj: Any) -> None:
-    atomic_write_text(Path(path), json.dumps(jsonable(obj), indent=2, allow_nan=True) + "\n")
+    atomic.write_json(path, jsonable(obj), allow_nan=True)
 
 
 def save_fig(fig: Any, path: Path) -> Path:
-    """Save a matplotlib figure atomically (temp + replace) and close it."""
-    import os
-
+    """Save a matplotlib figure atomically (the experiments' dpi and tight box) and close it."""
     import matplotlib.pyplot as plt
 
     path = Path(path)
-    path.parent.mkdir(parents=True, exist_ok=True)
-    tmp = path.with_name(f".{path.stem}.tmp{path.suffix}")
-    fig.savefig(tmp, dpi=110, bbox_inches="tight")
+    atomic.save_figure(fig, path, dpi=110, bbox_inches="tight")
     plt.close(fig)
-    os.replace(tmp, path)
     return path
 
 
 def write_csv(df: Any, path: Path) -> Path:
     path = Path(path)
-    atomic_write_text(path, df.to_csv(index=False))
+    atomic.write_csv(path, df, index=False)
     return path
 
 

@@ -13,10 +13,10 @@ from typing import Any
 
 import numpy as np
 
+from platoonctl import atomic
 from platoonctl.experiments import stats
 from platoonctl.experiments.common import write_csv
 from platoonctl.experiments.dist_metrics import QUANTITIES
-from platoonctl.experiments.executor import atomic_write_text
 
 #: metric families: (key, label)
 FAMILIES = (
@@ -278,7 +278,7 @@ def write_tables(sub: dict, cfg: Any, ddir: Path, tag: str) -> dict[str, Any]:
     import pandas as pd
 
     write_csv(pd.DataFrame(pred), ddir / f"predicted_{tag}.csv")
-    atomic_write_text(ddir / f"tables_{tag}.md",
+    atomic.write_text(ddir / f"tables_{tag}.md",
                       markdown(pk, ev, cfg, tag) + dist_predict.markdown(pred, tag))
     return {
         "predicted": pred, "predicted_csv": f"predicted_{tag}.csv",

@@ -27,7 +27,6 @@ from __future__ import annotations
 import argparse
 import hashlib
 import json
-import os
 import shutil
 import time
 from dataclasses import dataclass, field, replace
@@ -37,6 +36,7 @@ from typing import Any
 import numpy as np
 from numpy.typing import NDArray
 
+from platoonctl import atomic
 from platoonctl.experiments import dist_metrics as M
 from platoonctl.experiments import seams
 from platoonctl.experiments.common import (
@@ -54,7 +54,6 @@ from platoonctl.experiments.common import (
 from platoonctl.experiments.executor import (
     ExecOptions,
     Task,
-    atomic_write_text,
     cache_path,
     load_cached,
     run_tasks,
@@ -362,12 +361,11 @@ def run_one(cfg: dict[str, Any]) -> dict[str, Any]:
                 "identity": cfg["identity"], "key": final.name.rsplit("_", 1)[-1],
                 "scenario_files": file_hashes(part / "scenario"),
             })
-            atomic_write_text(part / "sim_wall_s.txt", f"{time.perf_counter() - t0:.3f}\n")
+            atomic.write_text(part / "sim_wall_s.txt", f"{time.perf_counter() - t0:.3f}\n")
         except BaseException:
             shutil.rmtree(part, ignore_errors=True)  # never leave a half run behind
             raise
-        shutil.rmtree(final, ignore_errors=True)
-        os.replace(part, final)
+        atomic.publish_dir(part, final, overwrite=True)
     try:
         sim_s = float((final / "sim_wall_s.txt").read_text())
     except (OSError, ValueError):

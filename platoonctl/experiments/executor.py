@@ -6,7 +6,7 @@ The task's identity is the SHA-256 of ``{"fn": fn, "config": config}`` (sorted k
 task's result is a pure function of its config: seeds live in the config, never in the
 scheduler, and the same tasks give the same results on 1 core, N processes or Ray.
 
-Every finished task is written at once to ``CACHE/<key>.json`` (temp file + ``os.replace``, so
+Every finished task is written at once to ``CACHE/<key>.json`` (``platoonctl.atomic``, so
 a file is complete or absent).  A rerun loads cached tasks and runs only the others; Ctrl-C
 loses nothing already finished.  Side effects: the cache files, the worker processes, and a
 Ray connection when asked for.
@@ -25,6 +25,8 @@ from contextlib import contextmanager
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
+
+from platoonctl import atomic
 
 CACHE_FORMAT = 1
 RAY_LOCAL = "local"
@@ -135,27 +137,6 @@ def load_cached(cache_dir: Path, task: Task) -> tuple[dict[str, Any], float] | N
     return rec["result"], float(rec.get("elapsed_s", 0.0))
 
 
-def atomic_write_text(path: Path, text: str) -> None:
-    """Write ``text`` to ``path`` so that readers see the old file or the new one, never half."""
-    path = Path(path)
-    path.parent.mkdir(parents=True, exist_ok=True)
-    fd, tmp = tempfile.mkstemp(dir=path.parent, prefix=f".{path.name}.", suffix=".tmp")
-    try:
-        with os.fdopen(fd, "w") as f:
-            f.write(text)
-            f.flush()
-            os.fsync(f.fileno())
-        os.replace(tmp, path)
-    except OSError as exc:
-        Path(tmp).unlink(missing_ok=True)
-        if exc.filename is None:  # a write on the descriptor: name the file
-            raise OSError(exc.errno, exc.strerror, str(path)) from None
-        raise
-    except BaseException:
-        Path(tmp).unlink(missing_ok=True)
-        raise
-
-
 def store(cache_dir: Path, task: Task, result: dict[str, Any], elapsed: float) -> None:
     rec = {
         "format": CACHE_FORMAT,
@@ -164,7 +145,7 @@ def store(cache_dir: Path, task: Task, result: dict[str, Any], elapsed: float) -
         "elapsed_s": elapsed,
         "result": result,
     }
-    atomic_write_text(cache_path(cache_dir, task), canonical_json(rec))
+    atomic.write_text(cache_path(cache_dir, task), canonical_json(rec))
 
 
 # --------------------------------------------------------------------------- runners

@@ -23,7 +23,6 @@ headline: each metric at the largest loss relative to loss 0 per strategy).
 from __future__ import annotations
 
 import json
-import os
 import shutil
 import time
 from dataclasses import dataclass
@@ -32,6 +31,7 @@ from typing import Any
 
 import numpy as np
 
+from platoonctl import atomic
 from platoonctl.core import RewardConfig, TopologyConfig, reward_terms
 from platoonctl.core.faults import FaultConfig, FaultProcess, faulted_topology
 from platoonctl.core.sampling import Penetration, sample_types
@@ -247,8 +247,7 @@ def sumo_point(c: dict[str, Any]) -> dict[str, Any]:
         seams._run_sumo(c["scenario"], c["policy_arg"], c["dynamics"], c["seed"], part,
                         tuple(c["extra_args"]))
         (part / "run_args.json").write_text(json.dumps(_run_args(c)) + "\n")
-        shutil.rmtree(final, ignore_errors=True)
-        os.replace(part, final)
+        atomic.publish_dir(part, final, overwrite=True)
     s = json.loads((final / "summary.json").read_text())
     pk, whole = s["peaks_after_disturbance"], s["peaks_whole_run"]
     f = s.get("faults") or {}

@@ -15,6 +15,7 @@ from typing import Any
 
 import numpy as np
 
+from platoonctl import atomic
 from platoonctl.core import Penetration, RewardConfig, TopologyConfig, sample_types
 from platoonctl.experiments.common import (
     ANALYTIC_CODE,
@@ -24,7 +25,7 @@ from platoonctl.experiments.common import (
     topo_dict,
     write_json,
 )
-from platoonctl.experiments.executor import ExecOptions, Task, atomic_write_text, run_tasks
+from platoonctl.experiments.executor import ExecOptions, Task, run_tasks
 from platoonctl.experiments.generalization import evaluate_policies, resolve_policies
 from platoonctl.policy.identity import policy_identity
 
@@ -529,5 +530,5 @@ def write_report(out_dir: str | Path, policy: str | None = None,
     parts += [section_training(out), section_generalization(out), section_disturbance(out),
               section_sensitivity(out)]
     path = out / "report.md"
-    atomic_write_text(path, "\n".join(parts))
+    atomic.write_text(path, "\n".join(parts))
     return path

@@ -32,10 +32,10 @@ from pathlib import Path
 import numpy as np
 from numpy.typing import NDArray
 
+from platoonctl import atomic
 from platoonctl.core.profile import ModelProfile, resolve_profile
 from platoonctl.core.types import N_PATTERNS, PATTERN_NAMES
 from platoonctl.experiments.common import pyplot, save_fig, write_csv, write_json
-from platoonctl.experiments.executor import atomic_write_text
 from platoonctl.experiments.orders import OrdersConfig
 
 #: base frequency of the multisine [rad/s]; tones are integer multiples of it
@@ -243,7 +243,7 @@ def validate(cfg: ValidateConfig, progress=None, opts=None) -> dict:
 
         text += "\n" + throughput_markdown(orders, cfg.orders.strategies)
         text += "\n" + orders_markdown(orders, cfg.orders.strategies)
-    atomic_write_text(out / "validate.md", text)
+    atomic.write_text(out / "validate.md", text)
     return {"summary": summary, "spacing": spacing, "gains": gains, "orders": orders,
             "runs": runs}
 

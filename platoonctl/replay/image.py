@@ -5,6 +5,7 @@ from __future__ import annotations
 
 from pathlib import Path
 
+from platoonctl import atomic
 from platoonctl.replay.colours import PALETTE, ROLES
 from platoonctl.replay.layout import LEGEND_H, Layout
 
@@ -56,9 +57,8 @@ def finish_screenshot(raw: Path, out: Path, visible: Box, layout: Layout, title:
                 (4, y + 2), f"row {row + 1}: x = {a:.0f}..{b:.0f} m", fill=(90, 90, 90), font=font
             )
     draw_legend(draw, font, title, w)
-    tmp = out.with_name(out.name + ".tmp.png")
-    img.save(tmp, format="PNG")
-    tmp.replace(out)
+    with atomic.replacing(out) as tmp:
+        img.save(tmp, format="PNG")
 
 
 def draw_legend(draw, font, title: str, width: int) -> None:
