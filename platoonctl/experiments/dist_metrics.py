@@ -133,3 +133,25 @@ def run_metrics(run_dir: Path, ts: dict[str, NDArray], t0: float, k: int) -> dic
     out["amp_tail"] = float(fin[-1]) if fin.size else float("nan")
     out["amp_max"] = float(fin.max()) if fin.size else float("nan")
     return out
+
+
+# --------------------------------------------------------------------------- task results
+# (a grid point's task results, one per replication: read by the tables and the predictions)
+
+
+def by_rep(rs: list[dict[str, Any]]) -> list[dict[str, Any]]:
+    return sorted(rs, key=lambda r: r["rep"])
+
+
+def values(rs: list[dict[str, Any]], family: str, col: str) -> list[float]:
+    """One value per replication (in replication order); NaN where missing."""
+    out = []
+    for r in by_rep(rs):
+        if family == "peak":
+            v = r["peaks"].get(col)
+        elif family == "string":
+            v = r["metrics"].get(col) if col.startswith("amp") else r.get(col)
+        else:
+            v = r["metrics"].get(family, {}).get(col)
+        out.append(float("nan") if v is None else float(v))
+    return out

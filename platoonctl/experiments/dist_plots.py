@@ -10,13 +10,12 @@ from numpy.typing import NDArray
 
 from platoonctl.experiments import stats
 from platoonctl.experiments.common import COLORS, LABELS, STYLES, pyplot, save_fig
+from platoonctl.experiments.dist_design import PAPER_PS1_RECOVERY_S, SERIES
 
 HEAT_BEFORE_S = 30.0
 
 
 def plot_all(sub: dict, cfg: Any, ddir: Path, tag: str) -> dict[str, str]:
-    from platoonctl.experiments.disturbance import SERIES
-
     files = {"fig7": plot_heatmaps(sub, cfg, ddir / f"fig7_speed_heatmaps_{tag}.png", tag).name}
     for col, stem, label in SERIES:
         files[stem] = plot_series(sub, cfg, col, label, ddir / f"{stem}_{tag}.png", tag).name
@@ -143,8 +142,6 @@ def plot_series(sub: dict, cfg: Any, col: str, label: str, path: Path, tag: str)
 
 
 def plot_events(sub: dict, cfg: Any, path: Path, tag: str) -> Path:
-    from platoonctl.experiments.disturbance import PAPER_PS1_RECOVERY_S
-
     plt = pyplot()
     pens, pols = cfg.penetrations, cfg.policies
     fig, axes = plt.subplots(1, 3, figsize=(16, 4.2))

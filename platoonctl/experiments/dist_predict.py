@@ -1,6 +1,6 @@
 """What the model profile of a dynamics predicts for the disturbance grid, beside what SUMO
 measured: per penetration and strategy, the analytic G_h and capacity of the topology each
-strategy forms on each replication's own type order (``orders.predicted``: the paper's model
+strategy forms on each replication's own type order (``predicted``: the paper's model
 for ``paper`` dynamics, the built-in ``sumo`` profile for ``sumo``), and the measured
 leader-excluded integrated speed SD of the same runs.
 
@@ -11,11 +11,22 @@ column says what SUMO did.  ``predicted_<dyn>.csv`` and a markdown section of th
 
 from __future__ import annotations
 
+from dataclasses import replace
 from typing import Any
 
 import numpy as np
 
+from platoonctl.core.metrics import (
+    MetricConfig,
+    capacity_from_counts,
+    gh_from_counts,
+    pattern_counts,
+)
+from platoonctl.core.profile import ModelProfile
+from platoonctl.core.topology import Scheme, TopologyConfig, build_topology
 from platoonctl.experiments import stats
+from platoonctl.experiments.dist_design import base_spec, policy_for, run_identity
+from platoonctl.experiments.dist_metrics import values
 
 #: the measured quantity set beside the predictions (leader-excluded, integrated)
 MEASURED = ("int_x", "speed_sd")
@@ -29,22 +40,38 @@ def _profile(dyn: str) -> Any:
     return resolve_profile("sumo")
 
 
+def predicted(types: np.ndarray, strategy: str, policy_file: str | None, v_e: float,
+              profile: ModelProfile | None) -> tuple[float, float]:
+    """(G_h, capacity [veh/h]) of the strategy's analytic topology on one type order."""
+    from platoonctl.experiments.seams import _drl_actions
+
+    t = np.asarray(types, dtype=np.int8)[None, :]
+    cfg = TopologyConfig()
+    if strategy in ("ps1", "ps2"):
+        topo = build_topology(t, None, replace(cfg, scheme=Scheme(strategy)), v_ref=v_e)
+    elif strategy == "none":
+        topo = build_topology(t, np.zeros_like(t), cfg, v_ref=v_e)
+    else:
+        assert policy_file is not None
+        topo = build_topology(t, _drl_actions(t, policy_file, cfg, v_e), cfg, v_ref=v_e)
+    counts = pattern_counts(topo.pattern)
+    mc = MetricConfig(v_e, profile=profile)
+    return float(gh_from_counts(counts, mc)[0]), float(capacity_from_counts(counts, mc)[0])
+
+
 def prediction_rows(sub: dict, cfg: Any, dyn: str) -> list[dict[str, Any]]:
     """One row per (penetration, strategy): predicted G_h and capacity (mean over the
     replications' type orders) and the measured SD, with DRL's changes vs PS1 / PS2."""
-    from platoonctl.experiments import disturbance as D
-    from platoonctl.experiments.dist_tables import values
-    from platoonctl.experiments.orders import predicted
     from platoonctl.sumo.scenario import ScenarioSpec, draw_types
 
     prof = _profile(dyn)
-    pfile = D.policy_for(cfg, dyn) if "drl" in cfg.policies else None
+    pfile = policy_for(cfg, dyn) if "drl" in cfg.policies else None
     rows: list[dict[str, Any]] = []
     for p in cfg.penetrations:
-        spec0, _sha = D.base_spec(cfg, p)
+        spec0, _sha = base_spec(cfg, p)
         orders = []
         for rep in range(cfg.replications):
-            ident = D.run_identity(cfg, dyn, p, rep, "ps2", spec0, "", None, {})
+            ident = run_identity(cfg, dyn, p, rep, "ps2", spec0, "", None, {})
             orders.append(draw_types(ScenarioSpec(**ident["scenario_spec"])))
         pred: dict[str, np.ndarray] = {}
         meas: dict[str, list[float]] = {}

@@ -15,7 +15,8 @@ import numpy as np
 
 from platoonctl.experiments import stats
 from platoonctl.experiments.common import write_csv
-from platoonctl.experiments.dist_metrics import QUANTITIES
+from platoonctl.experiments.dist_design import PAPER_PS1_RECOVERY_S, PEAKS, design_text
+from platoonctl.experiments.dist_metrics import QUANTITIES, by_rep, values
 from platoonctl.experiments.executor import atomic_write_text
 
 #: metric families: (key, label)
@@ -35,27 +36,7 @@ LABEL = {"drl": "DRL", "ps2": "PS2", "ps1": "PS1", "none": "no control"}
 
 
 def _paper() -> dict[str, tuple[float | None, float | None]]:
-    from platoonctl.experiments.disturbance import PEAKS
-
     return {c: (p1, p2) for c, _l, p1, p2 in PEAKS}
-
-
-def _by_rep(rs: list[dict[str, Any]]) -> list[dict[str, Any]]:
-    return sorted(rs, key=lambda r: r["rep"])
-
-
-def values(rs: list[dict[str, Any]], family: str, col: str) -> list[float]:
-    """One value per replication (in replication order); NaN where missing."""
-    out = []
-    for r in _by_rep(rs):
-        if family == "peak":
-            v = r["peaks"].get(col)
-        elif family == "string":
-            v = r["metrics"].get(col) if col.startswith("amp") else r.get(col)
-        else:
-            v = r["metrics"].get(family, {}).get(col)
-        out.append(float("nan") if v is None else float(v))
-    return out
 
 
 def compare_row(sub: dict, p: float, policies: tuple[str, ...], family: str, col: str,
@@ -98,12 +79,10 @@ def peak_table(sub: dict, cfg: Any) -> Any:
 def event_table(sub: dict, cfg: Any) -> Any:
     import pandas as pd
 
-    from platoonctl.experiments.disturbance import PAPER_PS1_RECOVERY_S
-
     rows = []
     for p in cfg.penetrations:
         for s in cfg.policies:
-            rs = _by_rep(sub[(p, s)])
+            rs = by_rep(sub[(p, s)])
             rec = [r["recovery_s"] for r in rs]
             recn = [r["recovery_noise_s"] for r in rs]
             c_rec = stats.mean_ci([v for v in rec if v is not None])
@@ -149,8 +128,6 @@ def claims(pk: Any, cfg: Any) -> list[dict[str, Any]]:
     if "drl" not in cfg.policies:
         return []
     out = []
-    from platoonctl.experiments.disturbance import PEAKS
-
     p = next((q for q in cfg.penetrations if np.isclose(q, 0.1)), None)
     if p is None:
         return []
@@ -219,8 +196,6 @@ def findings(pk: Any, cfg: Any) -> list[str]:
 
 
 def markdown(pk: Any, ev: Any, cfg: Any, tag: str) -> str:
-    from platoonctl.experiments.disturbance import design_text
-
     pols = cfg.policies
     lines = [f"### Replicated disturbance grid ({tag} dynamics)\n", design_text(cfg) + "\n",
              "% = (DRL - reference) / reference x 100 of the means, [95 % CI of the paired "

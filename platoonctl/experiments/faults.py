@@ -281,7 +281,7 @@ def _rounds(cfg: FaultsExperimentConfig) -> int:
 
 
 def default_scenario(p_cav: float) -> Path:
-    from platoonctl.experiments.disturbance import scenario_file
+    from platoonctl.experiments.dist_design import scenario_file
     from platoonctl.resources import scenarios_dir
 
     return scenario_file(scenarios_dir(), p_cav)
@@ -305,7 +305,8 @@ def make_tasks(cfg: FaultsExperimentConfig, out_dir: Path) -> list[tuple[str, fl
                     c["policy_identity"] = pol_sha
                 items.append(("analytic", loss, pol, Task(ANALYTIC_FN, c)))
     if cfg.sumo:
-        from platoonctl.experiments.disturbance import SIM_CODE, dir_sha256
+        from platoonctl.experiments.dist_design import dir_sha256
+        from platoonctl.experiments.disturbance import SIM_CODE
 
         scen = Path(cfg.scenario) if cfg.scenario else default_scenario(cfg.p_cav)
         if scen.is_dir():

@@ -15,20 +15,14 @@ strategies exactly as SUMO measured.
 
 from __future__ import annotations
 
-from dataclasses import dataclass, replace
+from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
 import numpy as np
 
-from platoonctl.core.metrics import (
-    MetricConfig,
-    capacity_from_counts,
-    gh_from_counts,
-    pattern_counts,
-)
 from platoonctl.core.profile import ModelProfile
-from platoonctl.core.topology import Scheme, TopologyConfig, build_topology
+from platoonctl.experiments.dist_predict import predicted
 
 STRATEGIES = ("drl", "ps2", "ps1", "none")
 
@@ -80,25 +74,6 @@ def kendall_tau(x: list[float], y: list[float]) -> float:
                 d += 1
     den = np.sqrt((c + d + tx) * (c + d + ty))
     return float((c - d) / den) if den > 0 else float("nan")
-
-
-def predicted(types: np.ndarray, strategy: str, policy_file: str | None, v_e: float,
-              profile: ModelProfile | None) -> tuple[float, float]:
-    """(G_h, capacity [veh/h]) of the strategy's analytic topology on one type order."""
-    from platoonctl.experiments.seams import _drl_actions
-
-    t = np.asarray(types, dtype=np.int8)[None, :]
-    cfg = TopologyConfig()
-    if strategy in ("ps1", "ps2"):
-        topo = build_topology(t, None, replace(cfg, scheme=Scheme(strategy)), v_ref=v_e)
-    elif strategy == "none":
-        topo = build_topology(t, np.zeros_like(t), cfg, v_ref=v_e)
-    else:
-        assert policy_file is not None
-        topo = build_topology(t, _drl_actions(t, policy_file, cfg, v_e), cfg, v_ref=v_e)
-    counts = pattern_counts(topo.pattern)
-    mc = MetricConfig(v_e, profile=profile)
-    return float(gh_from_counts(counts, mc)[0]), float(capacity_from_counts(counts, mc)[0])
 
 
 def settled_flow(run_dir: Path, t0: float, window_s: float = 10.0) -> float:

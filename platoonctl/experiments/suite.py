@@ -15,6 +15,7 @@ from platoonctl.experiments import report as R
 from platoonctl.experiments import seams
 from platoonctl.experiments import sensitivity as S
 from platoonctl.experiments.common import find_policy, parse_list, write_json
+from platoonctl.experiments.dist_design import scenario_file
 from platoonctl.experiments.executor import ExecOptions
 
 EXPERIMENTS = ("generalization", "sensitivity", "disturbance")
@@ -73,7 +74,7 @@ def run_all(args: argparse.Namespace, opts: ExecOptions) -> Path:
             msg = f"skipped disturbance: the SUMO co-simulation is not available: {why}"
             _say(f"note: {msg}")
             notes["disturbance"] = [msg]
-        elif not D.scenario_file(scen, 0.1).is_file():
+        elif not scenario_file(scen, 0.1).is_file():
             msg = f"skipped disturbance: no scenarios under {scen}"
             _say(f"note: {msg}")
             notes["disturbance"] = [msg]
