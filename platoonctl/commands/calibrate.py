@@ -27,7 +27,7 @@ def parse_speeds(text: str) -> tuple[float, ...]:
 
 
 def register(sub: argparse._SubParsersAction) -> None:
-    from platoonctl.sumo.runner import DEFAULT_SCENARIO
+    from platoonctl.sumo.run_types import DEFAULT_SCENARIO
     from platoonctl.sumo.vtypes import UNMAPPED_CHOICES
 
     p = sub.add_parser(

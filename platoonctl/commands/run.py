@@ -114,7 +114,7 @@ def register(sub: argparse._SubParsersAction) -> None:
 
 
 def config_from(args: argparse.Namespace):
-    from platoonctl.sumo.runner import DEFAULT_SCENARIO, RunConfig
+    from platoonctl.sumo.run_types import DEFAULT_SCENARIO, RunConfig
 
     return RunConfig(
         scenario=args.scenario or DEFAULT_SCENARIO, policy=args.policy, dynamics=args.dynamics,

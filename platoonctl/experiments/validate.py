@@ -126,7 +126,7 @@ def _valid_followers(speeds: NDArray[np.float64], v_e: float, limit: float = 0.5
 def _members(cfg: ValidateConfig):
     from platoonctl.sumo.calibrate import _vtypes_file, members_of
     from platoonctl.sumo.inputs import read_scenario
-    from platoonctl.sumo.runner import DEFAULT_SCENARIO
+    from platoonctl.sumo.run_types import DEFAULT_SCENARIO
     from platoonctl.sumo.scenario import LEADER_VTYPE
 
     sc = read_scenario(cfg.scenario or DEFAULT_SCENARIO)

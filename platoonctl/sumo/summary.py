@@ -15,7 +15,7 @@ from platoonctl.sumo.recorder import LIGHT_DUTY, Recorder, column
 
 if TYPE_CHECKING:
     from platoonctl.sumo.controller import PlatoonController
-    from platoonctl.sumo.runner import (
+    from platoonctl.sumo.run_types import (
         DisturbanceRun,
         LoopResult,
         Plan,
