@@ -50,7 +50,7 @@ def check_sidecar(side: object, where: Path | str) -> dict[str, Any]:
 
     PolicyError naming ``where`` and the field otherwise."""
     from platoonctl.core.observation import FIELDS_BY_VERSION, OBS_VERSIONS, obs_dim
-    from platoonctl.policy.drl import FORMAT, FORMAT_VERSION
+    from platoonctl.policy.format import FORMAT, FORMAT_VERSION
 
     def bad(msg: str) -> PolicyError:
         return PolicyError(f"policy: {where}: {msg}")
@@ -248,7 +248,7 @@ def check_resume_settings(d: Path, ck: Mapping[str, Any], args: object) -> None:
     import dataclasses
 
     from platoonctl.core.observation import obs_dim
-    from platoonctl.train.ppo import RESUMABLE
+    from platoonctl.policy.format import RESUMABLE
 
     saved, where = saved_settings(d, ck)
     now = json.loads(json.dumps(dataclasses.asdict(args), default=str))  # type: ignore[arg-type]

@@ -42,9 +42,7 @@ from platoonctl.core.observation import (
 )
 from platoonctl.core.topology import Scheme
 from platoonctl.errors import PolicyError
-
-FORMAT = "platoonctl-drl-actor"
-FORMAT_VERSION = 1
+from platoonctl.policy.format import FORMAT, FORMAT_VERSION
 
 
 class ObservationMismatch(PolicyError, ValueError):

@@ -37,6 +37,7 @@ from platoonctl.core.observation import OBS_DIM, check_version, obs_dim
 from platoonctl.core.profile import ModelProfile, resolve_profile
 from platoonctl.core.sampling import Penetration
 from platoonctl.core.topology import TopologyConfig
+from platoonctl.policy.format import RESUMABLE
 from platoonctl.train import bc, common
 from platoonctl.train.credit import Objective, flip_model, flip_values
 from platoonctl.train.distribution import TrainDistribution
@@ -361,11 +362,6 @@ def train(args: Args) -> Path:
         common.plot_curves(out / "progress.csv", out / "curves.png",
                            f"PPO-CTDE, v_e = {args.v_ref} m/s, N = {args.n_vehicles}")
     return out
-
-
-#: Args fields that may change between a run and its resumption
-RESUMABLE = frozenset({"out", "iterations", "time_budget_s", "resume", "progress", "plot",
-                       "checkpoint_every"})
 
 
 def by_ve(actor: Actor, args: Args, types: np.ndarray, s: EvalSetting,
