@@ -331,35 +331,6 @@ def write_json(path: Path, data: dict) -> None:
         raise OSError(exc.errno, exc.strerror, str(path)) from None
 
 
-def check_training_resumable(d: Path, algo: str, args: object | None = None) -> None:
-    """``d`` holds a loadable, well-formed checkpoint of ``algo`` whose settings (args.json, else
-    the checkpoint's own copy) and actor shape match ``args`` (platoonctl.schema)."""
-    from platoonctl.schema import check_checkpoint, check_resume_settings
-    from platoonctl.train.common import load_checkpoint
-
-    ck_path = Path(d) / "checkpoint.pt"
-    if not ck_path.is_file():
-        raise PlatoonctlError(f"resume: {ck_path}: no checkpoint to resume from "
-                              "(start a new training without --resume)")
-    ck = load_checkpoint(ck_path)
-    found = ck.get("algo", "ppo" if "actor" in ck else "unknown")
-    if found != algo:
-        raise PlatoonctlError(f"resume: {ck_path} is a {found} checkpoint, not {algo}")
-    check_checkpoint(ck, ck_path)
-    if args is not None:
-        check_resume_settings(Path(d), ck, args)
-
-
-def prepare_training(targs: object, algo: str, out: str | Path | None, *, overwrite: bool,
-                     export: str | None = None) -> OutputDir:
-    """The output directory of ``train`` (checks --export and a --resume checkpoint first)."""
-    if export:
-        check_writable_dir(Path(export).parent, "export")
-    resume = bool(getattr(targs, "resume", False))
-    return prepare(out, default_stem=algo, overwrite=overwrite, resume=resume, resumable=True,
-                   check_resume=lambda d: check_training_resumable(d, algo, targs))
-
-
 def worker_signals() -> None:
     """Pool-worker initializer: SIGTERM raises Interrupted there too (a trainer checkpoints)."""
     import signal

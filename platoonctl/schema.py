@@ -1,7 +1,7 @@
 """One schema check for the files platoonctl reads back: policy sidecars and weights, training
 checkpoints and their settings.  Every command calls these before any work (``load_policy`` for
-policies, ``outdir.check_training_resumable`` for ``--resume``), so a malformed file is one line
-(PolicyError / PlatoonctlError, exit 2) naming the file and the field, never a TypeError or a
+policies, ``train.resume.check_training_resumable`` for ``--resume``), so a malformed file is
+one line (PolicyError / PlatoonctlError, exit 2) naming the file and the field, never a TypeError or a
 size mismatch deep inside a run, and never a silent acceptance.
 
 Checked: JSON types of every field platoonctl reads, shapes, ranges, finite values and sane

@@ -204,10 +204,11 @@ def run(args: argparse.Namespace) -> int:
     fc = faults_from(args)
     given["faults"] = fc if fc.enabled else None
     from platoonctl import outdir
+    from platoonctl.train.resume import prepare_training
 
     targs = mod.Args(**{k: v for k, v in given.items() if k in fields})  # validates the values
-    od = outdir.prepare_training(targs, args.algo, args.out, overwrite=args.overwrite,
-                                 export=args.export)
+    od = prepare_training(targs, args.algo, args.out, overwrite=args.overwrite,
+                          export=args.export)
     with outdir.session(od):
         mod.train(dataclasses.replace(targs, out=str(od.work)))
         _record_final_out(od.work / "args.json", od.final)
