@@ -59,8 +59,8 @@ def register_faults(es: argparse._SubParsersAction, fmt: type,
 
 
 def cmd_faults(args: argparse.Namespace) -> int:
+    from platoonctl.experiments import bridge
     from platoonctl.experiments import faults as F
-    from platoonctl.experiments import seams
     from platoonctl.experiments.common import find_policy, parse_floats, parse_list
     from platoonctl.experiments.executor import ExecOptions
 
@@ -68,7 +68,7 @@ def cmd_faults(args: argparse.Namespace) -> int:
     pols = parse_list(args.policies, F.STRATEGIES, "policies")
     pfile = None
     if "drl" in pols:
-        ok, why = seams.available("drl")
+        ok, why = bridge.available("drl")
         pfile = find_policy(args.policy) if ok else None
         if not ok or pfile is None:
             pols.remove("drl")
@@ -77,7 +77,7 @@ def cmd_faults(args: argparse.Namespace) -> int:
         raise ValueError("policies: none of the requested strategies is available")
     sumo = not args.no_sumo
     if sumo:
-        ok, why = seams.available("sumo")
+        ok, why = bridge.available("sumo")
         if not ok:
             sumo = False
             notes.append(f"skipped the SUMO half: {why}")

@@ -227,7 +227,7 @@ def code_sha256(parts: tuple[str, ...]) -> str:
 
 #: source behind every analytic (non-SUMO) result: part of those experiments' cache keys
 ANALYTIC_CODE = ("core", "policy", "train", "metrics", "experiments/generalization.py",
-                 "experiments/seams.py")
+                 "experiments/bridge.py")
 
 
 def sumo_versions() -> dict[str, str]:

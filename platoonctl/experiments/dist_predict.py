@@ -43,7 +43,7 @@ def _profile(dyn: str) -> Any:
 def predicted(types: np.ndarray, strategy: str, policy_file: str | None, v_e: float,
               profile: ModelProfile | None) -> tuple[float, float]:
     """(G_h, capacity [veh/h]) of the strategy's analytic topology on one type order."""
-    from platoonctl.experiments.seams import _drl_actions
+    from platoonctl.experiments.bridge import _drl_actions
 
     t = np.asarray(types, dtype=np.int8)[None, :]
     cfg = TopologyConfig()

@@ -36,8 +36,8 @@ from typing import Any
 import numpy as np
 from numpy.typing import NDArray
 
+from platoonctl.experiments import bridge
 from platoonctl.experiments import dist_metrics as M
-from platoonctl.experiments import seams
 from platoonctl.experiments.common import (
     code_sha256,
     environment,
@@ -417,7 +417,7 @@ def config_from_args(args: argparse.Namespace) -> tuple[DisturbanceConfig, list[
         raise ValueError(f"end: must be > 0 s, got {args.end}")
     drivers = DriverConfig(args.drivers, args.human_sigma, args.human_speed_dev,
                            args.human_awareness)
-    ok, why = seams.available("sumo")
+    ok, why = bridge.available("sumo")
     if not ok:
         raise ValueError(f"disturbance: the SUMO co-simulation is not available: {why}")
     pfile, by_dyn = drl_policies(args.policy, dyn, notes) if "drl" in pols else (None, ())

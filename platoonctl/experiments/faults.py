@@ -36,7 +36,7 @@ from platoonctl.core import RewardConfig, TopologyConfig, reward_terms
 from platoonctl.core.faults import FaultConfig, FaultProcess, faulted_topology
 from platoonctl.core.sampling import Penetration, sample_types
 from platoonctl.core.topology import build_topology
-from platoonctl.experiments import seams
+from platoonctl.experiments import bridge
 from platoonctl.experiments.common import (
     ANALYTIC_CODE,
     COLORS,
@@ -130,18 +130,6 @@ class FaultsExperimentConfig:
                            **common)
 
 
-def fault_cli_args(fc: FaultConfig) -> list[str]:
-    """``platoonctl run`` options for a FaultConfig."""
-    a = ["--v2v-loss", repr(fc.v2v_loss), "--fault-seed", str(fc.seed)]
-    if fc.bursty:
-        a += ["--v2v-burst", f"{fc.p_good_to_bad!r},{fc.p_bad_to_good!r},{fc.loss_bad!r}"]
-    if fc.v2v_latency:
-        a += ["--v2v-latency", str(fc.v2v_latency)]
-    if fc.sensor_dropout:
-        a += ["--sensor-dropout", repr(fc.sensor_dropout)]
-    return a
-
-
 # --------------------------------------------------------------------------- analytic task
 
 
@@ -196,7 +184,7 @@ def drl_point(t, policy_file: str, fc: FaultConfig, rounds: int, seed: int,
     draws: evaluation under the training conditions); metrics of its last round."""
     from platoonctl.train.env import EnvConfig, TopoVecEnv
 
-    policy = seams._load_policy(policy_file, policy_identity(policy_file))
+    policy = bridge._load_policy(policy_file, policy_identity(policy_file))
     E, N = t.shape
     env = TopoVecEnv(EnvConfig(n_episodes=E, n_vehicles=N, rounds=rounds, v_ref=v_ref,
                                faults=fc if fc.enabled else None,
@@ -233,7 +221,7 @@ def _run_args(c: dict[str, Any]) -> list[str]:
     return [c["scenario"], c["policy_arg"], c["dynamics"], str(c["seed"]),
             c.get("policy_identity", ""), c.get("scenario_sha256", ""),
             json.dumps(c.get("sumo"), sort_keys=True), c.get("sim_code_sha256", ""),
-            *c["extra_args"]]
+            json.dumps(c["run"], sort_keys=True)]
 
 
 def sumo_point(c: dict[str, Any]) -> dict[str, Any]:
@@ -244,8 +232,8 @@ def sumo_point(c: dict[str, Any]) -> dict[str, Any]:
         part = final.with_name(final.name + ".partial")
         shutil.rmtree(part, ignore_errors=True)
         part.parent.mkdir(parents=True, exist_ok=True)
-        seams._run_sumo(c["scenario"], c["policy_arg"], c["dynamics"], c["seed"], part,
-                        tuple(c["extra_args"]))
+        bridge._run_sumo(c["scenario"], c["policy_arg"], c["dynamics"], c["seed"], part,
+                         c["run"])
         (part / "run_args.json").write_text(json.dumps(_run_args(c)) + "\n")
         shutil.rmtree(final, ignore_errors=True)
         os.replace(part, final)
@@ -276,7 +264,7 @@ def _rounds(cfg: FaultsExperimentConfig) -> int:
         return cfg.rounds
     if "drl" in cfg.policies and cfg.policy_file:
         pf = cfg.policy_file
-        return seams.policy_rounds(seams._load_policy(pf, Path(pf).stat().st_mtime_ns))
+        return bridge.policy_rounds(bridge._load_policy(pf, Path(pf).stat().st_mtime_ns))
     return DEFAULT_ROUNDS
 
 
@@ -318,17 +306,17 @@ def make_tasks(cfg: FaultsExperimentConfig, out_dir: Path) -> list[tuple[str, fl
         for loss in cfg.losses:
             fc = cfg.fault(loss)
             for pol in cfg.policies:
-                extra = fault_cli_args(fc) + ["--fcd-period", "0", "--sample-interval", "0.1",
-                                              "--no-progress"]
+                # RunConfig fields of the run beyond scenario, policy, dynamics and seed
+                settings = {"faults": fc.to_dict(), "fcd_period_s": 0.0, "sample_interval_s": 0.1}
                 if cfg.end_s is not None:
-                    extra += ["--end", repr(cfg.end_s)]
+                    settings["end_s"] = cfg.end_s
                 if cfg.disturbance_start_s is not None:
-                    extra += ["--disturbance-start", repr(cfg.disturbance_start_s)]
+                    settings["disturbance_start_s"] = cfg.disturbance_start_s
                 # the DRL's run directory names its weights: another policy file runs anew
                 tag = f"drl-{pol_sha[:10]}" if pol == "drl" else pol
                 c = {"scenario": str(scen.resolve()), "scenario_sha256": dir_sha256(scen.parent),
                      "loss": loss, "policy": pol, "policy_arg": pol, "dynamics": cfg.dynamics,
-                     "seed": cfg.sumo_seed, "extra_args": extra, **sim_env}
+                     "seed": cfg.sumo_seed, "run": settings, **sim_env}
                 if pol == "drl":
                     c["policy_arg"] = str(Path(cfg.policy_file).resolve())
                     c["policy_identity"] = pol_sha

@@ -26,7 +26,7 @@ from platoonctl.core import (
     sequence_metrics,
 )
 from platoonctl.core.types import N_TYPES
-from platoonctl.experiments import seams, stats
+from platoonctl.experiments import bridge, stats
 from platoonctl.experiments.common import (
     ANALYTIC_CODE,
     COLORS,
@@ -138,10 +138,10 @@ def evaluate_policies(
             m = sequence_metrics(build_topology(types, config=cfg, v_ref=v_ref), mcfg)
         elif pol == "drl":
             assert policy_file is not None
-            act = seams._drl_actions(types, policy_file, ps2_cfg, v_ref)
+            act = bridge._drl_actions(types, policy_file, ps2_cfg, v_ref)
             m = sequence_metrics(build_topology(types, act, ps2_cfg, v_ref=v_ref), mcfg)
         elif pol == "oracle":
-            act = np.stack([seams._oracle(t, ps2_cfg, mcfg, reward) for t in types])
+            act = np.stack([bridge._oracle(t, ps2_cfg, mcfg, reward) for t in types])
             m = sequence_metrics(build_topology(types, act, ps2_cfg, v_ref=v_ref), mcfg)
         else:
             raise ValueError(f"policies: unknown {pol!r}")
@@ -188,7 +188,7 @@ def resolve_policies(requested: tuple[str, ...], policy_file: str | None) -> tup
     kept, notes = [], []
     for p in requested:
         if p == "drl":
-            ok, why = seams.available("drl")
+            ok, why = bridge.available("drl")
             if ok and policy_file is None:
                 ok, why = False, "no policy file (give --policy FILE)"
             if ok and policy_file is not None:  # a broken file fails here, before any worker
@@ -196,7 +196,7 @@ def resolve_policies(requested: tuple[str, ...], policy_file: str | None) -> tup
 
                 load_policy_file(policy_file)
         elif p == "oracle":
-            ok, why = seams.available("oracle")
+            ok, why = bridge.available("oracle")
         else:
             ok, why = True, ""
         if ok:

@@ -9,10 +9,10 @@ from dataclasses import replace
 from pathlib import Path
 from typing import Any
 
+from platoonctl.experiments import bridge
 from platoonctl.experiments import disturbance as D
 from platoonctl.experiments import generalization as G
 from platoonctl.experiments import report as R
-from platoonctl.experiments import seams
 from platoonctl.experiments import sensitivity as S
 from platoonctl.experiments.common import find_policy, parse_list, write_json
 from platoonctl.experiments.dist_design import scenario_file
@@ -68,7 +68,7 @@ def run_all(args: argparse.Namespace, opts: ExecOptions) -> Path:
         notes["sensitivity"] = n
 
     if "disturbance" not in skip:
-        ok, why = seams.available("sumo")
+        ok, why = bridge.available("sumo")
         scen = D.default_scenarios_dir()
         if not ok:
             msg = f"skipped disturbance: the SUMO co-simulation is not available: {why}"

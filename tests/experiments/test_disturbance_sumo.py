@@ -8,7 +8,7 @@ import pandas as pd
 import pytest
 
 from platoonctl.cli import main
-from platoonctl.experiments import seams
+from platoonctl.experiments import bridge
 
 ROOT = Path(__file__).resolve().parents[2]
 TINY = ROOT / "sumo_scenarios" / "tiny"
@@ -17,7 +17,7 @@ POL_B = ROOT / "policies" / "drl_v2_ve20.87.safetensors"
 
 pytestmark = [
     pytest.mark.sumo,
-    pytest.mark.skipif(not seams.available("sumo")[0], reason="SUMO co-simulation not merged"),
+    pytest.mark.skipif(not bridge.available("sumo")[0], reason="SUMO co-simulation not merged"),
     pytest.mark.skipif(not (TINY / "scenario.sumocfg").is_file(), reason="no tiny scenario"),
 ]
 

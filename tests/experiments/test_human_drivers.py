@@ -7,14 +7,14 @@ import numpy as np
 import pandas as pd
 import pytest
 
-from platoonctl.experiments import seams
+from platoonctl.experiments import bridge
 from platoonctl.sumo.scenario import ScenarioSpec, write_scenario
 
 TINY = Path(__file__).resolve().parents[2] / "sumo_scenarios" / "tiny" / "scenario.json"
 
 pytestmark = [
     pytest.mark.sumo,
-    pytest.mark.skipif(not seams.available("sumo")[0], reason="SUMO co-simulation not merged"),
+    pytest.mark.skipif(not bridge.available("sumo")[0], reason="SUMO co-simulation not merged"),
 ]
 
 

@@ -1,14 +1,13 @@
-"""The three seams to the other parts of platoonctl: DRL rollout, oracle, SUMO run.
+"""The experiments' bridge to the rest of platoonctl: a DRL policy's decisions, the oracle's,
+and one SUMO run, one function each, so that a change in those APIs is fixed in one place:
 
-Every experiment reaches the DRL policy, the oracle and the SUMO co-simulation only through the
-functions here, one each, so that a change in those APIs is fixed in one place:
+- ``_drl_actions``  -> ``platoonctl.train.evaluation.rollout_policy`` + ``platoonctl.policy.drl.load_policy``
+- ``_oracle``       -> ``platoonctl.core.oracle.solve_oracle``
+- ``_run_sumo``     -> ``platoonctl.sumo.runner.run`` (the runner's Python API, not the CLI)
 
-- ``_drl_actions``  -> ``platoonctl.train.evaluation.rollout_policy`` + ``platoonctl.policy.drl.load_policy`` (branch drl)
-- ``_oracle``       -> ``platoonctl.core.oracle.solve_oracle``                           (branch oracle)
-- ``_run_sumo``     -> the ``platoonctl run`` command                                     (branch sumo)
-
-``available(name)`` says whether a seam's target is importable, with a one-line reason when it
-is not; experiments then skip that column and say so instead of failing.
+``available(name)`` says whether a target is importable (the optional extras: torch for the
+DRL, libsumo for SUMO), with a one-line reason when it is not; experiments then skip that
+column and say so instead of failing.
 """
 
 from __future__ import annotations
@@ -28,16 +27,16 @@ _TARGETS: dict[str, tuple[tuple[str, str], ...]] = {
     "drl": (("platoonctl.policy.drl", "load_policy"),
             ("platoonctl.train.evaluation", "rollout_policy")),
     "oracle": (("platoonctl.core.oracle", "solve_oracle"),),
-    "sumo": (("platoonctl.commands.run", "register"), ("platoonctl.sumo.adapter", "__name__")),
+    "sumo": (("platoonctl.sumo.runner", "run"), ("platoonctl.sumo.adapter", "__name__")),
 }
 
 
 def available(name: str) -> tuple[bool, str]:
-    """(True, "") when the seam's target API can be imported, else (False, why)."""
+    """(True, "") when the target API of ``name`` can be imported, else (False, why)."""
     for mod, attr in _TARGETS[name]:
         try:
             if importlib.util.find_spec(mod) is None:
-                return False, f"module {mod} not present (its branch is not merged)"
+                return False, f"module {mod} not present"
             m = importlib.import_module(mod)
         except ImportError as exc:
             return False, f"cannot import {mod} ({exc})"
@@ -46,7 +45,7 @@ def available(name: str) -> tuple[bool, str]:
     return True, ""
 
 
-# --------------------------------------------------------------------------- DRL (branch drl)
+# --------------------------------------------------------------------------- DRL
 
 
 @lru_cache(maxsize=4)
@@ -74,7 +73,7 @@ def _drl_actions(
 ) -> NDArray[np.int8]:
     """(E, N) types -> (E, N) 0/1 join actions of the DRL policy in its last decision round.
 
-    SEAM (branch drl): ``platoonctl.train.evaluation.rollout_policy(act, types, EvalSetting)``
+    ``platoonctl.train.evaluation.rollout_policy(act, types, EvalSetting)``
     runs the policy's K rounds as in training (round 0 sees no platoons, each next round the
     topology of the round before) and returns (final topology, final actions); K comes from
     the policy's sidecar, so evaluation and training cannot drift apart.
@@ -89,7 +88,7 @@ def _drl_actions(
     return np.asarray(act, dtype=np.int8)
 
 
-# --------------------------------------------------------------------------- oracle (branch oracle)
+# --------------------------------------------------------------------------- oracle
 
 
 def _oracle(
@@ -100,7 +99,7 @@ def _oracle(
 ) -> NDArray[np.int8]:
     """(E, N) types -> (E, N) 0/1 actions maximising the reward (exact optimum per sequence).
 
-    SEAM (branch oracle): ``solve_oracle(types, topo_cfg, metric_cfg, reward_cfg)`` is batched
+    ``solve_oracle(types, topo_cfg, metric_cfg, reward_cfg)`` is batched
     over sequences and returns an ``OracleResult`` with ``actions``; the metrics are recomputed
     from the actions by the core, like every other policy's.
     """
@@ -110,7 +109,7 @@ def _oracle(
     return np.asarray(res.actions, dtype=np.int8)
 
 
-# --------------------------------------------------------------------------- SUMO (branch sumo)
+# --------------------------------------------------------------------------- SUMO
 
 
 def _run_sumo(
@@ -119,37 +118,32 @@ def _run_sumo(
     dynamics: str,
     seed: int,
     out_dir: str | Path,
-    extra_args: tuple[str, ...] = (),
+    settings: dict[str, Any] | None = None,
 ) -> Path:
-    """Run one SUMO co-simulation with ``platoonctl run`` in this process -> its run directory.
+    """Run one SUMO co-simulation (``platoonctl.sumo.runner.run``) in this process into
+    ``out_dir`` -> ``out_dir`` (summary.json, the time series, config.json).
 
-    SEAM (branch sumo): the command line is the stable interface
-    ``platoonctl run SCENARIO --policy P --dynamics D --seed N --out DIR``; the run directory
-    holds summary.json, the time series and config.json.  Called in a worker process (the
-    executor uses spawn), so each run has its own libsumo.
+    ``settings`` are further RunConfig fields, JSON values (they are part of a task's
+    identity); ``faults`` as ``FaultConfig.to_dict()``.  Called in a worker process (the
+    executor uses spawn), so each run has its own libsumo.  The caller owns the directory's
+    life cycle (a ``.partial`` it renames when complete).
     """
-    from platoonctl.cli import main
+    from platoonctl.core.faults import FaultConfig
+    from platoonctl.errors import Interrupted
+    from platoonctl.sumo.runner import RunConfig, run
 
     out = Path(out_dir)
-    argv = [
-        "run", str(scenario), "--policy", policy, "--dynamics", dynamics, "--seed", str(seed),
-        "--out", str(out), "--overwrite", "--no-progress", *extra_args,
-    ]
-    import contextlib
-    import os
-
-    # the run's printed summary goes to a file in its run dir, not into the progress bars;
-    # the run writes OUT.partial/ and renames it to OUT when complete (docs/errors.md)
-    out.parent.mkdir(parents=True, exist_ok=True)
-    log_path = out.with_name(out.name + ".stdout.log")
-    with log_path.open("w") as log, contextlib.redirect_stdout(log):
-        rc = main(argv)
-    if rc in (130, 143):  # SIGINT/SIGTERM reached the run: pass the interruption on
-        from platoonctl.errors import Interrupted
-
-        raise Interrupted(rc - 128)
-    if rc != 0:
-        raise RuntimeError(f"platoonctl {' '.join(argv)} exited with {rc} "
-                           f"(see {out}.partial/summary.json)")
-    os.replace(log_path, out / "run_stdout.log")
+    kw = dict(settings or {})
+    faults = FaultConfig(**kw.pop("faults")) if "faults" in kw else FaultConfig()
+    cfg = RunConfig(scenario=Path(scenario), policy=policy, dynamics=dynamics, seed=seed,
+                    out=out, faults=faults, **kw)
+    try:
+        res = run(cfg, progress=False, out_dir=out)
+    except Interrupted:
+        raise
+    except KeyboardInterrupt:  # pass the interruption on as the executor expects it
+        raise Interrupted() from None
+    if not res.summary.get("complete"):
+        raise RuntimeError(f"SUMO run {out} incomplete: {res.summary.get('error')} "
+                           f"(see {out}/summary.json)")
     return out
