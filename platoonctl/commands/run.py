@@ -6,9 +6,9 @@ import argparse
 import contextlib
 from pathlib import Path
 
-from platoonctl.commands.fault_options import add_fault_options, faults_from
 from platoonctl.core.topology import Bridging
 from platoonctl.errors import PlatoonctlError
+from platoonctl.options.faults import add_fault_options, faults_from
 from platoonctl.resources import scenario_arg
 
 

@@ -147,7 +147,7 @@ def register(sub: argparse._SubParsersAction) -> None:
     g.add_argument("--tune-threshold", action="store_true",
                    help="deploy with the P(join) threshold that is best on the validation "
                    "sequences (stored as join_threshold in the policy JSON) instead of 0.5")
-    from platoonctl.commands.fault_options import add_fault_options  # issue 7 (branch faults)
+    from platoonctl.options.faults import add_fault_options
 
     add_fault_options(p)
     p.set_defaults(func=run)
@@ -199,7 +199,7 @@ def run(args: argparse.Namespace) -> int:
                          "--model needs --algo ppo")
     if args.algo != "ppo":  # IPPO / MADDPG: the paper's fixed context (observation version 1)
         given |= {"mix": "fixed", "v_ref_range": None, "obs_version": 1}
-    from platoonctl.commands.fault_options import faults_from
+    from platoonctl.options.faults import faults_from
 
     fc = faults_from(args)
     given["faults"] = fc if fc.enabled else None

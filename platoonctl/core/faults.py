@@ -1,4 +1,5 @@
-"""Communication and sensing faults, and the platoon integrity rule under them.  Pure numpy.
+"""The core's faults: communication and sensing faults, and the platoon integrity rule under
+them.  Pure numpy.
 
 The paper's PS2 "enforces strict platoon integrity conditions: if the state of any vehicle
 becomes unobservable to a connected platoon member, immediate platoon dissolution and dynamic

@@ -1,4 +1,5 @@
-"""Platoon integrity under V2V message loss (issue 7): loss rate x {DRL, PS2, PS1}.
+"""The experiments' faults: platoon integrity under V2V message loss (issue 7), loss rate x
+{DRL, PS2, PS1}.
 
 Two halves, each a grid of executor tasks (cached under OUT/cache/, resumable):
 
@@ -8,7 +9,7 @@ Two halves, each a grid of executor tasks (cached under OUT/cache/, resumable):
   a fresh draw; Gilbert-Elliott state carried over); the metrics are those of the last
   interval's topology: capacity, G_h, platoon statistics, share of C vehicles in platoons and
   the reward against fault-free PS2 on the same sequence.
-- **sumo**: one ``platoonctl run`` per point of the disturbance scenario at p_cav (default
+- **sumo**: one SUMO run (``sumo.runner.run``) per point of the disturbance scenario at p_cav (default
   sumo_scenarios/paper_p30, 100 vehicles): peak average / maximum TTCI and speed SD after the
   leader's disturbance, collisions, emergency brakings, recovery, and the fault counters.
 

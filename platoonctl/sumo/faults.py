@@ -1,4 +1,5 @@
-"""Faults in a SUMO run: per-interval fault draws for the controller, and the summary counters.
+"""The SUMO layer's faults: per-interval fault draws for the controller of a SUMO run, and the
+summary counters.
 
 ``FaultMonitor.round`` replaces ``decision.decide`` when a run has a ``FaultConfig``:
 

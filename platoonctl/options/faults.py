@@ -1,6 +1,5 @@
-"""Command-line options of the fault model (``platoonctl run``, ``platoonctl experiment faults``).
-
-Not a sub-command: shared helpers, ``add_fault_options(parser)`` and ``faults_from(args)``.
+"""The options layer's faults: the fault model's command-line options (``platoonctl run``,
+``platoonctl train``), ``add_fault_options(parser)`` and ``faults_from(args)`` -> FaultConfig.
 """
 
 from __future__ import annotations
