@@ -109,7 +109,8 @@ def register(sub: argparse._SubParsersAction) -> None:
         "--dynamics", default="sumo", help="car-following dynamics: sumo, paper, or both (comma)"
     )
     d.add_argument(
-        "--penetrations", default="0.1,0.2,0.3,0.4", help="P_CAV values (P_CHV = P_CAV) [-]"
+        "--penetrations", default=argparse.SUPPRESS,
+        help="P_CAV values (P_CHV = P_CAV) [-] (default: 0.1,0.2,0.3,0.4)",
     )
     d.add_argument("--policies", default="drl,ps2,ps1", help="strategies from drl, ps2, ps1, none")
     d.add_argument(
@@ -124,9 +125,9 @@ def register(sub: argparse._SubParsersAction) -> None:
         help="directory of the disturbance scenarios paper_pXX/ whose scenario.json spec each "
         "replication regenerates; default the bundled scenarios (platoonctl scenarios)",
     )
-    d.add_argument("--replications", "-R", type=int, default=10,
+    d.add_argument("--replications", "-R", type=int, default=argparse.SUPPRESS,
                    help="replications per (penetration, strategy), each with its own type "
-                   "order and SUMO seed, shared by the strategies (paired)")
+                   "order and SUMO seed, shared by the strategies (paired) (default: 10)")
     d.add_argument("--drivers", choices=["human", "paper"], default="human",
                    help="human: imperfect human drivers on the IDM vTypes (the three options "
                    "below); paper: the paper's deterministic drivers")
@@ -302,11 +303,71 @@ def cmd_generalization(args: argparse.Namespace) -> int:
 def cmd_disturbance(args: argparse.Namespace) -> int:
     from platoonctl.experiments import disturbance as D
 
-    cfg, notes = D.config_from_args(args)
+    cfg, notes = _disturbance_config(args)
     _note(notes)
     s = D.run(cfg, args.out, _opts(args, "disturbance"), notes, plots=not args.no_plots)
     _print_summary(s)
     return 0
+
+
+def _disturbance_config(args: argparse.Namespace) -> tuple[Any, list[str]]:
+    """(DisturbanceConfig, notes) of ``experiment disturbance``'s options.
+
+    ``--penetrations`` and ``--replications`` default to ``argparse.SUPPRESS``: an option the
+    user gave is present in ``args``, so ``--quick`` shrinks only the ones not given (whatever
+    their values) and an absent one takes the DisturbanceConfig default."""
+    from platoonctl.experiments import bridge
+    from platoonctl.experiments.common import parse_floats, parse_list
+    from platoonctl.experiments.dist_design import (
+        STRATEGIES,
+        DisturbanceConfig,
+        DriverConfig,
+        base_spec,
+        default_scenarios_dir,
+    )
+    from platoonctl.experiments.disturbance import drl_policies, quick, validate_policy
+
+    given_pens, given_reps = hasattr(args, "penetrations"), hasattr(args, "replications")
+    defaults = DisturbanceConfig.__dataclass_fields__
+    notes: list[str] = []
+    dyn = tuple(parse_list(args.dynamics.replace("both", "sumo,paper"), ("sumo", "paper"),
+                           "dynamics"))
+    pols = parse_list(args.policies, STRATEGIES, "policies")
+    pens = (tuple(parse_floats(args.penetrations, "penetrations")) if given_pens
+            else defaults["penetrations"].default)
+    for p in pens:
+        if not (0 <= p <= 0.5):
+            raise ValueError(f"penetrations: P_CAV must be in [0, 0.5], got {p}")
+    if args.end is not None and not args.end > 0:
+        raise ValueError(f"end: must be > 0 s, got {args.end}")
+    drivers = DriverConfig(args.drivers, args.human_sigma, args.human_speed_dev,
+                           args.human_awareness)
+    ok, why = bridge.available("sumo")
+    if not ok:
+        raise ValueError(f"disturbance: the SUMO co-simulation is not available: {why}")
+    pfile, by_dyn = drl_policies(args.policy, dyn, notes) if "drl" in pols else (None, ())
+    if "drl" in pols and pfile is None:
+        pols.remove("drl")
+        notes.append("skipped drl: no policy file (give --policy FILE)")
+    if "drl" in pols and pfile is not None:
+        for f in {pfile, *(f for _d, f in by_dyn)}:
+            validate_policy(f)
+    if not pols:
+        raise ValueError("policies: none of the requested strategies is available")
+    cfg = DisturbanceConfig(
+        dynamics=dyn, penetrations=pens, policies=tuple(pols),
+        policy_file=str(pfile) if "drl" in pols else None,
+        policy_by_dynamics=by_dyn if "drl" in pols else (),
+        scenarios_dir=str(args.scenarios or default_scenarios_dir()), end_s=args.end,
+        seed=args.seed, drivers=drivers,
+        replications=args.replications if given_reps else defaults["replications"].default,
+        exclude_k=args.exclude_k, warmup_s=args.warmup,
+    )
+    if args.quick:
+        cfg = quick(cfg, explicit_pens=given_pens, explicit_reps=given_reps)
+    for p in cfg.penetrations:  # fail now, not in a worker
+        base_spec(cfg, p)
+    return cfg, notes
 
 
 def cmd_validate(args: argparse.Namespace) -> int:

@@ -24,7 +24,6 @@ removed.  Peaks = maxima over t >= disturbance start.  % change of A vs B = (A -
 
 from __future__ import annotations
 
-import argparse
 import json
 import os
 import shutil
@@ -36,7 +35,6 @@ from typing import Any
 import numpy as np
 from numpy.typing import NDArray
 
-from platoonctl.experiments import bridge
 from platoonctl.experiments import dist_metrics as M
 from platoonctl.experiments.common import (
     code_sha256,
@@ -45,19 +43,14 @@ from platoonctl.experiments.common import (
     find_policy,
     identity_key,
     jsonable,
-    parse_floats,
-    parse_list,
     sumo_versions,
     write_json,
 )
 from platoonctl.experiments.dist_design import (
     PEAKS,
     SERIES,
-    STRATEGIES,
     DisturbanceConfig,
-    DriverConfig,
     base_spec,
-    default_scenarios_dir,
     design_text,
     policy_files,
     policy_for,
@@ -402,47 +395,6 @@ def drl_policies(policy: str | None, dynamics: tuple[str, ...],
             notes.append(w)
     first = str(files[dynamics[0]])
     return first, tuple((d, str(f)) for d, f in files.items() if str(f) != first)
-
-
-def config_from_args(args: argparse.Namespace) -> tuple[DisturbanceConfig, list[str]]:
-    notes: list[str] = []
-    dyn = tuple(parse_list(args.dynamics.replace("both", "sumo,paper"), ("sumo", "paper"),
-                           "dynamics"))
-    pols = parse_list(args.policies, STRATEGIES, "policies")
-    pens = tuple(parse_floats(args.penetrations, "penetrations"))
-    for p in pens:
-        if not (0 <= p <= 0.5):
-            raise ValueError(f"penetrations: P_CAV must be in [0, 0.5], got {p}")
-    if args.end is not None and not args.end > 0:
-        raise ValueError(f"end: must be > 0 s, got {args.end}")
-    drivers = DriverConfig(args.drivers, args.human_sigma, args.human_speed_dev,
-                           args.human_awareness)
-    ok, why = bridge.available("sumo")
-    if not ok:
-        raise ValueError(f"disturbance: the SUMO co-simulation is not available: {why}")
-    pfile, by_dyn = drl_policies(args.policy, dyn, notes) if "drl" in pols else (None, ())
-    if "drl" in pols and pfile is None:
-        pols.remove("drl")
-        notes.append("skipped drl: no policy file (give --policy FILE)")
-    if "drl" in pols and pfile is not None:
-        for f in {pfile, *(f for _d, f in by_dyn)}:
-            validate_policy(f)
-    if not pols:
-        raise ValueError("policies: none of the requested strategies is available")
-    cfg = DisturbanceConfig(
-        dynamics=dyn, penetrations=pens, policies=tuple(pols),
-        policy_file=str(pfile) if "drl" in pols else None,
-        policy_by_dynamics=by_dyn if "drl" in pols else (),
-        scenarios_dir=str(args.scenarios or default_scenarios_dir()), end_s=args.end,
-        seed=args.seed, replications=args.replications, drivers=drivers,
-        exclude_k=args.exclude_k, warmup_s=args.warmup,
-    )
-    if args.quick:
-        cfg = quick(cfg, explicit_pens=args.penetrations != "0.1,0.2,0.3,0.4",
-                    explicit_reps=args.replications != 10)
-    for p in cfg.penetrations:  # fail now, not in a worker
-        base_spec(cfg, p)
-    return cfg, notes
 
 
 def quick(cfg: DisturbanceConfig, explicit_pens: bool = False,
