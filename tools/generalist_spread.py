@@ -62,7 +62,7 @@ def _ci(x: list[float]) -> tuple[float, float]:
 
 def _code_sha() -> str:
     h = hashlib.sha256()
-    for f in ("core/oracle.py", "core/metrics.py", "core/topology.py", "core/profile.py",
+    for f in ("core/oracle.py", "core/analytic_metrics.py", "core/topology.py", "core/profile.py",
               "train/benchmark.py", "train/evaluation.py"):
         h.update((ROOT / "platoonctl" / f).read_bytes())
     return h.hexdigest()[:16]

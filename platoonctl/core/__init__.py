@@ -1,6 +1,6 @@
 """The pure core: numpy only, no SUMO, no torch.  Called by the SUMO controller and by training."""
 
-from platoonctl.core.metrics import (
+from platoonctl.core.analytic_metrics import (
     MetricConfig,
     RewardConfig,
     RewardTerms,

@@ -43,7 +43,12 @@ from math import gcd
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
-from platoonctl.core.metrics import MetricConfig, RewardConfig, reward_terms, sequence_metrics
+from platoonctl.core.analytic_metrics import (
+    MetricConfig,
+    RewardConfig,
+    reward_terms,
+    sequence_metrics,
+)
 from platoonctl.core.topology import Scheme, TopologyConfig, build_topology
 from platoonctl.core.types import (
     IS_CONNECTED,

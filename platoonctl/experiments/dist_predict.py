@@ -16,7 +16,7 @@ from typing import Any
 
 import numpy as np
 
-from platoonctl.core.metrics import (
+from platoonctl.core.analytic_metrics import (
     MetricConfig,
     capacity_from_counts,
     gh_from_counts,

@@ -26,7 +26,7 @@ import numpy as np
 from numpy.typing import NDArray
 
 from platoonctl.core import MetricConfig, Penetration, RewardConfig, TopologyConfig, sample_types
-from platoonctl.core.metrics import reward_terms, sequence_metrics
+from platoonctl.core.analytic_metrics import reward_terms, sequence_metrics
 from platoonctl.core.topology import Scheme, build_topology
 from platoonctl.experiments import stats
 from platoonctl.experiments.common import (

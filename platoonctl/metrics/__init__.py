@@ -1,4 +1,6 @@
-"""Per-sample metrics of a simulated traffic state (numpy only, no SUMO): SPEC §8.3-8.4.
+"""The simulated measures: per-sample metrics of a simulated traffic state (numpy only, no
+SUMO): SPEC §8.3-8.4.  The analytic model's capacity, G_h and reward are in
+``platoonctl.core.analytic_metrics``.
 
 - :mod:`platoonctl.metrics.vtmicro`: VT-Micro fuel / CO2 / NOx / HC / CO rates per vehicle.
 - :mod:`platoonctl.metrics.safety`: TTCI, speed SD and the per-sample aggregate dict.

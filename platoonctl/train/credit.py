@@ -29,7 +29,7 @@ from dataclasses import dataclass, replace
 import numpy as np
 from numpy.typing import NDArray
 
-from platoonctl.core.metrics import RewardConfig, pattern_counts
+from platoonctl.core.analytic_metrics import RewardConfig, pattern_counts
 from platoonctl.core.models import ModelParams
 from platoonctl.core.profile import ModelProfile, is_paper
 from platoonctl.core.topology import Topology, TopologyConfig, build_topology

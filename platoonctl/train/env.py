@@ -21,8 +21,7 @@ from dataclasses import dataclass, field, replace
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
-from platoonctl.core.faults import FaultConfig, FaultProcess, faulted_topology
-from platoonctl.core.metrics import (
+from platoonctl.core.analytic_metrics import (
     MetricConfig,
     RewardConfig,
     capacity_from_counts,
@@ -31,6 +30,7 @@ from platoonctl.core.metrics import (
     platoon_stats,
     reward_terms,
 )
+from platoonctl.core.faults import FaultConfig, FaultProcess, faulted_topology
 from platoonctl.core.models import ModelParams, stability_terms
 from platoonctl.core.observation import OBS_DIM, build_observations, check_version, obs_dim
 from platoonctl.core.profile import ModelProfile, is_paper

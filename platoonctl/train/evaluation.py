@@ -16,7 +16,7 @@ from dataclasses import dataclass, replace
 import numpy as np
 from numpy.typing import NDArray
 
-from platoonctl.core.metrics import MetricConfig, RewardConfig, reward_terms
+from platoonctl.core.analytic_metrics import MetricConfig, RewardConfig, reward_terms
 from platoonctl.core.observation import build_observations
 from platoonctl.core.profile import ModelProfile
 from platoonctl.core.topology import Scheme, Topology, TopologyConfig, build_topology

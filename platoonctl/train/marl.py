@@ -29,7 +29,7 @@ from typing import Any, Protocol
 
 import numpy as np
 
-from platoonctl.core.metrics import RewardConfig
+from platoonctl.core.analytic_metrics import RewardConfig
 from platoonctl.core.sampling import Penetration
 from platoonctl.core.topology import TopologyConfig
 from platoonctl.train import common

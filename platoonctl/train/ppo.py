@@ -31,8 +31,8 @@ import numpy as np
 import torch
 from torch import nn
 
+from platoonctl.core.analytic_metrics import RewardConfig
 from platoonctl.core.faults import FaultConfig
-from platoonctl.core.metrics import RewardConfig
 from platoonctl.core.observation import OBS_DIM, check_version, obs_dim
 from platoonctl.core.profile import ModelProfile, resolve_profile
 from platoonctl.core.sampling import Penetration

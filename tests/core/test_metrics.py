@@ -18,7 +18,7 @@ from platoonctl.core import (
     sample_types,
     sequence_metrics,
 )
-from platoonctl.core.metrics import pattern_counts, platoon_stats
+from platoonctl.core.analytic_metrics import pattern_counts, platoon_stats
 from tests.core.reference import reference_capacity, reference_topology
 
 V, S0, L = 20.0, 2.0, 5.0

@@ -123,7 +123,7 @@ def test_experiment_faults_analytic(tmp_path, capsys):
     import pandas as pd
 
     from platoonctl.core import TopologyConfig, build_topology
-    from platoonctl.core.metrics import MetricConfig, sequence_metrics
+    from platoonctl.core.analytic_metrics import MetricConfig, sequence_metrics
     from platoonctl.experiments.faults import FaultsExperimentConfig, _types
 
     rc = cli("experiment", "faults", "--out", str(tmp_path), "--no-sumo", "--workers", "1",

@@ -6,7 +6,7 @@ import numpy as np
 import pytest
 
 from platoonctl.core import sample_types
-from platoonctl.core.metrics import MetricConfig, sequence_metrics
+from platoonctl.core.analytic_metrics import MetricConfig, sequence_metrics
 from platoonctl.core.profile import resolve_profile
 from platoonctl.core.topology import Scheme, TopologyConfig, build_topology
 from platoonctl.experiments.common import model_identity, model_profile
@@ -48,7 +48,7 @@ def test_oracle_is_exact_under_a_calibrated_profile():
     import itertools
 
     from platoonctl.core import RewardConfig
-    from platoonctl.core.metrics import reward_terms
+    from platoonctl.core.analytic_metrics import reward_terms
     from platoonctl.core.oracle import solve_oracle
     from platoonctl.core.types import IS_CONNECTED
 

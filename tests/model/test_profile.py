@@ -10,7 +10,7 @@ import numpy as np
 import pandas as pd
 import pytest
 
-from platoonctl.core.metrics import MetricConfig
+from platoonctl.core.analytic_metrics import MetricConfig
 from platoonctl.core.models import ModelParams, stability_terms
 from platoonctl.core.profile import (
     Linearisation,

@@ -113,7 +113,7 @@ def test_env_per_episode_v_e_matches_the_scalar_model():
     assert obs.shape == (4, 60, 16) and len(env.v_e) == 4
     a = (np.random.default_rng(0).random((4, 60)) < 0.6).astype(np.int8)
     _, r, _, _, info = env.step(a)
-    from platoonctl.core.metrics import MetricConfig
+    from platoonctl.core.analytic_metrics import MetricConfig
 
     for e in range(4):  # each episode = the scalar-v_e model at its own v_e
         base = topology_metrics(build_topology(env.types[e:e + 1], None, v_ref=env.v_e[e]),

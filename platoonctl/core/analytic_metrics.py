@@ -1,4 +1,6 @@
-"""Analytic traffic metrics of a platoon topology (SPEC §6) and the episode reward (SPEC §7).
+"""The analytic model's metrics of a platoon topology: capacity, G_h (string stability),
+platoon statistics (SPEC §6) and the episode reward (SPEC §7).  The measures of a simulated
+traffic state (TTCI, VT-Micro, speed SD) are in ``platoonctl.metrics``.
 
 All functions work on a batch (E sequences) and return one value per sequence.  The pattern
 shares P_j are shares of car-following *pairs* (N - 1 per sequence of N vehicles).
