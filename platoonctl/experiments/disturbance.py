@@ -406,4 +406,3 @@ def quick(cfg: DisturbanceConfig, explicit_pens: bool = False,
         replications=cfg.replications if explicit_reps else QUICK["replications"],
         warmup_s=warm, end_s=cfg.end_s if cfg.end_s is not None else warm + QUICK["after_s"],
     )
-

@@ -346,26 +346,15 @@ class SumoAdapter:
     def step(self) -> None:
         self._step()
 
-    def time(self) -> float:
-        return self._api.simulation.getTime()
-
     def step_length(self) -> float:
         return self._api.simulation.getDeltaT()
 
     # -- state
-    def n_vehicles(self) -> int:
-        return self._api.vehicle.getIDCount()  # O(vehicles) in libsumo: not per step
-
-    def fleet_changed(self) -> bool:
-        """Did any vehicle depart, arrive or start teleporting in the last step?  (Cheap,
-        unlike getIDCount, which builds the whole id list.)"""
-        return bool(self._departed() or self._arrived() or self._teleported())
-
     def hot_path(self) -> tuple[Callable[[], int], Callable[[], int], Callable[[], int],
                                 Callable[[str], float]]:
         """(departed, arrived, starting-teleport counters, speed getter) as the raw SWIG
         callables, for a run loop that calls them per step without a method layer each;
-        ``fleet_changed`` is ``departed() or arrived() or teleported()``."""
+        the fleet changed in a step when ``departed() or arrived() or teleported()``."""
         return self._departed, self._arrived, self._teleported, self._getspeed
 
     def vehicle_ids(self) -> tuple[str, ...]:
@@ -426,9 +415,6 @@ class SumoAdapter:
 
     def type_id(self, vid: str) -> str:
         return self._api.vehicle.getTypeID(vid)
-
-    def vtype_ids(self) -> tuple[str, ...]:
-        return self._api.vehicletype.getIDList()
 
     def colliding_ids(self) -> tuple[str, ...]:
         return self._api.simulation.getCollidingVehiclesIDList()
@@ -504,9 +490,6 @@ class SumoAdapter:
         for vid, s in zip(ids, speeds.tolist(), strict=True):
             ss(vid, s)
 
-    def set_acceleration(self, vid: str, accel: float, duration: float) -> None:
-        self._api.vehicle.setAcceleration(vid, float(accel), float(duration))
-
     # -- probing car-following laws (platoonctl calibrate, experiment validate)
     def add_probe(self, vid: str, route_id: str, edges: Sequence[str], vtype: str,
                   speed: float, pos: float) -> None:
@@ -566,12 +549,6 @@ class SumoAdapter:
 
     def version(self) -> str:
         return str(libsumo.getVersion()[1])
-
-    def add_step_listener(self, listener: object) -> int:
-        return self._api.addStepListener(listener)
-
-    def remove_step_listener(self, listener_id: int) -> None:
-        self._api.removeStepListener(listener_id)
 
 
 class ListenerAdapter(libsumo.StepListener):

@@ -115,16 +115,6 @@ class LeaderProfile:
         return min(self.v_ref, self.v_ref - self.decel * self.duration_s
                    + self.decel * (u - self.duration_s))
 
-    def speed(self, t: NDArray | float) -> NDArray | float:
-        t = np.asarray(t, dtype=np.float64)
-        dip = self.decel * self.duration_s
-        u = t - self.start_s
-        v = np.where(u <= 0, self.v_ref,
-                     np.where(u <= self.duration_s, self.v_ref - self.decel * u,
-                              np.minimum(self.v_ref, self.v_ref - dip
-                                         + self.decel * (u - self.duration_s))))
-        return v if v.ndim else float(v)
-
 
 @dataclass(frozen=True)
 class ControllerConfig:
@@ -357,12 +347,11 @@ class PlatoonController:
     """
 
     def __init__(self, adapter: SumoAdapter, policy: Policy, cfg: ControllerConfig,
-                 leader: LeaderProfile | None = None, *, catalog: Catalog) -> None:
+                 *, catalog: Catalog) -> None:
         self.adapter = adapter
         self.policy = policy
         self.cfg = cfg
         self.catalog = catalog
-        self.leader_profile = leader
         self.topo_cfg = TopologyConfig(scheme=getattr(policy, "scheme", "ps2"), l_max=cfg.l_max,
                                        comm_range_m=cfg.comm_range_m, bridging=cfg.bridging)
         self._headways = cfg.params.headways()
@@ -574,10 +563,6 @@ class PlatoonController:
         state = a.read_state(self._fleet.ids, with_accel=False)
         self._fleet.ids = state.ids
         self.update(t, state)
-
-    def needs_state(self, t_ms: int) -> bool:
-        """Does update() at this time need a fresh state read?"""
-        return self._paper or self.topology is None or t_ms % self._ctrl_ms == 0
 
     def update(self, t: float, state: VehicleState, dt: float | None = None) -> None:
         ids = state.ids

@@ -23,7 +23,7 @@ import signal
 import sys
 import time
 from collections.abc import Callable, Sequence
-from dataclasses import asdict, dataclass, fields, replace
+from dataclasses import asdict, dataclass, fields
 from pathlib import Path
 
 import numpy as np
@@ -406,7 +406,7 @@ def simulate(cfg: RunConfig, plan: Plan, adapter, ctrl: PlatoonController, rec: 
             step()
             t_ms = k * step_ms
             t_now = t_ms / 1000
-            if departed() or arrived() or teleported():  # adapter.fleet_changed, inlined
+            if departed() or arrived() or teleported():  # the fleet changed
                 fleet = _fleet_changed(adapter, fleet, dist, res, t_now)
                 ids = fleet.ids
                 if not ids and adapter.pending() == 0:
@@ -634,7 +634,3 @@ def _is_main_thread() -> bool:
     import threading
 
     return threading.current_thread() is threading.main_thread()
-
-
-def with_overrides(cfg: RunConfig, **kw) -> RunConfig:
-    return replace(cfg, **kw)
