@@ -15,7 +15,7 @@ from typing import Any
 
 import numpy as np
 
-from platoonctl.core import MetricConfig, RewardConfig, TopologyConfig
+from platoonctl.core import MetricConfig, TopologyConfig
 from platoonctl.experiments.executor import atomic_write_text
 
 #: evaluation order and plot style of the strategies
@@ -143,10 +143,6 @@ def model_identity(model: str = "paper") -> dict[str, Any]:
     else the profile's spelling and content hash (a changed profile is a new result)."""
     prof = model_profile(model)
     return {} if prof is None else {"model": model, "model_sha256": prof.hash}
-
-
-def reward_dict(cfg: RewardConfig) -> dict[str, float]:
-    return asdict(cfg)
 
 
 def environment() -> dict[str, Any]:

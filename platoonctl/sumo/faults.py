@@ -175,8 +175,3 @@ class FaultMonitor:
             "demoted_vehicle_s": round(self._demoted * self.dt, 6),
             "fault_fallback_vehicle_s": round(self._fallback * self.dt, 6),
         }
-
-
-def is_demoted(types: NDArray[np.int8], pattern: NDArray[np.int8]) -> NDArray[np.bool_]:
-    """C vehicles in their demoted pattern (CAV in A, CHV in H)."""
-    return pattern == _DEMOTED[types]

@@ -88,10 +88,6 @@ class Road:
     offsets: dict[str, float]  # edge / internal edge id -> distance of its start [m]
     length_m: float
 
-    @property
-    def single_edge(self) -> bool:
-        return len(self.edges) == 1
-
 
 @dataclass(frozen=True)
 class Scenario:
