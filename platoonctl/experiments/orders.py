@@ -93,17 +93,18 @@ def settled_flow(run_dir: Path, t0: float, window_s: float = 10.0) -> float:
 def run_orders(cfg: OrdersConfig, out_dir: Path, profiles: dict[str, ModelProfile],
                opts: Any) -> tuple[list[dict], list[dict]]:
     """(per-run rows, per (drivers, dynamics, p) order rows)."""
+    from platoonctl.experiments import dist_design as design
     from platoonctl.experiments import disturbance as D
     from platoonctl.experiments.executor import run_tasks
     from platoonctl.sumo.scenario import ScenarioSpec, draw_types
 
     runs: list[dict] = []
     for drv in cfg.drivers:
-        dcfg = D.DisturbanceConfig(
+        dcfg = design.DisturbanceConfig(
             dynamics=cfg.dynamics, penetrations=cfg.penetrations, policies=cfg.strategies,
             policy_file=cfg.policy_file, policy_by_dynamics=cfg.policy_by_dynamics,
-            scenarios_dir=str(D.default_scenarios_dir()),
-            replications=cfg.replications, drivers=D.DriverConfig(mode=drv),
+            scenarios_dir=str(design.default_scenarios_dir()),
+            replications=cfg.replications, drivers=design.DriverConfig(mode=drv),
             end_s=cfg.end_s, warmup_s=cfg.warmup_s, seed=cfg.seed, v_ref=cfg.v_e)
         base = out_dir / f"drivers_{drv}"
         items = D.make_tasks(dcfg, base)
@@ -111,7 +112,7 @@ def run_orders(cfg: OrdersConfig, out_dir: Path, profiles: dict[str, ModelProfil
         for (dyn, p, pol, r, task), res in zip(items, rep.results, strict=True):
             spec = ScenarioSpec(**task.config["identity"]["scenario_spec"])
             prof = profiles[dyn]
-            gh, cap = predicted(draw_types(spec), pol, D.policy_for(dcfg, dyn), cfg.v_e,
+            gh, cap = predicted(draw_types(spec), pol, design.policy_for(dcfg, dyn), cfg.v_e,
                                 None if prof.analytic else prof)
             m = res["metrics"]
             flow = settled_flow(Path(res["run_dir"]), float(res["t_dist"]))

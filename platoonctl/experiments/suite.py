@@ -15,7 +15,7 @@ from platoonctl.experiments import generalization as G
 from platoonctl.experiments import report as R
 from platoonctl.experiments import sensitivity as S
 from platoonctl.experiments.common import find_policy, parse_list, write_json
-from platoonctl.experiments.dist_design import scenario_file
+from platoonctl.experiments.dist_design import default_scenarios_dir, scenario_file
 from platoonctl.experiments.executor import ExecOptions
 
 EXPERIMENTS = ("generalization", "sensitivity", "disturbance")
@@ -69,7 +69,7 @@ def run_all(args: argparse.Namespace, opts: ExecOptions) -> Path:
 
     if "disturbance" not in skip:
         ok, why = bridge.available("sumo")
-        scen = D.default_scenarios_dir()
+        scen = default_scenarios_dir()
         if not ok:
             msg = f"skipped disturbance: the SUMO co-simulation is not available: {why}"
             _say(f"note: {msg}")

@@ -131,12 +131,13 @@ def test_experiments_recompute_a_changed_policy(tmp_path, capsys, exp, spelling,
 @pytest.mark.parametrize("spelling", SPELLINGS)
 def test_disturbance_run_identity_follows_the_content(tmp_path, spelling, change):
     """The SUMO run directories are named by the identity: a changed policy is a new run."""
+    from platoonctl.experiments import dist_design
     from platoonctl.experiments import disturbance as D
 
     stem = _copy(tmp_path)
     cfg = D.DisturbanceConfig(penetrations=(0.1,), replications=1, policies=("drl", "ps2"),
                               policy_file=_spell(stem, spelling),
-                              scenarios_dir=str(D.default_scenarios_dir()))
+                              scenarios_dir=str(dist_design.default_scenarios_dir()))
 
     def runs() -> dict[str, str]:
         return {pol: t.config["run_dir"] for _d, _p, pol, _r, t in D.make_tasks(cfg, tmp_path)}

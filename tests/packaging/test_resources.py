@@ -44,7 +44,7 @@ def test_lookups_do_not_depend_on_the_working_directory(tmp_path: Path,
     (tmp_path / "sumo_scenarios" / "default").mkdir(parents=True)  # a decoy: not used
     after = (resources.scenarios_dir(), resources.policies_dir(), trained_policy_path("drl"))
     assert before == after and all(p.is_absolute() for p in after)
-    from platoonctl.experiments.disturbance import default_scenarios_dir
+    from platoonctl.experiments.dist_design import default_scenarios_dir
     from platoonctl.experiments.faults import default_scenario
 
     assert default_scenarios_dir() == resources.scenarios_dir()
