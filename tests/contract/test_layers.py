@@ -101,6 +101,22 @@ def test_only_the_adapter_imports_libsumo_or_traci():
     assert users == ["platoonctl.sumo.adapter"], users
 
 
+def test_only_the_entry_points_import_the_command_line_layer():
+    """Experiments, training and the runtime call the library (e.g. ``sumo.runner.run``), never
+    the CLI: ``cli``, ``commands`` and ``options`` are imported only by themselves and
+    ``__main__``."""
+    cli_layer = ("platoonctl.cli", "platoonctl.commands", "platoonctl.options")
+    users = {mod: sorted(d for d in deps if d.startswith(cli_layer))
+             for mod, deps in import_graph().items()
+             if not mod.startswith(cli_layer) and mod != "platoonctl.__main__"}
+    assert not {m: d for m, d in users.items() if d}, users
+
+
+def test_outdir_imports_nothing_of_training():
+    deps = import_graph()["platoonctl.outdir"]
+    assert not [d for d in deps if d.startswith(("platoonctl.train", "platoonctl.schema"))], deps
+
+
 def test_the_cycle_finder_finds_a_cycle():
     assert find_cycle({"a": {"b"}, "b": {"c"}, "c": {"a"}}) == ["a", "b", "c", "a"]
     assert find_cycle({"a": {"b"}, "b": set()}) == []
