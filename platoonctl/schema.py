@@ -1,7 +1,7 @@
 """One schema check for the files platoonctl reads back: policy sidecars and weights, training
 checkpoints and their settings.  Every command calls these before any work (``load_policy`` for
-policies, ``outdir.check_training_resumable`` for ``--resume``), so a malformed file is one line
-(PolicyError / PlatoonctlError, exit 2) naming the file and the field, never a TypeError or a
+policies, ``train.resume.check_training_resumable`` for ``--resume``), so a malformed file is
+one line (PolicyError / PlatoonctlError, exit 2) naming the file and the field, never a TypeError or a
 size mismatch deep inside a run, and never a silent acceptance.
 
 Checked: JSON types of every field platoonctl reads, shapes, ranges, finite values and sane
@@ -50,7 +50,7 @@ def check_sidecar(side: object, where: Path | str) -> dict[str, Any]:
 
     PolicyError naming ``where`` and the field otherwise."""
     from platoonctl.core.observation import FIELDS_BY_VERSION, OBS_VERSIONS, obs_dim
-    from platoonctl.policy.drl import FORMAT, FORMAT_VERSION
+    from platoonctl.policy.format import FORMAT, FORMAT_VERSION
 
     def bad(msg: str) -> PolicyError:
         return PolicyError(f"policy: {where}: {msg}")
@@ -248,7 +248,7 @@ def check_resume_settings(d: Path, ck: Mapping[str, Any], args: object) -> None:
     import dataclasses
 
     from platoonctl.core.observation import obs_dim
-    from platoonctl.train.ppo import RESUMABLE
+    from platoonctl.policy.format import RESUMABLE
 
     saved, where = saved_settings(d, ck)
     now = json.loads(json.dumps(dataclasses.asdict(args), default=str))  # type: ignore[arg-type]

@@ -6,9 +6,9 @@ import argparse
 import contextlib
 from pathlib import Path
 
-from platoonctl.commands.fault_options import add_fault_options, faults_from
 from platoonctl.core.topology import Bridging
 from platoonctl.errors import PlatoonctlError
+from platoonctl.options.faults import add_fault_options, faults_from
 from platoonctl.resources import scenario_arg
 
 
@@ -114,7 +114,7 @@ def register(sub: argparse._SubParsersAction) -> None:
 
 
 def config_from(args: argparse.Namespace):
-    from platoonctl.sumo.runner import DEFAULT_SCENARIO, RunConfig
+    from platoonctl.sumo.run_types import DEFAULT_SCENARIO, RunConfig
 
     return RunConfig(
         scenario=args.scenario or DEFAULT_SCENARIO, policy=args.policy, dynamics=args.dynamics,

@@ -16,7 +16,7 @@ from typing import Any
 import numpy as np
 
 from platoonctl import atomic
-from platoonctl.core import MetricConfig, RewardConfig, TopologyConfig
+from platoonctl.core import MetricConfig, TopologyConfig
 
 #: evaluation order and plot style of the strategies
 POLICIES = ("drl", "ps2", "ps1", "oracle")
@@ -145,10 +145,6 @@ def model_identity(model: str = "paper") -> dict[str, Any]:
     return {} if prof is None else {"model": model, "model_sha256": prof.hash}
 
 
-def reward_dict(cfg: RewardConfig) -> dict[str, float]:
-    return asdict(cfg)
-
-
 def environment() -> dict[str, Any]:
     """Provenance saved next to every result: versions and the git commit."""
     try:
@@ -222,7 +218,7 @@ def code_sha256(parts: tuple[str, ...]) -> str:
 
 #: source behind every analytic (non-SUMO) result: part of those experiments' cache keys
 ANALYTIC_CODE = ("core", "policy", "train", "metrics", "experiments/generalization.py",
-                 "experiments/seams.py")
+                 "experiments/bridge.py")
 
 
 def sumo_versions() -> dict[str, str]:

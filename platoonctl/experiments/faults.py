@@ -1,4 +1,5 @@
-"""Platoon integrity under V2V message loss (issue 7): loss rate x {DRL, PS2, PS1}.
+"""The experiments' faults: platoon integrity under V2V message loss (issue 7), loss rate x
+{DRL, PS2, PS1}.
 
 Two halves, each a grid of executor tasks (cached under OUT/cache/, resumable):
 
@@ -8,7 +9,7 @@ Two halves, each a grid of executor tasks (cached under OUT/cache/, resumable):
   a fresh draw; Gilbert-Elliott state carried over); the metrics are those of the last
   interval's topology: capacity, G_h, platoon statistics, share of C vehicles in platoons and
   the reward against fault-free PS2 on the same sequence.
-- **sumo**: one ``platoonctl run`` per point of the disturbance scenario at p_cav (default
+- **sumo**: one SUMO run (``sumo.runner.run``) per point of the disturbance scenario at p_cav (default
   sumo_scenarios/paper_p30, 100 vehicles): peak average / maximum TTCI and speed SD after the
   leader's disturbance, collisions, emergency brakings, recovery, and the fault counters.
 
@@ -36,7 +37,7 @@ from platoonctl.core import RewardConfig, TopologyConfig, reward_terms
 from platoonctl.core.faults import FaultConfig, FaultProcess, faulted_topology
 from platoonctl.core.sampling import Penetration, sample_types
 from platoonctl.core.topology import build_topology
-from platoonctl.experiments import seams
+from platoonctl.experiments import bridge
 from platoonctl.experiments.common import (
     ANALYTIC_CODE,
     COLORS,
@@ -130,18 +131,6 @@ class FaultsExperimentConfig:
                            **common)
 
 
-def fault_cli_args(fc: FaultConfig) -> list[str]:
-    """``platoonctl run`` options for a FaultConfig."""
-    a = ["--v2v-loss", repr(fc.v2v_loss), "--fault-seed", str(fc.seed)]
-    if fc.bursty:
-        a += ["--v2v-burst", f"{fc.p_good_to_bad!r},{fc.p_bad_to_good!r},{fc.loss_bad!r}"]
-    if fc.v2v_latency:
-        a += ["--v2v-latency", str(fc.v2v_latency)]
-    if fc.sensor_dropout:
-        a += ["--sensor-dropout", repr(fc.sensor_dropout)]
-    return a
-
-
 # --------------------------------------------------------------------------- analytic task
 
 
@@ -196,7 +185,7 @@ def drl_point(t, policy_file: str, fc: FaultConfig, rounds: int, seed: int,
     draws: evaluation under the training conditions); metrics of its last round."""
     from platoonctl.train.env import EnvConfig, TopoVecEnv
 
-    policy = seams._load_policy(policy_file, policy_identity(policy_file))
+    policy = bridge._load_policy(policy_file, policy_identity(policy_file))
     E, N = t.shape
     env = TopoVecEnv(EnvConfig(n_episodes=E, n_vehicles=N, rounds=rounds, v_ref=v_ref,
                                faults=fc if fc.enabled else None,
@@ -233,7 +222,7 @@ def _run_args(c: dict[str, Any]) -> list[str]:
     return [c["scenario"], c["policy_arg"], c["dynamics"], str(c["seed"]),
             c.get("policy_identity", ""), c.get("scenario_sha256", ""),
             json.dumps(c.get("sumo"), sort_keys=True), c.get("sim_code_sha256", ""),
-            *c["extra_args"]]
+            json.dumps(c["run"], sort_keys=True)]
 
 
 def sumo_point(c: dict[str, Any]) -> dict[str, Any]:
@@ -244,8 +233,8 @@ def sumo_point(c: dict[str, Any]) -> dict[str, Any]:
         part = final.with_name(final.name + ".partial")
         shutil.rmtree(part, ignore_errors=True)
         part.parent.mkdir(parents=True, exist_ok=True)
-        seams._run_sumo(c["scenario"], c["policy_arg"], c["dynamics"], c["seed"], part,
-                        tuple(c["extra_args"]))
+        bridge._run_sumo(c["scenario"], c["policy_arg"], c["dynamics"], c["seed"], part,
+                         c["run"])
         (part / "run_args.json").write_text(json.dumps(_run_args(c)) + "\n")
         atomic.publish_dir(part, final, overwrite=True)
     s = json.loads((final / "summary.json").read_text())
@@ -275,12 +264,12 @@ def _rounds(cfg: FaultsExperimentConfig) -> int:
         return cfg.rounds
     if "drl" in cfg.policies and cfg.policy_file:
         pf = cfg.policy_file
-        return seams.policy_rounds(seams._load_policy(pf, Path(pf).stat().st_mtime_ns))
+        return bridge.policy_rounds(bridge._load_policy(pf, Path(pf).stat().st_mtime_ns))
     return DEFAULT_ROUNDS
 
 
 def default_scenario(p_cav: float) -> Path:
-    from platoonctl.experiments.disturbance import scenario_file
+    from platoonctl.experiments.dist_design import scenario_file
     from platoonctl.resources import scenarios_dir
 
     return scenario_file(scenarios_dir(), p_cav)
@@ -304,7 +293,8 @@ def make_tasks(cfg: FaultsExperimentConfig, out_dir: Path) -> list[tuple[str, fl
                     c["policy_identity"] = pol_sha
                 items.append(("analytic", loss, pol, Task(ANALYTIC_FN, c)))
     if cfg.sumo:
-        from platoonctl.experiments.disturbance import SIM_CODE, dir_sha256
+        from platoonctl.experiments.dist_design import dir_sha256
+        from platoonctl.experiments.disturbance import SIM_CODE
 
         scen = Path(cfg.scenario) if cfg.scenario else default_scenario(cfg.p_cav)
         if scen.is_dir():
@@ -316,17 +306,17 @@ def make_tasks(cfg: FaultsExperimentConfig, out_dir: Path) -> list[tuple[str, fl
         for loss in cfg.losses:
             fc = cfg.fault(loss)
             for pol in cfg.policies:
-                extra = fault_cli_args(fc) + ["--fcd-period", "0", "--sample-interval", "0.1",
-                                              "--no-progress"]
+                # RunConfig fields of the run beyond scenario, policy, dynamics and seed
+                settings = {"faults": fc.to_dict(), "fcd_period_s": 0.0, "sample_interval_s": 0.1}
                 if cfg.end_s is not None:
-                    extra += ["--end", repr(cfg.end_s)]
+                    settings["end_s"] = cfg.end_s
                 if cfg.disturbance_start_s is not None:
-                    extra += ["--disturbance-start", repr(cfg.disturbance_start_s)]
+                    settings["disturbance_start_s"] = cfg.disturbance_start_s
                 # the DRL's run directory names its weights: another policy file runs anew
                 tag = f"drl-{pol_sha[:10]}" if pol == "drl" else pol
                 c = {"scenario": str(scen.resolve()), "scenario_sha256": dir_sha256(scen.parent),
                      "loss": loss, "policy": pol, "policy_arg": pol, "dynamics": cfg.dynamics,
-                     "seed": cfg.sumo_seed, "extra_args": extra, **sim_env}
+                     "seed": cfg.sumo_seed, "run": settings, **sim_env}
                 if pol == "drl":
                     c["policy_arg"] = str(Path(cfg.policy_file).resolve())
                     c["policy_identity"] = pol_sha

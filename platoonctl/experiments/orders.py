@@ -15,20 +15,14 @@ strategies exactly as SUMO measured.
 
 from __future__ import annotations
 
-from dataclasses import dataclass, replace
+from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
 import numpy as np
 
-from platoonctl.core.metrics import (
-    MetricConfig,
-    capacity_from_counts,
-    gh_from_counts,
-    pattern_counts,
-)
 from platoonctl.core.profile import ModelProfile
-from platoonctl.core.topology import Scheme, TopologyConfig, build_topology
+from platoonctl.experiments.dist_predict import predicted
 
 STRATEGIES = ("drl", "ps2", "ps1", "none")
 
@@ -82,25 +76,6 @@ def kendall_tau(x: list[float], y: list[float]) -> float:
     return float((c - d) / den) if den > 0 else float("nan")
 
 
-def predicted(types: np.ndarray, strategy: str, policy_file: str | None, v_e: float,
-              profile: ModelProfile | None) -> tuple[float, float]:
-    """(G_h, capacity [veh/h]) of the strategy's analytic topology on one type order."""
-    from platoonctl.experiments.seams import _drl_actions
-
-    t = np.asarray(types, dtype=np.int8)[None, :]
-    cfg = TopologyConfig()
-    if strategy in ("ps1", "ps2"):
-        topo = build_topology(t, None, replace(cfg, scheme=Scheme(strategy)), v_ref=v_e)
-    elif strategy == "none":
-        topo = build_topology(t, np.zeros_like(t), cfg, v_ref=v_e)
-    else:
-        assert policy_file is not None
-        topo = build_topology(t, _drl_actions(t, policy_file, cfg, v_e), cfg, v_ref=v_e)
-    counts = pattern_counts(topo.pattern)
-    mc = MetricConfig(v_e, profile=profile)
-    return float(gh_from_counts(counts, mc)[0]), float(capacity_from_counts(counts, mc)[0])
-
-
 def settled_flow(run_dir: Path, t0: float, window_s: float = 10.0) -> float:
     """(c) The flow the settled string carries before the disturbance [veh/h]:
     3600 x mean speed / mean front-to-front spacing of the followers over the last
@@ -118,17 +93,18 @@ def settled_flow(run_dir: Path, t0: float, window_s: float = 10.0) -> float:
 def run_orders(cfg: OrdersConfig, out_dir: Path, profiles: dict[str, ModelProfile],
                opts: Any) -> tuple[list[dict], list[dict]]:
     """(per-run rows, per (drivers, dynamics, p) order rows)."""
+    from platoonctl.experiments import dist_design as design
     from platoonctl.experiments import disturbance as D
     from platoonctl.experiments.executor import run_tasks
     from platoonctl.sumo.scenario import ScenarioSpec, draw_types
 
     runs: list[dict] = []
     for drv in cfg.drivers:
-        dcfg = D.DisturbanceConfig(
+        dcfg = design.DisturbanceConfig(
             dynamics=cfg.dynamics, penetrations=cfg.penetrations, policies=cfg.strategies,
             policy_file=cfg.policy_file, policy_by_dynamics=cfg.policy_by_dynamics,
-            scenarios_dir=str(D.default_scenarios_dir()),
-            replications=cfg.replications, drivers=D.DriverConfig(mode=drv),
+            scenarios_dir=str(design.default_scenarios_dir()),
+            replications=cfg.replications, drivers=design.DriverConfig(mode=drv),
             end_s=cfg.end_s, warmup_s=cfg.warmup_s, seed=cfg.seed, v_ref=cfg.v_e)
         base = out_dir / f"drivers_{drv}"
         items = D.make_tasks(dcfg, base)
@@ -136,7 +112,7 @@ def run_orders(cfg: OrdersConfig, out_dir: Path, profiles: dict[str, ModelProfil
         for (dyn, p, pol, r, task), res in zip(items, rep.results, strict=True):
             spec = ScenarioSpec(**task.config["identity"]["scenario_spec"])
             prof = profiles[dyn]
-            gh, cap = predicted(draw_types(spec), pol, D.policy_for(dcfg, dyn), cfg.v_e,
+            gh, cap = predicted(draw_types(spec), pol, design.policy_for(dcfg, dyn), cfg.v_e,
                                 None if prof.analytic else prof)
             m = res["metrics"]
             flow = settled_flow(Path(res["run_dir"]), float(res["t_dist"]))

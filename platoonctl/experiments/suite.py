@@ -9,12 +9,13 @@ from dataclasses import replace
 from pathlib import Path
 from typing import Any
 
+from platoonctl.experiments import bridge
 from platoonctl.experiments import disturbance as D
 from platoonctl.experiments import generalization as G
 from platoonctl.experiments import report as R
-from platoonctl.experiments import seams
 from platoonctl.experiments import sensitivity as S
 from platoonctl.experiments.common import find_policy, parse_list, write_json
+from platoonctl.experiments.dist_design import default_scenarios_dir, scenario_file
 from platoonctl.experiments.executor import ExecOptions
 
 EXPERIMENTS = ("generalization", "sensitivity", "disturbance")
@@ -67,13 +68,13 @@ def run_all(args: argparse.Namespace, opts: ExecOptions) -> Path:
         notes["sensitivity"] = n
 
     if "disturbance" not in skip:
-        ok, why = seams.available("sumo")
-        scen = D.default_scenarios_dir()
+        ok, why = bridge.available("sumo")
+        scen = default_scenarios_dir()
         if not ok:
             msg = f"skipped disturbance: the SUMO co-simulation is not available: {why}"
             _say(f"note: {msg}")
             notes["disturbance"] = [msg]
-        elif not D.scenario_file(scen, 0.1).is_file():
+        elif not scenario_file(scen, 0.1).is_file():
             msg = f"skipped disturbance: no scenarios under {scen}"
             _say(f"note: {msg}")
             notes["disturbance"] = [msg]

@@ -1,4 +1,5 @@
-"""Faults in a SUMO run: per-interval fault draws for the controller, and the summary counters.
+"""The SUMO layer's faults: per-interval fault draws for the controller of a SUMO run, and the
+summary counters.
 
 ``FaultMonitor.round`` replaces ``decision.decide`` when a run has a ``FaultConfig``:
 
@@ -174,8 +175,3 @@ class FaultMonitor:
             "demoted_vehicle_s": round(self._demoted * self.dt, 6),
             "fault_fallback_vehicle_s": round(self._fallback * self.dt, 6),
         }
-
-
-def is_demoted(types: NDArray[np.int8], pattern: NDArray[np.int8]) -> NDArray[np.bool_]:
-    """C vehicles in their demoted pattern (CAV in A, CHV in H)."""
-    return pattern == _DEMOTED[types]

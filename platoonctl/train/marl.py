@@ -30,7 +30,7 @@ from typing import Any, Protocol
 import numpy as np
 
 from platoonctl import atomic
-from platoonctl.core.metrics import RewardConfig
+from platoonctl.core.analytic_metrics import RewardConfig
 from platoonctl.core.sampling import Penetration
 from platoonctl.core.topology import TopologyConfig
 from platoonctl.train import common
