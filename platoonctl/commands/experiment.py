@@ -280,17 +280,16 @@ def _note(msgs: list[str]) -> None:
 def cmd_generalization(args: argparse.Namespace) -> int:
     from platoonctl.core import RewardConfig, TopologyConfig
     from platoonctl.experiments import generalization as G
-    from platoonctl.experiments.common import find_policy, model_dynamics, parse_list
+    from platoonctl.experiments.common import drl_policy, model_dynamics, parse_list
 
     pols = tuple(parse_list(args.policies, ("drl", "ps2", "ps1", "oracle"), "policies"))
-    pfile = find_policy(args.policy, model_dynamics(args.model))
-    kept, notes = G.resolve_policies(pols, str(pfile) if pfile else None)
+    kept, notes, pfile = drl_policy(pols, args.policy, model_dynamics(args.model))
     _note(notes)
     if not kept:
         raise ValueError("policies: none of the requested strategies is available")
     cfg = G.GeneralizationConfig(
         trials=args.trials, n_veh=args.n_veh, seed=args.seed, p_max=args.p_max,
-        v_ref=args.v_ref, policies=kept, policy_file=str(pfile) if "drl" in kept else None,
+        v_ref=args.v_ref, policies=kept, policy_file=pfile,
         topology=TopologyConfig(l_max=args.l_max, comm_range_m=args.comm_range,
                                 bridging=args.bridging),
         reward=RewardConfig(), chunk=args.chunk, bins=args.bins, model=args.model,
@@ -341,7 +340,7 @@ def cmd_validate(args: argparse.Namespace) -> int:
         from dataclasses import replace as _replace
 
         from platoonctl.experiments.common import parse_floats, parse_list
-        from platoonctl.experiments.disturbance import drl_policies, validate_policy
+        from platoonctl.experiments.disturbance import drl_policies
         from platoonctl.experiments.executor import ExecOptions
         from platoonctl.experiments.orders import STRATEGIES, OrdersConfig
 
@@ -352,8 +351,6 @@ def cmd_validate(args: argparse.Namespace) -> int:
         _note(pnotes)
         if "drl" in strat and pfile is None:
             raise ValueError("policy: no DRL policy installed (give --policy FILE)")
-        for f in {pfile, *(f for _d, f in by_dyn)} - {None}:
-            validate_policy(f)
         oc = OrdersConfig(dynamics=cfg.dynamics,
                           penetrations=tuple(parse_floats(args.penetrations, "penetrations")),
                           strategies=strat, policy_file=str(pfile) if pfile else None,

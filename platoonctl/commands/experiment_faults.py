@@ -61,18 +61,12 @@ def register_faults(es: argparse._SubParsersAction, fmt: type,
 def cmd_faults(args: argparse.Namespace) -> int:
     from platoonctl.experiments import faults as F
     from platoonctl.experiments import seams
-    from platoonctl.experiments.common import find_policy, parse_floats, parse_list
+    from platoonctl.experiments.common import drl_policy, parse_floats, parse_list
     from platoonctl.experiments.executor import ExecOptions
 
-    notes: list[str] = []
-    pols = parse_list(args.policies, F.STRATEGIES, "policies")
-    pfile = None
-    if "drl" in pols:
-        ok, why = seams.available("drl")
-        pfile = find_policy(args.policy) if ok else None
-        if not ok or pfile is None:
-            pols.remove("drl")
-            notes.append(f"skipped drl: {why or 'no policy file (give --policy FILE)'}")
+    pols, notes, pfile = drl_policy(parse_list(args.policies, F.STRATEGIES, "policies"),
+                                    args.policy)
+    pols = list(pols)
     if not pols:
         raise ValueError("policies: none of the requested strategies is available")
     sumo = not args.no_sumo

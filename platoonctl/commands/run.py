@@ -210,9 +210,9 @@ def default_stem(cfg) -> str:
     """<scenario>_<policy>_<dynamics> of the default run directory name."""
     scen = Path(cfg.scenario)
     scen_name = scen.name if scen.suffix != ".sumocfg" else scen.resolve().parent.name
-    pol = cfg.policy if not any(c in cfg.policy for c in "/\\") else Path(cfg.policy).name
-    pol = pol.removesuffix(".safetensors").removesuffix(".json")
-    return f"{scen_name}_{pol}_{cfg.dynamics.value}"
+    from platoonctl.policy.base import policy_stem
+
+    return f"{scen_name}_{policy_stem(cfg.policy)}_{cfg.dynamics.value}"
 
 
 def run_command(args: argparse.Namespace) -> int:

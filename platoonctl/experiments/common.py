@@ -47,27 +47,43 @@ def parse_floats(text: str, field: str) -> list[float]:
         raise ValueError(f"{field}: expected comma-separated numbers, got {text!r}") from exc
 
 
-def find_policy(path: str | Path | None, dynamics: str | None = None) -> Path | None:
-    """The DRL policy file: as given (a shipped name such as ``drl`` or a file), else the
-    shipped default ``drl``; ``drl`` is the generalist of ``dynamics`` (drl-paper / drl-sumo:
-    platoonctl.policy.base.shipped_name), found in the package (platoonctl.resources) whatever
-    the working directory; None if it is not installed."""
+def find_policy(spec: str | Path | None, dynamics: str | None = None) -> Path | None:
+    """The DRL policy file, loaded once here (a broken file fails before any worker): as given
+    (a shipped name such as ``drl``, a file or the stem of X.safetensors + X.json), else the
+    shipped default ``drl``; ``drl`` is the generalist of ``dynamics`` (drl-paper / drl-sumo),
+    found in the package whatever the working directory; None if the default is not
+    installed.  A built-in rule (ps1, ps2, none) is no policy file: PolicyError."""
     from platoonctl.errors import PolicyError
-    from platoonctl.policy.base import trained_policy_path
+    from platoonctl.policy.base import resolve_policy, trained_policy_path
 
-    if path is None:
+    if spec is None:
         try:
-            return trained_policy_path(DEFAULT_POLICY, dynamics).resolve()
+            return find_policy(DEFAULT_POLICY, dynamics)
         except PolicyError:
             return None
-    p = trained_policy_path(path, dynamics)  # shipped names (drl, ...) as in `run --policy`
-    if not p.is_file():  # the stem of X.safetensors + X.json names it too (as in evaluate)
-        from platoonctl.policy.drl import paths
+    trained_policy_path(spec, dynamics)  # refuses a built-in rule with one line
+    path = resolve_policy(spec, dynamics).path
+    assert path is not None  # a trained policy always comes from a file
+    return path.resolve()
 
-        p = paths(p)[0] if paths(p)[0].is_file() and paths(p)[1].is_file() else p
-    if not p.is_file():
-        raise ValueError(f"policy: file not found: {p}")
-    return p.resolve()
+
+def drl_policy(requested: tuple[str, ...] | list[str], spec: str | Path | None,
+               dynamics: str | None = None) -> tuple[tuple[str, ...], list[str], str | None]:
+    """(the requested strategies that can run, one note per dropped one, the DRL policy file
+    or None): ``drl`` needs its file (``find_policy``), ``oracle`` its module."""
+    from platoonctl.experiments import seams
+
+    kept, notes, pfile = [], [], None
+    for p in requested:
+        ok, why = seams.available(p) if p in ("drl", "oracle") else (True, "")
+        if ok and p == "drl":
+            pfile = find_policy(spec, dynamics)
+            ok, why = pfile is not None, "no policy file (give --policy FILE)"
+        if ok:
+            kept.append(p)
+        else:
+            notes.append(f"skipped {p}: {why}")
+    return tuple(kept), notes, str(pfile) if pfile is not None else None
 
 
 def file_sha256(path: str | Path) -> str:

@@ -60,6 +60,7 @@ from platoonctl.experiments.executor import (
     run_tasks,
 )
 from platoonctl.experiments.stats import replication_seeds
+from platoonctl.policy.base import resolve_policy
 from platoonctl.policy.identity import policy_identity
 
 TASK_FN = "platoonctl.experiments.disturbance:run_one"
@@ -423,16 +424,12 @@ def policy_for(cfg: DisturbanceConfig, dyn: str) -> str | None:
     return dict(cfg.policy_by_dynamics).get(dyn, cfg.policy_file)
 
 
-def policy_files(cfg: DisturbanceConfig) -> dict[str, str | None]:
-    """Dynamics -> its DRL policy file (None without the drl strategy)."""
-    return {d: policy_for(cfg, d) if "drl" in cfg.policies else None for d in cfg.dynamics}
-
-
 def make_tasks(cfg: DisturbanceConfig, out_dir: Path) -> list[tuple[str, float, str, int, Task]]:
     runs = Path(out_dir).resolve() / "disturbance" / "runs"
     env = {"sumo": sumo_versions(), "sim_code_sha256": code_sha256(SIM_CODE)}
     analysis_sha = code_sha256(ANALYSIS_CODE)
-    ids = {d: policy_identity(f) if f else None for d, f in policy_files(cfg).items()}
+    ids = {d: policy_identity(policy_for(cfg, d)) if "drl" in cfg.policies else None
+           for d in cfg.dynamics}
     items = []
     for dyn in cfg.dynamics:
         pol_id, pfile = ids[dyn], policy_for(cfg, dyn)
@@ -498,9 +495,11 @@ def run(
         "design": design_text(cfg),
         "policy_file": cfg.policy_file,
         "policy_identity": policy_identity(cfg.policy_file) if cfg.policy_file else None,
-        "policy_by_dynamics": {d: {"file": Path(f).name, "identity": policy_identity(f),
-                                   "model_profile": _trained_profile(f)}
-                               for d, f in policy_files(cfg).items() if f},
+        "policy_by_dynamics": {d: {"file": Path(f).name, "identity": p.identity,
+                                   "model_profile": p.trained_on.model_profile}
+                               for d in cfg.dynamics if "drl" in cfg.policies
+                               and (f := policy_for(cfg, d))
+                               and (p := resolve_policy(f)).trained_on is not None},
         "executor": {"workers": opts.n_workers(), "ray": opts.ray_address, "tasks": len(tasks),
                      "cached": rep.n_cached, "computed": rep.n_computed},
         "wall_s": {"tasks": wall_tasks, "total": time.perf_counter() - t0,
@@ -539,36 +538,19 @@ def default_scenarios_dir() -> Path:
     return scenarios_dir()
 
 
-def validate_policy(pfile: Path) -> None:
-    """Load the policy file once in this process: a broken file fails before any worker."""
-    from platoonctl.policy.base import load_policy_file
-
-    load_policy_file(pfile)
-
-
-def _trained_profile(pfile: str | Path) -> str:
-    """The name of the model profile a policy file was trained on ("paper" before profiles)."""
-    from platoonctl.policy.drl import paths, read_sidecar
-
-    side = read_sidecar(paths(pfile)[1])
-    prof = side.get("model_profile") if isinstance(side, dict) else None
-    return str((prof or {}).get("name", "paper"))
-
-
 def drl_policies(policy: str | None, dynamics: tuple[str, ...],
                  notes: list[str]) -> tuple[str | None, tuple[tuple[str, str], ...]]:
     """(policy_file, policy_by_dynamics) for ``--policy``: ``drl`` (the default) is each
     dynamics' own generalist; a file or another name is used under every dynamics, with a note
-    where its model profile does not describe the dynamics."""
+    where its model profile does not describe the dynamics.  Each file is loaded here
+    (``find_policy``): a broken one fails before any worker."""
     from platoonctl.policy.base import dynamics_warning
-    from platoonctl.policy.drl import paths, read_sidecar
 
     files = {d: find_policy(policy, d) for d in dynamics}
     if any(f is None for f in files.values()):
         return None, ()
     for d, f in files.items():
-        side = read_sidecar(paths(f)[1])
-        w = dynamics_warning(side if isinstance(side, dict) else {}, d, Path(f).name)
+        w = dynamics_warning(resolve_policy(f).trained_on, d, Path(f).name)
         if w:
             notes.append(w)
     first = str(files[dynamics[0]])
@@ -595,9 +577,6 @@ def config_from_args(args: argparse.Namespace) -> tuple[DisturbanceConfig, list[
     if "drl" in pols and pfile is None:
         pols.remove("drl")
         notes.append("skipped drl: no policy file (give --policy FILE)")
-    if "drl" in pols and pfile is not None:
-        for f in {pfile, *(f for _d, f in by_dyn)}:
-            validate_policy(f)
     if not pols:
         raise ValueError("policies: none of the requested strategies is available")
     cfg = DisturbanceConfig(

@@ -181,31 +181,6 @@ def run_chunk(cfg: dict[str, Any]) -> dict[str, Any]:
 # --------------------------------------------------------------------------- shell
 
 
-def resolve_policies(requested: tuple[str, ...], policy_file: str | None) -> tuple[
-    tuple[str, ...], list[str]
-]:
-    """Drop the policies whose code or file is missing -> (kept, one message per dropped)."""
-    kept, notes = [], []
-    for p in requested:
-        if p == "drl":
-            ok, why = seams.available("drl")
-            if ok and policy_file is None:
-                ok, why = False, "no policy file (give --policy FILE)"
-            if ok and policy_file is not None:  # a broken file fails here, before any worker
-                from platoonctl.policy.base import load_policy_file
-
-                load_policy_file(policy_file)
-        elif p == "oracle":
-            ok, why = seams.available("oracle")
-        else:
-            ok, why = True, ""
-        if ok:
-            kept.append(p)
-        else:
-            notes.append(f"skipped {p}: {why}")
-    return tuple(kept), notes
-
-
 def make_tasks(cfg: GeneralizationConfig) -> list[Task]:
     base = {
         "seed": cfg.seed, "n_veh": cfg.n_veh, "p_max": cfg.p_max, "v_ref": cfg.v_ref,

@@ -19,13 +19,15 @@ from platoonctl.core import Penetration, RewardConfig, TopologyConfig, sample_ty
 from platoonctl.experiments.common import (
     ANALYTIC_CODE,
     code_sha256,
+    drl_policy,
     environment,
-    find_policy,
     topo_dict,
     write_json,
 )
 from platoonctl.experiments.executor import ExecOptions, Task, atomic_write_text, run_tasks
-from platoonctl.experiments.generalization import evaluate_policies, resolve_policies
+from platoonctl.experiments.generalization import evaluate_policies
+from platoonctl.policy.base import resolve_policy
+from platoonctl.policy.drl import paths, read_sidecar
 from platoonctl.policy.identity import policy_identity
 
 TASK_FN = "platoonctl.experiments.report:training_eval"
@@ -55,18 +57,10 @@ def training_eval(cfg: dict[str, Any]) -> dict[str, Any]:
     }
 
 
-def policy_v_e(pfile: Path | None) -> float | None:
+def policy_v_e(pfile: str | Path | None) -> float | None:
     """The v_e the policy was trained at (sidecar ``training_args.v_ref``), if recorded."""
-    if pfile is None or not pfile.with_suffix(".json").is_file():
-        return None
-    try:
-        side = json.loads(pfile.with_suffix(".json").read_text())
-    except (OSError, json.JSONDecodeError):
-        return None
-    for d in (side.get("training_args"), side.get("training"), side):
-        if isinstance(d, dict) and isinstance(d.get("v_ref"), int | float):
-            return float(d["v_ref"])
-    return None
+    trained = resolve_policy(pfile).trained_on if pfile is not None else None
+    return trained.v_ref if trained is not None else None
 
 
 def run_training_eval(
@@ -75,30 +69,25 @@ def run_training_eval(
 ) -> dict[str, Any]:
     """The training-result table at 25 % of each type; v_ref None = the policy's own v_e
     (from its sidecar), else 20 m/s."""
-    pfile = find_policy(policy, "paper")  # the training table is on the paper's model
+    # the training table is on the paper's model
+    kept, notes, pfile = drl_policy(("drl", "ps2", "ps1", "oracle"), policy, "paper")
     if v_ref is None:
         v_ref = policy_v_e(pfile) or 20.0
     if not (np.isfinite(v_ref) and v_ref > 0):
         raise ValueError(f"v_ref: must be > 0 m/s, got {v_ref}")
-    kept, notes = resolve_policies(("drl", "ps2", "ps1", "oracle"), str(pfile) if pfile else None)
     cfg: dict[str, Any] = {
         "seed": seed, "sequences": sequences, "n_veh": n_veh, "v_ref": v_ref,
         "policies": list(kept), "topology": topo_dict(TopologyConfig()),
         "code_sha256": code_sha256(ANALYTIC_CODE),
     }
-    if "drl" in kept and pfile is not None:
-        cfg["policy_file"] = str(pfile)
+    if pfile is not None:
+        cfg["policy_file"] = pfile
         cfg["policy_identity"] = policy_identity(pfile)
     rep = run_tasks([Task(TASK_FN, cfg)], Path(out_dir) / "cache", opts)
-    side: dict[str, Any] = {}
-    if pfile is not None and pfile.with_suffix(".json").is_file():
-        try:
-            side = json.loads(pfile.with_suffix(".json").read_text())
-        except (OSError, json.JSONDecodeError):
-            side = {}
+    side = read_sidecar(paths(pfile)[1]) if pfile is not None else {}
     out = {
         "experiment": "training_eval", "config": cfg, "notes": notes, "metrics": rep.results[0],
-        "policy_file": str(pfile) if pfile else None, "policy_sidecar": side,
+        "policy_file": pfile, "policy_sidecar": side,
     }
     write_json(Path(out_dir) / "training_eval" / "summary.json", out)
     return out

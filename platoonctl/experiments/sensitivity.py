@@ -35,8 +35,8 @@ from platoonctl.experiments.common import (
     LABELS,
     STYLES,
     code_sha256,
+    drl_policy,
     environment,
-    find_policy,
     model_dynamics,
     model_identity,
     model_profile,
@@ -49,7 +49,7 @@ from platoonctl.experiments.common import (
     write_json,
 )
 from platoonctl.experiments.executor import ExecOptions, Task, run_tasks
-from platoonctl.experiments.generalization import evaluate_policies, resolve_policies
+from platoonctl.experiments.generalization import evaluate_policies
 from platoonctl.policy.identity import policy_identity
 
 TASK_FN = "platoonctl.experiments.sensitivity:run_point"
@@ -222,8 +222,8 @@ def run(
 
 def config_from_args(args: argparse.Namespace) -> tuple[SensitivityConfig, list[str]]:
     pols = tuple(parse_list(args.policies, ("drl", "ps2", "ps1", "oracle"), "policies"))
-    pfile = find_policy(args.policy, model_dynamics(getattr(args, "model", "paper")))
-    kept, notes = resolve_policies(pols, str(pfile) if pfile else None)
+    kept, notes, pfile = drl_policy(pols, args.policy,
+                                    model_dynamics(getattr(args, "model", "paper")))
     if not kept:
         raise ValueError("policies: none of the requested strategies is available")
     lv: list[int | None] = []
@@ -238,7 +238,7 @@ def config_from_args(args: argparse.Namespace) -> tuple[SensitivityConfig, list[
     cfg = SensitivityConfig(
         v_values=tuple(parse_floats(args.v_values, "v-values")) if args.v_values else (),
         l_values=tuple(lv), sequences=args.sequences, n_veh=args.n_veh, seed=args.seed,
-        v_ref=args.v_ref, policies=kept, policy_file=str(pfile) if "drl" in kept else None,
+        v_ref=args.v_ref, policies=kept, policy_file=pfile,
         model=getattr(args, "model", "paper"),
     )
     return cfg, notes

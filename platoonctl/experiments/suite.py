@@ -14,7 +14,7 @@ from platoonctl.experiments import generalization as G
 from platoonctl.experiments import report as R
 from platoonctl.experiments import seams
 from platoonctl.experiments import sensitivity as S
-from platoonctl.experiments.common import find_policy, parse_list, write_json
+from platoonctl.experiments.common import drl_policy, parse_list, write_json
 from platoonctl.experiments.executor import ExecOptions
 
 EXPERIMENTS = ("generalization", "sensitivity", "disturbance")
@@ -35,18 +35,18 @@ def run_all(args: argparse.Namespace, opts: ExecOptions) -> Path:
     out.mkdir(parents=True, exist_ok=True)
     skip = set(parse_list(args.skip, EXPERIMENTS, "skip")) if args.skip else set()
     q = bool(args.quick)
-    pfile = find_policy(args.policy, "paper")  # the analytic parts run the paper's model
+    # the analytic parts run the paper's model
+    kept, analytic_notes, pfile = drl_policy(("drl", "ps2", "ps1", "oracle"), args.policy, "paper")
     wall: dict[str, float] = {}
     t_all = time.perf_counter()
     notes: dict[str, list[str]] = {}
 
     if "generalization" not in skip:
-        kept, n = G.resolve_policies(("drl", "ps2", "ps1", "oracle"),
-                                     str(pfile) if pfile else None)
+        n = list(analytic_notes)
         cfg = G.GeneralizationConfig(
             trials=QUICK["trials"] if q else 10_000, chunk=QUICK["chunk"] if q else 250,
             n_veh=QUICK["n_veh"] if q else 1000,
-            seed=args.seed, policies=kept, policy_file=str(pfile) if "drl" in kept else None,
+            seed=args.seed, policies=kept, policy_file=pfile,
         )
         t0 = time.perf_counter()
         G.run(cfg, out, replace(opts, desc="generalization"), n)
@@ -54,10 +54,8 @@ def run_all(args: argparse.Namespace, opts: ExecOptions) -> Path:
         notes["generalization"] = n
 
     if "sensitivity" not in skip:
-        kept, n = G.resolve_policies(("drl", "ps2", "ps1", "oracle"),
-                                     str(pfile) if pfile else None)
-        scfg = S.SensitivityConfig(seed=args.seed, policies=kept,
-                                   policy_file=str(pfile) if "drl" in kept else None)
+        n = list(analytic_notes)
+        scfg = S.SensitivityConfig(seed=args.seed, policies=kept, policy_file=pfile)
         if q:
             scfg = replace(scfg, v_values=QUICK["v_values"], l_values=QUICK["l_values"],
                            sequences=QUICK["sequences"], n_veh=QUICK["n_veh"])
@@ -89,8 +87,6 @@ def run_all(args: argparse.Namespace, opts: ExecOptions) -> Path:
                                        scenarios_dir=str(scen), seed=args.seed)
             if q:
                 dcfg = D.quick(dcfg)
-            for f in {dfile, *(f for _d, f in by_dyn)} - {None}:
-                D.validate_policy(f)
             t0 = time.perf_counter()
             D.run(dcfg, out, replace(opts, desc="disturbance"), n)
             wall["disturbance"] = time.perf_counter() - t0

@@ -20,17 +20,22 @@ profile.  ``drl-general`` is the first generalist (paper model, kept for old res
 trained at the v_e where PS2's G_h equals the paper's -2.15, ``drl-v2-ve20.87`` its
 oracle-initialised successor (docs/training.md §5).
 
-A trained policy file is loaded by ``load_policy_file``, which defers to
-``platoonctl.policy.load_policy(path)`` (the DRL loader) and turns every failure into
-PolicyError (one line on the CLI, exit 2).
+Every policy carries the same description (the ``Policy`` protocol): ``name`` (its kind),
+``label`` (what tables and summaries print), ``scheme``, ``obs_version``, ``deterministic``,
+``path`` and ``identity`` (the file and content hash it came from) and ``trained_on`` (what
+its sidecar says it was trained on); the last three are None for the built-ins.  Callers read
+these attributes; a foreign object (a test's or a plugin's policy) is completed once by
+``as_policy``.
+
+``resolve_policy`` is the one resolver from a name or file to a Policy (a trained file through
+``platoonctl.policy.drl.load_policy``; every failure a one-line PolicyError, exit 2).
 """
 
 from __future__ import annotations
 
-import importlib
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 from pathlib import Path
-from typing import Protocol, runtime_checkable
+from typing import Any, Protocol, runtime_checkable
 
 import numpy as np
 from numpy.typing import NDArray
@@ -41,12 +46,67 @@ from platoonctl.errors import PolicyError
 from platoonctl.resources import policies_dir
 
 
+@dataclass(frozen=True)
+class TrainedOn:
+    """What a trained policy was trained on, as its sidecar records it."""
+
+    model_profile: str  # name of the model profile ("paper" for files from before profiles)
+    model_profile_hash: str | None
+    dynamics: str  # the dynamics that profile describes: "paper" or "sumo"
+    v_ref: float | None  # the v_e it was trained at (training_args.v_ref), if recorded
+    #: (lowest v_e, step) [m/s] of the v_e grid it was trained on; None: continuous or unknown
+    v_e_grid: tuple[float, float] | None
+    mix: str | None  # training_args.mix ("general" for the generalists), if recorded
+    rounds: int | None  # decision rounds K of its episodes, if recorded
+
+    @classmethod
+    def from_sidecar(cls, side: dict[str, Any]) -> TrainedOn:
+        prof = side.get("model_profile") or {"name": "paper", "analytic": True}
+        ta = side.get("training_args")
+        ta = ta if isinstance(ta, dict) else {}
+        mix = ta.get("mix")
+        return cls(model_profile=str(prof.get("name", "paper")),
+                   model_profile_hash=prof.get("hash"),
+                   dynamics=profile_dynamics(side.get("model_profile")),
+                   v_ref=_first_number(side, "v_ref", ("training_args", "training")),
+                   v_e_grid=_grid(ta), mix=None if mix is None else str(mix),
+                   rounds=_rounds(side))
+
+
+def _first_number(side: dict[str, Any], key: str, sections: tuple[str, ...]) -> float | None:
+    """``key`` of the first section (then the top level) that records it as a number."""
+    for d in (*(side.get(s) for s in sections), side):
+        if isinstance(d, dict) and isinstance(d.get(key), int | float):
+            return float(d[key])
+    return None
+
+
+def _grid(ta: dict[str, Any]) -> tuple[float, float] | None:
+    step, rng = ta.get("v_ref_step"), ta.get("v_ref_range")
+    if not isinstance(step, int | float) or not step > 0 or not isinstance(rng, list | tuple):
+        return None
+    return float(rng[0]), float(step)
+
+
+def _rounds(side: dict[str, Any]) -> int | None:
+    for d in (side.get("training_args", {}), side, side.get("env", {})):
+        if isinstance(d, dict) and isinstance(d.get("rounds"), int) and d["rounds"] >= 1:
+            return int(d["rounds"])
+    return None
+
+
 @runtime_checkable
 class Policy(Protocol):
-    name: str
+    name: str  # the kind: "ps1", "ps2", "none", "drl", ...
+    label: str  # what tables and summaries print ("ps2", "drl-sumo", "x.safetensors", ...)
     scheme: Scheme  # topology scheme the actions are applied with
+    obs_version: int  # observation version act() reads (built-ins: 1, they ignore it)
     # act() is a deterministic function of obs (the controller skips a round whose inputs
-    # repeat the last one's); a policy that is not sets ``deterministic = False``
+    # repeat the last one's); a policy that is not has ``deterministic = False``
+    deterministic: bool
+    path: Path | None  # the weights file it was loaded from; None for a built-in
+    identity: str | None  # platoonctl.policy.identity of that file; None for a built-in
+    trained_on: TrainedOn | None  # None for a built-in
 
     def act(self, obs: NDArray[np.float32]) -> NDArray[np.int8]:
         """(n, 11) float32 observations of C vehicles -> (n,) actions in {0, 1}."""
@@ -60,12 +120,61 @@ class ConstantPolicy:
     name: str
     scheme: Scheme
     action: int
+    obs_version: int = 1
+    deterministic: bool = True
+    path: None = None
+    identity: None = None
+    trained_on: None = None
+
+    @property
+    def label(self) -> str:
+        return self.name
 
     def act(self, obs: NDArray[np.float32]) -> NDArray[np.int8]:
         obs = np.asarray(obs)
         if obs.ndim != 2 or obs.shape[1] < OBS_DIM:  # any version: the fields are ignored
             raise ValueError(f"obs: expected shape (n, >= {OBS_DIM}), got {obs.shape}")
         return np.full(obs.shape[0], self.action, dtype=np.int8)
+
+
+@dataclass(frozen=True)
+class ForeignPolicy:
+    """A policy object made elsewhere (a test's, a plugin's) completed to the Policy contract:
+    what it does not say takes the defaults of a deterministic, version-1, PS2 rule."""
+
+    inner: Any
+    name: str
+    label: str
+    scheme: Scheme
+    obs_version: int
+    deterministic: bool
+    path: Path | None = None
+    identity: str | None = None
+    trained_on: TrainedOn | None = None
+
+    def act(self, obs: NDArray[np.float32]) -> NDArray[np.int8]:
+        return self.inner.act(obs)
+
+    def __getattr__(self, attr: str) -> Any:  # anything else the object offers (e.g. meta)
+        return getattr(self.inner, attr)
+
+
+def as_policy(obj: Any) -> Policy:
+    """``obj`` itself when it is one of platoonctl's policies, else ``obj`` completed to the
+    Policy contract (the one place that reads an unknown object's optional attributes)."""
+    from platoonctl.policy.drl import DRLPolicy
+
+    if isinstance(obj, ConstantPolicy | DRLPolicy | ForeignPolicy):
+        return obj
+    if not callable(getattr(obj, "act", None)):
+        raise PolicyError(f"policy: {obj!r} has no act(obs) method")
+    name = str(getattr(obj, "name", "policy"))
+    return ForeignPolicy(obj, name, str(getattr(obj, "label", name)),
+                         Scheme(getattr(obj, "scheme", None) or Scheme.PS2),
+                         int(getattr(obj, "obs_version", 1)),
+                         bool(getattr(obj, "deterministic", True)),
+                         getattr(obj, "path", None), getattr(obj, "identity", None),
+                         getattr(obj, "trained_on", None))
 
 
 BUILTIN_POLICIES: dict[str, Policy] = {
@@ -75,45 +184,38 @@ BUILTIN_POLICIES: dict[str, Policy] = {
 }
 
 
-def load_policy_file(path: str | Path) -> Policy:
-    """Load a trained policy file through ``platoonctl.policy.load_policy``; PolicyError on any
-    failure (no loader installed, unreadable file, wrong format or version)."""
-    p = Path(path)
-    if not p.is_file():
+def _load_file(path: Path, label: str) -> Policy:
+    """A trained policy file as a Policy labelled ``label``; PolicyError on any failure
+    (unreadable file, wrong format or version)."""
+    from platoonctl.policy.drl import load_policy
+    from platoonctl.policy.identity import policy_identity
+
+    if not path.is_file():
         raise PolicyError(f"policy: {path}: no such file")
     try:
-        with p.open("rb") as f:
+        with path.open("rb") as f:
             f.read(1)
     except OSError as exc:
         raise PolicyError(f"policy: {path}: cannot read ({exc.strerror})") from None
-    loader = getattr(importlib.import_module("platoonctl.policy"), "load_policy", None)
-    if loader is None:
-        raise PolicyError(f"policy: {path}: loading policy files is not available in this build")
     try:
-        pol = loader(p)
+        pol = load_policy(path)
     except PolicyError:
         raise
     except Exception as exc:  # a broken file must not give a traceback
         raise PolicyError(f"policy: {path}: not a valid policy file ({exc})") from None
-    if not callable(getattr(pol, "act", None)):
-        raise PolicyError(f"policy: {path}: loaded object has no act(obs) method")
-    return pol
+    from platoonctl.policy.drl import paths
+
+    weights = paths(path)[0]
+    return replace(pol, label=label, path=weights, identity=policy_identity(weights))
 
 
-def v_e_grid(policy: object) -> tuple[float, float] | None:
+def v_e_grid(policy: Policy) -> tuple[float, float] | None:
     """(lowest v_e, step) [m/s] of the grid a context-reading policy was trained on (its
     sidecar's ``training_args`` v_ref_range / v_ref_step), or None (continuous or unknown).
 
     The SUMO controller tells such a policy the measured mean speed on this grid: the values
     it was trained on, and a round whose inputs repeat exactly can then be skipped."""
-    meta = getattr(policy, "meta", None)
-    ta = meta.get("training_args") if isinstance(meta, dict) else None
-    if not isinstance(ta, dict):
-        return None
-    step, rng = ta.get("v_ref_step"), ta.get("v_ref_range")
-    if not isinstance(step, int | float) or not step > 0 or not isinstance(rng, list | tuple):
-        return None
-    return float(rng[0]), float(step)
+    return policy.trained_on.v_e_grid if policy.trained_on is not None else None
 
 
 #: the shipped policies' folder (platoonctl.resources: a checkout's policies/ or the installed
@@ -161,31 +263,51 @@ def profile_dynamics(profile: object) -> str:
     return "paper" if analytic else "sumo"
 
 
-def dynamics_warning(meta: dict, dynamics: str, label: str) -> str | None:
-    """A warning when a trained policy runs under dynamics its model profile does not describe
-    (its decisions were optimised for other car-following laws)."""
-    trained = profile_dynamics(meta.get("model_profile"))
-    if trained == dynamics:
+def dynamics_warning(trained: TrainedOn | dict[str, Any] | None, dynamics: str,
+                     label: str) -> str | None:
+    """A warning when a trained policy (``trained``: its ``trained_on`` or its sidecar; None
+    for a built-in) runs under dynamics its model profile does not describe (its decisions
+    were optimised for other car-following laws)."""
+    if isinstance(trained, dict):
+        trained = TrainedOn.from_sidecar(trained)
+    if trained is None or trained.dynamics == dynamics:
         return None
-    name = (meta.get("model_profile") or {}).get("name", "paper")
-    return (f"policy {label} was trained on model profile {name!r} ({trained} dynamics) but "
-            f"runs under {dynamics} dynamics: its decisions were optimised for other laws "
-            f"(the matching generalist is {DRL_BY_DYNAMICS.get(dynamics, '?')})")
+    return (f"policy {label} was trained on model profile {trained.model_profile!r} "
+            f"({trained.dynamics} dynamics) but runs under {dynamics} dynamics: its decisions "
+            f"were optimised for other laws (the matching generalist is "
+            f"{DRL_BY_DYNAMICS.get(dynamics, '?')})")
 
 
-def policy_used(spec: str, dynamics: str, policy: object) -> dict | None:
+def given_name(spec: str | Path) -> str:
+    """A policy as given, as summaries print it: a name, or a path's file name."""
+    return Path(str(spec)).name
+
+
+def policy_stem(spec: str | Path) -> str:
+    """A policy as given, as run directory names hold it: ``given_name`` without the file
+    suffix."""
+    return given_name(spec).removesuffix(".safetensors").removesuffix(".json")
+
+
+def policy_label(spec: str | Path, dynamics: str | None = None) -> str:
+    """What tables and summaries print for a policy: a built-in's name, a shipped name with
+    ``drl`` resolved by the dynamics (drl-sumo / drl-paper), or the file name as given."""
+    s = str(spec)
+    return shipped_name(s, dynamics) if s in SHIPPED_NAMES else given_name(s)
+
+
+def policy_used(policy: Policy, given: str, dynamics: str) -> dict | None:
     """Which trained policy a run used (``drl`` resolved by the dynamics) and the model profile
     it was trained on, for the run's summary; None for a built-in rule."""
-    meta = getattr(policy, "meta", None)
-    if meta is None:
+    t = policy.trained_on
+    if t is None:
         return None
-    prof = meta.get("model_profile") or {"name": "paper", "analytic": True}
-    given = spec if spec in SHIPPED_NAMES else Path(spec).name
-    trained = profile_dynamics(meta.get("model_profile"))
-    return {"name": shipped_name(spec, dynamics) if spec in SHIPPED_NAMES else given,
-            "given": given, "weights_file": meta.get("weights_file"),
-            "model_profile": prof.get("name", "paper"), "model_profile_hash": prof.get("hash"),
-            "trained_for_dynamics": trained, "matches_dynamics": trained == dynamics}
+    from platoonctl.policy.drl import DRLPolicy
+
+    weights = policy.meta.get("weights_file") if isinstance(policy, DRLPolicy) else None
+    return {"name": policy.label, "given": given_name(given), "weights_file": weights,
+            "model_profile": t.model_profile, "model_profile_hash": t.model_profile_hash,
+            "trained_for_dynamics": t.dynamics, "matches_dynamics": t.dynamics == dynamics}
 
 
 def shipped_policy_path(name: str, dynamics: str | None = None) -> Path:
@@ -211,17 +333,25 @@ def trained_policy_path(spec: str | Path, dynamics: str | None = None) -> Path:
     return Path(s)
 
 
-def resolve_policy(spec: str, dynamics: str | None = None) -> Policy:
-    """A built-in name (ps1, ps2, none), a shipped policy name (drl, ...; ``drl`` is the
-    generalist of ``dynamics``) or a policy file."""
-    if spec in BUILTIN_POLICIES:
-        return BUILTIN_POLICIES[spec]
-    if spec in SHIPPED_NAMES:
-        return load_policy_file(shipped_policy_path(spec, dynamics))
-    looks_like_path = any(c in spec for c in "/\\.") or Path(spec).exists()
+def resolve_policy(spec: str | Path, dynamics: str | None = None) -> Policy:
+    """The one resolver: a built-in name (ps1, ps2, none), a shipped policy name (drl, ...;
+    ``drl`` is the generalist of ``dynamics``) or a policy file (.safetensors, .json or their
+    stem) -> a Policy labelled by ``policy_label``."""
+    s = str(spec)
+    if s in BUILTIN_POLICIES:
+        return BUILTIN_POLICIES[s]
+    label = policy_label(s, dynamics)
+    if s in SHIPPED_NAMES:
+        return _load_file(shipped_policy_path(s, dynamics), label)
+    looks_like_path = any(c in s for c in "/\\.") or Path(s).exists()
     if not looks_like_path:
         raise PolicyError(
-            f"policy: unknown policy {spec!r} (expected "
+            f"policy: unknown policy {s!r} (expected "
             f"{', '.join([*BUILTIN_POLICIES, *SHIPPED_NAMES])} or a file)"
         )
-    return load_policy_file(spec)
+    from platoonctl.policy.drl import paths
+
+    p = Path(s)
+    if not p.is_file() and paths(p)[0].is_file():  # the stem of X.safetensors + X.json
+        p = paths(p)[0]
+    return _load_file(p, label)

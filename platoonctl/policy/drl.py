@@ -42,6 +42,7 @@ from platoonctl.core.observation import (
 )
 from platoonctl.core.topology import Scheme
 from platoonctl.errors import PolicyError
+from platoonctl.policy.base import TrainedOn
 
 FORMAT = "platoonctl-drl-actor"
 FORMAT_VERSION = 1
@@ -53,13 +54,18 @@ class ObservationMismatch(PolicyError, ValueError):
 
 @dataclass(frozen=True)
 class DRLPolicy:
-    """Shared actor MLP.  ``weights[i]`` is (out, in), ``biases[i]`` (out,)."""
+    """Shared actor MLP.  ``weights[i]`` is (out, in), ``biases[i]`` (out,).  ``label``,
+    ``path`` and ``identity`` are set by ``platoonctl.policy.base.resolve_policy``."""
 
     weights: tuple[NDArray[np.float32], ...]
     biases: tuple[NDArray[np.float32], ...]
     meta: dict[str, Any] = field(default_factory=dict)
     name: str = "drl"
     scheme: Scheme = Scheme.PS2  # the DRL acts under the hybrid (PS2) topology rules
+    label: str = "drl"
+    path: Path | None = None
+    identity: str | None = None
+    deterministic: bool = True  # act() thresholds P(join): a function of obs alone
 
     def __post_init__(self) -> None:
         check_shapes(self.weights, self.biases, obs_dim(self.obs_version))
@@ -68,6 +74,11 @@ class DRLPolicy:
     def obs_version(self) -> int:
         """Observation version the actor was trained on (sidecar ``obs_version``; 1 if absent)."""
         return int(self.meta.get("obs_version", 1))
+
+    @property
+    def trained_on(self) -> TrainedOn:
+        """What the sidecar says the policy was trained on."""
+        return TrainedOn.from_sidecar(self.meta)
 
     @property
     def obs_dim(self) -> int:
@@ -226,9 +237,3 @@ def load_policy(path: str | Path) -> DRLPolicy:
         return DRLPolicy(w, b, side)
     except PolicyError as exc:
         raise PolicyError(f"policy: {wpath}: {str(exc).removeprefix('policy: ')}") from None
-
-
-def policy_obs_version(policy: object) -> int:
-    """Observation version a policy acts on: its ``obs_version`` (DRL files), else 1 (built-ins
-    accept any width: they ignore the observation)."""
-    return int(getattr(policy, "obs_version", 1))

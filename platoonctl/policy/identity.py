@@ -34,14 +34,6 @@ IDENTITY_VERSION = 1
 RECORD_KEYS = frozenset({"evaluation", "evaluation_sweep"})
 
 
-def policy_files(spec: str | Path) -> tuple[Path, Path]:
-    """(weights, sidecar) of a trained policy given by shipped name, file or stem."""
-    from platoonctl.policy.base import trained_policy_path
-    from platoonctl.policy.drl import paths
-
-    return paths(trained_policy_path(spec))
-
-
 def canonical_sidecar(side: dict[str, Any]) -> bytes:
     """The sidecar's content as canonical JSON (sorted keys, no whitespace, RECORD_KEYS out)."""
     body = {k: v for k, v in side.items() if k not in RECORD_KEYS}
@@ -54,9 +46,10 @@ def policy_identity(spec: str | Path) -> str:
 
     ``spec``: a shipped name (``drl``, ``drl-v1``, ...), ``X.safetensors``, ``X.json`` or ``X``.
     PolicyError (one line) if either file is missing or the sidecar is not a JSON object."""
-    from platoonctl.policy.drl import read_sidecar
+    from platoonctl.policy.base import trained_policy_path
+    from platoonctl.policy.drl import paths, read_sidecar
 
-    wpath, jpath = policy_files(spec)
+    wpath, jpath = paths(trained_policy_path(spec))
     side = read_sidecar(jpath)
     if not isinstance(side, dict):
         raise PolicyError(f"policy: {jpath}: the sidecar is a JSON {type(side).__name__}, "

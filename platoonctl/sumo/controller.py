@@ -50,7 +50,7 @@ from platoonctl.core.types import (
     Model,
     VehicleType,
 )
-from platoonctl.policy.base import ConstantPolicy, Policy, v_e_grid
+from platoonctl.policy.base import ConstantPolicy, Policy, as_policy, v_e_grid
 from platoonctl.sumo.decision import decide, join_actions, observe, observe_again
 from platoonctl.sumo.inputs import TYPE_PARAM
 from platoonctl.sumo.vtypes import TYPE_PATTERNS, Catalog, derived_id, template_id
@@ -359,15 +359,16 @@ class PlatoonController:
     def __init__(self, adapter: SumoAdapter, policy: Policy, cfg: ControllerConfig,
                  leader: LeaderProfile | None = None, *, catalog: Catalog) -> None:
         self.adapter = adapter
+        policy = as_policy(policy)  # a foreign object completed to the Policy contract
         self.policy = policy
         self.cfg = cfg
         self.catalog = catalog
         self.leader_profile = leader
-        self.topo_cfg = TopologyConfig(scheme=getattr(policy, "scheme", "ps2"), l_max=cfg.l_max,
+        self.topo_cfg = TopologyConfig(scheme=policy.scheme, l_max=cfg.l_max,
                                        comm_range_m=cfg.comm_range_m, bridging=cfg.bridging)
         self._headways = cfg.params.headways()
         # a policy may declare deterministic = False (e.g. time-varying): never skip its rounds
-        self._cacheable = bool(getattr(policy, "deterministic", True))
+        self._cacheable = policy.deterministic
         # PS1 / PS2 / none ignore the observations: the topology is a function of the types
         # and the range checks only, so a round with the same range checks decides the same
         self._obs_free = isinstance(policy, ConstantPolicy)
@@ -420,7 +421,7 @@ class PlatoonController:
         # fresh fault draws every round: no round may be skipped as "same inputs"; nor for an
         # observation-version-2 policy, whose inputs (measured mean speed, local mix within
         # range) change with every round even when the topology and range checks do not
-        self._contextual = not self._obs_free and int(getattr(policy, "obs_version", 1)) >= 2
+        self._contextual = not self._obs_free and policy.obs_version >= 2
         self._may_skip = (cfg.faults is None or not cfg.faults.enabled) and not self._contextual
         # ... but on the v_e grid it was trained on, a contextual policy's observations repeat
         # exactly once the road settles: such a round is answered from the last (_control)

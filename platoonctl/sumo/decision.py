@@ -75,7 +75,7 @@ def join_actions(types: NDArray[np.int8], policy: Policy,
         a = np.asarray(policy.act(obs[c_rows]))
         if a.shape != (int(c_rows.sum()),) or not np.isin(a, (0, 1)).all():
             raise PolicyError(
-                f"policy {getattr(policy, 'name', policy)!r}: act() must return "
+                f"policy {policy.name!r}: act() must return "
                 f"{int(c_rows.sum())} actions in {{0, 1}}, got shape {a.shape}")
         actions[c_rows] = a
     return actions

@@ -40,6 +40,7 @@ from platoonctl.core.faults import (
 )
 from platoonctl.core.topology import Topology, TopologyConfig, build_topology
 from platoonctl.core.types import IS_CONNECTED, Model, Pattern
+from platoonctl.policy.base import Policy
 from platoonctl.sumo.decision import decide, observe
 
 #: demoted pattern of each vehicle type (SPEC §4: CAV -> A (ACC), CHV -> H); -2 = none (no
@@ -52,10 +53,10 @@ COUNTERS = ("rounds", "links_lost", "relays_lost", "blocked_joins", "dissolution
 class _Recording:
     """Wraps a policy and keeps its last actions (to rebuild the fault-free topology)."""
 
-    def __init__(self, policy) -> None:
+    def __init__(self, policy: Policy) -> None:
         self.policy = policy
-        self.name = getattr(policy, "name", "policy")
-        self.scheme = getattr(policy, "scheme", None)
+        self.name = policy.name
+        self.scheme = policy.scheme
         self.last: NDArray | None = None
 
     def act(self, obs):

@@ -33,7 +33,7 @@ from platoonctl.core.models import ModelParams
 from platoonctl.core.topology import Bridging
 from platoonctl.core.types import VehicleType
 from platoonctl.errors import Interrupted, PlatoonctlError, ScenarioError
-from platoonctl.policy.base import Policy, resolve_policy
+from platoonctl.policy.base import Policy, as_policy, dynamics_warning, policy_stem, resolve_policy
 from platoonctl.sumo.controller import (
     FCD_PARAMS,
     ControllerConfig,
@@ -234,10 +234,6 @@ class Plan:
     sumo_seed: int
     warnings: tuple[str, ...]
 
-    @property
-    def policy_name(self) -> str:
-        return getattr(self.policy, "name", "policy")
-
 
 def _disturbance_spec(cfg: RunConfig, sc: Scenario) -> DisturbanceSpec | None:
     vid, source = cfg.disturbance_vehicle, "option"
@@ -279,7 +275,8 @@ def _model_notes(catalog: Catalog) -> list[str]:
 
 def plan_run(cfg: RunConfig, policy: Policy | None = None) -> Plan:
     sc = read_scenario(cfg.scenario)
-    policy = policy if policy is not None else resolve_policy(cfg.policy, cfg.dynamics.value)
+    policy = (as_policy(policy) if policy is not None
+              else resolve_policy(cfg.policy, cfg.dynamics.value))
     tmap = TypeMap.parse(cfg.type_map)
     res = resolve_types(sc, tmap, cfg.unmapped)
     catalog = Catalog(res, sc.vtypes, tmap)
@@ -307,19 +304,8 @@ def plan_run(cfg: RunConfig, policy: Policy | None = None) -> Plan:
     return Plan(sc, policy, catalog, tmap, dist, params, ccfg, step_ms, ctrl_ms, sample_ms,
                 float(end_s), round(end_s * 1000) // step_ms, int(seed),
                 (*sc.warnings, *res.warnings, *_model_notes(catalog),
-                 *_policy_notes(cfg, policy)))
-
-
-
-def _policy_notes(cfg: RunConfig, policy: Policy) -> tuple[str, ...]:
-    meta = getattr(policy, "meta", None)
-    if meta is None:
-        return ()
-    from platoonctl.policy.base import dynamics_warning, policy_used
-
-    used = policy_used(cfg.policy, cfg.dynamics.value, policy) or {}
-    w = dynamics_warning(meta, cfg.dynamics.value, str(used.get("name", cfg.policy)))
-    return (w,) if w else ()
+                 *filter(None, [dynamics_warning(policy.trained_on, cfg.dynamics.value,
+                                                    policy.label)])))
 
 
 # ------------------------------------------------------------------------------ phase 2: dir
@@ -333,7 +319,7 @@ def make_run_dir(cfg: RunConfig, plan: Plan, out_dir: Path | None = None) -> Pat
     from platoonctl.outdir import unique_name
 
     out = out_dir or cfg.out or Path("runs") / unique_name(
-        f"{plan.scenario.cfg.parent.name}_{plan.policy_name}_{cfg.dynamics.value}")
+        f"{plan.scenario.cfg.parent.name}_{policy_stem(cfg.policy)}_{cfg.dynamics.value}")
     try:
         out.mkdir(parents=True, exist_ok=True)
         (out / ".write_test").write_text("")
@@ -374,7 +360,7 @@ def write_inputs(cfg: RunConfig, plan: Plan, out: Path, args: list[str]) -> None
     tmp.write_text(derived_vtypes_xml(plan.scenario, plan.catalog.resolution, plan.params))
     os.replace(tmp, f)
     ccfg = plan.ccfg
-    scheme = getattr(plan.policy, "scheme", None)
+    scheme = plan.policy.scheme
     final = Path(cfg.out) if cfg.out is not None else out  # where the run ends up
     _atomic_json(out / "config.json", {
         "run": cfg.to_json(), "resolved": {
@@ -393,7 +379,7 @@ def write_inputs(cfg: RunConfig, plan: Plan, out: Path, args: list[str]) -> None
             "road": {"edges": list(plan.scenario.road.edges),
                      "length_m": plan.scenario.road.length_m},
             "warnings": list(plan.warnings),
-            "policy_scheme": scheme.value if hasattr(scheme, "value") else "ps2",
+            "policy_scheme": scheme.value,
             "sumo_args": recorded_args(args, out, final), "model_params": asdict(plan.params),
             "controller": {f.name: (getattr(ccfg, f.name).value
                                     if hasattr(getattr(ccfg, f.name), "value")
@@ -704,7 +690,7 @@ def run(cfg: RunConfig, listeners: Sequence[Callable[[float], None]] = (),
             from tqdm import tqdm
 
             bar = tqdm(total=round(plan.end_s), unit="sim-s", file=adapter.console(),
-                       desc=f"{plan.policy_name}/{cfg.dynamics.value}", dynamic_ncols=True,
+                       desc=f"{policy_stem(cfg.policy)}/{cfg.dynamics.value}", dynamic_ncols=True,
                        leave=True)
         simulate(cfg, plan, adapter, ctrl, rec, res, listeners, bar)
         if shot is not None:

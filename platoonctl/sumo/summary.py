@@ -10,7 +10,7 @@ from typing import TYPE_CHECKING
 
 import numpy as np
 
-from platoonctl.policy.base import policy_used
+from platoonctl.policy.base import given_name, policy_used
 from platoonctl.sumo.recorder import LIGHT_DUTY, Recorder, column
 
 if TYPE_CHECKING:
@@ -192,8 +192,8 @@ def build_summary(cfg: RunConfig, plan: Plan, rec: Recorder, res: LoopResult, ou
         "error": res.error,
         "end_reason": res.end_reason,
         "scenario": f"{plan.scenario.cfg.parent.name}/{plan.scenario.cfg.name}",
-        "policy": cfg.policy if "/" not in cfg.policy else Path(cfg.policy).name,
-        "policy_used": policy_used(cfg.policy, cfg.dynamics.value, plan.policy),
+        "policy": given_name(cfg.policy),
+        "policy_used": policy_used(plan.policy, cfg.policy, cfg.dynamics.value),
         "dynamics": cfg.dynamics.value,
         "sumo_seed": plan.sumo_seed,
         "simulated_until_s": round(res.t_end, 6),
