@@ -200,7 +200,7 @@ def drl_point(t, policy_file: str, fc: FaultConfig, rounds: int, seed: int,
     E, N = t.shape
     env = TopoVecEnv(EnvConfig(n_episodes=E, n_vehicles=N, rounds=rounds, v_ref=v_ref,
                                faults=fc if fc.enabled else None,
-                               obs_version=int(getattr(policy, "obs_version", 1))), seed=seed)
+                               obs_version=policy.obs_version), seed=seed)
     obs, info = env.reset(types=t)
     for _ in range(rounds):
         act = np.zeros((E, N), dtype=np.int8)

@@ -23,6 +23,7 @@ import numpy as np
 from numpy.typing import NDArray
 
 from platoonctl.core import MetricConfig, RewardConfig, TopologyConfig
+from platoonctl.policy.base import Policy
 
 _TARGETS: dict[str, tuple[tuple[str, str], ...]] = {
     "drl": (("platoonctl.policy.drl", "load_policy"),
@@ -58,12 +59,10 @@ def _load_policy(path: str, identity: str) -> Any:
     return load_policy(path)
 
 
-def policy_rounds(policy: Any) -> int:
+def policy_rounds(policy: Policy) -> int:
     """Decision rounds K the policy was trained with (sidecar ``training_args.rounds``)."""
-    meta = getattr(policy, "meta", {}) or {}
-    for d in (meta.get("training_args", {}), meta, meta.get("env", {})):
-        if isinstance(d, dict) and isinstance(d.get("rounds"), int) and d["rounds"] >= 1:
-            return int(d["rounds"])
+    if policy.trained_on is not None and policy.trained_on.rounds is not None:
+        return policy.trained_on.rounds
     from platoonctl.train.env import EnvConfig
 
     return EnvConfig().rounds
