@@ -1,0 +1,299 @@
+"""Held-out evaluation of trained policies (what ``platoonctl evaluate`` computes and writes):
+the chosen policy vs PS2, PS1 and the oracle on the reporting stream, its tables, CSVs and
+evaluation.json, and the record in the policy's sidecar.  ``platoonctl.commands.evaluate`` is
+its command line."""
+
+from __future__ import annotations
+
+import argparse
+import csv
+from pathlib import Path
+
+import numpy as np
+
+#: reported sequences come from SeedSequence([seed, EVAL_STREAM]); training draws from
+#: default_rng(seed) directly, so the two never share a stream; threshold and variant choices
+#: use the selection stream SeedSequence([selection_seed, SELECT_STREAM])
+EVAL_STREAM = 0xE7A1
+SELECT_STREAM = 0x5E1EC7
+
+LABELS = {
+    "reward": "reward [pts]",
+    "r_capacity": "r_capacity [%]",
+    "r_stability": "r_stability [%]",
+    "r_penalty": "r_penalty",
+    "capacity": "capacity [veh/h]",
+    "gh": "G_h [-]",
+    "mean_size": "mean platoon size",
+    "max_size": "max platoon size",
+    "n_platoons": "platoons (size>=2)",
+}
+PCT = ("capacity", "gh", "mean_size", "max_size", "n_platoons")
+
+
+def mixes(args: argparse.Namespace) -> list[tuple[str, np.ndarray]]:
+    from platoonctl.core.sampling import Penetration
+    from platoonctl.train.distribution import parse_mix
+
+    pcs = args.p_cav if args.p_cav is not None else ([] if args.mix else [0.25])
+    out = [(f"p={pc:g}", Penetration.paper(pc).as_array()) for pc in pcs]
+    for m in args.mix:
+        sh = parse_mix(m)
+        out.append(("mix=" + ",".join(f"{x:g}" for x in sh), np.array(sh)))
+    return out
+
+
+def _cells(args: argparse.Namespace, selection: bool, v_list: list[float]) -> list:
+    from platoonctl.train import benchmark as bm
+
+    seed, stream = (args.selection_seed, SELECT_STREAM) if selection else (args.seed, EVAL_STREAM)
+    if args.mix_sweep:
+        per_p, n_dir = args.sweep_per_p, args.sweep_dirichlet
+        if selection:
+            per_p, n_dir = max(2, per_p // 4), max(4, n_dir // 4)
+        return bm.sweep_cells(seed, stream, v_list, per_p, n_dir, args.n)
+    n = args.selection_seeds if selection else args.seeds
+    return bm.fixed_cells(seed, stream, v_list, mixes(args), n, args.n)
+
+
+def choose(args, pols: dict, s, v_list: list[float]) -> tuple[str, object, dict]:
+    """(spec, policy, selection record): threshold (if --tune-threshold) and variant (if several
+    policies) chosen on the selection stream."""
+    from platoonctl.train import benchmark as bm
+
+    info: dict[str, object] = {"used": False}
+    if not args.tune_threshold and len(pols) == 1:
+        spec, pol = next(iter(pols.items()))
+        return spec, pol, info
+    cells = _cells(args, True, v_list)
+    scores: dict[str, float] = {}
+    tuned = {}
+    for spec, pol in pols.items():
+        if args.tune_threshold:
+            thr, table = bm.select_threshold(pol, cells, s)
+            pol = bm.with_threshold(pol, thr)
+            info[f"threshold_table:{spec}"] = {f"{k:.6g}": v for k, v in sorted(table.items())}
+            scores[spec] = table[thr]
+        else:
+            res = bm.evaluate_cells(cells, {"drl": pol.act}, {"drl": pol.obs_version}, s, False)
+            scores[spec] = float(np.mean(np.concatenate([r["drl"]["reward"] for r in res])))
+        tuned[spec] = pol
+    best = max(scores, key=lambda k: scores[k])
+    info |= {"used": True, "sequences": int(sum(len(c.types) for c in cells)),
+             "mean_reward": scores, "chosen": best,
+             "join_threshold": float(tuned[best].threshold)}
+    return best, tuned[best], info
+
+
+def evaluate(args: argparse.Namespace, pols: dict, work: Path | None,
+         summary: list | None = None, per_seq: list | None = None) -> int:
+    from platoonctl.commands.model_option import profile_from
+    from platoonctl.errors import raise_pending
+    from platoonctl.policy.base import trained_policy_path
+    from platoonctl.policy.identity import policy_identity
+    from platoonctl.schema import training_range_warnings
+    from platoonctl.train import benchmark as bm
+    from platoonctl.train.evaluation import EvalSetting, oracle_available
+
+    first = next(iter(pols.values()))
+    rounds = args.rounds or int(first.meta.get("training_args", {}).get("rounds", 4))
+    prof = profile_from(args)
+    s = EvalSetting(rounds=rounds, profile=None if prof.analytic else prof)
+    v_list = list(args.v_ref) if args.v_ref else (list(bm.SWEEP_V) if args.mix_sweep else [20.0])
+    with_oracle = not args.no_oracle and oracle_available()
+    warnings = [w for sp, p in pols.items()
+                for w in training_range_warnings(p.meta, v_list, str(sp))]
+    trained_on = first.meta.get("model_profile") or {"name": "paper"}
+    if trained_on.get("hash", prof.hash if trained_on.get("name") == "paper" and prof.analytic
+                      else None) != prof.hash:
+        warnings.append(f"the policy was trained on model profile {trained_on.get('name')!r}, "
+                        f"evaluated on {prof.name!r} (--model {args.model})")
+    for w in warnings:  # legal but suspicious: said before the work, kept in evaluation.json
+        print(f"warning: {w}")  # stdout, with the tables: stderr stays for the one error line
+    spec, pol, sel = choose(args, pols, s, v_list)
+    streams = {
+        "reporting": {"seed": args.seed, "stream": f"SeedSequence([{args.seed}, {EVAL_STREAM:#x}])"},
+        "selection": {"seed": args.selection_seed,
+                      "stream": f"SeedSequence([{args.selection_seed}, {SELECT_STREAM:#x}])",
+                      **sel},
+    }
+    print(f"policy {spec}: reporting stream seed {args.seed} "
+          f"(SeedSequence([{args.seed}, {EVAL_STREAM:#x}])); selection stream seed "
+          f"{args.selection_seed} (SeedSequence([{args.selection_seed}, {SELECT_STREAM:#x}]))"
+          + (f", used for: {'threshold ' if args.tune_threshold else ''}"
+             f"{'variant ' if len(pols) > 1 else ''}choice on {sel['sequences']} sequences, "
+             f"join_threshold {sel['join_threshold']:.6g}" if sel["used"] else ", not used"))
+    cells = _cells(args, False, v_list)
+    acts = {"drl": pol.act}
+    if args.sampled:
+        srng = np.random.default_rng(np.random.SeedSequence([args.seed, EVAL_STREAM, 1]))
+        acts["drl_sampled"] = lambda o, r=srng: (r.random(len(o)) < pol.prob(o))
+    versions = dict.fromkeys(acts, pol.obs_version)
+    summary = [] if summary is None else summary  # the caller's lists: flushed on Ctrl-C
+    per_seq = [] if per_seq is None else per_seq
+    res = []
+    for c in cells:  # cell by cell, so an interruption keeps the cells done
+        r = bm.evaluate_cells([c], acts, versions, s, with_oracle)[0]
+        raise_pending()  # a signal whose exception a library swallowed during the cell
+        res.append(r)
+        pc = float(c.shares[0, 0]) if c.kind == "paper" else None
+        summary += [row | {"bin": c.label} for row in summarise(r, c.v_ref, pc)]
+        for method, d in r.items():
+            for i in range(len(c.types)):
+                per_seq.append({"v_ref": c.v_ref, "p_cav": pc, "bin": c.label, "seq": i,
+                                "method": method, "shares": ",".join(f"{x:.4f}" for x in c.shares[i]),
+                                **{k: float(d[k][i]) for k in LABELS}})
+        if not args.mix_sweep:
+            print_table(r, c.v_ref, c.label, len(c.types), rounds, with_oracle)
+    groups = {g: bm.summary_rows(cells, res, g) for g in ("cell", "kind", "v_ref", "all")}
+    drl_rows = [r for r in summary if r["method"] == "drl"]
+    if drl_rows and all(r["n_platoons"] == 0 and r["mean_size"] <= 1 for r in drl_rows):
+        w = (f"policy {spec} formed no platoon in any evaluated sequence (it never joins in "
+             f"its {rounds} rounds): check its thresholds and weights")
+        print(f"warning: {w}")
+        warnings.append(w)
+    if args.mix_sweep or len(cells) > 1:
+        print_groups(groups, args.mix_sweep)
+    doc = {
+        "policy": str(trained_policy_path(spec)),  # the file, whatever name it was given by
+        "policy_spec": str(spec),
+        # the evaluated content (weights + sidecar; platoonctl.policy.identity); with
+        # --tune-threshold the threshold below was chosen here and is not the file's
+        "policy_identity": policy_identity(trained_policy_path(spec)),
+        "policies_considered": list(pols),
+        "obs_version": pol.obs_version,
+        "join_threshold": pol.threshold,
+        "streams": streams,
+        "model_profile": prof.record(args.model),
+        "config": {"seeds": args.seeds, "seed": args.seed, "selection_seed": args.selection_seed,
+                   "n": args.n, "rounds": rounds, "v_ref": v_list, "p_cav": args.p_cav,
+                   "mix": args.mix, "mix_sweep": args.mix_sweep,
+                   "sweep_per_p": args.sweep_per_p if args.mix_sweep else None,
+                   "sweep_dirichlet": args.sweep_dirichlet if args.mix_sweep else None,
+                   "tune_threshold": args.tune_threshold, "oracle": with_oracle},
+        "summary": summary,
+        "groups": groups,
+        "warnings": warnings,
+    }
+    if work is not None:
+        write_csv(work / "summary.csv", summary)
+        write_csv(work / "per_sequence.csv", per_seq)
+        write_csv(work / "groups.csv", [r for g in groups.values() for r in g])
+        from platoonctl.outdir import write_json
+
+        write_json(work / "evaluation.json", doc)  # atomic; a full disk names the file
+        print(f"wrote {args.out}/summary.csv, per_sequence.csv, groups.csv, evaluation.json")
+    if args.record:
+        record(args, doc, spec)
+    return 0
+
+
+def record(args: argparse.Namespace, doc: dict, spec: str) -> None:
+    """Store the evaluation (compact) in the sidecar of the evaluated policy's file."""
+    from platoonctl.policy.base import trained_policy_path
+    from platoonctl.policy.drl import update_sidecar
+
+    target = str(trained_policy_path(spec))  # a shipped name's file, or the file
+    # the benchmark and the classic per-mix evaluation have their own keys
+    # compact: per v_e, family / Dirichlet and overall (per-cell rows stay in --out)
+    rec = {k: doc[k] for k in ("policy_identity", "obs_version", "join_threshold", "streams",
+                               "config", "model_profile")}
+    rec["policy"] = Path(str(doc["policy"])).name  # no absolute path in a shipped sidecar
+    rec["groups"] = {g: [r for r in doc["groups"][g] if r["method"] in ("drl", "ps2", "oracle")]
+                     for g in ("kind", "v_ref", "all")}
+    if not args.mix_sweep:
+        rec["summary"] = doc["summary"]
+    update_sidecar(target, "evaluation_sweep" if args.mix_sweep else "evaluation", rec)
+    print(f"recorded the evaluation in the sidecar of {target}")
+
+
+def print_groups(groups: dict[str, list[dict]], sweep: bool) -> None:
+    """Compact per-bin / per-v_e / overall table: DRL vs PS2 and the oracle."""
+    print(f"\n{'v_e':>6} {'bin':<18} {'n':>5} {'DRL':>9} {'oracle':>9} {'% oracle':>9} "
+          f"{'DRL pen.':>9} {'DRL cap %':>10} {'DRL G_h %':>10}")
+    for g in ("cell", "kind", "v_ref", "all") if sweep else ("v_ref", "all"):
+        rows = {(r["v_ref"], r["kind"], r["bin"]): {} for r in groups[g]}
+        for r in groups[g]:
+            rows[(r["v_ref"], r["kind"], r["bin"])][r["method"]] = r
+        for (v, kind, label), m in rows.items():
+            d = m.get("drl")
+            if d is None:
+                continue
+            o = m.get("oracle")
+            share = d.get("share_of_oracle_gain")
+            name = label if g == "cell" else (f"{kind} (all)" if g == "kind" else "all")
+            vs = f"{v:>6}" if isinstance(v, str) else f"{v:>6.2f}"
+            print(f"{vs} {name:<18} {d['n']:>5} {d['reward']:>9.3f} "
+                  f"{(o['reward'] if o else float('nan')):>9.3f} "
+                  f"{(share * 100 if share is not None else float('nan')):>8.1f}% "
+                  f"{d['penalty_rate'] * 100:>8.2f}% {d['r_capacity']:>10.2f} "
+                  f"{d['r_stability']:>10.2f}")
+
+
+def summarise(res: dict[str, dict[str, np.ndarray]], v: float, pc: float | None) -> list[dict]:
+    rows = []
+    ps2 = res["ps2"]
+    for method, d in res.items():
+        row: dict[str, object] = {"v_ref": v, "p_cav": pc, "method": method}
+        for k in LABELS:
+            row[k] = float(np.mean(d[k]))
+            row[f"{k}_sd"] = float(np.std(d[k]))
+        for k in PCT:
+            b = float(np.mean(ps2[k]))
+            row[f"{k}_pct_vs_ps2"] = (float(np.mean(d[k])) - b) / abs(b) * 100 if b else 0.0
+        row["penalty_rate"] = float(np.mean(d["r_penalty"] < 0))
+        rows.append(row)
+    if "oracle" in res:
+        gain_o = float(np.mean(res["oracle"]["reward"]))
+        for row in rows:
+            row["share_of_oracle_gain"] = (float(row["reward"]) / gain_o) if gain_o > 0 else None
+    return rows
+
+
+def print_table(res: dict, v: float, pc: object, n_seq: int, rounds: int, oracle: bool) -> None:
+    methods = [m for m in ("drl", "drl_sampled", "ps2", "ps1", "oracle") if m in res]
+    what = f"P_CAV = P_CHV = {str(pc)[2:]}" if str(pc).startswith("p=") else str(pc)
+    print(f"\nv_e = {v} m/s, {what}, {n_seq} held-out sequences, "
+          f"DRL after {rounds} rounds (final round){'' if oracle else ', oracle not available'}")
+    names = {"drl_sampled": "DRL(SAMPLED)"}
+    print(f"{'metric':<20}" + "".join(f"{names.get(m, m.upper()):>24}" for m in methods))
+    for k, label in LABELS.items():
+        cells = []
+        for m in methods:
+            x = float(np.mean(res[m][k]))
+            if k in PCT and m != "ps2":
+                b = float(np.mean(res["ps2"][k]))
+                pct = f"{(x - b) / abs(b) * 100:+6.1f} %" if b else "   n/a  "
+                cells.append(f"{x:>12.3f} ({pct})")
+            else:
+                cells.append(f"{x:>12.3f}" + " " * 11)
+        print(f"{label:<20}" + "".join(f"{c:>24}" for c in cells))
+    pen = "".join(f"{float(np.mean(res[m]['r_penalty'] < 0)) * 100:>23.1f}%" for m in methods)
+    print(f"{'penalised seqs':<20}" + pen)
+    if "oracle" in res:
+        go, gd = float(np.mean(res["oracle"]["reward"])), float(np.mean(res["drl"]["reward"]))
+        share = f"{gd / go * 100:.1f} %" if go > 0 else "n/a (oracle gain 0)"
+        print(f"oracle gain over PS2 {go:.3f} pts; DRL gain {gd:.3f} pts = {share} of it")
+    if "drl" in res:
+        d = res["drl"]
+        from platoonctl.core.metrics import RewardConfig
+
+        nopen = float(np.mean(d["reward"] - RewardConfig().w_penalty * d["r_penalty"]))
+        print(f"DRL reward without the penalty term: {nopen:.3f} pts; capacity "
+              f"{float(np.mean(d['r_capacity'])):+.2f} % vs PS2")
+
+
+def write_csv(path: Path, rows: list[dict]) -> None:
+    keys: list[str] = []
+    for r in rows:
+        keys += [k for k in r if k not in keys]
+    tmp = path.with_suffix(".csv.tmp")
+    try:
+        with tmp.open("w", newline="") as f:
+            w = csv.DictWriter(f, keys)
+            w.writeheader()
+            w.writerows(rows)
+        tmp.replace(path)
+    except OSError as exc:  # a full or read-only disk: no temp file left, the file named
+        tmp.unlink(missing_ok=True)
+        raise OSError(exc.errno, exc.strerror, str(path)) from None
