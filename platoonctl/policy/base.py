@@ -169,12 +169,15 @@ def as_policy(obj: Any) -> Policy:
     if not callable(getattr(obj, "act", None)):
         raise PolicyError(f"policy: {obj!r} has no act(obs) method")
     name = str(getattr(obj, "name", "policy"))
+    trained = getattr(obj, "trained_on", None)
+    meta = getattr(obj, "meta", None)  # a wrapper that carries a policy's sidecar
+    if trained is None and isinstance(meta, dict) and meta:
+        trained = TrainedOn.from_sidecar(meta)
     return ForeignPolicy(obj, name, str(getattr(obj, "label", name)),
                          Scheme(getattr(obj, "scheme", None) or Scheme.PS2),
                          int(getattr(obj, "obs_version", 1)),
                          bool(getattr(obj, "deterministic", True)),
-                         getattr(obj, "path", None), getattr(obj, "identity", None),
-                         getattr(obj, "trained_on", None))
+                         getattr(obj, "path", None), getattr(obj, "identity", None), trained)
 
 
 BUILTIN_POLICIES: dict[str, Policy] = {
