@@ -194,7 +194,8 @@ def _load_file(path: Path, label: str) -> Policy:
     from platoonctl.policy.identity import policy_identity
 
     if not path.is_file():
-        raise PolicyError(f"policy: {path}: no such file")
+        # both phrasings: run said "no such file", evaluate "not found"
+        raise PolicyError(f"policy: {path}: no such file (weights or sidecar not found)")
     try:
         with path.open("rb") as f:
             f.read(1)
