@@ -280,17 +280,16 @@ def _note(msgs: list[str]) -> None:
 def cmd_generalization(args: argparse.Namespace) -> int:
     from platoonctl.core import RewardConfig, TopologyConfig
     from platoonctl.experiments import generalization as G
-    from platoonctl.experiments.common import find_policy, model_dynamics, parse_list
+    from platoonctl.experiments.common import drl_policy, model_dynamics, parse_list
 
     pols = tuple(parse_list(args.policies, ("drl", "ps2", "ps1", "oracle"), "policies"))
-    pfile = find_policy(args.policy, model_dynamics(args.model))
-    kept, notes = G.resolve_policies(pols, str(pfile) if pfile else None)
+    kept, notes, pfile = drl_policy(pols, args.policy, model_dynamics(args.model))
     _note(notes)
     if not kept:
         raise ValueError("policies: none of the requested strategies is available")
     cfg = G.GeneralizationConfig(
         trials=args.trials, n_veh=args.n_veh, seed=args.seed, p_max=args.p_max,
-        v_ref=args.v_ref, policies=kept, policy_file=str(pfile) if "drl" in kept else None,
+        v_ref=args.v_ref, policies=kept, policy_file=pfile,
         topology=TopologyConfig(l_max=args.l_max, comm_range_m=args.comm_range,
                                 bridging=args.bridging),
         reward=RewardConfig(), chunk=args.chunk, bins=args.bins, model=args.model,
@@ -325,7 +324,7 @@ def _disturbance_config(args: argparse.Namespace) -> tuple[Any, list[str]]:
         base_spec,
         default_scenarios_dir,
     )
-    from platoonctl.experiments.disturbance import drl_policies, quick, validate_policy
+    from platoonctl.experiments.disturbance import drl_policies, quick
 
     given_pens, given_reps = hasattr(args, "penetrations"), hasattr(args, "replications")
     defaults = DisturbanceConfig.__dataclass_fields__
@@ -349,9 +348,6 @@ def _disturbance_config(args: argparse.Namespace) -> tuple[Any, list[str]]:
     if "drl" in pols and pfile is None:
         pols.remove("drl")
         notes.append("skipped drl: no policy file (give --policy FILE)")
-    if "drl" in pols and pfile is not None:
-        for f in {pfile, *(f for _d, f in by_dyn)}:
-            validate_policy(f)
     if not pols:
         raise ValueError("policies: none of the requested strategies is available")
     cfg = DisturbanceConfig(
@@ -400,7 +396,7 @@ def cmd_validate(args: argparse.Namespace) -> int:
         from dataclasses import replace as _replace
 
         from platoonctl.experiments.common import parse_floats, parse_list
-        from platoonctl.experiments.disturbance import drl_policies, validate_policy
+        from platoonctl.experiments.disturbance import drl_policies
         from platoonctl.experiments.executor import ExecOptions
         from platoonctl.experiments.orders import STRATEGIES, OrdersConfig
 
@@ -411,8 +407,6 @@ def cmd_validate(args: argparse.Namespace) -> int:
         _note(pnotes)
         if "drl" in strat and pfile is None:
             raise ValueError("policy: no DRL policy installed (give --policy FILE)")
-        for f in {pfile, *(f for _d, f in by_dyn)} - {None}:
-            validate_policy(f)
         oc = OrdersConfig(dynamics=cfg.dynamics,
                           penetrations=tuple(parse_floats(args.penetrations, "penetrations")),
                           strategies=strat, policy_file=str(pfile) if pfile else None,
@@ -551,18 +545,12 @@ def register_faults(es: argparse._SubParsersAction, fmt: type,
 def cmd_faults(args: argparse.Namespace) -> int:
     from platoonctl.experiments import bridge
     from platoonctl.experiments import faults as F
-    from platoonctl.experiments.common import find_policy, parse_floats, parse_list
+    from platoonctl.experiments.common import drl_policy, parse_floats, parse_list
     from platoonctl.experiments.executor import ExecOptions
 
-    notes: list[str] = []
-    pols = parse_list(args.policies, F.STRATEGIES, "policies")
-    pfile = None
-    if "drl" in pols:
-        ok, why = bridge.available("drl")
-        pfile = find_policy(args.policy) if ok else None
-        if not ok or pfile is None:
-            pols.remove("drl")
-            notes.append(f"skipped drl: {why or 'no policy file (give --policy FILE)'}")
+    pols, notes, pfile = drl_policy(parse_list(args.policies, F.STRATEGIES, "policies"),
+                                    args.policy)
+    pols = list(pols)
     if not pols:
         raise ValueError("policies: none of the requested strategies is available")
     sumo = not args.no_sumo

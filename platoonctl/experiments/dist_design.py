@@ -178,11 +178,6 @@ def policy_for(cfg: DisturbanceConfig, dyn: str) -> str | None:
     return dict(cfg.policy_by_dynamics).get(dyn, cfg.policy_file)
 
 
-def policy_files(cfg: DisturbanceConfig) -> dict[str, str | None]:
-    """Dynamics -> its DRL policy file (None without the drl strategy)."""
-    return {d: policy_for(cfg, d) if "drl" in cfg.policies else None for d in cfg.dynamics}
-
-
 def design_text(cfg: DisturbanceConfig) -> str:
     d = cfg.drivers
     drv = ("deterministic drivers (the paper's setting: sigma 0, speedDev 0)" if d.mode == "paper"

@@ -52,7 +52,6 @@ from platoonctl.experiments.dist_design import (
     DisturbanceConfig,
     base_spec,
     design_text,
-    policy_files,
     policy_for,
     run_identity,
     scenario_name,
@@ -64,6 +63,7 @@ from platoonctl.experiments.executor import (
     load_cached,
     run_tasks,
 )
+from platoonctl.policy.base import resolve_policy
 from platoonctl.policy.identity import policy_identity
 
 TASK_FN = "platoonctl.experiments.disturbance:run_one"
@@ -274,7 +274,8 @@ def make_tasks(cfg: DisturbanceConfig, out_dir: Path) -> list[tuple[str, float, 
     runs = Path(out_dir).resolve() / "disturbance" / "runs"
     env = {"sumo": sumo_versions(), "sim_code_sha256": code_sha256(SIM_CODE)}
     analysis_sha = code_sha256(ANALYSIS_CODE)
-    ids = {d: policy_identity(f) if f else None for d, f in policy_files(cfg).items()}
+    ids = {d: policy_identity(policy_for(cfg, d)) if "drl" in cfg.policies else None
+           for d in cfg.dynamics}
     items = []
     for dyn in cfg.dynamics:
         pol_id, pfile = ids[dyn], policy_for(cfg, dyn)
@@ -340,9 +341,11 @@ def run(
         "design": design_text(cfg),
         "policy_file": cfg.policy_file,
         "policy_identity": policy_identity(cfg.policy_file) if cfg.policy_file else None,
-        "policy_by_dynamics": {d: {"file": Path(f).name, "identity": policy_identity(f),
-                                   "model_profile": _trained_profile(f)}
-                               for d, f in policy_files(cfg).items() if f},
+        "policy_by_dynamics": {d: {"file": Path(f).name, "identity": p.identity,
+                                   "model_profile": p.trained_on.model_profile}
+                               for d in cfg.dynamics if "drl" in cfg.policies
+                               and (f := policy_for(cfg, d))
+                               and (p := resolve_policy(f)).trained_on is not None},
         "executor": {"workers": opts.n_workers(), "ray": opts.ray_address, "tasks": len(tasks),
                      "cached": rep.n_cached, "computed": rep.n_computed},
         "wall_s": {"tasks": wall_tasks, "total": time.perf_counter() - t0,
@@ -359,36 +362,19 @@ def run(
 # --------------------------------------------------------------------------- CLI glue
 
 
-def validate_policy(pfile: Path) -> None:
-    """Load the policy file once in this process: a broken file fails before any worker."""
-    from platoonctl.policy.base import load_policy_file
-
-    load_policy_file(pfile)
-
-
-def _trained_profile(pfile: str | Path) -> str:
-    """The name of the model profile a policy file was trained on ("paper" before profiles)."""
-    from platoonctl.policy.drl import paths, read_sidecar
-
-    side = read_sidecar(paths(pfile)[1])
-    prof = side.get("model_profile") if isinstance(side, dict) else None
-    return str((prof or {}).get("name", "paper"))
-
-
 def drl_policies(policy: str | None, dynamics: tuple[str, ...],
                  notes: list[str]) -> tuple[str | None, tuple[tuple[str, str], ...]]:
     """(policy_file, policy_by_dynamics) for ``--policy``: ``drl`` (the default) is each
     dynamics' own generalist; a file or another name is used under every dynamics, with a note
-    where its model profile does not describe the dynamics."""
+    where its model profile does not describe the dynamics.  Each file is loaded here
+    (``find_policy``): a broken one fails before any worker."""
     from platoonctl.policy.base import dynamics_warning
-    from platoonctl.policy.drl import paths, read_sidecar
 
     files = {d: find_policy(policy, d) for d in dynamics}
     if any(f is None for f in files.values()):
         return None, ()
     for d, f in files.items():
-        side = read_sidecar(paths(f)[1])
-        w = dynamics_warning(side if isinstance(side, dict) else {}, d, Path(f).name)
+        w = dynamics_warning(resolve_policy(f).trained_on, d, Path(f).name)
         if w:
             notes.append(w)
     first = str(files[dynamics[0]])
