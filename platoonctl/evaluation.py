@@ -278,7 +278,7 @@ def print_table(res: dict, v: float, pc: object, n_seq: int, rounds: int, oracle
         print(f"oracle gain over PS2 {go:.3f} pts; DRL gain {gd:.3f} pts = {share} of it")
     if "drl" in res:
         d = res["drl"]
-        from platoonctl.core.metrics import RewardConfig
+        from platoonctl.core.analytic_metrics import RewardConfig
 
         nopen = float(np.mean(d["reward"] - RewardConfig().w_penalty * d["r_penalty"]))
         print(f"DRL reward without the penalty term: {nopen:.3f} pts; capacity "

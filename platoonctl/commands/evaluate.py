@@ -101,7 +101,7 @@ def _check(args: argparse.Namespace) -> None:
 
     prof = metric_profile(args)  # a bad --model fails here, before any work
     for v in args.v_ref or []:
-        from platoonctl.core.metrics import MetricConfig
+        from platoonctl.core.analytic_metrics import MetricConfig
 
         MetricConfig(v, profile=prof)
     if args.mix_sweep and (args.sweep_per_p < 0 or args.sweep_dirichlet < 0
