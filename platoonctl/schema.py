@@ -20,6 +20,7 @@ from typing import Any
 
 import numpy as np
 
+from platoonctl.core.speeds import ve_spec_of_training
 from platoonctl.errors import PlatoonctlError, PolicyError
 
 #: largest |weight| accepted in a policy or checkpoint network (trained values are O(1..10))
@@ -105,14 +106,17 @@ def check_sidecar(side: object, where: Path | str) -> dict[str, Any]:
     rounds = targs.get("rounds")
     if rounds is not None and not (_is_int(rounds) and 1 <= rounds <= 1000):
         raise bad(f"training_args.rounds must be an integer in [1, 1000], got {rounds!r}")
-    v = targs.get("v_ref")
-    if v is not None and not (_is_num(v) and math.isfinite(v) and v > 0):
-        raise bad(f"training_args.v_ref must be a positive speed [m/s], got {v!r}")
-    rng = targs.get("v_ref_range")
-    if rng is not None and not (isinstance(rng, list) and len(rng) == 2
-                                and all(_is_num(x) and math.isfinite(x) and x > 0 for x in rng)
-                                and rng[0] <= rng[1]):
-        raise bad(f"training_args.v_ref_range must be [lo, hi] with 0 < lo <= hi, got {rng!r}")
+    for one, rng_key in (("v_e", "v_e_range"), ("v_ref", "v_ref_range")):  # today's, older
+        v = targs.get(one)
+        if v is not None and not (_is_num(v) and math.isfinite(v) and v > 0):
+            raise bad(f"training_args.{one} must be a positive speed [m/s], got {v!r}")
+        rng = targs.get(rng_key)
+        if rng is not None and not (isinstance(rng, list) and len(rng) == 2
+                                    and all(_is_num(x) and math.isfinite(x) and x > 0
+                                            for x in rng)
+                                    and rng[0] <= rng[1]):
+            raise bad(f"training_args.{rng_key} must be [lo, hi] with 0 < lo <= hi, "
+                      f"got {rng!r}")
     return side
 
 
@@ -273,14 +277,11 @@ def check_resume_settings(d: Path, ck: Mapping[str, Any], args: object) -> None:
 def training_range_warnings(meta: Mapping[str, Any], v_values: list[float],
                             name: str) -> list[str]:
     """Legal but suspicious: reference speeds outside the v_e range the policy was trained on
-    (sidecar ``training_args.v_ref_range``, else its single ``v_ref``)."""
-    t = meta.get("training_args") or {}
-    rng = t.get("v_ref_range")
-    if not rng and _is_num(t.get("v_ref")):
-        rng = [t["v_ref"], t["v_ref"]]
-    if not rng:
+    (sidecar ``training_args``: core.speeds.ve_spec_of_training)."""
+    spec = ve_spec_of_training(meta.get("training_args") or {})
+    if spec is None:
         return []
-    lo, hi = float(rng[0]), float(rng[1])
+    lo, hi = spec.bounds
     out = sorted({float(v) for v in v_values if v < lo - 1e-9 or v > hi + 1e-9})
     if not out:
         return []

@@ -48,12 +48,12 @@ def main() -> None:
     types = sample_types(np.random.default_rng(0), E, N, Penetration())
     print(f"{E} sequences x {N} vehicles, 25 % of each type, median of {REPEATS}")
     for v_e in (20.0, 21.0):
-        mc = MetricConfig(v_ref=v_e)
+        mc = MetricConfig(v_e=v_e)
         for l_max in (None, 10):
             tc = TopologyConfig(l_max=l_max)
             t_ps2 = _median_time(
                 lambda tc=tc, mc=mc: sequence_metrics(
-                    build_topology(types, None, tc, v_ref=mc.v_ref), mc
+                    build_topology(types, None, tc, v_e=mc.v_e), mc
                 )
             )
             t_orc = _median_time(lambda tc=tc, mc=mc: solve_oracle(types, tc, mc))

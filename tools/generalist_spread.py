@@ -71,7 +71,7 @@ def _code_sha() -> str:
 def cells_of(seed: int, stream: int, quarter_n: int) -> list[bm.Cell]:
     cells = bm.sweep_cells(seed, stream, list(bm.SWEEP_V), 56, 50, 1000)
     q = bm.fixed_cells(seed, stream, [QUARTER_V], [QUARTER], quarter_n, 1000)
-    return cells + [bm.Cell(c.v_ref, "quarter", c.label, c.types, c.shares) for c in q]
+    return cells + [bm.Cell(c.v_e, "quarter", c.label, c.types, c.shares) for c in q]
 
 
 def oracle_rewards(cells: list[bm.Cell], s: EvalSetting, cache: Path, key: str) -> list[dict]:
@@ -85,7 +85,7 @@ def oracle_rewards(cells: list[bm.Cell], s: EvalSetting, cache: Path, key: str) 
 
     out, flat = [], {}
     for i, c in enumerate(cells):
-        r = evaluate_sequences(c.types, {}, replace(s, v_ref=c.v_ref), True)
+        r = evaluate_sequences(c.types, {}, replace(s, v_e=c.v_e), True)
         out.append({m: {"reward": r[m]["reward"], "r_penalty": r[m]["r_penalty"]}
                     for m in ("ps2", "oracle")})
         for m in ("ps2", "oracle"):
@@ -105,7 +105,7 @@ def policy_rewards(cells: list[bm.Cell], pol, s: EvalSetting) -> list[dict]:
 
     out = []
     for c in cells:
-        sc = replace(s, v_ref=c.v_ref)
+        sc = replace(s, v_e=c.v_e)
         base = scheme_metrics(c.types, "ps2", sc)
         m = metrics_of(rollout_policy(pol.act, c.types, sc, pol.obs_version)[0], base, sc)
         out.append({k: m[k] for k in METRICS})
@@ -125,7 +125,7 @@ def figures(cells: list[bm.Cell], orc: list[dict], drl: list[dict]) -> tuple[dic
         c = cells[i]
         gd = drl[i]["reward"] - orc[i]["ps2"]["reward"]
         go = orc[i]["oracle"]["reward"] - orc[i]["ps2"]["reward"]
-        bins.append({"v_e": c.v_ref, "bin": c.label, "n": len(gd), "drl_gain": float(gd.mean()),
+        bins.append({"v_e": c.v_e, "bin": c.label, "n": len(gd), "drl_gain": float(gd.mean()),
                      "oracle_gain": float(go.mean()),
                      "share": float(gd.mean() / go.mean()) if go.mean() >= MIN_GAIN_PTS else None,
                      "penalised": float(np.mean(drl[i]["r_penalty"] < 0)),

@@ -17,6 +17,7 @@ from platoonctl.core import (
     sequence_metrics,
 )
 from platoonctl.core.topology import Bridging, Scheme
+from platoonctl.options.speed import add_v_e
 
 METRIC_LABELS = {
     "capacity": "capacity [veh/h]",
@@ -47,10 +48,7 @@ def add_scenario_options(p: argparse.ArgumentParser) -> None:
         "--bridging", choices=[b.value for b in Bridging], default=Bridging.TABLE2.value,
         help="PS2 two-H bridge rule: table2 = only CAV-H-H-CAV; loose = also CAV-H-H-CHV",
     )
-    g.add_argument(
-        "--v-ref", type=float, default=20.0,
-        help="reference speed v_e for capacity, G_h and the range check [m/s]",
-    )
+    add_v_e(g, "of capacity, G_h and the range check")
 
 
 def penetration_from(args: argparse.Namespace) -> Penetration:
@@ -90,13 +88,13 @@ def analyze(args: argparse.Namespace) -> dict[str, dict[str, dict[str, float]]]:
     if args.seeds < 1:
         raise ValueError(f"seeds: need at least 1, got {args.seeds}")
     pen = penetration_from(args)
-    mcfg = MetricConfig(v_ref=args.v_ref, profile=metric_profile(args))
+    mcfg = MetricConfig(v_e=args.v_e, profile=metric_profile(args))
     rng = np.random.default_rng(args.seed)
     types = sample_types(rng, args.seeds, args.n, pen)
     schemes = ["ps1", "ps2"] if args.scheme == "both" else [args.scheme]
     out: dict[str, dict[str, dict[str, float]]] = {}
     for s in schemes:
-        topo = build_topology(types, config=topology_config_from(args, s), v_ref=args.v_ref)
+        topo = build_topology(types, config=topology_config_from(args, s), v_e=args.v_e)
         m = sequence_metrics(topo, mcfg)
         out[s] = {
             k: {"mean": float(np.mean(getattr(m, k))), "sd": float(np.std(getattr(m, k)))}
@@ -115,7 +113,7 @@ def run(args: argparse.Namespace) -> int:
     schemes = list(res)
     print(
         f"N = {args.n}, {args.seeds} seeds, P = (CAV {args.p_cav}, CHV {args.p_chv}, "
-        f"AV {args.p_av}, HV {args.p_hv}), v_ref = {args.v_ref} m/s, "
+        f"AV {args.p_av}, HV {args.p_hv}), v_e = {args.v_e} m/s, "
         f"l_max = {args.l_max or 'unbounded'}, range = {args.comm_range} m, "
         f"model {args.model}"
     )

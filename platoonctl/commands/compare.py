@@ -6,6 +6,7 @@ import argparse
 from pathlib import Path
 
 from platoonctl.errors import PlatoonctlError
+from platoonctl.options.speed import add_v_e
 
 
 def register(sub: argparse._SubParsersAction) -> None:
@@ -33,8 +34,7 @@ def register(sub: argparse._SubParsersAction) -> None:
                    help="sequences rolled out per iteration (all algorithms)")
     p.add_argument("--rounds", type=int, default=4, help="decision rounds K per episode")
     p.add_argument("--n", dest="n_vehicles", type=int, default=1000, help="vehicles per sequence")
-    p.add_argument("--v-ref", type=float, default=20.0,
-                   help="reference speed v_e for capacity, G_h and the range check [m/s]")
+    add_v_e(p, "of capacity, G_h and the range check")
     p.add_argument("--eval-sequences", type=int, default=64,
                    help="held-out sequences for the final evaluation (with the oracle)")
     p.add_argument("--eval-seed", type=int, default=100_000,
@@ -75,7 +75,7 @@ def main(args: argparse.Namespace) -> int:
     cfg = CompareConfig(
         out="", algos=algos, seeds=args.seeds, env_steps=args.env_steps,
         episodes_per_iter=args.episodes_per_iter, rounds=args.rounds,
-        n_vehicles=args.n_vehicles, v_ref=args.v_ref, eval_sequences=args.eval_sequences,
+        n_vehicles=args.n_vehicles, v_e=args.v_e, eval_sequences=args.eval_sequences,
         eval_seed=args.eval_seed, jobs=args.jobs, threads=args.threads, smooth=args.smooth,
     )
     od = outdir.prepare(args.out, default_stem="compare", overwrite=args.overwrite,

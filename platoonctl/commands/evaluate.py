@@ -8,6 +8,8 @@ from pathlib import Path
 
 import numpy as np
 
+from platoonctl.options.speed import add_v_e
+
 #: the shipped generalist (a name of platoonctl.policy.base.SHIPPED_POLICIES, or a file)
 DEFAULT_POLICY = "drl"
 #: reported sequences come from SeedSequence([seed, EVAL_STREAM]); training draws from
@@ -55,9 +57,8 @@ def register(sub: argparse._SubParsersAction) -> None:
     p.add_argument("--selection-seeds", type=int, default=64,
                    help="selection sequences per v_e and mix (--mix-sweep: a quarter of the "
                    "sweep's per-bin counts)")
-    p.add_argument("--v-ref", type=float, nargs="+", default=None,
-                   help="reference speed(s) v_e [m/s] (default 20; with --mix-sweep "
-                   "20 20.5 20.87 21.5)")
+    add_v_e(p, "(one or more)", default=None, many=True,
+            default_text="default 20; with --mix-sweep 20 20.5 20.87 21.5")
     p.add_argument("--p-cav", type=float, nargs="+", default=None,
                    help="P_CAV = P_CHV of the paper's family (P_AV = P_HV = 0.5 - P_CAV) "
                    "[share] (default 0.25 unless --mix or --mix-sweep)")
@@ -140,12 +141,12 @@ def _check(args: argparse.Namespace) -> None:
         raise ValueError(f"selection_seeds: need at least 1, got {args.selection_seeds}")
     if args.n < 2:
         raise ValueError(f"n: need at least 2 vehicles, got {args.n}")
-    if args.v_ref is not None and not args.v_ref:
-        raise ValueError("v_ref: empty list of reference speeds")
+    if args.v_e is not None and not args.v_e:
+        raise ValueError("v_e (alias v_ref): empty list of operating speeds")
     from platoonctl.commands.model_option import metric_profile
 
     prof = metric_profile(args)  # a bad --model fails here, before any work
-    for v in args.v_ref or []:
+    for v in args.v_e or []:
         from platoonctl.core.metrics import MetricConfig
 
         MetricConfig(v, profile=prof)
@@ -233,7 +234,7 @@ def _run(args: argparse.Namespace, pols: dict, work: Path | None,
     rounds = args.rounds or int(first.meta.get("training_args", {}).get("rounds", 4))
     prof = profile_from(args)
     s = EvalSetting(rounds=rounds, profile=None if prof.analytic else prof)
-    v_list = list(args.v_ref) if args.v_ref else (list(bm.SWEEP_V) if args.mix_sweep else [20.0])
+    v_list = list(args.v_e) if args.v_e else (list(bm.SWEEP_V) if args.mix_sweep else [20.0])
     with_oracle = not args.no_oracle and oracle_available()
     warnings = [w for sp, p in pols.items()
                 for w in training_range_warnings(p.meta, v_list, str(sp))]
@@ -271,14 +272,14 @@ def _run(args: argparse.Namespace, pols: dict, work: Path | None,
         raise_pending()  # a signal whose exception a library swallowed during the cell
         res.append(r)
         pc = float(c.shares[0, 0]) if c.kind == "paper" else None
-        summary += [row | {"bin": c.label} for row in summarise(r, c.v_ref, pc)]
+        summary += [row | {"bin": c.label} for row in summarise(r, c.v_e, pc)]
         for method, d in r.items():
             for i in range(len(c.types)):
-                per_seq.append({"v_ref": c.v_ref, "p_cav": pc, "bin": c.label, "seq": i,
+                per_seq.append({"v_ref": c.v_e, "p_cav": pc, "bin": c.label, "seq": i,
                                 "method": method, "shares": ",".join(f"{x:.4f}" for x in c.shares[i]),
                                 **{k: float(d[k][i]) for k in LABELS}})
         if not args.mix_sweep:
-            print_table(r, c.v_ref, c.label, len(c.types), rounds, with_oracle)
+            print_table(r, c.v_e, c.label, len(c.types), rounds, with_oracle)
     groups = {g: bm.summary_rows(cells, res, g) for g in ("cell", "kind", "v_ref", "all")}
     drl_rows = [r for r in summary if r["method"] == "drl"]
     if drl_rows and all(r["n_platoons"] == 0 and r["mean_size"] <= 1 for r in drl_rows):

@@ -11,6 +11,8 @@ import argparse
 import sys
 from typing import Any
 
+from platoonctl.options.speed import add_v_e
+
 HELP_FMT = argparse.ArgumentDefaultsHelpFormatter
 
 
@@ -76,9 +78,7 @@ def register(sub: argparse._SubParsersAction) -> None:
     g.add_argument("--n", dest="n_veh", type=int, default=1000, help="vehicles per trial")
     g.add_argument("--seed", type=int, default=0, help="master seed (trial t uses [seed, t])")
     g.add_argument("--p-max", type=float, default=0.5, help="P_CAV = P_CHV ~ U[0, p_max] [-]")
-    g.add_argument(
-        "--v-ref", type=float, default=20.0, help="reference speed v_e of capacity and G_h [m/s]"
-    )
+    add_v_e(g, "of capacity and G_h")
     g.add_argument(
         "--policies", default="drl,ps2,ps1,oracle",
         help="comma-separated strategies from drl, ps2, ps1, oracle",
@@ -166,9 +166,7 @@ def register(sub: argparse._SubParsersAction) -> None:
     s.add_argument("--sequences", type=int, default=50, help="random sequences per point")
     s.add_argument("--n", dest="n_veh", type=int, default=1000, help="vehicles per sequence")
     s.add_argument("--seed", type=int, default=0, help="seed of the sequences (same at every point)")
-    s.add_argument(
-        "--v-ref", type=float, default=20.0, help="v_e of the l_max sweep [m/s]"
-    )
+    add_v_e(s, "of the l_max sweep")
     s.add_argument("--policies", default="drl,ps2,ps1,oracle", help="strategies")
     _policy_option(s)
     _exec_options(s)
@@ -182,9 +180,9 @@ def register(sub: argparse._SubParsersAction) -> None:
         "the paper beside ours, from whatever experiments OUT holds.",
     )
     r.add_argument("--out", default="experiments", help="experiment output directory")
-    r.add_argument("--v-ref", type=float, default=None,
-                   help="v_e of the training-result table [m/s]; default the policy's own v_e "
-                   "(its sidecar's training_args.v_ref), else 20")
+    add_v_e(r, "of the training-result table", default=None,
+            default_text="default the policy's own: its one training speed or the low end of "
+            "its training range, else 20")
     _policy_option(r)
     r.set_defaults(func=cmd_report)
 
@@ -290,7 +288,7 @@ def cmd_generalization(args: argparse.Namespace) -> int:
         raise ValueError("policies: none of the requested strategies is available")
     cfg = G.GeneralizationConfig(
         trials=args.trials, n_veh=args.n_veh, seed=args.seed, p_max=args.p_max,
-        v_ref=args.v_ref, policies=kept, policy_file=str(pfile) if "drl" in kept else None,
+        v_e=args.v_e, policies=kept, policy_file=str(pfile) if "drl" in kept else None,
         topology=TopologyConfig(l_max=args.l_max, comm_range_m=args.comm_range,
                                 bridging=args.bridging),
         reward=RewardConfig(), chunk=args.chunk, bins=args.bins, model=args.model,
@@ -407,7 +405,7 @@ def cmd_sensitivity(args: argparse.Namespace) -> int:
 def cmd_report(args: argparse.Namespace) -> int:
     from platoonctl.experiments import report as R
 
-    path = R.write_report(args.out, policy=args.policy, v_ref=args.v_ref)
+    path = R.write_report(args.out, policy=args.policy, v_e=args.v_e)
     print(f"report: {path}")
     return 0
 

@@ -7,6 +7,8 @@ import argparse
 import sys
 from collections.abc import Callable
 
+from platoonctl.options.speed import add_v_e
+
 
 def register_faults(es: argparse._SubParsersAction, fmt: type,
                     exec_options: Callable[[argparse.ArgumentParser], None],
@@ -39,7 +41,7 @@ def register_faults(es: argparse._SubParsersAction, fmt: type,
     g.add_argument("--n", dest="n_veh", type=int, default=1000, help="vehicles per sequence")
     g.add_argument("--rounds", type=int, default=None,
                    help="control intervals per sequence (default: the DRL policy's, else 4)")
-    g.add_argument("--v-ref", type=float, default=20.0, help="reference speed v_e [m/s]")
+    add_v_e(g, "of the analytic half")
     g.add_argument("--seed", type=int, default=0, help="seed of the sequences")
     g.add_argument("--no-analytic", action="store_true", help="skip the analytic half")
     s = f.add_argument_group("SUMO")
@@ -86,7 +88,7 @@ def cmd_faults(args: argparse.Namespace) -> int:
         policy_file=str(pfile) if pfile else None, p_cav=args.p_cav,
         burst_length=args.burst_length, sensor_dropout=args.sensor_dropout,
         latency=args.v2v_latency, fault_seed=args.fault_seed, analytic=not args.no_analytic,
-        sequences=args.sequences, n_veh=args.n_veh, rounds=args.rounds, v_ref=args.v_ref,
+        sequences=args.sequences, n_veh=args.n_veh, rounds=args.rounds, v_e=args.v_e,
         seed=args.seed, sumo=sumo, scenario=args.scenario or "", dynamics=args.dynamics,
         end_s=args.end, disturbance_start_s=args.disturbance_start, sumo_seed=args.sumo_seed,
     )

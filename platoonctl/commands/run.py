@@ -9,6 +9,7 @@ from pathlib import Path
 from platoonctl.commands.fault_options import add_fault_options, faults_from
 from platoonctl.core.topology import Bridging
 from platoonctl.errors import PlatoonctlError
+from platoonctl.options.speed import add_v_recovery
 from platoonctl.resources import scenario_arg
 
 
@@ -84,10 +85,7 @@ def register(sub: argparse._SubParsersAction) -> None:
                    "vehicle's speed at the start and returns to it")
     g.add_argument("--disturbance-duration", type=_nonneg_float, default=3.0, metavar="S",
                    help="how long the vehicle decelerates [s]")
-    g.add_argument("--v-ref", type=_nonneg_float, default=None, metavar="M/S",
-                   help="recovery reference speed (and dev_max) [m/s]; default: the "
-                   "disturbance vehicle's measured speed just before the dip (20 without a "
-                   "disturbance)")
+    add_v_recovery(g, _nonneg_float)
     g = p.add_argument_group("topology")
     g.add_argument("--l-max", type=int, default=None,
                    help="maximum platoon size [vehicles]; unbounded if unset")
@@ -121,7 +119,7 @@ def config_from(args: argparse.Namespace):
         control_interval_s=args.control_interval, sample_interval_s=args.sample_interval,
         seed=args.seed, out=args.out, end_s=args.end, fcd_period_s=args.fcd_period,
         disturbance_start_s=args.disturbance_start, disturbance_decel=args.disturbance_decel,
-        disturbance_duration_s=args.disturbance_duration, v_ref=args.v_ref, l_max=args.l_max,
+        disturbance_duration_s=args.disturbance_duration, v_recovery=args.v_recovery, l_max=args.l_max,
         comm_range_m=args.comm_range, bridging=args.bridging,
         headway_ramp_s_per_s=args.headway_ramp, faults=faults_from(args),
         type_map=args.type_map, unmapped=args.unmapped,
@@ -152,7 +150,7 @@ def print_summary(res) -> None:
         rows.append(("network emptied [s]", s["vehicles"]["network_emptied_s"]))
     if ran:
         rows.append(("recovery time [s]", s["recovery"]["time_s"]))
-        rows.append(("recovery v_ref [m/s]", s["recovery"].get("v_ref_mps")))
+        rows.append(("recovery reference v_recovery [m/s]", s["recovery"].get("v_ref_mps")))
     rows += [
         ("peak mean TTCI [1/s]", pk["ttci_mean"]),
         ("peak max TTCI [1/s]", pk["ttci_max"]),

@@ -7,6 +7,9 @@ import dataclasses
 import shutil
 from pathlib import Path
 
+from platoonctl.core.speeds import V_E_DEFAULT_MS, VeSpec
+from platoonctl.options.speed import add_v_e_training
+
 #: --algo name -> module with ``Args`` (frozen dataclass) and ``train(args) -> Path``
 ALGOS: dict[str, str] = {"ppo": "platoonctl.train.ppo", "ippo": "platoonctl.train.ippo", "maddpg": "platoonctl.train.maddpg"}
 
@@ -55,14 +58,7 @@ def register(sub: argparse._SubParsersAction) -> None:
                    help="also copy the trained policy to this stem, e.g. policies/drl_v1")
     p.add_argument("--no-progress", action="store_true", help="no progress bar")
     g = p.add_argument_group("environment")
-    g.add_argument("--v-ref", type=float, default=None,
-                   help="train at this one reference speed v_e [m/s] (instead of --v-ref-range)")
-    g.add_argument("--v-ref-range", type=float, nargs=2, default=[20.0, 21.5],
-                   metavar=("LO", "HI"),
-                   help="draw v_e ~ U[LO, HI] per episode on a grid of --v-ref-step [m/s] "
-                   "(ppo; ignored when --v-ref is given)")
-    g.add_argument("--v-ref-step", type=float, default=0.05,
-                   help="grid of the drawn v_e [m/s]; 0 = continuous")
+    add_v_e_training(g)
     g.add_argument("--n", type=int, default=1000, help="vehicles per sequence")
     g.add_argument("--episodes-per-iter", type=int, default=32, help="episodes per iteration")
     g.add_argument("--rounds", type=int, default=4, help="decision rounds per episode")
@@ -161,19 +157,18 @@ def run(args: argparse.Namespace) -> int:
     require("torch")
     mod = importlib.import_module(ALGOS[args.algo])
     fields = {f.name for f in dataclasses.fields(mod.Args)}
-    lo, hi = args.v_ref_range
-    if not (lo <= hi) or lo <= 0:
-        raise ValueError(f"v_ref_range: empty or invalid v_e range {lo:g}..{hi:g} m/s "
-                         "(need 0 < LO <= HI)")
+    # one v_e (--v-e) or a range on a grid (--v-e-range, --v-e-step): checked as a VeSpec
+    ve = VeSpec(args.v_e) if args.v_e is not None else VeSpec(*args.v_e_range, args.v_e_step)
     mix = "uniform" if args.random_penetration and args.mix == "general" else args.mix
-    if "mix" not in fields and args.v_ref is None:
-        args.v_ref = 20.0  # trainers without the distribution: one v_e (their old default)
+    if "mix" not in fields and ve.hi is not None:
+        ve = VeSpec(V_E_DEFAULT_MS)  # trainers without the distribution: one v_e
     given = {
         "out": args.out, "iterations": args.iterations, "time_budget_s": args.time_budget,
         "seed": args.seed, "resume": args.resume, "progress": not args.no_progress,
-        "v_ref": 20.0 if args.v_ref is None else args.v_ref,
-        "v_ref_range": None if args.v_ref is not None else (lo, hi),
-        "v_ref_step": args.v_ref_step, "mix": mix, "p_range": tuple(args.p_range),
+        # the one-speed field keeps the paper's v_e beside a range (older sidecars did too)
+        "v_e": ve.lo if ve.is_fixed else V_E_DEFAULT_MS,
+        "v_e_range": None if ve.is_fixed else ve.bounds,
+        "v_e_step": args.v_e_step, "mix": mix, "p_range": tuple(args.p_range),
         "dirichlet_alpha": args.dirichlet_alpha, "dirichlet_share": args.dirichlet_share,
         "obs_version": args.obs_version, "credit": args.credit, "margin": args.margin,
         "hinge_weight": args.hinge_weight, "bc_margin": args.bc_margin,
@@ -198,7 +193,7 @@ def run(args: argparse.Namespace) -> int:
         raise ValueError(f"model: --algo {args.algo} trains on the paper's model only; "
                          "--model needs --algo ppo")
     if args.algo != "ppo":  # IPPO / MADDPG: the paper's fixed context (observation version 1)
-        given |= {"mix": "fixed", "v_ref_range": None, "obs_version": 1}
+        given |= {"mix": "fixed", "v_e_range": None, "obs_version": 1}
     from platoonctl.commands.fault_options import faults_from
 
     fc = faults_from(args)

@@ -37,6 +37,7 @@ from dataclasses import asdict, dataclass
 import numpy as np
 from numpy.typing import NDArray
 
+from platoonctl.core.speeds import V_E_DEFAULT_MS
 from platoonctl.core.types import IS_CONNECTED, VehicleType
 
 #: observation fields that describe the neighbours (i+2, i+1, i-1, i-2): all come over V2V
@@ -249,12 +250,12 @@ def noisy_spacing(spacing_m: NDArray[np.float64], err: NDArray[np.float64] | Non
     return np.maximum(spacing_m + err.reshape(spacing_m.shape), 0.0)
 
 
-def faulted_topology(types, actions, topo_cfg, draw: FaultDraw, *, v_ref: float = 20.0,
+def faulted_topology(types, actions, topo_cfg, draw: FaultDraw, *, v_e: float = V_E_DEFAULT_MS,
                      spacing_m: NDArray[np.float64] | None = None,
                      headways_s: NDArray[np.float64] | None = None):
     """``build_topology`` under one interval's faults: noisy distances and the integrity mask.
 
-    spacing_m None = the analytic model (v_ref times the joined headways), as build_topology.
+    spacing_m None = the analytic model (v_e times the joined headways), as build_topology.
     """
     from platoonctl.core.topology import build_topology, joined_headways
     from platoonctl.core.types import PATTERN_HEADWAY_S
@@ -263,7 +264,7 @@ def faulted_topology(types, actions, topo_cfg, draw: FaultDraw, *, v_ref: float 
     if draw.spacing_err_m is not None:
         if spacing_m is None:
             T = PATTERN_HEADWAY_S if headways_s is None else headways_s
-            spacing_m = v_ref * joined_headways(t, np.asarray(T, dtype=np.float64))
+            spacing_m = v_e * joined_headways(t, np.asarray(T, dtype=np.float64))
         spacing_m = noisy_spacing(np.asarray(spacing_m, dtype=np.float64), draw.spacing_err_m)
-    return build_topology(t, actions, topo_cfg, spacing_m=spacing_m, v_ref=v_ref,
+    return build_topology(t, actions, topo_cfg, spacing_m=spacing_m, v_e=v_e,
                           headways_s=headways_s, observable=draw.observable(t))

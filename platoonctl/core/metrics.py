@@ -13,6 +13,7 @@ import numpy as np
 from numpy.typing import NDArray
 
 from platoonctl.core.models import ModelParams, stability_terms
+from platoonctl.core.speeds import V_E_DEFAULT_MS
 from platoonctl.core.topology import Topology
 from platoonctl.core.types import N_PATTERNS
 
@@ -26,19 +27,19 @@ class MetricConfig:
 
     ``profile`` None (or the analytic ``paper`` profile) is the paper's model computed from
     ``params``; any other profile (``platoonctl.core.profile``) gives each pattern's G_h term
-    and equilibrium spacing from its table at v_ref."""
+    and equilibrium spacing from its table at v_e."""
 
-    v_ref: float = 20.0  # reference (equilibrium) speed v_e [m/s]
+    v_e: float = V_E_DEFAULT_MS  # reference (equilibrium) speed v_e [m/s]
     params: ModelParams = ModelParams()
     profile: ModelProfile | None = None
 
     def __post_init__(self) -> None:
-        if not (np.isfinite(self.v_ref) and 0 < self.v_ref < self.params.idm.v0):
+        if not (np.isfinite(self.v_e) and 0 < self.v_e < self.params.idm.v0):
             raise ValueError(
-                f"v_ref: must be in (0, v0={self.params.idm.v0}) m/s, got {self.v_ref!r}"
+                f"v_e (alias v_ref): must be in (0, v0={self.params.idm.v0}) m/s, got {self.v_e!r}"
             )
         if self.profile is not None and not self.profile.analytic:
-            self.profile.check_speed(float(self.v_ref))
+            self.profile.check_speed(float(self.v_e))
 
     @property
     def calibrated(self) -> ModelProfile | None:
@@ -51,17 +52,17 @@ class MetricConfig:
         terms): v T_j + s0 + L in the paper's model, else the profile's."""
         prof = self.calibrated
         if prof is not None:
-            return prof.spacings(self.v_ref)
+            return prof.spacings(self.v_e)
         p = self.params
-        return self.v_ref * p.headways() + p.s0 + p.length_m
+        return self.v_e * p.headways() + p.s0 + p.length_m
 
     def terms(self) -> NDArray[np.float64]:
-        """The G_h term of each pattern at v_ref, shape (6,) (cached: the config is frozen)."""
+        """The G_h term of each pattern at v_e, shape (6,) (cached: the config is frozen)."""
         cached = self.__dict__.get("_terms")
         if cached is None:
             prof = self.calibrated
-            cached = (stability_terms(self.v_ref, self.params) if prof is None
-                      else prof.terms(self.v_ref))
+            cached = (stability_terms(self.v_e, self.params) if prof is None
+                      else prof.terms(self.v_e))
             cached.flags.writeable = False
             object.__setattr__(self, "_terms", cached)
         return cached
@@ -82,7 +83,7 @@ def capacity_from_counts(counts: NDArray, cfg: MetricConfig) -> NDArray[np.float
     total = counts.sum(axis=-1)
     mean_spacing = (counts @ cfg.pair_spacing()) / np.maximum(total, 1.0)
     with np.errstate(divide="ignore"):  # no pairs (N < 2): NaN, not a warning
-        return np.where(total > 0, 3600.0 * cfg.v_ref / mean_spacing, np.nan)
+        return np.where(total > 0, 3600.0 * cfg.v_e / mean_spacing, np.nan)
 
 
 def gh_from_counts(counts: NDArray, cfg: MetricConfig) -> NDArray[np.float64]:

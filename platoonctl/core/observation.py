@@ -93,8 +93,8 @@ def check_version(version: object) -> int:
     return int(version)  # type: ignore[call-overload]
 
 
-def encode_ve(v_ref: NDArray[np.floating] | float) -> NDArray[np.float32]:
-    v = np.asarray(v_ref, dtype=np.float64)
+def encode_ve(v_e: NDArray[np.floating] | float) -> NDArray[np.float32]:
+    v = np.asarray(v_e, dtype=np.float64)
     return np.clip((v - VE_LO_MS) / (VE_HI_MS - VE_LO_MS), 0.0, 1.0).astype(np.float32)
 
 
@@ -120,9 +120,9 @@ def local_mix(
     return (counts / counts.sum(axis=1, keepdims=True)).reshape(E, N, 4).astype(np.float32)
 
 
-def analytic_spacing(headway_s: NDArray[np.floating], v_ref: NDArray | float) -> NDArray:
+def analytic_spacing(headway_s: NDArray[np.floating], v_e: NDArray | float) -> NDArray:
     """Equilibrium front-to-front spacing v_e T + s0 + L of each vehicle's pattern [m]."""
-    v = np.asarray(v_ref, dtype=np.float64)
+    v = np.asarray(v_e, dtype=np.float64)
     v = v[:, None] if v.ndim == 1 else v
     return v * np.asarray(headway_s, dtype=np.float64) + STANDSTILL_PLUS_LENGTH_M
 
@@ -134,16 +134,16 @@ def build_observations(
     out: NDArray[np.float32] | None = None,
     *,
     version: int = 1,
-    v_ref: float | NDArray[np.floating] | None = None,
+    v_e: float | NDArray[np.floating] | None = None,
     spacing_m: NDArray[np.floating] | None = None,
     comm_range_m: float = 300.0,
 ) -> NDArray[np.float32]:
     """(E, N) types, platoon positions and headways -> (E, N, D) float32 observations, D =
     ``obs_dim(version)``.
 
-    Version 2 needs ``v_ref`` (the operating speed v_e [m/s]; a scalar or one per row (E,));
+    Version 2 needs ``v_e`` (the operating speed [m/s]; a scalar or one per row (E,));
     ``spacing_m`` (E, N) are measured front-to-front distances to the vehicle ahead (SUMO), None
-    = the analytic equilibrium spacing of the current patterns at v_ref; ``comm_range_m`` is the
+    = the analytic equilibrium spacing of the current patterns at v_e; ``comm_range_m`` is the
     radius of the local mix estimate.  Rows of H vehicles are computed too (cheaper than
     gathering); callers pick C rows.
     """
@@ -153,9 +153,9 @@ def build_observations(
     hw = np.asarray(headway_s, dtype=np.float64)
     if t.ndim == 1:
         one = None if out is None else out[None]
-        vr = v_ref if v_ref is None or np.ndim(v_ref) == 0 else np.asarray(v_ref)[None]
+        vr = v_e if v_e is None or np.ndim(v_e) == 0 else np.asarray(v_e)[None]
         sp1 = None if spacing_m is None else np.asarray(spacing_m)[None]
-        return build_observations(t[None], zz[None], hw[None], one, version=version, v_ref=vr,
+        return build_observations(t[None], zz[None], hw[None], one, version=version, v_e=vr,
                                   spacing_m=sp1, comm_range_m=comm_range_m)[0]
     t = check_types(t)
     E, N = t.shape
@@ -166,7 +166,7 @@ def build_observations(
     dim = obs_dim(version)
     if out is not None and (out.shape != (E, N, dim) or out.dtype != np.float32):
         raise ValueError(f"out: need a float32 array of shape {(E, N, dim)}")
-    ctx = _context(t, hw, version, v_ref, spacing_m, comm_range_m)
+    ctx = _context(t, hw, version, v_e, spacing_m, comm_range_m)
     y = encode_type(t)
     ze = encode_z(zz)
     obs = np.zeros((E, N, dim), dtype=np.float32) if out is None else out
@@ -190,17 +190,18 @@ def build_observations(
 
 
 def _context(t: NDArray[np.int8], hw: NDArray[np.float64], version: int,
-             v_ref: float | NDArray | None, spacing_m: NDArray | None,
+             v_e: float | NDArray | None, spacing_m: NDArray | None,
              comm_range_m: float) -> NDArray[np.float32] | None:
     """The version-2 context fields (E, N, 5), None for version 1."""
     if version == 1:
         return None
     E, N = t.shape
-    if v_ref is None:
-        raise ValueError("v_ref: observation version 2 needs the operating speed v_e [m/s]")
-    v = np.asarray(v_ref, dtype=np.float64)
+    if v_e is None:
+        raise ValueError("v_e (alias v_ref): observation version 2 needs the operating speed [m/s]")
+    v = np.asarray(v_e, dtype=np.float64)
     if v.shape not in ((), (E,)) or not (np.isfinite(v).all() and (v > 0).all()):
-        raise ValueError(f"v_ref: need a positive speed [m/s] or one per row ({E},), got {v_ref!r}")
+        raise ValueError(f"v_e (alias v_ref): need a positive speed [m/s] or one per row ({E},), "
+                         f"got {v_e!r}")
     if not (np.isfinite(comm_range_m) and comm_range_m >= 0):
         raise ValueError(f"comm_range_m: must be a finite number >= 0 [m], got {comm_range_m!r}")
     if spacing_m is None:
@@ -219,7 +220,7 @@ def _context(t: NDArray[np.int8], hw: NDArray[np.float64], version: int,
 
 def observe(types: NDArray[np.integer], topo: Topology, **context: object) -> NDArray[np.float32]:
     """Observations of every vehicle given the current topology (``context``: the keyword
-    arguments of ``build_observations``: version, v_ref, spacing_m, comm_range_m)."""
+    arguments of ``build_observations``: version, v_e, spacing_m, comm_range_m)."""
     return build_observations(types, topo.z, topo.headway_s, **context)  # type: ignore[arg-type]
 
 
@@ -232,7 +233,7 @@ def type_csum(types: NDArray[np.integer]) -> NDArray[np.int64]:
     return np.cumsum(onehot, axis=0)
 
 
-def road_context(csum: NDArray[np.int64], spacing_m: NDArray[np.float64], v_ref: float,
+def road_context(csum: NDArray[np.int64], spacing_m: NDArray[np.float64], v_e: float,
                  comm_range_m: float) -> NDArray[np.float32]:
     """The context fields (N, 5) of one road's version-2 observations -- v_e and the local
     mix -- equal to the ones ``build_observations`` writes (the same float operations, tested),
@@ -241,7 +242,7 @@ def road_context(csum: NDArray[np.int64], spacing_m: NDArray[np.float64], v_ref:
     sp = np.array(spacing_m, dtype=np.float64)
     n = sp.size
     ctx = np.empty((n, 5), dtype=np.float32)
-    ctx[:, 0] = np.float32(min(max((float(v_ref) - VE_LO_MS) / (VE_HI_MS - VE_LO_MS), 0.0), 1.0))
+    ctx[:, 0] = np.float32(min(max((float(v_e) - VE_LO_MS) / (VE_HI_MS - VE_LO_MS), 0.0), 1.0))
     if n == 0:
         return ctx
     sp[0] = 0.0
@@ -253,16 +254,16 @@ def road_context(csum: NDArray[np.int64], spacing_m: NDArray[np.float64], v_ref:
     return ctx
 
 
-def obs_context(policy: object, v_ref: float | None, spacing_m: NDArray | None = None,
+def obs_context(policy: object, v_e: float | None, spacing_m: NDArray | None = None,
                 comm_range_m: float = 300.0) -> dict[str, object]:
     """Keyword arguments of ``build_observations`` for a policy (duck-typed: its
     ``obs_version``, 1 if it has none): {} for version 1, else the version, the operating speed
     v_e, the measured front-to-front distances (None = analytic) and the range of the local mix.
-    The SUMO controller calls this with the run's v_ref and the measured spacings."""
+    The SUMO controller calls this with the measured mean speed as v_e and the measured spacings."""
     version = check_version(int(getattr(policy, "obs_version", 1)))
     if version == 1:
         return {}
-    if v_ref is None:
-        raise ValueError("v_ref: observation version 2 needs the operating speed v_e [m/s]")
-    return {"version": version, "v_ref": float(v_ref), "spacing_m": spacing_m,
+    if v_e is None:
+        raise ValueError("v_e (alias v_ref): observation version 2 needs the operating speed [m/s]")
+    return {"version": version, "v_e": float(v_e), "spacing_m": spacing_m,
             "comm_range_m": float(comm_range_m)}

@@ -189,9 +189,9 @@ def _prepare(
     spacing_m: NDArray | None,
 ) -> _Problem:
     E, N = t.shape
-    v = metric_cfg.v_ref
+    v = metric_cfg.v_e
     hw = metric_cfg.params.headways()
-    kw = {"v_ref": v, "headways_s": hw, "spacing_m": spacing_m}
+    kw = {"v_e": v, "headways_s": hw, "spacing_m": spacing_m}
     free = build_topology(t, None, replace(topo_cfg, l_max=None), **kw)
     eligible = free.joined.copy()
     base = build_topology(t, None, replace(topo_cfg, scheme=Scheme.PS2), **kw)
@@ -374,7 +374,7 @@ def solve_oracle(
     The decisions follow ``topo_cfg`` (scheme, bridging, l_max, comm range); the baseline is PS2
     (all ones) under the same settings.  The range check uses ``spacing_m`` (front-to-front
     distance to the vehicle ahead [m], as measured in SUMO; see ``build_topology``) or, if None,
-    the analytic distances at ``metric_cfg.v_ref``.  Capacity and G_h are always analytic.
+    the analytic distances at ``metric_cfg.v_e``.  Capacity and G_h are always analytic.
     """
     topo_cfg = topo_cfg or TopologyConfig()
     metric_cfg = metric_cfg or MetricConfig()
@@ -433,7 +433,7 @@ def _result(
 ) -> OracleResult:
     """The reward of these actions computed exactly as the training environment does."""
     hw = metric_cfg.params.headways()
-    kw = {"v_ref": metric_cfg.v_ref, "headways_s": hw, "spacing_m": spacing_m}
+    kw = {"v_e": metric_cfg.v_e, "headways_s": hw, "spacing_m": spacing_m}
     topo = build_topology(t, actions.astype(np.int8), topo_cfg, **kw)
     base = build_topology(t, None, replace(topo_cfg, scheme=Scheme.PS2), **kw)
     with np.errstate(divide="ignore", invalid="ignore"):  # N = 1: no pairs, NaN metrics

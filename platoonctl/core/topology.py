@@ -20,6 +20,7 @@ from enum import StrEnum
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
+from platoonctl.core.speeds import V_E_DEFAULT_MS
 from platoonctl.core.types import (
     IS_CONNECTED,
     NO_PATTERN,
@@ -112,7 +113,7 @@ def build_topology(
     config: TopologyConfig | None = None,
     *,
     spacing_m: ArrayLike | None = None,
-    v_ref: float = 20.0,
+    v_e: float = V_E_DEFAULT_MS,
     headways_s: ArrayLike | None = None,
     observable: ArrayLike | None = None,
 ) -> Topology:
@@ -122,8 +123,8 @@ def build_topology(
     actions: same shape, 1 = join the platoon ahead, 0 = do not; ignored for H.  None = all 1
         (which gives PS1 or PS2 according to ``config.scheme``).
     spacing_m: front-to-front distance of each vehicle to the one ahead [m] (SUMO: measured);
-        column 0 is ignored.  None = the analytic model: v_ref times the joined headways.
-    v_ref: reference speed for the analytic range check [m/s].
+        column 0 is ignored.  None = the analytic model: v_e times the joined headways.
+    v_e: operating speed of the analytic range check [m/s].
     headways_s: the six pattern headways [s] (default SPEC §4).
     observable: (E, N) bool, the integrity rule under faults (``platoonctl.core.faults``):
         False where vehicle e cannot observe every state between its CTV and itself this
@@ -149,8 +150,8 @@ def build_topology(
         a_c = a.astype(bool, copy=False).ravel()
 
     if spacing_m is None:
-        if not (np.isfinite(v_ref) and v_ref >= 0):
-            raise ValueError(f"v_ref: must be finite and >= 0, got {v_ref!r}")
+        if not (np.isfinite(v_e) and v_e >= 0):
+            raise ValueError(f"v_e (alias v_ref): must be finite and >= 0, got {v_e!r}")
         sp = None
     else:
         sp = np.asarray(spacing_m, dtype=np.float64)
@@ -205,8 +206,8 @@ def build_topology(
     # has no CTV.
     g1 = np.maximum(gc - 1, 0)
     g2 = np.maximum(gc - 2, 0)
-    if sp is None:  # analytic: v_ref times the headway each follower keeps in the platoon
-        per_type = v_ref * T_pat[_JOINED_PATTERN]
+    if sp is None:  # analytic: v_e times the headway each follower keeps in the platoon
+        per_type = v_e * T_pat[_JOINED_PATTERN]
         s0, s1, s2 = per_type.take(tc), per_type.take(tf.take(g1)), per_type.take(tf.take(g2))
     else:
         s0, s1, s2 = sp.take(gc), sp.take(g1), sp.take(g2)

@@ -110,9 +110,9 @@ def topo_from(d: dict[str, Any], scheme: str | None = None) -> TopologyConfig:
     return TopologyConfig(**d)
 
 
-def metric_from(v_ref: float, model: str = "paper") -> MetricConfig:
-    """The metric config at v_ref under the ``--model`` profile (paper: the analytic path)."""
-    return MetricConfig(v_ref=float(v_ref), profile=model_profile(model))
+def metric_from(v_e: float, model: str = "paper") -> MetricConfig:
+    """The metric config at v_e under the ``--model`` profile (paper: the analytic path)."""
+    return MetricConfig(v_e=float(v_e), profile=model_profile(model))
 
 
 def model_profile(model: str = "paper") -> Any:

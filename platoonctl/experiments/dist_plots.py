@@ -41,8 +41,8 @@ def _window(r: dict[str, Any]) -> tuple[NDArray, NDArray]:
 
 
 def plot_heatmaps(sub: dict, cfg: Any, path: Path, tag: str) -> Path:
-    """Vehicle-time speed of replication 0: a diverging map centred on v_ref whose range is
-    the wave's (the largest |v - v_ref| in any panel), so a 0.5 m/s wave fills the scale."""
+    """Vehicle-time speed of replication 0: a diverging map centred on v_recovery whose range is
+    the wave's (the largest |v - v_recovery| in any panel), so a 0.5 m/s wave fills the scale."""
     plt = pyplot()
     from matplotlib.colors import TwoSlopeNorm
 
@@ -53,9 +53,9 @@ def plot_heatmaps(sub: dict, cfg: Any, path: Path, tag: str) -> Path:
     for rs in sub.values():
         _, s = _window(_rep0(rs))
         if s.size and np.isfinite(s).any():
-            dev = max(dev, float(np.nanmax(np.abs(s - cfg.v_ref))))
+            dev = max(dev, float(np.nanmax(np.abs(s - cfg.v_recovery))))
     dev = dev or 1.0
-    norm = TwoSlopeNorm(vcenter=cfg.v_ref, vmin=cfg.v_ref - dev, vmax=cfg.v_ref + dev)
+    norm = TwoSlopeNorm(vcenter=cfg.v_recovery, vmin=cfg.v_recovery - dev, vmax=cfg.v_recovery + dev)
     im = None
     for i, p in enumerate(pens):
         for j, s in enumerate(pols):
@@ -75,7 +75,7 @@ def plot_heatmaps(sub: dict, cfg: Any, path: Path, tag: str) -> Path:
                 ax.set_xlabel("time [s]")
     if im is not None:
         cb = fig.colorbar(im, ax=axes, shrink=0.6, pad=0.02)
-        cb.set_label(f"speed [m/s] (centred on v_ref = {cfg.v_ref:g})")
+        cb.set_label(f"speed [m/s] (centred on v_recovery = {cfg.v_recovery:g})")
     fig.suptitle(f"Velocity response to the leader's braking, replication 0 ({tag} dynamics)")
     return save_fig(fig, path)
 

@@ -49,7 +49,7 @@ def prediction_rows(sub: dict, cfg: Any, dyn: str) -> list[dict[str, Any]]:
         pred: dict[str, np.ndarray] = {}
         meas: dict[str, list[float]] = {}
         for s in cfg.policies:
-            gc = np.array([predicted(t, s, pfile, cfg.v_ref, prof) for t in orders])
+            gc = np.array([predicted(t, s, pfile, cfg.v_e, prof) for t in orders])
             pred[s] = gc
             meas[s] = values(sub.get((p, s), []), *MEASURED) if (p, s) in sub else []
         for s in cfg.policies:

@@ -37,6 +37,7 @@ from typing import Any
 import numpy as np
 from numpy.typing import NDArray
 
+from platoonctl.core.speeds import V_E_DEFAULT_MS
 from platoonctl.experiments import dist_metrics as M
 from platoonctl.experiments import seams
 from platoonctl.experiments.common import (
@@ -137,7 +138,7 @@ class DisturbanceConfig:
     warmup_s: float | None = None  # disturbance start [s]; None = the scenario's
     seed: int = 0  # master seed of the replications' type orders and SUMO seeds
     exclude_k: int = 3  # leader-excluded metrics drop the leader and its first k followers
-    v_ref: float = 20.0  # [m/s]
+    v_recovery: float = V_E_DEFAULT_MS  # the paper's scenarios: steady at v_e [m/s]
     recovery_tol: float = 0.1  # [m/s]
     sample_interval_s: float = 0.1  # the runs' sample interval [s]
     plot_dt_s: float = 0.1  # resolution of the plotted time series [s]
@@ -339,7 +340,7 @@ def simulate(cfg: dict[str, Any], part: Path) -> None:
         scenario=scen, policy=cfg["policy_arg"], dynamics=ident["dynamics"],
         seed=ident["sumo_seed"], out=part, end_s=ident["end_s"],
         sample_interval_s=ident["sample_interval_s"], fcd_period_s=0.0,
-        disturbance_start_s=ident["disturbance_start_s"], v_ref=ident["v_ref"],
+        disturbance_start_s=ident["disturbance_start_s"], v_recovery=ident["v_recovery"],
     )
     run_sumo(rc, progress=False)
 
@@ -414,7 +415,7 @@ def run_identity(cfg: DisturbanceConfig, dyn: str, p: float, rep: int, pol: str,
         "drivers": cfg.drivers.scenario_kwargs(), "base_scenario_sha256": scen_sha,
         "policy": pol, "policy_identity": pol_id, "dynamics": dyn, "sumo_seed": sumo_seed,
         "end_s": float(spec["end_s"]), "disturbance_start_s": float(spec["disturbance_start_s"]),
-        "sample_interval_s": cfg.sample_interval_s, "v_ref": cfg.v_ref, **env,
+        "sample_interval_s": cfg.sample_interval_s, "v_recovery": cfg.v_recovery, **env,
     }
 
 

@@ -35,6 +35,7 @@ import numpy as np
 from platoonctl.core import RewardConfig, TopologyConfig, reward_terms
 from platoonctl.core.faults import FaultConfig, FaultProcess, faulted_topology
 from platoonctl.core.sampling import Penetration, sample_types
+from platoonctl.core.speeds import V_E_DEFAULT_MS
 from platoonctl.core.topology import build_topology
 from platoonctl.experiments import seams
 from platoonctl.experiments.common import (
@@ -78,7 +79,7 @@ class FaultsExperimentConfig:
     sequences: int = 200
     n_veh: int = 1000
     rounds: int | None = None  # None = the DRL policy's, else 4
-    v_ref: float = 20.0  # [m/s]
+    v_e: float = V_E_DEFAULT_MS  # [m/s]
     seed: int = 0
     # SUMO half
     sumo: bool = True
@@ -151,14 +152,14 @@ def _types(c: dict[str, Any]) -> np.ndarray:
     return sample_types(rng, c["sequences"], c["n_veh"], Penetration(p, p, 0.5 - p, 0.5 - p))
 
 
-def _rule_topology(t, scheme: str, fc: FaultConfig, rounds: int, seed: int, v_ref: float):
+def _rule_topology(t, scheme: str, fc: FaultConfig, rounds: int, seed: int, v_e: float):
     topo_cfg = TopologyConfig(scheme=scheme)
     if not fc.enabled:
-        return build_topology(t, None, topo_cfg, v_ref=v_ref)
+        return build_topology(t, None, topo_cfg, v_e=v_e)
     proc = FaultProcess(fc, np.random.default_rng([seed, 1, fc.seed]))
     topo = None
     for _ in range(rounds):  # every interval a new draw; the burst state carries over
-        topo = faulted_topology(t, None, topo_cfg, proc.draw(t.shape), v_ref=v_ref)
+        topo = faulted_topology(t, None, topo_cfg, proc.draw(t.shape), v_e=v_e)
     return topo
 
 
@@ -168,14 +169,14 @@ def analytic_point(c: dict[str, Any]) -> dict[str, Any]:
 
     t = _types(c)
     fc = FaultConfig(**c["fault"])
-    mcfg = metric_from(c["v_ref"])
+    mcfg = metric_from(c["v_e"])
     seed = int(c["seed"])
     if c["policy"] == "drl":
-        vals = drl_point(t, c["policy_file"], fc, c["rounds"], seed, c["v_ref"])
+        vals = drl_point(t, c["policy_file"], fc, c["rounds"], seed, c["v_e"])
     else:
-        topo = _rule_topology(t, c["policy"], fc, c["rounds"], seed, c["v_ref"])
+        topo = _rule_topology(t, c["policy"], fc, c["rounds"], seed, c["v_e"])
         m = topology_metrics(topo, mcfg)
-        base = topology_metrics(build_topology(t, None, TopologyConfig(), v_ref=c["v_ref"]),
+        base = topology_metrics(build_topology(t, None, TopologyConfig(), v_e=c["v_e"]),
                                 mcfg)
         r = reward_terms(m.capacity, m.gh, base.capacity, base.gh, RewardConfig()).reward
         is_c = t <= 1
@@ -191,14 +192,14 @@ def analytic_point(c: dict[str, Any]) -> dict[str, Any]:
 
 
 def drl_point(t, policy_file: str, fc: FaultConfig, rounds: int, seed: int,
-              v_ref: float) -> dict[str, np.ndarray]:
+              v_e: float) -> dict[str, np.ndarray]:
     """The DRL rolled out in the training env under the faults (the env's own per-round
     draws: evaluation under the training conditions); metrics of its last round."""
     from platoonctl.train.env import EnvConfig, TopoVecEnv
 
     policy = seams._load_policy(policy_file, policy_identity(policy_file))
     E, N = t.shape
-    env = TopoVecEnv(EnvConfig(n_episodes=E, n_vehicles=N, rounds=rounds, v_ref=v_ref,
+    env = TopoVecEnv(EnvConfig(n_episodes=E, n_vehicles=N, rounds=rounds, v_e=v_e,
                                faults=fc if fc.enabled else None,
                                obs_version=int(getattr(policy, "obs_version", 1))), seed=seed)
     obs, info = env.reset(types=t)
@@ -298,7 +299,7 @@ def make_tasks(cfg: FaultsExperimentConfig, out_dir: Path) -> list[tuple[str, fl
             if cfg.analytic:
                 c = {"loss": loss, "policy": pol, "fault": fc.to_dict(), "p_cav": cfg.p_cav,
                      "sequences": cfg.sequences, "n_veh": cfg.n_veh, "rounds": rounds,
-                     "v_ref": cfg.v_ref, "seed": cfg.seed,
+                     "v_e": cfg.v_e, "seed": cfg.seed,
                      "code_sha256": code_sha256(ANALYTIC_CODE + ("experiments/faults.py",))}
                 if pol == "drl":
                     c["policy_file"] = str(Path(cfg.policy_file).resolve())
@@ -441,7 +442,7 @@ def plot(frames: dict[str, Any], cfg: FaultsExperimentConfig, path: Path) -> Pat
     drl = (f"; DRL = {Path(cfg.policy_file).parent.name}/{Path(cfg.policy_file).name}"
            if "drl" in cfg.policies and cfg.policy_file else "")
     fig.suptitle(f"Platoon integrity under V2V loss ({kind}), P_CAV = P_CHV = {cfg.p_cav:g}, "
-                 f"v_e = {cfg.v_ref:g} m/s"
+                 f"v_e = {cfg.v_e:g} m/s"
                  f"{drl}", fontsize=10)
     fig.tight_layout()
     return save_fig(fig, path)

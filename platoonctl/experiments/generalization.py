@@ -25,6 +25,7 @@ from platoonctl.core import (
     reward_terms,
     sequence_metrics,
 )
+from platoonctl.core.speeds import V_E_DEFAULT_MS
 from platoonctl.core.types import N_TYPES
 from platoonctl.experiments import seams, stats
 from platoonctl.experiments.common import (
@@ -69,7 +70,7 @@ class GeneralizationConfig:
     n_veh: int = 1000
     seed: int = 0
     p_max: float = 0.5  # P_CAV = P_CHV ~ U[0, p_max]; P_AV = P_HV = 0.5 - P_CAV
-    v_ref: float = 20.0  # [m/s]
+    v_e: float = V_E_DEFAULT_MS  # [m/s]
     policies: tuple[str, ...] = ("drl", "ps2", "ps1", "oracle")
     policy_file: str | None = None
     topology: TopologyConfig = field(default_factory=TopologyConfig)
@@ -89,7 +90,7 @@ class GeneralizationConfig:
             raise ValueError(f"chunk: need at least 1, got {self.chunk}")
         if self.bins < 1:
             raise ValueError(f"bins: need at least 1, got {self.bins}")
-        metric_from(self.v_ref, self.model)  # validates v_ref and the model
+        metric_from(self.v_e, self.model)  # validates v_e and the model
         for p in self.policies:
             if p not in ("drl", "ps2", "ps1", "oracle"):
                 raise ValueError(f"policies: unknown {p!r}")
@@ -120,29 +121,29 @@ def evaluate_policies(
     types: NDArray[np.int8],
     policies: tuple[str, ...] | list[str],
     topo: TopologyConfig,
-    v_ref: float,
+    v_e: float,
     reward: RewardConfig,
     policy_file: str | None = None,
     model: str = "paper",
 ) -> dict[str, dict[str, NDArray]]:
     """Metrics of each policy on a batch of sequences; the reward's baseline is PS2."""
-    mcfg = metric_from(v_ref, model)
+    mcfg = metric_from(v_e, model)
     ps2_cfg = topo_from(topo_dict(topo), "ps2")
-    base = sequence_metrics(build_topology(types, config=ps2_cfg, v_ref=v_ref), mcfg)
+    base = sequence_metrics(build_topology(types, config=ps2_cfg, v_e=v_e), mcfg)
     out: dict[str, dict[str, NDArray]] = {}
     for pol in policies:
         if pol == "ps2":
             m = base
         elif pol == "ps1":
             cfg = topo_from(topo_dict(topo), "ps1")
-            m = sequence_metrics(build_topology(types, config=cfg, v_ref=v_ref), mcfg)
+            m = sequence_metrics(build_topology(types, config=cfg, v_e=v_e), mcfg)
         elif pol == "drl":
             assert policy_file is not None
-            act = seams._drl_actions(types, policy_file, ps2_cfg, v_ref)
-            m = sequence_metrics(build_topology(types, act, ps2_cfg, v_ref=v_ref), mcfg)
+            act = seams._drl_actions(types, policy_file, ps2_cfg, v_e)
+            m = sequence_metrics(build_topology(types, act, ps2_cfg, v_e=v_e), mcfg)
         elif pol == "oracle":
             act = np.stack([seams._oracle(t, ps2_cfg, mcfg, reward) for t in types])
-            m = sequence_metrics(build_topology(types, act, ps2_cfg, v_ref=v_ref), mcfg)
+            m = sequence_metrics(build_topology(types, act, ps2_cfg, v_e=v_e), mcfg)
         else:
             raise ValueError(f"policies: unknown {pol!r}")
         rt = reward_terms(m.capacity, m.gh, base.capacity, base.gh, reward)
@@ -168,7 +169,7 @@ def run_chunk(cfg: dict[str, Any]) -> dict[str, Any]:
     cpu = {"sample": c_sample}
     for pol in cfg["policies"]:
         t1, c1 = time.perf_counter(), time.process_time()
-        res = evaluate_policies(types, [pol], topo, cfg["v_ref"], rew, cfg.get("policy_file"),
+        res = evaluate_policies(types, [pol], topo, cfg["v_e"], rew, cfg.get("policy_file"),
                                 cfg.get("model", "paper"))
         for k, v in res[pol].items():
             cols[f"{pol}.{k}"] = np.asarray(v, dtype=np.float64).tolist()
@@ -208,7 +209,7 @@ def resolve_policies(requested: tuple[str, ...], policy_file: str | None) -> tup
 
 def make_tasks(cfg: GeneralizationConfig) -> list[Task]:
     base = {
-        "seed": cfg.seed, "n_veh": cfg.n_veh, "p_max": cfg.p_max, "v_ref": cfg.v_ref,
+        "seed": cfg.seed, "n_veh": cfg.n_veh, "p_max": cfg.p_max, "v_e": cfg.v_e,
         "topology": topo_dict(cfg.topology), "reward": {
             "w_capacity": cfg.reward.w_capacity, "w_stability": cfg.reward.w_stability,
             "w_penalty": cfg.reward.w_penalty, "penalty_threshold": cfg.reward.penalty_threshold,
@@ -381,7 +382,7 @@ def run(
     write_csv(bdf, gdir / "binned.csv")
     plot(
         bdf, cfg.policies, gdir / "fig6_generalization.png",
-        f"Generalization: {cfg.trials} trials, N = {cfg.n_veh}, v_e = {cfg.v_ref} m/s, "
+        f"Generalization: {cfg.trials} trials, N = {cfg.n_veh}, v_e = {cfg.v_e} m/s, "
         f"P_AV = P_HV = 0.5 - P_CAV",
     )
     # compute seconds per policy, summed over tasks (from each task's own timer)

@@ -28,6 +28,7 @@ from platoonctl.core.metrics import (
     pattern_counts,
 )
 from platoonctl.core.profile import ModelProfile
+from platoonctl.core.speeds import V_E_DEFAULT_MS
 from platoonctl.core.topology import Scheme, TopologyConfig, build_topology
 
 STRATEGIES = ("drl", "ps2", "ps1", "none")
@@ -45,7 +46,7 @@ class OrdersConfig:
     end_s: float | None = None
     warmup_s: float | None = None
     seed: int = 0
-    v_e: float = 20.0
+    v_e: float = V_E_DEFAULT_MS
 
     def __post_init__(self) -> None:
         if self.warmup_s is not None and self.end_s is not None and self.end_s <= self.warmup_s:
@@ -90,12 +91,12 @@ def predicted(types: np.ndarray, strategy: str, policy_file: str | None, v_e: fl
     t = np.asarray(types, dtype=np.int8)[None, :]
     cfg = TopologyConfig()
     if strategy in ("ps1", "ps2"):
-        topo = build_topology(t, None, replace(cfg, scheme=Scheme(strategy)), v_ref=v_e)
+        topo = build_topology(t, None, replace(cfg, scheme=Scheme(strategy)), v_e=v_e)
     elif strategy == "none":
-        topo = build_topology(t, np.zeros_like(t), cfg, v_ref=v_e)
+        topo = build_topology(t, np.zeros_like(t), cfg, v_e=v_e)
     else:
         assert policy_file is not None
-        topo = build_topology(t, _drl_actions(t, policy_file, cfg, v_e), cfg, v_ref=v_e)
+        topo = build_topology(t, _drl_actions(t, policy_file, cfg, v_e), cfg, v_e=v_e)
     counts = pattern_counts(topo.pattern)
     mc = MetricConfig(v_e, profile=profile)
     return float(gh_from_counts(counts, mc)[0]), float(capacity_from_counts(counts, mc)[0])
@@ -129,7 +130,7 @@ def run_orders(cfg: OrdersConfig, out_dir: Path, profiles: dict[str, ModelProfil
             policy_file=cfg.policy_file, policy_by_dynamics=cfg.policy_by_dynamics,
             scenarios_dir=str(D.default_scenarios_dir()),
             replications=cfg.replications, drivers=D.DriverConfig(mode=drv),
-            end_s=cfg.end_s, warmup_s=cfg.warmup_s, seed=cfg.seed, v_ref=cfg.v_e)
+            end_s=cfg.end_s, warmup_s=cfg.warmup_s, seed=cfg.seed, v_recovery=cfg.v_e)
         base = out_dir / f"drivers_{drv}"
         items = D.make_tasks(dcfg, base)
         rep = run_tasks([t for *_, t in items], base / "cache", opts)

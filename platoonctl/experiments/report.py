@@ -16,6 +16,7 @@ from typing import Any
 import numpy as np
 
 from platoonctl.core import Penetration, RewardConfig, TopologyConfig, sample_types
+from platoonctl.core.speeds import V_E_DEFAULT_MS, VeSpec, ve_spec_of_training
 from platoonctl.experiments.common import (
     ANALYTIC_CODE,
     code_sha256,
@@ -47,7 +48,7 @@ def training_eval(cfg: dict[str, Any]) -> dict[str, Any]:
     rng = np.random.default_rng(cfg["seed"])
     types = sample_types(rng, cfg["sequences"], cfg["n_veh"], Penetration())
     res = evaluate_policies(
-        types, cfg["policies"], TopologyConfig(**cfg["topology"]), cfg["v_ref"], RewardConfig(),
+        types, cfg["policies"], TopologyConfig(**cfg["topology"]), cfg["v_e"], RewardConfig(),
         cfg.get("policy_file"),
     )
     return {
@@ -55,8 +56,8 @@ def training_eval(cfg: dict[str, Any]) -> dict[str, Any]:
     }
 
 
-def policy_v_e(pfile: Path | None) -> float | None:
-    """The v_e the policy was trained at (sidecar ``training_args.v_ref``), if recorded."""
+def policy_ve_spec(pfile: Path | None) -> VeSpec | None:
+    """The v_e (one speed or a range) the policy was trained on, from its sidecar, if recorded."""
     if pfile is None or not pfile.with_suffix(".json").is_file():
         return None
     try:
@@ -64,25 +65,32 @@ def policy_v_e(pfile: Path | None) -> float | None:
     except (OSError, json.JSONDecodeError):
         return None
     for d in (side.get("training_args"), side.get("training"), side):
-        if isinstance(d, dict) and isinstance(d.get("v_ref"), int | float):
-            return float(d["v_ref"])
+        if isinstance(d, dict) and (spec := ve_spec_of_training(d)) is not None:
+            return spec
     return None
+
+
+def policy_v_e(pfile: Path | None) -> float | None:
+    """The v_e of the policy's training table: its one training speed, or the low end of its
+    training range (the paper's 20 m/s for the generalists); None if not recorded."""
+    spec = policy_ve_spec(pfile)
+    return None if spec is None else spec.bounds[0]
 
 
 def run_training_eval(
     out_dir: Path, policy: str | None, opts: ExecOptions, sequences: int = 200, seed: int = 0,
-    v_ref: float | None = None, n_veh: int = 1000,
+    v_e: float | None = None, n_veh: int = 1000,
 ) -> dict[str, Any]:
-    """The training-result table at 25 % of each type; v_ref None = the policy's own v_e
+    """The training-result table at 25 % of each type; v_e None = the policy's own v_e
     (from its sidecar), else 20 m/s."""
     pfile = find_policy(policy, "paper")  # the training table is on the paper's model
-    if v_ref is None:
-        v_ref = policy_v_e(pfile) or 20.0
-    if not (np.isfinite(v_ref) and v_ref > 0):
-        raise ValueError(f"v_ref: must be > 0 m/s, got {v_ref}")
+    if v_e is None:
+        v_e = policy_v_e(pfile) or V_E_DEFAULT_MS
+    if not (np.isfinite(v_e) and v_e > 0):
+        raise ValueError(f"v_e (alias v_ref): must be > 0 m/s, got {v_e}")
     kept, notes = resolve_policies(("drl", "ps2", "ps1", "oracle"), str(pfile) if pfile else None)
     cfg: dict[str, Any] = {
-        "seed": seed, "sequences": sequences, "n_veh": n_veh, "v_ref": v_ref,
+        "seed": seed, "sequences": sequences, "n_veh": n_veh, "v_e": v_e,
         "policies": list(kept), "topology": topo_dict(TopologyConfig()),
         "code_sha256": code_sha256(ANALYTIC_CODE),
     }
@@ -172,7 +180,7 @@ def section_training(out: Path) -> str:
     m = s["metrics"]
     cfg = s["config"]
     lines.append(
-        f"{cfg['sequences']} random sequences of N = {cfg['n_veh']} at v_e = {cfg['v_ref']} m/s "
+        f"{cfg['sequences']} random sequences of N = {cfg['n_veh']} at v_e = {cfg['v_e']} m/s "
         f"(seed {cfg['seed']}); policy `{_shown(s.get('policy_file'), out)}`. "
         "% = change of DRL vs PS2 (G_h: vs |PS2|).\n"
     )
@@ -227,7 +235,7 @@ def section_generalization(out: Path) -> str:
     ex = s["executor"]
     lines = [head, (
         f"{c['trials']} trials, N = {c['n_veh']}, P_CAV = P_CHV ~ U[0, {c['p_max']}], "
-        f"v_e = {c['v_ref']} m/s, seed {c['seed']}; strategies: {', '.join(c['policies'])}. "
+        f"v_e = {c['v_e']} m/s, seed {c['seed']}; strategies: {', '.join(c['policies'])}. "
         f"Wall time {s['wall_s']['total']:.1f} s on {ex['workers']} workers"
         + (f" (Ray {ex['ray']})" if ex.get("ray") else "")
         + f" ({ex['computed']} tasks computed, {ex['cached']} from cache).\n"
@@ -506,16 +514,16 @@ def section_sensitivity(out: Path) -> str:
 
 def write_report(out_dir: str | Path, policy: str | None = None,
                  opts: ExecOptions | None = None, wall: dict[str, float] | None = None,
-                 run_eval: bool = True, v_ref: float | None = None) -> Path:
+                 run_eval: bool = True, v_e: float | None = None) -> Path:
     """Write OUT/report.md from what OUT holds (runs the small training evaluation if needed).
 
-    ``v_ref`` of the training-result table: None = the policy's own v_e from its sidecar."""
+    ``v_e`` of the training-result table: None = the policy's own v_e from its sidecar."""
     out = Path(out_dir)
     if not out.is_dir():
         raise ValueError(f"out: directory not found: {out}")
     if run_eval:  # the training-result rows (a cached task, cheap)
         run_training_eval(out, policy, opts or ExecOptions(workers=1, progress=False),
-                          v_ref=v_ref)
+                          v_e=v_e)
     env = environment()
     parts = [
         "# platoonctl: reproduction of the paper's evaluation\n",

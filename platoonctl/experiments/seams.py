@@ -70,7 +70,7 @@ def policy_rounds(policy: Any) -> int:
 
 
 def _drl_actions(
-    types: NDArray[np.int8], policy_path: str | Path, topo_cfg: TopologyConfig, v_ref: float
+    types: NDArray[np.int8], policy_path: str | Path, topo_cfg: TopologyConfig, v_e: float
 ) -> NDArray[np.int8]:
     """(E, N) types -> (E, N) 0/1 join actions of the DRL policy in its last decision round.
 
@@ -84,7 +84,7 @@ def _drl_actions(
 
     p = Path(policy_path)
     policy = _load_policy(str(p), policy_identity(p))
-    setting = EvalSetting(v_ref=v_ref, rounds=policy_rounds(policy), topology=topo_cfg)
+    setting = EvalSetting(v_e=v_e, rounds=policy_rounds(policy), topology=topo_cfg)
     _, act = rollout_policy(policy.act, np.asarray(types, dtype=np.int8), setting)
     return np.asarray(act, dtype=np.int8)
 

@@ -27,6 +27,7 @@ from numpy.typing import NDArray
 
 from platoonctl.core import MetricConfig, Penetration, RewardConfig, TopologyConfig, sample_types
 from platoonctl.core.metrics import reward_terms, sequence_metrics
+from platoonctl.core.speeds import V_E_DEFAULT_MS
 from platoonctl.core.topology import Scheme, build_topology
 from platoonctl.experiments import stats
 from platoonctl.experiments.common import (
@@ -68,7 +69,7 @@ class SensitivityConfig:
     sequences: int = 50
     n_veh: int = 1000
     seed: int = 0
-    v_ref: float = 20.0  # v_e of the l_max sweep [m/s]
+    v_e: float = V_E_DEFAULT_MS  # v_e of the l_max sweep [m/s]
     policies: tuple[str, ...] = ("drl", "ps2", "ps1", "oracle")
     policy_file: str | None = None
     model: str = "paper"  # traffic model of capacity and G_h (--model)
@@ -79,8 +80,8 @@ class SensitivityConfig:
                              f"{self.sequences} x {self.n_veh}")
         if not self.v_values and not self.l_values:
             raise ValueError("v_values/l_values: both empty")
-        for v in (*self.v_values, self.v_ref):
-            MetricConfig(v_ref=float(v), profile=model_profile(self.model))  # names v_ref
+        for v in (*self.v_values, self.v_e):
+            MetricConfig(v_e=float(v), profile=model_profile(self.model))  # names v_e
         for v in self.l_values:
             TopologyConfig(l_max=v)
 
@@ -92,7 +93,7 @@ def run_point(cfg: dict[str, Any]) -> dict[str, Any]:
     types = sample_types(rng, cfg["sequences"], cfg["n_veh"], Penetration())
     topo = TopologyConfig(**cfg["topology"])
     res = evaluate_policies(
-        types, cfg["policies"], topo, cfg["v_ref"], RewardConfig(), cfg.get("policy_file"),
+        types, cfg["policies"], topo, cfg["v_e"], RewardConfig(), cfg.get("policy_file"),
         cfg.get("model", "paper"))
     out: dict[str, Any] = {}
     for pol, d in res.items():
@@ -116,11 +117,11 @@ def make_tasks(cfg: SensitivityConfig) -> list[tuple[str, float, int | None, Tas
         base["policy_identity"] = policy_identity(cfg.policy_file)
     out = []
     for v in cfg.v_values:
-        c = dict(base, v_ref=float(v), topology=topo_dict(TopologyConfig()))
+        c = dict(base, v_e=float(v), topology=topo_dict(TopologyConfig()))
         out.append(("v_e", float(v), None, Task(TASK_FN, c)))
     for lm in cfg.l_values:
-        c = dict(base, v_ref=cfg.v_ref, topology=topo_dict(TopologyConfig(l_max=lm)))
-        out.append(("l_max", cfg.v_ref, lm, Task(TASK_FN, c)))
+        c = dict(base, v_e=cfg.v_e, topology=topo_dict(TopologyConfig(l_max=lm)))
+        out.append(("l_max", cfg.v_e, lm, Task(TASK_FN, c)))
     return out
 
 
@@ -148,7 +149,7 @@ def plot(df: Any, policies: tuple[str, ...], path: Path, cfg: SensitivityConfig)
             if row == 0:
                 ax.set_xlabel("reference speed v_e [m/s]")
             else:
-                ax.set_xlabel(f"maximum platoon size l_max [veh] (v_e = {cfg.v_ref} m/s)")
+                ax.set_xlabel(f"maximum platoon size l_max [veh] (v_e = {cfg.v_e} m/s)")
                 ax.set_xticks(lx, l_labels)
     for ax in axes.ravel():
         if ax.get_visible():
@@ -238,7 +239,7 @@ def config_from_args(args: argparse.Namespace) -> tuple[SensitivityConfig, list[
     cfg = SensitivityConfig(
         v_values=tuple(parse_floats(args.v_values, "v-values")) if args.v_values else (),
         l_values=tuple(lv), sequences=args.sequences, n_veh=args.n_veh, seed=args.seed,
-        v_ref=args.v_ref, policies=kept, policy_file=str(pfile) if "drl" in kept else None,
+        v_e=args.v_e, policies=kept, policy_file=str(pfile) if "drl" in kept else None,
         model=getattr(args, "model", "paper"),
     )
     return cfg, notes
@@ -253,13 +254,13 @@ PolicyFn = Callable[[NDArray[np.int8], MetricConfig], NDArray]
 
 
 def _scheme_metrics(types, topo_cfg: TopologyConfig, scheme: Scheme, mc: MetricConfig):
-    topo = build_topology(types, None, replace(topo_cfg, scheme=scheme), v_ref=mc.v_ref)
+    topo = build_topology(types, None, replace(topo_cfg, scheme=scheme), v_e=mc.v_e)
     return sequence_metrics(topo, mc)
 
 
 def ps2_gh(types: NDArray, v_e: float, topo_cfg: TopologyConfig | None = None) -> float:
     """Mean over the sequences of PS2's G_h at reference speed v_e [m/s]."""
-    mc = MetricConfig(v_ref=float(v_e))
+    mc = MetricConfig(v_e=float(v_e))
     return float(_scheme_metrics(types, topo_cfg or TopologyConfig(), Scheme.PS2, mc).gh.mean())
 
 
@@ -304,18 +305,18 @@ def ve_point(
     the oracle (and ``policies``), with each policy's reward and terms against PS2."""
     tc = topo_cfg or TopologyConfig()
     rc = reward_cfg or RewardConfig()
-    mc = MetricConfig(v_ref=float(v_e))
+    mc = MetricConfig(v_e=float(v_e))
     out: dict[str, float] = {"v_e": float(v_e)}
     base = _scheme_metrics(types, tc, Scheme.PS2, mc)
     runs: dict[str, object] = {"ps2": base, "ps1": _scheme_metrics(types, tc, Scheme.PS1, mc)}
     from platoonctl.core.oracle import solve_oracle
 
     orc = solve_oracle(types, tc, mc, rc)
-    topo = build_topology(types, orc.actions, tc, v_ref=mc.v_ref)
+    topo = build_topology(types, orc.actions, tc, v_e=mc.v_e)
     runs["oracle"] = sequence_metrics(topo, mc)
     for name, fn in (policies or {}).items():
         acts = np.asarray(fn(types, mc))
-        runs[name] = sequence_metrics(build_topology(types, acts, tc, v_ref=mc.v_ref), mc)
+        runs[name] = sequence_metrics(build_topology(types, acts, tc, v_e=mc.v_e), mc)
     for name, m in runs.items():
         for k in ("capacity", "gh", "mean_size", "max_size", "n_platoons"):
             out[f"{name}_{k}"] = float(np.mean(getattr(m, k)))
@@ -361,7 +362,7 @@ def max_gh_gain(
     )
     from platoonctl.core.oracle import solve_oracle
 
-    res = solve_oracle(types, topo_cfg or TopologyConfig(), MetricConfig(v_ref=float(v_e)), rc)
+    res = solve_oracle(types, topo_cfg or TopologyConfig(), MetricConfig(v_e=float(v_e)), rc)
     return {
         "v_e": float(v_e),
         "capacity_loss_limit_pct": 100.0 * float(capacity_loss),

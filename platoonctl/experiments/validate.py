@@ -33,6 +33,7 @@ import numpy as np
 from numpy.typing import NDArray
 
 from platoonctl.core.profile import ModelProfile, resolve_profile
+from platoonctl.core.speeds import V_E_DEFAULT_MS
 from platoonctl.core.types import N_PATTERNS, PATTERN_NAMES
 from platoonctl.experiments.common import pyplot, save_fig, write_csv, write_json
 from platoonctl.experiments.executor import atomic_write_text
@@ -60,7 +61,7 @@ class ValidateConfig:
     unmapped: str = "error"
     patterns: tuple[int, ...] = tuple(range(N_PATTERNS))
     n_followers: int = 30
-    v_e: float = 20.0
+    v_e: float = V_E_DEFAULT_MS
     step_length_s: float = 0.1
     amplitude_mps: float = 0.02  # per tone
     dip_mps: float = 0.5

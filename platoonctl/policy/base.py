@@ -102,7 +102,8 @@ def load_policy_file(path: str | Path) -> Policy:
 
 def v_e_grid(policy: object) -> tuple[float, float] | None:
     """(lowest v_e, step) [m/s] of the grid a context-reading policy was trained on (its
-    sidecar's ``training_args`` v_ref_range / v_ref_step), or None (continuous or unknown).
+    sidecar's ``training_args``: core.speeds.ve_spec_of_training), or None (one speed,
+    continuous or unknown).
 
     The SUMO controller tells such a policy the measured mean speed on this grid: the values
     it was trained on, and a round whose inputs repeat exactly can then be skipped."""
@@ -110,10 +111,11 @@ def v_e_grid(policy: object) -> tuple[float, float] | None:
     ta = meta.get("training_args") if isinstance(meta, dict) else None
     if not isinstance(ta, dict):
         return None
-    step, rng = ta.get("v_ref_step"), ta.get("v_ref_range")
-    if not isinstance(step, int | float) or not step > 0 or not isinstance(rng, list | tuple):
-        return None
-    return float(rng[0]), float(step)
+    from platoonctl.core.speeds import ve_spec_of_training
+
+    spec = ve_spec_of_training(ta)
+    grid = None if spec is None else spec.grid()
+    return None if grid is None else (grid[0], grid[2])
 
 
 #: the shipped policies' folder (platoonctl.resources: a checkout's policies/ or the installed

@@ -80,48 +80,49 @@ V_REL_MAX_MPS = 70.0
 
 @dataclass(frozen=True)
 class LeaderProfile:
-    """The paper's disturbance: steady v_ref, from start_s decelerate at decel for duration_s,
-    then accelerate at the same rate back to v_ref."""
+    """The paper's disturbance: steady v_start (the vehicle's speed when the dip starts), from
+    start_s decelerate at decel for duration_s, then accelerate at the same rate back to
+    v_start."""
 
-    v_ref: float = 20.0
+    v_start: float = 20.0
     start_s: float = 600.0
     decel: float = 1.0
     duration_s: float = 3.0
 
     def __post_init__(self) -> None:
-        if not (np.isfinite(self.v_ref) and self.v_ref > 0):
-            raise ValueError(f"v_ref: must be > 0 m/s, got {self.v_ref!r}")
+        if not (np.isfinite(self.v_start) and self.v_start > 0):
+            raise ValueError(f"v_start (alias v_ref): must be > 0 m/s, got {self.v_start!r}")
         if not (np.isfinite(self.start_s) and self.start_s >= 0):
             raise ValueError(f"disturbance_start: must be >= 0 s, got {self.start_s!r}")
         if not (np.isfinite(self.decel) and self.decel >= 0):
             raise ValueError(f"disturbance_decel: must be >= 0 m/s^2, got {self.decel!r}")
         if not (np.isfinite(self.duration_s) and self.duration_s >= 0):
             raise ValueError(f"disturbance_duration: must be >= 0 s, got {self.duration_s!r}")
-        if self.decel * self.duration_s >= self.v_ref:
-            raise ValueError("disturbance: decel * duration must stay below v_ref (no stop)")
+        if self.decel * self.duration_s >= self.v_start:
+            raise ValueError("disturbance: decel * duration must stay below the start speed (no stop)")
 
     @property
     def end_s(self) -> float:
-        """End of the disturbance (leader back at v_ref) [s]."""
+        """End of the disturbance (leader back at v_start) [s]."""
         return self.start_s + 2.0 * self.duration_s
 
     def speed_at(self, t: float) -> float:
         """Scalar profile (the run loop calls this every step)."""
         u = t - self.start_s
         if u <= 0:
-            return self.v_ref
+            return self.v_start
         if u <= self.duration_s:
-            return self.v_ref - self.decel * u
-        return min(self.v_ref, self.v_ref - self.decel * self.duration_s
+            return self.v_start - self.decel * u
+        return min(self.v_start, self.v_start - self.decel * self.duration_s
                    + self.decel * (u - self.duration_s))
 
     def speed(self, t: NDArray | float) -> NDArray | float:
         t = np.asarray(t, dtype=np.float64)
         dip = self.decel * self.duration_s
         u = t - self.start_s
-        v = np.where(u <= 0, self.v_ref,
-                     np.where(u <= self.duration_s, self.v_ref - self.decel * u,
-                              np.minimum(self.v_ref, self.v_ref - dip
+        v = np.where(u <= 0, self.v_start,
+                     np.where(u <= self.duration_s, self.v_start - self.decel * u,
+                              np.minimum(self.v_start, self.v_start - dip
                                          + self.decel * (u - self.duration_s))))
         return v if v.ndim else float(v)
 
@@ -628,23 +629,24 @@ class PlatoonController:
             self._carry = None
         # v_e told to observation-version-2 policies: the measured mean speed on the road,
         # on the policy's training grid where it has one
-        v_ref = float(np.mean(state.speed)) if self._contextual and len(state.speed) else None
-        if v_ref is not None and self._v_grid is not None:
+        v_measured = (float(np.mean(state.speed)) if self._contextual and len(state.speed)
+                      else None)
+        if v_measured is not None and self._v_grid is not None:
             lo, step = self._v_grid
-            v_ref = lo + round((v_ref - lo) / step) * step
+            v_measured = lo + round((v_measured - lo) / step) * step
         if self._contextual and (self.faults is None or self.faults.proc is None):
-            topo = self._context_round(prev, pos, in_range, v_ref)
+            topo = self._context_round(prev, pos, in_range, v_measured)
             if topo is None:  # the same decisions as the last round: nothing to apply
                 self._ramp()
                 return
         elif self.faults is None:
             self.n_policy_calls += 0 if self._obs_free else 1
             topo = decide(self.types, prev, self.policy, self.topo_cfg,
-                          spacing_front_to_front(pos), v_ref=v_ref)
+                          spacing_front_to_front(pos), v_e=v_measured)
         else:
             self.n_policy_calls += 0 if self._obs_free else 1
             topo = self.faults.round(self.types, prev, self.policy, self.topo_cfg,
-                                     spacing_front_to_front(pos), state.speed, v_ref=v_ref)
+                                     spacing_front_to_front(pos), state.speed, v_e=v_measured)
         self.n_decisions += 1
         self._stable = self._may_skip and self._obs_free or (
                         self._may_skip and (self.topology is not None or carried)
@@ -658,7 +660,7 @@ class PlatoonController:
         self._ramp()
 
     def _context_round(self, prev: Topology, pos: NDArray[np.float64],
-                       in_range: NDArray[np.bool_], v_ref: float | None) -> Topology | None:
+                       in_range: NDArray[np.bool_], v_e: float | None) -> Topology | None:
         """A context-reading policy's round without faults: the new topology, or None when it
         is exactly the current one (the same observations, or the same decisions, and the
         same range checks as the round that formed it)."""
@@ -668,9 +670,9 @@ class PlatoonController:
             if self._csum is None:
                 self._csum = type_csum(self.types)
             obs = observe_again(self._last_obs, self._csum, spacing, R,
-                                float(v_ref))  # type: ignore[arg-type]
+                                float(v_e))  # type: ignore[arg-type]
         else:
-            obs = observe(self.types, prev, self.policy, spacing, R, v_ref)
+            obs = observe(self.types, prev, self.policy, spacing, R, v_e)
         same_range = (prev is self.topology and self._in_range is not None
                       and np.array_equal(in_range, self._in_range))
         if (same_range and self._cacheable and self._last_obs is not None

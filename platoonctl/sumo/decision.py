@@ -18,24 +18,24 @@ from platoonctl.policy.base import ConstantPolicy, Policy
 
 def observe(types: NDArray[np.int8], prev: Topology, policy: Policy,
             spacing_m: NDArray[np.float64], comm_range_m: float,
-            v_ref: float | None) -> NDArray[np.float32]:
+            v_e: float | None) -> NDArray[np.float32]:
     """The observations of every vehicle (road order) for this round's policy call.
 
     The policy's observation version decides the fields (core.observation.obs_context):
-    version 2 adds v_ref, the operating speed [m/s], and the local type mix within
+    version 2 adds v_e, the operating speed [m/s], and the local type mix within
     comm_range_m of the measured front-to-front distances."""
     return build_observations(types, prev.z, prev.headway_s,
-                              **obs_context(policy, v_ref, spacing_m, comm_range_m))
+                              **obs_context(policy, v_e, spacing_m, comm_range_m))
 
 
 def observe_again(last: NDArray[np.float32], csum: NDArray[np.int64],
                   spacing_m: NDArray[np.float64], comm_range_m: float,
-                  v_ref: float) -> NDArray[np.float32]:
+                  v_e: float) -> NDArray[np.float32]:
     """``observe`` for a round whose previous topology is the one ``last`` was built from:
     only the context fields (measured speed, local mix) can differ; equal to ``observe``.
     ``csum``: ``core.observation.type_csum`` of the road's types."""
     obs = last.copy()
-    obs[:, OBS_DIM:] = road_context(csum, spacing_m, v_ref, comm_range_m)
+    obs[:, OBS_DIM:] = road_context(csum, spacing_m, v_e, comm_range_m)
     return obs
 
 
@@ -47,13 +47,13 @@ def decide(
     spacing_m: NDArray[np.float64],
     observable: NDArray[np.bool_] | None = None,
     obs: NDArray[np.float32] | None = None,
-    v_ref: float | None = None,
+    v_e: float | None = None,
 ) -> Topology:
     """One control round: observations from the previous topology -> actions -> new topology.
 
     observable / obs: the fault hooks (``platoonctl.sumo.faults``): the integrity-rule join
     mask and the observations as the members see them (latency); None = ideal.
-    v_ref: the operating speed [m/s] for observation-version-2 policies.
+    v_e: the operating speed [m/s] for observation-version-2 policies.
     """
     if isinstance(policy, ConstantPolicy) and observable is None:
         # PS1 / PS2 / none: the same action for every C row, whatever it observes
@@ -61,7 +61,7 @@ def decide(
         actions[IS_CONNECTED[types]] = policy.action
         return build_topology(types, actions, topo_cfg, spacing_m=spacing_m)
     if obs is None:
-        obs = observe(types, prev, policy, spacing_m, topo_cfg.comm_range_m, v_ref)
+        obs = observe(types, prev, policy, spacing_m, topo_cfg.comm_range_m, v_e)
     actions = join_actions(types, policy, obs)
     return build_topology(types, actions, topo_cfg, spacing_m=spacing_m, observable=observable)
 

@@ -98,12 +98,12 @@ class FaultMonitor:
     # -- one control interval
     def round(self, types: NDArray[np.int8], prev: Topology, policy,
               topo_cfg: TopologyConfig, spacing_m: NDArray[np.float64],
-              speed: NDArray[np.float64] | None = None, v_ref: float | None = None,
+              speed: NDArray[np.float64] | None = None, v_e: float | None = None,
               obs: NDArray[np.float32] | None = None) -> Topology:
         """One round; ``obs``: the ideal observations if the caller built them already (no
         faults only: with faults the members see their own, noisy ones)."""
         if self.proc is None:
-            topo = decide(types, prev, policy, topo_cfg, spacing_m, obs=obs, v_ref=v_ref)
+            topo = decide(types, prev, policy, topo_cfg, spacing_m, obs=obs, v_e=v_e)
             self.count_ideal(types, topo)
             return topo
         self.counts["rounds"] += 1
@@ -111,7 +111,7 @@ class FaultMonitor:
         draw = self.proc.draw((1, n))
         t2 = types[None]
         obs = self.proc.observe(observe(types, prev, policy, spacing_m, topo_cfg.comm_range_m,
-                                        v_ref))
+                                        v_e))
         ob = draw.observable(t2)
         rec = _Recording(policy)
         topo = decide(types, prev, rec, topo_cfg, noisy_spacing(spacing_m, draw.spacing_err_m),

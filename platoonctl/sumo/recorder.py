@@ -38,7 +38,7 @@ TS_COLUMNS: tuple[str, ...] = (
     "speed_mean",  # [m/s]
     "speed_sd",  # SD of speed over vehicles [m/s]
     "speed_min",  # [m/s]
-    "dev_max",  # max |v - v_ref| over vehicles [m/s] (recovery criterion)
+    "dev_max",  # max |v - v_recovery| over vehicles [m/s] (recovery criterion)
     "ttci_mean",  # mean TTCI over vehicles [1/s]
     "ttci_max",  # max TTCI over vehicles [1/s]
     "gap_min",  # smallest bumper-to-bumper gap [m]
@@ -61,7 +61,7 @@ _BLOCK_VALUES = 32768
 LIGHT_DUTY = frozenset({"passenger", "private", "taxi", "evehicle", "delivery", "emergency",
                         "authority", "army", "vip", "hov", "custom1", "custom2", "ignoring"})
 #: dev_max reference of chunks whose reference never became known [m/s]
-PROVISIONAL_V_REF = 20.0
+PROVISIONAL_V_RECOVERY = 20.0
 
 
 @lru_cache(maxsize=1)
@@ -78,7 +78,7 @@ _CHUNK_VALUES = 1_000_000
 
 
 def chunk_metrics(t: NDArray, P: NDArray, V: NDArray, A: NDArray, topo_stats: NDArray,
-                  v_ref: float, length_m: float | NDArray) -> NDArray[np.float64]:
+                  v_recovery: float, length_m: float | NDArray) -> NDArray[np.float64]:
     """(m,) times and (m, n) positions/speeds/accelerations (NaN = vehicle absent) ->
     (m, len(TS_COLUMNS)) rows.  Columns need not be in road order; each row is sorted.
     length_m: vehicle length [m], one value or one per column (the gap uses the leader's)."""
@@ -105,7 +105,7 @@ def chunk_metrics(t: NDArray, P: NDArray, V: NDArray, A: NDArray, topo_stats: ND
             P, V, A, present, L = P[:, :k], V[:, :k], A[:, :k], present[:, :k], L[:, :k]
             n = k
     if present.all():  # the usual case: no masking needed
-        _fill_dense(out, P, V, A, v_ref, length_m if np.ndim(length_m) == 0 else L)
+        _fill_dense(out, P, V, A, v_recovery, length_m if np.ndim(length_m) == 0 else L)
         return out
     cnt = present.sum(axis=1)
     out[:, _COL["n_veh"]] = cnt
@@ -122,7 +122,7 @@ def chunk_metrics(t: NDArray, P: NDArray, V: NDArray, A: NDArray, topo_stats: ND
         out[:, _COL["speed_mean"]] = mean
         out[:, _COL["speed_sd"]] = np.sqrt((d * d).sum(axis=1) / cnt)
         out[:, _COL["speed_min"]] = np.where(present, V, np.inf).min(axis=1)
-        out[:, _COL["dev_max"]] = np.where(present, np.abs(V - v_ref), -np.inf).max(axis=1)
+        out[:, _COL["dev_max"]] = np.where(present, np.abs(V - v_recovery), -np.inf).max(axis=1)
         out[:, _COL["ttci_mean"]] = tt.sum(axis=1) / cnt
         out[:, _COL["ttci_max"]] = tt.max(axis=1)
         if n > 1:
@@ -156,7 +156,7 @@ def emission_columns(V: NDArray, A: NDArray, cls: NDArray[np.int64], n_cls: int
     return tot, inc.sum(axis=1), per
 
 
-def _fill_dense(out: NDArray, P: NDArray, V: NDArray, A: NDArray, v_ref: float,
+def _fill_dense(out: NDArray, P: NDArray, V: NDArray, A: NDArray, v_recovery: float,
                 length_m: float | NDArray) -> None:
     """chunk_metrics for rows with every vehicle present and in road order."""
     m, n = P.shape
@@ -178,7 +178,7 @@ def _fill_dense(out: NDArray, P: NDArray, V: NDArray, A: NDArray, v_ref: float,
     out[:, _COL["speed_sd"]] = V.std(axis=1)
     vmin = V.min(axis=1)
     out[:, _COL["speed_min"]] = vmin
-    out[:, _COL["dev_max"]] = np.maximum(V.max(axis=1) - v_ref, v_ref - vmin)
+    out[:, _COL["dev_max"]] = np.maximum(V.max(axis=1) - v_recovery, v_recovery - vmin)
     out[:, _COL["ttci_mean"]] = tt.mean(axis=1)
     out[:, _COL["ttci_max"]] = tt.max(axis=1)
     if n > 1:
@@ -192,16 +192,16 @@ def _fill_dense(out: NDArray, P: NDArray, V: NDArray, A: NDArray, v_ref: float,
 
 
 class Recorder:
-    def __init__(self, out_dir: Path, v_ref: float | None, length_m: float, chunk: int = 2000,
+    def __init__(self, out_dir: Path, v_recovery: float | None, length_m: float, chunk: int = 2000,
                  write_wide: bool = True,
                  length_of: Callable[[str], float] | None = None,
                  vclass_of: Callable[[str], str] | None = None) -> None:
-        """``v_ref`` None: the reference of dev_max is not known yet (the disturbance
+        """``v_recovery`` None: the reference of dev_max is not known yet (the disturbance
         vehicle's speed at the dip's start): computed chunks wait in memory until
-        ``set_v_ref`` (or ``close``, which writes them against PROVISIONAL_V_REF)."""
+        ``set_v_recovery`` (or ``close``, which writes them against PROVISIONAL_V_RECOVERY)."""
         self.out_dir = Path(out_dir)
-        self._hold = v_ref is None
-        self.v_ref = PROVISIONAL_V_REF if v_ref is None else float(v_ref)
+        self._hold = v_recovery is None
+        self.v_recovery = PROVISIONAL_V_RECOVERY if v_recovery is None else float(v_recovery)
         self._held: list[tuple[NDArray[np.float64], NDArray[np.float64]]] = []
         self.length_m = length_m
         self.length_of = length_of  # vehicle -> length [m]; None = length_m for all
@@ -335,7 +335,7 @@ class Recorder:
             lens = np.asarray(self._col_len, dtype=np.float64)
             # one length for all (the shipped scenarios): the scalar path
             lengths = float(lens[0]) if (lens == lens[0]).all() else lens
-        block = chunk_metrics(self._t[:m], P, V, A, self._topo[:m], self.v_ref, lengths)
+        block = chunk_metrics(self._t[:m], P, V, A, self._topo[:m], self.v_recovery, lengths)
         if self._col_vc and len(set(self._col_vc)) > 1 or (
                 self._col_vc and self._col_vc[0] not in LIGHT_DUTY):
             self._emissions_by_class(block, V, A)
@@ -373,15 +373,15 @@ class Recorder:
         for vc, k in idx.items():
             self.vclass_rate_sums[vc] = self.vclass_rate_sums.get(vc, 0.0) + per[k]
 
-    def set_v_ref(self, v_ref: float) -> None:
+    def set_v_recovery(self, v_recovery: float) -> None:
         """The reference of dev_max is now known: re-base the waiting chunks and write them
-        (max |v - v_ref| = max(v_max - v_ref, v_ref - v_min), the same numbers as computing
+        (max |v - v_rec| = max(v_max - v_rec, v_rec - v_min), the same numbers as computing
         them against it)."""
-        self.v_ref = float(v_ref)
+        self.v_recovery = float(v_recovery)
         held, self._held, self._hold = self._held, [], False
         for block, vmax in held:
-            block[:, _COL["dev_max"]] = np.maximum(vmax - self.v_ref,
-                                                   self.v_ref - block[:, _COL["speed_min"]])
+            block[:, _COL["dev_max"]] = np.maximum(vmax - self.v_recovery,
+                                                   self.v_recovery - block[:, _COL["speed_min"]])
             self._emit(block)
 
     def _emit(self, block: NDArray[np.float64]) -> None:
@@ -459,7 +459,7 @@ class Recorder:
         try:
             self.flush()
             if self._held:  # the reference never came (no dip): the provisional one
-                self.set_v_ref(self.v_ref)
+                self.set_v_recovery(self.v_recovery)
             if self.write_wide and self._seen:
                 self._write_wide()
         finally:

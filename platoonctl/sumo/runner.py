@@ -30,6 +30,7 @@ import numpy as np
 
 from platoonctl.core.faults import FaultConfig
 from platoonctl.core.models import ModelParams
+from platoonctl.core.speeds import V_RECOVERY_NO_DISTURBANCE_MS
 from platoonctl.core.topology import Bridging
 from platoonctl.core.types import VehicleType
 from platoonctl.errors import Interrupted, PlatoonctlError, ScenarioError
@@ -62,8 +63,6 @@ from platoonctl.sumo.vtypes import (
 
 #: SUMO's default --seed (used when neither the option nor the cfg sets one)
 SUMO_DEFAULT_SEED = 23423
-#: dev_max reference without a disturbance and without --v-ref [m/s]
-NO_DISTURBANCE_V_REF = 20.0
 #: run-directory files a failed disturbance leaves out (the run's bulk; the summary, config
 #: and SUMO's log stay)
 BULK_OUTPUTS = ("fcd.xml", "speeds.parquet", "positions.parquet", "timeseries.parquet",
@@ -94,7 +93,7 @@ RESYNC_MS = 10_000
 
 @dataclass(frozen=True)
 class RecoveryRule:
-    """Recovered when every vehicle is within tol_mps of v_ref and stays so for hold_s."""
+    """Recovered when every vehicle is within tol_mps of v_recovery and stays so for hold_s."""
 
     tol_mps: float = 0.1
     hold_s: float = 10.0
@@ -115,8 +114,8 @@ class RunConfig:
     disturbance_decel: float = 1.0
     disturbance_duration_s: float = 3.0
     # recovery reference (and dev_max) [m/s]; None = the disturbance vehicle's measured
-    # speed just before the dip (NO_DISTURBANCE_V_REF without a disturbance)
-    v_ref: float | None = None
+    # speed just before the dip (core.speeds.V_RECOVERY_NO_DISTURBANCE_MS without a disturbance)
+    v_recovery: float | None = None
     l_max: int | None = None
     comm_range_m: float = 300.0
     bridging: Bridging = Bridging.TABLE2
@@ -161,7 +160,7 @@ class RunConfig:
         pos("disturbance_start", self.disturbance_start_s, allow_none=True, zero=True)
         pos("disturbance_decel", self.disturbance_decel, zero=True)
         pos("disturbance_duration", self.disturbance_duration_s, zero=True)
-        pos("v_ref", self.v_ref, allow_none=True)
+        pos("v_recovery (alias v_ref)", self.v_recovery, allow_none=True)
         pos("range", self.comm_range_m, zero=True)
         pos("headway_ramp", self.headway_ramp_s_per_s, zero=True)
         pos("gui_delay", self.gui_delay_s, zero=True)
@@ -262,7 +261,7 @@ def _disturbance_spec(cfg: RunConfig, sc: Scenario) -> DisturbanceSpec | None:
         raise ScenarioError(f"disturbance: vehicle {vid!r} departs at {depart_s:g} s, after the "
                             f"disturbance start ({start:g} s): it is not yet inserted then")
     # validates decel/duration against --v-ref now; the run uses the measured speed at start
-    LeaderProfile(cfg.v_ref or 1e9, start, cfg.disturbance_decel, cfg.disturbance_duration_s)
+    LeaderProfile(cfg.v_recovery or 1e9, start, cfg.disturbance_decel, cfg.disturbance_duration_s)
     return DisturbanceSpec(vid, start, source)
 
 
@@ -523,7 +522,7 @@ class Disturber:
             d.profile = _start_profile(self.cfg, d, float(a.hot_path()[3](vid)))
             self.hi = d.profile.end_s + 2 * self.dt
             if self.on_start is not None:
-                self.on_start(d.profile.v_ref)
+                self.on_start(d.profile.v_start)
         if t_now > self.hi or vid not in ids:
             self.lo = float("inf")  # done
             if vid in ids:
@@ -544,8 +543,8 @@ def simulate(cfg: RunConfig, plan: Plan, adapter, ctrl: PlatoonController, rec: 
     dt = step_ms / 1000
     dist = None if plan.disturbance is None else Disturber(cfg, plan.disturbance, adapter,
                                                             ctrl, dt)
-    if dist is not None and cfg.v_ref is None:
-        dist.on_start = rec.set_v_ref  # recovery reference: the measured speed before the dip
+    if dist is not None and cfg.v_recovery is None:
+        dist.on_start = rec.set_v_recovery  # recovery reference: the measured speed before the dip
     res.disturbance = dist.run if dist else None
     bar_next = 1000
     ids: list[str] = []
@@ -674,11 +673,11 @@ def run(cfg: RunConfig, listeners: Sequence[Callable[[float], None]] = (),
                           if cfg.gui else None)
     adapter.use_road(plan.scenario.road.offsets)
     ctrl: PlatoonController | None = None
-    v_ref = cfg.v_ref
-    if v_ref is None and plan.disturbance is None:
-        v_ref = NO_DISTURBANCE_V_REF
-    # v_ref None: the time series wait in memory for the measured speed at the dip's start
-    rec = Recorder(out, v_ref, plan.params.length_m, cfg.chunk_samples, cfg.write_wide,
+    v_recovery = cfg.v_recovery
+    if v_recovery is None and plan.disturbance is None:
+        v_recovery = V_RECOVERY_NO_DISTURBANCE_MS
+    # v_recovery None: the time series wait in memory for the measured speed at the dip's start
+    rec = Recorder(out, v_recovery, plan.params.length_m, cfg.chunk_samples, cfg.write_wide,
                    length_of=lambda v: ctrl.length_of(v), vclass_of=lambda v: ctrl.vclass_of(v))
     res = LoopResult()
     wall0 = time.perf_counter()

@@ -58,8 +58,9 @@ def parse_collisions(path: Path) -> list[tuple[float, str, str]]:
 
 def recovery_time(t: np.ndarray, dev: np.ndarray, start: float, leader_back: float,
                   rule: RecoveryRule) -> float | None:
-    """Seconds from the disturbance start until all vehicles are within rule.tol of v_ref
-    for rule.hold_s (searched from when the leader is back at v_ref); None if never."""
+    """Seconds from the disturbance start until all vehicles are within rule.tol of v_recovery
+    for rule.hold_s (searched from when the leader is back at its start speed); None if
+    never."""
     if len(t) == 0 or t[-1] < leader_back:
         return None
     ok = dev < rule.tol_mps
@@ -72,7 +73,7 @@ def recovery_time(t: np.ndarray, dev: np.ndarray, start: float, leader_back: flo
 
 
 def _disturbance_part(cfg: RunConfig, dist: DisturbanceRun | None, ts: np.ndarray,
-                      t: np.ndarray, v_ref: float) -> dict:
+                      t: np.ndarray, v_recovery: float) -> dict:
     if dist is None or dist.profile is None:
         why = ("none configured" if dist is None else
                f"vehicle {dist.vehicle!r} did not drive it")
@@ -87,18 +88,18 @@ def _disturbance_part(cfg: RunConfig, dist: DisturbanceRun | None, ts: np.ndarra
     tw, dw = t[t < (dist.left_s or np.inf)], column(ts, "dev_max")[t < (dist.left_s or np.inf)]
     return {
         "disturbance": {"ran": True, "vehicle": dist.vehicle_id, "start_s": profile.start_s,
-                        "speed_at_start_mps": profile.v_ref, "decel_mps2": profile.decel,
+                        "speed_at_start_mps": profile.v_start, "decel_mps2": profile.decel,
                         "duration_s": profile.duration_s, "leader_back_s": profile.end_s,
                         "vehicle_left_s": dist.left_s,
                         "window": "from the start until the end of the run or until its "
                                   "vehicle left the road (vehicle_left_s)",
                         "source": dist.source},
         "recovery": {
-            "definition": f"all vehicles within {cfg.recovery.tol_mps} m/s of v_ref="
-                          f"{round(v_ref, 4)} m/s for {cfg.recovery.hold_s} s, measured from the "
+            "definition": f"all vehicles within {cfg.recovery.tol_mps} m/s of v_recovery="
+                          f"{round(v_recovery, 4)} m/s for {cfg.recovery.hold_s} s, measured from the "
                           "disturbance start",
-            "v_ref_mps": v_ref,
-            "v_ref_from": ("--v-ref" if cfg.v_ref is not None else
+            "v_ref_mps": v_recovery,  # the output's name since version 1 (users' scripts)
+            "v_ref_from": ("--v-ref" if cfg.v_recovery is not None else
                            f"speed of {dist.vehicle_id} just before the dip"),
             "time_s": recovery_time(tw, dw, profile.start_s, profile.end_s, cfg.recovery),
             "dev_max_before_disturbance_mps": (float(column(ts, "dev_max")[pre][-1])
@@ -215,7 +216,7 @@ def build_summary(cfg: RunConfig, plan: Plan, rec: Recorder, res: LoopResult, ou
         "type_map": plan.type_map.source or None,
         "unmapped": cfg.unmapped,
         "warnings": list(plan.warnings) + emission_warning,
-        **_disturbance_part(cfg, res.disturbance, ts, t, rec.v_ref),
+        **_disturbance_part(cfg, res.disturbance, ts, t, rec.v_recovery),
         "peaks_whole_run": _peaks(ts, np.ones(len(ts), dtype=bool)),
         "means_whole_run": means,
         "min_gap_m": _nan_stat(np.min, column(ts, "gap_min")),

@@ -78,9 +78,9 @@ def dagger_dataset(actor: nn.Module | None, types: NDArray, hard: NDArray, soft:
     t = np.asarray(types, dtype=np.int8)
     mask = IS_CONNECTED[t]
     cfg = _cfg(s)
-    topos = [build_topology(t, np.zeros(t.shape, np.int8), cfg, v_ref=s.v_ref),
-             build_topology(t, hard, cfg, v_ref=s.v_ref)]
-    ctx = {} if obs_version == 1 else {"version": obs_version, "v_ref": s.v_ref,
+    topos = [build_topology(t, np.zeros(t.shape, np.int8), cfg, v_e=s.v_e),
+             build_topology(t, hard, cfg, v_e=s.v_e)]
+    ctx = {} if obs_version == 1 else {"version": obs_version, "v_e": s.v_e,
                                        "comm_range_m": s.topology.comm_range_m}
     if actor is not None:
         act = _actor_act(actor)
@@ -89,7 +89,7 @@ def dagger_dataset(actor: nn.Module | None, types: NDArray, hard: NDArray, soft:
             obs = build_observations(t, topo.z, topo.headway_s, **ctx)  # type: ignore[arg-type]
             a = np.zeros(t.shape, dtype=np.int8)
             a[mask] = act(obs[mask])
-            topo = build_topology(t, a, cfg, v_ref=s.v_ref)
+            topo = build_topology(t, a, cfg, v_e=s.v_e)
             topos.append(topo)
     xs = [build_observations(t, tp.z, tp.headway_s, **ctx)[mask]  # type: ignore[arg-type]
           for tp in topos]
@@ -148,8 +148,8 @@ def threshold_rewards(actor: nn.Module, types: NDArray, s: EvalSetting,
                       thresholds: Sequence[float], v_rows: NDArray | None = None,
                       obs_version: int = 1) -> dict[float, dict[str, float]]:
     """Mean final-round reward, capacity change and penalty rate per candidate threshold
-    (``v_rows``: each sequence's v_e, default s.v_ref)."""
-    v = np.full(len(types), s.v_ref) if v_rows is None else v_rows
+    (``v_rows``: each sequence's v_e, default s.v_e)."""
+    v = np.full(len(types), s.v_e) if v_rows is None else v_rows
     out = {}
     for thr in thresholds:
         m = policy_rows(_actor_act(actor, thr), types, v, s, obs_version)
@@ -206,7 +206,7 @@ def canonical_labels(types: NDArray, hard: NDArray, s: EvalSetting) -> NDArray[n
         return np.asarray(hard, dtype=np.int8)
     t = np.asarray(types, dtype=np.int8)
     E, N = t.shape
-    free = build_topology(t, None, _cfg(s), v_ref=s.v_ref)
+    free = build_topology(t, None, _cfg(s), v_e=s.v_e)
     elig = free.joined & IS_CONNECTED[t]
     prev_c = np.zeros((E, N), dtype=np.int64)
     prev_c[:, 1:] = IS_CONNECTED[t[:, :-1]]

@@ -35,7 +35,7 @@ MIN_GAIN = 0.01
 
 @dataclass(frozen=True)
 class Cell:
-    v_ref: float
+    v_e: float
     kind: str  # "paper" (family p), "mix" (a fixed mix), "dirichlet" (a C-share bin)
     label: str
     types: NDArray[np.int8]
@@ -87,17 +87,17 @@ def sweep_cells(seed: int, stream: int, v_list: list[float], per_p: int, n_diric
 def evaluate_cells(cells: list[Cell], acts: dict[str, Callable], versions: dict[str, int],
                    s: EvalSetting, with_oracle: bool) -> list[dict[str, dict[str, NDArray]]]:
     """Per cell {method: {metric: (n,)}} (PS2, PS1, the policies, the oracle)."""
-    return [evaluate_sequences(c.types, acts, replace(s, v_ref=c.v_ref), with_oracle, versions)
+    return [evaluate_sequences(c.types, acts, replace(s, v_e=c.v_e), with_oracle, versions)
             for c in cells]
 
 
 def summary_rows(cells: list[Cell], res: list[dict], group: str) -> list[dict]:
-    """Mean of every metric per method, grouped by ``group``: "cell", "v_ref", "kind" (per v_e
+    """Mean of every metric per method, grouped by ``group``: "cell", "v_ref" (per v_e; the tables' column name), "kind" (per v_e
     and family / Dirichlet) or "all"; with penalty rate and the share of the oracle's gain."""
     keys: dict[tuple, list[int]] = {}
     for i, c in enumerate(cells):
-        k = {"cell": (c.v_ref, c.kind, c.label), "v_ref": (c.v_ref, "all", "all"),
-             "kind": (c.v_ref, c.kind, "all"), "all": ("all", "all", "all")}[group]
+        k = {"cell": (c.v_e, c.kind, c.label), "v_ref": (c.v_e, "all", "all"),
+             "kind": (c.v_e, c.kind, "all"), "all": ("all", "all", "all")}[group]
         keys.setdefault(k, []).append(i)
     rows = []
     for (v, kind, label), idx in keys.items():

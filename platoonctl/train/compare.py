@@ -29,6 +29,8 @@ from typing import Any
 
 import numpy as np
 
+from platoonctl.core.speeds import V_E_DEFAULT_MS
+
 ALGOS = ("ppo", "ippo", "maddpg")
 LABELS = {"ppo": "PPO-CTDE", "ippo": "IPPO", "maddpg": "MADDPG"}
 #: (log column, PS2 column, axis label) of the six panels (Fig. 5)
@@ -54,7 +56,7 @@ class CompareConfig:
     episodes_per_iter: int = 32
     rounds: int = 4
     n_vehicles: int = 1000
-    v_ref: float = 20.0  # [m/s]
+    v_e: float = V_E_DEFAULT_MS  # [m/s]
     eval_sequences: int = 64  # held-out sequences for the final evaluation
     eval_seed: int = 100_000  # seed of the held-out sequences (not a training seed)
     jobs: int = 2  # training runs in parallel (processes)
@@ -101,7 +103,7 @@ def make_args(cfg: CompareConfig, algo: str, seed: int) -> Any:
     mod = trainer_module(algo)
     return mod.Args(out=str(run_dir(cfg, algo, seed)), seed=seed, iterations=cfg.iterations,
                     n_vehicles=cfg.n_vehicles, episodes_per_iter=cfg.episodes_per_iter,
-                    rounds=cfg.rounds, v_ref=cfg.v_ref, threads=cfg.threads, resume=True,
+                    rounds=cfg.rounds, v_e=cfg.v_e, threads=cfg.threads, resume=True,
                     progress=False, plot=cfg.run_plots)
 
 
@@ -212,8 +214,8 @@ def evaluate_policies(cfg: CompareConfig) -> dict[str, Any]:
 
     rng = np.random.default_rng(cfg.eval_seed)
     types = draw_types(rng, EnvConfig(n_episodes=cfg.eval_sequences, n_vehicles=cfg.n_vehicles,
-                                      rounds=cfg.rounds, v_ref=cfg.v_ref))
-    setting = EvalSetting(v_ref=cfg.v_ref, rounds=cfg.rounds, topology=TopologyConfig())
+                                      rounds=cfg.rounds, v_e=cfg.v_e))
+    setting = EvalSetting(v_e=cfg.v_e, rounds=cfg.rounds, topology=TopologyConfig())
     policies = {f"{a}/seed{s}": load_policy(run_dir(cfg, a, s) / "policy").act
                 for a in cfg.algos for s in range(1, cfg.seeds + 1)}
     res = evaluate_sequences(types, policies, setting, with_oracle=True)
@@ -279,7 +281,7 @@ def markdown(cfg: CompareConfig, summary: list[dict], total_wall: float | None) 
     lines = [
         f"Equal budget: {cfg.env_steps} environment steps per run "
         f"({cfg.iterations} iterations x {cfg.episodes_per_iter} sequences x {cfg.rounds} "
-        f"rounds), N = {cfg.n_vehicles}, v_e = {cfg.v_ref} m/s, {cfg.seeds} seeds; mean ± sd "
+        f"rounds), N = {cfg.n_vehicles}, v_e = {cfg.v_e} m/s, {cfg.seeds} seeds; mean ± sd "
         "over seeds.",
         "",
         "**Training** (behaviour policy, mean of the last 10 % of iterations, final round; "
@@ -345,7 +347,7 @@ def plot(cfg: CompareConfig, curves: dict[str, dict[str, np.ndarray]], png: Path
         ax.grid(alpha=0.3)
         ax.ticklabel_format(axis="x", style="sci", scilimits=(0, 3))
     axes.flat[0].legend(loc="lower right", fontsize=8)
-    fig.suptitle(f"PPO-CTDE vs IPPO vs MADDPG: N = {cfg.n_vehicles}, v_e = {cfg.v_ref} m/s, "
+    fig.suptitle(f"PPO-CTDE vs IPPO vs MADDPG: N = {cfg.n_vehicles}, v_e = {cfg.v_e} m/s, "
                  f"{cfg.env_steps} env steps per run, MA {cfg.smooth} iterations")
     fig.tight_layout()
     tmp = png.with_suffix(".tmp.png")

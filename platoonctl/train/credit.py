@@ -78,7 +78,7 @@ def flip_model(types: NDArray[np.int8], v: NDArray[np.float64], topo_cfg: Topolo
     t = np.asarray(types, dtype=np.int8)
     v = np.asarray(v, dtype=np.float64)
     free = build_topology(t, None, replace(topo_cfg, l_max=None), spacing_m=spacing_m,
-                          v_ref=float(v[0]), headways_s=params.headways())
+                          v_e=float(v[0]), headways_s=params.headways())
     prev_c = np.zeros(t.shape, dtype=np.int8)
     prev_c[:, 1:] = IS_CONNECTED[t[:, :-1]]
     out_p = PATTERN_TABLE[t, 0, prev_c]

@@ -12,8 +12,8 @@ Mix kinds (``mix``):
   Dirichlet mix (the generalist policy's training distribution);
 * ``uniform``: the old ``random_penetration`` mode (P_CAV = P_CHV ~ U[0, 0.5]).
 
-v_e: fixed (``v_ref_range`` None: ``v_ref``) or ~ U[v_ref_range] snapped to a grid of
-``v_ref_step`` m/s (0 = continuous).  The grid lets the oracle (one v_e per call) label a batch in
+v_e: fixed (``v_e_range`` None: ``v_e``) or ~ U[v_e_range] snapped to a grid of
+``v_e_step`` m/s (0 = continuous).  The grid lets the oracle (one v_e per call) label a batch in
 a few calls.
 """
 
@@ -23,6 +23,13 @@ from dataclasses import dataclass
 
 import numpy as np
 from numpy.typing import NDArray
+
+from platoonctl.core.speeds import (
+    V_E_DEFAULT_MS,
+    V_E_TRAIN_RANGE_MS,
+    V_E_TRAIN_STEP_MS,
+    VeSpec,
+)
 
 MIX_KINDS = ("fixed", "paper", "dirichlet", "general", "uniform")
 
@@ -34,9 +41,9 @@ class TrainDistribution:
     p_range: tuple[float, float] = (0.05, 0.45)  # paper family P_CAV = P_CHV range
     dirichlet_alpha: float = 1.0
     dirichlet_share: float = 0.3  # general: share of sequences with a Dirichlet mix
-    v_ref: float = 20.0  # used when v_ref_range is None [m/s]
-    v_ref_range: tuple[float, float] | None = (20.0, 21.5)  # [m/s]
-    v_ref_step: float = 0.05  # grid of the drawn v_e [m/s]; 0 = continuous
+    v_e: float = V_E_DEFAULT_MS  # used when v_e_range is None [m/s]
+    v_e_range: tuple[float, float] | None = V_E_TRAIN_RANGE_MS  # [m/s]
+    v_e_step: float = V_E_TRAIN_STEP_MS  # grid of the drawn v_e [m/s]; 0 = continuous
 
     def __post_init__(self) -> None:
         if self.mix not in MIX_KINDS:
@@ -49,13 +56,13 @@ class TrainDistribution:
             raise ValueError(f"dirichlet_alpha: must be > 0, got {self.dirichlet_alpha!r}")
         if not 0.0 <= self.dirichlet_share <= 1.0:
             raise ValueError(f"dirichlet_share: must be in [0, 1], got {self.dirichlet_share!r}")
-        if self.v_ref_range is not None:
-            vlo, vhi = (float(x) for x in self.v_ref_range)
+        if self.v_e_range is not None:
+            vlo, vhi = (float(x) for x in self.v_e_range)
             if not (np.isfinite(vlo) and np.isfinite(vhi) and 0 < vlo <= vhi):
-                raise ValueError(f"v_ref_range: empty or invalid v_e range {self.v_ref_range!r} "
-                                 "[m/s] (need 0 < lo <= hi)")
-        if not (np.isfinite(self.v_ref_step) and self.v_ref_step >= 0):
-            raise ValueError(f"v_ref_step: must be >= 0 [m/s], got {self.v_ref_step!r}")
+                raise ValueError(f"v_e_range (alias v_ref_range): empty or invalid v_e range "
+                                 f"{self.v_e_range!r} [m/s] (need 0 < lo <= hi)")
+        if not (np.isfinite(self.v_e_step) and self.v_e_step >= 0):
+            raise ValueError(f"v_e_step (alias v_ref_step): must be >= 0 [m/s], got {self.v_e_step!r}")
 
     def draw(self, rng: np.random.Generator, n: int) -> tuple[NDArray[np.float64], NDArray]:
         """(shares (n, 4), v_e (n,)) of n sequences."""
@@ -75,16 +82,14 @@ class TrainDistribution:
         pick = rng.random(n) < self.dirichlet_share
         return np.where(pick[:, None], dir_, fam)
 
+    @property
+    def ve_spec(self) -> VeSpec:
+        if self.v_e_range is None:
+            return VeSpec(float(self.v_e))
+        return VeSpec(*(float(x) for x in self.v_e_range), float(self.v_e_step))
+
     def draw_v(self, rng: np.random.Generator, n: int) -> NDArray[np.float64]:
-        if self.v_ref_range is None:
-            return np.full(n, float(self.v_ref))
-        lo, hi = (float(x) for x in self.v_ref_range)
-        v = rng.uniform(lo, hi, size=n)
-        if self.v_ref_step > 0:
-            k = np.round((v - lo) / self.v_ref_step)
-            v = np.minimum(lo + k * self.v_ref_step, hi)
-            v = np.round(v, 6)
-        return v
+        return self.ve_spec.draw(rng, n)
 
 
 def paper_family(p: NDArray[np.floating]) -> NDArray[np.float64]:

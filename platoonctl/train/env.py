@@ -35,6 +35,7 @@ from platoonctl.core.models import ModelParams, stability_terms
 from platoonctl.core.observation import OBS_DIM, build_observations, check_version, obs_dim
 from platoonctl.core.profile import ModelProfile, is_paper
 from platoonctl.core.sampling import Penetration, sample_types
+from platoonctl.core.speeds import V_E_DEFAULT_MS
 from platoonctl.core.topology import Scheme, Topology, TopologyConfig, build_topology
 from platoonctl.core.types import IS_CONNECTED
 from platoonctl.train.distribution import TrainDistribution
@@ -70,12 +71,12 @@ class EnvConfig:
     rounds: int = 4  # K: decision rounds per episode (round 0 sees no platoons)
     penetration: Penetration = field(default_factory=Penetration)  # used if not random
     random_penetration: bool = False  # P_CAV = P_CHV ~ U[0, 0.5], P_AV = P_HV = 0.5 - P_CAV
-    v_ref: float = 20.0  # reference speed v_e for capacity, G_h and the range check [m/s]
+    v_e: float = V_E_DEFAULT_MS  # reference speed v_e for capacity, G_h and the range check [m/s]
     topology: TopologyConfig = field(default_factory=TopologyConfig)  # scheme must be ps2
     reward: RewardConfig = field(default_factory=RewardConfig)
     params: ModelParams = field(default_factory=ModelParams)
     faults: FaultConfig | None = None  # V2V/sensing faults per round; None = ideal (the paper)
-    #: per-sequence mix and v_e (overrides penetration / random_penetration / v_ref); None = those
+    #: per-sequence mix and v_e (overrides penetration / random_penetration / v_e); None = those
     distribution: TrainDistribution | None = None
     obs_version: int = 1  # observation version (platoonctl.core.observation)
     #: the traffic model capacity and G_h come from (None: the paper's, from ``params``)
@@ -88,16 +89,16 @@ class EnvConfig:
                 raise ValueError(f"{k}: must be an integer >= {lo}, got {v!r}")
         if self.topology.scheme != Scheme.PS2:
             raise ValueError("topology.scheme: the DRL acts under the PS2 (hybrid) rules")
-        MetricConfig(self.v_ref, self.params, self.profile)  # validates v_ref
+        MetricConfig(self.v_e, self.params, self.profile)  # validates v_e
         check_version(self.obs_version)
         d = self.distribution
-        if d is not None and d.v_ref_range is not None:
-            for v in d.v_ref_range:
+        if d is not None and d.v_e_range is not None:
+            for v in d.v_e_range:
                 MetricConfig(float(v), self.params, self.profile)
 
     @property
     def metric(self) -> MetricConfig:
-        return MetricConfig(self.v_ref, self.params, self.profile)
+        return MetricConfig(self.v_e, self.params, self.profile)
 
     def with_(self, **kw: object) -> EnvConfig:
         return replace(self, **kw)  # type: ignore[arg-type]
@@ -165,7 +166,7 @@ def draw_context(rng: np.random.Generator, cfg: EnvConfig,
     """(types (n_seq, N), v_e (n_seq,)) from the config's distribution (or its fixed fields)."""
     E = cfg.n_episodes if n_seq is None else n_seq
     if cfg.distribution is None:
-        return draw_types(rng, cfg, E), np.full(E, float(cfg.v_ref))
+        return draw_types(rng, cfg, E), np.full(E, float(cfg.v_e))
     shares, v = cfg.distribution.draw(rng, E)
     return sample_types(rng, E, cfg.n_vehicles, shares), v
 
@@ -227,12 +228,12 @@ class TopoVecEnv:
         E = self.cfg.n_episodes
         if types is None:
             t, v = draw_context(self.rng, self.cfg) if self._per_row else (
-                draw_types(self.rng, self.cfg), np.full(E, float(self.cfg.v_ref)))
+                draw_types(self.rng, self.cfg), np.full(E, float(self.cfg.v_e)))
         else:
             t = np.asarray(types, dtype=np.int8)
             if t.shape != (E, self.cfg.n_vehicles):
                 raise ValueError(f"types: expected shape {self._obs.shape[:2]}, got {t.shape}")
-            v = np.full(E, float(self.cfg.v_ref))
+            v = np.full(E, float(self.cfg.v_e))
         if v_e is not None:
             v = np.asarray(v_e, dtype=np.float64).reshape(E)
             self._per_row = True
@@ -267,7 +268,7 @@ class TopoVecEnv:
             topo = self._topology(act.view(np.int8))
         else:
             topo = faulted_topology(self.types, act.view(np.int8), self.cfg.topology,
-                                    fp.draw(self.types.shape), v_ref=self.cfg.v_ref,
+                                    fp.draw(self.types.shape), v_e=self.cfg.v_e,
                                     spacing_m=self._spacing)
         self.last_topology = topo
         m = self._metrics(topo)
@@ -281,7 +282,7 @@ class TopoVecEnv:
 
     # -------------------------------------------------------------- helpers
     def _topology(self, actions: NDArray[np.int8] | None) -> Topology:
-        return build_topology(self.types, actions, self.cfg.topology, v_ref=self.cfg.v_ref,
+        return build_topology(self.types, actions, self.cfg.topology, v_e=self.cfg.v_e,
                               spacing_m=self._spacing)
 
     def _metrics(self, topo: Topology) -> StepMetrics:
@@ -291,7 +292,7 @@ class TopoVecEnv:
 
     def _observe(self, topo: Topology) -> NDArray[np.float32]:
         ver = self.cfg.obs_version
-        ctx = {} if ver == 1 else {"version": ver, "v_ref": self.v_e,
+        ctx = {} if ver == 1 else {"version": ver, "v_e": self.v_e,
                                    "comm_range_m": self.cfg.topology.comm_range_m}
         return build_observations(self.types, topo.z, topo.headway_s, out=self._obs, **ctx)
 

@@ -19,6 +19,7 @@ from numpy.typing import NDArray
 from platoonctl.core.metrics import MetricConfig, RewardConfig, reward_terms
 from platoonctl.core.observation import build_observations
 from platoonctl.core.profile import ModelProfile
+from platoonctl.core.speeds import V_E_DEFAULT_MS
 from platoonctl.core.topology import Scheme, Topology, TopologyConfig, build_topology
 from platoonctl.core.types import IS_CONNECTED
 from platoonctl.train.env import topology_metrics
@@ -31,7 +32,7 @@ ActFn = Callable[[NDArray[np.float32]], NDArray[np.integer]]
 
 @dataclass(frozen=True)
 class EvalSetting:
-    v_ref: float = 20.0
+    v_e: float = V_E_DEFAULT_MS
     rounds: int = 4
     topology: TopologyConfig = TopologyConfig()
     reward: RewardConfig = RewardConfig()
@@ -41,17 +42,17 @@ class EvalSetting:
     def __post_init__(self) -> None:
         if int(self.rounds) != self.rounds or self.rounds < 1:
             raise ValueError(f"rounds: must be an integer >= 1, got {self.rounds!r}")
-        MetricConfig(self.v_ref, profile=self.profile)
+        MetricConfig(self.v_e, profile=self.profile)
 
     @property
     def metric(self) -> MetricConfig:
-        return MetricConfig(self.v_ref, profile=self.profile)
+        return MetricConfig(self.v_e, profile=self.profile)
 
 
 def rollout_policy(act: ActFn, types: NDArray, s: EvalSetting,
                    obs_version: int | None = None) -> tuple[Topology, NDArray]:
     """Final-round topology and actions (E, N) of a policy acting for K rounds on observations
-    of ``obs_version`` (2: with v_e = s.v_ref and the local mix within the comm range; None =
+    of ``obs_version`` (2: with v_e = s.v_e and the local mix within the comm range; None =
     the ``obs_version`` of the object ``act`` is bound to, e.g. ``DRLPolicy.act``, else 1)."""
     if obs_version is None:
         obs_version = int(getattr(getattr(act, "__self__", None), "obs_version", 1))
@@ -61,14 +62,14 @@ def rollout_policy(act: ActFn, types: NDArray, s: EvalSetting,
     cfg = TopologyConfig(Scheme.PS2, s.topology.l_max, s.topology.comm_range_m,
                          s.topology.bridging)
     a = np.zeros(t.shape, dtype=np.int8)
-    topo = build_topology(t, a, cfg, v_ref=s.v_ref)
-    ctx = {} if obs_version == 1 else {"version": obs_version, "v_ref": s.v_ref,
+    topo = build_topology(t, a, cfg, v_e=s.v_e)
+    ctx = {} if obs_version == 1 else {"version": obs_version, "v_e": s.v_e,
                                        "comm_range_m": s.topology.comm_range_m}
     for _ in range(s.rounds):
         obs = build_observations(t, topo.z, topo.headway_s, **ctx)  # type: ignore[arg-type]
         a = np.zeros(t.shape, dtype=np.int8)
         a[mask] = np.asarray(act(obs[mask]), dtype=np.int8)
-        topo = build_topology(t, a, cfg, v_ref=s.v_ref)
+        topo = build_topology(t, a, cfg, v_e=s.v_e)
     return topo, a
 
 
@@ -87,7 +88,7 @@ def scheme_metrics(types: NDArray, scheme: str, s: EvalSetting,
                    base: dict[str, NDArray] | None = None) -> dict[str, NDArray]:
     cfg = TopologyConfig(Scheme(scheme), s.topology.l_max, s.topology.comm_range_m,
                          s.topology.bridging)
-    return metrics_of(build_topology(types, None, cfg, v_ref=s.v_ref), base, s)
+    return metrics_of(build_topology(types, None, cfg, v_e=s.v_e), base, s)
 
 
 def oracle_available() -> bool:
@@ -106,7 +107,7 @@ def oracle_metrics(types: NDArray, s: EvalSetting, base: dict[str, NDArray]) -> 
                          s.topology.bridging)
     res = solve_oracle(types, cfg, s.metric, s.reward)  # batched (E, N)
     actions = np.asarray(res.actions, dtype=np.int8).reshape(types.shape)
-    return metrics_of(build_topology(types, actions, cfg, v_ref=s.v_ref), base, s)
+    return metrics_of(build_topology(types, actions, cfg, v_e=s.v_e), base, s)
 
 
 def evaluate_sequences(types: NDArray, policies: dict[str, ActFn], s: EvalSetting,
@@ -128,13 +129,13 @@ def evaluate_sequences(types: NDArray, policies: dict[str, ActFn], s: EvalSettin
 def by_speed(fn: Callable[[NDArray, EvalSetting, NDArray], dict[str, NDArray]], types: NDArray,
              v_rows: NDArray, s: EvalSetting) -> dict[str, NDArray]:
     """Per-row metrics when the rows have different v_e: ``fn(types_g, s_g, idx_g)`` per group
-    of equal v_e (s_g = s with that v_ref), scattered back into (E,) arrays."""
+    of equal v_e (s_g = s with that v_e), scattered back into (E,) arrays."""
     t = np.asarray(types, dtype=np.int8)
     v = np.asarray(v_rows, dtype=np.float64).reshape(len(t))
     out: dict[str, NDArray] = {}
     for val in np.unique(v):
         idx = np.flatnonzero(v == val)
-        res = fn(t[idx], replace(s, v_ref=float(val)), idx)
+        res = fn(t[idx], replace(s, v_e=float(val)), idx)
         for k, x in res.items():
             if k not in out:
                 out[k] = np.zeros(len(t), dtype=np.float64)

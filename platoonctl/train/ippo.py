@@ -162,4 +162,4 @@ class IPPO:
 
 def train(args: Args) -> Path:
     return marl.run(args, lambda: IPPO(args),
-                    f"IPPO, v_e = {args.v_ref} m/s, N = {args.n_vehicles}")
+                    f"IPPO, v_e = {args.v_e} m/s, N = {args.n_vehicles}")

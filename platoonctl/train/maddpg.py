@@ -38,6 +38,7 @@ import torch
 from torch import nn
 
 from platoonctl.core.observation import OBS_DIM
+from platoonctl.core.speeds import V_E_DEFAULT_MS
 from platoonctl.train import common, marl, ppo
 from platoonctl.train.env import EnvConfig, TopoVecEnv
 from platoonctl.train.ippo import init_bias
@@ -62,7 +63,7 @@ class Args:
     p_av: float = 0.25
     p_hv: float = 0.25
     random_penetration: bool = False
-    v_ref: float = 20.0
+    v_e: float = V_E_DEFAULT_MS
     l_max: int | None = None
     comm_range_m: float = 300.0
     bridging: str = "table2"
@@ -351,4 +352,4 @@ class MADDPG:
 
 def train(args: Args) -> Path:
     return marl.run(args, lambda: MADDPG(args),
-                    f"MADDPG, v_e = {args.v_ref} m/s, N = {args.n_vehicles}")
+                    f"MADDPG, v_e = {args.v_e} m/s, N = {args.n_vehicles}")

@@ -51,7 +51,7 @@ def env_config_of(a: Any) -> EnvConfig:
         rounds=a.rounds,
         penetration=Penetration(a.p_cav, a.p_chv, a.p_av, a.p_hv),
         random_penetration=a.random_penetration,
-        v_ref=a.v_ref,
+        v_e=a.v_e,
         topology=TopologyConfig("ps2", a.l_max, a.comm_range_m, a.bridging),
         reward=RewardConfig(),
     )
@@ -103,7 +103,7 @@ def run(args: Any, make: Callable[[], Trainer], title: str) -> Path:
     cfg = args.env_config()
     vrng = np.random.default_rng(np.random.SeedSequence([args.seed, ppo.VAL_STREAM]))
     val_types = draw_types(vrng, cfg, args.val_episodes)
-    val_setting = EvalSetting(args.v_ref, args.rounds, cfg.topology, cfg.reward)
+    val_setting = EvalSetting(args.v_e, args.rounds, cfg.topology, cfg.reward)
     val_base = scheme_metrics(val_types, "ps2", val_setting)
     best: dict[str, Any] = {"reward": -np.inf, "iteration": -1, "actor": None, "wall_s": 0.0}
     start, wall = 0, 0.0

@@ -36,6 +36,7 @@ from platoonctl.core.metrics import RewardConfig
 from platoonctl.core.observation import OBS_DIM, check_version, obs_dim
 from platoonctl.core.profile import ModelProfile, resolve_profile
 from platoonctl.core.sampling import Penetration
+from platoonctl.core.speeds import V_E_DEFAULT_MS, VeSpec
 from platoonctl.core.topology import TopologyConfig
 from platoonctl.train import bc, common
 from platoonctl.train.credit import Objective, flip_model, flip_values
@@ -67,7 +68,7 @@ class Args:
     p_av: float = 0.25
     p_hv: float = 0.25
     random_penetration: bool = False  # P_CAV = P_CHV ~ U[0, 0.5] per episode
-    v_ref: float = 20.0  # reference speed v_e [m/s] (when v_ref_range is None)
+    v_e: float = V_E_DEFAULT_MS  # operating speed v_e [m/s] (when v_e_range is None)
     #: traffic model of capacity and G_h: "paper", "sumo" or a profile JSON (core/profile.py)
     model: str = "paper"
     # --- training distribution (platoonctl/train/distribution.py); "fixed" + no range = the above
@@ -75,8 +76,8 @@ class Args:
     p_range: tuple[float, float] = (0.05, 0.45)  # paper family P_CAV = P_CHV range
     dirichlet_alpha: float = 1.0
     dirichlet_share: float = 0.3  # general: share of episodes with a Dirichlet mix
-    v_ref_range: tuple[float, float] | None = None  # v_e ~ U[range] per episode [m/s]
-    v_ref_step: float = 0.05  # grid of the drawn v_e [m/s]
+    v_e_range: tuple[float, float] | None = None  # v_e ~ U[range] per episode [m/s]
+    v_e_step: float = 0.05  # grid of the drawn v_e [m/s]
     obs_version: int = 1  # 1 = the paper's 11 fields, 2 = + v_e and the local mix
     l_max: int | None = None  # maximum platoon size; None = unbounded
     comm_range_m: float = 300.0  # V2V range [m]
@@ -158,15 +159,22 @@ class Args:
     def objective(self) -> Objective:
         return Objective(RewardConfig(), self.margin, self.hinge_weight)
 
+    @property
+    def ve_spec(self) -> VeSpec:
+        """The v_e trained on: one speed, or the range drawn per episode."""
+        if self.v_e_range is None:
+            return VeSpec(float(self.v_e))
+        return VeSpec(*(float(x) for x in self.v_e_range), float(self.v_e_step))
+
     def distribution(self) -> TrainDistribution | None:
-        if self.mix == "fixed" and self.v_ref_range is None:
+        if self.mix == "fixed" and self.v_e_range is None:
             return None
         return TrainDistribution(
             mix=self.mix, fixed=(self.p_cav, self.p_chv, self.p_av, self.p_hv),
             p_range=tuple(self.p_range), dirichlet_alpha=self.dirichlet_alpha,  # type: ignore[arg-type]
-            dirichlet_share=self.dirichlet_share, v_ref=self.v_ref,
-            v_ref_range=None if self.v_ref_range is None else tuple(self.v_ref_range),  # type: ignore[arg-type]
-            v_ref_step=self.v_ref_step)
+            dirichlet_share=self.dirichlet_share, v_e=self.v_e,
+            v_e_range=None if self.v_e_range is None else tuple(self.v_e_range),  # type: ignore[arg-type]
+            v_e_step=self.v_e_step)
 
     def env_config(self) -> EnvConfig:
         return EnvConfig(
@@ -175,7 +183,7 @@ class Args:
             rounds=self.rounds,
             penetration=Penetration(self.p_cav, self.p_chv, self.p_av, self.p_hv),
             random_penetration=self.random_penetration,
-            v_ref=self.v_ref,
+            v_e=self.v_e,
             topology=TopologyConfig("ps2", self.l_max, self.comm_range_m, self.bridging),
             reward=RewardConfig(),
             faults=self.faults,
@@ -278,7 +286,7 @@ def train(args: Args) -> Path:
     # validation: the deterministic policy (P(join) > 0.5, as deployed) on fixed sequences
     vrng = np.random.default_rng(np.random.SeedSequence([args.seed, VAL_STREAM]))
     val_types, val_v = draw_context(vrng, cfg, args.val_episodes)
-    val_setting = EvalSetting(args.v_ref, args.rounds, cfg.topology, cfg.reward,
+    val_setting = EvalSetting(args.v_e, args.rounds, cfg.topology, cfg.reward,
                               cfg.profile)
     best: dict[str, Any] = {"reward": -np.inf, "iteration": -1, "actor": None, "wall_s": 0.0}
     ckpt_path = out / "checkpoint.pt"
@@ -359,7 +367,7 @@ def train(args: Args) -> Path:
     export(actor, args, out / "policy", info, threshold, table)
     if args.plot:
         common.plot_curves(out / "progress.csv", out / "curves.png",
-                           f"PPO-CTDE, v_e = {args.v_ref} m/s, N = {args.n_vehicles}")
+                           f"PPO-CTDE, v_e = {args.ve_spec.describe()}, N = {args.n_vehicles}")
     return out
 
 
@@ -400,7 +408,7 @@ def bc_warmstart(args: Args, cfg: EnvConfig, actor: Actor, gen: torch.Generator,
     types, v = draw_context(rng, cfg, args.bc_sequences)
     lab = dataclasses.replace(s, reward=dataclasses.replace(
         s.reward, penalty_threshold=s.reward.penalty_threshold - args.bc_margin))
-    groups = [(np.flatnonzero(v == val), dataclasses.replace(lab, v_ref=float(val)))
+    groups = [(np.flatnonzero(v == val), dataclasses.replace(lab, v_e=float(val)))
               for val in np.unique(v)]
     labels = [bc.oracle_labels(types[idx], sg, args.bc_budgets) for idx, sg in groups]
     if args.bc_canonical:
@@ -428,14 +436,14 @@ def validate(actor: Actor, types: np.ndarray, s: EvalSetting,
              base: dict[str, np.ndarray] | None = None, threshold: float = 0.5, *,
              v_rows: np.ndarray | None = None, obs_version: int = 1) -> dict[str, float]:
     """Deterministic policy (join iff P(join) > threshold) on the validation sequences, final
-    round (``v_rows``: each sequence's v_e; default s.v_ref; ``base`` is recomputed)."""
+    round (``v_rows``: each sequence's v_e; default s.v_e; ``base`` is recomputed)."""
     zt = float(np.log(threshold / (1.0 - threshold)))
 
     def act(obs: np.ndarray) -> np.ndarray:
         with torch.no_grad():
             return (actor(torch.from_numpy(obs)) > zt).numpy()
 
-    v = np.full(len(types), s.v_ref) if v_rows is None else v_rows
+    v = np.full(len(types), s.v_e) if v_rows is None else v_rows
     m = policy_rows(act, types, v, s, obs_version)
     return {"val_reward": float(np.mean(m["reward"])),
             "val_r_capacity": float(np.mean(m["r_capacity"])),

@@ -49,13 +49,13 @@ def reference_topology(
     comm_range: float = 300.0,
     bridging: str = "table2",
     spacing: list[float] | None = None,
-    v_ref: float = 20.0,
+    v_e: float = 20.0,
 ) -> RefTopology:
     n = len(types)
     if actions is None:
         actions = [1] * n
     if spacing is None:  # analytic model: v_ref times the headway each follower would keep
-        spacing = [v_ref * MEMBER_HEADWAY[t] for t in types]
+        spacing = [v_e * MEMBER_HEADWAY[t] for t in types]
 
     groups: list[list[int]] = []
     joined = [False] * n

@@ -123,9 +123,9 @@ def test_metric_config_units() -> None:
     # v T_j + s0 + L per pattern [m]
     assert cfg.pair_spacing().tolist() == pytest.approx([19, 23, 27, 31, 35, 43])
     with pytest.raises(ValueError, match="v_ref"):
-        MetricConfig(v_ref=-1.0)
+        MetricConfig(v_e=-1.0)
     with pytest.raises(ValueError, match="v_ref"):
-        MetricConfig(v_ref=40.0)
+        MetricConfig(v_e=40.0)
 
 
 def test_reward_terms_by_hand() -> None:

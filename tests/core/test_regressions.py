@@ -23,10 +23,10 @@ def test_range_tie_does_not_depend_on_position_along_the_road() -> None:
     v = 21.3
     d = v * 1.4 + v * 0.6  # AV keeps 1.4 s, the joining CAV 0.6 s (PA); CHV is f
     types = parse_types("CHV AV CAV HV HV HV " * 300)
-    topo = build_topology(types, config=TopologyConfig(comm_range_m=d), v_ref=v)
+    topo = build_topology(types, config=TopologyConfig(comm_range_m=d), v_e=v)
     assert not topo.joined.any()  # distance == range is out of range (strict <)
     above = float(np.nextafter(d, np.inf))
-    topo = build_topology(types, config=TopologyConfig(comm_range_m=above), v_ref=v)
+    topo = build_topology(types, config=TopologyConfig(comm_range_m=above), v_e=v)
     assert topo.joined[2::6].all()
 
 

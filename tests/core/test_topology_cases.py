@@ -35,7 +35,7 @@ class Case:
     comm_range: float = 300.0
     bridging: str = "table2"
     spacing: tuple[float, ...] | None = None
-    v_ref: float = 20.0
+    v_e: float = 20.0
     extra: dict = field(default_factory=dict)
 
 
@@ -86,8 +86,8 @@ CASES = [
     Case("bridge range over (v_ref)", "[CAV HV CAV]", "- H PA", comm_range=48.001),
     Case("bridge range under (v_ref)", "CAV HV CAV", "- H A", comm_range=48.0),
     # at v_ref = 10 m/s the same bridge spans 24 m
-    Case("bridge range over (v_ref 10)", "[CAV HV CAV]", "- H PA", comm_range=30.0, v_ref=10.0),
-    Case("bridge range under (v_ref 40)", "CAV HV CAV", "- H A", comm_range=95.9, v_ref=40.0),
+    Case("bridge range over (v_ref 10)", "[CAV HV CAV]", "- H PA", comm_range=30.0, v_e=10.0),
+    Case("bridge range under (v_ref 40)", "CAV HV CAV", "- H A", comm_range=95.9, v_e=40.0),
     # measured front-to-front spacings [m]; column 0 (nothing ahead) is ignored
     Case("range over (spacing)", "[CAV CAV]", "- PA", comm_range=50.001, spacing=(999, 50)),
     Case("range under (spacing)", "CAV CAV", "- CA", comm_range=50.0, spacing=(0, 50)),
@@ -128,7 +128,7 @@ def _run(case: Case):
         bridging=case.bridging,
     )
     spacing = None if case.spacing is None else np.array(case.spacing, dtype=float)
-    topo = build_topology(types, actions, cfg, spacing_m=spacing, v_ref=case.v_ref)
+    topo = build_topology(types, actions, cfg, spacing_m=spacing, v_e=case.v_e)
     return types_s, types, topo
 
 
@@ -152,7 +152,7 @@ def test_topology_case_matches_reference(case: Case) -> None:
         None if case.actions is None else parse_actions(case.actions),
         scheme=case.scheme, l_max=case.l_max, comm_range=case.comm_range,
         bridging=case.bridging, spacing=None if case.spacing is None else list(case.spacing),
-        v_ref=case.v_ref,
+        v_e=case.v_e,
     )
     assert topo.platoon_id.tolist() == ref.platoon_id
     assert topo.z.tolist() == ref.z

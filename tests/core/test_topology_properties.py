@@ -24,7 +24,7 @@ class Problem:
     actions: np.ndarray | None
     cfg: TopologyConfig
     spacing: np.ndarray | None
-    v_ref: float
+    v_e: float
 
     def build(self, rows=slice(None)):
         return build_topology(
@@ -32,7 +32,7 @@ class Problem:
             None if self.actions is None else self.actions[rows],
             self.cfg,
             spacing_m=None if self.spacing is None else self.spacing[rows],
-            v_ref=self.v_ref,
+            v_e=self.v_e,
         )
 
 
@@ -54,7 +54,7 @@ def problems(draw, max_e: int = 4, max_n: int = 40) -> Problem:
                  min_size=e, max_size=e).map(lambda a: np.array(a, dtype=np.int8).reshape(e, n)),
     ))
     l_max = draw(st.one_of(st.none(), st.integers(2, 8)))
-    v_ref = draw(st.sampled_from([20.0, 21.3, 10.0, 0.0, 33.0]))
+    v_e = draw(st.sampled_from([20.0, 21.3, 10.0, 0.0, 33.0]))
     use_spacing = draw(st.booleans())
     if use_spacing:
         spacing = np.array(
@@ -65,7 +65,7 @@ def problems(draw, max_e: int = 4, max_n: int = 40) -> Problem:
         ties = spacing[np.isfinite(spacing)].tolist()
     else:
         spacing = None
-        ties = [v_ref * h for h in MEMBER_HEADWAY.values()]
+        ties = [v_e * h for h in MEMBER_HEADWAY.values()]
     # ranges exactly at a possible distance (tie: strict <) as well as arbitrary ones
     tie = draw(st.lists(st.sampled_from(ties or [0.0]), min_size=1, max_size=3))
     tie_sum = 0.0
@@ -76,11 +76,11 @@ def problems(draw, max_e: int = 4, max_n: int = 40) -> Problem:
         scheme=draw(st.sampled_from(["ps1", "ps2"])), l_max=l_max, comm_range_m=comm,
         bridging=draw(st.sampled_from(["table2", "loose"])),
     )
-    return Problem(types, actions, cfg, spacing, v_ref)
+    return Problem(types, actions, cfg, spacing, v_e)
 
 
 def _describe(p: Problem, topo, row: int) -> None:
-    note(f"cfg={p.cfg}, v_ref={p.v_ref}")
+    note(f"cfg={p.cfg}, v_e={p.v_e}")
     note("layout: " + render_layout(p.types[row], _row(topo, row)))
 
 
@@ -98,7 +98,7 @@ def test_vectorised_equals_reference(p: Problem) -> None:
             None if p.actions is None else p.actions[r].tolist(),
             scheme=p.cfg.scheme.value, l_max=p.cfg.l_max, comm_range=p.cfg.comm_range_m,
             bridging=p.cfg.bridging.value,
-            spacing=None if p.spacing is None else p.spacing[r].tolist(), v_ref=p.v_ref,
+            spacing=None if p.spacing is None else p.spacing[r].tolist(), v_e=p.v_e,
         )
         assert topo.platoon_id[r].tolist() == ref.platoon_id
         assert topo.z[r].tolist() == ref.z

@@ -29,7 +29,7 @@ def test_predicted_scores_are_the_cores(model):
     types = sample_types(np.random.default_rng(5), 1, 100, (0.4, 0.1, 0.25, 0.25))[0]
     for s in ("ps1", "ps2"):
         gh, cap = predicted(types, s, None, 20.0, prof)
-        topo = build_topology(types[None], None, TopologyConfig(Scheme(s)), v_ref=20.0)
+        topo = build_topology(types[None], None, TopologyConfig(Scheme(s)), v_e=20.0)
         m = sequence_metrics(topo, MetricConfig(20.0, profile=prof))
         assert (gh, cap) == (float(m.gh[0]), float(m.capacity[0]))
     gh0, _ = predicted(types, "none", None, 20.0, prof)

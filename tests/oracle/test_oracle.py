@@ -27,8 +27,8 @@ from platoonctl.core.types import IS_CONNECTED
 def _rewards(types, actions, tc, mc, rc):
     """Reward of each action row on the same sequence, as the training environment computes it."""
     T = np.repeat(types[None], len(actions), axis=0)
-    topo = build_topology(T, actions, tc, v_ref=mc.v_ref)
-    base = build_topology(T, None, replace(tc, scheme="ps2"), v_ref=mc.v_ref)
+    topo = build_topology(T, actions, tc, v_e=mc.v_e)
+    base = build_topology(T, None, replace(tc, scheme="ps2"), v_e=mc.v_e)
     m, b = sequence_metrics(topo, mc), sequence_metrics(base, mc)
     return reward_terms(m.capacity, m.gh, b.capacity, b.gh, rc).reward
 
@@ -49,7 +49,7 @@ def _case(rng):
         bridging=["table2", "loose"][rng.integers(2)],
         comm_range_m=float(rng.choice([300.0, 60.0, 35.0])),
     )
-    mc = MetricConfig(v_ref=float(rng.uniform(15.0, 25.0)))
+    mc = MetricConfig(v_e=float(rng.uniform(15.0, 25.0)))
     rc = RewardConfig(
         w_penalty=float(rng.choice([100.0, 100.0, 1.0, 0.0])),
         penalty_threshold=float(rng.choice([0.05, 0.05, 0.01])),
@@ -97,7 +97,7 @@ def test_batch_equals_rows_and_terms_are_consistent():
     rng = np.random.default_rng(7)
     types = sample_types(rng, 12, 60, Penetration())
     for tc in (TopologyConfig(), TopologyConfig(l_max=5)):
-        mc = MetricConfig(v_ref=21.0)
+        mc = MetricConfig(v_e=21.0)
         rc = RewardConfig()
         res = solve_oracle(types, tc, mc, rc)
         assert res.actions.shape == types.shape and res.actions.dtype == np.int8
@@ -119,14 +119,14 @@ def test_batch_equals_rows_and_terms_are_consistent():
 def test_gain_appears_above_20_mps():
     """SPEC §6 sensitivity: near-zero gain at 20 m/s, clearly positive at 21.5 m/s."""
     types = sample_types(np.random.default_rng(3), 8, 400, Penetration())
-    r20 = solve_oracle(types, metric_cfg=MetricConfig(v_ref=20.0)).reward.mean()
-    r215 = solve_oracle(types, metric_cfg=MetricConfig(v_ref=21.5)).reward.mean()
+    r20 = solve_oracle(types, metric_cfg=MetricConfig(v_e=20.0)).reward.mean()
+    r215 = solve_oracle(types, metric_cfg=MetricConfig(v_e=21.5)).reward.mean()
     assert 0 <= r20 < 1.0 and r215 > 3.0
 
 
 def test_policy_face():
     types = parse_types("CAV HV CAV CHV CHV AV CAV CAV")
-    pol = OraclePolicy(metric_cfg=MetricConfig(v_ref=21.5))
+    pol = OraclePolicy(metric_cfg=MetricConfig(v_e=21.5))
     assert pol.name == "oracle"
     a = pol.act_batch(types)
     assert a.shape == types.shape
@@ -153,7 +153,7 @@ def test_calibrated_profile_never_falls_off_the_capacity_cliff(v_e):
     # in 2-5 % of 1000-vehicle sequences; every eligible vehicle joined (reward 0) beats that
     from platoonctl.core.profile import resolve_profile
 
-    mc = MetricConfig(v_ref=v_e, profile=resolve_profile("sumo"))
+    mc = MetricConfig(v_e=v_e, profile=resolve_profile("sumo"))
     rng = np.random.default_rng(5)
     t = rng.choice(4, size=(60, 1000), p=[0.3, 0.3, 0.2, 0.2]).astype(np.int8)
     r = solve_oracle(t, TopologyConfig(), mc, RewardConfig())

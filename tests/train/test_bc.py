@@ -16,10 +16,10 @@ from platoonctl.train.env import draw_types  # noqa: E402
 from platoonctl.train.evaluation import EvalSetting  # noqa: E402
 
 
-def tiny_task(v_ref=21.0, n_seq=8, n=60):
-    args = ppo.Args(n_vehicles=n, rounds=2, v_ref=v_ref)
+def tiny_task(v_e=21.0, n_seq=8, n=60):
+    args = ppo.Args(n_vehicles=n, rounds=2, v_e=v_e)
     cfg = args.env_config()
-    s = EvalSetting(v_ref, 2, cfg.topology, cfg.reward)
+    s = EvalSetting(v_e, 2, cfg.topology, cfg.reward)
     return draw_types(np.random.default_rng(5), cfg, n_seq), s
 
 
@@ -117,7 +117,7 @@ def test_train_with_bc_warmstart_only_exports_a_tuned_threshold(tmp_path):
     args = ppo.Args(out=str(tmp_path / "r"), n_vehicles=40, rounds=2, iterations=0,
                     bc_warmstart=2, bc_sequences=6, bc_steps=30, tune_threshold=True,
                     progress=False, threads=1, hidden=8, critic_hidden=8, plot=False,
-                    val_episodes=3, v_ref=21.0)
+                    val_episodes=3, v_e=21.0)
     out = ppo.train(args)
     pol = load_policy(out / "policy")
     info = pol.meta["training"]["bc"]

@@ -28,13 +28,13 @@ def test_round0_sees_no_platoons_and_all_ones_gives_zero_reward():
 
 
 def test_step_matches_core_on_given_actions():
-    cfg = small(v_ref=21.0)
+    cfg = small(v_e=21.0)
     env = TopoVecEnv(cfg, seed=2)
     env.reset()
     rng = np.random.default_rng(0)
     a = rng.integers(0, 2, size=(3, 40))
     obs, r, _, _, info = env.step(a)
-    topo = build_topology(env.types, a * env.agent_mask, TopologyConfig(), v_ref=21.0)
+    topo = build_topology(env.types, a * env.agent_mask, TopologyConfig(), v_e=21.0)
     m = sequence_metrics(topo, MetricConfig(21.0))
     np.testing.assert_allclose(info["capacity"], m.capacity)
     np.testing.assert_allclose(info["gh"], m.gh)
@@ -89,7 +89,7 @@ def test_config_validation_names_the_field():
     with pytest.raises(ValueError, match="scheme"):
         EnvConfig(topology=TopologyConfig(scheme="ps1"))
     with pytest.raises(ValueError, match="v_ref"):
-        EnvConfig(v_ref=-1.0)
+        EnvConfig(v_e=-1.0)
 
 
 def test_gymnasium_check_env_single_episode_view():

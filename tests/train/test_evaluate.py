@@ -15,7 +15,7 @@ from platoonctl.train.evaluation import EvalSetting, evaluate_sequences, rollout
 
 def test_all_join_policy_is_ps2_and_none_policy_has_no_platoons():
     t = sample_types(np.random.default_rng(0), 5, 60, Penetration())
-    s = EvalSetting(v_ref=20.87, rounds=3)
+    s = EvalSetting(v_e=20.87, rounds=3)
     res = evaluate_sequences(t, {"ones": lambda o: np.ones(len(o)),
                                  "zeros": lambda o: np.zeros(len(o))}, s, with_oracle=False)
     for k in ("capacity", "gh", "max_size"):

@@ -42,7 +42,7 @@ def test_v2_extends_v1_and_mix_is_the_share_within_range():
     t = _seq()
     topo = build_topology(t, None)
     v = np.array([20.0, 20.87, 21.5])
-    o2 = build_observations(t, topo.z, topo.headway_s, version=2, v_ref=v, comm_range_m=120.0)
+    o2 = build_observations(t, topo.z, topo.headway_s, version=2, v_e=v, comm_range_m=120.0)
     o1 = build_observations(t, topo.z, topo.headway_s)
     assert o2.shape == (3, 80, obs_dim(2)) and obs_dim(2) == 16 and o2.dtype == np.float32
     np.testing.assert_array_equal(o2[..., :OBS_DIM], o1)
@@ -62,7 +62,7 @@ def test_v2_measured_spacing_and_one_row():
     t = _seq(1)[0]
     topo = build_topology(t, None)
     sp = np.full(len(t), 30.0)
-    o = build_observations(t, topo.z, topo.headway_s, version=2, v_ref=20.0, spacing_m=sp,
+    o = build_observations(t, topo.z, topo.headway_s, version=2, v_e=20.0, spacing_m=sp,
                            comm_range_m=95.0)
     # 30 m spacing, range 95 m: 3 ahead + 3 behind + itself in the middle of the road
     i = 40
@@ -82,7 +82,7 @@ def test_v2_needs_v_ref_and_versions_are_checked():
         obs_version = 2
 
     assert obs_context(object(), None) == {}
-    assert obs_context(P(), 20.5)["v_ref"] == 20.5
+    assert obs_context(P(), 20.5)["v_e"] == 20.5
     with pytest.raises(ValueError, match="v_ref"):
         obs_context(P(), None)
 
@@ -96,7 +96,7 @@ def test_distribution_draws_and_bad_input():
     fam = np.isclose(sh[:, 0], sh[:, 1]) & np.isclose(sh[:, 2], sh[:, 3])
     assert 0.5 < fam.mean() < 0.9 and sh[fam, 0].min() >= 0.05 and sh[fam, 0].max() <= 0.45
     with pytest.raises(ValueError, match="v_ref_range"):
-        TrainDistribution(v_ref_range=(21.0, 20.0))
+        TrainDistribution(v_e_range=(21.0, 20.0))
     with pytest.raises(ValueError, match="HV=-0.1"):
         check_mix((0.5, 0.3, 0.3, -0.1))
     with pytest.raises(ValueError, match="CHV=nan"):
@@ -116,10 +116,10 @@ def test_env_per_episode_v_e_matches_the_scalar_model():
     from platoonctl.core.metrics import MetricConfig
 
     for e in range(4):  # each episode = the scalar-v_e model at its own v_e
-        base = topology_metrics(build_topology(env.types[e:e + 1], None, v_ref=env.v_e[e]),
+        base = topology_metrics(build_topology(env.types[e:e + 1], None, v_e=env.v_e[e]),
                                 MetricConfig(env.v_e[e]))
         m = topology_metrics(build_topology(env.types[e:e + 1], a[e:e + 1] * env.agent_mask[e],
-                                            v_ref=env.v_e[e]), MetricConfig(env.v_e[e]))
+                                            v_e=env.v_e[e]), MetricConfig(env.v_e[e]))
         np.testing.assert_allclose(info["capacity"][e], m.capacity[0])
         np.testing.assert_allclose(info["capacity_base"][e], base.capacity[0])
         np.testing.assert_allclose(info["gh"][e], m.gh[0])
@@ -152,7 +152,7 @@ def test_flip_values_are_exact_without_l_max(hinge):
 
 def test_difference_training_is_seeded_and_learns_something(tmp_path):
     kw = dict(iterations=3, n_vehicles=60, episodes_per_iter=4, rounds=2, mix="general",
-              v_ref_range=(20.5, 21.5), obs_version=2, credit="difference", progress=False,
+              v_e_range=(20.5, 21.5), obs_version=2, credit="difference", progress=False,
               plot=False, val_every=1, val_episodes=4, threads=1, bc_warmstart=1,
               bc_sequences=6, bc_steps=20, bc_margin=0.005, temperature=0.5)
     a = ppo.train(ppo.Args(out=str(tmp_path / "a"), **kw))
@@ -244,8 +244,8 @@ def test_sumo_decide_builds_the_v2_observation_from_measured_spacing(tmp_path):
     prev = build_topology(t, np.zeros(len(t), np.int8))
     sp = np.full(len(t), 25.0)
     rec = Recorder()
-    topo = decide(t, prev, rec, TopologyConfig(), sp, v_ref=20.87)
-    want = build_observations(t, prev.z, prev.headway_s, version=2, v_ref=20.87, spacing_m=sp)
+    topo = decide(t, prev, rec, TopologyConfig(), sp, v_e=20.87)
+    want = build_observations(t, prev.z, prev.headway_s, version=2, v_e=20.87, spacing_m=sp)
     np.testing.assert_array_equal(rec.seen[0], want[t <= 1])
     assert topo.joined.any()
     with pytest.raises(ValueError, match="v_ref"):
