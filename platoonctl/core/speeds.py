@@ -45,9 +45,10 @@ class VeSpec:
     def __post_init__(self) -> None:
         lo, step = float(self.lo), float(self.step)
         hi = lo if self.hi is None else float(self.hi)
+        if self.hi is None and not (math.isfinite(lo) and lo > 0):
+            raise ValueError(f"v_e: invalid operating speed {lo:g} m/s (need > 0)")
         if not (math.isfinite(lo) and math.isfinite(hi) and 0 < lo <= hi):
-            what = f"{lo:g}" if lo == hi else f"{lo:g}..{hi:g}"
-            raise ValueError(f"v_e: empty or invalid operating speed {what} m/s "
+            raise ValueError(f"v_e: empty or invalid v_e range {lo:g}..{hi:g} m/s "
                              "(need 0 < LO <= HI)")
         if not (math.isfinite(step) and step >= 0):
             raise ValueError(f"v_e step: must be >= 0 [m/s], got {self.step!r}")

@@ -49,7 +49,8 @@ def prediction_rows(sub: dict, cfg: Any, dyn: str) -> list[dict[str, Any]]:
         pred: dict[str, np.ndarray] = {}
         meas: dict[str, list[float]] = {}
         for s in cfg.policies:
-            gc = np.array([predicted(t, s, pfile, cfg.v_e, prof) for t in orders])
+            # the scenarios drive at v_recovery: it is the analytic model's v_e of the prediction
+            gc = np.array([predicted(t, s, pfile, cfg.v_recovery, prof) for t in orders])
             pred[s] = gc
             meas[s] = values(sub.get((p, s), []), *MEASURED) if (p, s) in sub else []
         for s in cfg.policies:
