@@ -101,7 +101,7 @@ def evaluate(args: argparse.Namespace, pols: dict, work: Path | None,
     rounds = args.rounds or int(first.meta.get("training_args", {}).get("rounds", 4))
     prof = profile_from(args)
     s = EvalSetting(rounds=rounds, profile=None if prof.analytic else prof)
-    v_list = list(args.v_ref) if args.v_ref else (list(bm.SWEEP_V) if args.mix_sweep else [20.0])
+    v_list = list(args.v_e) if args.v_e else (list(bm.SWEEP_V) if args.mix_sweep else [20.0])
     with_oracle = not args.no_oracle and oracle_available()
     warnings = [w for sp, p in pols.items()
                 for w in training_range_warnings(p.meta, v_list, str(sp))]
@@ -139,14 +139,14 @@ def evaluate(args: argparse.Namespace, pols: dict, work: Path | None,
         raise_pending()  # a signal whose exception a library swallowed during the cell
         res.append(r)
         pc = float(c.shares[0, 0]) if c.kind == "paper" else None
-        summary += [row | {"bin": c.label} for row in summarise(r, c.v_ref, pc)]
+        summary += [row | {"bin": c.label} for row in summarise(r, c.v_e, pc)]
         for method, d in r.items():
             for i in range(len(c.types)):
-                per_seq.append({"v_ref": c.v_ref, "p_cav": pc, "bin": c.label, "seq": i,
+                per_seq.append({"v_ref": c.v_e, "p_cav": pc, "bin": c.label, "seq": i,
                                 "method": method, "shares": ",".join(f"{x:.4f}" for x in c.shares[i]),
                                 **{k: float(d[k][i]) for k in LABELS}})
         if not args.mix_sweep:
-            print_table(r, c.v_ref, c.label, len(c.types), rounds, with_oracle)
+            print_table(r, c.v_e, c.label, len(c.types), rounds, with_oracle)
     groups = {g: bm.summary_rows(cells, res, g) for g in ("cell", "kind", "v_ref", "all")}
     drl_rows = [r for r in summary if r["method"] == "drl"]
     if drl_rows and all(r["n_platoons"] == 0 and r["mean_size"] <= 1 for r in drl_rows):

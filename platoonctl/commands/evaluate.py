@@ -5,6 +5,7 @@ from __future__ import annotations
 import argparse
 
 from platoonctl.evaluation import evaluate, mixes, write_csv
+from platoonctl.options.speed import add_v_e
 
 #: the shipped generalist (a name of platoonctl.policy.base.SHIPPED_POLICIES, or a file)
 DEFAULT_POLICY = "drl"
@@ -35,9 +36,8 @@ def register(sub: argparse._SubParsersAction) -> None:
     p.add_argument("--selection-seeds", type=int, default=64,
                    help="selection sequences per v_e and mix (--mix-sweep: a quarter of the "
                    "sweep's per-bin counts)")
-    p.add_argument("--v-ref", type=float, nargs="+", default=None,
-                   help="reference speed(s) v_e [m/s] (default 20; with --mix-sweep "
-                   "20 20.5 20.87 21.5)")
+    add_v_e(p, "(one or more)", default=None, many=True,
+            default_text="default 20; with --mix-sweep 20 20.5 20.87 21.5")
     p.add_argument("--p-cav", type=float, nargs="+", default=None,
                    help="P_CAV = P_CHV of the paper's family (P_AV = P_HV = 0.5 - P_CAV) "
                    "[share] (default 0.25 unless --mix or --mix-sweep)")
@@ -95,12 +95,12 @@ def _check(args: argparse.Namespace) -> None:
         raise ValueError(f"selection_seeds: need at least 1, got {args.selection_seeds}")
     if args.n < 2:
         raise ValueError(f"n: need at least 2 vehicles, got {args.n}")
-    if args.v_ref is not None and not args.v_ref:
-        raise ValueError("v_ref: empty list of reference speeds")
+    if args.v_e is not None and not args.v_e:
+        raise ValueError("v_e (alias v_ref): empty list of operating speeds")
     from platoonctl.commands.model_option import metric_profile
 
     prof = metric_profile(args)  # a bad --model fails here, before any work
-    for v in args.v_ref or []:
+    for v in args.v_e or []:
         from platoonctl.core.analytic_metrics import MetricConfig
 
         MetricConfig(v, profile=prof)

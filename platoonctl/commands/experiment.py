@@ -12,6 +12,8 @@ import sys
 from collections.abc import Callable
 from typing import Any
 
+from platoonctl.options.speed import add_v_e
+
 HELP_FMT = argparse.ArgumentDefaultsHelpFormatter
 
 
@@ -77,9 +79,7 @@ def register(sub: argparse._SubParsersAction) -> None:
     g.add_argument("--n", dest="n_veh", type=int, default=1000, help="vehicles per trial")
     g.add_argument("--seed", type=int, default=0, help="master seed (trial t uses [seed, t])")
     g.add_argument("--p-max", type=float, default=0.5, help="P_CAV = P_CHV ~ U[0, p_max] [-]")
-    g.add_argument(
-        "--v-ref", type=float, default=20.0, help="reference speed v_e of capacity and G_h [m/s]"
-    )
+    add_v_e(g, "of capacity and G_h")
     g.add_argument(
         "--policies", default="drl,ps2,ps1,oracle",
         help="comma-separated strategies from drl, ps2, ps1, oracle",
@@ -168,9 +168,7 @@ def register(sub: argparse._SubParsersAction) -> None:
     s.add_argument("--sequences", type=int, default=50, help="random sequences per point")
     s.add_argument("--n", dest="n_veh", type=int, default=1000, help="vehicles per sequence")
     s.add_argument("--seed", type=int, default=0, help="seed of the sequences (same at every point)")
-    s.add_argument(
-        "--v-ref", type=float, default=20.0, help="v_e of the l_max sweep [m/s]"
-    )
+    add_v_e(s, "of the l_max sweep")
     s.add_argument("--policies", default="drl,ps2,ps1,oracle", help="strategies")
     _policy_option(s)
     _exec_options(s)
@@ -184,9 +182,9 @@ def register(sub: argparse._SubParsersAction) -> None:
         "the paper beside ours, from whatever experiments OUT holds.",
     )
     r.add_argument("--out", default="experiments", help="experiment output directory")
-    r.add_argument("--v-ref", type=float, default=None,
-                   help="v_e of the training-result table [m/s]; default the policy's own v_e "
-                   "(its sidecar's training_args.v_ref), else 20")
+    add_v_e(r, "of the training-result table", default=None,
+            default_text="default the policy's own: its one training speed or the low end of "
+            "its training range, else 20")
     _policy_option(r)
     r.set_defaults(func=cmd_report)
 
@@ -289,7 +287,7 @@ def cmd_generalization(args: argparse.Namespace) -> int:
         raise ValueError("policies: none of the requested strategies is available")
     cfg = G.GeneralizationConfig(
         trials=args.trials, n_veh=args.n_veh, seed=args.seed, p_max=args.p_max,
-        v_ref=args.v_ref, policies=kept, policy_file=pfile,
+        v_e=args.v_e, policies=kept, policy_file=pfile,
         topology=TopologyConfig(l_max=args.l_max, comm_range_m=args.comm_range,
                                 bridging=args.bridging),
         reward=RewardConfig(), chunk=args.chunk, bins=args.bins, model=args.model,
@@ -458,7 +456,7 @@ def cmd_sensitivity(args: argparse.Namespace) -> int:
 def cmd_report(args: argparse.Namespace) -> int:
     from platoonctl.experiments import report as R
 
-    path = R.write_report(args.out, policy=args.policy, v_ref=args.v_ref)
+    path = R.write_report(args.out, policy=args.policy, v_e=args.v_e)
     print(f"report: {path}")
     return 0
 
@@ -523,7 +521,7 @@ def register_faults(es: argparse._SubParsersAction, fmt: type,
     g.add_argument("--n", dest="n_veh", type=int, default=1000, help="vehicles per sequence")
     g.add_argument("--rounds", type=int, default=None,
                    help="control intervals per sequence (default: the DRL policy's, else 4)")
-    g.add_argument("--v-ref", type=float, default=20.0, help="reference speed v_e [m/s]")
+    add_v_e(g, "of the analytic half")
     g.add_argument("--seed", type=int, default=0, help="seed of the sequences")
     g.add_argument("--no-analytic", action="store_true", help="skip the analytic half")
     s = f.add_argument_group("SUMO")
@@ -564,7 +562,7 @@ def cmd_faults(args: argparse.Namespace) -> int:
         policy_file=str(pfile) if pfile else None, p_cav=args.p_cav,
         burst_length=args.burst_length, sensor_dropout=args.sensor_dropout,
         latency=args.v2v_latency, fault_seed=args.fault_seed, analytic=not args.no_analytic,
-        sequences=args.sequences, n_veh=args.n_veh, rounds=args.rounds, v_ref=args.v_ref,
+        sequences=args.sequences, n_veh=args.n_veh, rounds=args.rounds, v_e=args.v_e,
         seed=args.seed, sumo=sumo, scenario=args.scenario or "", dynamics=args.dynamics,
         end_s=args.end, disturbance_start_s=args.disturbance_start, sumo_seed=args.sumo_seed,
     )

@@ -15,6 +15,7 @@ from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
+from platoonctl.core.speeds import V_E_DEFAULT_MS
 from platoonctl.experiments.common import file_sha256
 from platoonctl.experiments.stats import replication_seeds
 
@@ -85,7 +86,7 @@ class DisturbanceConfig:
     warmup_s: float | None = None  # disturbance start [s]; None = the scenario's
     seed: int = 0  # master seed of the replications' type orders and SUMO seeds
     exclude_k: int = 3  # leader-excluded metrics drop the leader and its first k followers
-    v_ref: float = 20.0  # [m/s]
+    v_recovery: float = V_E_DEFAULT_MS  # the paper's scenarios: steady at v_e [m/s]
     recovery_tol: float = 0.1  # [m/s]
     sample_interval_s: float = 0.1  # the runs' sample interval [s]
     plot_dt_s: float = 0.1  # resolution of the plotted time series [s]
@@ -169,7 +170,7 @@ def run_identity(cfg: DisturbanceConfig, dyn: str, p: float, rep: int, pol: str,
         "drivers": cfg.drivers.scenario_kwargs(), "base_scenario_sha256": scen_sha,
         "policy": pol, "policy_identity": pol_id, "dynamics": dyn, "sumo_seed": sumo_seed,
         "end_s": float(spec["end_s"]), "disturbance_start_s": float(spec["disturbance_start_s"]),
-        "sample_interval_s": cfg.sample_interval_s, "v_ref": cfg.v_ref, **env,
+        "sample_interval_s": cfg.sample_interval_s, "v_recovery": cfg.v_recovery, **env,
     }
 
 

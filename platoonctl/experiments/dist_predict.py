@@ -48,12 +48,12 @@ def predicted(types: np.ndarray, strategy: str, policy_file: str | None, v_e: fl
     t = np.asarray(types, dtype=np.int8)[None, :]
     cfg = TopologyConfig()
     if strategy in ("ps1", "ps2"):
-        topo = build_topology(t, None, replace(cfg, scheme=Scheme(strategy)), v_ref=v_e)
+        topo = build_topology(t, None, replace(cfg, scheme=Scheme(strategy)), v_e=v_e)
     elif strategy == "none":
-        topo = build_topology(t, np.zeros_like(t), cfg, v_ref=v_e)
+        topo = build_topology(t, np.zeros_like(t), cfg, v_e=v_e)
     else:
         assert policy_file is not None
-        topo = build_topology(t, _drl_actions(t, policy_file, cfg, v_e), cfg, v_ref=v_e)
+        topo = build_topology(t, _drl_actions(t, policy_file, cfg, v_e), cfg, v_e=v_e)
     counts = pattern_counts(topo.pattern)
     mc = MetricConfig(v_e, profile=profile)
     return float(gh_from_counts(counts, mc)[0]), float(capacity_from_counts(counts, mc)[0])
@@ -76,7 +76,8 @@ def prediction_rows(sub: dict, cfg: Any, dyn: str) -> list[dict[str, Any]]:
         pred: dict[str, np.ndarray] = {}
         meas: dict[str, list[float]] = {}
         for s in cfg.policies:
-            gc = np.array([predicted(t, s, pfile, cfg.v_ref, prof) for t in orders])
+            # the scenarios drive at v_recovery: it is the analytic model's v_e of the prediction
+            gc = np.array([predicted(t, s, pfile, cfg.v_recovery, prof) for t in orders])
             pred[s] = gc
             meas[s] = values(sub.get((p, s), []), *MEASURED) if (p, s) in sub else []
         for s in cfg.policies:

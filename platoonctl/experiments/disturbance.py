@@ -227,7 +227,7 @@ def simulate(cfg: dict[str, Any], part: Path) -> None:
         scenario=scen, policy=cfg["policy_arg"], dynamics=ident["dynamics"],
         seed=ident["sumo_seed"], out=part, end_s=ident["end_s"],
         sample_interval_s=ident["sample_interval_s"], fcd_period_s=0.0,
-        disturbance_start_s=ident["disturbance_start_s"], v_ref=ident["v_ref"],
+        disturbance_start_s=ident["disturbance_start_s"], v_recovery=ident["v_recovery"],
     )
     run_sumo(rc, progress=False)
 

@@ -22,6 +22,7 @@ from typing import Any
 import numpy as np
 
 from platoonctl.core.profile import ModelProfile
+from platoonctl.core.speeds import V_E_DEFAULT_MS
 from platoonctl.experiments.dist_predict import predicted
 
 STRATEGIES = ("drl", "ps2", "ps1", "none")
@@ -39,7 +40,7 @@ class OrdersConfig:
     end_s: float | None = None
     warmup_s: float | None = None
     seed: int = 0
-    v_e: float = 20.0
+    v_e: float = V_E_DEFAULT_MS
 
     def __post_init__(self) -> None:
         if self.warmup_s is not None and self.end_s is not None and self.end_s <= self.warmup_s:
@@ -105,7 +106,7 @@ def run_orders(cfg: OrdersConfig, out_dir: Path, profiles: dict[str, ModelProfil
             policy_file=cfg.policy_file, policy_by_dynamics=cfg.policy_by_dynamics,
             scenarios_dir=str(design.default_scenarios_dir()),
             replications=cfg.replications, drivers=design.DriverConfig(mode=drv),
-            end_s=cfg.end_s, warmup_s=cfg.warmup_s, seed=cfg.seed, v_ref=cfg.v_e)
+            end_s=cfg.end_s, warmup_s=cfg.warmup_s, seed=cfg.seed, v_recovery=cfg.v_e)
         base = out_dir / f"drivers_{drv}"
         items = D.make_tasks(dcfg, base)
         rep = run_tasks([t for *_, t in items], base / "cache", opts)

@@ -43,56 +43,8 @@ from numpy.typing import NDArray
 from platoonctl.core.observation import OBS_DIM
 from platoonctl.core.topology import Scheme
 from platoonctl.errors import PolicyError
+from platoonctl.policy.trained_on import TrainedOn, profile_dynamics  # noqa: F401 (re-exported)
 from platoonctl.resources import policies_dir
-
-
-@dataclass(frozen=True)
-class TrainedOn:
-    """What a trained policy was trained on, as its sidecar records it."""
-
-    model_profile: str  # name of the model profile ("paper" for files from before profiles)
-    model_profile_hash: str | None
-    dynamics: str  # the dynamics that profile describes: "paper" or "sumo"
-    v_ref: float | None  # the v_e it was trained at (training_args.v_ref), if recorded
-    #: (lowest v_e, step) [m/s] of the v_e grid it was trained on; None: continuous or unknown
-    v_e_grid: tuple[float, float] | None
-    mix: str | None  # training_args.mix ("general" for the generalists), if recorded
-    rounds: int | None  # decision rounds K of its episodes, if recorded
-
-    @classmethod
-    def from_sidecar(cls, side: dict[str, Any]) -> TrainedOn:
-        prof = side.get("model_profile") or {"name": "paper", "analytic": True}
-        ta = side.get("training_args")
-        ta = ta if isinstance(ta, dict) else {}
-        mix = ta.get("mix")
-        return cls(model_profile=str(prof.get("name", "paper")),
-                   model_profile_hash=prof.get("hash"),
-                   dynamics=profile_dynamics(side.get("model_profile")),
-                   v_ref=_first_number(side, "v_ref", ("training_args", "training")),
-                   v_e_grid=_grid(ta), mix=None if mix is None else str(mix),
-                   rounds=_rounds(side))
-
-
-def _first_number(side: dict[str, Any], key: str, sections: tuple[str, ...]) -> float | None:
-    """``key`` of the first section (then the top level) that records it as a number."""
-    for d in (*(side.get(s) for s in sections), side):
-        if isinstance(d, dict) and isinstance(d.get(key), int | float):
-            return float(d[key])
-    return None
-
-
-def _grid(ta: dict[str, Any]) -> tuple[float, float] | None:
-    step, rng = ta.get("v_ref_step"), ta.get("v_ref_range")
-    if not isinstance(step, int | float) or not step > 0 or not isinstance(rng, list | tuple):
-        return None
-    return float(rng[0]), float(step)
-
-
-def _rounds(side: dict[str, Any]) -> int | None:
-    for d in (side.get("training_args", {}), side, side.get("env", {})):
-        if isinstance(d, dict) and isinstance(d.get("rounds"), int) and d["rounds"] >= 1:
-            return int(d["rounds"])
-    return None
 
 
 @runtime_checkable
@@ -215,11 +167,14 @@ def _load_file(path: Path, label: str) -> Policy:
 
 def v_e_grid(policy: Policy) -> tuple[float, float] | None:
     """(lowest v_e, step) [m/s] of the grid a context-reading policy was trained on (its
-    sidecar's ``training_args`` v_ref_range / v_ref_step), or None (continuous or unknown).
+    sidecar's ``training_args``: core.speeds.ve_spec_of_training), or None (one speed,
+    continuous or unknown).
 
     The SUMO controller tells such a policy the measured mean speed on this grid: the values
     it was trained on, and a round whose inputs repeat exactly can then be skipped."""
-    return policy.trained_on.v_e_grid if policy.trained_on is not None else None
+    spec = policy.trained_on.v_e if policy.trained_on is not None else None
+    grid = None if spec is None else spec.grid()
+    return None if grid is None else (grid[0], grid[2])
 
 
 #: the shipped policies' folder (platoonctl.resources: a checkout's policies/ or the installed
@@ -254,17 +209,6 @@ def shipped_name(spec: str, dynamics: str | None = None) -> str:
         raise PolicyError(f"policy: drl: no shipped generalist for dynamics {d!r} (expected "
                           f"{', '.join(DRL_BY_DYNAMICS)})")
     return DRL_BY_DYNAMICS[d]
-
-
-def profile_dynamics(profile: object) -> str:
-    """The dynamics a model profile (a ModelProfile or a sidecar's ``model_profile`` record)
-    describes: the analytic paper model -> "paper", a profile calibrated from SUMO -> "sumo".
-    A policy trained before profiles existed (no record) was trained on the paper's model."""
-    if profile is None:
-        return "paper"
-    analytic = (profile.get("analytic", True) if isinstance(profile, dict)
-                else getattr(profile, "analytic", True))
-    return "paper" if analytic else "sumo"
 
 
 def dynamics_warning(trained: TrainedOn | dict[str, Any] | None, dynamics: str,

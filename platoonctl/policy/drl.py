@@ -41,8 +41,8 @@ from platoonctl.core.observation import (
 )
 from platoonctl.core.topology import Scheme
 from platoonctl.errors import PolicyError
-from platoonctl.policy.base import TrainedOn
 from platoonctl.policy.format import FORMAT, FORMAT_VERSION
+from platoonctl.policy.trained_on import TrainedOn
 
 
 class ObservationMismatch(PolicyError, ValueError):

@@ -34,7 +34,7 @@ DEFAULT_SCENARIO = _default_scenario()
 
 @dataclass(frozen=True)
 class RecoveryRule:
-    """Recovered when every vehicle is within tol_mps of v_ref and stays so for hold_s."""
+    """Recovered when every vehicle is within tol_mps of v_recovery and stays so for hold_s."""
 
     tol_mps: float = 0.1
     hold_s: float = 10.0
@@ -55,8 +55,8 @@ class RunConfig:
     disturbance_decel: float = 1.0
     disturbance_duration_s: float = 3.0
     # recovery reference (and dev_max) [m/s]; None = the disturbance vehicle's measured
-    # speed just before the dip (NO_DISTURBANCE_V_REF without a disturbance)
-    v_ref: float | None = None
+    # speed just before the dip (core.speeds.V_RECOVERY_NO_DISTURBANCE_MS without a disturbance)
+    v_recovery: float | None = None
     l_max: int | None = None
     comm_range_m: float = 300.0
     bridging: Bridging = Bridging.TABLE2
@@ -101,7 +101,7 @@ class RunConfig:
         pos("disturbance_start", self.disturbance_start_s, allow_none=True, zero=True)
         pos("disturbance_decel", self.disturbance_decel, zero=True)
         pos("disturbance_duration", self.disturbance_duration_s, zero=True)
-        pos("v_ref", self.v_ref, allow_none=True)
+        pos("v_recovery (alias v_ref)", self.v_recovery, allow_none=True)
         pos("range", self.comm_range_m, zero=True)
         pos("headway_ramp", self.headway_ramp_s_per_s, zero=True)
         pos("gui_delay", self.gui_delay_s, zero=True)

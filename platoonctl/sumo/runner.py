@@ -29,6 +29,7 @@ import numpy as np
 
 from platoonctl import atomic
 from platoonctl.core.models import ModelParams
+from platoonctl.core.speeds import V_RECOVERY_NO_DISTURBANCE_MS
 from platoonctl.core.types import VehicleType
 from platoonctl.errors import Interrupted, PlatoonctlError, ScenarioError
 from platoonctl.policy.base import Policy, as_policy, dynamics_warning, policy_stem, resolve_policy
@@ -66,8 +67,6 @@ from platoonctl.sumo.vtypes import (
 
 #: SUMO's default --seed (used when neither the option nor the cfg sets one)
 SUMO_DEFAULT_SEED = 23423
-#: dev_max reference without a disturbance and without --v-ref [m/s]
-NO_DISTURBANCE_V_REF = 20.0
 #: run-directory files a failed disturbance leaves out (the run's bulk; the summary, config
 #: and SUMO's log stay)
 BULK_OUTPUTS = ("fcd.xml", "speeds.parquet", "positions.parquet", "timeseries.parquet",
@@ -122,7 +121,7 @@ def _disturbance_spec(cfg: RunConfig, sc: Scenario) -> DisturbanceSpec | None:
         raise ScenarioError(f"disturbance: vehicle {vid!r} departs at {depart_s:g} s, after the "
                             f"disturbance start ({start:g} s): it is not yet inserted then")
     # validates decel/duration against --v-ref now; the run uses the measured speed at start
-    LeaderProfile(cfg.v_ref or 1e9, start, cfg.disturbance_decel, cfg.disturbance_duration_s)
+    LeaderProfile(cfg.v_recovery or 1e9, start, cfg.disturbance_decel, cfg.disturbance_duration_s)
     return DisturbanceSpec(vid, start, source)
 
 
@@ -348,7 +347,7 @@ class Disturber:
             d.profile = _start_profile(self.cfg, d, float(a.hot_path()[3](vid)))
             self.hi = d.profile.end_s + 2 * self.dt
             if self.on_start is not None:
-                self.on_start(d.profile.v_ref)
+                self.on_start(d.profile.v_start)
         if t_now > self.hi or vid not in ids:
             self.lo = float("inf")  # done
             if vid in ids:
@@ -369,8 +368,8 @@ def simulate(cfg: RunConfig, plan: Plan, adapter, ctrl: PlatoonController, rec: 
     dt = step_ms / 1000
     dist = None if plan.disturbance is None else Disturber(cfg, plan.disturbance, adapter,
                                                             ctrl, dt)
-    if dist is not None and cfg.v_ref is None:
-        dist.on_start = rec.set_v_ref  # recovery reference: the measured speed before the dip
+    if dist is not None and cfg.v_recovery is None:
+        dist.on_start = rec.set_v_recovery  # recovery reference: the measured speed before the dip
     res.disturbance = dist.run if dist else None
     bar_next = 1000
     ids: list[str] = []
@@ -499,11 +498,11 @@ def run(cfg: RunConfig, listeners: Sequence[Callable[[float], None]] = (),
                           if cfg.gui else None)
     adapter.use_road(plan.scenario.road.offsets)
     ctrl: PlatoonController | None = None
-    v_ref = cfg.v_ref
-    if v_ref is None and plan.disturbance is None:
-        v_ref = NO_DISTURBANCE_V_REF
-    # v_ref None: the time series wait in memory for the measured speed at the dip's start
-    rec = Recorder(out, v_ref, plan.params.length_m, cfg.chunk_samples, cfg.write_wide,
+    v_recovery = cfg.v_recovery
+    if v_recovery is None and plan.disturbance is None:
+        v_recovery = V_RECOVERY_NO_DISTURBANCE_MS
+    # v_recovery None: the time series wait in memory for the measured speed at the dip's start
+    rec = Recorder(out, v_recovery, plan.params.length_m, cfg.chunk_samples, cfg.write_wide,
                    length_of=lambda v: ctrl.length_of(v), vclass_of=lambda v: ctrl.vclass_of(v))
     res = LoopResult()
     wall0 = time.perf_counter()
