@@ -89,7 +89,7 @@ def choose(args, pols: dict, s, v_list: list[float]) -> tuple[str, object, dict]
 
 def evaluate(args: argparse.Namespace, pols: dict, work: Path | None,
          summary: list | None = None, per_seq: list | None = None) -> int:
-    from platoonctl.commands.model_option import profile_from
+    from platoonctl.core.profile import resolve_profile
     from platoonctl.errors import raise_pending
     from platoonctl.policy.base import trained_policy_path
     from platoonctl.policy.identity import policy_identity
@@ -99,7 +99,7 @@ def evaluate(args: argparse.Namespace, pols: dict, work: Path | None,
 
     first = next(iter(pols.values()))
     rounds = args.rounds or int(first.meta.get("training_args", {}).get("rounds", 4))
-    prof = profile_from(args)
+    prof = resolve_profile(args.model or "paper")  # checked by the command already
     s = EvalSetting(rounds=rounds, profile=None if prof.analytic else prof)
     v_list = list(args.v_e) if args.v_e else (list(bm.SWEEP_V) if args.mix_sweep else [20.0])
     with_oracle = not args.no_oracle and oracle_available()

@@ -7,7 +7,6 @@ import json
 
 import numpy as np
 
-from platoonctl.commands.model_option import add_model_option, metric_profile, profile_from
 from platoonctl.core import (
     MetricConfig,
     Penetration,
@@ -17,6 +16,7 @@ from platoonctl.core import (
     sequence_metrics,
 )
 from platoonctl.core.topology import Bridging, Scheme
+from platoonctl.options.model import add_model_option, metric_profile, profile_from
 from platoonctl.options.speed import add_v_e
 
 METRIC_LABELS = {

@@ -60,7 +60,7 @@ def register(sub: argparse._SubParsersAction) -> None:
     p.add_argument("--rounds", type=int, default=None,
                    help="decision rounds; default: the policy's training rounds")
     p.add_argument("--no-oracle", action="store_true", help="skip the oracle")
-    from platoonctl.commands.model_option import add_model_option
+    from platoonctl.options.model import add_model_option
 
     add_model_option(p)
     p.add_argument("--sampled", action="store_true",
@@ -97,7 +97,7 @@ def _check(args: argparse.Namespace) -> None:
         raise ValueError(f"n: need at least 2 vehicles, got {args.n}")
     if args.v_e is not None and not args.v_e:
         raise ValueError("v_e (alias v_ref): empty list of operating speeds")
-    from platoonctl.commands.model_option import metric_profile
+    from platoonctl.options.model import metric_profile
 
     prof = metric_profile(args)  # a bad --model fails here, before any work
     for v in args.v_e or []:
@@ -119,7 +119,7 @@ def run(args: argparse.Namespace) -> int:
     from platoonctl.policy.base import trained_policy_path
 
     _check(args)
-    from platoonctl.commands.model_option import profile_from
+    from platoonctl.options.model import profile_from
     from platoonctl.policy.base import SHIPPED_NAMES, profile_dynamics, shipped_name
 
     # ``drl`` is the generalist of the model evaluated on (drl-paper / drl-sumo)

@@ -89,7 +89,7 @@ def register(sub: argparse._SubParsersAction) -> None:
     _policy_option(g)
     _topology_options(g)
     _exec_options(g)
-    from platoonctl.commands.model_option import add_model_option
+    from platoonctl.options.model import add_model_option
 
     add_model_option(g)
     g.set_defaults(func=cmd_generalization)

@@ -84,7 +84,7 @@ def register(sub: argparse._SubParsersAction) -> None:
                    help="observation version: 1 = the paper's 11 fields, 2 = + v_e and the "
                    "local mix within communication range (ppo)")
     g.add_argument("--l-max", type=int, default=None, help="maximum platoon size; unbounded if unset")
-    from platoonctl.commands.model_option import add_model_option
+    from platoonctl.options.model import add_model_option
 
     add_model_option(g)
     g.add_argument("--range", dest="comm_range", type=float, default=300.0,

@@ -43,8 +43,16 @@ from numpy.typing import NDArray
 from platoonctl.core.observation import OBS_DIM
 from platoonctl.core.topology import Scheme
 from platoonctl.errors import PolicyError
+from platoonctl.policy.shipped import (  # noqa: F401 (re-exported: the contract's names)
+    DEFAULT_DYNAMICS,
+    DRL_BY_DYNAMICS,
+    POLICY_DIR,
+    SHIPPED_NAMES,
+    SHIPPED_POLICIES,
+    shipped_name,
+    shipped_policy_path,
+)
 from platoonctl.policy.trained_on import TrainedOn, profile_dynamics  # noqa: F401 (re-exported)
-from platoonctl.resources import policies_dir
 
 
 @runtime_checkable
@@ -177,40 +185,6 @@ def v_e_grid(policy: Policy) -> tuple[float, float] | None:
     return None if grid is None else (grid[0], grid[2])
 
 
-#: the shipped policies' folder (platoonctl.resources: a checkout's policies/ or the installed
-#: package's copy, whatever the working directory)
-POLICY_DIR = policies_dir()
-#: names of the shipped trained policies -> file in POLICY_DIR
-SHIPPED_POLICIES = {
-    "drl-paper": "drl_paper.safetensors",  # generalist on the paper's analytic model
-    "drl-sumo": "drl_sumo.safetensors",  # generalist on the profile of SUMO's own laws
-    "drl-general": "drl_general.safetensors",  # the first generalist (issue 11; paper model)
-    "drl-v1": "drl_v1.safetensors",  # PPO-CTDE at v_e = 20 m/s, 25 % each (the old "drl")
-    "drl-ve20.87": "drl_v1_ve20.87.safetensors",
-    "drl-v2-ve20.87": "drl_v2_ve20.87.safetensors",  # oracle BC + validated threshold
-}
-
-
-#: every name of a shipped policy: ``drl`` stands for DRL_BY_DYNAMICS[the run's dynamics]
-SHIPPED_NAMES = ("drl", *SHIPPED_POLICIES)
-#: the dynamics a model profile describes -> the generalist trained on it
-DRL_BY_DYNAMICS = {"paper": "drl-paper", "sumo": "drl-sumo"}
-#: ``drl`` where nothing says which dynamics will run: SUMO's own (run's default)
-DEFAULT_DYNAMICS = "sumo"
-
-
-def shipped_name(spec: str, dynamics: str | None = None) -> str:
-    """The shipped policy a name stands for: ``drl`` -> the generalist of ``dynamics`` ("paper"
-    or "sumo"; a profile's family, ``profile_dynamics``); every other name is itself."""
-    if spec != "drl":
-        return spec
-    d = dynamics or DEFAULT_DYNAMICS
-    if d not in DRL_BY_DYNAMICS:
-        raise PolicyError(f"policy: drl: no shipped generalist for dynamics {d!r} (expected "
-                          f"{', '.join(DRL_BY_DYNAMICS)})")
-    return DRL_BY_DYNAMICS[d]
-
-
 def dynamics_warning(trained: TrainedOn | dict[str, Any] | None, dynamics: str,
                      label: str) -> str | None:
     """A warning when a trained policy (``trained``: its ``trained_on`` or its sidecar; None
@@ -256,15 +230,6 @@ def policy_used(policy: Policy, given: str, dynamics: str) -> dict | None:
     return {"name": policy.label, "given": given_name(given), "weights_file": weights,
             "model_profile": t.model_profile, "model_profile_hash": t.model_profile_hash,
             "trained_for_dynamics": t.dynamics, "matches_dynamics": t.dynamics == dynamics}
-
-
-def shipped_policy_path(name: str, dynamics: str | None = None) -> Path:
-    """Path of a shipped policy by name; PolicyError if it is not installed here."""
-    name = shipped_name(name, dynamics)
-    path = POLICY_DIR / SHIPPED_POLICIES[name]
-    if not path.is_file():
-        raise PolicyError(f"policy: {name}: shipped policy file {path} is not installed")
-    return path
 
 
 def trained_policy_path(spec: str | Path, dynamics: str | None = None) -> Path:

@@ -46,10 +46,11 @@ def policy_identity(spec: str | Path) -> str:
 
     ``spec``: a shipped name (``drl``, ``drl-v1``, ...), ``X.safetensors``, ``X.json`` or ``X``.
     PolicyError (one line) if either file is missing or the sidecar is not a JSON object."""
-    from platoonctl.policy.base import trained_policy_path
     from platoonctl.policy.drl import paths, read_sidecar
+    from platoonctl.policy.shipped import SHIPPED_NAMES, shipped_policy_path
 
-    wpath, jpath = paths(trained_policy_path(spec))
+    wpath, jpath = paths(shipped_policy_path(str(spec)) if str(spec) in SHIPPED_NAMES
+                         else Path(spec))
     side = read_sidecar(jpath)
     if not isinstance(side, dict):
         raise PolicyError(f"policy: {jpath}: the sidecar is a JSON {type(side).__name__}, "

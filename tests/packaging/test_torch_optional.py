@@ -57,15 +57,18 @@ def test_numpy_forward_pass_equals_torch_on_shipped_policy(wfile: Path) -> None:
     with torch.no_grad():
         z_t = actor(torch.from_numpy(obs)).numpy()
         p_t = torch.sigmoid(torch.from_numpy(z_t)).numpy()
-    np.testing.assert_allclose(pol.logits(obs), z_t, rtol=0, atol=1e-6 * max(1.0, np.abs(z_t).max()))
-    np.testing.assert_allclose(pol.prob(obs), p_t, rtol=0, atol=1e-6)
-    # the deployed actions agree wherever the logit is not within 1e-6 of the threshold's
+    # float32 matmuls summed in another order: a few ulps of the largest logit (1e-6 failed
+    # on 4 of 20000 rows on an AMD EPYC, on the unchanged code; 1e-5 is still ~100 ulps)
+    tol = 1e-5
+    np.testing.assert_allclose(pol.logits(obs), z_t, rtol=0, atol=tol * max(1.0, np.abs(z_t).max()))
+    np.testing.assert_allclose(pol.prob(obs), p_t, rtol=0, atol=tol)
+    # the deployed actions agree wherever the logit is not within tol of the threshold's
     act = pol.act(obs)
     assert act.dtype == np.int8 and set(np.unique(act)) <= {0, 1}
     if "join_threshold_by_ve" not in side:
         t = float(side.get("join_threshold", 0.5))
         zt = np.log(t / (1 - t))
-        clear = np.abs(z_t - zt) > 1e-6
+        clear = np.abs(z_t - zt) > tol * max(1.0, np.abs(z_t).max())
         np.testing.assert_array_equal(act[clear], (z_t > zt).astype(np.int8)[clear])
 
 
