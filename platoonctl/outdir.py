@@ -311,32 +311,6 @@ def check_writable_dir(path: str | Path, what: str = "out") -> None:
         raise PlatoonctlError(f"{what}: cannot write to {p} ({why}{at})")
 
 
-
-
-def worker_signals() -> None:
-    """Pool-worker initializer: SIGTERM raises Interrupted there too (a trainer checkpoints)."""
-    import signal
-
-    def handler(signum: int, _frame: object) -> None:
-        raise Interrupted(signum)
-
-    signal.signal(signal.SIGTERM, handler)
-
-
-@contextmanager
-def stop_pool_on_interrupt(pool: object) -> Iterator[None]:
-    """On SIGINT/SIGTERM in the parent: SIGTERM every worker (each flushes), cancel the rest,
-    instead of waiting for the running tasks to finish."""
-    try:
-        yield
-    except KeyboardInterrupt:
-        for proc in list((getattr(pool, "_processes", None) or {}).values()):
-            if proc.is_alive():
-                proc.terminate()
-        pool.shutdown(wait=True, cancel_futures=True)  # type: ignore[attr-defined]
-        raise
-
-
 #: folders this process holds the experiment lock of (path -> descriptor, kept open)
 _LOCKS: dict[str, int] = {}
 LOCK = ".lock"

@@ -226,7 +226,7 @@ def register(sub: argparse._SubParsersAction) -> None:
     v.add_argument("--patterns", default="PA,PH,CA,CH,A,H",
                    help="comma-separated patterns to validate")
     v.add_argument("--followers", type=int, default=30, help="followers per string")
-    v.add_argument("--v-e", type=float, default=20.0, help="equilibrium speed [m/s]")
+    add_v_e(v, "of the strings and the grid")
     v.add_argument("--step-length", type=float, default=0.1, help="simulation step [s]")
     v.add_argument("--amplitude", type=float, default=0.02,
                    help="multisine amplitude per tone [m/s]")
@@ -236,14 +236,21 @@ def register(sub: argparse._SubParsersAction) -> None:
     g = v.add_argument_group("(c) throughput and (d) strategy order: the replicated grid")
     g.add_argument("--no-orders", action="store_true", help="skip (c) and (d)")
     g.add_argument("--strategies", default="drl,ps2,ps1,none", help="strategies compared")
-    g.add_argument("--penetrations", default="0.3,0.4", help="P_CAV values")
-    g.add_argument("--replications", type=int, default=10, help="replications R per cell")
-    g.add_argument("--drivers", default="paper,human",
-                   help="paper = deterministic drivers, human = imperfect (comma list)")
-    g.add_argument("--warmup", type=float, default=300.0,
-                   help="disturbance start of the grid's runs [s] (platoons form and settle)")
-    g.add_argument("--end", type=float, default=500.0,
-                   help="end of the grid's runs [s] (speed SD integrated from the disturbance)")
+    # SUPPRESS: an option not given is absent, and VALIDATE_GRID (full or --quick) fills it
+    d = {k: f"default {full}, --quick {quick}" for k, (full, quick) in VALIDATE_GRID.items()}
+    g.add_argument("--penetrations", default=argparse.SUPPRESS,
+                   help=f"P_CAV values ({d['penetrations']})")
+    g.add_argument("--replications", type=int, default=argparse.SUPPRESS,
+                   help=f"replications R per cell ({d['replications']})")
+    g.add_argument("--drivers", default=argparse.SUPPRESS,
+                   help="paper = deterministic drivers, human = imperfect (comma list; "
+                   f"{d['drivers']})")
+    g.add_argument("--warmup", type=float, default=argparse.SUPPRESS,
+                   help="disturbance start of the grid's runs [s] (platoons form and settle; "
+                   f"{d['warmup']})")
+    g.add_argument("--end", type=float, default=argparse.SUPPRESS,
+                   help="end of the grid's runs [s] (speed SD integrated from the disturbance; "
+                   f"{d['end']})")
     g.add_argument("--policy", default=None,
                    help="DRL policy (shipped name or file; default: the shipped drl)")
     g.add_argument("--keep-runs", action="store_true",
@@ -257,6 +264,13 @@ def register(sub: argparse._SubParsersAction) -> None:
 
     register_faults(es, HELP_FMT, _exec_options, _policy_option)
     p.set_defaults(func=lambda args: (p.print_help(), 2)[1])
+
+
+#: validate's strategy grid: option -> (default, --quick default); an option given wins
+VALIDATE_GRID: dict[str, tuple[Any, Any]] = {
+    "penetrations": ("0.3,0.4", "0.4"), "replications": (10, 2),
+    "drivers": ("paper,human", "paper"), "warmup": (300.0, 240.0), "end": (500.0, 330.0),
+}
 
 
 def _opts(args: argparse.Namespace, desc: str) -> Any:
@@ -405,20 +419,16 @@ def cmd_validate(args: argparse.Namespace) -> int:
         _note(pnotes)
         if "drl" in strat and pfile is None:
             raise ValueError("policy: no DRL policy installed (give --policy FILE)")
+        grid = {k: getattr(args, k) if hasattr(args, k)
+                else VALIDATE_GRID[k][1 if args.quick else 0] for k in VALIDATE_GRID}
         oc = OrdersConfig(dynamics=cfg.dynamics,
-                          penetrations=tuple(parse_floats(args.penetrations, "penetrations")),
+                          penetrations=tuple(parse_floats(grid["penetrations"], "penetrations")),
                           strategies=strat, policy_file=str(pfile) if pfile else None,
                           policy_by_dynamics=by_dyn,
-                          replications=args.replications,
-                          drivers=tuple(parse_list(args.drivers, ("paper", "human"), "drivers")),
-                          v_e=args.v_e, warmup_s=args.warmup, end_s=args.end)
-        if args.quick:
-            oc = _replace(oc, penetrations=(0.4,) if args.penetrations == "0.3,0.4"
-                          else oc.penetrations,
-                          replications=2 if args.replications == 10 else oc.replications,
-                          drivers=("paper",) if args.drivers == "paper,human" else oc.drivers,
-                          warmup_s=240.0 if args.warmup == 300.0 else args.warmup,
-                          end_s=330.0 if args.end == 500.0 else args.end)
+                          replications=grid["replications"],
+                          drivers=tuple(parse_list(grid["drivers"], ("paper", "human"),
+                                                   "drivers")),
+                          v_e=args.v_e, warmup_s=grid["warmup"], end_s=grid["end"])
         cfg = _replace(cfg, orders=oc, keep_runs=args.keep_runs)
         opts = ExecOptions(workers=args.workers, progress=not args.no_progress,
                            desc="validate grid")

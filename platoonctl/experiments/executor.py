@@ -216,6 +216,32 @@ STOP_GRACE_S = 0.5
 POLL_S = 0.1
 
 
+def worker_signals() -> None:
+    """Pool-worker initializer: SIGTERM raises Interrupted there too (a trainer checkpoints)."""
+    import signal
+
+    from platoonctl.errors import Interrupted
+
+    def handler(signum: int, _frame: object) -> None:
+        raise Interrupted(signum)
+
+    signal.signal(signal.SIGTERM, handler)
+
+
+@contextmanager
+def stop_pool_on_interrupt(pool: object) -> Iterator[None]:
+    """On SIGINT/SIGTERM in the parent: SIGTERM every worker (each flushes), cancel the rest,
+    instead of waiting for the running tasks to finish."""
+    try:
+        yield
+    except KeyboardInterrupt:
+        for proc in list((getattr(pool, "_processes", None) or {}).values()):
+            if proc.is_alive():
+                proc.terminate()
+        pool.shutdown(wait=True, cancel_futures=True)  # type: ignore[attr-defined]
+        raise
+
+
 @contextmanager
 def deferred_signals() -> Iterator[list[int]]:
     """SIGINT/SIGTERM only noted while the pool / Ray loop waits; the loop raises Interrupted

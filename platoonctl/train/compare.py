@@ -154,7 +154,7 @@ def train_all(cfg: CompareConfig, progress: bool = True) -> dict[str, float]:
     else:
         import multiprocessing as mp
 
-        from platoonctl.outdir import stop_pool_on_interrupt, worker_signals
+        from platoonctl.experiments.executor import stop_pool_on_interrupt, worker_signals
 
         with ProcessPoolExecutor(cfg.jobs, mp_context=mp.get_context("spawn"),
                                  initializer=worker_signals) as pool, stop_pool_on_interrupt(pool):
