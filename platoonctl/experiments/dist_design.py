@@ -42,6 +42,8 @@ PEAKS = (
 )
 #: the paper's PS1 recovery times by penetration [s]
 PAPER_PS1_RECOVERY_S = {0.1: 300.0, 0.2: 265.0, 0.3: 240.0, 0.4: 190.0}
+#: heatmaps and curves start this long before the disturbance [s]
+HEAT_BEFORE_S = 30.0
 
 
 @dataclass(frozen=True)

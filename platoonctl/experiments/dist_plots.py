@@ -10,9 +10,7 @@ from numpy.typing import NDArray
 
 from platoonctl.experiments import stats
 from platoonctl.experiments.common import COLORS, LABELS, STYLES, pyplot, save_fig
-from platoonctl.experiments.dist_design import PAPER_PS1_RECOVERY_S, SERIES
-
-HEAT_BEFORE_S = 30.0
+from platoonctl.experiments.dist_design import HEAT_BEFORE_S, PAPER_PS1_RECOVERY_S, SERIES
 
 
 def plot_all(sub: dict, cfg: Any, ddir: Path, tag: str) -> dict[str, str]:

@@ -47,6 +47,7 @@ from platoonctl.experiments.common import (
     write_json,
 )
 from platoonctl.experiments.dist_design import (
+    HEAT_BEFORE_S,
     PEAKS,
     SERIES,
     DisturbanceConfig,
@@ -73,7 +74,6 @@ SIM_CODE = ("sumo", "core", "policy", "metrics")
 ANALYSIS_CODE = ("experiments/disturbance.py", "experiments/dist_metrics.py",
                  "experiments/dist_design.py")
 
-HEAT_BEFORE_S = 30.0  # heatmaps and curves start this long before the disturbance [s]
 #: --quick: two penetrations, 3 replications, a 240 s warm-up and 90 s after the braking
 QUICK = {"penetrations": (0.1, 0.4), "replications": 3, "warmup_s": 240.0, "after_s": 90.0}
 
