@@ -18,6 +18,7 @@ from platoonctl.core import (
 from platoonctl.core.topology import Bridging, Scheme
 from platoonctl.options.model import add_model_option, metric_profile, profile_from
 from platoonctl.options.speed import add_v_e
+from platoonctl.options.topology import add_topology
 
 METRIC_LABELS = {
     "capacity": "capacity [veh/h]",
@@ -37,17 +38,7 @@ def add_scenario_options(p: argparse.ArgumentParser) -> None:
     g.add_argument("--p-hv", type=float, default=0.25, help="share of HVs [0-1]")
     g.add_argument("--n", type=int, default=1000, help="vehicles per sequence")
     g = p.add_argument_group("topology")
-    g.add_argument(
-        "--l-max", type=int, default=None, help="maximum platoon size [vehicles]; unbounded if unset"
-    )
-    g.add_argument(
-        "--range", dest="comm_range", type=float, default=300.0,
-        help="V2V communication range of a C vehicle [m]",
-    )
-    g.add_argument(
-        "--bridging", choices=[b.value for b in Bridging], default=Bridging.TABLE2.value,
-        help="PS2 two-H bridge rule: table2 = only CAV-H-H-CAV; loose = also CAV-H-H-CHV",
-    )
+    add_topology(g)
     add_v_e(g, "of capacity, G_h and the range check")
 
 

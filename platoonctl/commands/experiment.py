@@ -13,6 +13,7 @@ from collections.abc import Callable
 from typing import Any
 
 from platoonctl.options.speed import add_v_e
+from platoonctl.options.topology import add_topology
 
 HELP_FMT = argparse.ArgumentDefaultsHelpFormatter
 
@@ -34,17 +35,7 @@ def _exec_options(p: argparse.ArgumentParser) -> None:
 
 def _topology_options(p: argparse.ArgumentParser) -> None:
     g = p.add_argument_group("topology and reward")
-    g.add_argument(
-        "--l-max", type=int, default=None, help="maximum platoon size [vehicles]; unbounded if unset"
-    )
-    g.add_argument(
-        "--range", dest="comm_range", type=float, default=300.0,
-        help="V2V communication range of a C vehicle [m]",
-    )
-    g.add_argument(
-        "--bridging", choices=["table2", "loose"], default="table2",
-        help="PS2 two-H bridge rule (see platoonctl analyze --help)",
-    )
+    add_topology(g)
 
 
 def _policy_option(p: argparse.ArgumentParser) -> None:

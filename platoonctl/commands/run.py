@@ -6,10 +6,10 @@ import argparse
 import contextlib
 from pathlib import Path
 
-from platoonctl.core.topology import Bridging
 from platoonctl.errors import PlatoonctlError
 from platoonctl.options.faults import add_fault_options, faults_from
 from platoonctl.options.speed import add_v_recovery
+from platoonctl.options.topology import add_topology
 from platoonctl.resources import scenario_arg
 
 
@@ -87,12 +87,7 @@ def register(sub: argparse._SubParsersAction) -> None:
                    help="how long the vehicle decelerates [s]")
     add_v_recovery(g, _nonneg_float)
     g = p.add_argument_group("topology")
-    g.add_argument("--l-max", type=int, default=None,
-                   help="maximum platoon size [vehicles]; unbounded if unset")
-    g.add_argument("--range", dest="comm_range", type=_nonneg_float, default=300.0, metavar="M",
-                   help="V2V communication range on the measured distance [m]")
-    g.add_argument("--bridging", choices=[b.value for b in Bridging], default="table2",
-                   help="PS2 two-H bridge rule")
+    add_topology(g, number=_nonneg_float, range_note=" on the measured distance")
     g.add_argument("--headway-ramp", type=_nonneg_float, default=0.05, metavar="S/S",
                    help="maximum rate of a headway increase [s of headway per s]; 0 = jump")
     add_fault_options(p)

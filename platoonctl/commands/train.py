@@ -9,6 +9,7 @@ from pathlib import Path
 
 from platoonctl.core.speeds import V_E_DEFAULT_MS, VeSpec
 from platoonctl.options.speed import add_v_e_training
+from platoonctl.options.topology import add_topology
 
 #: --algo name -> module with ``Args`` (frozen dataclass) and ``train(args) -> Path``
 ALGOS: dict[str, str] = {"ppo": "platoonctl.train.ppo", "ippo": "platoonctl.train.ippo", "maddpg": "platoonctl.train.maddpg"}
@@ -83,12 +84,10 @@ def register(sub: argparse._SubParsersAction) -> None:
     g.add_argument("--obs-version", type=int, default=2,
                    help="observation version: 1 = the paper's 11 fields, 2 = + v_e and the "
                    "local mix within communication range (ppo)")
-    g.add_argument("--l-max", type=int, default=None, help="maximum platoon size; unbounded if unset")
+    add_topology(g, bridging=False)
     from platoonctl.options.model import add_model_option
 
     add_model_option(g)
-    g.add_argument("--range", dest="comm_range", type=float, default=300.0,
-                   help="V2V communication range [m]")
     g = p.add_argument_group("PPO (defaults: the paper's Table 4)")
     g.add_argument("--lr", type=float, default=3e-4, help="Adam learning rate")
     g.add_argument("--gamma", type=float, default=0.99, help="discount factor")
