@@ -9,7 +9,6 @@ from __future__ import annotations
 
 import argparse
 import sys
-from collections.abc import Callable
 from typing import Any
 
 from platoonctl.options.speed import add_v_e
@@ -253,7 +252,7 @@ def register(sub: argparse._SubParsersAction) -> None:
     v.add_argument("--no-progress", action="store_true", help="hide the progress bars")
     v.set_defaults(func=cmd_validate)
 
-    register_faults(es, HELP_FMT, _exec_options, _policy_option)
+    register_faults(es)
     p.set_defaults(func=lambda args: (p.print_help(), 2)[1])
 
 
@@ -491,11 +490,9 @@ def _print_summary(s: dict[str, Any]) -> None:
 # platoon integrity under V2V loss; the work is in platoonctl.experiments.faults
 
 
-def register_faults(es: argparse._SubParsersAction, fmt: type,
-                    exec_options: Callable[[argparse.ArgumentParser], None],
-                    policy_option: Callable[[argparse.ArgumentParser], None]) -> None:
+def register_faults(es: argparse._SubParsersAction) -> None:
     f = es.add_parser(
-        "faults", formatter_class=fmt,
+        "faults", formatter_class=HELP_FMT,
         help="V2V message loss 0-50%% x {DRL, PS2, PS1}: capacity, G_h (analytic), TTCI, "
         "collisions (SUMO)",
         description="Platoon integrity under communication faults (PS2's rule: a member "
@@ -536,8 +533,8 @@ def register_faults(es: argparse._SubParsersAction, fmt: type,
                    help="leader's disturbance start [s]; default the scenario's")
     s.add_argument("--sumo-seed", type=int, default=0, help="SUMO --seed")
     s.add_argument("--no-sumo", action="store_true", help="skip the SUMO half")
-    policy_option(f)
-    exec_options(f)
+    _policy_option(f)
+    _exec_options(f)
     f.set_defaults(func=cmd_faults)
 
 
