@@ -12,6 +12,7 @@ from pathlib import Path
 import numpy as np
 
 from platoonctl.atomic import replacing
+from platoonctl.core.speeds import V_E_DEFAULT_MS
 
 #: reported sequences come from SeedSequence([seed, EVAL_STREAM]); training draws from
 #: default_rng(seed) directly, so the two never share a stream; threshold and variant choices
@@ -101,7 +102,7 @@ def evaluate(args: argparse.Namespace, pols: dict, work: Path | None,
     rounds = args.rounds or int(first.meta.get("training_args", {}).get("rounds", 4))
     prof = resolve_profile(args.model or "paper")  # checked by the command already
     s = EvalSetting(rounds=rounds, profile=None if prof.analytic else prof)
-    v_list = list(args.v_e) if args.v_e else (list(bm.SWEEP_V) if args.mix_sweep else [20.0])
+    v_list = list(args.v_e) if args.v_e else (list(bm.SWEEP_V) if args.mix_sweep else [V_E_DEFAULT_MS])
     with_oracle = not args.no_oracle and oracle_available()
     warnings = [w for sp, p in pols.items()
                 for w in training_range_warnings(p.meta, v_list, str(sp))]

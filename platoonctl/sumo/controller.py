@@ -40,6 +40,7 @@ from numpy.typing import NDArray
 from platoonctl.core.faults import FaultConfig
 from platoonctl.core.models import ModelParams, acc_accel, cacc_accel, pattern_accel
 from platoonctl.core.observation import type_csum
+from platoonctl.core.speeds import V_E_DEFAULT_MS
 from platoonctl.core.topology import Bridging, Topology, TopologyConfig, build_topology
 from platoonctl.core.types import (
     IS_CONNECTED,
@@ -84,7 +85,7 @@ class LeaderProfile:
     start_s decelerate at decel for duration_s, then accelerate at the same rate back to
     v_start."""
 
-    v_start: float = 20.0
+    v_start: float = V_E_DEFAULT_MS  # the paper's leader: steady at v_e
     start_s: float = 600.0
     decel: float = 1.0
     duration_s: float = 3.0

@@ -27,6 +27,7 @@ from pathlib import Path
 import numpy as np
 from numpy.typing import NDArray
 
+from platoonctl.core.speeds import V_RECOVERY_NO_DISTURBANCE_MS
 from platoonctl.core.topology import Topology
 from platoonctl.metrics.safety import ttci
 from platoonctl.metrics.vtmicro import VTMicroModel, default_model, vtmicro_rates
@@ -61,7 +62,7 @@ _BLOCK_VALUES = 32768
 LIGHT_DUTY = frozenset({"passenger", "private", "taxi", "evehicle", "delivery", "emergency",
                         "authority", "army", "vip", "hov", "custom1", "custom2", "ignoring"})
 #: dev_max reference of chunks whose reference never became known [m/s]
-PROVISIONAL_V_RECOVERY = 20.0
+PROVISIONAL_V_RECOVERY = V_RECOVERY_NO_DISTURBANCE_MS
 
 
 @lru_cache(maxsize=1)
