@@ -24,6 +24,8 @@ import time
 from collections.abc import Callable, Sequence
 from dataclasses import asdict, dataclass, fields
 from pathlib import Path
+from types import FrameType
+from typing import TYPE_CHECKING
 
 import numpy as np
 
@@ -64,6 +66,9 @@ from platoonctl.sumo.vtypes import (
     derived_vtypes_xml,
     resolve_types,
 )
+
+if TYPE_CHECKING:
+    from platoonctl.sumo.adapter import VehicleState
 
 #: SUMO's default --seed (used when neither the option nor the cfg sets one)
 SUMO_DEFAULT_SEED = 23423
@@ -359,27 +364,68 @@ class Disturber:
             self.last_cmd = v_cmd
 
 
-def simulate(cfg: RunConfig, plan: Plan, adapter, ctrl: PlatoonController, rec: Recorder,
-             res: LoopResult, listeners: Sequence[Callable[[float], None]], bar) -> None:
-    """The hot loop: locals only, one SUMO step, and state reads only when needed."""
-    from platoonctl.sumo.adapter import VehicleState
-
-    step_ms, sample_ms, ctrl_ms = plan.step_ms, plan.sample_ms, plan.ctrl_ms
-    dt = step_ms / 1000
+def _disturber(cfg: RunConfig, plan: Plan, adapter, ctrl: PlatoonController, rec: Recorder,
+               dt: float) -> Disturber | None:
+    """The run's Disturber (None without a disturbance), wired to the recorder when the
+    recovery reference is the measured speed before the dip."""
     dist = None if plan.disturbance is None else Disturber(cfg, plan.disturbance, adapter,
                                                             ctrl, dt)
     if dist is not None and cfg.v_recovery is None:
         dist.on_start = rec.set_v_recovery  # recovery reference: the measured speed before the dip
+    return dist
+
+
+class StateReader:
+    """The loop's state reads: between full reads (every RESYNC_MS, or when the fleet or the
+    step chain changed) positions and accelerations are derived from one speed getter per
+    vehicle, as SUMO's Euler update does (x += v dt, a = dv/dt; bit for bit, tested)."""
+
+    def __init__(self, adapter, get_speed: Callable[[str], float], step_ms: int,
+                 euler: bool) -> None:
+        self.adapter, self.get_speed, self.step_ms, self.euler = adapter, get_speed, step_ms, euler
+        self.dt = step_ms / 1000
+        self.prev_ms, self.prev_ids = -1, None
+        self.prev_speed: np.ndarray | None = None
+        self.prev_pos: np.ndarray | None = None
+        self.full_ms = -RESYNC_MS
+
+    def read(self, t_ms: int, ids: list[str], sample: bool) -> VehicleState:
+        """The state of ``ids`` at ``t_ms`` (accelerations when ``sample`` or derivable)."""
+        from platoonctl.sumo.adapter import VehicleState
+
+        dt, prev_speed = self.dt, self.prev_speed
+        follows = self.prev_ms == t_ms - self.step_ms and self.prev_ids is ids
+        if follows and self.euler and t_ms - self.full_ms < RESYNC_MS:
+            # one getter per vehicle: SUMO's Euler update is x += v dt and a = dv/dt,
+            # reproduced bit for bit (tested); positions are re-read every RESYNC_MS
+            spd = np.fromiter(map(self.get_speed, ids), np.float64, len(ids))  # read_speeds
+            state = VehicleState(ids, self.prev_pos + spd * dt, spd, (spd - prev_speed) / dt)
+        else:
+            self.full_ms = t_ms
+            state = self.adapter.read_state(ids, with_accel=sample and not follows)
+            if follows and state.ids is ids:
+                state.accel = (state.speed - prev_speed) / dt
+            elif sample and follows:
+                state = self.adapter.read_state(ids, with_accel=True)
+        self.prev_ms, self.prev_ids = t_ms, state.ids
+        self.prev_speed, self.prev_pos = state.speed, state.pos
+        return state
+
+
+def simulate(cfg: RunConfig, plan: Plan, adapter, ctrl: PlatoonController, rec: Recorder,
+             res: LoopResult, listeners: Sequence[Callable[[float], None]], bar) -> None:
+    """The hot loop: locals only, one SUMO step, and state reads (StateReader) only when
+    needed."""
+    step_ms, sample_ms, ctrl_ms = plan.step_ms, plan.sample_ms, plan.ctrl_ms
+    dt = step_ms / 1000
+    dist = _disturber(cfg, plan, adapter, ctrl, rec, dt)
     res.disturbance = dist.run if dist else None
     bar_next = 1000
     ids: list[str] = []
     fleet = Fleet()
-    prev_ms, prev_ids, prev_speed, prev_pos = -1, None, None, None
-    euler = not plan.scenario.ballistic
-    full_ms = -RESYNC_MS
     step = adapter.raw_step
     departed, arrived, teleported, get_speed = adapter.hot_path()
-    fromiter, f64 = np.fromiter, np.float64
+    reads = StateReader(adapter, get_speed, step_ms, euler=not plan.scenario.ballistic)
     every_step = cfg.dynamics == Dynamics.PAPER
     cbs = tuple(listeners)
     t_now = 0.0
@@ -392,27 +438,12 @@ def simulate(cfg: RunConfig, plan: Plan, adapter, ctrl: PlatoonController, rec: 
                 fleet = _fleet_changed(adapter, fleet, dist, res, t_now)
                 ids = fleet.ids
                 if not ids and adapter.pending() == 0:
-                    res.emptied_s = t_now
-                    rec.sample(t_now, ids, np.zeros(0), np.zeros(0), np.zeros(0), None)
-                    res.end_reason = "network_empty"
+                    _road_emptied(rec, res, t_now, ids)
                     break
             sample = t_ms % sample_ms == 0
             if sample or every_step or t_ms % ctrl_ms == 0 or ctrl.topology is None:
-                follows = prev_ms == t_ms - step_ms and prev_ids is ids
-                if follows and euler and t_ms - full_ms < RESYNC_MS:
-                    # one getter per vehicle: SUMO's Euler update is x += v dt and a = dv/dt,
-                    # reproduced bit for bit (tested); positions are re-read every RESYNC_MS
-                    spd = fromiter(map(get_speed, ids), f64, len(ids))  # read_speeds
-                    state = VehicleState(ids, prev_pos + spd * dt, spd, (spd - prev_speed) / dt)
-                else:
-                    full_ms = t_ms
-                    state = adapter.read_state(ids, with_accel=sample and not follows)
-                    if follows and state.ids is ids:
-                        state.accel = (state.speed - prev_speed) / dt
-                    elif sample and follows:
-                        state = adapter.read_state(ids, with_accel=True)
+                state = reads.read(t_ms, ids, sample)
                 fleet.ids = ids = state.ids
-                prev_ms, prev_ids, prev_speed, prev_pos = t_ms, ids, state.speed, state.pos
                 ctrl.update(t_now, state, dt)
                 if sample:
                     rec.sample(t_now, state.ids, state.pos, state.speed, state.accel,
@@ -429,6 +460,19 @@ def simulate(cfg: RunConfig, plan: Plan, adapter, ctrl: PlatoonController, rec: 
             res.end_reason = "end"
     finally:
         res.t_end = t_now
+    _check_disturbance_ran(dist, res)
+    res.complete = True
+
+
+def _road_emptied(rec: Recorder, res: LoopResult, t_now: float, ids: list[str]) -> None:
+    """Every vehicle left and none is waiting: a last (empty) sample, and the run ends."""
+    res.emptied_s = t_now
+    rec.sample(t_now, ids, np.zeros(0), np.zeros(0), np.zeros(0), None)
+    res.end_reason = "network_empty"
+
+
+def _check_disturbance_ran(dist: Disturber | None, res: LoopResult) -> None:
+    """A disturbance that never started is bad input found while running (DisturbanceError)."""
     if dist is not None and dist.run.profile is None:
         d = dist.run
         if d.vehicle != "first" and d.vehicle_id is None:
@@ -438,7 +482,6 @@ def simulate(cfg: RunConfig, plan: Plan, adapter, ctrl: PlatoonController, rec: 
             raise DisturbanceError(f"disturbance: every vehicle had left the road at "
                                    f"{res.t_end:g} s, before the disturbance start "
                                    f"({d.start_s:g} s)")
-    res.complete = True
 
 
 def _fleet_changed(adapter, fleet: Fleet, dist: Disturber | None, res: LoopResult,
@@ -479,6 +522,100 @@ def finish(cfg: RunConfig, plan: Plan, rec: Recorder, res: LoopResult, out: Path
     return summary
 
 
+def _adapter(cfg: RunConfig, plan: Plan, gui_env: dict[str, str] | None):
+    """The SUMO adapter of the run (sumo-gui with ``cfg.gui``), told the road's offsets."""
+    from platoonctl.sumo.adapter import GuiOptions, SumoAdapter
+
+    adapter = SumoAdapter(GuiOptions(cfg.gui_binary, cfg.gui_delay_s, env=gui_env)
+                          if cfg.gui else None)
+    adapter.use_road(plan.scenario.road.offsets)
+    return adapter
+
+
+def _v_recovery(cfg: RunConfig, plan: Plan) -> float | None:
+    """The recovery reference speed: the option's, a fixed one without a disturbance, else
+    None (the time series wait in memory for the measured speed at the dip's start)."""
+    v_recovery = cfg.v_recovery
+    if v_recovery is None and plan.disturbance is None:
+        v_recovery = V_RECOVERY_NO_DISTURBANCE_MS
+    return v_recovery
+
+
+def _raise_interrupted(_sig: int, _frm: FrameType | None) -> None:
+    raise Interrupted(signal.SIGTERM)
+
+
+@dataclass(frozen=True)
+class SigtermSwap:
+    """SIGTERM raises Interrupted while the run runs (only the main thread may set a signal
+    handler); ``restore`` puts the previous handler back."""
+
+    in_main: bool
+    previous: Callable[[int, FrameType | None], object] | int | None
+
+    @classmethod
+    def install(cls) -> SigtermSwap:
+        previous = signal.getsignal(signal.SIGTERM)
+        in_main = _is_main_thread()
+        if in_main:
+            signal.signal(signal.SIGTERM, _raise_interrupted)
+        return cls(in_main, previous)
+
+    def restore(self) -> None:
+        if self.in_main:
+            signal.signal(signal.SIGTERM, self.previous)
+
+
+def _gui_view(cfg: RunConfig, plan: Plan, adapter, ctrl: PlatoonController) -> GuiView | None:
+    """``--gui``: the listener that colours the vehicles and takes the screenshot."""
+    if not cfg.gui:
+        return None
+    return GuiView(adapter, ctrl, cfg.gui_screenshot, plan.end_s - plan.step_ms / 1000)
+
+
+def _progress_bar(cfg: RunConfig, plan: Plan, adapter):
+    """tqdm over simulated seconds, on the adapter's console."""
+    from tqdm import tqdm
+
+    return tqdm(total=round(plan.end_s), unit="sim-s", file=adapter.console(),
+                desc=f"{policy_stem(cfg.policy)}/{cfg.dynamics.value}", dynamic_ncols=True,
+                leave=True)
+
+
+def _note_interrupt(res: LoopResult, exc: KeyboardInterrupt, out: Path, adapter) -> None:
+    """Record the interrupt; a signal's is printed by the CLI, a Ctrl-C's here."""
+    how = f" by {exc.signame}" if isinstance(exc, Interrupted) else ""
+    msg = record_error(res, "interrupted", f"interrupted{how} at t={res.t_end:g} s")
+    if isinstance(exc, Interrupted):  # the CLI prints it, in its one line
+        exc.detail = f" at t={res.t_end:g} s"  # type: ignore[attr-defined]
+    else:
+        print(f"{msg}: partial outputs in {out}/ (summary.json complete=false)",
+              file=adapter.console() if adapter.running else sys.stderr)
+
+
+def _note_sumo_error(res: LoopResult, exc: Exception) -> str:
+    """Record SUMO's error, all of its lines on one line; returns the message."""
+    reason = " ".join(str(exc).split())  # all of SUMO's lines, on one line
+    return record_error(res, "error", f"SUMO error at t={res.t_end:g} s: {reason}")
+
+
+def _release(bar, rec: Recorder, adapter, sigterm: SigtermSwap) -> None:
+    """Close the bar, flush the recorder, stop SUMO, give SIGTERM back (in that order)."""
+    if bar is not None:
+        bar.close()
+    try:
+        rec.close()
+    finally:
+        adapter.close()
+        sigterm.restore()
+
+
+def _drop_bulk_outputs(out: Path) -> None:
+    """Remove the run's bulky outputs (BULK_OUTPUTS); the summary, config and SUMO's log stay."""
+    for name in BULK_OUTPUTS:
+        (out / name).unlink(missing_ok=True)
+
+
 def run(cfg: RunConfig, listeners: Sequence[Callable[[float], None]] = (),
         progress: bool = True, policy: Policy | None = None,
         out_dir: Path | None = None, gui_env: dict[str, str] | None = None) -> RunResult:
@@ -488,81 +625,47 @@ def run(cfg: RunConfig, listeners: Sequence[Callable[[float], None]] = (),
     ``cfg.policy`` with a Policy object (library use; cfg.policy is then only a label);
     ``out_dir`` is where to write (the CLI's ``DIR.partial``; default cfg.out); ``gui_env``:
     the environment of sumo-gui (``cfg.gui``; None = this process's)."""
-    from platoonctl.sumo.adapter import SUMO_ERRORS, GuiOptions, SumoAdapter
+    from platoonctl.sumo.adapter import SUMO_ERRORS
 
     plan = plan_run(cfg, policy)
     out = make_run_dir(cfg, plan, out_dir)
     args = sumo_args(cfg, plan, out)
-
-    adapter = SumoAdapter(GuiOptions(cfg.gui_binary, cfg.gui_delay_s, env=gui_env)
-                          if cfg.gui else None)
-    adapter.use_road(plan.scenario.road.offsets)
+    adapter = _adapter(cfg, plan, gui_env)
     ctrl: PlatoonController | None = None
-    v_recovery = cfg.v_recovery
-    if v_recovery is None and plan.disturbance is None:
-        v_recovery = V_RECOVERY_NO_DISTURBANCE_MS
-    # v_recovery None: the time series wait in memory for the measured speed at the dip's start
-    rec = Recorder(out, v_recovery, plan.params.length_m, cfg.chunk_samples, cfg.write_wide,
-                   length_of=lambda v: ctrl.length_of(v), vclass_of=lambda v: ctrl.vclass_of(v))
+    rec = Recorder(out, _v_recovery(cfg, plan), plan.params.length_m, cfg.chunk_samples,
+                   cfg.write_wide, length_of=lambda v: ctrl.length_of(v),
+                   vclass_of=lambda v: ctrl.vclass_of(v))
     res = LoopResult()
     wall0 = time.perf_counter()
-    old_term = signal.getsignal(signal.SIGTERM)
-
-    def _term(_sig, _frm):
-        raise Interrupted(signal.SIGTERM)
-
-    in_main = _is_main_thread()
-    if in_main:
-        signal.signal(signal.SIGTERM, _term)
+    sigterm = SigtermSwap.install()
     bar = None
     drop_bulk = False
     try:
         write_inputs(cfg, plan, out, args)  # SUMO's check of the scenario: errors recorded
         adapter.start(args, stderr_path=out / "sumo.stderr")
         ctrl = PlatoonController(adapter, plan.policy, plan.ccfg, catalog=plan.catalog)
-        shot = None
-        if cfg.gui:
-            shot = GuiView(adapter, ctrl, cfg.gui_screenshot, plan.end_s - plan.step_ms / 1000)
+        shot = _gui_view(cfg, plan, adapter, ctrl)
+        if shot is not None:
             listeners = (*listeners, shot)
         if progress:
-            from tqdm import tqdm
-
-            bar = tqdm(total=round(plan.end_s), unit="sim-s", file=adapter.console(),
-                       desc=f"{policy_stem(cfg.policy)}/{cfg.dynamics.value}", dynamic_ncols=True,
-                       leave=True)
+            bar = _progress_bar(cfg, plan, adapter)
         simulate(cfg, plan, adapter, ctrl, rec, res, listeners, bar)
         if shot is not None:
             shot.finish()
     except KeyboardInterrupt as exc:
-        how = f" by {exc.signame}" if isinstance(exc, Interrupted) else ""
-        msg = record_error(res, "interrupted", f"interrupted{how} at t={res.t_end:g} s")
-        if isinstance(exc, Interrupted):  # the CLI prints it, in its one line
-            exc.detail = f" at t={res.t_end:g} s"  # type: ignore[attr-defined]
-        else:
-            print(f"{msg}: partial outputs in {out}/ (summary.json complete=false)",
-                  file=adapter.console() if adapter.running else sys.stderr)
+        _note_interrupt(res, exc, out, adapter)
         raise
     except SUMO_ERRORS as exc:
-        reason = " ".join(str(exc).split())  # all of SUMO's lines, on one line
-        raise PlatoonctlError(record_error(res, "error",
-                                           f"SUMO error at t={res.t_end:g} s: {reason}")) from None
+        raise PlatoonctlError(_note_sumo_error(res, exc)) from None
     except PlatoonctlError as exc:
         record_error(res, "error", str(exc))
         drop_bulk = isinstance(exc, DisturbanceError)
         raise
     finally:
-        if bar is not None:
-            bar.close()
-        try:
-            rec.close()
-        finally:
-            adapter.close()
-            if in_main:
-                signal.signal(signal.SIGTERM, old_term)
+        _release(bar, rec, adapter, sigterm)
         summary = finish(cfg, plan, rec, res, out, ctrl)
         if drop_bulk:  # bad input found while running: no bulk left behind
-            for name in BULK_OUTPUTS:
-                (out / name).unlink(missing_ok=True)
+            _drop_bulk_outputs(out)
     return RunResult(out, summary, time.perf_counter() - wall0)
 
 
