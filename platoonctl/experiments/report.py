@@ -17,7 +17,7 @@ import numpy as np
 
 from platoonctl import atomic
 from platoonctl.core import Penetration, RewardConfig, TopologyConfig, sample_types
-from platoonctl.core.speeds import V_E_DEFAULT_MS
+from platoonctl.core.speeds import V_E_DEFAULT_MS, VeSpec
 from platoonctl.experiments.common import (
     ANALYTIC_CODE,
     code_sha256,
@@ -59,11 +59,16 @@ def training_eval(cfg: dict[str, Any]) -> dict[str, Any]:
     }
 
 
+def policy_ve_spec(pfile: str | Path | None) -> VeSpec | None:
+    """The v_e the policy was trained on (one speed or a range), from its sidecar."""
+    trained = resolve_policy(pfile).trained_on if pfile is not None else None
+    return trained.v_e if trained is not None else None
+
+
 def policy_v_e(pfile: str | Path | None) -> float | None:
     """The v_e of the policy's training table: its one training speed, or the low end of its
     training range (the paper's 20 m/s for the generalists); None if not recorded."""
-    trained = resolve_policy(pfile).trained_on if pfile is not None else None
-    spec = trained.v_e if trained is not None else None
+    spec = policy_ve_spec(pfile)
     return None if spec is None else spec.bounds[0]
 
 
@@ -92,6 +97,8 @@ def run_training_eval(
     out = {
         "experiment": "training_eval", "config": cfg, "notes": notes, "metrics": rep.results[0],
         "policy_file": pfile, "policy_sidecar": side,
+        "policy_trained_v_e": (spec.describe() if (spec := policy_ve_spec(pfile)) is not None
+                               else None),
     }
     write_json(Path(out_dir) / "training_eval" / "summary.json", out)
     return out
@@ -166,7 +173,9 @@ def section_training(out: Path) -> str:
     cfg = s["config"]
     lines.append(
         f"{cfg['sequences']} random sequences of N = {cfg['n_veh']} at v_e = {cfg['v_e']} m/s "
-        f"(seed {cfg['seed']}); policy `{_shown(s.get('policy_file'), out)}`. "
+        f"(seed {cfg['seed']}); policy `{_shown(s.get('policy_file'), out)}`"
+        + (f" (trained on v_e = {s['policy_trained_v_e']})" if s.get("policy_trained_v_e")
+           else "") + ". "
         "% = change of DRL vs PS2 (G_h: vs |PS2|).\n"
     )
     for n in s.get("notes", []):
