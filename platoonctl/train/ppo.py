@@ -25,7 +25,7 @@ import json
 import time
 from dataclasses import dataclass
 from pathlib import Path
-from typing import Any
+from typing import Any, NamedTuple
 
 import numpy as np
 import torch
@@ -41,7 +41,7 @@ from platoonctl.core.speeds import V_E_DEFAULT_MS, VeSpec
 from platoonctl.core.topology import TopologyConfig
 from platoonctl.policy.format import RESUMABLE
 from platoonctl.train import bc, common
-from platoonctl.train.credit import Objective, flip_model, flip_values
+from platoonctl.train.credit import FlipModel, Objective, flip_model, flip_values
 from platoonctl.train.distribution import TrainDistribution
 from platoonctl.train.env import EnvConfig, TopoVecEnv, draw_context
 from platoonctl.train.evaluation import EvalSetting, policy_rows
@@ -270,7 +270,56 @@ def gae(rewards: np.ndarray, values: np.ndarray, dones: np.ndarray, last_value: 
 
 
 # ============================================================================ training
+@dataclass(frozen=True)
+class _Run:
+    """One training run's fixed parts: its folder, env, networks, optimiser and torch RNG."""
+
+    args: Args
+    out: Path
+    cfg: EnvConfig
+    env: TopoVecEnv
+    gen: torch.Generator
+    actor: Actor
+    critic: Critic
+    opt: torch.optim.Optimizer
+
+    @property
+    def ckpt_path(self) -> Path:
+        return self.out / "checkpoint.pt"
+
+
+class _ValSet(NamedTuple):
+    """The fixed validation sequences (own stream, never trained on) and their setting."""
+
+    types: np.ndarray
+    v: np.ndarray
+    setting: EvalSetting
+
+
+class _Start(NamedTuple):
+    """Where the PPO iterations start: deployment threshold, wall time so far, the BC record."""
+
+    threshold: float
+    wall: float
+    bc_info: dict[str, Any]
+
+
 def train(args: Args) -> Path:
+    run = _set_up(args)
+    val = _validation_set(args, run.cfg)
+    start, wall, best = _resume(run)
+    warm = _warm_start(run, val, start, wall)
+    it, wall = _iterate(run, val, start, warm, best)
+    _export_final(run, val, best, it, wall, warm)
+    if args.plot:
+        common.plot_curves(run.out / "progress.csv", run.out / "curves.png",
+                           f"PPO-CTDE, v_e = {args.ve_spec.describe()}, N = {args.n_vehicles}")
+    return run.out
+
+
+def _set_up(args: Args) -> _Run:
+    """Output folder, determinism and the run record first; then the env, the networks (init
+    drawn from the one torch generator, actor before critic) and the joint Adam optimiser."""
     out = Path(args.out)
     out.mkdir(parents=True, exist_ok=True)
     common.make_deterministic(args.threads)
@@ -284,43 +333,70 @@ def train(args: Args) -> Path:
         actor.net[-1].bias.fill_(float(np.log(args.init_join_prob / (1 - args.init_join_prob))))
     params = list(actor.parameters()) + list(critic.parameters())
     opt = torch.optim.Adam(params, lr=args.lr, eps=1e-5)
-    start, wall = 0, 0.0
-    # validation: the deterministic policy (P(join) > 0.5, as deployed) on fixed sequences
+    return _Run(args, out, cfg, env, gen, actor, critic, opt)
+
+
+def _validation_set(args: Args, cfg: EnvConfig) -> _ValSet:
+    """Validation: the deterministic policy (P(join) > 0.5, as deployed) on fixed sequences."""
     vrng = np.random.default_rng(np.random.SeedSequence([args.seed, VAL_STREAM]))
     val_types, val_v = draw_context(vrng, cfg, args.val_episodes)
     val_setting = EvalSetting(args.v_e, args.rounds, cfg.topology, cfg.reward,
                               cfg.profile)
+    return _ValSet(val_types, val_v, val_setting)
+
+
+def _resume(run: _Run) -> tuple[int, float, dict[str, Any]]:
+    """Start iteration, wall time and the best validated actor so far: fresh, or (``resume``)
+    restored from the checkpoint with the networks, optimiser and both RNG states in place."""
+    args = run.args
+    start, wall = 0, 0.0
     best: dict[str, Any] = {"reward": -np.inf, "iteration": -1, "actor": None, "wall_s": 0.0}
-    ckpt_path = out / "checkpoint.pt"
-    if args.resume and ckpt_path.exists():
-        check_resume_args(args, out / "args.json")
-        ck = common.load_checkpoint(ckpt_path)
-        actor.load_state_dict(ck["actor"])
-        critic.load_state_dict(ck["critic"])
-        opt.load_state_dict(ck["opt"])
-        gen.set_state(ck["torch_gen"])
-        common.set_rng_state(env.rng, ck["np_rng"])
+    if args.resume and run.ckpt_path.exists():
+        check_resume_args(args, run.out / "args.json")
+        ck = common.load_checkpoint(run.ckpt_path)
+        run.actor.load_state_dict(ck["actor"])
+        run.critic.load_state_dict(ck["critic"])
+        run.opt.load_state_dict(ck["opt"])
+        run.gen.set_state(ck["torch_gen"])
+        common.set_rng_state(run.env.rng, ck["np_rng"])
         start, wall = int(ck["iteration"]), float(ck["wall_s"])
         best = {"reward": float(ck["best_reward"]), "iteration": int(ck["best_iteration"]),
                 "actor": ck["best_actor"] or None, "wall_s": float(ck["best_wall_s"])}
+    return start, wall, best
+
+
+def _warm_start(run: _Run, val: _ValSet, start: int, wall: float) -> _Start:
+    """The optional BC/DAgger warm start, the starting deployment threshold and, after a warm
+    start, its own validation figure and ``policy_bc`` export: what PPO has to improve on."""
+    args, actor = run.args, run.actor
     threshold = 0.5
     bc_info: dict[str, Any] = {}
     if args.bc_warmstart and start == 0:  # a resumed run has its warm start in the checkpoint
         t0 = time.perf_counter()
-        bc_info = bc_warmstart(args, cfg, actor, gen, val_setting)
+        bc_info = bc_warmstart(args, run.cfg, actor, run.gen, val.setting)
         wall += time.perf_counter() - t0
         bc_info["wall_s"] = wall
     if args.tune_threshold:
-        threshold, _ = bc.choose_threshold(actor, val_types, val_setting, v_rows=val_v,
+        threshold, _ = bc.choose_threshold(actor, val.types, val.setting, v_rows=val.v,
                                            obs_version=args.obs_version)
     if bc_info:  # the warm start's own validation figure: what PPO has to improve on
         bc_info["threshold"] = threshold
         bc_info |= {f"start_{k}": v for k, v in validate(
-            actor, val_types, val_setting, None, threshold, v_rows=val_v,
+            actor, val.types, val.setting, None, threshold, v_rows=val.v,
             obs_version=args.obs_version).items()}
-        export(actor, args, out / "policy_bc", {"iterations": 0, "bc": bc_info,
-                                                "note": "the BC/DAgger start, before PPO"},
-               threshold, by_ve(actor, args, val_types, val_setting, val_v))
+        export(actor, args, run.out / "policy_bc", {"iterations": 0, "bc": bc_info,
+                                                    "note": "the BC/DAgger start, before PPO"},
+               threshold, by_ve(actor, args, val.types, val.setting, val.v))
+    return _Start(threshold, wall, bc_info)
+
+
+def _iterate(run: _Run, val: _ValSet, start: int, warm: _Start,
+             best: dict[str, Any]) -> tuple[int, float]:
+    """The PPO iterations (``common.run_iterations``, which updates ``best`` in place) with
+    ``args.json``, the progress log and checkpoints of all a bit-for-bit resume needs.
+    Returns the iteration count and the training wall time [s]."""
+    args, out, env, actor, critic = run.args, run.out, run.env, run.actor, run.critic
+    opt, gen, threshold = run.opt, run.gen, warm.threshold
     atomic.write_text(out / "args.json", json.dumps(dataclasses.asdict(args), indent=2))
     log = common.CsvLog(out / "progress.csv", common.LOG_FIELDS, keep=start)
     args_json = json.dumps(dataclasses.asdict(args))
@@ -335,18 +411,26 @@ def train(args: Args) -> Path:
             "args_json": args_json,  # the settings, for a resume whose args.json is gone
         }
 
-    it, wall = common.run_iterations(
-        desc="ppo", args=args, start=start, wall=wall,
+    return common.run_iterations(
+        desc="ppo", args=args, start=start, wall=warm.wall,
         step=lambda: (iteration_difference(args, env, actor, opt, gen, threshold)
                       if args.credit == "difference"
                       else iteration(args, env, actor, critic, opt, gen)),
-        validate=lambda: validate(actor, val_types, val_setting, None, threshold,
-                                  v_rows=val_v, obs_version=args.obs_version),
+        validate=lambda: validate(actor, val.types, val.setting, None, threshold,
+                                  v_rows=val.v, obs_version=args.obs_version),
         actor=actor, best=best, snapshot=snapshot,
         export_last=lambda it, w: export(actor, args, out / "policy_last",
                                          {"iterations": it, "wall_s": w}, threshold),
-        log=log, ckpt_path=ckpt_path,
+        log=log, ckpt_path=run.ckpt_path,
     )
+
+
+def _export_final(run: _Run, val: _ValSet, best: dict[str, Any], it: int, wall: float,
+                  warm: _Start) -> None:
+    """``policy_last`` = the final weights; ``policy`` = the best validated ones (select_best),
+    with the deployment threshold(s) chosen on validation for them when asked."""
+    args, actor, out = run.args, run.actor, run.out
+    threshold, bc_info = warm.threshold, warm.bc_info
     info = {"iterations": it, "wall_s": wall, "bc": bc_info}
     export(actor, args, out / "policy_last", info, threshold)
     if args.select_best and best["actor"] is not None:
@@ -357,20 +441,16 @@ def train(args: Args) -> Path:
                 "val_reward": best["reward"], "val_episodes": args.val_episodes}
     if args.tune_threshold:  # the threshold of the exported weights, on the validation set
         t0 = time.perf_counter()
-        threshold, table = bc.choose_threshold(actor, val_types, val_setting, v_rows=val_v,
+        threshold, table = bc.choose_threshold(actor, val.types, val.setting, v_rows=val.v,
                                                obs_version=args.obs_version)
         info |= {"threshold_val": table[threshold],
                  "wall_s_with_threshold": wall + time.perf_counter() - t0}
     t0 = time.perf_counter()
-    table = by_ve(actor, args, val_types, val_setting, val_v)
+    table = by_ve(actor, args, val.types, val.setting, val.v)
     if table is not None:
         info["wall_s_with_threshold"] = info.get("wall_s_with_threshold", wall) \
             + time.perf_counter() - t0
     export(actor, args, out / "policy", info, threshold, table)
-    if args.plot:
-        common.plot_curves(out / "progress.csv", out / "curves.png",
-                           f"PPO-CTDE, v_e = {args.ve_spec.describe()}, N = {args.n_vehicles}")
-    return out
 
 
 def by_ve(actor: Actor, args: Args, types: np.ndarray, s: EvalSetting,
@@ -471,8 +551,47 @@ def export(actor: Actor, args: Args, stem: Path, extra: dict[str, Any],
 def iteration(args: Args, env: TopoVecEnv, actor: Actor, critic: Critic,
               opt: torch.optim.Optimizer, gen: torch.Generator) -> dict[str, float]:
     """One rollout of E episodes x K rounds, then PPO epochs; returns the log row."""
+    roll = _rollout_shared(args, env, actor, critic, gen)
+    targets = _shared_advantages(args, roll)
+    stats = _update_shared(args, actor, critic, opt, gen, roll, targets)
+    # the log row (final round)
+    return _log_row(roll.infos, roll.rewards, len(roll.x), stats)
+
+
+class _SharedRollout(NamedTuple):
+    """E episodes x K rounds: the agent samples (observation, unit = k * E + e, sampled action,
+    its log-probability) and per (round, episode) the critic's value, reward and done."""
+
+    x: torch.Tensor
+    unit: torch.Tensor
+    act: torch.Tensor
+    logp: torch.Tensor
+    values: np.ndarray
+    rewards: np.ndarray
+    dones: np.ndarray
+    infos: list[dict[str, np.ndarray]]
+
+
+def _sample(logit: torch.Tensor,
+            gen: torch.Generator) -> tuple[torch.Tensor, torch.Tensor, torch.Tensor]:
+    """P(join), actions ~ Bernoulli(sigmoid(logit)) drawn from ``gen``, their log-probabilities."""
+    p = torch.sigmoid(logit)
+    a = (torch.rand(p.shape, generator=gen) < p).float()
+    logp = -nn.functional.binary_cross_entropy_with_logits(logit, a, reduction="none")
+    return p, a, logp
+
+
+def _env_actions(mask: np.ndarray, a: torch.Tensor) -> np.ndarray:
+    """The env's int8 action array: the agents' sampled actions, 0 in every other slot."""
+    full = np.zeros(mask.shape, dtype=np.int8)
+    full[mask] = a.numpy().astype(np.int8)
+    return full
+
+
+def _rollout_shared(args: Args, env: TopoVecEnv, actor: Actor, critic: Critic,
+                    gen: torch.Generator) -> _SharedRollout:
+    """Rollout: sampled actions of every agent, round by round, and the critic's values."""
     E, K = args.episodes_per_iter, args.rounds
-    # ---------------------------------------------------------------- rollout
     obs, _ = env.reset()
     xs, units, acts, logps = [], [], [], []
     values = np.zeros((K, E))
@@ -486,32 +605,51 @@ def iteration(args: Args, env: TopoVecEnv, actor: Actor, critic: Critic,
         u = torch.from_numpy(ep + k * E)
         with torch.no_grad():
             logit = actor(x)
-            p = torch.sigmoid(logit)
-            a = (torch.rand(p.shape, generator=gen) < p).float()
-            logp = -nn.functional.binary_cross_entropy_with_logits(logit, a, reduction="none")
+            _, a, logp = _sample(logit, gen)
             v = critic(x, torch.from_numpy(ep), E, torch.full((E,), k / K))
-        full = np.zeros(mask.shape, dtype=np.int8)
-        full[mask] = a.numpy().astype(np.int8)
-        obs, r, term, trunc, info = env.step(full)
+        obs, r, term, trunc, info = env.step(_env_actions(mask, a))
         xs.append(x)
         units.append(u)
         acts.append(a)
         logps.append(logp)
         values[k], rewards[k], dones[k] = v.numpy(), r, (term | trunc)
         infos.append(info)
-    adv, ret = gae(rewards, values, dones, np.zeros(E), args.gamma, args.gae_lambda)
-    X, U, A, LP = torch.cat(xs), torch.cat(units), torch.cat(acts), torch.cat(logps)
+    return _SharedRollout(torch.cat(xs), torch.cat(units), torch.cat(acts), torch.cat(logps),
+                          values, rewards, dones, infos)
+
+
+class _UnitTargets(NamedTuple):
+    """Per unit (index k * E + e): the GAE advantage (normalised if asked), the return, k / K."""
+
+    adv: torch.Tensor
+    ret: torch.Tensor
+    round_frac: torch.Tensor
+
+
+def _shared_advantages(args: Args, roll: _SharedRollout) -> _UnitTargets:
+    """Advantages: GAE over the K rounds of the shared episode reward, one per unit."""
+    E, K = args.episodes_per_iter, args.rounds
+    adv, ret = gae(roll.rewards, roll.values, roll.dones, np.zeros(E), args.gamma,
+                   args.gae_lambda)
     adv_u = torch.from_numpy(adv.reshape(-1)).float()  # unit index = k * E + e
     ret_u = torch.from_numpy(ret.reshape(-1)).float()
     if args.norm_adv:
         adv_u = (adv_u - adv_u.mean()) / (adv_u.std() + 1e-8)
     round_frac = torch.arange(K * E).div(E, rounding_mode="floor").float() / K
-    # ---------------------------------------------------------------- update
+    return _UnitTargets(adv_u, ret_u, round_frac)
+
+
+def _update_shared(args: Args, actor: Actor, critic: Critic, opt: torch.optim.Optimizer,
+                   gen: torch.Generator, roll: _SharedRollout,
+                   targets: _UnitTargets) -> dict[str, list[float]]:
+    """Update: PPO epochs over minibatches of whole units (every agent of an (episode, round),
+    as the critic pools them): clipped surrogate - entropy bonus + value loss."""
+    E, K = args.episodes_per_iter, args.rounds
     n_units = K * E
     mb = max(1, n_units // args.minibatches)
-    stats = {"policy_loss": [], "value_loss": [], "entropy": [], "approx_kl": [], "clip_frac": []}
-    order = torch.argsort(U)  # agents sorted by unit: a unit's agents are contiguous
-    Xs, Us, As, LPs = X[order], U[order], A[order], LP[order]
+    stats = _new_stats()
+    order = torch.argsort(roll.unit)  # agents sorted by unit: a unit's agents are contiguous
+    Xs, Us, As, LPs = roll.x[order], roll.unit[order], roll.act[order], roll.logp[order]
     bounds = torch.searchsorted(Us, torch.arange(n_units + 1))
     for _ in range(args.update_epochs):
         perm = torch.randperm(n_units, generator=gen)
@@ -521,17 +659,10 @@ def iteration(args: Args, env: TopoVecEnv, actor: Actor, critic: Critic,
             local = torch.empty(n_units, dtype=torch.long)
             local[sel_units] = torch.arange(len(sel_units))
             x, uu, a, lp_old = Xs[idx], Us[idx], As[idx], LPs[idx]
-            logit = actor(x)
-            lp = -nn.functional.binary_cross_entropy_with_logits(logit, a, reduction="none")
-            ratio = torch.exp(lp - lp_old)
-            adv_a = adv_u[uu]
-            pg = torch.max(-adv_a * ratio,
-                           -adv_a * ratio.clamp(1 - args.clip_coef, 1 + args.clip_coef)).mean()
-            p = torch.sigmoid(logit)
-            ent = nn.functional.binary_cross_entropy_with_logits(logit, p, reduction="none").mean()
-            v = critic(x, local[uu], len(sel_units), round_frac[sel_units])
-            v_loss = 0.5 * ((v - ret_u[sel_units]) ** 2).mean()
-            loss = pg - args.ent_coef * ent + args.vf_coef * v_loss
+            sur = _surrogate(actor(x), a, lp_old, targets.adv[uu], args.clip_coef)
+            v = critic(x, local[uu], len(sel_units), targets.round_frac[sel_units])
+            v_loss = 0.5 * ((v - targets.ret[sel_units]) ** 2).mean()
+            loss = sur.pg - args.ent_coef * sur.ent + args.vf_coef * v_loss
             opt.zero_grad()
             loss.backward()
             # clipped separately: the critic's gradient (rewards of order 100 when penalised)
@@ -539,15 +670,45 @@ def iteration(args: Args, env: TopoVecEnv, actor: Actor, critic: Critic,
             nn.utils.clip_grad_norm_(actor.parameters(), args.max_grad_norm)
             nn.utils.clip_grad_norm_(critic.parameters(), args.max_grad_norm)
             opt.step()
-            with torch.no_grad():
-                stats["policy_loss"].append(float(pg))
-                stats["value_loss"].append(float(v_loss))
-                stats["entropy"].append(float(ent))
-                stats["approx_kl"].append(float(((ratio - 1) - (lp - lp_old)).mean()))
-                stats["clip_frac"].append(float(((ratio - 1).abs() > args.clip_coef).float().mean()))
-    # ---------------------------------------------------------------- log row (final round)
-    return _log_row(infos, rewards, len(X), stats)
+            _record(stats, sur, v_loss, args.clip_coef)
+    return stats
 
+
+class _Surrogate(NamedTuple):
+    """A minibatch's clipped surrogate loss, entropy, and the ratios behind them."""
+
+    pg: torch.Tensor
+    ent: torch.Tensor
+    ratio: torch.Tensor
+    lp: torch.Tensor
+    lp_old: torch.Tensor
+
+
+def _surrogate(logit: torch.Tensor, a: torch.Tensor, lp_old: torch.Tensor, adv: torch.Tensor,
+               clip_coef: float) -> _Surrogate:
+    """PPO's clipped surrogate (to minimise) and the Bernoulli entropy of ``logit``."""
+    lp = -nn.functional.binary_cross_entropy_with_logits(logit, a, reduction="none")
+    ratio = torch.exp(lp - lp_old)
+    pg = torch.max(-adv * ratio, -adv * ratio.clamp(1 - clip_coef, 1 + clip_coef)).mean()
+    p = torch.sigmoid(logit)
+    ent = nn.functional.binary_cross_entropy_with_logits(logit, p, reduction="none").mean()
+    return _Surrogate(pg, ent, ratio, lp, lp_old)
+
+
+def _new_stats() -> dict[str, list[float]]:
+    """The update statistics, one value per minibatch, in the log row's order."""
+    return {"policy_loss": [], "value_loss": [], "entropy": [], "approx_kl": [], "clip_frac": []}
+
+
+def _record(stats: dict[str, list[float]], sur: _Surrogate, value_loss: torch.Tensor | float,
+            clip_coef: float) -> None:
+    """Append one minibatch's statistics (approximate KL and clip fraction of its ratios)."""
+    with torch.no_grad():
+        stats["policy_loss"].append(float(sur.pg))
+        stats["value_loss"].append(float(value_loss))
+        stats["entropy"].append(float(sur.ent))
+        stats["approx_kl"].append(float(((sur.ratio - 1) - (sur.lp - sur.lp_old)).mean()))
+        stats["clip_frac"].append(float(((sur.ratio - 1).abs() > clip_coef).float().mean()))
 
 
 #: env info keys logged (mean over episodes of the final round) in every iteration's row
@@ -579,8 +740,31 @@ def iteration_difference(args: Args, env: TopoVecEnv, actor: Actor,
     (no learned value function).  The behaviour policy is sigmoid((logit - z_thr) / T), z_thr =
     the deployment threshold's logit: its mode is the deployed deterministic rule, and T < 1
     keeps the rollouts close to it."""
-    K, T = args.rounds, args.temperature
     z_thr = float(np.log(threshold / (1.0 - threshold)))
+    roll = _rollout_difference(args, env, actor, gen, z_thr)
+    # advantages: scaled by their standard deviation (not centred)
+    roll = roll._replace(adv=roll.adv / (roll.adv.std() + 1e-8))
+    stats = _update_difference(args, actor, opt, gen, roll, z_thr)
+    return _log_row(roll.infos, roll.rewards, len(roll.x), stats)
+
+
+class _AgentRollout(NamedTuple):
+    """E episodes x K rounds as agent samples (observation, action, behaviour log-probability,
+    counterfactual advantage), with the rewards (K, E) and the env infos of every round."""
+
+    x: torch.Tensor
+    act: torch.Tensor
+    logp: torch.Tensor
+    adv: torch.Tensor
+    rewards: np.ndarray
+    infos: list[dict[str, np.ndarray]]
+
+
+def _rollout_difference(args: Args, env: TopoVecEnv, actor: Actor, gen: torch.Generator,
+                        z_thr: float) -> _AgentRollout:
+    """Rollout under the behaviour policy with each agent's exact counterfactual advantage
+    (unscaled), round by round."""
+    K, T = args.rounds, args.temperature
     obj = args.objective()
     obs, _ = env.reset()
     fm = flip_model(env.types, env.v_e, env.cfg.topology, env.cfg.params, env._spacing,
@@ -592,53 +776,50 @@ def iteration_difference(args: Args, env: TopoVecEnv, actor: Actor,
     for k in range(K):
         x = torch.from_numpy(obs[mask])
         with torch.no_grad():
-            logit = (actor(x) - z_thr) / T
-            p = torch.sigmoid(logit)
-            a = (torch.rand(p.shape, generator=gen) < p).float()
-            logp = -nn.functional.binary_cross_entropy_with_logits(logit, a, reduction="none")
-        full = np.zeros(mask.shape, dtype=np.int8)
-        full[mask] = a.numpy().astype(np.int8)
-        obs, r, _, _, info = env.step(full)
-        topo = env.last_topology
-        assert topo is not None
-        now, flip = flip_values(fm, topo, info["capacity_base"], info["gh_base"], obj)
-        ep = np.nonzero(mask)[0]
-        diff = now[ep] - flip[mask]
-        p_taken = torch.where(a > 0, p, 1 - p).numpy().astype(np.float64)
-        advs.append(torch.from_numpy((1.0 - p_taken) * diff).float())
+            p, a, logp = _sample((actor(x) - z_thr) / T, gen)
+        obs, r, _, _, info = env.step(_env_actions(mask, a))
+        advs.append(_counterfactual_advantage(env, fm, obj, info, mask, a, p))
         xs.append(x)
         acts.append(a)
         logps.append(logp)
         rewards[k] = r
         infos.append(info)
-    X, A, LP, ADV = torch.cat(xs), torch.cat(acts), torch.cat(logps), torch.cat(advs)
-    ADV = ADV / (ADV.std() + 1e-8)
-    M = len(X)
-    mb = max(1, M // args.minibatches)
-    stats: dict[str, list[float]] = {"policy_loss": [], "value_loss": [], "entropy": [],
-                                     "approx_kl": [], "clip_frac": []}
+    return _AgentRollout(torch.cat(xs), torch.cat(acts), torch.cat(logps), torch.cat(advs),
+                         rewards, infos)
+
+
+def _counterfactual_advantage(env: TopoVecEnv, fm: FlipModel, obj: Objective,
+                              info: dict[str, np.ndarray], mask: np.ndarray, a: torch.Tensor,
+                              p: torch.Tensor) -> torch.Tensor:
+    """A_i = (1 - pi(a_i)) (J(a) - J(a with a_i flipped)) of the round just stepped."""
+    topo = env.last_topology
+    assert topo is not None
+    now, flip = flip_values(fm, topo, info["capacity_base"], info["gh_base"], obj)
+    ep = np.nonzero(mask)[0]
+    diff = now[ep] - flip[mask]
+    p_taken = torch.where(a > 0, p, 1 - p).numpy().astype(np.float64)
+    return torch.from_numpy((1.0 - p_taken) * diff).float()
+
+
+def _update_difference(args: Args, actor: Actor, opt: torch.optim.Optimizer,
+                       gen: torch.Generator, roll: _AgentRollout,
+                       z_thr: float) -> dict[str, list[float]]:
+    """Update: PPO epochs over minibatches of agent samples, clipped surrogate - entropy bonus
+    of the behaviour policy; no value loss (the critic is the analytic model)."""
+    T = args.temperature
+    n_samples = len(roll.x)
+    mb = max(1, n_samples // args.minibatches)
+    stats = _new_stats()
     for _ in range(args.update_epochs):
-        perm = torch.randperm(M, generator=gen)
-        for s0 in range(0, M, mb):
+        perm = torch.randperm(n_samples, generator=gen)
+        for s0 in range(0, n_samples, mb):
             idx = perm[s0 : s0 + mb]
-            logit = (actor(X[idx]) - z_thr) / T
-            lp = -nn.functional.binary_cross_entropy_with_logits(logit, A[idx], reduction="none")
-            ratio = torch.exp(lp - LP[idx])
-            adv = ADV[idx]
-            pg = torch.max(-adv * ratio,
-                           -adv * ratio.clamp(1 - args.clip_coef, 1 + args.clip_coef)).mean()
-            pj = torch.sigmoid(logit)
-            ent = nn.functional.binary_cross_entropy_with_logits(logit, pj, reduction="none").mean()
-            loss = pg - args.ent_coef * ent
+            logit = (actor(roll.x[idx]) - z_thr) / T
+            sur = _surrogate(logit, roll.act[idx], roll.logp[idx], roll.adv[idx], args.clip_coef)
+            loss = sur.pg - args.ent_coef * sur.ent
             opt.zero_grad()
             loss.backward()
             nn.utils.clip_grad_norm_(actor.parameters(), args.max_grad_norm)
             opt.step()
-            with torch.no_grad():
-                stats["policy_loss"].append(float(pg))
-                stats["value_loss"].append(0.0)
-                stats["entropy"].append(float(ent))
-                stats["approx_kl"].append(float(((ratio - 1) - (lp - LP[idx])).mean()))
-                stats["clip_frac"].append(float(((ratio - 1).abs() > args.clip_coef)
-                                                .float().mean()))
-    return _log_row(infos, rewards, M, stats)
+            _record(stats, sur, 0.0, args.clip_coef)
+    return stats
