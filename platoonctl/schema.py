@@ -246,20 +246,28 @@ def saved_settings(d: Path, ck: Mapping[str, Any]) -> tuple[dict[str, Any], str]
                           "resume, or start a new training without --resume")
 
 
-def check_resume_settings(d: Path, ck: Mapping[str, Any], args: object) -> None:
-    """The resumed run's settings (``args``, a trainer's Args) equal the checkpointed run's,
-    except the resumable ones, and the checkpoint's actor has the shape they ask for."""
+def check_same_settings(saved: Mapping[str, Any], args: object, where: Path | str) -> None:
+    """The settings ``args`` (a trainer's Args) equal the ``saved`` ones of the run being
+    resumed, except the resumable ones (ValueError naming those that differ)."""
     import dataclasses
 
-    from platoonctl.core.observation import obs_dim
     from platoonctl.policy.format import RESUMABLE
 
-    saved, where = saved_settings(d, ck)
     now = json.loads(json.dumps(dataclasses.asdict(args), default=str))  # type: ignore[arg-type]
     diff = [k for k, v in now.items() if k not in RESUMABLE and k in saved and saved[k] != v]
     if diff:
         raise ValueError(f"resume: settings differ from the checkpointed run: {', '.join(diff)} "
                          f"(see {where})")
+
+
+def check_resume_settings(d: Path, ck: Mapping[str, Any], args: object) -> None:
+    """The resumed run's settings (``args``, a trainer's Args) equal the checkpointed run's,
+    except the resumable ones, and the checkpoint's actor has the shape they ask for."""
+
+    from platoonctl.core.observation import obs_dim
+
+    saved, where = saved_settings(d, ck)
+    check_same_settings(saved, args, where)
     actor = _actor_of(ck)
     hidden = getattr(args, "hidden", None)
     if actor is not None and _is_int(hidden):

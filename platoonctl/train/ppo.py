@@ -39,7 +39,7 @@ from platoonctl.core.profile import ModelProfile, resolve_profile
 from platoonctl.core.sampling import Penetration
 from platoonctl.core.speeds import V_E_DEFAULT_MS, VeSpec
 from platoonctl.core.topology import TopologyConfig
-from platoonctl.policy.format import RESUMABLE
+from platoonctl.schema import check_same_settings
 from platoonctl.train import bc, common
 from platoonctl.train.credit import FlipModel, Objective, flip_model, flip_values
 from platoonctl.train.distribution import TrainDistribution
@@ -469,12 +469,7 @@ def check_resume_args(args: Args, path: Path) -> None:
     saved = json.loads(path.read_text())
     if not isinstance(saved, dict):
         raise ValueError(f"resume: {path}: the settings must be a JSON object")
-    now = json.loads(json.dumps(dataclasses.asdict(args)))  # tuples -> lists, as saved
-    diff = [k for k, v in now.items()
-            if k not in RESUMABLE and k in saved and saved[k] != v]
-    if diff:
-        raise ValueError(f"resume: settings differ from the checkpointed run: {', '.join(diff)} "
-                         f"(see {path})")
+    check_same_settings(saved, args, path)
 
 
 def bc_warmstart(args: Args, cfg: EnvConfig, actor: Actor, gen: torch.Generator,
