@@ -268,21 +268,36 @@ def paper_speeds(
     true_gap = pos[ahead] - pos[idx] - lead_len  # bumper-to-bumper [m]
     gap = true_gap if gap_err is None else true_gap + gap_err[idx]
     v = speed[idx]
-    m = model[idx]
     v_ahead = speed[ahead]
     dv = (v_ahead if lead_speed is None else lead_speed[idx]) - v
-    T = tau[idx]
-    if (m == Model.IDM).any():  # general path (the controller never sends IDM vehicles here)
-        acc = pattern_accel(m, gap, v, dv, T, cfg.params)
-    else:  # the same core laws without pattern_accel's masking: this runs every step
-        net = gap - (cfg.params.s0 if min_gap is None else min_gap[idx])
-        acc = np.where(m == Model.ACC, acc_accel(net, v, dv, T, cfg.params.acc),
-                       cacc_accel(net, v, dv, T, cfg.params.cacc))
+    acc = _law_accel(model[idx], gap, v, dv, tau[idx], cfg,
+                     None if min_gap is None else min_gap[idx])
     if limits is None:
         clipped = np.clip(acc, -cfg.decel_max, cfg.accel_max)
         n_clip = int(np.count_nonzero(clipped != acc))
         return PaperStep(np.maximum(v + clipped * dt, 0.0), clipped, n_clip, 0, 0)
     r = limits if isinstance(limits, PaperRows) else limits.rows(idx, dt)
+    return _limited_step(acc, v, v_ahead, true_gap, idx, r, dt)
+
+
+def _law_accel(m: NDArray[np.int8], gap: NDArray[np.float64], v: NDArray[np.float64],
+               dv: NDArray[np.float64], T: NDArray[np.float64], cfg: ControllerConfig,
+               min_gap: NDArray[np.float64] | None) -> NDArray[np.float64]:
+    """The Appendix B acceleration of each row under its model ``m`` (min_gap: the rows'
+    standstill gaps s0, None = the ModelParams value)."""
+    if (m == Model.IDM).any():  # general path (the controller never sends IDM vehicles here)
+        return pattern_accel(m, gap, v, dv, T, cfg.params)
+    # the same core laws without pattern_accel's masking: this runs every step
+    net = gap - (cfg.params.s0 if min_gap is None else min_gap)
+    return np.where(m == Model.ACC, acc_accel(net, v, dv, T, cfg.params.acc),
+                    cacc_accel(net, v, dv, T, cfg.params.cacc))
+
+
+def _limited_step(acc: NDArray[np.float64], v: NDArray[np.float64],
+                  v_ahead: NDArray[np.float64], true_gap: NDArray[np.float64],
+                  idx: NDArray[np.intp], r: PaperRows, dt: float) -> PaperStep:
+    """``paper_speeds`` with each vehicle's own limits: the free-road law, the clip to
+    [-emergencyDecel, accel], then the caps maxSpeed and the safe speed behind the leader."""
     if not r.all_lead:
         acc = np.where(idx > 0, acc, np.inf)  # no vehicle ahead: the free-road law only
     acc = np.minimum(acc, FREE_FLOW_GAIN * (r.v_des - v))
@@ -334,6 +349,37 @@ class Fleet:
             ids = [v for v in ids if v not in gone]
         self.ids = ids
         return True
+
+
+@dataclass(frozen=True)
+class _Reorder:
+    """Old road rows -> new road rows, for ``PlatoonController._reorder``."""
+
+    src: NDArray[np.int64]  # the old row of each new row; -1 = entered since
+    have: NDArray[np.bool_]  # new rows that were on the road before
+    new_of_old: NDArray[np.int64]  # the new row of each old row (-3 = gone), one spare slot
+    n_old: int  # distinct vehicles of the old order
+
+    @classmethod
+    def between(cls, old_ids: list[str], ids: list[str]) -> _Reorder:
+        old = {v: k for k, v in enumerate(old_ids)}
+        src = np.array([old.get(v, -1) for v in ids], dtype=np.int64)
+        have = src >= 0
+        # platoon ids are road indices: map the old indices to the new ones (-3 = gone)
+        new_of_old = np.full(len(old_ids) + 1, -3, dtype=np.int64)
+        new_of_old[src[have]] = np.flatnonzero(have)
+        return cls(src, have, new_of_old, len(old))
+
+    def perm(self, arr: NDArray, fill: float) -> NDArray:
+        """``arr`` (old rows) in the new order; ``fill`` for the vehicles that entered."""
+        out = np.full(len(self.src), fill, dtype=arr.dtype)
+        out[self.have] = arr[self.src[self.have]]
+        return out
+
+    def renumber(self, pid: NDArray) -> None:
+        """Platoon ids (old road rows, negative = none) to new road rows, in place."""
+        ok = pid >= 0
+        pid[ok] = self.new_of_old[pid[ok]]
 
 
 class PlatoonController:
@@ -491,28 +537,34 @@ class PlatoonController:
     def _reorder(self, ids: list[str]) -> None:
         """New road order (vehicles entered or left, overlap after a collision): permute."""
         self._last_obs = self._csum = self._last_actions = None  # other rows now
-        old = {v: k for k, v in enumerate(self._ids)}
-        src = np.array([old.get(v, -1) for v in ids], dtype=np.int64)
-        have = src >= 0
-
-        def perm(arr: NDArray, fill: float) -> NDArray:
-            out = np.full(len(ids), fill, dtype=arr.dtype)
-            out[have] = arr[src[have]]
-            return out
-
-        # platoon ids are road indices: map the old indices to the new ones (-3 = gone)
-        new_of_old = np.full(len(self._ids) + 1, -3, dtype=np.int64)
-        new_of_old[src[have]] = np.flatnonzero(have)
-        pid = perm(self._pid, -2)  # -2: never told, so the first round sets the param
-        ok = pid >= 0
-        pid[ok] = new_of_old[pid[ok]]
-        self._pid = pid
-        self._pattern = perm(self._pattern, NO_PATTERN)
-        self._tau = perm(self._tau, 0.0)
-        self._target = perm(self._target, 0.0)
-        self._z = perm(self._z, -1)
-        self._is_paper = perm(self._is_paper, False)
+        moved = _Reorder.between(self._ids, ids)
+        self._permute_commanded(moved)
         self._ids = ids  # the caller's list: an identity check is enough while it is reused
+        self._read_vehicles(ids)
+        self._find_ctvs()
+        # the last topology in the new order (entering vehicles: no platoon): the next round's
+        # observations see the platoons as they were, not a road without platoons
+        self._carry = self._carried_topology(moved)
+        self._in_range = None
+        self._stable = False
+        self._skip = 0
+        self._n_ramping = -1
+        self.topology = None
+        self._paper_cache = None
+
+    def _permute_commanded(self, moved: _Reorder) -> None:
+        """What the vehicles were last told, in the new order (new vehicles: nothing yet)."""
+        pid = moved.perm(self._pid, -2)  # -2: never told, so the first round sets the param
+        moved.renumber(pid)
+        self._pid = pid
+        self._pattern = moved.perm(self._pattern, NO_PATTERN)
+        self._tau = moved.perm(self._tau, 0.0)
+        self._target = moved.perm(self._target, 0.0)
+        self._z = moved.perm(self._z, -1)
+        self._is_paper = moved.perm(self._is_paper, False)
+
+    def _read_vehicles(self, ids: list[str]) -> None:
+        """Types and vType limits of the vehicles ``ids`` (road order), from ``_vehicle``."""
         info = [self._vehicle(v) for v in ids]
         self.types = np.array([i[0] for i in info], dtype=np.int8)
         self._base = [i[1] for i in info]
@@ -524,36 +576,32 @@ class PlatoonController:
         self._vmax = np.array([i[2].max_speed for i in info], dtype=np.float64)
         self._vdes = self._vmax.copy()
         self._vdes_due = True
-        pos_idx = np.arange(len(ids))
+
+    def _find_ctvs(self) -> None:
+        """Each vehicle's CTV (the nearest connected vehicle ahead; -1 = none), whose
+        distance the range checks of every round measure."""
+        pos_idx = np.arange(len(self._ids))
         is_c = IS_CONNECTED[self.types]
         last_c = np.maximum.accumulate(np.where(is_c, pos_idx, -1))
-        self._ctv = np.full(len(ids), -1, dtype=np.int64)
+        self._ctv = np.full(len(self._ids), -1, dtype=np.int64)
         self._ctv[1:] = last_c[:-1]
         self._has_ctv = is_c & (self._ctv >= 0)
         self._ctv0 = np.maximum(self._ctv, 0)
-        # the last topology in the new order (entering vehicles: no platoon): the next round's
-        # observations see the platoons as they were, not a road without platoons
-        topo = self.topology
-        self._carry = None
-        if topo is not None and len(topo.z) == len(old):
-            def tp(arr: NDArray, fill: float) -> NDArray:
-                return perm(arr, fill)
 
-            cpid = tp(topo.platoon_id, -1)
-            okp = cpid >= 0
-            cpid[okp] = new_of_old[cpid[okp]]
-            cpid[cpid < 0] = -1
-            self._carry = Topology(platoon_id=cpid.astype(topo.platoon_id.dtype),
-                                   z=tp(topo.z, 0), size=tp(topo.size, 0),
-                                   pattern=tp(topo.pattern, NO_PATTERN),
-                                   headway_s=tp(topo.headway_s, 0.0),
-                                   joined=tp(topo.joined, False))
-        self._in_range = None
-        self._stable = False
-        self._skip = 0
-        self._n_ramping = -1
-        self.topology = None
-        self._paper_cache = None
+    def _carried_topology(self, moved: _Reorder) -> Topology | None:
+        """The current topology permuted to the new order, or None if there is none (or it
+        is not of the old order)."""
+        topo = self.topology
+        if topo is None or len(topo.z) != moved.n_old:
+            return None
+        cpid = moved.perm(topo.platoon_id, -1)
+        moved.renumber(cpid)
+        cpid[cpid < 0] = -1
+        return Topology(platoon_id=cpid.astype(topo.platoon_id.dtype),
+                        z=moved.perm(topo.z, 0), size=moved.perm(topo.size, 0),
+                        pattern=moved.perm(topo.pattern, NO_PATTERN),
+                        headway_s=moved.perm(topo.headway_s, 0.0),
+                        joined=moved.perm(topo.joined, False))
 
     def step(self, t: float) -> None:
         """Plugin use (``ListenerAdapter``): read the state and run ``update``."""
