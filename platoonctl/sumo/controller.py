@@ -627,20 +627,39 @@ class PlatoonController:
 
     # -- control round
     def _control(self, state: VehicleState) -> None:
+        """One control round: the range checks, then (unless the inputs are the last
+        round's) a decision and the commands it changes."""
         ids = state.ids
         if not _same(ids, self._ids):
             self._reorder(ids)
         self.n_rounds += 1
         self._vdes_due = True
-        pos = state.pos
         stable = self._stable and self._cacheable and self._in_range is not None
         if stable and self._skip > 0:
             # the range checks cannot have changed yet (see _skip): same inputs, same topology
             self._skip -= 1
-            if self.faults is not None:
-                self.faults.repeat()
+            self._repeat_round()
+            return
+        in_range = self._range_checks(state.pos)
+        if stable and np.array_equal(in_range, self._in_range):
+            self._repeat_round()  # same topology as the last round: count it again
+            return
+        prev, carried = self._previous_topology(len(ids))
+        topo = self._decide_round(prev, state, in_range, self._measured_v_e(state.speed))
+        if topo is None:  # the same decisions as the last round: nothing to apply
             self._ramp()
             return
+        self._adopt(ids, topo, prev, carried, in_range)
+
+    def _repeat_round(self) -> None:
+        """A round whose topology is the last one's: count it (faults) and ramp on."""
+        if self.faults is not None:
+            self.faults.repeat()
+        self._ramp()
+
+    def _range_checks(self, pos: NDArray[np.float64]) -> NDArray[np.bool_]:
+        """Whether each vehicle's CTV is within communication range; sets ``_skip``, the
+        rounds before any check can flip (relative speeds stay below V_REL_MAX_MPS)."""
         dist = pos[self._ctv0] - pos
         R = self.cfg.comm_range_m
         in_range = self._has_ctv & (dist < R)
@@ -650,37 +669,45 @@ class PlatoonController:
             self._skip = min(10**6, max(0, int(margin / per_round) - 1))
         else:
             self._skip = 10**6
-        if stable and np.array_equal(in_range, self._in_range):
-            if self.faults is not None:
-                self.faults.repeat()  # same topology as the last round: count it again
-            self._ramp()
-            return
+        return in_range
+
+    def _previous_topology(self, n: int) -> tuple[Topology, bool]:
+        """(the topology the observations are built from, whether it is the one carried
+        over a reorder): the current one, the carried one, or one without platoons."""
         carried = self.topology is None and self._carry is not None
         prev = self.topology if self.topology is not None else self._carry
         if prev is None:
-            prev = build_topology(self.types, np.zeros(len(ids), dtype=np.int8), self.topo_cfg)
+            prev = build_topology(self.types, np.zeros(n, dtype=np.int8), self.topo_cfg)
         else:
             self._carry = None
-        # v_e told to observation-version-2 policies: the measured mean speed on the road,
-        # on the policy's training grid where it has one
-        v_measured = (float(np.mean(state.speed)) if self._contextual and len(state.speed)
-                      else None)
+        return prev, carried
+
+    def _measured_v_e(self, speed: NDArray[np.float64]) -> float | None:
+        """v_e told to observation-version-2 policies: the measured mean speed on the road,
+        on the policy's training grid where it has one (None for other policies)."""
+        v_measured = float(np.mean(speed)) if self._contextual and len(speed) else None
         if v_measured is not None and self._v_grid is not None:
             lo, step = self._v_grid
             v_measured = lo + round((v_measured - lo) / step) * step
+        return v_measured
+
+    def _decide_round(self, prev: Topology, state: VehicleState,
+                      in_range: NDArray[np.bool_], v_measured: float | None) -> Topology | None:
+        """The round's new topology (None: exactly the current one, see _context_round)."""
+        pos = state.pos
         if self._contextual and (self.faults is None or self.faults.proc is None):
-            topo = self._context_round(prev, pos, in_range, v_measured)
-            if topo is None:  # the same decisions as the last round: nothing to apply
-                self._ramp()
-                return
-        elif self.faults is None:
-            self.n_policy_calls += 0 if self._obs_free else 1
-            topo = decide(self.types, prev, self.policy, self.topo_cfg,
+            return self._context_round(prev, pos, in_range, v_measured)
+        self.n_policy_calls += 0 if self._obs_free else 1
+        if self.faults is None:
+            return decide(self.types, prev, self.policy, self.topo_cfg,
                           spacing_front_to_front(pos), v_e=v_measured)
-        else:
-            self.n_policy_calls += 0 if self._obs_free else 1
-            topo = self.faults.round(self.types, prev, self.policy, self.topo_cfg,
-                                     spacing_front_to_front(pos), state.speed, v_e=v_measured)
+        return self.faults.round(self.types, prev, self.policy, self.topo_cfg,
+                                 spacing_front_to_front(pos), state.speed, v_e=v_measured)
+
+    def _adopt(self, ids: list[str], topo: Topology, prev: Topology, carried: bool,
+               in_range: NDArray[np.bool_]) -> None:
+        """Make ``topo`` (decided on ``prev``) the current topology and command it; the next
+        rounds may be skipped if it repeats ``prev`` (``_stable``)."""
         self.n_decisions += 1
         self._stable = self._may_skip and self._obs_free or (
                         self._may_skip and (self.topology is not None or carried)
