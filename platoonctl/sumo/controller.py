@@ -419,6 +419,19 @@ class PlatoonController:
         self.runtime_vtypes: dict[str, str] = {}  # vType created at run time -> type name
         self._ids: list[str] = []
         self._fleet: Fleet | None = None  # step(): the vehicles, from departed/arrived lists
+        #: the disturbance vehicle: never commanded (set by the run loop; None = none)
+        self.leader_id: str | None = None
+        self._init_vehicle_arrays()
+        self._init_round_state(policy)
+        self._init_counters()
+        self.faults = None  # FaultMonitor when cfg.faults is set
+        if cfg.faults is not None:
+            from platoonctl.sumo.faults import FaultMonitor
+
+            self.faults = FaultMonitor(cfg.faults, cfg.control_interval_s, cfg.dynamics.value)
+
+    def _init_vehicle_arrays(self) -> None:
+        """The per-vehicle struct of arrays, empty (no vehicle on the road yet)."""
         self.types = np.zeros(0, dtype=np.int8)
         self.length = np.zeros(0)
         self.min_gap = np.zeros(0)
@@ -438,26 +451,21 @@ class PlatoonController:
         self._ctv = np.zeros(0, dtype=np.int64)
         self._ctv0 = np.zeros(0, dtype=np.int64)
         self._has_ctv = np.zeros(0, dtype=bool)
+
+    def _init_round_state(self, policy: Policy) -> None:
+        """What the control rounds remember between them, and when they may skip a round."""
         self._n_ramping = 0  # vehicles whose headway is still ramping up; -1 = recount
         self._skip = 0  # rounds whose range checks cannot differ from the last computed ones
         self._in_range: NDArray[np.bool_] | None = None
         self._stable = False
         self._paper_cache: tuple[NDArray, NDArray, list[str], PaperRows] | None = None
         self._carry: Topology | None = None  # last topology, re-ordered (vehicles came/left)
-        #: the disturbance vehicle: never commanded (set by the run loop; None = none)
-        self.leader_id: str | None = None
         self.topology: Topology | None = None
-        self.n_commands = 0
-        self.n_clipped = 0
-        self.n_speed_capped = 0
-        self.n_safety_capped = 0
-        self.n_rounds = 0
-        self.n_decisions = 0
-        self.faults = None  # FaultMonitor when cfg.faults is set
         # fresh fault draws every round: no round may be skipped as "same inputs"; nor for an
         # observation-version-2 policy, whose inputs (measured mean speed, local mix within
         # range) change with every round even when the topology and range checks do not
         self._contextual = not self._obs_free and policy.obs_version >= 2
+        cfg = self.cfg
         self._may_skip = (cfg.faults is None or not cfg.faults.enabled) and not self._contextual
         # ... but on the v_e grid it was trained on, a contextual policy's observations repeat
         # exactly once the road settles: such a round is answered from the last (_control)
@@ -466,13 +474,18 @@ class PlatoonController:
         self._obs_prev: Topology | None = None  # the topology _last_obs was observed on
         self._csum: NDArray[np.int64] | None = None  # type_csum of self.types (local mix)
         self._last_actions: NDArray[np.int8] | None = None  # of the current topology
+
+    def _init_counters(self) -> None:
+        """The run's counters (the summary reports them)."""
+        self.n_commands = 0
+        self.n_clipped = 0
+        self.n_speed_capped = 0
+        self.n_safety_capped = 0
+        self.n_rounds = 0
+        self.n_decisions = 0
         self.n_same_decisions = 0  # policy calls that decided as the last round: no rebuild
         self.n_policy_calls = 0  # rounds that asked the policy
         self.n_policy_reused = 0  # rounds answered from the last call: the same observations
-        if cfg.faults is not None:
-            from platoonctl.sumo.faults import FaultMonitor
-
-            self.faults = FaultMonitor(cfg.faults, cfg.control_interval_s, cfg.dynamics.value)
 
     # -- per vehicle, resolved once when it first appears
     def _vehicle(self, vid: str) -> tuple[int, str, VTypeLimits]:
