@@ -8,10 +8,16 @@ from __future__ import annotations
 import argparse
 import csv
 from pathlib import Path
+from typing import TYPE_CHECKING, NamedTuple
 
 import numpy as np
 
 from platoonctl.atomic import replacing
+
+if TYPE_CHECKING:
+    from platoonctl.core.profile import ModelProfile
+    from platoonctl.policy.base import Policy
+    from platoonctl.train.evaluation import EvalSetting
 
 #: reported sequences come from SeedSequence([seed, EVAL_STREAM]); training draws from
 #: default_rng(seed) directly, so the two never share a stream; threshold and variant choices
@@ -89,22 +95,67 @@ def choose(args, pols: dict, s, v_list: list[float]) -> tuple[str, object, dict]
 
 def evaluate(args: argparse.Namespace, pols: dict, work: Path | None,
          summary: list | None = None, per_seq: list | None = None) -> int:
+    """Evaluate the policy chosen among ``pols`` on the reporting stream: the tables on
+    stdout, the CSVs and evaluation.json in ``work`` (None: none), the sidecar with --record.
+    ``summary`` / ``per_seq``: the caller's lists, filled cell by cell."""
+    from platoonctl.train import benchmark as bm
+
+    run = _run_setting(args, next(iter(pols.values())))
+    warnings = _warnings(args, pols, run)
+    spec, pol, sel = choose(args, pols, run.setting, run.v_list)
+    streams = _streams(args, pols, spec, sel)
+    cells = _cells(args, False, run.v_list)
+    acts, versions = _methods(args, pol)
+    summary = [] if summary is None else summary  # the caller's lists: flushed on Ctrl-C
+    per_seq = [] if per_seq is None else per_seq
+    res = _evaluate_each(args, cells, acts, versions, run, summary, per_seq)
+    groups = {g: bm.summary_rows(cells, res, g) for g in ("cell", "kind", "v_ref", "all")}
+    _warn_no_platoon(spec, run.rounds, summary, warnings)
+    if args.mix_sweep or len(cells) > 1:
+        print_groups(groups, args.mix_sweep)
+    doc = _document(args, pols, spec, pol, run, streams=streams, summary=summary,
+                    groups=groups, warnings=warnings)
+    if work is not None:
+        _write_outputs(args, work, doc, per_seq)
+    if args.record:
+        record(args, doc, spec)
+    return 0
+
+
+class _Run(NamedTuple):
+    """The setting of one ``evaluate``, resolved once from the args and the policy."""
+
+    rounds: int  # decision rounds of the DRL policy
+    profile: ModelProfile  # the model profile evaluated on (--model)
+    setting: EvalSetting
+    v_list: list[float]  # the evaluated v_e [m/s]
+    with_oracle: bool
+
+
+def _run_setting(args: argparse.Namespace, first: Policy) -> _Run:
+    """Rounds (--rounds, else the first policy's training), model profile, v_e list and
+    whether the oracle runs."""
     from platoonctl.core.profile import resolve_profile
-    from platoonctl.errors import raise_pending
-    from platoonctl.policy.base import trained_policy_path
-    from platoonctl.policy.identity import policy_identity
-    from platoonctl.schema import training_range_warnings
     from platoonctl.train import benchmark as bm
     from platoonctl.train.evaluation import EvalSetting, oracle_available
 
-    first = next(iter(pols.values()))
     rounds = args.rounds or int(first.meta.get("training_args", {}).get("rounds", 4))
     prof = resolve_profile(args.model or "paper")  # checked by the command already
     s = EvalSetting(rounds=rounds, profile=None if prof.analytic else prof)
     v_list = list(args.v_e) if args.v_e else (list(bm.SWEEP_V) if args.mix_sweep else [20.0])
     with_oracle = not args.no_oracle and oracle_available()
+    return _Run(rounds, prof, s, v_list, with_oracle)
+
+
+def _warnings(args: argparse.Namespace, pols: dict, run: _Run) -> list[str]:
+    """v_e outside a policy's training range, a model profile other than its training one:
+    printed before the work."""
+    from platoonctl.schema import training_range_warnings
+
+    first = next(iter(pols.values()))
+    prof = run.profile
     warnings = [w for sp, p in pols.items()
-                for w in training_range_warnings(p.meta, v_list, str(sp))]
+                for w in training_range_warnings(p.meta, run.v_list, str(sp))]
     trained_on = first.meta.get("model_profile") or {"name": "paper"}
     if trained_on.get("hash", prof.hash if trained_on.get("name") == "paper" and prof.analytic
                       else None) != prof.hash:
@@ -112,7 +163,11 @@ def evaluate(args: argparse.Namespace, pols: dict, work: Path | None,
                         f"evaluated on {prof.name!r} (--model {args.model})")
     for w in warnings:  # legal but suspicious: said before the work, kept in evaluation.json
         print(f"warning: {w}")  # stdout, with the tables: stderr stays for the one error line
-    spec, pol, sel = choose(args, pols, s, v_list)
+    return warnings
+
+
+def _streams(args: argparse.Namespace, pols: dict, spec: str, sel: dict) -> dict:
+    """The reporting and selection streams (the record, and the line that names them)."""
     streams = {
         "reporting": {"seed": args.seed, "stream": f"SeedSequence([{args.seed}, {EVAL_STREAM:#x}])"},
         "selection": {"seed": args.selection_seed,
@@ -125,17 +180,30 @@ def evaluate(args: argparse.Namespace, pols: dict, work: Path | None,
           + (f", used for: {'threshold ' if args.tune_threshold else ''}"
              f"{'variant ' if len(pols) > 1 else ''}choice on {sel['sequences']} sequences, "
              f"join_threshold {sel['join_threshold']:.6g}" if sel["used"] else ", not used"))
-    cells = _cells(args, False, v_list)
+    return streams
+
+
+def _methods(args: argparse.Namespace, pol: Policy) -> tuple[dict, dict]:
+    """(act of each evaluated DRL method, its observation version): the policy, and with
+    --sampled its sampled actions (their own stream)."""
     acts = {"drl": pol.act}
     if args.sampled:
         srng = np.random.default_rng(np.random.SeedSequence([args.seed, EVAL_STREAM, 1]))
         acts["drl_sampled"] = lambda o, r=srng: (r.random(len(o)) < pol.prob(o))
     versions = dict.fromkeys(acts, pol.obs_version)
-    summary = [] if summary is None else summary  # the caller's lists: flushed on Ctrl-C
-    per_seq = [] if per_seq is None else per_seq
+    return acts, versions
+
+
+def _evaluate_each(args: argparse.Namespace, cells: list, acts: dict, versions: dict, run: _Run,
+                   summary: list, per_seq: list) -> list:
+    """The results of every cell, each added to ``summary`` / ``per_seq`` (and its table
+    printed) as soon as it is done."""
+    from platoonctl.errors import raise_pending
+    from platoonctl.train import benchmark as bm
+
     res = []
     for c in cells:  # cell by cell, so an interruption keeps the cells done
-        r = bm.evaluate_cells([c], acts, versions, s, with_oracle)[0]
+        r = bm.evaluate_cells([c], acts, versions, run.setting, run.with_oracle)[0]
         raise_pending()  # a signal whose exception a library swallowed during the cell
         res.append(r)
         pc = float(c.shares[0, 0]) if c.kind == "paper" else None
@@ -146,17 +214,27 @@ def evaluate(args: argparse.Namespace, pols: dict, work: Path | None,
                                 "method": method, "shares": ",".join(f"{x:.4f}" for x in c.shares[i]),
                                 **{k: float(d[k][i]) for k in LABELS}})
         if not args.mix_sweep:
-            print_table(r, c.v_e, c.label, len(c.types), rounds, with_oracle)
-    groups = {g: bm.summary_rows(cells, res, g) for g in ("cell", "kind", "v_ref", "all")}
+            print_table(r, c.v_e, c.label, len(c.types), run.rounds, run.with_oracle)
+    return res
+
+
+def _warn_no_platoon(spec: str, rounds: int, summary: list, warnings: list[str]) -> None:
+    """A policy that never formed a platoon: said, and added to ``warnings``."""
     drl_rows = [r for r in summary if r["method"] == "drl"]
     if drl_rows and all(r["n_platoons"] == 0 and r["mean_size"] <= 1 for r in drl_rows):
         w = (f"policy {spec} formed no platoon in any evaluated sequence (it never joins in "
              f"its {rounds} rounds): check its thresholds and weights")
         print(f"warning: {w}")
         warnings.append(w)
-    if args.mix_sweep or len(cells) > 1:
-        print_groups(groups, args.mix_sweep)
-    doc = {
+
+
+def _document(args: argparse.Namespace, pols: dict, spec: str, pol: Policy, run: _Run, *,
+              streams: dict, summary: list, groups: dict, warnings: list[str]) -> dict:
+    """evaluation.json: what was evaluated, how, and the results."""
+    from platoonctl.policy.base import trained_policy_path
+    from platoonctl.policy.identity import policy_identity
+
+    return {
         "policy": str(trained_policy_path(spec)),  # the file, whatever name it was given by
         "policy_spec": str(spec),
         # the evaluated content (weights + sidecar; platoonctl.policy.identity); with
@@ -166,28 +244,29 @@ def evaluate(args: argparse.Namespace, pols: dict, work: Path | None,
         "obs_version": pol.obs_version,
         "join_threshold": pol.threshold,
         "streams": streams,
-        "model_profile": prof.record(args.model),
+        "model_profile": run.profile.record(args.model),
         "config": {"seeds": args.seeds, "seed": args.seed, "selection_seed": args.selection_seed,
-                   "n": args.n, "rounds": rounds, "v_ref": v_list, "p_cav": args.p_cav,
+                   "n": args.n, "rounds": run.rounds, "v_ref": run.v_list, "p_cav": args.p_cav,
                    "mix": args.mix, "mix_sweep": args.mix_sweep,
                    "sweep_per_p": args.sweep_per_p if args.mix_sweep else None,
                    "sweep_dirichlet": args.sweep_dirichlet if args.mix_sweep else None,
-                   "tune_threshold": args.tune_threshold, "oracle": with_oracle},
+                   "tune_threshold": args.tune_threshold, "oracle": run.with_oracle},
         "summary": summary,
         "groups": groups,
         "warnings": warnings,
     }
-    if work is not None:
-        write_csv(work / "summary.csv", summary)
-        write_csv(work / "per_sequence.csv", per_seq)
-        write_csv(work / "groups.csv", [r for g in groups.values() for r in g])
-        from platoonctl.atomic import write_json
 
-        write_json(work / "evaluation.json", doc)  # atomic; a full disk names the file
-        print(f"wrote {args.out}/summary.csv, per_sequence.csv, groups.csv, evaluation.json")
-    if args.record:
-        record(args, doc, spec)
-    return 0
+
+def _write_outputs(args: argparse.Namespace, work: Path, doc: dict, per_seq: list) -> None:
+    """summary.csv, per_sequence.csv, groups.csv and evaluation.json in ``work``."""
+    groups = doc["groups"]
+    write_csv(work / "summary.csv", doc["summary"])
+    write_csv(work / "per_sequence.csv", per_seq)
+    write_csv(work / "groups.csv", [r for g in groups.values() for r in g])
+    from platoonctl.atomic import write_json
+
+    write_json(work / "evaluation.json", doc)  # atomic; a full disk names the file
+    print(f"wrote {args.out}/summary.csv, per_sequence.csv, groups.csv, evaluation.json")
 
 
 def record(args: argparse.Namespace, doc: dict, spec: str) -> None:
