@@ -269,21 +269,36 @@ def paper_speeds(
     true_gap = pos[ahead] - pos[idx] - lead_len  # bumper-to-bumper [m]
     gap = true_gap if gap_err is None else true_gap + gap_err[idx]
     v = speed[idx]
-    m = model[idx]
     v_ahead = speed[ahead]
     dv = (v_ahead if lead_speed is None else lead_speed[idx]) - v
-    T = tau[idx]
-    if (m == Model.IDM).any():  # general path (the controller never sends IDM vehicles here)
-        acc = pattern_accel(m, gap, v, dv, T, cfg.params)
-    else:  # the same core laws without pattern_accel's masking: this runs every step
-        net = gap - (cfg.params.s0 if min_gap is None else min_gap[idx])
-        acc = np.where(m == Model.ACC, acc_accel(net, v, dv, T, cfg.params.acc),
-                       cacc_accel(net, v, dv, T, cfg.params.cacc))
+    acc = _law_accel(model[idx], gap, v, dv, tau[idx], cfg,
+                     None if min_gap is None else min_gap[idx])
     if limits is None:
         clipped = np.clip(acc, -cfg.decel_max, cfg.accel_max)
         n_clip = int(np.count_nonzero(clipped != acc))
         return PaperStep(np.maximum(v + clipped * dt, 0.0), clipped, n_clip, 0, 0)
     r = limits if isinstance(limits, PaperRows) else limits.rows(idx, dt)
+    return _limited_step(acc, v, v_ahead, true_gap, idx, r, dt)
+
+
+def _law_accel(m: NDArray[np.int8], gap: NDArray[np.float64], v: NDArray[np.float64],
+               dv: NDArray[np.float64], T: NDArray[np.float64], cfg: ControllerConfig,
+               min_gap: NDArray[np.float64] | None) -> NDArray[np.float64]:
+    """The Appendix B acceleration of each row under its model ``m`` (min_gap: the rows'
+    standstill gaps s0, None = the ModelParams value)."""
+    if (m == Model.IDM).any():  # general path (the controller never sends IDM vehicles here)
+        return pattern_accel(m, gap, v, dv, T, cfg.params)
+    # the same core laws without pattern_accel's masking: this runs every step
+    net = gap - (cfg.params.s0 if min_gap is None else min_gap)
+    return np.where(m == Model.ACC, acc_accel(net, v, dv, T, cfg.params.acc),
+                    cacc_accel(net, v, dv, T, cfg.params.cacc))
+
+
+def _limited_step(acc: NDArray[np.float64], v: NDArray[np.float64],
+                  v_ahead: NDArray[np.float64], true_gap: NDArray[np.float64],
+                  idx: NDArray[np.intp], r: PaperRows, dt: float) -> PaperStep:
+    """``paper_speeds`` with each vehicle's own limits: the free-road law, the clip to
+    [-emergencyDecel, accel], then the caps maxSpeed and the safe speed behind the leader."""
     if not r.all_lead:
         acc = np.where(idx > 0, acc, np.inf)  # no vehicle ahead: the free-road law only
     acc = np.minimum(acc, FREE_FLOW_GAIN * (r.v_des - v))
@@ -337,6 +352,37 @@ class Fleet:
         return True
 
 
+@dataclass(frozen=True)
+class _Reorder:
+    """Old road rows -> new road rows, for ``PlatoonController._reorder``."""
+
+    src: NDArray[np.int64]  # the old row of each new row; -1 = entered since
+    have: NDArray[np.bool_]  # new rows that were on the road before
+    new_of_old: NDArray[np.int64]  # the new row of each old row (-3 = gone), one spare slot
+    n_old: int  # distinct vehicles of the old order
+
+    @classmethod
+    def between(cls, old_ids: list[str], ids: list[str]) -> _Reorder:
+        old = {v: k for k, v in enumerate(old_ids)}
+        src = np.array([old.get(v, -1) for v in ids], dtype=np.int64)
+        have = src >= 0
+        # platoon ids are road indices: map the old indices to the new ones (-3 = gone)
+        new_of_old = np.full(len(old_ids) + 1, -3, dtype=np.int64)
+        new_of_old[src[have]] = np.flatnonzero(have)
+        return cls(src, have, new_of_old, len(old))
+
+    def perm(self, arr: NDArray, fill: float) -> NDArray:
+        """``arr`` (old rows) in the new order; ``fill`` for the vehicles that entered."""
+        out = np.full(len(self.src), fill, dtype=arr.dtype)
+        out[self.have] = arr[self.src[self.have]]
+        return out
+
+    def renumber(self, pid: NDArray) -> None:
+        """Platoon ids (old road rows, negative = none) to new road rows, in place."""
+        ok = pid >= 0
+        pid[ok] = self.new_of_old[pid[ok]]
+
+
 class PlatoonController:
     """Stateful shell around the pure logic.  Call ``step(t)`` after every simulation step
     (or wrap it with ``adapter.ListenerAdapter``); ``update(t, state)`` when the caller
@@ -374,6 +420,19 @@ class PlatoonController:
         self.runtime_vtypes: dict[str, str] = {}  # vType created at run time -> type name
         self._ids: list[str] = []
         self._fleet: Fleet | None = None  # step(): the vehicles, from departed/arrived lists
+        #: the disturbance vehicle: never commanded (set by the run loop; None = none)
+        self.leader_id: str | None = None
+        self._init_vehicle_arrays()
+        self._init_round_state(policy)
+        self._init_counters()
+        self.faults = None  # FaultMonitor when cfg.faults is set
+        if cfg.faults is not None:
+            from platoonctl.sumo.faults import FaultMonitor
+
+            self.faults = FaultMonitor(cfg.faults, cfg.control_interval_s, cfg.dynamics.value)
+
+    def _init_vehicle_arrays(self) -> None:
+        """The per-vehicle struct of arrays, empty (no vehicle on the road yet)."""
         self.types = np.zeros(0, dtype=np.int8)
         self.length = np.zeros(0)
         self.min_gap = np.zeros(0)
@@ -393,26 +452,21 @@ class PlatoonController:
         self._ctv = np.zeros(0, dtype=np.int64)
         self._ctv0 = np.zeros(0, dtype=np.int64)
         self._has_ctv = np.zeros(0, dtype=bool)
+
+    def _init_round_state(self, policy: Policy) -> None:
+        """What the control rounds remember between them, and when they may skip a round."""
         self._n_ramping = 0  # vehicles whose headway is still ramping up; -1 = recount
         self._skip = 0  # rounds whose range checks cannot differ from the last computed ones
         self._in_range: NDArray[np.bool_] | None = None
         self._stable = False
         self._paper_cache: tuple[NDArray, NDArray, list[str], PaperRows] | None = None
         self._carry: Topology | None = None  # last topology, re-ordered (vehicles came/left)
-        #: the disturbance vehicle: never commanded (set by the run loop; None = none)
-        self.leader_id: str | None = None
         self.topology: Topology | None = None
-        self.n_commands = 0
-        self.n_clipped = 0
-        self.n_speed_capped = 0
-        self.n_safety_capped = 0
-        self.n_rounds = 0
-        self.n_decisions = 0
-        self.faults = None  # FaultMonitor when cfg.faults is set
         # fresh fault draws every round: no round may be skipped as "same inputs"; nor for an
         # observation-version-2 policy, whose inputs (measured mean speed, local mix within
         # range) change with every round even when the topology and range checks do not
         self._contextual = not self._obs_free and policy.obs_version >= 2
+        cfg = self.cfg
         self._may_skip = (cfg.faults is None or not cfg.faults.enabled) and not self._contextual
         # ... but on the v_e grid it was trained on, a contextual policy's observations repeat
         # exactly once the road settles: such a round is answered from the last (_control)
@@ -421,13 +475,18 @@ class PlatoonController:
         self._obs_prev: Topology | None = None  # the topology _last_obs was observed on
         self._csum: NDArray[np.int64] | None = None  # type_csum of self.types (local mix)
         self._last_actions: NDArray[np.int8] | None = None  # of the current topology
+
+    def _init_counters(self) -> None:
+        """The run's counters (the summary reports them)."""
+        self.n_commands = 0
+        self.n_clipped = 0
+        self.n_speed_capped = 0
+        self.n_safety_capped = 0
+        self.n_rounds = 0
+        self.n_decisions = 0
         self.n_same_decisions = 0  # policy calls that decided as the last round: no rebuild
         self.n_policy_calls = 0  # rounds that asked the policy
         self.n_policy_reused = 0  # rounds answered from the last call: the same observations
-        if cfg.faults is not None:
-            from platoonctl.sumo.faults import FaultMonitor
-
-            self.faults = FaultMonitor(cfg.faults, cfg.control_interval_s, cfg.dynamics.value)
 
     # -- per vehicle, resolved once when it first appears
     def _vehicle(self, vid: str) -> tuple[int, str, VTypeLimits]:
@@ -492,28 +551,34 @@ class PlatoonController:
     def _reorder(self, ids: list[str]) -> None:
         """New road order (vehicles entered or left, overlap after a collision): permute."""
         self._last_obs = self._csum = self._last_actions = None  # other rows now
-        old = {v: k for k, v in enumerate(self._ids)}
-        src = np.array([old.get(v, -1) for v in ids], dtype=np.int64)
-        have = src >= 0
-
-        def perm(arr: NDArray, fill: float) -> NDArray:
-            out = np.full(len(ids), fill, dtype=arr.dtype)
-            out[have] = arr[src[have]]
-            return out
-
-        # platoon ids are road indices: map the old indices to the new ones (-3 = gone)
-        new_of_old = np.full(len(self._ids) + 1, -3, dtype=np.int64)
-        new_of_old[src[have]] = np.flatnonzero(have)
-        pid = perm(self._pid, -2)  # -2: never told, so the first round sets the param
-        ok = pid >= 0
-        pid[ok] = new_of_old[pid[ok]]
-        self._pid = pid
-        self._pattern = perm(self._pattern, NO_PATTERN)
-        self._tau = perm(self._tau, 0.0)
-        self._target = perm(self._target, 0.0)
-        self._z = perm(self._z, -1)
-        self._is_paper = perm(self._is_paper, False)
+        moved = _Reorder.between(self._ids, ids)
+        self._permute_commanded(moved)
         self._ids = ids  # the caller's list: an identity check is enough while it is reused
+        self._read_vehicles(ids)
+        self._find_ctvs()
+        # the last topology in the new order (entering vehicles: no platoon): the next round's
+        # observations see the platoons as they were, not a road without platoons
+        self._carry = self._carried_topology(moved)
+        self._in_range = None
+        self._stable = False
+        self._skip = 0
+        self._n_ramping = -1
+        self.topology = None
+        self._paper_cache = None
+
+    def _permute_commanded(self, moved: _Reorder) -> None:
+        """What the vehicles were last told, in the new order (new vehicles: nothing yet)."""
+        pid = moved.perm(self._pid, -2)  # -2: never told, so the first round sets the param
+        moved.renumber(pid)
+        self._pid = pid
+        self._pattern = moved.perm(self._pattern, NO_PATTERN)
+        self._tau = moved.perm(self._tau, 0.0)
+        self._target = moved.perm(self._target, 0.0)
+        self._z = moved.perm(self._z, -1)
+        self._is_paper = moved.perm(self._is_paper, False)
+
+    def _read_vehicles(self, ids: list[str]) -> None:
+        """Types and vType limits of the vehicles ``ids`` (road order), from ``_vehicle``."""
         info = [self._vehicle(v) for v in ids]
         self.types = np.array([i[0] for i in info], dtype=np.int8)
         self._base = [i[1] for i in info]
@@ -525,36 +590,32 @@ class PlatoonController:
         self._vmax = np.array([i[2].max_speed for i in info], dtype=np.float64)
         self._vdes = self._vmax.copy()
         self._vdes_due = True
-        pos_idx = np.arange(len(ids))
+
+    def _find_ctvs(self) -> None:
+        """Each vehicle's CTV (the nearest connected vehicle ahead; -1 = none), whose
+        distance the range checks of every round measure."""
+        pos_idx = np.arange(len(self._ids))
         is_c = IS_CONNECTED[self.types]
         last_c = np.maximum.accumulate(np.where(is_c, pos_idx, -1))
-        self._ctv = np.full(len(ids), -1, dtype=np.int64)
+        self._ctv = np.full(len(self._ids), -1, dtype=np.int64)
         self._ctv[1:] = last_c[:-1]
         self._has_ctv = is_c & (self._ctv >= 0)
         self._ctv0 = np.maximum(self._ctv, 0)
-        # the last topology in the new order (entering vehicles: no platoon): the next round's
-        # observations see the platoons as they were, not a road without platoons
-        topo = self.topology
-        self._carry = None
-        if topo is not None and len(topo.z) == len(old):
-            def tp(arr: NDArray, fill: float) -> NDArray:
-                return perm(arr, fill)
 
-            cpid = tp(topo.platoon_id, -1)
-            okp = cpid >= 0
-            cpid[okp] = new_of_old[cpid[okp]]
-            cpid[cpid < 0] = -1
-            self._carry = Topology(platoon_id=cpid.astype(topo.platoon_id.dtype),
-                                   z=tp(topo.z, 0), size=tp(topo.size, 0),
-                                   pattern=tp(topo.pattern, NO_PATTERN),
-                                   headway_s=tp(topo.headway_s, 0.0),
-                                   joined=tp(topo.joined, False))
-        self._in_range = None
-        self._stable = False
-        self._skip = 0
-        self._n_ramping = -1
-        self.topology = None
-        self._paper_cache = None
+    def _carried_topology(self, moved: _Reorder) -> Topology | None:
+        """The current topology permuted to the new order, or None if there is none (or it
+        is not of the old order)."""
+        topo = self.topology
+        if topo is None or len(topo.z) != moved.n_old:
+            return None
+        cpid = moved.perm(topo.platoon_id, -1)
+        moved.renumber(cpid)
+        cpid[cpid < 0] = -1
+        return Topology(platoon_id=cpid.astype(topo.platoon_id.dtype),
+                        z=moved.perm(topo.z, 0), size=moved.perm(topo.size, 0),
+                        pattern=moved.perm(topo.pattern, NO_PATTERN),
+                        headway_s=moved.perm(topo.headway_s, 0.0),
+                        joined=moved.perm(topo.joined, False))
 
     def step(self, t: float) -> None:
         """Plugin use (``ListenerAdapter``): read the state and run ``update``."""
@@ -580,20 +641,39 @@ class PlatoonController:
 
     # -- control round
     def _control(self, state: VehicleState) -> None:
+        """One control round: the range checks, then (unless the inputs are the last
+        round's) a decision and the commands it changes."""
         ids = state.ids
         if not _same(ids, self._ids):
             self._reorder(ids)
         self.n_rounds += 1
         self._vdes_due = True
-        pos = state.pos
         stable = self._stable and self._cacheable and self._in_range is not None
         if stable and self._skip > 0:
             # the range checks cannot have changed yet (see _skip): same inputs, same topology
             self._skip -= 1
-            if self.faults is not None:
-                self.faults.repeat()
+            self._repeat_round()
+            return
+        in_range = self._range_checks(state.pos)
+        if stable and np.array_equal(in_range, self._in_range):
+            self._repeat_round()  # same topology as the last round: count it again
+            return
+        prev, carried = self._previous_topology(len(ids))
+        topo = self._decide_round(prev, state, in_range, self._measured_v_e(state.speed))
+        if topo is None:  # the same decisions as the last round: nothing to apply
             self._ramp()
             return
+        self._adopt(ids, topo, prev, carried, in_range)
+
+    def _repeat_round(self) -> None:
+        """A round whose topology is the last one's: count it (faults) and ramp on."""
+        if self.faults is not None:
+            self.faults.repeat()
+        self._ramp()
+
+    def _range_checks(self, pos: NDArray[np.float64]) -> NDArray[np.bool_]:
+        """Whether each vehicle's CTV is within communication range; sets ``_skip``, the
+        rounds before any check can flip (relative speeds stay below V_REL_MAX_MPS)."""
         dist = pos[self._ctv0] - pos
         R = self.cfg.comm_range_m
         in_range = self._has_ctv & (dist < R)
@@ -603,37 +683,45 @@ class PlatoonController:
             self._skip = min(10**6, max(0, int(margin / per_round) - 1))
         else:
             self._skip = 10**6
-        if stable and np.array_equal(in_range, self._in_range):
-            if self.faults is not None:
-                self.faults.repeat()  # same topology as the last round: count it again
-            self._ramp()
-            return
+        return in_range
+
+    def _previous_topology(self, n: int) -> tuple[Topology, bool]:
+        """(the topology the observations are built from, whether it is the one carried
+        over a reorder): the current one, the carried one, or one without platoons."""
         carried = self.topology is None and self._carry is not None
         prev = self.topology if self.topology is not None else self._carry
         if prev is None:
-            prev = build_topology(self.types, np.zeros(len(ids), dtype=np.int8), self.topo_cfg)
+            prev = build_topology(self.types, np.zeros(n, dtype=np.int8), self.topo_cfg)
         else:
             self._carry = None
-        # v_e told to observation-version-2 policies: the measured mean speed on the road,
-        # on the policy's training grid where it has one
-        v_measured = (float(np.mean(state.speed)) if self._contextual and len(state.speed)
-                      else None)
+        return prev, carried
+
+    def _measured_v_e(self, speed: NDArray[np.float64]) -> float | None:
+        """v_e told to observation-version-2 policies: the measured mean speed on the road,
+        on the policy's training grid where it has one (None for other policies)."""
+        v_measured = float(np.mean(speed)) if self._contextual and len(speed) else None
         if v_measured is not None and self._v_grid is not None:
             lo, step = self._v_grid
             v_measured = lo + round((v_measured - lo) / step) * step
+        return v_measured
+
+    def _decide_round(self, prev: Topology, state: VehicleState,
+                      in_range: NDArray[np.bool_], v_measured: float | None) -> Topology | None:
+        """The round's new topology (None: exactly the current one, see _context_round)."""
+        pos = state.pos
         if self._contextual and (self.faults is None or self.faults.proc is None):
-            topo = self._context_round(prev, pos, in_range, v_measured)
-            if topo is None:  # the same decisions as the last round: nothing to apply
-                self._ramp()
-                return
-        elif self.faults is None:
-            self.n_policy_calls += 0 if self._obs_free else 1
-            topo = decide(self.types, prev, self.policy, self.topo_cfg,
+            return self._context_round(prev, pos, in_range, v_measured)
+        self.n_policy_calls += 0 if self._obs_free else 1
+        if self.faults is None:
+            return decide(self.types, prev, self.policy, self.topo_cfg,
                           spacing_front_to_front(pos), v_e=v_measured)
-        else:
-            self.n_policy_calls += 0 if self._obs_free else 1
-            topo = self.faults.round(self.types, prev, self.policy, self.topo_cfg,
-                                     spacing_front_to_front(pos), state.speed, v_e=v_measured)
+        return self.faults.round(self.types, prev, self.policy, self.topo_cfg,
+                                 spacing_front_to_front(pos), state.speed, v_e=v_measured)
+
+    def _adopt(self, ids: list[str], topo: Topology, prev: Topology, carried: bool,
+               in_range: NDArray[np.bool_]) -> None:
+        """Make ``topo`` (decided on ``prev``) the current topology and command it; the next
+        rounds may be skipped if it repeats ``prev`` (``_stable``)."""
         self.n_decisions += 1
         self._stable = self._may_skip and self._obs_free or (
                         self._may_skip and (self.topology is not None or carried)
