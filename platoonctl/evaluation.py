@@ -138,13 +138,13 @@ def _run_setting(args: argparse.Namespace, first: Policy) -> _Run:
     whether the oracle runs."""
     from platoonctl.core.profile import resolve_profile
     from platoonctl.train import benchmark as bm
-    from platoonctl.train.evaluation import EvalSetting, oracle_available
+    from platoonctl.train.evaluation import EvalSetting
 
     rounds = args.rounds or int(first.meta.get("training_args", {}).get("rounds", 4))
     prof = resolve_profile(args.model or "paper")  # checked by the command already
     s = EvalSetting(rounds=rounds, profile=None if prof.analytic else prof)
     v_list = list(args.v_e) if args.v_e else (list(bm.SWEEP_V) if args.mix_sweep else [V_E_DEFAULT_MS])
-    with_oracle = not args.no_oracle and oracle_available()
+    with_oracle = not args.no_oracle
     return _Run(rounds, prof, s, v_list, with_oracle)
 
 

@@ -27,7 +27,6 @@ from platoonctl.policy.base import Policy
 _TARGETS: dict[str, tuple[tuple[str, str], ...]] = {
     "drl": (("platoonctl.policy.drl", "load_policy"),
             ("platoonctl.train.evaluation", "rollout_policy")),
-    "oracle": (("platoonctl.core.oracle", "solve_oracle"),),
     "sumo": (("platoonctl.sumo.runner", "run"), ("platoonctl.sumo.adapter", "__name__")),
 }
 

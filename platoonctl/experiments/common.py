@@ -75,7 +75,7 @@ def drl_policy(requested: tuple[str, ...] | list[str], spec: str | Path | None,
 
     kept, notes, pfile = [], [], None
     for p in requested:
-        ok, why = bridge.available(p) if p in ("drl", "oracle") else (True, "")
+        ok, why = bridge.available(p) if p == "drl" else (True, "")
         if ok and p == "drl":
             pfile = find_policy(spec, dynamics)
             ok, why = pfile is not None, "no policy file (give --policy FILE)"

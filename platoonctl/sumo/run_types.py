@@ -157,10 +157,6 @@ class Plan:
     sumo_seed: int
     warnings: tuple[str, ...]
 
-    @property
-    def policy_name(self) -> str:
-        return getattr(self.policy, "name", "policy")
-
 
 @dataclass
 class DisturbanceRun:

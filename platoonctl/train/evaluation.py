@@ -9,7 +9,6 @@ side, every metric per sequence, rewards against PS2 on the same sequence.
 
 from __future__ import annotations
 
-import importlib
 from collections.abc import Callable
 from dataclasses import dataclass, replace
 
@@ -91,14 +90,6 @@ def scheme_metrics(types: NDArray, scheme: str, s: EvalSetting,
     return metrics_of(build_topology(types, None, cfg, v_e=s.v_e), base, s)
 
 
-def oracle_available() -> bool:
-    try:
-        mod = importlib.import_module("platoonctl.core.oracle")
-    except ImportError:
-        return False
-    return hasattr(mod, "solve_oracle")
-
-
 def oracle_metrics(types: NDArray, s: EvalSetting, base: dict[str, NDArray]) -> dict[str, NDArray]:
     """The exact optimum of the episode reward per sequence (platoonctl.core.oracle)."""
     from platoonctl.core.oracle import solve_oracle  # type: ignore[import-not-found]
@@ -121,7 +112,7 @@ def evaluate_sequences(types: NDArray, policies: dict[str, ActFn], s: EvalSettin
     vers = obs_versions or {}
     for name, act in policies.items():
         out[name] = metrics_of(rollout_policy(act, t, s, vers.get(name))[0], ps2, s)
-    if with_oracle and oracle_available():
+    if with_oracle:
         out["oracle"] = oracle_metrics(t, s, ps2)
     return out
 
