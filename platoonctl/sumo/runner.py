@@ -9,7 +9,8 @@ check the scenario with them -> ``simulate`` (the loop) -> ``record_error`` / ``
 Run directory: config.json (resolved RunConfig + scenario facts), summary.json, timeseries
 .parquet/.csv, speeds.parquet, positions.parquet, platoonctl.vtypes.add.xml (the derived
 pattern vTypes), fcd.xml (SUMO's FCD with vehicle params platoonctl.type/pattern/platoon/z),
-collisions.xml, sumo.log (SUMO's messages, warnings included), sumo.stderr.
+collisions.xml, sumo.log (SUMO's messages, warnings included), sumo.stderr; startup.json (the
+start-up wall time, only when PLATOONCTL_T0 is set: tools/bench_run.py).
 
 summary.json is a pure function of the inputs (no wall-clock, no absolute paths), so the same
 seed gives an identical file.
@@ -610,6 +611,19 @@ def _release(bar, rec: Recorder, adapter, sigterm: SigtermSwap) -> None:
         sigterm.restore()
 
 
+def _note_startup(out: Path) -> None:
+    """With ``PLATOONCTL_T0`` (a ``time.time()`` its parent took when it spawned this process,
+    e.g. tools/bench_run.py) set: write startup.json, the wall time from then to the first
+    simulation step [s].  Not part of summary.json, which stays a pure function of the inputs."""
+    t0 = os.environ.get("PLATOONCTL_T0")
+    if t0:
+        now = time.time()
+        try:
+            atomic.write_json(out / "startup.json", {"startup_s": now - float(t0)})
+        except ValueError:  # not a number: nothing to record
+            pass
+
+
 def _drop_bulk_outputs(out: Path) -> None:
     """Remove the run's bulky outputs (BULK_OUTPUTS); the summary, config and SUMO's log stay."""
     for name in BULK_OUTPUTS:
@@ -649,6 +663,7 @@ def run(cfg: RunConfig, listeners: Sequence[Callable[[float], None]] = (),
             listeners = (*listeners, shot)
         if progress:
             bar = _progress_bar(cfg, plan, adapter)
+        _note_startup(out)
         simulate(cfg, plan, adapter, ctrl, rec, res, listeners, bar)
         if shot is not None:
             shot.finish()
