@@ -22,7 +22,8 @@ Whole-process mode (the default): each side is a subprocess timed from spawn to 
          checkout's sumo_scenarios/, so every side runs the same files)
 After one warm-up round (not counted), each of --pairs rounds runs bare, then each --checkout
 in turn.  Per process: CPU = user + sys of the child from os.wait4, which includes its waited-for
-children (ours: the preflight `sumo` check); wall = perf_counter around spawn..wait4; peak RSS =
+children (ours: the preflight `sumo` check, which platoonctl caches per input bytes, so it
+runs in the warm-up round only unless --no-check-cache); wall = perf_counter around spawn..wait4; peak RSS =
 ru_maxrss of the same wait4 (a max over the process and its children); start-up = the run's
 startup.json (the run writes it when PLATOONCTL_T0, the time.time() just before the spawn, is
 set; a checkout without it reports none).  Medians per side; ratios are of medians.  A no-op
@@ -114,10 +115,15 @@ def _ours_cmd(cfg: Path, sample: float | None, policy: str, end: float | None,
     return cmd
 
 
-def _checkout_env(checkout: Path) -> dict[str, str]:
+#: set by --no-check-cache: every run repeats its preflight `sumo` check
+NO_CHECK_CACHE = {"PLATOONCTL_NO_CHECK_CACHE": "1"}
+
+
+def _checkout_env(checkout: Path, extra: dict[str, str] | None = None) -> dict[str, str]:
     env = dict(os.environ)
     env["PYTHONPATH"] = str(checkout)
     env.pop("PLATOONCTL_T0", None)
+    env.update(extra or {})
     return env
 
 
@@ -126,10 +132,10 @@ def bare_wp(cfg: Path, end: float | None, work: Path) -> dict:
 
 
 def ours_wp(checkout: Path, cfg: Path, sample: float | None, policy: str, end: float | None,
-            work: Path) -> dict:
+            work: Path, extra_env: dict[str, str] | None = None) -> dict:
     out = Path(tempfile.mkdtemp(prefix="bench-run-", dir=work)) / "run"
     try:
-        r = _spawn(_ours_cmd(cfg, sample, policy, end, out), env=_checkout_env(checkout),
+        r = _spawn(_ours_cmd(cfg, sample, policy, end, out), env=_checkout_env(checkout, extra_env),
                    cwd=work, t0_env=True)
         st = out / "startup.json"
         r["startup_s"] = json.loads(st.read_text())["startup_s"] if st.exists() else None
@@ -168,7 +174,8 @@ def whole_process(a: argparse.Namespace) -> dict:
     meta = {"mode": "whole-process", "pairs": a.pairs, "end_s": a.end, "cases": a.cases,
             "checkouts": {k: str(v) for k, v in checkouts.items()}, "python": sys.executable,
             "sumo": shutil.which("sumo"), "nproc": os.cpu_count(),
-            "loadavg_start": os.getloadavg()}
+            "check_cache": not a.no_check_cache, "loadavg_start": os.getloadavg()}
+    extra = NO_CHECK_CACHE if a.no_check_cache else None
     results: dict = {"meta": meta, "noop": {}, "cases": {}}
     try:
         if not a.no_noop:
@@ -182,7 +189,7 @@ def whole_process(a: argparse.Namespace) -> dict:
             our_runs: dict[str, list[dict]] = {k: [] for k in checkouts}
             for i in range(a.pairs + 1):  # round 0: warm-up
                 b = bare_wp(cfg, a.end, work)
-                o = {k: ours_wp(co, cfg, sample, policy, a.end, work)
+                o = {k: ours_wp(co, cfg, sample, policy, a.end, work, extra)
                      for k, co in checkouts.items()}
                 if i:
                     bare_runs.append(b)
@@ -252,7 +259,7 @@ def _print_noop(noop: dict) -> None:
               f"  RSS {_f(m['maxrss_mb'], '{:.0f}')} MB", flush=True)
 
 
-_ROW = "{:<4} {:<14} {:>8} {:>8} {:>7} {:>8} {:>6} {:>6} {:>6} {:>12}"
+_ROW = "{:<4} {:<14} {:>8} {:>8} {:>7} {:>8} {:>6} {:>6} {:>6}  {}"
 
 
 def _print_header(checkouts: dict[str, Path]) -> None:
@@ -354,6 +361,9 @@ def parse_args(argv: list[str] | None = None) -> argparse.Namespace:
     ap.add_argument("--cases", default="ABCDE", help="any of ABCDET (default ABCDE)")
     ap.add_argument("--checkout", type=Path, action="append", default=None, metavar="DIR",
                     help="run ours from this checkout (repeatable; default: this tool's)")
+    ap.add_argument("--no-check-cache", action="store_true",
+                    help="ours repeats its preflight `sumo` check every run (a first run's "
+                         "cost; default: the check's cache, filled in the warm-up round)")
     ap.add_argument("--no-noop", action="store_true", help="skip the no-op start-up figures")
     ap.add_argument("--in-process", action="store_true",
                     help="the older mode: platoonctl's run() in this process")
