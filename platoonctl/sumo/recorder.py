@@ -393,7 +393,7 @@ class Recorder:
         self._chunks.append(block)
         # Table.from_arrays on contiguous columns: pa.table(dict) is ~100x slower here
         cols = np.ascontiguousarray(block.T)
-        table = pa.Table.from_arrays([pa.array(c) for c in cols], names=list(TS_COLUMNS))
+        table = pa.Table.from_arrays([arrow_column(c) for c in cols], names=list(TS_COLUMNS))
         self._write("timeseries", table)
         with (self.out_dir / "timeseries.csv").open("ab") as f:
             if not self._csv_started:
@@ -424,14 +424,14 @@ class Recorder:
         for t, ids, V, P in self._wide:
             cols = np.fromiter((self._seen[v] for v in ids), dtype=np.int64, count=len(ids))
             direct = len(ids) == n and bool((cols == np.arange(n)).all())
-            ta = pa.array(t)
+            ta = arrow_column(t)
             for name, arr in (("speeds", V), ("positions", P)):
                 if direct:
                     wide = np.ascontiguousarray(arr.T)
                 else:
                     wide = np.full((n, arr.shape[0]), np.nan, dtype=np.float32)
                     wide[cols] = arr.T
-                self._write(name, pa.Table.from_arrays([ta, *(pa.array(c) for c in wide)],
+                self._write(name, pa.Table.from_arrays([ta, *(arrow_column(c) for c in wide)],
                                                        names=names))
         self._wide.clear()
 
@@ -485,3 +485,13 @@ class Recorder:
 
 def column(ts: NDArray[np.float64], name: str) -> NDArray[np.float64]:
     return ts[:, _COL[name]]
+
+
+def arrow_column(a: NDArray):
+    """``pa.array(a)`` of a 1-D float array (NaN stays a value, no nulls), without pyarrow
+    importing pandas: pa.array asks pandas about its argument (~0.4 s and ~40 MB on the
+    first call of a process), from_buffers takes the array's bytes as they are."""
+    import pyarrow as pa
+
+    a = np.ascontiguousarray(a)
+    return pa.Array.from_buffers(pa.from_numpy_dtype(a.dtype), len(a), [None, pa.py_buffer(a)])
