@@ -71,7 +71,23 @@ class _Parser(argparse.ArgumentParser):
         return out
 
 
-def build_parser() -> argparse.ArgumentParser:
+def _wanted(argv: list[str] | None) -> tuple[str, ...]:
+    """The command modules ``argv`` needs: only its command's (the others' imports cost
+    start-up: numpy, SUMO's types, ...), none for a bare ``--version``, every one for the
+    top-level help, a missing or an unknown command (argparse lists them all)."""
+    if argv is None:
+        return COMMAND_MODULES
+    first = next((k for k, a in enumerate(argv) if not a.startswith("-")), len(argv))
+    if {"-h", "--help"} & set(argv[:first]):
+        return COMMAND_MODULES
+    if first == len(argv):
+        return () if "--version" in argv else COMMAND_MODULES
+    mod = f"platoonctl.commands.{argv[first]}"
+    return (mod,) if mod in COMMAND_MODULES else COMMAND_MODULES
+
+
+def build_parser(argv: list[str] | None = None) -> argparse.ArgumentParser:
+    """The parser; with ``argv``, only the sub-commands that parsing ``argv`` needs."""
     parser = _Parser(
         prog="platoonctl", fromfile_prefix_chars=None,
         description="Hybrid platooning of CAV, CHV, AV and HV in mixed traffic on SUMO. "
@@ -81,7 +97,7 @@ def build_parser() -> argparse.ArgumentParser:
     )
     parser.add_argument("--version", action="version", version=f"platoonctl {__version__}")
     sub = parser.add_subparsers(dest="command", metavar="COMMAND", parser_class=_Parser)
-    for name in COMMAND_MODULES:
+    for name in _wanted(argv):
         if importlib.util.find_spec(name) is not None:
             importlib.import_module(name).register(sub)
     return parser
@@ -158,7 +174,8 @@ def _kept(exc: BaseException, args: argparse.Namespace | None = None) -> str:
 
 
 def main(argv: list[str] | None = None) -> int:
-    parser = build_parser()
+    argv = sys.argv[1:] if argv is None else list(argv)
+    parser = build_parser(argv)
     args = parser.parse_args(argv)
     if getattr(args, "func", None) is None:
         parser.print_help()
