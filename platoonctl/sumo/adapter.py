@@ -53,6 +53,31 @@ def sumo_binary() -> str:
     return exe
 
 
+def _direct(exe: str) -> tuple[str, dict[str, str] | None]:
+    """``exe`` and its environment (None: ours), the eclipse-sumo wheel's console script
+    replaced by the binary it runs, with the environment it gives it (SUMO_HOME, PROJ_LIB):
+    the script is a Python start (~0.2 s) before SUMO's own."""
+    try:
+        with open(exe, "rb") as f:
+            head = f.read(512)
+    except OSError:
+        return exe, None
+    if (not head.startswith(b"#!") or b"from sumo import sumo" not in head
+            or Path(exe).parent != Path(sys.executable).parent):  # another environment's
+        return exe, None
+    import importlib.util
+
+    spec = importlib.util.find_spec("sumo")
+    home = Path(spec.origin).parent if spec is not None and spec.origin else None
+    if home is None or not (home / "bin" / "sumo").is_file():
+        return exe, None
+    env = dict(os.environ)
+    env.setdefault("SUMO_HOME", str(home))
+    if not env.get("PROJ_LIB") and not env.get("PROJ_DATA"):
+        env["PROJ_LIB"] = env["PROJ_DATA"] = str(home / "data" / "proj")
+    return str(home / "bin" / "sumo"), env
+
+
 def _check_key(cmd: Sequence[str], files: Sequence[Path]) -> str | None:
     """Hash of the check: the sumo binary (path, size, mtime), the command without the file
     paths of the run directory, and every file's bytes (in order)."""
@@ -86,7 +111,8 @@ def sumo_check(cfg: Path, extra_args: Sequence[str] = (), files: Sequence[Path] 
     bytes (same sumo binary, same command) is remembered under ~/.cache/platoonctl/sumo-check
     and not repeated (it costs a SUMO start, ~0.12 s CPU; PLATOONCTL_NO_CHECK_CACHE=1 turns
     the memory off).  Failures are never remembered."""
-    cmd = [sumo_binary(), "-c", str(cfg), *extra_args, "-X", "always",
+    exe, env = _direct(sumo_binary())
+    cmd = [exe, "-c", str(cfg), *extra_args, "-X", "always",
            "--xml-validation.net", "always", "--end", "0", "--no-step-log",
            "--duration-log.disable"]
     cache = _check_cache_dir() if files else None
@@ -95,7 +121,7 @@ def sumo_check(cfg: Path, extra_args: Sequence[str] = (), files: Sequence[Path] 
     if key is not None and (cache / key).is_file():
         return
     try:
-        r = subprocess.run(cmd, capture_output=True, text=True, timeout=120)
+        r = subprocess.run(cmd, capture_output=True, text=True, timeout=120, env=env)
     except subprocess.TimeoutExpired:
         raise ScenarioError(f"{cfg}: SUMO check timed out") from None
     if r.returncode != 0:
