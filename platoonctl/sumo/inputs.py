@@ -141,11 +141,21 @@ def _raw_vtype(el: ET.Element) -> tuple[dict[str, str], dict[str, str]]:
     return attrs, _params(el)
 
 
-def _read_vtypes(files: list[Path]) -> tuple[dict[str, VType], dict[str, tuple[str, ...]]]:
+def _roots(files: list[Path], roots: dict[Path, ET.Element] | None) -> list[ET.Element]:
+    """Each file's root element, parsed once (``roots`` keeps the ones parsed already)."""
+    if roots is None:
+        roots = {}
+    for f in files:
+        if f not in roots:
+            roots[f] = parse_xml(f).getroot()
+    return [roots[f] for f in files]
+
+
+def _read_vtypes(files: list[Path], roots: dict[Path, ET.Element] | None = None,
+                 ) -> tuple[dict[str, VType], dict[str, tuple[str, ...]]]:
     raw: dict[str, tuple[dict[str, str], dict[str, str], str]] = {}
     dists: dict[str, tuple[str, ...]] = {}
-    for f in files:
-        root = parse_xml(f).getroot()
+    for f, root in zip(files, _roots(files, roots), strict=True):
         for el in root.iter("vType"):
             vid = el.get("id")
             if vid:
@@ -222,12 +232,12 @@ def check_demand_element(f: Path, el: ET.Element, has_plans: bool) -> None:
                             "never depart (give a departure time)")
 
 
-def _read_demand(files: list[Path],
-                 empty: list[str] | None = None) -> tuple[DemandItem, ...]:
+def _read_demand(files: list[Path], empty: list[str] | None = None,
+                 roots: dict[Path, ET.Element] | None = None) -> tuple[DemandItem, ...]:
     """The demand elements; ``empty`` collects the flows that yield no vehicle (left out)."""
     routes: dict[str, tuple[str, ...]] = {}
     items: list[DemandItem] = []
-    trees = [(f, parse_xml(f).getroot()) for f in files]
+    trees = list(zip(files, _roots(files, roots), strict=True))
     has_plans = any(r.find(t) is not None for _, r in trees for t in ("person", "container",
                                                                     "personFlow"))
     for f, root in trees:
@@ -422,9 +432,10 @@ def read_scenario(path: Path | str) -> Scenario:
     seed = int(seed_txt) if seed_txt and seed_txt.isdigit() else None
     bal = str(_value("step-method.ballistic") or "").lower() in ("true", "1", "yes")
     net = _read_net(nets[0])
-    vtypes, dists = _read_vtypes([*adds, *routes])
+    roots: dict[Path, ET.Element] = {}  # each route/additional file parsed once
+    vtypes, dists = _read_vtypes([*adds, *routes], roots)
     empty: list[str] = []
-    demand = _read_demand([*adds, *routes], empty)
+    demand = _read_demand([*adds, *routes], empty, roots)
     if not demand and empty:  # the same rule as an empty route file
         raise ScenarioError(f"{cfg}: the route files yield no vehicle (as an empty route "
                             f"file): {', '.join(empty)}")
