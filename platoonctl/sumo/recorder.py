@@ -225,6 +225,7 @@ class Recorder:
         self._ids_ref: list[str] | None = None  # the caller reuses this list while it holds
         self._cols = np.zeros(0, dtype=np.int64)
         self._direct = False  # _cols is 0..n-1 over all chunk columns: plain row copies
+        self._whole = False  # _direct and the buffers have exactly those columns
         self._block: tuple[int, int] | None = None  # _cols is c0..c1-1: slice copies
         self._t = np.empty(self.chunk)
         self._topo = np.zeros((self.chunk, 3))
@@ -279,6 +280,7 @@ class Recorder:
                 arr[: self._n, nc_old:nc] = np.nan
         self._cols = np.fromiter((col_of[v] for v in ids), dtype=np.int64, count=len(ids))
         self._direct = len(ids) == nc and bool((self._cols == np.arange(nc)).all())
+        self._whole = self._direct and self._P.shape[1] == nc  # whole-row copies
         # vehicles left at the front, entered at the back: one block of columns c0..c1
         n = len(ids)
         c0 = int(self._cols[0]) if n else 0
@@ -293,7 +295,11 @@ class Recorder:
             self._map(ids)
         k = self._n
         self._t[k] = t
-        if self._direct:
+        if self._whole:  # P[k] = row: half the cost of P[k, :n] = row
+            self._P[k] = pos
+            self._V[k] = speed
+            self._A[k] = accel
+        elif self._direct:
             n = len(ids)
             self._P[k, :n] = pos
             self._V[k, :n] = speed

@@ -382,7 +382,10 @@ class StateReader:
 
     def __init__(self, adapter, get_speed: Callable[[str], float], step_ms: int,
                  euler: bool) -> None:
+        from platoonctl.sumo.adapter import VehicleState
+
         self.adapter, self.get_speed, self.step_ms, self.euler = adapter, get_speed, step_ms, euler
+        self.state_cls = VehicleState  # bound once: an import statement per read costs ~1.5 us
         self.dt = step_ms / 1000
         self.prev_ms, self.prev_ids = -1, None
         self.prev_speed: np.ndarray | None = None
@@ -390,20 +393,21 @@ class StateReader:
         self.full_ms = -RESYNC_MS
 
     def read(self, t_ms: int, ids: list[str], sample: bool) -> VehicleState:
-        """The state of ``ids`` at ``t_ms`` (accelerations when ``sample`` or derivable)."""
-        from platoonctl.sumo.adapter import VehicleState
-
+        """The state of ``ids`` at ``t_ms`` (accelerations when ``sample``; zeros else: only
+        the recorder reads them)."""
         dt, prev_speed = self.dt, self.prev_speed
         follows = self.prev_ms == t_ms - self.step_ms and self.prev_ids is ids
         if follows and self.euler and t_ms - self.full_ms < RESYNC_MS:
             # one getter per vehicle: SUMO's Euler update is x += v dt and a = dv/dt,
-            # reproduced bit for bit (tested); positions are re-read every RESYNC_MS
+            # reproduced bit for bit (tested); positions are re-read every RESYNC_MS.
+            # Per-vehicle getters stay the cheapest read (tools/bench_reads.py)
             spd = np.fromiter(map(self.get_speed, ids), np.float64, len(ids))  # read_speeds
-            state = VehicleState(ids, self.prev_pos + spd * dt, spd, (spd - prev_speed) / dt)
+            state = self.state_cls(ids, self.prev_pos + spd * dt, spd,
+                                   (spd - prev_speed) / dt if sample else np.zeros(len(ids)))
         else:
             self.full_ms = t_ms
             state = self.adapter.read_state(ids, with_accel=sample and not follows)
-            if follows and state.ids is ids:
+            if sample and follows and state.ids is ids:
                 state.accel = (state.speed - prev_speed) / dt
             elif sample and follows:
                 state = self.adapter.read_state(ids, with_accel=True)
