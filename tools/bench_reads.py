@@ -22,20 +22,31 @@ Candidates (what the loop needs: speeds every step; positions, accelerations on 
 
 Each session checks that its values equal the getters' bit for bit (the floats the run
 records must not change).
+
+    python tools/bench_reads.py --loop [--trees /tmp/pre19 .] [--rounds 5]
+
+``--loop``: the run loop's own per-step Python instead: StateReader.read + Recorder.sample
+(its chunk flush left out: the metrics are not per step) after each real libsumo step, with
+the platoonctl of each tree in turn (a subprocess each, alternating), medians of the
+per-step means [us].
 """
 
 from __future__ import annotations
 
 import argparse
+import json
+import os
 import statistics
+import subprocess
 import sys
+import tempfile
 import time
 from pathlib import Path
 
 import numpy as np
 
 ROOT = Path(__file__).resolve().parents[1]
-sys.path.insert(0, str(ROOT))
+sys.path.insert(0, os.environ.get("BENCH_READS_TREE", str(ROOT)))
 
 from platoonctl.sumo import adapter as _adapter  # noqa: E402  (the one libsumo importer)
 
@@ -148,13 +159,82 @@ def session(cfg: Path, step: float, name: str, warmup: int, steps: int) -> tuple
         ls.close()
 
 
+def loop_worker(scen: str, dt: float, warmup: int, steps: int) -> dict[str, float]:
+    """Mean per-step cost [us] of the loop's read + sample (this process' platoonctl)."""
+    from platoonctl.sumo.adapter import SumoAdapter
+    from platoonctl.sumo.recorder import Recorder
+    from platoonctl.sumo.runner import StateReader
+
+    step_ms = round(dt * 1000)
+    cfg = ROOT / "sumo_scenarios" / scen / "scenario.sumocfg"
+    with tempfile.TemporaryDirectory() as tmp, SumoAdapter() as ad:
+        ad.start(["-c", str(cfg), "--step-length", f"{dt:g}", "--end", "100000",
+                  "--no-step-log", "true", "--no-warnings", "true"], Path(tmp) / "err")
+        departed, arrived, teleported, get_speed = ad.hot_path()
+        reads = StateReader(ad, get_speed, step_ms, euler=True)
+        rec = Recorder(Path(tmp), 20.0, 5.0, 10**6, write_wide=False)
+        rec.flush = lambda: setattr(rec, "_n", 0)  # the chunk metrics are not per step
+        step = ad.raw_step
+        step()  # the shipped scenarios insert their vehicles in the first step
+        ids = list(ad.vehicle_ids())
+        clock = time.perf_counter_ns
+        t_step = t_read = t_sample = 0
+        for k in range(2, warmup + steps + 2):
+            if k == warmup + 2:
+                t_step = t_read = t_sample = 0
+            t0 = clock()
+            step()
+            t1 = clock()
+            t_ms = k * step_ms
+            state = reads.read(t_ms, ids, True)
+            ids = state.ids
+            t2 = clock()
+            rec.sample(t_ms / 1000, ids, state.pos, state.speed, state.accel, None)
+            t3 = clock()
+            t_step, t_read, t_sample = t_step + t1 - t0, t_read + t2 - t1, t_sample + t3 - t2
+    return {"step": t_step / steps / 1e3, "read": t_read / steps / 1e3,
+            "sample": t_sample / steps / 1e3}
+
+
+def loop_main(args: argparse.Namespace) -> int:
+    trees = [str(Path(t).resolve()) for t in args.trees]
+    for scen, dt in CASES:
+        res: dict[str, list[dict[str, float]]] = {t: [] for t in trees}
+        for r in range(args.rounds):
+            for tree in trees[r % 2:] + trees[: r % 2]:
+                env = {**os.environ, "BENCH_READS_TREE": tree, "PYTHONPATH": tree}
+                out = subprocess.run([sys.executable, __file__, "--loop-worker", scen, str(dt),
+                                      str(args.warmup), str(args.steps)], env=env,
+                                     capture_output=True, text=True, check=True).stdout
+                res[tree].append(json.loads(out.splitlines()[-1]))
+        print(f"\n{scen}, step {dt:g} s, loop read+sample ({args.rounds} rounds x "
+              f"{args.steps} steps, alternating, medians of per-step means, us)")
+        print(f"  {'tree':<28}{'step':>9}{'read':>9}{'sample':>9}{'read+sample':>13}")
+        for tree in trees:
+            m = {k: statistics.median(x[k] for x in res[tree]) for k in ("step", "read", "sample")}
+            both = statistics.median(x["read"] + x["sample"] for x in res[tree])
+            print(f"  {tree[-28:]:<28}{m['step']:>9.1f}{m['read']:>9.1f}{m['sample']:>9.1f}"
+                  f"{both:>13.1f}")
+    return 0
+
+
 def main(argv: list[str] | None = None) -> int:
+    argv = sys.argv[1:] if argv is None else argv
+    if argv[:1] == ["--loop-worker"]:
+        scen, dt, warmup, steps = argv[1], float(argv[2]), int(argv[3]), int(argv[4])
+        print(json.dumps(loop_worker(scen, dt, warmup, steps)))
+        return 0
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--rounds", type=int, default=5)
     ap.add_argument("--steps", type=int, default=1500, help="timed steps per session")
     ap.add_argument("--warmup", type=int, default=50)
     ap.add_argument("--only", nargs="*", default=None, help="candidates (default: all)")
+    ap.add_argument("--loop", action="store_true", help="the loop's read + sample per step")
+    ap.add_argument("--trees", nargs="+", default=[str(ROOT)],
+                    help="--loop: platoonctl source trees to compare (alternating)")
     args = ap.parse_args(argv)
+    if args.loop:
+        return loop_main(args)
     names = args.only or list(CANDIDATES)
     for scen, dt in CASES:
         cfg = ROOT / "sumo_scenarios" / scen / "scenario.sumocfg"
