@@ -95,16 +95,18 @@ def chunk_metrics(t: NDArray, P: NDArray, V: NDArray, A: NDArray, topo_stats: ND
     L = np.broadcast_to(np.asarray(length_m, dtype=np.float64), (n,))
     if not sorted_rows:  # a vehicle missing (demand over time) or an overlap after a collision
         order = np.argsort(-np.where(present, P, -np.inf), axis=1, kind="stable")
-        P, V, A = (np.take_along_axis(x, order, axis=1) for x in (P, V, A))
-        present = np.take_along_axis(present, order, axis=1)
-        L = L[order]
-        k = int(present.sum(axis=1).max())  # present vehicles come first: drop the rest
+        cnt = np.count_nonzero(present, axis=1)
+        k = int(cnt.max())  # present vehicles come first (the stable sort): drop the rest
         if k == 0:
             out[:, _COL["n_veh"]] = 0
             return out
-        if k < n:
-            P, V, A, present, L = P[:, :k], V[:, :k], A[:, :k], present[:, :k], L[:, :k]
-            n = k
+        order = order[:, :k]
+        L = L[order]
+        # one flat index for the three gathers (np.take_along_axis builds one per array)
+        flat = order + np.arange(0, m * n, n)[:, None]
+        P, V, A = (np.take(x, flat) for x in (P, V, A))
+        present = np.arange(k) < cnt[:, None]
+        n = k
     if present.all():  # the usual case: no masking needed
         _fill_dense(out, P, V, A, v_recovery, length_m if np.ndim(length_m) == 0 else L)
         return out
@@ -115,7 +117,7 @@ def chunk_metrics(t: NDArray, P: NDArray, V: NDArray, A: NDArray, topo_stats: ND
         tt = np.where(present, ttci(np.where(present, P, -np.inf), Vz), 0.0)
         # VT-Micro only for the vehicles present (a chunk's columns include vehicles that
         # entered late or left early), summed per sample
-        rows = np.nonzero(present)[0]
+        rows = np.repeat(np.arange(m), cnt)  # = np.nonzero(present)[0]: present come first
         rates = vtmicro_rates(V[present], A[present], _rates_model())
         mean = Vz.sum(axis=1) / cnt
         d = np.where(present, V - mean[:, None], 0.0)
@@ -237,8 +239,12 @@ class Recorder:
         self.first_pos: dict[str, float] = {}
         self.last_pos: dict[str, float] = {}
         self.closed = False
+        # platoon stats (n_platoons, mean size, max size) of the last (topology, ids) pair,
+        # the samples' since _topo_k0 (written into _topo when the pair changes or by flush)
         self._topo_key: Topology | None = None
-        self._topo_stats = np.zeros(3)  # (n_platoons, mean size, max size) of _topo_key
+        self._topo_ids: list[str] | None = None
+        self._topo_stats = np.zeros(3)
+        self._topo_k0 = 0
 
     @property
     def vehicle_ids(self) -> list[str]:
@@ -316,26 +322,33 @@ class Recorder:
             for buf, val in ((self._P, pos), (self._V, speed), (self._A, accel)):
                 buf[k] = np.nan
                 buf[k, cols] = val
-        if topo is not None and len(topo.z) == len(ids):
-            if topo is not self._topo_key:
-                leaders = topo.z == 1
-                npl = int(np.count_nonzero(leaders))
-                self._topo_stats = np.array(
-                    (npl, float(topo.size[leaders].mean()) if npl else 0.0,
-                     int(topo.size.max()) if len(ids) else 0), dtype=np.float64)
-                self._topo_key = topo
-            self._topo[k] = self._topo_stats
-        else:
-            self._topo[k] = 0.0
+        if topo is not self._topo_key or ids is not self._topo_ids:
+            self._topo_change(k, topo, ids)
         self._n = k + 1
         if self._n == self.chunk:
             self.flush()
+
+    def _topo_change(self, k: int, topo: Topology | None, ids: list[str]) -> None:
+        """Samples k0..k-1 had the platoon stats of the last (topology, ids) pair; from k on,
+        those of this pair (zeros without a topology of these vehicles)."""
+        self._topo[self._topo_k0:k] = self._topo_stats
+        self._topo_k0, self._topo_key, self._topo_ids = k, topo, ids
+        if topo is not None and len(topo.z) == len(ids):
+            leaders = topo.z == 1
+            npl = int(np.count_nonzero(leaders))
+            self._topo_stats = np.array(
+                (npl, float(topo.size[leaders].mean()) if npl else 0.0,
+                 int(topo.size.max()) if len(ids) else 0), dtype=np.float64)
+        else:
+            self._topo_stats = np.zeros(3)
 
     # -- output
     def flush(self) -> None:
         if self._n == 0:
             return
         m, nc = self._n, len(self._col_ids)
+        self._topo[self._topo_k0:m] = self._topo_stats
+        self._topo_k0 = 0
         P, V, A = self._P[:m, :nc], self._V[:m, :nc], self._A[:m, :nc]
         lengths: float | NDArray = self.length_m
         if self.length_of is not None and self._col_len:
