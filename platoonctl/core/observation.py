@@ -234,24 +234,35 @@ def type_csum(types: NDArray[np.integer]) -> NDArray[np.int64]:
 
 
 def road_context(csum: NDArray[np.int64], spacing_m: NDArray[np.float64], v_e: float,
-                 comm_range_m: float) -> NDArray[np.float32]:
+                 comm_range_m: float,
+                 windows: tuple[NDArray[np.intp], NDArray[np.intp]] | None = None,
+                 ) -> NDArray[np.float32]:
     """The context fields (N, 5) of one road's version-2 observations -- v_e and the local
     mix -- equal to the ones ``build_observations`` writes (the same float operations, tested),
     without its batch and checks: the SUMO controller recomputes only these every round while
-    the topology, and so the first 11 fields, stays the same.  ``csum`` = ``type_csum(types)``."""
-    sp = np.array(spacing_m, dtype=np.float64)
-    n = sp.size
+    the topology, and so the first 11 fields, stays the same.  ``csum`` = ``type_csum(types)``;
+    ``windows`` = ``mix_windows(spacing_m, comm_range_m)`` if the caller has them."""
+    n = len(spacing_m)
     ctx = np.empty((n, 5), dtype=np.float32)
     ctx[:, 0] = np.float32(min(max((float(v_e) - VE_LO_MS) / (VE_HI_MS - VE_LO_MS), 0.0), 1.0))
     if n == 0:
         return ctx
-    sp[0] = 0.0
-    x = np.cumsum(sp)
-    r = comm_range_m * (1.0 - 1e-12)  # strictly below the range, as local_mix
-    counts = (csum[np.searchsorted(x, x + r, side="right")]
-              - csum[np.searchsorted(x, x - r, side="left")]).astype(np.float64)
+    lo, hi = mix_windows(spacing_m, comm_range_m) if windows is None else windows
+    counts = (csum[hi] - csum[lo]).astype(np.float64)
     ctx[:, 1:] = counts / counts.sum(axis=1, keepdims=True)
     return ctx
+
+
+def mix_windows(spacing_m: NDArray[np.float64],
+                comm_range_m: float) -> tuple[NDArray[np.intp], NDArray[np.intp]]:
+    """(lo, hi): the vehicles within ``comm_range_m`` of vehicle i (as ``local_mix`` counts
+    them) are the road rows lo[i]:hi[i]; the local mix is a function of these and the types."""
+    sp = np.array(spacing_m, dtype=np.float64)
+    if sp.size:
+        sp[0] = 0.0
+    x = np.cumsum(sp)
+    r = comm_range_m * (1.0 - 1e-12)  # strictly below the range, as local_mix
+    return np.searchsorted(x, x - r, side="left"), np.searchsorted(x, x + r, side="right")
 
 
 def obs_context(policy: object, v_e: float | None, spacing_m: NDArray | None = None,

@@ -39,7 +39,7 @@ from numpy.typing import NDArray
 
 from platoonctl.core.faults import FaultConfig
 from platoonctl.core.models import ModelParams, acc_accel, cacc_accel, pattern_accel
-from platoonctl.core.observation import type_csum
+from platoonctl.core.observation import mix_windows, type_csum
 from platoonctl.core.speeds import V_E_DEFAULT_MS
 from platoonctl.core.topology import Bridging, Topology, TopologyConfig, build_topology
 from platoonctl.core.types import (
@@ -327,6 +327,10 @@ def _same(a: list[str], b: list[str]) -> bool:
     return a is b or a == b
 
 
+def _same_windows(a: tuple[NDArray, NDArray], b: tuple[NDArray, NDArray] | None) -> bool:
+    return b is not None and np.array_equal(a[0], b[0]) and np.array_equal(a[1], b[1])
+
+
 class Fleet:
     """The vehicles in the simulation, kept from SUMO's bulk departed / arrived id lists."""
 
@@ -452,10 +456,15 @@ class PlatoonController:
         self._ctv = np.zeros(0, dtype=np.int64)
         self._ctv0 = np.zeros(0, dtype=np.int64)
         self._has_ctv = np.zeros(0, dtype=bool)
+        self._chk_rows = np.zeros(0, dtype=np.int64)
+        self._chk_ctv = np.zeros(0, dtype=np.int64)
 
     def _init_round_state(self, policy: Policy) -> None:
         """What the control rounds remember between them, and when they may skip a round."""
         self._n_ramping = 0  # vehicles whose headway is still ramping up; -1 = recount
+        #: the ramping vehicles: [row, id, target, tau, clean pattern vType, CACC] (_ramp)
+        self._ramping: list[list] = []
+        self._ramp_inc = self.cfg.headway_ramp_s_per_s * self.cfg.control_interval_s
         self._skip = 0  # rounds whose range checks cannot differ from the last computed ones
         self._in_range: NDArray[np.bool_] | None = None
         self._stable = False
@@ -475,6 +484,10 @@ class PlatoonController:
         self._obs_prev: Topology | None = None  # the topology _last_obs was observed on
         self._csum: NDArray[np.int64] | None = None  # type_csum of self.types (local mix)
         self._last_actions: NDArray[np.int8] | None = None  # of the current topology
+        #: the local mix windows and v_e the last observations were built with (None: not
+        #: known, the observations came from observe)
+        self._obs_win: tuple[NDArray[np.intp], NDArray[np.intp]] | None = None
+        self._obs_ve: float | None = None
 
     def _init_counters(self) -> None:
         """The run's counters (the summary reports them)."""
@@ -601,6 +614,9 @@ class PlatoonController:
         self._ctv[1:] = last_c[:-1]
         self._has_ctv = is_c & (self._ctv >= 0)
         self._ctv0 = np.maximum(self._ctv, 0)
+        # the range checks: the rows with a CTV and their CTVs
+        self._chk_rows = np.flatnonzero(self._has_ctv)
+        self._chk_ctv = self._ctv[self._chk_rows]
 
     def _carried_topology(self, moved: _Reorder) -> Topology | None:
         """The current topology permuted to the new order, or None if there is none (or it
@@ -649,15 +665,19 @@ class PlatoonController:
         self.n_rounds += 1
         self._vdes_due = True
         stable = self._stable and self._cacheable and self._in_range is not None
-        if stable and self._skip > 0:
-            # the range checks cannot have changed yet (see _skip): same inputs, same topology
+        if self._skip > 0 and self._in_range is not None:
+            # the range checks cannot have changed yet (see _skip): the last round's, which
+            # every round leaves in _in_range (equal, or adopted with its topology)
             self._skip -= 1
-            self._repeat_round()
-            return
-        in_range = self._range_checks(state.pos)
-        if stable and np.array_equal(in_range, self._in_range):
-            self._repeat_round()  # same topology as the last round: count it again
-            return
+            if stable:  # same inputs, same topology
+                self._repeat_round()
+                return
+            in_range = self._in_range
+        else:
+            in_range = self._range_checks(state.pos)
+            if stable and np.array_equal(in_range, self._in_range):
+                self._repeat_round()  # same topology as the last round: count it again
+                return
         prev, carried = self._previous_topology(len(ids))
         topo = self._decide_round(prev, state, in_range, self._measured_v_e(state.speed))
         if topo is None:  # the same decisions as the last round: nothing to apply
@@ -672,18 +692,18 @@ class PlatoonController:
         self._ramp()
 
     def _range_checks(self, pos: NDArray[np.float64]) -> NDArray[np.bool_]:
-        """Whether each vehicle's CTV is within communication range; sets ``_skip``, the
-        rounds before any check can flip (relative speeds stay below V_REL_MAX_MPS)."""
-        dist = pos[self._ctv0] - pos
+        """Whether the CTV of each vehicle that has one (the rows ``_chk_rows``) is within
+        communication range; sets ``_skip``, the rounds before any check can flip (relative
+        speeds stay below V_REL_MAX_MPS)."""
+        dist = pos[self._chk_ctv] - pos[self._chk_rows]
         R = self.cfg.comm_range_m
-        in_range = self._has_ctv & (dist < R)
-        if self._has_ctv.any():
-            margin = float(np.abs(dist[self._has_ctv] - R).min())
+        if dist.size:
+            margin = float(np.abs(dist - R).min())
             per_round = V_REL_MAX_MPS * self.cfg.control_interval_s
             self._skip = min(10**6, max(0, int(margin / per_round) - 1))
         else:
             self._skip = 10**6
-        return in_range
+        return dist < R
 
     def _previous_topology(self, n: int) -> tuple[Topology, bool]:
         """(the topology the observations are built from, whether it is the one carried
@@ -699,7 +719,8 @@ class PlatoonController:
     def _measured_v_e(self, speed: NDArray[np.float64]) -> float | None:
         """v_e told to observation-version-2 policies: the measured mean speed on the road,
         on the policy's training grid where it has one (None for other policies)."""
-        v_measured = float(np.mean(speed)) if self._contextual and len(speed) else None
+        # speed.sum() / n: np.mean's own sum and division, bit for bit, without its overhead
+        v_measured = float(speed.sum()) / len(speed) if self._contextual and len(speed) else None
         if v_measured is not None and self._v_grid is not None:
             lo, step = self._v_grid
             v_measured = lo + round((v_measured - lo) / step) * step
@@ -741,17 +762,24 @@ class PlatoonController:
         same range checks as the round that formed it)."""
         R = self.cfg.comm_range_m
         spacing = spacing_front_to_front(pos)
+        win = None
         if self._last_obs is not None and prev is self._obs_prev:  # same 11 fields
-            if self._csum is None:
-                self._csum = type_csum(self.types)
-            obs = observe_again(self._last_obs, self._csum, spacing, R,
-                                float(v_e))  # type: ignore[arg-type]
+            win = mix_windows(spacing, R)
+            if v_e == self._obs_ve and _same_windows(win, self._obs_win):
+                obs = self._last_obs  # same v_e, same local mix windows: the same context
+            else:
+                if self._csum is None:
+                    self._csum = type_csum(self.types)
+                obs = observe_again(self._last_obs, self._csum, spacing, R,
+                                    float(v_e), win)  # type: ignore[arg-type]
         else:
             obs = observe(self.types, prev, self.policy, spacing, R, v_e)
+        self._obs_win, self._obs_ve = win, v_e  # of obs (= _last_obs after this round)
         same_range = (prev is self.topology and self._in_range is not None
-                      and np.array_equal(in_range, self._in_range))
+                      and (in_range is self._in_range
+                           or np.array_equal(in_range, self._in_range)))
         if (same_range and self._cacheable and self._last_obs is not None
-                and np.array_equal(obs, self._last_obs)):
+                and (obs is self._last_obs or np.array_equal(obs, self._last_obs))):
             # the last round decided on these very observations and range checks, and the
             # decision depends on nothing else: it would build this same topology again
             self.n_policy_reused += 1
@@ -826,26 +854,35 @@ class PlatoonController:
         self._paper_cache = None
 
     def _ramp(self) -> None:
-        inc = self.cfg.headway_ramp_s_per_s * self.cfg.control_interval_s
-        if inc <= 0 or self._n_ramping == 0:
+        """One ramp increment of every headway still below its target (the ramping rows are
+        listed once per recount, when the commands or the road order changed)."""
+        if self._n_ramping == 0 or self._ramp_inc <= 0:
             return
-        idx = np.flatnonzero(self._tau < self._target - 1e-12)
-        self._n_ramping = idx.size
-        if idx.size == 0:
-            return
+        if self._n_ramping < 0:
+            self._ramping = [
+                [k, self._ids[k], float(self._target[k]), float(self._tau[k]),
+                 derived_id(self._base[k], int(self._pattern[k])),
+                 PATTERN_MODEL[int(self._pattern[k])] == Model.CACC]
+                for k in np.flatnonzero(self._tau < self._target - 1e-12).tolist()]
         a = self.adapter
-        for k in idx.tolist():
-            vid = self._ids[k]
-            new = min(float(self._target[k]), float(self._tau[k]) + inc)
-            self._tau[k] = new
-            pat = int(self._pattern[k])
-            if new >= self._target[k] - 1e-12:
+        inc = self._ramp_inc
+        tau = self._tau
+        still = []
+        for r in self._ramping:
+            k, vid, target, cur, clean, cacc = r
+            new = min(target, cur + inc)
+            tau[k] = new
+            if new >= target - 1e-12:
                 # back on the clean pattern vType (drops the private copy setTau made)
-                a.set_type(vid, derived_id(self._base[k], pat))
+                a.set_type(vid, clean)
             else:
                 a.set_tau(vid, new)
-            if PATTERN_MODEL[pat] == Model.CACC:
+                r[3] = new
+                still.append(r)
+            if cacc:
                 a.set_cacc_override(vid, 3)
+        self._ramping = still
+        self._n_ramping = len(still)
 
     # -- paper dynamics, every step
     def _paper_step(self, state: VehicleState, dt: float) -> None:

@@ -30,12 +30,14 @@ def observe(types: NDArray[np.int8], prev: Topology, policy: Policy,
 
 def observe_again(last: NDArray[np.float32], csum: NDArray[np.int64],
                   spacing_m: NDArray[np.float64], comm_range_m: float,
-                  v_e: float) -> NDArray[np.float32]:
+                  v_e: float, windows: tuple[NDArray[np.intp], NDArray[np.intp]] | None = None,
+                  ) -> NDArray[np.float32]:
     """``observe`` for a round whose previous topology is the one ``last`` was built from:
     only the context fields (measured speed, local mix) can differ; equal to ``observe``.
-    ``csum``: ``core.observation.type_csum`` of the road's types."""
+    ``csum``: ``core.observation.type_csum`` of the road's types; ``windows``:
+    ``mix_windows(spacing_m, comm_range_m)`` if the caller has them."""
     obs = last.copy()
-    obs[:, OBS_DIM:] = road_context(csum, spacing_m, v_e, comm_range_m)
+    obs[:, OBS_DIM:] = road_context(csum, spacing_m, v_e, comm_range_m, windows)
     return obs
 
 
