@@ -327,8 +327,9 @@ def _same(a: list[str], b: list[str]) -> bool:
     return a is b or a == b
 
 
-def _same_windows(a: tuple[NDArray, NDArray], b: tuple[NDArray, NDArray] | None) -> bool:
-    return b is not None and np.array_equal(a[0], b[0]) and np.array_equal(a[1], b[1])
+def _windows_key(win: tuple[NDArray, NDArray]) -> bytes:
+    """``mix_windows`` as one bytes value (a cheaper equality test than two array_equal)."""
+    return win[0].tobytes() + win[1].tobytes()
 
 
 class Fleet:
@@ -486,7 +487,7 @@ class PlatoonController:
         self._last_actions: NDArray[np.int8] | None = None  # of the current topology
         #: the local mix windows and v_e the last observations were built with (None: not
         #: known, the observations came from observe)
-        self._obs_win: tuple[NDArray[np.intp], NDArray[np.intp]] | None = None
+        self._obs_win: bytes | None = None  # _windows_key
         self._obs_ve: float | None = None
 
     def _init_counters(self) -> None:
@@ -762,10 +763,11 @@ class PlatoonController:
         same range checks as the round that formed it)."""
         R = self.cfg.comm_range_m
         spacing = spacing_front_to_front(pos)
-        win = None
+        key = None
         if self._last_obs is not None and prev is self._obs_prev:  # same 11 fields
             win = mix_windows(spacing, R)
-            if v_e == self._obs_ve and _same_windows(win, self._obs_win):
+            key = _windows_key(win)
+            if v_e == self._obs_ve and key == self._obs_win:
                 obs = self._last_obs  # same v_e, same local mix windows: the same context
             else:
                 if self._csum is None:
@@ -774,7 +776,7 @@ class PlatoonController:
                                     float(v_e), win)  # type: ignore[arg-type]
         else:
             obs = observe(self.types, prev, self.policy, spacing, R, v_e)
-        self._obs_win, self._obs_ve = win, v_e  # of obs (= _last_obs after this round)
+        self._obs_win, self._obs_ve = key, v_e  # of obs (= _last_obs after this round)
         same_range = (prev is self.topology and self._in_range is not None
                       and (in_range is self._in_range
                            or np.array_equal(in_range, self._in_range)))
