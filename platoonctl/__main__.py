@@ -1,5 +1,3 @@
-import sys
+from platoonctl.cli import script
 
-from platoonctl.cli import main
-
-sys.exit(main())
+script()

@@ -180,6 +180,8 @@ def main(argv: list[str] | None = None) -> int:
     if getattr(args, "func", None) is None:
         parser.print_help()
         return 2
+    global _last_command
+    _last_command = args.command
     try:
         try:
             with _signals_interrupt():
@@ -213,5 +215,52 @@ def main(argv: list[str] | None = None) -> int:
         return code
 
 
+#: the command main() last ran (script() decides on a quick exit by it)
+_last_command: str | None = None
+#: commands whose process may end without the interpreter's teardown (see _quick_exit)
+QUICK_EXIT_COMMANDS = frozenset({"run"})
+
+
+def _quick_exit(code: int) -> None:
+    """End the process now without the interpreter's teardown: with numpy, libsumo (and
+    traci, sumolib) and pyarrow loaded, finalizing their modules costs ~30 ms, more than
+    bare SUMO's whole run of a small scenario.  Everything a normal exit does that matters
+    still happens: the atexit handlers run and Python's and C's stdio buffers are flushed
+    (libc ``exit``: SUMO's C++ static destructors run too).  Returns (a normal exit follows)
+    when another non-daemon thread is alive, a flush fails (e.g. a closed pipe: the normal
+    exit reports it as today) or libc cannot be reached."""
+    import atexit
+    import ctypes
+
+    if any(t is not threading.main_thread() and t.is_alive() and not t.daemon
+           for t in threading.enumerate()):
+        return
+    try:
+        for stream in (sys.stdout, sys.stderr):
+            if stream is not None:
+                stream.flush()
+        libc_exit = ctypes.CDLL(None).exit
+    except (OSError, ValueError, AttributeError):
+        return
+    atexit._run_exitfuncs()
+    try:
+        for stream in (sys.stdout, sys.stderr):
+            if stream is not None:
+                stream.flush()
+    except (OSError, ValueError):
+        return
+    libc_exit.argtypes = [ctypes.c_int]
+    libc_exit(code & 0xFF)
+
+
+def script() -> None:
+    """The entry point of ``python -m platoonctl`` and the ``platoonctl`` console script:
+    ``main()``, then the exit (quick for the commands of QUICK_EXIT_COMMANDS)."""
+    code = main()
+    if _last_command in QUICK_EXIT_COMMANDS:
+        _quick_exit(code)
+    sys.exit(code)
+
+
 if __name__ == "__main__":
-    sys.exit(main())
+    script()

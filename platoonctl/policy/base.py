@@ -33,6 +33,7 @@ these attributes; a foreign object (a test's or a plugin's policy) is completed 
 
 from __future__ import annotations
 
+import sys
 from dataclasses import dataclass, replace
 from pathlib import Path
 from typing import Any, Protocol, runtime_checkable
@@ -122,9 +123,10 @@ class ForeignPolicy:
 def as_policy(obj: Any) -> Policy:
     """``obj`` itself when it is one of platoonctl's policies, else ``obj`` completed to the
     Policy contract (the one place that reads an unknown object's optional attributes)."""
-    from platoonctl.policy.drl import DRLPolicy
-
-    if isinstance(obj, ConstantPolicy | DRLPolicy | ForeignPolicy):
+    if isinstance(obj, ConstantPolicy | ForeignPolicy):
+        return obj
+    drl = sys.modules.get("platoonctl.policy.drl")  # not imported: obj is no DRLPolicy
+    if drl is not None and isinstance(obj, drl.DRLPolicy):
         return obj
     if not callable(getattr(obj, "act", None)):
         raise PolicyError(f"policy: {obj!r} has no act(obs) method")

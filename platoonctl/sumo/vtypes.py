@@ -29,7 +29,6 @@ from __future__ import annotations
 
 import fnmatch
 import json
-import tomllib
 from dataclasses import dataclass, field
 from pathlib import Path
 from xml.sax.saxutils import quoteattr
@@ -115,6 +114,8 @@ class TypeMap:
             raw = path.read_bytes()
         except OSError as exc:
             raise ConfigError(f"type_map: cannot read {path} ({exc.strerror or exc})") from None
+        import tomllib  # only a TOML type map needs it (~2 ms at start-up)
+
         try:
             data = (tomllib.loads(raw.decode()) if path.suffix.lower() == ".toml"
                     else json.loads(raw.decode()))
