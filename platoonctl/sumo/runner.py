@@ -70,6 +70,7 @@ from platoonctl.sumo.vtypes import (
 
 if TYPE_CHECKING:
     from platoonctl.sumo.adapter import VehicleState
+    from platoonctl.sumo.check import PendingCheck
 
 #: SUMO's default --seed (used when neither the option nor the cfg sets one)
 SUMO_DEFAULT_SEED = 23423
@@ -219,10 +220,11 @@ def sumo_args(cfg: RunConfig, plan: Plan, out: Path) -> list[str]:
     return args
 
 
-def write_inputs(cfg: RunConfig, plan: Plan, out: Path, args: list[str]) -> None:
-    """Derived pattern vTypes and config.json into the run directory; SUMO checks them
-    (``sumo -X always`` as a subprocess: libsumo's own start does not validate schemas)."""
-    from platoonctl.sumo.adapter import sumo_check
+def write_inputs(cfg: RunConfig, plan: Plan, out: Path, args: list[str]) -> PendingCheck:
+    """Derived pattern vTypes and config.json into the run directory; SUMO's check of them
+    started (``sumo -X always`` as a subprocess: libsumo's own start does not validate
+    schemas): ``wait()`` for it before libsumo starts (``run`` imports libsumo meanwhile)."""
+    from platoonctl.sumo.check import start_check
 
     f = out / VTYPES_FILE
     atomic.write_text(f, derived_vtypes_xml(plan.scenario, plan.catalog.resolution, plan.params))
@@ -254,8 +256,8 @@ def write_inputs(cfg: RunConfig, plan: Plan, out: Path, args: list[str]) -> None
                            for f in fields(ccfg) if f.name not in ("params", "faults")},
         }, "scenario_meta": plan.scenario.meta})
     sc = plan.scenario
-    sumo_check(sc.cfg, ["--additional-files", args[args.index("--additional-files") + 1]],
-               files=[sc.cfg, sc.net, *sc.routes, *sc.additional, f])
+    return start_check(sc.cfg, ["--additional-files", args[args.index("--additional-files") + 1]],
+                       files=[sc.cfg, sc.net, *sc.routes, *sc.additional, f])
 
 
 def _rel(path: Path | str, run_dir: Path) -> str:
@@ -595,7 +597,8 @@ def _note_interrupt(res: LoopResult, exc: KeyboardInterrupt, out: Path, adapter)
         exc.detail = f" at t={res.t_end:g} s"  # type: ignore[attr-defined]
     else:
         print(f"{msg}: partial outputs in {out}/ (summary.json complete=false)",
-              file=adapter.console() if adapter.running else sys.stderr)
+              file=adapter.console() if adapter is not None and adapter.running
+              else sys.stderr)
 
 
 def _note_sumo_error(res: LoopResult, exc: Exception) -> str:
@@ -611,7 +614,8 @@ def _release(bar, rec: Recorder, adapter, sigterm: SigtermSwap) -> None:
     try:
         rec.close()
     finally:
-        adapter.close()
+        if adapter is not None:
+            adapter.close()
         sigterm.restore()
 
 
@@ -643,12 +647,12 @@ def run(cfg: RunConfig, listeners: Sequence[Callable[[float], None]] = (),
     ``cfg.policy`` with a Policy object (library use; cfg.policy is then only a label);
     ``out_dir`` is where to write (the CLI's ``DIR.partial``; default cfg.out); ``gui_env``:
     the environment of sumo-gui (``cfg.gui``; None = this process's)."""
-    from platoonctl.sumo.adapter import SUMO_ERRORS
-
     plan = plan_run(cfg, policy)
     out = make_run_dir(cfg, plan, out_dir)
     args = sumo_args(cfg, plan, out)
-    adapter = _adapter(cfg, plan, gui_env)
+    adapter = None  # after SUMO's check has started: libsumo's import overlaps it
+    sumo_errors: tuple[type[Exception], ...] = ()  # SUMO_ERRORS, once libsumo is imported
+    check: PendingCheck | None = None
     ctrl: PlatoonController | None = None
     rec = Recorder(out, _v_recovery(cfg, plan), plan.params.length_m, cfg.chunk_samples,
                    cfg.write_wide, length_of=lambda v: ctrl.length_of(v),
@@ -659,7 +663,12 @@ def run(cfg: RunConfig, listeners: Sequence[Callable[[float], None]] = (),
     bar = None
     drop_bulk = False
     try:
-        write_inputs(cfg, plan, out, args)  # SUMO's check of the scenario: errors recorded
+        check = write_inputs(cfg, plan, out, args)  # SUMO's check of the scenario, started
+        from platoonctl.sumo.adapter import SUMO_ERRORS
+
+        sumo_errors = SUMO_ERRORS
+        adapter = _adapter(cfg, plan, gui_env)
+        check.wait()  # its errors are recorded
         adapter.start(args, stderr_path=out / "sumo.stderr")
         ctrl = PlatoonController(adapter, plan.policy, plan.ccfg, catalog=plan.catalog)
         shot = _gui_view(cfg, plan, adapter, ctrl)
@@ -674,13 +683,15 @@ def run(cfg: RunConfig, listeners: Sequence[Callable[[float], None]] = (),
     except KeyboardInterrupt as exc:
         _note_interrupt(res, exc, out, adapter)
         raise
-    except SUMO_ERRORS as exc:
+    except sumo_errors as exc:
         raise PlatoonctlError(_note_sumo_error(res, exc)) from None
     except PlatoonctlError as exc:
         record_error(res, "error", str(exc))
         drop_bulk = isinstance(exc, DisturbanceError)
         raise
     finally:
+        if check is not None:
+            check.cancel()  # still running only when something failed before its wait
         _release(bar, rec, adapter, sigterm)
         summary = finish(cfg, plan, rec, res, out, ctrl)
         if drop_bulk:  # bad input found while running: no bulk left behind
