@@ -61,6 +61,8 @@ _BLOCK_VALUES = 32768
 #: vClass (truck, trailer, bus, coach, two-wheelers, rail, ...) are left out of fuel/CO2/NOx
 LIGHT_DUTY = frozenset({"passenger", "private", "taxi", "evehicle", "delivery", "emergency",
                         "authority", "army", "vip", "hov", "custom1", "custom2", "ignoring"})
+#: folder (in the run directory) of the wide tables' chunks until the run closes
+SPILL_DIR = ".wide-chunks"
 #: dev_max reference of chunks whose reference never became known [m/s]
 PROVISIONAL_V_RECOVERY = V_RECOVERY_NO_DISTURBANCE_MS
 
@@ -234,7 +236,10 @@ class Recorder:
         self._P = self._V = self._A = np.empty((self.chunk, 0))
         self._writers: dict[str, object] = {}
         self._csv_started = False
-        self._wide: list[tuple[NDArray, list[str], NDArray, NDArray]] = []
+        # the wide tables' chunks wait for the end (their columns are every vehicle ever
+        # seen): (t, ids, spill file of the float32 speeds and positions) -- on disk, not in
+        # memory, so the peak RSS does not grow with the run's length
+        self._wide: list[tuple[NDArray, list[str], Path]] = []
         self._seen: dict[str, int] = {}  # every vehicle ever sampled -> wide column
         self.first_pos: dict[str, float] = {}
         self.last_pos: dict[str, float] = {}
@@ -367,7 +372,7 @@ class Recorder:
         self._track(P)
         if self.write_wide:
             self._wide.append((self._t[:m].copy(), list(self._col_ids),
-                               V.astype(np.float32), P.astype(np.float32)))
+                               self._spill(V.astype(np.float32), P.astype(np.float32))))
         self._n = 0
         # the next chunk starts with the vehicles of the last sample
         ids = self._ids_ref or []
@@ -435,12 +440,24 @@ class Recorder:
                 self.first_pos[vid] = float(first[c])
             self.last_pos[vid] = float(last[c])
 
+    def _spill(self, V: NDArray[np.float32], P: NDArray[np.float32]) -> Path:
+        """Write one chunk's wide arrays to the run directory's spill folder (read back, and
+        removed, by ``_write_wide``)."""
+        folder = self.out_dir / SPILL_DIR
+        folder.mkdir(exist_ok=True)
+        path = folder / f"{len(self._wide):06d}.npy"
+        np.save(path, np.stack([V, P]), allow_pickle=False)
+        return path
+
     def _write_wide(self) -> None:
+        import shutil
+
         import pyarrow as pa
 
         names = ["t", *self._seen]
         n = len(self._seen)
-        for t, ids, V, P in self._wide:
+        for t, ids, spill in self._wide:
+            V, P = np.load(spill, mmap_mode="r", allow_pickle=False)
             cols = np.fromiter((self._seen[v] for v in ids), dtype=np.int64, count=len(ids))
             direct = len(ids) == n and bool((cols == np.arange(n)).all())
             ta = arrow_column(t)
@@ -452,7 +469,9 @@ class Recorder:
                     wide[cols] = arr.T
                 self._write(name, pa.Table.from_arrays([ta, *(arrow_column(c) for c in wide)],
                                                        names=names))
+            del V, P
         self._wide.clear()
+        shutil.rmtree(self.out_dir / SPILL_DIR, ignore_errors=True)
 
     def _write(self, name: str, table) -> None:
         import pyarrow.parquet as pq

@@ -53,3 +53,30 @@ def test_masked_chunk_rows_equal_per_sample_rows():
         one = chunk_metrics(t[r:r + 1], P[r, keep][o][None], V[r, keep][o][None],
                             A[r, keep][o][None], topo[r:r + 1], 20.0, 5.0)
         np.testing.assert_allclose(block[r], one[0], rtol=1e-12, equal_nan=True)
+
+
+def test_wide_tables_wait_on_disk_and_equal_the_samples(tmp_path):
+    """speeds/positions.parquet hold every sample of every vehicle ever seen (NaN where absent);
+    their chunks wait in the run directory's spill folder, which is gone once the run closes."""
+    import pyarrow.parquet as pq
+
+    from platoonctl.sumo.recorder import SPILL_DIR
+
+    rec = Recorder(tmp_path, 20.0, 5.0, chunk=3)
+    plan = [["a", "b"], ["a", "b"], ["a", "b"], ["a", "b", "c"], ["b", "c"], ["b", "c"],
+            ["c"]]
+    want_v: dict[str, list[float]] = {"a": [], "b": [], "c": []}
+    for k, ids in enumerate(plan):
+        n = len(ids)
+        speeds = 20.0 + k + np.arange(n, dtype=np.float64) / 8  # exact in float32
+        rec.sample(0.1 * k, ids, np.arange(n, 0, -1) * 10.0 + k, speeds, np.zeros(n), None)
+        for v in want_v:
+            want_v[v].append(float(speeds[ids.index(v)]) if v in ids else np.nan)
+        if k == 4:  # a chunk has been flushed: it waits on disk, not in memory
+            assert any((tmp_path / SPILL_DIR).iterdir())
+    rec.close()
+    assert not (tmp_path / SPILL_DIR).exists()
+    got = pq.read_table(tmp_path / "speeds.parquet")
+    np.testing.assert_allclose(got.column("t").to_numpy(), 0.1 * np.arange(len(plan)))
+    for v, col in want_v.items():
+        np.testing.assert_array_equal(got.column(v).to_numpy(), np.float32(col))
