@@ -228,10 +228,14 @@ def _quick_exit(code: int) -> None:
     still happens: the atexit handlers run and Python's and C's stdio buffers are flushed
     (libc ``exit``: SUMO's C++ static destructors run too).  Returns (a normal exit follows)
     when another non-daemon thread is alive, a flush fails (e.g. a closed pipe: the normal
-    exit reports it as today) or libc cannot be reached."""
+    exit reports it as today), libc cannot be reached, or a profiler or tracer is active
+    (``python -m cProfile``, a debugger, coverage: they write their results after the entry
+    point returns)."""
     import atexit
     import ctypes
 
+    if sys.getprofile() is not None or sys.gettrace() is not None:
+        return
     if any(t is not threading.main_thread() and t.is_alive() and not t.daemon
            for t in threading.enumerate()):
         return

@@ -40,3 +40,18 @@ def test_a_bad_run_keeps_its_one_line_error_and_exit_code(tmp_path: Path) -> Non
     assert r.returncode == 2
     lines = r.stderr.strip().splitlines()
     assert len(lines) == 1 and lines[0].startswith("platoonctl run: error:"), r.stderr
+
+
+@pytest.mark.sumo
+def test_a_profiled_run_exits_normally_so_the_profile_is_written(tmp_path: Path) -> None:
+    """cProfile (like a debugger or coverage) writes its results after the entry point
+    returns: under a profiler the quick exit steps aside."""
+    prof = tmp_path / "run.prof"
+    r = subprocess.run([sys.executable, "-m", "cProfile", "-o", str(prof), "-m", "platoonctl",
+                        "run", "tiny", "--end", "2", "--no-progress", "--out",
+                        str(tmp_path / "r")], cwd=tmp_path, capture_output=True, text=True,
+                       timeout=300)
+    assert r.returncode == 0, r.stderr
+    import pstats
+
+    assert pstats.Stats(str(prof)).total_calls > 0
