@@ -9,7 +9,7 @@ numbers: the time series CSV as written, the parquet table's columns, the summar
     python tools/golden.py --write tests/golden/digests.json     # before a change
     python tools/golden.py --check tests/golden/digests.json     # after it
 
-``tests/test_golden.py`` checks the SUMO and analytic cases on every test run; the training
+``tests/golden/test_golden.py`` checks the SUMO and analytic cases on every test run; the training
 case (torch, a few seconds more) is checked by this tool.
 """
 
