@@ -8,17 +8,10 @@ from pathlib import Path
 
 from platoonctl.errors import PlatoonctlError
 from platoonctl.options.faults import add_fault_options, faults_from
+from platoonctl.options.number import number
 from platoonctl.options.speed import add_v_recovery
 from platoonctl.options.topology import add_topology
 from platoonctl.resources import scenario_arg
-
-
-def _nonneg_float(text: str) -> float:
-    try:
-        v = float(text)
-    except ValueError:
-        raise argparse.ArgumentTypeError(f"not a number: {text!r}") from None
-    return v
 
 
 def register(sub: argparse._SubParsersAction) -> None:
@@ -47,9 +40,9 @@ def register(sub: argparse._SubParsersAction) -> None:
                    "ACC/CACC laws computed in Python each step (IDM native), within each "
                    "vehicle's vType accel/emergencyDecel/maxSpeed, with a free-road law toward "
                    "lane limit x speedFactor and a safe-speed cap (docs/sumo.md)")
-    p.add_argument("--control-interval", type=_nonneg_float, default=0.1, metavar="S",
+    p.add_argument("--control-interval", type=number, default=0.1, metavar="S",
                    help="topology/policy period [s], a multiple of the step length")
-    p.add_argument("--sample-interval", type=_nonneg_float, default=None, metavar="S",
+    p.add_argument("--sample-interval", type=number, default=None, metavar="S",
                    help="metrics sampling period [s]; default every simulation step")
     p.add_argument("--seed", type=int, default=None, help="SUMO --seed (default: the scenario's)")
     p.add_argument("--out", type=Path, default=None,
@@ -59,9 +52,9 @@ def register(sub: argparse._SubParsersAction) -> None:
     p.add_argument("--overwrite", action="store_true",
                    help="replace an existing --out, but only once the new run has succeeded "
                    "(until then the old result stays untouched)")
-    p.add_argument("--end", type=_nonneg_float, default=None, metavar="S",
+    p.add_argument("--end", type=number, default=None, metavar="S",
                    help="simulated end time [s] (default: the scenario's)")
-    p.add_argument("--fcd-period", type=_nonneg_float, default=0.1, metavar="S",
+    p.add_argument("--fcd-period", type=number, default=0.1, metavar="S",
                    help="FCD output period [s]; 0 = no FCD")
     g = p.add_argument_group("vehicle types (CAV, CHV, AV, HV)")
     g.add_argument("--type-map", default="", metavar="MAP",
@@ -77,25 +70,25 @@ def register(sub: argparse._SubParsersAction) -> None:
                    "at the disturbance start; an id must be on the road then); "
                    "default: the scenario.json suggestion (shipped scenarios: their leader), "
                    "else none")
-    g.add_argument("--disturbance-start", type=_nonneg_float, default=None, metavar="S",
+    g.add_argument("--disturbance-start", type=number, default=None, metavar="S",
                    help="start of the deceleration [s] (default: the scenario's "
                    "suggestion in scenario.json, else 600)")
-    g.add_argument("--disturbance-decel", type=_nonneg_float, default=1.0, metavar="M/S2",
+    g.add_argument("--disturbance-decel", type=number, default=1.0, metavar="M/S2",
                    help="deceleration and re-acceleration [m/s^2]; the dip starts from the "
                    "vehicle's speed at the start and returns to it")
-    g.add_argument("--disturbance-duration", type=_nonneg_float, default=3.0, metavar="S",
+    g.add_argument("--disturbance-duration", type=number, default=3.0, metavar="S",
                    help="how long the vehicle decelerates [s]")
-    add_v_recovery(g, _nonneg_float)
+    add_v_recovery(g, number)
     g = p.add_argument_group("topology")
-    add_topology(g, number=_nonneg_float, range_note=" on the measured distance")
-    g.add_argument("--headway-ramp", type=_nonneg_float, default=0.05, metavar="S/S",
+    add_topology(g, number=number, range_note=" on the measured distance")
+    g.add_argument("--headway-ramp", type=number, default=0.05, metavar="S/S",
                    help="maximum rate of a headway increase [s of headway per s]; 0 = jump")
     add_fault_options(p)
     g = p.add_argument_group("live view (sumo-gui)")
     g.add_argument("--gui", action="store_true",
                    help="run the same co-simulation in sumo-gui over TraCI (instead of libsumo "
                    "in-process), vehicles coloured as in the replay; needs a DISPLAY")
-    g.add_argument("--gui-delay", type=_nonneg_float, default=0.0, metavar="MS",
+    g.add_argument("--gui-delay", type=number, default=0.0, metavar="MS",
                    help="minimum wall time per simulation step [ms] (--gui)")
     g.add_argument("--gui-screenshot", type=Path, default=None, metavar="PNG",
                    help="save the view at the run's last step (--gui); without a DISPLAY a "

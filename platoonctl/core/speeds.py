@@ -53,6 +53,15 @@ class VeSpec:
         if not (math.isfinite(step) and step >= 0):
             raise ValueError(f"v_e step: must be >= 0 [m/s], got {self.step!r}")
 
+    @classmethod
+    def of(cls, one: float, rng: tuple[float, float] | list[float] | None,
+           step: float) -> VeSpec:
+        """From the (one speed, range or None, step) fields configs and sidecars carry."""
+        if rng is None:
+            return cls(float(one))
+        lo, hi = (float(x) for x in rng)
+        return cls(lo, hi, float(step))
+
     @property
     def is_fixed(self) -> bool:
         return self.hi is None

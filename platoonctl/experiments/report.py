@@ -80,8 +80,9 @@ def run_training_eval(
     (from its sidecar), else 20 m/s."""
     # the training table is on the paper's model
     kept, notes, pfile = drl_policy(("drl", "ps2", "ps1", "oracle"), policy, "paper")
+    spec = policy_ve_spec(pfile)  # loaded once: the table's default v_e and the report's text
     if v_e is None:
-        v_e = policy_v_e(pfile) or V_E_DEFAULT_MS
+        v_e = spec.bounds[0] if spec is not None else V_E_DEFAULT_MS
     if not (np.isfinite(v_e) and v_e > 0):
         raise ValueError(f"v_e (alias v_ref): must be > 0 m/s, got {v_e}")
     cfg: dict[str, Any] = {
@@ -97,8 +98,7 @@ def run_training_eval(
     out = {
         "experiment": "training_eval", "config": cfg, "notes": notes, "metrics": rep.results[0],
         "policy_file": pfile, "policy_sidecar": side,
-        "policy_trained_v_e": (spec.describe() if (spec := policy_ve_spec(pfile)) is not None
-                               else None),
+        "policy_trained_v_e": spec.describe() if spec is not None else None,
     }
     write_json(Path(out_dir) / "training_eval" / "summary.json", out)
     return out

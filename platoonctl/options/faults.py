@@ -7,13 +7,7 @@ from __future__ import annotations
 import argparse
 
 from platoonctl.core.faults import FaultConfig
-
-
-def _float(text: str) -> float:
-    try:
-        return float(text)
-    except ValueError:
-        raise argparse.ArgumentTypeError(f"not a number: {text!r}") from None
+from platoonctl.options.number import number
 
 
 def parse_burst(text: str) -> tuple[float, float, float]:
@@ -22,7 +16,7 @@ def parse_burst(text: str) -> tuple[float, float, float]:
     if len(parts) not in (2, 3):
         raise argparse.ArgumentTypeError(
             f"expected P_GB,P_BG[,LOSS_BAD] (2 or 3 numbers), got {text!r}")
-    vals = [_float(p) for p in parts]
+    vals = [number(p) for p in parts]
     return (vals[0], vals[1], vals[2] if len(vals) == 3 else 1.0)
 
 
@@ -32,7 +26,7 @@ def add_fault_options(p: argparse.ArgumentParser) -> None:
         "A member whose view of a platoon mate is lost (V2V message lost, or a bridged H "
         "vehicle's state not relayed by its adjacent CAV) splits the platoon there for that "
         "interval (PS2's integrity rule); it re-forms by the normal join rules.")
-    g.add_argument("--v2v-loss", type=_float, default=0.0, metavar="P",
+    g.add_argument("--v2v-loss", type=number, default=0.0, metavar="P",
                    help="probability that the message on a V2V link (C vehicle -> the C "
                    "vehicle behind it) is lost in an interval (the good state's loss with "
                    "--v2v-burst) [0-1]")
@@ -44,13 +38,13 @@ def add_fault_options(p: argparse.ArgumentParser) -> None:
                    help="age of V2V information [control intervals]: observations of the "
                    "neighbours (and, with --dynamics paper, the CACC leader speed) are K "
                    "intervals old")
-    g.add_argument("--sensor-dropout", type=_float, default=0.0, metavar="P",
+    g.add_argument("--sensor-dropout", type=number, default=0.0, metavar="P",
                    help="probability that a CAV's sensing of its adjacent H vehicles fails in "
                    "an interval, so it cannot relay their state [0-1]")
-    g.add_argument("--obs-noise", type=_float, default=0.0, metavar="SIGMA_M",
+    g.add_argument("--obs-noise", type=number, default=0.0, metavar="SIGMA_M",
                    help="SD of the Gaussian error on measured distances [m] (range check; gap "
                    "of the ACC/CACC laws with --dynamics paper)")
-    g.add_argument("--obs-noise-speed", type=_float, default=0.0, metavar="SIGMA_MPS",
+    g.add_argument("--obs-noise-speed", type=number, default=0.0, metavar="SIGMA_MPS",
                    help="SD of the Gaussian error on the measured leader speed [m/s] (with "
                    "--dynamics paper)")
     g.add_argument("--fault-seed", type=int, default=0, metavar="N",

@@ -84,9 +84,7 @@ class TrainDistribution:
 
     @property
     def ve_spec(self) -> VeSpec:
-        if self.v_e_range is None:
-            return VeSpec(float(self.v_e))
-        return VeSpec(*(float(x) for x in self.v_e_range), float(self.v_e_step))
+        return VeSpec.of(self.v_e, self.v_e_range, self.v_e_step)
 
     def draw_v(self, rng: np.random.Generator, n: int) -> NDArray[np.float64]:
         return self.ve_spec.draw(rng, n)

@@ -24,11 +24,10 @@ from numpy.typing import ArrayLike, NDArray
 from platoonctl.core.analytic_metrics import (
     MetricConfig,
     RewardConfig,
-    capacity_from_counts,
-    gh_from_counts,
     pattern_counts,
     platoon_stats,
     reward_terms,
+    sequence_metrics,
 )
 from platoonctl.core.faults import FaultConfig, FaultProcess, faulted_topology
 from platoonctl.core.models import ModelParams, stability_terms
@@ -116,15 +115,8 @@ class StepMetrics:
 
 
 def topology_metrics(topo: Topology, mcfg: MetricConfig) -> StepMetrics:
-    counts = pattern_counts(topo.pattern)
-    st = platoon_stats(topo)
-    return StepMetrics(
-        capacity_from_counts(counts, mcfg),
-        gh_from_counts(counts, mcfg),
-        st.n_platoons,
-        st.mean_size,
-        st.max_size,
-    )
+    m = sequence_metrics(topo, mcfg)
+    return StepMetrics(m.capacity, m.gh, m.n_platoons, m.mean_size, m.max_size)
 
 
 def row_metrics(topo: Topology, v: NDArray[np.float64], params: ModelParams,

@@ -164,9 +164,7 @@ class Args:
     @property
     def ve_spec(self) -> VeSpec:
         """The v_e trained on: one speed, or the range drawn per episode."""
-        if self.v_e_range is None:
-            return VeSpec(float(self.v_e))
-        return VeSpec(*(float(x) for x in self.v_e_range), float(self.v_e_step))
+        return VeSpec.of(self.v_e, self.v_e_range, self.v_e_step)
 
     def distribution(self) -> TrainDistribution | None:
         if self.mix == "fixed" and self.v_e_range is None:
