@@ -1,5 +1,6 @@
 """The analytic model's metrics of a platoon topology: capacity, G_h (string stability),
-platoon statistics (SPEC §6) and the episode reward (SPEC §7).  The measures of a simulated
+platoon statistics (SPEC §6) and the episode reward (SPEC §7) with its stability scale
+(``stability_scale``: docs/spec.md, "Known departures").  The measures of a simulated
 traffic state (TTCI, VT-Micro, speed SD) are in ``platoonctl.metrics``.
 
 All functions work on a batch (E sequences) and return one value per sequence.  The pattern
@@ -12,7 +13,7 @@ from dataclasses import dataclass
 from typing import TYPE_CHECKING
 
 import numpy as np
-from numpy.typing import NDArray
+from numpy.typing import ArrayLike, NDArray
 
 from platoonctl.core.models import ModelParams, stability_terms
 from platoonctl.core.speeds import V_E_DEFAULT_MS
@@ -57,6 +58,10 @@ class MetricConfig:
             return prof.spacings(self.v_e)
         p = self.params
         return self.v_e * p.headways() + p.s0 + p.length_m
+
+    def stability_scale(self, gh_base: ArrayLike) -> NDArray[np.float64]:
+        """The reward's stability scale for baselines ``gh_base`` (``stability_scale``)."""
+        return stability_scale(gh_base, self.terms(), calibrated=self.calibrated is not None)
 
     def terms(self) -> NDArray[np.float64]:
         """The G_h term of each pattern at v_e, shape (6,) (cached: the config is frozen)."""
@@ -161,20 +166,54 @@ class RewardConfig:
                 raise ValueError(f"{k}: must be finite and >= 0, got {v!r}")
 
 
+#: the paper model's scale never falls below this share of its pattern scale (a guard where
+#: the paper's |G_h(PS2)| vanishes; above it the paper's reward is unchanged bit for bit)
+PAPER_SCALE_FLOOR = 0.1
+
+
+def pattern_scale(terms: ArrayLike) -> NDArray[np.float64]:
+    """Mean |G_h term| of the six patterns, ``terms`` (..., 6) -> (...): the size of one
+    pattern's contribution to G_h at v_e, a property of the traffic model, not of a sequence."""
+    return np.mean(np.abs(np.asarray(terms, dtype=np.float64)), axis=-1)
+
+
+def stability_scale(gh_base: ArrayLike, terms: ArrayLike, *, calibrated: bool) -> NDArray[np.float64]:
+    """The denominator of r_stab [same unit as G_h], one per sequence (broadcast with gh_base).
+
+    * the paper's analytic model: |G_h(PS2)| of the sequence, the paper's own scale (bit for bit)
+      wherever it is at least ``PAPER_SCALE_FLOOR`` x the pattern scale (every paper-family
+      sequence at v_e 20-21.5 m/s), the floor where it nearly vanishes;
+    * a calibrated profile (``sumo``, a user's): the pattern scale at v_e, the same for every
+      sequence.  Under SUMO's laws the stable CACC/ACC patterns and the unstable IDM ones
+      cancel: |G_h(PS2)| crosses zero near 21 m/s at mix-dependent speeds and the paper's ratio
+      blows up (the objective of issue 26); the pattern scale stays 1.0-1.6 on 20-21.5 m/s, the
+      size |G_h(PS2)| has where the paper's ratio works (0.9-1.5 at 20 m/s).
+
+    ``terms`` is (6,) or one row per sequence (E, 6)."""
+    g = np.abs(np.asarray(gh_base, dtype=np.float64))
+    ps = pattern_scale(terms)
+    if calibrated:
+        return np.broadcast_to(ps, np.broadcast_shapes(g.shape, np.shape(ps))).copy()
+    return np.maximum(g, PAPER_SCALE_FLOOR * ps)
+
+
 @dataclass(frozen=True)
 class RewardTerms:
     reward: NDArray[np.float64]
     r_capacity: NDArray[np.float64]  # [% of baseline capacity]
-    r_stability: NDArray[np.float64]  # [% of |baseline G_h|]
+    r_stability: NDArray[np.float64]  # [% of the stability scale]
     r_penalty: NDArray[np.float64]  # 0 or -1
 
 
 def reward_terms(
-    capacity: NDArray, gh: NDArray, capacity_base: NDArray, gh_base: NDArray, cfg: RewardConfig
+    capacity: NDArray, gh: NDArray, capacity_base: NDArray, gh_base: NDArray, cfg: RewardConfig,
+    *, scale: ArrayLike,
 ) -> RewardTerms:
+    """SPEC §7's reward; ``scale`` = ``stability_scale`` of the baseline (``MetricConfig
+    .stability_scale(gh_base)``): r_stab = (G_h - G_h(PS2)) / scale x 100."""
     rel = (np.asarray(capacity) - capacity_base) / capacity_base
     r_cap = rel * 100.0
-    r_stab = (np.asarray(gh) - gh_base) / np.abs(gh_base) * 100.0
+    r_stab = (np.asarray(gh) - gh_base) / np.asarray(scale) * 100.0
     r_pen = np.where(rel < -cfg.penalty_threshold, -1.0, 0.0)
     r = cfg.w_capacity * r_cap + cfg.w_stability * r_stab + cfg.w_penalty * r_pen
     return RewardTerms(r, r_cap, r_stab, r_pen)

@@ -77,7 +77,7 @@ class OracleResult:
     actions: NDArray[np.int8]  # (E, N) 1 = join; 0 for H vehicles and C vehicles that stay out
     reward: NDArray[np.float64]
     r_capacity: NDArray[np.float64]  # [% of PS2 capacity]
-    r_stability: NDArray[np.float64]  # [% of |PS2 G_h|]
+    r_stability: NDArray[np.float64]  # [% of the stability scale]
     r_penalty: NDArray[np.float64]  # 0 or -1
     capacity: NDArray[np.float64]  # [veh/h]
     gh: NDArray[np.float64]
@@ -157,6 +157,7 @@ class _Problem:
     pairs: int
     cap_base: NDArray[np.float64]
     gh_base: NDArray[np.float64]
+    gh_scale: NDArray[np.float64]  # (E,) the reward's stability scale of each row
     class_units: NDArray[np.int64]  # (4,)
     class_gain: NDArray[np.float64]  # (4,)
     class_count: NDArray[np.int64]  # (E, 4) eligible vehicles per class
@@ -176,7 +177,8 @@ class _Problem:
             cap = 3600.0 * self.v * self.pairs / D
             gh = S / self.pairs
             base = self.cap_base[rows, None]
-            rt = reward_terms(cap, gh, base, self.gh_base[rows, None], self.reward_cfg)
+            rt = reward_terms(cap, gh, base, self.gh_base[rows, None], self.reward_cfg,
+                              scale=self.gh_scale[rows, None])
             r = rt.reward
             if self.grid_err > 0:
                 D_hi = self.D0[rows, None] + b * self.step * (1.0 + 2.0 * self.grid_err)
@@ -242,7 +244,7 @@ def _prepare(
     class_count = np.stack([(eligible & (cls == c)).sum(axis=1) for c in range(4)], axis=1)
     return _Problem(
         t, is_c, eligible, k, units, gain, cls, D0, S0, step, N - 1,
-        bm.capacity, bm.gh, class_units, class_gain, class_count, v, reward_cfg, grid_err,
+        bm.capacity, bm.gh, metric_cfg.stability_scale(bm.gh), class_units, class_gain, class_count, v, reward_cfg, grid_err,
     )  # fmt: skip
 
 
@@ -444,7 +446,8 @@ def _result(
     with np.errstate(divide="ignore", invalid="ignore"):  # N = 1: no pairs, NaN metrics
         m = sequence_metrics(topo, metric_cfg)
         b = sequence_metrics(base, metric_cfg)
-        rt = reward_terms(m.capacity, m.gh, b.capacity, b.gh, reward_cfg)
+        rt = reward_terms(m.capacity, m.gh, b.capacity, b.gh, reward_cfg,
+                          scale=metric_cfg.stability_scale(b.gh))
     return OracleResult(
         actions.astype(np.int8),
         rt.reward,

@@ -167,7 +167,8 @@ def analytic_point(c: dict[str, Any]) -> dict[str, Any]:
         m = topology_metrics(topo, mcfg)
         base = topology_metrics(build_topology(t, None, TopologyConfig(), v_e=c["v_e"]),
                                 mcfg)
-        r = reward_terms(m.capacity, m.gh, base.capacity, base.gh, RewardConfig()).reward
+        r = reward_terms(m.capacity, m.gh, base.capacity, base.gh, RewardConfig(),
+                         scale=mcfg.stability_scale(base.gh)).reward
         is_c = t <= 1
         c_in = (topo.in_platoon & is_c).sum(axis=1) / np.maximum(is_c.sum(axis=1), 1)
         vals = {"capacity": m.capacity, "gh": m.gh, "reward": r, "n_platoons": m.n_platoons,

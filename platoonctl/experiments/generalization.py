@@ -146,7 +146,8 @@ def evaluate_policies(
             m = sequence_metrics(build_topology(types, act, ps2_cfg, v_e=v_e), mcfg)
         else:
             raise ValueError(f"policies: unknown {pol!r}")
-        rt = reward_terms(m.capacity, m.gh, base.capacity, base.gh, reward)
+        rt = reward_terms(m.capacity, m.gh, base.capacity, base.gh, reward,
+                          scale=mcfg.stability_scale(base.gh))
         out[pol] = {
             "reward": rt.reward, "r_capacity": rt.r_capacity, "r_stability": rt.r_stability,
             "capacity": m.capacity, "gh": m.gh, "mean_size": m.mean_size,

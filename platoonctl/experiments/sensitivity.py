@@ -320,7 +320,8 @@ def ve_point(
     for name, m in runs.items():
         for k in ("capacity", "gh", "mean_size", "max_size", "n_platoons"):
             out[f"{name}_{k}"] = float(np.mean(getattr(m, k)))
-        rt = reward_terms(m.capacity, m.gh, base.capacity, base.gh, rc)
+        rt = reward_terms(m.capacity, m.gh, base.capacity, base.gh, rc,
+                          scale=mc.stability_scale(base.gh))
         out[f"{name}_reward"] = float(rt.reward.mean())
         out[f"{name}_reward_median"] = float(np.median(rt.reward))
         out[f"{name}_r_capacity"] = float(rt.r_capacity.mean())

@@ -29,7 +29,7 @@ from dataclasses import dataclass, replace
 import numpy as np
 from numpy.typing import NDArray
 
-from platoonctl.core.analytic_metrics import RewardConfig, pattern_counts
+from platoonctl.core.analytic_metrics import RewardConfig, pattern_counts, stability_scale
 from platoonctl.core.models import ModelParams
 from platoonctl.core.profile import ModelProfile, is_paper
 from platoonctl.core.topology import Topology, TopologyConfig, build_topology
@@ -51,10 +51,12 @@ class Objective:
         if not (np.isfinite(self.hinge_weight) and self.hinge_weight >= 0):
             raise ValueError(f"hinge_weight: must be >= 0, got {self.hinge_weight!r}")
 
-    def value(self, cap: NDArray, gh: NDArray, cap_base: NDArray, gh_base: NDArray) -> NDArray:
+    def value(self, cap: NDArray, gh: NDArray, cap_base: NDArray, gh_base: NDArray,
+              scale: NDArray) -> NDArray:
+        """``scale``: the reward's stability scale of each row (``stability_scale``)."""
         rc = self.reward
         r_cap = (cap - cap_base) / cap_base * 100.0
-        r_stab = (gh - gh_base) / np.abs(gh_base) * 100.0
+        r_stab = (gh - gh_base) / scale * 100.0
         over = np.maximum(0.0, -r_cap - 100.0 * (rc.penalty_threshold - self.margin))
         return rc.w_capacity * r_cap + rc.w_stability * r_stab - self.hinge_weight * over
 
@@ -70,6 +72,7 @@ class FlipModel:
     v: NDArray[np.float64]
     spacing: NDArray[np.float64]  # (E, 6)
     terms: NDArray[np.float64]  # (E, 6)
+    calibrated: bool = False  # a calibrated profile (its stability scale: ``stability_scale``)
 
 
 def flip_model(types: NDArray[np.int8], v: NDArray[np.float64], topo_cfg: TopologyConfig,
@@ -93,7 +96,7 @@ def flip_model(types: NDArray[np.int8], v: NDArray[np.float64], topo_cfg: Topolo
     else:
         dD = np.where(elig, spacing[rows, out_p] - spacing[rows, in_p], 0.0)
     dS = np.where(elig, terms[rows, out_p] - terms[rows, in_p], 0.0)
-    return FlipModel(elig, dD, dS, v, spacing, terms)
+    return FlipModel(elig, dD, dS, v, spacing, terms, calibrated=not is_paper(profile))
 
 
 def flip_values(fm: FlipModel, topo: Topology, cap_base: NDArray, gh_base: NDArray,
@@ -106,9 +109,11 @@ def flip_values(fm: FlipModel, topo: Topology, cap_base: NDArray, gh_base: NDArr
     S = (counts * fm.terms).sum(axis=1)
     v = fm.v
     cap_b, gh_b = np.asarray(cap_base)[:, None], np.asarray(gh_base)[:, None]
-    now = obj.value(3600.0 * v * pairs / D, S / pairs, cap_base, gh_base)
+    scale = stability_scale(gh_base, fm.terms, calibrated=fm.calibrated)
+    now = obj.value(3600.0 * v * pairs / D, S / pairs, cap_base, gh_base, scale)
     sign = np.where(topo.joined, 1.0, -1.0)  # joined -> stays out: D, S grow
     D2 = D[:, None] + sign * fm.dD
     S2 = S[:, None] + sign * fm.dS
-    flip = obj.value(3600.0 * v[:, None] * pairs[:, None] / D2, S2 / pairs[:, None], cap_b, gh_b)
+    flip = obj.value(3600.0 * v[:, None] * pairs[:, None] / D2, S2 / pairs[:, None], cap_b, gh_b,
+                     scale[:, None])
     return now, np.where(fm.eligible, flip, now[:, None])

@@ -28,6 +28,7 @@ from platoonctl.core.analytic_metrics import (
     platoon_stats,
     reward_terms,
     sequence_metrics,
+    stability_scale,
 )
 from platoonctl.core.faults import FaultConfig, FaultProcess, faulted_topology
 from platoonctl.core.models import ModelParams, stability_terms
@@ -201,6 +202,7 @@ class TopoVecEnv:
         self.v_e: NDArray[np.float64] = np.zeros(0)
         self.round = 0
         self._base: StepMetrics | None = None
+        self._scale: NDArray[np.float64] = np.zeros(0)  # (E,) the reward's stability scale
         self._per_row = self.cfg.distribution is not None
         dim = obs_dim(self.cfg.obs_version)
         self._obs = np.zeros((self.cfg.n_episodes, self.cfg.n_vehicles, dim), np.float32)
@@ -234,6 +236,7 @@ class TopoVecEnv:
         self._spacing = analytic_range_spacing(t, v, self.cfg.params) if self._per_row else None
         base = self._topology(None)
         self._base = self._metrics(base)
+        self._scale = self._stability_scale(self._base.gh)
         empty = self._topology(np.zeros(t.shape, np.int8))
         self.round = 0
         self.last_topology = empty
@@ -282,6 +285,12 @@ class TopoVecEnv:
             return row_metrics(topo, self.v_e, self.cfg.params, self.cfg.profile)
         return topology_metrics(topo, self._mcfg)
 
+    def _stability_scale(self, gh_base: NDArray[np.float64]) -> NDArray[np.float64]:
+        if self._per_row:
+            terms = terms_rows(self.v_e, self.cfg.params, self.cfg.profile)
+            return stability_scale(gh_base, terms, calibrated=not is_paper(self.cfg.profile))
+        return self._mcfg.stability_scale(gh_base)
+
     def _observe(self, topo: Topology) -> NDArray[np.float32]:
         ver = self.cfg.obs_version
         ctx = {} if ver == 1 else {"version": ver, "v_e": self.v_e,
@@ -291,7 +300,7 @@ class TopoVecEnv:
     def _info(self, m: StepMetrics, act: NDArray[np.bool_]) -> dict[str, NDArray]:
         b = self._base
         assert b is not None
-        rt = reward_terms(m.capacity, m.gh, b.capacity, b.gh, self.cfg.reward)
+        rt = reward_terms(m.capacity, m.gh, b.capacity, b.gh, self.cfg.reward, scale=self._scale)
         n_ag = self.agent_mask.sum(axis=1)
         return {
             "reward": rt.reward,

@@ -77,7 +77,8 @@ def metrics_of(topo: Topology, base: dict[str, NDArray] | None, s: EvalSetting) 
     out = {"capacity": m.capacity, "gh": m.gh, "mean_size": m.mean_size,
            "max_size": m.max_size.astype(float), "n_platoons": m.n_platoons.astype(float)}
     b = out if base is None else base
-    rt = reward_terms(m.capacity, m.gh, b["capacity"], b["gh"], s.reward)
+    rt = reward_terms(m.capacity, m.gh, b["capacity"], b["gh"], s.reward,
+                      scale=s.metric.stability_scale(b["gh"]))
     out |= {"reward": rt.reward, "r_capacity": rt.r_capacity, "r_stability": rt.r_stability,
             "r_penalty": rt.r_penalty}
     return out

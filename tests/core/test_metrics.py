@@ -131,13 +131,13 @@ def test_metric_config_units() -> None:
 def test_reward_terms_by_hand() -> None:
     # capacity -4 % (no penalty), G_h from -2 to -1.5 (+25 % of |G_base|)
     r = reward_terms(np.array([1920.0]), np.array([-1.5]), np.array([2000.0]), np.array([-2.0]),
-                     RewardConfig())
+                     RewardConfig(), scale=np.array([2.0]))
     assert r.r_capacity[0] == pytest.approx(-4.0)
     assert r.r_stability[0] == pytest.approx(25.0)
     assert r.r_penalty[0] == 0.0
     assert r.reward[0] == pytest.approx(0.5 * -4 + 0.5 * 25)
     # capacity -6 %: penalty -1, weighted by 100
     r = reward_terms(np.array([1880.0]), np.array([-2.0]), np.array([2000.0]), np.array([-2.0]),
-                     RewardConfig())
+                     RewardConfig(), scale=np.array([2.0]))
     assert r.r_penalty[0] == -1.0
     assert r.reward[0] == pytest.approx(0.5 * -6 - 100)

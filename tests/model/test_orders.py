@@ -64,7 +64,8 @@ def test_oracle_is_exact_under_a_calibrated_profile():
             a = np.zeros_like(t)
             a[0, cidx] = bits
             m = sequence_metrics(build_topology(t, a, tc), mc)
-            best = max(best, reward_terms(m.capacity, m.gh, base.capacity, base.gh, rc).reward[0])
+            best = max(best, reward_terms(m.capacity, m.gh, base.capacity, base.gh, rc,
+                                          scale=mc.stability_scale(base.gh)).reward[0])
         assert got == pytest.approx(best, abs=1e-9)
 
 

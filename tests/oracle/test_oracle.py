@@ -30,7 +30,8 @@ def _rewards(types, actions, tc, mc, rc):
     topo = build_topology(T, actions, tc, v_e=mc.v_e)
     base = build_topology(T, None, replace(tc, scheme="ps2"), v_e=mc.v_e)
     m, b = sequence_metrics(topo, mc), sequence_metrics(base, mc)
-    return reward_terms(m.capacity, m.gh, b.capacity, b.gh, rc).reward
+    return reward_terms(m.capacity, m.gh, b.capacity, b.gh, rc,
+                        scale=mc.stability_scale(b.gh)).reward
 
 
 def _brute_force(types, tc, mc, rc) -> float:
@@ -85,7 +86,8 @@ def test_measured_spacing_equals_brute_force():
         topo = build_topology(T, acts, tc, spacing_m=SP)
         base = build_topology(T, None, replace(tc, scheme="ps2"), spacing_m=SP)
         m, b = sequence_metrics(topo, mc), sequence_metrics(base, mc)
-        best = reward_terms(m.capacity, m.gh, b.capacity, b.gh, rc).reward.max()
+        best = reward_terms(m.capacity, m.gh, b.capacity, b.gh, rc,
+                            scale=mc.stability_scale(b.gh)).reward.max()
         res = solve_oracle(types, tc, mc, rc, spacing_m=sp)
         assert res.reward == pytest.approx(best, abs=1e-9, rel=1e-12)
         np.testing.assert_array_equal(

@@ -10,6 +10,7 @@ import pytest
 
 from platoonctl.cli import main
 from platoonctl.core import Penetration, sample_types
+from platoonctl.core.analytic_metrics import stability_scale
 from platoonctl.core.models import ModelParams
 from platoonctl.core.observation import (
     OBS_DIM,
@@ -29,6 +30,7 @@ from platoonctl.train.env import (
     TopoVecEnv,
     analytic_range_spacing,
     row_metrics,
+    terms_rows,
     topology_metrics,
 )
 
@@ -146,7 +148,8 @@ def test_flip_values_are_exact_without_l_max(hinge):
             a2 = a.copy()
             a2[e, i] = 1 - a2[e, i]
             m2 = row_metrics(build_topology(t, a2, cfg, spacing_m=sp), v, P)
-            want = obj.value(m2.capacity, m2.gh, base.capacity, base.gh)[e]
+            scale = stability_scale(base.gh, terms_rows(v, P), calibrated=False)
+            want = obj.value(m2.capacity, m2.gh, base.capacity, base.gh, scale)[e]
             assert abs(flip[e, i] - want) < 1e-9
 
 
