@@ -112,10 +112,13 @@ def evaluate(args: argparse.Namespace, pols: dict, work: Path | None,
     res = _evaluate_each(args, cells, acts, versions, run, summary, per_seq)
     groups = {g: bm.summary_rows(cells, res, g) for g in ("cell", "kind", "v_ref", "all")}
     _warn_no_platoon(spec, run.rounds, summary, warnings)
+    worst = bm.worst_cell(groups["cell"]) if with_cells(groups) else None
     if args.mix_sweep or len(cells) > 1:
         print_groups(groups, args.mix_sweep)
+        print_worst(worst)
     doc = _document(args, pols, spec, pol, run, streams=streams, summary=summary,
                     groups=groups, warnings=warnings)
+    doc["worst_cell"] = worst
     if work is not None:
         _write_outputs(args, work, doc, per_seq)
     if args.record:
@@ -143,7 +146,9 @@ def _run_setting(args: argparse.Namespace, first: Policy) -> _Run:
     rounds = args.rounds or int(first.meta.get("training_args", {}).get("rounds", 4))
     prof = resolve_profile(args.model or "paper")  # checked by the command already
     s = EvalSetting(rounds=rounds, profile=None if prof.analytic else prof)
-    v_list = list(args.v_e) if args.v_e else (list(bm.SWEEP_V) if args.mix_sweep else [V_E_DEFAULT_MS])
+    trained = first.trained_on.v_e if first.trained_on is not None else None
+    v_list = list(args.v_e) if args.v_e else (
+        bm.sweep_speeds(trained) if args.mix_sweep else [V_E_DEFAULT_MS])
     with_oracle = not args.no_oracle
     return _Run(rounds, prof, s, v_list, with_oracle)
 
@@ -310,6 +315,22 @@ def print_groups(groups: dict[str, list[dict]], sweep: bool) -> None:
                   f"{(share * 100 if share is not None else float('nan')):>8.1f}% "
                   f"{d['penalty_rate'] * 100:>8.2f}% {d['r_capacity']:>10.2f} "
                   f"{d['r_stability']:>10.2f}")
+
+
+def with_cells(groups: dict[str, list[dict]]) -> bool:
+    """Whether the groups have the DRL and the oracle (a worst cell can be named)."""
+    methods = {r["method"] for r in groups.get("cell", [])}
+    return {"drl", "oracle", "ps2"} <= methods
+
+
+def print_worst(worst: dict | None) -> None:
+    """The v_e x mix cell where the DRL gets the smallest share of the oracle's gain."""
+    if worst is None:
+        print("worst cell: none (the oracle gains < 0.1 points over PS2 in every cell)")
+        return
+    print(f"worst cell: v_e {worst['v_e']:.2f} m/s, {worst['bin']} ({worst['n']} sequences): "
+          f"{worst['share_of_oracle_gain'] * 100:.1f} % of the oracle's gain of "
+          f"{worst['oracle_gain']:.3f} pts, {worst['penalty_rate'] * 100:.2f} % penalised")
 
 
 def summarise(res: dict[str, dict[str, np.ndarray]], v: float, pc: float | None) -> list[dict]:

@@ -37,7 +37,7 @@ def register(sub: argparse._SubParsersAction) -> None:
                    help="selection sequences per v_e and mix (--mix-sweep: a quarter of the "
                    "sweep's per-bin counts)")
     add_v_e(p, "(one or more)", default=None, many=True,
-            default_text="default 20; with --mix-sweep 20 20.5 20.87 21.5")
+            default_text="default 20; with --mix-sweep the policy's trained range every 0.1 m/s (20-21.5 for a one-speed policy)")
     p.add_argument("--p-cav", type=float, nargs="+", default=None,
                    help="P_CAV = P_CHV of the paper's family (P_AV = P_HV = 0.5 - P_CAV) "
                    "[share] (default 0.25 unless --mix or --mix-sweep)")

@@ -29,6 +29,9 @@ V_E_DEFAULT_MS = 20.0
 #: the generalist's training range of v_e [m/s] and its grid [m/s]
 V_E_TRAIN_RANGE_MS = (20.0, 21.5)
 V_E_TRAIN_STEP_MS = 0.05
+#: the step of the speeds a benchmark or a validation visits across a trained range [m/s]
+#: (fine enough for a zone like 21.0-21.3 m/s, where the sumo profile's G_h(PS2) crosses 0)
+V_E_BENCH_STEP_MS = 0.1
 #: dev_max reference of a run without a disturbance and without --v-recovery [m/s]
 V_RECOVERY_NO_DISTURBANCE_MS = 20.0
 
@@ -85,6 +88,16 @@ class VeSpec:
     def grid(self) -> tuple[float, float, float] | None:
         """(lo, hi, step) of a gridded range; None for one speed or a continuous range."""
         return None if self.is_fixed or self.step <= 0 else (*self.bounds, float(self.step))
+
+    def visited(self, step: float = V_E_BENCH_STEP_MS) -> list[float]:
+        """The speeds a benchmark visits: the one speed, or lo, lo + step, ... up to hi (hi
+        included), rounded to 1e-6 m/s."""
+        if self.is_fixed:
+            return [float(self.lo)]
+        lo, hi = self.bounds
+        n = int(math.floor((hi - lo) / step + 1e-9))
+        out = [round(lo + k * step, 6) for k in range(n + 1)]
+        return out if abs(out[-1] - hi) < 1e-9 else [*out, round(hi, 6)]
 
     def describe(self) -> str:
         """For titles and tables: '20 m/s' or 'U[20, 21.5] m/s (grid 0.05)'."""

@@ -21,6 +21,7 @@ import numpy as np
 from numpy.typing import NDArray
 
 from platoonctl.core.sampling import sample_types
+from platoonctl.core.speeds import V_E_TRAIN_RANGE_MS, VeSpec
 from platoonctl.train.distribution import paper_family
 from platoonctl.train.evaluation import METRICS, EvalSetting, evaluate_sequences
 
@@ -28,7 +29,8 @@ REPORT_STREAM = 0xE7A1
 SELECT_STREAM = 0x5E1EC7
 P_GRID: tuple[float, ...] = (0.05, 0.10, 0.15, 0.20, 0.25, 0.30, 0.35, 0.40, 0.45)
 C_SHARE_BINS: tuple[float, ...] = (0.0, 0.25, 0.5, 0.75, 1.0 + 1e-9)
-SWEEP_V: tuple[float, ...] = (20.0, 20.5, 20.87, 21.5)
+#: the v_e the benchmark visits by default: the generalists' range every 0.1 m/s
+SWEEP_V: tuple[float, ...] = tuple(VeSpec(*V_E_TRAIN_RANGE_MS).visited())
 #: oracle gains below this [points] have no meaningful "share of the oracle's gain"
 MIN_GAIN = 0.01
 
@@ -40,6 +42,40 @@ class Cell:
     label: str
     types: NDArray[np.int8]
     shares: NDArray[np.float64]  # (n, 4)
+
+
+def sweep_speeds(trained: VeSpec | None) -> list[float]:
+    """The benchmark's v_e list for a policy trained on ``trained``: its range every 0.1 m/s
+    (``VeSpec.visited``); for a one-speed policy (or none recorded) the generalists' range
+    ``SWEEP_V`` with its own speed added."""
+    if trained is not None and not trained.is_fixed:
+        return trained.visited()
+    extra = [] if trained is None else [float(trained.lo)]
+    return sorted(set(SWEEP_V) | set(extra))
+
+
+def worst_cell(rows: list[dict], method: str = "drl", min_gain: float = 0.1) -> dict | None:
+    """The cell (v_e x bin, of ``summary_rows(..., "cell")``) where ``method`` does worst:
+    the lowest share of the oracle's gain among cells where the oracle gains >= ``min_gain``
+    points, ties broken by the penalty rate; None without such cells."""
+    by_key: dict[tuple, dict[str, dict]] = {}
+    for r in rows:
+        by_key.setdefault((r["v_ref"], r["kind"], r["bin"]), {})[r["method"]] = r
+    cand = []
+    for (v, kind, label), m in by_key.items():
+        d, o, b = m.get(method), m.get("oracle"), m.get("ps2")
+        if d is None or o is None or b is None:
+            continue
+        gain = float(o["reward"]) - float(b["reward"])
+        if gain < min_gain:
+            continue
+        share = (float(d["reward"]) - float(b["reward"])) / gain
+        cand.append({"v_e": v, "kind": kind, "bin": label, "share_of_oracle_gain": share,
+                     "oracle_gain": gain, "penalty_rate": float(d["penalty_rate"]),
+                     "n": int(d["n"])})
+    if not cand:
+        return None
+    return min(cand, key=lambda c: (c["share_of_oracle_gain"], -c["penalty_rate"]))
 
 
 def _rng(seed: int, stream: int, *extra: int) -> np.random.Generator:

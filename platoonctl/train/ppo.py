@@ -338,6 +338,11 @@ def _validation_set(args: Args, cfg: EnvConfig) -> _ValSet:
     """Validation: the deterministic policy (P(join) > 0.5, as deployed) on fixed sequences."""
     vrng = np.random.default_rng(np.random.SeedSequence([args.seed, VAL_STREAM]))
     val_types, val_v = draw_context(vrng, cfg, args.val_episodes)
+    spec = cfg.distribution.ve_spec if cfg.distribution is not None else None
+    if spec is not None and not spec.is_fixed:
+        # every 0.1 m/s of the trained range in turn, not a random draw: the selection sees
+        # each speed (a zone like 21.0-21.3 m/s cannot go unvisited)
+        val_v = np.resize(np.asarray(spec.visited(), dtype=np.float64), args.val_episodes)
     val_setting = EvalSetting(args.v_e, args.rounds, cfg.topology, cfg.reward,
                               cfg.profile)
     return _ValSet(val_types, val_v, val_setting)
