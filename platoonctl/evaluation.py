@@ -5,18 +5,18 @@ its command line."""
 
 from __future__ import annotations
 
-import argparse
 import csv
+from dataclasses import dataclass, field
 from pathlib import Path
 from typing import TYPE_CHECKING, NamedTuple
 
 import numpy as np
 
 from platoonctl.atomic import replacing
+from platoonctl.core.profile import ModelProfile, resolve_profile
 from platoonctl.core.speeds import V_E_DEFAULT_MS
 
 if TYPE_CHECKING:
-    from platoonctl.core.profile import ModelProfile
     from platoonctl.policy.base import Policy
     from platoonctl.train.evaluation import EvalSetting
 
@@ -40,45 +40,122 @@ LABELS = {
 PCT = ("capacity", "gh", "mean_size", "max_size", "n_platoons")
 
 
-def mixes(args: argparse.Namespace) -> list[tuple[str, np.ndarray]]:
+@dataclass(frozen=True)
+class EvaluateConfig:
+    """What one ``evaluate`` computes, validated once (``platoonctl evaluate``'s options; the
+    command builds it with ``from_options``).  ``model`` is the profile as the user gave it,
+    ``profile`` the one it resolves to (resolved once, here)."""
+
+    policy: tuple[str, ...] = ("drl",)  # shipped names or files; several = choose one
+    seeds: int = 200  # reporting sequences per v_e and mix
+    seed: int = 0  # reporting stream seed
+    selection_seed: int = 1
+    selection_seeds: int = 64  # selection sequences per v_e and mix
+    v_e: tuple[float, ...] | None = None  # None: 20, or the sweep's speeds [m/s]
+    p_cav: tuple[float, ...] | None = None
+    mix: tuple[str, ...] = ()
+    mix_sweep: bool = False
+    sweep_per_p: int = 56
+    sweep_dirichlet: int = 50
+    tune_threshold: bool = False
+    n: int = 1000  # vehicles per sequence
+    rounds: int | None = None  # None: the policy's training rounds
+    oracle: bool = True
+    model: str = "paper"
+    sampled: bool = False
+    out: str | None = None
+    overwrite: bool = False
+    record: bool = False
+    profile: ModelProfile = field(init=False, repr=False, compare=False)
+
+    def __post_init__(self) -> None:
+        if self.rounds is not None and self.rounds < 1:
+            raise ValueError(f"rounds: need at least 1 decision round, got {self.rounds}")
+        for k in ("seeds", "selection_seeds"):
+            if getattr(self, k) < 1:
+                raise ValueError(f"{k}: need at least 1, got {getattr(self, k)}")
+        if self.n < 2:
+            raise ValueError(f"n: need at least 2 vehicles, got {self.n}")
+        if self.v_e is not None and not self.v_e:
+            raise ValueError("v_e (alias v_ref): empty list of operating speeds")
+        prof = resolve_profile(self.model or "paper")  # a bad --model fails here, before work
+        object.__setattr__(self, "profile", prof)
+        from platoonctl.core.analytic_metrics import MetricConfig
+
+        for v in self.v_e or ():
+            MetricConfig(v, profile=None if prof.analytic else prof)
+        if self.mix_sweep and (self.sweep_per_p < 0 or self.sweep_dirichlet < 0
+                               or self.sweep_per_p + self.sweep_dirichlet < 1):
+            raise ValueError("sweep: need --sweep-per-p and --sweep-dirichlet >= 0, not both 0")
+        if self.mix_sweep and (self.mix or self.p_cav):
+            raise ValueError("mix_sweep: give either --mix-sweep or --mix / --p-cav, not both")
+        if not self.mix_sweep:
+            mixes(self)  # validates every --mix / --p-cav before any work
+
+    @classmethod
+    def from_options(cls, ns: object) -> EvaluateConfig:
+        """From ``platoonctl evaluate``'s parsed options (an argparse namespace)."""
+        g = vars(ns)
+
+        def tup(x: list | None) -> tuple | None:
+            return None if x is None else tuple(x)
+
+        return cls(policy=tuple(g["policy"]), seeds=g["seeds"], seed=g["seed"],
+                   selection_seed=g["selection_seed"], selection_seeds=g["selection_seeds"],
+                   v_e=tup(g["v_e"]), p_cav=tup(g["p_cav"]), mix=tuple(g["mix"]),
+                   mix_sweep=g["mix_sweep"], sweep_per_p=g["sweep_per_p"],
+                   sweep_dirichlet=g["sweep_dirichlet"], tune_threshold=g["tune_threshold"],
+                   n=g["n"], rounds=g["rounds"], oracle=not g["no_oracle"],
+                   model=g.get("model") or "paper", sampled=g["sampled"], out=g["out"],
+                   overwrite=g["overwrite"], record=g["record"])
+
+    @property
+    def dynamics(self) -> str:
+        """The dynamics the evaluated profile describes ("paper" or "sumo")."""
+        from platoonctl.policy.trained_on import profile_dynamics
+
+        return profile_dynamics(self.profile)
+
+
+def mixes(cfg: EvaluateConfig) -> list[tuple[str, np.ndarray]]:
     from platoonctl.core.sampling import Penetration
     from platoonctl.train.distribution import parse_mix
 
-    pcs = args.p_cav if args.p_cav is not None else ([] if args.mix else [0.25])
+    pcs = cfg.p_cav if cfg.p_cav is not None else ([] if cfg.mix else [0.25])
     out = [(f"p={pc:g}", Penetration.paper(pc).as_array()) for pc in pcs]
-    for m in args.mix:
+    for m in cfg.mix:
         sh = parse_mix(m)
         out.append(("mix=" + ",".join(f"{x:g}" for x in sh), np.array(sh)))
     return out
 
 
-def _cells(args: argparse.Namespace, selection: bool, v_list: list[float]) -> list:
+def _cells(cfg: EvaluateConfig, selection: bool, v_list: list[float]) -> list:
     from platoonctl.train import benchmark as bm
 
-    seed, stream = (args.selection_seed, SELECT_STREAM) if selection else (args.seed, EVAL_STREAM)
-    if args.mix_sweep:
-        per_p, n_dir = args.sweep_per_p, args.sweep_dirichlet
+    seed, stream = (cfg.selection_seed, SELECT_STREAM) if selection else (cfg.seed, EVAL_STREAM)
+    if cfg.mix_sweep:
+        per_p, n_dir = cfg.sweep_per_p, cfg.sweep_dirichlet
         if selection:
             per_p, n_dir = max(2, per_p // 4), max(4, n_dir // 4)
-        return bm.sweep_cells(seed, stream, v_list, per_p, n_dir, args.n)
-    n = args.selection_seeds if selection else args.seeds
-    return bm.fixed_cells(seed, stream, v_list, mixes(args), n, args.n)
+        return bm.sweep_cells(seed, stream, v_list, per_p, n_dir, cfg.n)
+    n = cfg.selection_seeds if selection else cfg.seeds
+    return bm.fixed_cells(seed, stream, v_list, mixes(cfg), n, cfg.n)
 
 
-def choose(args, pols: dict, s, v_list: list[float]) -> tuple[str, object, dict]:
+def choose(cfg, pols: dict, s, v_list: list[float]) -> tuple[str, object, dict]:
     """(spec, policy, selection record): threshold (if --tune-threshold) and variant (if several
     policies) chosen on the selection stream."""
     from platoonctl.train import benchmark as bm
 
     info: dict[str, object] = {"used": False}
-    if not args.tune_threshold and len(pols) == 1:
+    if not cfg.tune_threshold and len(pols) == 1:
         spec, pol = next(iter(pols.items()))
         return spec, pol, info
-    cells = _cells(args, True, v_list)
+    cells = _cells(cfg, True, v_list)
     scores: dict[str, float] = {}
     tuned = {}
     for spec, pol in pols.items():
-        if args.tune_threshold:
+        if cfg.tune_threshold:
             thr, table = bm.select_threshold(pol, cells, s)
             pol = bm.with_threshold(pol, thr)
             info[f"threshold_table:{spec}"] = {f"{k:.6g}": v for k, v in sorted(table.items())}
@@ -94,40 +171,40 @@ def choose(args, pols: dict, s, v_list: list[float]) -> tuple[str, object, dict]
     return best, tuned[best], info
 
 
-def evaluate(args: argparse.Namespace, pols: dict, work: Path | None,
+def evaluate(cfg: EvaluateConfig, pols: dict, work: Path | None,
          summary: list | None = None, per_seq: list | None = None) -> int:
     """Evaluate the policy chosen among ``pols`` on the reporting stream: the tables on
     stdout, the CSVs and evaluation.json in ``work`` (None: none), the sidecar with --record.
     ``summary`` / ``per_seq``: the caller's lists, filled cell by cell."""
     from platoonctl.train import benchmark as bm
 
-    run = _run_setting(args, next(iter(pols.values())))
-    warnings = _warnings(args, pols, run)
-    spec, pol, sel = choose(args, pols, run.setting, run.v_list)
-    streams = _streams(args, pols, spec, sel)
-    cells = _cells(args, False, run.v_list)
-    acts, versions = _methods(args, pol)
+    run = _run_setting(cfg, next(iter(pols.values())))
+    warnings = _warnings(cfg, pols, run)
+    spec, pol, sel = choose(cfg, pols, run.setting, run.v_list)
+    streams = _streams(cfg, pols, spec, sel)
+    cells = _cells(cfg, False, run.v_list)
+    acts, versions = _methods(cfg, pol)
     summary = [] if summary is None else summary  # the caller's lists: flushed on Ctrl-C
     per_seq = [] if per_seq is None else per_seq
-    res = _evaluate_each(args, cells, acts, versions, run, summary, per_seq)
+    res = _evaluate_each(cfg, cells, acts, versions, run, summary, per_seq)
     groups = {g: bm.summary_rows(cells, res, g) for g in ("cell", "kind", "v_ref", "all")}
     _warn_no_platoon(spec, run.rounds, summary, warnings)
     worst = bm.worst_cell(groups["cell"]) if with_cells(groups) else None
-    if args.mix_sweep or len(cells) > 1:
-        print_groups(groups, args.mix_sweep)
+    if cfg.mix_sweep or len(cells) > 1:
+        print_groups(groups, cfg.mix_sweep)
         print_worst(worst)
-    doc = _document(args, pols, spec, pol, run, streams=streams, summary=summary,
+    doc = _document(cfg, pols, spec, pol, run, streams=streams, summary=summary,
                     groups=groups, warnings=warnings)
     doc["worst_cell"] = worst
     if work is not None:
-        _write_outputs(args, work, doc, per_seq)
-    if args.record:
-        record(args, doc, spec)
+        _write_outputs(cfg, work, doc, per_seq)
+    if cfg.record:
+        record(cfg, doc, spec)
     return 0
 
 
 class _Run(NamedTuple):
-    """The setting of one ``evaluate``, resolved once from the args and the policy."""
+    """The setting of one ``evaluate``, resolved once from the cfg and the policy."""
 
     rounds: int  # decision rounds of the DRL policy
     profile: ModelProfile  # the model profile evaluated on (--model)
@@ -136,24 +213,23 @@ class _Run(NamedTuple):
     with_oracle: bool
 
 
-def _run_setting(args: argparse.Namespace, first: Policy) -> _Run:
+def _run_setting(cfg: EvaluateConfig, first: Policy) -> _Run:
     """Rounds (--rounds, else the first policy's training), model profile, v_e list and
     whether the oracle runs."""
-    from platoonctl.core.profile import resolve_profile
     from platoonctl.train import benchmark as bm
     from platoonctl.train.evaluation import EvalSetting
 
-    rounds = args.rounds or int(first.meta.get("training_args", {}).get("rounds", 4))
-    prof = resolve_profile(args.model or "paper")  # checked by the command already
+    rounds = cfg.rounds or int(first.meta.get("training_args", {}).get("rounds", 4))
+    prof = cfg.profile
     s = EvalSetting(rounds=rounds, profile=None if prof.analytic else prof)
     trained = first.trained_on.v_e if first.trained_on is not None else None
-    v_list = list(args.v_e) if args.v_e else (
-        bm.sweep_speeds(trained) if args.mix_sweep else [V_E_DEFAULT_MS])
-    with_oracle = not args.no_oracle
+    v_list = list(cfg.v_e) if cfg.v_e else (
+        bm.sweep_speeds(trained) if cfg.mix_sweep else [V_E_DEFAULT_MS])
+    with_oracle = cfg.oracle
     return _Run(rounds, prof, s, v_list, with_oracle)
 
 
-def _warnings(args: argparse.Namespace, pols: dict, run: _Run) -> list[str]:
+def _warnings(cfg: EvaluateConfig, pols: dict, run: _Run) -> list[str]:
     """v_e outside a policy's training range, a model profile other than its training one:
     printed before the work."""
     from platoonctl.schema import training_range_warnings
@@ -166,41 +242,41 @@ def _warnings(args: argparse.Namespace, pols: dict, run: _Run) -> list[str]:
     if trained_on.get("hash", prof.hash if trained_on.get("name") == "paper" and prof.analytic
                       else None) != prof.hash:
         warnings.append(f"the policy was trained on model profile {trained_on.get('name')!r}, "
-                        f"evaluated on {prof.name!r} (--model {args.model})")
+                        f"evaluated on {prof.name!r} (--model {cfg.model})")
     for w in warnings:  # legal but suspicious: said before the work, kept in evaluation.json
         print(f"warning: {w}")  # stdout, with the tables: stderr stays for the one error line
     return warnings
 
 
-def _streams(args: argparse.Namespace, pols: dict, spec: str, sel: dict) -> dict:
+def _streams(cfg: EvaluateConfig, pols: dict, spec: str, sel: dict) -> dict:
     """The reporting and selection streams (the record, and the line that names them)."""
     streams = {
-        "reporting": {"seed": args.seed, "stream": f"SeedSequence([{args.seed}, {EVAL_STREAM:#x}])"},
-        "selection": {"seed": args.selection_seed,
-                      "stream": f"SeedSequence([{args.selection_seed}, {SELECT_STREAM:#x}])",
+        "reporting": {"seed": cfg.seed, "stream": f"SeedSequence([{cfg.seed}, {EVAL_STREAM:#x}])"},
+        "selection": {"seed": cfg.selection_seed,
+                      "stream": f"SeedSequence([{cfg.selection_seed}, {SELECT_STREAM:#x}])",
                       **sel},
     }
-    print(f"policy {spec}: reporting stream seed {args.seed} "
-          f"(SeedSequence([{args.seed}, {EVAL_STREAM:#x}])); selection stream seed "
-          f"{args.selection_seed} (SeedSequence([{args.selection_seed}, {SELECT_STREAM:#x}]))"
-          + (f", used for: {'threshold ' if args.tune_threshold else ''}"
+    print(f"policy {spec}: reporting stream seed {cfg.seed} "
+          f"(SeedSequence([{cfg.seed}, {EVAL_STREAM:#x}])); selection stream seed "
+          f"{cfg.selection_seed} (SeedSequence([{cfg.selection_seed}, {SELECT_STREAM:#x}]))"
+          + (f", used for: {'threshold ' if cfg.tune_threshold else ''}"
              f"{'variant ' if len(pols) > 1 else ''}choice on {sel['sequences']} sequences, "
              f"join_threshold {sel['join_threshold']:.6g}" if sel["used"] else ", not used"))
     return streams
 
 
-def _methods(args: argparse.Namespace, pol: Policy) -> tuple[dict, dict]:
+def _methods(cfg: EvaluateConfig, pol: Policy) -> tuple[dict, dict]:
     """(act of each evaluated DRL method, its observation version): the policy, and with
     --sampled its sampled actions (their own stream)."""
     acts = {"drl": pol.act}
-    if args.sampled:
-        srng = np.random.default_rng(np.random.SeedSequence([args.seed, EVAL_STREAM, 1]))
+    if cfg.sampled:
+        srng = np.random.default_rng(np.random.SeedSequence([cfg.seed, EVAL_STREAM, 1]))
         acts["drl_sampled"] = lambda o, r=srng: (r.random(len(o)) < pol.prob(o))
     versions = dict.fromkeys(acts, pol.obs_version)
     return acts, versions
 
 
-def _evaluate_each(args: argparse.Namespace, cells: list, acts: dict, versions: dict, run: _Run,
+def _evaluate_each(cfg: EvaluateConfig, cells: list, acts: dict, versions: dict, run: _Run,
                    summary: list, per_seq: list) -> list:
     """The results of every cell, each added to ``summary`` / ``per_seq`` (and its table
     printed) as soon as it is done."""
@@ -219,7 +295,7 @@ def _evaluate_each(args: argparse.Namespace, cells: list, acts: dict, versions: 
                 per_seq.append({"v_ref": c.v_e, "p_cav": pc, "bin": c.label, "seq": i,
                                 "method": method, "shares": ",".join(f"{x:.4f}" for x in c.shares[i]),
                                 **{k: float(d[k][i]) for k in LABELS}})
-        if not args.mix_sweep:
+        if not cfg.mix_sweep:
             print_table(r, c.v_e, c.label, len(c.types), run.rounds, run.with_oracle)
     return res
 
@@ -234,7 +310,7 @@ def _warn_no_platoon(spec: str, rounds: int, summary: list, warnings: list[str])
         warnings.append(w)
 
 
-def _document(args: argparse.Namespace, pols: dict, spec: str, pol: Policy, run: _Run, *,
+def _document(cfg: EvaluateConfig, pols: dict, spec: str, pol: Policy, run: _Run, *,
               streams: dict, summary: list, groups: dict, warnings: list[str]) -> dict:
     """evaluation.json: what was evaluated, how, and the results."""
     from platoonctl.policy.base import trained_policy_path
@@ -250,20 +326,20 @@ def _document(args: argparse.Namespace, pols: dict, spec: str, pol: Policy, run:
         "obs_version": pol.obs_version,
         "join_threshold": pol.threshold,
         "streams": streams,
-        "model_profile": run.profile.record(args.model),
-        "config": {"seeds": args.seeds, "seed": args.seed, "selection_seed": args.selection_seed,
-                   "n": args.n, "rounds": run.rounds, "v_ref": run.v_list, "p_cav": args.p_cav,
-                   "mix": args.mix, "mix_sweep": args.mix_sweep,
-                   "sweep_per_p": args.sweep_per_p if args.mix_sweep else None,
-                   "sweep_dirichlet": args.sweep_dirichlet if args.mix_sweep else None,
-                   "tune_threshold": args.tune_threshold, "oracle": run.with_oracle},
+        "model_profile": run.profile.record(cfg.model),
+        "config": {"seeds": cfg.seeds, "seed": cfg.seed, "selection_seed": cfg.selection_seed,
+                   "n": cfg.n, "rounds": run.rounds, "v_ref": run.v_list, "p_cav": cfg.p_cav,
+                   "mix": cfg.mix, "mix_sweep": cfg.mix_sweep,
+                   "sweep_per_p": cfg.sweep_per_p if cfg.mix_sweep else None,
+                   "sweep_dirichlet": cfg.sweep_dirichlet if cfg.mix_sweep else None,
+                   "tune_threshold": cfg.tune_threshold, "oracle": run.with_oracle},
         "summary": summary,
         "groups": groups,
         "warnings": warnings,
     }
 
 
-def _write_outputs(args: argparse.Namespace, work: Path, doc: dict, per_seq: list) -> None:
+def _write_outputs(cfg: EvaluateConfig, work: Path, doc: dict, per_seq: list) -> None:
     """summary.csv, per_sequence.csv, groups.csv and evaluation.json in ``work``."""
     groups = doc["groups"]
     write_csv(work / "summary.csv", doc["summary"])
@@ -272,10 +348,10 @@ def _write_outputs(args: argparse.Namespace, work: Path, doc: dict, per_seq: lis
     from platoonctl.atomic import write_json
 
     write_json(work / "evaluation.json", doc)  # atomic; a full disk names the file
-    print(f"wrote {args.out}/summary.csv, per_sequence.csv, groups.csv, evaluation.json")
+    print(f"wrote {cfg.out}/summary.csv, per_sequence.csv, groups.csv, evaluation.json")
 
 
-def record(args: argparse.Namespace, doc: dict, spec: str) -> None:
+def record(cfg: EvaluateConfig, doc: dict, spec: str) -> None:
     """Store the evaluation (compact) in the sidecar of the evaluated policy's file."""
     from platoonctl.policy.base import trained_policy_path
     from platoonctl.policy.drl import update_sidecar
@@ -288,9 +364,9 @@ def record(args: argparse.Namespace, doc: dict, spec: str) -> None:
     rec["policy"] = Path(str(doc["policy"])).name  # no absolute path in a shipped sidecar
     rec["groups"] = {g: [r for r in doc["groups"][g] if r["method"] in ("drl", "ps2", "oracle")]
                      for g in ("kind", "v_ref", "all")}
-    if not args.mix_sweep:
+    if not cfg.mix_sweep:
         rec["summary"] = doc["summary"]
-    update_sidecar(target, "evaluation_sweep" if args.mix_sweep else "evaluation", rec)
+    update_sidecar(target, "evaluation_sweep" if cfg.mix_sweep else "evaluation", rec)
     print(f"recorded the evaluation in the sidecar of {target}")
 
 

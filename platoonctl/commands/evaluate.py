@@ -4,7 +4,7 @@ from __future__ import annotations
 
 import argparse
 
-from platoonctl.evaluation import evaluate, mixes, write_csv
+from platoonctl.evaluation import EvaluateConfig, evaluate, write_csv
 from platoonctl.options.speed import add_v_e
 
 #: the shipped generalist (a name of platoonctl.policy.base.SHIPPED_POLICIES, or a file)
@@ -86,57 +86,29 @@ def _load(spec: str):
     return resolve_policy(spec)
 
 
-def _check(args: argparse.Namespace) -> None:
-    if args.rounds is not None and args.rounds < 1:
-        raise ValueError(f"rounds: need at least 1 decision round, got {args.rounds}")
-    if args.seeds < 1:
-        raise ValueError(f"seeds: need at least 1, got {args.seeds}")
-    if args.selection_seeds < 1:
-        raise ValueError(f"selection_seeds: need at least 1, got {args.selection_seeds}")
-    if args.n < 2:
-        raise ValueError(f"n: need at least 2 vehicles, got {args.n}")
-    if args.v_e is not None and not args.v_e:
-        raise ValueError("v_e (alias v_ref): empty list of operating speeds")
-    from platoonctl.options.model import metric_profile
-
-    prof = metric_profile(args)  # a bad --model fails here, before any work
-    for v in args.v_e or []:
-        from platoonctl.core.analytic_metrics import MetricConfig
-
-        MetricConfig(v, profile=prof)
-    if args.mix_sweep and (args.sweep_per_p < 0 or args.sweep_dirichlet < 0
-                           or args.sweep_per_p + args.sweep_dirichlet < 1):
-        raise ValueError("sweep: need --sweep-per-p and --sweep-dirichlet >= 0, not both 0")
-    if args.mix_sweep and (args.mix or args.p_cav):
-        raise ValueError("mix_sweep: give either --mix-sweep or --mix / --p-cav, not both")
-    if not args.mix_sweep:
-        mixes(args)  # validates every --mix / --p-cav before any work
-
-
 def run(args: argparse.Namespace) -> int:
     """Check every input (values, policies, --out, --record) before computing anything."""
+    from dataclasses import replace
+
     from platoonctl import outdir
-    from platoonctl.policy.base import trained_policy_path
+    from platoonctl.policy.base import SHIPPED_NAMES, shipped_name, trained_policy_path
 
-    _check(args)
-    from platoonctl.options.model import profile_from
-    from platoonctl.policy.base import SHIPPED_NAMES, profile_dynamics, shipped_name
-
+    cfg = EvaluateConfig.from_options(args)  # every value and --model checked, once
     # ``drl`` is the generalist of the model evaluated on (drl-paper / drl-sumo)
-    dyn = profile_dynamics(profile_from(args))
-    args.policy = [shipped_name(sp, dyn) if sp in SHIPPED_NAMES else sp for sp in args.policy]
-    pols = {spec: _load(spec) for spec in args.policy}
-    if args.record:
+    cfg = replace(cfg, policy=tuple(shipped_name(sp, cfg.dynamics) if sp in SHIPPED_NAMES
+                                    else sp for sp in cfg.policy))
+    pols = {spec: _load(spec) for spec in cfg.policy}
+    if cfg.record:
         for spec in pols:
             outdir.check_writable_dir(trained_policy_path(spec).parent, "record")
-    if not args.out:
-        return evaluate(args, pols, None)
-    od = outdir.prepare(args.out, overwrite=args.overwrite)
+    if not cfg.out:
+        return evaluate(cfg, pols, None)
+    od = outdir.prepare(cfg.out, overwrite=cfg.overwrite)
     summary: list[dict[str, object]] = []
     per_seq: list[dict[str, object]] = []
     with outdir.session(od):  # SIGINT/SIGTERM: the partial folder is marked, exit 130/143
         try:
-            return evaluate(args, pols, od.work, summary, per_seq)
+            return evaluate(cfg, pols, od.work, summary, per_seq)
         except KeyboardInterrupt:  # flush the cells evaluated so far
             if summary:
                 write_csv(od.work / "summary.csv", summary)
