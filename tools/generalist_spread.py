@@ -5,8 +5,8 @@ the oracle's gain, a pooled figure no few mixes dominate, the seed the selection
         --policies runs/paper_s1/policy.safetensors runs/paper_s2/... runs/paper_s3/... \
         [--report-seeds 271828,314159,161803] [--selection-seed 1] [--reference FILE ...]
 
-For each reporting seed S the benchmark of ``evaluate --mix-sweep --seed S`` (per v_e 20, 20.5,
-20.87, 21.5: the paper family P_CAV = P_CHV = 0.05 .. 0.45, 56 sequences each, and 50 Dirichlet
+For each reporting seed S the benchmark of ``evaluate --mix-sweep --seed S`` (per v_e of 20-21.5
+every 0.1 m/s: the paper family P_CAV = P_CHV = 0.05 .. 0.45, 56 sequences each, and 50 Dirichlet
 mixes in 4 C-share bins; N = 1000, 4 rounds) and 2000 sequences at 25 % each, v_e 20.87, are
 drawn once; the oracle is solved once per sequence (cached in OUT/cache by seed, model profile
 and oracle code) and every policy is scored on the same sequences.  Figures per policy and seed:
@@ -68,8 +68,9 @@ def _code_sha() -> str:
     return h.hexdigest()[:16]
 
 
-def cells_of(seed: int, stream: int, quarter_n: int) -> list[bm.Cell]:
-    cells = bm.sweep_cells(seed, stream, list(bm.SWEEP_V), 56, 50, 1000)
+def cells_of(seed: int, stream: int, quarter_n: int, per_p: int = 56,
+             n_dirichlet: int = 50) -> list[bm.Cell]:
+    cells = bm.sweep_cells(seed, stream, list(bm.SWEEP_V), per_p, n_dirichlet, 1000)
     q = bm.fixed_cells(seed, stream, [QUARTER_V], [QUARTER], quarter_n, 1000)
     return cells + [bm.Cell(c.v_e, "quarter", c.label, c.types, c.shares) for c in q]
 
@@ -142,6 +143,7 @@ def figures(cells: list[bm.Cell], orc: list[dict], drl: list[dict]) -> tuple[dic
         "bins_at_target_frac": float(np.mean([x >= BIN_TARGET for x in shares])),
         "bins_below_ps2": int(sum(b["drl_gain"] < -0.1 for b in bins)),
         "penalised": float(pen.mean()),
+        "worst_cell_penalised": float(max(b["penalised"] for b in bins)),
         "oracle_penalised": float(np.mean(np.concatenate(
             [orc[i]["oracle"]["r_penalty"] < 0 for i in bench]))),
         "quarter": float(qd.mean() / qo.mean()),
@@ -159,6 +161,8 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--report-seeds", default="271828,314159,161803")
     ap.add_argument("--selection-seed", type=int, default=1)
     ap.add_argument("--quarter-n", type=int, default=2000)
+    ap.add_argument("--per-p", type=int, default=56, help="benchmark sequences per family p and v_e")
+    ap.add_argument("--dirichlet", type=int, default=50, help="benchmark Dirichlet mixes per v_e")
     ap.add_argument("--out", required=True)
     a = ap.parse_args(argv)
     out = Path(a.out)
@@ -175,9 +179,9 @@ def main(argv: list[str] | None = None) -> int:
     seeds = [int(x) for x in a.report_seeds.split(",")]
     t0 = time.perf_counter()
     # ---------------------------------------------------------------- selection stream
-    sel_cells = cells_of(a.selection_seed, bm.SELECT_STREAM, a.quarter_n)
+    sel_cells = cells_of(a.selection_seed, bm.SELECT_STREAM, a.quarter_n, a.per_p, a.dirichlet)
     sel_orc = oracle_rewards(sel_cells, s, out / "cache",
-                             f"sel{a.selection_seed}_{prof.hash[:12]}_{code}")
+                             f"sel{a.selection_seed}_{prof.hash[:12]}_{code}_{a.per_p}x{a.dirichlet}")
     selection = {k: figures(sel_cells, sel_orc, policy_rewards(sel_cells, loaded[k], s))[0]
                  for k in pols}
     chosen = max(selection, key=lambda k: selection[k]["capped"])
@@ -187,8 +191,8 @@ def main(argv: list[str] | None = None) -> int:
     # ---------------------------------------------------------------- reporting streams
     per_seed, bin_rows = [], []
     for seed in seeds:
-        cells = cells_of(seed, bm.REPORT_STREAM, a.quarter_n)
-        orc = oracle_rewards(cells, s, out / "cache", f"rep{seed}_{prof.hash[:12]}_{code}")
+        cells = cells_of(seed, bm.REPORT_STREAM, a.quarter_n, a.per_p, a.dirichlet)
+        orc = oracle_rewards(cells, s, out / "cache", f"rep{seed}_{prof.hash[:12]}_{code}_{a.per_p}x{a.dirichlet}")
         for k, pol in loaded.items():
             fig, bins = figures(cells, orc, policy_rewards(cells, pol, s))
             per_seed.append({"policy": k, "role": "seed" if k in pols else "reference",
