@@ -33,8 +33,19 @@ def register(sub: argparse._SubParsersAction) -> None:
                    help="ps1 (connected platooning), ps2 (hybrid), none (no platoons), "
                    "drl (the shipped generalist of --dynamics: drl-sumo, trained on SUMO's calibrated laws, "
                    "or drl-paper, on the paper's model), drl-general, drl-v1, drl-ve20.87 (trained at "
-                   "v_e = 20.87 m/s), drl-v2-ve20.87 (its oracle-initialised successor) or a trained "
-                   "policy file (.safetensors + .json)")
+                   "v_e = 20.87 m/s), drl-v2-ve20.87 (its oracle-initialised successor), a trained "
+                   "policy file (.safetensors + .json), or oracle: a centralised upper reference, "
+                   "not deployable: every control round the exact optimum of the training "
+                   "objective (capacity + G_h vs PS2, 5 %% capacity-loss penalty) over all join "
+                   "decisions of the whole measured lane sequence, under the model profile of "
+                   "--dynamics (or --model) at v_e = the measured mean speed on the profile's "
+                   "grid (held while the road is far from equilibrium); re-solved (a few ms) "
+                   "only when the sequence, a range check or v_e changes (docs/sumo.md)")
+    p.add_argument("--model", default=None, metavar="paper|sumo|FILE",
+                   help="model profile of --policy oracle's objective (capacity and G_h): "
+                   "paper, sumo (SUMO's laws, calibrated) or a profile JSON of platoonctl "
+                   "calibrate; default the profile of --dynamics (sumo -> sumo, paper -> "
+                   "paper). Only the oracle reads it")
     p.add_argument("--dynamics", choices=["sumo", "paper"], default="sumo",
                    help="sumo: SUMO's IDM/ACC/CACC per pattern vType; paper: the Appendix B "
                    "ACC/CACC laws computed in Python each step (IDM native), within each "
@@ -104,6 +115,7 @@ def config_from(args: argparse.Namespace):
 
     return RunConfig(
         scenario=args.scenario or DEFAULT_SCENARIO, policy=args.policy, dynamics=args.dynamics,
+        model=args.model,
         control_interval_s=args.control_interval, sample_interval_s=args.sample_interval,
         seed=args.seed, out=args.out, end_s=args.end, fcd_period_s=args.fcd_period,
         disturbance_start_s=args.disturbance_start, disturbance_decel=args.disturbance_decel,

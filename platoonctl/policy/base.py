@@ -8,6 +8,11 @@ Built-ins (``BUILTIN_POLICIES``):
 - ``ps2``: every C vehicle joins, scheme PS2 (hybrid platooning, H bridging by Table 2);
 - ``none``: nobody joins, so there are no platoons at all (baseline).
 
+``oracle`` (``platoonctl.policy.oracle``) is the centralised upper reference of a SUMO run:
+each control round the exact optimum of the objective on the whole measured lane sequence,
+under the model profile of the run's dynamics (or ``run --model``); it decides on the sequence,
+not on observations, so only the SUMO controller's oracle round runs it.
+
 Shipped trained policies are named too (``SHIPPED_POLICIES``).  ``drl`` names the generalist
 (every mix, v_e 20-21.5 m/s, observation version 2; docs/training.md §6-§7) of the model profile
 that describes the dynamics it will run under (``DRL_BY_DYNAMICS``): ``drl-paper``
@@ -44,6 +49,7 @@ from numpy.typing import NDArray
 from platoonctl.core.observation import OBS_DIM
 from platoonctl.core.topology import Scheme
 from platoonctl.errors import PolicyError
+from platoonctl.policy.oracle import ORACLE, SequenceOracle, oracle_policy
 from platoonctl.policy.shipped import (  # noqa: F401 (re-exported: the contract's names)
     DEFAULT_DYNAMICS,
     DRL_BY_DYNAMICS,
@@ -128,6 +134,8 @@ def as_policy(obj: Any) -> Policy:
     drl = sys.modules.get("platoonctl.policy.drl")  # not imported: obj is no DRLPolicy
     if drl is not None and isinstance(obj, drl.DRLPolicy):
         return obj
+    if is_oracle(obj):
+        return obj
     if not callable(getattr(obj, "act", None)):
         raise PolicyError(f"policy: {obj!r} has no act(obs) method")
     name = str(getattr(obj, "name", "policy"))
@@ -140,6 +148,11 @@ def as_policy(obj: Any) -> Policy:
                          int(getattr(obj, "obs_version", 1)),
                          bool(getattr(obj, "deterministic", True)),
                          getattr(obj, "path", None), getattr(obj, "identity", None), trained)
+
+
+def is_oracle(obj: object) -> bool:
+    """Whether ``obj`` is the SUMO oracle (``platoonctl.policy.oracle.SequenceOracle``)."""
+    return isinstance(obj, SequenceOracle)
 
 
 BUILTIN_POLICIES: dict[str, Policy] = {
@@ -202,6 +215,19 @@ def dynamics_warning(trained: TrainedOn | dict[str, Any] | None, dynamics: str,
             f"{DRL_BY_DYNAMICS.get(dynamics, '?')})")
 
 
+def oracle_warning(policy: Policy, dynamics: str) -> str | None:
+    """A warning when the oracle optimises the objective of a model profile that does not
+    describe the dynamics that run (``run --model`` of the other family)."""
+    if not is_oracle(policy):
+        return None
+    rec = policy.profile
+    family = "paper" if rec.analytic else "sumo"
+    if family == dynamics:
+        return None
+    return (f"policy oracle optimises the objective of model profile {rec.name!r} ({family} "
+            f"dynamics) but runs under {dynamics} dynamics: its optimum is of other laws")
+
+
 def given_name(spec: str | Path) -> str:
     """A policy as given, as summaries print it: a name, or a path's file name."""
     return Path(str(spec)).name
@@ -242,17 +268,26 @@ def trained_policy_path(spec: str | Path, dynamics: str | None = None) -> Path:
     s = str(spec)
     if s in SHIPPED_NAMES:
         return shipped_policy_path(s, dynamics)
-    if s in BUILTIN_POLICIES:
+    if s in BUILTIN_POLICIES or s == ORACLE:
         raise PolicyError(f"policy: {s} is a built-in rule, not a trained policy (give "
                           f"{', '.join(SHIPPED_NAMES)} or a policy file)")
     return Path(s)
 
 
-def resolve_policy(spec: str | Path, dynamics: str | None = None) -> Policy:
-    """The one resolver: a built-in name (ps1, ps2, none), a shipped policy name (drl, ...;
-    ``drl`` is the generalist of ``dynamics``) or a policy file (.safetensors, .json or their
-    stem) -> a Policy labelled by ``policy_label``."""
+def resolve_policy(spec: str | Path, dynamics: str | None = None,
+                   model: str | None = None) -> Policy:
+    """The one resolver: a built-in name (ps1, ps2, none), ``oracle`` (under the model profile
+    ``model``, default the one of ``dynamics``), a shipped policy name (drl, ...; ``drl`` is the
+    generalist of ``dynamics``) or a policy file (.safetensors, .json or their stem) -> a Policy
+    labelled by ``policy_label``.  ``model`` with any other policy: PolicyError (only the
+    oracle reads a model profile)."""
     s = str(spec)
+    if s == ORACLE:
+        return oracle_policy(dynamics, model)
+    if model is not None:
+        raise PolicyError(f"--model: only --policy oracle reads a model profile (policy {s!r} "
+                          "decides without one: a trained policy carries the profile it was "
+                          "trained on)")
     if s in BUILTIN_POLICIES:
         return BUILTIN_POLICIES[s]
     label = policy_label(s, dynamics)
@@ -262,7 +297,7 @@ def resolve_policy(spec: str | Path, dynamics: str | None = None) -> Policy:
     if not looks_like_path:
         raise PolicyError(
             f"policy: unknown policy {s!r} (expected "
-            f"{', '.join([*BUILTIN_POLICIES, *SHIPPED_NAMES])} or a file)"
+            f"{', '.join([*BUILTIN_POLICIES, ORACLE, *SHIPPED_NAMES])} or a file)"
         )
     from platoonctl.policy.drl import paths
 

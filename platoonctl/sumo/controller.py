@@ -51,7 +51,8 @@ from platoonctl.core.types import (
     Model,
     VehicleType,
 )
-from platoonctl.policy.base import ConstantPolicy, Policy, as_policy, v_e_grid
+from platoonctl.errors import PolicyError
+from platoonctl.policy.base import ConstantPolicy, Policy, as_policy, is_oracle, v_e_grid
 from platoonctl.sumo.decision import decide, join_actions, observe, observe_again
 from platoonctl.sumo.inputs import TYPE_PARAM
 from platoonctl.sumo.vtypes import TYPE_PATTERNS, Catalog, derived_id, template_id
@@ -77,6 +78,9 @@ DEFAULT_SPEED_MODE = 31
 #: bound on how fast the distance between a vehicle and its CTV can change [m/s]: a range
 #: check m metres from the range is re-done after m / (V_REL_MAX_MPS * interval) rounds only
 V_REL_MAX_MPS = 70.0
+#: oracle solves kept per road order (keyed by range checks and v_e; cleared on a reorder):
+#: a bound on memory only, a road order sees a handful of distinct inputs
+ORACLE_CACHE_SIZE = 256
 
 
 @dataclass(frozen=True)
@@ -149,6 +153,17 @@ class ControllerConfig:
             if not (np.isfinite(v) and v > 0):
                 raise ValueError(f"{k}: must be > 0 m/s^2, got {v!r}")
         TopologyConfig(l_max=self.l_max, comm_range_m=self.comm_range_m)  # validates
+
+
+def check_policy(policy: Policy, cfg: ControllerConfig) -> None:
+    """A policy the controller cannot host with these settings: PolicyError (one line).
+
+    The oracle is a centralised reference with perfect knowledge of the sequence: V2V or
+    sensing faults (what the members cannot see) have no meaning for it."""
+    if is_oracle(policy) and cfg.faults is not None and cfg.faults.enabled:
+        raise PolicyError("policy oracle: a centralised reference that sees the whole lane "
+                          "sequence; V2V/sensing faults (--v2v-loss, --obs-noise-*, --sensor-"
+                          "dropout, ...) do not apply to it (run it without fault options)")
 
 
 # ------------------------------------------------------------------------------ pure logic
@@ -403,6 +418,7 @@ class PlatoonController:
                  *, catalog: Catalog) -> None:
         self.adapter = adapter
         policy = as_policy(policy)  # a foreign object completed to the Policy contract
+        check_policy(policy, cfg)
         self.policy = policy
         self.cfg = cfg
         self.catalog = catalog
@@ -476,8 +492,14 @@ class PlatoonController:
         # observation-version-2 policy, whose inputs (measured mean speed, local mix within
         # range) change with every round even when the topology and range checks do not
         self._contextual = not self._obs_free and policy.obs_version >= 2
+        #: the oracle (policy.oracle.SequenceOracle): it decides in its own round
+        #: (_oracle_round) on the types, range checks and a v_e from the measured speeds
+        self.oracle = policy if is_oracle(policy) else None
         cfg = self.cfg
-        self._may_skip = (cfg.faults is None or not cfg.faults.enabled) and not self._contextual
+        # ... nor for the oracle, whose v_e follows the measured speeds: its own round compares
+        # its inputs (cheap) and re-solves only when they changed
+        self._may_skip = ((cfg.faults is None or not cfg.faults.enabled)
+                          and not self._contextual and self.oracle is None)
         # ... but on the v_e grid it was trained on, a contextual policy's observations repeat
         # exactly once the road settles: such a round is answered from the last (_control)
         self._v_grid = v_e_grid(policy) if self._contextual else None
@@ -489,6 +511,11 @@ class PlatoonController:
         #: known, the observations came from observe)
         self._obs_win: bytes | None = None  # _windows_key
         self._obs_ve: float | None = None
+        self._oracle_ve: float | None = None  # the oracle's v_e of the last round
+        self._oracle_settled = False  # the road has been near equilibrium in some round
+        #: this road order's oracle actions by (range checks, v_e): a solve is a function of
+        #: the types (fixed until a reorder), the range checks and v_e only
+        self._oracle_cache: dict[tuple[bytes, float], NDArray[np.int8]] = {}
 
     def _init_counters(self) -> None:
         """The run's counters (the summary reports them)."""
@@ -501,6 +528,8 @@ class PlatoonController:
         self.n_same_decisions = 0  # policy calls that decided as the last round: no rebuild
         self.n_policy_calls = 0  # rounds that asked the policy
         self.n_policy_reused = 0  # rounds answered from the last call: the same observations
+        self.oracle_v_e_rounds: dict[float, int] = {}  # oracle: rounds decided at each v_e
+        self.n_oracle_held = 0  # oracle: rounds whose v_e was held (far from equilibrium)
 
     # -- per vehicle, resolved once when it first appears
     def _vehicle(self, vid: str) -> tuple[int, str, VTypeLimits]:
@@ -565,6 +594,7 @@ class PlatoonController:
     def _reorder(self, ids: list[str]) -> None:
         """New road order (vehicles entered or left, overlap after a collision): permute."""
         self._last_obs = self._csum = self._last_actions = None  # other rows now
+        self._oracle_cache = {}  # other types, other range-check rows
         moved = _Reorder.between(self._ids, ids)
         self._permute_commanded(moved)
         self._ids = ids  # the caller's list: an identity check is enough while it is reused
@@ -731,6 +761,8 @@ class PlatoonController:
                       in_range: NDArray[np.bool_], v_measured: float | None) -> Topology | None:
         """The round's new topology (None: exactly the current one, see _context_round)."""
         pos = state.pos
+        if self.oracle is not None:
+            return self._oracle_round(prev, state, in_range)
         if self._contextual and (self.faults is None or self.faults.proc is None):
             return self._context_round(prev, pos, in_range, v_measured)
         self.n_policy_calls += 0 if self._obs_free else 1
@@ -805,6 +837,63 @@ class PlatoonController:
         if self.faults is not None:
             self.faults.count_ideal(self.types, topo)
         return topo
+
+    def _oracle_round(self, prev: Topology, state: VehicleState,
+                      in_range: NDArray[np.bool_]) -> Topology | None:
+        """The oracle's round: the new topology, or None when it is exactly the current one.
+
+        Solved only for inputs this road order has not seen (the range checks and v_e; the
+        types are fixed until a reorder, which clears the cache)."""
+        oracle = self.oracle
+        assert oracle is not None
+        held = self._oracle_ve is not None and self._oracle_settled
+        v_e, settled = oracle.rule.next(state.speed, self._oracle_ve, self._oracle_settled)
+        held = held and not settled
+        self.n_oracle_held += int(held)
+        self._oracle_settled = self._oracle_settled or settled
+        self._oracle_ve = v_e
+        self.oracle_v_e_rounds[v_e] = self.oracle_v_e_rounds.get(v_e, 0) + 1
+        spacing = spacing_front_to_front(state.pos)
+        key = (in_range.tobytes(), v_e)
+        actions = self._oracle_cache.get(key)
+        if actions is None:
+            self.n_policy_calls += 1
+            actions = oracle.actions(self.types, spacing, self.topo_cfg, v_e)
+            if len(self._oracle_cache) >= ORACLE_CACHE_SIZE:
+                self._oracle_cache.clear()
+            self._oracle_cache[key] = actions
+        else:
+            self.n_policy_reused += 1
+        same_range = (prev is self.topology and self._in_range is not None
+                      and (in_range is self._in_range
+                           or np.array_equal(in_range, self._in_range)))
+        if same_range and self._last_actions is not None and np.array_equal(
+                actions, self._last_actions):
+            # the same joins under the same range checks: build_topology would give the
+            # current topology again
+            self.n_same_decisions += 1
+            if self.faults is not None:
+                self.faults.repeat()
+            return None
+        self._last_actions = actions
+        topo = build_topology(self.types, actions, self.topo_cfg, spacing_m=spacing)
+        if self.faults is not None:
+            self.faults.count_ideal(self.types, topo)
+        return topo
+
+    @property
+    def oracle_v_e(self) -> float | None:
+        """The v_e the oracle decided the last round at [m/s] (None: no oracle round yet)."""
+        return self._oracle_ve
+
+    def oracle_counters(self) -> dict:
+        """The oracle's round counters for the run's summary (empty for another policy)."""
+        if self.oracle is None:
+            return {}
+        return {"solves": self.n_policy_calls, "rounds_reused": self.n_policy_reused,
+                "rounds_v_e_held": self.n_oracle_held,
+                "v_e_last_mps": self._oracle_ve,
+                "rounds_by_v_e": {f"{v:g}": n for v, n in sorted(self.oracle_v_e_rounds.items())}}
 
     def _apply(self, ids: list[str], topo: Topology) -> None:
         a = self.adapter

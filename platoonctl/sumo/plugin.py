@@ -37,13 +37,16 @@ class Plugin:
 
     def controller(self, policy: str | Policy = "ps2", cfg: ControllerConfig | None = None,
                    adapter=None) -> PlatoonController:
-        """A PlatoonController for the running SUMO (started by you with ``sumo_args``)."""
+        """A PlatoonController for the running SUMO (started by you with ``sumo_args``); a
+        policy name resolves by the controller's dynamics (``drl``'s generalist, the oracle's
+        model profile)."""
         from platoonctl.sumo.adapter import SumoAdapter
 
         ad = adapter or SumoAdapter()
         ad.use_road(self.scenario.road.offsets)
-        pol = resolve_policy(policy) if isinstance(policy, str) else policy
-        return PlatoonController(ad, pol, cfg or ControllerConfig(), catalog=self.catalog)
+        cfg = cfg or ControllerConfig()
+        pol = resolve_policy(policy, cfg.dynamics.value) if isinstance(policy, str) else policy
+        return PlatoonController(ad, pol, cfg, catalog=self.catalog)
 
 
 def prepare(scenario: Path | str, workdir: Path | str, type_map: str = "",

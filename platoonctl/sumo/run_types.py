@@ -45,6 +45,9 @@ class RunConfig:
     scenario: Path = DEFAULT_SCENARIO
     policy: str = "ps2"
     dynamics: Dynamics = Dynamics.SUMO
+    # the model profile of --policy oracle's objective: paper | sumo | a profile file; None =
+    # the profile of the dynamics (sumo -> sumo, paper -> paper).  Only the oracle reads it
+    model: str | None = None
     control_interval_s: float = 0.1
     sample_interval_s: float | None = None  # None = every step
     seed: int | None = None  # SUMO --seed; None = the scenario's

@@ -35,7 +35,14 @@ from platoonctl.core.models import ModelParams
 from platoonctl.core.speeds import V_RECOVERY_NO_DISTURBANCE_MS
 from platoonctl.core.types import VehicleType
 from platoonctl.errors import Interrupted, PlatoonctlError, ScenarioError
-from platoonctl.policy.base import Policy, as_policy, dynamics_warning, policy_stem, resolve_policy
+from platoonctl.policy.base import (
+    Policy,
+    as_policy,
+    dynamics_warning,
+    oracle_warning,
+    policy_stem,
+    resolve_policy,
+)
 from platoonctl.sumo.controller import (
     FCD_PARAMS,
     ControllerConfig,
@@ -43,6 +50,7 @@ from platoonctl.sumo.controller import (
     Fleet,
     LeaderProfile,
     PlatoonController,
+    check_policy,
 )
 from platoonctl.sumo.inputs import Scenario, read_scenario, vehicle_ids_known
 from platoonctl.sumo.plugin import VTYPES_FILE
@@ -146,7 +154,7 @@ def _model_notes(catalog: Catalog) -> list[str]:
 def plan_run(cfg: RunConfig, policy: Policy | None = None) -> Plan:
     sc = read_scenario(cfg.scenario)
     policy = (as_policy(policy) if policy is not None
-              else resolve_policy(cfg.policy, cfg.dynamics.value))
+              else resolve_policy(cfg.policy, cfg.dynamics.value, cfg.model))
     tmap = TypeMap.parse(cfg.type_map)
     res = resolve_types(sc, tmap, cfg.unmapped)
     catalog = Catalog(res, sc.vtypes, tmap)
@@ -169,13 +177,15 @@ def plan_run(cfg: RunConfig, policy: Policy | None = None) -> Plan:
                             l_max=cfg.l_max, comm_range_m=cfg.comm_range_m,
                             bridging=cfg.bridging, headway_ramp_s_per_s=cfg.headway_ramp_s_per_s,
                             params=params, faults=cfg.faults)
+    check_policy(policy, ccfg)  # before anything is written (the controller checks it too)
     seed = cfg.seed if cfg.seed is not None else (sc.seed if sc.seed is not None
                                                   else SUMO_DEFAULT_SEED)
     return Plan(sc, policy, catalog, tmap, dist, params, ccfg, step_ms, ctrl_ms, sample_ms,
                 float(end_s), round(end_s * 1000) // step_ms, int(seed),
                 (*sc.warnings, *res.warnings, *_model_notes(catalog),
                  *filter(None, [dynamics_warning(policy.trained_on, cfg.dynamics.value,
-                                                    policy.label)])))
+                                                    policy.label),
+                                oracle_warning(policy, cfg.dynamics.value)])))
 
 
 # ------------------------------------------------------------------------------ phase 2: dir

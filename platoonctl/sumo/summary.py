@@ -10,7 +10,7 @@ from typing import TYPE_CHECKING
 
 import numpy as np
 
-from platoonctl.policy.base import given_name, policy_used
+from platoonctl.policy.base import given_name, is_oracle, policy_used
 from platoonctl.sumo.recorder import LIGHT_DUTY, Recorder, column
 
 if TYPE_CHECKING:
@@ -195,6 +195,10 @@ def build_summary(cfg: RunConfig, plan: Plan, rec: Recorder, res: LoopResult, ou
         "scenario": f"{plan.scenario.cfg.parent.name}/{plan.scenario.cfg.name}",
         "policy": given_name(cfg.policy),
         "policy_used": policy_used(plan.policy, cfg.policy, cfg.dynamics.value),
+        # the oracle's objective, profile and v_e rule, and its round counters (only in an
+        # oracle run's summary: the other runs' summaries stay as they were)
+        **({"oracle": {**plan.policy.record(), **(ctrl.oracle_counters() if ctrl else {})}}
+           if is_oracle(plan.policy) else {}),
         "dynamics": cfg.dynamics.value,
         "sumo_seed": plan.sumo_seed,
         "simulated_until_s": round(res.t_end, 6),

@@ -28,7 +28,7 @@ def modules_after(*argv: str, cwd: Path) -> tuple[int, set[str]]:
 
 
 @pytest.mark.sumo
-@pytest.mark.parametrize("policy", ["ps1", "ps2", "none", "drl"])
+@pytest.mark.parametrize("policy", ["ps1", "ps2", "none", "drl", "oracle"])
 def test_run_imports_no_pandas_matplotlib_torch(tmp_path: Path, policy: str) -> None:
     rc, mods = modules_after("run", "tiny", "--policy", policy, "--end", "2", "--no-progress",
                              "--out", str(tmp_path / "r"), cwd=tmp_path)
