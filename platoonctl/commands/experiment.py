@@ -102,7 +102,14 @@ def register(sub: argparse._SubParsersAction) -> None:
         "--penetrations", default=argparse.SUPPRESS,
         help="P_CAV values (P_CHV = P_CAV) [-] (default: 0.1,0.2,0.3,0.4)",
     )
-    d.add_argument("--policies", default="drl,ps2,ps1", help="strategies from drl, ps2, ps1, none")
+    d.add_argument("--policies", default="drl,ps2,ps1",
+                   help="strategies from drl, ps2, ps1, none, oracle (the centralised upper "
+                   "reference: each control round the exact optimum of the objective on the "
+                   "measured lane sequence, under the dynamics' model profile)")
+    d.add_argument("--model", default=None, metavar="sumo|FILE",
+                   help="model profile of the oracle strategy's objective under the sumo "
+                   "dynamics (default sumo; the paper dynamics: always the paper's model); "
+                   "needs oracle in --policies")
     d.add_argument(
         "--end", type=float, default=None,
         help="simulation end time [s]; default: the scenario's own end",
@@ -225,7 +232,10 @@ def register(sub: argparse._SubParsersAction) -> None:
                    "drivers, 240 s warm-up + 90 s: a smoke test in minutes")
     g = v.add_argument_group("(c) throughput and (d) strategy order: the replicated grid")
     g.add_argument("--no-orders", action="store_true", help="skip (c) and (d)")
-    g.add_argument("--strategies", default="drl,ps2,ps1,none", help="strategies compared")
+    g.add_argument("--strategies", default="drl,ps2,ps1,none",
+                   help="strategies compared, from drl, ps2, ps1, none, oracle (the "
+                   "centralised upper reference; its runs optimise --model's objective under "
+                   "the sumo dynamics, the paper's under the paper dynamics)")
     # SUPPRESS: an option not given is absent, and VALIDATE_GRID (full or --quick) fills it
     d = {k: f"default {full}, --quick {quick}" for k, (full, quick) in VALIDATE_GRID.items()}
     g.add_argument("--penetrations", default=argparse.SUPPRESS,
@@ -352,8 +362,15 @@ def _disturbance_config(args: argparse.Namespace) -> tuple[Any, list[str]]:
         notes.append("skipped drl: no policy file (give --policy FILE)")
     if not pols:
         raise ValueError("policies: none of the requested strategies is available")
+    if args.model is not None:
+        if "oracle" not in pols:
+            raise ValueError("--model: only the oracle strategy reads a model profile (add "
+                             "oracle to --policies)")
+        from platoonctl.core.profile import resolve_profile
+
+        resolve_profile(args.model)  # a bad --model: one line before any work
     cfg = DisturbanceConfig(
-        dynamics=dyn, penetrations=pens, policies=tuple(pols),
+        dynamics=dyn, penetrations=pens, policies=tuple(pols), model=args.model,
         policy_file=str(pfile) if "drl" in pols else None,
         policy_by_dynamics=by_dyn if "drl" in pols else (),
         scenarios_dir=str(args.scenarios or default_scenarios_dir()), end_s=args.end,
@@ -414,7 +431,7 @@ def cmd_validate(args: argparse.Namespace) -> int:
         oc = OrdersConfig(dynamics=cfg.dynamics,
                           penetrations=tuple(parse_floats(grid["penetrations"], "penetrations")),
                           strategies=strat, policy_file=str(pfile) if pfile else None,
-                          policy_by_dynamics=by_dyn,
+                          policy_by_dynamics=by_dyn, model=args.model,
                           replications=grid["replications"],
                           drivers=tuple(parse_list(grid["drivers"], ("paper", "human"),
                                                    "drivers")),

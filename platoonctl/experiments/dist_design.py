@@ -19,7 +19,9 @@ from platoonctl.core.speeds import V_E_DEFAULT_MS
 from platoonctl.experiments.common import file_sha256
 from platoonctl.experiments.stats import replication_seeds
 
-STRATEGIES = ("drl", "ps2", "ps1", "none")
+#: the grid's strategies; ``oracle`` is the centralised upper reference (policy/oracle.py):
+#: each control round the exact optimum of the objective on the measured lane sequence
+STRATEGIES = ("drl", "ps2", "ps1", "none", "oracle")
 IDENTITY_VERSION = 3  # 3: the policy by its whole content (policy_identity), not one file
 #: time-series figures: (column in timeseries, file stem, axis label)
 SERIES = (
@@ -81,6 +83,9 @@ class DisturbanceConfig:
     #: (dynamics, policy file) where a dynamics runs another policy than ``policy_file``
     #: (``drl``: each dynamics its own generalist, drl-sumo / drl-paper)
     policy_by_dynamics: tuple[tuple[str, str], ...] = ()
+    #: the model profile of the oracle's objective under the sumo dynamics: paper | sumo | a
+    #: profile file (None = sumo); under the paper dynamics it is always the paper's model
+    model: str | None = None
     scenarios_dir: str = "sumo_scenarios"
     replications: int = 10
     drivers: DriverConfig = field(default_factory=DriverConfig)
@@ -179,6 +184,12 @@ def run_identity(cfg: DisturbanceConfig, dyn: str, p: float, rep: int, pol: str,
 def policy_for(cfg: DisturbanceConfig, dyn: str) -> str | None:
     """The DRL policy file the runs of one dynamics use."""
     return dict(cfg.policy_by_dynamics).get(dyn, cfg.policy_file)
+
+
+def oracle_model(cfg: DisturbanceConfig, dyn: str) -> str:
+    """The model profile (as ``run --model`` takes it) of the oracle's runs of one dynamics:
+    the paper's model under the paper dynamics, ``cfg.model`` (default sumo) under sumo."""
+    return "paper" if dyn == "paper" else (cfg.model or "sumo")
 
 
 def design_text(cfg: DisturbanceConfig) -> str:

@@ -18,6 +18,7 @@ import numpy as np
 
 from platoonctl.core.analytic_metrics import (
     MetricConfig,
+    RewardConfig,
     capacity_from_counts,
     gh_from_counts,
     pattern_counts,
@@ -25,46 +26,53 @@ from platoonctl.core.analytic_metrics import (
 from platoonctl.core.profile import ModelProfile
 from platoonctl.core.topology import Scheme, TopologyConfig, build_topology
 from platoonctl.experiments import stats
-from platoonctl.experiments.dist_design import base_spec, policy_for, run_identity
+from platoonctl.experiments.dist_design import base_spec, oracle_model, policy_for, run_identity
 from platoonctl.experiments.dist_metrics import values
 
 #: the measured quantity set beside the predictions (leader-excluded, integrated)
 MEASURED = ("int_x", "speed_sd")
+#: the strategies compared with PS1 / PS2 (the learned policy and the upper reference)
+CHALLENGERS = ("drl", "oracle")
 
 
-def _profile(dyn: str) -> Any:
+def _profile(dyn: str, cfg: Any) -> Any:
+    """The profile of a dynamics' predictions (None: the paper's model), the one its oracle
+    runs optimise (``dist_design.oracle_model``)."""
     if dyn == "paper":
         return None
     from platoonctl.core.profile import resolve_profile
 
-    return resolve_profile("sumo")
+    return resolve_profile(oracle_model(cfg, dyn))
 
 
 def predicted(types: np.ndarray, strategy: str, policy_file: str | None, v_e: float,
               profile: ModelProfile | None) -> tuple[float, float]:
     """(G_h, capacity [veh/h]) of the strategy's analytic topology on one type order."""
-    from platoonctl.experiments.bridge import _drl_actions
+    from platoonctl.experiments.bridge import _drl_actions, _oracle
 
     t = np.asarray(types, dtype=np.int8)[None, :]
     cfg = TopologyConfig()
+    mc = MetricConfig(v_e, profile=profile)
     if strategy in ("ps1", "ps2"):
         topo = build_topology(t, None, replace(cfg, scheme=Scheme(strategy)), v_e=v_e)
     elif strategy == "none":
         topo = build_topology(t, np.zeros_like(t), cfg, v_e=v_e)
+    elif strategy == "oracle":  # the exact optimum of the profile's objective at v_e
+        topo = build_topology(t, _oracle(t, cfg, mc, RewardConfig()), cfg, v_e=v_e)
     else:
         assert policy_file is not None
         topo = build_topology(t, _drl_actions(t, policy_file, cfg, v_e), cfg, v_e=v_e)
     counts = pattern_counts(topo.pattern)
-    mc = MetricConfig(v_e, profile=profile)
     return float(gh_from_counts(counts, mc)[0]), float(capacity_from_counts(counts, mc)[0])
 
 
 def prediction_rows(sub: dict, cfg: Any, dyn: str) -> list[dict[str, Any]]:
     """One row per (penetration, strategy): predicted G_h and capacity (mean over the
-    replications' type orders) and the measured SD, with DRL's changes vs PS1 / PS2."""
+    replications' type orders) and the measured SD, with DRL's and the oracle's changes vs
+    PS1 / PS2."""
     from platoonctl.sumo.scenario import ScenarioSpec, draw_types
 
-    prof = _profile(dyn)
+    prof = _profile(dyn, cfg)
     pfile = policy_for(cfg, dyn) if "drl" in cfg.policies else None
     rows: list[dict[str, Any]] = []
     for p in cfg.penetrations:
@@ -89,7 +97,7 @@ def prediction_rows(sub: dict, cfg: Any, dyn: str) -> list[dict[str, Any]]:
                                    "speed_sd_int_x_measured": float(np.nanmean(meas[s]))
                                    if meas[s] else float("nan")}
             for ref in ("ps1", "ps2"):
-                if s != "drl" or ref not in pred:
+                if s not in CHALLENGERS or ref not in pred:
                     continue
                 row[f"gh_vs_{ref}_pct"] = float(
                     (gh.mean() - pred[ref][:, 0].mean()) / abs(pred[ref][:, 0].mean()) * 100)
@@ -110,10 +118,10 @@ def markdown(rows: list[dict[str, Any]], dyn: str) -> str:
              f"Profile `{rows[0]['profile']}`: G_h (higher = more stable) and capacity of the "
              "topology each strategy forms on each replication's type order, mean over "
              "replications; measured: leader-excluded integrated speed SD (mean over "
-             "replications), DRL vs reference paired by replication.\n",
+             "replications), DRL and the oracle vs reference paired by replication.\n",
              "| P_CAV | strategy | G_h predicted | capacity predicted [veh/h] | "
-             "DRL G_h vs PS1 / PS2 | DRL capacity vs PS1 / PS2 | speed SD measured | "
-             "DRL SD vs PS1 / PS2 (p) |", "|---|---|---|---|---|---|---|---|"]
+             "G_h vs PS1 / PS2 | capacity vs PS1 / PS2 | speed SD measured | "
+             "SD vs PS1 / PS2 (p) |", "|---|---|---|---|---|---|---|---|"]
 
     def pct(r: dict, k: str) -> str:
         v = r.get(k)
@@ -124,7 +132,7 @@ def markdown(rows: list[dict[str, Any]], dyn: str) -> str:
         return "" if v is None or not np.isfinite(v) else f" ({v:.3f})"
 
     for r in rows:
-        d = r["strategy"] == "drl"
+        d = r["strategy"] in CHALLENGERS
         lines.append(
             f"| {r['p_cav']:g} | {r['strategy'].upper()} | {r['gh_predicted']:.3f} | "
             f"{r['capacity_predicted_veh_h']:.0f} | "

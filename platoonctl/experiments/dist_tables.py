@@ -32,7 +32,10 @@ STRING_ROWS = (
     ("amp_max", "max amplification along the string [-]"),
     ("recovery_noise_s", "recovery to the pre-disturbance band [s]"),
 )
-LABEL = {"drl": "DRL", "ps2": "PS2", "ps1": "PS1", "none": "no control"}
+LABEL = {"drl": "DRL", "ps2": "PS2", "ps1": "PS1", "none": "no control", "oracle": "oracle"}
+#: the strategies compared with PS1 / PS2, paired by replication: the learned policy and the
+#: oracle (the centralised upper reference: what any join/leave policy could gain)
+CHALLENGERS = ("drl", "oracle")
 
 
 def _paper() -> dict[str, tuple[float | None, float | None]]:
@@ -46,19 +49,20 @@ def compare_row(sub: dict, p: float, policies: tuple[str, ...], family: str, col
     for s in policies:
         c = stats.mean_ci(vals[s])
         row[f"{s}.mean"], row[f"{s}.ci"], row[f"{s}.n"] = c.mean, c.half, c.n
-    if "drl" in policies:
-        paper = _paper().get(col, (None, None))
+    paper = _paper().get(col, (None, None))
+    for ch in (c for c in CHALLENGERS if c in policies):
         for ref, pap in zip(("ps1", "ps2"), paper, strict=True):
             if ref not in policies:
                 continue
-            pr = stats.paired(vals["drl"], vals[ref])
-            row[f"drl_vs_{ref}.pct"] = pr.pct
-            row[f"drl_vs_{ref}.lo"] = pr.pct_lo
-            row[f"drl_vs_{ref}.hi"] = pr.pct_hi
-            row[f"drl_vs_{ref}.p"] = pr.p
-            row[f"drl_vs_{ref}.verdict"] = pr.verdict
-            row[f"paper_drl_vs_{ref}_pct"] = (
-                pap if family == "peak" and np.isclose(p, 0.1) else None)
+            pr = stats.paired(vals[ch], vals[ref])
+            row[f"{ch}_vs_{ref}.pct"] = pr.pct
+            row[f"{ch}_vs_{ref}.lo"] = pr.pct_lo
+            row[f"{ch}_vs_{ref}.hi"] = pr.pct_hi
+            row[f"{ch}_vs_{ref}.p"] = pr.p
+            row[f"{ch}_vs_{ref}.verdict"] = pr.verdict
+            if ch == "drl":  # the paper's claims are DRL's
+                row[f"paper_drl_vs_{ref}_pct"] = (
+                    pap if family == "peak" and np.isclose(p, 0.1) else None)
     return row
 
 
@@ -114,12 +118,12 @@ def _cell(row: dict[str, Any], s: str) -> str:
     return stats.fmt_ci(c)
 
 
-def _cmp(row: dict[str, Any], ref: str) -> tuple[str, str, str]:
-    if f"drl_vs_{ref}.pct" not in row:
+def _cmp(row: dict[str, Any], ref: str, ch: str = "drl") -> tuple[str, str, str]:
+    k = f"{ch}_vs_{ref}"
+    if f"{k}.pct" not in row:
         return "–", "–", "–"
-    pr = stats.Paired(stats.CI(0, 0, 0, 0, 0), row[f"drl_vs_{ref}.pct"],
-                      row[f"drl_vs_{ref}.lo"], row[f"drl_vs_{ref}.hi"], row[f"drl_vs_{ref}.p"],
-                      0, row[f"drl_vs_{ref}.verdict"])
+    pr = stats.Paired(stats.CI(0, 0, 0, 0, 0), row[f"{k}.pct"], row[f"{k}.lo"], row[f"{k}.hi"],
+                      row[f"{k}.p"], 0, row[f"{k}.verdict"])
     return stats.fmt_pct(pr), stats.fmt_p(pr.p), pr.verdict
 
 
@@ -198,21 +202,26 @@ def findings(pk: Any, cfg: Any) -> list[str]:
 def markdown(pk: Any, ev: Any, cfg: Any, tag: str) -> str:
     pols = cfg.policies
     lines = [f"### Replicated disturbance grid ({tag} dynamics)\n", design_text(cfg) + "\n",
-             "% = (DRL - reference) / reference x 100 of the means, [95 % CI of the paired "
-             "difference], p = paired t-test.\n"]
+             "% = (DRL or oracle - reference) / reference x 100 of the means, [95 % CI of the "
+             "paired difference], p = paired t-test.\n"]
+    if "oracle" in pols:
+        lines.append("The oracle is the centralised upper reference (each control round the "
+                     "exact optimum of the objective on the measured lane sequence, under "
+                     "this dynamics' model profile): what any join/leave policy could gain "
+                     "by the objective; not a deployable policy.\n")
+    pairs = [(c, r) for c in CHALLENGERS if c in pols for r in ("ps1", "ps2") if r in pols]
     for p in cfg.penetrations:
         lines.append(f"\n#### P_CAV = {p:g}\n")
         hdr = ["metric", "quantity"] + [LABEL[s] for s in pols]
-        refs = [r for r in ("ps1", "ps2") if "drl" in pols and r in pols]
-        for r in refs:
-            hdr += [f"DRL vs {r.upper()}", "p", "verdict"]
+        for c, r in pairs:
+            hdr += [f"{LABEL[c]} vs {r.upper()}", "p", "verdict"]
         lines.append("| " + " | ".join(hdr) + " |")
         lines.append("|" + "---|" * len(hdr))
         for _, row in pk[pk["p_cav"] == p].iterrows():
             d = row.to_dict()
             cells = [d["family"], d["quantity"]] + [_cell(d, s) for s in pols]
-            for r in refs:
-                cells += list(_cmp(d, r))
+            for c, r in pairs:
+                cells += list(_cmp(d, r, c))
             lines.append("| " + " | ".join(cells) + " |")
     lines.append(f"\n### Recovery, collisions, emergency brakings ({tag} dynamics)\n")
     lines.append("recovery (tol): all vehicles within 0.1 m/s of v_e for 10 s (the runner's rule; "

@@ -53,6 +53,7 @@ from platoonctl.experiments.dist_design import (
     DisturbanceConfig,
     base_spec,
     design_text,
+    oracle_model,
     policy_for,
     run_identity,
     scenario_name,
@@ -225,6 +226,7 @@ def simulate(cfg: dict[str, Any], part: Path) -> None:
     scen = write_scenario(part / "scenario", spec, **ident["drivers"])
     rc = RunConfig(
         scenario=scen, policy=cfg["policy_arg"], dynamics=ident["dynamics"],
+        model=cfg.get("model"),
         seed=ident["sumo_seed"], out=part, end_s=ident["end_s"],
         sample_interval_s=ident["sample_interval_s"], fcd_period_s=0.0,
         disturbance_start_s=ident["disturbance_start_s"], v_recovery=ident["v_recovery"],
@@ -276,6 +278,10 @@ def make_tasks(cfg: DisturbanceConfig, out_dir: Path) -> list[tuple[str, float, 
     analysis_sha = code_sha256(ANALYSIS_CODE)
     ids = {d: policy_identity(policy_for(cfg, d)) if "drl" in cfg.policies else None
            for d in cfg.dynamics}
+    # the oracle is identified by the content of the model profile its objective uses (its
+    # code is part of sim_code_sha256); the profile file's path is a task input only
+    oracle = {d: _oracle_profile(cfg, d) for d in cfg.dynamics} if "oracle" in cfg.policies \
+        else {}
     items = []
     for dyn in cfg.dynamics:
         pol_id, pfile = ids[dyn], policy_for(cfg, dyn)
@@ -284,7 +290,8 @@ def make_tasks(cfg: DisturbanceConfig, out_dir: Path) -> list[tuple[str, float, 
             for rep in range(cfg.replications):
                 for pol in cfg.policies:
                     ident = run_identity(cfg, dyn, p, rep, pol, spec0, scen_sha,
-                                         pol_id if pol == "drl" else None, env)
+                                         pol_id if pol == "drl" else
+                                         oracle[dyn][1] if pol == "oracle" else None, env)
                     key = identity_key(ident)
                     c: dict[str, Any] = {
                         "identity": ident, "p_cav": p, "rep": rep,
@@ -295,8 +302,21 @@ def make_tasks(cfg: DisturbanceConfig, out_dir: Path) -> list[tuple[str, float, 
                         "plot_dt_s": cfg.plot_dt_s, "heat_dt_s": cfg.heat_dt_s,
                         "heatmap": rep == 0, "analysis_sha256": analysis_sha,
                     }
+                    if pol == "oracle":
+                        c["model"] = oracle[dyn][0]
                     items.append((dyn, p, pol, rep, Task(TASK_FN, c)))
     return items
+
+
+def _oracle_profile(cfg: DisturbanceConfig, dyn: str) -> tuple[str, str]:
+    """(the oracle runs' ``run --model`` of one dynamics, a file as an absolute path; the
+    profile's identity) -- a profile that cannot be used fails here, before any worker."""
+    from platoonctl.core.profile import resolve_profile
+
+    model = oracle_model(cfg, dyn)
+    prof = resolve_profile(model)
+    arg = model if model in ("paper", "sumo") else str(Path(model).resolve())
+    return arg, f"model_profile:{prof.name}:{prof.hash}"
 
 
 def _drop_stale(cache_dir: Path, tasks: list[Task]) -> None:
@@ -346,6 +366,8 @@ def run(
                                for d in cfg.dynamics if "drl" in cfg.policies
                                and (f := policy_for(cfg, d))
                                and (p := resolve_policy(f)).trained_on is not None},
+        "oracle_profile_by_dynamics": {d: _oracle_record(cfg, d) for d in cfg.dynamics}
+        if "oracle" in cfg.policies else None,
         "executor": {"workers": opts.n_workers(), "ray": opts.ray_address, "tasks": len(tasks),
                      "cached": rep.n_cached, "computed": rep.n_computed},
         "wall_s": {"tasks": wall_tasks, "total": time.perf_counter() - t0,
@@ -357,6 +379,15 @@ def run(
     }
     write_json(ddir / "summary.json", summary)
     return summary
+
+
+def _oracle_record(cfg: DisturbanceConfig, dyn: str) -> dict[str, Any]:
+    """The model profile the oracle's runs of one dynamics optimised (name, hash, as given)."""
+    from platoonctl.core.profile import resolve_profile
+
+    model = oracle_model(cfg, dyn)
+    return resolve_profile(model).record(model if model in ("paper", "sumo")
+                                         else Path(model).name)
 
 
 # --------------------------------------------------------------------------- CLI glue

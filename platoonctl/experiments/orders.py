@@ -5,7 +5,8 @@ disturbance``: R replications, each a new type order and SUMO seed, all strategi
 it; runs are cached by their full identity) gives each strategy's measured leader-excluded
 integrated speed SD and string amplification.  Beside them, the profile's prediction for the
 same replication: the strategy's analytic topology on the replication's type order (PS1, PS2,
-none = PS2 rules with nobody joining, DRL = the policy's own decision rounds at v_e), scored
+none = PS2 rules with nobody joining, DRL = the policy's own decision rounds at v_e, oracle = the
+exact optimum of the profile's objective at v_e), scored
 with the profile of that dynamics (paper -> ``paper``, sumo -> ``--model``): G_h and capacity.
 
 Kendall tau over the strategies between the mean predicted G_h and the mean measured speed
@@ -25,7 +26,7 @@ from platoonctl.core.profile import ModelProfile
 from platoonctl.core.speeds import V_E_DEFAULT_MS
 from platoonctl.experiments.dist_predict import predicted
 
-STRATEGIES = ("drl", "ps2", "ps1", "none")
+STRATEGIES = ("drl", "ps2", "ps1", "none", "oracle")
 
 
 @dataclass(frozen=True)
@@ -35,6 +36,8 @@ class OrdersConfig:
     strategies: tuple[str, ...] = STRATEGIES
     policy_file: str | None = None
     policy_by_dynamics: tuple[tuple[str, str], ...] = ()  # as in DisturbanceConfig
+    #: the profile of the sumo dynamics (validate's --model): the oracle's runs optimise it
+    model: str = "sumo"
     replications: int = 10
     drivers: tuple[str, ...] = ("paper", "human")
     end_s: float | None = None
@@ -104,7 +107,7 @@ def run_orders(cfg: OrdersConfig, out_dir: Path, profiles: dict[str, ModelProfil
         dcfg = design.DisturbanceConfig(
             dynamics=cfg.dynamics, penetrations=cfg.penetrations, policies=cfg.strategies,
             policy_file=cfg.policy_file, policy_by_dynamics=cfg.policy_by_dynamics,
-            scenarios_dir=str(design.default_scenarios_dir()),
+            model=cfg.model, scenarios_dir=str(design.default_scenarios_dir()),
             replications=cfg.replications, drivers=design.DriverConfig(mode=drv),
             end_s=cfg.end_s, warmup_s=cfg.warmup_s, seed=cfg.seed, v_recovery=cfg.v_e)
         base = out_dir / f"drivers_{drv}"
