@@ -49,7 +49,6 @@ from numpy.typing import NDArray
 from platoonctl.core.observation import OBS_DIM
 from platoonctl.core.topology import Scheme
 from platoonctl.errors import PolicyError
-from platoonctl.policy.oracle import ORACLE, SequenceOracle, oracle_policy
 from platoonctl.policy.shipped import (  # noqa: F401 (re-exported: the contract's names)
     DEFAULT_DYNAMICS,
     DRL_BY_DYNAMICS,
@@ -150,9 +149,15 @@ def as_policy(obj: Any) -> Policy:
                          getattr(obj, "path", None), getattr(obj, "identity", None), trained)
 
 
+#: the SUMO oracle's name (``platoonctl.policy.oracle``, imported only when it is asked for:
+#: with the core's solver and the profiles it would add ~0.1 s to every run's start)
+ORACLE = "oracle"
+
+
 def is_oracle(obj: object) -> bool:
     """Whether ``obj`` is the SUMO oracle (``platoonctl.policy.oracle.SequenceOracle``)."""
-    return isinstance(obj, SequenceOracle)
+    mod = sys.modules.get("platoonctl.policy.oracle")  # not imported: obj is no oracle
+    return mod is not None and isinstance(obj, mod.SequenceOracle)
 
 
 BUILTIN_POLICIES: dict[str, Policy] = {
@@ -283,6 +288,8 @@ def resolve_policy(spec: str | Path, dynamics: str | None = None,
     oracle reads a model profile)."""
     s = str(spec)
     if s == ORACLE:
+        from platoonctl.policy.oracle import oracle_policy
+
         return oracle_policy(dynamics, model)
     if model is not None:
         raise PolicyError(f"--model: only --policy oracle reads a model profile (policy {s!r} "

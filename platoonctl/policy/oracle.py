@@ -26,6 +26,7 @@ A leaf of the policy package: it imports only the core (policy/base.py names it)
 
 from __future__ import annotations
 
+from bisect import bisect_left
 from dataclasses import asdict, dataclass, field
 from pathlib import Path
 
@@ -39,7 +40,8 @@ from platoonctl.core.profile import ModelProfile, resolve_profile
 from platoonctl.core.topology import Scheme, TopologyConfig
 from platoonctl.errors import PolicyError
 
-#: the oracle's name in ``run --policy`` and the experiment grids
+#: the oracle's name in ``run --policy`` and the experiment grids (= policy.base.ORACLE; this
+#: leaf does not import base, which imports it only when the oracle is asked for)
 ORACLE = "oracle"
 
 
@@ -66,9 +68,15 @@ class OracleVe:
             raise ValueError(f"oracle hysteresis: must be in [0, 0.5), got {self.hysteresis!r}")
 
     def snap(self, v: float) -> float:
-        """The grid point nearest to ``v`` (the grid's ends outside it)."""
+        """The grid point nearest to ``v`` (the grid's ends outside it; the lower one of a
+        tie).  Pure Python: it runs every control round."""
         g = self.grid
-        return float(g[int(np.argmin(np.abs(np.asarray(g) - v)))])
+        i = bisect_left(g, v)
+        if i == 0:
+            return float(g[0])
+        if i == len(g):
+            return float(g[-1])
+        return float(g[i] if g[i] - v < v - g[i - 1] else g[i - 1])
 
     def next(self, speed: NDArray[np.float64], current: float | None,
              settled_before: bool) -> tuple[float, bool]:
@@ -76,8 +84,11 @@ class OracleVe:
 
         ``current``: the last round's v_e (None: the first round); ``settled_before``: the
         road has been near equilibrium in some earlier round."""
-        mean = float(speed.sum()) / len(speed)
-        settled = float(speed.std()) <= self.settled_sd_mps
+        n = len(speed)
+        mean = float(speed.sum()) / n
+        dev = speed - mean
+        # SD <= settled_sd_mps, without np.std's overhead (this runs every control round)
+        settled = float(dev @ dev) <= n * self.settled_sd_mps * self.settled_sd_mps
         if current is not None and settled_before and not settled:
             return current, False  # far from equilibrium: hold the last settled v_e
         new = self.snap(mean)

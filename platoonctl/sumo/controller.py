@@ -516,6 +516,8 @@ class PlatoonController:
         #: this road order's oracle actions by (range checks, v_e): a solve is a function of
         #: the types (fixed until a reorder), the range checks and v_e only
         self._oracle_cache: dict[tuple[bytes, float], NDArray[np.int8]] = {}
+        #: the (range checks, v_e) the current topology was decided on (None: none yet)
+        self._oracle_key: tuple[bytes, float] | None = None
 
     def _init_counters(self) -> None:
         """The run's counters (the summary reports them)."""
@@ -595,6 +597,7 @@ class PlatoonController:
         """New road order (vehicles entered or left, overlap after a collision): permute."""
         self._last_obs = self._csum = self._last_actions = None  # other rows now
         self._oracle_cache = {}  # other types, other range-check rows
+        self._oracle_key = None
         moved = _Reorder.between(self._ids, ids)
         self._permute_commanded(moved)
         self._ids = ids  # the caller's list: an identity check is enough while it is reused
@@ -829,10 +832,12 @@ class PlatoonController:
             # other observations, the same decisions and range checks: the topology
             # build_topology would give is the current one
             self.n_same_decisions += 1
+            self._oracle_key = key  # the current topology is also these inputs' answer
             if self.faults is not None:
                 self.faults.repeat()
             return None
         self._last_actions = actions
+        self._oracle_key = key
         topo = build_topology(self.types, actions, self.topo_cfg, spacing_m=spacing)
         if self.faults is not None:
             self.faults.count_ideal(self.types, topo)
@@ -853,8 +858,15 @@ class PlatoonController:
         self._oracle_settled = self._oracle_settled or settled
         self._oracle_ve = v_e
         self.oracle_v_e_rounds[v_e] = self.oracle_v_e_rounds.get(v_e, 0) + 1
-        spacing = spacing_front_to_front(state.pos)
         key = (in_range.tobytes(), v_e)
+        if key == self._oracle_key and prev is self.topology:
+            # the inputs the current topology was decided on: the same topology (the usual
+            # round, answered without a solve or an array comparison)
+            self.n_policy_reused += 1
+            if self.faults is not None:
+                self.faults.repeat()
+            return None
+        spacing = spacing_front_to_front(state.pos)
         actions = self._oracle_cache.get(key)
         if actions is None:
             self.n_policy_calls += 1
@@ -872,10 +884,12 @@ class PlatoonController:
             # the same joins under the same range checks: build_topology would give the
             # current topology again
             self.n_same_decisions += 1
+            self._oracle_key = key  # the current topology is also these inputs' answer
             if self.faults is not None:
                 self.faults.repeat()
             return None
         self._last_actions = actions
+        self._oracle_key = key
         topo = build_topology(self.types, actions, self.topo_cfg, spacing_m=spacing)
         if self.faults is not None:
             self.faults.count_ideal(self.types, topo)

@@ -36,6 +36,8 @@ def test_run_imports_no_pandas_matplotlib_torch(tmp_path: Path, policy: str) -> 
     assert (tmp_path / "r" / "speeds.parquet").is_file()  # the parquet outputs were written
     assert {"numpy", "pyarrow", "libsumo"} <= mods  # the probe sees what the run imported
     assert not mods & set(HEAVY), sorted(mods & set(HEAVY))
+    # the oracle's solver and profiles only when the oracle runs
+    assert ("platoonctl.policy.oracle" in mods) == (policy == "oracle")
 
 
 def test_version_imports_no_command(tmp_path: Path) -> None:
