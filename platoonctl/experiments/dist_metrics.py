@@ -10,7 +10,9 @@ coincides.  So, besides the paper's peaks (read from the run's summary.json), ea
 - both for all vehicles and with the leader and its first k followers excluded (``x``);
 - string amplification: for follower i, A_i = max_{t>=t0} |v_i - v_i,pre| / same of vehicle 1
   (v_i,pre: its mean speed over the PRE_S seconds before t0); A_i > 1 = the dip grew on its
-  way down the string (string instability as measured).
+  way down the string (string instability as measured);
+- the settled flow: what the string carries just before the disturbance (``settled_flow``),
+  the measured counterpart of the analytic capacity.
 
 Per-vehicle TTCI and VT-Micro rates come from ``platoonctl.metrics`` (the recorder's
 functions) applied to the wide speed/position tables at the run's sample interval;
@@ -38,6 +40,7 @@ QUANTITIES = (
     ("nox_mg_s_mean", "average NOx", "mg/s", "mg"),
 )
 PRE_S = 30.0  # window before the disturbance for each vehicle's reference speed [s]
+SETTLE_S = 10.0  # window before the disturbance of the settled flow [s]
 LENGTH_M = 5.0  # vehicle length [m] (ModelParams().length_m; TTCI uses front spacing)
 
 
@@ -108,8 +111,28 @@ def recovery_to_noise(t: NDArray, dev_max: NDArray, t0: float, back_s: float,
     return (float(round(t[idx[0]] - t0, 6)) if idx.size else None), band
 
 
+def settled_flow_of(t: NDArray, V: NDArray, P: NDArray, t0: float,
+                    window_s: float = SETTLE_S) -> float:
+    """The flow the settled string carries before the disturbance [veh/h]: 3600 x mean speed /
+    mean front-to-front spacing of the followers (the leader excluded) over the last
+    ``window_s`` before t0 (the capacity branch of the fundamental diagram at that speed).
+    ``V``, ``P``: (m, n) speeds and positions, vehicles in road order, front first."""
+    sel = (t >= t0 - window_s) & (t < t0)
+    if not sel.any() or V.shape[1] < 3:
+        return float("nan")
+    sp = P[sel][:, :-1] - P[sel][:, 1:]  # front to back columns
+    return float(3600.0 * np.nanmean(V[sel][:, 1:]) / np.nanmean(sp))
+
+
+def settled_flow(run_dir: Path, t0: float, window_s: float = SETTLE_S) -> float:
+    """``settled_flow_of`` a run directory's wide tables."""
+    t, V, P = read_wide(run_dir)
+    return settled_flow_of(t, V, P, t0, window_s)
+
+
 def run_metrics(run_dir: Path, ts: dict[str, NDArray], t0: float, k: int) -> dict[str, Any]:
-    """Peaks and integrals (all vehicles / leader + k followers excluded) and amplification.
+    """Peaks and integrals (all vehicles / leader + k followers excluded), amplification and
+    the settled flow (``settled_flow``, [veh/h]).
 
     ``ts``: the run's timeseries (all-vehicle fleet series at the sample interval).
     """
@@ -132,6 +155,7 @@ def run_metrics(run_dir: Path, ts: dict[str, NDArray], t0: float, k: int) -> dic
     fin = amp[np.isfinite(amp)]
     out["amp_tail"] = float(fin[-1]) if fin.size else float("nan")
     out["amp_max"] = float(fin.max()) if fin.size else float("nan")
+    out["settled_flow"] = settled_flow_of(t, V, P, t0)
     return out
 
 

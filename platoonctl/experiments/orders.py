@@ -77,20 +77,6 @@ def kendall_tau(x: list[float], y: list[float]) -> float:
     return float((c - d) / den) if den > 0 else float("nan")
 
 
-def settled_flow(run_dir: Path, t0: float, window_s: float = 10.0) -> float:
-    """(c) The flow the settled string carries before the disturbance [veh/h]:
-    3600 x mean speed / mean front-to-front spacing of the followers over the last
-    ``window_s`` before t0 (the capacity branch of the fundamental diagram at that speed)."""
-    from platoonctl.experiments.dist_metrics import read_wide
-
-    t, V, P = read_wide(run_dir)
-    sel = (t >= t0 - window_s) & (t < t0)
-    if not sel.any() or V.shape[1] < 3:
-        return float("nan")
-    sp = P[sel][:, :-1] - P[sel][:, 1:]  # front to back columns
-    return float(3600.0 * np.nanmean(V[sel][:, 1:]) / np.nanmean(sp))
-
-
 def run_orders(cfg: OrdersConfig, out_dir: Path, profiles: dict[str, ModelProfile],
                opts: Any) -> tuple[list[dict], list[dict]]:
     """(per-run rows, per (drivers, dynamics, p) order rows)."""
@@ -116,7 +102,7 @@ def run_orders(cfg: OrdersConfig, out_dir: Path, profiles: dict[str, ModelProfil
             gh, cap = predicted(draw_types(spec), pol, design.policy_for(dcfg, dyn), cfg.v_e,
                                 None if prof.analytic else prof)
             m = res["metrics"]
-            flow = settled_flow(Path(res["run_dir"]), float(res["t_dist"]))
+            flow = float(m.get("settled_flow", np.nan))  # the task's (dist_metrics.settled_flow)
             runs.append({"drivers": drv, "dynamics": dyn, "p_cav": p, "strategy": pol,
                          "rep": r, "gh_profile": gh, "capacity_profile": cap,
                          "flow_measured": flow, "capacity_error": flow / cap - 1.0,
