@@ -23,7 +23,7 @@ from platoonctl.core.analytic_metrics import (
     pattern_counts,
 )
 from platoonctl.core.profile import ModelProfile
-from platoonctl.core.topology import Scheme, TopologyConfig, build_topology
+from platoonctl.core.topology import Scheme, Topology, TopologyConfig, build_topology
 from platoonctl.experiments import stats
 from platoonctl.experiments.dist_design import base_spec, policy_for, run_identity
 from platoonctl.experiments.dist_metrics import values
@@ -33,6 +33,7 @@ MEASURED = ("int_x", "speed_sd")
 
 
 def _profile(dyn: str) -> Any:
+    """The profile that describes a dynamics (None: the paper's analytic model)."""
     if dyn == "paper":
         return None
     from platoonctl.core.profile import resolve_profile
@@ -40,39 +41,57 @@ def _profile(dyn: str) -> Any:
     return resolve_profile("sumo")
 
 
-def predicted(types: np.ndarray, strategy: str, policy_file: str | None, v_e: float,
-              profile: ModelProfile | None) -> tuple[float, float]:
-    """(G_h, capacity [veh/h]) of the strategy's analytic topology on one type order."""
+def analytic_topology(types: np.ndarray, strategy: str, policy_file: str | None,
+                      mcfg: MetricConfig) -> Topology | None:
+    """The topology a strategy forms on one type order in the analytic model at ``mcfg.v_e``
+    (PS1, PS2; none = PS2's rules with nobody joining; drl = the policy's own decision rounds,
+    ``bridge._drl_actions``); None for a strategy without an analytic counterpart here."""
     from platoonctl.experiments.bridge import _drl_actions
 
     t = np.asarray(types, dtype=np.int8)[None, :]
     cfg = TopologyConfig()
+    v_e = mcfg.v_e
     if strategy in ("ps1", "ps2"):
-        topo = build_topology(t, None, replace(cfg, scheme=Scheme(strategy)), v_e=v_e)
-    elif strategy == "none":
-        topo = build_topology(t, np.zeros_like(t), cfg, v_e=v_e)
-    else:
+        return build_topology(t, None, replace(cfg, scheme=Scheme(strategy)), v_e=v_e)
+    if strategy == "none":
+        return build_topology(t, np.zeros_like(t), cfg, v_e=v_e)
+    if strategy == "drl":
         assert policy_file is not None
-        topo = build_topology(t, _drl_actions(t, policy_file, cfg, v_e), cfg, v_e=v_e)
-    counts = pattern_counts(topo.pattern)
+        return build_topology(t, _drl_actions(t, policy_file, cfg, v_e), cfg, v_e=v_e)
+    return None
+
+
+def predicted(types: np.ndarray, strategy: str, policy_file: str | None, v_e: float,
+              profile: ModelProfile | None) -> tuple[float, float]:
+    """(G_h, capacity [veh/h]) of the strategy's analytic topology on one type order (NaN for
+    a strategy without one)."""
     mc = MetricConfig(v_e, profile=profile)
+    topo = analytic_topology(types, strategy, policy_file, mc)
+    if topo is None:
+        return float("nan"), float("nan")
+    counts = pattern_counts(topo.pattern)
     return float(gh_from_counts(counts, mc)[0]), float(capacity_from_counts(counts, mc)[0])
+
+
+def type_orders(cfg: Any, dyn: str, p: float) -> list[np.ndarray]:
+    """Each replication's type order at penetration ``p`` (the scenario its runs drive;
+    shared by the strategies), in replication order."""
+    from platoonctl.sumo.scenario import ScenarioSpec, draw_types
+
+    spec0, _sha = base_spec(cfg, p)
+    return [draw_types(ScenarioSpec(**run_identity(cfg, dyn, p, rep, "ps2", spec0, "", None,
+                                                   {})["scenario_spec"]))
+            for rep in range(cfg.replications)]
 
 
 def prediction_rows(sub: dict, cfg: Any, dyn: str) -> list[dict[str, Any]]:
     """One row per (penetration, strategy): predicted G_h and capacity (mean over the
     replications' type orders) and the measured SD, with DRL's changes vs PS1 / PS2."""
-    from platoonctl.sumo.scenario import ScenarioSpec, draw_types
-
     prof = _profile(dyn)
     pfile = policy_for(cfg, dyn) if "drl" in cfg.policies else None
     rows: list[dict[str, Any]] = []
     for p in cfg.penetrations:
-        spec0, _sha = base_spec(cfg, p)
-        orders = []
-        for rep in range(cfg.replications):
-            ident = run_identity(cfg, dyn, p, rep, "ps2", spec0, "", None, {})
-            orders.append(draw_types(ScenarioSpec(**ident["scenario_spec"])))
+        orders = type_orders(cfg, dyn, p)
         pred: dict[str, np.ndarray] = {}
         meas: dict[str, list[float]] = {}
         for s in cfg.policies:
