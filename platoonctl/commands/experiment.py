@@ -308,7 +308,21 @@ def cmd_disturbance(args: argparse.Namespace) -> int:
     _note(notes)
     s = D.run(cfg, args.out, _opts(args, "disturbance"), notes, plots=not args.no_plots)
     _print_summary(s)
+    for dyn, tab in (s.get("headline") or {}).items():
+        _print_reward(tab.get("reward") or [], f"{dyn} ")
     return 0
+
+
+def _print_reward(rows: list[dict[str, Any]], prefix: str = "") -> None:
+    """One line per strategy cell: the reward measured in SUMO beside the predicted one."""
+    for r in rows:
+        if r["strategy"] == "ps2":
+            continue
+        drv = f"{r['drivers']} drivers " if "drivers" in r else ""
+        m, lo, hi = r["reward_measured.mean"], r["reward_measured.lo"], r["reward_measured.hi"]
+        print(f"  reward {prefix}{drv}P_CAV {r['p_cav']:g} "
+              f"{r['strategy']}: measured {m:+.2f} % [{lo:+.2f}, {hi:+.2f}] (R {r['replications']}),"
+              f" predicted {r['reward_predicted']:+.2f} %: {r['verdict']}")
 
 
 def _disturbance_config(args: argparse.Namespace) -> tuple[Any, list[str]]:
@@ -363,6 +377,10 @@ def _disturbance_config(args: argparse.Namespace) -> tuple[Any, list[str]]:
     )
     if args.quick:
         cfg = quick(cfg, explicit_pens=given_pens, explicit_reps=given_reps)
+    from platoonctl.experiments.dist_reward import no_baseline_note
+
+    if (rnote := no_baseline_note(cfg.policies)) is not None:
+        notes.append(rnote)
     for p in cfg.penetrations:  # fail now, not in a worker
         base_spec(cfg, p)
     return cfg, notes
@@ -409,6 +427,10 @@ def cmd_validate(args: argparse.Namespace) -> int:
         _note(pnotes)
         if "drl" in strat and pfile is None:
             raise ValueError("policy: no DRL policy installed (give --policy FILE)")
+        from platoonctl.experiments.dist_reward import no_baseline_note
+
+        if (rnote := no_baseline_note(strat)) is not None:
+            _note([rnote])
         grid = {k: getattr(args, k) if hasattr(args, k)
                 else VALIDATE_GRID[k][1 if args.quick else 0] for k in VALIDATE_GRID}
         oc = OrdersConfig(dynamics=cfg.dynamics,
@@ -437,6 +459,8 @@ def cmd_validate(args: argparse.Namespace) -> int:
         print(f"order {o['drivers']:<6} {o['dynamics']:<6} P_CAV {o['p_cav']:g}: "
               f"tau(G_h, -speed SD) {o['tau_gh_sd']:+.2f}, tau(G_h, -amplification) "
               f"{o['tau_gh_amp']:+.2f}")
+    for r in res.get("reward") or []:
+        _print_reward([r], f"{r['dynamics']} ")
     print(f"gains within ±{GAIN_TOL}: {sum(r['gain_within_tol'] for r in res['summary'])}/{n}; "
           f"verdicts right: {sum(r['verdict_agrees'] for r in res['summary'])}/{n}; "
           f"wrote {args.out}/validate.md")

@@ -3,7 +3,10 @@ paired by replication (% change of the means, its CI, paired t-test p, verdict).
 
 Files per dynamics: ``peaks_<dyn>.csv`` (every metric family x quantity x penetration),
 ``events_<dyn>.csv`` (recovery, collisions, emergency brakings, string amplification),
-``tables_<dyn>.md`` (both, readable), and the ``claims`` / ``findings`` in summary.json.
+``reward_<dyn>.csv`` / ``reward_runs_<dyn>.csv`` (the reward measured in SUMO beside the
+profile's prediction, per penetration x strategy / per replication: ``dist_reward``),
+``tables_<dyn>.md`` (all, readable), and the ``claims`` / ``findings`` / ``reward`` in
+summary.json.
 """
 
 from __future__ import annotations
@@ -242,6 +245,16 @@ def markdown(pk: Any, ev: Any, cfg: Any, tag: str) -> str:
     return "\n".join(lines) + "\n"
 
 
+def reward_markdown(rows: list[dict[str, Any]], tag: str, note: str | None) -> str:
+    """The measured reward's section of ``tables_<dyn>.md`` (and of the report)."""
+    from platoonctl.experiments import dist_reward
+
+    ctx = (dist_reward.context(rows[0]["profile"], rows[0]["v_e"]) if rows
+           else "the dynamics' profile at the runs' v_e")
+    return dist_reward.markdown(rows, ("p_cav",), f"The reward measured in SUMO beside the "
+                                f"profile's prediction ({tag} dynamics)", ctx, note)
+
+
 def write_tables(sub: dict, cfg: Any, ddir: Path, tag: str) -> dict[str, Any]:
     pk = peak_table(sub, cfg)
     ev = event_table(sub, cfg)
@@ -252,10 +265,20 @@ def write_tables(sub: dict, cfg: Any, ddir: Path, tag: str) -> dict[str, Any]:
     pred = dist_predict.prediction_rows(sub, cfg, tag)
     import pandas as pd
 
+    from platoonctl.experiments import dist_reward
+
     write_csv(pd.DataFrame(pred), ddir / f"predicted_{tag}.csv")
+    rew_runs, rew, rew_note = dist_reward.disturbance_rows(sub, cfg, tag)
+    files: dict[str, Any] = {}
+    if rew_note is None:
+        write_csv(pd.DataFrame(rew), ddir / f"reward_{tag}.csv")
+        write_csv(pd.DataFrame(rew_runs), ddir / f"reward_runs_{tag}.csv")
+        files = {"reward_csv": f"reward_{tag}.csv", "reward_runs_csv": f"reward_runs_{tag}.csv"}
     atomic.write_text(ddir / f"tables_{tag}.md",
-                      markdown(pk, ev, cfg, tag) + dist_predict.markdown(pred, tag))
-    return {
+                      markdown(pk, ev, cfg, tag) + dist_predict.markdown(pred, tag)
+                      + reward_markdown(rew, tag, rew_note))
+    return files | {
+        "reward": rew, "reward_note": rew_note,
         "predicted": pred, "predicted_csv": f"predicted_{tag}.csv",
         "claims": claims(pk, cfg), "findings": findings(pk, cfg),
         "events": ev.to_dict(orient="records"), "markdown": f"tables_{tag}.md",

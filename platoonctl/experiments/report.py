@@ -388,6 +388,10 @@ def section_disturbance(out: Path) -> str:
             from platoonctl.experiments import dist_predict
 
             lines.append(dist_predict.markdown(tab["predicted"], dyn))
+        if tab.get("reward") or tab.get("reward_note"):
+            from platoonctl.experiments.dist_tables import reward_markdown
+
+            lines.append(reward_markdown(tab.get("reward") or [], dyn, tab.get("reward_note")))
         lines.append(f"\nFull tables (every penetration, peak and integrated, all vehicles and "
                      f"leader-excluded, string amplification): "
                      f"[tables_{dyn}.md](disturbance/tables_{dyn}.md).\n")
