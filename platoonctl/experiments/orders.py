@@ -21,11 +21,15 @@ from typing import Any
 
 import numpy as np
 
+from platoonctl.core.analytic_metrics import MetricConfig
 from platoonctl.core.profile import ModelProfile
 from platoonctl.core.speeds import V_E_DEFAULT_MS
 from platoonctl.experiments.dist_predict import predicted
+from platoonctl.experiments.dist_reward import add_measured, predicted_terms
 
 STRATEGIES = ("drl", "ps2", "ps1", "none")
+#: the cell of the measured reward: one per drivers x dynamics x penetration
+REWARD_CELL = ("drivers", "dynamics", "p_cav")
 
 
 @dataclass(frozen=True)
@@ -79,7 +83,9 @@ def kendall_tau(x: list[float], y: list[float]) -> float:
 
 def run_orders(cfg: OrdersConfig, out_dir: Path, profiles: dict[str, ModelProfile],
                opts: Any) -> tuple[list[dict], list[dict]]:
-    """(per-run rows, per (drivers, dynamics, p) order rows)."""
+    """(per-run rows, per (drivers, dynamics, p) order rows).  A run row carries the
+    profile's predicted reward terms of its type order and, with PS2 in the grid, its measured
+    reward vs PS2 (``dist_reward``; per cell: ``reward_rows``)."""
     from platoonctl.experiments import dist_design as design
     from platoonctl.experiments import disturbance as D
     from platoonctl.experiments.executor import run_tasks
@@ -99,16 +105,20 @@ def run_orders(cfg: OrdersConfig, out_dir: Path, profiles: dict[str, ModelProfil
         for (dyn, p, pol, r, task), res in zip(items, rep.results, strict=True):
             spec = ScenarioSpec(**task.config["identity"]["scenario_spec"])
             prof = profiles[dyn]
-            gh, cap = predicted(draw_types(spec), pol, design.policy_for(dcfg, dyn), cfg.v_e,
-                                None if prof.analytic else prof)
+            types, pfile = draw_types(spec), design.policy_for(dcfg, dyn)
+            mcfg = MetricConfig(cfg.v_e, profile=None if prof.analytic else prof)
+            gh, cap = predicted(types, pol, pfile, cfg.v_e, mcfg.profile)
             m = res["metrics"]
-            flow = float(m.get("settled_flow", np.nan))  # the task's (dist_metrics.settled_flow)
+            flow = float(m.get("settled_flow", np.nan))
             runs.append({"drivers": drv, "dynamics": dyn, "p_cav": p, "strategy": pol,
                          "rep": r, "gh_profile": gh, "capacity_profile": cap,
                          "flow_measured": flow, "capacity_error": flow / cap - 1.0,
                          "speed_sd_int_x": m["int_x"].get("speed_sd", np.nan),
                          "amp_max": m.get("amp_max", np.nan),
-                         "collisions": res.get("collisions")})
+                         "collisions": res.get("collisions"),
+                         **predicted_terms(types, pol, pfile, mcfg)})
+    # the reward measured in SUMO, per replication vs PS2 (nothing added without PS2)
+    add_measured(runs, REWARD_CELL, flow="flow_measured", sd="speed_sd_int_x")
     orders = []
     keys = sorted({(r["drivers"], r["dynamics"], r["p_cav"]) for r in runs})
     for drv, dyn, p in keys:
@@ -131,6 +141,27 @@ def run_orders(cfg: OrdersConfig, out_dir: Path, profiles: dict[str, ModelProfil
                        "replications": cfg.replications,
                        **{f"{k}_{s}": means[s][k] for s in ss for k in means[s]}})
     return runs, orders
+
+
+def reward_rows(runs: list[dict], strategies: tuple[str, ...]) -> list[dict]:
+    """The measured reward beside the predicted one per drivers x dynamics x penetration x
+    strategy (``dist_reward.cell_rows``; empty without PS2 in the grid)."""
+    from platoonctl.experiments.dist_reward import BASELINE, cell_rows
+
+    if BASELINE not in strategies:
+        return []
+    return cell_rows(runs, REWARD_CELL, strategies)
+
+
+def reward_markdown(rewards: list[dict], strategies: tuple[str, ...],
+                    profiles: dict[str, ModelProfile], v_e: float) -> str:
+    from platoonctl.experiments.dist_reward import markdown, no_baseline_note
+
+    ctx = ("the profile of each dynamics (" + ", ".join(f"{d} <- `{p.name}`"
+                                                       for d, p in profiles.items())
+           + f") at v_e = {v_e:g} m/s")
+    return markdown(rewards, REWARD_CELL, "(e) the reward measured in SUMO beside the "
+                    "profile's prediction", ctx, no_baseline_note(strategies), level="##")
 
 
 def throughput_markdown(orders: list[dict], strategies: tuple[str, ...]) -> str:

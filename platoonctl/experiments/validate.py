@@ -17,10 +17,13 @@ and each of the six patterns, with the profile that describes that dynamics (``p
 (c) throughput and (d) strategy order (``experiments/orders.py``): the replicated disturbance
     grid per dynamics x penetration x drivers; the settled string's flow beside the profile's
     capacity, and Kendall tau between the profile's G_h and the measured speed SD.
+(e) the reward measured in SUMO on the same grid (``experiments/dist_reward.py``): settled
+    flow and speed SD vs PS2 combined with the reward's weights, paired by replication, beside
+    the profile's ``reward_terms`` on the same type orders.
 
-Tables (gains.csv, spacing.csv, summary.csv, orders_runs.csv, orders.csv), a figure per
-dynamics (gains_<dyn>.png), a report (validate.md) and the resolved config (config.json) go
-to --out.
+Tables (gains.csv, spacing.csv, summary.csv, orders_runs.csv, orders.csv, reward.csv), a
+figure per dynamics (gains_<dyn>.png), a report (validate.md) and the resolved config
+(config.json) go to --out.
 """
 
 from __future__ import annotations
@@ -211,10 +214,11 @@ def validate(cfg: ValidateConfig, progress=None, opts=None) -> dict:
     out.mkdir(parents=True, exist_ok=True)
     runs: list[dict] = []
     orders: list[dict] = []
+    rewards: list[dict] = []
     if cfg.orders is not None:
         import shutil
 
-        from platoonctl.experiments.orders import run_orders
+        from platoonctl.experiments.orders import reward_rows, run_orders
 
         if progress:
             progress("strategy grid (c, d)")
@@ -224,6 +228,9 @@ def validate(cfg: ValidateConfig, progress=None, opts=None) -> dict:
                 shutil.rmtree(d, ignore_errors=True)
         _write_csv(out / "orders_runs.csv", runs)
         _write_csv(out / "orders.csv", orders)
+        rewards = reward_rows(runs, cfg.orders.strategies)
+        if rewards:
+            _write_csv(out / "reward.csv", rewards)
     _write_csv(out / "gains.csv", gains)
     _write_csv(out / "spacing.csv", spacing)
     _write_csv(out / "summary.csv", summary)
@@ -240,13 +247,19 @@ def validate(cfg: ValidateConfig, progress=None, opts=None) -> dict:
               profiles[dyn])
     text = report(summary, spacing, cfg, profiles)
     if orders:
-        from platoonctl.experiments.orders import orders_markdown, throughput_markdown
+        from platoonctl.experiments.orders import (
+            orders_markdown,
+            reward_markdown,
+            throughput_markdown,
+        )
 
         text += "\n" + throughput_markdown(orders, cfg.orders.strategies)
         text += "\n" + orders_markdown(orders, cfg.orders.strategies)
+        text += reward_markdown(rewards, cfg.orders.strategies,
+                                {d: profiles[d] for d in cfg.dynamics}, cfg.orders.v_e)
     atomic.write_text(out / "validate.md", text)
     return {"summary": summary, "spacing": spacing, "gains": gains, "orders": orders,
-            "runs": runs}
+            "runs": runs, "reward": rewards}
 
 
 def _write_csv(path: Path, rows: list[dict]) -> None:

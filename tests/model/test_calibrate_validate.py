@@ -84,7 +84,21 @@ def test_tiny_strategy_grid_orders_and_throughput(tmp_path):
     for r in runs:  # the settled string carries about the profile's capacity
         assert abs(float(r["capacity_error"])) < 0.1, r
     assert not list((out / "orders").glob("drivers_*/disturbance/runs/*"))  # tables only
-    assert "(d) strategy order" in (out / "validate.md").read_text()
+    md = (out / "validate.md").read_text()
+    assert "(d) strategy order" in md and "(e) the reward measured in SUMO" in md
+    # (e): per run the measured reward vs PS2 of its cell; one replication: unresolved
+    for r in runs:
+        b = next(x for x in runs if x["strategy"] == "ps2" and x["dynamics"] == r["dynamics"])
+        df = 100 * (float(r["flow_measured"]) / float(b["flow_measured"]) - 1)
+        ds = 100 * (float(r["speed_sd_int_x"]) / float(b["speed_sd_int_x"]) - 1)
+        assert float(r["reward_measured"]) == pytest.approx(0.5 * df - 0.5 * ds, abs=1e-9)
+    rew = list(csv.DictReader((out / "reward.csv").open()))
+    assert {(r["dynamics"], r["strategy"]) for r in rew} == {
+        (d, s) for d in ("paper", "sumo") for s in ("ps2", "ps1")}
+    for r in rew:
+        assert r["verdict"] == ("baseline" if r["strategy"] == "ps2" else "unresolved")
+        if r["strategy"] == "ps2":
+            assert float(r["reward_measured.mean"]) == 0.0 == float(r["reward_predicted"])
 
 
 def test_calibrate_keeps_an_existing_profile_unless_overwrite(tmp_path, capsys):

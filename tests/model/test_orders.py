@@ -84,3 +84,13 @@ def test_a_law_that_cannot_be_linearised_is_named(law, match):
     with pytest.raises(ScenarioError, match="vType 'x': cannot be linearised at v_e 20") as exc:
         operating_point(law, 20.0, 0.1, (5.0, 2.0), "vType 'x'")
     assert match in str(exc.value)
+
+
+def test_validate_reward_section_without_ps2_says_so():
+    from platoonctl.experiments.orders import reward_markdown, reward_rows
+
+    runs = [{"drivers": "paper", "dynamics": "sumo", "p_cav": 0.4, "strategy": s, "rep": 0,
+             "flow_measured": 2000.0, "speed_sd_int_x": 10.0} for s in ("ps1", "none")]
+    assert reward_rows(runs, ("ps1", "none")) == []
+    md = reward_markdown([], ("ps1", "none"), {"sumo": resolve_profile("sumo")}, 20.0)
+    assert md.startswith("\n## (e) the reward measured") and "PS2 is not in the grid" in md
