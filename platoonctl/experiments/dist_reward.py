@@ -264,22 +264,26 @@ def markdown(rows: list[dict[str, Any]], cell: tuple[str, ...], title: str, cont
              "followers, 10 s before the disturbance; ΔSD: leader-excluded integrated speed "
              "SD); mean [95 % t CI] over replications. Predicted: `reward_terms` of the "
              "strategy's analytic topology vs PS2 on the same orders without the capacity "
-             f"penalty ({context}); the full reward with it and the share of penalised orders "
-             f"beside. Marked (**bold**) where the measured CI excludes 0 and the prediction's "
+             f"penalty ({context}), its terms r_cap (the counterpart of ΔF) and r_stab (of "
+             "−ΔSD), and the full reward with the penalty and the share of penalised orders. "
+             "Marked (**bold**) where the measured CI excludes 0 and the prediction's "
              f"sign differs or predicted/measured is outside [{RATIO_BAND[0]:g}, "
              f"{RATIO_BAND[1]:g}].\n"]
     if note:
         return "\n".join(lines + [f"> {note}\n"])
     if not rows:
         return ""
-    hdr = [*(HEADERS.get(k, k) for k in cell), "strategy", "R", "ΔF [%]", "ΔSD [%]", "measured reward [%]", "p",
-           "predicted reward [%]", "full (penalised share)", "predicted/measured", "verdict"]
+    hdr = [*(HEADERS.get(k, k) for k in cell), "strategy", "R", "ΔF [%]", "ΔSD [%]",
+           "measured reward [%]", "p", "predicted r_cap / r_stab [%]", "predicted reward [%]",
+           "full (penalised share)", "predicted/measured", "verdict"]
     lines += ["| " + " | ".join(hdr) + " |", "|" + "---|" * len(hdr)]
     for r in rows:
         cells = [f"{r[k]:g}" if isinstance(r[k], float) else str(r[k]) for k in cell]
         cells += [r["strategy"].upper(), str(r["replications"]), _pm(r, "d_flow_pct"),
                   _pm(r, "d_sd_pct"), _pm(r, "reward_measured"),
-                  stats.fmt_p(r["reward_measured.p"]), _num(r["reward_predicted"]),
+                  stats.fmt_p(r["reward_measured.p"]),
+                  f"{_num(r['r_capacity_predicted'])} / {_num(r['r_stability_predicted'])}",
+                  _num(r["reward_predicted"]),
                   f"{_num(r['reward_predicted_full'])} ({_num(r['penalised_share'], '.0%')})",
                   _num(r["ratio"], ".2f"), _verdict(r)]
         lines.append("| " + " | ".join(cells) + " |")
