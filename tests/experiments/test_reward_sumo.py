@@ -11,6 +11,7 @@ import pytest
 
 from platoonctl.cli import main
 from platoonctl.core.analytic_metrics import MetricConfig
+from platoonctl.core.speeds import V_E_DEFAULT_MS
 from platoonctl.core.types import parse_types
 from platoonctl.experiments import bridge
 from platoonctl.experiments.common import model_profile
@@ -51,7 +52,7 @@ def test_measured_reward_from_the_runs(tmp_path, scen, capsys):
     assert len(runs) == 6 and set(cells["strategy"]) == {"ps2", "ps1", "none"}
     # per run: the flow is the run directory's settled flow, the SD the task's int_x speed SD
     prof = model_profile("sumo")
-    mcfg = MetricConfig(20.0, profile=prof)
+    mcfg = MetricConfig(V_E_DEFAULT_MS, profile=prof)  # the runs' v_recovery
     for rd in sorted((d / "runs").iterdir()):
         ident = json.loads((rd / "identity.json").read_text())["identity"]
         s, rep = ident["policy"], int(rd.name.split("_r")[1][:2])
