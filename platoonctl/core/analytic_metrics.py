@@ -15,6 +15,7 @@ from typing import TYPE_CHECKING
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
+from platoonctl.core.equilibrium import loose_spacings
 from platoonctl.core.models import ModelParams, stability_terms
 from platoonctl.core.speeds import V_E_DEFAULT_MS
 from platoonctl.core.topology import Topology
@@ -58,6 +59,14 @@ class MetricConfig:
             return prof.spacings(self.v_e)
         p = self.params
         return self.v_e * p.headways() + p.s0 + p.length_m
+
+    def loose_spacing(self, types: ArrayLike) -> NDArray[np.float64] | None:
+        """The range check's spacings of a topology decided in one shot (PS1, PS2, none, the
+        oracle): None in the paper's model (``build_topology``'s analytic ones at v_e), else the
+        profile's road before any platoon forms, as SUMO measures it
+        (``core.equilibrium.loose_spacings``)."""
+        prof = self.calibrated
+        return None if prof is None else loose_spacings(types, self.pair_spacing())
 
     def stability_scale(self, gh_base: ArrayLike) -> NDArray[np.float64]:
         """The reward's stability scale for baselines ``gh_base`` (``stability_scale``)."""

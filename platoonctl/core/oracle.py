@@ -381,7 +381,9 @@ def solve_oracle(
     The decisions follow ``topo_cfg`` (scheme, bridging, l_max, comm range); the baseline is PS2
     (all ones) under the same settings.  The range check uses ``spacing_m`` (front-to-front
     distance to the vehicle ahead [m], as measured in SUMO; see ``build_topology``) or, if None,
-    the analytic distances at ``metric_cfg.v_e``.  Capacity and G_h are always analytic.
+    the analytic distances at ``metric_cfg.v_e``: the paper's v_e x the joined headways, or a
+    calibrated profile's road before any platoon forms (``core.equilibrium.loose_spacings``,
+    what SUMO measures there).  Capacity and G_h are always analytic.
     """
     topo_cfg = topo_cfg or TopologyConfig()
     metric_cfg = metric_cfg or MetricConfig()
@@ -394,6 +396,8 @@ def solve_oracle(
     if spacing_m is not None:
         sp = np.asarray(spacing_m, dtype=np.float64)
         sp = sp[None, :] if sp.ndim == 1 else sp
+    else:
+        sp = metric_cfg.loose_spacing(t)
     actions = np.zeros((E, N), dtype=np.int8)
     if N >= 2 and E > 0:
         p = _prepare(t, topo_cfg, metric_cfg, reward_cfg, sp)
