@@ -31,7 +31,7 @@ from torch import nn
 from platoonctl.core.observation import build_observations
 from platoonctl.core.topology import Scheme, TopologyConfig, build_topology
 from platoonctl.core.types import IS_CONNECTED
-from platoonctl.train.evaluation import EvalSetting, policy_rows
+from platoonctl.train.evaluation import EvalSetting, equilibrium_road, obs_kwargs, policy_rows
 
 
 def _cfg(s: EvalSetting) -> TopologyConfig:
@@ -79,20 +79,23 @@ def dagger_dataset(actor: nn.Module | None, types: NDArray, hard: NDArray, soft:
     mask = IS_CONNECTED[t]
     cfg = _cfg(s)
     topos = [build_topology(t, np.zeros(t.shape, np.int8), cfg, v_e=s.v_e),
-             build_topology(t, hard, cfg, v_e=s.v_e)]
-    ctx = {} if obs_version == 1 else {"version": obs_version, "v_e": s.v_e,
-                                       "comm_range_m": s.topology.comm_range_m}
+             build_topology(t, hard, cfg, v_e=s.v_e, spacing_m=s.metric.loose_spacing(t))]
+    roads = [equilibrium_road(tp, s) for tp in topos]
     if actor is not None:
         act = _actor_act(actor)
         topo = topos[0]
         for _ in range(s.rounds - 1):  # inputs of rounds 1..K-1
-            obs = build_observations(t, topo.z, topo.headway_s, **ctx)  # type: ignore[arg-type]
+            road = equilibrium_road(topo, s)
+            obs = build_observations(t, topo.z, topo.headway_s,
+                                     **obs_kwargs(s, obs_version, road))  # type: ignore[arg-type]
             a = np.zeros(t.shape, dtype=np.int8)
             a[mask] = act(obs[mask])
-            topo = build_topology(t, a, cfg, v_e=s.v_e)
+            topo = build_topology(t, a, cfg, v_e=s.v_e, spacing_m=road)
             topos.append(topo)
-    xs = [build_observations(t, tp.z, tp.headway_s, **ctx)[mask]  # type: ignore[arg-type]
-          for tp in topos]
+            roads.append(equilibrium_road(topo, s))
+    xs = [build_observations(t, tp.z, tp.headway_s,
+                             **obs_kwargs(s, obs_version, rd))[mask]  # type: ignore[arg-type]
+          for tp, rd in zip(topos, roads, strict=True)]
     ys = [np.asarray(soft, dtype=np.float32)[mask]] * len(topos)
     return np.concatenate(xs), np.concatenate(ys)
 
@@ -206,7 +209,7 @@ def canonical_labels(types: NDArray, hard: NDArray, s: EvalSetting) -> NDArray[n
         return np.asarray(hard, dtype=np.int8)
     t = np.asarray(types, dtype=np.int8)
     E, N = t.shape
-    free = build_topology(t, None, _cfg(s), v_e=s.v_e)
+    free = build_topology(t, None, _cfg(s), v_e=s.v_e, spacing_m=s.metric.loose_spacing(t))
     elig = free.joined & IS_CONNECTED[t]
     prev_c = np.zeros((E, N), dtype=np.int64)
     prev_c[:, 1:] = IS_CONNECTED[t[:, :-1]]

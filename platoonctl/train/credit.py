@@ -30,6 +30,7 @@ import numpy as np
 from numpy.typing import NDArray
 
 from platoonctl.core.analytic_metrics import RewardConfig, pattern_counts, stability_scale
+from platoonctl.core.equilibrium import loose_spacings
 from platoonctl.core.models import ModelParams
 from platoonctl.core.profile import ModelProfile, is_paper
 from platoonctl.core.topology import Topology, TopologyConfig, build_topology
@@ -78,16 +79,21 @@ class FlipModel:
 def flip_model(types: NDArray[np.int8], v: NDArray[np.float64], topo_cfg: TopologyConfig,
                params: ModelParams, spacing_m: NDArray | None = None,
                profile: ModelProfile | None = None) -> FlipModel:
+    """``spacing_m``: the range check's spacings (the env's at reset); None = the analytic ones
+    at v[0] in the paper's model, the road before any platoon forms under a calibrated profile
+    (``core.equilibrium``: whether a vehicle can join is then the same in every round)."""
     t = np.asarray(types, dtype=np.int8)
     v = np.asarray(v, dtype=np.float64)
+    terms = terms_rows(v, params, profile)
+    spacing = spacing_rows(v, params, profile)
+    if spacing_m is None and not is_paper(profile):
+        spacing_m = loose_spacings(t, spacing)
     free = build_topology(t, None, replace(topo_cfg, l_max=None), spacing_m=spacing_m,
                           v_e=float(v[0]), headways_s=params.headways())
     prev_c = np.zeros(t.shape, dtype=np.int8)
     prev_c[:, 1:] = IS_CONNECTED[t[:, :-1]]
     out_p = PATTERN_TABLE[t, 0, prev_c]
     in_p = PATTERN_TABLE[t, 1, prev_c]
-    terms = terms_rows(v, params, profile)
-    spacing = spacing_rows(v, params, profile)
     rows = np.arange(len(t))[:, None]
     elig = free.joined & IS_CONNECTED[t]
     if is_paper(profile):  # the paper's spacing differs between patterns by v (T_out - T_in)

@@ -30,6 +30,7 @@ from platoonctl.core.analytic_metrics import (
     sequence_metrics,
     stability_scale,
 )
+from platoonctl.core.equilibrium import equilibrium_spacings, loose_spacings, spacing_table
 from platoonctl.core.faults import FaultConfig, FaultProcess, faulted_topology
 from platoonctl.core.models import ModelParams, stability_terms
 from platoonctl.core.observation import OBS_DIM, build_observations, check_version, obs_dim
@@ -150,8 +151,7 @@ def spacing_rows(v: NDArray[np.float64], params: ModelParams,
     if is_paper(profile):
         return v[:, None] * params.headways()[None, :] + params.s0 + params.length_m
     assert profile is not None
-    u, inv = np.unique(v, return_inverse=True)
-    return np.stack([profile.spacings(float(x)) for x in u])[inv.reshape(-1)]
+    return spacing_table(profile, v)
 
 
 def draw_context(rng: np.random.Generator, cfg: EnvConfig,
@@ -166,7 +166,8 @@ def draw_context(rng: np.random.Generator, cfg: EnvConfig,
 
 def analytic_range_spacing(types: NDArray[np.int8], v: NDArray[np.float64],
                            params: ModelParams) -> NDArray[np.float64]:
-    """The spacings ``build_topology``'s analytic range check uses, with one v_e per row."""
+    """The spacings ``build_topology``'s analytic range check uses in the paper's model, with
+    one v_e per row (a calibrated profile: ``core.equilibrium``)."""
     from platoonctl.core.topology import joined_headways
 
     return v[:, None] * joined_headways(types, params.headways())
@@ -207,7 +208,12 @@ class TopoVecEnv:
         dim = obs_dim(self.cfg.obs_version)
         self._obs = np.zeros((self.cfg.n_episodes, self.cfg.n_vehicles, dim), np.float32)
         self._faults: FaultProcess | None = None  # per-reset fault draws (cfg.faults enabled)
-        self._spacing: NDArray[np.float64] | None = None  # per-row analytic range spacings
+        #: (E, N) the spacings the next round's range check uses: the paper's model with one v_e
+        #: per row, its analytic ones (None: build_topology's own at cfg.v_e); a calibrated
+        #: profile, the road at the equilibrium of the last topology (``road_spacing``)
+        self._spacing: NDArray[np.float64] | None = None
+        #: (E, 6) a calibrated profile's pattern spacings at each row's v_e; None: the paper's
+        self._table: NDArray[np.float64] | None = None
         self.last_topology: Topology | None = None
 
     # ------------------------------------------------------------------ api
@@ -233,7 +239,14 @@ class TopoVecEnv:
             self._per_row = True
         self.types, self.v_e = t, v
         self.agent_mask = IS_CONNECTED[t]
-        self._spacing = analytic_range_spacing(t, v, self.cfg.params) if self._per_row else None
+        if is_paper(self.cfg.profile):
+            self._table = None
+            self._spacing = analytic_range_spacing(t, v, self.cfg.params) if self._per_row else None
+        else:
+            # what the SUMO controller measures at equilibrium (core.equilibrium): the road
+            # before any platoon forms, for the PS2 baseline and round 1
+            self._table = spacing_table(self.cfg.profile, v)  # type: ignore[arg-type]
+            self._spacing = loose_spacings(t, self._table)
         base = self._topology(None)
         self._base = self._metrics(base)
         self._scale = self._stability_scale(self._base.gh)
@@ -266,6 +279,8 @@ class TopoVecEnv:
                                     fp.draw(self.types.shape), v_e=self.cfg.v_e,
                                     spacing_m=self._spacing)
         self.last_topology = topo
+        if self._table is not None:  # the road settles at the new topology's equilibrium
+            self._spacing = equilibrium_spacings(topo.pattern, self._table)
         m = self._metrics(topo)
         info = self._info(m, act)
         self.round += 1
@@ -291,9 +306,19 @@ class TopoVecEnv:
             return stability_scale(gh_base, terms, calibrated=not is_paper(self.cfg.profile))
         return self._mcfg.stability_scale(gh_base)
 
+    @property
+    def road_spacing(self) -> NDArray[np.float64] | None:
+        """(E, N) front-to-front spacings of the road the next round is decided on, under a
+        calibrated profile: the equilibrium of the last topology (``core.equilibrium``), what
+        the SUMO controller measures and hands to the observation and the range check; None
+        in the paper's model (its analytic conventions, ``core.observation``)."""
+        return None if self._table is None else self._spacing
+
     def _observe(self, topo: Topology) -> NDArray[np.float32]:
+        """Observations of ``topo``; ``road_spacing`` must already be that topology's road."""
         ver = self.cfg.obs_version
         ctx = {} if ver == 1 else {"version": ver, "v_e": self.v_e,
+                                   "spacing_m": self.road_spacing,
                                    "comm_range_m": self.cfg.topology.comm_range_m}
         return build_observations(self.types, topo.z, topo.headway_s, out=self._obs, **ctx)
 

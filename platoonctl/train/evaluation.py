@@ -16,6 +16,7 @@ import numpy as np
 from numpy.typing import NDArray
 
 from platoonctl.core.analytic_metrics import MetricConfig, RewardConfig, reward_terms
+from platoonctl.core.equilibrium import equilibrium_spacings
 from platoonctl.core.observation import build_observations
 from platoonctl.core.profile import ModelProfile
 from platoonctl.core.speeds import V_E_DEFAULT_MS
@@ -62,14 +63,34 @@ def rollout_policy(act: ActFn, types: NDArray, s: EvalSetting,
                          s.topology.bridging)
     a = np.zeros(t.shape, dtype=np.int8)
     topo = build_topology(t, a, cfg, v_e=s.v_e)
-    ctx = {} if obs_version == 1 else {"version": obs_version, "v_e": s.v_e,
-                                       "comm_range_m": s.topology.comm_range_m}
     for _ in range(s.rounds):
-        obs = build_observations(t, topo.z, topo.headway_s, **ctx)  # type: ignore[arg-type]
+        road = equilibrium_road(topo, s)
+        obs = build_observations(t, topo.z, topo.headway_s,
+                                 **obs_kwargs(s, obs_version, road))  # type: ignore[arg-type]
         a = np.zeros(t.shape, dtype=np.int8)
         a[mask] = np.asarray(act(obs[mask]), dtype=np.int8)
-        topo = build_topology(t, a, cfg, v_e=s.v_e)
+        topo = build_topology(t, a, cfg, v_e=s.v_e, spacing_m=road)
     return topo, a
+
+
+def equilibrium_road(topo: Topology, s: EvalSetting) -> NDArray[np.float64] | None:
+    """(E, N) the road ``topo`` settles at under the setting's calibrated profile (each
+    vehicle's pattern spacing, ``core.equilibrium``): what the next round observes and is
+    range-checked on, as in the env and the SUMO controller.  None in the paper's model (its
+    analytic conventions: ``build_observations``' and ``build_topology``'s own)."""
+    prof = s.metric.calibrated
+    return None if prof is None else equilibrium_spacings(topo.pattern, prof.spacings(s.v_e))
+
+
+def obs_kwargs(s: EvalSetting, obs_version: int,
+               road: NDArray[np.float64] | None) -> dict[str, object]:
+    """``build_observations``' context keywords of a round on ``road`` (``equilibrium_road``)."""
+    if obs_version == 1:
+        return {}
+    return {"version": obs_version, "v_e": s.v_e, "spacing_m": road,
+            "comm_range_m": s.topology.comm_range_m}
+
+
 
 
 def metrics_of(topo: Topology, base: dict[str, NDArray] | None, s: EvalSetting) -> dict[str, NDArray]:
@@ -88,7 +109,8 @@ def scheme_metrics(types: NDArray, scheme: str, s: EvalSetting,
                    base: dict[str, NDArray] | None = None) -> dict[str, NDArray]:
     cfg = TopologyConfig(Scheme(scheme), s.topology.l_max, s.topology.comm_range_m,
                          s.topology.bridging)
-    return metrics_of(build_topology(types, None, cfg, v_e=s.v_e), base, s)
+    return metrics_of(build_topology(types, None, cfg, v_e=s.v_e,
+                                     spacing_m=s.metric.loose_spacing(types)), base, s)
 
 
 def oracle_metrics(types: NDArray, s: EvalSetting, base: dict[str, NDArray]) -> dict[str, NDArray]:
@@ -99,7 +121,8 @@ def oracle_metrics(types: NDArray, s: EvalSetting, base: dict[str, NDArray]) -> 
                          s.topology.bridging)
     res = solve_oracle(types, cfg, s.metric, s.reward)  # batched (E, N)
     actions = np.asarray(res.actions, dtype=np.int8).reshape(types.shape)
-    return metrics_of(build_topology(types, actions, cfg, v_e=s.v_e), base, s)
+    return metrics_of(build_topology(types, actions, cfg, v_e=s.v_e,
+                                     spacing_m=s.metric.loose_spacing(types)), base, s)
 
 
 def evaluate_sequences(types: NDArray, policies: dict[str, ActFn], s: EvalSetting,
