@@ -85,7 +85,8 @@ def analyze(args: argparse.Namespace) -> dict[str, dict[str, dict[str, float]]]:
     schemes = ["ps1", "ps2"] if args.scheme == "both" else [args.scheme]
     out: dict[str, dict[str, dict[str, float]]] = {}
     for s in schemes:
-        topo = build_topology(types, config=topology_config_from(args, s), v_e=args.v_e)
+        topo = build_topology(types, config=topology_config_from(args, s), v_e=args.v_e,
+                              spacing_m=mcfg.loose_spacing(types))
         m = sequence_metrics(topo, mcfg)
         out[s] = {
             k: {"mean": float(np.mean(getattr(m, k))), "sd": float(np.std(getattr(m, k)))}

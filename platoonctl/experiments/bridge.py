@@ -1,7 +1,8 @@
 """The experiments' bridge to the rest of platoonctl: a DRL policy's decisions, the oracle's,
 and one SUMO run, one function each, so that a change in those APIs is fixed in one place:
 
-- ``_drl_actions``  -> ``platoonctl.train.evaluation.rollout_policy`` + ``platoonctl.policy.drl.load_policy``
+- ``_drl_rollout`` / ``_drl_actions`` -> ``platoonctl.train.evaluation.rollout_policy`` +
+  ``platoonctl.policy.drl.load_policy``
 - ``_oracle``       -> ``platoonctl.core.oracle.solve_oracle``
 - ``_run_sumo``     -> ``platoonctl.sumo.runner.run`` (the runner's Python API, not the CLI)
 
@@ -16,13 +17,16 @@ import importlib
 import importlib.util
 from functools import lru_cache
 from pathlib import Path
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 import numpy as np
 from numpy.typing import NDArray
 
-from platoonctl.core import MetricConfig, RewardConfig, TopologyConfig
+from platoonctl.core import MetricConfig, RewardConfig, Topology, TopologyConfig
 from platoonctl.policy.base import Policy
+
+if TYPE_CHECKING:
+    from platoonctl.core.profile import ModelProfile
 
 _TARGETS: dict[str, tuple[tuple[str, str], ...]] = {
     "drl": (("platoonctl.policy.drl", "load_policy"),
@@ -67,23 +71,37 @@ def policy_rounds(policy: Policy) -> int:
 
 
 def _drl_actions(
-    types: NDArray[np.int8], policy_path: str | Path, topo_cfg: TopologyConfig, v_e: float
+    types: NDArray[np.int8], policy_path: str | Path, topo_cfg: TopologyConfig, v_e: float,
+    profile: ModelProfile | None = None,
 ) -> NDArray[np.int8]:
-    """(E, N) types -> (E, N) 0/1 join actions of the DRL policy in its last decision round.
+    """(E, N) types -> (E, N) 0/1 join actions of the DRL policy in its last decision round
+    (``_drl_rollout``)."""
+    return _drl_rollout(types, policy_path, topo_cfg, v_e, profile)[1]
+
+
+def _drl_rollout(
+    types: NDArray[np.int8], policy_path: str | Path, topo_cfg: TopologyConfig, v_e: float,
+    profile: ModelProfile | None = None,
+) -> tuple[Topology, NDArray[np.int8]]:
+    """(E, N) types -> (the topology of the DRL policy's last decision round, its 0/1 join
+    actions (E, N)).
 
     ``platoonctl.train.evaluation.rollout_policy(act, types, EvalSetting)``
     runs the policy's K rounds as in training (round 0 sees no platoons, each next round the
     topology of the round before) and returns (final topology, final actions); K comes from
-    the policy's sidecar, so evaluation and training cannot drift apart.
+    the policy's sidecar, so evaluation and training cannot drift apart.  ``profile``: the
+    traffic model of the rounds (None: the paper's); a calibrated one puts the road each round
+    is decided on at the last topology's equilibrium, as the SUMO controller measures it.
     """
     from platoonctl.policy.identity import policy_identity
     from platoonctl.train.evaluation import EvalSetting, rollout_policy
 
     p = Path(policy_path)
     policy = _load_policy(str(p), policy_identity(p))
-    setting = EvalSetting(v_e=v_e, rounds=policy_rounds(policy), topology=topo_cfg)
-    _, act = rollout_policy(policy.act, np.asarray(types, dtype=np.int8), setting)
-    return np.asarray(act, dtype=np.int8)
+    setting = EvalSetting(v_e=v_e, rounds=policy_rounds(policy), topology=topo_cfg,
+                          profile=profile)
+    topo, act = rollout_policy(policy.act, np.asarray(types, dtype=np.int8), setting)
+    return topo, np.asarray(act, dtype=np.int8)
 
 
 # --------------------------------------------------------------------------- oracle

@@ -42,20 +42,26 @@ def _profile(dyn: str) -> Any:
 
 def predicted(types: np.ndarray, strategy: str, policy_file: str | None, v_e: float,
               profile: ModelProfile | None) -> tuple[float, float]:
-    """(G_h, capacity [veh/h]) of the strategy's analytic topology on one type order."""
-    from platoonctl.experiments.bridge import _drl_actions
+    """(G_h, capacity [veh/h]) of the strategy's analytic topology on one type order.
+
+    Under a calibrated ``profile`` the topology is the one the SUMO controller forms at
+    equilibrium (``core.equilibrium``): PS1 / PS2 / none range-checked on the road before any
+    platoon forms, the DRL's rounds each on the last topology's equilibrium."""
+    from platoonctl.experiments.bridge import _drl_rollout
 
     t = np.asarray(types, dtype=np.int8)[None, :]
     cfg = TopologyConfig()
+    mc = MetricConfig(v_e, profile=profile)
+    sp = mc.loose_spacing(t)
     if strategy in ("ps1", "ps2"):
-        topo = build_topology(t, None, replace(cfg, scheme=Scheme(strategy)), v_e=v_e)
+        topo = build_topology(t, None, replace(cfg, scheme=Scheme(strategy)), v_e=v_e,
+                              spacing_m=sp)
     elif strategy == "none":
-        topo = build_topology(t, np.zeros_like(t), cfg, v_e=v_e)
+        topo = build_topology(t, np.zeros_like(t), cfg, v_e=v_e, spacing_m=sp)
     else:
         assert policy_file is not None
-        topo = build_topology(t, _drl_actions(t, policy_file, cfg, v_e), cfg, v_e=v_e)
+        topo = _drl_rollout(t, policy_file, cfg, v_e, mc.calibrated)[0]
     counts = pattern_counts(topo.pattern)
-    mc = MetricConfig(v_e, profile=profile)
     return float(gh_from_counts(counts, mc)[0]), float(capacity_from_counts(counts, mc)[0])
 
 

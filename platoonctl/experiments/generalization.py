@@ -129,21 +129,26 @@ def evaluate_policies(
     """Metrics of each policy on a batch of sequences; the reward's baseline is PS2."""
     mcfg = metric_from(v_e, model)
     ps2_cfg = topo_from(topo_dict(topo), "ps2")
-    base = sequence_metrics(build_topology(types, config=ps2_cfg, v_e=v_e), mcfg)
+    # a calibrated profile: one-shot topologies are range-checked on the road before any
+    # platoon forms, as SUMO measures it (core.equilibrium); the paper's: its analytic spacings
+    prof = mcfg.calibrated
+    sp = mcfg.loose_spacing(types)
+    base = sequence_metrics(build_topology(types, config=ps2_cfg, v_e=v_e, spacing_m=sp), mcfg)
     out: dict[str, dict[str, NDArray]] = {}
     for pol in policies:
         if pol == "ps2":
             m = base
         elif pol == "ps1":
             cfg = topo_from(topo_dict(topo), "ps1")
-            m = sequence_metrics(build_topology(types, config=cfg, v_e=v_e), mcfg)
+            m = sequence_metrics(build_topology(types, config=cfg, v_e=v_e, spacing_m=sp), mcfg)
         elif pol == "drl":
             assert policy_file is not None
-            act = bridge._drl_actions(types, policy_file, ps2_cfg, v_e)
-            m = sequence_metrics(build_topology(types, act, ps2_cfg, v_e=v_e), mcfg)
+            m = sequence_metrics(bridge._drl_rollout(types, policy_file, ps2_cfg, v_e, prof)[0],
+                                 mcfg)
         elif pol == "oracle":
             act = np.stack([bridge._oracle(t, ps2_cfg, mcfg, reward) for t in types])
-            m = sequence_metrics(build_topology(types, act, ps2_cfg, v_e=v_e), mcfg)
+            m = sequence_metrics(build_topology(types, act, ps2_cfg, v_e=v_e, spacing_m=sp),
+                                 mcfg)
         else:
             raise ValueError(f"policies: unknown {pol!r}")
         rt = reward_terms(m.capacity, m.gh, base.capacity, base.gh, reward,

@@ -254,7 +254,8 @@ PolicyFn = Callable[[NDArray[np.int8], MetricConfig], NDArray]
 
 
 def _scheme_metrics(types, topo_cfg: TopologyConfig, scheme: Scheme, mc: MetricConfig):
-    topo = build_topology(types, None, replace(topo_cfg, scheme=scheme), v_e=mc.v_e)
+    topo = build_topology(types, None, replace(topo_cfg, scheme=scheme), v_e=mc.v_e,
+                          spacing_m=mc.loose_spacing(types))
     return sequence_metrics(topo, mc)
 
 
@@ -312,11 +313,13 @@ def ve_point(
     from platoonctl.core.oracle import solve_oracle
 
     orc = solve_oracle(types, tc, mc, rc)
-    topo = build_topology(types, orc.actions, tc, v_e=mc.v_e)
+    road = mc.loose_spacing(types)
+    topo = build_topology(types, orc.actions, tc, v_e=mc.v_e, spacing_m=road)
     runs["oracle"] = sequence_metrics(topo, mc)
     for name, fn in (policies or {}).items():
         acts = np.asarray(fn(types, mc))
-        runs[name] = sequence_metrics(build_topology(types, acts, tc, v_e=mc.v_e), mc)
+        runs[name] = sequence_metrics(build_topology(types, acts, tc, v_e=mc.v_e,
+                                                     spacing_m=road), mc)
     for name, m in runs.items():
         for k in ("capacity", "gh", "mean_size", "max_size", "n_platoons"):
             out[f"{name}_{k}"] = float(np.mean(getattr(m, k)))
