@@ -82,6 +82,11 @@ class VeSpec:
             v = np.round(np.minimum(lo + k * self.step, hi), 6)
         return v
 
+    def snap(self, v: float) -> float:
+        """A speed on this spec's grid (``on_grid``); itself for one speed or no grid."""
+        g = self.grid()
+        return float(v) if g is None else on_grid(v, g[0], g[2])
+
     def grid(self) -> tuple[float, float, float] | None:
         """(lo, hi, step) of a gridded range; None for one speed or a continuous range."""
         return None if self.is_fixed or self.step <= 0 else (*self.bounds, float(self.step))
@@ -93,6 +98,14 @@ class VeSpec:
         lo, hi = self.bounds
         grid = f" (grid {self.step:g})" if self.step > 0 else ""
         return f"U[{lo:g}, {hi:g}] m/s{grid}"
+
+
+def on_grid(v: float, lo: float, step: float) -> float:
+    """``v`` [m/s] on the grid lo + k step, written as ``VeSpec.draw`` writes its values (k
+    rounded half to even, the speed to 1e-6 m/s): a measured speed within step / 2 of a drawn
+    v_e gives that v_e bit for bit (the SUMO controller tells a policy its measured mean speed
+    so, what training told it).  Not clipped to a range: a speed beyond it stays beyond."""
+    return float(np.round(lo + np.round((float(v) - lo) / step) * step, 6))
 
 
 def ve_spec_of_training(targs: Mapping[str, object]) -> VeSpec | None:

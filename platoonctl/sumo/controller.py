@@ -52,7 +52,7 @@ from platoonctl.core.types import (
     VehicleType,
 )
 from platoonctl.policy.base import ConstantPolicy, Policy, as_policy, v_e_grid
-from platoonctl.sumo.decision import decide, join_actions, observe, observe_again
+from platoonctl.sumo.decision import decide, join_actions, observe, observe_again, told_v_e
 from platoonctl.sumo.inputs import TYPE_PARAM
 from platoonctl.sumo.vtypes import TYPE_PATTERNS, Catalog, derived_id, template_id
 
@@ -718,14 +718,9 @@ class PlatoonController:
         return prev, carried
 
     def _measured_v_e(self, speed: NDArray[np.float64]) -> float | None:
-        """v_e told to observation-version-2 policies: the measured mean speed on the road,
-        on the policy's training grid where it has one (None for other policies)."""
-        # speed.sum() / n: np.mean's own sum and division, bit for bit, without its overhead
-        v_measured = float(speed.sum()) / len(speed) if self._contextual and len(speed) else None
-        if v_measured is not None and self._v_grid is not None:
-            lo, step = self._v_grid
-            v_measured = lo + round((v_measured - lo) / step) * step
-        return v_measured
+        """v_e told to observation-version-2 policies (None for other policies): the measured
+        mean speed on the road (``told_v_e``)."""
+        return told_v_e(speed, self._v_grid) if self._contextual else None
 
     def _decide_round(self, prev: Topology, state: VehicleState,
                       in_range: NDArray[np.bool_], v_measured: float | None) -> Topology | None:
