@@ -433,6 +433,15 @@ def cmd_validate(args: argparse.Namespace) -> int:
               f"{r['verdict_profile'] + '/' + r['verdict_measured']:>18}"
               f"{100 * r['spacing_rel_error']:>+8.2f}%")
     n = len(res["summary"])
+    if res["orders"]:
+        from platoonctl.experiments.orders import CAPACITY_TOL, capacity_flags
+
+        assert cfg.orders is not None
+        for f in capacity_flags(res["orders"], cfg.orders.strategies):
+            print(f"FLAG {f['strategy']} {f['drivers']} {f['dynamics']} P_CAV {f['p_cav']:g}: "
+                  f"settled flow {f['flow_measured']:.0f} veh/h is {100 * f['miss']:+.2f} % off "
+                  f"the profile's capacity {f['capacity_profile']:.0f} of its topology "
+                  f"(tolerance {100 * CAPACITY_TOL:g} %)")
     for o in res["orders"]:
         print(f"order {o['drivers']:<6} {o['dynamics']:<6} P_CAV {o['p_cav']:g}: "
               f"tau(G_h, -speed SD) {o['tau_gh_sd']:+.2f}, tau(G_h, -amplification) "

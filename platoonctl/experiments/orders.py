@@ -26,6 +26,10 @@ from platoonctl.core.speeds import V_E_DEFAULT_MS
 from platoonctl.experiments.dist_predict import predicted
 
 STRATEGIES = ("drl", "ps2", "ps1", "none")
+#: (c): a strategy whose settled SUMO flow misses the profile's capacity of the topology it
+#: forms by more than this (relative, mean over the replications) is flagged: the analytic
+#: model the policy was trained on does not describe the road it builds in SUMO
+CAPACITY_TOL = 0.01
 
 
 @dataclass(frozen=True)
@@ -120,9 +124,18 @@ def run_orders(cfg: OrdersConfig, out_dir: Path, profiles: dict[str, ModelProfil
             runs.append({"drivers": drv, "dynamics": dyn, "p_cav": p, "strategy": pol,
                          "rep": r, "gh_profile": gh, "capacity_profile": cap,
                          "flow_measured": flow, "capacity_error": flow / cap - 1.0,
+                         "capacity_flag": bool(not abs(flow / cap - 1.0) <= CAPACITY_TOL),
                          "speed_sd_int_x": m["int_x"].get("speed_sd", np.nan),
                          "amp_max": m.get("amp_max", np.nan),
                          "collisions": res.get("collisions")})
+    return runs, order_rows(runs, cfg, profiles)
+
+
+def order_rows(runs: list[dict], cfg: OrdersConfig,
+               profiles: dict[str, ModelProfile]) -> list[dict]:
+    """Per (drivers, dynamics, P_CAV): each strategy's means over the replications (G_h and
+    capacity predicted, speed SD, amplification and flow measured, (c)'s miss and flag) and
+    (d)'s Kendall taus."""
     orders = []
     keys = sorted({(r["drivers"], r["dynamics"], r["p_cav"]) for r in runs})
     for drv, dyn, p in keys:
@@ -137,6 +150,9 @@ def run_orders(cfg: OrdersConfig, out_dir: Path, profiles: dict[str, ModelProfil
                         "sd": float(sd.mean()), "sd_half": float(half),
                         "amp": float(np.nanmean([r["amp_max"] for r in sub])),
                         "flow": float(np.nanmean([r["flow_measured"] for r in sub]))}
+            m = means[s]
+            m["miss"] = m["flow"] / m["cap"] - 1.0
+            m["flag"] = bool(not abs(m["miss"]) <= CAPACITY_TOL)  # NaN flow: flagged too
         ss = list(cfg.strategies)
         tau = kendall_tau([means[s]["gh"] for s in ss], [-means[s]["sd"] for s in ss])
         tau_amp = kendall_tau([means[s]["gh"] for s in ss], [-means[s]["amp"] for s in ss])
@@ -144,7 +160,27 @@ def run_orders(cfg: OrdersConfig, out_dir: Path, profiles: dict[str, ModelProfil
                        "profile": profiles[dyn].name, "tau_gh_sd": tau, "tau_gh_amp": tau_amp,
                        "replications": cfg.replications,
                        **{f"{k}_{s}": means[s][k] for s in ss for k in means[s]}})
-    return runs, orders
+    return orders
+
+
+def capacity_flags(orders: list[dict], strategies: tuple[str, ...]) -> list[dict]:
+    """(c)'s flags: one row per (drivers, dynamics, P_CAV, strategy) whose mean settled flow
+    misses the profile's capacity of its topology by more than CAPACITY_TOL."""
+    return [{"drivers": o["drivers"], "dynamics": o["dynamics"], "p_cav": o["p_cav"],
+             "profile": o["profile"], "strategy": s, "capacity_profile": o[f"cap_{s}"],
+             "flow_measured": o[f"flow_{s}"], "miss": o[f"miss_{s}"]}
+            for o in orders for s in strategies if o[f"flag_{s}"]]
+
+
+def throughput_json(orders: list[dict], strategies: tuple[str, ...]) -> dict:
+    """throughput.json: every (c) cell with its miss and flag, and the flagged ones."""
+    cells = [{"drivers": o["drivers"], "dynamics": o["dynamics"], "p_cav": o["p_cav"],
+              "profile": o["profile"], "strategy": s, "replications": o["replications"],
+              "capacity_profile": o[f"cap_{s}"], "flow_measured": o[f"flow_{s}"],
+              "miss": o[f"miss_{s}"], "flagged": o[f"flag_{s}"]}
+             for o in orders for s in strategies]
+    return {"tolerance": CAPACITY_TOL, "cells": cells,
+            "flagged": capacity_flags(orders, strategies)}
 
 
 def throughput_markdown(orders: list[dict], strategies: tuple[str, ...]) -> str:
@@ -152,15 +188,28 @@ def throughput_markdown(orders: list[dict], strategies: tuple[str, ...]) -> str:
              "Flow = 3600 x mean speed / mean front-to-front spacing of the followers in the "
              "10 s before the disturbance (the string has formed its platoons and settled at "
              "v_e); capacity = the profile's on the strategy's analytic topology of the same "
-             "type order.  Cells: capacity / measured flow [veh/h] (error).", "",
+             "type order (the topology the controller forms at equilibrium).  Cells: capacity "
+             f"/ measured flow [veh/h] (error); **FLAG**: off by more than "
+             f"{100 * CAPACITY_TOL:g} %.", "",
              "| drivers | dynamics | P_CAV | " + " | ".join(strategies) + " |",
              "|---|---|---|" + "---|" * len(strategies)]
     for o in orders:
         cells = " | ".join(f"{o[f'cap_{s}']:.0f} / {o[f'flow_{s}']:.0f} "
-                           f"({100 * (o[f'flow_{s}'] / o[f'cap_{s}'] - 1):+.1f} %)"
+                           f"({100 * o[f'miss_{s}']:+.1f} %)"
+                           + (" **FLAG**" if o[f"flag_{s}"] else "")
                            for s in strategies)
         lines.append(f"| {o['drivers']} | {o['dynamics']} ({o['profile']}) | {o['p_cav']:g} | "
                      f"{cells} |")
+    flags = capacity_flags(orders, strategies)
+    lines.append("")
+    if flags:
+        lines.append(f"Flagged (settled flow off the profile's capacity of the topology it "
+                     f"forms by more than {100 * CAPACITY_TOL:g} %): " + "; ".join(
+                         f"{f['strategy']} ({f['drivers']} drivers, {f['dynamics']}, P_CAV "
+                         f"{f['p_cav']:g}: {100 * f['miss']:+.2f} %)" for f in flags) + ".")
+    else:
+        lines.append(f"No strategy's settled flow is off its capacity by more than "
+                     f"{100 * CAPACITY_TOL:g} %.")
     return "\n".join(lines) + "\n"
 
 

@@ -16,11 +16,12 @@ and each of the six patterns, with the profile that describes that dynamics (``p
 
 (c) throughput and (d) strategy order (``experiments/orders.py``): the replicated disturbance
     grid per dynamics x penetration x drivers; the settled string's flow beside the profile's
-    capacity, and Kendall tau between the profile's G_h and the measured speed SD.
+    capacity of the topology the strategy forms (flagged beyond ``orders.CAPACITY_TOL``, 1 %),
+    and Kendall tau between the profile's G_h and the measured speed SD.
 
-Tables (gains.csv, spacing.csv, summary.csv, orders_runs.csv, orders.csv), a figure per
-dynamics (gains_<dyn>.png), a report (validate.md) and the resolved config (config.json) go
-to --out.
+Tables (gains.csv, spacing.csv, summary.csv, orders_runs.csv, orders.csv), (c)'s cells and
+flags (throughput.json), a figure per dynamics (gains_<dyn>.png), a report (validate.md) and
+the resolved config (config.json) go to --out.
 """
 
 from __future__ import annotations
@@ -240,8 +241,13 @@ def validate(cfg: ValidateConfig, progress=None, opts=None) -> dict:
               profiles[dyn])
     text = report(summary, spacing, cfg, profiles)
     if orders:
-        from platoonctl.experiments.orders import orders_markdown, throughput_markdown
+        from platoonctl.experiments.orders import (
+            orders_markdown,
+            throughput_json,
+            throughput_markdown,
+        )
 
+        write_json(out / "throughput.json", throughput_json(orders, cfg.orders.strategies))
         text += "\n" + throughput_markdown(orders, cfg.orders.strategies)
         text += "\n" + orders_markdown(orders, cfg.orders.strategies)
     atomic.write_text(out / "validate.md", text)

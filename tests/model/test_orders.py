@@ -10,7 +10,16 @@ from platoonctl.core.analytic_metrics import MetricConfig, sequence_metrics
 from platoonctl.core.profile import resolve_profile
 from platoonctl.core.topology import Scheme, TopologyConfig, build_topology
 from platoonctl.experiments.common import model_identity, model_profile
-from platoonctl.experiments.orders import kendall_tau, predicted
+from platoonctl.experiments.orders import (
+    CAPACITY_TOL,
+    OrdersConfig,
+    capacity_flags,
+    kendall_tau,
+    order_rows,
+    predicted,
+    throughput_json,
+    throughput_markdown,
+)
 
 
 @pytest.mark.parametrize(("x", "y", "tau"), [
@@ -84,3 +93,28 @@ def test_a_law_that_cannot_be_linearised_is_named(law, match):
     with pytest.raises(ScenarioError, match="vType 'x': cannot be linearised at v_e 20") as exc:
         operating_point(law, 20.0, 0.1, (5.0, 2.0), "vType 'x'")
     assert match in str(exc.value)
+
+
+def test_throughput_flags_a_strategy_off_its_capacity():
+    """(c): a strategy whose mean settled flow misses the profile's capacity of the topology
+    it forms by more than 1 % is flagged in the rows, the markdown and throughput.json."""
+    cfg = OrdersConfig(dynamics=("sumo",), penetrations=(0.4,), replications=2)
+    miss = {"drl": -0.034, "ps2": -1e-7, "ps1": 0.0095, "none": float("nan")}
+    runs = [{"drivers": "paper", "dynamics": "sumo", "p_cav": 0.4, "strategy": s, "rep": r,
+             "gh_profile": -1.0, "capacity_profile": 2600.0 + r,
+             "flow_measured": (2600.0 + r) * (1 + m), "speed_sd_int_x": 20.0 + r,
+             "amp_max": 1.0} for s, m in miss.items() for r in range(2)]
+    orders = order_rows(runs, cfg, {"sumo": resolve_profile("sumo")})
+    (o,) = orders
+    assert o["flag_drl"] and not o["flag_ps2"] and not o["flag_ps1"] and o["flag_none"]
+    assert o["miss_drl"] == pytest.approx(-0.034) and abs(o["miss_ps1"]) < CAPACITY_TOL
+    flags = capacity_flags(orders, cfg.strategies)
+    assert [f["strategy"] for f in flags] == ["drl", "none"]
+    md = throughput_markdown(orders, cfg.strategies)
+    assert md.count("%) **FLAG**") == 2 and "drl (paper drivers, sumo, P_CAV 0.4: -3.40 %)" in md
+    js = throughput_json(orders, cfg.strategies)
+    assert js["tolerance"] == CAPACITY_TOL and len(js["cells"]) == 4
+    assert [c["flagged"] for c in js["cells"]] == [True, False, False, True]
+    quiet = order_rows([r for r in runs if r["strategy"] in ("ps2", "ps1")],
+                       OrdersConfig(strategies=("ps2", "ps1")), {"sumo": resolve_profile("sumo")})
+    assert "No strategy's settled flow" in throughput_markdown(quiet, ("ps2", "ps1"))
