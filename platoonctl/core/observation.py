@@ -8,9 +8,16 @@ analytic training env, the evaluation and the SUMO controller.
   ``v_e`` (the operating speed it is told, encoded (v_e - 15) / 10 clipped to [0, 1]) and
   ``mix_CAV, mix_CHV, mix_AV, mix_HV``: the shares of the four types among the vehicles within
   communication range of it (front-to-front distance < ``comm_range_m`` ahead or behind, itself
-  included) -- a local estimate of the traffic mix.  The distances are the measured ones in SUMO
-  (``spacing_m``) and, in the analytic model, the equilibrium spacing of each vehicle's current
-  pattern, v_e T + s0 + L (the capacity model's pair spacing).
+  included) -- a local estimate of the traffic mix.  The distances are the measured
+  front-to-front ones in SUMO (``spacing_m``; 0 for the road's first vehicle, never read) and,
+  in the analytic model, the equilibrium spacing of each vehicle's current pattern: under a
+  calibrated profile the profile's (``core.equilibrium``, what SUMO measures at equilibrium; the
+  training env, the evaluation and BC pass it as ``spacing_m``), in the paper's model
+  v_e T + s0 + L (its capacity pair spacing; ``spacing_m`` None).  v_e is the one the env drew
+  on its grid; the SUMO controller tells the measured mean speed snapped to that grid, which
+  at equilibrium is the same number (``sumo.decision.told_v_e``).  So for the same road at
+  equilibrium, training and SUMO build the same observation (tests/train/
+  test_one_observation.py).
 
 o_i = (Y_i, Z_i, dT_i, Y_{i+2}, Z_{i+2}, Y_{i+1}, Z_{i+1}, Y_{i-1}, Z_{i-1}, Y_{i-2}, Z_{i-2})
 
@@ -121,7 +128,8 @@ def local_mix(
 
 
 def analytic_spacing(headway_s: NDArray[np.floating], v_e: NDArray | float) -> NDArray:
-    """Equilibrium front-to-front spacing v_e T + s0 + L of each vehicle's pattern [m]."""
+    """Equilibrium front-to-front spacing v_e T + s0 + L of each vehicle's pattern [m] in the
+    paper's model (a calibrated profile's: ``core.equilibrium``)."""
     v = np.asarray(v_e, dtype=np.float64)
     v = v[:, None] if v.ndim == 1 else v
     return v * np.asarray(headway_s, dtype=np.float64) + STANDSTILL_PLUS_LENGTH_M
@@ -142,8 +150,9 @@ def build_observations(
     ``obs_dim(version)``.
 
     Version 2 needs ``v_e`` (the operating speed [m/s]; a scalar or one per row (E,));
-    ``spacing_m`` (E, N) are measured front-to-front distances to the vehicle ahead (SUMO), None
-    = the analytic equilibrium spacing of the current patterns at v_e; ``comm_range_m`` is the
+    ``spacing_m`` (E, N) are front-to-front distances to the vehicle ahead (SUMO: measured; a
+    calibrated profile: ``core.equilibrium.equilibrium_spacings``), None = the paper's analytic
+    equilibrium spacing of the current patterns at v_e; ``comm_range_m`` is the
     radius of the local mix estimate.  Rows of H vehicles are computed too (cheaper than
     gathering); callers pick C rows.
     """
