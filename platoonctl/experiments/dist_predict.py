@@ -49,28 +49,36 @@ def analytic_topology(types: np.ndarray, strategy: str, policy_file: str | None,
                       mcfg: MetricConfig) -> Topology | None:
     """The topology a strategy forms on one type order in the analytic model at ``mcfg.v_e``
     (PS1, PS2; none = PS2's rules with nobody joining; drl = the policy's own decision rounds,
-    ``bridge._drl_actions``; oracle = the optimum of ``mcfg``'s objective); None for a strategy without an analytic counterpart here."""
-    from platoonctl.experiments.bridge import _drl_actions, _oracle
+    ``bridge._drl_rollout``; oracle = the optimum of ``mcfg``'s objective); None for a
+    strategy without an analytic counterpart here.
+
+    Under a calibrated profile the topology is the one the SUMO controller forms at
+    equilibrium (``core.equilibrium``): PS1 / PS2 / none / oracle range-checked on the road
+    before any platoon forms, the DRL's rounds each on the last topology's equilibrium."""
+    from platoonctl.experiments.bridge import _drl_rollout, _oracle
 
     t = np.asarray(types, dtype=np.int8)[None, :]
     cfg = TopologyConfig()
     v_e = mcfg.v_e
+    sp = mcfg.loose_spacing(t)
     if strategy in ("ps1", "ps2"):
-        return build_topology(t, None, replace(cfg, scheme=Scheme(strategy)), v_e=v_e)
+        return build_topology(t, None, replace(cfg, scheme=Scheme(strategy)), v_e=v_e,
+                              spacing_m=sp)
     if strategy == "none":
-        return build_topology(t, np.zeros_like(t), cfg, v_e=v_e)
-    if strategy == "oracle":  # the exact optimum of the profile's objective at v_e
-        return build_topology(t, _oracle(t, cfg, mcfg, RewardConfig()), cfg, v_e=v_e)
+        return build_topology(t, np.zeros_like(t), cfg, v_e=v_e, spacing_m=sp)
+    if strategy == "oracle":
+        return build_topology(t, _oracle(t, cfg, mcfg, RewardConfig()), cfg, v_e=v_e,
+                              spacing_m=sp)
     if strategy == "drl":
         assert policy_file is not None
-        return build_topology(t, _drl_actions(t, policy_file, cfg, v_e), cfg, v_e=v_e)
+        return _drl_rollout(t, policy_file, cfg, v_e, mcfg.calibrated)[0]
     return None
 
 
 def predicted(types: np.ndarray, strategy: str, policy_file: str | None, v_e: float,
               profile: ModelProfile | None) -> tuple[float, float]:
     """(G_h, capacity [veh/h]) of the strategy's analytic topology on one type order (NaN for
-    a strategy without one)."""
+    a strategy without one; ``analytic_topology``)."""
     mc = MetricConfig(v_e, profile=profile)
     topo = analytic_topology(types, strategy, policy_file, mc)
     if topo is None:

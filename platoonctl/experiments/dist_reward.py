@@ -41,7 +41,6 @@ from platoonctl.core.analytic_metrics import (
     reward_terms,
     sequence_metrics,
 )
-from platoonctl.core.topology import Scheme, TopologyConfig, build_topology
 from platoonctl.experiments import stats
 
 BASELINE = "ps2"
@@ -111,9 +110,9 @@ def predicted_terms(types: np.ndarray, strategy: str, policy_file: str | None,
     topo = analytic_topology(types, strategy, policy_file, mcfg)
     if topo is None:
         return dict.fromkeys(PREDICTED_COLS, math.nan)
-    t = np.asarray(types, dtype=np.int8)[None, :]
-    base = sequence_metrics(
-        build_topology(t, None, TopologyConfig(scheme=Scheme.PS2), v_e=mcfg.v_e), mcfg)
+    ps2 = analytic_topology(types, "ps2", None, mcfg)  # the same road's range checks
+    assert ps2 is not None
+    base = sequence_metrics(ps2, mcfg)
     m = sequence_metrics(topo, mcfg)
     scale = mcfg.stability_scale(base.gh)
     full = reward_terms(m.capacity, m.gh, base.capacity, base.gh, rcfg, scale=scale)

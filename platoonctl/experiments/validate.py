@@ -16,14 +16,15 @@ and each of the six patterns, with the profile that describes that dynamics (``p
 
 (c) throughput and (d) strategy order (``experiments/orders.py``): the replicated disturbance
     grid per dynamics x penetration x drivers; the settled string's flow beside the profile's
-    capacity, and Kendall tau between the profile's G_h and the measured speed SD.
+    capacity of the topology the strategy forms (flagged beyond ``orders.CAPACITY_TOL``, 1 %),
+    and Kendall tau between the profile's G_h and the measured speed SD.
 (e) the reward measured in SUMO on the same grid (``experiments/dist_reward.py``): settled
     flow and speed SD vs PS2 combined with the reward's weights, paired by replication, beside
     the profile's ``reward_terms`` on the same type orders.
 
-Tables (gains.csv, spacing.csv, summary.csv, orders_runs.csv, orders.csv, reward.csv), a
-figure per dynamics (gains_<dyn>.png), a report (validate.md) and the resolved config
-(config.json) go to --out.
+Tables (gains.csv, spacing.csv, summary.csv, orders_runs.csv, orders.csv, reward.csv), (c)'s
+cells and flags (throughput.json), a figure per dynamics (gains_<dyn>.png), a report
+(validate.md) and the resolved config (config.json) go to --out.
 """
 
 from __future__ import annotations
@@ -250,9 +251,11 @@ def validate(cfg: ValidateConfig, progress=None, opts=None) -> dict:
         from platoonctl.experiments.orders import (
             orders_markdown,
             reward_markdown,
+            throughput_json,
             throughput_markdown,
         )
 
+        write_json(out / "throughput.json", throughput_json(orders, cfg.orders.strategies))
         text += "\n" + throughput_markdown(orders, cfg.orders.strategies)
         text += "\n" + orders_markdown(orders, cfg.orders.strategies)
         text += reward_markdown(rewards, cfg.orders.strategies,

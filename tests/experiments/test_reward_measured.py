@@ -178,15 +178,19 @@ def test_predicted_reward_is_reward_terms_of_the_strategy_topology(model):
     rc = RewardConfig()
     types = sample_types(np.random.default_rng(7), 1, 100, (0.3, 0.1, 0.3, 0.3))[0]
     t = types[None]
-    base = sequence_metrics(build_topology(t, None, TopologyConfig(Scheme.PS2), v_e=20.5), mc)
+    # the topology the controller forms at equilibrium: the road before any platoon forms
+    # under a calibrated profile (None = the analytic range check under the paper's model)
+    sp = mc.loose_spacing(t)
+    base = sequence_metrics(build_topology(t, None, TopologyConfig(Scheme.PS2), v_e=20.5,
+                                           spacing_m=sp), mc)
     pfile = find_policy("drl", model)
-    from platoonctl.experiments.bridge import _drl_actions
+    from platoonctl.experiments.bridge import _drl_rollout
 
-    topos = {"ps1": build_topology(t, None, TopologyConfig(Scheme.PS1), v_e=20.5),
-             "none": build_topology(t, np.zeros_like(t), TopologyConfig(), v_e=20.5)}
+    topos = {"ps1": build_topology(t, None, TopologyConfig(Scheme.PS1), v_e=20.5, spacing_m=sp),
+             "none": build_topology(t, np.zeros_like(t), TopologyConfig(), v_e=20.5,
+                                    spacing_m=sp)}
     if pfile is not None:
-        topos["drl"] = build_topology(t, _drl_actions(t, pfile, TopologyConfig(), 20.5),
-                                      TopologyConfig(), v_e=20.5)
+        topos["drl"] = _drl_rollout(t, pfile, TopologyConfig(), 20.5, mc.calibrated)[0]
     for s, topo in topos.items():
         m = sequence_metrics(topo, mc)
         want = reward_terms(m.capacity, m.gh, base.capacity, base.gh, rc,
