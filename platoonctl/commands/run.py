@@ -38,8 +38,8 @@ def register(sub: argparse._SubParsersAction) -> None:
                    "not deployable: every control round the exact optimum of the training "
                    "objective (capacity + G_h vs PS2, 5 %% capacity-loss penalty) over all join "
                    "decisions of the whole measured lane sequence, under the model profile of "
-                   "--dynamics (or --model) at v_e = the measured mean speed on the profile's "
-                   "grid (held while the road is far from equilibrium); re-solved (a few ms) "
+                   "--dynamics (or --model) at v_e = the front vehicle's speed on the profile's "
+                   "grid (a new value once held for 30 s, as a DRL policy is told); re-solved (a few ms) "
                    "only when the sequence, a range check or v_e changes (docs/sumo.md)")
     p.add_argument("--model", default=None, metavar="paper|sumo|FILE",
                    help="model profile of --policy oracle's objective (capacity and G_h): "

@@ -14,8 +14,8 @@ analytic training env, the evaluation and the SUMO controller.
   calibrated profile the profile's (``core.equilibrium``, what SUMO measures at equilibrium; the
   training env, the evaluation and BC pass it as ``spacing_m``), in the paper's model
   v_e T + s0 + L (its capacity pair spacing; ``spacing_m`` None).  v_e is the one the env drew
-  on its grid; the SUMO controller tells the measured mean speed snapped to that grid, which
-  at equilibrium is the same number (``sumo.decision.told_v_e``).  So for the same road at
+  on its grid; the SUMO controller tells the front vehicle's held speed snapped to that grid
+  (``core.speeds.OperatingSpeed``), which at equilibrium is the same number (``sumo.decision.told_v_e``).  So for the same road at
   equilibrium, training and SUMO build the same observation (tests/train/
   test_one_observation.py).
 
@@ -279,7 +279,7 @@ def obs_context(policy: object, v_e: float | None, spacing_m: NDArray | None = N
     """Keyword arguments of ``build_observations`` for a policy (duck-typed: its
     ``obs_version``, 1 if it has none): {} for version 1, else the version, the operating speed
     v_e, the measured front-to-front distances (None = analytic) and the range of the local mix.
-    The SUMO controller calls this with the measured mean speed as v_e and the measured spacings."""
+    The SUMO controller calls this with its told v_e and the measured spacings."""
     version = check_version(int(getattr(policy, "obs_version", 1)))
     if version == 1:
         return {}

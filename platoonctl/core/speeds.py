@@ -8,8 +8,9 @@ Three speeds used to share the name ``v_ref``; they are different things:
 * ``v_recovery`` — the reference of a SUMO run's recovery criterion and of ``dev_max``
   [m/s]: by default the disturbance vehicle's measured speed just before its dip
   (``V_RECOVERY_NO_DISTURBANCE_MS`` in a run without a disturbance).
-* ``v_measured`` — the measured mean speed of the vehicles on the road [m/s]: what the SUMO
-  controller tells a version-2 policy as its v_e.
+* ``v_measured`` — the v_e the SUMO controller tells a version-2 policy and the oracle
+  (``OperatingSpeed``): the front vehicle's speed on the policy's grid, a new value once held
+  for 30 s; at equilibrium the mean speed of the road.
 
 Output files keep the names users' scripts read (``v_ref`` columns of evaluate's tables,
 ``recovery.v_ref_mps`` of summary.json, ``training_args.v_ref*`` of older sidecars).
@@ -116,9 +117,56 @@ class VeSpec:
 def on_grid(v: float, lo: float, step: float) -> float:
     """``v`` [m/s] on the grid lo + k step, written as ``VeSpec.draw`` writes its values (k
     rounded half to even, the speed to 1e-6 m/s): a measured speed within step / 2 of a drawn
-    v_e gives that v_e bit for bit (the SUMO controller tells a policy its measured mean speed
+    v_e gives that v_e bit for bit (the SUMO controller tells a policy its measured speed
     so, what training told it).  Not clipped to a range: a speed beyond it stays beyond."""
     return float(np.round(lo + np.round((float(v) - lo) / step) * step, 6))
+
+
+#: how long the front vehicle must hold a new speed before it is told as the new v_e [s]
+V_E_HOLD_S = 30.0
+
+
+@dataclass(frozen=True)
+class OperatingSpeed:
+    """The operating speed v_e the SUMO controller tells a contextual policy (and the oracle)
+    from the measured road, one rule for both.
+
+    The equilibrium speed of a single-lane string is its front vehicle's: every follower
+    converges to the speed ahead.  The mean speed is not, while platoons form (followers close
+    their gaps faster than the front: 22.6 m/s measured on a 20 m/s string) or a disturbance
+    passes.  So v_e is the front vehicle's speed on the policy's grid (``snap``), and a new
+    value is told only once the front vehicle has held it for ``hold_s`` seconds: a braking
+    front (the disturbance) is not told, a new cruising speed is.  The first round tells the
+    front vehicle's speed at once.  At equilibrium (every vehicle at the env's v_e) this is
+    the env's v_e bit for bit (tests/train/test_one_observation.py)."""
+
+    hold_s: float = V_E_HOLD_S
+
+    def __post_init__(self) -> None:
+        if not (math.isfinite(self.hold_s) and self.hold_s >= 0):
+            raise ValueError(f"v_e hold: must be >= 0 s, got {self.hold_s!r}")
+
+    def next(self, front_mps: float, t_s: float, state: SpeedState) -> float:
+        """This round's v_e from the front vehicle's speed already on the grid (``state`` is
+        updated in place: the told value and a candidate with the time it was first seen)."""
+        if state.v_e is None or front_mps == state.v_e:
+            state.v_e, state.candidate = front_mps, None
+        elif front_mps != state.candidate:
+            state.candidate, state.since_s = front_mps, t_s
+        elif t_s - state.since_s >= self.hold_s:
+            state.v_e, state.candidate = front_mps, None
+        state.held_rounds += int(state.v_e != front_mps)
+        return state.v_e
+
+
+@dataclass
+class SpeedState:
+    """The per-run state of ``OperatingSpeed`` (the controller owns one per road)."""
+
+    v_e: float | None = None  # the told v_e [m/s] (None: no round yet)
+    candidate: float | None = None  # a new front speed not yet held long enough [m/s]
+    since_s: float = 0.0  # when the candidate was first seen [s]
+    held_rounds: int = 0  # rounds whose front speed differed from the told v_e
 
 
 def ve_spec_of_training(targs: Mapping[str, object]) -> VeSpec | None:

@@ -198,7 +198,7 @@ def v_e_grid(policy: Policy) -> tuple[float, float] | None:
     sidecar's ``training_args``: core.speeds.ve_spec_of_training), or None (one speed,
     continuous or unknown).
 
-    The SUMO controller tells such a policy the measured mean speed on this grid: the values
+    The SUMO controller tells such a policy its v_e on this grid (``core.speeds.OperatingSpeed``): the values
     it was trained on, and a round whose inputs repeat exactly can then be skipped."""
     spec = policy.trained_on.v_e if policy.trained_on is not None else None
     grid = None if spec is None else spec.grid()

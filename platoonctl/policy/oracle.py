@@ -9,13 +9,10 @@ topology settings) under the run's model profile: the ``sumo`` profile under ``-
 sumo``, the paper's model under ``--dynamics paper``, or ``run --model``'s.  No decentralised
 policy sees more, so the oracle's SUMO run shows what any join/leave policy could gain there.
 
-v_e (``OracleVe``): the objective is a property of an equilibrium at one speed, so the oracle
-evaluates it at the measured mean speed of the road, on the profile's v_e grid (the nearest
-grid point; the grid's ends outside it).  Far from equilibrium (the speed SD over the road
-above ``settled_sd_mps``: a disturbance, a queue, a start from standstill) the mean speed is
-no equilibrium speed, so v_e holds its last settled value; until the road first settles it
-follows the mean (nothing better is known yet).  A hysteresis keeps v_e from flickering
-between two grid points when the mean sits near their midpoint.
+v_e (``OracleVe``): the objective is a property of an equilibrium at one speed; the oracle is
+told the v_e a contextual policy is told (``core.speeds.OperatingSpeed``: the front vehicle's
+speed, the speed a single-lane string settles to, a new value once the front has held it for
+30 s, so neither the formation transient nor a disturbance moves it), on the profile's grid.
 
 Cost: one ``solve_oracle`` call (a few ms for 10-1000 vehicles) per *distinct* input; the
 controller re-solves only when the road order (types), the range checks or v_e change
@@ -37,6 +34,7 @@ from platoonctl.core.analytic_metrics import MetricConfig, RewardConfig
 from platoonctl.core.models import ModelParams
 from platoonctl.core.oracle import solve_oracle
 from platoonctl.core.profile import ModelProfile, resolve_profile
+from platoonctl.core.speeds import V_E_HOLD_S
 from platoonctl.core.topology import Scheme, TopologyConfig
 from platoonctl.errors import PolicyError
 
@@ -47,25 +45,18 @@ ORACLE = "oracle"
 
 @dataclass(frozen=True)
 class OracleVe:
-    """The oracle's v_e from the measured speeds of the road (see the module docstring).
+    """The oracle's v_e grid: the profile's; the value on it is the controller's told v_e
+    (``core.speeds.OperatingSpeed``, the same rule as a contextual policy's: the front
+    vehicle's speed, a new value once held for its hold time).
 
-    ``grid``: the profile's v_e grid [m/s], increasing; ``settled_sd_mps``: the largest speed
-    SD over the road [m/s] at which it counts as near equilibrium; ``hysteresis``: v_e moves
-    to a new grid point only once the mean is more than (0.5 + hysteresis) x the distance
-    between the two points away from the current one (0 = plain nearest point)."""
+    ``grid``: the profile's v_e grid [m/s], increasing."""
 
     grid: tuple[float, ...]
-    settled_sd_mps: float = 0.5
-    hysteresis: float = 0.25
 
     def __post_init__(self) -> None:
         g = np.asarray(self.grid, dtype=np.float64)
         if g.ndim != 1 or g.size < 1 or not np.all(np.isfinite(g)) or np.any(np.diff(g) <= 0):
             raise ValueError("oracle v_e grid: must be increasing finite speeds")
-        if not (np.isfinite(self.settled_sd_mps) and self.settled_sd_mps >= 0):
-            raise ValueError(f"oracle settled_sd_mps: must be >= 0, got {self.settled_sd_mps!r}")
-        if not (np.isfinite(self.hysteresis) and 0 <= self.hysteresis < 0.5):
-            raise ValueError(f"oracle hysteresis: must be in [0, 0.5), got {self.hysteresis!r}")
 
     def snap(self, v: float) -> float:
         """The grid point nearest to ``v`` (the grid's ends outside it; the lower one of a
@@ -78,32 +69,12 @@ class OracleVe:
             return float(g[-1])
         return float(g[i] if g[i] - v < v - g[i - 1] else g[i - 1])
 
-    def next(self, speed: NDArray[np.float64], current: float | None,
-             settled_before: bool) -> tuple[float, bool]:
-        """(v_e for this round, whether the road is near equilibrium now).
-
-        ``current``: the last round's v_e (None: the first round); ``settled_before``: the
-        road has been near equilibrium in some earlier round."""
-        n = len(speed)
-        mean = float(speed.sum()) / n
-        dev = speed - mean
-        # SD <= settled_sd_mps, without np.std's overhead (this runs every control round)
-        settled = float(dev @ dev) <= n * self.settled_sd_mps * self.settled_sd_mps
-        if current is not None and settled_before and not settled:
-            return current, False  # far from equilibrium: hold the last settled v_e
-        new = self.snap(mean)
-        if current is not None and new != current and (
-                abs(mean - current) <= (0.5 + self.hysteresis) * abs(new - current)):
-            return current, settled  # near the midpoint of two grid points: no flicker
-        return new, settled
-
     def describe(self) -> str:
         lo, hi = self.grid[0], self.grid[-1]
-        return (f"the measured mean speed of the road, snapped to the profile's v_e grid "
-                f"({lo:g}-{hi:g} m/s, {len(self.grid)} points; clipped to its ends), with a "
-                f"hysteresis of {self.hysteresis:g} grid steps; held at its last value while "
-                f"the speed SD over the road exceeds {self.settled_sd_mps:g} m/s (far from "
-                "equilibrium), following the mean until the road first settles")
+        return (f"the front vehicle's speed snapped to the profile's v_e grid ({lo:g}-{hi:g} "
+                f"m/s, {len(self.grid)} points; clipped to its ends), a new value taken once "
+                f"the front vehicle has held it for {V_E_HOLD_S:g} s (core.speeds."
+                "OperatingSpeed, as told to a contextual policy)")
 
 
 @dataclass(frozen=True)
@@ -169,8 +140,7 @@ class SequenceOracle:
                 "reward": asdict(self.reward),
                 "v_e_rule": self.rule.describe(),
                 "v_e_grid_mps": [self.rule.grid[0], self.rule.grid[-1], len(self.rule.grid)],
-                "settled_sd_mps": self.rule.settled_sd_mps,
-                "hysteresis_grid_steps": self.rule.hysteresis}
+                "v_e_hold_s": V_E_HOLD_S}
 
 
 def oracle_policy(dynamics: str | None, model: str | None = None,

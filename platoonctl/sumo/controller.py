@@ -40,7 +40,7 @@ from numpy.typing import NDArray
 from platoonctl.core.faults import FaultConfig
 from platoonctl.core.models import ModelParams, acc_accel, cacc_accel, pattern_accel
 from platoonctl.core.observation import mix_windows, type_csum
-from platoonctl.core.speeds import V_E_DEFAULT_MS
+from platoonctl.core.speeds import V_E_DEFAULT_MS, OperatingSpeed, SpeedState
 from platoonctl.core.topology import Bridging, Topology, TopologyConfig, build_topology
 from platoonctl.core.types import (
     IS_CONNECTED,
@@ -489,7 +489,7 @@ class PlatoonController:
         self._carry: Topology | None = None  # last topology, re-ordered (vehicles came/left)
         self.topology: Topology | None = None
         # fresh fault draws every round: no round may be skipped as "same inputs"; nor for an
-        # observation-version-2 policy, whose inputs (measured mean speed, local mix within
+        # observation-version-2 policy, whose inputs (the told v_e, local mix within
         # range) change with every round even when the topology and range checks do not
         self._contextual = not self._obs_free and policy.obs_version >= 2
         #: the oracle (policy.oracle.SequenceOracle): it decides in its own round
@@ -511,8 +511,7 @@ class PlatoonController:
         #: known, the observations came from observe)
         self._obs_win: bytes | None = None  # _windows_key
         self._obs_ve: float | None = None
-        self._oracle_ve: float | None = None  # the oracle's v_e of the last round
-        self._oracle_settled = False  # the road has been near equilibrium in some round
+        self._speed_state = SpeedState()  # the told v_e (core.speeds.OperatingSpeed)
         #: this road order's oracle actions by (range checks, v_e): a solve is a function of
         #: the types (fixed until a reorder), the range checks and v_e only
         self._oracle_cache: dict[tuple[bytes, float], NDArray[np.int8]] = {}
@@ -751,9 +750,15 @@ class PlatoonController:
         return prev, carried
 
     def _measured_v_e(self, speed: NDArray[np.float64]) -> float | None:
-        """v_e told to observation-version-2 policies (None for other policies): the measured
-        mean speed on the road (``told_v_e``)."""
-        return told_v_e(speed, self._v_grid) if self._contextual else None
+        """v_e told to observation-version-2 policies (None for other policies): the front
+        vehicle's held speed (``told_v_e``, ``core.speeds.OperatingSpeed``)."""
+        if not self._contextual:
+            return None
+        return told_v_e(speed, self._v_grid, self._control_time_s(), self._speed_state)
+
+    def _control_time_s(self) -> float:
+        """Time of this control round since the controller started [s]."""
+        return self.n_rounds * self.cfg.control_interval_s
 
     def _decide_round(self, prev: Topology, state: VehicleState,
                       in_range: NDArray[np.bool_], v_measured: float | None) -> Topology | None:
@@ -846,12 +851,9 @@ class PlatoonController:
         types are fixed until a reorder, which clears the cache)."""
         oracle = self.oracle
         assert oracle is not None
-        held = self._oracle_ve is not None and self._oracle_settled
-        v_e, settled = oracle.rule.next(state.speed, self._oracle_ve, self._oracle_settled)
-        held = held and not settled
-        self.n_oracle_held += int(held)
-        self._oracle_settled = self._oracle_settled or settled
-        self._oracle_ve = v_e
+        front = oracle.rule.snap(float(state.speed[0]))
+        v_e = OperatingSpeed().next(front, self._control_time_s(), self._speed_state)
+        self.n_oracle_held += int(v_e != front)
         self.oracle_v_e_rounds[v_e] = self.oracle_v_e_rounds.get(v_e, 0) + 1
         key = (in_range.tobytes(), v_e)
         if key == self._oracle_key and prev is self.topology:
@@ -893,7 +895,7 @@ class PlatoonController:
     @property
     def oracle_v_e(self) -> float | None:
         """The v_e the oracle decided the last round at [m/s] (None: no oracle round yet)."""
-        return self._oracle_ve
+        return self._speed_state.v_e if self.oracle is not None else None
 
     def oracle_counters(self) -> dict:
         """The oracle's round counters for the run's summary (empty for another policy)."""
@@ -901,7 +903,7 @@ class PlatoonController:
             return {}
         return {"solves": self.n_policy_calls, "rounds_reused": self.n_policy_reused,
                 "rounds_v_e_held": self.n_oracle_held,
-                "v_e_last_mps": self._oracle_ve,
+                "v_e_last_mps": self._speed_state.v_e,
                 "rounds_by_v_e": {f"{v:g}": n for v, n in sorted(self.oracle_v_e_rounds.items())}}
 
     def _apply(self, ids: list[str], topo: Topology) -> None:

@@ -2,8 +2,8 @@
 
 ``observe`` is the one place a SUMO run builds the policy's observations (the controller's
 ``decide`` and the fault monitor both call it), from the previous round's topology, the
-measured front-to-front spacings and ``told_v_e``, the measured mean speed on the policy's
-v_e grid.  At equilibrium these are what the training env builds for the same road
+measured front-to-front spacings and ``told_v_e``, the front vehicle's held speed on the
+policy's v_e grid (``core.speeds.OperatingSpeed``).  At equilibrium these are what the training env builds for the same road
 (``core.equilibrium``; tests/train/test_one_observation.py).
 """
 
@@ -13,7 +13,7 @@ import numpy as np
 from numpy.typing import NDArray
 
 from platoonctl.core.observation import OBS_DIM, build_observations, obs_context, road_context
-from platoonctl.core.speeds import on_grid
+from platoonctl.core.speeds import V_E_TRAIN_STEP_MS, OperatingSpeed, SpeedState, on_grid
 from platoonctl.core.topology import Topology, TopologyConfig, build_topology
 from platoonctl.core.types import IS_CONNECTED
 from platoonctl.errors import PolicyError
@@ -32,17 +32,18 @@ def observe(types: NDArray[np.int8], prev: Topology, policy: Policy,
                               **obs_context(policy, v_e, spacing_m, comm_range_m))
 
 
-def told_v_e(speed: NDArray[np.float64], grid: tuple[float, float] | None) -> float | None:
-    """The v_e a contextual policy is told: the mean speed of every vehicle on the road (the
-    disturbance vehicle and vehicles still changing headway included), on the policy's
-    training grid (lo, step) where it has one (``core.speeds.on_grid``, the values the env
-    drew); None for an empty road.  At equilibrium every vehicle drives at v_e, so a road at
-    the env's v_e gives that v_e bit for bit (tests/train/test_one_observation.py)."""
+def told_v_e(speed: NDArray[np.float64], grid: tuple[float, float] | None, t_s: float,
+             state: SpeedState, rule: OperatingSpeed | None = None) -> float | None:
+    """The v_e a contextual policy is told (``core.speeds.OperatingSpeed``): the front
+    vehicle's speed (road row 0) on the policy's training grid (lo, step; ``on_grid``, the
+    values the env drew; 0.05 m/s for a policy without one), a new value told once held for
+    ``rule.hold_s``; None for an empty road.  At equilibrium every vehicle drives at v_e, so
+    a road at the env's v_e gives that v_e bit for bit (tests/train/test_one_observation.py).
+    ``t_s``: the control time of the round; ``state``: the road's, updated in place."""
     if not len(speed):
         return None
-    # speed.sum() / n: np.mean's own sum and division, bit for bit, without its overhead
-    v = float(speed.sum()) / len(speed)
-    return v if grid is None else on_grid(v, grid[0], grid[1])
+    lo, step = (0.0, V_E_TRAIN_STEP_MS) if grid is None else grid
+    return (rule or OperatingSpeed()).next(on_grid(float(speed[0]), lo, step), t_s, state)
 
 
 def observe_again(last: NDArray[np.float32], csum: NDArray[np.int64],

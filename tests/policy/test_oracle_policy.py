@@ -44,27 +44,10 @@ def test_the_oracle_is_no_trained_policy_and_reads_no_observations() -> None:
         resolve_policy("oracle", "sumo").act(np.zeros((3, 11), dtype=np.float32))
 
 
-def test_v_e_is_the_mean_speed_on_the_grid_clipped_to_its_ends() -> None:
+def test_v_e_is_snapped_to_the_profile_grid_clipped_to_its_ends() -> None:
     rule = OracleVe(GRID)
-    assert rule.next(np.full(5, 20.1), None, False) == (20.0, True)
-    assert rule.next(np.array([20.0, 20.4, 20.8]), None, False) == (20.5, True)
-    assert rule.next(np.full(4, 31.0), None, False) == (26.0, True)
-    assert rule.next(np.full(4, 3.0), None, False) == (14.0, True)
-
-
-def test_v_e_holds_far_from_equilibrium_once_the_road_has_settled() -> None:
-    rule = OracleVe(GRID, settled_sd_mps=0.5)
-    dip = np.array([15.0, 17.0, 19.0, 21.0])  # SD 2.2 m/s: a disturbance, no equilibrium
-    assert rule.next(dip, 20.0, True) == (20.0, False)  # held at the last settled v_e
-    assert rule.next(dip, 20.0, False) == (18.0, False)  # never settled yet: follow the mean
-
-
-def test_v_e_does_not_flicker_between_two_grid_points() -> None:
-    rule = OracleVe(GRID, hysteresis=0.25)
-    # 20.15 is nearer 20.25, but within 0.75 of a step of the current 20.0: kept
-    assert rule.next(np.full(3, 20.15), 20.0, True)[0] == 20.0
-    assert rule.next(np.full(3, 20.2), 20.0, True)[0] == 20.25
-    assert OracleVe(GRID, hysteresis=0.0).next(np.full(3, 20.15), 20.0, True)[0] == 20.25
+    assert rule.snap(20.1) == 20.0 and rule.snap(20.2) == 20.25
+    assert rule.snap(31.0) == 26.0 and rule.snap(3.0) == 14.0
 
 
 def test_the_oracle_decides_as_solve_oracle_on_the_measured_spacings() -> None:

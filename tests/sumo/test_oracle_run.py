@@ -22,6 +22,12 @@ from platoonctl.sumo.controller import ControllerConfig, Dynamics, spacing_front
 pytestmark = pytest.mark.sumo
 
 
+def profile_grid_snap(profile, v: float) -> float:
+    from platoonctl.policy.oracle import OracleVe
+
+    return OracleVe(tuple(profile.v_e)).snap(v)
+
+
 def test_run_oracle_on_tiny(tmp_path: Path, capsys) -> None:
     out = tmp_path / "oracle"
     assert cli("run", str(TINY), "--policy", "oracle", "--out", str(out), "--no-progress",
@@ -35,7 +41,7 @@ def test_run_oracle_on_tiny(tmp_path: Path, capsys) -> None:
     o = s["oracle"]
     assert o["centralised"] is True and o["model_profile"]["name"] == "sumo"
     assert o["model_profile"]["hash"] == resolve_profile("sumo").hash
-    assert "measured mean speed" in o["v_e_rule"] and o["profile_dynamics"] == "sumo"
+    assert "front vehicle" in o["v_e_rule"] and o["profile_dynamics"] == "sumo"
     # re-solved only when the inputs changed: a handful of solves in 600 rounds
     c = s["control"]
     assert c["rounds"] == 600 and 1 <= o["solves"] <= 30 and c["policy_calls"] == o["solves"]
@@ -93,9 +99,9 @@ def test_the_oracle_round_is_solve_oracle_on_the_measured_sequence(tmp_path: Pat
             spacing = spacing_front_to_front(state.pos)
             v_e = ctrl.oracle_v_e
             assert v_e in profile.v_e
-            mean = float(state.speed.mean())
-            if state.speed.std() <= 0.5:  # settled: v_e within the hysteresis of the mean
-                assert abs(v_e - mean) <= 0.75 * 0.25 + 1e-9
+            # the told v_e: the front vehicle's speed on the grid, or one it held earlier
+            assert v_e == profile_grid_snap(profile, float(state.speed[0])) or \
+                ctrl._speed_state.held_rounds > 0
             want = solve_oracle(ctrl.types, ctrl.topo_cfg, MetricConfig(v_e, profile=profile),
                                 spacing_m=spacing)
             topo = build_topology(ctrl.types, want.actions, ctrl.topo_cfg, spacing_m=spacing)

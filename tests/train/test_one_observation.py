@@ -29,7 +29,12 @@ from platoonctl.core.equilibrium import (  # noqa: E402
     loose_spacings,
 )
 from platoonctl.core.profile import resolve_profile  # noqa: E402
-from platoonctl.core.speeds import V_E_TRAIN_RANGE_MS, V_E_TRAIN_STEP_MS, VeSpec  # noqa: E402
+from platoonctl.core.speeds import (  # noqa: E402
+    V_E_TRAIN_RANGE_MS,
+    V_E_TRAIN_STEP_MS,
+    SpeedState,  # noqa: E402
+    VeSpec,
+)
 from platoonctl.core.topology import Topology, TopologyConfig, build_topology  # noqa: E402
 from platoonctl.core.types import (  # noqa: E402
     IS_CONNECTED,
@@ -221,17 +226,18 @@ def test_told_v_e_is_the_env_v_e_at_equilibrium(n: int) -> None:
     drawn = np.unique(GRID.draw(np.random.default_rng(0), 4000))
     assert len(drawn) == 31
     for v in drawn:
-        assert told_v_e(np.full(n, v), grid) == v
-        assert told_v_e(np.full(n, v) + 1e-9 * np.sin(np.arange(n)), grid) == v
+        assert told_v_e(np.full(n, v), grid, 0.0, SpeedState()) == v
+        assert told_v_e(np.full(n, v) + 1e-9 * np.sin(np.arange(n)), grid, 0.0,
+                        SpeedState()) == v
 
 
-def test_told_v_e_is_the_mean_of_every_vehicle() -> None:
-    """The road leader and vehicles still changing headway count: off equilibrium the mean is
-    not the leader's speed (and only at equilibrium does it have to be the env's v_e)."""
+def test_told_v_e_is_the_front_vehicle_s_not_the_mean() -> None:
+    """While platoons form the followers close their gaps faster than the front (the mean
+    overstates the speed the string settles to); the front vehicle's speed is told."""
     speed = np.array([20.0, 20.0, 20.6, 21.2])  # two followers catching up
-    assert told_v_e(speed, (20.0, 0.05)) == 20.45
-    assert told_v_e(speed, None) == pytest.approx(20.45)
-    assert told_v_e(np.zeros(0), (20.0, 0.05)) is None
+    assert told_v_e(speed, (20.0, 0.05), 0.0, SpeedState()) == 20.0
+    assert told_v_e(speed + 0.01, None, 0.0, SpeedState()) == 20.0  # 0.05 m/s grid
+    assert told_v_e(np.zeros(0), (20.0, 0.05), 0.0, SpeedState()) is None
 
 
 # ------------------------------------------------------- one road, every analytic consumer
