@@ -25,7 +25,6 @@ import numpy as np
 from numpy.typing import NDArray
 
 from platoonctl.core.speeds import (
-    V_E_DEFAULT_MS,
     V_E_TRAIN_RANGE_MS,
     V_E_TRAIN_STEP_MS,
     VeSpec,
@@ -41,9 +40,8 @@ class TrainDistribution:
     p_range: tuple[float, float] = (0.05, 0.45)  # paper family P_CAV = P_CHV range
     dirichlet_alpha: float = 1.0
     dirichlet_share: float = 0.3  # general: share of sequences with a Dirichlet mix
-    v_e: float = V_E_DEFAULT_MS  # used when v_e_range is None [m/s]
-    v_e_range: tuple[float, float] | None = V_E_TRAIN_RANGE_MS  # [m/s]
-    v_e_step: float = V_E_TRAIN_STEP_MS  # grid of the drawn v_e [m/s]; 0 = continuous
+    #: the v_e of the sequences: one speed, or U[lo, hi] on a grid (VeSpec checks it)
+    ve: VeSpec = VeSpec(*V_E_TRAIN_RANGE_MS, V_E_TRAIN_STEP_MS)
 
     def __post_init__(self) -> None:
         if self.mix not in MIX_KINDS:
@@ -56,13 +54,8 @@ class TrainDistribution:
             raise ValueError(f"dirichlet_alpha: must be > 0, got {self.dirichlet_alpha!r}")
         if not 0.0 <= self.dirichlet_share <= 1.0:
             raise ValueError(f"dirichlet_share: must be in [0, 1], got {self.dirichlet_share!r}")
-        if self.v_e_range is not None:
-            vlo, vhi = (float(x) for x in self.v_e_range)
-            if not (np.isfinite(vlo) and np.isfinite(vhi) and 0 < vlo <= vhi):
-                raise ValueError(f"v_e_range (alias v_ref_range): empty or invalid v_e range "
-                                 f"{self.v_e_range!r} [m/s] (need 0 < lo <= hi)")
-        if not (np.isfinite(self.v_e_step) and self.v_e_step >= 0):
-            raise ValueError(f"v_e_step (alias v_ref_step): must be >= 0 [m/s], got {self.v_e_step!r}")
+        if not isinstance(self.ve, VeSpec):
+            raise ValueError(f"ve: need a VeSpec, got {self.ve!r}")
 
     def draw(self, rng: np.random.Generator, n: int) -> tuple[NDArray[np.float64], NDArray]:
         """(shares (n, 4), v_e (n,)) of n sequences."""
@@ -84,10 +77,10 @@ class TrainDistribution:
 
     @property
     def ve_spec(self) -> VeSpec:
-        return VeSpec.of(self.v_e, self.v_e_range, self.v_e_step)
+        return self.ve
 
     def draw_v(self, rng: np.random.Generator, n: int) -> NDArray[np.float64]:
-        return self.ve_spec.draw(rng, n)
+        return self.ve.draw(rng, n)
 
 
 def paper_family(p: NDArray[np.floating]) -> NDArray[np.float64]:

@@ -93,8 +93,8 @@ class EnvConfig:
         MetricConfig(self.v_e, self.params, self.profile)  # validates v_e
         check_version(self.obs_version)
         d = self.distribution
-        if d is not None and d.v_e_range is not None:
-            for v in d.v_e_range:
+        if d is not None and not d.ve.is_fixed:
+            for v in d.ve.bounds:
                 MetricConfig(float(v), self.params, self.profile)
 
     @property

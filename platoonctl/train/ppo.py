@@ -172,9 +172,7 @@ class Args:
         return TrainDistribution(
             mix=self.mix, fixed=(self.p_cav, self.p_chv, self.p_av, self.p_hv),
             p_range=tuple(self.p_range), dirichlet_alpha=self.dirichlet_alpha,  # type: ignore[arg-type]
-            dirichlet_share=self.dirichlet_share, v_e=self.v_e,
-            v_e_range=None if self.v_e_range is None else tuple(self.v_e_range),  # type: ignore[arg-type]
-            v_e_step=self.v_e_step)
+            dirichlet_share=self.dirichlet_share, ve=self.ve_spec)
 
     def env_config(self) -> EnvConfig:
         return EnvConfig(

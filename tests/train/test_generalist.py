@@ -19,6 +19,7 @@ from platoonctl.core.observation import (
     obs_context,
     obs_dim,
 )
+from platoonctl.core.speeds import VeSpec
 from platoonctl.core.topology import TopologyConfig, build_topology
 from platoonctl.errors import PolicyError
 from platoonctl.policy.drl import load_policy, save_policy
@@ -97,8 +98,8 @@ def test_distribution_draws_and_bad_input():
     assert v.min() >= 20.0 and v.max() <= 21.5 and len(np.unique(v)) <= 31
     fam = np.isclose(sh[:, 0], sh[:, 1]) & np.isclose(sh[:, 2], sh[:, 3])
     assert 0.5 < fam.mean() < 0.9 and sh[fam, 0].min() >= 0.05 and sh[fam, 0].max() <= 0.45
-    with pytest.raises(ValueError, match="v_ref_range"):
-        TrainDistribution(v_e_range=(21.0, 20.0))
+    with pytest.raises(ValueError, match="empty or invalid v_e range"):
+        TrainDistribution(ve=VeSpec(21.0, 20.0))
     with pytest.raises(ValueError, match="HV=-0.1"):
         check_mix((0.5, 0.3, 0.3, -0.1))
     with pytest.raises(ValueError, match="CHV=nan"):
