@@ -25,7 +25,7 @@ def register(sub: argparse._SubParsersAction) -> None:
     p.add_argument("--policy", nargs="+", default=[DEFAULT_POLICY],
                    help="policy name (drl = the shipped generalist of --model: drl-paper for the paper's "
                    "model, drl-sumo for a calibrated profile; drl-general, drl-v1, "
-                   "drl-ve20.87, drl-v2-ve20.87; as in `run --policy`, independent of the working "
+                   "drl-sumo-analytic, drl-ve20.87, drl-v2-ve20.87; as in `run --policy`, independent of the working "
                    "directory) or file (.safetensors/.json or their stem); several = choose "
                    "the best on the selection stream, report it on the reporting stream")
     p.add_argument("--seeds", type=int, default=200,

@@ -32,7 +32,8 @@ def register(sub: argparse._SubParsersAction) -> None:
     p.add_argument("--policy", default="ps2",
                    help="ps1 (connected platooning), ps2 (hybrid), none (no platoons), "
                    "drl (the shipped generalist of --dynamics: drl-sumo, trained on SUMO's calibrated laws, "
-                   "or drl-paper, on the paper's model), drl-general, drl-v1, drl-ve20.87 (trained at "
+                   "its thresholds chosen in SUMO, or drl-paper, on the paper's model), drl-sumo-analytic "
+                   "(drl-sumo's weights at their analytic thresholds), drl-general, drl-v1, drl-ve20.87 (trained at "
                    "v_e = 20.87 m/s), drl-v2-ve20.87 (its oracle-initialised successor), a trained "
                    "policy file (.safetensors + .json), or oracle: a centralised upper reference, "
                    "not deployable: every control round the exact optimum of the training "

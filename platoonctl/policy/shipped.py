@@ -15,6 +15,8 @@ POLICY_DIR = policies_dir()
 SHIPPED_POLICIES = {
     "drl-paper": "drl_paper.safetensors",  # generalist on the paper's analytic model
     "drl-sumo": "drl_sumo.safetensors",  # generalist on the profile of SUMO's own laws
+    # the same weights with the thresholds of its analytic validation (drl-sumo's are SUMO's)
+    "drl-sumo-analytic": "drl_sumo_analytic.safetensors",
     "drl-general": "drl_general.safetensors",  # the first generalist (issue 11; paper model)
     "drl-v1": "drl_v1.safetensors",  # PPO-CTDE at v_e = 20 m/s, 25 % each (the old "drl")
     "drl-ve20.87": "drl_v1_ve20.87.safetensors",
