@@ -85,7 +85,7 @@ def cell_rows(runs: pd.DataFrame, label: str) -> list[dict]:
 
 def markdown(rows: list[dict]) -> str:
     strategies = [s for s in ("drl", "ps1", "oracle") if any(f"reward_{s}" in r for r in rows)]
-    head = ("| dynamics | drivers | P_CAV | R | " + " | ".join(
+    head = ("| dynamics | grid | P_CAV | R | " + " | ".join(
         f"{s.upper()} reward [%]" for s in strategies)
         + " | DRL − PS1 | flow DRL vs PS2 / PS1 | SD DRL vs PS2 / PS1 | DRL share of oracle |")
     lines = [head, "|" + "---|" * (head.count("|") - 1)]
