@@ -77,7 +77,7 @@ def cell_rows(runs: pd.DataFrame, label: str) -> list[dict]:
         if "oracle" in r:
             om, olo, ohi = _ci(r["oracle"])
             row["oracle_resolved"] = bool(olo > 0 or ohi < 0)
-            if "drl" in r and om != 0:
+            if "drl" in r and om > 0:  # a share of a gain only where the oracle gains
                 row["drl_share_of_oracle"] = float(r["drl"].mean() / om)
         out.append(row)
     return out
@@ -100,8 +100,11 @@ def markdown(rows: list[dict]) -> str:
                               for ref in ("ps2", "ps1") if f"{metric}_vs_{ref}_pct" in r)
 
         share = r.get("drl_share_of_oracle")
-        sh = ("–" if share is None else f"{share * 100:.0f} %"
-              + ("" if r.get("oracle_resolved") else " (oracle gain unresolved)"))
+        if share is None:
+            sh = "no oracle gain" if "reward_oracle" in r else "–"
+        else:
+            sh = f"{share * 100:.0f} %" + ("" if r.get("oracle_resolved") else
+                                           " (oracle gain unresolved)")
         lines.append(f"| {r['dynamics']} | {r['label']} | {r['p_cav']:g} | {r['replications']} | "
                      + " | ".join(cells) + f" | {d} | {t('flow')} | {t('sd')} | {sh} |")
     return "\n".join(lines) + "\n"
