@@ -511,7 +511,8 @@ class PlatoonController:
         #: known, the observations came from observe)
         self._obs_win: bytes | None = None  # _windows_key
         self._obs_ve: float | None = None
-        self._speed_state = SpeedState()  # the told v_e (core.speeds.OperatingSpeed)
+        self._speed_rule = OperatingSpeed()  # the told v_e, one rule (core.speeds)
+        self._speed_state = SpeedState()
         #: this road order's oracle actions by (range checks, v_e): a solve is a function of
         #: the types (fixed until a reorder), the range checks and v_e only
         self._oracle_cache: dict[tuple[bytes, float], NDArray[np.int8]] = {}
@@ -754,7 +755,8 @@ class PlatoonController:
         vehicle's held speed (``told_v_e``, ``core.speeds.OperatingSpeed``)."""
         if not self._contextual:
             return None
-        return told_v_e(speed, self._v_grid, self._control_time_s(), self._speed_state)
+        return told_v_e(speed, self._v_grid, self._control_time_s(), self._speed_state,
+                        self._speed_rule)
 
     def _control_time_s(self) -> float:
         """Time of this control round since the controller started [s]."""
@@ -827,17 +829,19 @@ class PlatoonController:
         self.n_policy_calls += 1
         self._last_obs, self._obs_prev = obs, prev
         actions = join_actions(self.types, self.policy, obs)
+        return self._topology_of(actions, same_range, spacing)
+
+    def _topology_of(self, actions: NDArray[np.int8], same_range: bool,
+                     spacing: NDArray[np.float64]) -> Topology | None:
+        """The topology of a round's decisions, or None when they and the range checks are
+        the last round's (``build_topology`` would give the current topology again)."""
         if same_range and self._last_actions is not None and np.array_equal(
                 actions, self._last_actions):
-            # other observations, the same decisions and range checks: the topology
-            # build_topology would give is the current one
             self.n_same_decisions += 1
-            self._oracle_key = key  # the current topology is also these inputs' answer
             if self.faults is not None:
                 self.faults.repeat()
             return None
         self._last_actions = actions
-        self._oracle_key = key
         topo = build_topology(self.types, actions, self.topo_cfg, spacing_m=spacing)
         if self.faults is not None:
             self.faults.count_ideal(self.types, topo)
@@ -852,7 +856,7 @@ class PlatoonController:
         oracle = self.oracle
         assert oracle is not None
         front = oracle.rule.snap(float(state.speed[0]))
-        v_e = OperatingSpeed().next(front, self._control_time_s(), self._speed_state)
+        v_e = self._speed_rule.next(front, self._control_time_s(), self._speed_state)
         self.n_oracle_held += int(v_e != front)
         self.oracle_v_e_rounds[v_e] = self.oracle_v_e_rounds.get(v_e, 0) + 1
         key = (in_range.tobytes(), v_e)
@@ -876,21 +880,8 @@ class PlatoonController:
         same_range = (prev is self.topology and self._in_range is not None
                       and (in_range is self._in_range
                            or np.array_equal(in_range, self._in_range)))
-        if same_range and self._last_actions is not None and np.array_equal(
-                actions, self._last_actions):
-            # the same joins under the same range checks: build_topology would give the
-            # current topology again
-            self.n_same_decisions += 1
-            self._oracle_key = key  # the current topology is also these inputs' answer
-            if self.faults is not None:
-                self.faults.repeat()
-            return None
-        self._last_actions = actions
-        self._oracle_key = key
-        topo = build_topology(self.types, actions, self.topo_cfg, spacing_m=spacing)
-        if self.faults is not None:
-            self.faults.count_ideal(self.types, topo)
-        return topo
+        self._oracle_key = key  # the topology below (new or the current one) answers these inputs
+        return self._topology_of(actions, same_range, spacing)
 
     @property
     def oracle_v_e(self) -> float | None:

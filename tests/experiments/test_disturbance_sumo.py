@@ -1,7 +1,6 @@
 """The disturbance grid end to end on real libsumo (the tiny 10-vehicle scenario, 60 s)."""
 
 import json
-import shutil
 from pathlib import Path
 
 import pandas as pd
@@ -20,13 +19,6 @@ pytestmark = [
     pytest.mark.skipif(not bridge.available("sumo")[0], reason="SUMO co-simulation not merged"),
     pytest.mark.skipif(not (TINY / "scenario.sumocfg").is_file(), reason="no tiny scenario"),
 ]
-
-
-@pytest.fixture
-def scen(tmp_path):
-    d = tmp_path / "scen"
-    shutil.copytree(TINY, d / "paper_p10")  # the grid looks for paper_pXX/
-    return d
 
 
 def _argv(scen, out, *extra):

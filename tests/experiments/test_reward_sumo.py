@@ -2,7 +2,6 @@
 10-vehicle scenario, 60 s): the files' numbers are the hand computation from the runs."""
 
 import json
-import shutil
 from pathlib import Path
 
 import numpy as np
@@ -24,13 +23,6 @@ pytestmark = [
     pytest.mark.skipif(not bridge.available("sumo")[0], reason="SUMO co-simulation not merged"),
     pytest.mark.skipif(not (TINY / "scenario.sumocfg").is_file(), reason="no tiny scenario"),
 ]
-
-
-@pytest.fixture
-def scen(tmp_path):
-    d = tmp_path / "scen"
-    shutil.copytree(TINY, d / "paper_p10")  # the grid looks for paper_pXX/
-    return d
 
 
 def _argv(scen, out, *extra):

@@ -13,6 +13,7 @@ import numpy as np
 import pandas as pd
 import pytest
 from _sumo_helpers import ROOT, cli
+from _sumo_helpers import run_fails as _fails
 
 pytestmark = pytest.mark.sumo
 OWN = ROOT / "tests" / "sumo" / "data" / "own_flows"
@@ -124,14 +125,6 @@ def test_disturbance_first_on_a_plain_scenario(tmp_path: Path) -> None:
     assert d["ran"] and d["vehicle"] == "h.0" and d["start_s"] == 30
     assert s["peaks_after_disturbance"]["speed_sd"] > 0 and "recovery" in s
     assert s["collisions"]["count"] == 0
-
-
-def _fails(capsys, *argv: str, match: str) -> None:
-    rc = cli("run", *argv, "--no-progress")
-    err = capsys.readouterr().err
-    lines = [ln for ln in err.splitlines() if ln.strip()]
-    assert rc == 2 and len(lines) == 1 and "Traceback" not in err, err
-    assert match in lines[0], lines[0]
 
 
 def _copy(tmp: Path) -> Path:

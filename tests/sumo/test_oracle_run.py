@@ -12,6 +12,7 @@ import numpy as np
 import pandas as pd
 import pytest
 from _sumo_helpers import TINY, cli
+from _sumo_helpers import run_fails as _fails
 
 from platoonctl.core.analytic_metrics import MetricConfig
 from platoonctl.core.oracle import solve_oracle
@@ -121,14 +122,6 @@ def test_the_oracle_round_is_solve_oracle_on_the_measured_sequence(tmp_path: Pat
     if dynamics == "sumo":  # under SUMO's calibrated laws PS2 is not optimal on this sequence
         assert differs_from_ps2
     assert ctrl.n_policy_calls < 20  # solves, of 400 rounds
-
-
-def _fails(capsys, *argv: str, match: str) -> None:
-    rc = cli("run", *argv, "--no-progress")
-    err = capsys.readouterr().err
-    lines = [ln for ln in err.splitlines() if ln.strip()]
-    assert rc == 2 and len(lines) == 1 and "Traceback" not in err, err
-    assert match in lines[0], lines[0]
 
 
 def test_bad_oracle_options_are_one_line_errors(tmp_path: Path, capsys,
