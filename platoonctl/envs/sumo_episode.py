@@ -214,8 +214,9 @@ class SumoEpisode:
             else:
                 meter.close()
             c = IS_CONNECTED[ctrl.types]
-            seen.update(dict.fromkeys(v for v, ci in zip(ctrl.ids, c, strict=True)
-                                      if ci and v != ctrl.leader_id))
+            if k < len(times) - 1:  # agents act at rounds 0..K-1
+                    seen.update(dict.fromkeys(v for v, ci in zip(ctrl.ids, c, strict=True)
+                                          if ci and v != ctrl.leader_id))
             state["k"] = k + 1
             if k == len(times) - 1:
                 raise EpisodeOver
