@@ -1,4 +1,9 @@
-"""Gymnasium ids of the analytic training env (numpy, no SUMO, no torch).
+"""The training environments: the analytic one (numpy, no SUMO, no torch) and the SUMO one.
+
+Analytic: ``platoonctl.train.env`` (batched), its Gymnasium and PettingZoo faces.  SUMO
+(libsumo, docs/envs.md): ``SumoParallelEnv`` (PettingZoo, one agent per connected vehicle),
+``SumoEgoEnv`` (Gymnasium, one ego vehicle; ``platoonctl/Sumo-v0``), ``SumoVecEnv`` (N
+subprocess workers, the trainer's), configured by ``SumoEnvConfig``.
 
 Importing this module registers them (the ``gymnasium.envs`` entry point of the package names
 ``register_envs``; gymnasium >= 1.0 loads no entry points by itself, so import it, or give the
@@ -10,7 +15,8 @@ module in the id):
     vec = gym.make_vec("platoonctl/Platoon-v0", num_envs=8, vectorization_mode="vector_entry_point")
     env = gym.make("platoonctl.envs:platoonctl/Platoon-v0")      # no import needed
 
-Keyword arguments are ``platoonctl.train.env.EnvConfig`` fields (or ``cfg=EnvConfig(...)``).
+Keyword arguments are ``platoonctl.train.env.EnvConfig`` fields (or ``cfg=EnvConfig(...)``);
+for ``platoonctl/Sumo-v0`` ``platoonctl.envs.sumo_config.SumoEnvConfig`` fields.
 """
 
 from __future__ import annotations
@@ -23,7 +29,35 @@ if TYPE_CHECKING:
 
 #: the registered ids
 PLATOON_ID = "platoonctl/Platoon-v0"
-ENV_IDS = (PLATOON_ID,)
+SUMO_ID = "platoonctl/Sumo-v0"
+ENV_IDS = (PLATOON_ID, SUMO_ID)
+
+__all__ = ["ENV_IDS", "PLATOON_ID", "SUMO_ID", "make_env", "make_sumo_env", "make_vector_env",
+           "register_envs", "SumoEnvConfig", "SumoParallelEnv", "SumoEgoEnv", "SumoVecEnv"]
+
+
+def __getattr__(name: str) -> Any:
+    """The SUMO classes, imported on first use (libsumo and pettingzoo load only then)."""
+    where = {"SumoEnvConfig": "sumo_config", "Draw": "sumo_config",
+             "SumoParallelEnv": "sumo_parallel", "SumoEgoEnv": "sumo_gym",
+             "SumoVecEnv": "workers"}
+    if name in where:
+        import importlib
+
+        return getattr(importlib.import_module(f"platoonctl.envs.{where[name]}"), name)
+    raise AttributeError(f"module 'platoonctl.envs' has no attribute {name!r}")
+
+
+def make_sumo_env(cfg: Any = None, work: str | None = None, cache: str | None = None,
+                  **kw: Any) -> Any:
+    """One SUMO episode's ego view (``SumoEgoEnv``); ``kw``: ``SumoEnvConfig`` fields."""
+    from platoonctl.envs.sumo_config import SumoEnvConfig
+    from platoonctl.envs.sumo_gym import SumoEgoEnv
+
+    kw.pop("render_mode", None)
+    if cfg is not None and kw:
+        raise ValueError("env: give either cfg=SumoEnvConfig(...) or its fields, not both")
+    return SumoEgoEnv(cfg if cfg is not None else SumoEnvConfig(**kw), work=work, cache=cache)
 
 
 def _config(cfg: EnvConfig | None = None, **kw: Any) -> EnvConfig:
@@ -58,6 +92,8 @@ def register_envs() -> None:
     if PLATOON_ID not in gym.registry:
         gym.register(id=PLATOON_ID, entry_point="platoonctl.envs:make_env",
                      vector_entry_point="platoonctl.envs:make_vector_env")
+    if SUMO_ID not in gym.registry:
+        gym.register(id=SUMO_ID, entry_point="platoonctl.envs:make_sumo_env")
 
 
 register_envs()

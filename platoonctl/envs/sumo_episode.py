@@ -178,7 +178,8 @@ class SumoEpisode:
 
     # ------------------------------------------------------------------ the baseline
     def baseline(self, draw: Draw) -> Baseline:
-        """PS2's windows on ``draw`` (memory, then the ``cache`` folder, then a run)."""
+        """PS2's windows on ``draw`` (memory, then the ``cache`` folder, then a run; a live
+        episode is closed first: one simulation per process)."""
         key = draw.key(self.cfg)
         b = self._baselines.get(key)
         if b is None and self.cache is not None:
@@ -186,6 +187,7 @@ class SumoEpisode:
             if f.is_file():
                 b = Baseline.of(json.loads(f.read_text()))
         if b is None:
+            self.close()
             b = self._run_baseline(draw)
             if self.cache is not None:
                 from platoonctl import atomic
