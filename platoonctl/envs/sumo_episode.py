@@ -46,10 +46,12 @@ class HeldPolicy:
     decision round by ``hold``), ``fallback`` for the others.  It records the observations
     of its last call: the ones a decision round hands to the agents.
 
-    ``deterministic = False``: the held actions change between rounds, so the controller must
-    ask every control interval (it would otherwise skip rounds whose inputs repeat)."""
+    Between two decision rounds the actions are a function of the observations (and the
+    vehicle ids, fixed until a reorder, which the controller re-plans anyway), so the
+    controller may skip rounds whose inputs repeat, as for any deterministic policy; when the
+    agents change the held actions, ``PlatoonController.replan`` makes it decide again."""
 
-    deterministic = False
+    deterministic = True
     path = None
     identity = None
 
@@ -289,6 +291,7 @@ class SumoEpisode:
             if kind == "abort":
                 raise EpisodeOver
             pol.held.update({str(a): int(v) for a, v in actions.items()})
+            sim["ctrl"].replan()  # the rule changed: decide at the next control round
 
         def listener(t: float) -> None:
             k = state["k"]

@@ -593,6 +593,15 @@ class PlatoonController:
         self._carry, self.topology = self.topology, None  # re-plan with it exempt
         self._stable, self._skip = False, 0
 
+    def replan(self) -> None:
+        """Decide afresh at the next control round even if its inputs repeat the last
+        round's: the policy's rule itself changed (the SUMO env's held actions,
+        ``platoonctl.envs.sumo_episode``), so a repeated input no longer means a repeated
+        decision."""
+        self._stable, self._skip = False, 0
+        self._last_obs = self._last_actions = None
+        self._oracle_key = None
+
     def _reorder(self, ids: list[str]) -> None:
         """New road order (vehicles entered or left, overlap after a collision): permute."""
         self._last_obs = self._csum = self._last_actions = None  # other rows now

@@ -156,7 +156,8 @@ PANELS = (
 )
 
 
-def plot_curves(csv_path: Path, png_path: Path, title: str = "") -> Path:
+def plot_curves(csv_path: Path, png_path: Path, title: str = "",
+                panels: tuple[tuple[str, str | None, str], ...] = PANELS) -> Path:
     """6-panel training curves (Figs. 3-4): raw (light), moving average, PS2 reference."""
     import matplotlib
 
@@ -167,7 +168,7 @@ def plot_curves(csv_path: Path, png_path: Path, title: str = "") -> Path:
     fig, axes = plt.subplots(2, 3, figsize=(13, 6.5))
     if log:
         x = log["episodes"]
-        for ax, (key, base, label) in zip(axes.flat, PANELS, strict=True):
+        for ax, (key, base, label) in zip(axes.flat, panels, strict=True):
             ax.plot(x, log[key], color="C0", alpha=0.3, lw=0.8)
             ax.plot(x, moving_average(log[key]), color="C0", lw=1.6, label="DRL (MA 20)")
             ref = np.zeros_like(x) if base is None else log[base]
@@ -333,7 +334,7 @@ def run_iterations(
             if bar is not None:
                 bar.update(1)
                 bar.set_postfix(reward=f"{row['reward']:.2f}", cap=f"{row['r_capacity']:.2f}%",
-                                gh=f"{row['gh']:.3f}")
+                                gh=f"{row.get('gh', float('nan')):.3f}")
     except KeyboardInterrupt:
         atomic.torch_save(last, ckpt_path)  # the last completed iteration
         # policy_last.* of that iteration too (docs/errors.md): the actor may be half-way

@@ -43,6 +43,7 @@ from platoonctl.schema import check_same_settings
 from platoonctl.train import bc, common
 from platoonctl.train.credit import FlipModel, Objective, flip_model, flip_values
 from platoonctl.train.distribution import TrainDistribution
+from platoonctl.envs.sumo_config import SumoEnvConfig
 from platoonctl.train.env import EnvConfig, TopoVecEnv, draw_context
 from platoonctl.train.evaluation import EvalSetting, policy_rows
 
@@ -116,6 +117,13 @@ class Args:
     tune_threshold: bool = False  # deploy with the P(join) threshold best on validation
     threshold_by_ve: bool = False  # + one threshold per v_e bin (version 2), chosen on validation
     select_margin: float = 0.003  # threshold choice: cliff moved this much closer (fraction)
+    # --- the env (platoonctl/train/sumo_train.py): analytic, or SUMO through the run's loop
+    env: str = "analytic"  # analytic | sumo
+    sumo: SumoEnvConfig | None = None  # env sumo: scenarios, rounds, reward window, draws
+    workers: int = 2  # env sumo: SUMO worker processes (episodes stepped side by side)
+    ray: str | None = None  # env sumo: a Ray address; workers are Ray actors there
+    init: str | None = None  # start from this policy file's weights (its threshold folded in)
+    init_v_e: float = 20.0  # the v_e of the init policy's threshold that is folded in [m/s]
     # --- infrastructure
     threads: int = 2  # torch.set_num_threads
     checkpoint_every: int = 10  # iterations between checkpoints
@@ -155,8 +163,34 @@ class Args:
         if not 0.0 <= self.bc_margin < 0.05:
             raise ValueError(f"bc_margin: must be in [0, 0.05), got {self.bc_margin!r}")
         check_version(self.obs_version)
+        self._check_env()
         self.objective()  # validates margin / hinge_weight
         self.env_config()  # validates the env fields
+
+    def _check_env(self) -> None:
+        """The env fields: a SUMO env has its config and workers, and trains the parts of
+        PPO-CTDE that need no analytic model (shared credit, no BC, no threshold tuning)."""
+        if self.env not in ("analytic", "sumo"):
+            raise ValueError(f"env: must be analytic or sumo, got {self.env!r}")
+        if self.env == "analytic":
+            if self.sumo is not None or self.ray is not None:
+                raise ValueError("sumo / ray: only with env sumo")
+            return
+        if self.sumo is None:
+            raise ValueError("sumo: env sumo needs its SumoEnvConfig")
+        if self.workers < 1 or self.episodes_per_iter % self.workers:
+            raise ValueError(f"episodes_per_iter: must be a multiple of workers "
+                             f"({self.workers}), got {self.episodes_per_iter}")
+        if self.rounds != self.sumo.rounds or self.obs_version != self.sumo.obs_version:
+            raise ValueError("rounds / obs_version: must equal the SUMO env's")
+        bad = [k for k, on in (("credit difference", self.credit != "shared"),
+                               ("bc_warmstart", self.bc_warmstart > 0),
+                               ("tune_threshold", self.tune_threshold),
+                               ("threshold_by_ve", self.threshold_by_ve),
+                               ("faults", self.faults is not None)) if on]
+        if bad:
+            raise ValueError(f"env sumo: {', '.join(bad)} need(s) the analytic model; train "
+                             "in SUMO with the shared credit")
 
     def objective(self) -> Objective:
         return Objective(RewardConfig(), self.margin, self.hinge_weight)
@@ -273,7 +307,7 @@ class _Run:
     args: Args
     out: Path
     cfg: EnvConfig
-    env: TopoVecEnv
+    env: Any  # TopoVecEnv, or envs.workers.SumoVecEnv (env sumo)
     gen: torch.Generator
     actor: Actor
     critic: Critic
@@ -290,6 +324,7 @@ class _ValSet(NamedTuple):
     types: np.ndarray
     v: np.ndarray
     setting: EvalSetting
+    sumo_draws: list | None = None  # env sumo: the validation episodes (sumo_train.val_draws)
 
 
 class _Start(NamedTuple):
@@ -302,15 +337,44 @@ class _Start(NamedTuple):
 
 def train(args: Args) -> Path:
     run = _set_up(args)
-    val = _validation_set(args, run.cfg)
-    start, wall, best = _resume(run)
-    warm = _warm_start(run, val, start, wall)
-    it, wall = _iterate(run, val, start, warm, best)
-    _export_final(run, val, best, it, wall, warm)
+    try:
+        val = _validation_set(args, run.cfg)
+        start, wall, best = _resume(run)
+        warm = _warm_start(run, val, start, wall)
+        it, wall = _iterate(run, val, start, warm, best)
+        _export_final(run, val, best, it, wall, warm)
+    finally:
+        if args.env == "sumo":
+            run.env.close()  # the SUMO workers
     if args.plot:
-        common.plot_curves(run.out / "progress.csv", run.out / "curves.png",
-                           f"PPO-CTDE, v_e = {args.ve_spec.describe()}, N = {args.n_vehicles}")
+        _plot(run)
     return run.out
+
+
+def _plot(run: _Run) -> None:
+    args = run.args
+    if args.env == "sumo":
+        from platoonctl.train.sumo_train import SUMO_PANELS
+
+        assert args.sumo is not None
+        common.plot_curves(run.out / "progress.csv", run.out / "curves.png",
+                           f"PPO-CTDE in SUMO ({args.sumo.dynamics} dynamics), "
+                           f"{', '.join(args.sumo.scenarios)}", panels=SUMO_PANELS)
+        return
+    common.plot_curves(run.out / "progress.csv", run.out / "curves.png",
+                       f"PPO-CTDE, v_e = {args.ve_spec.describe()}, N = {args.n_vehicles}")
+
+
+def _make_env(args: Args, cfg: EnvConfig, out: Path) -> Any:
+    """The analytic batched env, or (env sumo) the SUMO workers, their scratch folder and
+    PS2 baseline cache inside the run's folder (a resume reuses the baselines)."""
+    if args.env != "sumo":
+        return TopoVecEnv(cfg, seed=args.seed)
+    from platoonctl.envs.workers import SumoVecEnv
+
+    assert args.sumo is not None
+    return SumoVecEnv(args.sumo, workers=args.workers, seed=args.seed, work=out / "sumo_work",
+                      cache=out / "sumo_baselines", ray_address=args.ray)
 
 
 def _set_up(args: Args) -> _Run:
@@ -321,12 +385,16 @@ def _set_up(args: Args) -> _Run:
     common.make_deterministic(args.threads)
     common.start_record(out, args.threads)  # before any work: the commit training starts from
     cfg = args.env_config()
-    env = TopoVecEnv(cfg, seed=args.seed)
     gen = torch.Generator().manual_seed(args.seed)
     n_in = obs_dim(args.obs_version)
     actor, critic = Actor(args.hidden, gen, n_in), Critic(args.critic_hidden, gen, n_in)
     with torch.no_grad():  # start near PS2 (all join) if asked: p -> logit
         actor.net[-1].bias.fill_(float(np.log(args.init_join_prob / (1 - args.init_join_prob))))
+    if args.init is not None:  # fine-tune: the init policy's weights, its threshold folded in
+        from platoonctl.train.sumo_train import load_init
+
+        load_init(actor, args.init, args.init_v_e)
+    env = _make_env(args, cfg, out)
     params = list(actor.parameters()) + list(critic.parameters())
     opt = torch.optim.Adam(params, lr=args.lr, eps=1e-5)
     return _Run(args, out, cfg, env, gen, actor, critic, opt)
@@ -343,7 +411,12 @@ def _validation_set(args: Args, cfg: EnvConfig) -> _ValSet:
         val_v = np.resize(np.asarray(spec.visited(), dtype=np.float64), args.val_episodes)
     val_setting = EvalSetting(args.v_e, args.rounds, cfg.topology, cfg.reward,
                               cfg.profile)
-    return _ValSet(val_types, val_v, val_setting)
+    draws = None
+    if args.sumo is not None:
+        from platoonctl.train.sumo_train import val_draws
+
+        draws = val_draws(args.sumo, args.seed, args.val_episodes)
+    return _ValSet(val_types, val_v, val_setting, draws)
 
 
 def _resume(run: _Run) -> tuple[int, float, dict[str, Any]]:
@@ -399,7 +472,12 @@ def _iterate(run: _Run, val: _ValSet, start: int, warm: _Start,
     args, out, env, actor, critic = run.args, run.out, run.env, run.actor, run.critic
     opt, gen, threshold = run.opt, run.gen, warm.threshold
     atomic.write_text(out / "args.json", json.dumps(dataclasses.asdict(args), indent=2))
-    log = common.CsvLog(out / "progress.csv", common.LOG_FIELDS, keep=start)
+    fields = common.LOG_FIELDS
+    if args.env == "sumo":
+        from platoonctl.train.sumo_train import SUMO_LOG_FIELDS
+
+        fields = (*fields, *SUMO_LOG_FIELDS)
+    log = common.CsvLog(out / "progress.csv", fields, keep=start)
     args_json = json.dumps(dataclasses.asdict(args))
 
     def snapshot(iteration: int, wall_s: float) -> dict[str, Any]:
@@ -417,13 +495,22 @@ def _iterate(run: _Run, val: _ValSet, start: int, warm: _Start,
         step=lambda: (iteration_difference(args, env, actor, opt, gen, threshold)
                       if args.credit == "difference"
                       else iteration(args, env, actor, critic, opt, gen)),
-        validate=lambda: validate(actor, val.types, val.setting, None, threshold,
-                                  v_rows=val.v, obs_version=args.obs_version),
+        validate=lambda: _validate(run, val, threshold),
         actor=actor, best=best, snapshot=snapshot,
         export_last=lambda it, w: export(actor, args, out / "policy_last",
                                          {"iterations": it, "wall_s": w}, threshold),
         log=log, ckpt_path=run.ckpt_path,
     )
+
+
+def _validate(run: _Run, val: _ValSet, threshold: float) -> dict[str, float]:
+    """The deterministic policy on the validation set: analytic sequences, or SUMO draws."""
+    if val.sumo_draws is not None:
+        from platoonctl.train.sumo_train import validate as validate_sumo
+
+        return validate_sumo(run.env, run.actor, val.sumo_draws)
+    return validate(run.actor, val.types, val.setting, None, threshold, v_rows=val.v,
+                    obs_version=run.args.obs_version)
 
 
 def _export_final(run: _Run, val: _ValSet, best: dict[str, Any], it: int, wall: float,
@@ -539,19 +626,42 @@ def export(actor: Actor, args: Args, stem: Path, extra: dict[str, Any],
         "join_threshold": float(threshold),
         "model_profile": resolve_profile(args.model).record(args.model),
     }
+    if args.env == "sumo":  # where it was trained: scenarios, dynamics, the env's config
+        from platoonctl.train.sumo_train import trained_in
+
+        assert args.sumo is not None
+        init = None
+        if args.init is not None:
+            from platoonctl.train.sumo_train import init_layers, init_threshold_logit
+
+            m = init_layers(args.init)[2]
+            init = {"policy": args.init, "label": m["label"], "identity": m["identity"],
+                    "threshold_logit_folded": init_threshold_logit(m, args.init_v_e),
+                    "at_v_e": args.init_v_e}
+        meta["trained_in"] = trained_in(args.sumo, args.workers, init)
     if by_ve is not None:
         meta["join_threshold_by_ve"] = by_ve
     return save_policy(stem, w, b, meta)
 
 
-def iteration(args: Args, env: TopoVecEnv, actor: Actor, critic: Critic,
+def iteration(args: Args, env: Any, actor: Actor, critic: Critic,
               opt: torch.optim.Optimizer, gen: torch.Generator) -> dict[str, float]:
     """One rollout of E episodes x K rounds, then PPO epochs; returns the log row."""
-    roll = _rollout_shared(args, env, actor, critic, gen)
+    if args.env == "sumo":  # episodes_per_iter / W groups of W SUMO episodes, one batch
+        from platoonctl.train.sumo_train import log_row, merge
+
+        W = env.n_episodes
+        roll = merge([_rollout_shared(args, env, actor, critic, gen)
+                      for _ in range(args.episodes_per_iter // W)], W)
+    else:
+        roll = _rollout_shared(args, env, actor, critic, gen)
     targets = _shared_advantages(args, roll)
     stats = _update_shared(args, actor, critic, opt, gen, roll, targets)
     # the log row (final round)
-    return _log_row(roll.infos, roll.rewards, len(roll.x), stats)
+    row = _log_row(roll.infos, roll.rewards, len(roll.x), stats)
+    if args.env == "sumo":
+        row |= log_row(roll.infos, roll.rewards)
+    return row
 
 
 class _SharedRollout(NamedTuple):
@@ -586,9 +696,10 @@ def _env_actions(mask: np.ndarray, a: torch.Tensor) -> np.ndarray:
 
 def _rollout_shared(args: Args, env: TopoVecEnv, actor: Actor, critic: Critic,
                     gen: torch.Generator) -> _SharedRollout:
-    """Rollout: sampled actions of every agent, round by round, and the critic's values."""
-    E, K = args.episodes_per_iter, args.rounds
+    """Rollout: sampled actions of every agent, round by round, and the critic's values
+    (E: the episodes the env steps at once; a SUMO env's mask changes as vehicles come/go)."""
     obs, _ = env.reset()
+    E, K = obs.shape[0], args.rounds
     xs, units, acts, logps = [], [], [], []
     values = np.zeros((K, E))
     rewards = np.zeros((K, E))
@@ -717,8 +828,9 @@ def _log_row(infos: list[dict], rewards: np.ndarray, n_decisions: int,
              stats: dict[str, list[float]]) -> dict[str, float]:
     """One iteration's log row: the final round's metrics, the return and the update stats."""
     fin = infos[-1]
-    row: dict[str, float] = {k: float(np.mean(fin[k])) for k in _ROW_KEYS}
-    row["penalty_rate"] = float(np.mean(fin["r_penalty"] < 0))
+    row: dict[str, float] = {k: float(np.mean(fin[k])) for k in _ROW_KEYS if k in fin}
+    if "r_penalty" in fin:
+        row["penalty_rate"] = float(np.mean(fin["r_penalty"] < 0))
     row["episode_return"] = float(rewards.sum(axis=0).mean())
     row["agent_decisions"] = float(n_decisions)
     row |= {k: float(np.mean(v)) for k, v in stats.items()}
