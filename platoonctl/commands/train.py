@@ -1,4 +1,5 @@
-"""``platoonctl train``: train a platooning policy on the analytic model (PPO-CTDE)."""
+"""``platoonctl train``: train a platooning policy (PPO-CTDE) on the analytic model or, with
+``--env sumo``, in SUMO through the run's own controller (docs/envs.md)."""
 
 from __future__ import annotations
 
@@ -61,7 +62,9 @@ def register(sub: argparse._SubParsersAction) -> None:
     g = p.add_argument_group("environment")
     add_v_e_training(g)
     g.add_argument("--n", type=int, default=1000, help="vehicles per sequence")
-    g.add_argument("--episodes-per-iter", type=int, default=32, help="episodes per iteration")
+    g.add_argument("--episodes-per-iter", type=int, default=None,
+                   help="episodes per iteration (default 32; --env sumo: 2 x --workers, a "
+                   "multiple of it)")
     g.add_argument("--rounds", type=int, default=4, help="decision rounds per episode")
     g.add_argument("--p-cav", type=float, default=0.25, help="share of CAVs [0-1]")
     g.add_argument("--p-chv", type=float, default=0.25, help="share of CHVs [0-1]")
@@ -101,8 +104,12 @@ def register(sub: argparse._SubParsersAction) -> None:
     g.add_argument("--init-join-prob", type=float, default=0.5,
                    help="P(join) of the untrained actor (0.5 = neutral; near 1 = start near PS2)")
     g.add_argument("--threads", type=int, default=2, help="torch CPU threads")
-    g.add_argument("--val-episodes", type=int, default=64,
-                   help="validation sequences (best-policy selection, --tune-threshold)")
+    g.add_argument("--val-episodes", type=int, default=None,
+                   help="validation sequences (best-policy selection, --tune-threshold; "
+                   "default 64; --env sumo: SUMO episodes of the validation stream, default "
+                   "--workers)")
+    g.add_argument("--val-every", type=int, default=5,
+                   help="iterations between validations of the deterministic policy")
     g = p.add_argument_group("oracle-guided initialisation (docs/training.md; off by default)")
     g.add_argument("--bc-warmstart", type=int, default=0,
                    help="DAgger rounds of behaviour cloning on the oracle's actions before PPO "
@@ -142,10 +149,95 @@ def register(sub: argparse._SubParsersAction) -> None:
     g.add_argument("--tune-threshold", action="store_true",
                    help="deploy with the P(join) threshold that is best on the validation "
                    "sequences (stored as join_threshold in the policy JSON) instead of 0.5")
+    _add_sumo_env(p)
     from platoonctl.options.faults import add_fault_options
 
     add_fault_options(p)
     p.set_defaults(func=run)
+
+
+def _add_sumo_env(p: argparse.ArgumentParser) -> None:
+    g = p.add_argument_group("training in SUMO (--env sumo; docs/envs.md)")
+    g.add_argument("--env", choices=["analytic", "sumo"], default="analytic",
+                   help="analytic: the paper's model (numpy); sumo: SUMO runs through the "
+                   "controller of platoonctl run, the measured reward per decision round")
+    g.add_argument("--scenario", action="append", default=None, metavar="SCENARIO",
+                   help="a scenario to train in (.sumocfg, its folder or a bundled name; "
+                   "repeat for a set, each episode draws one); default paper_p20, paper_p30, "
+                   "paper_p40")
+    g.add_argument("--type-map", default="", metavar="MAP",
+                   help="vType -> platoonctl type, as platoonctl run --type-map")
+    g.add_argument("--unmapped", choices=["error", "HV", "AV"], default="error",
+                   help="type of vehicles nothing maps, as platoonctl run")
+    g.add_argument("--dynamics", choices=["sumo", "paper"], default="sumo",
+                   help="car-following laws of the runs, as platoonctl run")
+    g.add_argument("--round", type=float, default=150.0, metavar="S",
+                   help="length of one decision round, the reward's window [s]; the K "
+                   "(--rounds) rounds end at the run's end")
+    g.add_argument("--end", type=float, default=None, metavar="S",
+                   help="simulated end of each run [s] (default: the scenario's)")
+    g.add_argument("--workers", type=int, default=2,
+                   help="SUMO worker processes stepping episodes side by side")
+    g.add_argument("--ray", default=None, metavar="ADDRESS",
+                   help="run the workers as Ray actors of the cluster at ADDRESS")
+    g.add_argument("--init", default=None, metavar="POLICY",
+                   help="fine-tune: start from this policy (file or shipped name); its "
+                   "--hidden, --obs-version and v_e grid are taken over, its deployment "
+                   "threshold at --init-v-e is folded into the output bias")
+    g.add_argument("--init-v-e", type=float, default=20.0, metavar="M/S",
+                   help="v_e of the --init policy's deployment threshold that is kept [m/s]")
+    g.add_argument("--fallback", default="ps2", metavar="POLICY",
+                   help="policy of C vehicles before their first decision (warm-up, "
+                   "vehicles that entered since the last round)")
+    g.add_argument("--orders", type=int, default=8,
+                   help="type orders (and SUMO seeds) of the training stream per paper "
+                   "scenario: replications 0..N-1 of --orders-seed")
+    g.add_argument("--orders-seed", type=int, default=303,
+                   help="master seed of the training stream's type orders and SUMO seeds "
+                   "(experiment disturbance --seed; keep it off the reporting stream's)")
+    g.add_argument("--sd-from-first-decision", action="store_true",
+                   help="integrate the reward's speed SD from the first decision round on "
+                   "(default: from the disturbance's start, as the SUMO-measured reward of "
+                   "issue 26)")
+    g.add_argument("--decel-range", type=float, nargs=2, default=None, metavar=("LO", "HI"),
+                   help="draw the disturbance's deceleration per episode [m/s^2] (default: "
+                   "the run's 1.0)")
+
+
+def _sumo_given(args: argparse.Namespace, given: dict) -> dict:
+    """The Args fields of --env sumo: the env config, the init policy's shape, the model
+    profile of the dynamics (the sidecar says which laws it was trained under)."""
+    from platoonctl.envs.sumo_config import SumoEnvConfig
+
+    out = {"env": "sumo", "workers": args.workers, "ray": args.ray, "init": args.init,
+           "init_v_e": args.init_v_e, "model": args.dynamics, "mix": "fixed",
+           "v_e_range": None}
+    if args.init is not None:
+        from platoonctl.train.sumo_train import init_layers
+
+        w, _b, meta = init_layers(args.init)
+        ta = meta.get("training_args") or {}
+        out |= {"hidden": int(w[0].shape[0]), "obs_version": int(meta.get("obs_version", 1)),
+                "critic_hidden": int(ta.get("critic_hidden", 64))}
+        if ta.get("v_e_range") is not None:  # the grid the controller tells v_e on
+            out |= {"v_e_range": tuple(ta["v_e_range"]),
+                    "v_e_step": float(ta.get("v_e_step", given["v_e_step"])),
+                    "mix": ta.get("mix", "fixed")}
+    obs_version = out.get("obs_version", given["obs_version"])
+    out["sumo"] = SumoEnvConfig(
+        scenarios=tuple(args.scenario or ("paper_p20", "paper_p30", "paper_p40")),
+        dynamics=args.dynamics, type_map=args.type_map, unmapped=args.unmapped,
+        rounds=given["rounds"], round_s=args.round, end_s=args.end,
+        fallback=args.fallback, obs_version=obs_version, n_orders=args.orders,
+        master_seed=args.orders_seed, sd_from_disturbance=not args.sd_from_first_decision,
+        decel_range=tuple(args.decel_range) if args.decel_range else None)
+    from platoonctl.envs.sumo_episode import check_scenarios
+
+    check_scenarios(out["sumo"])  # the run's one-line errors, before anything is written
+    out["obs_version"] = obs_version
+    out["episodes_per_iter"] = args.episodes_per_iter or 2 * args.workers
+    out["val_episodes"] = args.val_episodes or args.workers
+    return out
 
 
 def run(args: argparse.Namespace) -> int:
@@ -173,14 +265,15 @@ def run(args: argparse.Namespace) -> int:
         "hinge_weight": args.hinge_weight, "bc_margin": args.bc_margin,
         "temperature": args.temperature, "bc_canonical": args.bc_canonical,
         "threshold_by_ve": args.threshold_by_ve, "select_margin": args.select_margin,
-        "n_vehicles": args.n, "episodes_per_iter": args.episodes_per_iter,
+        "n_vehicles": args.n, "episodes_per_iter": args.episodes_per_iter or 32,
         "rounds": args.rounds, "p_cav": args.p_cav, "p_chv": args.p_chv, "p_av": args.p_av,
         "p_hv": args.p_hv, "random_penetration": args.random_penetration, "l_max": args.l_max,
         "comm_range_m": args.comm_range, "lr": args.lr, "gamma": args.gamma,
         "gae_lambda": args.gae_lambda, "clip_coef": args.clip, "vf_coef": args.vf_coef,
         "ent_coef": args.ent_coef, "update_epochs": args.update_epochs,
         "minibatches": args.minibatches, "hidden": args.hidden, "threads": args.threads,
-        "init_join_prob": args.init_join_prob, "val_episodes": args.val_episodes,
+        "init_join_prob": args.init_join_prob,
+        "val_episodes": args.val_episodes or 64, "val_every": args.val_every,
         "bc_warmstart": args.bc_warmstart, "bc_sequences": args.bc_sequences,
         "bc_steps": args.bc_steps, "bc_budgets": tuple(args.bc_budgets), "tune_threshold": args.tune_threshold,
         "model": args.model,
@@ -197,6 +290,14 @@ def run(args: argparse.Namespace) -> int:
 
     fc = faults_from(args)
     given["faults"] = fc if fc.enabled else None
+    if args.env == "sumo":
+        if args.algo != "ppo":
+            raise ValueError(f"env: --env sumo trains with --algo ppo, not {args.algo}")
+        if args.ray is not None:
+            from platoonctl.envs.workers import connect_ray
+
+            connect_ray(args.ray)  # one line before anything is created when it cannot
+        given |= _sumo_given(args, given)
     from platoonctl import outdir
     from platoonctl.train.resume import prepare_training
 

@@ -48,6 +48,9 @@ class SumoEnvConfig:
     fallback: str = "ps2"
     obs_version: int = 1  # the observation the agents get (11 fields, or 16 for version 2)
     exclude_k: int = 3  # the speed SD drops the leader and its first k followers (issue 26)
+    #: the speed SD integral starts at the disturbance (issue 26's measure); False: at the
+    #: first decision (formation transients count too)
+    sd_from_disturbance: bool = True
     reward: RewardConfig = field(default_factory=RewardConfig)
     #: type orders of a paper scenario: replications 0..n_orders-1 of ``master_seed``
     #: (``experiments.stats.replication_seeds``: type seed and SUMO seed); None = a new

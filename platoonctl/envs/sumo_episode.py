@@ -18,6 +18,7 @@ from __future__ import annotations
 import json
 import queue
 import threading
+import time
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
@@ -155,6 +156,9 @@ class SumoEpisode:
         self._from_sim: queue.Queue = queue.Queue()
         self._policy: HeldPolicy | None = None
         self._n = 0
+        #: the last run's loop: wall time of ``simulate`` [s] (waits for the caller's
+        #: actions excluded) and simulation steps (tools/bench_sumo_env.py)
+        self.timing: dict[str, float] = {}
 
     # ------------------------------------------------------------------ the draw's inputs
     def scenario_of(self, draw: Draw) -> Path:
@@ -276,7 +280,7 @@ class SumoEpisode:
         meter = sim["meter"]
         pol = self._policy
         assert pol is not None
-        state = {"k": 0, "sent_done": False}
+        state = {"k": 0, "sent_done": False, "wait_s": 0.0}
 
         def decide(t: float, done: bool) -> None:
             k = state["k"]
@@ -287,7 +291,9 @@ class SumoEpisode:
             if done:
                 state["sent_done"] = True
                 raise EpisodeOver
+            t_wait = time.perf_counter()
             kind, actions = self._to_sim.get()
+            state["wait_s"] += time.perf_counter() - t_wait
             if kind == "abort":
                 raise EpisodeOver
             pol.held.update({str(a): int(v) for a, v in actions.items()})
@@ -300,6 +306,7 @@ class SumoEpisode:
 
         try:
             res = self._simulate(sim, listener)
+            self.timing["loop_s"] -= state["wait_s"]
             if not state["sent_done"]:  # ended before the last round (road emptied)
                 self._from_sim.put(("ok", self._decision(res.t_end, sim["ctrl"], pol,
                                                          meter.close(), True)))
@@ -330,8 +337,11 @@ class SumoEpisode:
         args = sumo_args(rc, plan, out)
         check = write_inputs(rc, plan, out, args)
         check.wait()
+        sd_from = 0.0
+        if self.cfg.sd_from_disturbance and plan.disturbance is not None:
+            sd_from = plan.disturbance.start_s
         return {"rc": rc, "plan": plan, "out": out, "args": args, "policy": policy,
-                "meter": WindowMeter(self.cfg.exclude_k), "ctrl": None}
+                "meter": WindowMeter(self.cfg.exclude_k, sd_from), "ctrl": None}
 
     def _simulate(self, sim: dict[str, Any], listener) -> LoopResult:
         """Start SUMO, build the controller (``sim['ctrl']``, filled in before the loop) and
@@ -349,10 +359,13 @@ class SumoEpisode:
                                                 catalog=plan.catalog)
             if isinstance(sim["policy"], HeldPolicy):
                 sim["policy"].ctrl = sim["ctrl"]
+            t0 = time.perf_counter()
             try:
                 simulate(rc, plan, adapter, sim["ctrl"], sim["meter"], res, [listener], None)
             except EpisodeOver:
                 pass
+            self.timing = {"loop_s": time.perf_counter() - t0,
+                           "steps": round(res.t_end * _MS) / plan.step_ms}
         except SUMO_ERRORS as exc:
             raise PlatoonctlError(f"sumo: {exc}") from None
         finally:

@@ -9,7 +9,9 @@ env splits the same measure over its K decision windows [t_k, t_k + round_s]:
 * capacity part of round k: w_cap × ΔF_k / K, ΔF_k the flow change in window k;
 * stability part: w_stab × −100 (S_k − S_k^PS2) / S^PS2, S_k the integrated SD in window k
   and S^PS2 PS2's integral over all K windows (0 when PS2's is below 1e-6 m·s/s: nothing to
-  compare);
+  compare).  As in issue 26 the SD is integrated from the disturbance's start on (a run
+  without one: from the first decision; ``SumoEnvConfig.sd_from_disturbance`` False: always
+  from the first decision, so topology changes before the braking count too);
 
 so the episode's return is w_cap × (mean ΔF over the windows) + w_stab × (−ΔSD over the
 measured span): issue 26's reward with the flow averaged over the rounds instead of taken in
@@ -52,8 +54,9 @@ class Window:
 class WindowMeter:
     """Streaming flow and speed-SD sums of the current window; ``close`` ends it."""
 
-    def __init__(self, exclude_k: int = 3) -> None:
+    def __init__(self, exclude_k: int = 3, sd_from_s: float = 0.0) -> None:
         self.first = exclude_k + 1
+        self.sd_from_s = sd_from_s  # the SD integral counts samples from here on [s]
         self._reset()
         self._last: tuple[float, float] | None = None  # (t, sd) of the previous sample
         self.v_recovery: float | None = None
@@ -73,7 +76,7 @@ class WindowMeter:
             self._sp_n += n - 1
         first = min(self.first, max(n - 1, 0))
         sd = float(speed[first:].std()) if n - first > 0 else 0.0
-        if self._last is not None:
+        if self._last is not None and self._last[0] >= self.sd_from_s:
             t0, sd0 = self._last
             self._sd_int += 0.5 * (sd + sd0) * (t - t0)
         self._last = (t, sd)
