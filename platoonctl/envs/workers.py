@@ -151,18 +151,22 @@ class _RayWorker:
         self.ray.kill(self.actor)
 
 
-def connect_ray(address: str) -> Any:
-    """``ray.init(address)``: the module, or one line why not."""
+def connect_ray(address: str, n_cpus: int = 2) -> Any:
+    """Connect to the Ray cluster at ``address`` (``local``: start one with ``n_cpus``) as
+    ``experiment --ray`` does (experiments/executor.py: a TCP probe first, ``ray.init`` with a
+    timeout, this checkout shipped to the workers); the module, or one line why not."""
     try:
         import ray
     except ImportError:
-        raise PlatoonctlError("ray: not installed (pip install 'ray[default]'); run without "
-                              "--ray for local subprocess workers") from None
-    try:
-        ray.init(address=address, ignore_reinit_error=True, log_to_driver=False)
-    except Exception as exc:
-        raise PlatoonctlError(f"ray: cannot connect to {address!r} "
-                              f"({str(exc).splitlines()[0]})") from None
+        raise PlatoonctlError("ray: not installed (pip install 'platoonctl[ray]'); run "
+                              "without --ray for local subprocess workers") from None
+    from platoonctl.experiments.executor import ExecOptions, _ray_connect
+
+    if not ray.is_initialized():
+        try:
+            _ray_connect(ray, ExecOptions(workers=n_cpus, ray_address=address))
+        except ValueError as exc:
+            raise PlatoonctlError(str(exc)) from None
     return ray
 
 
@@ -187,7 +191,7 @@ class SumoVecEnv:
             work = self._tmp.name
         self.work = Path(work)
         self.cache = Path(cache) if cache else self.work / "baselines"
-        ray = connect_ray(ray_address) if ray_address else None
+        ray = connect_ray(ray_address, int(workers)) if ray_address else None
         self._workers: list[Any] = []
         try:
             for i in range(self.n_episodes):
