@@ -126,11 +126,7 @@ def check_scenarios(cfg: SumoEnvConfig) -> None:
         raise PlatoonctlError(f"fallback: policy {fb.label} reads observation version "
                               f"{fb.obs_version}, the env's agents version {cfg.obs_version}")
     for s in cfg.scenarios:
-        p = scenario_path(s)
-        if not p.exists():
-            raise PlatoonctlError(f"scenario: {s} not found (a .sumocfg, its folder or a "
-                                  "bundled name: platoonctl scenarios)")
-        plan_run(_run_config(cfg, Draw(s, None, 1), p), policy=fb)
+        plan_run(_run_config(cfg, Draw(s, None, 1), scenario_path(s)), policy=fb)
 
 
 def _run_config(cfg: SumoEnvConfig, draw: Draw, path: Path) -> RunConfig:

@@ -97,7 +97,7 @@ def test_ps2_actions_score_exactly_zero(tmp_path: Path) -> None:
 
 
 @pytest.mark.parametrize("kw, match", [
-    ({"scenarios": ("no_such_scenario",)}, "scenario: no_such_scenario not found"),
+    ({"scenarios": ("no_such_scenario",)}, "no_such_scenario: scenario file not found"),
     ({"scenarios": ("flows_mixed",)}, "vTypes without a platoonctl type"),
     ({"scenarios": ("flows_mixed",), "type_map": "passenger=XX"}, "unknown type 'XX'"),
 ])

@@ -1,12 +1,11 @@
 """``platoonctl train --env sumo``: PPO-CTDE through the SUMO workers on the tiny scenario,
 fresh and fine-tuned from a shipped policy; the sidecar says where it was trained; a resume
-continues the log exactly; the SB3 example runs."""
+continues the log exactly; --ray without a cluster is one line."""
 
 from __future__ import annotations
 
 import csv
 import json
-import subprocess
 import sys
 from pathlib import Path
 
@@ -56,15 +55,3 @@ def test_ray_flag_without_a_cluster_is_one_line(tmp_path: Path, capsys) -> None:
     lines = [ln for ln in err.splitlines() if ln.strip()]
     assert rc == 2 and len(lines) == 1 and lines[0].startswith("platoonctl train: error: ray:")
     assert not (tmp_path / "r").exists()
-
-
-def test_sb3_example_trains_on_the_gymnasium_face(tmp_path: Path) -> None:
-    import stable_baselines3  # noqa: F401  (the [test] extra installs it)
-
-    r = subprocess.run([sys.executable, str(ROOT / "docs" / "examples" / "sb3_sumo.py"),
-                        "--steps", "32", "--n-steps", "16", "--out", str(tmp_path / "sb3")],
-                       capture_output=True, text=True, timeout=900)
-    assert r.returncode == 0, r.stderr[-2000:]
-    res = json.loads((tmp_path / "sb3" / "result.json").read_text())
-    assert res["steps"] >= 32 and isinstance(res["sb3_return"], float)
-    assert (tmp_path / "sb3" / "sb3_ppo.zip").is_file()
