@@ -39,11 +39,11 @@ from platoonctl.core.profile import ModelProfile, resolve_profile
 from platoonctl.core.sampling import Penetration
 from platoonctl.core.speeds import V_E_DEFAULT_MS, VeSpec
 from platoonctl.core.topology import TopologyConfig
+from platoonctl.envs.sumo_config import SumoEnvConfig
 from platoonctl.schema import check_same_settings
 from platoonctl.train import bc, common
 from platoonctl.train.credit import FlipModel, Objective, flip_model, flip_values
 from platoonctl.train.distribution import TrainDistribution
-from platoonctl.envs.sumo_config import SumoEnvConfig
 from platoonctl.train.env import EnvConfig, TopoVecEnv, draw_context
 from platoonctl.train.evaluation import EvalSetting, policy_rows
 
