@@ -135,18 +135,21 @@ def main() -> None:
     ap.add_argument("--repeats", type=int, default=3)
     ap.add_argument("--rounds", type=int, default=4)
     ap.add_argument("--round", type=float, default=150.0)
+    ap.add_argument("--end", type=float, default=None, help="run end [s] (default: the scenario's)")
+    ap.add_argument("--skip-throughput", action="store_true")
     ap.add_argument("--policy", default="drl-sumo-analytic",
                     help="the agents' rule in the overhead loop")
     ap.add_argument("--json", default=None)
     a = ap.parse_args()
     pol_version = 2 if a.policy.startswith("drl") else 1
     cfg = SumoEnvConfig(scenarios=(a.scenario,), rounds=a.rounds, round_s=a.round,
-                        obs_version=pol_version)
+                        obs_version=pol_version, end_s=a.end)
     out = {"machine": "2-core AMD EPYC, shared (other helpers' jobs running)",
-           "scenario": a.scenario, "rounds": a.rounds, "round_s": a.round}
+           "scenario": a.scenario, "rounds": a.rounds, "round_s": a.round, "end_s": a.end}
     out["overhead"] = overhead(cfg, Draw(a.scenario, 1, 42), a.repeats, a.policy)
     print(json.dumps(out["overhead"]), flush=True)
-    out["throughput"] = [throughput(cfg, w, a.episodes, 1) for w in (1, 2)]
+    out["throughput"] = [] if a.skip_throughput else [
+        throughput(cfg, w, a.episodes, 1) for w in (1, 2)]
     out["analytic"] = analytic(1)
     print(json.dumps(out, indent=1))
     if a.json:
