@@ -7,8 +7,9 @@ workers, the analytic env's beside it, and the env's per-step cost over a bare l
 * per-step overhead: one process, the same draw; ``bare`` = ``SumoAdapter.raw_step`` for the
   run's steps on the run's own SUMO arguments (no controller, no reads); ``env`` = the env's
   episode loop (``SumoEpisode.timing``: ``simulate`` with the controller, the held actions and
-  the reward's meter; the waits for the caller's actions excluded), agents acting with the
-  init policy's rule each round.  Ratio of medians over ``repeats``, side by side.
+  the reward's meter), agents acting with ``--policy``'s rule each round.  Thread CPU time
+  (a shared machine's load inflates wall time unevenly; the waits for the caller's actions
+  cost none), ratio of the medians over ``repeats``, bare and env alternating.
 * throughput: ``SumoVecEnv`` with W = 1 and 2 workers, ``episodes`` episodes each (PS2
   baselines computed beforehand: a training's cache hit), wall time from reset to the last
   round; agent-steps = agents that acted, summed over rounds.
@@ -43,10 +44,10 @@ def bare_loop_s(ep, draw: Draw) -> tuple[float, int]:
     n = sim["plan"].n_steps
     step = adapter.raw_step
     try:
-        t0 = time.perf_counter()
+        t0 = time.thread_time()
         for _ in range(n):
             step()
-        return time.perf_counter() - t0, n
+        return time.thread_time() - t0, n
     finally:
         adapter.close()
 
@@ -57,7 +58,7 @@ def env_loop_s(ep, draw: Draw, policy) -> tuple[float, int]:
     while not d.done:
         a = policy.act(d.obs) if len(d.agents) else []
         d = ep.step(dict(zip(d.agents, (int(x) for x in a), strict=True)))
-    return ep.timing["loop_s"], int(ep.timing["steps"])
+    return ep.timing["loop_cpu_s"], int(ep.timing["steps"])
 
 
 def overhead(cfg: SumoEnvConfig, draw: Draw, repeats: int, policy_name: str) -> dict:

@@ -152,8 +152,8 @@ class SumoEpisode:
         self._from_sim: queue.Queue = queue.Queue()
         self._policy: HeldPolicy | None = None
         self._n = 0
-        #: the last run's loop: wall time of ``simulate`` [s] (waits for the caller's
-        #: actions excluded) and simulation steps (tools/bench_sumo_env.py)
+        #: the last run's loop: wall and thread CPU time of ``simulate`` [s] (waits for the
+        #: caller's actions excluded) and simulation steps (tools/bench_sumo_env.py)
         self.timing: dict[str, float] = {}
 
     # ------------------------------------------------------------------ the draw's inputs
@@ -355,12 +355,14 @@ class SumoEpisode:
                                                 catalog=plan.catalog)
             if isinstance(sim["policy"], HeldPolicy):
                 sim["policy"].ctrl = sim["ctrl"]
-            t0 = time.perf_counter()
+            t0, c0 = time.perf_counter(), time.thread_time()
             try:
                 simulate(rc, plan, adapter, sim["ctrl"], sim["meter"], res, [listener], None)
             except EpisodeOver:
                 pass
+            # CPU time of this thread: the waits for the caller's actions cost none
             self.timing = {"loop_s": time.perf_counter() - t0,
+                           "loop_cpu_s": time.thread_time() - c0,
                            "steps": round(res.t_end * _MS) / plan.step_ms}
         except SUMO_ERRORS as exc:
             raise PlatoonctlError(f"sumo: {exc}") from None
