@@ -39,10 +39,23 @@ COMMAND_MODULES = (
 )
 
 
+#: characters after which a line of an options file needs shlex (quotes, escapes, comments)
+_SHELL_CHARS = frozenset("'\"\\#")
+#: how deep ``@FILE`` may name ``@FILE`` (a file that names itself is refused sooner)
+OPTIONS_FILE_DEPTH = 8
+#: most arguments the options files of one command line hold: argparse's parsing is
+#: quadratic in the number of options (on the 2-core machine 16 000 arguments took 5.8 s,
+#: 800 000 over 200 s), so a larger expansion is refused while the files are read (in linear
+#: time) instead of parsed for minutes; a real options file holds tens of lines
+OPTIONS_FILE_MAX_ARGS = 5000
+
+
 class _Parser(argparse.ArgumentParser):
     """One-line usage errors; sub-commands read ``@FILE`` arguments (one option or value per
     line, or ``--option value`` on one line split like a shell; blank lines and ``#``
-    comments skipped), except where ``@`` starts an option's value (``--type-map @x.toml``)."""
+    comments skipped), except where ``@`` starts an option's value (``--type-map @x.toml``).
+    Options files are UTF-8 text, nest at most OPTIONS_FILE_DEPTH deep, never name one that
+    is being read (a loop) and expand to at most OPTIONS_FILE_MAX_ARGS arguments."""
 
     def __init__(self, *args, **kwargs) -> None:
         kwargs.setdefault("fromfile_prefix_chars", "@")
@@ -54,6 +67,8 @@ class _Parser(argparse.ArgumentParser):
     def convert_arg_line_to_args(self, arg_line: str) -> list[str]:
         import shlex
 
+        if not _SHELL_CHARS.intersection(arg_line):  # the usual line: shlex would split alike
+            return arg_line.split()
         try:
             return shlex.split(arg_line, comments=True)
         except ValueError as exc:
@@ -61,14 +76,70 @@ class _Parser(argparse.ArgumentParser):
             raise  # not reached: error() exits
 
     def _read_args_from_files(self, arg_strings: list[str]) -> list[str]:
+        return self._expand(arg_strings, (), [0])
+
+    def _expand(self, arg_strings: list[str], stack: tuple[tuple[Path, str], ...],
+                count: list[int]) -> list[str]:
+        """``arg_strings`` with every ``@FILE`` replaced by its arguments (``stack``: the
+        files being read, outermost first; ``count``: arguments so far)."""
         out: list[str] = []
         for k, arg in enumerate(arg_strings):
             prev = self._option_string_actions.get(arg_strings[k - 1]) if k else None
             if arg.startswith("@") and (prev is None or prev.nargs == 0):
-                out += super()._read_args_from_files([arg])  # unreadable: error(), exit 2
-            else:
-                out.append(arg)
+                me = (_identity(arg[1:]), arg[1:])
+                out += self._expand(self._options_file(me, stack, count[0]), (*stack, me),
+                                    count)
+                continue
+            out.append(arg)
+            if stack:  # the command line itself is the shell's limit
+                count[0] += 1
+                if count[0] > OPTIONS_FILE_MAX_ARGS:
+                    self._too_many(stack[-1][1])
         return out
+
+    def _too_many(self, name: str) -> None:
+        self.error(f"options file {name}: more than {OPTIONS_FILE_MAX_ARGS} arguments (an options file "
+                   "holds one command's options, one per line)")
+
+    def _options_file(self, me: tuple[Path, str], stack: tuple[tuple[Path, str], ...],
+                      before: int) -> list[str]:
+        """The arguments of one options file, read in one pass (no traceback on a loop, a
+        binary or non-UTF-8 file; ``before``: arguments already read, so an oversized file
+        stops being read at the limit)."""
+        name = me[1]
+        ids = [s[0] for s in stack]
+        if me[0] in ids:
+            chain = " -> ".join(n for _p, n in (*stack[ids.index(me[0]):], me))
+            self.error(f"options file {stack[-1][1]}: @{name} is already being read ({chain}); "
+                       "an options file cannot include itself")
+        if len(stack) >= OPTIONS_FILE_DEPTH:
+            self.error(f"options file {stack[-1][1]}: @{name} nests options files more than "
+                       f"{OPTIONS_FILE_DEPTH} deep")
+        try:
+            data = Path(name).read_bytes()
+        except OSError as err:
+            self.error(f"options file {name}: {err.strerror or type(err).__name__}")
+        if b"\0" in data:
+            self.error(f"options file {name}: a binary file, not text (one option per line)")
+        try:
+            text = data.decode("utf-8")
+        except UnicodeDecodeError as err:
+            self.error(f"options file {name}: not UTF-8 text (byte 0x{data[err.start]:02x} at "
+                       f"offset {err.start}); save it as UTF-8")
+        args: list[str] = []
+        for line in text.splitlines():
+            args += self.convert_arg_line_to_args(line)
+            if before + len(args) > OPTIONS_FILE_MAX_ARGS:
+                self._too_many(name)
+        return args
+
+
+def _identity(name: str) -> Path:
+    """One name per file however it is spelled (``a.txt``, ``./a.txt``, a symlink)."""
+    try:
+        return Path(name).resolve()
+    except (OSError, RuntimeError):
+        return Path(os.path.abspath(name))
 
 
 def _wanted(argv: list[str] | None) -> tuple[str, ...]:

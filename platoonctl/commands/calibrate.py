@@ -11,19 +11,51 @@ from platoonctl.atomic import write_json
 from platoonctl.core.profile import DEFAULT_V_GRID, describe
 
 
+#: most speeds one calibration probes (~35 ms each on the 2-core machine: ~35 s), checked
+#: before a grid is built, so a tiny STEP is refused at once instead of after minutes
+MAX_V_GRID = 1000
+#: how close --at must be to a grid speed to name it [m/s] (the grid is rounded to 1e-6)
+AT_TOL = 1e-6
+
+
 def parse_speeds(text: str) -> tuple[float, ...]:
-    """``20`` | ``18,20,22`` | ``LO:HI:STEP`` (inclusive) -> speeds [m/s]."""
+    """``20`` | ``18,20,22`` | ``LO:HI:STEP`` (inclusive) -> speeds [m/s] (finite, at most
+    MAX_V_GRID of them)."""
+    bad = argparse.ArgumentTypeError(
+        f"{text!r}: expected a speed, a comma list or LO:HI:STEP in m/s")
     try:
-        if ":" in text:
-            lo, hi, step = (float(x) for x in text.split(":"))
-            if not (step > 0 and hi >= lo):
-                raise ValueError
-            n = int(np.floor((hi - lo) / step + 1e-9)) + 1
-            return tuple(float(round(lo + i * step, 6)) for i in range(n))
-        return tuple(float(x) for x in text.split(","))
+        vals = [float(x) for x in text.split(":" if ":" in text else ",")]
     except ValueError:
+        raise bad from None
+    if not all(np.isfinite(vals)):
+        raise argparse.ArgumentTypeError(f"{text!r}: speeds must be finite numbers [m/s]")
+    if ":" in text:
+        if len(vals) != 3 or not (vals[2] > 0 and vals[1] >= vals[0]):
+            raise bad
+        lo, hi, step = vals
+        n = int(np.floor((hi - lo) / step + 1e-9)) + 1  # finite: hi, lo, step are
+        vals = [float(round(lo + i * step, 6)) for i in range(min(n, MAX_V_GRID + 1))]
+    else:
+        n = len(vals)
+    if n > MAX_V_GRID:
         raise argparse.ArgumentTypeError(
-            f"{text!r}: expected a speed, a comma list or LO:HI:STEP in m/s") from None
+            f"{text!r}: {n} speeds; at most {MAX_V_GRID} per calibration (a larger STEP)")
+    return tuple(vals)
+
+
+def table_speed(at: float | None, grid: tuple[float, ...]) -> float:
+    """The v_e of the printed table: ``--at`` when it is on the grid (else an error naming the
+    grid), without ``--at`` the grid speed nearest 20 m/s."""
+    if at is None:
+        return min(grid, key=lambda v: abs(v - 20.0))
+    if not np.isfinite(at):
+        raise ValueError(f"at: {at!r} is not a speed [m/s]")
+    near = min(grid, key=lambda v: abs(v - at))
+    if abs(near - at) > AT_TOL:
+        span = f"{grid[0]:g}" if len(grid) == 1 else f"{grid[0]:g}-{grid[-1]:g} ({len(grid)})"
+        raise ValueError(f"at: {at:g} m/s is not a speed of the --v-e grid {span} m/s; "
+                         "give one of the grid's speeds")
+    return near
 
 
 def register(sub: argparse._SubParsersAction) -> None:
@@ -53,14 +85,17 @@ def register(sub: argparse._SubParsersAction) -> None:
                    help="type of vTypes without a platoonctl type")
     p.add_argument("--v-e", type=parse_speeds, default=DEFAULT_V_GRID, metavar="SPEEDS",
                    help="equilibrium speeds of the grid [m/s]: V, V1,V2,... or LO:HI:STEP "
-                   f"(default {DEFAULT_V_GRID[0]:g}:{DEFAULT_V_GRID[-1]:g}:0.25)")
+                   f"(default {DEFAULT_V_GRID[0]:g}:{DEFAULT_V_GRID[-1]:g}:0.25; at most "
+                   f"{MAX_V_GRID} speeds)")
     p.add_argument("--step-length", type=float, default=None,
                    help="simulation step the law is linearised at [s] (default: the scenario's)")
     p.add_argument("--exclude", default=None,
                    help="comma-separated vTypes not to probe (default: the disturbance "
                    "leader's vType of platoonctl's generated scenarios)")
     p.add_argument("--name", default=None, help="profile name (default: the --out file's stem)")
-    p.add_argument("--at", type=float, default=20.0, help="v_e of the printed table [m/s]")
+    p.add_argument("--at", type=float, default=None,
+                   help="v_e of the printed table [m/s]; must be a speed of the --v-e grid "
+                   "(default: the grid speed nearest 20)")
     p.set_defaults(func=run)
 
 
@@ -74,6 +109,7 @@ def run(args: argparse.Namespace) -> int:
         raise ValueError(f"--out {args.out}: folder {out.parent} does not exist")
     if out.exists() and not args.overwrite:
         raise ValueError(f"--out {args.out} exists (give --overwrite or another --out)")
+    at = table_speed(args.at, args.v_e)  # before calibrating: a wrong --at costs nothing
     exclude = None if args.exclude is None else tuple(
         x.strip() for x in args.exclude.split(",") if x.strip())
     from platoonctl.resources import scenario_arg
@@ -83,7 +119,6 @@ def run(args: argparse.Namespace) -> int:
     cal = calibrate(cfg)
     prof = cal.profile
     write_json(out, prof.to_json())
-    at = min(prof.v_e, key=lambda v: abs(v - args.at))
     print(f"profile {prof.name!r} ({prof.hash[:12]}): {len(cal.members)} vTypes, "
           f"{len(prof.v_e)} speeds {prof.v_e[0]:g}-{prof.v_e[-1]:g} m/s, step "
           f"{prof.step_length_s:g} s, {cal.seconds:.2f} s")
