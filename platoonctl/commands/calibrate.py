@@ -10,7 +10,6 @@ import numpy as np
 from platoonctl.atomic import write_json
 from platoonctl.core.profile import DEFAULT_V_GRID, describe
 
-
 #: most speeds one calibration probes (~35 ms each on the 2-core machine: ~35 s), checked
 #: before a grid is built, so a tiny STEP is refused at once instead of after minutes
 MAX_V_GRID = 1000
