@@ -99,9 +99,14 @@ def check_sidecar(side: object, where: Path | str) -> dict[str, Any]:
         if not ok:
             raise bad("join_threshold_by_ve must hold increasing v_e and finite logit lists of "
                       "one length (observation version 2)")
-    for key in ("training_args", "training"):
+    for key in ("training_args", "training", "model_profile"):
         if key in side and not isinstance(side[key], dict | type(None)):
             raise bad(f"{key} must be an object, got {_tname(side[key])}")
+    prof = side.get("model_profile") or {}
+    for key, types, what in (("name", str, "a string"), ("hash", str | type(None), "a string"),
+                             ("analytic", bool, "true or false")):
+        if key in prof and not isinstance(prof[key], types):
+            raise bad(f"model_profile.{key} must be {what}, got {_tname(prof[key])}")
     targs = side.get("training_args") or {}
     rounds = targs.get("rounds")
     if rounds is not None and not (_is_int(rounds) and 1 <= rounds <= 1000):

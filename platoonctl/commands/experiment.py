@@ -11,6 +11,7 @@ import argparse
 import sys
 from typing import Any
 
+from platoonctl.options.model import model_name
 from platoonctl.options.speed import add_v_e
 from platoonctl.options.topology import add_topology
 
@@ -106,7 +107,7 @@ def register(sub: argparse._SubParsersAction) -> None:
                    help="strategies from drl, ps2, ps1, none, oracle (the centralised upper "
                    "reference: each control round the exact optimum of the objective on the "
                    "measured lane sequence, under the dynamics' model profile)")
-    d.add_argument("--model", default=None, metavar="sumo|FILE",
+    d.add_argument("--model", default=None, metavar="sumo|FILE", type=model_name,
                    help="model profile of the oracle strategy's objective under the sumo "
                    "dynamics (default sumo; the paper dynamics: always the paper's model); "
                    "needs oracle in --policies")
@@ -212,7 +213,7 @@ def register(sub: argparse._SubParsersAction) -> None:
     )
     v.add_argument("--dynamics", choices=["paper", "sumo", "both"], default="both",
                    help="dynamics to validate")
-    v.add_argument("--model", default="sumo", metavar="sumo|FILE",
+    v.add_argument("--model", default="sumo", metavar="sumo|FILE", type=model_name,
                    help="the profile the sumo dynamics is checked against (paper dynamics: "
                    "always the paper profile)")
     v.add_argument("--scenario", default=None,

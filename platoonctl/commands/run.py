@@ -8,6 +8,7 @@ from pathlib import Path
 
 from platoonctl.errors import PlatoonctlError
 from platoonctl.options.faults import add_fault_options, faults_from
+from platoonctl.options.model import model_name
 from platoonctl.options.number import number
 from platoonctl.options.speed import add_v_recovery
 from platoonctl.options.topology import add_topology
@@ -42,7 +43,7 @@ def register(sub: argparse._SubParsersAction) -> None:
                    "--dynamics (or --model) at v_e = the front vehicle's speed on the profile's "
                    "grid (a new value once held for 30 s, as a DRL policy is told); re-solved (a few ms) "
                    "only when the sequence, a range check or v_e changes (docs/sumo.md)")
-    p.add_argument("--model", default=None, metavar="paper|sumo|FILE",
+    p.add_argument("--model", default=None, metavar="paper|sumo|FILE", type=model_name,
                    help="model profile of --policy oracle's objective (capacity and G_h): "
                    "paper, sumo (SUMO's laws, calibrated) or a profile JSON of platoonctl "
                    "calibrate; default the profile of --dynamics (sumo -> sumo, paper -> "

@@ -324,8 +324,8 @@ def profile_from_json(d: object, where: str) -> ModelProfile:
     if not isinstance(d, dict):
         raise ProfileError(f"{where}: a model profile is a JSON object")
     try:
-        schema = int(d.get("schema", -1))
-        if schema != PROFILE_SCHEMA:
+        schema = d.get("schema")
+        if isinstance(schema, bool) or not isinstance(schema, int) or schema != PROFILE_SCHEMA:
             raise ProfileError(f"{where}: schema {d.get('schema')!r}, this platoonctl reads "
                                f"schema {PROFILE_SCHEMA}")
         name = str(d["name"])
@@ -366,10 +366,49 @@ def profile_from_json(d: object, where: str) -> ModelProfile:
                            f"{exc})") from None
     if prof.analytic:
         raise ProfileError(f"{where}: only the built-in 'paper' profile is analytic")
-    if "hash" in d and d["hash"] != prof.hash:
-        raise ProfileError(f"{where}: its hash does not match its content (edited by hand? "
-                           "re-run platoonctl calibrate)")
+    stale = _stale_derived(d["patterns"], prof, where)
+    if d.get("hash") != prof.hash:
+        # a hand edit is never taken silently: the user is told, and accepts it by writing the
+        # new content's hash (the hash results record then names what was really used)
+        what = ("has no hash" if "hash" not in d else
+                "its hash does not match its content (edited by hand?)")
+        also = (" and delete its derived lambda/max_gain/omega_peak entries (recomputed from "
+                "the coefficients)") if stale else ""
+        raise ProfileError(f"{where}: {what}; re-run platoonctl calibrate, or, to use the file "
+                           f"as it is, set its \"hash\" to \"{prof.hash}\"{also}")
+    if stale:
+        raise ProfileError(stale)
     return prof
+
+
+#: stored derived figures must match the ones their coefficients give to this relative
+#: tolerance (they are recomputed on load; a CPU's float rounding stays far below it)
+DERIVED_RTOL = 1e-6
+#: the figures a profile file stores for reading but that are derived from its coefficients
+DERIVED = {"lambda": "lam", "max_gain": "max_gain", "omega_peak": "omega_peak"}
+
+
+def _stale_derived(pats: dict, prof: ModelProfile, where: str) -> str:
+    """The first stored lambda / max_gain / omega_peak that its coefficients do not give, as an
+    error message ('' if none): such an edit would be ignored (they are always recomputed), so
+    it is refused, naming the coefficients to edit instead.  A missing one is fine."""
+    def differs(stored: object, value: float) -> bool:
+        x = stored if isinstance(stored, int | float) and not isinstance(stored, bool) else None
+        return x is None or not np.isclose(x, value, rtol=DERIVED_RTOL, atol=1e-12)
+
+    for j, pname in enumerate(PATTERN_NAMES):
+        for i, e in enumerate(pats[pname]):
+            pt = prof.points[j][i]
+            figures = [("max_gain", e.get("max_gain"), pt.max_gain)] if "max_gain" in e else []
+            for r, lin in zip(e["regimes"], pt.regimes, strict=True):
+                figures += [(k, r[k], getattr(lin, a)) for k, a in DERIVED.items() if k in r]
+            for k, stored, value in figures:
+                if differs(stored, value):
+                    return (f"{where}: pattern {pname} at v_e {prof.v_e[i]:g}: {k} {stored!r} "
+                            f"is not what its coefficients give ({value!r}); lambda, max_gain "
+                            "and omega_peak are derived from f_s, f_v, f_dv, f_a (edit those; "
+                            "delete or correct this entry)")
+    return ""
 
 
 def load_profile(path: Path | str) -> ModelProfile:
