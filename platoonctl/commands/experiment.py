@@ -11,6 +11,7 @@ import argparse
 import sys
 from typing import Any
 
+from platoonctl.errors import PlatoonctlError
 from platoonctl.options.model import model_name
 from platoonctl.options.speed import add_v_e
 from platoonctl.options.topology import add_topology
@@ -462,7 +463,8 @@ def cmd_validate(args: argparse.Namespace) -> int:
         cfg = _replace(cfg, orders=oc, keep_runs=args.keep_runs)
         opts = ExecOptions(workers=args.workers, progress=not args.no_progress,
                            desc="validate grid")
-    res = validate(cfg, progress=lambda s: print(f"validate: {s}", flush=True), opts=opts)
+    res = _validate_in(work, lambda: validate(
+        cfg, progress=lambda s: print(f"validate: {s}", flush=True), opts=opts))
     atomic.publish_dir(work, out, overwrite=True)  # --overwrite was checked before any work
     print(f"{'dynamics':<9}{'pattern':<8}{'lambda':>8}{'profile':>9}{'measured':>10}"
           f"{'verdict':>18}{'spacing':>9}")
@@ -492,6 +494,30 @@ def cmd_validate(args: argparse.Namespace) -> int:
           f"verdicts right: {sum(r['verdict_agrees'] for r in res['summary'])}/{n}; "
           f"wrote {args.out}/validate.md")
     return 0
+
+
+def _validate_in(work: Any, body: Any) -> Any:
+    """``body()`` writing into ``work`` (OUT.partial, a resumable cache): the folder is made
+    and probed before any simulation (an unwritable or /proc --out is one line at once); on
+    an error or a signal an empty one is removed, else it is kept with status.json and the
+    CLI's line says so (docs/errors.md)."""
+    from platoonctl.outdir import OWNER, OutputDir, claim
+
+    od = OutputDir(work.with_name(work.name.removesuffix(".partial")), work)
+    try:
+        work.mkdir(parents=True, exist_ok=True)
+        claim(work)  # the probe write; it also tells a later command who wrote the folder
+    except OSError as exc:
+        od.mark_incomplete(exc)  # removes what this made: it holds nothing
+        raise PlatoonctlError(f"out: cannot write to {work} ({exc.strerror})") from None
+    try:
+        res = body()
+    except BaseException as exc:
+        od.mark_incomplete(exc)  # an empty folder removed; kept work named with its status
+        raise
+    (work / OWNER).unlink(missing_ok=True)
+    (work / "status.json").unlink(missing_ok=True)  # a resumed validate has completed
+    return res
 
 
 def cmd_sensitivity(args: argparse.Namespace) -> int:

@@ -65,6 +65,20 @@ class OrdersConfig:
                 raise ValueError(f"drivers: must be paper or human, got {d!r}")
         if len(self.strategies) < 2:
             raise ValueError("strategies: an order needs at least two")
+        for drv in self.drivers:  # the grid's own checks (P_CAV, R, times) before any run
+            disturbance_config(self, drv)
+
+
+def disturbance_config(cfg: OrdersConfig, drv: str) -> Any:
+    """The disturbance grid of one driver mode (validated: a bad value raises ValueError)."""
+    from platoonctl.experiments import dist_design as design
+
+    return design.DisturbanceConfig(
+        dynamics=cfg.dynamics, penetrations=cfg.penetrations, policies=cfg.strategies,
+        policy_file=cfg.policy_file, policy_by_dynamics=cfg.policy_by_dynamics,
+        model=cfg.model, scenarios_dir=str(design.default_scenarios_dir()),
+        replications=cfg.replications, drivers=design.DriverConfig(mode=drv),
+        end_s=cfg.end_s, warmup_s=cfg.warmup_s, seed=cfg.seed, v_recovery=cfg.v_e)
 
 
 def kendall_tau(x: list[float], y: list[float]) -> float:
@@ -100,12 +114,7 @@ def run_orders(cfg: OrdersConfig, out_dir: Path, profiles: dict[str, ModelProfil
 
     runs: list[dict] = []
     for drv in cfg.drivers:
-        dcfg = design.DisturbanceConfig(
-            dynamics=cfg.dynamics, penetrations=cfg.penetrations, policies=cfg.strategies,
-            policy_file=cfg.policy_file, policy_by_dynamics=cfg.policy_by_dynamics,
-            model=cfg.model, scenarios_dir=str(design.default_scenarios_dir()),
-            replications=cfg.replications, drivers=design.DriverConfig(mode=drv),
-            end_s=cfg.end_s, warmup_s=cfg.warmup_s, seed=cfg.seed, v_recovery=cfg.v_e)
+        dcfg = disturbance_config(cfg, drv)
         base = out_dir / f"drivers_{drv}"
         items = D.make_tasks(dcfg, base)
         rep = run_tasks([t for *_, t in items], base / "cache", opts)
