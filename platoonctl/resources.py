@@ -104,8 +104,24 @@ def copy_scenario(name: str, dest: str | Path, overwrite: bool = False) -> Path:
         raise ResourceError(f"scenarios copy: {out} exists and is not a folder")
     if out.is_dir() and any(out.iterdir()) and not overwrite:
         raise ResourceError(f"scenarios copy: {out} exists and is not empty (give --overwrite)")
-    out.mkdir(parents=True, exist_ok=True)
-    for f in sorted(src.iterdir()):
-        if f.is_file():
-            shutil.copyfile(f, out / f.name)
+    created = not out.exists()
+    try:
+        out.mkdir(parents=True, exist_ok=True)
+        for f in sorted(src.iterdir()):
+            if f.is_file():
+                _copy_to(f, out / f.name)
+    except BaseException:
+        if created:  # a folder this copy made holds nothing of the user's
+            shutil.rmtree(out, ignore_errors=True)
+        raise
     return out / SCENARIO_FILE
+
+
+def _copy_to(src: Path, target: Path) -> None:
+    """Copy one file; a failed write (a full disk) names the target, not the bundled source,
+    and leaves no half-written target."""
+    try:
+        shutil.copyfile(src, target)
+    except OSError as exc:
+        target.unlink(missing_ok=True)
+        raise OSError(exc.errno, exc.strerror or str(exc), str(target)) from None

@@ -287,8 +287,9 @@ def _opts(args: argparse.Namespace, desc: str) -> Any:
 
 
 def _note(msgs: list[str]) -> None:
+    """Notes and warnings go to stdout: stderr keeps the one error line (docs/errors.md)."""
     for m in msgs:
-        print(f"note: {m}", file=sys.stderr)
+        print(f"note: {m}", flush=True)
 
 
 def cmd_generalization(args: argparse.Namespace) -> int:
@@ -643,8 +644,7 @@ def cmd_faults(args: argparse.Namespace) -> int:
     )
     if not (cfg.analytic or cfg.sumo):
         raise ValueError("faults: nothing to do (both halves skipped)")
-    for m in notes:
-        print(f"note: {m}", file=sys.stderr)
+    _note(notes)
     from platoonctl.outdir import check_writable_dir, hold_folder_lock
 
     check_writable_dir(args.out)
