@@ -8,7 +8,6 @@ caches each finished task under OUT/cache/ and resumes from there.
 from __future__ import annotations
 
 import argparse
-import sys
 from typing import Any
 
 from platoonctl.errors import PlatoonctlError
