@@ -311,6 +311,27 @@ def check_writable_dir(path: str | Path, what: str = "out") -> None:
         raise PlatoonctlError(f"{what}: cannot write to {p} ({why}{at})")
 
 
+def check_file_target(path: str | Path, what: str) -> None:
+    """A file the command will write at ``path`` (a screenshot): its folder exists and a file
+    can be created in it, tried with a probe file (``os.access`` says yes to root in /proc or
+    on a read-only mount), so a target that cannot be written is refused before the run."""
+    import tempfile
+
+    p = Path(path)
+    if p.is_dir():
+        raise PlatoonctlError(f"{what}: {p} is a directory; give a file name")
+    parent = p.parent
+    if not parent.is_dir():
+        why = "is not a directory" if parent.exists() else "does not exist"
+        raise PlatoonctlError(f"{what}: cannot write {p} (folder {parent} {why})")
+    try:
+        fd, probe = tempfile.mkstemp(prefix=".platoonctl-probe-", dir=parent)
+    except OSError as exc:
+        raise PlatoonctlError(f"{what}: cannot write {p} ({exc.strerror})") from None
+    os.close(fd)
+    os.unlink(probe)
+
+
 #: folders this process holds the experiment lock of (path -> descriptor, kept open)
 _LOCKS: dict[str, int] = {}
 LOCK = ".lock"

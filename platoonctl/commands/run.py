@@ -224,6 +224,8 @@ def run_command(args: argparse.Namespace) -> int:
     cfg = config_from(args)  # validates every option value (no directory created yet)
     if not cfg.gui and (args.gui_screenshot or args.gui_delay or args.gui_binary):
         raise PlatoonctlError("--gui-delay, --gui-screenshot and --gui-binary need --gui")
+    if cfg.gui_screenshot is not None:  # before SUMO starts, not silently after the run
+        outdir.check_file_target(cfg.gui_screenshot, "gui-screenshot")
     with contextlib.ExitStack() as stack:
         env = None
         if cfg.gui:
@@ -243,4 +245,8 @@ def run_command(args: argparse.Namespace) -> int:
                 raise PlatoonctlError(f"run incomplete: {res.summary.get('error')}")
     res.out = od.final
     print_summary(res)
+    if cfg.gui_screenshot is not None:
+        shot = Path(cfg.gui_screenshot)
+        print(f"screenshot: {shot}" if shot.is_file() else
+              f"warning: sumo-gui wrote no screenshot to {shot}")
     return 0
