@@ -290,6 +290,11 @@ def main(argv: list[str] | None = None) -> int:
 _last_command: str | None = None
 #: commands whose process may end without the interpreter's teardown (see _quick_exit)
 QUICK_EXIT_COMMANDS = frozenset({"run"})
+#: exit codes of a stop by SIGINT / SIGTERM: every command then ends without the teardown,
+#: which after training took 3-4 s on the 2-core machine (torch's finalisation; 1.0 s with
+#: the quick exit), past the 2 s a stop may take (issue 27); everything kept was written
+#: atomically before the CLI's line
+INTERRUPTED_CODES = frozenset({128 + signal.SIGINT, 128 + signal.SIGTERM})
 
 
 def _quick_exit(code: int) -> None:
@@ -330,9 +335,10 @@ def _quick_exit(code: int) -> None:
 
 def script() -> None:
     """The entry point of ``python -m platoonctl`` and the ``platoonctl`` console script:
-    ``main()``, then the exit (quick for the commands of QUICK_EXIT_COMMANDS)."""
+    ``main()``, then the exit (quick for the commands of QUICK_EXIT_COMMANDS and after a
+    stop by a signal)."""
     code = main()
-    if _last_command in QUICK_EXIT_COMMANDS:
+    if _last_command in QUICK_EXIT_COMMANDS or code in INTERRUPTED_CODES:
         _quick_exit(code)
     sys.exit(code)
 

@@ -30,6 +30,8 @@ from platoonctl import atomic
 
 CACHE_FORMAT = 1
 RAY_LOCAL = "local"
+#: the signals that stop a command (docs/errors.md)
+STOP_SIGNALS = frozenset({2, 15})  # SIGINT, SIGTERM (numbers: no signal import at load)
 
 
 @dataclass(frozen=True)
@@ -104,10 +106,13 @@ def execute(fn: str, config: dict[str, Any]) -> tuple[dict[str, Any], float]:
 
 def _worker_init() -> None:
     # Ctrl-C is the parent's business: it stops the pool and terminates the workers, so a
-    # worker does not print its own KeyboardInterrupt traceback
+    # worker does not print its own KeyboardInterrupt traceback.  The worker was started with
+    # SIGINT/SIGTERM blocked (``spawn_guard``): a Ctrl-C to the process group while it was
+    # importing waited, and is dropped now; a SIGTERM ends it here (its parent stops too)
     import signal
 
     signal.signal(signal.SIGINT, signal.SIG_IGN)
+    signal.pthread_sigmask(signal.SIG_UNBLOCK, STOP_SIGNALS)
     # one BLAS / torch thread per worker: the pool already uses every core
     for var in ("OMP_NUM_THREADS", "MKL_NUM_THREADS", "OPENBLAS_NUM_THREADS"):
         os.environ.setdefault(var, "1")
@@ -268,6 +273,30 @@ def deferred_signals() -> Iterator[list[int]]:
     finally:
         for sig, h in old.items():
             signal.signal(sig, h)
+    # a signal noted after the loop's last look (while the last result was stored) would
+    # otherwise be lost: the command would go on to its next phase, even start a new pool
+    raise_noted(noted)
+
+
+@contextmanager
+def spawn_guard() -> Iterator[None]:
+    """Block SIGINT/SIGTERM in this thread while it starts worker processes: a child inherits
+    the mask through fork and exec, so a Ctrl-C to the process group cannot kill a worker
+    that is still importing (before ``_worker_init`` ignores SIGINT): that broke the pool
+    with a traceback.  Blocked, not ignored: a signal to this process waits and is handled
+    (noted by ``deferred_signals``) as soon as the block ends; none is lost.  CPython starts
+    its resource tracker the same way."""
+    import signal
+    import threading
+
+    if threading.current_thread() is not threading.main_thread():
+        yield
+        return
+    old = signal.pthread_sigmask(signal.SIG_BLOCK, STOP_SIGNALS)
+    try:
+        yield
+    finally:
+        signal.pthread_sigmask(signal.SIG_SETMASK, old)
 
 
 def raise_noted(noted: list[int]) -> None:
@@ -349,8 +378,9 @@ def _run_pool(
     from concurrent.futures import FIRST_COMPLETED, ProcessPoolExecutor, wait
     from concurrent.futures.process import BrokenProcessPool
 
-    from platoonctl.errors import PlatoonctlError
+    from platoonctl.errors import PlatoonctlError, raise_pending
 
+    raise_pending()  # a signal of an earlier phase: no pool is started after it
     # spawn: no fork of a process that may hold libsumo / torch / Ray threads
     ex = ProcessPoolExecutor(
         max_workers=min(opts.n_workers(), len(todo)), mp_context=mp.get_context("spawn"),
@@ -366,23 +396,25 @@ def _run_pool(
     n_done = 0
     try:
         with deferred_signals() as noted:
-            futs = {ex.submit(_execute_marked, t.fn, t.config, t.key, str(marks)): t
-                    for t in todo}
-            note_procs()
-            while futs:
-                raise_noted(noted)
-                finished, _ = wait(futs, timeout=POLL_S, return_when=FIRST_COMPLETED)
+            try:
+                with spawn_guard():  # submit() starts the workers
+                    futs = {ex.submit(_execute_marked, t.fn, t.config, t.key, str(marks)): t
+                            for t in todo}
                 note_procs()
-                raise_noted(noted)
-                for f in finished:
-                    t = futs.pop(f)
-                    try:
+                while futs:
+                    raise_noted(noted)
+                    finished, _ = wait(futs, timeout=POLL_S, return_when=FIRST_COMPLETED)
+                    note_procs()
+                    raise_noted(noted)
+                    for f in finished:
+                        t = futs.pop(f)
                         res, el = f.result()
-                    except BrokenProcessPool:
-                        line = _died(seen, marks, task_of, n_done, cache_note)  # before the stop
-                        raise PlatoonctlError(line) from None
-                    done(t, res, el)
-                    n_done += 1
+                        done(t, res, el)
+                        n_done += 1
+            except BrokenProcessPool:
+                raise_noted(noted)  # workers that a signal to the group ended: a stop
+                line = _died(seen, marks, task_of, n_done, cache_note)  # before the stop
+                raise PlatoonctlError(line) from None
     except BaseException:
         # stop now: running workers are killed (their results were not finished, so nothing
         # computed is lost), queued tasks cancelled; finished ones are already in the cache

@@ -26,7 +26,7 @@ from numpy.typing import NDArray
 
 from platoonctl.core.models import ModelParams, pattern_accel
 from platoonctl.core.types import PATTERN_MODEL, Model
-from platoonctl.errors import ScenarioError
+from platoonctl.errors import ScenarioError, raise_pending
 from platoonctl.sumo.scenario import netconvert_binary
 
 ROAD_M = 40_000.0
@@ -106,6 +106,7 @@ class StringSim:
     def step(self, lead_speed: float) -> tuple[NDArray[np.float64], NDArray[np.float64]]:
         """Command the front vehicle (and paper-law followers), advance one step; returns
         (positions, speeds) after the step, front first."""
+        raise_pending()  # a signal whose exception a library swallowed: stop at this step
         dt = self.s.step_length_s
         if self.paper:
             pos, v = self._state
