@@ -87,6 +87,7 @@ def _ready(how: str, proc: subprocess.Popen, t0: float) -> bool:
 
 
 def one_try(name: str, sig: int, delay: tuple[float, float], env: dict, tmp: Path) -> dict:
+    """One start, signal and stop of command ``name`` in ``tmp`` (see the module's doc)."""
     argv, ready = COMMANDS[name]
     out = tmp / f"{name}_{time.monotonic_ns()}"
     argv = [a.format(out=out) for a in argv]
@@ -136,7 +137,7 @@ def one_try(name: str, sig: int, delay: tuple[float, float], env: dict, tmp: Pat
     err = proc.stderr.read().strip().splitlines()
     return {"command": name, "rc": proc.returncode, "exit_s": exit_s, "all_s": all_s,
             "before": before, "after": after, "late": len(late), "hang": hang,
-            "stderr": err[-1] if err else ""}
+            "stderr": err[-1] if err else "", "stderr_lines": err}
 
 
 def summarise(rows: list[dict], sig: int) -> list[dict]:
@@ -184,7 +185,8 @@ def main() -> int:
             for name in names:  # interleaved: a load spike hits every command alike
                 r = one_try(name, sig, (lo, hi), env, Path(tmp))
                 rows.append(r)
-                print(json.dumps({"try": k, **r}), flush=True)
+                print(json.dumps({"try": k, **{k2: v for k2, v in r.items()
+                                                if k2 != "stderr_lines"}}), flush=True)
     summ = summarise(rows, sig)
     print(f"\n{'command':<15}{'tries':>6}{'exit med':>9}{'max':>7}{'all med':>9}{'max':>7}"
           f"{'procs':>7}{'after':>6}{'late':>5}{'bad rc':>7}{'hangs':>6}  met")

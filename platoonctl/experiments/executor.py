@@ -397,9 +397,12 @@ def _run_pool(
     try:
         with deferred_signals() as noted:
             try:
-                with spawn_guard():  # submit() starts the workers
-                    futs = {ex.submit(_execute_marked, t.fn, t.config, t.key, str(marks)): t
-                            for t in todo}
+                futs = {}
+                for t in todo:  # thousands of tasks take seconds: a signal stops it too
+                    raise_noted(noted)
+                    with spawn_guard():  # submit() may start a worker
+                        f = ex.submit(_execute_marked, t.fn, t.config, t.key, str(marks))
+                    futs[f] = t
                 note_procs()
                 while futs:
                     raise_noted(noted)
