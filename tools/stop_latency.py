@@ -95,6 +95,16 @@ def one_try(name: str, sig: int, delay: tuple[float, float], env: dict, tmp: Pat
     proc = subprocess.Popen([sys.executable, "-m", "platoonctl", *argv], cwd=tmp, env=env,
                             stdout=subprocess.DEVNULL, stderr=subprocess.PIPE, text=True,
                             start_new_session=True)
+    try:
+        return _measure(name, proc, ready, sig, delay)
+    finally:  # this tool stopped (Ctrl-C, SIGTERM): no command of its own left running
+        if proc.poll() is None:
+            os.killpg(proc.pid, signal.SIGKILL)
+            proc.wait()
+
+
+def _measure(name: str, proc: subprocess.Popen, ready: str, sig: int,
+             delay: tuple[float, float]) -> dict:
     t0 = time.monotonic()
     while not _ready(ready, proc, t0):
         if proc.poll() is not None:
@@ -174,6 +184,7 @@ def main() -> int:
     ap.add_argument("--seed", type=int, default=0, help="of the delays")
     ap.add_argument("--json", type=Path, default=None, help="write every try here")
     a = ap.parse_args()
+    signal.signal(signal.SIGTERM, lambda *_: sys.exit(143))  # the finally of one_try runs
     random.seed(a.seed)
     sig = getattr(signal, f"SIG{a.signal}")
     lo, hi = (float(x) for x in a.delay.split(":"))
