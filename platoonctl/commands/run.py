@@ -165,6 +165,9 @@ def print_summary(res) -> None:
         ("min gap [m]", s["min_gap_m"]),
         ("collisions", s["collisions"]["count"]),
         ("emergency brakings", s["emergency_brakings"]["count"]),
+        # the flags (close gap, standstill, law override) of platoonctl.metrics.run_flags;
+        # each one also has its warning below
+        ("safety flags", ", ".join(s["safety"]["flags"]) or "none"),
     ]
     f = s.get("faults")
     if f:

@@ -224,6 +224,7 @@ class PaperStep:
     n_clipped: int  # law outside [-emergencyDecel, accel]
     n_speed_capped: int  # v + a dt above maxSpeed
     n_safety_capped: int  # v + a dt above the safe speed behind the leader
+    n_brake_clipped: int = 0  # law below -emergencyDecel: braking the vehicle cannot do
 
 
 def safe_speed(gap: NDArray[np.float64], v_lead: NDArray[np.float64],
@@ -266,7 +267,8 @@ def paper_speeds(
     With ``limits`` (the controller always gives them), per vehicle (docs/sumo.md):
     a = clip(min(a_law, FREE_FLOW_GAIN (v_des - v)), -emergencyDecel, accel),
     v+ = max(min(v + a dt, maxSpeed, v_safe), v - emergencyDecel dt, 0), v_safe =
-    ``safe_speed`` behind the vehicle ahead (true gap, the leader's emergencyDecel).  A
+    ``safe_speed`` behind the vehicle ahead (true gap minus the follower's minGap, the
+    leader's emergencyDecel).  A
     vehicle at road position 0 (no leader) drives the free-road law only.  Without
     ``limits``: the SPEC's fixed clip [-cfg.decel_max, cfg.accel_max], no free-road law, no
     speed caps.
@@ -291,9 +293,14 @@ def paper_speeds(
     if limits is None:
         clipped = np.clip(acc, -cfg.decel_max, cfg.accel_max)
         n_clip = int(np.count_nonzero(clipped != acc))
-        return PaperStep(np.maximum(v + clipped * dt, 0.0), clipped, n_clip, 0, 0)
+        return PaperStep(np.maximum(v + clipped * dt, 0.0), clipped, n_clip, 0, 0,
+                         int(np.count_nonzero(acc < -cfg.decel_max)))
     r = limits if isinstance(limits, PaperRows) else limits.rows(idx, dt)
-    return _limited_step(acc, v, v_ahead, true_gap, idx, r, dt)
+    # the safe speed keeps the follower's minGap, as SUMO's own models do (they stop at
+    # minGap behind a stopped leader; with the bare gap a law that overshoots, e.g. the linear
+    # ACC into a standing queue, is stopped at bumper contact: docs/sumo.md)
+    safe_gap = true_gap - (cfg.params.s0 if min_gap is None else min_gap[idx])
+    return _limited_step(acc, v, v_ahead, safe_gap, idx, r, dt)
 
 
 def _law_accel(m: NDArray[np.int8], gap: NDArray[np.float64], v: NDArray[np.float64],
@@ -310,7 +317,7 @@ def _law_accel(m: NDArray[np.int8], gap: NDArray[np.float64], v: NDArray[np.floa
 
 
 def _limited_step(acc: NDArray[np.float64], v: NDArray[np.float64],
-                  v_ahead: NDArray[np.float64], true_gap: NDArray[np.float64],
+                  v_ahead: NDArray[np.float64], safe_gap: NDArray[np.float64],
                   idx: NDArray[np.intp], r: PaperRows, dt: float) -> PaperStep:
     """``paper_speeds`` with each vehicle's own limits: the free-road law, the clip to
     [-emergencyDecel, accel], then the caps maxSpeed and the safe speed behind the leader."""
@@ -319,20 +326,21 @@ def _limited_step(acc: NDArray[np.float64], v: NDArray[np.float64],
     acc = np.minimum(acc, FREE_FLOW_GAIN * (r.v_des - v))
     clipped = np.minimum(np.maximum(acc, r.lo), r.accel)  # np.clip, cheaper
     n_clip = int(np.count_nonzero(clipped != acc))
+    n_brake = int(np.count_nonzero(acc < r.lo))
     v_law = v + clipped * dt
-    v_safe = _safe(true_gap, v_ahead, r.b, r.two_over_b, r.half_over_b_lead, dt)
+    v_safe = _safe(safe_gap, v_ahead, r.b, r.two_over_b, r.half_over_b_lead, dt)
     if not r.all_lead:
         v_safe = np.where(idx > 0, v_safe, np.inf)
     cap = np.minimum(r.max_speed, v_safe)
     over = v_law > cap
     if not np.count_nonzero(over):  # the usual case: no bound binds, the law as it is
         v_next = np.maximum(v_law, 0.0)
-        return PaperStep(v_next, clipped, n_clip, 0, 0)
+        return PaperStep(v_next, clipped, n_clip, 0, 0, n_brake)
     n_speed = int(np.count_nonzero(v_law > r.max_speed))
     n_safe = int(np.count_nonzero(np.minimum(v_law, r.max_speed) > v_safe))
     # never brake harder than emergencyDecel (v_law >= v - emergencyDecel dt already)
     v_next = np.maximum(np.where(over, np.maximum(cap, v + r.lo_dt), v_law), 0.0)
-    return PaperStep(v_next, (v_next - v) / dt, n_clip, n_speed, n_safe)
+    return PaperStep(v_next, (v_next - v) / dt, n_clip, n_speed, n_safe, n_brake)
 
 
 # ------------------------------------------------------------------------------ controller
@@ -525,6 +533,8 @@ class PlatoonController:
         self.n_clipped = 0
         self.n_speed_capped = 0
         self.n_safety_capped = 0
+        self.n_brake_clipped = 0
+        self.n_law_steps = 0  # vehicle-steps driven by the paper laws (the clips' denominator)
         self.n_rounds = 0
         self.n_decisions = 0
         self.n_same_decisions = 0  # policy calls that decided as the last round: no rebuild
@@ -578,6 +588,10 @@ class PlatoonController:
     def vclass_of(self, vid: str) -> str:
         """SUMO vClass of a vehicle's own vType."""
         return self._vehicle(vid)[2].vclass
+
+    def min_gaps(self) -> list[float]:
+        """minGap of every vehicle seen so far (its own vType, as SUMO holds it) [m]."""
+        return [i[2].min_gap for i in self._info.values()]
 
     def vehicle_types(self) -> dict[str, tuple[str, str]]:
         """Every vehicle seen so far -> (platoonctl type name, its own vType)."""
@@ -1007,4 +1021,6 @@ class PlatoonController:
         self.n_clipped += st.n_clipped
         self.n_speed_capped += st.n_speed_capped
         self.n_safety_capped += st.n_safety_capped
+        self.n_brake_clipped += st.n_brake_clipped
+        self.n_law_steps += idx.size
         self.adapter.set_speeds(pids, st.v_next)

@@ -5,11 +5,14 @@ time-varying vehicle set").  A pure function of the run's outputs and its config
 from __future__ import annotations
 
 import re
+from dataclasses import asdict
 from pathlib import Path
 from typing import TYPE_CHECKING
 
 import numpy as np
 
+from platoonctl.metrics import run_flags
+from platoonctl.metrics.run_flags import FlagThresholds
 from platoonctl.policy.base import given_name, is_oracle, policy_used
 from platoonctl.sumo.recorder import LIGHT_DUTY, Recorder, column
 
@@ -153,6 +156,39 @@ def _emissions(rec: Recorder, ts: np.ndarray, dt: float) -> tuple[dict, list[str
     return out, warn
 
 
+def safety_part(ts: np.ndarray, dt: float, ctrl: PlatoonController | None,
+                th: FlagThresholds | None = None) -> tuple[dict, list[str]]:
+    """summary.json ``safety`` (``platoonctl.metrics.run_flags``) and one warning per flag."""
+    th = th or FlagThresholds()
+    t = column(ts, "t")
+    gaps = ctrl.min_gaps() if ctrl else []
+    smallest = min(gaps) if gaps else None
+    close = run_flags.close_gap(t, column(ts, "gap_min"), th.close_gap_m(smallest), dt)
+    close["smallest_vtype_min_gap_m"] = smallest
+    still = run_flags.standstill(t, column(ts, "speed_min"), column(ts, "leader_speed"), dt, th)
+    law = (run_flags.law_override(ctrl.n_law_steps, ctrl.n_brake_clipped,
+                                  ctrl.n_safety_capped, ctrl.n_clipped, th) if ctrl else None)
+    parts = {"close_gap": close, "standstill": still, "law_override": law}
+    flags = run_flags.flag_names(parts)
+    warn = []
+    if close["flagged"]:
+        warn.append(f"safety: a bumper gap of {close['min_gap_m']:.3g} m, below the close-gap "
+                    f"threshold {close['threshold_m']:g} m, in {close['samples']} samples "
+                    f"(first at t={close['first_s']:g} s)")
+    if still["flagged"]:
+        warn.append(f"safety: a vehicle stood still (<= {th.standstill_speed_mps:g} m/s) while "
+                    f"the front vehicle drove >= {th.moving_front_mps:g} m/s, "
+                    f"{still['episodes']} times for {still['seconds']:.1f} s in all (first at "
+                    f"t={still['first_s']:g} s, longest {still['longest_s']:.1f} s)")
+    if law is not None and law["flagged"]:
+        warn.append(f"safety: the paper law asked for braking beyond emergencyDecel or a speed "
+                    f"above the safe speed in {law['override_share']:.2%} of its vehicle-steps "
+                    f"(threshold {th.override_share:.2%}); the motion is the bounds', not the law's")
+    if warn:
+        warn[-1] += " (summary.json safety; docs/metrics.md, Safety flags)"
+    return {"flagged": bool(flags), "flags": flags, "thresholds": asdict(th), **parts}, warn
+
+
 def vehicle_counts(vehicles: dict[str, tuple[str, str]]) -> dict:
     """Vehicles seen per platoonctl type and per (own vType, type): vehicle-level
     platoonctl.type params show as a second type under their vType."""
@@ -178,6 +214,7 @@ def build_summary(cfg: RunConfig, plan: Plan, rec: Recorder, res: LoopResult, ou
     fuel_mL = float(np.nansum(column(ts, "fuel_mL_s_total")) * dt_sample)
     vkm = rec.vehicle_km(light_duty_only=True)
     emissions, emission_warning = _emissions(rec, ts, dt_sample)
+    safety, safety_warning = safety_part(ts, dt_sample, ctrl)
     present = column(ts, "n_veh") > 0
     means = {k: _nan_stat(np.mean, column(ts, k)[present])
              for k in ("ttci_mean", "speed_sd", "fuel_mL_s_mean", "co2_mg_s_mean",
@@ -219,12 +256,13 @@ def build_summary(cfg: RunConfig, plan: Plan, rec: Recorder, res: LoopResult, ou
         "vehicle_counts": vehicle_counts(ctrl.vehicle_types() if ctrl else {}),
         "type_map": plan.type_map.source or None,
         "unmapped": cfg.unmapped,
-        "warnings": list(plan.warnings) + emission_warning,
+        "warnings": list(plan.warnings) + emission_warning + safety_warning,
         **_disturbance_part(cfg, res.disturbance, ts, t, rec.v_recovery),
         "peaks_whole_run": _peaks(ts, np.ones(len(ts), dtype=bool)),
         "means_whole_run": means,
         "min_gap_m": _nan_stat(np.min, column(ts, "gap_min")),
         "min_speed_mps": _nan_stat(np.min, column(ts, "speed_min")),
+        "safety": safety,
         "platoons": {
             "max_size": int(np.nanmax(column(ts, "platoon_max_size"))) if len(ts) else 0,
             "final_count": int(column(ts, "n_platoons")[-1]) if len(ts) else 0,
@@ -260,6 +298,8 @@ def build_summary(cfg: RunConfig, plan: Plan, rec: Recorder, res: LoopResult, ou
             "paper_accel_clipped": ctrl.n_clipped if ctrl else 0,
             "paper_speed_capped": ctrl.n_speed_capped if ctrl else 0,
             "paper_safety_capped": ctrl.n_safety_capped if ctrl else 0,
+            "paper_brake_clipped": ctrl.n_brake_clipped if ctrl else 0,
+            "paper_law_steps": ctrl.n_law_steps if ctrl else 0,
         },
     }
 
