@@ -2,7 +2,8 @@
 paired by replication (% change of the means, its CI, paired t-test p, verdict).
 
 Files per dynamics: ``peaks_<dyn>.csv`` (every metric family x quantity x penetration),
-``events_<dyn>.csv`` (recovery, collisions, emergency brakings, string amplification),
+``events_<dyn>.csv`` (recovery, collisions, emergency brakings, string amplification, the
+runs with a safety flag),
 ``reward_<dyn>.csv`` / ``reward_runs_<dyn>.csv`` (the reward measured in SUMO beside the
 profile's prediction, per penetration x strategy / per replication: ``dist_reward``),
 ``tables_<dyn>.md`` (all, readable), and the ``claims`` / ``findings`` / ``reward`` in
@@ -83,6 +84,29 @@ def peak_table(sub: dict, cfg: Any) -> Any:
     return pd.DataFrame(rows)
 
 
+#: the run flags of platoonctl.metrics.run_flags, counted per cell
+FLAGS = ("close_gap", "standstill", "law_override")
+
+
+def flag_counts(rs: list[dict[str, Any]]) -> dict[str, Any]:
+    """Runs of a cell with any safety flag and with each one (``flagged_runs``; None where no
+    run recorded flags: runs analysed before the flags existed)."""
+    known = [r["safety_flags"] for r in rs if r.get("safety_flags") is not None]
+    if not known:
+        return {"flagged_runs": None, **{f"{f}_runs": None for f in FLAGS}}
+    return {"flagged_runs": sum(bool(f) for f in known),
+            **{f"{f}_runs": sum(f in fl for fl in known) for f in FLAGS}}
+
+
+def flag_cell(e: dict[str, Any]) -> str:
+    """``2 (close_gap 2, standstill 1)`` for the markdown tables; ``–`` without flags."""
+    n = e.get("flagged_runs")
+    if n is None or (isinstance(n, float) and not np.isfinite(n)):
+        return "–"
+    parts = [f"{f} {int(e[f'{f}_runs'])}" for f in FLAGS if e.get(f"{f}_runs")]
+    return f"{int(n)}" + (f" ({', '.join(parts)})" if parts else "")
+
+
 def event_table(sub: dict, cfg: Any) -> Any:
     import pandas as pd
 
@@ -106,6 +130,7 @@ def event_table(sub: dict, cfg: Any) -> Any:
                 "emergency_brakings": sum(int(r["emergency_brakings"] or 0) for r in rs),
                 "min_gap_m": min((r["min_gap_m"] for r in rs if r["min_gap_m"] is not None),
                                  default=None),
+                **flag_counts(rs),
                 "paper_recovery_s": PAPER_PS1_RECOVERY_S.get(round(p, 2)) if s == "ps1" else None,
                 "sim_wall_s.median": float(np.nanmedian([r["sim_wall_s"] for r in rs])),
             })
@@ -230,10 +255,12 @@ def markdown(pk: Any, ev: Any, cfg: Any, tag: str) -> str:
     lines.append("recovery (tol): all vehicles within 0.1 m/s of v_e for 10 s (the runner's rule; "
                  "rarely met with noisy drivers); recovery (band): back within the "
                  "pre-disturbance band of max |v - v_e| for 10 s. Counts summed over "
-                 "replications.\n")
+                 "replications. flagged runs: replications with a safety flag (close gap, "
+                 "standstill behind a moving front, the paper law overridden for safety; "
+                 "docs/metrics.md, Safety flags), each flag's count in brackets.\n")
     hdr = ["P_CAV", "strategy", "R", "recovered (tol)", "recovery (tol) [s]",
            "recovered (band)", "recovery (band) [s]", "collisions", "emergency brakings",
-           "min gap [m]", "paper PS1 [s]"]
+           "min gap [m]", "flagged runs", "paper PS1 [s]"]
     lines.append("| " + " | ".join(hdr) + " |")
     lines.append("|" + "---|" * len(hdr))
     for _, e in ev.iterrows():
@@ -248,6 +275,7 @@ def markdown(pk: Any, ev: Any, cfg: Any, tag: str) -> str:
             ci("recovery_noise_s"), str(e["collisions"]), str(e["emergency_brakings"]),
             "–" if e["min_gap_m"] is None or not np.isfinite(e["min_gap_m"])
             else f"{e['min_gap_m']:.3g}",
+            flag_cell(e.to_dict()),
             "–" if e["paper_recovery_s"] is None or not np.isfinite(e["paper_recovery_s"])
             else f"{e['paper_recovery_s']:g}",
         ]) + " |")

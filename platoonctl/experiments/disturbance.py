@@ -199,6 +199,8 @@ def analyse_run(run_dir: Path, cfg: dict[str, Any]) -> dict[str, Any]:
         "collisions": _count(summ, "collisions"),
         "emergency_brakings": _count(summ, "emergency_brakings"),
         "min_gap_m": summ.get("min_gap_m"),
+        # the run's safety flags (summary.json safety; None: a summary from before them)
+        "safety_flags": (summ.get("safety") or {}).get("flags"),
         "series": _series(t, ts, t0, float(cfg["plot_dt_s"])),
         "heatmap": _heatmap(run_dir, t0, float(cfg["heat_dt_s"])) if cfg["heatmap"] else {},
         "policy_label": summ.get("policy"),

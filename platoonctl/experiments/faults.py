@@ -254,6 +254,10 @@ def sumo_point(c: dict[str, Any]) -> dict[str, Any]:
         "links_lost": f.get("links_lost"), "demoted_vehicle_s": f.get("demoted_vehicle_s"),
         "fault_fallback_vehicle_s": f.get("fault_fallback_vehicle_s"),
         "simulated_s": s["simulated_until_s"], "sim_wall_s": time.perf_counter() - t0,
+        # safety flags (summary.json safety: close gap, standstill, law override); one run
+        # per (loss, strategy) cell, so the cell's count is 0 or 1
+        "flagged": bool((s.get("safety") or {}).get("flagged")),
+        "safety_flags": " ".join((s.get("safety") or {}).get("flags") or []),
         "run_dir": str(final),
     }
 
@@ -386,6 +390,8 @@ def headline(frames: dict[str, Any]) -> dict[str, float]:
             for s in df["strategy"].unique():
                 d = df[df["strategy"] == s]
                 out[f"sumo.{s}.collisions.max"] = float(d["collisions"].max())
+                if "flagged" in d:
+                    out[f"sumo.{s}.flagged_runs"] = float(d["flagged"].sum())
     return out
 
 

@@ -124,6 +124,9 @@ def run_orders(cfg: OrdersConfig, out_dir: Path, profiles: dict[str, ModelProfil
                          "speed_sd_int_x": m["int_x"].get("speed_sd", np.nan),
                          "amp_max": m.get("amp_max", np.nan),
                          "collisions": res.get("collisions"),
+                         # the run's safety flags, space-separated ("" none; None: unknown)
+                         "safety_flags": None if res.get("safety_flags") is None
+                         else " ".join(res["safety_flags"]),
                          **predicted_terms(types, pol, pfile, mcfg)})
     # the reward measured in SUMO, per replication vs PS2 (nothing added without PS2)
     add_measured(runs, REWARD_CELL, flow="flow_measured", sd="speed_sd_int_x")
@@ -148,7 +151,9 @@ def order_rows(runs: list[dict], cfg: OrdersConfig,
                         "cap": float(np.mean([r["capacity_profile"] for r in sub])),
                         "sd": float(sd.mean()), "sd_half": float(half),
                         "amp": float(np.nanmean([r["amp_max"] for r in sub])),
-                        "flow": float(np.nanmean([r["flow_measured"] for r in sub]))}
+                        "flow": float(np.nanmean([r["flow_measured"] for r in sub])),
+                        # replications with a safety flag (docs/metrics.md, Safety flags)
+                        "safety_flagged": sum(bool(r.get("safety_flags")) for r in sub)}
             m = means[s]
             m["miss"] = m["flow"] / m["cap"] - 1.0
             m["flag"] = bool(not abs(m["miss"]) <= CAPACITY_TOL)  # NaN flow: flagged too

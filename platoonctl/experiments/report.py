@@ -373,6 +373,7 @@ def section_disturbance(out: Path) -> str:
             lines += [f"- {f}" for f in tab["findings"]]
             lines.append("")
             lines += _capacity_link(out, c["penetrations"])
+        lines += _flag_lines(tab["events"])
         ev = [e for e in tab["events"] if e["strategy"] == "ps1"]
         if ev:
             rows = [[f"{e['p_cav']:g}", _f(e["paper_recovery_s"]),
@@ -404,6 +405,23 @@ def section_disturbance(out: Path) -> str:
             if key in files:
                 lines.append(_img(out, f"disturbance/{files[key]}", alt))
     return "\n".join(lines)
+
+
+def _flag_lines(events: list[dict]) -> list[str]:
+    """The cells with safety-flagged runs (close gap, standstill, law override), or that none
+    is; nothing for a grid analysed before the flags existed."""
+    from platoonctl.experiments.dist_tables import LABEL, flag_cell
+
+    known = [e for e in events if _finite(e.get("flagged_runs"))]
+    if not known:
+        return []
+    bad = [e for e in known if e["flagged_runs"]]
+    if not bad:
+        return ["No run of the grid has a safety flag (docs/metrics.md, Safety flags).\n"]
+    cells = "; ".join(f"P_CAV {e['p_cav']:g} {LABEL[e['strategy']]} {flag_cell(e)} of "
+                      f"{e['replications']}" for e in bad)
+    return [f"**Safety-flagged runs** (docs/metrics.md, Safety flags; their cells' means "
+            f"include them): {cells}.\n"]
 
 
 def _capacity_link(out: Path, pens: list[float]) -> list[str]:
