@@ -46,6 +46,8 @@ def test_replicated_grid_on_tiny_scenario(tmp_path, scen):
     assert (peak["ps2.mean"] > 0).all() and (peak["ps1.n"] == 3).all()
     ev = pd.read_csv(d / "events_sumo.csv")
     assert list(ev["strategy"]) == ["ps2", "ps1"] and (ev["replications"] == 3).all()
+    # the safety-flagged runs per cell (docs/metrics.md, Safety flags): none on tiny
+    assert (ev["flagged_runs"] == 0).all() and (ev["standstill_runs"] == 0).all()
     runs = _runs(out)
     assert len(runs) == 6 and not [r for r in runs if r.endswith(".partial")]
     # each replication has its own type order (its own scenario), shared by the strategies
@@ -66,6 +68,7 @@ def test_replicated_grid_on_tiny_scenario(tmp_path, scen):
                 "recovery_safety_sumo.png", "string_amplification_sumo.png"):
         assert (d / png).stat().st_size > 10_000
     assert "average TTCI" in (d / "tables_sumo.md").read_text()
+    assert "| flagged runs |" in (d / "tables_sumo.md").read_text()
     assert _summary(out)["executor"]["computed"] == 6
     assert main([*argv, "--no-plots"]) == 0  # rerun: from the cache, no SUMO
     s = _summary(out)
