@@ -122,3 +122,17 @@ def test_flag_names_in_order() -> None:
 def test_grid_cell_counts(flags: list, cell: str) -> None:
     rs = [{"safety_flags": f} for f in flags]
     assert flag_cell(flag_counts(rs)) == cell
+
+
+def test_report_lists_the_flagged_cells() -> None:
+    from platoonctl.experiments.report import _flag_lines
+
+    ev = [{"p_cav": 0.2, "strategy": "ps1", "replications": 3, "flagged_runs": 2,
+           "close_gap_runs": 0, "standstill_runs": 2, "law_override_runs": 2},
+          {"p_cav": 0.2, "strategy": "drl", "replications": 3, "flagged_runs": 0,
+           "close_gap_runs": 0, "standstill_runs": 0, "law_override_runs": 0}]
+    (line,) = _flag_lines(ev)
+    assert "P_CAV 0.2 PS1 2 (standstill 2, law_override 2) of 3" in line and "DRL" not in line
+    assert _flag_lines(ev[1:]) == [
+        "No run of the grid has a safety flag (docs/metrics.md, Safety flags).\n"]
+    assert _flag_lines([{**ev[0], "flagged_runs": None}]) == []  # analysed before the flags
