@@ -81,6 +81,12 @@ def test_tiny_strategy_grid_orders_and_throughput(tmp_path):
     assert {(o["dynamics"], o["p_cav"]) for o in orders} == {("paper", "0.4"), ("sumo", "0.4")}
     runs = list(csv.DictReader((out / "orders_runs.csv").open()))
     assert len(runs) == 4
+    # the safety-flagged runs per cell (docs/metrics.md, Safety flags), from the runs' flags
+    for o in orders:
+        cell = [r for r in runs if (r["dynamics"], r["p_cav"]) == (o["dynamics"], o["p_cav"])]
+        for s in ("ps2", "ps1"):
+            assert int(o[f"safety_flagged_{s}"]) == sum(
+                bool(r["safety_flags"]) for r in cell if r["strategy"] == s)
     for r in runs:  # the settled string carries about the profile's capacity
         assert abs(float(r["capacity_error"])) < 0.1, r
     assert not list((out / "orders").glob("drivers_*/disturbance/runs/*"))  # tables only
