@@ -320,7 +320,20 @@ def cmd_disturbance(args: argparse.Namespace) -> int:
     _print_summary(s)
     for dyn, tab in (s.get("headline") or {}).items():
         _print_reward(tab.get("reward") or [], f"{dyn} ")
+    for dyn, tab in (s.get("headline") or {}).items():
+        _print_flagged(tab.get("events") or [], dyn)
     return 0
+
+
+def _print_flagged(events: list[dict[str, Any]], dyn: str) -> None:
+    """A warning (stdout, docs/errors.md) per grid cell with safety-flagged runs."""
+    from platoonctl.experiments.dist_tables import LABEL, flag_cell
+
+    for e in events:
+        if e.get("flagged_runs"):
+            print(f"  note: safety: {dyn} P_CAV {e['p_cav']:g} {LABEL[e['strategy']]}: "
+                  f"{flag_cell(e)} of {e['replications']} runs flagged (events_{dyn}.csv; "
+                  "docs/metrics.md, Safety flags)")
 
 
 def _print_reward(rows: list[dict[str, Any]], prefix: str = "") -> None:

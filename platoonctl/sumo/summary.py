@@ -176,7 +176,7 @@ def safety_part(ts: np.ndarray, dt: float, ctrl: PlatoonController | None,
                     f"threshold {close['threshold_m']:g} m, in {close['samples']} samples "
                     f"(first at t={close['first_s']:g} s)")
     if still["flagged"]:
-        warn.append(f"safety: a vehicle stood still (<= {th.standstill_speed_mps:g} m/s) while "
+        warn.append(f"safety: a vehicle halted (<= {th.standstill_speed_mps:g} m/s) while "
                     f"the front vehicle drove >= {th.moving_front_mps:g} m/s, "
                     f"{still['episodes']} times for {still['seconds']:.1f} s in all (first at "
                     f"t={still['first_s']:g} s, longest {still['longest_s']:.1f} s)")

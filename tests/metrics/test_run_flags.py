@@ -136,3 +136,17 @@ def test_report_lists_the_flagged_cells() -> None:
     assert _flag_lines(ev[1:]) == [
         "No run of the grid has a safety flag (docs/metrics.md, Safety flags).\n"]
     assert _flag_lines([{**ev[0], "flagged_runs": None}]) == []  # analysed before the flags
+
+
+def test_disturbance_command_warns_per_flagged_cell(capsys) -> None:
+    from platoonctl.commands.experiment import _print_flagged
+
+    ev = [{"p_cav": 0.2, "strategy": "ps1", "replications": 3, "flagged_runs": 2,
+           "close_gap_runs": 0, "standstill_runs": 2, "law_override_runs": 2},
+          {"p_cav": 0.2, "strategy": "ps2", "replications": 3, "flagged_runs": 0,
+           "close_gap_runs": 0, "standstill_runs": 0, "law_override_runs": 0}]
+    _print_flagged(ev, "paper")
+    out = capsys.readouterr()
+    assert out.out.splitlines() == [
+        "  note: safety: paper P_CAV 0.2 PS1: 2 (standstill 2, law_override 2) of 3 runs "
+        "flagged (events_paper.csv; docs/metrics.md, Safety flags)"] and out.err == ""
