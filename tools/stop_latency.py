@@ -57,6 +57,9 @@ COMMANDS: dict[str, tuple[list[str], str]] = {
                      "--no-progress", "--no-plots", "--out", "{out}"], "workers"),
     "validate": (["experiment", "validate", "--quick", "--no-progress", "--workers", "2",
                   "--out", "{out}"], "start"),
+    # validate's strings run in the command's own process first (~50 s), then its grid's pool
+    "validate-grid": (["experiment", "validate", "--quick", "--no-progress", "--workers", "2",
+                       "--out", "{out}"], "workers"),
     "faults": (["experiment", "faults", "--sequences", "100000", "--n", "100", "--no-sumo",
                 "--workers", "2", "--no-progress", "--out", "{out}"], "workers"),
 }
@@ -82,7 +85,7 @@ def _ready(how: str, proc: subprocess.Popen, t0: float) -> bool:
     if how == "start":
         return time.monotonic() - t0 > 3.0  # past the imports and the checks
     if how == "workers":
-        return len(_group(proc.pid)) >= 3  # the command, a worker, and another
+        return len(_group(proc.pid)) >= 4  # the command, the resource tracker, 2 workers
     return Path(how).exists()
 
 
