@@ -51,9 +51,10 @@ def table_speed(at: float | None, grid: tuple[float, ...]) -> float:
         raise ValueError(f"at: {at!r} is not a speed [m/s]")
     near = min(grid, key=lambda v: abs(v - at))
     if abs(near - at) > AT_TOL:
-        span = f"{grid[0]:g}" if len(grid) == 1 else f"{grid[0]:g}-{grid[-1]:g} ({len(grid)})"
-        raise ValueError(f"at: {at:g} m/s is not a speed of the --v-e grid {span} m/s; "
-                         "give one of the grid's speeds")
+        span = (f"{grid[0]:g} m/s" if len(grid) == 1
+                else f"{len(grid)} speeds, {grid[0]:g}-{grid[-1]:g} m/s")
+        raise ValueError(f"at: {at:g} m/s is not a speed of the --v-e grid ({span}); give one "
+                         "of the grid's speeds")
     return near
 
 
