@@ -44,3 +44,36 @@ def test_a_signal_to_the_group_stops_the_command_and_every_worker(tmp_path, comm
     assert r["all_s"] is not None and r["all_s"] < LIMIT_S, r
     assert r["after"] == 0, r  # no worker outlived its command
     assert r["late"] == 0, r  # and none was started after the signal
+
+
+def test_a_signal_noted_after_the_loops_last_look_is_raised_at_its_end():
+    """The scheduler's last result stored, a signal noted meanwhile: it ends the command at
+    the block's end (it used to be dropped, and the next phase started a new pool)."""
+    import time
+
+    from platoonctl.errors import Interrupted, note_signal
+    from platoonctl.experiments.executor import deferred_signals
+
+    try:
+        with pytest.raises(Interrupted) as exc:
+            with deferred_signals() as noted:
+                os.kill(os.getpid(), signal.SIGINT)  # this test's own process
+                time.sleep(0.05)
+                assert noted == [signal.SIGINT]  # noted, not raised, inside the block
+        assert exc.value.signum == signal.SIGINT
+    finally:
+        note_signal(None)  # the pending record must not reach later tests
+
+
+def test_no_pool_starts_once_a_signal_is_pending(tmp_path):
+    from platoonctl.errors import Interrupted, note_signal
+    from platoonctl.experiments.executor import ExecOptions, Task, run_tasks
+
+    tasks = [Task("platoonctl.experiments.executor:canonical_json", {"i": i}) for i in range(3)]
+    note_signal(signal.SIGTERM)  # as the CLI's handler leaves it when a library swallowed it
+    try:
+        with pytest.raises(Interrupted):
+            run_tasks(tasks, tmp_path / "cache", ExecOptions(workers=2, progress=False))
+    finally:
+        note_signal(None)
+    assert not list((tmp_path / "cache").glob("*.json"))  # no task ran
