@@ -5,7 +5,12 @@ Files (in the run directory):
 - ``speeds.parquet`` / ``positions.parquet``: wide tables, ``t`` then one float32 column per
   vehicle id (in order of first appearance; vehicles present at the first sample in road order,
   front first) - speed [m/s] / position along the road [m], NaN while a vehicle is not in the
-  simulation; for time-space and velocity-response plots.
+  simulation; for time-space and velocity-response plots;
+- ``roles.parquet``: the same wide layout, int8 per vehicle: its platoon role (ROLE_CODES: 0
+  free, 1 platoon leader, 2 member; -1 while it is not in the simulation), from the topology of
+  each sample (the pictures of ``platoonctl plot`` colour by it);
+- ``vehicles.parquet``: one row per column of the wide tables: vehicle, type, vType, vClass
+  (``write_vehicles``, at the run's end).
 
 The vehicle set may change between samples (departures, arrivals): every per-sample aggregate
 is over the vehicles present in that sample; a sample without vehicles has n_veh = 0 and NaN
@@ -76,6 +81,21 @@ def _rates_model() -> VTMicroModel:
     rows = [m.keys.index(k) for k in _RATE_KEYS]
     coef = m.coef.reshape(len(m.keys), 2, 4, 4)[rows].reshape(-1, 4, 4)
     return VTMicroModel(_RATE_KEYS, coef, m.scale[rows], m.envelope)
+#: roles.parquet codes (-1: vehicle not in the simulation)
+ROLE_CODES: dict[str, int] = {"free": 0, "lead": 1, "member": 2}
+ABSENT_ROLE = -1
+
+
+def role_codes(topo: Topology | None, n: int) -> NDArray[np.int8]:
+    """ROLE_CODES of the ``n`` vehicles of a topology (road order): a platoon's first vehicle
+    leads, z >= 2 follows, a vehicle alone (or without a topology) is free."""
+    if topo is None or len(topo.z) != n:
+        return np.zeros(n, dtype=np.int8)
+    z = np.asarray(topo.z)
+    lead = (z == 1) & (np.asarray(topo.size) >= 2)
+    return np.where(z >= 2, 2, np.where(lead, 1, 0)).astype(np.int8)
+
+
 #: per-chunk buffer budget (values per (chunk, vehicles) array): large fleets get shorter chunks
 _CHUNK_VALUES = 1_000_000
 
@@ -250,6 +270,9 @@ class Recorder:
         self._topo_ids: list[str] | None = None
         self._topo_stats = np.zeros(3)
         self._topo_k0 = 0
+        # role segments of the chunk: (first sample, chunk columns, ROLE_CODES); the last one
+        # lasts until the next change or the chunk's end
+        self._roles: list[tuple[int, NDArray[np.int64], NDArray[np.int8]]] = []
 
     @property
     def vehicle_ids(self) -> list[str]:
@@ -338,6 +361,13 @@ class Recorder:
         those of this pair (zeros without a topology of these vehicles)."""
         self._topo[self._topo_k0:k] = self._topo_stats
         self._topo_k0, self._topo_key, self._topo_ids = k, topo, ids
+        if self.write_wide:
+            codes = role_codes(topo, len(ids))
+            last = self._roles[-1] if self._roles else None
+            if last is None or last[1] is not self._cols or not np.array_equal(last[2], codes):
+                if last is not None and last[0] == k:  # replaced within the same sample
+                    self._roles.pop()
+                self._roles.append((k, self._cols, codes))
         if topo is not None and len(topo.z) == len(ids):
             leaders = topo.z == 1
             npl = int(np.count_nonzero(leaders))
@@ -372,7 +402,8 @@ class Recorder:
         self._track(P)
         if self.write_wide:
             self._wide.append((self._t[:m].copy(), list(self._col_ids),
-                               self._spill(V.astype(np.float32), P.astype(np.float32))))
+                               self._spill(V.astype(np.float32), P.astype(np.float32),
+                                           self._chunk_roles(m, nc))))
         self._n = 0
         # the next chunk starts with the vehicles of the last sample
         ids = self._ids_ref or []
@@ -380,6 +411,18 @@ class Recorder:
         self._ids_ref = None
         if ids:
             self._map(ids)
+        # the current role segment goes on, in the new chunk's columns
+        self._roles = [(0, self._cols, self._roles[-1][2])] if ids and self._roles else []
+
+    def _chunk_roles(self, m: int, nc: int) -> NDArray[np.int8]:
+        """(m, nc) ROLE_CODES of the chunk's samples (ABSENT_ROLE where a vehicle is not)."""
+        R = np.full((m, nc), ABSENT_ROLE, dtype=np.int8)
+        segs = self._roles
+        for i, (k0, cols, codes) in enumerate(segs):
+            k1 = segs[i + 1][0] if i + 1 < len(segs) else m
+            if k1 > k0 and len(cols):
+                R[k0:k1, cols] = codes
+        return R
 
     def _emissions_by_class(self, block: NDArray, V: NDArray, A: NDArray) -> None:
         """Fuel/CO2/NOx columns of a chunk over the light-duty vehicles only, and the rate
@@ -440,13 +483,16 @@ class Recorder:
                 self.first_pos[vid] = float(first[c])
             self.last_pos[vid] = float(last[c])
 
-    def _spill(self, V: NDArray[np.float32], P: NDArray[np.float32]) -> Path:
+    def _spill(self, V: NDArray[np.float32], P: NDArray[np.float32],
+               R: NDArray[np.int8]) -> Path:
         """Write one chunk's wide arrays to the run directory's spill folder (read back, and
-        removed, by ``_write_wide``)."""
+        removed, by ``_write_wide``): ``<n>.npy`` the speeds and positions, ``<n>.roles.npy``
+        the roles."""
         folder = self.out_dir / SPILL_DIR
         folder.mkdir(exist_ok=True)
         path = folder / f"{len(self._wide):06d}.npy"
         np.save(path, np.stack([V, P]), allow_pickle=False)
+        np.save(path.with_suffix(".roles.npy"), R, allow_pickle=False)
         return path
 
     def _write_wide(self) -> None:
@@ -458,14 +504,16 @@ class Recorder:
         n = len(self._seen)
         for t, ids, spill in self._wide:
             V, P = np.load(spill, mmap_mode="r", allow_pickle=False)
+            R = np.load(spill.with_suffix(".roles.npy"), allow_pickle=False)
             cols = np.fromiter((self._seen[v] for v in ids), dtype=np.int64, count=len(ids))
             direct = len(ids) == n and bool((cols == np.arange(n)).all())
             ta = arrow_column(t)
-            for name, arr in (("speeds", V), ("positions", P)):
+            for name, arr, absent in (("speeds", V, np.nan), ("positions", P, np.nan),
+                                      ("roles", R, ABSENT_ROLE)):
                 if direct:
                     wide = np.ascontiguousarray(arr.T)
                 else:
-                    wide = np.full((n, arr.shape[0]), np.nan, dtype=np.float32)
+                    wide = np.full((n, arr.shape[0]), absent, dtype=arr.dtype)
                     wide[cols] = arr.T
                 self._write(name, pa.Table.from_arrays([ta, *(arrow_column(c) for c in wide)],
                                                        names=names))
@@ -483,7 +531,7 @@ class Recorder:
             # the write), and positions uncompressed (snappy saves < 1 % on them, 25 % on
             # speeds, which keep it)
             kw: dict = {}
-            if name in ("speeds", "positions"):
+            if name in ("speeds", "positions", "roles"):
                 kw["write_statistics"] = ["t"]
             if name == "positions":
                 kw["compression"] = "none"
@@ -523,6 +571,51 @@ class Recorder:
 
 def column(ts: NDArray[np.float64], name: str) -> NDArray[np.float64]:
     return ts[:, _COL[name]]
+
+
+def string_column(values: list[str]):
+    """A pyarrow string array of ``values``, from its buffers (pa.array would import pandas)."""
+    import pyarrow as pa
+
+    enc = [v.encode() for v in values]
+    off = np.zeros(len(enc) + 1, dtype=np.int32)
+    off[1:] = np.cumsum([len(e) for e in enc], dtype=np.int64)
+    return pa.Array.from_buffers(pa.string(), len(enc),
+                                 [None, pa.py_buffer(off), pa.py_buffer(b"".join(enc))])
+
+
+def write_vehicles(out_dir: Path, rec: Recorder, types: dict[str, tuple[str, str]]) -> None:
+    """``vehicles.parquet``: one row per vehicle of the wide tables, in their column order:
+    ``vehicle``, ``type`` (CAV/CHV/AV/HV), ``vtype`` (its own vType), ``vclass``."""
+    import pyarrow as pa
+    import pyarrow.parquet as pq
+
+    ids = rec.vehicle_ids
+    cols = {"vehicle": ids,
+            "type": [types.get(v, ("", ""))[0] for v in ids],
+            "vtype": [types.get(v, ("", ""))[1] for v in ids],
+            "vclass": [rec.vclass.get(v, "") for v in ids]}
+    table = pa.Table.from_arrays([string_column(c) for c in cols.values()], names=list(cols))
+    from platoonctl import atomic
+
+    with atomic.replacing(Path(out_dir) / "vehicles.parquet") as tmp:
+        pq.write_table(table, tmp)
+
+
+def numpy_column(col) -> NDArray:
+    """The values of a null-free pyarrow numeric (Chunked)Array as numpy, from its buffers
+    (``to_numpy`` imports pandas: ~0.4 s on the first call of a process)."""
+    chunks = getattr(col, "chunks", [col])
+    dtype = _NP_OF.get(str(col.type))
+    if dtype is None:
+        raise TypeError(f"numpy_column: unsupported type {col.type}")
+    parts = [np.frombuffer(c.buffers()[1], dtype=dtype, count=len(c) + c.offset)[c.offset:]
+             for c in chunks]
+    return np.concatenate(parts) if len(parts) != 1 else parts[0]
+
+
+_NP_OF = {"double": np.dtype(np.float64), "float": np.dtype(np.float32),
+          "int8": np.dtype(np.int8), "int64": np.dtype(np.int64), "int32": np.dtype(np.int32)}
 
 
 def arrow_column(a: NDArray):

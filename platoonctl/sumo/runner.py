@@ -54,7 +54,7 @@ from platoonctl.sumo.controller import (
 )
 from platoonctl.sumo.inputs import Scenario, read_scenario, vehicle_ids_known
 from platoonctl.sumo.plugin import VTYPES_FILE
-from platoonctl.sumo.recorder import Recorder
+from platoonctl.sumo.recorder import Recorder, write_vehicles
 from platoonctl.sumo.run_types import (
     DisturbanceRun,
     DisturbanceSpec,
@@ -84,8 +84,8 @@ if TYPE_CHECKING:
 SUMO_DEFAULT_SEED = 23423
 #: run-directory files a failed disturbance leaves out (the run's bulk; the summary, config
 #: and SUMO's log stay)
-BULK_OUTPUTS = ("fcd.xml", "speeds.parquet", "positions.parquet", "timeseries.parquet",
-                "timeseries.csv")
+BULK_OUTPUTS = ("fcd.xml", "speeds.parquet", "positions.parquet", "roles.parquet",
+                "vehicles.parquet", "timeseries.parquet", "timeseries.csv")
 
 
 class DisturbanceError(ScenarioError):
@@ -535,6 +535,8 @@ def record_error(res: LoopResult, reason: str, message: str) -> str:
 def finish(cfg: RunConfig, plan: Plan, rec: Recorder, res: LoopResult, out: Path,
            ctrl: PlatoonController | None) -> dict:
     summary = build_summary(cfg, plan, rec, res, out, ctrl)
+    if cfg.write_wide and rec.vehicle_ids:  # the wide tables' vehicles, for the pictures
+        write_vehicles(out, rec, ctrl.vehicle_types() if ctrl is not None else {})
     atomic.write_json(out / "summary.json", summary)
     return summary
 
