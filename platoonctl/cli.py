@@ -29,6 +29,7 @@ from platoonctl.errors import Interrupted, PendingSignal, PlatoonctlError, note_
 COMMAND_MODULES = (
     "platoonctl.commands.run",
     "platoonctl.commands.replay",
+    "platoonctl.commands.plot",
     "platoonctl.commands.analyze",
     "platoonctl.commands.calibrate",
     "platoonctl.commands.train",

@@ -33,7 +33,8 @@ def one(scenario: str, policy: str, dynamics: str) -> tuple[float, float, dict]:
     with tempfile.TemporaryDirectory(prefix="bench-policy-") as tmp:
         out = Path(tmp) / "r"
         cmd = [sys.executable, "-m", "platoonctl", "run", str(cfg), "--policy", policy,
-               "--dynamics", dynamics, "--fcd-period", "0", "--no-progress", "--out", str(out)]
+               "--dynamics", dynamics, "--fcd-period", "0", "--no-progress", "--no-plots",
+               "--out", str(out)]
         if scenario in TYPE_MAPS:
             cmd += ["--type-map", TYPE_MAPS[scenario]]
         r0 = resource.getrusage(resource.RUSAGE_CHILDREN)

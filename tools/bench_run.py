@@ -16,7 +16,8 @@ sumo's + 100 MB (PS1/PS2/none runs: A-D).
 
 Whole-process mode (the default): each side is a subprocess timed from spawn to exit:
   bare:  sumo -c CFG --no-step-log true --duration-log.disable true [--end S]
-  ours:  python -m platoonctl run CFG --policy ps2 --fcd-period 0 --no-progress --out TMP
+  ours:  python -m platoonctl run CFG --policy ps2 --fcd-period 0 --no-progress [--no-plots]
+         --out TMP
          [--sample-interval ..] [--type-map ..] [--end S]
          (PYTHONPATH=the checkout, cwd a temp dir; the scenario files are always this
          checkout's sumo_scenarios/, so every side runs the same files)
@@ -102,10 +103,17 @@ def _bare_cmd(cfg: Path, end: float | None) -> list[str]:
     return cmd
 
 
+def no_plots(checkout: Path) -> list[str]:
+    """``--no-plots`` where the checkout's ``run`` has it (its pictures are not the run's cost
+    against bare sumo; older checkouts draw none)."""
+    run_py = checkout / "platoonctl" / "commands" / "run.py"
+    return ["--no-plots"] if run_py.is_file() and "--no-plots" in run_py.read_text() else []
+
+
 def _ours_cmd(cfg: Path, sample: float | None, policy: str, end: float | None,
-              out: Path) -> list[str]:
+              out: Path, checkout: Path = ROOT) -> list[str]:
     cmd = [sys.executable, "-m", "platoonctl", "run", str(cfg), "--policy", policy,
-           "--fcd-period", "0", "--no-progress", "--out", str(out)]
+           "--fcd-period", "0", "--no-progress", *no_plots(checkout), "--out", str(out)]
     if sample is not None:
         cmd += ["--sample-interval", f"{sample:g}"]
     if cfg.parent.name in TYPE_MAPS:
@@ -135,7 +143,8 @@ def ours_wp(checkout: Path, cfg: Path, sample: float | None, policy: str, end: f
             work: Path, extra_env: dict[str, str] | None = None) -> dict:
     out = Path(tempfile.mkdtemp(prefix="bench-run-", dir=work)) / "run"
     try:
-        r = _spawn(_ours_cmd(cfg, sample, policy, end, out), env=_checkout_env(checkout, extra_env),
+        r = _spawn(_ours_cmd(cfg, sample, policy, end, out, checkout),
+                   env=_checkout_env(checkout, extra_env),
                    cwd=work, t0_env=True)
         st = out / "startup.json"
         r["startup_s"] = json.loads(st.read_text())["startup_s"] if st.exists() else None

@@ -10,6 +10,7 @@ import sys
 from pathlib import Path
 
 from platoonctl.errors import PlatoonctlError
+from platoonctl.replay.layout import SCREENSHOT_SIZE
 
 LEGEND = (
     "colours: hue = vehicle type (CAV blue, CHV green, AV orange, HV grey, scenario leader red); "
@@ -89,7 +90,7 @@ def register(sub: argparse._SubParsersAction) -> None:
         "--size",
         type=_size,
         metavar="WxH",
-        default="1600x400",
+        default="x".join(map(str, SCREENSHOT_SIZE)),
         help="screenshot size [px]",
     )
     p.add_argument(

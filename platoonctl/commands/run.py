@@ -107,6 +107,9 @@ def register(sub: argparse._SubParsersAction) -> None:
                    "private Xvfb is used")
     g.add_argument("--gui-binary", type=Path, default=None, metavar="PATH",
                    help="sumo-gui executable (default: the installed eclipse-sumo's)")
+    p.add_argument("--no-plots", action="store_true",
+                   help="do not draw the run's pictures (time_space.png, speeds.png; "
+                   "platoonctl plot RUN_DIR draws them later)")
     p.add_argument("--no-progress", action="store_true", help="no progress bar")
     p.set_defaults(func=run_command)
 
@@ -137,7 +140,10 @@ def _fmt(v: object) -> str:
     return str(v)
 
 
-def print_summary(res) -> None:
+def print_summary(res, pictures_s: float | None = None) -> None:
+    """The run's summary; ``pictures_s``: the pictures' wall time [s] (None: not drawn)."""
+    from platoonctl.run_plots import PICTURES
+
     s = res.summary
     ran = s["disturbance"]["ran"]
     pk = s["peaks_after_disturbance"] if ran else s["peaks_whole_run"]
@@ -200,9 +206,13 @@ def print_summary(res) -> None:
     for w in s["warnings"]:
         print(f"  note: {w}")
     print(f"\noutputs: {res.out}/ (summary.json, timeseries.parquet/.csv, speeds.parquet, "
-          "fcd.xml, sumo.log)")
+          "positions.parquet, roles.parquet, fcd.xml, sumo.log)")
+    if pictures_s is not None:
+        print(f"pictures: {', '.join(PICTURES)} ({pictures_s:.1f} s; platoonctl plot "
+              f"{res.out} redraws them)")
     print(f"replay:  platoonctl replay {res.out}")
-    print(f"wall time {res.wall_s:.1f} s")
+    print(f"wall time {res.wall_s:.1f} s" + (f" + pictures {pictures_s:.1f} s"
+                                            if pictures_s is not None else ""))
 
 
 def default_stem(cfg) -> str:
@@ -232,7 +242,11 @@ def run_command(args: argparse.Namespace) -> int:
             from platoonctl.replay.display import display_for
 
             cfg = replace(cfg, gui_binary=str(find_gui_binary(args.gui_binary)))
-            disp = stack.enter_context(display_for(cfg.gui_screenshot is not None, 1600, 900))
+            from platoonctl.replay.layout import live_window
+
+            w, h = live_window()  # a private Xvfb: the screen holds sumo-gui's window
+            disp = stack.enter_context(display_for(cfg.gui_screenshot is not None, w + 300,
+                                                   h + 600))
             env = {**os.environ, "DISPLAY": disp}
         od = outdir.prepare(cfg.out, default_stem=default_stem(cfg), overwrite=args.overwrite)
         with outdir.session(od):
@@ -240,6 +254,21 @@ def run_command(args: argparse.Namespace) -> int:
                       out_dir=od.work, gui_env=env)
             if not res.summary.get("complete"):
                 raise PlatoonctlError(f"run incomplete: {res.summary.get('error')}")
+            pictures_s = None if args.no_plots else _pictures(od.work)
     res.out = od.final
-    print_summary(res)
+    print_summary(res, pictures_s)
     return 0
+
+
+def _pictures(run_dir: Path) -> float | None:
+    """Draw the run's pictures into its (still partial) directory; their wall time [s], or
+    None when the run wrote no wide tables to draw from."""
+    import time
+
+    from platoonctl.run_plots import write_pictures
+
+    if not (run_dir / "positions.parquet").is_file():
+        return None
+    t0 = time.perf_counter()
+    write_pictures(run_dir)
+    return time.perf_counter() - t0

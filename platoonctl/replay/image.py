@@ -61,6 +61,13 @@ def finish_screenshot(raw: Path, out: Path, visible: Box, layout: Layout, title:
         img.save(tmp, format="PNG")
 
 
+def screenshot_title(what: str, t: float, layout: Layout, exaggeration: float) -> str:
+    """The legend band's first line (replay and ``run --gui-screenshot``)."""
+    return (f"{what}   t = {t:.1f} s   front of the traffic in row 1, driving "
+            f"{'right' if layout.front_at_max_x else 'left'}   (vehicles drawn "
+            f"x{exaggeration:.0f} size)")
+
+
 def draw_legend(draw, font, title: str, width: int) -> None:
     """The legend band (LEGEND_H px) at the top: title, then the swatches per type and role."""
     draw.rectangle([0, 0, width - 1, LEGEND_H - 1], fill=(255, 255, 255))

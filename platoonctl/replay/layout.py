@@ -25,12 +25,19 @@ MIN_ROW_H = 36  # px
 MAX_ROWS = 8
 MAX_CANVAS_PX = 8192  # widest canvas sumo-gui is asked to render (OpenGL viewport limits)
 TARGET_M_PER_PX = 0.6
+#: the screenshot's size (replay --size default, run --gui-screenshot) [px]
+SCREENSHOT_SIZE = (1600, 400)
+#: sumo-gui's window around its canvas: frame, menus and tool bars (measured) [px]
+GUI_CHROME_PX = (10, 186)
 #: vehicle exaggeration grows with metres per pixel so cars stay visible, capped so that
 #: exaggerated cars at the tightest spacing (CACC 0.6 s at 20 m/s: 19 m front to front) do not
 #: overlap (3 x 5 m = 15 m)
 EXAGGERATION_PER_M_PX = 2.0
 EXAGGERATION_MIN = 2.0
 EXAGGERATION_MAX = 3.0
+#: vehicle exaggeration of the live view (``run --gui``; fixed at sumo-gui's start): the cap,
+#: which the tightest spacing still allows
+LIVE_EXAGGERATION = EXAGGERATION_MAX
 Y_MARGIN_M = 10.0  # across the road: the lane plus exaggerated vehicle widths
 
 
@@ -54,6 +61,13 @@ class Layout:
         return self.strip.xmin + k * width, self.strip.xmin + (k + 1) * width
 
 
+def live_window(size: tuple[int, int] = SCREENSHOT_SIZE) -> tuple[int, int]:
+    """sumo-gui window [px] of ``run --gui`` whose canvas holds the widest strip of a
+    screenshot of ``size`` (max_rows rows side by side) at 1:1 scale."""
+    w, h = size
+    return (max_rows(size) * w + GUI_CHROME_PX[0], h - LEGEND_H + GUI_CHROME_PX[1])
+
+
 def max_rows(size: tuple[int, int]) -> int:
     w, h = size
     return max(1, min(MAX_ROWS, MAX_CANVAS_PX // w, (h - LEGEND_H) // MIN_ROW_H))
@@ -68,22 +82,36 @@ def screenshot_layout(
 ) -> Layout:
     """Frame the vehicles of timestep ``t_index`` (all, or ``view_width_m`` of road from the
     front vehicle backwards) in ``rows`` rows (default: as few as keep <= TARGET_M_PER_PX)."""
-    w, h = size
-    if h - LEGEND_H < MIN_ROW_H:
-        raise PlatoonctlError(f"--size: height must be >= {LEGEND_H + MIN_ROW_H} px, got {h}")
-    limit = max_rows(size)
-    if rows is not None and not 1 <= rows <= limit:
-        raise PlatoonctlError(f"--rows: must be 1..{limit} for --size {w}x{h}, got {rows}")
     order = road_order(fcd, np.flatnonzero(fcd.t_idx == t_index))
     if order.size == 0:
         raise PlatoonctlError(f"no vehicles at t = {fcd.times[t_index]:g} s to frame")
-    front = order[0]
+    return points_layout(fcd.x[order], fcd.y[order], size, view_width_m, rows)
+
+
+def points_layout(
+    x: np.ndarray,
+    y: np.ndarray,
+    size: tuple[int, int],
+    view_width_m: float | None = None,
+    rows: int | None = None,
+    max_rows_: int | None = None,
+) -> Layout:
+    """Frame vehicles at (x, y) [m], in road order (front first): see screenshot_layout.
+    ``max_rows_``: at most that many rows (a canvas narrower than MAX_CANVAS_PX)."""
+    w, h = size
+    if h - LEGEND_H < MIN_ROW_H:
+        raise PlatoonctlError(f"--size: height must be >= {LEGEND_H + MIN_ROW_H} px, got {h}")
+    limit = max_rows(size) if max_rows_ is None else max(1, min(max_rows(size), max_rows_))
+    if rows is not None and not 1 <= rows <= limit:
+        raise PlatoonctlError(f"--rows: must be 1..{limit} for --size {w}x{h}, got {rows}")
+    x, y = np.asarray(x, dtype=np.float64), np.asarray(y, dtype=np.float64)
+    if x.size == 0:
+        raise PlatoonctlError("no vehicles to frame")
     if view_width_m is not None:
-        dist = np.hypot(fcd.x[order] - fcd.x[front], fcd.y[order] - fcd.y[front])
-        order = order[dist <= view_width_m]
-    xs, ys = fcd.x[order], fcd.y[order]
-    x0, x1, y0, y1 = float(xs.min()), float(xs.max()), float(ys.min()), float(ys.max())
-    forward = bool(fcd.x[order[0]] >= fcd.x[order[-1]])
+        keep = np.hypot(x - x[0], y - y[0]) <= view_width_m
+        x, y = x[keep], y[keep]
+    x0, x1, y0, y1 = float(x.min()), float(x.max()), float(y.min()), float(y.max())
+    forward = bool(x[0] >= x[-1])
     along_x = (x1 - x0) >= (y1 - y0)
     # positions are front bumpers: the rear margin also covers an exaggerated car (15 m)
     span = max(x1 - x0, view_width_m or 0.0, 30.0)

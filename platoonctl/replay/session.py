@@ -20,7 +20,7 @@ from platoonctl.replay.files import (
     type_changes,
     write_replay_files,
 )
-from platoonctl.replay.layout import TARGET_M_PER_PX, screenshot_layout
+from platoonctl.replay.layout import SCREENSHOT_SIZE, TARGET_M_PER_PX, screenshot_layout
 from platoonctl.replay.run_dir import find_fcd, find_net
 
 #: FCD read before the screenshot time [s]: the screenshot needs only the last records
@@ -37,7 +37,7 @@ class ReplayOptions:
     delay_ms: float = 20.0
     screenshot: Path | None = None
     screenshot_time: float | None = None
-    size: tuple[int, int] = (1600, 400)
+    size: tuple[int, int] = SCREENSHOT_SIZE
     view_width_m: float | None = None
     rows: int | None = None
     out_dir: Path | None = None
@@ -92,7 +92,7 @@ def run_geometry(run_dir: Path, fcd: Fcd
 
 def replay(opts: ReplayOptions, log: Callable[[str], None] = lambda _m: None) -> ReplayResult:
     from platoonctl.replay.display import display_for
-    from platoonctl.replay.image import finish_screenshot
+    from platoonctl.replay.image import finish_screenshot, screenshot_title
     from platoonctl.sumo.adapter import Screenshot, run_gui
 
     run_dir = opts.run_dir
@@ -197,11 +197,7 @@ def replay(opts: ReplayOptions, log: Callable[[str], None] = lambda _m: None) ->
             )
         if visible is None or not tmp.is_file() or tmp.stat().st_size == 0:
             raise PlatoonctlError(f"sumo-gui wrote no screenshot (log: {out_dir / 'sumo-gui.log'})")
-        title = (
-            f"platoonctl replay   t = {t_shot:.1f} s   front of the traffic in row 1, driving "
-            f"{'right' if layout.front_at_max_x else 'left'}   (vehicles drawn "
-            f"x{view.exaggeration:.0f} size)"
-        )
+        title = screenshot_title("platoonctl replay", t_shot, layout, view.exaggeration)
         finish_screenshot(tmp, png, visible, layout, title)
         tmp.unlink(missing_ok=True)
         return ReplayResult(files, png, t_shot)

@@ -79,6 +79,7 @@ class GuiOptions:
     delay_s: float = 0.0  # minimum wall time per step [s]
     connect_timeout_s: float = 30.0
     env: dict[str, str] | None = None  # sumo-gui's environment (DISPLAY); None = ours
+    extra_args: tuple[str, ...] = ()  # more sumo-gui options (view settings, window size)
 
 
 class SumoAdapter:
@@ -169,7 +170,7 @@ class SumoAdapter:
         self.stderr_path = Path(log) if log is not None else Path(
             tempfile.mkstemp(prefix="platoonctl-sumo-gui-", suffix=".log")[1])
         with open(self.stderr_path, "wb") as fh:
-            proc = subprocess.Popen([self.gui.binary, *args, "--start", "true",
+            proc = subprocess.Popen([self.gui.binary, *args, *self.gui.extra_args, "--start", "true",
                                      "--quit-on-end", "true", "--remote-port", str(port)],
                                     stdout=fh, stderr=subprocess.STDOUT, env=self.gui.env)
         self._proc = proc
@@ -216,6 +217,23 @@ class SumoAdapter:
         half = max(max(xs) - min(xs), max(ys) - min(ys)) / 2 + margin_m
         cx, cy = (max(xs) + min(xs)) / 2, (max(ys) + min(ys)) / 2
         self._api.gui.setBoundary(VIEW_ID, cx - half, cy - half / 4, cx + half, cy + half / 4)
+
+    def gui_positions(self, ids: Sequence[str]) -> tuple[list[float], list[float]]:
+        """x and y [m] of the vehicles ``ids`` (``--gui`` only)."""
+        xy = [self._api.vehicle.getPosition(v) for v in ids]
+        return [p[0] for p in xy], [p[1] for p in xy]
+
+    def gui_boundary(self) -> tuple[float, float, float, float]:
+        """The boundary sumo-gui shows (xmin, ymin, xmax, ymax) [m] (``--gui`` only)."""
+        (x0, y0), (x1, y1) = self._api.gui.getBoundary(VIEW_ID)
+        return float(x0), float(y0), float(x1), float(y1)
+
+    def gui_set_boundary(self, box: tuple[float, float, float, float]
+                         ) -> tuple[float, float, float, float]:
+        """Show ``box`` (xmin, ymin, xmax, ymax) [m]; returns the boundary sumo-gui then shows
+        (the canvas' aspect: one side larger) (``--gui`` only)."""
+        self._api.gui.setBoundary(VIEW_ID, *box)
+        return self.gui_boundary()
 
     def gui_screenshot(self, path: Path) -> None:
         """sumo-gui writes it during the next step (``--gui`` only)."""

@@ -26,7 +26,7 @@ from collections.abc import Callable, Sequence
 from dataclasses import asdict, dataclass, fields
 from pathlib import Path
 from types import FrameType
-from typing import TYPE_CHECKING
+from typing import TYPE_CHECKING, Any
 
 import numpy as np
 
@@ -541,11 +541,32 @@ def finish(cfg: RunConfig, plan: Plan, rec: Recorder, res: LoopResult, out: Path
     return summary
 
 
-def _adapter(cfg: RunConfig, plan: Plan, gui_env: dict[str, str] | None):
+def _gui_args(out: Path, screenshot: bool) -> tuple[str, ...]:
+    """sumo-gui options of ``run --gui``: the replay's view scheme (white background, vehicles
+    LIVE_EXAGGERATION times their size) and, for a screenshot, a window whose canvas holds the
+    screenshot's widest strip at 1:1 (platoonctl/replay/layout.py; it costs ~15 % more wall
+    time on tiny under Xvfb, so only then)."""
+    from platoonctl.replay.files import View, view_settings
+    from platoonctl.replay.layout import LIVE_EXAGGERATION, live_window
+
+    settings = out / GUI_VIEW_FILE
+    atomic.write_text(settings, view_settings(View(0, 0, 0, 0, LIVE_EXAGGERATION), 0.0))
+    if not screenshot:
+        return ("--gui-settings-file", str(settings))
+    w, h = live_window()
+    return ("--gui-settings-file", str(settings), "--window-size", f"{w},{h}")
+
+
+#: the view settings ``run --gui`` writes into the run directory
+GUI_VIEW_FILE = "gui-view.xml"
+
+
+def _adapter(cfg: RunConfig, plan: Plan, gui_env: dict[str, str] | None, out: Path):
     """The SUMO adapter of the run (sumo-gui with ``cfg.gui``), told the road's offsets."""
     from platoonctl.sumo.adapter import GuiOptions, SumoAdapter
 
-    adapter = SumoAdapter(GuiOptions(cfg.gui_binary, cfg.gui_delay_s, env=gui_env)
+    adapter = SumoAdapter(GuiOptions(cfg.gui_binary, cfg.gui_delay_s, env=gui_env,
+                                     extra_args=_gui_args(out, cfg.gui_screenshot is not None))
                           if cfg.gui else None)
     adapter.use_road(plan.scenario.road.offsets)
     return adapter
@@ -679,7 +700,7 @@ def run(cfg: RunConfig, listeners: Sequence[Callable[[float], None]] = (),
         from platoonctl.sumo.adapter import SUMO_ERRORS
 
         sumo_errors = SUMO_ERRORS
-        adapter = _adapter(cfg, plan, gui_env)
+        adapter = _adapter(cfg, plan, gui_env, out)
         check.wait()  # its errors are recorded
         adapter.start(args, stderr_path=out / "sumo.stderr")
         ctrl = PlatoonController(adapter, plan.policy, plan.ccfg, catalog=plan.catalog)
@@ -714,7 +735,8 @@ def run(cfg: RunConfig, listeners: Sequence[Callable[[float], None]] = (),
 class GuiView:
     """``--gui``: colours the vehicles as the replay does (type hue x platoon role shade,
     the disturbance vehicle red), only when a vehicle's class changes; takes the screenshot
-    one step before the end (sumo-gui writes it during the next step)."""
+    one step before the end (sumo-gui writes it during the next step) and composes it as the
+    replay does (platoonctl/replay/image.py: SCREENSHOT_SIZE, rows, legend band)."""
 
     def __init__(self, adapter, ctrl: PlatoonController, screenshot: Path | None,
                  shot_s: float) -> None:
@@ -723,6 +745,8 @@ class GuiView:
         self._cls: dict[str, int] = {}
         self._framed = False
         self.shot_taken = False
+        #: (raw capture, boundary it shows, Layout, time) once taken
+        self._shot: tuple[Path, tuple[float, float, float, float], Any, float] | None = None
 
     def __call__(self, t: float) -> None:
         from platoonctl.core.types import TYPE_NAMES
@@ -744,17 +768,55 @@ class GuiView:
             self.adapter.gui_frame(ctrl.ids)
             self._framed = True
         if self.screenshot is not None and not self.shot_taken and t >= self.shot_s - 1e-9:
-            self.adapter.gui_frame(ctrl.ids)
-            self.adapter.gui_screenshot(self.screenshot)
-            self.shot_taken = True
+            self._take(t)
+
+    def _take(self, t: float) -> None:
+        """Frame the vehicles as the replay's layout does and capture the canvas (written
+        by sumo-gui during the next step)."""
+        from platoonctl.replay.layout import (
+            GUI_CHROME_PX,
+            SCREENSHOT_SIZE,
+            live_window,
+            points_layout,
+        )
+
+        assert self.screenshot is not None
+        ids = self.ctrl.ids
+        if ids:
+            x, y = self.adapter.gui_positions(ids)
+        else:  # the road emptied: the view as it is
+            x0, y0, x1, y1 = self.adapter.gui_boundary()
+            x, y = [x1, x0], [(y0 + y1) / 2] * 2
+        canvas_w = live_window()[0] - GUI_CHROME_PX[0]
+        layout = points_layout(x, y, SCREENSHOT_SIZE, max_rows_=canvas_w // SCREENSHOT_SIZE[0])
+        s = layout.strip
+        visible = self.adapter.gui_set_boundary((s.xmin, s.ymin, s.xmax, s.ymax))
+        png = self.screenshot.resolve()
+        raw = png.with_name(png.stem + ".partial.png")
+        raw.unlink(missing_ok=True)
+        self.adapter.gui_screenshot(raw)
+        self._shot = (raw, visible, layout, t)
+        self.shot_taken = True
 
     def finish(self) -> None:
-        """The run stopped early (the road emptied): take the screenshot now."""
-        if self.screenshot is not None and not self.shot_taken and self.adapter.running:
-            self.adapter.gui_frame(self.ctrl.ids)
-            self.adapter.gui_screenshot(self.screenshot)
-            self.shot_taken = True
+        """After the last step: take the screenshot now if the run stopped early (the road
+        emptied), then compose it (the replay's rows and legend band)."""
+        from platoonctl.replay.image import finish_screenshot, screenshot_title
+        from platoonctl.replay.layout import LIVE_EXAGGERATION
+
+        if self.screenshot is None:
+            return
+        if not self.shot_taken and self.adapter.running:
+            self._take(self.shot_s)
             self.adapter.step()
+        if self._shot is None:
+            return
+        raw, visible, layout, t = self._shot
+        if not raw.is_file() or raw.stat().st_size == 0:
+            raise PlatoonctlError(f"sumo-gui wrote no screenshot to {raw}")
+        title = screenshot_title("platoonctl run --gui", t, layout, LIVE_EXAGGERATION)
+        finish_screenshot(raw, self.screenshot, visible, layout, title)
+        raw.unlink(missing_ok=True)
 
 
 def _is_main_thread() -> bool:

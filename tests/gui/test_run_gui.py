@@ -38,8 +38,19 @@ def test_run_gui_same_run_coloured_screenshot(tmp_path: Path, capsys) -> None:
     sa, sb = (json.loads((tmp_path / d / "summary.json").read_text()) for d in ("gui", "lib"))
     assert sa["platoons"] == sb["platoons"] and sa["energy"] == sb["energy"]
     assert json.loads((tmp_path / "gui" / "config.json").read_text())["run"]["gui"] is True
-    # the screenshot shows the vehicles in the replay's colours
-    im = np.asarray(Image.open(png).convert("RGB")).reshape(-1, 3)
+    # the screenshot: the replay's size, legend band and colours
+    from platoonctl.replay.layout import LEGEND_H, SCREENSHOT_SIZE
+
+    img = Image.open(png).convert("RGB")
+    assert img.size == SCREENSHOT_SIZE == (1600, 400)
+    band = np.asarray(img)[:LEGEND_H].reshape(-1, 3)
+    band_colours = {tuple(int(c) for c in px) for px in np.unique(band, axis=0)}
+    for fam in ("cav", "chv", "av", "hv"):  # the legend's swatches: every type x role
+        assert set(PALETTE[fam].values()) <= band_colours, fam
+    road = np.asarray(img)[LEGEND_H:].reshape(-1, 3)
+    car_px = np.count_nonzero((road != 255).any(axis=1) & (road != 0).any(axis=1))
+    assert car_px > 2000, f"vehicles cover only {car_px} px"  # not dash-sized
+    im = road
     colours = {tuple(int(c) for c in px) for px in np.unique(im, axis=0)}
     assert PALETTE["leader"]["lead"] in colours  # the disturbance vehicle
     cav = set(PALETTE["cav"].values())
