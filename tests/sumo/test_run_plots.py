@@ -9,13 +9,12 @@ from pathlib import Path
 import numpy as np
 import pyarrow.parquet as pq
 import pytest
+from _sumo_helpers import TINY, cli
 
 from platoonctl.replay.colours import FAMILIES, PALETTE, ROLES, assign_roles
 from platoonctl.replay.fcd import read_fcd
 from platoonctl.run_plots import PICTURES, colour_runs, stride
 from platoonctl.sumo.recorder import ABSENT_ROLE, ROLE_CODES
-
-from _sumo_helpers import TINY, cli
 
 pytestmark = pytest.mark.sumo
 SIZES = {"time_space.png": (1600, 900), "speeds.png": (1600, 600)}
