@@ -15,6 +15,7 @@ import numpy as np
 from platoonctl.atomic import replacing
 from platoonctl.core.profile import ModelProfile, resolve_profile
 from platoonctl.core.speeds import V_E_DEFAULT_MS
+from platoonctl.tables import num, table
 
 if TYPE_CHECKING:
     from platoonctl.policy.base import Policy
@@ -372,25 +373,28 @@ def record(cfg: EvaluateConfig, doc: dict, spec: str) -> None:
 
 def print_groups(groups: dict[str, list[dict]], sweep: bool) -> None:
     """Compact per-bin / per-v_e / overall table: DRL vs PS2 and the oracle."""
-    print(f"\n{'v_e':>6} {'bin':<18} {'n':>5} {'DRL':>9} {'oracle':>9} {'% oracle':>9} "
-          f"{'DRL pen.':>9} {'DRL cap %':>10} {'DRL G_h %':>10}")
+    rows = []
     for g in ("cell", "kind", "v_ref", "all") if sweep else ("v_ref", "all"):
-        rows = {(r["v_ref"], r["kind"], r["bin"]): {} for r in groups[g]}
+        by = {(r["v_ref"], r["kind"], r["bin"]): {} for r in groups[g]}
         for r in groups[g]:
-            rows[(r["v_ref"], r["kind"], r["bin"])][r["method"]] = r
-        for (v, kind, label), m in rows.items():
+            by[(r["v_ref"], r["kind"], r["bin"])][r["method"]] = r
+        for (v, kind, label), m in by.items():
             d = m.get("drl")
             if d is None:
                 continue
             o = m.get("oracle")
             share = d.get("share_of_oracle_gain")
             name = label if g == "cell" else (f"{kind} (all)" if g == "kind" else "all")
-            vs = f"{v:>6}" if isinstance(v, str) else f"{v:>6.2f}"
-            print(f"{vs} {name:<18} {d['n']:>5} {d['reward']:>9.3f} "
-                  f"{(o['reward'] if o else float('nan')):>9.3f} "
-                  f"{(share * 100 if share is not None else float('nan')):>8.1f}% "
-                  f"{d['penalty_rate'] * 100:>8.2f}% {d['r_capacity']:>10.2f} "
-                  f"{d['r_stability']:>10.2f}")
+            rows.append([v if isinstance(v, str) else f"{v:.2f}", name, str(d["n"]),
+                         f"{d['reward']:.3f}", num(o["reward"] if o else None),
+                         num(None if share is None else share * 100, ".1f"),
+                         f"{d['penalty_rate'] * 100:.2f}", f"{d['r_capacity']:.2f}",
+                         f"{d['r_stability']:.2f}"])
+    print()
+    print("\n".join(table(["v_e", "bin", "n", "DRL", "oracle", "% oracle", "DRL pen. %",
+                           "DRL cap %", "DRL G_h %"], rows, align="<<>>>>>>>")))
+    print("% oracle: the DRL's share of the oracle's gain over PS2 (-: no oracle, or it gains "
+          "nothing); pen.: sequences penalised; cap, G_h: vs PS2")
 
 
 def with_cells(groups: dict[str, list[dict]]) -> bool:
@@ -435,20 +439,27 @@ def print_table(res: dict, v: float, pc: object, n_seq: int, rounds: int, oracle
     print(f"\nv_e = {v} m/s, {what}, {n_seq} held-out sequences, "
           f"DRL after {rounds} rounds (final round){'' if oracle else ', oracle not available'}")
     names = {"drl_sampled": "DRL(SAMPLED)"}
-    print(f"{'metric':<20}" + "".join(f"{names.get(m, m.upper()):>24}" for m in methods))
+    # per method its value and (but PS2's) the change vs PS2, in a column of its own
+    header = ["metric"]
+    for m in methods:
+        header += [names.get(m, m.upper())] + ([] if m == "ps2" else ["vs PS2"])
+    rows = []
     for k, label in LABELS.items():
-        cells = []
+        row = [label]
         for m in methods:
             x = float(np.mean(res[m][k]))
-            if k in PCT and m != "ps2":
-                b = float(np.mean(res["ps2"][k]))
-                pct = f"{(x - b) / abs(b) * 100:+6.1f} %" if b else "   n/a  "
-                cells.append(f"{x:>12.3f} ({pct})")
-            else:
-                cells.append(f"{x:>12.3f}" + " " * 11)
-        print(f"{label:<20}" + "".join(f"{c:>24}" for c in cells))
-    pen = "".join(f"{float(np.mean(res[m]['r_penalty'] < 0)) * 100:>23.1f}%" for m in methods)
-    print(f"{'penalised seqs':<20}" + pen)
+            row.append(f"{x:.3f}")
+            if m == "ps2":
+                continue
+            b = float(np.mean(res["ps2"][k]))
+            row.append("" if k not in PCT else f"{(x - b) / abs(b) * 100:+.1f} %" if b else "n/a")
+        rows.append(row)
+    pen = ["penalised seqs"]
+    for m in methods:
+        pen += [f"{float(np.mean(res[m]['r_penalty'] < 0)) * 100:.1f} %"] + (
+            [] if m == "ps2" else [""])
+    rows.append(pen)
+    print("\n".join(table(header, rows, align="<" + ">" * (len(header) - 1))))
     if "oracle" in res:
         go, gd = float(np.mean(res["oracle"]["reward"])), float(np.mean(res["drl"]["reward"]))
         share = f"{gd / go * 100:.1f} %" if go > 0 else "n/a (oracle gain 0)"

@@ -9,7 +9,7 @@ platoonctl/sumo/recorder.py, and summary.json):
   red, the mean over the vehicles on the road black.
 
 Decimation (a 900 s run at 0.01 s has 90 000 samples per vehicle; the axes are ~1400 px wide):
-the samples are thinned to about two per horizontal pixel (every k-th sample, k from the axes'
+the samples are thinned to about one per horizontal pixel (every k-th sample, k from the axes'
 width), and each vehicle's trajectory is cut only where its colour changes, one polyline per
 constant-colour stretch, all stretches of a colour in one LineCollection.
 """
@@ -38,7 +38,7 @@ TIME_SPACE_IN = (16.0, 9.0)  # 1600 x 900 px
 SPEEDS_IN = (16.0, 6.0)  # 1600 x 600 px
 AXES_FRACTION = (0.06, 0.78)  # left edge and width of the axes (the legend on the right)
 MARGINS_IN = (0.6, 0.4)  # below the axes (ticks, label) and above them (title) [in]
-SAMPLES_PER_PX = 2
+SAMPLES_PER_PX = 1
 #: zlib level 1: a third of the default's encoding time, files ~20 % larger (line art)
 PNG_OPTIONS = {"compress_level": 1}
 ROLE_LABELS = {"lead": "platoon leader", "member": "platoon member", "free": "no platoon"}
@@ -75,7 +75,8 @@ def _wide(path: Path, step: int = 1) -> tuple[list[str], NDArray, NDArray]:
 
 
 def stride(n_samples: int, axes_px: float) -> int:
-    """Every how many samples to keep: about SAMPLES_PER_PX per horizontal pixel."""
+    """Every how many samples to keep: SAMPLES_PER_PX per horizontal pixel (a line drawn
+    through more points per pixel looks the same and costs more)."""
     return max(1, math.ceil(n_samples / (SAMPLES_PER_PX * max(axes_px, 1.0))))
 
 

@@ -7,6 +7,7 @@ import json
 
 import numpy as np
 
+from platoonctl import tables
 from platoonctl.core import (
     MetricConfig,
     Penetration,
@@ -109,12 +110,9 @@ def run(args: argparse.Namespace) -> int:
         f"l_max = {args.l_max or 'unbounded'}, range = {args.comm_range} m, "
         f"model {args.model}"
     )
-    print(f"{'metric':<22}" + "".join(f"{s.upper():>22}" for s in schemes))
-    for k, label in METRIC_LABELS.items():
-        cells = "".join(
-            f"{res[s][k]['mean']:>13.3f} ± {res[s][k]['sd']:<6.3f}" for s in schemes
-        )
-        print(f"{label:<22}{cells}")
+    rows = [[label, *(f"{res[s][k]['mean']:.3f} ± {res[s][k]['sd']:.3f}" for s in schemes)]
+            for k, label in METRIC_LABELS.items()]
+    print("\n".join(tables.table(["metric", *(s.upper() for s in schemes)], rows)))
     return 0
 
 

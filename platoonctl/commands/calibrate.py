@@ -7,6 +7,7 @@ from pathlib import Path
 
 import numpy as np
 
+from platoonctl import tables
 from platoonctl.atomic import write_json
 from platoonctl.core.profile import DEFAULT_V_GRID, describe
 
@@ -24,6 +25,14 @@ def parse_speeds(text: str) -> tuple[float, ...]:
     except ValueError:
         raise argparse.ArgumentTypeError(
             f"{text!r}: expected a speed, a comma list or LO:HI:STEP in m/s") from None
+
+
+#: calibrate's table (one row per pattern at --at)
+CALIBRATE_HEADER = ["pattern", "model", "lambda", "max|H|", "w_peak [rad/s]", "spacing [m]",
+                    "regimes", "lambda, max|H| taken in"]
+CALIBRATE_LEGEND = ("regimes: branches of the vTypes' car-following law at v_e; lambda, max|H| "
+                    "taken in: the branch the linearisation holds in (a pattern of several vTypes: "
+                    "their mean)")
 
 
 def register(sub: argparse._SubParsersAction) -> None:
@@ -88,12 +97,11 @@ def run(args: argparse.Namespace) -> int:
           f"{len(prof.v_e)} speeds {prof.v_e[0]:g}-{prof.v_e[-1]:g} m/s, step "
           f"{prof.step_length_s:g} s, {cal.seconds:.2f} s")
     print(f"at v_e = {at:g} m/s:")
-    print(f"{'pattern':<8}{'model':<6}{'lambda':>9}{'max|H|':>9}{'w_peak':>8}{'spacing':>9}"
-          f"  G_h regime")
-    for r in describe(prof, at):
-        print(f"{r['pattern']:<8}{r['model']:<6}{r['lambda']:>9.3f}{r['max_gain']:>9.4f}"
-              f"{r['omega_peak']:>8.3f}{r['spacing_m']:>9.2f}  {r['gh_regime']} "
-              f"({r['regimes']} regime{'s' if r['regimes'] > 1 else ''})")
+    rows = [[r["pattern"], r["model"], f"{r['lambda']:.3f}", f"{r['max_gain']:.4f}",
+             f"{r['omega_peak']:.3f}", f"{r['spacing_m']:.2f}", str(r["regimes"]),
+             str(r["gh_regime"])] for r in describe(prof, at)]
+    print("\n".join(tables.table(CALIBRATE_HEADER, rows)))
+    print(CALIBRATE_LEGEND)
     for n in prof.source.get("notes", []):
         print(f"note: {n}")
     print(f"wrote {args.out}")

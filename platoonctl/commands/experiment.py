@@ -410,6 +410,7 @@ def cmd_validate(args: argparse.Namespace) -> int:
     from platoonctl.core.profile import resolve_profile
     from platoonctl.core.types import PATTERN_NAMES
     from platoonctl.experiments.validate import GAIN_TOL, ValidateConfig, validate
+    from platoonctl.tables import num, table
 
     pats = []
     for name in (x.strip().upper() for x in args.patterns.split(",") if x.strip()):
@@ -463,14 +464,17 @@ def cmd_validate(args: argparse.Namespace) -> int:
                            desc="validate grid")
     res = validate(cfg, progress=lambda s: print(f"validate: {s}", flush=True), opts=opts)
     atomic.publish_dir(work, out, overwrite=True)  # --overwrite was checked before any work
-    print(f"{'dynamics':<9}{'pattern':<8}{'lambda':>8}{'profile':>9}{'measured':>10}"
-          f"{'verdict':>18}{'spacing':>9}")
-    for r in res["summary"]:
-        ok = "" if r["gain_within_tol"] else " !"
-        print(f"{r['dynamics']:<9}{r['pattern']:<8}{r['lambda']:>+8.3f}"
-              f"{r['max_gain_profile_tones']:>9.4f}{r['max_gain_measured_tones']:>10.4f}{ok}"
-              f"{r['verdict_profile'] + '/' + r['verdict_measured']:>18}"
-              f"{100 * r['spacing_rel_error']:>+8.2f}%")
+    rows = [[r["dynamics"], r["pattern"], num(r["lambda"], "+.3f"),
+             num(r["max_gain_profile_tones"], ".4f"), num(r["max_gain_measured_tones"], ".4f"),
+             "yes" if r["gain_within_tol"] else "NO !",
+             f"{r['verdict_profile']}/{r['verdict_measured']}",
+             num(100 * r["spacing_rel_error"], "+.2f") + " %"] for r in res["summary"]]
+    print("\n".join(table(["dynamics", "pattern", "lambda", "max|H| profile", "measured",
+                           "within tol", "verdict profile/measured", "spacing error"], rows,
+                          align="<<>>>><>")))
+    print(f"within tol: measured max|H| within ±{GAIN_TOL} of the profile's (NO !: outside "
+          "it); verdict: string stability from the sign of lambda / from the measured gains; "
+          "spacing error: measured equilibrium spacing vs the profile's")
     n = len(res["summary"])
     if res["orders"]:
         from platoonctl.experiments.orders import CAPACITY_TOL, capacity_flags

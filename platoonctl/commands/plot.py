@@ -17,7 +17,7 @@ def register(sub: argparse._SubParsersAction) -> None:
         "blue, CHV green, AV orange, HV grey, the disturbance vehicle red; shade = platoon "
         "role: darkest = platoon leader, full = member, light = no platoon) and speeds.png "
         "(1600x600 px: every vehicle's speed [m/s] over time in its type's colour, the mean "
-        "over the road black).  Samples are thinned to about two per pixel of the time axis.",
+        "over the road black).  Samples are thinned to about one per pixel of the time axis.",
         formatter_class=argparse.ArgumentDefaultsHelpFormatter,
     )
     p.add_argument("run_dir", type=Path, metavar="RUN_DIR", help="a run directory of platoonctl run")

@@ -6,6 +6,7 @@ import argparse
 import contextlib
 from pathlib import Path
 
+from platoonctl import tables
 from platoonctl.errors import PlatoonctlError
 from platoonctl.options.faults import add_fault_options, faults_from
 from platoonctl.options.number import number
@@ -194,8 +195,7 @@ def print_summary(res, pictures_s: float | None = None) -> None:
                  for vt, d in vc["by_vtype"].items() if len(d) > 1]
         print(f"  vehicles per type: {per}" + (f" (vehicle params: {'; '.join(mixed)})"
                                                 if mixed else ""))
-    for k, v in rows:
-        print(f"  {k:<24}{_fmt(v)}")
+    print("\n".join(tables.pairs([(k, _fmt(v)) for k, v in rows])))
     if s["vehicles"]["network_emptied_s"] is not None:
         print(f"  note: every vehicle had left the road at {s['vehicles']['network_emptied_s']:g} s"
               f" (before --end): metrics cover the vehicles present until then")

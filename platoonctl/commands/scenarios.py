@@ -8,7 +8,7 @@ import json
 import xml.etree.ElementTree as ET
 from pathlib import Path
 
-from platoonctl import resources
+from platoonctl import resources, tables
 
 
 def register(sub: argparse._SubParsersAction) -> None:
@@ -66,11 +66,10 @@ def list_command(args: argparse.Namespace) -> int:
     if not names:
         raise resources.ResourceError(
             f"scenarios: no bundled scenarios under {resources.scenarios_dir()} (broken install)")
-    width = max(len(n) for n in names)
     print(f"bundled scenarios in {resources.scenarios_dir()}:")
-    for n in names:
-        mark = "  (default)" if n == resources.DEFAULT_SCENARIO_NAME else ""
-        print(f"  {n:<{width}}  {describe(resources.scenario_dir(n))}{mark}")
+    rows = [(n, describe(resources.scenario_dir(n))
+             + ("  (default)" if n == resources.DEFAULT_SCENARIO_NAME else "")) for n in names]
+    print("\n".join(tables.pairs(rows)))
     print("run one: platoonctl run NAME; edit one: platoonctl scenarios copy NAME DIR")
     return 0
 

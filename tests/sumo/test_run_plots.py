@@ -110,6 +110,6 @@ def test_colour_runs(cls: list[int], want: dict[int, list[list[int]]]) -> None:
     assert {c: [[int(a[0, 0]), int(a[-1, 0])] for a in lines] for c, lines in got.items()} == want
 
 
-@pytest.mark.parametrize(("n", "px", "want"), [(90_000, 1248, 37), (600, 1248, 1), (2497, 1248, 2)])
-def test_stride_two_samples_per_pixel(n: int, px: float, want: int) -> None:
+@pytest.mark.parametrize(("n", "px", "want"), [(90_000, 1248, 73), (600, 1248, 1), (1249, 1248, 2)])
+def test_stride_one_sample_per_pixel(n: int, px: float, want: int) -> None:
     assert stride(n, px) == want
