@@ -31,6 +31,7 @@ import numpy as np
 
 from platoonctl import atomic
 from platoonctl.core.speeds import V_E_DEFAULT_MS
+from platoonctl.tables import markdown as markdown_table
 
 ALGOS = ("ppo", "ippo", "maddpg")
 LABELS = {"ppo": "PPO-CTDE", "ippo": "IPPO", "maddpg": "MADDPG"}
@@ -276,7 +277,7 @@ def markdown(cfg: CompareConfig, summary: list[dict], total_wall: float | None) 
 
     cols = [("reward", 2), ("capacity", 0), ("gh", 3), ("mean_size", 2), ("max_size", 1),
             ("n_platoons", 1)]
-    hdr = "| method | " + " | ".join(c for c, _ in cols)
+    head = ["method", *(c for c, _ in cols)]
     lines = [
         f"Equal budget: {cfg.env_steps} environment steps per run "
         f"({cfg.iterations} iterations x {cfg.episodes_per_iter} sequences x {cfg.rounds} "
@@ -287,26 +288,23 @@ def markdown(cfg: CompareConfig, summary: list[dict], total_wall: float | None) 
         "env steps to 90 %: first step at which the metric's moving average covered 90 % of its "
         "way from the first iteration to its final value):",
         "",
-        hdr + " | join rate | env steps to 90 %: reward | capacity |",
-        "|" + "---|" * (len(cols) + 4),
     ]
-    for r in summary:
-        if "train_reward" in r:
-            lines.append(f"| {r['method']} | " + " | ".join(cell(r, f"train_{c}", d)
-                         for c, d in cols) + f" | {cell(r, 'train_join_rate', 3)} | "
-                         f"{cell(r, 'train_steps_to_90_reward', 0)} | "
-                         f"{cell(r, 'train_steps_to_90_capacity', 0)} |")
+    rows = [[r["method"], *(cell(r, f"train_{c}", d) for c, d in cols),
+             cell(r, "train_join_rate", 3), cell(r, "train_steps_to_90_reward", 0),
+             cell(r, "train_steps_to_90_capacity", 0)] for r in summary if "train_reward" in r]
+    lines.append(markdown_table([*head, "join rate", "env steps to 90 %: reward", "capacity"],
+                                 rows, align="<" + ">" * (len(head) + 2)).rstrip("\n"))
     lines += [
         "",
         f"**Held-out evaluation** ({cfg.eval_sequences} sequences of seed {cfg.eval_seed}, "
         "deterministic policy join iff P(join) > 0.5; reward vs PS2 on the same sequence):",
         "",
-        hdr + " | gap to oracle |",
-        "|" + "---|" * (len(cols) + 2),
     ]
-    for r in summary:
-        lines.append(f"| {r['method']} | " + " | ".join(cell(r, f"eval_{c}", d + (1 if c == 'reward' else 0))
-                     for c, d in cols) + f" | {cell(r, 'eval_gap_to_oracle', 3)} |")
+    rows = [[r["method"], *(cell(r, f"eval_{c}", d + (1 if c == "reward" else 0))
+                            for c, d in cols), cell(r, "eval_gap_to_oracle", 3)]
+            for r in summary]
+    lines.append(markdown_table([*head, "gap to oracle"], rows,
+                                 align="<" + ">" * len(head)).rstrip("\n"))
     if total_wall is not None:
         lines += ["", f"Wall time of the training runs: {total_wall / 60:.1f} min "
                   f"({cfg.jobs} parallel jobs, {cfg.threads} torch thread(s) each)."]
