@@ -40,6 +40,20 @@ COMMAND_MODULES = (
 )
 
 
+class _HelpFormatter(argparse.ArgumentDefaultsHelpFormatter):
+    """``(default: X)`` after an option's help, except where it says nothing or repeats the
+    help: a None default (the help says what happens then), a flag's False, or a help that
+    already names its default."""
+
+    def _get_help_string(self, action: argparse.Action) -> str | None:
+        text = action.help or ""
+        if (action.default is None or isinstance(action, (argparse._StoreTrueAction,
+                                                          argparse._StoreFalseAction))
+                or "default" in text.lower()):
+            return text
+        return super()._get_help_string(action)
+
+
 class _Parser(argparse.ArgumentParser):
     """One-line usage errors; sub-commands read ``@FILE`` arguments (one option or value per
     line, or ``--option value`` on one line split like a shell; blank lines and ``#``
@@ -47,6 +61,8 @@ class _Parser(argparse.ArgumentParser):
 
     def __init__(self, *args, **kwargs) -> None:
         kwargs.setdefault("fromfile_prefix_chars", "@")
+        if kwargs.get("formatter_class") is argparse.ArgumentDefaultsHelpFormatter:
+            kwargs["formatter_class"] = _HelpFormatter  # every command's, in one place
         super().__init__(*args, **kwargs)
 
     def error(self, message: str) -> None:  # argparse's own usage errors: one line, exit 2
@@ -174,10 +190,28 @@ def _kept(exc: BaseException, args: argparse.Namespace | None = None) -> str:
     return ""
 
 
+def _parse(parser: argparse.ArgumentParser, argv: list[str]) -> argparse.Namespace:
+    """``parser.parse_args(argv)``, but an unknown option is the sub-command's error
+    (``platoonctl run: error: unrecognized arguments: ...``): argparse leaves the extras to
+    the top-level parser, whose message would not name the command."""
+    args, extra = parser.parse_known_args(argv)
+    if extra:
+        owner = parser  # the innermost (sub-)command the arguments chose
+        while True:
+            sub = next((a for a in owner._actions
+                        if isinstance(a, argparse._SubParsersAction)), None)
+            name = getattr(args, sub.dest, None) if sub is not None and sub.dest else None
+            if sub is None or name not in sub.choices:
+                break
+            owner = sub.choices[name]
+        owner.error(f"unrecognized arguments: {' '.join(extra)}")
+    return args
+
+
 def main(argv: list[str] | None = None) -> int:
     argv = sys.argv[1:] if argv is None else list(argv)
     parser = build_parser(argv)
-    args = parser.parse_args(argv)
+    args = _parse(parser, argv)
     if getattr(args, "func", None) is None:
         parser.print_help()
         return 2
