@@ -86,13 +86,35 @@ def default_scenario() -> Path:
     return scenarios_dir() / DEFAULT_SCENARIO_NAME
 
 
+#: the checkout's folder of the bundled scenarios, as the docs' commands name it
+CHECKOUT_SCENARIOS = "sumo_scenarios"
+
+
+def bundled_path(spec: str | Path) -> Path | None:
+    """A relative path that does not exist here but names a bundled scenario's file or
+    folder: ``flows_mixed/types.toml``, or the docs' checkout form
+    ``sumo_scenarios/flows_mixed/types.toml`` (so the docs' commands run from any folder, a
+    wheel install included).  None when it names nothing bundled."""
+    p = Path(spec)
+    if p.is_absolute() or p.exists() or not p.parts:
+        return None
+    parts = p.parts[1:] if p.parts[0] == CHECKOUT_SCENARIOS else p.parts
+    if not parts or parts[0] not in scenario_names():
+        return None
+    found = scenarios_dir().joinpath(*parts)
+    return found if found.exists() else None
+
+
 def scenario_arg(spec: str | Path) -> Path:
     """A scenario as given on the command line: an existing file or folder as it is, else the
-    name of a bundled scenario (``platoonctl run paper_p20`` from any folder)."""
+    name of a bundled scenario (``platoonctl run paper_p20`` from any folder) or a path into
+    one (bundled_path: ``sumo_scenarios/flows_mixed``)."""
     p = Path(spec)
-    if p.exists() or str(spec) not in scenario_names():
-        return p  # the caller reports a missing path as it always has
-    return scenario_dir(str(spec))
+    if p.exists():
+        return p
+    if str(spec) in scenario_names():
+        return scenario_dir(str(spec))
+    return bundled_path(p) or p  # the caller reports a missing path as it always has
 
 
 def copy_scenario(name: str, dest: str | Path, overwrite: bool = False) -> Path:

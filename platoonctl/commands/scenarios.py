@@ -47,7 +47,7 @@ def describe(d: Path) -> str:
     else:
         parts.append("own vTypes and demand (flows/routes)")
     if (d / "types.toml").is_file():
-        parts.append("run with --type-map @<its folder>/types.toml")
+        parts.append(f"run with --type-map @{d.name}/types.toml")
     try:
         root = ET.parse(d / resources.SCENARIO_FILE).getroot()
         step = root.find("./time/step-length")
@@ -66,11 +66,13 @@ def list_command(args: argparse.Namespace) -> int:
     if not names:
         raise resources.ResourceError(
             f"scenarios: no bundled scenarios under {resources.scenarios_dir()} (broken install)")
-    print(f"bundled scenarios in {resources.scenarios_dir()}:")
+    print("bundled scenarios (inside the installed package, "
+          f"{resources.scenarios_dir()}: copy one out before editing it):")
     rows = [(n, describe(resources.scenario_dir(n))
              + ("  (default)" if n == resources.DEFAULT_SCENARIO_NAME else "")) for n in names]
     print("\n".join(tables.pairs(rows)))
-    print("run one: platoonctl run NAME; edit one: platoonctl scenarios copy NAME DIR")
+    print("run one: platoonctl run NAME (its files by name too: --type-map @NAME/types.toml); "
+          "edit one: platoonctl scenarios copy NAME DIR, then platoonctl run DIR")
     return 0
 
 

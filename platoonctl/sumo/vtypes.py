@@ -96,7 +96,10 @@ class TypeMap:
         if not text:
             return TypeMap()
         if text.startswith("@"):
-            return TypeMap._from_file(Path(text[1:]))
+            from platoonctl.resources import bundled_path
+
+            # a bundled scenario's map by name (@flows_mixed/types.toml) when no such file here
+            return TypeMap._from_file(bundled_path(text[1:]) or Path(text[1:]))
         pairs = []
         for part in text.split(","):
             part = part.strip()

@@ -50,3 +50,37 @@ def test_gui_binary_help() -> None:
     text = _help(["run"])
     m = re.search(r"--gui-binary PATH ([^\[].*?)(?: --|$)", text)
     assert m and m.group(1).count("default") == 1, m and m.group(1)
+
+
+@pytest.mark.parametrize(("spec", "want"), [
+    ("sumo_scenarios/flows_mixed", "flows_mixed"),
+    ("sumo_scenarios/flows_mixed/types.toml", "flows_mixed/types.toml"),
+    ("flows_mixed/types.toml", "flows_mixed/types.toml"),
+    ("flows_mixed/no_such.toml", None),
+    ("sumo_scenarios/no_such", None),
+    ("elsewhere/flows_mixed", None),
+])
+def test_bundled_paths_by_name(spec: str, want: str | None, tmp_path, monkeypatch) -> None:
+    from platoonctl.resources import bundled_path, scenarios_dir
+
+    monkeypatch.chdir(tmp_path)  # no checkout here: as from a wheel install
+    got = bundled_path(spec)
+    assert got == (None if want is None else scenarios_dir() / want)
+
+
+@pytest.mark.sumo
+def test_docs_flows_mixed_command_from_any_folder(tmp_path, monkeypatch, capsys) -> None:
+    """docs/sumo.md's command, verbatim, from a folder without the checkout's sumo_scenarios/."""
+    monkeypatch.chdir(tmp_path)
+    assert main(["run", "sumo_scenarios/flows_mixed", "--type-map",
+                 "@sumo_scenarios/flows_mixed/types.toml", "--end", "20", "--no-progress",
+                 "--no-plots", "--out", str(tmp_path / "r")]) == 0
+    assert "types: acc_car=AV, cav_cacc=CAV" in capsys.readouterr().out
+
+
+def test_scenarios_says_how_to_copy_one_out(capsys) -> None:
+    assert main(["scenarios"]) == 0
+    out = capsys.readouterr().out
+    assert "copy one out before editing it" in out.splitlines()[0]
+    assert "--type-map @flows_mixed/types.toml" in out
+    assert "platoonctl scenarios copy NAME DIR" in out.splitlines()[-1]
