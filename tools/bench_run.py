@@ -3,16 +3,8 @@
     python tools/bench_run.py [--pairs 5] [--end S] [--cases ABCDE] [--checkout DIR ...]
                               [--json FILE] [--in-process]
 
-Cases (issue 19 targets, whole process, ratio of medians ours/bare):
-  A  paper_p10: 100 vehicles, 0.01 s step, 900 s, metrics every step       target <= 1.6x
-  B  paper_p10, metrics every 0.1 s (--sample-interval 0.1)                target <= 1.2x
-  C  bench_1000: 1000 vehicles, 0.1 s step, 900 s, metrics every step      target <= 1.6x
-  D  flows_mixed: 4 flows over 300 s (100 vehicles enter, then leave), 0.1 s step, 600 s,
-     --type-map from its types.toml, metrics every step                    target <= 2.0x
-  E  as D with the shipped DRL policy (--policy drl)                       no target
-  T  tiny (not in the default set: a quick check of the tool itself)       no target
-Other targets: start-up (process start -> first simulation step) <= 0.3 s; peak RSS <= bare
-sumo's + 100 MB (PS1/PS2/none runs: A-D).
+Cases and their targets: below (written from CASES, the one source of the targets; the
+README quotes them from there, tests/sumo/test_bench_run.py checks it).
 
 Whole-process mode (the default): each side is a subprocess timed from spawn to exit:
   bare:  sumo -c CFG --no-step-log true --duration-log.disable true [--end S]
@@ -66,6 +58,16 @@ CASES: dict[str, tuple[str, float | None, str, float | None, str]] = {
 }
 #: scenario -> --type-map (scenarios with their own vType names)
 TYPE_MAPS = {"flows_mixed": "@" + str(SCENARIOS / "flows_mixed" / "types.toml")}
+#: case -> its long description (--help)
+DESCRIPTIONS = {
+    "A": "paper_p10: 100 vehicles, 0.01 s step, 900 s, metrics every step",
+    "B": "paper_p10, metrics every 0.1 s (--sample-interval 0.1)",
+    "C": "bench_1000: 1000 vehicles, 0.1 s step, 900 s, metrics every step",
+    "D": "flows_mixed: 4 flows over 300 s (100 vehicles enter, then leave), 0.1 s step, "
+         "600 s, --type-map from its types.toml, metrics every step",
+    "E": "as D with the shipped DRL policy (--policy drl)",
+    "T": "tiny (not in the default set: a quick check of the tool itself)",
+}
 STARTUP_TARGET_S = 0.3
 RSS_MARGIN_MB = 100.0
 #: policies the RSS target applies to
@@ -360,8 +362,25 @@ def in_process(a: argparse.Namespace) -> dict:
     return results
 
 
+def cases_text() -> str:
+    """The cases and targets of --help, from CASES (issue 19's targets)."""
+    import textwrap
+
+    lines = ["Cases (issue 19 targets, whole process, ratio of medians ours/bare):"]
+    for case, (_sc, _sample, _policy, target, _label) in CASES.items():
+        tgt = f"target <= {target:.1f}x" if target else "no target"
+        body = textwrap.wrap(DESCRIPTIONS[case], 66)
+        lines += [f"  {case}  {body[0]}", *(f"     {b}" for b in body[1:])]
+        lines[-1] = f"{lines[-1]:<73}{tgt}" if len(lines[-1]) < 73 else lines[-1] + f"  {tgt}"
+    lines.append(f"Other targets: start-up (process start -> first simulation step) <= "
+                 f"{STARTUP_TARGET_S:g} s;")
+    lines.append(f"peak RSS <= bare sumo's + {RSS_MARGIN_MB:g} MB "
+                 f"({'/'.join(sorted(p.upper() for p in RSS_POLICIES))} runs: A-D).")
+    return "\n".join(lines)
+
+
 def parse_args(argv: list[str] | None = None) -> argparse.Namespace:
-    ap = argparse.ArgumentParser(description=__doc__,
+    ap = argparse.ArgumentParser(description=__doc__ + "\n" + cases_text(),
                                  formatter_class=argparse.RawDescriptionHelpFormatter)
     ap.add_argument("--pairs", "--reps", type=int, default=5,
                     help="counted rounds per case, after one warm-up round (default 5)")

@@ -31,13 +31,24 @@ def modules_after(*argv: str, cwd: Path) -> tuple[int, set[str]]:
 @pytest.mark.parametrize("policy", ["ps1", "ps2", "none", "drl", "oracle"])
 def test_run_imports_no_pandas_matplotlib_torch(tmp_path: Path, policy: str) -> None:
     rc, mods = modules_after("run", "tiny", "--policy", policy, "--end", "2", "--no-progress",
-                             "--out", str(tmp_path / "r"), cwd=tmp_path)
+                             "--no-plots", "--out", str(tmp_path / "r"), cwd=tmp_path)
     assert rc == 0
     assert (tmp_path / "r" / "speeds.parquet").is_file()  # the parquet outputs were written
     assert {"numpy", "pyarrow", "libsumo"} <= mods  # the probe sees what the run imported
     assert not mods & set(HEAVY), sorted(mods & set(HEAVY))
     # the oracle's solver and profiles only when the oracle runs
     assert ("platoonctl.policy.oracle" in mods) == (policy == "oracle")
+
+
+@pytest.mark.sumo
+def test_run_pictures_import_matplotlib_only(tmp_path: Path) -> None:
+    """The pictures (drawn after the simulation, unless --no-plots) bring matplotlib, and no
+    pandas: the tables are read from their buffers (platoonctl.sumo.recorder.numpy_column)."""
+    rc, mods = modules_after("run", "tiny", "--end", "2", "--no-progress", "--out",
+                             str(tmp_path / "r"), cwd=tmp_path)
+    assert rc == 0 and (tmp_path / "r" / "time_space.png").is_file()
+    assert "matplotlib" in mods
+    assert not mods & (set(HEAVY) - {"matplotlib"}), sorted(mods & set(HEAVY))
 
 
 def test_version_imports_no_command(tmp_path: Path) -> None:

@@ -50,3 +50,22 @@ def test_tiny_round(tmp_path: Path) -> None:
     assert 0 < run["startup_s"] < run["wall_s"]
     assert ours["ratio_cpu"] > 0 and ours["met_startup"] in (True, False)
     assert "bare sumo" in p.stdout and "load average" in p.stdout
+
+
+def test_readme_quotes_the_tools_targets() -> None:
+    """The targets have one source, CASES (--help is written from it); the README's quote of
+    them must agree."""
+    import re
+
+    sys.path.insert(0, str(TOOL.parent))
+    try:
+        import bench_run
+    finally:
+        sys.path.remove(str(TOOL.parent))
+    want = {c: t for c, (_s, _i, _p, t, _l) in bench_run.CASES.items() if t is not None}
+    readme = " ".join((ROOT / "README.md").read_text().split())
+    quoted = dict(re.findall(r"\b([A-E]) ≤ (\d+(?:\.\d+)?)×", readme))
+    assert {c: float(t) for c, t in quoted.items()} == want
+    helptext = _tool("--help").stdout
+    for c, t in want.items():
+        assert re.search(rf"^  {c}  .*(\n     .*)*target <= {t:.1f}x", helptext, flags=re.M), c
