@@ -460,6 +460,8 @@ def print_table(res: dict, v: float, pc: object, n_seq: int, rounds: int, oracle
             [] if m == "ps2" else [""])
     rows.append(pen)
     print("\n".join(table(header, rows, align="<" + ">" * (len(header) - 1))))
+    if any("n/a" in c for r in rows for c in r):
+        print("vs PS2: n/a where PS2's own value is 0 (no relative change)")
     if "oracle" in res:
         go, gd = float(np.mean(res["oracle"]["reward"])), float(np.mean(res["drl"]["reward"]))
         share = f"{gd / go * 100:.1f} %" if go > 0 else "n/a (oracle gain 0)"
