@@ -190,7 +190,7 @@ def _mark_disturbance(ax: Any, tab: RunTables) -> None:
         ax.axvline(float(dist["start_s"]), color="0.3", lw=0.8, ls="--")
 
 
-def _class_handles(classes: set[int]) -> list[Any]:
+def _class_handles(classes: set[int], roles: bool = True) -> list[Any]:
     from matplotlib.patches import Patch
 
     handles = []
@@ -199,10 +199,11 @@ def _class_handles(classes: set[int]) -> list[Any]:
             c = FAMILIES.index(fam) * len(ROLES) + ROLES.index(role)
             if c not in classes:
                 continue
+            name = FAMILY_LABELS.get(fam, "type not recorded")
             if fam == "leader":
                 label = "disturbance vehicle"
             else:
-                label = f"{FAMILY_LABELS.get(fam, fam)}, {ROLE_LABELS[role]}"
+                label = f"{name}, {ROLE_LABELS[role]}" if roles else name
             handles.append(Patch(color=_rgb(PALETTE[fam][role]), label=label))
             if fam == "leader":
                 break
@@ -236,8 +237,8 @@ def plot_time_space(tab: RunTables, path: Path) -> Path:
     ax.set_title(_title(tab, "time-space"), fontsize=11)
     ax.grid(True, lw=0.3, color="0.85")
     note = "colour = type x platoon role" if tab.has_roles else (
-        "colour = type (no roles.parquet: roles not recorded)")
-    _legend(fig, _class_handles(set(by_cls)), note)
+        "colour = type\n(a run without roles.parquet)")
+    _legend(fig, _class_handles(set(by_cls), tab.has_roles), note)
     atomic.save_figure(fig, path, dpi=DPI, pil_kwargs=PNG_OPTIONS)
     return path
 
@@ -264,7 +265,7 @@ def plot_speeds(tab: RunTables, path: Path) -> Path:
                                          else 0.6, alpha=1.0 if leader else 0.55,
                                          zorder=3 if leader else 2))
         handles.append(Patch(color=colour, label="disturbance vehicle" if leader
-                             else FAMILY_LABELS.get(fam, fam)))
+                             else FAMILY_LABELS.get(fam, "type not recorded")))
     mt, mv = tab.mean_speed
     if mt.size:
         ax.plot(mt, mv, color="black", lw=1.2, zorder=4)

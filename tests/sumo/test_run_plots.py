@@ -113,3 +113,18 @@ def test_colour_runs(cls: list[int], want: dict[int, list[list[int]]]) -> None:
 @pytest.mark.parametrize(("n", "px", "want"), [(90_000, 1248, 73), (600, 1248, 1), (1249, 1248, 2)])
 def test_stride_one_sample_per_pixel(n: int, px: float, want: int) -> None:
     assert stride(n, px) == want
+
+
+def test_plot_of_a_run_without_roles(tiny_run: Path, tmp_path: Path, capsys) -> None:
+    """A run directory written before roles.parquet / vehicles.parquet existed: drawn by type
+    'not recorded' (the disturbance vehicle still red), not refused."""
+    import shutil
+
+    old = tmp_path / "old"
+    shutil.copytree(tiny_run, old)
+    for name in ("roles.parquet", "vehicles.parquet", *PICTURES):
+        (old / name).unlink()
+    assert cli("plot", str(old)) == 0
+    ts = _colours(old / "time_space.png")
+    assert PALETTE["other"]["free"] in ts and PALETTE["leader"]["lead"] in ts
+    assert PALETTE["cav"]["member"] not in ts
