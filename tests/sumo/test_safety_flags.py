@@ -7,6 +7,7 @@ road without the stop has no flag.  The summary is read back; the warnings are p
 from __future__ import annotations
 
 import json
+import re
 from pathlib import Path
 
 import pandas as pd
@@ -79,7 +80,7 @@ def test_stop_behind_a_moving_front_is_flagged(tmp_path: Path, capsys) -> None:
     warns = [w for w in s["warnings"] if w.startswith("safety:")]
     assert len(warns) == 2
     assert all(f"note: {w}" in printed for w in warns)
-    assert "safety flags            close_gap, standstill" in printed
+    assert re.search(r"^  safety flags {2,}close_gap, standstill$", printed, flags=re.M)
 
 
 def test_same_road_without_the_stop_has_no_flag(tmp_path: Path, capsys) -> None:
@@ -89,7 +90,7 @@ def test_same_road_without_the_stop_has_no_flag(tmp_path: Path, capsys) -> None:
     assert saf["standstill"]["episodes"] == 0 and saf["close_gap"]["samples"] == 0
     assert s["min_gap_m"] > 50.0
     assert not [w for w in s["warnings"] if w.startswith("safety:")]
-    assert "safety flags            none" in printed
+    assert re.search(r"^  safety flags {2,}none$", printed, flags=re.M)
 
 
 def test_paper_law_held_by_the_safe_speed_stops_at_its_min_gap(tmp_path: Path,
