@@ -8,7 +8,7 @@ from pathlib import Path
 import numpy as np
 
 from platoonctl.atomic import write_json
-from platoonctl.core.profile import DEFAULT_V_GRID, describe
+from platoonctl.core.profile import describe
 
 
 def parse_speeds(text: str) -> tuple[float, ...]:
@@ -51,9 +51,11 @@ def register(sub: argparse._SubParsersAction) -> None:
                    help="VTYPE=TYPE entries or @file, as for run (docs/sumo.md)")
     p.add_argument("--unmapped", choices=UNMAPPED_CHOICES, default="error",
                    help="type of vTypes without a platoonctl type")
-    p.add_argument("--v-e", type=parse_speeds, default=DEFAULT_V_GRID, metavar="SPEEDS",
+    p.add_argument("--v-e", type=parse_speeds, default=None, metavar="SPEEDS",
                    help="equilibrium speeds of the grid [m/s]: V, V1,V2,... or LO:HI:STEP "
-                   f"(default {DEFAULT_V_GRID[0]:g}:{DEFAULT_V_GRID[-1]:g}:0.25)")
+                   "(default: from the scenario: up to the highest speed every probed vType "
+                   "keeps on the probe lane (its limit x speedFactor, maxSpeed), down to half "
+                   "of it, every 0.25 m/s)")
     p.add_argument("--step-length", type=float, default=None,
                    help="simulation step the law is linearised at [s] (default: the scenario's)")
     p.add_argument("--exclude", default=None,

@@ -117,13 +117,16 @@ class Linearisation:
             v = getattr(self, k)
             if not np.isfinite(v):
                 raise ProfileError(f"{self.regime}: {k} must be finite, got {v!r}")
-        if not self.f_s > 0:
-            raise ProfileError(f"{self.regime}: f_s must be > 0 (a law that does not react to "
-                               f"its gap cannot be linearised into G_h), got {self.f_s!r}")
+        if not self.f_s >= 0:
+            raise ProfileError(f"{self.regime}: f_s must be >= 0, got {self.f_s!r}")
         if not self.f_a < 1:
             raise ProfileError(f"{self.regime}: f_a must be < 1, got {self.f_a!r}")
         fs, fv, fdv = folded(self.f_s, self.f_v, self.f_dv, self.f_a)
-        object.__setattr__(self, "lam", float(stability_term(fs, fv, fdv)))
+        # f_s = 0: a regime without gap response (the desired speed binds): the law ignores
+        # the gap, its gain is its response to the leader's speed alone (|H| <= 1 for f_v <=
+        # 0), and lambda's limit f_s -> 0+ is +inf: never the G_h regime (docs/model.md)
+        lam = float(stability_term(fs, fv, fdv)) if fs > 0 else np.inf
+        object.__setattr__(self, "lam", lam)
         g, w = peak_gain(self.f_s, self.f_v, self.f_dv, self.f_a, self.step_length_s)
         object.__setattr__(self, "max_gain", g)
         object.__setattr__(self, "omega_peak", w)
@@ -136,17 +139,25 @@ class Linearisation:
         lo, hi = self.error_range_m
         return {"regime": self.regime, "f_s": self.f_s, "f_v": self.f_v, "f_dv": self.f_dv,
                 "f_a": self.f_a, "error_range_m": [_num(lo), _num(hi)],
-                "lambda": self.lam, "max_gain": self.max_gain, "omega_peak": self.omega_peak}
+                "lambda": _num(self.lam), "max_gain": self.max_gain, "omega_peak": self.omega_peak}
 
 
 @dataclass(frozen=True)
 class OperatingPoint:
-    """A pattern at one v_e: its regimes, the one G_h uses, and its equilibrium spacing."""
+    """A pattern at one v_e: its regimes, the one G_h uses, and its equilibrium spacing.
+
+    A pattern several vTypes drive holds each member's own point in ``mix`` (with its share of
+    the pattern's vehicles): its lambda is the share-weighted mean of the members' (G_h sums
+    ln|H|^2 over the vehicles, so a pattern's term is the mean of its vehicles' terms), its
+    gain the share-weighted geometric mean of theirs (a long random string multiplies the
+    members' gains), its spacing the weighted mean (capacity sums the spacings).  ``regimes``
+    then lists the members' regimes (prefixed with the vType) for reading."""
 
     regimes: tuple[Linearisation, ...]
     gh_regime: int  # index into regimes
     spacing_m: float  # front-to-front spacing capacity uses [m]
     law_spacing_m: float  # the law's own equilibrium front-to-front spacing [m]
+    mix: tuple[MixMember, ...] = ()
 
     def __post_init__(self) -> None:
         if not self.regimes:
@@ -157,20 +168,94 @@ class OperatingPoint:
             v = getattr(self, k)
             if not (np.isfinite(v) and v > 0):
                 raise ProfileError(f"{k} must be a positive finite number, got {v!r}")
+        if self.mix:
+            w = np.array([m.weight for m in self.mix])
+            if not (np.all(w > 0) and abs(w.sum() - 1.0) < 1e-9):
+                raise ProfileError("mix: member weights must be positive and sum to 1")
+        elif not np.isfinite(self.gh.lam):
+            raise ProfileError(f"{self.gh.regime}: the G_h regime must have a gap response")
 
     @property
     def gh(self) -> Linearisation:
         return self.regimes[self.gh_regime]
 
     @property
+    def lam(self) -> float:
+        """The pattern's G_h term: its G_h regime's lambda, or the members' weighted mean."""
+        if self.mix:
+            return float(sum(m.weight * m.point.lam for m in self.mix))
+        return self.gh.lam
+
+    @property
+    def regime_label(self) -> str:
+        if self.mix:
+            return "mix: " + ", ".join(f"{m.vtype} {m.weight:.0%}" for m in self.mix)
+        return self.gh.regime
+
+    def gain(self, w: NDArray[np.float64] | float) -> NDArray[np.float64]:
+        """|H(iw)| a small disturbance sees: the largest of the small regimes' (a mix: the
+        members' weighted geometric mean)."""
+        w = np.atleast_1d(np.asarray(w, dtype=np.float64))
+        if self.mix:
+            return np.exp(sum(m.weight * np.log(np.maximum(m.point.gain(w), 1e-300))
+                              for m in self.mix))
+        return np.max([r.gain(w) for r in self.small_regimes()], axis=0)
+
+    @property
     def max_gain(self) -> float:
         """The largest per-vehicle gain of the regimes a small disturbance visits."""
+        if self.mix:
+            return self._mix_peak()[0]
         return max(r.max_gain for r in self.small_regimes())
+
+    @property
+    def omega_peak(self) -> float:
+        return self._mix_peak()[1] if self.mix else self.gh.omega_peak
+
+    def _mix_peak(self) -> tuple[float, float]:
+        cached = self.__dict__.get("_peak")
+        if cached is None:
+            dts = [r.step_length_s for m in self.mix for r in m.point.regimes]
+            dt = next((d for d in dts if d), None)
+            w = np.geomspace(_W_MIN, np.pi / dt * 0.999 if dt else _W_MAX_CONT, _N_W)
+            g = self.gain(w)
+            i = int(np.argmax(g))
+            cached = (1.0, 0.0) if g[i] <= 1.0 else (float(g[i]), float(w[i]))
+            object.__setattr__(self, "_peak", cached)
+        return cached
 
     def small_regimes(self) -> tuple[Linearisation, ...]:
         """Regimes whose spacing-error range touches 0 (the equilibrium's neighbourhood)."""
         out = tuple(r for r in self.regimes if r.error_range_m[0] <= 0 <= r.error_range_m[1])
         return out or (self.gh,)
+
+    def to_json(self, v_e: float) -> dict:
+        d = {"v_e": v_e, "gh_regime": self.gh_regime, "spacing_m": self.spacing_m,
+             "law_spacing_m": self.law_spacing_m, "max_gain": self.max_gain,
+             "regimes": [r.to_json() for r in self.regimes]}
+        if self.mix:
+            d["lambda"] = self.lam
+            d["mix"] = [{"vtype": m.vtype, "weight": m.weight, **m.point.to_json(v_e)}
+                        for m in self.mix]
+        return d
+
+    def identity(self) -> dict:
+        d = {"gh": self.gh_regime, "s": repr(self.spacing_m), "ls": repr(self.law_spacing_m),
+             "r": [[r.regime, repr(r.f_s), repr(r.f_v), repr(r.f_dv), repr(r.f_a),
+                    repr(r.error_range_m[0]), repr(r.error_range_m[1])]
+                   for r in self.regimes]}
+        if self.mix:  # only then: the hashes of profiles without mixes stay as they were
+            d["mix"] = [[m.vtype, repr(m.weight), m.point.identity()] for m in self.mix]
+        return d
+
+
+@dataclass(frozen=True)
+class MixMember:
+    """One vType of a pattern several vTypes drive: its share of the pattern's vehicles."""
+
+    vtype: str
+    weight: float
+    point: OperatingPoint
 
 
 @dataclass(frozen=True)
@@ -202,9 +287,9 @@ class ModelProfile:
 
     # -- tables on the grid, (n_v, 6)
     def table(self, what: str) -> NDArray[np.float64]:
-        get = {"lambda": lambda p: p.gh.lam, "spacing": lambda p: p.spacing_m,
+        get = {"lambda": lambda p: p.lam, "spacing": lambda p: p.spacing_m,
                "law_spacing": lambda p: p.law_spacing_m, "max_gain": lambda p: p.max_gain,
-               "omega_peak": lambda p: p.gh.omega_peak}[what]
+               "omega_peak": lambda p: p.omega_peak}[what]
         return np.array([[get(self.points[j][i]) for j in range(N_PATTERNS)]
                          for i in range(len(self.v_e))], dtype=np.float64)
 
@@ -242,11 +327,8 @@ class ModelProfile:
     def to_json(self) -> dict:
         pats = {}
         for j in range(N_PATTERNS):
-            pats[PATTERN_NAMES[j]] = [
-                {"v_e": self.v_e[i], "gh_regime": p.gh_regime, "spacing_m": p.spacing_m,
-                 "law_spacing_m": p.law_spacing_m, "max_gain": p.max_gain,
-                 "regimes": [r.to_json() for r in p.regimes]}
-                for i, p in enumerate(self.points[j])]
+            pats[PATTERN_NAMES[j]] = [p.to_json(self.v_e[i])
+                                      for i, p in enumerate(self.points[j])]
         return {"schema": self.schema, "name": self.name, "description": self.description,
                 "analytic": self.analytic, "step_length_s": self.step_length_s,
                 "gh_rule": self.gh_rule, "v_e": list(self.v_e), "source": self.source,
@@ -263,10 +345,7 @@ class ModelProfile:
         return cached
 
     def _identity_json(self) -> dict:
-        pats = [[{"gh": p.gh_regime, "s": repr(p.spacing_m), "ls": repr(p.law_spacing_m),
-                  "r": [[r.regime, repr(r.f_s), repr(r.f_v), repr(r.f_dv), repr(r.f_a),
-                         repr(r.error_range_m[0]), repr(r.error_range_m[1])]
-                        for r in p.regimes]} for p in col] for col in self.points]
+        pats = [[p.identity() for p in col] for col in self.points]
         return {"schema": self.schema, "name": self.name, "analytic": self.analytic,
                 "dt": repr(self.step_length_s), "v_e": [repr(v) for v in self.v_e],
                 "rule": self.gh_rule, "points": pats}
@@ -345,16 +424,8 @@ def profile_from_json(d: object, where: str) -> ModelProfile:
                                    f"({len(v_e)})")
             pts = []
             for i, e in enumerate(col):
-                at = f"{where}: pattern {pname} at v_e {v_e[i]:g}"
-                regs = tuple(
-                    Linearisation(str(r["regime"]), _float(r["f_s"], at), _float(r["f_v"], at),
-                                  _float(r["f_dv"], at), _float(r.get("f_a", 0.0), at),
-                                  tuple(_float(x, at) for x in r.get("error_range_m",
-                                                                      ["-inf", "inf"])),
-                                  step_length_s=dt)
-                    for r in e["regimes"])
-                pts.append(OperatingPoint(regs, int(e["gh_regime"]), _float(e["spacing_m"], at),
-                                          _float(e["law_spacing_m"], at)))
+                pts.append(_point_from_json(e, f"{where}: pattern {pname} at v_e {v_e[i]:g}",
+                                            dt))
             points.append(tuple(pts))
         prof = ModelProfile(name, v_e, tuple(points), dt, str(d.get("description", "")),
                             str(d.get("gh_rule", "")), dict(d.get("source", {})),
@@ -370,6 +441,20 @@ def profile_from_json(d: object, where: str) -> ModelProfile:
         raise ProfileError(f"{where}: its hash does not match its content (edited by hand? "
                            "re-run platoonctl calibrate)")
     return prof
+
+
+def _point_from_json(e: dict, at: str, dt: float | None) -> OperatingPoint:
+    regs = tuple(
+        Linearisation(str(r["regime"]), _float(r["f_s"], at), _float(r["f_v"], at),
+                      _float(r["f_dv"], at), _float(r.get("f_a", 0.0), at),
+                      tuple(_float(x, at) for x in r.get("error_range_m", ["-inf", "inf"])),
+                      step_length_s=dt)
+        for r in e["regimes"])
+    mix = tuple(MixMember(str(m["vtype"]), _float(m["weight"], at),
+                          _point_from_json(m, f"{at}, member {m['vtype']!r}", dt))
+                for m in e.get("mix", ()))
+    return OperatingPoint(regs, int(e["gh_regime"]), _float(e["spacing_m"], at),
+                          _float(e["law_spacing_m"], at), mix)
 
 
 def load_profile(path: Path | str) -> ModelProfile:
@@ -421,7 +506,7 @@ def describe(profile: ModelProfile, v: float) -> list[dict]:
         pt = profile.point(j, v)
         rows.append({"pattern": PATTERN_NAMES[j], "model": Model(PATTERN_MODEL[j]).name,
                      "lambda": float(lam[j]), "max_gain": pt.max_gain,
-                     "omega_peak": pt.gh.omega_peak, "spacing_m": float(sp[j]),
-                     "law_spacing_m": pt.law_spacing_m, "gh_regime": pt.gh.regime,
+                     "omega_peak": pt.omega_peak, "spacing_m": float(sp[j]),
+                     "law_spacing_m": pt.law_spacing_m, "gh_regime": pt.regime_label,
                      "regimes": len(pt.regimes)})
     return rows

@@ -29,7 +29,7 @@ from __future__ import annotations
 import tempfile
 import time
 from collections.abc import Callable
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 from pathlib import Path
 from xml.sax.saxutils import quoteattr
 
@@ -37,8 +37,8 @@ import numpy as np
 
 from platoonctl.core.models import ModelParams
 from platoonctl.core.profile import (
-    DEFAULT_V_GRID,
     Linearisation,
+    MixMember,
     ModelProfile,
     OperatingPoint,
     paper_point,
@@ -47,7 +47,13 @@ from platoonctl.core.types import N_PATTERNS, PATTERN_MODEL, PATTERN_NAMES, Mode
 from platoonctl.errors import ScenarioError
 from platoonctl.sumo.inputs import Scenario, read_scenario
 from platoonctl.sumo.scenario import LEADER_VTYPE
-from platoonctl.sumo.vtypes import TypeMap, derived_id, derived_vtypes_xml, resolve_types
+from platoonctl.sumo.vtypes import (
+    TYPE_PATTERNS,
+    TypeMap,
+    derived_id,
+    derived_vtypes_xml,
+    resolve_types,
+)
 
 #: spacing-error offsets the regime scan probes [m] (each side of the equilibrium)
 SCAN_OFFSETS_M = (0.02, 0.1, 0.15, 0.3, 0.5, 1.0, 2.0)
@@ -68,7 +74,9 @@ class CalibrateConfig:
     scenario: Path
     type_map: str | None = None
     unmapped: str = "error"
-    v_grid: tuple[float, ...] = DEFAULT_V_GRID
+    #: None: from the scenario (``default_grid``: up to the highest speed every probed vType
+    #: holds on the probe lane, down to half of it, every 0.25 m/s)
+    v_grid: tuple[float, ...] | None = None
     step_length_s: float | None = None  # None: the scenario's
     name: str = "calibrated"
     #: user vTypes not probed; None: the disturbance leader's vType of platoonctl's own
@@ -76,11 +84,16 @@ class CalibrateConfig:
     exclude: tuple[str, ...] | None = None
 
     def __post_init__(self) -> None:
+        if self.v_grid is None:
+            return self._check_step()
         v = np.asarray(self.v_grid, dtype=np.float64)
         if v.size < 1 or not np.all(np.isfinite(v)) or np.any(v <= 0):
             raise ValueError("v-e: need positive speeds [m/s]")
         if v.size > 1 and np.any(np.diff(v) <= 0):
             raise ValueError("v-e: speeds must be increasing")
+        self._check_step()
+
+    def _check_step(self) -> None:
         if self.step_length_s is not None and not (0 < self.step_length_s <= 1.0):
             raise ValueError(f"step-length: must be in (0, 1] s, got {self.step_length_s!r}")
 
@@ -92,28 +105,49 @@ class Member:
     vtype: str  # the SUMO vType id probed (derived pattern vType or the user's AV/HV vType)
     base: str  # the user's vType it comes from
     pattern: int
+    #: vehicles of the demand it stands for (the base vType's vehicles of the member's type):
+    #: the member's share of its pattern
+    weight: float = 1.0
+    own_model: bool = False  # an AV/HV vType as written (not a derived pattern vType)
     points: list[OperatingPoint] = field(default_factory=list)
     step_check: float = 0.0  # largest relative FD-step disagreement seen
 
 
+def demand_counts(sc: Scenario, type_map: str | None, unmapped: str
+                  ) -> dict[tuple[str, VehicleType], float]:
+    """Vehicles of the demand per (vType, platoonctl type): flows by their expected number, a
+    vTypeDistribution's vehicles split equally among its members, a vehicle's own
+    platoonctl.type param first (as ``run`` types them)."""
+    res = resolve_types(sc, TypeMap.parse(type_map), unmapped)
+    out: dict[tuple[str, VehicleType], float] = {}
+    for d in sc.demand:
+        vts = sc.members(d.vtype)
+        own = d.ptype.strip().upper() if d.ptype is not None else None
+        for vt in vts:
+            t = VehicleType[own] if own in VehicleType.__members__ else res.vtype_class.get(vt)
+            if t is None and unmapped != "error":  # (CAV is 0: no `or` here)
+                t = VehicleType[unmapped]
+            if t is not None:
+                out[(vt, t)] = out.get((vt, t), 0.0) + d.count / len(vts)
+    return out
+
+
 def members_of(sc: Scenario, type_map: str | None, unmapped: str,
                exclude: tuple[str, ...] = ()) -> list[Member]:
-    """The vTypes that drive each pattern in the scenario (``exclude``: user vTypes left out)."""
+    """The vTypes that drive each pattern in the scenario (``exclude``: user vTypes left out),
+    each with its number of vehicles in the demand."""
     res = resolve_types(sc, TypeMap.parse(type_map), unmapped)
-    out = [Member(derived_id(b, p), b, p) for b, pats in res.bases if b not in exclude
-           for p in pats]
-    own: dict[str, VehicleType] = {}
-    for d in sc.demand:
-        for vt in sc.members(d.vtype):
-            t = (VehicleType[d.ptype.strip().upper()] if d.ptype is not None
-                 and d.ptype.strip().upper() in VehicleType.__members__
-                 else res.vtype_class.get(vt))
-            if t in (VehicleType.AV, VehicleType.HV):
-                own[vt] = t
-    for vt, t in sorted(own.items()):
-        if vt in exclude:
+    counts = demand_counts(sc, type_map, unmapped)
+    out = []
+    for b, pats in res.bases:
+        if b in exclude:
             continue
-        out.append(Member(vt, vt, 4 if t == VehicleType.AV else 5))
+        for p in pats:
+            t = VehicleType.CAV if p in TYPE_PATTERNS[VehicleType.CAV] else VehicleType.CHV
+            out.append(Member(derived_id(b, p), b, p, max(counts.get((b, t), 0.0), 1e-6)))
+    for (vt, t), n in sorted(counts.items(), key=lambda kv: (kv[0][0], int(kv[0][1]))):
+        if t in (VehicleType.AV, VehicleType.HV) and vt not in exclude:
+            out.append(Member(vt, vt, 4 if t == VehicleType.AV else 5, n, own_model=True))
     return out
 
 
@@ -136,17 +170,18 @@ def _vtypes_file(sc: Scenario, type_map: str | None, unmapped: str, path: Path) 
 Follow = Callable[[float, float, float, float], float]  # (gap, v, u, a_prev) -> next speed
 
 
-def equilibrium_gap(follow: Follow, v: float, where: str) -> float:
-    """The gap (net of minGap) at which the law keeps speed v [m]."""
+def equilibrium_gap(follow: Follow, v: float, where: str, hint: str = "") -> float:
+    """The gap (net of minGap) at which the law keeps speed v [m] (the smallest such gap: a
+    law at its desired speed keeps v at every larger gap)."""
     lo, hi = 0.0, 10.0
     if follow(lo, v, v, 0.0) >= v:
         raise ScenarioError(f"{where}: no equilibrium at v_e {v:g} m/s (the law does not brake "
-                            "even at zero gap)")
+                            f"even at zero gap){hint}")
     while follow(hi, v, v, 0.0) < v:
         hi *= 2.0
         if hi > 5000.0:
             raise ScenarioError(f"{where}: no equilibrium at v_e {v:g} m/s (it never keeps "
-                                "that speed, at any gap: its desired speed is lower?)")
+                                f"that speed, at any gap: its desired speed is lower?){hint}")
     for _ in range(80):
         mid = 0.5 * (lo + hi)
         if follow(mid, v, v, 0.0) >= v:
@@ -171,18 +206,35 @@ def _differs(a: np.ndarray, b: np.ndarray, tol: float) -> bool:
     return bool(np.any(np.abs(a - b) > tol * np.maximum(np.abs(a), np.abs(b)) + 1e-9))
 
 
+#: f_s at or below this [1/s^2] is no gap response (the law ignores the gap there)
+NO_GAP_RESPONSE = 1e-9
+FREE_REGIME = "no gap response (a speed or acceleration cap binds)"
+
+
 def operating_point(follow: Follow, v: float, dt: float, geometry: tuple[float, float],
-                    where: str) -> tuple[OperatingPoint, float]:
-    """The pattern's operating point at v from its law, and the FD step-check figure."""
+                    where: str, hint: str = "") -> tuple[OperatingPoint, float]:
+    """The pattern's operating point at v from its law, and the FD step-check figure.
+
+    A side of the equilibrium where the follow speed does not react to the gap (a law at its
+    desired speed: Krauss's or ACC's speed cap binds beyond the smallest gap that keeps v) is
+    recorded as a regime with f_s = 0 (lambda +inf: its gain is its response to the leader's
+    speed alone, <= 1) and never chosen for G_h while the other side reacts; a law with no gap
+    response on either side does not follow at v (refused, with ``hint``: the way out)."""
     length, min_gap = geometry
-    g = equilibrium_gap(follow, v, where)
+    g = equilibrium_gap(follow, v, where, hint)
     worst = 0.0
 
     def at(e: float) -> np.ndarray:
         nonlocal worst
-        c = coefficients(follow, g + e, v, dt)
-        c_fine = coefficients(follow, g + e, v, dt, 0.1)
-        rel = float(np.max(np.abs(c - c_fine) / np.maximum(np.abs(c), 1e-6)))
+        # a scan offset that lands on a kink of the law (a cap starting to bind, Krauss's
+        # integer braking steps) is moved by 5-10 %: the regimes are read beside the kinks
+        tries = (e,) if abs(e) <= SCAN_OFFSETS_M[0] else (e, 1.05 * e, 0.95 * e, 1.1 * e)
+        for x in tries:
+            c = coefficients(follow, g + x, v, dt)
+            c_fine = coefficients(follow, g + x, v, dt, 0.1)
+            rel = float(np.max(np.abs(c - c_fine) / np.maximum(np.abs(c), 1e-6)))
+            if rel <= STEP_CHECK_TOL:
+                break
         worst = max(worst, rel)
         return c
 
@@ -190,10 +242,19 @@ def operating_point(follow: Follow, v: float, dt: float, geometry: tuple[float, 
     regimes: list[Linearisation] = []
 
     def lin(name: str, c: np.ndarray, lo: float, hi: float) -> Linearisation:
-        if not c[0] > 0:
-            raise ScenarioError(f"{where}: cannot be linearised at v_e {v:g} m/s (its follow "
-                                f"speed does not react to the gap: df/ds = {c[0]:.3g})")
+        if c[0] <= NO_GAP_RESPONSE:
+            if c[0] < -NO_GAP_RESPONSE:
+                raise ScenarioError(f"{where}: cannot be linearised at v_e {v:g} m/s (its "
+                                    f"follow speed falls as the gap grows: df/ds = {c[0]:.3g})"
+                                    f"{hint}")
+            c = np.array([0.0, *c[1:]])
+            name = f"{name}: {FREE_REGIME}"
         return Linearisation(name, *map(float, c), error_range_m=(lo, hi), step_length_s=dt)
+
+    if max(neg[0], pos[0]) <= NO_GAP_RESPONSE:
+        raise ScenarioError(f"{where}: its law does not react to the gap at v_e {v:g} m/s on "
+                            "either side of its equilibrium (df/ds = 0: it is not following "
+                            f"there, e.g. it drives at its desired speed){hint}")
 
     def scan(sign: float, c_start: np.ndarray) -> tuple[float, list[tuple[float, np.ndarray]]]:
         """(reach of the starting regime [m], further (start offset, coefficients))."""
@@ -234,17 +295,19 @@ def operating_point(follow: Follow, v: float, dt: float, geometry: tuple[float, 
     return OperatingPoint(tuple(regimes), gh, spacing, spacing), worst
 
 
-def _mean_point(pts: list[OperatingPoint], dt: float) -> OperatingPoint:
-    """Equal-weight mean of several vTypes' points on one pattern (their G_h regimes)."""
-    if len(pts) == 1:
-        return pts[0]
-    c = np.mean([[p.gh.f_s, p.gh.f_v, p.gh.f_dv, p.gh.f_a] for p in pts], axis=0)
-    first = pts[0]
-    g = Linearisation(f"mean of {len(pts)} vTypes ({first.gh.regime})", *map(float, c),
-                      error_range_m=first.gh.error_range_m, step_length_s=dt)
-    others = tuple(r for i, r in enumerate(first.regimes) if i != first.gh_regime)
-    sp = float(np.mean([p.spacing_m for p in pts]))
-    return OperatingPoint((g, *others), 0, sp, float(np.mean([p.law_spacing_m for p in pts])))
+def _mixed_point(ms: list[Member], i: int) -> OperatingPoint:
+    """Pattern point of several vTypes at grid index i: each member's own point with its share
+    of the pattern's vehicles (``OperatingPoint.mix``: lambda the weighted mean, gain the
+    weighted geometric mean, spacing the weighted mean)."""
+    if len(ms) == 1:
+        return ms[0].points[i]
+    w = np.array([m.weight for m in ms], dtype=np.float64)
+    w = w / w.sum()
+    mix = tuple(MixMember(m.vtype, float(x), m.points[i]) for m, x in zip(ms, w, strict=True))
+    regimes = tuple(replace(r, regime=f"{m.vtype}: {r.regime}") for m in ms
+                    for r in m.points[i].regimes)
+    return OperatingPoint(regimes, 0, float(w @ [m.points[i].spacing_m for m in ms]),
+                          float(w @ [m.points[i].law_spacing_m for m in ms]), mix)
 
 
 # ------------------------------------------------------------------------------ calibrate
@@ -255,6 +318,24 @@ class Calibration:
     profile: ModelProfile
     seconds: float
     members: tuple[str, ...]
+
+
+#: the default grid's step and its bottom as a fraction of its top
+GRID_STEP = 0.25
+GRID_LOW = 0.5
+
+
+def default_grid(tops: dict[str, float]) -> tuple[tuple[float, ...], str]:
+    """(grid, why) from each probed vType's highest speed with an equilibrium on the probe
+    lane: up to the lowest of them (every vType holds every speed of the grid), down to
+    ``GRID_LOW`` of it, every ``GRID_STEP`` m/s."""
+    vt, top = min(tops.items(), key=lambda kv: kv[1])
+    hi = np.floor(top / GRID_STEP + 1e-9) * GRID_STEP
+    lo = np.floor(GRID_LOW * hi / GRID_STEP) * GRID_STEP
+    grid = tuple(float(round(x, 6)) for x in np.arange(lo, hi + 1e-9, GRID_STEP))
+    return grid, (f"v_e grid {lo:g}-{hi:g} m/s (default: up to {top:.4g} m/s, the highest speed "
+                  f"{vt!r} keeps with an equilibrium on the probe lane; every vType holds every "
+                  "speed of the grid)")
 
 
 def calibrate(cfg: CalibrateConfig, adapter=None,
@@ -276,6 +357,7 @@ def calibrate(cfg: CalibrateConfig, adapter=None,
     dt = float(cfg.step_length_s or sc.step_length_s)
     edge = sc.road.edges[0]
     ad = adapter or SumoAdapter()
+    notes: list[str] = []
     with tempfile.TemporaryDirectory(prefix="platoonctl-calibrate-") as tmp:
         add = Path(tmp) / "vtypes.add.xml"
         _vtypes_file(sc, cfg.type_map, cfg.unmapped, add)
@@ -284,77 +366,135 @@ def calibrate(cfg: CalibrateConfig, adapter=None,
         try:
             lane_len = ad.lane_length(edge)
             lane_v = ad.lane_speed(edge)
+            grid = cfg.v_grid
+            if grid is None:
+                tops = {}
+                for k, m in enumerate(members):
+                    p = _Probe(ad, m, k + len(members), dt, edge, lane_len, lane_v)
+                    tops[m.vtype] = p.top_speed()
+                    p.close()
+                grid, why = default_grid(tops)
+                notes.append(why)
             for k, m in enumerate(members):
                 if progress:
                     progress(m.vtype)
-                _probe(ad, m, k, cfg, dt, edge, lane_len, lane_v)
+                p = _Probe(ad, m, k, dt, edge, lane_len, lane_v)
+                p.run(grid)
+                p.close()
             version = ad.version()
         finally:
             ad.close()
     params = ModelParams()
-    points, notes = [], []
+    points = []
     for j in range(N_PATTERNS):
         ms = [m for m in members if m.pattern == j]
         if not ms:
             notes.append(f"{PATTERN_NAMES[j]}: no vType of the scenario drives it; the paper's "
                          "law stands in")
-            points.append(tuple(paper_point(j, float(v), params) for v in cfg.v_grid))
+            points.append(tuple(paper_point(j, float(v), params) for v in grid))
             continue
-        points.append(tuple(_mean_point([m.points[i] for m in ms], dt)
-                            for i in range(len(cfg.v_grid))))
-    i20 = int(np.argmin(np.abs(np.asarray(cfg.v_grid) - 20.0)))
+        points.append(tuple(_mixed_point(ms, i) for i in range(len(grid))))
+        free = [f"{m.vtype} at {grid[i]:g}" for m in ms for i in range(len(grid))
+                if any(FREE_REGIME in r.regime for r in m.points[i].small_regimes())]
+        if free:
+            notes.append(f"{PATTERN_NAMES[j]}: no gap response on one side of the equilibrium "
+                         f"(its desired speed binds; G_h uses the other side): "
+                         f"{', '.join(free[:4])}{' ...' if len(free) > 4 else ''}")
+    i20 = int(np.argmin(np.abs(np.asarray(grid) - 20.0)))
     source = {
         "calibrated_by": "platoonctl calibrate", "sumo": version,
         "scenario": str(cfg.scenario), "type_map": cfg.type_map, "unmapped": cfg.unmapped,
-        "excluded": list(exclude),
+        "excluded": list(exclude), "probe_edge": edge,
         "lane_speed_mps": lane_v, "fd_steps": FD_STEPS, "scan_offsets_m": SCAN_OFFSETS_M,
-        "step_check_tol": STEP_CHECK_TOL,
+        "step_check_tol": STEP_CHECK_TOL, "step_length_s": dt,
+        "scenario_step_length_s": sc.step_length_s,
         "members": {m.vtype: {"pattern": PATTERN_NAMES[m.pattern], "base": m.base,
+                              "vehicles": m.weight, "own_model": m.own_model,
                               "step_check": m.step_check,
-                              f"lambda_at_{cfg.v_grid[i20]:g}": m.points[i20].gh.lam,
-                              f"spacing_m_at_{cfg.v_grid[i20]:g}": m.points[i20].spacing_m}
+                              f"lambda_at_{grid[i20]:g}": _num(m.points[i20].lam),
+                              f"spacing_m_at_{grid[i20]:g}": m.points[i20].spacing_m}
                     for m in members},
         "notes": notes,
     }
     prof = ModelProfile(
-        cfg.name, tuple(float(v) for v in cfg.v_grid), tuple(points), dt,
+        cfg.name, tuple(float(v) for v in grid), tuple(points), dt,
         description=f"SUMO {version} car-following laws of the vTypes of {cfg.scenario}, "
-        f"linearised at a {dt:g} s step",
+        f"linearised at a {dt:g} s step on lane {edge}_0 ({lane_v:g} m/s)",
         gh_rule="G_h uses the least stable of the regimes on either side of the equilibrium "
-        "(a small disturbance visits both); further regimes hold for larger spacing errors",
+        "(a small disturbance visits both; a side without gap response is never it); a "
+        "pattern of several vTypes uses their share-weighted mean lambda; further regimes "
+        "hold for larger spacing errors",
         source=source)
     return Calibration(prof, time.perf_counter() - t0, tuple(m.vtype for m in members))
 
 
-def _probe(ad, m: Member, k: int, cfg: CalibrateConfig, dt: float, edge: str,
-           lane_len: float, lane_speed: float) -> None:
-    vid = f"platoonctl.probe{k}"
-    # inserted standing: its state is set per evaluation (setPreviousSpeed)
-    ad.add_probe(vid, "platoonctl.probe", [edge], m.vtype, 0.0, min(50.0, lane_len / 2))
-    ad.step()
-    if vid not in ad.vehicle_ids():
-        raise ScenarioError(f"vType {m.vtype!r}: a probe vehicle could not be inserted on edge "
-                            f"{edge!r}")
-    vals = ad.vtype_values(m.vtype)
-    ad.set_speed_factor(vid, float(vals["speedFactor"]))
-    if PATTERN_MODEL[m.pattern] == Model.CACC:
-        ad.try_cacc_override(vid, 3)  # as the controller does: the CACC law behind any leader
-    decel = float(vals["decel"])
-    where = f"vType {m.vtype!r} (pattern {PATTERN_NAMES[m.pattern]}, from {m.base!r})"
+def _num(x: float) -> float | str:
+    return x if np.isfinite(x) else str(x)
 
-    def follow(gap: float, v: float, u: float, a_prev: float) -> float:
-        ad.set_previous_speed(vid, v, a_prev)
-        return ad.follow_speed(vid, v, gap, u, decel)
 
-    geo = (float(vals["length"]), float(vals["minGap"]))
-    v_max = min(float(vals["maxSpeed"]), lane_speed * float(vals["speedFactor"]))
-    for v in cfg.v_grid:
-        if v >= v_max:
-            raise ScenarioError(f"{where}: no equilibrium at v_e {v:g} m/s: its desired speed "
-                                f"is {v_max:g} m/s (maxSpeed, lane limit x speedFactor); "
-                                "give --v-e below it")
-        pt, worst = operating_point(follow, float(v), dt, geo, where)
-        m.points.append(pt)
-        m.step_check = max(m.step_check, worst)
-    ad.remove_vehicle(vid)
-    ad.step()
+class _Probe:
+    """One probe vehicle of a member, alone on the probe lane: its law through getFollowSpeed."""
+
+    def __init__(self, ad, m: Member, k: int, dt: float, edge: str, lane_len: float,
+                 lane_speed: float) -> None:
+        self.ad, self.m, self.dt = ad, m, dt
+        self.vid = vid = f"platoonctl.probe{k}"
+        # inserted standing: its state is set per evaluation (setPreviousSpeed)
+        ad.add_probe(vid, "platoonctl.probe", [edge], m.vtype, 0.0, min(50.0, lane_len / 2))
+        ad.step()
+        if vid not in ad.vehicle_ids():
+            raise ScenarioError(f"vType {m.vtype!r}: a probe vehicle could not be inserted on "
+                                f"edge {edge!r}")
+        vals = ad.vtype_values(m.vtype)
+        ad.set_speed_factor(vid, float(vals["speedFactor"]))
+        # CACC: the law behind any leader, as the controller sets its CACC patterns (3); an
+        # AV/HV vType on SUMO's CACC as written: its ACC fallback (2), the mode it takes
+        # behind a leader that is not CACC (else the probe, alone, sits in speed control)
+        ad.try_cacc_override(vid, 2 if m.own_model else 3)
+        self.decel = float(vals["decel"])
+        self.where = (f"vType {m.vtype!r} (pattern {PATTERN_NAMES[m.pattern]}, from "
+                      f"{m.base!r})")
+        self.geo = (float(vals["length"]), float(vals["minGap"]))
+        self.v_max = min(float(vals["maxSpeed"]), lane_speed * float(vals["speedFactor"]))
+        self.limit = ("maxSpeed" if float(vals["maxSpeed"]) <= self.v_max + 1e-9
+                      else f"lane limit {lane_speed:g} x speedFactor {float(vals['speedFactor']):g}")
+
+    def follow(self, gap: float, v: float, u: float, a_prev: float) -> float:
+        self.ad.set_previous_speed(self.vid, v, a_prev)
+        return self.ad.follow_speed(self.vid, v, gap, u, self.decel)
+
+    def hint(self, v: float) -> str:
+        return (f"; its desired speed is {self.v_max:g} m/s ({self.limit}): give --v-e up to "
+                f"{self.top_speed():g}, or --exclude {self.m.base} (docs/model.md)")
+
+    def top_speed(self) -> float:
+        """The highest speed <= its desired speed at which its law has an equilibrium (Krauss
+        and ACC at the desired speed itself; IDM's gap grows without bound there: below)."""
+        cached = getattr(self, "_top", None)
+        if cached is None:
+            cached = 0.0
+            for f in (1.0, 0.99, 0.98, 0.97, 0.96, 0.95, 0.9, 0.8):
+                v = float(np.floor(self.v_max * f / GRID_STEP + 1e-9) * GRID_STEP)
+                try:
+                    equilibrium_gap(self.follow, v, self.where)
+                except ScenarioError:
+                    continue
+                cached = v
+                break
+            self._top = cached
+        return cached
+
+    def run(self, grid: tuple[float, ...]) -> None:
+        m = self.m
+        for v in grid:
+            if v > self.v_max + 1e-9:
+                raise ScenarioError(f"{self.where}: no equilibrium at v_e {v:g} m/s"
+                                    f"{self.hint(v)}")
+            pt, worst = operating_point(self.follow, float(v), self.dt, self.geo, self.where,
+                                        self.hint(v))
+            m.points.append(pt)
+            m.step_check = max(m.step_check, worst)
+
+    def close(self) -> None:
+        self.ad.remove_vehicle(self.vid)
+        self.ad.step()

@@ -78,6 +78,9 @@ class DemandItem:
     edges: tuple[str, ...]  # route edges, or (from, *via, to) of a trip/flow without route
     routed: bool  # edges are a full route (False: from/via/to, completed through the net)
     depart: str = "0"
+    #: vehicles it inserts (a flow's expected number, from number / vehsPerHour / period /
+    #: probability over [begin, end]; 1 for a vehicle or trip): the demand's shares
+    count: float = 1.0
 
 
 @dataclass(frozen=True)
@@ -87,6 +90,7 @@ class Road:
     edges: tuple[str, ...]
     offsets: dict[str, float]  # edge / internal edge id -> distance of its start [m]
     length_m: float
+    speeds: dict[str, float] = field(default_factory=dict)  # edge -> its lane's limit [m/s]
 
 
 @dataclass(frozen=True)
@@ -215,6 +219,29 @@ def flow_without_vehicles(el: ET.Element) -> str | None:
     return None
 
 
+def flow_count(el: ET.Element, horizon_s: float = 3600.0) -> float:
+    """Expected number of vehicles of a ``<flow>`` (``horizon_s``: its span without ``end``)."""
+    number = _num(el.get("number"))
+    if number is not None:
+        return max(number, 0.0)
+    begin = _num(el.get("begin") or "0") or 0.0
+    end = _num(el.get("end"))
+    span = max((end if end is not None else begin + horizon_s) - begin, 0.0)
+    for key in ("vehsPerHour", "perHour"):
+        v = _num(el.get(key))
+        if v is not None:
+            return span * v / 3600.0
+    period = el.get("period") or ""
+    if period.startswith("exp(") and period.endswith(")"):
+        rate = _num(period[4:-1])
+        return span * rate if rate is not None else 1.0
+    if (v := _num(period)) is not None and v > 0:
+        return span / v
+    if (v := _num(el.get("probability"))) is not None:
+        return span * v  # one chance per second
+    return 1.0
+
+
 def check_demand_element(f: Path, el: ET.Element, has_plans: bool) -> None:
     """What SUMO would accept but can never work: a platoonctl.type param that names no type,
     a triggered departure without any person/container plan in the route files."""
@@ -275,7 +302,7 @@ def _read_demand(files: list[Path], empty: list[str] | None = None,
                                     "edges (junction-based demand is not supported)")
             items.append(DemandItem(el.tag, el.get("id", ""), el.get("type") or DEFAULT_VTYPE,
                                     ptype, edges, routed, el.get("depart") or el.get("begin")
-                                    or "0"))
+                                    or "0", flow_count(el) if el.tag == "flow" else 1.0))
     return tuple(items)
 
 
@@ -288,17 +315,20 @@ class _Net:
     length: dict[str, float]  # edge (normal and internal) -> length of its first lane [m]
     via: dict[tuple[str, str], list[str]]  # (from, to) -> internal edges between them
     succ: dict[str, set[str]]
+    speed: dict[str, float] = field(default_factory=dict)  # edge -> its first lane's limit
 
 
 def _read_net(path: Path) -> _Net:
     root = parse_xml(path).getroot()
     lanes: dict[str, int] = {}
     length: dict[str, float] = {}
+    speed: dict[str, float] = {}
     for e in root.iter("edge"):
         eid = e.get("id", "")
         ls = e.findall("lane")
         if ls:
             length[eid] = float(ls[0].get("length", "0"))
+            speed[eid] = float(ls[0].get("speed", "13.89"))
         if e.get("function") != "internal":
             lanes[eid] = len(ls)
     lane_edge = {}
@@ -323,7 +353,7 @@ def _read_net(path: Path) -> _Net:
                 chain.append(ie)
                 ie = internal_next.get(ie, "")
         via.setdefault((frm, to), chain)
-    return _Net(lanes, length, via, succ)
+    return _Net(lanes, length, via, succ, speed)
 
 
 def _complete(items: tuple[DemandItem, ...], net: _Net) -> list[tuple[str, ...]]:
@@ -382,7 +412,7 @@ def build_road(items: tuple[DemandItem, ...], net: _Net) -> Road:
             for ie in net.via.get((e, order[k + 1]), []):
                 offsets[ie] = x
                 x += net.length.get(ie, 0.0)
-    return Road(tuple(order), offsets, x)
+    return Road(tuple(order), offsets, x, {e: net.speed[e] for e in order if e in net.speed})
 
 
 # ------------------------------------------------------------------------------ scenario
