@@ -60,11 +60,22 @@ class _Parser(argparse.ArgumentParser):
             self.error(f"options file: {arg_line.strip()!r}: {exc}")
             raise  # not reached: error() exits
 
+    def _takes_value(self, opt: str) -> bool:
+        """Does ``opt`` take a value in this parser or any sub-command below it? (A parent
+        parser sees its sub-command's options too: ``experiment validate --type-map @x``.)"""
+        act = self._option_string_actions.get(opt)
+        if act is not None:
+            return act.nargs != 0
+        subs = self._subparsers._group_actions if self._subparsers else []
+        return any(isinstance(p, _Parser) and p._takes_value(opt)
+                   for a in subs for p in (a.choices or {}).values())
+
     def _read_args_from_files(self, arg_strings: list[str]) -> list[str]:
+        # one rule for every command: an ``@`` word right after an option that takes a value
+        # is that value (``--type-map @types.toml``, a type-map file), else an options file
         out: list[str] = []
         for k, arg in enumerate(arg_strings):
-            prev = self._option_string_actions.get(arg_strings[k - 1]) if k else None
-            if arg.startswith("@") and (prev is None or prev.nargs == 0):
+            if arg.startswith("@") and not (k and self._takes_value(arg_strings[k - 1])):
                 out += super()._read_args_from_files([arg])  # unreadable: error(), exit 2
             else:
                 out.append(arg)

@@ -429,6 +429,13 @@ def cmd_validate(args: argparse.Namespace) -> int:
                          args.unmapped, tuple(pats), 10 if args.quick else args.followers,
                          args.v_e, args.step_length, args.amplitude)
     opts = None
+    if not args.no_orders and args.scenario:
+        # (c)-(e) replicate the bundled paper traffic's disturbance grid: on a user's scenario
+        # they would measure the bundled traffic under a heading about the user's (issue 28)
+        _note([f"(c) throughput, (d) strategy order and (e) the measured reward run on the "
+               f"bundled paper scenarios' traffic, not on {args.scenario}'s: skipped (parts "
+               "(a) and (b) check its vTypes; give no --scenario for the bundled grid)"])
+        args.no_orders = True
     if not args.no_orders:
         from dataclasses import replace as _replace
 
@@ -463,15 +470,27 @@ def cmd_validate(args: argparse.Namespace) -> int:
                            desc="validate grid")
     res = validate(cfg, progress=lambda s: print(f"validate: {s}", flush=True), opts=opts)
     atomic.publish_dir(work, out, overwrite=True)  # --overwrite was checked before any work
-    print(f"{'dynamics':<9}{'pattern':<8}{'lambda':>8}{'profile':>9}{'measured':>10}"
-          f"{'verdict':>18}{'spacing':>9}")
+    import numpy as np
+
+    width = max([len("vType")] + [len(r["vtype"]) for r in res["summary"]]) + 2
+    print(f"{'dynamics':<9}{'pattern':<8}{'vType':<{width}}{'lambda':>8}{'profile':>9}"
+          f"{'measured':>10}{'verdict':>18}{'spacing':>9}")
     for r in res["summary"]:
         ok = "" if r["gain_within_tol"] else " !"
-        print(f"{r['dynamics']:<9}{r['pattern']:<8}{r['lambda']:>+8.3f}"
+        e = r["spacing_rel_error"]
+        sp = f"{100 * e:>+8.2f}%" if np.isfinite(e) else f"{'-':>9}"
+        print(f"{r['dynamics']:<9}{r['pattern']:<8}{r['vtype']:<{width}}{r['lambda']:>+8.3f}"
               f"{r['max_gain_profile_tones']:>9.4f}{r['max_gain_measured_tones']:>10.4f}{ok}"
-              f"{r['verdict_profile'] + '/' + r['verdict_measured']:>18}"
-              f"{100 * r['spacing_rel_error']:>+8.2f}%")
+              f"{r['verdict_profile'] + '/' + r['verdict_measured']:>18}{sp}")
     n = len(res["summary"])
+    pats = [r for r in res["summary"] if r.get("pattern_row", True)]
+    from platoonctl.experiments.validate import SPACING_TOL
+
+    print(f"patterns (a mix of several vTypes as the profile's mix): verdicts right "
+          f"{sum(r['verdict_agrees'] for r in pats)}/{len(pats)}; spacing within "
+          f"{100 * SPACING_TOL:g} % per vType: "
+          f"{sum(abs(r['rel_error']) <= SPACING_TOL for r in res['spacing'])}/"
+          f"{len(res['spacing'])} (! = measured gain off the profile's by more than {GAIN_TOL})")
     if res["orders"]:
         from platoonctl.experiments.orders import CAPACITY_TOL, capacity_flags
 

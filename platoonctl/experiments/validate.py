@@ -117,6 +117,8 @@ def tone_amplitudes(x: NDArray[np.float64], t: NDArray[np.float64]) -> NDArray[n
 
 def string_gain(amp: NDArray[np.float64], valid: int) -> NDArray[np.float64]:
     """Per-vehicle gain per tone: (a_valid / a_0)^(1/valid), a geometric mean of the ratios."""
+    if valid < 1:  # the first follower already left the small-disturbance range
+        return np.full(amp.shape[0], np.nan)
     return (amp[:, valid] / amp[:, 0]) ** (1.0 / valid)
 
 
@@ -129,6 +131,7 @@ def _valid_followers(speeds: NDArray[np.float64], v_e: float, limit: float = 0.5
 
 
 def _members(cfg: ValidateConfig):
+    """(scenario, {pattern: its members (vType, share, own model)}, the vType file writer)."""
     from platoonctl.sumo.calibrate import _vtypes_file, members_of
     from platoonctl.sumo.inputs import read_scenario
     from platoonctl.sumo.run_types import DEFAULT_SCENARIO
@@ -136,18 +139,39 @@ def _members(cfg: ValidateConfig):
 
     sc = read_scenario(cfg.scenario or DEFAULT_SCENARIO)
     excl = (LEADER_VTYPE,) if sc.meta and LEADER_VTYPE in sc.vtypes else ()
-    ms = members_of(sc, cfg.type_map, cfg.unmapped, excl)
-    first = {}
-    for m in ms:
-        first.setdefault(m.pattern, m.vtype)
-    return sc, first, _vtypes_file
+    by: dict[int, list] = {}
+    for m in members_of(sc, cfg.type_map, cfg.unmapped, excl):
+        by.setdefault(m.pattern, []).append(m)
+    return sc, by, _vtypes_file
+
+
+def interleave(weights: list[float], n: int) -> list[int]:
+    """n picks of the members in their shares, spread along the string (largest deficit
+    first: every prefix is as close to the shares as whole vehicles allow)."""
+    w = np.asarray(weights, dtype=np.float64) / np.sum(weights)
+    cnt = np.zeros(len(w))
+    out = []
+    for k in range(n):
+        i = int(np.argmax(w * (k + 1) - cnt))
+        cnt[i] += 1
+        out.append(i)
+    return out
+
+
+def _member_point(prof: ModelProfile, j: int, v_e: float, vtype: str | None):
+    """The profile's point of one member vType of pattern j (the pattern's own point when the
+    profile holds no mix for it, e.g. one vType, or another scenario's profile)."""
+    pt = prof.point(j, v_e)
+    if vtype is None:
+        return pt
+    return next((m.point for m in pt.mix if m.vtype == vtype), pt)
 
 
 def validate(cfg: ValidateConfig, progress=None, opts=None) -> dict:
     """Run (a) and (b); write the tables, figures, report; return the summary."""
     from platoonctl.sumo.strings import StringSetup, run_string, settle_spacing
 
-    sc, vtype_of, vtypes_file = _members(cfg)
+    sc, members, vtypes_file = _members(cfg)
     profiles = {"paper": resolve_profile("paper"), "sumo": resolve_profile(cfg.model)}
     w = tone_freqs()
     dt = cfg.step_length_s
@@ -159,58 +183,90 @@ def validate(cfg: ValidateConfig, progress=None, opts=None) -> dict:
     dip = cfg.v_e - cfg.dip_mps * np.where((dip_t > 10) & (dip_t < 20),
                                            0.5 * (1 - np.cos(2 * np.pi * (dip_t - 10) / 10)), 0)
     gains, spacing, summary = [], [], []
+
+    def measure(dyn: str, j: int, label: str, setup, sp_meas: float, pt, lam: float,
+                sp_rel: float, n_members: int) -> None:
+        speeds, hit = run_string(setup, sp_meas, cfg.n_followers, cfg.v_e, lead_ms)
+        nv = _valid_followers(speeds, cfg.v_e)
+        amp = tone_amplitudes(speeds[win] - cfg.v_e, t[win])
+        g = string_gain(amp, nv)
+        h = pt.gain(w)
+        for k in range(len(w)):
+            gains.append({"dynamics": dyn, "pattern": PATTERN_NAMES[j], "vtype": label,
+                          "omega": w[k], "gain_measured": g[k], "gain_profile": h[k],
+                          "diff": g[k] - h[k], "followers_used": nv})
+        dspeeds, dhit = run_string(setup, sp_meas, cfg.n_followers, cfg.v_e, dip)
+        dv = np.abs(dspeeds - cfg.v_e).max(axis=0)
+        nd = _valid_followers(dspeeds, cfg.v_e)
+        unstable = bool(np.max(g) > 1.0 + VERDICT_TOL)
+        summary.append({
+            "dynamics": dyn, "pattern": PATTERN_NAMES[j], "vtype": label,
+            # the pattern's own verdict: its mix (several vTypes) or its one vType
+            "pattern_row": n_members == 1 or label.startswith("mix"),
+            "profile": profiles[dyn].name, "lambda": lam,
+            "max_gain_profile": pt.max_gain, "omega_peak_profile": pt.omega_peak,
+            "max_gain_profile_tones": float(h.max()),
+            "max_gain_measured_tones": float(g.max()),
+            "omega_max_measured": float(w[int(np.argmax(g))]),
+            "gain_diff": float(g.max() - h.max()),
+            "gain_within_tol": bool(abs(g.max() - h.max()) <= GAIN_TOL),
+            "verdict_profile": "unstable" if lam < 0 else "stable",
+            "verdict_measured": "unstable" if unstable else "stable",
+            "verdict_agrees": (lam < 0) == unstable,
+            "dip_peak_gain": float((dv[nd] / dv[0]) ** (1.0 / nd)) if nd else np.nan,
+            "followers_used": nv, "collision": bool(hit or dhit),
+            "spacing_rel_error": sp_rel,
+        })
+
+    road = float(profiles["sumo"].source.get("lane_speed_mps", 40.0) or 40.0)
     with tempfile.TemporaryDirectory(prefix="platoonctl-validate-") as tmp:
         add = Path(tmp) / "vtypes.add.xml"
         vtypes_file(sc, cfg.type_map, cfg.unmapped, add)
         for dyn in cfg.dynamics:
             prof = profiles[dyn]
             for j in cfg.patterns:
-                vt = vtype_of.get(j)
-                if vt is None:
+                ms = members.get(j, [])
+                if not ms:
                     continue
-                if progress:
-                    progress(f"{dyn} {PATTERN_NAMES[j]}")
-                setup = StringSetup(add, vt, j, dyn, dt)
-                # (b) equilibrium spacing, from 3 m off the profile's
-                sp_prof = float(prof.spacings(cfg.v_e)[j])
-                sp_meas, drift = settle_spacing(setup, cfg.v_e, sp_prof + 3.0)
-                spacing.append({"dynamics": dyn, "pattern": PATTERN_NAMES[j], "vtype": vt,
-                                "profile": prof.name, "spacing_profile_m": sp_prof,
-                                "law_spacing_profile_m": prof.point(j, cfg.v_e).law_spacing_m,
-                                "spacing_measured_m": sp_meas, "drift_last10pct_m": drift,
-                                "rel_error": sp_meas / sp_prof - 1.0})
-                # (a) multisine and dip on the string, inserted at the measured equilibrium
-                speeds, hit = run_string(setup, sp_meas, cfg.n_followers, cfg.v_e, lead_ms)
-                nv = _valid_followers(speeds, cfg.v_e)
-                amp = tone_amplitudes(speeds[win] - cfg.v_e, t[win])
-                g = string_gain(amp, nv)
-                pt = prof.point(j, cfg.v_e)
-                h = np.max([r.gain(w) for r in pt.small_regimes()], axis=0)
-                for k in range(len(w)):
-                    gains.append({"dynamics": dyn, "pattern": PATTERN_NAMES[j], "omega": w[k],
-                                  "gain_measured": g[k], "gain_profile": h[k],
-                                  "diff": g[k] - h[k], "followers_used": nv})
-                dspeeds, dhit = run_string(setup, sp_meas, cfg.n_followers, cfg.v_e, dip)
-                dv = np.abs(dspeeds - cfg.v_e).max(axis=0)
-                nd = _valid_followers(dspeeds, cfg.v_e)
-                lam = float(prof.terms(cfg.v_e)[j])
-                unstable = bool(np.max(g) > 1.0 + VERDICT_TOL)
-                summary.append({
-                    "dynamics": dyn, "pattern": PATTERN_NAMES[j], "vtype": vt,
-                    "profile": prof.name, "lambda": lam,
-                    "max_gain_profile": pt.max_gain, "omega_peak_profile": pt.gh.omega_peak,
-                    "max_gain_profile_tones": float(h.max()),
-                    "max_gain_measured_tones": float(g.max()),
-                    "omega_max_measured": float(w[int(np.argmax(g))]),
-                    "gain_diff": float(g.max() - h.max()),
-                    "gain_within_tol": bool(abs(g.max() - h.max()) <= GAIN_TOL),
-                    "verdict_profile": "unstable" if lam < 0 else "stable",
-                    "verdict_measured": "unstable" if unstable else "stable",
-                    "verdict_agrees": (lam < 0) == unstable,
-                    "dip_peak_gain": float((dv[nd] / dv[0]) ** (1.0 / nd)) if nd else np.nan,
-                    "followers_used": nv, "collision": bool(hit or dhit),
-                    "spacing_rel_error": spacing[-1]["rel_error"],
-                })
+                # sumo dynamics: every member vType against its own point, then the mix;
+                # paper dynamics: the pattern's first vType against the paper's law
+                ms = ms if dyn == "sumo" else ms[:1]
+                own_sp: dict[str, float] = {}
+                for m in ms:
+                    if progress:
+                        progress(f"{dyn} {PATTERN_NAMES[j]} {m.vtype}")
+                    setup = StringSetup(add, m.vtype, j, dyn, dt,
+                                        road_speed=road if dyn == "sumo" else 40.0,
+                                        cacc_mode=2 if m.own_model else None)
+                    pt = _member_point(prof, j, cfg.v_e, m.vtype if dyn == "sumo" else None)
+                    # (b) equilibrium spacing, from 3 m off the profile's
+                    several = dyn == "sumo" and len(ms) > 1
+                    sp_prof = float(pt.spacing_m if several else prof.spacings(cfg.v_e)[j])
+                    sp_meas, drift = settle_spacing(setup, cfg.v_e, sp_prof + 3.0)
+                    own_sp[m.vtype] = sp_meas
+                    spacing.append({"dynamics": dyn, "pattern": PATTERN_NAMES[j],
+                                    "vtype": m.vtype, "profile": prof.name,
+                                    "spacing_profile_m": sp_prof,
+                                    "law_spacing_profile_m": pt.law_spacing_m,
+                                    "spacing_measured_m": sp_meas, "drift_last10pct_m": drift,
+                                    "rel_error": sp_meas / sp_prof - 1.0})
+                    lam = float(pt.lam if several else prof.terms(cfg.v_e)[j])
+                    measure(dyn, j, m.vtype, setup, sp_meas, pt, lam,
+                            spacing[-1]["rel_error"], len(ms))
+                if len(ms) > 1:  # the pattern as the profile's mix, in its shares
+                    if progress:
+                        progress(f"{dyn} {PATTERN_NAMES[j]} mix of {len(ms)} vTypes")
+                    pick = interleave([m.weight for m in ms], cfg.n_followers + 1)
+                    kinds = [ms[i] for i in pick]
+                    setup = StringSetup(add, kinds[0].vtype, j, dyn, dt, road_speed=road,
+                                        followers=tuple(m.vtype for m in kinds[1:]),
+                                        own_spacing=tuple(own_sp[m.vtype] for m in kinds[1:]),
+                                        cacc_mode=None)
+                    pt = prof.point(j, cfg.v_e)
+                    shares = ", ".join(f"{m.vtype} {sum(k is m for k in kinds[1:])}"
+                                       for m in ms)
+                    measure(dyn, j, f"mix ({shares})", _mixed_modes(setup, kinds), 0.0, pt,
+                            float(prof.terms(cfg.v_e)[j]), float("nan"), len(ms))
     out = cfg.out
     out.mkdir(parents=True, exist_ok=True)
     runs: list[dict] = []
@@ -263,6 +319,16 @@ def validate(cfg: ValidateConfig, progress=None, opts=None) -> dict:
     atomic.write_text(out / "validate.md", text)
     return {"summary": summary, "spacing": spacing, "gains": gains, "orders": orders,
             "runs": runs, "reward": rewards}
+
+
+def _mixed_modes(setup, kinds: list) -> object:
+    """A mixed string's CACC mode: the CACC patterns' 3 (derived vTypes), the ACC fallback's
+    2 when its members are AV/HV vTypes as written (a string mixes one or the other: a pattern's
+    members are all derived, or all own, except A and H, whose CACC members are own ones)."""
+    from dataclasses import replace
+
+    own = any(m.own_model for m in kinds)
+    return replace(setup, cacc_mode=2 if own else None)
 
 
 def _write_csv(path: Path, rows: list[dict]) -> None:

@@ -41,13 +41,26 @@ class StringSetup:
     dynamics: str  # "sumo" | "paper"
     step_length_s: float
     params: ModelParams = ModelParams()
+    #: the road's speed limit [m/s]: the probe lane's of the profile (IDM's desired speed is
+    #: limit x speedFactor, so the string must drive where the law was calibrated)
+    road_speed: float = 40.0
+    #: caccCommunicationsOverrideMode of CACC followers: 3 (a CACC pattern, as the
+    #: controller), 2 (an AV/HV vType on SUMO's CACC as written: its ACC fallback, as
+    #: calibrated); None: 3 for CACC patterns, nothing else
+    cacc_mode: int | None = None
+    #: the followers' vTypes (a pattern of several vTypes, mixed in their shares); () = all
+    #: ``vtype``
+    followers: tuple[str, ...] = ()
+    #: each follower's own front-to-front spacing behind a leader of its own length [m] (with
+    #: ``followers``)
+    own_spacing: tuple[float, ...] = ()
 
 
-def write_road(folder: Path) -> Path:
+def write_road(folder: Path, speed: float = 40.0) -> Path:
     nod, edg, net = folder / "r.nod.xml", folder / "r.edg.xml", folder / "r.net.xml"
     nod.write_text(f'<nodes><node id="a" x="0" y="0"/><node id="b" x="{ROAD_M:g}" y="0"/>'
                    "</nodes>\n")
-    edg.write_text('<edges><edge id="road" from="a" to="b" numLanes="1" speed="40"/></edges>\n')
+    edg.write_text(f'<edges><edge id="road" from="a" to="b" numLanes="1" speed="{speed:g}"/></edges>\n')
     r = subprocess.run([netconvert_binary(), "-n", str(nod), "-e", str(edg), "-o", str(net),
                         "--no-warnings", "true"], capture_output=True, text=True)
     if r.returncode != 0:
@@ -66,13 +79,15 @@ class StringSim:
         self.ad = adapter or SumoAdapter()
         self._tmp = tempfile.TemporaryDirectory(prefix="platoonctl-string-")
         folder = Path(self._tmp.name)
-        net = write_road(folder)
+        net = write_road(folder, setup.road_speed)
         n = len(spacings) + 1
         self.ids = [f"s{i:03d}" for i in range(n)]
-        pos = np.concatenate([[0.0], np.cumsum(spacings)])[::-1]
+        types = [setup.vtype, *(setup.followers or [setup.vtype] * (n - 1))]
+        # front first: vehicle i sits spacings[i - 1] behind vehicle i - 1
+        pos = -np.concatenate([[0.0], np.cumsum(spacings)])
         pos = pos - pos.min() + 50.0
         routes = folder / "string.rou.xml"
-        veh = "".join(f'  <vehicle id="{vid}" type="{setup.vtype}" route="r" depart="0" '
+        veh = "".join(f'  <vehicle id="{vid}" type="{types[i]}" route="r" depart="0" '
                       f'departPos="{pos[i]:.6f}" departSpeed="{v0:.6f}" '
                       'insertionChecks="none"/>\n' for i, vid in enumerate(self.ids))
         routes.write_text(f'<routes>\n  <route id="r" edges="road"/>\n{veh}</routes>\n')
@@ -88,11 +103,15 @@ class StringSim:
             raise ScenarioError(f"vType {setup.vtype!r}: {len(missing)} string vehicles could "
                                 "not be inserted")
         self.ad.set_speed_mode(self.ids[0], PAPER_SPEED_MODE)
-        cacc = PATTERN_MODEL[setup.pattern] == Model.CACC
+        mode = setup.cacc_mode if setup.cacc_mode is not None else (
+            3 if PATTERN_MODEL[setup.pattern] == Model.CACC else None)
         self.paper = setup.dynamics == "paper" and PATTERN_MODEL[setup.pattern] != Model.IDM
-        for vid in self.ids[1:]:
-            if cacc:
-                self.ad.try_cacc_override(vid, 3)
+        factors = {vt: float(self.ad.vtype_values(vt)["speedFactor"]) for vt in set(types)}
+        for vid, vt in zip(self.ids[1:], types[1:], strict=True):
+            # the vType's mean speed factor (as calibrated): no speedDev draw per vehicle
+            self.ad.set_speed_factor(vid, factors[vt])
+            if mode is not None:
+                self.ad.try_cacc_override(vid, mode)
             if self.paper:
                 self.ad.set_speed_mode(vid, PAPER_SPEED_MODE)
         self._state = (self.ad.read_positions(self.ids), self.ad.read_speeds(self.ids))
@@ -139,11 +158,26 @@ def settle_spacing(setup: StringSetup, v_e: float, start_spacing: float,
     return float(sp[-1]), float(np.max(tail) - np.min(tail))
 
 
+def _lengths(setup: StringSetup) -> dict[str, float]:
+    """The string's vTypes' lengths [m], read from the additional file."""
+    import xml.etree.ElementTree as ET
+
+    root = ET.parse(setup.vtype_file).getroot()
+    return {el.get("id", ""): float(el.get("length", "5")) for el in root.iter("vType")}
+
+
 def run_string(setup: StringSetup, spacing: float, n_followers: int, v_e: float,
                lead: NDArray[np.float64]) -> tuple[NDArray[np.float64], bool]:
     """Speeds (steps x vehicles, front first) of a string driven by the front speeds ``lead``
     (one per step), inserted at ``spacing`` [m]; and whether any vehicle collided."""
-    sim = StringSim(setup, np.full(n_followers, spacing), v_e)
+    if setup.followers:  # each follower its own spacing, behind its leader's length
+        lengths = {vt: float(v) for vt, v in _lengths(setup).items()}
+        kinds = [setup.vtype, *setup.followers]
+        sp = np.array([s - lengths[kinds[i + 1]] + lengths[kinds[i]]
+                       for i, s in enumerate(setup.own_spacing)])
+    else:
+        sp = np.full(n_followers, spacing)
+    sim = StringSim(setup, sp, v_e)
     out = np.empty((len(lead), n_followers + 1))
     hit = False
     try:
