@@ -193,6 +193,8 @@ def print_summary(res) -> None:
     if s["vehicles"]["network_emptied_s"] is not None:
         print(f"  note: every vehicle had left the road at {s['vehicles']['network_emptied_s']:g} s"
               f" (before --end): metrics cover the vehicles present until then")
+    if ran and s["disturbance"].get("chosen"):
+        print(f"  note: --disturbance {s['disturbance']['chosen']}")
     if ran and s["disturbance"].get("vehicle_left_s") is not None:
         print(f"  note: the disturbance vehicle left the road at "
               f"{s['disturbance']['vehicle_left_s']:g} s: disturbance peaks and recovery use "

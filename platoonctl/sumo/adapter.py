@@ -462,6 +462,17 @@ class SumoAdapter:
                 "decel": vt.getDecel(vtype), "maxSpeed": vt.getMaxSpeed(vtype),
                 "speedFactor": vt.getSpeedFactor(vtype)}
 
+    def route_end(self, vid: str, offsets: dict[str, float]) -> float:
+        """Distance along the road [m] where the vehicle's route ends (its last edge's end)."""
+        last = self._api.vehicle.getRoute(vid)[-1]
+        return offsets.get(last, 0.0) + self._api.lane.getLength(f"{last}_0")
+
+    def top_speed(self, vid: str, limit: float) -> float:
+        """The fastest the vehicle drives under a speed limit [m/s] (its maxSpeed, the limit
+        times its speed factor)."""
+        v = self._api.vehicle
+        return min(v.getMaxSpeed(vid), limit * v.getSpeedFactor(vid))
+
     def lane_speed(self, edge: str) -> float:
         return libsumo.lane.getMaxSpeed(f"{edge}_0")
 

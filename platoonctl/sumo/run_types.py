@@ -171,6 +171,7 @@ class DisturbanceRun:
     vehicle_id: str | None = None
     profile: LeaderProfile | None = None
     left_s: float | None = None  # when its vehicle left the road (arrived)
+    note: str = ""  # how ``first`` chose its vehicle (when it passed over the front ones)
 
 
 @dataclass

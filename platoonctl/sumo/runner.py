@@ -310,13 +310,18 @@ def _start_profile(cfg: RunConfig, dist: DisturbanceRun, v0: float) -> LeaderPro
             "decel * duration must stay below that (no stop)") from None
 
 
+#: ``--disturbance first`` picks a vehicle that stays on the road this long after the dip [s]
+FIRST_RECOVERY_S = 120.0
+
+
 class Disturber:
     """Drives the disturbance vehicle: found when it departs, the dip from its speed at the
     start (``act`` runs only from ``lo`` on: the loop compares one float per step)."""
 
     def __init__(self, cfg: RunConfig, spec: DisturbanceSpec, adapter, ctrl: PlatoonController,
-                 dt: float) -> None:
+                 dt: float, road=None, end_s: float = float("inf")) -> None:
         self.cfg, self.adapter, self.ctrl, self.dt = cfg, adapter, ctrl, dt
+        self.road, self.end_s = road, end_s
         self.run = DisturbanceRun(spec.vehicle, spec.start_s, spec.source)
         self.lo = spec.start_s - 2 * dt  # first step that commands
         self.hi = float("inf")
@@ -342,7 +347,7 @@ class Disturber:
                 raise DisturbanceError(f"disturbance: no vehicle is on the road at the "
                                        f"disturbance start ({d.start_s:g} s) (first = the front "
                                        "vehicle then)")
-            vid = self.adapter.read_state(ids, with_accel=False).ids[0]
+            vid = self._first_that_stays(ids)
             d.vehicle_id = vid
             self.ctrl.set_leader(vid)
             return vid
@@ -356,6 +361,41 @@ class Disturber:
             return vid
         raise DisturbanceError(f"disturbance: vehicle {d.vehicle!r} is not on the road at the "
                                f"disturbance start ({d.start_s:g} s): {why}")
+
+    def window_s(self) -> float:
+        """How long ``first``'s vehicle must stay: the dip (down and back up) and
+        ``FIRST_RECOVERY_S`` of recovery after it, or to the run's end if that comes first."""
+        d = self.run
+        return min(2.0 * self.cfg.disturbance_duration_s + FIRST_RECOVERY_S,
+                   self.end_s - d.start_s)
+
+    def _first_that_stays(self, ids: list[str]) -> str:
+        """The front-most vehicle on the road whose route keeps it on the road for the
+        disturbance and its recovery window (time to its route's end at the fastest it can
+        drive there: its maxSpeed or the road's highest limit x its speed factor, a lower
+        bound); one line naming the front ones when none does."""
+        st = self.adapter.read_state(ids, with_accel=False)
+        if self.road is None:
+            return st.ids[0]
+        need = self.window_s()
+        limit = max(self.road.speeds.values(), default=float("inf"))
+        seen = []
+        for vid, x, v in zip(st.ids, st.pos, st.speed, strict=True):
+            end = self.adapter.route_end(vid, self.road.offsets)
+            fast = max(v, self.adapter.top_speed(vid, limit))
+            stay = (end - x) / fast if fast > 0.1 else float("inf")
+            if stay >= need:
+                self.run.note = (
+                    f"first: {vid}, the front-most vehicle on the road that stays {need:g} s "
+                    f"(the dip and {FIRST_RECOVERY_S:g} s of recovery; {stay:.0f} s to its "
+                    "route's end)" + (f"; passed over {', '.join(seen[:5])}" if seen else ""))
+                return vid
+            seen.append(f"{vid} ({stay:.0f} s)")
+        raise DisturbanceError(
+            f"disturbance: no vehicle on the road at the disturbance start ({self.run.start_s:g}"
+            f" s) stays for the dip and {FIRST_RECOVERY_S:g} s of recovery ({need:g} s; time "
+            f"to each one's route end: {', '.join(seen[:5])}{' ...' if len(seen) > 5 else ''})"
+            ": give --disturbance VEHICLE or an earlier --disturbance-start")
 
     def act(self, t_now: float, ids: list[str]) -> None:
         d, a = self.run, self.adapter
@@ -381,8 +421,8 @@ def _disturber(cfg: RunConfig, plan: Plan, adapter, ctrl: PlatoonController, rec
                dt: float) -> Disturber | None:
     """The run's Disturber (None without a disturbance), wired to the recorder when the
     recovery reference is the measured speed before the dip."""
-    dist = None if plan.disturbance is None else Disturber(cfg, plan.disturbance, adapter,
-                                                            ctrl, dt)
+    dist = None if plan.disturbance is None else Disturber(
+        cfg, plan.disturbance, adapter, ctrl, dt, plan.scenario.road, plan.end_s)
     if dist is not None and cfg.v_recovery is None:
         dist.on_start = rec.set_v_recovery  # recovery reference: the measured speed before the dip
     return dist

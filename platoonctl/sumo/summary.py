@@ -91,6 +91,7 @@ def _disturbance_part(cfg: RunConfig, dist: DisturbanceRun | None, ts: np.ndarra
                         "speed_at_start_mps": profile.v_start, "decel_mps2": profile.decel,
                         "duration_s": profile.duration_s, "leader_back_s": profile.end_s,
                         "vehicle_left_s": dist.left_s,
+                        **({"chosen": dist.note} if dist.note else {}),
                         "window": "from the start until the end of the run or until its "
                                   "vehicle left the road (vehicle_left_s)",
                         "source": dist.source},
