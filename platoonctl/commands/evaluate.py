@@ -5,6 +5,7 @@ from __future__ import annotations
 import argparse
 
 from platoonctl.evaluation import EvaluateConfig, evaluate, write_csv
+from platoonctl.core.speeds import V_E_DEFAULT_MS
 from platoonctl.options.speed import add_v_e
 
 #: the shipped generalist (a name of platoonctl.policy.base.SHIPPED_POLICIES, or a file)
@@ -44,6 +45,7 @@ def register(sub: argparse._SubParsersAction) -> None:
     p.add_argument("--mix", action="append", default=[], metavar="CAV,CHV,AV,HV",
                    help="a traffic mix as four shares summing to 1, e.g. 0.4,0.2,0.2,0.2 "
                    "(repeat for several)")
+    add_mix_from(p)
     p.add_argument("--mix-sweep", action="store_true",
                    help="the generalist benchmark: at every v_e, the paper's family P_CAV = "
                    "P_CHV = 0.05, 0.10 .. 0.45 (--sweep-per-p sequences each) and "
@@ -77,6 +79,37 @@ def register(sub: argparse._SubParsersAction) -> None:
     p.set_defaults(func=run)
 
 
+def add_mix_from(p: argparse.ArgumentParser) -> None:
+    from platoonctl.sumo.vtypes import UNMAPPED_CHOICES
+
+    p.add_argument("--mix-from", default=None, metavar="SCENARIO",
+                   help="evaluate at a scenario's own conditions: the CAV/CHV/AV/HV shares of "
+                   "its demand (as run types it) and the v_e its road and vTypes imply (the "
+                   "slowest vType's speed per edge, averaged by length); stated in the output; "
+                   "--v-e given wins")
+    p.add_argument("--type-map", default=None,
+                   help="--mix-from: VTYPE=TYPE entries or @file, as for run (docs/sumo.md)")
+    p.add_argument("--unmapped", choices=UNMAPPED_CHOICES, default="error",
+                   help="--mix-from: type of vTypes without a platoonctl type")
+
+
+def apply_mix_from(args: argparse.Namespace, many: bool = True) -> None:
+    """``--mix-from``: its shares as ``--mix`` and its v_e as ``--v-e`` (unless given)."""
+    if not getattr(args, "mix_from", None):
+        return
+    from platoonctl.sumo.mix import scenario_mix
+
+    if getattr(args, "mix", None) or getattr(args, "p_cav", None) or getattr(
+            args, "mix_sweep", False):
+        raise ValueError("--mix-from: give it or --mix / --p-cav / --mix-sweep, not both")
+    sm = scenario_mix(args.mix_from, args.type_map, args.unmapped)
+    if hasattr(args, "mix"):
+        args.mix = [sm.mix_option]
+    if args.v_e is None or args.v_e == V_E_DEFAULT_MS:
+        args.v_e = [sm.v_e] if many else sm.v_e
+    print(sm.text, flush=True)
+
+
 def _load(spec: str):
     """A trained policy by shipped name (drl, ...: independent of the working directory) or file;
     a built-in rule (ps1, ps2, none) is refused with one line."""
@@ -93,6 +126,7 @@ def run(args: argparse.Namespace) -> int:
     from platoonctl import outdir
     from platoonctl.policy.base import SHIPPED_NAMES, shipped_name, trained_policy_path
 
+    apply_mix_from(args)
     cfg = EvaluateConfig.from_options(args)  # every value and --model checked, once
     # ``drl`` is the generalist of the model evaluated on (drl-paper / drl-sumo)
     cfg = replace(cfg, policy=tuple(shipped_name(sp, cfg.dynamics) if sp in SHIPPED_NAMES
