@@ -301,6 +301,14 @@ def _mixed_point(ms: list[Member], i: int) -> OperatingPoint:
     weighted geometric mean, spacing the weighted mean)."""
     if len(ms) == 1:
         return ms[0].points[i]
+    pts = [m.points[i] for m in ms]
+    if all(p.identity() == _renamed(pts[0]).identity() for p in map(_renamed, pts)):
+        # one law (e.g. a CAV's derived A vType and an AV vType of the same parameters): one
+        # point, as before mixes existed (the built-in 'sumo' profile keeps its hash)
+        first = pts[0]
+        g = replace(first.gh, regime=f"mean of {len(pts)} vTypes ({first.gh.regime})")
+        others = tuple(r for k, r in enumerate(first.regimes) if k != first.gh_regime)
+        return OperatingPoint((g, *others), 0, first.spacing_m, first.law_spacing_m)
     w = np.array([m.weight for m in ms], dtype=np.float64)
     w = w / w.sum()
     mix = tuple(MixMember(m.vtype, float(x), m.points[i]) for m, x in zip(ms, w, strict=True))
@@ -308,6 +316,11 @@ def _mixed_point(ms: list[Member], i: int) -> OperatingPoint:
                     for r in m.points[i].regimes)
     return OperatingPoint(regimes, 0, float(w @ [m.points[i].spacing_m for m in ms]),
                           float(w @ [m.points[i].law_spacing_m for m in ms]), mix)
+
+
+def _renamed(p: OperatingPoint) -> OperatingPoint:
+    """The point with its regimes' names blanked (to compare the laws alone)."""
+    return replace(p, regimes=tuple(replace(r, regime="") for r in p.regimes))
 
 
 # ------------------------------------------------------------------------------ calibrate
@@ -320,6 +333,10 @@ class Calibration:
     members: tuple[str, ...]
 
 
+GH_RULE = ("G_h uses the least stable of the regimes on either side of the equilibrium (a "
+           "small disturbance visits both); further regimes hold for larger spacing errors")
+GH_RULE_MIX = ("; a side without gap response (a speed cap binds) is never it; a pattern of "
+               "several vTypes uses their share-weighted mean lambda")
 #: the default grid's step and its bottom as a fraction of its top
 GRID_STEP = 0.25
 GRID_LOW = 0.5
@@ -420,10 +437,7 @@ def calibrate(cfg: CalibrateConfig, adapter=None,
         cfg.name, tuple(float(v) for v in grid), tuple(points), dt,
         description=f"SUMO {version} car-following laws of the vTypes of {cfg.scenario}, "
         f"linearised at a {dt:g} s step on lane {edge}_0 ({lane_v:g} m/s)",
-        gh_rule="G_h uses the least stable of the regimes on either side of the equilibrium "
-        "(a small disturbance visits both; a side without gap response is never it); a "
-        "pattern of several vTypes uses their share-weighted mean lambda; further regimes "
-        "hold for larger spacing errors",
+        gh_rule=GH_RULE + (GH_RULE_MIX if any(p.mix for col in points for p in col) else ""),
         source=source)
     return Calibration(prof, time.perf_counter() - t0, tuple(m.vtype for m in members))
 

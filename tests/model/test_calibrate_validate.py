@@ -17,8 +17,9 @@ pytestmark = pytest.mark.sumo
 
 def test_calibrate_default_reproduces_the_builtin_sumo_profile(tmp_path, capsys):
     out = tmp_path / "sumo.json"
+    # the built-in's grid (14-26 m/s); without --v-e the grid comes from the scenario
     assert cli("calibrate", ROOT / "sumo_scenarios" / "default", "--name", "sumo",
-               "--out", out) == 0
+               "--v-e", "14:26:0.25", "--out", out) == 0
     assert "wrote" in capsys.readouterr().out
     assert load_profile(out).hash == resolve_profile("sumo").hash
 
