@@ -4,8 +4,8 @@ from __future__ import annotations
 
 import argparse
 
-from platoonctl.evaluation import EvaluateConfig, evaluate, write_csv
 from platoonctl.core.speeds import V_E_DEFAULT_MS
+from platoonctl.evaluation import EvaluateConfig, evaluate, write_csv
 from platoonctl.options.speed import add_v_e
 
 #: the shipped generalist (a name of platoonctl.policy.base.SHIPPED_POLICIES, or a file)

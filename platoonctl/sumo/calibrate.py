@@ -43,7 +43,7 @@ from platoonctl.core.profile import (
     OperatingPoint,
     paper_point,
 )
-from platoonctl.core.types import N_PATTERNS, PATTERN_MODEL, PATTERN_NAMES, Model, VehicleType
+from platoonctl.core.types import N_PATTERNS, PATTERN_NAMES, VehicleType
 from platoonctl.errors import ScenarioError
 from platoonctl.sumo.inputs import Scenario, read_scenario
 from platoonctl.sumo.scenario import LEADER_VTYPE
