@@ -202,7 +202,9 @@ def validate(cfg: ValidateConfig, progress=None, opts=None) -> dict:
         summary.append({
             "dynamics": dyn, "pattern": PATTERN_NAMES[j], "vtype": label,
             # the pattern's own verdict: its mix (several vTypes) or its one vType
-            "pattern_row": n_members == 1 or label.startswith("mix"),
+            "pattern_row": n_members == 1 and not any(
+                r["dynamics"] == dyn and r["pattern"] == PATTERN_NAMES[j] for r in summary)
+            or label.startswith("mix"),
             "profile": profiles[dyn].name, "lambda": lam,
             "max_gain_profile": pt.max_gain, "omega_peak_profile": pt.omega_peak,
             "max_gain_profile_tones": float(h.max()),
@@ -231,6 +233,9 @@ def validate(cfg: ValidateConfig, progress=None, opts=None) -> dict:
                 # sumo dynamics: every member vType against its own point, then the mix;
                 # paper dynamics: the pattern's first vType against the paper's law
                 ms = ms if dyn == "sumo" else ms[:1]
+                # the profile holds a mix (else its members share one law: the first member's
+                # row is the pattern's)
+                mixed = bool(prof.point(j, cfg.v_e).mix)
                 own_sp: dict[str, float] = {}
                 for m in ms:
                     if progress:
@@ -252,8 +257,8 @@ def validate(cfg: ValidateConfig, progress=None, opts=None) -> dict:
                                     "rel_error": sp_meas / sp_prof - 1.0})
                     lam = float(pt.lam if several else prof.terms(cfg.v_e)[j])
                     measure(dyn, j, m.vtype, setup, sp_meas, pt, lam,
-                            spacing[-1]["rel_error"], len(ms))
-                if len(ms) > 1:  # the pattern as the profile's mix, in its shares
+                            spacing[-1]["rel_error"], len(ms) if mixed else 1)
+                if len(ms) > 1 and mixed:  # the pattern as the profile's mix, in its shares
                     if progress:
                         progress(f"{dyn} {PATTERN_NAMES[j]} mix of {len(ms)} vTypes")
                     pick = interleave([m.weight for m in ms], cfg.n_followers + 1)

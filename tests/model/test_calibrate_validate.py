@@ -55,13 +55,17 @@ def test_small_validate_gain_matches_the_profile(tmp_path, capsys):
     assert cli("experiment", "validate", "--patterns", "PA,A", "--followers", "8",
                "--no-orders", "--out", out) == 0
     rows = list(csv.DictReader((out / "summary.csv").open()))
-    assert len(rows) == 4
+    # sumo's A: both its vTypes (cav.A, av; one law in the profile); paper: the first one
+    assert [(r["dynamics"], r["pattern"], r["vtype"]) for r in rows] == [
+        ("paper", "PA", "cav.PA"), ("paper", "A", "cav.A"), ("sumo", "PA", "cav.PA"),
+        ("sumo", "A", "cav.A"), ("sumo", "A", "av")]
+    assert [r["pattern_row"] for r in rows] == ["True", "True", "True", "True", "False"]
     for r in rows:
         assert r["verdict_agrees"] == "True", r
         assert r["collision"] == "False", r
         if (r["dynamics"], r["pattern"]) != ("paper", "A"):  # paper's A: strongly unstable
             assert abs(float(r["gain_diff"])) <= 0.005, r
-    sp = {(r["dynamics"], r["pattern"]): float(r["rel_error"])
+    sp = {(r["dynamics"], r["pattern"], r["vtype"]): float(r["rel_error"])
           for r in csv.DictReader((out / "spacing.csv").open())}
     assert all(abs(e) < 0.01 for e in sp.values()), sp
     assert (out / "gains_sumo.png").stat().st_size > 0

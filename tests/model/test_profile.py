@@ -14,6 +14,7 @@ from platoonctl.core.analytic_metrics import MetricConfig
 from platoonctl.core.models import ModelParams, stability_terms
 from platoonctl.core.profile import (
     Linearisation,
+    OperatingPoint,
     ProfileError,
     freq_response,
     paper_profile,
@@ -118,8 +119,14 @@ def test_discrete_response_tends_to_continuous():
 
 
 def test_linearisation_rejects_what_cannot_be_a_law():
-    with pytest.raises(ProfileError, match="f_s must be > 0"):
-        Linearisation("x", 0.0, -1.0, 0.1)
+    with pytest.raises(ProfileError, match="f_s must be >= 0"):
+        Linearisation("x", -0.1, -1.0, 0.1)
+    # f_s = 0: a regime without gap response (issue 28): the leader's speed alone, lambda +inf
+    free = Linearisation("free", 0.0, -10.0, 0.0, step_length_s=0.1)
+    assert np.isinf(free.lam) and free.max_gain == 1.0 and free.gain(0.1)[0] == 0.0
+    # ... never a point's G_h regime
+    with pytest.raises(ProfileError, match="gap response"):
+        OperatingPoint((free,), 0, 30.0, 30.0)
     with pytest.raises(ProfileError, match="finite"):
         Linearisation("x", 1.0, float("nan"), 0.1)
 
