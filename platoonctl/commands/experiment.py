@@ -224,7 +224,9 @@ def register(sub: argparse._SubParsersAction) -> None:
                    help="comma-separated patterns to validate")
     v.add_argument("--followers", type=int, default=30, help="followers per string")
     add_v_e(v, "of the strings and the grid")
-    v.add_argument("--step-length", type=float, default=0.1, help="simulation step [s]")
+    v.add_argument("--step-length", type=float, default=None,
+                   help="simulation step of the strings [s] (default: the step --model was "
+                   "calibrated at, 0.1 s for a continuous profile; max|H| depends on it)")
     v.add_argument("--amplitude", type=float, default=0.02,
                    help="multisine amplitude per tone [m/s]")
     v.add_argument("--quick", action="store_true",
@@ -382,7 +384,11 @@ def _disturbance_config(args: argparse.Namespace) -> tuple[Any, list[str]]:
                              "oracle to --policies)")
         from platoonctl.core.profile import resolve_profile
 
-        resolve_profile(args.model)  # a bad --model: one line before any work
+        prof = resolve_profile(args.model)  # a bad --model: one line before any work
+    step = args.step_length if args.step_length is not None else (prof.step_length_s or 0.1)
+    if prof.step_length_s and abs(step - prof.step_length_s) > 1e-9 and "sumo" in (
+            ("paper", "sumo") if args.dynamics == "both" else (args.dynamics,)):
+        _note([step_note(prof, step, "the strings")])
     cfg = DisturbanceConfig(
         dynamics=dyn, penetrations=pens, policies=tuple(pols), model=args.model,
         policy_file=str(pfile) if "drl" in pols else None,
@@ -403,6 +409,14 @@ def _disturbance_config(args: argparse.Namespace) -> tuple[Any, list[str]]:
     return cfg, notes
 
 
+def step_note(prof: Any, step: float, what: str) -> str:
+    """The warning for a profile used at another step than it was calibrated at."""
+    return (f"model profile {prof.name!r} was linearised at a {prof.step_length_s:g} s step, "
+            f"{what} use {step:g} s: its max|H| is for {prof.step_length_s:g} s (lambda and "
+            f"spacing do not depend on the step; SUMO's CACC amplifies more at a smaller one): "
+            f"calibrate with --step-length {step:g} for these runs")
+
+
 def cmd_validate(args: argparse.Namespace) -> int:
     from pathlib import Path
 
@@ -417,7 +431,11 @@ def cmd_validate(args: argparse.Namespace) -> int:
             raise ValueError(f"patterns: unknown pattern {name!r} (one of "
                              f"{', '.join(PATTERN_NAMES)})")
         pats.append(PATTERN_NAMES.index(name))
-    resolve_profile(args.model)  # a bad --model: one line before any work
+    prof = resolve_profile(args.model)  # a bad --model: one line before any work
+    step = args.step_length if args.step_length is not None else (prof.step_length_s or 0.1)
+    if prof.step_length_s and abs(step - prof.step_length_s) > 1e-9 and "sumo" in (
+            ("paper", "sumo") if args.dynamics == "both" else (args.dynamics,)):
+        _note([step_note(prof, step, "the strings")])
     out = Path(args.out)
     if out.exists() and not args.overwrite:
         raise ValueError(f"--out {args.out} exists (give --overwrite or another --out)")
@@ -427,7 +445,7 @@ def cmd_validate(args: argparse.Namespace) -> int:
                          else (args.dynamics,), args.model,
                          Path(args.scenario) if args.scenario else None, args.type_map,
                          args.unmapped, tuple(pats), 10 if args.quick else args.followers,
-                         args.v_e, args.step_length, args.amplitude)
+                         args.v_e, step, args.amplitude)
     opts = None
     if not args.no_orders and args.scenario:
         # (c)-(e) replicate the bundled paper traffic's disturbance grid: on a user's scenario
@@ -466,6 +484,18 @@ def cmd_validate(args: argparse.Namespace) -> int:
                                                    "drivers")),
                           v_e=args.v_e, warmup_s=grid["warmup"], end_s=grid["end"])
         cfg = _replace(cfg, orders=oc, keep_runs=args.keep_runs)
+        from platoonctl.experiments.dist_design import (
+            DisturbanceConfig,
+            base_spec,
+            default_scenarios_dir,
+        )
+
+        spec, _ = base_spec(DisturbanceConfig(scenarios_dir=str(default_scenarios_dir()),
+                                              policies=("ps2",)), oc.penetrations[0])
+        grid_step = float(spec.get("step_length_s", 0.01))
+        if prof.step_length_s and abs(grid_step - prof.step_length_s) > 1e-9 and \
+                "sumo" in cfg.dynamics:
+            _note([step_note(prof, grid_step, "the (c)-(e) grid's runs")])
         opts = ExecOptions(workers=args.workers, progress=not args.no_progress,
                            desc="validate grid")
     res = validate(cfg, progress=lambda s: print(f"validate: {s}", flush=True), opts=opts)
