@@ -93,10 +93,12 @@ def add_mix_from(p: argparse.ArgumentParser) -> None:
                    help="--mix-from: type of vTypes without a platoonctl type")
 
 
-def apply_mix_from(args: argparse.Namespace, many: bool = True) -> None:
-    """``--mix-from``: its shares as ``--mix`` and its v_e as ``--v-e`` (unless given)."""
+def apply_mix_from(args: argparse.Namespace, many: bool = True
+                   ) -> tuple[float, float, float, float] | None:
+    """``--mix-from``: its shares as ``--mix`` (returned) and its v_e as ``--v-e`` (unless
+    given)."""
     if not getattr(args, "mix_from", None):
-        return
+        return None
     from platoonctl.sumo.mix import scenario_mix
 
     if getattr(args, "mix", None) or getattr(args, "p_cav", None) or getattr(
@@ -108,6 +110,7 @@ def apply_mix_from(args: argparse.Namespace, many: bool = True) -> None:
     if args.v_e is None or args.v_e == V_E_DEFAULT_MS:
         args.v_e = [sm.v_e] if many else sm.v_e
     print(sm.text, flush=True)
+    return tuple(float(x) for x in sm.mix_option.split(","))  # type: ignore[return-value]
 
 
 def _load(spec: str):

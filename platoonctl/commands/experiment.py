@@ -74,6 +74,9 @@ def register(sub: argparse._SubParsersAction) -> None:
         "--policies", default="drl,ps2,ps1,oracle",
         help="comma-separated strategies from drl, ps2, ps1, oracle",
     )
+    from platoonctl.commands.evaluate import add_mix_from
+
+    add_mix_from(g)
     g.add_argument("--chunk", type=int, default=250, help="trials per task (vectorised batch)")
     g.add_argument("--bins", type=int, default=20, help="P_CAV bins of the figure")
     _policy_option(g)
@@ -296,6 +299,9 @@ def cmd_generalization(args: argparse.Namespace) -> int:
     from platoonctl.experiments import generalization as G
     from platoonctl.experiments.common import drl_policy, model_dynamics, parse_list
 
+    from platoonctl.commands.evaluate import apply_mix_from
+
+    shares = apply_mix_from(args, many=False)
     pols = tuple(parse_list(args.policies, ("drl", "ps2", "ps1", "oracle"), "policies"))
     kept, notes, pfile = drl_policy(pols, args.policy, model_dynamics(args.model))
     _note(notes)
@@ -307,6 +313,7 @@ def cmd_generalization(args: argparse.Namespace) -> int:
         topology=TopologyConfig(l_max=args.l_max, comm_range_m=args.comm_range,
                                 bridging=args.bridging),
         reward=RewardConfig(), chunk=args.chunk, bins=args.bins, model=args.model,
+        mix=shares,
     )
     s = G.run(cfg, args.out, _opts(args, "generalization"), notes)
     _print_summary(s)

@@ -78,8 +78,14 @@ class GeneralizationConfig:
     chunk: int = 250  # trials per task
     bins: int = 20
     model: str = "paper"  # traffic model of capacity and G_h (--model)
+    #: fixed CAV/CHV/AV/HV shares of every trial (--mix-from SCENARIO) instead of the paper's
+    #: P_CAV = P_CHV ~ U[0, p_max]
+    mix: tuple[float, float, float, float] | None = None
 
     def __post_init__(self) -> None:
+        if self.mix is not None and not (len(self.mix) == 4 and min(self.mix) >= 0
+                                         and abs(sum(self.mix) - 1.0) < 1e-6):
+            raise ValueError(f"mix: four shares summing to 1, got {self.mix!r}")
         if self.trials < 1:
             raise ValueError(f"trials: need at least 1, got {self.trials}")
         if self.n_veh < 2:
@@ -101,14 +107,22 @@ class GeneralizationConfig:
 # --------------------------------------------------------------------------- task (pure)
 
 
-def sample_trials(seed: int, start: int, count: int, n_veh: int, p_max: float) -> tuple[
+def sample_trials(seed: int, start: int, count: int, n_veh: int, p_max: float,
+                  mix: tuple[float, ...] | None = None) -> tuple[
     NDArray[np.float64], NDArray[np.int8]
 ]:
-    """Trials start..start+count-1 -> (P_CAV (count,), types (count, n_veh))."""
+    """Trials start..start+count-1 -> (P_CAV (count,), types (count, n_veh)); ``mix``: every
+    trial's types i.i.d. with these CAV/CHV/AV/HV shares."""
     p = np.empty(count)
     types = np.empty((count, n_veh), dtype=np.int8)
     for j in range(count):
         rng = np.random.default_rng([seed, start + j])
+        if mix is not None:
+            pc = float(mix[0])
+            cdf = np.cumsum(mix)[:-1]
+            types[j] = np.searchsorted(cdf, rng.random(n_veh), side="right")
+            p[j] = pc
+            continue
         pc = rng.uniform(0.0, p_max)
         cdf = np.cumsum([pc, pc, 0.5 - pc, 0.5 - pc])[:-1]
         types[j] = np.searchsorted(cdf, rng.random(n_veh), side="right")
@@ -164,7 +178,8 @@ def evaluate_policies(
 def run_chunk(cfg: dict[str, Any]) -> dict[str, Any]:
     """Executor task: trials [start, start+count) -> columns of the trial table (lists)."""
     t0, c0 = time.perf_counter(), time.process_time()
-    p, types = sample_trials(cfg["seed"], cfg["start"], cfg["count"], cfg["n_veh"], cfg["p_max"])
+    p, types = sample_trials(cfg["seed"], cfg["start"], cfg["count"], cfg["n_veh"], cfg["p_max"],
+                             cfg.get("mix"))
     t_sample, c_sample = time.perf_counter() - t0, time.process_time() - c0
     topo = TopologyConfig(**cfg["topology"])
     rew = RewardConfig(**cfg["reward"])
@@ -196,6 +211,8 @@ def make_tasks(cfg: GeneralizationConfig) -> list[Task]:
             "w_penalty": cfg.reward.w_penalty, "penalty_threshold": cfg.reward.penalty_threshold,
         },
     }
+    if cfg.mix is not None:  # only then: the paper sweep's task keys stay as they were
+        base["mix"] = [float(x) for x in cfg.mix]
     base["code_sha256"] = code_sha256(ANALYTIC_CODE)  # a code change is a new result
     base |= model_identity(cfg.model)
     if "drl" in cfg.policies and cfg.policy_file:

@@ -99,3 +99,19 @@ def test_disturbance_first_picks_a_vehicle_that_stays(tmp_path: Path, capsys) ->
                "--out", str(tmp_path / "r2")) == 2
     err = capsys.readouterr().err
     assert "stays for the dip" in err and "--disturbance-start" in err
+
+
+def test_generalization_at_the_scenarios_own_mix(profile: Path, tmp_path: Path,
+                                                 capsys) -> None:
+    import pandas as pd
+
+    out = tmp_path / "g"
+    assert cli("experiment", "generalization", "--model", str(profile), "--mix-from", str(CFG),
+               "--type-map", MAP, "--trials", "4", "--n", "100", "--chunk", "2",
+               "--policies", "ps2,ps1", "--out", str(out), "--no-progress") == 0
+    assert "v_e 22.64 m/s" in capsys.readouterr().out
+    trials = pd.read_csv(out / "generalization" / "trials.csv")
+    assert np.allclose(trials["p_cav"], 0.3846)
+    conf = json.loads((out / "generalization" / "summary.json").read_text())["config"]
+    assert conf["v_e"] == 22.64 and conf["mix"] == pytest.approx([0.3846, 0.0962, 0.1538,
+                                                                  0.3654])
