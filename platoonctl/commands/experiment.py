@@ -295,11 +295,10 @@ def _note(msgs: list[str]) -> None:
 
 
 def cmd_generalization(args: argparse.Namespace) -> int:
+    from platoonctl.commands.evaluate import apply_mix_from
     from platoonctl.core import RewardConfig, TopologyConfig
     from platoonctl.experiments import generalization as G
     from platoonctl.experiments.common import drl_policy, model_dynamics, parse_list
-
-    from platoonctl.commands.evaluate import apply_mix_from
 
     shares = apply_mix_from(args, many=False)
     pols = tuple(parse_list(args.policies, ("drl", "ps2", "ps1", "oracle"), "policies"))
