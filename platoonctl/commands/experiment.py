@@ -453,13 +453,6 @@ def cmd_validate(args: argparse.Namespace) -> int:
                          args.unmapped, tuple(pats), 10 if args.quick else args.followers,
                          args.v_e, step, args.amplitude)
     opts = None
-    if not args.no_orders and args.scenario:
-        # (c)-(e) replicate the bundled paper traffic's disturbance grid: on a user's scenario
-        # they would measure the bundled traffic under a heading about the user's (issue 28)
-        _note([f"(c) throughput, (d) strategy order and (e) the measured reward run on the "
-               f"bundled paper scenarios' traffic, not on {args.scenario}'s: skipped (parts "
-               "(a) and (b) check its vTypes; give no --scenario for the bundled grid)"])
-        args.no_orders = True
     if not args.no_orders:
         from dataclasses import replace as _replace
 
@@ -481,14 +474,31 @@ def cmd_validate(args: argparse.Namespace) -> int:
             _note([rnote])
         grid = {k: getattr(args, k) if hasattr(args, k)
                 else VALIDATE_GRID[k][1 if args.quick else 0] for k in VALIDATE_GRID}
+        traffic = None
+        if args.scenario:  # (c)-(e) on the user's traffic: its vTypes in their shares
+            from platoonctl.sumo.traffic import traffic_of
+
+            traffic = traffic_of(args.scenario, args.type_map, args.unmapped, prof, args.v_e)
+            given = [k for k in ("penetrations", "drivers") if hasattr(args, k)]
+            if given:
+                raise ValueError(f"--{given[0]}: with --scenario the grid runs the scenario's "
+                                 "own mix and drivers (its vTypes as written)")
+            grid["penetrations"] = f"{round(traffic['shares'][0], 4):g}"
+            grid["drivers"] = "own"
+            _note([f"(c)-(e): strings of {args.scenario}'s vTypes in its demand shares ("
+                   + ", ".join(f"{k} {x:.3f}" for k, x in zip(
+                       ("CAV", "CHV", "AV", "HV"), traffic["shares"], strict=True))
+                   + "), its own drivers, on a road at the profile's probe-lane limit "
+                   f"{traffic['road_speed_mps']:g} m/s"])
         oc = OrdersConfig(dynamics=cfg.dynamics,
                           penetrations=tuple(parse_floats(grid["penetrations"], "penetrations")),
                           strategies=strat, policy_file=str(pfile) if pfile else None,
                           policy_by_dynamics=by_dyn, model=args.model,
                           replications=grid["replications"],
-                          drivers=tuple(parse_list(grid["drivers"], ("paper", "human"),
+                          drivers=tuple(parse_list(grid["drivers"], ("paper", "human", "own"),
                                                    "drivers")),
-                          v_e=args.v_e, warmup_s=grid["warmup"], end_s=grid["end"])
+                          v_e=args.v_e, warmup_s=grid["warmup"], end_s=grid["end"],
+                          traffic=traffic)
         cfg = _replace(cfg, orders=oc, keep_runs=args.keep_runs)
         from platoonctl.experiments.dist_design import (
             DisturbanceConfig,
@@ -496,9 +506,12 @@ def cmd_validate(args: argparse.Namespace) -> int:
             default_scenarios_dir,
         )
 
-        spec, _ = base_spec(DisturbanceConfig(scenarios_dir=str(default_scenarios_dir()),
-                                              policies=("ps2",)), oc.penetrations[0])
-        grid_step = float(spec.get("step_length_s", 0.01))
+        if traffic is not None:
+            grid_step = float(traffic["step_length_s"])
+        else:
+            spec, _ = base_spec(DisturbanceConfig(scenarios_dir=str(default_scenarios_dir()),
+                                                  policies=("ps2",)), oc.penetrations[0])
+            grid_step = float(spec.get("step_length_s", 0.01))
         if prof.step_length_s and abs(grid_step - prof.step_length_s) > 1e-9 and \
                 "sumo" in cfg.dynamics:
             _note([step_note(prof, grid_step, "the (c)-(e) grid's runs")])

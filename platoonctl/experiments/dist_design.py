@@ -52,14 +52,14 @@ HEAT_BEFORE_S = 30.0
 class DriverConfig:
     """Human drivers (the IDM vTypes): ``human`` = imperfect, ``paper`` = deterministic."""
 
-    mode: str = "human"
+    mode: str = "human"  # human | paper | own (a user's traffic: its vTypes as written)
     sigma: float = 0.5  # SUMO sigma (written; SUMO 1.28's IDM ignores it, measured)
     speed_dev: float = 0.1  # SUMO speedDev: desired-speed spread (passenger default) [-]
     awareness: float = 0.9  # SUMO driver-state device awareness; errors scale with 1 - it
 
     def __post_init__(self) -> None:
-        if self.mode not in ("human", "paper"):
-            raise ValueError(f"drivers: must be human or paper, got {self.mode!r}")
+        if self.mode not in ("human", "paper", "own"):
+            raise ValueError(f"drivers: must be human, paper or own, got {self.mode!r}")
         if not (self.sigma >= 0 and self.sigma <= 1):
             raise ValueError(f"human-sigma: must be in [0, 1], got {self.sigma}")
         if not (self.speed_dev >= 0 and self.speed_dev < 1):
@@ -68,7 +68,7 @@ class DriverConfig:
             raise ValueError(f"human-awareness: must be in (0, 1], got {self.awareness}")
 
     def scenario_kwargs(self) -> dict[str, float]:
-        if self.mode == "paper":
+        if self.mode in ("paper", "own"):
             return {}
         return {"human_sigma": self.sigma, "human_speed_dev": self.speed_dev,
                 "human_awareness": self.awareness}
@@ -98,6 +98,9 @@ class DisturbanceConfig:
     sample_interval_s: float = 0.1  # the runs' sample interval [s]
     plot_dt_s: float = 0.1  # resolution of the plotted time series [s]
     heat_dt_s: float = 1.0  # resolution of the speed heatmaps [s]
+    #: a user's traffic (``sumo.traffic.traffic_of``): every replication is its vTypes in
+    #: their demand shares instead of the bundled paper_pXX scenarios; None = the bundled
+    traffic: dict | None = None
 
     def __post_init__(self) -> None:
         for d in self.dynamics:
@@ -172,8 +175,9 @@ def run_identity(cfg: DisturbanceConfig, dyn: str, p: float, rep: int, pol: str,
         spec["disturbance_start_s"] = cfg.warmup_s
     if cfg.end_s is not None:
         spec["end_s"] = cfg.end_s
+    extra = {"traffic": cfg.traffic} if cfg.traffic is not None else {}
     return {
-        "version": IDENTITY_VERSION, "scenario_spec": spec,
+        **extra, "version": IDENTITY_VERSION, "scenario_spec": spec,
         "drivers": cfg.drivers.scenario_kwargs(), "base_scenario_sha256": scen_sha,
         "policy": pol, "policy_identity": pol_id, "dynamics": dyn, "sumo_seed": sumo_seed,
         "end_s": float(spec["end_s"]), "disturbance_start_s": float(spec["disturbance_start_s"]),

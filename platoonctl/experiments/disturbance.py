@@ -223,7 +223,12 @@ def simulate(cfg: dict[str, Any], part: Path) -> None:
 
     ident = cfg["identity"]
     spec = ScenarioSpec(**ident["scenario_spec"])
-    scen = write_scenario(part / "scenario", spec, **ident["drivers"])
+    if "traffic" in ident:  # a user's traffic (experiment validate --scenario)
+        from platoonctl.sumo.traffic import write_traffic_scenario
+
+        scen = write_traffic_scenario(part / "scenario", spec, ident["traffic"])
+    else:
+        scen = write_scenario(part / "scenario", spec, **ident["drivers"])
     rc = RunConfig(
         scenario=scen, policy=cfg["policy_arg"], dynamics=ident["dynamics"],
         model=cfg.get("model"),
@@ -286,7 +291,12 @@ def make_tasks(cfg: DisturbanceConfig, out_dir: Path) -> list[tuple[str, float, 
     for dyn in cfg.dynamics:
         pol_id, pfile = ids[dyn], policy_for(cfg, dyn)
         for p in cfg.penetrations:
-            spec0, scen_sha = base_spec(cfg, p)
+            if cfg.traffic is not None:
+                from platoonctl.sumo.traffic import traffic_spec
+
+                spec0, scen_sha = traffic_spec(cfg.traffic, cfg.v_recovery)
+            else:
+                spec0, scen_sha = base_spec(cfg, p)
             for rep in range(cfg.replications):
                 for pol in cfg.policies:
                     ident = run_identity(cfg, dyn, p, rep, pol, spec0, scen_sha,

@@ -52,6 +52,9 @@ class OrdersConfig:
     warmup_s: float | None = None
     seed: int = 0
     v_e: float = V_E_DEFAULT_MS
+    #: a user's traffic (``sumo.traffic.traffic_of``; drivers ``own``): the grid's strings are
+    #: its vTypes in their shares; None = the bundled paper scenarios
+    traffic: dict | None = None
 
     def __post_init__(self) -> None:
         if self.warmup_s is not None and self.end_s is not None and self.end_s <= self.warmup_s:
@@ -61,8 +64,8 @@ class OrdersConfig:
             if s not in STRATEGIES:
                 raise ValueError(f"strategies: unknown {s!r}")
         for d in self.drivers:
-            if d not in ("paper", "human"):
-                raise ValueError(f"drivers: must be paper or human, got {d!r}")
+            if d not in ("paper", "human", "own"):
+                raise ValueError(f"drivers: must be paper, human or own, got {d!r}")
         if len(self.strategies) < 2:
             raise ValueError("strategies: an order needs at least two")
 
@@ -105,7 +108,8 @@ def run_orders(cfg: OrdersConfig, out_dir: Path, profiles: dict[str, ModelProfil
             policy_file=cfg.policy_file, policy_by_dynamics=cfg.policy_by_dynamics,
             model=cfg.model, scenarios_dir=str(design.default_scenarios_dir()),
             replications=cfg.replications, drivers=design.DriverConfig(mode=drv),
-            end_s=cfg.end_s, warmup_s=cfg.warmup_s, seed=cfg.seed, v_recovery=cfg.v_e)
+            end_s=cfg.end_s, warmup_s=cfg.warmup_s, seed=cfg.seed, v_recovery=cfg.v_e,
+            traffic=cfg.traffic)
         base = out_dir / f"drivers_{drv}"
         items = D.make_tasks(dcfg, base)
         rep = run_tasks([t for *_, t in items], base / "cache", opts)
