@@ -61,10 +61,19 @@ def test_validate_every_member_and_the_mix(profile: Path, tmp_path: Path, capsys
     out = tmp_path / "v"
     assert cli("experiment", "validate", "--scenario", str(CFG), "--type-map", MAP,
                "--model", str(profile), "--dynamics", "sumo", "--patterns", "PA,H",
-               "--followers", "4", "--out", str(out), "--no-progress") == 0
+               "--followers", "4", "--out", str(out), "--no-progress",
+               # (c)-(e): two short runs of the corridor's own traffic
+               "--strategies", "ps2,none", "--replications", "1", "--warmup", "200",
+               "--end", "230") == 0
     text = capsys.readouterr()
-    assert "skipped" in text.err  # (c)-(e) would measure the bundled traffic
+    assert "in its demand shares (CAV 0.385, CHV 0.096, AV 0.154, HV 0.365)" in text.err
     import pandas as pd
+
+    runs = pd.read_csv(out / "orders_runs.csv")
+    assert set(runs["drivers"]) == {"own"} and np.allclose(runs["p_cav"], 0.3846)
+    # the settled flow of the corridor's vTypes beside the profile's capacity (the string's
+    # tail still closes up after 200 s: a few %, not the bundled traffic's 2509-2680 veh/h)
+    assert (runs["capacity_error"].abs() < 0.05).all(), runs["capacity_error"].tolist()
 
     summ = pd.read_csv(out / "summary.csv")
     sp = pd.read_csv(out / "spacing.csv")
