@@ -314,6 +314,11 @@ def _start_profile(cfg: RunConfig, dist: DisturbanceRun, v0: float) -> LeaderPro
 FIRST_RECOVERY_S = 120.0
 
 
+def _stays(seen: list[tuple[str, float]]) -> str:
+    txt = ", ".join(f"{v} ({t:.0f} s)" for v, t in seen[:5])
+    return txt + (" ..." if len(seen) > 5 else "")
+
+
 class Disturber:
     """Drives the disturbance vehicle: found when it departs, the dip from its speed at the
     start (``act`` runs only from ``lo`` on: the loop compares one float per step)."""
@@ -378,8 +383,10 @@ class Disturber:
         if self.road is None:
             return st.ids[0]
         need = self.window_s()
+        # the shortest stay in which a recovery can be measured: the dip and the rule's hold
+        least = 2.0 * self.cfg.disturbance_duration_s + self.cfg.recovery.hold_s
         limit = max(self.road.speeds.values(), default=float("inf"))
-        seen = []
+        seen: list[tuple[str, float]] = []
         for vid, x, v in zip(st.ids, st.pos, st.speed, strict=True):
             end = self.adapter.route_end(vid, self.road.offsets)
             fast = max(v, self.adapter.top_speed(vid, limit))
@@ -388,14 +395,25 @@ class Disturber:
                 self.run.note = (
                     f"first: {vid}, the front-most vehicle on the road that stays {need:g} s "
                     f"(the dip and {FIRST_RECOVERY_S:g} s of recovery; {stay:.0f} s to its "
-                    "route's end)" + (f"; passed over {', '.join(seen[:5])}" if seen else ""))
+                    "route's end)" + (f"; passed over {_stays(seen)}" if seen else ""))
                 return vid
-            seen.append(f"{vid} ({stay:.0f} s)")
+            seen.append((vid, stay))
+        # none stays the whole window: the front-most that stays the dip and the hold (the
+        # vehicles behind it see the disturbance), its recovery window cut to its stay
+        k = next((k for k, (_v, t) in enumerate(seen) if t >= least), None)
+        if k is not None:
+            vid, stay = seen[k]
+            self.run.note = (
+                f"first: {vid}, the front-most vehicle on the road that stays the dip and the "
+                f"recovery hold ({least:g} s; {stay:.0f} s to its route's end); none stays the "
+                f"dip and {FIRST_RECOVERY_S:g} s of recovery ({need:g} s): its recovery window "
+                "is cut to its stay" + (f"; passed over {_stays(seen[:k])}" if k else ""))
+            return vid
         raise DisturbanceError(
             f"disturbance: no vehicle on the road at the disturbance start ({self.run.start_s:g}"
-            f" s) stays for the dip and {FIRST_RECOVERY_S:g} s of recovery ({need:g} s; time "
-            f"to each one's route end: {', '.join(seen[:5])}{' ...' if len(seen) > 5 else ''})"
-            ": give --disturbance VEHICLE or an earlier --disturbance-start")
+            f" s) stays for the dip and the recovery hold ({least:g} s; time to each one's "
+            f"route end: {_stays(seen)}): give --disturbance VEHICLE or an earlier "
+            "--disturbance-start")
 
     def act(self, t_now: float, ids: list[str]) -> None:
         d, a = self.run, self.adapter

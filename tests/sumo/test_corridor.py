@@ -103,11 +103,17 @@ def test_disturbance_first_picks_a_vehicle_that_stays(tmp_path: Path, capsys) ->
     assert d["ran"] and d["vehicle"] != "t000" and "passed over t000" in d["chosen"]
     assert d["vehicle_left_s"] is None or d["vehicle_left_s"] - 150 >= 126
     capsys.readouterr()
-    # at 290 s every vehicle on the road leaves within 120 s: refused, with the reason
+    # at 290 s every vehicle on the road leaves within 120 s: the front-most that stays the dip
+    # and the recovery hold, its recovery window cut (stated); at 355 s (the road empties at 364 s) none stays that long
     assert cli(*args, "--end", "420", "--disturbance-start", "290",
-               "--out", str(tmp_path / "r2")) == 2
+               "--out", str(tmp_path / "r2")) == 0
+    d = json.loads((tmp_path / "r2" / "summary.json").read_text())["disturbance"]
+    assert "stays the dip and the recovery hold" in d["chosen"] and "cut" in d["chosen"]
+    capsys.readouterr()
+    assert cli(*args, "--end", "420", "--disturbance-start", "355",
+               "--out", str(tmp_path / "r3")) == 2
     err = capsys.readouterr().err
-    assert "stays for the dip" in err and "--disturbance-start" in err
+    assert "stays for the dip and the recovery hold" in err and "--disturbance-start" in err
 
 
 def test_generalization_at_the_scenarios_own_mix(profile: Path, tmp_path: Path,

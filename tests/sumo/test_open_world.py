@@ -122,7 +122,10 @@ def test_disturbance_first_on_a_plain_scenario(tmp_path: Path) -> None:
     s = _run(tmp_path, "d", "--type-map", MAP, "--disturbance", "first",
              "--disturbance-start", "30", "--disturbance-decel", "2", "--fcd-period", "0")
     d = s["disturbance"]
+    # no vehicle of this short road stays the dip and 120 s of recovery (issue 28): the
+    # front-most that stays the dip and the recovery hold, said in the summary
     assert d["ran"] and d["vehicle"] == "h.0" and d["start_s"] == 30
+    assert d["chosen"].startswith("first: h.0") and "cut to its stay" in d["chosen"]
     assert s["peaks_after_disturbance"]["speed_sd"] > 0 and "recovery" in s
     assert s["collisions"]["count"] == 0
 
