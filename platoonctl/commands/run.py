@@ -78,8 +78,9 @@ def register(sub: argparse._SubParsersAction) -> None:
     g = p.add_argument_group("disturbance (speed dip of one vehicle)")
     g.add_argument("--disturbance", dest="disturbance_vehicle", default=None,
                    metavar="VEHICLE_ID|first|none",
-                   help="vehicle that drives the dip (first = the front vehicle on the road "
-                   "at the disturbance start; an id must be on the road then); "
+                   help="vehicle that drives the dip (first = the front-most vehicle on the "
+                   "road at the disturbance start that stays for the dip and 120 s of "
+                   "recovery; an id must be on the road then); "
                    "default: the scenario.json suggestion (shipped scenarios: their leader), "
                    "else none")
     g.add_argument("--disturbance-start", type=number, default=None, metavar="S",
