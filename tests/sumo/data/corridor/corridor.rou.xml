@@ -12,6 +12,8 @@
     <vType id="robotaxi" carFollowModel="CACC" tau="0.9" accel="2.0" decel="3.5" length="4.8" minGap="2" speedFactor="1" speedDev="0" color="0,0.6,1"/>
     <vType id="robotaxi_xl" carFollowModel="ACC" tau="1.1" accel="1.6" decel="3.5" length="5.4" minGap="2" speedFactor="1" speedDev="0" color="0,0.4,0.8"/>
     <vType id="shuttle" carFollowModel="ACC" tau="1.3" accel="1.4" decel="3" length="6.0" minGap="2" maxSpeed="24" speedFactor="1" speedDev="0" color="1,0.6,0"/>
+    <!-- SUMO reads a route file in departure order: the flow (from 0 s) before the trips -->
+    <flow id="taxis" type="robotaxi" begin="0" end="180" number="12" from="in" to="out" departSpeed="desired"/>
     <trip id="t000" type="sedan" depart="3.8" from="in" to="out" departSpeed="max"/>
     <trip id="t001" type="robotaxi" depart="8.0" from="in" to="out" departSpeed="desired"/>
     <trip id="t002" type="sedan" depart="12.2" from="in" to="out" departSpeed="desired"/>
@@ -56,5 +58,4 @@
     <trip id="t037" type="shuttle" depart="181.7" from="in" to="out" departSpeed="desired"/>
     <trip id="t038" type="sedan_c" depart="186.8" from="in" to="out" departSpeed="max"/>
     <trip id="t039" type="wagon_c" depart="192.2" from="in" to="out" departSpeed="desired"/>
-    <flow id="taxis" type="robotaxi" begin="10" end="190" number="12" from="in" to="out" departSpeed="desired"/>
 </routes>
