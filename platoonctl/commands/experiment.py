@@ -403,11 +403,7 @@ def _disturbance_config(args: argparse.Namespace) -> tuple[Any, list[str]]:
                              "oracle to --policies)")
         from platoonctl.core.profile import resolve_profile
 
-        prof = resolve_profile(args.model)  # a bad --model: one line before any work
-    step = args.step_length if args.step_length is not None else (prof.step_length_s or 0.1)
-    if prof.step_length_s and abs(step - prof.step_length_s) > 1e-9 and "sumo" in (
-            ("paper", "sumo") if args.dynamics == "both" else (args.dynamics,)):
-        _note([step_note(prof, step, "the strings")])
+        resolve_profile(args.model)  # a bad --model: one line before any work
     cfg = DisturbanceConfig(
         dynamics=dyn, penetrations=pens, policies=tuple(pols), model=args.model,
         policy_file=str(pfile) if "drl" in pols else None,

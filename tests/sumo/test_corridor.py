@@ -100,7 +100,7 @@ def test_disturbance_first_picks_a_vehicle_that_stays(tmp_path: Path, capsys) ->
             "--fcd-period", "0", "--end", "300")
     assert cli(*args, "--disturbance-start", "150", "--out", str(tmp_path / "r")) == 0
     d = json.loads((tmp_path / "r" / "summary.json").read_text())["disturbance"]
-    assert d["ran"] and d["vehicle"] != "t000" and "passed over t000" in d["chosen"]
+    assert d["ran"] and d["vehicle"] != "t000" and "passed over taxis.0" in d["chosen"]
     assert d["vehicle_left_s"] is None or d["vehicle_left_s"] - 150 >= 126
     capsys.readouterr()
     # at 290 s every vehicle on the road leaves within 120 s: the front-most that stays the dip
