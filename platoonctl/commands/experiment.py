@@ -8,6 +8,7 @@ caches each finished task under OUT/cache/ and resumes from there.
 from __future__ import annotations
 
 import argparse
+import math
 import sys
 from typing import Any
 
@@ -74,6 +75,9 @@ def register(sub: argparse._SubParsersAction) -> None:
         "--policies", default="drl,ps2,ps1,oracle",
         help="comma-separated strategies from drl, ps2, ps1, oracle",
     )
+    from platoonctl.commands.evaluate import add_mix_from
+
+    add_mix_from(g)
     g.add_argument("--chunk", type=int, default=250, help="trials per task (vectorised batch)")
     g.add_argument("--bins", type=int, default=20, help="P_CAV bins of the figure")
     _policy_option(g)
@@ -224,7 +228,9 @@ def register(sub: argparse._SubParsersAction) -> None:
                    help="comma-separated patterns to validate")
     v.add_argument("--followers", type=int, default=30, help="followers per string")
     add_v_e(v, "of the strings and the grid")
-    v.add_argument("--step-length", type=float, default=0.1, help="simulation step [s]")
+    v.add_argument("--step-length", type=float, default=None,
+                   help="simulation step of the strings [s] (default: the step --model was "
+                   "calibrated at, 0.1 s for a continuous profile; max|H| depends on it)")
     v.add_argument("--amplitude", type=float, default=0.02,
                    help="multisine amplitude per tone [m/s]")
     v.add_argument("--quick", action="store_true",
@@ -290,10 +296,12 @@ def _note(msgs: list[str]) -> None:
 
 
 def cmd_generalization(args: argparse.Namespace) -> int:
+    from platoonctl.commands.evaluate import apply_mix_from
     from platoonctl.core import RewardConfig, TopologyConfig
     from platoonctl.experiments import generalization as G
     from platoonctl.experiments.common import drl_policy, model_dynamics, parse_list
 
+    shares = apply_mix_from(args, many=False)
     pols = tuple(parse_list(args.policies, ("drl", "ps2", "ps1", "oracle"), "policies"))
     kept, notes, pfile = drl_policy(pols, args.policy, model_dynamics(args.model))
     _note(notes)
@@ -305,6 +313,7 @@ def cmd_generalization(args: argparse.Namespace) -> int:
         topology=TopologyConfig(l_max=args.l_max, comm_range_m=args.comm_range,
                                 bridging=args.bridging),
         reward=RewardConfig(), chunk=args.chunk, bins=args.bins, model=args.model,
+        mix=shares,
     )
     s = G.run(cfg, args.out, _opts(args, "generalization"), notes)
     _print_summary(s)
@@ -416,6 +425,21 @@ def _disturbance_config(args: argparse.Namespace) -> tuple[Any, list[str]]:
     return cfg, notes
 
 
+def step_note(prof: Any, step: float, what: str) -> str:
+    """The warning for a profile used at another step than it was calibrated at."""
+    return (f"model profile {prof.name!r} was linearised at a {prof.step_length_s:g} s step, "
+            f"{what} use {step:g} s: its max|H| is for {prof.step_length_s:g} s (lambda and "
+            f"spacing do not depend on the step; SUMO's CACC amplifies more at a smaller one): "
+            f"calibrate with --step-length {step:g} for these runs")
+
+
+def _percent(fraction: float) -> str:
+    """``+1.23 %`` for a finite fraction, ``-`` where nothing was measured."""
+    from platoonctl.tables import num
+
+    return num(100 * fraction, "+.2f") + " %" if math.isfinite(fraction) else "-"
+
+
 def cmd_validate(args: argparse.Namespace) -> int:
     from pathlib import Path
 
@@ -431,7 +455,11 @@ def cmd_validate(args: argparse.Namespace) -> int:
             raise ValueError(f"patterns: unknown pattern {name!r} (one of "
                              f"{', '.join(PATTERN_NAMES)})")
         pats.append(PATTERN_NAMES.index(name))
-    resolve_profile(args.model)  # a bad --model: one line before any work
+    prof = resolve_profile(args.model)  # a bad --model: one line before any work
+    step = args.step_length if args.step_length is not None else (prof.step_length_s or 0.1)
+    if prof.step_length_s and abs(step - prof.step_length_s) > 1e-9 and "sumo" in (
+            ("paper", "sumo") if args.dynamics == "both" else (args.dynamics,)):
+        _note([step_note(prof, step, "the strings")])
     out = Path(args.out)
     if out.exists() and not args.overwrite:
         raise ValueError(f"--out {args.out} exists (give --overwrite or another --out)")
@@ -441,7 +469,7 @@ def cmd_validate(args: argparse.Namespace) -> int:
                          else (args.dynamics,), args.model,
                          Path(args.scenario) if args.scenario else None, args.type_map,
                          args.unmapped, tuple(pats), 10 if args.quick else args.followers,
-                         args.v_e, args.step_length, args.amplitude)
+                         args.v_e, step, args.amplitude)
     opts = None
     if not args.no_orders:
         from dataclasses import replace as _replace
@@ -464,31 +492,71 @@ def cmd_validate(args: argparse.Namespace) -> int:
             _note([rnote])
         grid = {k: getattr(args, k) if hasattr(args, k)
                 else VALIDATE_GRID[k][1 if args.quick else 0] for k in VALIDATE_GRID}
+        traffic = None
+        if args.scenario:  # (c)-(e) on the user's traffic: its vTypes in their shares
+            from platoonctl.sumo.traffic import traffic_of
+
+            traffic = traffic_of(args.scenario, args.type_map, args.unmapped, prof, args.v_e)
+            given = [k for k in ("penetrations", "drivers") if hasattr(args, k)]
+            if given:
+                raise ValueError(f"--{given[0]}: with --scenario the grid runs the scenario's "
+                                 "own mix and drivers (its vTypes as written)")
+            grid["penetrations"] = f"{round(traffic['shares'][0], 4):g}"
+            grid["drivers"] = "own"
+            _note([f"(c)-(e): strings of {args.scenario}'s vTypes in its demand shares ("
+                   + ", ".join(f"{k} {x:.3f}" for k, x in zip(
+                       ("CAV", "CHV", "AV", "HV"), traffic["shares"], strict=True))
+                   + "), its own drivers, on a road at the profile's probe-lane limit "
+                   f"{traffic['road_speed_mps']:g} m/s"])
         oc = OrdersConfig(dynamics=cfg.dynamics,
                           penetrations=tuple(parse_floats(grid["penetrations"], "penetrations")),
                           strategies=strat, policy_file=str(pfile) if pfile else None,
                           policy_by_dynamics=by_dyn, model=args.model,
                           replications=grid["replications"],
-                          drivers=tuple(parse_list(grid["drivers"], ("paper", "human"),
+                          drivers=tuple(parse_list(grid["drivers"], ("paper", "human", "own"),
                                                    "drivers")),
-                          v_e=args.v_e, warmup_s=grid["warmup"], end_s=grid["end"])
+                          v_e=args.v_e, warmup_s=grid["warmup"], end_s=grid["end"],
+                          traffic=traffic)
         cfg = _replace(cfg, orders=oc, keep_runs=args.keep_runs)
+        from platoonctl.experiments.dist_design import (
+            DisturbanceConfig,
+            base_spec,
+            default_scenarios_dir,
+        )
+
+        if traffic is not None:
+            grid_step = float(traffic["step_length_s"])
+        else:
+            spec, _ = base_spec(DisturbanceConfig(scenarios_dir=str(default_scenarios_dir()),
+                                                  policies=("ps2",)), oc.penetrations[0])
+            grid_step = float(spec.get("step_length_s", 0.01))
+        if prof.step_length_s and abs(grid_step - prof.step_length_s) > 1e-9 and \
+                "sumo" in cfg.dynamics:
+            _note([step_note(prof, grid_step, "the (c)-(e) grid's runs")])
         opts = ExecOptions(workers=args.workers, progress=not args.no_progress,
                            desc="validate grid")
     res = validate(cfg, progress=lambda s: print(f"validate: {s}", flush=True), opts=opts)
     atomic.publish_dir(work, out, overwrite=True)  # --overwrite was checked before any work
-    rows = [[r["dynamics"], r["pattern"], num(r["lambda"], "+.3f"),
+    rows = [[r["dynamics"], r["pattern"], r["vtype"], num(r["lambda"], "+.3f"),
              num(r["max_gain_profile_tones"], ".4f"), num(r["max_gain_measured_tones"], ".4f"),
              "yes" if r["gain_within_tol"] else "NO !",
              f"{r['verdict_profile']}/{r['verdict_measured']}",
-             num(100 * r["spacing_rel_error"], "+.2f") + " %"] for r in res["summary"]]
-    print("\n".join(table(["dynamics", "pattern", "lambda", "max|H| profile", "measured",
-                           "within tol", "verdict profile/measured", "spacing error"], rows,
-                          align="<<>>>><>")))
+             _percent(r["spacing_rel_error"])] for r in res["summary"]]
+    print("\n".join(table(["dynamics", "pattern", "vType", "lambda", "max|H| profile",
+                           "measured", "within tol", "verdict profile/measured",
+                           "spacing error"], rows, align="<<<>>>><>")))
     print(f"within tol: measured max|H| within ±{GAIN_TOL} of the profile's (NO !: outside "
           "it); verdict: string stability from the sign of lambda / from the measured gains; "
-          "spacing error: measured equilibrium spacing vs the profile's")
+          "spacing error: measured equilibrium spacing vs the profile's (-: not measured)")
     n = len(res["summary"])
+    pats = [r for r in res["summary"] if r.get("pattern_row", True)]
+    from platoonctl.experiments.validate import SPACING_TOL
+
+    print(f"patterns (a mix of several vTypes as the profile's mix): verdicts right "
+          f"{sum(r['verdict_agrees'] for r in pats)}/{len(pats)}; spacing within "
+          f"{100 * SPACING_TOL:g} % per vType: "
+          f"{sum(abs(r['rel_error']) <= SPACING_TOL for r in res['spacing'])}/"
+          f"{len(res['spacing'])}")
     if res["orders"]:
         from platoonctl.experiments.orders import CAPACITY_TOL, capacity_flags
 

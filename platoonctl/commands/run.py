@@ -79,8 +79,9 @@ def register(sub: argparse._SubParsersAction) -> None:
     g = p.add_argument_group("disturbance (speed dip of one vehicle)")
     g.add_argument("--disturbance", dest="disturbance_vehicle", default=None,
                    metavar="VEHICLE_ID|first|none",
-                   help="vehicle that drives the dip (first = the front vehicle on the road "
-                   "at the disturbance start; an id must be on the road then); "
+                   help="vehicle that drives the dip (first = the front-most vehicle on the "
+                   "road at the disturbance start that stays for the dip and 120 s of "
+                   "recovery; an id must be on the road then); "
                    "default: the scenario.json suggestion (shipped scenarios: their leader), "
                    "else none")
     g.add_argument("--disturbance-start", type=number, default=None, metavar="S",
@@ -202,6 +203,8 @@ def print_summary(res, pictures_s: float | None = None) -> None:
     if s["vehicles"]["network_emptied_s"] is not None:
         print(f"  note: every vehicle had left the road at {s['vehicles']['network_emptied_s']:g} s"
               f" (before --end): metrics cover the vehicles present until then")
+    if ran and s["disturbance"].get("chosen"):
+        print(f"  note: --disturbance {s['disturbance']['chosen']}")
     if ran and s["disturbance"].get("vehicle_left_s") is not None:
         print(f"  note: the disturbance vehicle left the road at "
               f"{s['disturbance']['vehicle_left_s']:g} s: disturbance peaks and recovery use "
