@@ -26,7 +26,7 @@ from collections.abc import Callable, Sequence
 from dataclasses import asdict, dataclass, fields
 from pathlib import Path
 from types import FrameType
-from typing import TYPE_CHECKING
+from typing import TYPE_CHECKING, Any
 
 import numpy as np
 
@@ -54,7 +54,7 @@ from platoonctl.sumo.controller import (
 )
 from platoonctl.sumo.inputs import Scenario, read_scenario, vehicle_ids_known
 from platoonctl.sumo.plugin import VTYPES_FILE
-from platoonctl.sumo.recorder import Recorder
+from platoonctl.sumo.recorder import Recorder, write_vehicles
 from platoonctl.sumo.run_types import (
     DisturbanceRun,
     DisturbanceSpec,
@@ -84,8 +84,8 @@ if TYPE_CHECKING:
 SUMO_DEFAULT_SEED = 23423
 #: run-directory files a failed disturbance leaves out (the run's bulk; the summary, config
 #: and SUMO's log stay)
-BULK_OUTPUTS = ("fcd.xml", "speeds.parquet", "positions.parquet", "timeseries.parquet",
-                "timeseries.csv")
+BULK_OUTPUTS = ("fcd.xml", "speeds.parquet", "positions.parquet", "roles.parquet",
+                "vehicles.parquet", "timeseries.parquet", "timeseries.csv")
 
 
 class DisturbanceError(ScenarioError):
@@ -310,13 +310,23 @@ def _start_profile(cfg: RunConfig, dist: DisturbanceRun, v0: float) -> LeaderPro
             "decel * duration must stay below that (no stop)") from None
 
 
+#: ``--disturbance first`` picks a vehicle that stays on the road this long after the dip [s]
+FIRST_RECOVERY_S = 120.0
+
+
+def _stays(seen: list[tuple[str, float]]) -> str:
+    txt = ", ".join(f"{v} ({t:.0f} s)" for v, t in seen[:5])
+    return txt + (" ..." if len(seen) > 5 else "")
+
+
 class Disturber:
     """Drives the disturbance vehicle: found when it departs, the dip from its speed at the
     start (``act`` runs only from ``lo`` on: the loop compares one float per step)."""
 
     def __init__(self, cfg: RunConfig, spec: DisturbanceSpec, adapter, ctrl: PlatoonController,
-                 dt: float) -> None:
+                 dt: float, road=None, end_s: float = float("inf")) -> None:
         self.cfg, self.adapter, self.ctrl, self.dt = cfg, adapter, ctrl, dt
+        self.road, self.end_s = road, end_s
         self.run = DisturbanceRun(spec.vehicle, spec.start_s, spec.source)
         self.lo = spec.start_s - 2 * dt  # first step that commands
         self.hi = float("inf")
@@ -342,7 +352,7 @@ class Disturber:
                 raise DisturbanceError(f"disturbance: no vehicle is on the road at the "
                                        f"disturbance start ({d.start_s:g} s) (first = the front "
                                        "vehicle then)")
-            vid = self.adapter.read_state(ids, with_accel=False).ids[0]
+            vid = self._first_that_stays(ids)
             d.vehicle_id = vid
             self.ctrl.set_leader(vid)
             return vid
@@ -356,6 +366,54 @@ class Disturber:
             return vid
         raise DisturbanceError(f"disturbance: vehicle {d.vehicle!r} is not on the road at the "
                                f"disturbance start ({d.start_s:g} s): {why}")
+
+    def window_s(self) -> float:
+        """How long ``first``'s vehicle must stay: the dip (down and back up) and
+        ``FIRST_RECOVERY_S`` of recovery after it, or to the run's end if that comes first."""
+        d = self.run
+        return min(2.0 * self.cfg.disturbance_duration_s + FIRST_RECOVERY_S,
+                   self.end_s - d.start_s)
+
+    def _first_that_stays(self, ids: list[str]) -> str:
+        """The front-most vehicle on the road whose route keeps it on the road for the
+        disturbance and its recovery window (time to its route's end at the fastest it can
+        drive there: its maxSpeed or the road's highest limit x its speed factor, a lower
+        bound); one line naming the front ones when none does."""
+        st = self.adapter.read_state(ids, with_accel=False)
+        if self.road is None:
+            return st.ids[0]
+        need = self.window_s()
+        # the shortest stay in which a recovery can be measured: the dip and the rule's hold
+        least = 2.0 * self.cfg.disturbance_duration_s + self.cfg.recovery.hold_s
+        limit = max(self.road.speeds.values(), default=float("inf"))
+        seen: list[tuple[str, float]] = []
+        for vid, x, v in zip(st.ids, st.pos, st.speed, strict=True):
+            end = self.adapter.route_end(vid, self.road.offsets)
+            fast = max(v, self.adapter.top_speed(vid, limit))
+            stay = (end - x) / fast if fast > 0.1 else float("inf")
+            if stay >= need:
+                self.run.note = (
+                    f"first: {vid}, the front-most vehicle on the road that stays {need:g} s "
+                    f"(the dip and {FIRST_RECOVERY_S:g} s of recovery; {stay:.0f} s to its "
+                    "route's end)" + (f"; passed over {_stays(seen)}" if seen else ""))
+                return vid
+            seen.append((vid, stay))
+        # none stays the whole window: the front-most that stays the dip and the hold (the
+        # vehicles behind it see the disturbance), its recovery window cut to its stay
+        k = next((k for k, (_v, t) in enumerate(seen) if t >= least), None)
+        if k is not None:
+            vid, stay = seen[k]
+            self.run.note = (
+                f"first: {vid}, the front-most vehicle on the road that stays the dip and the "
+                f"recovery hold ({least:g} s; {stay:.0f} s to its route's end); none stays the "
+                f"dip and {FIRST_RECOVERY_S:g} s of recovery ({need:g} s): its recovery window "
+                "is cut to its stay" + (f"; passed over {_stays(seen[:k])}" if k else ""))
+            return vid
+        raise DisturbanceError(
+            f"disturbance: no vehicle on the road at the disturbance start ({self.run.start_s:g}"
+            f" s) stays for the dip and the recovery hold ({least:g} s; time to each one's "
+            f"route end: {_stays(seen)}): give --disturbance VEHICLE or an earlier "
+            "--disturbance-start")
 
     def act(self, t_now: float, ids: list[str]) -> None:
         d, a = self.run, self.adapter
@@ -381,8 +439,8 @@ def _disturber(cfg: RunConfig, plan: Plan, adapter, ctrl: PlatoonController, rec
                dt: float) -> Disturber | None:
     """The run's Disturber (None without a disturbance), wired to the recorder when the
     recovery reference is the measured speed before the dip."""
-    dist = None if plan.disturbance is None else Disturber(cfg, plan.disturbance, adapter,
-                                                            ctrl, dt)
+    dist = None if plan.disturbance is None else Disturber(
+        cfg, plan.disturbance, adapter, ctrl, dt, plan.scenario.road, plan.end_s)
     if dist is not None and cfg.v_recovery is None:
         dist.on_start = rec.set_v_recovery  # recovery reference: the measured speed before the dip
     return dist
@@ -535,15 +593,38 @@ def record_error(res: LoopResult, reason: str, message: str) -> str:
 def finish(cfg: RunConfig, plan: Plan, rec: Recorder, res: LoopResult, out: Path,
            ctrl: PlatoonController | None) -> dict:
     summary = build_summary(cfg, plan, rec, res, out, ctrl)
+    if cfg.write_wide and rec.vehicle_ids:  # the wide tables' vehicles, for the pictures
+        write_vehicles(out, rec, ctrl.vehicle_types() if ctrl is not None else {})
     atomic.write_json(out / "summary.json", summary)
     return summary
 
 
-def _adapter(cfg: RunConfig, plan: Plan, gui_env: dict[str, str] | None):
+def _gui_args(out: Path, screenshot: bool) -> tuple[str, ...]:
+    """sumo-gui options of ``run --gui``: the replay's view scheme (white background, vehicles
+    LIVE_EXAGGERATION times their size) and, for a screenshot, a window whose canvas holds the
+    screenshot's widest strip at 1:1 (platoonctl/replay/layout.py; it costs ~15 % more wall
+    time on tiny under Xvfb, so only then)."""
+    from platoonctl.replay.files import View, view_settings
+    from platoonctl.replay.layout import LIVE_EXAGGERATION, live_window
+
+    settings = out / GUI_VIEW_FILE
+    atomic.write_text(settings, view_settings(View(0, 0, 0, 0, LIVE_EXAGGERATION), 0.0))
+    if not screenshot:
+        return ("--gui-settings-file", str(settings))
+    w, h = live_window()
+    return ("--gui-settings-file", str(settings), "--window-size", f"{w},{h}")
+
+
+#: the view settings ``run --gui`` writes into the run directory
+GUI_VIEW_FILE = "gui-view.xml"
+
+
+def _adapter(cfg: RunConfig, plan: Plan, gui_env: dict[str, str] | None, out: Path):
     """The SUMO adapter of the run (sumo-gui with ``cfg.gui``), told the road's offsets."""
     from platoonctl.sumo.adapter import GuiOptions, SumoAdapter
 
-    adapter = SumoAdapter(GuiOptions(cfg.gui_binary, cfg.gui_delay_s, env=gui_env)
+    adapter = SumoAdapter(GuiOptions(cfg.gui_binary, cfg.gui_delay_s, env=gui_env,
+                                     extra_args=_gui_args(out, cfg.gui_screenshot is not None))
                           if cfg.gui else None)
     adapter.use_road(plan.scenario.road.offsets)
     return adapter
@@ -677,7 +758,7 @@ def run(cfg: RunConfig, listeners: Sequence[Callable[[float], None]] = (),
         from platoonctl.sumo.adapter import SUMO_ERRORS
 
         sumo_errors = SUMO_ERRORS
-        adapter = _adapter(cfg, plan, gui_env)
+        adapter = _adapter(cfg, plan, gui_env, out)
         check.wait()  # its errors are recorded
         adapter.start(args, stderr_path=out / "sumo.stderr")
         ctrl = PlatoonController(adapter, plan.policy, plan.ccfg, catalog=plan.catalog)
@@ -712,7 +793,8 @@ def run(cfg: RunConfig, listeners: Sequence[Callable[[float], None]] = (),
 class GuiView:
     """``--gui``: colours the vehicles as the replay does (type hue x platoon role shade,
     the disturbance vehicle red), only when a vehicle's class changes; takes the screenshot
-    one step before the end (sumo-gui writes it during the next step)."""
+    one step before the end (sumo-gui writes it during the next step) and composes it as the
+    replay does (platoonctl/replay/image.py: SCREENSHOT_SIZE, rows, legend band)."""
 
     def __init__(self, adapter, ctrl: PlatoonController, screenshot: Path | None,
                  shot_s: float) -> None:
@@ -721,6 +803,8 @@ class GuiView:
         self._cls: dict[str, int] = {}
         self._framed = False
         self.shot_taken = False
+        #: (raw capture, boundary it shows, Layout, time) once taken
+        self._shot: tuple[Path, tuple[float, float, float, float], Any, float] | None = None
 
     def __call__(self, t: float) -> None:
         from platoonctl.core.types import TYPE_NAMES
@@ -742,17 +826,55 @@ class GuiView:
             self.adapter.gui_frame(ctrl.ids)
             self._framed = True
         if self.screenshot is not None and not self.shot_taken and t >= self.shot_s - 1e-9:
-            self.adapter.gui_frame(ctrl.ids)
-            self.adapter.gui_screenshot(self.screenshot)
-            self.shot_taken = True
+            self._take(t)
+
+    def _take(self, t: float) -> None:
+        """Frame the vehicles as the replay's layout does and capture the canvas (written
+        by sumo-gui during the next step)."""
+        from platoonctl.replay.layout import (
+            GUI_CHROME_PX,
+            SCREENSHOT_SIZE,
+            live_window,
+            points_layout,
+        )
+
+        assert self.screenshot is not None
+        ids = self.ctrl.ids
+        if ids:
+            x, y = self.adapter.gui_positions(ids)
+        else:  # the road emptied: the view as it is
+            x0, y0, x1, y1 = self.adapter.gui_boundary()
+            x, y = [x1, x0], [(y0 + y1) / 2] * 2
+        canvas_w = live_window()[0] - GUI_CHROME_PX[0]
+        layout = points_layout(x, y, SCREENSHOT_SIZE, max_rows_=canvas_w // SCREENSHOT_SIZE[0])
+        s = layout.strip
+        visible = self.adapter.gui_set_boundary((s.xmin, s.ymin, s.xmax, s.ymax))
+        png = self.screenshot.resolve()
+        raw = png.with_name(png.stem + ".partial.png")
+        raw.unlink(missing_ok=True)
+        self.adapter.gui_screenshot(raw)
+        self._shot = (raw, visible, layout, t)
+        self.shot_taken = True
 
     def finish(self) -> None:
-        """The run stopped early (the road emptied): take the screenshot now."""
-        if self.screenshot is not None and not self.shot_taken and self.adapter.running:
-            self.adapter.gui_frame(self.ctrl.ids)
-            self.adapter.gui_screenshot(self.screenshot)
-            self.shot_taken = True
+        """After the last step: take the screenshot now if the run stopped early (the road
+        emptied), then compose it (the replay's rows and legend band)."""
+        from platoonctl.replay.image import finish_screenshot, screenshot_title
+        from platoonctl.replay.layout import LIVE_EXAGGERATION
+
+        if self.screenshot is None:
+            return
+        if not self.shot_taken and self.adapter.running:
+            self._take(self.shot_s)
             self.adapter.step()
+        if self._shot is None:
+            return
+        raw, visible, layout, t = self._shot
+        if not raw.is_file() or raw.stat().st_size == 0:
+            raise PlatoonctlError(f"sumo-gui wrote no screenshot to {raw}")
+        title = screenshot_title("platoonctl run --gui", t, layout, LIVE_EXAGGERATION)
+        finish_screenshot(raw, self.screenshot, visible, layout, title)
+        raw.unlink(missing_ok=True)
 
 
 def _is_main_thread() -> bool:
