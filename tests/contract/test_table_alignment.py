@@ -173,7 +173,7 @@ def test_experiment_validate(tmp_path: Path, capsys) -> None:
     out = _out(capsys, "experiment", "validate", "--dynamics", "paper", "--patterns", "PA,A",
                "--followers", "3", "--no-orders", "--no-progress", "--out", str(tmp_path / "v"))
     lines = block(out, r"^dynamics ", r"^within tol:")
-    assert len(lines) == 3 and check_aligned(lines, header=True) == 8
+    assert len(lines) == 3 and check_aligned(lines, header=True) == 9
 
 
 def test_compare_markdown() -> None:
