@@ -464,8 +464,11 @@ def _stale_derived(pats: dict, prof: ModelProfile, where: str) -> str:
     error message ('' if none): such an edit would be ignored (they are always recomputed), so
     it is refused, naming the coefficients to edit instead.  A missing one is fine."""
     def differs(stored: object, value: float) -> bool:
-        x = stored if isinstance(stored, int | float) and not isinstance(stored, bool) else None
-        return x is None or not np.isclose(x, value, rtol=DERIVED_RTOL, atol=1e-12)
+        try:
+            x = _float(stored, where)  # a number, or "inf"/"-inf" as to_json writes them
+        except ProfileError:
+            return True
+        return not np.isclose(x, value, rtol=DERIVED_RTOL, atol=1e-12, equal_nan=True)
 
     for j, pname in enumerate(PATTERN_NAMES):
         for i, e in enumerate(pats[pname]):

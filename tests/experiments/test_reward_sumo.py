@@ -88,8 +88,8 @@ def test_measured_reward_from_the_runs(tmp_path, scen, capsys):
 def test_without_ps2_the_measured_reward_is_skipped_and_said(tmp_path, scen, capsys):
     out = tmp_path / "out"
     assert main(_argv(scen, out, "--policies", "ps1", "--replications", "1")) == 0
-    err = capsys.readouterr().err
-    assert "PS2 is not in the grid" in err
+    out_text = capsys.readouterr().out  # a note: on stdout (docs/errors.md)
+    assert "PS2 is not in the grid" in out_text
     d = out / "disturbance"
     s = json.loads((d / "summary.json").read_text())
     assert "PS2 is not in the grid" in s["headline"]["sumo"]["reward_note"]

@@ -66,7 +66,8 @@ def test_validate_every_member_and_the_mix(profile: Path, tmp_path: Path, capsys
                "--strategies", "ps2,none", "--replications", "1", "--warmup", "200",
                "--end", "230") == 0
     text = capsys.readouterr()
-    assert "in its demand shares (CAV 0.385, CHV 0.096, AV 0.154, HV 0.365)" in text.err
+    # a note: on stdout (docs/errors.md)
+    assert "in its demand shares (CAV 0.385, CHV 0.096, AV 0.154, HV 0.365)" in text.out
     import pandas as pd
 
     runs = pd.read_csv(out / "orders_runs.csv")
