@@ -34,6 +34,7 @@ import traci.connection
 import traci.main
 from numpy.typing import NDArray
 
+from platoonctl.core.lane_order import lane_order
 from platoonctl.errors import PlatoonctlError, ScenarioError
 
 # SUMO's check (``sumo -X always``, a subprocess) lives in platoonctl.sumo.check, which imports
@@ -322,7 +323,7 @@ class SumoAdapter:
             acc = np.zeros(n)
         if n < 2 or (pos[:-1] >= pos[1:]).all():  # already front to back (the usual case)
             return VehicleState(ids if isinstance(ids, list) else list(ids), pos, spd, acc)
-        order = np.argsort(-pos, kind="stable")
+        order = lane_order(None, pos).order  # core.lane_order: one order per lane
         return VehicleState([ids[k] for k in order], pos[order], spd[order], acc[order])
 
     def read_speeds(self, ids: Sequence[str]) -> NDArray[np.float64]:

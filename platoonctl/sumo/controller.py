@@ -17,7 +17,7 @@ AV and HV vehicles are never switched (they keep the user's vType); the disturba
   inside its platoon or behind a CHV, which SUMO would otherwise treat as a non-CACC leader).
   Headway *increases* are ramped with ``setTau`` at ``headway_ramp_s_per_s`` (a jump from 0.6 s
   to 1.4 s would make SUMO brake at 9 m/s^2 in one step); decreases apply at once.
-- ``paper``: CAV and AV accelerations come from the Appendix B laws (``pattern_accel``: linear
+- ``paper``: CAV and AV accelerations come from the Appendix B laws (``core.paper_laws``: linear
   ACC k1, k2; CACC Taylor form kp, kd, dt) every simulation step, clipped to
   [-decel_max, accel_max], applied with ``setSpeed(v + a dt)`` under speed mode 0 (all SUMO
   checks off, so the simulated motion is exactly the law; collisions are reported, not
@@ -38,8 +38,10 @@ import numpy as np
 from numpy.typing import NDArray
 
 from platoonctl.core.faults import FaultConfig
-from platoonctl.core.models import ModelParams, acc_accel, cacc_accel, pattern_accel
+from platoonctl.core.lane_order import spacing_front_to_front
+from platoonctl.core.models import ModelParams
 from platoonctl.core.observation import mix_windows, type_csum
+from platoonctl.core.paper_laws import PaperLimits, PaperRows, paper_speeds, safe_speed
 from platoonctl.core.speeds import V_E_DEFAULT_MS, OperatingSpeed, SpeedState
 from platoonctl.core.topology import Bridging, Topology, TopologyConfig, build_topology
 from platoonctl.core.types import (
@@ -57,8 +59,10 @@ from platoonctl.sumo.decision import decide, join_actions, observe, observe_agai
 from platoonctl.sumo.inputs import TYPE_PARAM
 from platoonctl.sumo.vtypes import TYPE_PATTERNS, Catalog, derived_id, template_id
 
+#: ``paper_speeds``, ``PaperLimits`` and ``safe_speed`` live in ``core.paper_laws`` (re-exported)
 __all__ = ["decide", "PlatoonController", "ControllerConfig", "Dynamics", "LeaderProfile",
-           "Fleet", "paper_speeds", "spacing_front_to_front", "FCD_PARAMS"]
+           "Fleet", "PaperLimits", "paper_speeds", "safe_speed", "spacing_front_to_front",
+           "FCD_PARAMS"]
 
 if TYPE_CHECKING:
     from platoonctl.sumo.adapter import SumoAdapter, VehicleState, VTypeLimits
@@ -167,172 +171,6 @@ def check_policy(policy: Policy, cfg: ControllerConfig) -> None:
 
 
 # ------------------------------------------------------------------------------ pure logic
-
-
-def spacing_front_to_front(pos: NDArray[np.float64]) -> NDArray[np.float64]:
-    """Front-to-front distance of each vehicle to the one ahead (road order); [0] = 0."""
-    sp = np.zeros_like(pos)
-    sp[1:] = np.maximum(pos[:-1] - pos[1:], 0.0)
-    return sp
-
-
-#: free-road law of paper-driven vehicles: a = FREE_FLOW_GAIN * (v_des - v) [1/s] (SUMO's ACC
-#: speed-control gain, 0.4)
-FREE_FLOW_GAIN = 0.4
-
-
-@dataclass(frozen=True)
-class PaperLimits:
-    """Per road position: each vehicle's own limits for the paper laws (its vType's, as SUMO
-    holds them) and its free-road target speed."""
-
-    accel: NDArray[np.float64]  # vType accel [m/s^2]
-    emergency_decel: NDArray[np.float64]  # vType emergencyDecel [m/s^2]
-    max_speed: NDArray[np.float64]  # vType maxSpeed [m/s]
-    v_des: NDArray[np.float64]  # lane speed limit x speedFactor, capped at maxSpeed [m/s]
-
-    def rows(self, idx: NDArray[np.intp], dt: float) -> PaperRows:
-        """The limits of the rows ``idx`` (and of the vehicles ahead of them), precomputed
-        for a step of ``dt`` (the controller keeps them while the road order holds)."""
-        ahead = np.maximum(idx - 1, 0)
-        b = self.emergency_decel[idx]
-        return PaperRows(self.accel[idx], -b, -b * dt, self.max_speed[idx], self.v_des[idx],
-                         b, 2.0 / b, 0.5 / self.emergency_decel[ahead], bool((idx > 0).all()),
-                         dt)
-
-
-@dataclass
-class PaperRows:
-    """``PaperLimits`` of the rows a step computes (see ``PaperLimits.rows``)."""
-
-    accel: NDArray[np.float64]
-    lo: NDArray[np.float64]  # -emergencyDecel
-    lo_dt: NDArray[np.float64]  # -emergencyDecel * dt
-    max_speed: NDArray[np.float64]
-    v_des: NDArray[np.float64]
-    b: NDArray[np.float64]  # emergencyDecel
-    two_over_b: NDArray[np.float64]  # 2 / emergencyDecel
-    half_over_b_lead: NDArray[np.float64]  # 1 / (2 emergencyDecel of the vehicle ahead)
-    all_lead: bool  # every row has a vehicle ahead
-    dt: float
-
-
-@dataclass(frozen=True)
-class PaperStep:
-    v_next: NDArray[np.float64]
-    accel: NDArray[np.float64]
-    n_clipped: int  # law outside [-emergencyDecel, accel]
-    n_speed_capped: int  # v + a dt above maxSpeed
-    n_safety_capped: int  # v + a dt above the safe speed behind the leader
-
-
-def safe_speed(gap: NDArray[np.float64], v_lead: NDArray[np.float64],
-               b_follow: NDArray[np.float64], b_lead: NDArray[np.float64],
-               dt: float) -> NDArray[np.float64]:
-    """Largest next-step speed v+ from which the follower, braking at b_follow after this
-    step, stops behind a leader that brakes at b_lead from v_lead now (semi-implicit Euler:
-    v+ dt + v+^2 / (2 b_follow) <= gap + v_lead^2 / (2 b_lead) - v_lead dt / 2; gap
-    bumper-to-bumper [m]).  The Gipps/Krauss safe speed, with both vehicles' emergencyDecel."""
-    return _safe(gap, v_lead, b_follow, 2.0 / b_follow, 0.5 / b_lead, dt)
-
-
-def _safe(gap: NDArray[np.float64], v_lead: NDArray[np.float64], b: NDArray[np.float64],
-          two_over_b: NDArray[np.float64], half_over_b_lead: NDArray[np.float64],
-          dt: float) -> NDArray[np.float64]:
-    room = np.maximum(gap + v_lead * (v_lead * half_over_b_lead - 0.5 * dt), 0.0)
-    return b * (np.sqrt(dt * dt + two_over_b * room) - dt)
-
-
-def paper_speeds(
-    model: NDArray[np.int8],
-    pos: NDArray[np.float64],
-    speed: NDArray[np.float64],
-    tau: NDArray[np.float64],
-    dt: float,
-    cfg: ControllerConfig,
-    idx: NDArray[np.intp] | None = None,
-    gap_err: NDArray[np.float64] | None = None,
-    lead_speed: NDArray[np.float64] | None = None,
-    length: NDArray[np.float64] | None = None,
-    min_gap: NDArray[np.float64] | None = None,
-    limits: PaperLimits | PaperRows | None = None,
-) -> PaperStep:
-    """Commanded next-step speeds of the vehicles ``idx`` (road positions; default all but
-    the first) under the Appendix B laws of their ``model``.
-
-    Returns a PaperStep for ``idx``; semi-implicit Euler as SUMO integrates:
-    v_{k+1} = v_k + a_k dt, x_{k+1} = x_k + v_{k+1} dt.
-
-    With ``limits`` (the controller always gives them), per vehicle (docs/sumo.md):
-    a = clip(min(a_law, FREE_FLOW_GAIN (v_des - v)), -emergencyDecel, accel),
-    v+ = max(min(v + a dt, maxSpeed, v_safe), v - emergencyDecel dt, 0), v_safe =
-    ``safe_speed`` behind the vehicle ahead (true gap, the leader's emergencyDecel).  A
-    vehicle at road position 0 (no leader) drives the free-road law only.  Without
-    ``limits``: the SPEC's fixed clip [-cfg.decel_max, cfg.accel_max], no free-road law, no
-    speed caps.
-    Fault hooks (``platoonctl.sumo.faults``; None = exact), arrays over all road positions:
-    gap_err [m] added to each measured gap, lead_speed[k] = the leader speed row k's law sees
-    (noisy / delayed) [m/s]; length / min_gap: per-vehicle length and standstill gap s0 [m]
-    (None = the ModelParams values)."""
-    if idx is None:
-        idx = np.arange(1, len(pos))
-    if idx.size == 0:
-        z = np.zeros(0)
-        return PaperStep(z, z, 0, 0, 0)
-    ahead = np.maximum(idx - 1, 0)
-    lead_len = cfg.params.length_m if length is None else length[ahead]
-    true_gap = pos[ahead] - pos[idx] - lead_len  # bumper-to-bumper [m]
-    gap = true_gap if gap_err is None else true_gap + gap_err[idx]
-    v = speed[idx]
-    v_ahead = speed[ahead]
-    dv = (v_ahead if lead_speed is None else lead_speed[idx]) - v
-    acc = _law_accel(model[idx], gap, v, dv, tau[idx], cfg,
-                     None if min_gap is None else min_gap[idx])
-    if limits is None:
-        clipped = np.clip(acc, -cfg.decel_max, cfg.accel_max)
-        n_clip = int(np.count_nonzero(clipped != acc))
-        return PaperStep(np.maximum(v + clipped * dt, 0.0), clipped, n_clip, 0, 0)
-    r = limits if isinstance(limits, PaperRows) else limits.rows(idx, dt)
-    return _limited_step(acc, v, v_ahead, true_gap, idx, r, dt)
-
-
-def _law_accel(m: NDArray[np.int8], gap: NDArray[np.float64], v: NDArray[np.float64],
-               dv: NDArray[np.float64], T: NDArray[np.float64], cfg: ControllerConfig,
-               min_gap: NDArray[np.float64] | None) -> NDArray[np.float64]:
-    """The Appendix B acceleration of each row under its model ``m`` (min_gap: the rows'
-    standstill gaps s0, None = the ModelParams value)."""
-    if (m == Model.IDM).any():  # general path (the controller never sends IDM vehicles here)
-        return pattern_accel(m, gap, v, dv, T, cfg.params)
-    # the same core laws without pattern_accel's masking: this runs every step
-    net = gap - (cfg.params.s0 if min_gap is None else min_gap)
-    return np.where(m == Model.ACC, acc_accel(net, v, dv, T, cfg.params.acc),
-                    cacc_accel(net, v, dv, T, cfg.params.cacc))
-
-
-def _limited_step(acc: NDArray[np.float64], v: NDArray[np.float64],
-                  v_ahead: NDArray[np.float64], true_gap: NDArray[np.float64],
-                  idx: NDArray[np.intp], r: PaperRows, dt: float) -> PaperStep:
-    """``paper_speeds`` with each vehicle's own limits: the free-road law, the clip to
-    [-emergencyDecel, accel], then the caps maxSpeed and the safe speed behind the leader."""
-    if not r.all_lead:
-        acc = np.where(idx > 0, acc, np.inf)  # no vehicle ahead: the free-road law only
-    acc = np.minimum(acc, FREE_FLOW_GAIN * (r.v_des - v))
-    clipped = np.minimum(np.maximum(acc, r.lo), r.accel)  # np.clip, cheaper
-    n_clip = int(np.count_nonzero(clipped != acc))
-    v_law = v + clipped * dt
-    v_safe = _safe(true_gap, v_ahead, r.b, r.two_over_b, r.half_over_b_lead, dt)
-    if not r.all_lead:
-        v_safe = np.where(idx > 0, v_safe, np.inf)
-    cap = np.minimum(r.max_speed, v_safe)
-    over = v_law > cap
-    if not np.count_nonzero(over):  # the usual case: no bound binds, the law as it is
-        v_next = np.maximum(v_law, 0.0)
-        return PaperStep(v_next, clipped, n_clip, 0, 0)
-    n_speed = int(np.count_nonzero(v_law > r.max_speed))
-    n_safe = int(np.count_nonzero(np.minimum(v_law, r.max_speed) > v_safe))
-    # never brake harder than emergencyDecel (v_law >= v - emergencyDecel dt already)
-    v_next = np.maximum(np.where(over, np.maximum(cap, v + r.lo_dt), v_law), 0.0)
-    return PaperStep(v_next, (v_next - v) / dt, n_clip, n_speed, n_safe)
 
 
 # ------------------------------------------------------------------------------ controller
@@ -764,18 +602,34 @@ class PlatoonController:
 
     def _decide_round(self, prev: Topology, state: VehicleState,
                       in_range: NDArray[np.bool_], v_measured: float | None) -> Topology | None:
-        """The round's new topology (None: exactly the current one, see _context_round)."""
-        pos = state.pos
+        """The round's new topology (None: exactly the current one, see _context_round).
+
+        Every policy but the oracle is asked through ``_act`` (the one route to its
+        ``act``): observations (with faults: as the members see them; a context-reading
+        policy's: rebuilt only where they can differ) -> actions -> topology."""
         if self.oracle is not None:
             return self._oracle_round(prev, state, in_range)
-        if self._contextual and (self.faults is None or self.faults.proc is None):
-            return self._context_round(prev, pos, in_range, v_measured)
+        spacing = spacing_front_to_front(state.pos)
+        faults = self.faults
+        if faults is not None and faults.proc is not None:
+            obs, draw = faults.seen(self.types, prev, self.policy, self.topo_cfg, spacing,
+                                    v_measured)
+            return faults.topology(self.types, prev, self._act(obs), self.topo_cfg, spacing,
+                                   draw, state.speed)
+        if self._contextual:
+            return self._context_round(prev, spacing, in_range, v_measured)
+        obs = None if self._obs_free else observe(self.types, prev, self.policy, spacing,
+                                                  self.cfg.comm_range_m, v_measured)
+        topo = build_topology(self.types, self._act(obs), self.topo_cfg, spacing_m=spacing)
+        if faults is not None:
+            faults.count_ideal(self.types, topo)
+        return topo
+
+    def _act(self, obs: NDArray[np.float32] | None) -> NDArray[np.int8]:
+        """The policy's actions on this round's observations (None: PS1 / PS2 / none, which
+        observe nothing); the one place a control round asks the policy."""
         self.n_policy_calls += 0 if self._obs_free else 1
-        if self.faults is None:
-            return decide(self.types, prev, self.policy, self.topo_cfg,
-                          spacing_front_to_front(pos), v_e=v_measured)
-        return self.faults.round(self.types, prev, self.policy, self.topo_cfg,
-                                 spacing_front_to_front(pos), state.speed, v_e=v_measured)
+        return join_actions(self.types, self.policy, obs)
 
     def _adopt(self, ids: list[str], topo: Topology, prev: Topology, carried: bool,
                in_range: NDArray[np.bool_]) -> None:
@@ -793,13 +647,12 @@ class PlatoonController:
         self._apply(ids, topo)
         self._ramp()
 
-    def _context_round(self, prev: Topology, pos: NDArray[np.float64],
+    def _context_round(self, prev: Topology, spacing: NDArray[np.float64],
                        in_range: NDArray[np.bool_], v_e: float | None) -> Topology | None:
         """A context-reading policy's round without faults: the new topology, or None when it
         is exactly the current one (the same observations, or the same decisions, and the
         same range checks as the round that formed it)."""
         R = self.cfg.comm_range_m
-        spacing = spacing_front_to_front(pos)
         key = None
         if self._last_obs is not None and prev is self._obs_prev:  # same 11 fields
             win = mix_windows(spacing, R)
@@ -826,10 +679,8 @@ class PlatoonController:
             if self.faults is not None:
                 self.faults.repeat()
             return None
-        self.n_policy_calls += 1
         self._last_obs, self._obs_prev = obs, prev
-        actions = join_actions(self.types, self.policy, obs)
-        return self._topology_of(actions, same_range, spacing)
+        return self._topology_of(self._act(obs), same_range, spacing)
 
     def _topology_of(self, actions: NDArray[np.int8], same_range: bool,
                      spacing: NDArray[np.float64]) -> Topology | None:

@@ -75,22 +75,26 @@ def decide(
     mask and the observations as the members see them (latency); None = ideal.
     v_e: the operating speed [m/s] for observation-version-2 policies.
     """
-    if isinstance(policy, ConstantPolicy) and observable is None:
-        # PS1 / PS2 / none: the same action for every C row, whatever it observes
-        actions = np.zeros(len(types), dtype=np.int8)
-        actions[IS_CONNECTED[types]] = policy.action
-        return build_topology(types, actions, topo_cfg, spacing_m=spacing_m)
-    if obs is None:
+    if obs is None and not isinstance(policy, ConstantPolicy):
         obs = observe(types, prev, policy, spacing_m, topo_cfg.comm_range_m, v_e)
     actions = join_actions(types, policy, obs)
     return build_topology(types, actions, topo_cfg, spacing_m=spacing_m, observable=observable)
 
 
 def join_actions(types: NDArray[np.int8], policy: Policy,
-                 obs: NDArray[np.float32]) -> NDArray[np.int8]:
-    """The policy's 0/1 join action of every vehicle (road order; 0 for H rows), checked."""
+                 obs: NDArray[np.float32] | None) -> NDArray[np.int8]:
+    """The policy's 0/1 join action of every vehicle (road order; 0 for H rows), checked.
+
+    The one route by which a SUMO run asks a policy (``decide``, the fault rounds and the
+    controller's cached rounds all come here).  PS1 / PS2 / none (``ConstantPolicy``) take
+    the same action in every C row whatever they observe: ``obs`` may be None for them."""
     c_rows = IS_CONNECTED[types]
     actions = np.zeros(len(types), dtype=np.int8)
+    if isinstance(policy, ConstantPolicy):
+        actions[c_rows] = policy.action
+        return actions
+    if obs is None:
+        raise ValueError("join_actions: a policy that reads observations needs obs")
     if c_rows.any():
         a = np.asarray(policy.act(obs[c_rows]))
         if a.shape != (int(c_rows.sum()),) or not np.isin(a, (0, 1)).all():

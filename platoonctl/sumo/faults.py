@@ -1,11 +1,11 @@
 """The SUMO layer's faults: per-interval fault draws for the controller of a SUMO run, and the
 summary counters.
 
-``FaultMonitor.round`` replaces ``decision.decide`` when a run has a ``FaultConfig``:
+With a ``FaultConfig`` the controller's round goes through the monitor:
 
-- no faults (``FaultConfig()``): exactly ``decide``'s call (no random draws, bit for bit the
-  fault-free result), plus counting the time C vehicles spend demoted;
-- with faults: the interval's draws (``platoonctl.core.faults``) -> the observations as the
+- no faults (``FaultConfig()``): the fault-free round (no random draws, bit for bit the
+  fault-free result), plus counting the time C vehicles spend demoted (``count_ideal``);
+- with faults (``seen``, then the policy, then ``topology``): the interval's draws (``platoonctl.core.faults``) -> the observations as the
   members see them (latency) -> the policy -> the topology under the integrity rule (and the
   noisy distances), and for the counters the topology the *same actions* give without faults.
 
@@ -34,6 +34,7 @@ from numpy.typing import NDArray
 
 from platoonctl.core.faults import (
     FaultConfig,
+    FaultDraw,
     FaultProcess,
     ctv_index,
     noisy_spacing,
@@ -42,27 +43,13 @@ from platoonctl.core.faults import (
 from platoonctl.core.topology import Topology, TopologyConfig, build_topology
 from platoonctl.core.types import IS_CONNECTED, Model, Pattern
 from platoonctl.policy.base import Policy
-from platoonctl.sumo.decision import decide, observe
+from platoonctl.sumo.decision import observe
 
 #: demoted pattern of each vehicle type (SPEC §4: CAV -> A (ACC), CHV -> H); -2 = none (no
 #: pattern, NO_PATTERN = -1 included, ever equals it)
 _DEMOTED = np.array([Pattern.A, Pattern.H, -2, -2], dtype=np.int8)
 
 COUNTERS = ("rounds", "links_lost", "relays_lost", "blocked_joins", "dissolutions")
-
-
-class _Recording:
-    """Wraps a policy and keeps its last actions (to rebuild the fault-free topology)."""
-
-    def __init__(self, policy: Policy) -> None:
-        self.policy = policy
-        self.name = policy.name
-        self.scheme = policy.scheme
-        self.last: NDArray | None = None
-
-    def act(self, obs):
-        self.last = np.asarray(self.policy.act(obs))
-        return self.last
 
 
 class FaultMonitor:
@@ -97,31 +84,30 @@ class FaultMonitor:
         self.counts["rounds"] += 1
         self._demoted += self._n_demoted(types, topo.pattern)
 
-    # -- one control interval
-    def round(self, types: NDArray[np.int8], prev: Topology, policy,
-              topo_cfg: TopologyConfig, spacing_m: NDArray[np.float64],
-              speed: NDArray[np.float64] | None = None, v_e: float | None = None,
-              obs: NDArray[np.float32] | None = None) -> Topology:
-        """One round; ``obs``: the ideal observations if the caller built them already (no
-        faults only: with faults the members see their own, noisy ones)."""
-        if self.proc is None:
-            topo = decide(types, prev, policy, topo_cfg, spacing_m, obs=obs, v_e=v_e)
-            self.count_ideal(types, topo)
-            return topo
+    # -- one control interval with faults (the controller asks the policy in between)
+    def seen(self, types: NDArray[np.int8], prev: Topology, policy: Policy,
+             topo_cfg: TopologyConfig, spacing_m: NDArray[np.float64],
+             v_e: float | None = None) -> tuple[NDArray[np.float32], FaultDraw]:
+        """The interval's fault draws and the observations as the members see them
+        (latency); the controller gives them to the policy (``decision.join_actions``) and
+        the actions to ``topology``."""
+        assert self.proc is not None, "seen(): a monitor without faults has no draws"
         self.counts["rounds"] += 1
-        n = len(types)
-        draw = self.proc.draw((1, n))
-        t2 = types[None]
+        draw = self.proc.draw((1, len(types)))
         obs = self.proc.observe(observe(types, prev, policy, spacing_m, topo_cfg.comm_range_m,
                                         v_e))
-        ob = draw.observable(t2)
-        rec = _Recording(policy)
-        topo = decide(types, prev, rec, topo_cfg, noisy_spacing(spacing_m, draw.spacing_err_m),
-                      observable=None if ob is None else ob[0], obs=obs)
-        actions = np.zeros(n, dtype=np.int8)
-        c = IS_CONNECTED[types]
-        if rec.last is not None:
-            actions[c] = rec.last
+        return obs, draw
+
+    def topology(self, types: NDArray[np.int8], prev: Topology, actions: NDArray[np.int8],
+                 topo_cfg: TopologyConfig, spacing_m: NDArray[np.float64], draw: FaultDraw,
+                 speed: NDArray[np.float64] | None = None) -> Topology:
+        """The topology of the policy's ``actions`` under the integrity rule and the noisy
+        distances of ``draw``; counted against the topology the same actions give without
+        faults."""
+        ob = draw.observable(types[None])
+        topo = build_topology(types, actions, topo_cfg,
+                              spacing_m=noisy_spacing(spacing_m, draw.spacing_err_m),
+                              observable=None if ob is None else ob[0])
         ref = build_topology(types, actions, topo_cfg, spacing_m=spacing_m)
         self._count(types, prev, topo, ref, draw)
         if self.perturbs_dynamics and self.cfg.v2v_latency > 0 and speed is not None:
