@@ -21,7 +21,7 @@ def register(sub: argparse._SubParsersAction) -> None:
         description="Run a SUMO scenario (libsumo, in-process) with the platoon controller: "
         "every control interval the topology is rebuilt from measured distances, the policy "
         "decides joins, and CAV/CHV vehicles are switched to their pattern's headway/model "
-        "(vTypes derived from the scenario's own). Any single-lane scenario runs: vehicle "
+        "(vTypes derived from the scenario's own). Any single-lane road or multi-lane corridor (on-/off-ramps) runs: vehicle "
         "types come from platoonctl.type params or --type-map. Writes time series (TTCI, speed SD, VT-Micro fuel/"
         "CO2/NOx, platoons), per-vehicle speeds, summary.json, config.json, SUMO's log and FCD.",
         formatter_class=argparse.ArgumentDefaultsHelpFormatter,
@@ -52,6 +52,13 @@ def register(sub: argparse._SubParsersAction) -> None:
                    "ACC/CACC laws computed in Python each step (IDM native), within each "
                    "vehicle's vType accel/emergencyDecel/maxSpeed, with a free-road law toward "
                    "lane limit x speedFactor and a safe-speed cap (docs/sumo.md)")
+    p.add_argument("--platoon-lane-change", choices=["free", "hold", "leave-first"],
+                   default="free",
+                   help="multi-lane roads: what platoon members may do. free: SUMO's lane-"
+                   "change model decides; hold: followers keep their lane while in a platoon "
+                   "(lane-change mode 514, strategic changes only, as simpla); leave-first: as "
+                   "hold, and a follower that wants to change lane leaves its platoon first. "
+                   "A leader's lane change splits its platoon (docs/sumo.md, Multi-lane roads)")
     p.add_argument("--control-interval", type=number, default=0.1, metavar="S",
                    help="topology/policy period [s], a multiple of the step length")
     p.add_argument("--sample-interval", type=number, default=None, metavar="S",
@@ -121,6 +128,7 @@ def config_from(args: argparse.Namespace):
         seed=args.seed, out=args.out, end_s=args.end, fcd_period_s=args.fcd_period,
         disturbance_start_s=args.disturbance_start, disturbance_decel=args.disturbance_decel,
         disturbance_duration_s=args.disturbance_duration, v_recovery=args.v_recovery, l_max=args.l_max,
+        lane_change=args.platoon_lane_change,
         comm_range_m=args.comm_range, bridging=args.bridging,
         headway_ramp_s_per_s=args.headway_ramp, faults=faults_from(args),
         type_map=args.type_map, unmapped=args.unmapped,
@@ -174,6 +182,16 @@ def print_summary(res) -> None:
         rows += [("fault dissolutions", f["dissolutions"]),
                  ("fault-blocked joins", f["blocked_joins"]),
                  ("fault fallback [veh-s]", f["fault_fallback_vehicle_s"])]
+    ln = s.get("lanes")
+    if ln:
+        rows += [("lane changes", ln["lane_changes"]), ("ramp merges", ln["ramp_merges"]),
+                 ("cut-ins into platoons", ln["cut_ins"]),
+                 ("platoon splits", ln["platoon_splits"]),
+                 ("left before lane change", ln["left_before_lane_change"])]
+        for key, d in ln["per_lane"].items():
+            rows.append((f"lane {key} platooned", f"{d['platooned_share']:.0%} of "
+                         f"{d['vehicle_s']:.0f} veh-s, mean {d['mean_platoons']:.2g} "
+                         f"platoons, max {d['max_platoon_size']}"))
     where = (f"peaks after the disturbance of {s['disturbance']['vehicle']} at "
              f"{s['disturbance']['start_s']:g} s" if ran else "no disturbance: whole-run peaks")
     used = s.get("policy_used")

@@ -17,7 +17,11 @@ from dataclasses import dataclass
 import numpy as np
 from numpy.typing import NDArray
 
-__all__ = ["LaneOrder", "lane_order", "spacing_front_to_front", "lane_spacing"]
+from platoonctl.core.observation import build_observations
+from platoonctl.core.topology import Topology, TopologyConfig, build_topology
+
+__all__ = ["LaneOrder", "lane_order", "spacing_front_to_front", "lane_spacing", "lane_topology",
+           "lane_observations", "lane_ctv"]
 
 
 @dataclass(frozen=True)
@@ -74,3 +78,55 @@ def lane_spacing(pos: NDArray[np.float64], starts: NDArray[np.intp]) -> NDArray[
     sp = spacing_front_to_front(pos)
     sp[starts] = 0.0
     return sp
+
+
+def lane_topology(types: NDArray[np.int8], actions: NDArray[np.int8], cfg: TopologyConfig,
+                  starts: NDArray[np.intp], spacing_m: NDArray[np.float64],
+                  observable: NDArray[np.bool_] | None = None) -> Topology:
+    """``build_topology`` of every lane block, as one topology over the rows (platoon ids are
+    rows of the whole array; no platoon crosses a lane).  One block: ``build_topology``."""
+    if len(starts) <= 1:
+        return build_topology(types, actions, cfg, spacing_m=spacing_m, observable=observable)
+    ends = np.append(starts[1:], len(types))
+    parts = [build_topology(types[a:b], actions[a:b], cfg, spacing_m=spacing_m[a:b],
+                            observable=None if observable is None else observable[a:b])
+             for a, b in zip(starts.tolist(), ends.tolist(), strict=True)]
+    pid = np.concatenate([np.where(p.platoon_id >= 0, p.platoon_id + a, -1)
+                          for p, a in zip(parts, starts.tolist(), strict=True)])
+    return Topology(platoon_id=pid.astype(parts[0].platoon_id.dtype),
+                    z=np.concatenate([p.z for p in parts]),
+                    size=np.concatenate([p.size for p in parts]),
+                    pattern=np.concatenate([p.pattern for p in parts]),
+                    headway_s=np.concatenate([p.headway_s for p in parts]),
+                    joined=np.concatenate([p.joined for p in parts]))
+
+
+def lane_observations(types: NDArray[np.int8], z: NDArray, headway_s: NDArray,
+                      starts: NDArray[np.intp], **context: object) -> NDArray[np.float32]:
+    """``build_observations`` of every lane block (predecessor, follower and the local mix
+    within range all of the vehicle's own lane), one row per vehicle."""
+    sp = context.get("spacing_m")
+    if len(starts) <= 1:
+        return build_observations(types, z, headway_s, **context)  # type: ignore[arg-type]
+    ends = np.append(starts[1:], len(types))
+    out = []
+    for a, b in zip(starts.tolist(), ends.tolist(), strict=True):
+        ctx = dict(context)
+        if sp is not None:
+            ctx["spacing_m"] = np.asarray(sp)[a:b]
+        out.append(build_observations(types[a:b], z[a:b], headway_s[a:b],
+                                      **ctx))  # type: ignore[arg-type]
+    return np.concatenate(out)
+
+
+def lane_ctv(connected: NDArray[np.bool_], starts: NDArray[np.intp]) -> NDArray[np.int64]:
+    """Each row's CTV: the nearest connected vehicle ahead in its own lane (-1 = none)."""
+    n = len(connected)
+    rows = np.arange(n)
+    last_c = np.maximum.accumulate(np.where(connected, rows, -1))
+    ctv = np.full(n, -1, dtype=np.int64)
+    ctv[1:] = last_c[:-1]
+    if len(starts) > 1:
+        block_start = starts[np.searchsorted(starts, rows, side="right") - 1]
+        ctv[ctv < block_start] = -1
+    return ctv

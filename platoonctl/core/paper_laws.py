@@ -49,14 +49,18 @@ class PaperLimits:
     max_speed: NDArray[np.float64]  # vType maxSpeed [m/s]
     v_des: NDArray[np.float64]  # lane speed limit x speedFactor, capped at maxSpeed [m/s]
 
-    def rows(self, idx: NDArray[np.intp], dt: float) -> PaperRows:
+    def rows(self, idx: NDArray[np.intp], dt: float,
+             first: NDArray[np.bool_] | None = None) -> PaperRows:
         """The limits of the rows ``idx`` (and of the vehicles ahead of them), precomputed
-        for a step of ``dt`` (the controller keeps them while the road order holds)."""
+        for a step of ``dt`` (the controller keeps them while the lane order holds).
+        ``first``: rows with no vehicle ahead in their lane (``core.lane_order``; None = only
+        row 0, one lane)."""
         ahead = np.maximum(idx - 1, 0)
         b = self.emergency_decel[idx]
+        has_lead = idx > 0 if first is None else (idx > 0) & ~first[idx]
         return PaperRows(self.accel[idx], -b, -b * dt, self.max_speed[idx], self.v_des[idx],
-                         b, 2.0 / b, 0.5 / self.emergency_decel[ahead], bool((idx > 0).all()),
-                         dt)
+                         b, 2.0 / b, 0.5 / self.emergency_decel[ahead], bool(has_lead.all()),
+                         dt, has_lead)
 
 
 @dataclass
@@ -73,6 +77,7 @@ class PaperRows:
     half_over_b_lead: NDArray[np.float64]  # 1 / (2 emergencyDecel of the vehicle ahead)
     all_lead: bool  # every row has a vehicle ahead
     dt: float
+    has_lead: NDArray[np.bool_] | None = None  # rows with a vehicle ahead in their lane
 
 
 @dataclass(frozen=True)
@@ -172,15 +177,16 @@ def _limited_step(acc: NDArray[np.float64], v: NDArray[np.float64],
                   idx: NDArray[np.intp], r: PaperRows, dt: float) -> PaperStep:
     """``paper_speeds`` with each vehicle's own limits: the free-road law, the clip to
     [-emergencyDecel, accel], then the caps maxSpeed and the safe speed behind the leader."""
+    lead = (idx > 0) if r.has_lead is None else r.has_lead
     if not r.all_lead:
-        acc = np.where(idx > 0, acc, np.inf)  # no vehicle ahead: the free-road law only
+        acc = np.where(lead, acc, np.inf)  # no vehicle ahead: the free-road law only
     acc = np.minimum(acc, FREE_FLOW_GAIN * (r.v_des - v))
     clipped = np.minimum(np.maximum(acc, r.lo), r.accel)  # np.clip, cheaper
     n_clip = int(np.count_nonzero(clipped != acc))
     v_law = v + clipped * dt
     v_safe = _safe(true_gap, v_ahead, r.b, r.two_over_b, r.half_over_b_lead, dt)
     if not r.all_lead:
-        v_safe = np.where(idx > 0, v_safe, np.inf)
+        v_safe = np.where(lead, v_safe, np.inf)
     cap = np.minimum(r.max_speed, v_safe)
     over = v_law > cap
     if not np.count_nonzero(over):  # the usual case: no bound binds, the law as it is

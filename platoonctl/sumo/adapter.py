@@ -56,6 +56,9 @@ class VehicleState:
     pos: NDArray[np.float64]  # lane position of the front bumper [m]
     speed: NDArray[np.float64]  # [m/s]
     accel: NDArray[np.float64]  # acceleration of the last step [m/s^2]
+    #: lane key of each vehicle (multi-lane corridors, ``inputs.Road.lane_keys``); None = one
+    #: lane.  With lanes the rows are in lane order (``core.lane_order``): lane blocks.
+    lane: NDArray[np.int64] | None = None
 
 
 @dataclass(frozen=True)
@@ -105,6 +108,9 @@ class SumoAdapter:
         #: edge -> offset along the road [m] (multi-edge roads); None = positions are lane
         #: positions of the one edge
         self._offsets: dict[str, float] | None = None
+        #: edge -> (key of its leftmost lane, lanes) on a multi-lane corridor; None = one lane
+        self._lane_keys: dict[str, tuple[int, int]] | None = None
+        self._getlane = getattr(raw, "vehicle_getLaneIndex", v.getLaneIndex)
         self._getspeed = getattr(raw, "vehicle_getSpeed", v.getSpeed)
         self._getacc = getattr(raw, "vehicle_getAcceleration", v.getAcceleration)
         self._setspeed = getattr(raw, "vehicle_setSpeed", v.setSpeed)
@@ -301,6 +307,41 @@ class SumoAdapter:
         """Positions along a multi-edge road: offset of the vehicle's edge + lane position."""
         self._offsets = offsets if offsets and len(offsets) > 1 else None
 
+    def use_lanes(self, lane_keys: dict[str, tuple[int, int]] | None) -> None:
+        """Multi-lane corridor: read each vehicle's lane key (``inputs.Road.lane_keys``) and
+        order the state per lane."""
+        self._lane_keys = lane_keys
+
+    def lane_keys(self, ids: Sequence[str]) -> NDArray[np.int64]:
+        """Lane key of each vehicle: its edge's leftmost-lane key + its lane counted from the
+        left (an edge off the corridor: a key of its own, far from the others)."""
+        keys = self._lane_keys or {}
+        out = np.empty(len(ids), dtype=np.int64)
+        for k, vid in enumerate(ids):
+            base, n = keys.get(self._getroad(vid), (10**6, 1))
+            out[k] = base + n - 1 - self._getlane(vid)
+        return out
+
+    def set_lane_change_mode(self, vid: str, mode: int) -> None:
+        self._api.vehicle.setLaneChangeMode(vid, mode)
+
+    def lane_change_wish(self, vid: str) -> int:
+        """The lane-change model's wish without TraCI's influence: -1 right, +1 left, 0 none
+        (``getLaneChangeState`` of both directions, the state before the mode's veto)."""
+        v = self._api.vehicle
+        for d in (1, -1):
+            st = v.getLaneChangeState(vid, d)[1]
+            # LCA_WANTS_LANECHANGE = LCA_LEFT | LCA_RIGHT with a reason; blocked still wants
+            if st & (2 | 4) and st & (8 | 16 | 32 | 64):
+                return d
+        return 0
+
+    def change_lane(self, vid: str, lane_index: int, duration_s: float) -> None:
+        self._api.vehicle.changeLane(vid, lane_index, duration_s)
+
+    def lane_index(self, vid: str) -> int:
+        return int(self._getlane(vid))
+
     def positions(self, ids: Sequence[str]) -> NDArray[np.float64]:
         """Distance along the road of each vehicle's front bumper [m]."""
         n = len(ids)
@@ -321,6 +362,15 @@ class SumoAdapter:
             acc = np.fromiter(map(self._getacc, ids), dtype=np.float64, count=n)
         else:
             acc = np.zeros(n)
+        if self._lane_keys is not None:
+            lane = self.lane_keys(ids)
+            lo = lane_order(lane, pos)
+            order = lo.order
+            if n < 2 or (order == np.arange(n)).all():
+                return VehicleState(ids if isinstance(ids, list) else list(ids), pos, spd, acc,
+                                    lo.lane)
+            return VehicleState([ids[k] for k in order], pos[order], spd[order], acc[order],
+                                lo.lane)
         if n < 2 or (pos[:-1] >= pos[1:]).all():  # already front to back (the usual case)
             return VehicleState(ids if isinstance(ids, list) else list(ids), pos, spd, acc)
         order = lane_order(None, pos).order  # core.lane_order: one order per lane

@@ -38,7 +38,7 @@ import numpy as np
 from numpy.typing import NDArray
 
 from platoonctl.core.faults import FaultConfig
-from platoonctl.core.lane_order import spacing_front_to_front
+from platoonctl.core.lane_order import lane_ctv, lane_spacing, lane_topology, spacing_front_to_front
 from platoonctl.core.models import ModelParams
 from platoonctl.core.observation import mix_windows, type_csum
 from platoonctl.core.paper_laws import PaperLimits, PaperRows, paper_speeds, safe_speed
@@ -57,6 +57,7 @@ from platoonctl.errors import PolicyError
 from platoonctl.policy.base import ConstantPolicy, Policy, as_policy, is_oracle, v_e_grid
 from platoonctl.sumo.decision import decide, join_actions, observe, observe_again, told_v_e
 from platoonctl.sumo.inputs import TYPE_PARAM
+from platoonctl.sumo.lanes import LaneChange, LaneMonitor
 from platoonctl.sumo.vtypes import TYPE_PATTERNS, Catalog, derived_id, template_id
 
 #: ``paper_speeds``, ``PaperLimits`` and ``safe_speed`` live in ``core.paper_laws`` (re-exported)
@@ -142,9 +143,12 @@ class ControllerConfig:
     # V2V/sensing faults (platoonctl.sumo.faults); None = no fault machinery at all,
     # FaultConfig() = no faults but the fault counters of the summary
     faults: FaultConfig | None = None
+    #: multi-lane roads: what platoon members may do (``sumo.lanes.LaneChange``)
+    lane_change: LaneChange = LaneChange.FREE
 
     def __post_init__(self) -> None:
         object.__setattr__(self, "dynamics", Dynamics(self.dynamics))
+        object.__setattr__(self, "lane_change", LaneChange(self.lane_change))
         object.__setattr__(self, "bridging", Bridging(self.bridging))
         if not (np.isfinite(self.control_interval_s) and self.control_interval_s > 0):
             raise ValueError(
@@ -284,6 +288,7 @@ class PlatoonController:
         self._init_vehicle_arrays()
         self._init_round_state(policy)
         self._init_counters()
+        self.lanes: LaneMonitor | None = None  # set on the first multi-lane state
         self.faults = None  # FaultMonitor when cfg.faults is set
         if cfg.faults is not None:
             from platoonctl.sumo.faults import FaultMonitor
@@ -313,6 +318,13 @@ class PlatoonController:
         self._has_ctv = np.zeros(0, dtype=bool)
         self._chk_rows = np.zeros(0, dtype=np.int64)
         self._chk_ctv = np.zeros(0, dtype=np.int64)
+        #: multi-lane roads: lane key of each row and the first row of each lane block
+        #: (``core.lane_order``); None / [0] on one lane
+        self._lane: NDArray[np.int64] | None = None
+        self._starts = np.zeros(1, dtype=np.intp)
+        self._first = np.zeros(0, dtype=bool)
+        self._t = 0.0
+        self._state: VehicleState | None = None
 
     def _init_round_state(self, policy: Policy) -> None:
         """What the control rounds remember between them, and when they may skip a round."""
@@ -431,19 +443,25 @@ class PlatoonController:
         self._carry, self.topology = self.topology, None  # re-plan with it exempt
         self._stable, self._skip = False, 0
 
-    def _reorder(self, ids: list[str]) -> None:
-        """New road order (vehicles entered or left, overlap after a collision): permute."""
+    def _reorder(self, ids: list[str], lane: NDArray[np.int64] | None = None) -> None:
+        """New lane order (vehicles entered, left or changed lane, overlap after a
+        collision): permute."""
         self._last_obs = self._csum = self._last_actions = None  # other rows now
         self._oracle_cache = {}  # other types, other range-check rows
         self._oracle_key = None
         moved = _Reorder.between(self._ids, ids)
         self._permute_commanded(moved)
+        old_ids, old_lane = self._ids, self._lane
         self._ids = ids  # the caller's list: an identity check is enough while it is reused
+        self._set_lanes(lane)
         self._read_vehicles(ids)
         self._find_ctvs()
         # the last topology in the new order (entering vehicles: no platoon): the next round's
         # observations see the platoons as they were, not a road without platoons
         self._carry = self._carried_topology(moved)
+        if self.lanes is not None and lane is not None:
+            self._carry = self.lanes.reorder(old_ids, old_lane, ids, lane, self._carry,
+                                             self.topology, self._t)
         self._in_range = None
         self._stable = False
         self._skip = 0
@@ -476,14 +494,41 @@ class PlatoonController:
         self._vdes = self._vmax.copy()
         self._vdes_due = True
 
+    def _set_lanes(self, lane: NDArray[np.int64] | None) -> None:
+        """The lane blocks of the new order (``core.lane_order``; rows already in it)."""
+        n = len(self._ids)
+        if lane is None:
+            self._lane, self._starts = None, np.zeros(min(n, 1), dtype=np.intp)
+        else:
+            if self.lanes is None:
+                self.lanes = LaneMonitor(self.cfg.lane_change, self._headways, self.cfg.l_max)
+                self._may_skip = False  # hold-offs and lane changes re-plan any round
+            self._lane = lane
+            self._starts = np.flatnonzero(np.r_[True, lane[1:] != lane[:-1]]) if n else \
+                np.zeros(0, dtype=np.intp)
+        self._first = np.zeros(n, dtype=bool)
+        self._first[self._starts] = True
+
+    def _spacing(self, pos: NDArray[np.float64]) -> NDArray[np.float64]:
+        """Front-to-front distances to the vehicle ahead in the same lane (0: none)."""
+        if self._lane is None:
+            return spacing_front_to_front(pos)
+        return lane_spacing(pos, self._starts)
+
+    def _build(self, actions: NDArray[np.int8], spacing: NDArray[np.float64] | None
+               ) -> Topology:
+        """The topology of every lane (one lane: ``build_topology``)."""
+        if self._lane is None:
+            return build_topology(self.types, actions, self.topo_cfg, spacing_m=spacing)
+        if spacing is None:
+            spacing = np.zeros(len(actions))
+        return lane_topology(self.types, actions, self.topo_cfg, self._starts, spacing)
+
     def _find_ctvs(self) -> None:
-        """Each vehicle's CTV (the nearest connected vehicle ahead; -1 = none), whose
-        distance the range checks of every round measure."""
-        pos_idx = np.arange(len(self._ids))
+        """Each vehicle's CTV (the nearest connected vehicle ahead in its lane; -1 = none),
+        whose distance the range checks of every round measure."""
         is_c = IS_CONNECTED[self.types]
-        last_c = np.maximum.accumulate(np.where(is_c, pos_idx, -1))
-        self._ctv = np.full(len(self._ids), -1, dtype=np.int64)
-        self._ctv[1:] = last_c[:-1]
+        self._ctv = lane_ctv(is_c, self._starts)
         self._has_ctv = is_c & (self._ctv >= 0)
         self._ctv0 = np.maximum(self._ctv, 0)
         # the range checks: the rows with a CTV and their CTVs
@@ -522,7 +567,9 @@ class PlatoonController:
             if self._ids:
                 self._reorder(ids)
             return
-        if self.topology is None or round(t * 1000) % self._ctrl_ms == 0 or not _same(ids, self._ids):
+        self._t = t
+        if (self.topology is None or round(t * 1000) % self._ctrl_ms == 0
+                or not self._same_order(state)):
             self._control(state)
         if self._paper:
             self._paper_step(state, dt if dt is not None else self.adapter.step_length())
@@ -532,9 +579,15 @@ class PlatoonController:
         """One control round: the range checks, then (unless the inputs are the last
         round's) a decision and the commands it changes."""
         ids = state.ids
-        if not _same(ids, self._ids):
-            self._reorder(ids)
+        if not self._same_order(state):
+            self._reorder(ids, state.lane)
+        self._state = state
         self.n_rounds += 1
+        if self.lanes is not None and self.topology is not None and self._lane is not None \
+                and len(self.topology.z) == len(ids):
+            self.lanes.account(self._lane, self.topology)  # the topology driven since
+        if self.lanes is not None and self.lanes.wishes(self.adapter, ids):
+            self._stable, self._skip = False, 0  # a member leaves first: re-plan now
         self._vdes_due = True
         stable = self._stable and self._cacheable and self._in_range is not None
         if self._skip > 0 and self._in_range is not None:
@@ -556,6 +609,14 @@ class PlatoonController:
             self._ramp()
             return
         self._adopt(ids, topo, prev, carried, in_range)
+
+    def _same_order(self, state: VehicleState) -> bool:
+        """The rows are the last round's: the same vehicles in the same lanes, same order."""
+        if not _same(state.ids, self._ids):
+            return False
+        lane = state.lane
+        return lane is None and self._lane is None or (
+            lane is not None and self._lane is not None and np.array_equal(lane, self._lane))
 
     def _repeat_round(self) -> None:
         """A round whose topology is the last one's: count it (faults) and ramp on."""
@@ -583,7 +644,7 @@ class PlatoonController:
         carried = self.topology is None and self._carry is not None
         prev = self.topology if self.topology is not None else self._carry
         if prev is None:
-            prev = build_topology(self.types, np.zeros(n, dtype=np.int8), self.topo_cfg)
+            prev = self._build(np.zeros(n, dtype=np.int8), None)
         else:
             self._carry = None
         return prev, carried
@@ -609,7 +670,7 @@ class PlatoonController:
         policy's: rebuilt only where they can differ) -> actions -> topology."""
         if self.oracle is not None:
             return self._oracle_round(prev, state, in_range)
-        spacing = spacing_front_to_front(state.pos)
+        spacing = self._spacing(state.pos)
         faults = self.faults
         if faults is not None and faults.proc is not None:
             obs, draw = faults.seen(self.types, prev, self.policy, self.topo_cfg, spacing,
@@ -619,17 +680,24 @@ class PlatoonController:
         if self._contextual:
             return self._context_round(prev, spacing, in_range, v_measured)
         obs = None if self._obs_free else observe(self.types, prev, self.policy, spacing,
-                                                  self.cfg.comm_range_m, v_measured)
-        topo = build_topology(self.types, self._act(obs), self.topo_cfg, spacing_m=spacing)
+                                                  self.cfg.comm_range_m, v_measured,
+                                                  self._starts)
+        topo = self._build(self._act(obs, spacing), spacing)
         if faults is not None:
             faults.count_ideal(self.types, topo)
         return topo
 
-    def _act(self, obs: NDArray[np.float32] | None) -> NDArray[np.int8]:
+    def _act(self, obs: NDArray[np.float32] | None,
+             spacing: NDArray[np.float64] | None = None) -> NDArray[np.int8]:
         """The policy's actions on this round's observations (None: PS1 / PS2 / none, which
-        observe nothing); the one place a control round asks the policy."""
+        observe nothing); the one place a control round asks the policy.  On a multi-lane
+        road the lanes' vetoes follow (cut-in hold-offs, leave-first; ``sumo.lanes``)."""
         self.n_policy_calls += 0 if self._obs_free else 1
-        return join_actions(self.types, self.policy, obs)
+        actions = join_actions(self.types, self.policy, obs)
+        if self.lanes is not None and spacing is not None and self._state is not None:
+            actions = self.lanes.veto(actions, self._ids, self.types, spacing,
+                                      self._state.speed, self.length, self.min_gap, self._t)
+        return actions
 
     def _adopt(self, ids: list[str], topo: Topology, prev: Topology, carried: bool,
                in_range: NDArray[np.bool_]) -> None:
@@ -645,6 +713,8 @@ class PlatoonController:
         self._in_range = in_range
         self.topology = topo
         self._apply(ids, topo)
+        if self.lanes is not None and self._lane is not None:
+            self.lanes.adopted(self.adapter, ids, self._lane, prev, topo, self.types)
         self._ramp()
 
     def _context_round(self, prev: Topology, spacing: NDArray[np.float64],
@@ -654,7 +724,7 @@ class PlatoonController:
         same range checks as the round that formed it)."""
         R = self.cfg.comm_range_m
         key = None
-        if self._last_obs is not None and prev is self._obs_prev:  # same 11 fields
+        if self._last_obs is not None and prev is self._obs_prev and self._lane is None:
             win = mix_windows(spacing, R)
             key = _windows_key(win)
             if v_e == self._obs_ve and key == self._obs_win:
@@ -665,7 +735,7 @@ class PlatoonController:
                 obs = observe_again(self._last_obs, self._csum, spacing, R,
                                     float(v_e), win)  # type: ignore[arg-type]
         else:
-            obs = observe(self.types, prev, self.policy, spacing, R, v_e)
+            obs = observe(self.types, prev, self.policy, spacing, R, v_e, self._starts)
         self._obs_win, self._obs_ve = key, v_e  # of obs (= _last_obs after this round)
         same_range = (prev is self.topology and self._in_range is not None
                       and (in_range is self._in_range
@@ -680,7 +750,7 @@ class PlatoonController:
                 self.faults.repeat()
             return None
         self._last_obs, self._obs_prev = obs, prev
-        return self._topology_of(self._act(obs), same_range, spacing)
+        return self._topology_of(self._act(obs, spacing), same_range, spacing)
 
     def _topology_of(self, actions: NDArray[np.int8], same_range: bool,
                      spacing: NDArray[np.float64]) -> Topology | None:
@@ -693,7 +763,7 @@ class PlatoonController:
                 self.faults.repeat()
             return None
         self._last_actions = actions
-        topo = build_topology(self.types, actions, self.topo_cfg, spacing_m=spacing)
+        topo = self._build(actions, spacing)
         if self.faults is not None:
             self.faults.count_ideal(self.types, topo)
         return topo
@@ -831,7 +901,7 @@ class PlatoonController:
     # -- paper dynamics, every step
     def _paper_step(self, state: VehicleState, dt: float) -> None:
         ids = state.ids
-        if not _same(ids, self._ids):
+        if not self._same_order(state):
             return  # reordered since the last control round; the next round fixes it
         if self._paper_cache is None:
             model = np.where(self._is_paper & (self._pattern >= 0),
@@ -840,7 +910,8 @@ class PlatoonController:
             if self.leader_id in ids:
                 model[ids.index(self.leader_id)] = Model.IDM
             idx = np.flatnonzero(model != Model.IDM)
-            rows = PaperLimits(self._accel, self._edecel, self._vmax, self._vdes).rows(idx, dt)
+            rows = PaperLimits(self._accel, self._edecel, self._vmax, self._vdes).rows(
+                idx, dt, None if self._lane is None else self._first)
             self._paper_cache = (model, idx, [ids[k] for k in idx.tolist()], rows)
             self._vdes_due = True
         model, idx, pids, rows = self._paper_cache

@@ -12,6 +12,7 @@ from __future__ import annotations
 import numpy as np
 from numpy.typing import NDArray
 
+from platoonctl.core.lane_order import lane_observations
 from platoonctl.core.observation import OBS_DIM, build_observations, obs_context, road_context
 from platoonctl.core.speeds import V_E_TRAIN_STEP_MS, OperatingSpeed, SpeedState, on_grid
 from platoonctl.core.topology import Topology, TopologyConfig, build_topology
@@ -22,14 +23,18 @@ from platoonctl.policy.base import ConstantPolicy, Policy
 
 def observe(types: NDArray[np.int8], prev: Topology, policy: Policy,
             spacing_m: NDArray[np.float64], comm_range_m: float,
-            v_e: float | None) -> NDArray[np.float32]:
+            v_e: float | None, starts: NDArray[np.intp] | None = None) -> NDArray[np.float32]:
     """The observations of every vehicle (road order) for this round's policy call.
 
     The policy's observation version decides the fields (core.observation.obs_context):
     version 2 adds v_e, the operating speed [m/s], and the local type mix within
-    comm_range_m of the measured front-to-front distances."""
-    return build_observations(types, prev.z, prev.headway_s,
-                              **obs_context(policy, v_e, spacing_m, comm_range_m))
+    comm_range_m of the measured front-to-front distances.  ``starts``: the lane blocks of
+    a multi-lane road (``core.lane_order``; None = one lane): every field is of the
+    vehicle's own lane (predecessor, follower, local mix)."""
+    ctx = obs_context(policy, v_e, spacing_m, comm_range_m)
+    if starts is not None and len(starts) > 1:
+        return lane_observations(types, prev.z, prev.headway_s, starts, **ctx)
+    return build_observations(types, prev.z, prev.headway_s, **ctx)
 
 
 def told_v_e(speed: NDArray[np.float64], grid: tuple[float, float] | None, t_s: float,

@@ -8,7 +8,10 @@
   ``platoonctl.type`` param and its edges (route, or from/via/to);
 - the road: the demand's edges must form one chain of single-lane edges (junctions between
   them allowed); each edge and internal junction lane gets its offset along that chain, so a
-  vehicle's distance along the road is ``offset[edge] + lane position``.
+  vehicle's distance along the road is ``offset[edge] + lane position``.  A road with any
+  multi-lane edge is a corridor (``build_corridor``): the longest route's edges are the main
+  line, the other edges (on- and off-ramps) branch from or merge into it, and every lane gets
+  a lane key (``Road.lane_keys``) for the controller's one order per lane.
 
 Every problem is a ``ScenarioError`` with one line naming the file, edge or element.
 """
@@ -87,6 +90,28 @@ class Road:
     edges: tuple[str, ...]
     offsets: dict[str, float]  # edge / internal edge id -> distance of its start [m]
     length_m: float
+    #: multi-lane corridors only (None: one single-lane road): edge / internal edge id ->
+    #: (key of its leftmost lane, number of lanes); a vehicle's lane key is that key + its
+    #: lane counted from the left, so that a lane added or dropped on the right (on-ramp,
+    #: off-ramp) keeps the other lanes' keys.  Main-line edges start at 0, each ramp at a
+    #: multiple of RAMP_KEY_STRIDE.
+    lane_keys: dict[str, tuple[int, int]] | None = None
+
+    @property
+    def multi_lane(self) -> bool:
+        return self.lane_keys is not None
+
+    @property
+    def main_lanes(self) -> int:
+        """Most lanes of a main-line edge (1 on a single-lane road)."""
+        if self.lane_keys is None:
+            return 1
+        return max(n for e, (k, n) in self.lane_keys.items() if k < RAMP_KEY_STRIDE
+                   and not e.startswith(":"))
+
+
+#: lane keys of a ramp's lanes start at a multiple of this (main-line keys stay below it)
+RAMP_KEY_STRIDE = 100
 
 
 @dataclass(frozen=True)
@@ -286,6 +311,7 @@ def _read_demand(files: list[Path], empty: list[str] | None = None,
 class _Net:
     lanes: dict[str, int]  # edge -> number of lanes (normal edges)
     length: dict[str, float]  # edge (normal and internal) -> length of its first lane [m]
+    n_lanes: dict[str, int]  # edge (normal and internal) -> number of lanes
     via: dict[tuple[str, str], list[str]]  # (from, to) -> internal edges between them
     succ: dict[str, set[str]]
 
@@ -294,11 +320,13 @@ def _read_net(path: Path) -> _Net:
     root = parse_xml(path).getroot()
     lanes: dict[str, int] = {}
     length: dict[str, float] = {}
+    n_lanes: dict[str, int] = {}
     for e in root.iter("edge"):
         eid = e.get("id", "")
         ls = e.findall("lane")
         if ls:
             length[eid] = float(ls[0].get("length", "0"))
+            n_lanes[eid] = len(ls)
         if e.get("function") != "internal":
             lanes[eid] = len(ls)
     lane_edge = {}
@@ -323,7 +351,7 @@ def _read_net(path: Path) -> _Net:
                 chain.append(ie)
                 ie = internal_next.get(ie, "")
         via.setdefault((frm, to), chain)
-    return _Net(lanes, length, via, succ)
+    return _Net(lanes, length, n_lanes, via, succ)
 
 
 def _complete(items: tuple[DemandItem, ...], net: _Net) -> list[tuple[str, ...]]:
@@ -353,6 +381,8 @@ def _complete(items: tuple[DemandItem, ...], net: _Net) -> list[tuple[str, ...]]
 def build_road(items: tuple[DemandItem, ...], net: _Net) -> Road:
     seqs = _complete(items, net)
     used = sorted({e for s in seqs for e in s})
+    if any(net.lanes.get(e, 1) > 1 for e in used):
+        return build_corridor(seqs, net)
     for e in used:
         if net.lanes.get(e, 1) != 1:
             raise ScenarioError(f"edge {e!r} has {net.lanes[e]} lanes: platoonctl drives "
@@ -383,6 +413,69 @@ def build_road(items: tuple[DemandItem, ...], net: _Net) -> Road:
                 offsets[ie] = x
                 x += net.length.get(ie, 0.0)
     return Road(tuple(order), offsets, x)
+
+
+def build_corridor(seqs: list[tuple[str, ...]], net: _Net) -> Road:
+    """A multi-lane corridor: the longest route is the main line (offsets along it as on a
+    single-lane road); an edge off it gets the offset that puts its end at the start of the
+    main edge it merges into (on-ramp) or its start at the end of the main edge it leaves
+    (off-ramp).  Lane keys: see ``Road.lane_keys``."""
+    for s in seqs:
+        for a, b in zip(s, s[1:], strict=False):
+            if (a, b) not in net.via and b not in net.succ.get(a, ()):
+                raise ScenarioError(f"route edges {a!r} -> {b!r}: no connection in the net")
+    main = max(seqs, key=lambda s: (sum(net.length.get(e, 0.0) for e in s), s))
+    if len(set(main)) != len(main):
+        raise ScenarioError(f"route {' '.join(main)!r} visits an edge twice (a ring; "
+                            "platoonctl drives one corridor)")
+    offsets: dict[str, float] = {}
+    keys: dict[str, tuple[int, int]] = {}
+    x = 0.0
+    for k, e in enumerate(main):
+        offsets[e] = x
+        keys[e] = (0, net.n_lanes.get(e, 1))
+        x += net.length.get(e, 0.0)
+        if k + 1 < len(main):
+            for ie in net.via.get((e, main[k + 1]), []):
+                offsets[ie] = x
+                keys[ie] = (0, net.n_lanes.get(ie, 1))
+                x += net.length.get(ie, 0.0)
+    n_ramps = 0
+    for s in seqs:
+        for _ in range(len(s)):  # propagate from the main line outwards, both directions
+            grew = False
+            for k, e in enumerate(s):
+                if e in offsets:
+                    continue
+                nxt = s[k + 1] if k + 1 < len(s) else None
+                prv = s[k - 1] if k > 0 else None
+                via_n = net.via.get((e, nxt), []) if nxt else []
+                via_p = net.via.get((prv, e), []) if prv else []
+                if nxt is not None and nxt in offsets:  # merges into a known edge
+                    end = offsets[nxt] - sum(net.length.get(ie, 0.0) for ie in via_n)
+                    offsets[e] = end - net.length.get(e, 0.0)
+                elif prv is not None and prv in offsets:  # leaves a known edge
+                    offsets[e] = (offsets[prv] + net.length.get(prv, 0.0)
+                                  + sum(net.length.get(ie, 0.0) for ie in via_p))
+                else:
+                    continue
+                n_ramps += 1
+                keys[e] = (n_ramps * RAMP_KEY_STRIDE, net.n_lanes.get(e, 1))
+                grew = True
+            if not grew:
+                break
+        if any(e not in offsets for e in s):
+            raise ScenarioError(f"route {' '.join(s)!r}: does not touch the main line "
+                                f"{' '.join(main)!r} (platoonctl drives one corridor)")
+        for a, b in zip(s, s[1:], strict=False):  # junction lanes: the edge they lead from
+            y = offsets[a] + net.length.get(a, 0.0)
+            base = keys[a][0] if keys[a][0] else keys[b][0]
+            for ie in net.via.get((a, b), []):
+                if ie not in offsets:
+                    offsets[ie] = y
+                    keys[ie] = (base, net.n_lanes.get(ie, 1))
+                y += net.length.get(ie, 0.0)
+    return Road(tuple(main), offsets, x, keys)
 
 
 # ------------------------------------------------------------------------------ scenario

@@ -32,6 +32,9 @@ def _default_scenario() -> Path:
 DEFAULT_SCENARIO = _default_scenario()
 
 
+#: ``--platoon-lane-change`` (``sumo.lanes.LaneChange``)
+LANE_CHANGE_CHOICES = ("free", "hold", "leave-first")
+
 @dataclass(frozen=True)
 class RecoveryRule:
     """Recovered when every vehicle is within tol_mps of v_recovery and stays so for hold_s."""
@@ -61,6 +64,8 @@ class RunConfig:
     # speed just before the dip (core.speeds.V_RECOVERY_NO_DISTURBANCE_MS without a disturbance)
     v_recovery: float | None = None
     l_max: int | None = None
+    #: multi-lane roads: what platoon members may do (free | hold | leave-first; sumo.lanes)
+    lane_change: str = "free"
     comm_range_m: float = 300.0
     bridging: Bridging = Bridging.TABLE2
     headway_ramp_s_per_s: float = 0.05
@@ -114,6 +119,9 @@ class RunConfig:
             raise ValueError(f"seed: must be an integer >= 0, got {self.seed!r}")
         if self.l_max is not None and self.l_max < 2:
             raise ValueError(f"l_max: must be >= 2, got {self.l_max!r}")
+        if self.lane_change not in LANE_CHANGE_CHOICES:
+            raise ValueError(f"platoon_lane_change: must be one of "
+                             f"{', '.join(LANE_CHANGE_CHOICES)}, got {self.lane_change!r}")
         if self.chunk_samples < 1:
             raise ValueError(f"chunk_samples: must be >= 1, got {self.chunk_samples!r}")
         if self.unmapped not in UNMAPPED_CHOICES:

@@ -34,11 +34,12 @@ from platoonctl import atomic
 from platoonctl.core.models import ModelParams
 from platoonctl.core.speeds import V_RECOVERY_NO_DISTURBANCE_MS
 from platoonctl.core.types import VehicleType
-from platoonctl.errors import Interrupted, PlatoonctlError, ScenarioError
+from platoonctl.errors import Interrupted, PlatoonctlError, PolicyError, ScenarioError
 from platoonctl.policy.base import (
     Policy,
     as_policy,
     dynamics_warning,
+    is_oracle,
     oracle_warning,
     policy_stem,
     resolve_policy,
@@ -151,6 +152,16 @@ def _model_notes(catalog: Catalog) -> list[str]:
     return notes
 
 
+def _check_multi_lane(policy: Policy, cfg: RunConfig) -> None:
+    """What a multi-lane corridor does not host (yet): one line before any work."""
+    if is_oracle(policy):
+        raise PolicyError("policy oracle: solves one lane sequence; this scenario has "
+                          "multi-lane edges (run ps1, ps2, none or a trained policy)")
+    if cfg.faults is not None and cfg.faults.enabled:
+        raise ValueError("faults: V2V/sensing faults run on single-lane roads only; this "
+                         "scenario has multi-lane edges")
+
+
 def plan_run(cfg: RunConfig, policy: Policy | None = None) -> Plan:
     sc = read_scenario(cfg.scenario)
     policy = (as_policy(policy) if policy is not None
@@ -176,8 +187,10 @@ def plan_run(cfg: RunConfig, policy: Policy | None = None) -> Plan:
     ccfg = ControllerConfig(dynamics=cfg.dynamics, control_interval_s=cfg.control_interval_s,
                             l_max=cfg.l_max, comm_range_m=cfg.comm_range_m,
                             bridging=cfg.bridging, headway_ramp_s_per_s=cfg.headway_ramp_s_per_s,
-                            params=params, faults=cfg.faults)
+                            params=params, faults=cfg.faults, lane_change=cfg.lane_change)
     check_policy(policy, ccfg)  # before anything is written (the controller checks it too)
+    if sc.road.multi_lane:
+        _check_multi_lane(policy, cfg)
     seed = cfg.seed if cfg.seed is not None else (sc.seed if sc.seed is not None
                                                   else SUMO_DEFAULT_SEED)
     return Plan(sc, policy, catalog, tmap, dist, params, ccfg, step_ms, ctrl_ms, sample_ms,
@@ -442,7 +455,9 @@ def simulate(cfg: RunConfig, plan: Plan, adapter, ctrl: PlatoonController, rec: 
     fleet = Fleet()
     step = adapter.raw_step
     departed, arrived, teleported, get_speed = adapter.hot_path()
-    reads = StateReader(adapter, get_speed, step_ms, euler=not plan.scenario.ballistic)
+    # multi-lane: every read is a full one (lanes change; the Euler shortcut knows no lanes)
+    reads = StateReader(adapter, get_speed, step_ms,
+                        euler=not plan.scenario.ballistic and not plan.scenario.road.multi_lane)
     every_step = cfg.dynamics == Dynamics.PAPER
     cbs = tuple(listeners)
     t_now = 0.0
@@ -546,6 +561,7 @@ def _adapter(cfg: RunConfig, plan: Plan, gui_env: dict[str, str] | None):
     adapter = SumoAdapter(GuiOptions(cfg.gui_binary, cfg.gui_delay_s, env=gui_env)
                           if cfg.gui else None)
     adapter.use_road(plan.scenario.road.offsets)
+    adapter.use_lanes(plan.scenario.road.lane_keys)
     return adapter
 
 

@@ -251,6 +251,9 @@ def build_summary(cfg: RunConfig, plan: Plan, rec: Recorder, res: LoopResult, ou
             "first": [{"vehicle": v, "decel": d, "time": tt} for v, d, tt in ebs[:10]],
         },
         "faults": ctrl.faults.summary() if ctrl and ctrl.faults else None,
+        # multi-lane roads only (sumo.lanes): lane changes, cut-ins, splits, per-lane platoons
+        **({"lanes": ctrl.lanes.summary(ctrl.cfg.control_interval_s)}
+           if ctrl and ctrl.lanes is not None else {}),
         "control": {
             "rounds": ctrl.n_rounds if ctrl else 0,
             "policy_calls": ctrl.n_policy_calls if ctrl else 0,
