@@ -187,11 +187,14 @@ def print_summary(res) -> None:
         rows += [("lane changes", ln["lane_changes"]), ("ramp merges", ln["ramp_merges"]),
                  ("cut-ins into platoons", ln["cut_ins"]),
                  ("platoon splits", ln["platoon_splits"]),
-                 ("left before lane change", ln["left_before_lane_change"])]
+                 ("left before lane change", ln["left_before_lane_change"]),
+                 ("flow total [veh/h]", ln["flow_veh_h_total"])]
         for key, d in ln["per_lane"].items():
             rows.append((f"lane {key} platooned", f"{d['platooned_share']:.0%} of "
                          f"{d['vehicle_s']:.0f} veh-s, mean {d['mean_platoons']:.2g} "
-                         f"platoons, max {d['max_platoon_size']}"))
+                         f"platoons, max {d['max_platoon_size']}, flow "
+                         f"{ln['flow_veh_h'].get(key, 0):g} veh/h, mean TTCI "
+                         f"{d.get('ttci_mean', float('nan')):.3g} 1/s"))
     where = (f"peaks after the disturbance of {s['disturbance']['vehicle']} at "
              f"{s['disturbance']['start_s']:g} s" if ran else "no disturbance: whole-run peaks")
     used = s.get("policy_used")

@@ -502,7 +502,6 @@ class PlatoonController:
         else:
             if self.lanes is None:
                 self.lanes = LaneMonitor(self.cfg.lane_change, self._headways, self.cfg.l_max)
-                self._may_skip = False  # hold-offs and lane changes re-plan any round
             self._lane = lane
             self._starts = np.flatnonzero(np.r_[True, lane[1:] != lane[:-1]]) if n else \
                 np.zeros(0, dtype=np.intp)
@@ -586,8 +585,10 @@ class PlatoonController:
         if self.lanes is not None and self.topology is not None and self._lane is not None \
                 and len(self.topology.z) == len(ids):
             self.lanes.account(self._lane, self.topology)  # the topology driven since
-        if self.lanes is not None and self.lanes.wishes(self.adapter, ids):
-            self._stable, self._skip = False, 0  # a member leaves first: re-plan now
+        if self.lanes is not None and (self.lanes.wishes(self.adapter, ids)
+                                       or self.lanes.busy):
+            # a member leaves first, or a held-off gap may have opened: decide this round
+            self._stable = False
         self._vdes_due = True
         stable = self._stable and self._cacheable and self._in_range is not None
         if self._skip > 0 and self._in_range is not None:

@@ -99,6 +99,11 @@ class LaneMonitor:
     opened_without_emergency: int = 0  # hold-offs released because the gap opened
     timed_out: int = 0  # hold-offs released by HOLD_OFF_MAX_S
 
+    @property
+    def busy(self) -> bool:
+        """Some join is vetoed (hold-off, leave-first): every round decides again."""
+        return bool(self.hold_off or self.leaving)
+
     # -- a new lane order
     def reorder(self, old_ids: list[str], old_lane: NDArray[np.int64] | None, ids: list[str],
                 lane: NDArray[np.int64], carried: Topology | None, old_topo: Topology | None,

@@ -81,10 +81,15 @@ _CHUNK_VALUES = 1_000_000
 
 
 def chunk_metrics(t: NDArray, P: NDArray, V: NDArray, A: NDArray, topo_stats: NDArray,
-                  v_recovery: float, length_m: float | NDArray) -> NDArray[np.float64]:
+                  v_recovery: float, length_m: float | NDArray,
+                  lane: NDArray | None = None) -> NDArray[np.float64]:
     """(m,) times and (m, n) positions/speeds/accelerations (NaN = vehicle absent) ->
     (m, len(TS_COLUMNS)) rows.  Columns need not be in road order; each row is sorted.
-    length_m: vehicle length [m], one value or one per column (the gap uses the leader's)."""
+    length_m: vehicle length [m], one value or one per column (the gap uses the leader's).
+    lane: (m, n) lane keys of a multi-lane road (None: one lane): each row is sorted in lane
+    order (``core.lane_order``) and TTCI and gaps are against the same-lane leader."""
+    if lane is not None:
+        return _lane_chunk_metrics(t, P, V, A, topo_stats, v_recovery, length_m, lane)
     m, n = P.shape
     out = np.full((m, len(TS_COLUMNS)), np.nan)
     out[:, _COL["t"]] = t
@@ -144,6 +149,96 @@ def chunk_metrics(t: NDArray, P: NDArray, V: NDArray, A: NDArray, topo_stats: ND
     if empty.any():  # no vehicle: no aggregate (n_veh = 0, platoon stats 0)
         out[np.ix_(empty, range(_COL["leader_speed"], _COL["n_platoons"]))] = np.nan
     return out
+
+
+def _lane_chunk_metrics(t: NDArray, P: NDArray, V: NDArray, A: NDArray, topo_stats: NDArray,
+                        v_recovery: float, length_m: float | NDArray,
+                        lane: NDArray) -> NDArray[np.float64]:
+    """``chunk_metrics`` on a multi-lane road: rows sorted by (lane, position); the first
+    vehicle of each lane has no leader (TTCI 0, no gap)."""
+    m, n = P.shape
+    out = chunk_metrics(t, P, V, A, topo_stats, v_recovery, length_m)  # lane-free columns
+    if n < 2 or m == 0:
+        return out
+    Ps, Vs, Ks, Ls, present = lane_sorted(P, V, lane, length_m)
+    same = present[:, 1:] & present[:, :-1] & (Ks[:, 1:] == Ks[:, :-1])
+    with np.errstate(invalid="ignore", divide="ignore"):
+        tt = np.zeros_like(Ps)
+        d = Ps[:, :-1] - Ps[:, 1:]
+        dv = Vs[:, 1:] - Vs[:, :-1]
+        tt[:, 1:] = np.where(same & (dv > 0), dv / np.maximum(d, 0.1), 0.0)
+        cnt = present.sum(axis=1)
+        out[:, _COL["ttci_mean"]] = np.where(cnt > 0, tt.sum(axis=1) / np.maximum(cnt, 1),
+                                             np.nan)
+        out[:, _COL["ttci_max"]] = np.where(cnt > 0, tt.max(axis=1), np.nan)
+        g = np.where(same, d - Ls[:, :-1], np.inf).min(axis=1)
+        out[:, _COL["gap_min"]] = np.where(np.isfinite(g), g, np.nan)
+        out[:, _COL["leader_speed"]] = np.where(cnt > 0, Vs[:, 0], np.nan)
+    return out
+
+
+#: lane-order sort key: position minus lane key x this [m] (lanes far apart, lane 0 first)
+LANE_SORT_OFFSET_M = 1e7
+
+
+def lane_sorted(P: NDArray, V: NDArray, lane: NDArray, length_m: float | NDArray
+                ) -> tuple[NDArray, NDArray, NDArray, NDArray, NDArray]:
+    """Each row in lane order (lane keys ascending, front to back within a lane), absent
+    vehicles last: (P, V, lane, length, present), all (m, n)."""
+    m, n = P.shape
+    present = ~np.isnan(P)
+    key = np.where(present, P - np.nan_to_num(lane, nan=0.0) * LANE_SORT_OFFSET_M, -np.inf)
+    order = np.argsort(-key, axis=1, kind="stable")
+    flat = order + np.arange(0, m * n, n)[:, None]
+    L = np.broadcast_to(np.asarray(length_m, dtype=np.float64), (n,))
+    return (np.take(P, flat), np.take(V, flat), np.take(lane, flat), L[order],
+            np.take(present, flat))
+
+
+def lane_rows(t: NDArray, P: NDArray, V: NDArray, lane: NDArray,
+              length_m: float | NDArray) -> NDArray[np.float64]:
+    """Per sample and lane: (t, lane, n_veh, speed_mean, speed_sd, ttci_mean, ttci_max,
+    gap_min) rows (``LANE_COLUMNS``) of the lanes with a vehicle in that sample."""
+    m, n = P.shape
+    if n == 0 or m == 0:
+        return np.empty((0, len(LANE_COLUMNS)))
+    Ps, Vs, Ks, Ls, present = lane_sorted(P, V, lane, length_m)
+    same = np.zeros_like(present)
+    same[:, 1:] = present[:, 1:] & present[:, :-1] & (Ks[:, 1:] == Ks[:, :-1])
+    tt = np.zeros_like(Ps)
+    gap = np.full_like(Ps, np.inf)
+    with np.errstate(invalid="ignore", divide="ignore"):
+        d = Ps[:, :-1] - Ps[:, 1:]
+        dv = Vs[:, 1:] - Vs[:, :-1]
+        tt[:, 1:] = np.where(same[:, 1:] & (dv > 0), dv / np.maximum(d, 0.1), 0.0)
+        gap[:, 1:] = np.where(same[:, 1:], d - Ls[:, :-1], np.inf)
+    rows, cols = np.nonzero(present)
+    keys = Ks[rows, cols].astype(np.int64)
+    uk, lk = np.unique(keys, return_inverse=True)
+    g = rows * len(uk) + lk  # one group per (sample, lane)
+    ng = m * len(uk)
+    cnt = np.bincount(g, minlength=ng)
+    v = Vs[rows, cols]
+    s1 = np.bincount(g, weights=v, minlength=ng)
+    s2 = np.bincount(g, weights=v * v, minlength=ng)
+    tsum = np.bincount(g, weights=tt[rows, cols], minlength=ng)
+    tmax = np.zeros(ng)
+    np.maximum.at(tmax, g, tt[rows, cols])
+    gmin = np.full(ng, np.inf)
+    np.minimum.at(gmin, g, gap[rows, cols])
+    ok = cnt > 0
+    with np.errstate(invalid="ignore", divide="ignore"):
+        mean = s1 / cnt
+        sd = np.sqrt(np.maximum(s2 / cnt - mean * mean, 0.0))
+    gi = np.flatnonzero(ok)
+    return np.column_stack([t[gi // len(uk)], uk[gi % len(uk)], cnt[gi], mean[gi], sd[gi],
+                            tsum[gi] / cnt[gi], tmax[gi],
+                            np.where(np.isfinite(gmin[gi]), gmin[gi], np.nan)])
+
+
+#: columns of ``lanes.csv`` (multi-lane runs): one row per sample and lane
+LANE_COLUMNS = ("t", "lane", "n_veh", "speed_mean", "speed_sd", "ttci_mean", "ttci_max",
+                "gap_min")
 
 
 def emission_columns(V: NDArray, A: NDArray, cls: NDArray[np.int64], n_cls: int
@@ -234,6 +329,14 @@ class Recorder:
         self._t = np.empty(self.chunk)
         self._topo = np.zeros((self.chunk, 3))
         self._P = self._V = self._A = np.empty((self.chunk, 0))
+        #: multi-lane runs: lane keys like _P (None until a sample gives lanes), per-lane
+        #: rows (LANE_COLUMNS) of the flushed chunks, and the flow detector
+        self._K: NDArray | None = None
+        self.lane_chunks: list[NDArray[np.float64]] = []
+        self.detector_m: float | None = None  # position of the flow detector [m]
+        self.crossings: dict[int, int] = {}  # lane key -> vehicles that passed the detector
+        self._last_P: NDArray | None = None  # last sample's positions (columns of _col_ids)
+        self._last_ids: list[str] = []
         self._writers: dict[str, object] = {}
         self._csv_started = False
         # the wide tables' chunks wait for the end (their columns are every vehicle ever
@@ -281,13 +384,13 @@ class Recorder:
             self._topo = np.zeros((self.chunk, 3))
         if self._P.shape[1] < nc:
             cap = nc if self._P.shape[1] == 0 else max(nc, 2 * self._P.shape[1])
-            for name in ("_P", "_V", "_A"):
+            for name in ("_P", "_V", "_A", *(("_K",) if self._K is not None else ())):
                 old = getattr(self, name)
                 new = np.full((self.chunk, cap), np.nan)
                 new[: self._n, : old.shape[1]] = old[: self._n]
                 setattr(self, name, new)
         elif self._n and nc > nc_old:  # new columns of a partly filled chunk: absent so far
-            for arr in (self._P, self._V, self._A):
+            for arr in (self._P, self._V, self._A, *(() if self._K is None else (self._K,))):
                 arr[: self._n, nc_old:nc] = np.nan
         self._cols = np.fromiter((col_of[v] for v in ids), dtype=np.int64, count=len(ids))
         self._direct = len(ids) == nc and bool((self._cols == np.arange(nc)).all())
@@ -300,11 +403,18 @@ class Recorder:
         self._ids_ref = ids
 
     def sample(self, t: float, ids: list[str], pos: NDArray, speed: NDArray, accel: NDArray,
-               topo: Topology | None) -> None:
-        """Store one sample (cheap: row copies); metrics are computed per chunk."""
+               topo: Topology | None, lane: NDArray | None = None) -> None:
+        """Store one sample (cheap: row copies); metrics are computed per chunk.  ``lane``:
+        the lane key of each vehicle on a multi-lane road."""
+        if lane is not None and self._K is None:
+            self._K = np.full(self._P.shape, np.nan)
         if ids is not self._ids_ref:
             self._map(ids)
         k = self._n
+        if self._K is not None:
+            self._K[k] = np.nan
+            if lane is not None and len(ids):
+                self._K[k, self._cols] = lane
         self._t[k] = t
         if self._whole:  # P[k] = row: half the cost of P[k, :n] = row
             self._P[k] = pos
@@ -360,7 +470,12 @@ class Recorder:
             lens = np.asarray(self._col_len, dtype=np.float64)
             # one length for all (the shipped scenarios): the scalar path
             lengths = float(lens[0]) if (lens == lens[0]).all() else lens
-        block = chunk_metrics(self._t[:m], P, V, A, self._topo[:m], self.v_recovery, lengths)
+        K = None if self._K is None else self._K[:m, :nc]
+        block = chunk_metrics(self._t[:m], P, V, A, self._topo[:m], self.v_recovery, lengths,
+                              K)
+        if K is not None:
+            self.lane_chunks.append(lane_rows(self._t[:m], P, V, K, lengths))
+            self._count_crossings(P, K)
         if self._col_vc and len(set(self._col_vc)) > 1 or (
                 self._col_vc and self._col_vc[0] not in LIGHT_DUTY):
             self._emissions_by_class(block, V, A)
@@ -380,6 +495,24 @@ class Recorder:
         self._ids_ref = None
         if ids:
             self._map(ids)
+
+    def _count_crossings(self, P: NDArray, K: NDArray) -> None:
+        """Vehicles passing the flow detector (``detector_m``) in this chunk, by the lane
+        they passed it in (a crossing between chunks counts with the first sample after)."""
+        x = self.detector_m
+        if x is None:
+            return
+        prev = np.full(P.shape[1], np.nan)
+        if self._last_P is not None:
+            last = dict(zip(self._last_ids, self._last_P.tolist(), strict=True))
+            prev = np.array([last.get(v, np.nan) for v in self._col_ids])
+        before = np.vstack([prev[None, :], P[:-1]])
+        hit = (before < x) & (P >= x)
+        rows, cols = np.nonzero(hit)
+        for key in K[rows, cols].astype(np.int64).tolist():
+            self.crossings[key] = self.crossings.get(key, 0) + 1
+        self._last_P = P[-1].copy()
+        self._last_ids = list(self._col_ids)
 
     def _emissions_by_class(self, block: NDArray, V: NDArray, A: NDArray) -> None:
         """Fuel/CO2/NOx columns of a chunk over the light-duty vehicles only, and the rate

@@ -10,6 +10,7 @@ from __future__ import annotations
 
 from dataclasses import asdict, dataclass, field
 from pathlib import Path
+from typing import Any
 
 import numpy as np
 
@@ -190,3 +191,4 @@ class LoopResult:
     emptied_s: float | None = None
     first_arrival_s: float | None = None
     disturbance: DisturbanceRun | None = None
+    events: Any = None  # sumo.events.EventPlayer of the scenario's scripted lane changes

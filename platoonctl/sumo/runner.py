@@ -53,6 +53,7 @@ from platoonctl.sumo.controller import (
     PlatoonController,
     check_policy,
 )
+from platoonctl.sumo.events import EventPlayer, parse_events
 from platoonctl.sumo.inputs import Scenario, read_scenario, vehicle_ids_known
 from platoonctl.sumo.plugin import VTYPES_FILE
 from platoonctl.sumo.recorder import Recorder
@@ -191,6 +192,7 @@ def plan_run(cfg: RunConfig, policy: Policy | None = None) -> Plan:
     check_policy(policy, ccfg)  # before anything is written (the controller checks it too)
     if sc.road.multi_lane:
         _check_multi_lane(policy, cfg)
+    parse_events(sc.meta, str(sc.cfg.parent / "scenario.json"))  # bad entries: before any work
     seed = cfg.seed if cfg.seed is not None else (sc.seed if sc.seed is not None
                                                   else SUMO_DEFAULT_SEED)
     return Plan(sc, policy, catalog, tmap, dist, params, ccfg, step_ms, ctrl_ms, sample_ms,
@@ -479,7 +481,7 @@ def simulate(cfg: RunConfig, plan: Plan, adapter, ctrl: PlatoonController, rec: 
                 ctrl.update(t_now, state, dt)
                 if sample:
                     rec.sample(t_now, state.ids, state.pos, state.speed, state.accel,
-                               ctrl.topology)
+                               ctrl.topology, state.lane)
             if dist is not None and t_now >= dist.lo:
                 dist.act(t_now, ids)
             if cbs:
@@ -540,6 +542,24 @@ class RunResult:
     wall_s: float
 
 
+def detector_position(road) -> float:
+    """Where a multi-lane run counts the flow per lane: the middle of the main line's last
+    edge [m along the road]."""
+    last = road.offsets.get(road.edges[-1], 0.0)
+    return last + 0.5 * (road.length_m - last)
+
+
+def write_lane_table(path: Path, rec: Recorder) -> None:
+    """``lanes.csv``: one row per sample and lane (``recorder.LANE_COLUMNS``)."""
+    from platoonctl.sumo.recorder import LANE_COLUMNS
+
+    rows = np.concatenate(rec.lane_chunks)
+    lines = [",".join(LANE_COLUMNS)]
+    lines += [f"{r[0]:.6g},{int(r[1])},{int(r[2])}," + ",".join(f"{x:.6g}" for x in r[3:])
+              for r in rows]
+    atomic.write_text(path, "\n".join(lines) + "\n")
+
+
 def record_error(res: LoopResult, reason: str, message: str) -> str:
     """Note why the run stopped (summary.json "error" / "end_reason"); returns the message."""
     res.error = message
@@ -550,6 +570,8 @@ def record_error(res: LoopResult, reason: str, message: str) -> str:
 def finish(cfg: RunConfig, plan: Plan, rec: Recorder, res: LoopResult, out: Path,
            ctrl: PlatoonController | None) -> dict:
     summary = build_summary(cfg, plan, rec, res, out, ctrl)
+    if rec.lane_chunks:
+        write_lane_table(out / "lanes.csv", rec)
     atomic.write_json(out / "summary.json", summary)
     return summary
 
@@ -683,6 +705,8 @@ def run(cfg: RunConfig, listeners: Sequence[Callable[[float], None]] = (),
     rec = Recorder(out, _v_recovery(cfg, plan), plan.params.length_m, cfg.chunk_samples,
                    cfg.write_wide, length_of=lambda v: ctrl.length_of(v),
                    vclass_of=lambda v: ctrl.vclass_of(v))
+    if plan.scenario.road.multi_lane:
+        rec.detector_m = detector_position(plan.scenario.road)
     res = LoopResult()
     wall0 = time.perf_counter()
     sigterm = SigtermSwap.install()
@@ -700,6 +724,10 @@ def run(cfg: RunConfig, listeners: Sequence[Callable[[float], None]] = (),
         shot = _gui_view(cfg, plan, adapter, ctrl)
         if shot is not None:
             listeners = (*listeners, shot)
+        events = parse_events(plan.scenario.meta, "scenario.json")
+        if events:
+            res.events = EventPlayer(adapter, events)
+            listeners = (*listeners, res.events)
         if progress:
             bar = _progress_bar(cfg, plan, adapter)
         _note_startup(out)

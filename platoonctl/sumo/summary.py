@@ -252,7 +252,7 @@ def build_summary(cfg: RunConfig, plan: Plan, rec: Recorder, res: LoopResult, ou
         },
         "faults": ctrl.faults.summary() if ctrl and ctrl.faults else None,
         # multi-lane roads only (sumo.lanes): lane changes, cut-ins, splits, per-lane platoons
-        **({"lanes": ctrl.lanes.summary(ctrl.cfg.control_interval_s)}
+        **({"lanes": lane_summary(ctrl, rec, res)}
            if ctrl and ctrl.lanes is not None else {}),
         "control": {
             "rounds": ctrl.n_rounds if ctrl else 0,
@@ -267,3 +267,28 @@ def build_summary(cfg: RunConfig, plan: Plan, rec: Recorder, res: LoopResult, ou
     }
 
 
+
+
+def lane_summary(ctrl, rec: Recorder, res: LoopResult) -> dict:
+    """The ``lanes`` section of a multi-lane run: the controller's lane counters
+    (``sumo.lanes``) and, per lane, the sampled metrics (same-lane TTCI, speed SD, smallest
+    gap) and the flow at the detector (``runner.detector_position``)."""
+    out = ctrl.lanes.summary(ctrl.cfg.control_interval_s)
+    span = max(float(res.t_end), 1e-9)
+    out["scripted_lane_changes"] = res.events.done if res.events is not None else []
+    out["flow_detector_m"] = rec.detector_m
+    out["flow_veh_h"] = {str(k): round(n * 3600.0 / span, 3)
+                         for k, n in sorted(rec.crossings.items())}
+    out["flow_veh_h_total"] = round(sum(rec.crossings.values()) * 3600.0 / span, 3)
+    if rec.lane_chunks:
+        rows = np.concatenate(rec.lane_chunks)
+        for key, d in out["per_lane"].items():
+            r = rows[rows[:, 1] == int(key)]
+            if not len(r):
+                continue
+            d["ttci_mean"] = round(float(np.mean(r[:, 5])), 6)
+            d["ttci_max"] = round(float(np.max(r[:, 6])), 6)
+            d["speed_sd_mean"] = round(float(np.mean(r[:, 4])), 6)
+            g = r[:, 7][np.isfinite(r[:, 7])]
+            d["gap_min_m"] = round(float(g.min()), 3) if g.size else None
+    return out
