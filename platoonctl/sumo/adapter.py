@@ -108,9 +108,10 @@ class SumoAdapter:
         #: edge -> offset along the road [m] (multi-edge roads); None = positions are lane
         #: positions of the one edge
         self._offsets: dict[str, float] | None = None
-        #: edge -> (key of its leftmost lane, lanes) on a multi-lane corridor; None = one lane
-        self._lane_keys: dict[str, tuple[int, int]] | None = None
+        #: lane id -> lane key on a multi-lane corridor; None = one lane
+        self._lane_keys: dict[str, int] | None = None
         self._getlane = getattr(raw, "vehicle_getLaneIndex", v.getLaneIndex)
+        self._getlaneid = getattr(raw, "vehicle_getLaneID", v.getLaneID)
         self._getspeed = getattr(raw, "vehicle_getSpeed", v.getSpeed)
         self._getacc = getattr(raw, "vehicle_getAcceleration", v.getAcceleration)
         self._setspeed = getattr(raw, "vehicle_setSpeed", v.setSpeed)
@@ -307,20 +308,17 @@ class SumoAdapter:
         """Positions along a multi-edge road: offset of the vehicle's edge + lane position."""
         self._offsets = offsets if offsets and len(offsets) > 1 else None
 
-    def use_lanes(self, lane_keys: dict[str, tuple[int, int]] | None) -> None:
+    def use_lanes(self, lane_keys: dict[str, int] | None) -> None:
         """Multi-lane corridor: read each vehicle's lane key (``inputs.Road.lane_keys``) and
         order the state per lane."""
         self._lane_keys = lane_keys
 
     def lane_keys(self, ids: Sequence[str]) -> NDArray[np.int64]:
-        """Lane key of each vehicle: its edge's leftmost-lane key + its lane counted from the
-        left (an edge off the corridor: a key of its own, far from the others)."""
-        keys = self._lane_keys or {}
-        out = np.empty(len(ids), dtype=np.int64)
-        for k, vid in enumerate(ids):
-            base, n = keys.get(self._getroad(vid), (10**6, 1))
-            out[k] = base + n - 1 - self._getlane(vid)
-        return out
+        """Lane key of each vehicle (``inputs.Road.lane_keys``; a lane off the corridor: a
+        key of its own, far from the others)."""
+        get = (self._lane_keys or {}).get
+        return np.fromiter((get(ln, 10**6) for ln in map(self._getlaneid, ids)),
+                           dtype=np.int64, count=len(ids))
 
     def set_lane_change_mode(self, vid: str, mode: int) -> None:
         self._api.vehicle.setLaneChangeMode(vid, mode)

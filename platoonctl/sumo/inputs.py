@@ -90,12 +90,13 @@ class Road:
     edges: tuple[str, ...]
     offsets: dict[str, float]  # edge / internal edge id -> distance of its start [m]
     length_m: float
-    #: multi-lane corridors only (None: one single-lane road): edge / internal edge id ->
-    #: (key of its leftmost lane, number of lanes); a vehicle's lane key is that key + its
-    #: lane counted from the left, so that a lane added or dropped on the right (on-ramp,
-    #: off-ramp) keeps the other lanes' keys.  Main-line edges start at 0, each ramp at a
-    #: multiple of RAMP_KEY_STRIDE.
-    lane_keys: dict[str, tuple[int, int]] | None = None
+    #: multi-lane corridors only (None: one single-lane road): lane id (normal and internal
+    #: lanes) -> lane key.  Lanes joined by the net's connections are one lane of the
+    #: corridor (one key), so a lane added or dropped on either side (on-ramp, off-ramp,
+    #: widening) keeps the other lanes' keys; a vehicle's key changes only when it changes
+    #: lane.  Main-line lanes are numbered from the left on the first main edge they
+    #: appear on (0, 1, ...), lanes only on ramps from RAMP_KEY_STRIDE.
+    lane_keys: dict[str, int] | None = None
 
     @property
     def multi_lane(self) -> bool:
@@ -106,8 +107,7 @@ class Road:
         """Most lanes of a main-line edge (1 on a single-lane road)."""
         if self.lane_keys is None:
             return 1
-        return max(n for e, (k, n) in self.lane_keys.items() if k < RAMP_KEY_STRIDE
-                   and not e.startswith(":"))
+        return len({k for k in self.lane_keys.values() if k < RAMP_KEY_STRIDE})
 
 
 #: lane keys of a ramp's lanes start at a multiple of this (main-line keys stay below it)
@@ -312,6 +312,8 @@ class _Net:
     lanes: dict[str, int]  # edge -> number of lanes (normal edges)
     length: dict[str, float]  # edge (normal and internal) -> length of its first lane [m]
     n_lanes: dict[str, int]  # edge (normal and internal) -> number of lanes
+    #: (from lane, to lane, via lane or "") of every connection between lanes
+    lane_links: list[tuple[str, str, str]]
     via: dict[tuple[str, str], list[str]]  # (from, to) -> internal edges between them
     succ: dict[str, set[str]]
 
@@ -336,8 +338,11 @@ def _read_net(path: Path) -> _Net:
     via: dict[tuple[str, str], list[str]] = {}
     succ: dict[str, set[str]] = {}
     internal_next: dict[str, str] = {}
+    links: list[tuple[str, str, str]] = []
     for c in root.iter("connection"):
         frm, to = c.get("from", ""), c.get("to", "")
+        links.append((f"{frm}_{c.get('fromLane', '0')}", f"{to}_{c.get('toLane', '0')}",
+                      c.get("via", "")))
         if frm.startswith(":"):
             if to.startswith(":"):
                 internal_next[frm] = to
@@ -351,7 +356,7 @@ def _read_net(path: Path) -> _Net:
                 chain.append(ie)
                 ie = internal_next.get(ie, "")
         via.setdefault((frm, to), chain)
-    return _Net(lanes, length, n_lanes, via, succ)
+    return _Net(lanes, length, n_lanes, links, via, succ)
 
 
 def _complete(items: tuple[DemandItem, ...], net: _Net) -> list[tuple[str, ...]]:
@@ -415,6 +420,58 @@ def build_road(items: tuple[DemandItem, ...], net: _Net) -> Road:
     return Road(tuple(order), offsets, x)
 
 
+def _lane_keys(main: tuple[str, ...], used: set[str], net: _Net) -> dict[str, int]:
+    """Lane id -> lane key (``Road.lane_keys``): lanes joined by connections (and their via
+    lanes) are one corridor lane.  A lane that leads to several lanes (a diverge) is joined
+    to the one on its own line only (main to main), so an off-ramp is a lane of its own."""
+    parent: dict[str, str] = {}
+
+    def find(u: str) -> str:
+        while parent.setdefault(u, u) != u:
+            parent[u] = parent[parent[u]]
+            u = parent[u]
+        return u
+
+    def edge(lane: str) -> str:
+        return lane.rsplit("_", 1)[0]
+
+    on_main = set(main)
+    succ: dict[str, list[tuple[str, str]]] = {}
+    for frm, to, via in net.lane_links:
+        if edge(frm).startswith(":") or edge(frm) not in used or edge(to) not in used:
+            continue
+        succ.setdefault(frm, []).append((to, via))
+    for frm, outs in succ.items():
+        keep = outs[0]
+        if len(outs) > 1:  # a diverge: stay on the line the lane is on
+            same = [o for o in outs if (edge(o[0]) in on_main) == (edge(frm) in on_main)]
+            keep = (same or outs)[0]
+        for to, via in outs:
+            if (to, via) == keep:
+                parent[find(frm)] = find(to)
+            if via:  # a junction lane belongs to the lane it leads to
+                parent[find(via)] = find(to)
+    comps: dict[str, int] = {}
+    n_main = 0
+    for e in main:  # main-line lanes from the left, edge by edge
+        for i in reversed(range(net.n_lanes.get(e, 1))):
+            r = find(f"{e}_{i}")
+            if r not in comps:
+                comps[r] = n_main
+                n_main += 1
+    n_ramp = 0
+    keys: dict[str, int] = {}
+    for e in sorted(used) + sorted({ie for (a, b), v in net.via.items() if a in used
+                                    and b in used for ie in v}):
+        for i in reversed(range(net.n_lanes.get(e, 1))):
+            r = find(f"{e}_{i}")
+            if r not in comps:
+                comps[r] = RAMP_KEY_STRIDE + n_ramp
+                n_ramp += 1
+            keys[f"{e}_{i}"] = comps[r]
+    return keys
+
+
 def build_corridor(seqs: list[tuple[str, ...]], net: _Net) -> Road:
     """A multi-lane corridor: the longest route is the main line (offsets along it as on a
     single-lane road); an edge off it gets the offset that puts its end at the start of the
@@ -429,18 +486,14 @@ def build_corridor(seqs: list[tuple[str, ...]], net: _Net) -> Road:
         raise ScenarioError(f"route {' '.join(main)!r} visits an edge twice (a ring; "
                             "platoonctl drives one corridor)")
     offsets: dict[str, float] = {}
-    keys: dict[str, tuple[int, int]] = {}
     x = 0.0
     for k, e in enumerate(main):
         offsets[e] = x
-        keys[e] = (0, net.n_lanes.get(e, 1))
         x += net.length.get(e, 0.0)
         if k + 1 < len(main):
             for ie in net.via.get((e, main[k + 1]), []):
                 offsets[ie] = x
-                keys[ie] = (0, net.n_lanes.get(ie, 1))
                 x += net.length.get(ie, 0.0)
-    n_ramps = 0
     for s in seqs:
         for _ in range(len(s)):  # propagate from the main line outwards, both directions
             grew = False
@@ -459,22 +512,18 @@ def build_corridor(seqs: list[tuple[str, ...]], net: _Net) -> Road:
                                   + sum(net.length.get(ie, 0.0) for ie in via_p))
                 else:
                     continue
-                n_ramps += 1
-                keys[e] = (n_ramps * RAMP_KEY_STRIDE, net.n_lanes.get(e, 1))
                 grew = True
             if not grew:
                 break
         if any(e not in offsets for e in s):
             raise ScenarioError(f"route {' '.join(s)!r}: does not touch the main line "
                                 f"{' '.join(main)!r} (platoonctl drives one corridor)")
-        for a, b in zip(s, s[1:], strict=False):  # junction lanes: the edge they lead from
+        for a, b in zip(s, s[1:], strict=False):  # junction lanes: from the edge they leave
             y = offsets[a] + net.length.get(a, 0.0)
-            base = keys[a][0] if keys[a][0] else keys[b][0]
             for ie in net.via.get((a, b), []):
-                if ie not in offsets:
-                    offsets[ie] = y
-                    keys[ie] = (base, net.n_lanes.get(ie, 1))
+                offsets.setdefault(ie, y)
                 y += net.length.get(ie, 0.0)
+    keys = _lane_keys(main, {e for s in seqs for e in s}, net)
     return Road(tuple(main), offsets, x, keys)
 
 

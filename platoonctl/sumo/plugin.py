@@ -44,6 +44,7 @@ class Plugin:
 
         ad = adapter or SumoAdapter()
         ad.use_road(self.scenario.road.offsets)
+        ad.use_lanes(self.scenario.road.lane_keys)
         cfg = cfg or ControllerConfig()
         pol = resolve_policy(policy, cfg.dynamics.value) if isinstance(policy, str) else policy
         return PlatoonController(ad, pol, cfg, catalog=self.catalog)
