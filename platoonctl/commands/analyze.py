@@ -15,6 +15,7 @@ from platoonctl.core import (
     sample_types,
     sequence_metrics,
 )
+from platoonctl.core.analytic_metrics import road_metrics
 from platoonctl.core.topology import Bridging, Scheme
 from platoonctl.options.model import add_model_option, metric_profile, profile_from
 from platoonctl.options.speed import add_v_e
@@ -37,6 +38,10 @@ def add_scenario_options(p: argparse.ArgumentParser) -> None:
     g.add_argument("--p-av", type=float, default=0.25, help="share of AVs [0-1]")
     g.add_argument("--p-hv", type=float, default=0.25, help="share of HVs [0-1]")
     g.add_argument("--n", type=int, default=1000, help="vehicles per sequence")
+    g.add_argument("--lanes", type=int, default=1, metavar="N",
+                   help="lanes of the road: N independent sequences of --n vehicles each, "
+                   "capacity and G_h summed over the lanes (an approximation: no lane "
+                   "changes, lanes independent; docs/analysis.md)")
     g = p.add_argument_group("topology")
     add_topology(g)
     add_v_e(g, "of capacity, G_h and the range check")
@@ -78,16 +83,19 @@ def analyze(args: argparse.Namespace) -> dict[str, dict[str, dict[str, float]]]:
         raise ValueError(f"n: need at least 2 vehicles, got {args.n}")
     if args.seeds < 1:
         raise ValueError(f"seeds: need at least 1, got {args.seeds}")
+    lanes = int(getattr(args, "lanes", 1))
+    if lanes < 1:
+        raise ValueError(f"lanes: need at least 1, got {lanes}")
     pen = penetration_from(args)
     mcfg = MetricConfig(v_e=args.v_e, profile=metric_profile(args))
     rng = np.random.default_rng(args.seed)
-    types = sample_types(rng, args.seeds, args.n, pen)
+    types = sample_types(rng, args.seeds * lanes, args.n, pen)  # road e: rows e*lanes..
     schemes = ["ps1", "ps2"] if args.scheme == "both" else [args.scheme]
     out: dict[str, dict[str, dict[str, float]]] = {}
     for s in schemes:
         topo = build_topology(types, config=topology_config_from(args, s), v_e=args.v_e,
                               spacing_m=mcfg.loose_spacing(types))
-        m = sequence_metrics(topo, mcfg)
+        m = road_metrics(sequence_metrics(topo, mcfg), lanes)
         out[s] = {
             k: {"mean": float(np.mean(getattr(m, k))), "sd": float(np.std(getattr(m, k)))}
             for k in METRIC_LABELS
@@ -104,7 +112,9 @@ def run(args: argparse.Namespace) -> int:
         return 0
     schemes = list(res)
     print(
-        f"N = {args.n}, {args.seeds} seeds, P = (CAV {args.p_cav}, CHV {args.p_chv}, "
+        f"N = {args.n}" + (f" per lane x {args.lanes} lanes (capacity and G_h: sums "
+                           "over the lanes)" if getattr(args, "lanes", 1) > 1 else "")
+        + f", {args.seeds} seeds, P = (CAV {args.p_cav}, CHV {args.p_chv}, "
         f"AV {args.p_av}, HV {args.p_hv}), v_e = {args.v_e} m/s, "
         f"l_max = {args.l_max or 'unbounded'}, range = {args.comm_range} m, "
         f"model {args.model}"

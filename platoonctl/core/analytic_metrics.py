@@ -156,6 +156,32 @@ def sequence_metrics(topo: Topology, cfg: MetricConfig | None = None) -> Sequenc
     )
 
 
+def road_metrics(m: SequenceMetrics, lanes: int) -> SequenceMetrics:
+    """A multi-lane road from the metrics of its lanes' sequences, ``lanes`` consecutive
+    rows per road (rows e*lanes .. e*lanes+lanes-1 are road e's lanes).
+
+    An approximation, stated as such (docs/analysis.md): capacity and G_h of the road are the
+    *sums* over its lanes (the lanes are independent: no lane changes, no interaction between
+    lanes); platoons are counted over all lanes, the mean size is the mean over the road's
+    platoons, the max size the largest of any lane.  ``lanes`` = 1: ``m`` itself."""
+    if lanes == 1:
+        return m
+    if lanes < 1 or len(m.capacity) % lanes:
+        raise ValueError(f"lanes: {len(m.capacity)} sequences are not whole roads of "
+                         f"{lanes} lanes")
+
+    def per_road(x: NDArray) -> NDArray:
+        return np.asarray(x).reshape(-1, lanes)
+
+    npl = per_road(m.n_platoons)
+    members = (per_road(m.mean_size) * npl).sum(axis=1)
+    n = npl.sum(axis=1)
+    return SequenceMetrics(per_road(m.capacity).sum(axis=1), per_road(m.gh).sum(axis=1),
+                           n, np.where(n > 0, members / np.maximum(n, 1), 0.0),
+                           per_road(m.max_size).max(axis=1),
+                           m.counts.reshape(-1, lanes, m.counts.shape[-1]).sum(axis=1))
+
+
 # --------------------------------------------------------------------------- reward
 
 
