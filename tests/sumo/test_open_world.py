@@ -150,8 +150,11 @@ def test_bad_inputs(tmp_path: Path, capsys) -> None:
     text = net.read_text()
     lane = re.search(r'(<lane id="main_0"[^>]*/>)', text).group(1)
     net.write_text(text.replace(lane, lane + lane.replace("main_0", "main_1")))
-    _fails(capsys, str(sc / "own.sumocfg"), "--type-map", MAP,
-           match="edge 'main' has 2 lanes")
+    # a second lane is no longer bad input (issue 30): the road is a multi-lane corridor
+    from platoonctl.sumo.inputs import read_scenario
+
+    road = read_scenario(sc / "own.sumocfg").road
+    assert road.multi_lane and road.main_lanes == 2
     assert r.read_text().count("<flow") == 4  # nothing of the user's was rewritten by us
 
 
