@@ -82,15 +82,37 @@ def lane_spacing(pos: NDArray[np.float64], starts: NDArray[np.intp]) -> NDArray[
 
 def lane_topology(types: NDArray[np.int8], actions: NDArray[np.int8], cfg: TopologyConfig,
                   starts: NDArray[np.intp], spacing_m: NDArray[np.float64],
-                  observable: NDArray[np.bool_] | None = None) -> Topology:
+                  observable: NDArray[np.bool_] | None = None,
+                  in_range: NDArray[np.bool_] | None = None,
+                  cache: dict[bytes, Topology] | None = None) -> Topology:
     """``build_topology`` of every lane block, as one topology over the rows (platoon ids are
-    rows of the whole array; no platoon crosses a lane).  One block: ``build_topology``."""
+    rows of the whole array; no platoon crosses a lane).  One block: ``build_topology``.
+
+    ``in_range`` + ``cache``: a lane's topology is a function of its types, its actions and
+    its range checks (``in_range``, per row: the CTV within range), so a lane whose three
+    are those of a lane built before is taken from ``cache`` (the caller's dict; bounded
+    here) instead of being built again.  Without observable only."""
     if len(starts) <= 1:
         return build_topology(types, actions, cfg, spacing_m=spacing_m, observable=observable)
     ends = np.append(starts[1:], len(types))
-    parts = [build_topology(types[a:b], actions[a:b], cfg, spacing_m=spacing_m[a:b],
-                            observable=None if observable is None else observable[a:b])
-             for a, b in zip(starts.tolist(), ends.tolist(), strict=True)]
+    use = cache is not None and in_range is not None and observable is None
+    if use and len(cache) > LANE_CACHE_SIZE:  # type: ignore[arg-type]
+        cache.clear()  # type: ignore[union-attr]
+    parts = []
+    for a, b in zip(starts.tolist(), ends.tolist(), strict=True):
+        key = None
+        if use:
+            key = types[a:b].tobytes() + b"|" + actions[a:b].tobytes() + b"|" + \
+                in_range[a:b].tobytes()  # type: ignore[index]
+            hit = cache.get(key)  # type: ignore[union-attr]
+            if hit is not None:
+                parts.append(hit)
+                continue
+        p = build_topology(types[a:b], actions[a:b], cfg, spacing_m=spacing_m[a:b],
+                           observable=None if observable is None else observable[a:b])
+        if key is not None:
+            cache[key] = p  # type: ignore[index]
+        parts.append(p)
     pid = np.concatenate([np.where(p.platoon_id >= 0, p.platoon_id + a, -1)
                           for p, a in zip(parts, starts.tolist(), strict=True)])
     return Topology(platoon_id=pid.astype(parts[0].platoon_id.dtype),
@@ -99,6 +121,10 @@ def lane_topology(types: NDArray[np.int8], actions: NDArray[np.int8], cfg: Topol
                     pattern=np.concatenate([p.pattern for p in parts]),
                     headway_s=np.concatenate([p.headway_s for p in parts]),
                     joined=np.concatenate([p.joined for p in parts]))
+
+
+#: lane topologies a ``lane_topology`` cache keeps before it starts afresh (memory bound)
+LANE_CACHE_SIZE = 4096
 
 
 def lane_observations(types: NDArray[np.int8], z: NDArray, headway_s: NDArray,

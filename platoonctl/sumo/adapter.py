@@ -85,6 +85,17 @@ class GuiOptions:
     env: dict[str, str] | None = None  # sumo-gui's environment (DISPLAY); None = ours
 
 
+class _Default(dict):
+    """A dict with a default for missing keys (``map(d.__getitem__, ...)`` at C speed)."""
+
+    def __init__(self, items: dict, default: object) -> None:
+        super().__init__(items)
+        self.default = default
+
+    def __missing__(self, key: object) -> object:
+        return self.default
+
+
 class SumoAdapter:
     """libsumo session; one per process (libsumo is a singleton).
 
@@ -310,14 +321,32 @@ class SumoAdapter:
 
     def use_lanes(self, lane_keys: dict[str, int] | None) -> None:
         """Multi-lane corridor: read each vehicle's lane key (``inputs.Road.lane_keys``) and
-        order the state per lane."""
+        order the state per lane (one getLaneID per vehicle gives its key and its edge's
+        offset)."""
         self._lane_keys = lane_keys
+        if lane_keys is None:
+            return
+        offsets = self._offsets or {}
+        self._key_of = _Default(lane_keys, 10**6)
+        self._off_of = _Default({ln: offsets.get(ln.rsplit("_", 1)[0], 0.0)
+                                 for ln in lane_keys}, 0.0)
+
+    def _lane_state(self, ids: Sequence[str]) -> tuple[NDArray[np.float64],
+                                                        NDArray[np.int64]]:
+        """Positions along the road and lane keys of ``ids`` (multi-lane corridor)."""
+        n = len(ids)
+        lanes = list(map(self._getlaneid, ids))
+        pos = np.fromiter(map(self._getpos, ids), dtype=np.float64, count=n)
+        pos += np.fromiter(map(self._off_of.__getitem__, lanes), dtype=np.float64, count=n)
+        key = np.fromiter(map(self._key_of.__getitem__, lanes), dtype=np.int64, count=n)
+        return pos, key
 
     def lane_keys(self, ids: Sequence[str]) -> NDArray[np.int64]:
         """Lane key of each vehicle (``inputs.Road.lane_keys``; a lane off the corridor: a
         key of its own, far from the others)."""
-        get = (self._lane_keys or {}).get
-        return np.fromiter((get(ln, 10**6) for ln in map(self._getlaneid, ids)),
+        if self._lane_keys is None:
+            return np.zeros(len(ids), dtype=np.int64)
+        return np.fromiter(map(self._key_of.__getitem__, map(self._getlaneid, ids)),
                            dtype=np.int64, count=len(ids))
 
     def set_lane_change_mode(self, vid: str, mode: int) -> None:
@@ -354,14 +383,16 @@ class SumoAdapter:
         """Positions along the road, speeds (and accelerations) of ``ids``, sorted front to
         back.  Per-vehicle getters: in libsumo they are cheaper than subscriptions."""
         n = len(ids)
-        pos = self.positions(ids)
+        if self._lane_keys is not None:
+            pos, lane = self._lane_state(ids)
+        else:
+            pos, lane = self.positions(ids), None
         spd = np.fromiter(map(self._getspeed, ids), dtype=np.float64, count=n)
         if with_accel:
             acc = np.fromiter(map(self._getacc, ids), dtype=np.float64, count=n)
         else:
             acc = np.zeros(n)
-        if self._lane_keys is not None:
-            lane = self.lane_keys(ids)
+        if lane is not None:
             lo = lane_order(lane, pos)
             order = lo.order
             if n < 2 or (order == np.arange(n)).all():

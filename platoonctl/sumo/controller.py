@@ -325,6 +325,9 @@ class PlatoonController:
         self._first = np.zeros(0, dtype=bool)
         self._t = 0.0
         self._state: VehicleState | None = None
+        self._round_in_range: NDArray[np.bool_] | None = None
+        #: lane block (types, actions, range checks) -> its topology (multi-lane roads)
+        self._lane_cache: dict[bytes, Topology] = {}
 
     def _init_round_state(self, policy: Policy) -> None:
         """What the control rounds remember between them, and when they may skip a round."""
@@ -521,7 +524,18 @@ class PlatoonController:
             return build_topology(self.types, actions, self.topo_cfg, spacing_m=spacing)
         if spacing is None:
             spacing = np.zeros(len(actions))
-        return lane_topology(self.types, actions, self.topo_cfg, self._starts, spacing)
+        return lane_topology(self.types, actions, self.topo_cfg, self._starts, spacing,
+                             in_range=self._round_range(), cache=self._lane_cache)
+
+    def _round_range(self) -> NDArray[np.bool_] | None:
+        """This round's range checks per row (False where no CTV), for the per-lane cache:
+        a lane's topology is a function of its types, actions and range checks."""
+        rng = self._round_in_range
+        if rng is None:
+            return None
+        out = np.zeros(len(self._ids), dtype=bool)
+        out[self._chk_rows] = rng
+        return out
 
     def _find_ctvs(self) -> None:
         """Each vehicle's CTV (the nearest connected vehicle ahead in its lane; -1 = none),
@@ -584,7 +598,7 @@ class PlatoonController:
         self.n_rounds += 1
         if self.lanes is not None and self.topology is not None and self._lane is not None \
                 and len(self.topology.z) == len(ids):
-            self.lanes.account(self._lane, self.topology)  # the topology driven since
+            self.lanes.account(self._lane, self.topology, self._starts)  # driven since
         if self.lanes is not None and (self.lanes.wishes(self.adapter, ids)
                                        or self.lanes.busy):
             # a member leaves first, or a held-off gap may have opened: decide this round
@@ -604,6 +618,7 @@ class PlatoonController:
             if stable and np.array_equal(in_range, self._in_range):
                 self._repeat_round()  # same topology as the last round: count it again
                 return
+        self._round_in_range = in_range
         prev, carried = self._previous_topology(len(ids))
         topo = self._decide_round(prev, state, in_range, self._measured_v_e(state.speed))
         if topo is None:  # the same decisions as the last round: nothing to apply
@@ -645,6 +660,7 @@ class PlatoonController:
         carried = self.topology is None and self._carry is not None
         prev = self.topology if self.topology is not None else self._carry
         if prev is None:
+            self._round_in_range = None  # no range checks of these rows yet: no cache
             prev = self._build(np.zeros(n, dtype=np.int8), None)
         else:
             self._carry = None

@@ -213,38 +213,41 @@ class LaneMonitor:
     def _count_splits(self, ids: list[str], prev: Topology, topo: Topology) -> None:
         if len(prev.z) != len(ids):
             return
-        pid0, pid1 = prev.platoon_id, topo.platoon_id
-        members = np.flatnonzero((pid0 >= 0) & (prev.size >= 2))
+        members = np.flatnonzero((prev.platoon_id >= 0) & (prev.size >= 2))
         if not members.size:
             return
-        groups: dict[int, set[int]] = {}
-        for k in members.tolist():
-            groups.setdefault(int(pid0[k]), set()).add(
-                int(pid1[k]) if pid1[k] >= 0 and topo.size[k] >= 2 else -1 - k)
-        self.splits += sum(1 for g in groups.values() if len(g) > 1)
+        old = prev.platoon_id[members].astype(np.int64)
+        new = np.where((topo.platoon_id[members] >= 0) & (topo.size[members] >= 2),
+                       topo.platoon_id[members].astype(np.int64), -1 - members)
+        pairs = np.unique(np.stack([old, new]), axis=1)  # distinct (old, new) platoons
+        _, n_new = np.unique(pairs[0], return_counts=True)
+        self.splits += int(np.count_nonzero(n_new > 1))
 
     # -- statistics
-    def account(self, lane: NDArray[np.int64], topo: Topology) -> None:
-        """One control round's per-lane platoon statistics."""
-        keys, inv = np.unique(lane, return_inverse=True)
+    def account(self, lane: NDArray[np.int64], topo: Topology,
+                starts: NDArray[np.intp]) -> None:
+        """One control round's per-lane platoon statistics (rows in lane blocks
+        ``starts``)."""
+        if not len(lane):
+            return
         inp = topo.size >= 2
-        lead = inp & (topo.z == 1)
-        nveh = np.bincount(inv, minlength=len(keys))
-        npl = np.bincount(inv, weights=inp, minlength=len(keys))
-        nlead = np.bincount(inv, weights=lead, minlength=len(keys))
-        for j, key in enumerate(keys.tolist()):
-            st = self.per_lane.get(key)
+        keys = lane[starts].tolist()
+        nveh = np.diff(np.append(starts, len(lane)))
+        npl = np.add.reduceat(inp.astype(np.int64), starts)
+        nlead = np.add.reduceat((inp & (topo.z == 1)).astype(np.int64), starts)
+        mx = np.maximum.reduceat(topo.size.astype(np.int64), starts)
+        per = self.per_lane
+        for j, key in enumerate(keys):
+            st = per.get(key)
             if st is None:
-                st = self.per_lane[key] = LaneStats()
+                st = per[key] = LaneStats()
             st.rounds += 1
             st.vehicles += int(nveh[j])
             st.platooned += int(npl[j])
             st.platoons += int(nlead[j])
-            sz = topo.size[inv == j]
-            if sz.size:
-                st.max_size = max(st.max_size, int(sz.max()))
-        self.max_per_lane_size = max([self.max_per_lane_size,
-                                      *(s.max_size for s in self.per_lane.values())])
+            if mx[j] > st.max_size:
+                st.max_size = int(mx[j])
+                self.max_per_lane_size = max(self.max_per_lane_size, st.max_size)
 
     def summary(self, control_interval_s: float) -> dict:
         dt = float(control_interval_s)

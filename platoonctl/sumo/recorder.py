@@ -222,10 +222,12 @@ def lane_rows(t: NDArray, P: NDArray, V: NDArray, lane: NDArray,
     s1 = np.bincount(g, weights=v, minlength=ng)
     s2 = np.bincount(g, weights=v * v, minlength=ng)
     tsum = np.bincount(g, weights=tt[rows, cols], minlength=ng)
+    # g is non-decreasing (rows in order, lanes ascending within a row): reduce per run
+    first = np.flatnonzero(np.r_[True, g[1:] != g[:-1]])
     tmax = np.zeros(ng)
-    np.maximum.at(tmax, g, tt[rows, cols])
+    tmax[g[first]] = np.maximum.reduceat(tt[rows, cols], first)
     gmin = np.full(ng, np.inf)
-    np.minimum.at(gmin, g, gap[rows, cols])
+    gmin[g[first]] = np.minimum.reduceat(gap[rows, cols], first)
     ok = cnt > 0
     with np.errstate(invalid="ignore", divide="ignore"):
         mean = s1 / cnt
