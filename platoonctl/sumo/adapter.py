@@ -357,7 +357,7 @@ class SumoAdapter:
         (``getLaneChangeState`` of both directions, the state before the mode's veto)."""
         v = self._api.vehicle
         for d in (1, -1):
-            st = v.getLaneChangeState(vid, d)[1]
+            st = v.getLaneChangeState(vid, d)[0]  # (without TraCI, with TraCI)
             # LCA_WANTS_LANECHANGE = LCA_LEFT | LCA_RIGHT with a reason; blocked still wants
             if st & (2 | 4) and st & (8 | 16 | 32 | 64):
                 return d

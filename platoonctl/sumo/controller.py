@@ -599,7 +599,7 @@ class PlatoonController:
         if self.lanes is not None and self.topology is not None and self._lane is not None \
                 and len(self.topology.z) == len(ids):
             self.lanes.account(self._lane, self.topology, self._starts)  # driven since
-        if self.lanes is not None and (self.lanes.wishes(self.adapter, ids)
+        if self.lanes is not None and (self.lanes.wishes(self.adapter, ids, self._t)
                                        or self.lanes.busy):
             # a member leaves first, or a held-off gap may have opened: decide this round
             self._stable = False

@@ -64,6 +64,8 @@ FOLLOWER_LC_MODE = 514
 DEFAULT_LC_MODE = 1621
 #: longest a held-off vehicle waits for its gap to open before the policy decides again [s]
 HOLD_OFF_MAX_S = 30.0
+#: longest a leave-first member stays out of platoons waiting for its lane change [s]
+LEAVE_MAX_S = 10.0
 #: demoted pattern (its own law) of a held-off vehicle, per type (CAV, CHV; others: -)
 _OWN = np.array([Pattern.A, Pattern.H, -1, -1], dtype=np.int8)
 
@@ -93,7 +95,9 @@ class LaneMonitor:
     leave_first: int = 0  # members that left their platoon before a lane change
     held_lc: set[str] = field(default_factory=set)  # vehicles under FOLLOWER_LC_MODE
     hold_off: dict[str, float] = field(default_factory=dict)  # vehicle -> held since [s]
-    leaving: set[str] = field(default_factory=set)  # leave-first: joins declined
+    #: leave-first: vehicle -> since when its joins are declined [s] (until it changed lane,
+    #: or LEAVE_MAX_S passed without a lane change: then it may join again)
+    leaving: dict[str, float] = field(default_factory=dict)
     per_lane: dict[int, LaneStats] = field(default_factory=dict)
     max_per_lane_size: int = 0
     opened_without_emergency: int = 0  # hold-offs released because the gap opened
@@ -124,7 +128,7 @@ class LaneMonitor:
                 self.ramp_merges += 1
             elif was < RAMP_KEY_STRIDE and key < RAMP_KEY_STRIDE:
                 self.lane_changes += 1
-            self.leaving.discard(vid)
+            self.leaving.pop(vid, None)
         old_pl: dict[str, str] = {}
         if old_topo is not None and len(old_topo.z) == len(old_ids):
             pid = old_topo.platoon_id
@@ -175,9 +179,11 @@ class LaneMonitor:
                 del self.hold_off[vid]
             else:
                 out[k] = 0
-        for vid in self.leaving:
+        for vid, since in list(self.leaving.items()):
             k = row.get(vid)
-            if k is not None:
+            if k is None or t - since >= LEAVE_MAX_S:
+                del self.leaving[vid]  # gone, or it did not change lane after all
+            else:
                 out[k] = 0
         return out
 
@@ -189,7 +195,7 @@ class LaneMonitor:
         if self.option == LaneChange.FREE:
             return
         follower = (topo.z >= 2) & IS_CONNECTED[types]
-        now = {ids[k] for k in np.flatnonzero(follower).tolist()} - self.leaving
+        now = {ids[k] for k in np.flatnonzero(follower).tolist()} - self.leaving.keys()
         for vid in now - self.held_lc:
             adapter.set_lane_change_mode(vid, FOLLOWER_LC_MODE)
         for vid in self.held_lc - now:
@@ -197,7 +203,7 @@ class LaneMonitor:
                 adapter.set_lane_change_mode(vid, DEFAULT_LC_MODE)
         self.held_lc = now
 
-    def wishes(self, adapter: SumoAdapter, ids: list[str]) -> bool:
+    def wishes(self, adapter: SumoAdapter, ids: list[str], t: float) -> bool:
         """leave-first: held followers whose model wants to change lane leave their platoon
         (True: someone new leaves, the round must re-plan)."""
         if self.option != LaneChange.LEAVE_FIRST:
@@ -205,7 +211,7 @@ class LaneMonitor:
         new = False
         for vid in self.held_lc:
             if vid not in self.leaving and adapter.lane_change_wish(vid) != 0:
-                self.leaving.add(vid)
+                self.leaving[vid] = t
                 self.leave_first += 1
                 new = True
         return new
