@@ -219,14 +219,18 @@ class LaneMonitor:
     def _count_splits(self, ids: list[str], prev: Topology, topo: Topology) -> None:
         if len(prev.z) != len(ids):
             return
+        if np.array_equal(prev.platoon_id, topo.platoon_id) and np.array_equal(
+                prev.size, topo.size):
+            return  # the same platoons
         members = np.flatnonzero((prev.platoon_id >= 0) & (prev.size >= 2))
         if not members.size:
             return
+        n = len(ids)
         old = prev.platoon_id[members].astype(np.int64)
         new = np.where((topo.platoon_id[members] >= 0) & (topo.size[members] >= 2),
                        topo.platoon_id[members].astype(np.int64), -1 - members)
-        pairs = np.unique(np.stack([old, new]), axis=1)  # distinct (old, new) platoons
-        _, n_new = np.unique(pairs[0], return_counts=True)
+        pairs = np.unique(old * (2 * n + 2) + (new + n + 1))  # distinct (old, new) platoons
+        _, n_new = np.unique(pairs // (2 * n + 2), return_counts=True)
         self.splits += int(np.count_nonzero(n_new > 1))
 
     # -- statistics
