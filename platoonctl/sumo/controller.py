@@ -378,6 +378,8 @@ class PlatoonController:
         self.n_clipped = 0
         self.n_speed_capped = 0
         self.n_safety_capped = 0
+        self.n_brake_clipped = 0
+        self.n_law_steps = 0  # vehicle-steps driven by the paper laws (the clips' denominator)
         self.n_rounds = 0
         self.n_decisions = 0
         self.n_same_decisions = 0  # policy calls that decided as the last round: no rebuild
@@ -431,6 +433,10 @@ class PlatoonController:
     def vclass_of(self, vid: str) -> str:
         """SUMO vClass of a vehicle's own vType."""
         return self._vehicle(vid)[2].vclass
+
+    def min_gaps(self) -> list[float]:
+        """minGap of every vehicle seen so far (its own vType, as SUMO holds it) [m]."""
+        return [i[2].min_gap for i in self._info.values()]
 
     def vehicle_types(self) -> dict[str, tuple[str, str]]:
         """Every vehicle seen so far -> (platoonctl type name, its own vType)."""
@@ -946,4 +952,6 @@ class PlatoonController:
         self.n_clipped += st.n_clipped
         self.n_speed_capped += st.n_speed_capped
         self.n_safety_capped += st.n_safety_capped
+        self.n_brake_clipped += st.n_brake_clipped
+        self.n_law_steps += idx.size
         self.adapter.set_speeds(pids, st.v_next)
