@@ -39,13 +39,16 @@ def describe(d: Path) -> str:
     """One line on a bundled scenario: vehicles and mix (its scenario.json), step and end."""
     parts: list[str] = []
     spec_file = d / "scenario.json"
-    if spec_file.is_file():
-        spec = json.loads(spec_file.read_text()).get("spec", {})
+    meta = json.loads(spec_file.read_text()) if spec_file.is_file() else {}
+    if "spec" in meta:  # written by tools/make_scenario.py
+        spec = meta["spec"]
         shares = "/".join(f"{100 * float(spec.get(k, 0)):.0f}"
                           for k in ("p_cav", "p_chv", "p_av", "p_hv"))
         parts.append(f"{spec.get('n_vehicles', '?')} vehicles, CAV/CHV/AV/HV {shares} %")
     else:
         parts.append("own vTypes and demand (flows/routes)")
+        if meta.get("lane_changes"):
+            parts.append("scripted lane changes (scenario.json)")
     if (d / "types.toml").is_file():
         parts.append("run with --type-map @<its folder>/types.toml")
     try:
