@@ -25,8 +25,9 @@ def test_sumo_strict_validation(cfg: Path) -> None:
     r = subprocess.run(["sumo", "-c", str(cfg), "-X", "always", "--xml-validation.net", "always",
                         "--end", "0", "--no-step-log"], capture_output=True, text=True)
     assert r.returncode == 0, r.stderr
-    if (cfg.parent / "scenario.json").is_file():  # written by tools/make_scenario.py
-        meta = json.loads((cfg.parent / "scenario.json").read_text())
+    meta_file = cfg.parent / "scenario.json"
+    meta = json.loads(meta_file.read_text()) if meta_file.is_file() else {}
+    if "spec" in meta:  # written by tools/make_scenario.py (cut_in's has lane changes only)
         assert meta["road_length_m"] >= 25000
 
 
