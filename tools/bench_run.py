@@ -3,20 +3,13 @@
     python tools/bench_run.py [--pairs 5] [--end S] [--cases ABCDE] [--checkout DIR ...]
                               [--json FILE] [--in-process]
 
-Cases (issue 19 targets, whole process, ratio of medians ours/bare):
-  A  paper_p10: 100 vehicles, 0.01 s step, 900 s, metrics every step       target <= 1.6x
-  B  paper_p10, metrics every 0.1 s (--sample-interval 0.1)                target <= 1.2x
-  C  bench_1000: 1000 vehicles, 0.1 s step, 900 s, metrics every step      target <= 1.6x
-  D  flows_mixed: 4 flows over 300 s (100 vehicles enter, then leave), 0.1 s step, 600 s,
-     --type-map from its types.toml, metrics every step                    target <= 2.0x
-  E  as D with the shipped DRL policy (--policy drl)                       no target
-  T  tiny (not in the default set: a quick check of the tool itself)       no target
-Other targets: start-up (process start -> first simulation step) <= 0.3 s; peak RSS <= bare
-sumo's + 100 MB (PS1/PS2/none runs: A-D).
+Cases and their targets: below (written from CASES, the one source of the targets; the
+README quotes them from there, tests/sumo/test_bench_run.py checks it).
 
 Whole-process mode (the default): each side is a subprocess timed from spawn to exit:
   bare:  sumo -c CFG --no-step-log true --duration-log.disable true [--end S]
-  ours:  python -m platoonctl run CFG --policy ps2 --fcd-period 0 --no-progress --out TMP
+  ours:  python -m platoonctl run CFG --policy ps2 --fcd-period 0 --no-progress [--no-plots]
+         --out TMP
          [--sample-interval ..] [--type-map ..] [--end S]
          (PYTHONPATH=the checkout, cwd a temp dir; the scenario files are always this
          checkout's sumo_scenarios/, so every side runs the same files)
@@ -65,6 +58,16 @@ CASES: dict[str, tuple[str, float | None, str, float | None, str]] = {
 }
 #: scenario -> --type-map (scenarios with their own vType names)
 TYPE_MAPS = {"flows_mixed": "@" + str(SCENARIOS / "flows_mixed" / "types.toml")}
+#: case -> its long description (--help)
+DESCRIPTIONS = {
+    "A": "paper_p10: 100 vehicles, 0.01 s step, 900 s, metrics every step",
+    "B": "paper_p10, metrics every 0.1 s (--sample-interval 0.1)",
+    "C": "bench_1000: 1000 vehicles, 0.1 s step, 900 s, metrics every step",
+    "D": "flows_mixed: 4 flows over 300 s (100 vehicles enter, then leave), 0.1 s step, "
+         "600 s, --type-map from its types.toml, metrics every step",
+    "E": "as D with the shipped DRL policy (--policy drl)",
+    "T": "tiny (not in the default set: a quick check of the tool itself)",
+}
 STARTUP_TARGET_S = 0.3
 RSS_MARGIN_MB = 100.0
 #: policies the RSS target applies to
@@ -102,10 +105,17 @@ def _bare_cmd(cfg: Path, end: float | None) -> list[str]:
     return cmd
 
 
+def no_plots(checkout: Path) -> list[str]:
+    """``--no-plots`` where the checkout's ``run`` has it (its pictures are not the run's cost
+    against bare sumo; older checkouts draw none)."""
+    run_py = checkout / "platoonctl" / "commands" / "run.py"
+    return ["--no-plots"] if run_py.is_file() and "--no-plots" in run_py.read_text() else []
+
+
 def _ours_cmd(cfg: Path, sample: float | None, policy: str, end: float | None,
-              out: Path) -> list[str]:
+              out: Path, checkout: Path = ROOT) -> list[str]:
     cmd = [sys.executable, "-m", "platoonctl", "run", str(cfg), "--policy", policy,
-           "--fcd-period", "0", "--no-progress", "--out", str(out)]
+           "--fcd-period", "0", "--no-progress", *no_plots(checkout), "--out", str(out)]
     if sample is not None:
         cmd += ["--sample-interval", f"{sample:g}"]
     if cfg.parent.name in TYPE_MAPS:
@@ -135,7 +145,8 @@ def ours_wp(checkout: Path, cfg: Path, sample: float | None, policy: str, end: f
             work: Path, extra_env: dict[str, str] | None = None) -> dict:
     out = Path(tempfile.mkdtemp(prefix="bench-run-", dir=work)) / "run"
     try:
-        r = _spawn(_ours_cmd(cfg, sample, policy, end, out), env=_checkout_env(checkout, extra_env),
+        r = _spawn(_ours_cmd(cfg, sample, policy, end, out, checkout),
+                   env=_checkout_env(checkout, extra_env),
                    cwd=work, t0_env=True)
         st = out / "startup.json"
         r["startup_s"] = json.loads(st.read_text())["startup_s"] if st.exists() else None
@@ -351,8 +362,25 @@ def in_process(a: argparse.Namespace) -> dict:
     return results
 
 
+def cases_text() -> str:
+    """The cases and targets of --help, from CASES (issue 19's targets)."""
+    import textwrap
+
+    lines = ["Cases (issue 19 targets, whole process, ratio of medians ours/bare):"]
+    for case, (_sc, _sample, _policy, target, _label) in CASES.items():
+        tgt = f"target <= {target:.1f}x" if target else "no target"
+        body = textwrap.wrap(DESCRIPTIONS[case], 66)
+        lines += [f"  {case}  {body[0]}", *(f"     {b}" for b in body[1:])]
+        lines[-1] = f"{lines[-1]:<73}{tgt}" if len(lines[-1]) < 73 else lines[-1] + f"  {tgt}"
+    lines.append(f"Other targets: start-up (process start -> first simulation step) <= "
+                 f"{STARTUP_TARGET_S:g} s;")
+    lines.append(f"peak RSS <= bare sumo's + {RSS_MARGIN_MB:g} MB "
+                 f"({'/'.join(sorted(p.upper() for p in RSS_POLICIES))} runs: A-D).")
+    return "\n".join(lines)
+
+
 def parse_args(argv: list[str] | None = None) -> argparse.Namespace:
-    ap = argparse.ArgumentParser(description=__doc__,
+    ap = argparse.ArgumentParser(description=__doc__ + "\n" + cases_text(),
                                  formatter_class=argparse.RawDescriptionHelpFormatter)
     ap.add_argument("--pairs", "--reps", type=int, default=5,
                     help="counted rounds per case, after one warm-up round (default 5)")

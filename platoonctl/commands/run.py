@@ -6,6 +6,7 @@ import argparse
 import contextlib
 from pathlib import Path
 
+from platoonctl import tables
 from platoonctl.errors import PlatoonctlError
 from platoonctl.options.faults import add_fault_options, faults_from
 from platoonctl.options.number import number
@@ -85,8 +86,9 @@ def register(sub: argparse._SubParsersAction) -> None:
     g = p.add_argument_group("disturbance (speed dip of one vehicle)")
     g.add_argument("--disturbance", dest="disturbance_vehicle", default=None,
                    metavar="VEHICLE_ID|first|none",
-                   help="vehicle that drives the dip (first = the front vehicle on the road "
-                   "at the disturbance start; an id must be on the road then); "
+                   help="vehicle that drives the dip (first = the front-most vehicle on the "
+                   "road at the disturbance start that stays for the dip and 120 s of "
+                   "recovery; an id must be on the road then); "
                    "default: the scenario.json suggestion (shipped scenarios: their leader), "
                    "else none")
     g.add_argument("--disturbance-start", type=number, default=None, metavar="S",
@@ -114,6 +116,9 @@ def register(sub: argparse._SubParsersAction) -> None:
                    "private Xvfb is used")
     g.add_argument("--gui-binary", type=Path, default=None, metavar="PATH",
                    help="sumo-gui executable (default: the installed eclipse-sumo's)")
+    p.add_argument("--no-plots", action="store_true",
+                   help="do not draw the run's pictures (time_space.png, speeds.png; "
+                   "platoonctl plot RUN_DIR draws them later)")
     p.add_argument("--no-progress", action="store_true", help="no progress bar")
     p.set_defaults(func=run_command)
 
@@ -145,7 +150,10 @@ def _fmt(v: object) -> str:
     return str(v)
 
 
-def print_summary(res) -> None:
+def print_summary(res, pictures_s: float | None = None) -> None:
+    """The run's summary; ``pictures_s``: the pictures' wall time [s] (None: not drawn)."""
+    from platoonctl.run_plots import PICTURES
+
     s = res.summary
     ran = s["disturbance"]["ran"]
     pk = s["peaks_after_disturbance"] if ran else s["peaks_whole_run"]
@@ -212,11 +220,12 @@ def print_summary(res) -> None:
                  for vt, d in vc["by_vtype"].items() if len(d) > 1]
         print(f"  vehicles per type: {per}" + (f" (vehicle params: {'; '.join(mixed)})"
                                                 if mixed else ""))
-    for k, v in rows:
-        print(f"  {k:<24}{_fmt(v)}")
+    print("\n".join(tables.pairs([(k, _fmt(v)) for k, v in rows])))
     if s["vehicles"]["network_emptied_s"] is not None:
         print(f"  note: every vehicle had left the road at {s['vehicles']['network_emptied_s']:g} s"
               f" (before --end): metrics cover the vehicles present until then")
+    if ran and s["disturbance"].get("chosen"):
+        print(f"  note: --disturbance {s['disturbance']['chosen']}")
     if ran and s["disturbance"].get("vehicle_left_s") is not None:
         print(f"  note: the disturbance vehicle left the road at "
               f"{s['disturbance']['vehicle_left_s']:g} s: disturbance peaks and recovery use "
@@ -224,9 +233,13 @@ def print_summary(res) -> None:
     for w in s["warnings"]:
         print(f"  note: {w}")
     print(f"\noutputs: {res.out}/ (summary.json, timeseries.parquet/.csv, speeds.parquet, "
-          "fcd.xml, sumo.log)")
+          "positions.parquet, roles.parquet, fcd.xml, sumo.log)")
+    if pictures_s is not None:
+        print(f"pictures: {', '.join(PICTURES)} ({pictures_s:.1f} s; platoonctl plot "
+              f"{res.out} redraws them)")
     print(f"replay:  platoonctl replay {res.out}")
-    print(f"wall time {res.wall_s:.1f} s")
+    print(f"wall time {res.wall_s:.1f} s" + (f" + pictures {pictures_s:.1f} s"
+                                            if pictures_s is not None else ""))
 
 
 def default_stem(cfg) -> str:
@@ -256,7 +269,11 @@ def run_command(args: argparse.Namespace) -> int:
             from platoonctl.replay.display import display_for
 
             cfg = replace(cfg, gui_binary=str(find_gui_binary(args.gui_binary)))
-            disp = stack.enter_context(display_for(cfg.gui_screenshot is not None, 1600, 900))
+            from platoonctl.replay.layout import live_window
+
+            w, h = live_window()  # a private Xvfb: the screen holds sumo-gui's window
+            disp = stack.enter_context(display_for(cfg.gui_screenshot is not None, w + 300,
+                                                   h + 600))
             env = {**os.environ, "DISPLAY": disp}
         od = outdir.prepare(cfg.out, default_stem=default_stem(cfg), overwrite=args.overwrite)
         with outdir.session(od):
@@ -264,6 +281,21 @@ def run_command(args: argparse.Namespace) -> int:
                       out_dir=od.work, gui_env=env)
             if not res.summary.get("complete"):
                 raise PlatoonctlError(f"run incomplete: {res.summary.get('error')}")
+            pictures_s = None if args.no_plots else _pictures(od.work)
     res.out = od.final
-    print_summary(res)
+    print_summary(res, pictures_s)
     return 0
+
+
+def _pictures(run_dir: Path) -> float | None:
+    """Draw the run's pictures into its (still partial) directory; their wall time [s], or
+    None when the run wrote no wide tables to draw from."""
+    import time
+
+    from platoonctl.run_plots import write_pictures
+
+    if not (run_dir / "positions.parquet").is_file():
+        return None
+    t0 = time.perf_counter()
+    write_pictures(run_dir)
+    return time.perf_counter() - t0

@@ -81,6 +81,9 @@ class DemandItem:
     edges: tuple[str, ...]  # route edges, or (from, *via, to) of a trip/flow without route
     routed: bool  # edges are a full route (False: from/via/to, completed through the net)
     depart: str = "0"
+    #: vehicles it inserts (a flow's expected number, from number / vehsPerHour / period /
+    #: probability over [begin, end]; 1 for a vehicle or trip): the demand's shares
+    count: float = 1.0
 
 
 @dataclass(frozen=True)
@@ -90,6 +93,7 @@ class Road:
     edges: tuple[str, ...]
     offsets: dict[str, float]  # edge / internal edge id -> distance of its start [m]
     length_m: float
+    speeds: dict[str, float] = field(default_factory=dict)  # edge -> its lane's limit [m/s]
     #: multi-lane corridors only (None: one single-lane road): lane id (normal and internal
     #: lanes) -> lane key.  Lanes joined by the net's connections are one lane of the
     #: corridor (one key), so a lane added or dropped on either side (on-ramp, off-ramp,
@@ -240,6 +244,29 @@ def flow_without_vehicles(el: ET.Element) -> str | None:
     return None
 
 
+def flow_count(el: ET.Element, horizon_s: float = 3600.0) -> float:
+    """Expected number of vehicles of a ``<flow>`` (``horizon_s``: its span without ``end``)."""
+    number = _num(el.get("number"))
+    if number is not None:
+        return max(number, 0.0)
+    begin = _num(el.get("begin") or "0") or 0.0
+    end = _num(el.get("end"))
+    span = max((end if end is not None else begin + horizon_s) - begin, 0.0)
+    for key in ("vehsPerHour", "perHour"):
+        v = _num(el.get(key))
+        if v is not None:
+            return span * v / 3600.0
+    period = el.get("period") or ""
+    if period.startswith("exp(") and period.endswith(")"):
+        rate = _num(period[4:-1])
+        return span * rate if rate is not None else 1.0
+    if (v := _num(period)) is not None and v > 0:
+        return span / v
+    if (v := _num(el.get("probability"))) is not None:
+        return span * v  # one chance per second
+    return 1.0
+
+
 def check_demand_element(f: Path, el: ET.Element, has_plans: bool) -> None:
     """What SUMO would accept but can never work: a platoonctl.type param that names no type,
     a triggered departure without any person/container plan in the route files."""
@@ -300,7 +327,7 @@ def _read_demand(files: list[Path], empty: list[str] | None = None,
                                     "edges (junction-based demand is not supported)")
             items.append(DemandItem(el.tag, el.get("id", ""), el.get("type") or DEFAULT_VTYPE,
                                     ptype, edges, routed, el.get("depart") or el.get("begin")
-                                    or "0"))
+                                    or "0", flow_count(el) if el.tag == "flow" else 1.0))
     return tuple(items)
 
 
@@ -316,6 +343,7 @@ class _Net:
     lane_links: list[tuple[str, str, str]]
     via: dict[tuple[str, str], list[str]]  # (from, to) -> internal edges between them
     succ: dict[str, set[str]]
+    speed: dict[str, float] = field(default_factory=dict)  # edge -> its first lane's limit
 
 
 def _read_net(path: Path) -> _Net:
@@ -323,12 +351,14 @@ def _read_net(path: Path) -> _Net:
     lanes: dict[str, int] = {}
     length: dict[str, float] = {}
     n_lanes: dict[str, int] = {}
+    speed: dict[str, float] = {}
     for e in root.iter("edge"):
         eid = e.get("id", "")
         ls = e.findall("lane")
         if ls:
             length[eid] = float(ls[0].get("length", "0"))
             n_lanes[eid] = len(ls)
+            speed[eid] = float(ls[0].get("speed", "13.89"))
         if e.get("function") != "internal":
             lanes[eid] = len(ls)
     lane_edge = {}
@@ -356,7 +386,7 @@ def _read_net(path: Path) -> _Net:
                 chain.append(ie)
                 ie = internal_next.get(ie, "")
         via.setdefault((frm, to), chain)
-    return _Net(lanes, length, n_lanes, links, via, succ)
+    return _Net(lanes, length, n_lanes, links, via, succ, speed)
 
 
 def _complete(items: tuple[DemandItem, ...], net: _Net) -> list[tuple[str, ...]]:
@@ -417,7 +447,7 @@ def build_road(items: tuple[DemandItem, ...], net: _Net) -> Road:
             for ie in net.via.get((e, order[k + 1]), []):
                 offsets[ie] = x
                 x += net.length.get(ie, 0.0)
-    return Road(tuple(order), offsets, x)
+    return Road(tuple(order), offsets, x, {e: net.speed[e] for e in order if e in net.speed})
 
 
 def _lane_keys(main: tuple[str, ...], used: set[str], net: _Net) -> dict[str, int]:
@@ -524,7 +554,8 @@ def build_corridor(seqs: list[tuple[str, ...]], net: _Net) -> Road:
                 offsets.setdefault(ie, y)
                 y += net.length.get(ie, 0.0)
     keys = _lane_keys(main, {e for s in seqs for e in s}, net)
-    return Road(tuple(main), offsets, x, keys)
+    return Road(tuple(main), offsets, x,
+                {e: net.speed[e] for e in main if e in net.speed}, lane_keys=keys)
 
 
 # ------------------------------------------------------------------------------ scenario
