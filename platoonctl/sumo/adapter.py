@@ -34,6 +34,7 @@ import traci.connection
 import traci.main
 from numpy.typing import NDArray
 
+from platoonctl.core.lane_order import lane_order
 from platoonctl.errors import PlatoonctlError, ScenarioError
 
 # SUMO's check (``sumo -X always``, a subprocess) lives in platoonctl.sumo.check, which imports
@@ -55,6 +56,9 @@ class VehicleState:
     pos: NDArray[np.float64]  # lane position of the front bumper [m]
     speed: NDArray[np.float64]  # [m/s]
     accel: NDArray[np.float64]  # acceleration of the last step [m/s^2]
+    #: lane key of each vehicle (multi-lane corridors, ``inputs.Road.lane_keys``); None = one
+    #: lane.  With lanes the rows are in lane order (``core.lane_order``): lane blocks.
+    lane: NDArray[np.int64] | None = None
 
 
 @dataclass(frozen=True)
@@ -82,6 +86,17 @@ class GuiOptions:
     extra_args: tuple[str, ...] = ()  # more sumo-gui options (view settings, window size)
 
 
+class _Default(dict):
+    """A dict with a default for missing keys (``map(d.__getitem__, ...)`` at C speed)."""
+
+    def __init__(self, items: dict, default: object) -> None:
+        super().__init__(items)
+        self.default = default
+
+    def __missing__(self, key: object) -> object:
+        return self.default
+
+
 class SumoAdapter:
     """libsumo session; one per process (libsumo is a singleton).
 
@@ -105,6 +120,10 @@ class SumoAdapter:
         #: edge -> offset along the road [m] (multi-edge roads); None = positions are lane
         #: positions of the one edge
         self._offsets: dict[str, float] | None = None
+        #: lane id -> lane key on a multi-lane corridor; None = one lane
+        self._lane_keys: dict[str, int] | None = None
+        self._getlane = getattr(raw, "vehicle_getLaneIndex", v.getLaneIndex)
+        self._getlaneid = getattr(raw, "vehicle_getLaneID", v.getLaneID)
         self._getspeed = getattr(raw, "vehicle_getSpeed", v.getSpeed)
         self._getacc = getattr(raw, "vehicle_getAcceleration", v.getAcceleration)
         self._setspeed = getattr(raw, "vehicle_setSpeed", v.setSpeed)
@@ -318,6 +337,56 @@ class SumoAdapter:
         """Positions along a multi-edge road: offset of the vehicle's edge + lane position."""
         self._offsets = offsets if offsets and len(offsets) > 1 else None
 
+    def use_lanes(self, lane_keys: dict[str, int] | None) -> None:
+        """Multi-lane corridor: read each vehicle's lane key (``inputs.Road.lane_keys``) and
+        order the state per lane (one getLaneID per vehicle gives its key and its edge's
+        offset)."""
+        self._lane_keys = lane_keys
+        if lane_keys is None:
+            return
+        offsets = self._offsets or {}
+        self._key_of = _Default(lane_keys, 10**6)
+        self._off_of = _Default({ln: offsets.get(ln.rsplit("_", 1)[0], 0.0)
+                                 for ln in lane_keys}, 0.0)
+
+    def _lane_state(self, ids: Sequence[str]) -> tuple[NDArray[np.float64],
+                                                        NDArray[np.int64]]:
+        """Positions along the road and lane keys of ``ids`` (multi-lane corridor)."""
+        n = len(ids)
+        lanes = list(map(self._getlaneid, ids))
+        pos = np.fromiter(map(self._getpos, ids), dtype=np.float64, count=n)
+        pos += np.fromiter(map(self._off_of.__getitem__, lanes), dtype=np.float64, count=n)
+        key = np.fromiter(map(self._key_of.__getitem__, lanes), dtype=np.int64, count=n)
+        return pos, key
+
+    def lane_keys(self, ids: Sequence[str]) -> NDArray[np.int64]:
+        """Lane key of each vehicle (``inputs.Road.lane_keys``; a lane off the corridor: a
+        key of its own, far from the others)."""
+        if self._lane_keys is None:
+            return np.zeros(len(ids), dtype=np.int64)
+        return np.fromiter(map(self._key_of.__getitem__, map(self._getlaneid, ids)),
+                           dtype=np.int64, count=len(ids))
+
+    def set_lane_change_mode(self, vid: str, mode: int) -> None:
+        self._api.vehicle.setLaneChangeMode(vid, mode)
+
+    def lane_change_wish(self, vid: str) -> int:
+        """The lane-change model's wish without TraCI's influence: -1 right, +1 left, 0 none
+        (``getLaneChangeState`` of both directions, the state before the mode's veto)."""
+        v = self._api.vehicle
+        for d in (1, -1):
+            st = v.getLaneChangeState(vid, d)[0]  # (without TraCI, with TraCI)
+            # LCA_WANTS_LANECHANGE = LCA_LEFT | LCA_RIGHT with a reason; blocked still wants
+            if st & (2 | 4) and st & (8 | 16 | 32 | 64):
+                return d
+        return 0
+
+    def change_lane(self, vid: str, lane_index: int, duration_s: float) -> None:
+        self._api.vehicle.changeLane(vid, lane_index, duration_s)
+
+    def lane_index(self, vid: str) -> int:
+        return int(self._getlane(vid))
+
     def positions(self, ids: Sequence[str]) -> NDArray[np.float64]:
         """Distance along the road of each vehicle's front bumper [m]."""
         n = len(ids)
@@ -332,15 +401,26 @@ class SumoAdapter:
         """Positions along the road, speeds (and accelerations) of ``ids``, sorted front to
         back.  Per-vehicle getters: in libsumo they are cheaper than subscriptions."""
         n = len(ids)
-        pos = self.positions(ids)
+        if self._lane_keys is not None:
+            pos, lane = self._lane_state(ids)
+        else:
+            pos, lane = self.positions(ids), None
         spd = np.fromiter(map(self._getspeed, ids), dtype=np.float64, count=n)
         if with_accel:
             acc = np.fromiter(map(self._getacc, ids), dtype=np.float64, count=n)
         else:
             acc = np.zeros(n)
+        if lane is not None:
+            lo = lane_order(lane, pos)
+            order = lo.order
+            if n < 2 or (order == np.arange(n)).all():
+                return VehicleState(ids if isinstance(ids, list) else list(ids), pos, spd, acc,
+                                    lo.lane)
+            return VehicleState([ids[k] for k in order], pos[order], spd[order], acc[order],
+                                lo.lane)
         if n < 2 or (pos[:-1] >= pos[1:]).all():  # already front to back (the usual case)
             return VehicleState(ids if isinstance(ids, list) else list(ids), pos, spd, acc)
-        order = np.argsort(-pos, kind="stable")
+        order = lane_order(None, pos).order  # core.lane_order: one order per lane
         return VehicleState([ids[k] for k in order], pos[order], spd[order], acc[order])
 
     def read_speeds(self, ids: Sequence[str]) -> NDArray[np.float64]:

@@ -8,7 +8,10 @@
   ``platoonctl.type`` param and its edges (route, or from/via/to);
 - the road: the demand's edges must form one chain of single-lane edges (junctions between
   them allowed); each edge and internal junction lane gets its offset along that chain, so a
-  vehicle's distance along the road is ``offset[edge] + lane position``.
+  vehicle's distance along the road is ``offset[edge] + lane position``.  A road with any
+  multi-lane edge is a corridor (``build_corridor``): the longest route's edges are the main
+  line, the other edges (on- and off-ramps) branch from or merge into it, and every lane gets
+  a lane key (``Road.lane_keys``) for the controller's one order per lane.
 
 Every problem is a ``ScenarioError`` with one line naming the file, edge or element.
 """
@@ -91,6 +94,28 @@ class Road:
     offsets: dict[str, float]  # edge / internal edge id -> distance of its start [m]
     length_m: float
     speeds: dict[str, float] = field(default_factory=dict)  # edge -> its lane's limit [m/s]
+    #: multi-lane corridors only (None: one single-lane road): lane id (normal and internal
+    #: lanes) -> lane key.  Lanes joined by the net's connections are one lane of the
+    #: corridor (one key), so a lane added or dropped on either side (on-ramp, off-ramp,
+    #: widening) keeps the other lanes' keys; a vehicle's key changes only when it changes
+    #: lane.  Main-line lanes are numbered from the left on the first main edge they
+    #: appear on (0, 1, ...), lanes only on ramps from RAMP_KEY_STRIDE.
+    lane_keys: dict[str, int] | None = None
+
+    @property
+    def multi_lane(self) -> bool:
+        return self.lane_keys is not None
+
+    @property
+    def main_lanes(self) -> int:
+        """Most lanes of a main-line edge (1 on a single-lane road)."""
+        if self.lane_keys is None:
+            return 1
+        return len({k for k in self.lane_keys.values() if k < RAMP_KEY_STRIDE})
+
+
+#: lane keys of a ramp's lanes start at a multiple of this (main-line keys stay below it)
+RAMP_KEY_STRIDE = 100
 
 
 @dataclass(frozen=True)
@@ -313,6 +338,9 @@ def _read_demand(files: list[Path], empty: list[str] | None = None,
 class _Net:
     lanes: dict[str, int]  # edge -> number of lanes (normal edges)
     length: dict[str, float]  # edge (normal and internal) -> length of its first lane [m]
+    n_lanes: dict[str, int]  # edge (normal and internal) -> number of lanes
+    #: (from lane, to lane, via lane or "") of every connection between lanes
+    lane_links: list[tuple[str, str, str]]
     via: dict[tuple[str, str], list[str]]  # (from, to) -> internal edges between them
     succ: dict[str, set[str]]
     speed: dict[str, float] = field(default_factory=dict)  # edge -> its first lane's limit
@@ -322,12 +350,14 @@ def _read_net(path: Path) -> _Net:
     root = parse_xml(path).getroot()
     lanes: dict[str, int] = {}
     length: dict[str, float] = {}
+    n_lanes: dict[str, int] = {}
     speed: dict[str, float] = {}
     for e in root.iter("edge"):
         eid = e.get("id", "")
         ls = e.findall("lane")
         if ls:
             length[eid] = float(ls[0].get("length", "0"))
+            n_lanes[eid] = len(ls)
             speed[eid] = float(ls[0].get("speed", "13.89"))
         if e.get("function") != "internal":
             lanes[eid] = len(ls)
@@ -338,8 +368,11 @@ def _read_net(path: Path) -> _Net:
     via: dict[tuple[str, str], list[str]] = {}
     succ: dict[str, set[str]] = {}
     internal_next: dict[str, str] = {}
+    links: list[tuple[str, str, str]] = []
     for c in root.iter("connection"):
         frm, to = c.get("from", ""), c.get("to", "")
+        links.append((f"{frm}_{c.get('fromLane', '0')}", f"{to}_{c.get('toLane', '0')}",
+                      c.get("via", "")))
         if frm.startswith(":"):
             if to.startswith(":"):
                 internal_next[frm] = to
@@ -353,7 +386,7 @@ def _read_net(path: Path) -> _Net:
                 chain.append(ie)
                 ie = internal_next.get(ie, "")
         via.setdefault((frm, to), chain)
-    return _Net(lanes, length, via, succ, speed)
+    return _Net(lanes, length, n_lanes, links, via, succ, speed)
 
 
 def _complete(items: tuple[DemandItem, ...], net: _Net) -> list[tuple[str, ...]]:
@@ -383,6 +416,8 @@ def _complete(items: tuple[DemandItem, ...], net: _Net) -> list[tuple[str, ...]]
 def build_road(items: tuple[DemandItem, ...], net: _Net) -> Road:
     seqs = _complete(items, net)
     used = sorted({e for s in seqs for e in s})
+    if any(net.lanes.get(e, 1) > 1 for e in used):
+        return build_corridor(seqs, net)
     for e in used:
         if net.lanes.get(e, 1) != 1:
             raise ScenarioError(f"edge {e!r} has {net.lanes[e]} lanes: platoonctl drives "
@@ -413,6 +448,114 @@ def build_road(items: tuple[DemandItem, ...], net: _Net) -> Road:
                 offsets[ie] = x
                 x += net.length.get(ie, 0.0)
     return Road(tuple(order), offsets, x, {e: net.speed[e] for e in order if e in net.speed})
+
+
+def _lane_keys(main: tuple[str, ...], used: set[str], net: _Net) -> dict[str, int]:
+    """Lane id -> lane key (``Road.lane_keys``): lanes joined by connections (and their via
+    lanes) are one corridor lane.  A lane that leads to several lanes (a diverge) is joined
+    to the one on its own line only (main to main), so an off-ramp is a lane of its own."""
+    parent: dict[str, str] = {}
+
+    def find(u: str) -> str:
+        while parent.setdefault(u, u) != u:
+            parent[u] = parent[parent[u]]
+            u = parent[u]
+        return u
+
+    def edge(lane: str) -> str:
+        return lane.rsplit("_", 1)[0]
+
+    on_main = set(main)
+    succ: dict[str, list[tuple[str, str]]] = {}
+    for frm, to, via in net.lane_links:
+        if edge(frm).startswith(":") or edge(frm) not in used or edge(to) not in used:
+            continue
+        succ.setdefault(frm, []).append((to, via))
+    for frm, outs in succ.items():
+        keep = outs[0]
+        if len(outs) > 1:  # a diverge: stay on the line the lane is on
+            same = [o for o in outs if (edge(o[0]) in on_main) == (edge(frm) in on_main)]
+            keep = (same or outs)[0]
+        for to, via in outs:
+            if (to, via) == keep:
+                parent[find(frm)] = find(to)
+            if via:  # a junction lane belongs to the lane it leads to
+                parent[find(via)] = find(to)
+    comps: dict[str, int] = {}
+    n_main = 0
+    for e in main:  # main-line lanes from the left, edge by edge
+        for i in reversed(range(net.n_lanes.get(e, 1))):
+            r = find(f"{e}_{i}")
+            if r not in comps:
+                comps[r] = n_main
+                n_main += 1
+    n_ramp = 0
+    keys: dict[str, int] = {}
+    for e in sorted(used) + sorted({ie for (a, b), v in net.via.items() if a in used
+                                    and b in used for ie in v}):
+        for i in reversed(range(net.n_lanes.get(e, 1))):
+            r = find(f"{e}_{i}")
+            if r not in comps:
+                comps[r] = RAMP_KEY_STRIDE + n_ramp
+                n_ramp += 1
+            keys[f"{e}_{i}"] = comps[r]
+    return keys
+
+
+def build_corridor(seqs: list[tuple[str, ...]], net: _Net) -> Road:
+    """A multi-lane corridor: the longest route is the main line (offsets along it as on a
+    single-lane road); an edge off it gets the offset that puts its end at the start of the
+    main edge it merges into (on-ramp) or its start at the end of the main edge it leaves
+    (off-ramp).  Lane keys: see ``Road.lane_keys``."""
+    for s in seqs:
+        for a, b in zip(s, s[1:], strict=False):
+            if (a, b) not in net.via and b not in net.succ.get(a, ()):
+                raise ScenarioError(f"route edges {a!r} -> {b!r}: no connection in the net")
+    main = max(seqs, key=lambda s: (sum(net.length.get(e, 0.0) for e in s), s))
+    if len(set(main)) != len(main):
+        raise ScenarioError(f"route {' '.join(main)!r} visits an edge twice (a ring; "
+                            "platoonctl drives one corridor)")
+    offsets: dict[str, float] = {}
+    x = 0.0
+    for k, e in enumerate(main):
+        offsets[e] = x
+        x += net.length.get(e, 0.0)
+        if k + 1 < len(main):
+            for ie in net.via.get((e, main[k + 1]), []):
+                offsets[ie] = x
+                x += net.length.get(ie, 0.0)
+    for s in seqs:
+        for _ in range(len(s)):  # propagate from the main line outwards, both directions
+            grew = False
+            for k, e in enumerate(s):
+                if e in offsets:
+                    continue
+                nxt = s[k + 1] if k + 1 < len(s) else None
+                prv = s[k - 1] if k > 0 else None
+                via_n = net.via.get((e, nxt), []) if nxt else []
+                via_p = net.via.get((prv, e), []) if prv else []
+                if nxt is not None and nxt in offsets:  # merges into a known edge
+                    end = offsets[nxt] - sum(net.length.get(ie, 0.0) for ie in via_n)
+                    offsets[e] = end - net.length.get(e, 0.0)
+                elif prv is not None and prv in offsets:  # leaves a known edge
+                    offsets[e] = (offsets[prv] + net.length.get(prv, 0.0)
+                                  + sum(net.length.get(ie, 0.0) for ie in via_p))
+                else:
+                    continue
+                grew = True
+            if not grew:
+                break
+        if any(e not in offsets for e in s):
+            raise ScenarioError(f"route {' '.join(s)!r}: does not touch the main line "
+                                f"{' '.join(main)!r} (platoonctl drives one corridor)")
+        for a, b in zip(s, s[1:], strict=False):  # junction lanes: from the edge they leave
+            y = offsets[a] + net.length.get(a, 0.0)
+            for ie in net.via.get((a, b), []):
+                offsets.setdefault(ie, y)
+                y += net.length.get(ie, 0.0)
+    keys = _lane_keys(main, {e for s in seqs for e in s}, net)
+    return Road(tuple(main), offsets, x,
+                {e: net.speed[e] for e in main if e in net.speed}, lane_keys=keys)
 
 
 # ------------------------------------------------------------------------------ scenario

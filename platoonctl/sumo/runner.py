@@ -34,11 +34,12 @@ from platoonctl import atomic
 from platoonctl.core.models import ModelParams
 from platoonctl.core.speeds import V_RECOVERY_NO_DISTURBANCE_MS
 from platoonctl.core.types import VehicleType
-from platoonctl.errors import Interrupted, PlatoonctlError, ScenarioError
+from platoonctl.errors import Interrupted, PlatoonctlError, PolicyError, ScenarioError
 from platoonctl.policy.base import (
     Policy,
     as_policy,
     dynamics_warning,
+    is_oracle,
     oracle_warning,
     policy_stem,
     resolve_policy,
@@ -52,6 +53,7 @@ from platoonctl.sumo.controller import (
     PlatoonController,
     check_policy,
 )
+from platoonctl.sumo.events import EventPlayer, parse_events
 from platoonctl.sumo.inputs import Scenario, read_scenario, vehicle_ids_known
 from platoonctl.sumo.plugin import VTYPES_FILE
 from platoonctl.sumo.recorder import Recorder, write_vehicles
@@ -151,6 +153,16 @@ def _model_notes(catalog: Catalog) -> list[str]:
     return notes
 
 
+def _check_multi_lane(policy: Policy, cfg: RunConfig) -> None:
+    """What a multi-lane corridor does not host (yet): one line before any work."""
+    if is_oracle(policy):
+        raise PolicyError("policy oracle: solves one lane sequence; this scenario has "
+                          "multi-lane edges (run ps1, ps2, none or a trained policy)")
+    if cfg.faults is not None and cfg.faults.enabled:
+        raise ValueError("faults: V2V/sensing faults run on single-lane roads only; this "
+                         "scenario has multi-lane edges")
+
+
 def plan_run(cfg: RunConfig, policy: Policy | None = None) -> Plan:
     sc = read_scenario(cfg.scenario)
     policy = (as_policy(policy) if policy is not None
@@ -176,8 +188,11 @@ def plan_run(cfg: RunConfig, policy: Policy | None = None) -> Plan:
     ccfg = ControllerConfig(dynamics=cfg.dynamics, control_interval_s=cfg.control_interval_s,
                             l_max=cfg.l_max, comm_range_m=cfg.comm_range_m,
                             bridging=cfg.bridging, headway_ramp_s_per_s=cfg.headway_ramp_s_per_s,
-                            params=params, faults=cfg.faults)
+                            params=params, faults=cfg.faults, lane_change=cfg.lane_change)
     check_policy(policy, ccfg)  # before anything is written (the controller checks it too)
+    if sc.road.multi_lane:
+        _check_multi_lane(policy, cfg)
+    parse_events(sc.meta, str(sc.cfg.parent / "scenario.json"))  # bad entries: before any work
     seed = cfg.seed if cfg.seed is not None else (sc.seed if sc.seed is not None
                                                   else SUMO_DEFAULT_SEED)
     return Plan(sc, policy, catalog, tmap, dist, params, ccfg, step_ms, ctrl_ms, sample_ms,
@@ -500,7 +515,9 @@ def simulate(cfg: RunConfig, plan: Plan, adapter, ctrl: PlatoonController, rec: 
     fleet = Fleet()
     step = adapter.raw_step
     departed, arrived, teleported, get_speed = adapter.hot_path()
-    reads = StateReader(adapter, get_speed, step_ms, euler=not plan.scenario.ballistic)
+    # multi-lane: every read is a full one (lanes change; the Euler shortcut knows no lanes)
+    reads = StateReader(adapter, get_speed, step_ms,
+                        euler=not plan.scenario.ballistic and not plan.scenario.road.multi_lane)
     every_step = cfg.dynamics == Dynamics.PAPER
     cbs = tuple(listeners)
     t_now = 0.0
@@ -522,7 +539,7 @@ def simulate(cfg: RunConfig, plan: Plan, adapter, ctrl: PlatoonController, rec: 
                 ctrl.update(t_now, state, dt)
                 if sample:
                     rec.sample(t_now, state.ids, state.pos, state.speed, state.accel,
-                               ctrl.topology)
+                               ctrl.topology, state.lane)
             if dist is not None and t_now >= dist.lo:
                 dist.act(t_now, ids)
             if cbs:
@@ -583,6 +600,24 @@ class RunResult:
     wall_s: float
 
 
+def detector_position(road) -> float:
+    """Where a multi-lane run counts the flow per lane: the middle of the main line's last
+    edge [m along the road]."""
+    last = road.offsets.get(road.edges[-1], 0.0)
+    return last + 0.5 * (road.length_m - last)
+
+
+def write_lane_table(path: Path, rec: Recorder) -> None:
+    """``lanes.csv``: one row per sample and lane (``recorder.LANE_COLUMNS``)."""
+    from platoonctl.sumo.recorder import LANE_COLUMNS
+
+    rows = np.concatenate(rec.lane_chunks)
+    lines = [",".join(LANE_COLUMNS)]
+    lines += [f"{r[0]:.6g},{int(r[1])},{int(r[2])}," + ",".join(f"{x:.6g}" for x in r[3:])
+              for r in rows]
+    atomic.write_text(path, "\n".join(lines) + "\n")
+
+
 def record_error(res: LoopResult, reason: str, message: str) -> str:
     """Note why the run stopped (summary.json "error" / "end_reason"); returns the message."""
     res.error = message
@@ -593,6 +628,8 @@ def record_error(res: LoopResult, reason: str, message: str) -> str:
 def finish(cfg: RunConfig, plan: Plan, rec: Recorder, res: LoopResult, out: Path,
            ctrl: PlatoonController | None) -> dict:
     summary = build_summary(cfg, plan, rec, res, out, ctrl)
+    if rec.lane_chunks:
+        write_lane_table(out / "lanes.csv", rec)
     if cfg.write_wide and rec.vehicle_ids:  # the wide tables' vehicles, for the pictures
         write_vehicles(out, rec, ctrl.vehicle_types() if ctrl is not None else {})
     atomic.write_json(out / "summary.json", summary)
@@ -627,6 +664,7 @@ def _adapter(cfg: RunConfig, plan: Plan, gui_env: dict[str, str] | None, out: Pa
                                      extra_args=_gui_args(out, cfg.gui_screenshot is not None))
                           if cfg.gui else None)
     adapter.use_road(plan.scenario.road.offsets)
+    adapter.use_lanes(plan.scenario.road.lane_keys)
     return adapter
 
 
@@ -748,6 +786,8 @@ def run(cfg: RunConfig, listeners: Sequence[Callable[[float], None]] = (),
     rec = Recorder(out, _v_recovery(cfg, plan), plan.params.length_m, cfg.chunk_samples,
                    cfg.write_wide, length_of=lambda v: ctrl.length_of(v),
                    vclass_of=lambda v: ctrl.vclass_of(v))
+    if plan.scenario.road.multi_lane:
+        rec.detector_m = detector_position(plan.scenario.road)
     res = LoopResult()
     wall0 = time.perf_counter()
     sigterm = SigtermSwap.install()
@@ -765,6 +805,10 @@ def run(cfg: RunConfig, listeners: Sequence[Callable[[float], None]] = (),
         shot = _gui_view(cfg, plan, adapter, ctrl)
         if shot is not None:
             listeners = (*listeners, shot)
+        events = parse_events(plan.scenario.meta, "scenario.json")
+        if events:
+            res.events = EventPlayer(adapter, events)
+            listeners = (*listeners, res.events)
         if progress:
             bar = _progress_bar(cfg, plan, adapter)
         _note_startup(out)
