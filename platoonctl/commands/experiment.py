@@ -8,9 +8,11 @@ caches each finished task under OUT/cache/ and resumes from there.
 from __future__ import annotations
 
 import argparse
-import sys
+import math
 from typing import Any
 
+from platoonctl.errors import PlatoonctlError
+from platoonctl.options.model import model_name
 from platoonctl.options.speed import add_v_e
 from platoonctl.options.topology import add_topology
 
@@ -74,6 +76,9 @@ def register(sub: argparse._SubParsersAction) -> None:
         "--policies", default="drl,ps2,ps1,oracle",
         help="comma-separated strategies from drl, ps2, ps1, oracle",
     )
+    from platoonctl.commands.evaluate import add_mix_from
+
+    add_mix_from(g)
     g.add_argument("--chunk", type=int, default=250, help="trials per task (vectorised batch)")
     g.add_argument("--bins", type=int, default=20, help="P_CAV bins of the figure")
     _policy_option(g)
@@ -106,7 +111,7 @@ def register(sub: argparse._SubParsersAction) -> None:
                    help="strategies from drl, ps2, ps1, none, oracle (the centralised upper "
                    "reference: each control round the exact optimum of the objective on the "
                    "measured lane sequence, under the dynamics' model profile)")
-    d.add_argument("--model", default=None, metavar="sumo|FILE",
+    d.add_argument("--model", default=None, metavar="sumo|FILE", type=model_name,
                    help="model profile of the oracle strategy's objective under the sumo "
                    "dynamics (default sumo; the paper dynamics: always the paper's model); "
                    "needs oracle in --policies")
@@ -212,7 +217,7 @@ def register(sub: argparse._SubParsersAction) -> None:
     )
     v.add_argument("--dynamics", choices=["paper", "sumo", "both"], default="both",
                    help="dynamics to validate")
-    v.add_argument("--model", default="sumo", metavar="sumo|FILE",
+    v.add_argument("--model", default="sumo", metavar="sumo|FILE", type=model_name,
                    help="the profile the sumo dynamics is checked against (paper dynamics: "
                    "always the paper profile)")
     v.add_argument("--scenario", default=None,
@@ -224,7 +229,9 @@ def register(sub: argparse._SubParsersAction) -> None:
                    help="comma-separated patterns to validate")
     v.add_argument("--followers", type=int, default=30, help="followers per string")
     add_v_e(v, "of the strings and the grid")
-    v.add_argument("--step-length", type=float, default=0.1, help="simulation step [s]")
+    v.add_argument("--step-length", type=float, default=None,
+                   help="simulation step of the strings [s] (default: the step --model was "
+                   "calibrated at, 0.1 s for a continuous profile; max|H| depends on it)")
     v.add_argument("--amplitude", type=float, default=0.02,
                    help="multisine amplitude per tone [m/s]")
     v.add_argument("--quick", action="store_true",
@@ -285,15 +292,18 @@ def _opts(args: argparse.Namespace, desc: str) -> Any:
 
 
 def _note(msgs: list[str]) -> None:
+    """Notes and warnings go to stdout: stderr keeps the one error line (docs/errors.md)."""
     for m in msgs:
-        print(f"note: {m}", file=sys.stderr)
+        print(f"note: {m}", flush=True)
 
 
 def cmd_generalization(args: argparse.Namespace) -> int:
+    from platoonctl.commands.evaluate import apply_mix_from
     from platoonctl.core import RewardConfig, TopologyConfig
     from platoonctl.experiments import generalization as G
     from platoonctl.experiments.common import drl_policy, model_dynamics, parse_list
 
+    shares = apply_mix_from(args, many=False)
     pols = tuple(parse_list(args.policies, ("drl", "ps2", "ps1", "oracle"), "policies"))
     kept, notes, pfile = drl_policy(pols, args.policy, model_dynamics(args.model))
     _note(notes)
@@ -305,6 +315,7 @@ def cmd_generalization(args: argparse.Namespace) -> int:
         topology=TopologyConfig(l_max=args.l_max, comm_range_m=args.comm_range,
                                 bridging=args.bridging),
         reward=RewardConfig(), chunk=args.chunk, bins=args.bins, model=args.model,
+        mix=shares,
     )
     s = G.run(cfg, args.out, _opts(args, "generalization"), notes)
     _print_summary(s)
@@ -320,7 +331,20 @@ def cmd_disturbance(args: argparse.Namespace) -> int:
     _print_summary(s)
     for dyn, tab in (s.get("headline") or {}).items():
         _print_reward(tab.get("reward") or [], f"{dyn} ")
+    for dyn, tab in (s.get("headline") or {}).items():
+        _print_flagged(tab.get("events") or [], dyn)
     return 0
+
+
+def _print_flagged(events: list[dict[str, Any]], dyn: str) -> None:
+    """A warning (stdout, docs/errors.md) per grid cell with safety-flagged runs."""
+    from platoonctl.experiments.dist_tables import LABEL, flag_cell
+
+    for e in events:
+        if e.get("flagged_runs"):
+            print(f"  note: safety: {dyn} P_CAV {e['p_cav']:g} {LABEL[e['strategy']]}: "
+                  f"{flag_cell(e)} of {e['replications']} runs flagged (events_{dyn}.csv; "
+                  "docs/metrics.md, Safety flags)")
 
 
 def _print_reward(rows: list[dict[str, Any]], prefix: str = "") -> None:
@@ -403,6 +427,21 @@ def _disturbance_config(args: argparse.Namespace) -> tuple[Any, list[str]]:
     return cfg, notes
 
 
+def step_note(prof: Any, step: float, what: str) -> str:
+    """The warning for a profile used at another step than it was calibrated at."""
+    return (f"model profile {prof.name!r} was linearised at a {prof.step_length_s:g} s step, "
+            f"{what} use {step:g} s: its max|H| is for {prof.step_length_s:g} s (lambda and "
+            f"spacing do not depend on the step; SUMO's CACC amplifies more at a smaller one): "
+            f"calibrate with --step-length {step:g} for these runs")
+
+
+def _percent(fraction: float) -> str:
+    """``+1.23 %`` for a finite fraction, ``-`` where nothing was measured."""
+    from platoonctl.tables import num
+
+    return num(100 * fraction, "+.2f") + " %" if math.isfinite(fraction) else "-"
+
+
 def cmd_validate(args: argparse.Namespace) -> int:
     from pathlib import Path
 
@@ -410,6 +449,7 @@ def cmd_validate(args: argparse.Namespace) -> int:
     from platoonctl.core.profile import resolve_profile
     from platoonctl.core.types import PATTERN_NAMES
     from platoonctl.experiments.validate import GAIN_TOL, ValidateConfig, validate
+    from platoonctl.tables import num, table
 
     pats = []
     for name in (x.strip().upper() for x in args.patterns.split(",") if x.strip()):
@@ -417,7 +457,11 @@ def cmd_validate(args: argparse.Namespace) -> int:
             raise ValueError(f"patterns: unknown pattern {name!r} (one of "
                              f"{', '.join(PATTERN_NAMES)})")
         pats.append(PATTERN_NAMES.index(name))
-    resolve_profile(args.model)  # a bad --model: one line before any work
+    prof = resolve_profile(args.model)  # a bad --model: one line before any work
+    step = args.step_length if args.step_length is not None else (prof.step_length_s or 0.1)
+    if prof.step_length_s and abs(step - prof.step_length_s) > 1e-9 and "sumo" in (
+            ("paper", "sumo") if args.dynamics == "both" else (args.dynamics,)):
+        _note([step_note(prof, step, "the strings")])
     out = Path(args.out)
     if out.exists() and not args.overwrite:
         raise ValueError(f"--out {args.out} exists (give --overwrite or another --out)")
@@ -427,7 +471,7 @@ def cmd_validate(args: argparse.Namespace) -> int:
                          else (args.dynamics,), args.model,
                          Path(args.scenario) if args.scenario else None, args.type_map,
                          args.unmapped, tuple(pats), 10 if args.quick else args.followers,
-                         args.v_e, args.step_length, args.amplitude)
+                         args.v_e, step, args.amplitude)
     opts = None
     if not args.no_orders:
         from dataclasses import replace as _replace
@@ -450,28 +494,72 @@ def cmd_validate(args: argparse.Namespace) -> int:
             _note([rnote])
         grid = {k: getattr(args, k) if hasattr(args, k)
                 else VALIDATE_GRID[k][1 if args.quick else 0] for k in VALIDATE_GRID}
+        traffic = None
+        if args.scenario:  # (c)-(e) on the user's traffic: its vTypes in their shares
+            from platoonctl.sumo.traffic import traffic_of
+
+            traffic = traffic_of(args.scenario, args.type_map, args.unmapped, prof, args.v_e)
+            given = [k for k in ("penetrations", "drivers") if hasattr(args, k)]
+            if given:
+                raise ValueError(f"--{given[0]}: with --scenario the grid runs the scenario's "
+                                 "own mix and drivers (its vTypes as written)")
+            grid["penetrations"] = f"{round(traffic['shares'][0], 4):g}"
+            grid["drivers"] = "own"
+            _note([f"(c)-(e): strings of {args.scenario}'s vTypes in its demand shares ("
+                   + ", ".join(f"{k} {x:.3f}" for k, x in zip(
+                       ("CAV", "CHV", "AV", "HV"), traffic["shares"], strict=True))
+                   + "), its own drivers, on a road at the profile's probe-lane limit "
+                   f"{traffic['road_speed_mps']:g} m/s"])
         oc = OrdersConfig(dynamics=cfg.dynamics,
                           penetrations=tuple(parse_floats(grid["penetrations"], "penetrations")),
                           strategies=strat, policy_file=str(pfile) if pfile else None,
                           policy_by_dynamics=by_dyn, model=args.model,
                           replications=grid["replications"],
-                          drivers=tuple(parse_list(grid["drivers"], ("paper", "human"),
+                          drivers=tuple(parse_list(grid["drivers"], ("paper", "human", "own"),
                                                    "drivers")),
-                          v_e=args.v_e, warmup_s=grid["warmup"], end_s=grid["end"])
+                          v_e=args.v_e, warmup_s=grid["warmup"], end_s=grid["end"],
+                          traffic=traffic)
         cfg = _replace(cfg, orders=oc, keep_runs=args.keep_runs)
+        from platoonctl.experiments.dist_design import (
+            DisturbanceConfig,
+            base_spec,
+            default_scenarios_dir,
+        )
+
+        if traffic is not None:
+            grid_step = float(traffic["step_length_s"])
+        else:
+            spec, _ = base_spec(DisturbanceConfig(scenarios_dir=str(default_scenarios_dir()),
+                                                  policies=("ps2",)), oc.penetrations[0])
+            grid_step = float(spec.get("step_length_s", 0.01))
+        if prof.step_length_s and abs(grid_step - prof.step_length_s) > 1e-9 and \
+                "sumo" in cfg.dynamics:
+            _note([step_note(prof, grid_step, "the (c)-(e) grid's runs")])
         opts = ExecOptions(workers=args.workers, progress=not args.no_progress,
                            desc="validate grid")
-    res = validate(cfg, progress=lambda s: print(f"validate: {s}", flush=True), opts=opts)
+    res = _validate_in(work, lambda: validate(
+        cfg, progress=lambda s: print(f"validate: {s}", flush=True), opts=opts))
     atomic.publish_dir(work, out, overwrite=True)  # --overwrite was checked before any work
-    print(f"{'dynamics':<9}{'pattern':<8}{'lambda':>8}{'profile':>9}{'measured':>10}"
-          f"{'verdict':>18}{'spacing':>9}")
-    for r in res["summary"]:
-        ok = "" if r["gain_within_tol"] else " !"
-        print(f"{r['dynamics']:<9}{r['pattern']:<8}{r['lambda']:>+8.3f}"
-              f"{r['max_gain_profile_tones']:>9.4f}{r['max_gain_measured_tones']:>10.4f}{ok}"
-              f"{r['verdict_profile'] + '/' + r['verdict_measured']:>18}"
-              f"{100 * r['spacing_rel_error']:>+8.2f}%")
+    rows = [[r["dynamics"], r["pattern"], r["vtype"], num(r["lambda"], "+.3f"),
+             num(r["max_gain_profile_tones"], ".4f"), num(r["max_gain_measured_tones"], ".4f"),
+             "yes" if r["gain_within_tol"] else "NO !",
+             f"{r['verdict_profile']}/{r['verdict_measured']}",
+             _percent(r["spacing_rel_error"])] for r in res["summary"]]
+    print("\n".join(table(["dynamics", "pattern", "vType", "lambda", "max|H| profile",
+                           "measured", "within tol", "verdict profile/measured",
+                           "spacing error"], rows, align="<<<>>>><>")))
+    print(f"within tol: measured max|H| within ±{GAIN_TOL} of the profile's (NO !: outside "
+          "it); verdict: string stability from the sign of lambda / from the measured gains; "
+          "spacing error: measured equilibrium spacing vs the profile's (-: not measured)")
     n = len(res["summary"])
+    pats = [r for r in res["summary"] if r.get("pattern_row", True)]
+    from platoonctl.experiments.validate import SPACING_TOL
+
+    print(f"patterns (a mix of several vTypes as the profile's mix): verdicts right "
+          f"{sum(r['verdict_agrees'] for r in pats)}/{len(pats)}; spacing within "
+          f"{100 * SPACING_TOL:g} % per vType: "
+          f"{sum(abs(r['rel_error']) <= SPACING_TOL for r in res['spacing'])}/"
+          f"{len(res['spacing'])}")
     if res["orders"]:
         from platoonctl.experiments.orders import CAPACITY_TOL, capacity_flags
 
@@ -491,6 +579,30 @@ def cmd_validate(args: argparse.Namespace) -> int:
           f"verdicts right: {sum(r['verdict_agrees'] for r in res['summary'])}/{n}; "
           f"wrote {args.out}/validate.md")
     return 0
+
+
+def _validate_in(work: Any, body: Any) -> Any:
+    """``body()`` writing into ``work`` (OUT.partial, a resumable cache): the folder is made
+    and probed before any simulation (an unwritable or /proc --out is one line at once); on
+    an error or a signal an empty one is removed, else it is kept with status.json and the
+    CLI's line says so (docs/errors.md)."""
+    from platoonctl.outdir import OWNER, OutputDir, claim
+
+    od = OutputDir(work.with_name(work.name.removesuffix(".partial")), work)
+    try:
+        work.mkdir(parents=True, exist_ok=True)
+        claim(work)  # the probe write; it also tells a later command who wrote the folder
+    except OSError as exc:
+        od.mark_incomplete(exc)  # removes what this made: it holds nothing
+        raise PlatoonctlError(f"out: cannot write to {work} ({exc.strerror})") from None
+    try:
+        res = body()
+    except BaseException as exc:
+        od.mark_incomplete(exc)  # an empty folder removed; kept work named with its status
+        raise
+    (work / OWNER).unlink(missing_ok=True)
+    (work / "status.json").unlink(missing_ok=True)  # a resumed validate has completed
+    return res
 
 
 def cmd_sensitivity(args: argparse.Namespace) -> int:
@@ -616,8 +728,7 @@ def cmd_faults(args: argparse.Namespace) -> int:
     )
     if not (cfg.analytic or cfg.sumo):
         raise ValueError("faults: nothing to do (both halves skipped)")
-    for m in notes:
-        print(f"note: {m}", file=sys.stderr)
+    _note(notes)
     from platoonctl.outdir import check_writable_dir, hold_folder_lock
 
     check_writable_dir(args.out)

@@ -6,8 +6,10 @@ import argparse
 import contextlib
 from pathlib import Path
 
+from platoonctl import tables
 from platoonctl.errors import PlatoonctlError
 from platoonctl.options.faults import add_fault_options, faults_from
+from platoonctl.options.model import model_name
 from platoonctl.options.number import number
 from platoonctl.options.speed import add_v_recovery
 from platoonctl.options.topology import add_topology
@@ -21,7 +23,7 @@ def register(sub: argparse._SubParsersAction) -> None:
         description="Run a SUMO scenario (libsumo, in-process) with the platoon controller: "
         "every control interval the topology is rebuilt from measured distances, the policy "
         "decides joins, and CAV/CHV vehicles are switched to their pattern's headway/model "
-        "(vTypes derived from the scenario's own). Any single-lane scenario runs: vehicle "
+        "(vTypes derived from the scenario's own). Any single-lane road or multi-lane corridor (on-/off-ramps) runs: vehicle "
         "types come from platoonctl.type params or --type-map. Writes time series (TTCI, speed SD, VT-Micro fuel/"
         "CO2/NOx, platoons), per-vehicle speeds, summary.json, config.json, SUMO's log and FCD.",
         formatter_class=argparse.ArgumentDefaultsHelpFormatter,
@@ -42,7 +44,7 @@ def register(sub: argparse._SubParsersAction) -> None:
                    "--dynamics (or --model) at v_e = the front vehicle's speed on the profile's "
                    "grid (a new value once held for 30 s, as a DRL policy is told); re-solved (a few ms) "
                    "only when the sequence, a range check or v_e changes (docs/sumo.md)")
-    p.add_argument("--model", default=None, metavar="paper|sumo|FILE",
+    p.add_argument("--model", default=None, metavar="paper|sumo|FILE", type=model_name,
                    help="model profile of --policy oracle's objective (capacity and G_h): "
                    "paper, sumo (SUMO's laws, calibrated) or a profile JSON of platoonctl "
                    "calibrate; default the profile of --dynamics (sumo -> sumo, paper -> "
@@ -52,6 +54,13 @@ def register(sub: argparse._SubParsersAction) -> None:
                    "ACC/CACC laws computed in Python each step (IDM native), within each "
                    "vehicle's vType accel/emergencyDecel/maxSpeed, with a free-road law toward "
                    "lane limit x speedFactor and a safe-speed cap (docs/sumo.md)")
+    p.add_argument("--platoon-lane-change", choices=["free", "hold", "leave-first"],
+                   default="free",
+                   help="multi-lane roads: what platoon members may do. free: SUMO's lane-"
+                   "change model decides; hold: followers keep their lane while in a platoon "
+                   "(lane-change mode 514, strategic changes only, as simpla); leave-first: as "
+                   "hold, and a follower that wants to change lane leaves its platoon first. "
+                   "A leader's lane change splits its platoon (docs/sumo.md, Multi-lane roads)")
     p.add_argument("--control-interval", type=number, default=0.1, metavar="S",
                    help="topology/policy period [s], a multiple of the step length")
     p.add_argument("--sample-interval", type=number, default=None, metavar="S",
@@ -78,8 +87,9 @@ def register(sub: argparse._SubParsersAction) -> None:
     g = p.add_argument_group("disturbance (speed dip of one vehicle)")
     g.add_argument("--disturbance", dest="disturbance_vehicle", default=None,
                    metavar="VEHICLE_ID|first|none",
-                   help="vehicle that drives the dip (first = the front vehicle on the road "
-                   "at the disturbance start; an id must be on the road then); "
+                   help="vehicle that drives the dip (first = the front-most vehicle on the "
+                   "road at the disturbance start that stays for the dip and 120 s of "
+                   "recovery; an id must be on the road then); "
                    "default: the scenario.json suggestion (shipped scenarios: their leader), "
                    "else none")
     g.add_argument("--disturbance-start", type=number, default=None, metavar="S",
@@ -107,6 +117,9 @@ def register(sub: argparse._SubParsersAction) -> None:
                    "private Xvfb is used")
     g.add_argument("--gui-binary", type=Path, default=None, metavar="PATH",
                    help="sumo-gui executable (default: the installed eclipse-sumo's)")
+    p.add_argument("--no-plots", action="store_true",
+                   help="do not draw the run's pictures (time_space.png, speeds.png; "
+                   "platoonctl plot RUN_DIR draws them later)")
     p.add_argument("--no-progress", action="store_true", help="no progress bar")
     p.set_defaults(func=run_command)
 
@@ -121,6 +134,7 @@ def config_from(args: argparse.Namespace):
         seed=args.seed, out=args.out, end_s=args.end, fcd_period_s=args.fcd_period,
         disturbance_start_s=args.disturbance_start, disturbance_decel=args.disturbance_decel,
         disturbance_duration_s=args.disturbance_duration, v_recovery=args.v_recovery, l_max=args.l_max,
+        lane_change=args.platoon_lane_change,
         comm_range_m=args.comm_range, bridging=args.bridging,
         headway_ramp_s_per_s=args.headway_ramp, faults=faults_from(args),
         type_map=args.type_map, unmapped=args.unmapped,
@@ -137,7 +151,10 @@ def _fmt(v: object) -> str:
     return str(v)
 
 
-def print_summary(res) -> None:
+def print_summary(res, pictures_s: float | None = None) -> None:
+    """The run's summary; ``pictures_s``: the pictures' wall time [s] (None: not drawn)."""
+    from platoonctl.run_plots import PICTURES
+
     s = res.summary
     ran = s["disturbance"]["ran"]
     pk = s["peaks_after_disturbance"] if ran else s["peaks_whole_run"]
@@ -165,6 +182,9 @@ def print_summary(res) -> None:
         ("min gap [m]", s["min_gap_m"]),
         ("collisions", s["collisions"]["count"]),
         ("emergency brakings", s["emergency_brakings"]["count"]),
+        # the flags (close gap, standstill, law override) of platoonctl.metrics.run_flags;
+        # each one also has its warning below
+        ("safety flags", ", ".join(s["safety"]["flags"]) or "none"),
     ]
     f = s.get("faults")
     if f:
@@ -174,6 +194,19 @@ def print_summary(res) -> None:
         rows += [("fault dissolutions", f["dissolutions"]),
                  ("fault-blocked joins", f["blocked_joins"]),
                  ("fault fallback [veh-s]", f["fault_fallback_vehicle_s"])]
+    ln = s.get("lanes")
+    if ln:
+        rows += [("lane changes", ln["lane_changes"]), ("ramp merges", ln["ramp_merges"]),
+                 ("cut-ins into platoons", ln["cut_ins"]),
+                 ("platoon splits", ln["platoon_splits"]),
+                 ("left before lane change", ln["left_before_lane_change"]),
+                 ("flow total [veh/h]", ln["flow_veh_h_total"])]
+        for key, d in ln["per_lane"].items():
+            rows.append((f"lane {key} platooned", f"{d['platooned_share']:.0%} of "
+                         f"{d['vehicle_s']:.0f} veh-s, mean {d['mean_platoons']:.2g} "
+                         f"platoons, max {d['max_platoon_size']}, flow "
+                         f"{ln['flow_veh_h'].get(key, 0):g} veh/h, mean TTCI "
+                         f"{d.get('ttci_mean', float('nan')):.3g} 1/s"))
     where = (f"peaks after the disturbance of {s['disturbance']['vehicle']} at "
              f"{s['disturbance']['start_s']:g} s" if ran else "no disturbance: whole-run peaks")
     used = s.get("policy_used")
@@ -188,11 +221,12 @@ def print_summary(res) -> None:
                  for vt, d in vc["by_vtype"].items() if len(d) > 1]
         print(f"  vehicles per type: {per}" + (f" (vehicle params: {'; '.join(mixed)})"
                                                 if mixed else ""))
-    for k, v in rows:
-        print(f"  {k:<24}{_fmt(v)}")
+    print("\n".join(tables.pairs([(k, _fmt(v)) for k, v in rows])))
     if s["vehicles"]["network_emptied_s"] is not None:
         print(f"  note: every vehicle had left the road at {s['vehicles']['network_emptied_s']:g} s"
               f" (before --end): metrics cover the vehicles present until then")
+    if ran and s["disturbance"].get("chosen"):
+        print(f"  note: --disturbance {s['disturbance']['chosen']}")
     if ran and s["disturbance"].get("vehicle_left_s") is not None:
         print(f"  note: the disturbance vehicle left the road at "
               f"{s['disturbance']['vehicle_left_s']:g} s: disturbance peaks and recovery use "
@@ -200,9 +234,13 @@ def print_summary(res) -> None:
     for w in s["warnings"]:
         print(f"  note: {w}")
     print(f"\noutputs: {res.out}/ (summary.json, timeseries.parquet/.csv, speeds.parquet, "
-          "fcd.xml, sumo.log)")
+          "positions.parquet, roles.parquet, fcd.xml, sumo.log)")
+    if pictures_s is not None:
+        print(f"pictures: {', '.join(PICTURES)} ({pictures_s:.1f} s; platoonctl plot "
+              f"{res.out} redraws them)")
     print(f"replay:  platoonctl replay {res.out}")
-    print(f"wall time {res.wall_s:.1f} s")
+    print(f"wall time {res.wall_s:.1f} s" + (f" + pictures {pictures_s:.1f} s"
+                                            if pictures_s is not None else ""))
 
 
 def default_stem(cfg) -> str:
@@ -223,6 +261,8 @@ def run_command(args: argparse.Namespace) -> int:
     cfg = config_from(args)  # validates every option value (no directory created yet)
     if not cfg.gui and (args.gui_screenshot or args.gui_delay or args.gui_binary):
         raise PlatoonctlError("--gui-delay, --gui-screenshot and --gui-binary need --gui")
+    if cfg.gui_screenshot is not None:  # before SUMO starts, not silently after the run
+        outdir.check_file_target(cfg.gui_screenshot, "gui-screenshot")
     with contextlib.ExitStack() as stack:
         env = None
         if cfg.gui:
@@ -232,7 +272,11 @@ def run_command(args: argparse.Namespace) -> int:
             from platoonctl.replay.display import display_for
 
             cfg = replace(cfg, gui_binary=str(find_gui_binary(args.gui_binary)))
-            disp = stack.enter_context(display_for(cfg.gui_screenshot is not None, 1600, 900))
+            from platoonctl.replay.layout import live_window
+
+            w, h = live_window()  # a private Xvfb: the screen holds sumo-gui's window
+            disp = stack.enter_context(display_for(cfg.gui_screenshot is not None, w + 300,
+                                                   h + 600))
             env = {**os.environ, "DISPLAY": disp}
         od = outdir.prepare(cfg.out, default_stem=default_stem(cfg), overwrite=args.overwrite)
         with outdir.session(od):
@@ -240,6 +284,25 @@ def run_command(args: argparse.Namespace) -> int:
                       out_dir=od.work, gui_env=env)
             if not res.summary.get("complete"):
                 raise PlatoonctlError(f"run incomplete: {res.summary.get('error')}")
+            pictures_s = None if args.no_plots else _pictures(od.work)
     res.out = od.final
-    print_summary(res)
+    print_summary(res, pictures_s)
+    if cfg.gui_screenshot is not None:
+        shot = Path(cfg.gui_screenshot)
+        print(f"screenshot: {shot}" if shot.is_file() else
+              f"warning: sumo-gui wrote no screenshot to {shot}")
     return 0
+
+
+def _pictures(run_dir: Path) -> float | None:
+    """Draw the run's pictures into its (still partial) directory; their wall time [s], or
+    None when the run wrote no wide tables to draw from."""
+    import time
+
+    from platoonctl.run_plots import write_pictures
+
+    if not (run_dir / "positions.parquet").is_file():
+        return None
+    t0 = time.perf_counter()
+    write_pictures(run_dir)
+    return time.perf_counter() - t0

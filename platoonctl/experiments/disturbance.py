@@ -199,6 +199,8 @@ def analyse_run(run_dir: Path, cfg: dict[str, Any]) -> dict[str, Any]:
         "collisions": _count(summ, "collisions"),
         "emergency_brakings": _count(summ, "emergency_brakings"),
         "min_gap_m": summ.get("min_gap_m"),
+        # the run's safety flags (summary.json safety; None: a summary from before them)
+        "safety_flags": (summ.get("safety") or {}).get("flags"),
         "series": _series(t, ts, t0, float(cfg["plot_dt_s"])),
         "heatmap": _heatmap(run_dir, t0, float(cfg["heat_dt_s"])) if cfg["heatmap"] else {},
         "policy_label": summ.get("policy"),
@@ -223,7 +225,12 @@ def simulate(cfg: dict[str, Any], part: Path) -> None:
 
     ident = cfg["identity"]
     spec = ScenarioSpec(**ident["scenario_spec"])
-    scen = write_scenario(part / "scenario", spec, **ident["drivers"])
+    if "traffic" in ident:  # a user's traffic (experiment validate --scenario)
+        from platoonctl.sumo.traffic import write_traffic_scenario
+
+        scen = write_traffic_scenario(part / "scenario", spec, ident["traffic"])
+    else:
+        scen = write_scenario(part / "scenario", spec, **ident["drivers"])
     rc = RunConfig(
         scenario=scen, policy=cfg["policy_arg"], dynamics=ident["dynamics"],
         model=cfg.get("model"),
@@ -286,7 +293,12 @@ def make_tasks(cfg: DisturbanceConfig, out_dir: Path) -> list[tuple[str, float, 
     for dyn in cfg.dynamics:
         pol_id, pfile = ids[dyn], policy_for(cfg, dyn)
         for p in cfg.penetrations:
-            spec0, scen_sha = base_spec(cfg, p)
+            if cfg.traffic is not None:
+                from platoonctl.sumo.traffic import traffic_spec
+
+                spec0, scen_sha = traffic_spec(cfg.traffic, cfg.v_recovery)
+            else:
+                spec0, scen_sha = base_spec(cfg, p)
             for rep in range(cfg.replications):
                 for pol in cfg.policies:
                     ident = run_identity(cfg, dyn, p, rep, pol, spec0, scen_sha,

@@ -52,6 +52,9 @@ class OrdersConfig:
     warmup_s: float | None = None
     seed: int = 0
     v_e: float = V_E_DEFAULT_MS
+    #: a user's traffic (``sumo.traffic.traffic_of``; drivers ``own``): the grid's strings are
+    #: its vTypes in their shares; None = the bundled paper scenarios
+    traffic: dict | None = None
 
     def __post_init__(self) -> None:
         if self.warmup_s is not None and self.end_s is not None and self.end_s <= self.warmup_s:
@@ -61,10 +64,25 @@ class OrdersConfig:
             if s not in STRATEGIES:
                 raise ValueError(f"strategies: unknown {s!r}")
         for d in self.drivers:
-            if d not in ("paper", "human"):
-                raise ValueError(f"drivers: must be paper or human, got {d!r}")
+            if d not in ("paper", "human", "own"):
+                raise ValueError(f"drivers: must be paper, human or own, got {d!r}")
         if len(self.strategies) < 2:
             raise ValueError("strategies: an order needs at least two")
+        for drv in self.drivers:  # the grid's own checks (P_CAV, R, times) before any run
+            disturbance_config(self, drv)
+
+
+def disturbance_config(cfg: OrdersConfig, drv: str) -> Any:
+    """The disturbance grid of one driver mode (validated: a bad value raises ValueError)."""
+    from platoonctl.experiments import dist_design as design
+
+    return design.DisturbanceConfig(
+        dynamics=cfg.dynamics, penetrations=cfg.penetrations, policies=cfg.strategies,
+        policy_file=cfg.policy_file, policy_by_dynamics=cfg.policy_by_dynamics,
+        model=cfg.model, scenarios_dir=str(design.default_scenarios_dir()),
+        replications=cfg.replications, drivers=design.DriverConfig(mode=drv),
+        end_s=cfg.end_s, warmup_s=cfg.warmup_s, seed=cfg.seed, v_recovery=cfg.v_e,
+        traffic=cfg.traffic)
 
 
 def kendall_tau(x: list[float], y: list[float]) -> float:
@@ -100,12 +118,7 @@ def run_orders(cfg: OrdersConfig, out_dir: Path, profiles: dict[str, ModelProfil
 
     runs: list[dict] = []
     for drv in cfg.drivers:
-        dcfg = design.DisturbanceConfig(
-            dynamics=cfg.dynamics, penetrations=cfg.penetrations, policies=cfg.strategies,
-            policy_file=cfg.policy_file, policy_by_dynamics=cfg.policy_by_dynamics,
-            model=cfg.model, scenarios_dir=str(design.default_scenarios_dir()),
-            replications=cfg.replications, drivers=design.DriverConfig(mode=drv),
-            end_s=cfg.end_s, warmup_s=cfg.warmup_s, seed=cfg.seed, v_recovery=cfg.v_e)
+        dcfg = disturbance_config(cfg, drv)
         base = out_dir / f"drivers_{drv}"
         items = D.make_tasks(dcfg, base)
         rep = run_tasks([t for *_, t in items], base / "cache", opts)
@@ -124,6 +137,9 @@ def run_orders(cfg: OrdersConfig, out_dir: Path, profiles: dict[str, ModelProfil
                          "speed_sd_int_x": m["int_x"].get("speed_sd", np.nan),
                          "amp_max": m.get("amp_max", np.nan),
                          "collisions": res.get("collisions"),
+                         # the run's safety flags, space-separated ("" none; None: unknown)
+                         "safety_flags": None if res.get("safety_flags") is None
+                         else " ".join(res["safety_flags"]),
                          **predicted_terms(types, pol, pfile, mcfg)})
     # the reward measured in SUMO, per replication vs PS2 (nothing added without PS2)
     add_measured(runs, REWARD_CELL, flow="flow_measured", sd="speed_sd_int_x")
@@ -148,7 +164,9 @@ def order_rows(runs: list[dict], cfg: OrdersConfig,
                         "cap": float(np.mean([r["capacity_profile"] for r in sub])),
                         "sd": float(sd.mean()), "sd_half": float(half),
                         "amp": float(np.nanmean([r["amp_max"] for r in sub])),
-                        "flow": float(np.nanmean([r["flow_measured"] for r in sub]))}
+                        "flow": float(np.nanmean([r["flow_measured"] for r in sub])),
+                        # replications with a safety flag (docs/metrics.md, Safety flags)
+                        "safety_flagged": sum(bool(r.get("safety_flags")) for r in sub)}
             m = means[s]
             m["miss"] = m["flow"] / m["cap"] - 1.0
             m["flag"] = bool(not abs(m["miss"]) <= CAPACITY_TOL)  # NaN flow: flagged too

@@ -17,7 +17,7 @@ AV and HV vehicles are never switched (they keep the user's vType); the disturba
   inside its platoon or behind a CHV, which SUMO would otherwise treat as a non-CACC leader).
   Headway *increases* are ramped with ``setTau`` at ``headway_ramp_s_per_s`` (a jump from 0.6 s
   to 1.4 s would make SUMO brake at 9 m/s^2 in one step); decreases apply at once.
-- ``paper``: CAV and AV accelerations come from the Appendix B laws (``pattern_accel``: linear
+- ``paper``: CAV and AV accelerations come from the Appendix B laws (``core.paper_laws``: linear
   ACC k1, k2; CACC Taylor form kp, kd, dt) every simulation step, clipped to
   [-decel_max, accel_max], applied with ``setSpeed(v + a dt)`` under speed mode 0 (all SUMO
   checks off, so the simulated motion is exactly the law; collisions are reported, not
@@ -38,8 +38,10 @@ import numpy as np
 from numpy.typing import NDArray
 
 from platoonctl.core.faults import FaultConfig
-from platoonctl.core.models import ModelParams, acc_accel, cacc_accel, pattern_accel
+from platoonctl.core.lane_order import lane_ctv, lane_spacing, lane_topology, spacing_front_to_front
+from platoonctl.core.models import ModelParams
 from platoonctl.core.observation import mix_windows, type_csum
+from platoonctl.core.paper_laws import PaperLimits, PaperRows, paper_speeds, safe_speed
 from platoonctl.core.speeds import V_E_DEFAULT_MS, OperatingSpeed, SpeedState
 from platoonctl.core.topology import Bridging, Topology, TopologyConfig, build_topology
 from platoonctl.core.types import (
@@ -55,10 +57,13 @@ from platoonctl.errors import PolicyError
 from platoonctl.policy.base import ConstantPolicy, Policy, as_policy, is_oracle, v_e_grid
 from platoonctl.sumo.decision import decide, join_actions, observe, observe_again, told_v_e
 from platoonctl.sumo.inputs import TYPE_PARAM
+from platoonctl.sumo.lanes import LaneChange, LaneMonitor
 from platoonctl.sumo.vtypes import TYPE_PATTERNS, Catalog, derived_id, template_id
 
+#: ``paper_speeds``, ``PaperLimits`` and ``safe_speed`` live in ``core.paper_laws`` (re-exported)
 __all__ = ["decide", "PlatoonController", "ControllerConfig", "Dynamics", "LeaderProfile",
-           "Fleet", "paper_speeds", "spacing_front_to_front", "FCD_PARAMS"]
+           "Fleet", "PaperLimits", "paper_speeds", "safe_speed", "spacing_front_to_front",
+           "FCD_PARAMS"]
 
 if TYPE_CHECKING:
     from platoonctl.sumo.adapter import SumoAdapter, VehicleState, VTypeLimits
@@ -138,9 +143,12 @@ class ControllerConfig:
     # V2V/sensing faults (platoonctl.sumo.faults); None = no fault machinery at all,
     # FaultConfig() = no faults but the fault counters of the summary
     faults: FaultConfig | None = None
+    #: multi-lane roads: what platoon members may do (``sumo.lanes.LaneChange``)
+    lane_change: LaneChange = LaneChange.FREE
 
     def __post_init__(self) -> None:
         object.__setattr__(self, "dynamics", Dynamics(self.dynamics))
+        object.__setattr__(self, "lane_change", LaneChange(self.lane_change))
         object.__setattr__(self, "bridging", Bridging(self.bridging))
         if not (np.isfinite(self.control_interval_s) and self.control_interval_s > 0):
             raise ValueError(
@@ -167,172 +175,6 @@ def check_policy(policy: Policy, cfg: ControllerConfig) -> None:
 
 
 # ------------------------------------------------------------------------------ pure logic
-
-
-def spacing_front_to_front(pos: NDArray[np.float64]) -> NDArray[np.float64]:
-    """Front-to-front distance of each vehicle to the one ahead (road order); [0] = 0."""
-    sp = np.zeros_like(pos)
-    sp[1:] = np.maximum(pos[:-1] - pos[1:], 0.0)
-    return sp
-
-
-#: free-road law of paper-driven vehicles: a = FREE_FLOW_GAIN * (v_des - v) [1/s] (SUMO's ACC
-#: speed-control gain, 0.4)
-FREE_FLOW_GAIN = 0.4
-
-
-@dataclass(frozen=True)
-class PaperLimits:
-    """Per road position: each vehicle's own limits for the paper laws (its vType's, as SUMO
-    holds them) and its free-road target speed."""
-
-    accel: NDArray[np.float64]  # vType accel [m/s^2]
-    emergency_decel: NDArray[np.float64]  # vType emergencyDecel [m/s^2]
-    max_speed: NDArray[np.float64]  # vType maxSpeed [m/s]
-    v_des: NDArray[np.float64]  # lane speed limit x speedFactor, capped at maxSpeed [m/s]
-
-    def rows(self, idx: NDArray[np.intp], dt: float) -> PaperRows:
-        """The limits of the rows ``idx`` (and of the vehicles ahead of them), precomputed
-        for a step of ``dt`` (the controller keeps them while the road order holds)."""
-        ahead = np.maximum(idx - 1, 0)
-        b = self.emergency_decel[idx]
-        return PaperRows(self.accel[idx], -b, -b * dt, self.max_speed[idx], self.v_des[idx],
-                         b, 2.0 / b, 0.5 / self.emergency_decel[ahead], bool((idx > 0).all()),
-                         dt)
-
-
-@dataclass
-class PaperRows:
-    """``PaperLimits`` of the rows a step computes (see ``PaperLimits.rows``)."""
-
-    accel: NDArray[np.float64]
-    lo: NDArray[np.float64]  # -emergencyDecel
-    lo_dt: NDArray[np.float64]  # -emergencyDecel * dt
-    max_speed: NDArray[np.float64]
-    v_des: NDArray[np.float64]
-    b: NDArray[np.float64]  # emergencyDecel
-    two_over_b: NDArray[np.float64]  # 2 / emergencyDecel
-    half_over_b_lead: NDArray[np.float64]  # 1 / (2 emergencyDecel of the vehicle ahead)
-    all_lead: bool  # every row has a vehicle ahead
-    dt: float
-
-
-@dataclass(frozen=True)
-class PaperStep:
-    v_next: NDArray[np.float64]
-    accel: NDArray[np.float64]
-    n_clipped: int  # law outside [-emergencyDecel, accel]
-    n_speed_capped: int  # v + a dt above maxSpeed
-    n_safety_capped: int  # v + a dt above the safe speed behind the leader
-
-
-def safe_speed(gap: NDArray[np.float64], v_lead: NDArray[np.float64],
-               b_follow: NDArray[np.float64], b_lead: NDArray[np.float64],
-               dt: float) -> NDArray[np.float64]:
-    """Largest next-step speed v+ from which the follower, braking at b_follow after this
-    step, stops behind a leader that brakes at b_lead from v_lead now (semi-implicit Euler:
-    v+ dt + v+^2 / (2 b_follow) <= gap + v_lead^2 / (2 b_lead) - v_lead dt / 2; gap
-    bumper-to-bumper [m]).  The Gipps/Krauss safe speed, with both vehicles' emergencyDecel."""
-    return _safe(gap, v_lead, b_follow, 2.0 / b_follow, 0.5 / b_lead, dt)
-
-
-def _safe(gap: NDArray[np.float64], v_lead: NDArray[np.float64], b: NDArray[np.float64],
-          two_over_b: NDArray[np.float64], half_over_b_lead: NDArray[np.float64],
-          dt: float) -> NDArray[np.float64]:
-    room = np.maximum(gap + v_lead * (v_lead * half_over_b_lead - 0.5 * dt), 0.0)
-    return b * (np.sqrt(dt * dt + two_over_b * room) - dt)
-
-
-def paper_speeds(
-    model: NDArray[np.int8],
-    pos: NDArray[np.float64],
-    speed: NDArray[np.float64],
-    tau: NDArray[np.float64],
-    dt: float,
-    cfg: ControllerConfig,
-    idx: NDArray[np.intp] | None = None,
-    gap_err: NDArray[np.float64] | None = None,
-    lead_speed: NDArray[np.float64] | None = None,
-    length: NDArray[np.float64] | None = None,
-    min_gap: NDArray[np.float64] | None = None,
-    limits: PaperLimits | PaperRows | None = None,
-) -> PaperStep:
-    """Commanded next-step speeds of the vehicles ``idx`` (road positions; default all but
-    the first) under the Appendix B laws of their ``model``.
-
-    Returns a PaperStep for ``idx``; semi-implicit Euler as SUMO integrates:
-    v_{k+1} = v_k + a_k dt, x_{k+1} = x_k + v_{k+1} dt.
-
-    With ``limits`` (the controller always gives them), per vehicle (docs/sumo.md):
-    a = clip(min(a_law, FREE_FLOW_GAIN (v_des - v)), -emergencyDecel, accel),
-    v+ = max(min(v + a dt, maxSpeed, v_safe), v - emergencyDecel dt, 0), v_safe =
-    ``safe_speed`` behind the vehicle ahead (true gap, the leader's emergencyDecel).  A
-    vehicle at road position 0 (no leader) drives the free-road law only.  Without
-    ``limits``: the SPEC's fixed clip [-cfg.decel_max, cfg.accel_max], no free-road law, no
-    speed caps.
-    Fault hooks (``platoonctl.sumo.faults``; None = exact), arrays over all road positions:
-    gap_err [m] added to each measured gap, lead_speed[k] = the leader speed row k's law sees
-    (noisy / delayed) [m/s]; length / min_gap: per-vehicle length and standstill gap s0 [m]
-    (None = the ModelParams values)."""
-    if idx is None:
-        idx = np.arange(1, len(pos))
-    if idx.size == 0:
-        z = np.zeros(0)
-        return PaperStep(z, z, 0, 0, 0)
-    ahead = np.maximum(idx - 1, 0)
-    lead_len = cfg.params.length_m if length is None else length[ahead]
-    true_gap = pos[ahead] - pos[idx] - lead_len  # bumper-to-bumper [m]
-    gap = true_gap if gap_err is None else true_gap + gap_err[idx]
-    v = speed[idx]
-    v_ahead = speed[ahead]
-    dv = (v_ahead if lead_speed is None else lead_speed[idx]) - v
-    acc = _law_accel(model[idx], gap, v, dv, tau[idx], cfg,
-                     None if min_gap is None else min_gap[idx])
-    if limits is None:
-        clipped = np.clip(acc, -cfg.decel_max, cfg.accel_max)
-        n_clip = int(np.count_nonzero(clipped != acc))
-        return PaperStep(np.maximum(v + clipped * dt, 0.0), clipped, n_clip, 0, 0)
-    r = limits if isinstance(limits, PaperRows) else limits.rows(idx, dt)
-    return _limited_step(acc, v, v_ahead, true_gap, idx, r, dt)
-
-
-def _law_accel(m: NDArray[np.int8], gap: NDArray[np.float64], v: NDArray[np.float64],
-               dv: NDArray[np.float64], T: NDArray[np.float64], cfg: ControllerConfig,
-               min_gap: NDArray[np.float64] | None) -> NDArray[np.float64]:
-    """The Appendix B acceleration of each row under its model ``m`` (min_gap: the rows'
-    standstill gaps s0, None = the ModelParams value)."""
-    if (m == Model.IDM).any():  # general path (the controller never sends IDM vehicles here)
-        return pattern_accel(m, gap, v, dv, T, cfg.params)
-    # the same core laws without pattern_accel's masking: this runs every step
-    net = gap - (cfg.params.s0 if min_gap is None else min_gap)
-    return np.where(m == Model.ACC, acc_accel(net, v, dv, T, cfg.params.acc),
-                    cacc_accel(net, v, dv, T, cfg.params.cacc))
-
-
-def _limited_step(acc: NDArray[np.float64], v: NDArray[np.float64],
-                  v_ahead: NDArray[np.float64], true_gap: NDArray[np.float64],
-                  idx: NDArray[np.intp], r: PaperRows, dt: float) -> PaperStep:
-    """``paper_speeds`` with each vehicle's own limits: the free-road law, the clip to
-    [-emergencyDecel, accel], then the caps maxSpeed and the safe speed behind the leader."""
-    if not r.all_lead:
-        acc = np.where(idx > 0, acc, np.inf)  # no vehicle ahead: the free-road law only
-    acc = np.minimum(acc, FREE_FLOW_GAIN * (r.v_des - v))
-    clipped = np.minimum(np.maximum(acc, r.lo), r.accel)  # np.clip, cheaper
-    n_clip = int(np.count_nonzero(clipped != acc))
-    v_law = v + clipped * dt
-    v_safe = _safe(true_gap, v_ahead, r.b, r.two_over_b, r.half_over_b_lead, dt)
-    if not r.all_lead:
-        v_safe = np.where(idx > 0, v_safe, np.inf)
-    cap = np.minimum(r.max_speed, v_safe)
-    over = v_law > cap
-    if not np.count_nonzero(over):  # the usual case: no bound binds, the law as it is
-        v_next = np.maximum(v_law, 0.0)
-        return PaperStep(v_next, clipped, n_clip, 0, 0)
-    n_speed = int(np.count_nonzero(v_law > r.max_speed))
-    n_safe = int(np.count_nonzero(np.minimum(v_law, r.max_speed) > v_safe))
-    # never brake harder than emergencyDecel (v_law >= v - emergencyDecel dt already)
-    v_next = np.maximum(np.where(over, np.maximum(cap, v + r.lo_dt), v_law), 0.0)
-    return PaperStep(v_next, (v_next - v) / dt, n_clip, n_speed, n_safe)
 
 
 # ------------------------------------------------------------------------------ controller
@@ -446,6 +288,7 @@ class PlatoonController:
         self._init_vehicle_arrays()
         self._init_round_state(policy)
         self._init_counters()
+        self.lanes: LaneMonitor | None = None  # set on the first multi-lane state
         self.faults = None  # FaultMonitor when cfg.faults is set
         if cfg.faults is not None:
             from platoonctl.sumo.faults import FaultMonitor
@@ -475,6 +318,16 @@ class PlatoonController:
         self._has_ctv = np.zeros(0, dtype=bool)
         self._chk_rows = np.zeros(0, dtype=np.int64)
         self._chk_ctv = np.zeros(0, dtype=np.int64)
+        #: multi-lane roads: lane key of each row and the first row of each lane block
+        #: (``core.lane_order``); None / [0] on one lane
+        self._lane: NDArray[np.int64] | None = None
+        self._starts = np.zeros(1, dtype=np.intp)
+        self._first = np.zeros(0, dtype=bool)
+        self._t = 0.0
+        self._state: VehicleState | None = None
+        self._round_in_range: NDArray[np.bool_] | None = None
+        #: lane block (types, actions, range checks) -> its topology (multi-lane roads)
+        self._lane_cache: dict[bytes, Topology] = {}
 
     def _init_round_state(self, policy: Policy) -> None:
         """What the control rounds remember between them, and when they may skip a round."""
@@ -525,6 +378,8 @@ class PlatoonController:
         self.n_clipped = 0
         self.n_speed_capped = 0
         self.n_safety_capped = 0
+        self.n_brake_clipped = 0
+        self.n_law_steps = 0  # vehicle-steps driven by the paper laws (the clips' denominator)
         self.n_rounds = 0
         self.n_decisions = 0
         self.n_same_decisions = 0  # policy calls that decided as the last round: no rebuild
@@ -579,6 +434,10 @@ class PlatoonController:
         """SUMO vClass of a vehicle's own vType."""
         return self._vehicle(vid)[2].vclass
 
+    def min_gaps(self) -> list[float]:
+        """minGap of every vehicle seen so far (its own vType, as SUMO holds it) [m]."""
+        return [i[2].min_gap for i in self._info.values()]
+
     def vehicle_types(self) -> dict[str, tuple[str, str]]:
         """Every vehicle seen so far -> (platoonctl type name, its own vType)."""
         return {v: (TYPE_NAMES[i[0]], i[1]) for v, i in self._info.items()}
@@ -602,19 +461,25 @@ class PlatoonController:
         self._last_obs = self._last_actions = None
         self._oracle_key = None
 
-    def _reorder(self, ids: list[str]) -> None:
-        """New road order (vehicles entered or left, overlap after a collision): permute."""
+    def _reorder(self, ids: list[str], lane: NDArray[np.int64] | None = None) -> None:
+        """New lane order (vehicles entered, left or changed lane, overlap after a
+        collision): permute."""
         self._last_obs = self._csum = self._last_actions = None  # other rows now
         self._oracle_cache = {}  # other types, other range-check rows
         self._oracle_key = None
         moved = _Reorder.between(self._ids, ids)
         self._permute_commanded(moved)
+        old_ids, old_lane = self._ids, self._lane
         self._ids = ids  # the caller's list: an identity check is enough while it is reused
+        self._set_lanes(lane)
         self._read_vehicles(ids)
         self._find_ctvs()
         # the last topology in the new order (entering vehicles: no platoon): the next round's
         # observations see the platoons as they were, not a road without platoons
         self._carry = self._carried_topology(moved)
+        if self.lanes is not None and lane is not None:
+            self._carry = self.lanes.reorder(old_ids, old_lane, ids, lane, self._carry,
+                                             self.topology, self._t)
         self._in_range = None
         self._stable = False
         self._skip = 0
@@ -647,14 +512,51 @@ class PlatoonController:
         self._vdes = self._vmax.copy()
         self._vdes_due = True
 
+    def _set_lanes(self, lane: NDArray[np.int64] | None) -> None:
+        """The lane blocks of the new order (``core.lane_order``; rows already in it)."""
+        n = len(self._ids)
+        if lane is None:
+            self._lane, self._starts = None, np.zeros(min(n, 1), dtype=np.intp)
+        else:
+            if self.lanes is None:
+                self.lanes = LaneMonitor(self.cfg.lane_change, self._headways, self.cfg.l_max)
+            self._lane = lane
+            self._starts = np.flatnonzero(np.r_[True, lane[1:] != lane[:-1]]) if n else \
+                np.zeros(0, dtype=np.intp)
+        self._first = np.zeros(n, dtype=bool)
+        self._first[self._starts] = True
+
+    def _spacing(self, pos: NDArray[np.float64]) -> NDArray[np.float64]:
+        """Front-to-front distances to the vehicle ahead in the same lane (0: none)."""
+        if self._lane is None:
+            return spacing_front_to_front(pos)
+        return lane_spacing(pos, self._starts)
+
+    def _build(self, actions: NDArray[np.int8], spacing: NDArray[np.float64] | None
+               ) -> Topology:
+        """The topology of every lane (one lane: ``build_topology``)."""
+        if self._lane is None:
+            return build_topology(self.types, actions, self.topo_cfg, spacing_m=spacing)
+        if spacing is None:
+            spacing = np.zeros(len(actions))
+        return lane_topology(self.types, actions, self.topo_cfg, self._starts, spacing,
+                             in_range=self._round_range(), cache=self._lane_cache)
+
+    def _round_range(self) -> NDArray[np.bool_] | None:
+        """This round's range checks per row (False where no CTV), for the per-lane cache:
+        a lane's topology is a function of its types, actions and range checks."""
+        rng = self._round_in_range
+        if rng is None:
+            return None
+        out = np.zeros(len(self._ids), dtype=bool)
+        out[self._chk_rows] = rng
+        return out
+
     def _find_ctvs(self) -> None:
-        """Each vehicle's CTV (the nearest connected vehicle ahead; -1 = none), whose
-        distance the range checks of every round measure."""
-        pos_idx = np.arange(len(self._ids))
+        """Each vehicle's CTV (the nearest connected vehicle ahead in its lane; -1 = none),
+        whose distance the range checks of every round measure."""
         is_c = IS_CONNECTED[self.types]
-        last_c = np.maximum.accumulate(np.where(is_c, pos_idx, -1))
-        self._ctv = np.full(len(self._ids), -1, dtype=np.int64)
-        self._ctv[1:] = last_c[:-1]
+        self._ctv = lane_ctv(is_c, self._starts)
         self._has_ctv = is_c & (self._ctv >= 0)
         self._ctv0 = np.maximum(self._ctv, 0)
         # the range checks: the rows with a CTV and their CTVs
@@ -693,7 +595,9 @@ class PlatoonController:
             if self._ids:
                 self._reorder(ids)
             return
-        if self.topology is None or round(t * 1000) % self._ctrl_ms == 0 or not _same(ids, self._ids):
+        self._t = t
+        if (self.topology is None or round(t * 1000) % self._ctrl_ms == 0
+                or not self._same_order(state)):
             self._control(state)
         if self._paper:
             self._paper_step(state, dt if dt is not None else self.adapter.step_length())
@@ -703,9 +607,17 @@ class PlatoonController:
         """One control round: the range checks, then (unless the inputs are the last
         round's) a decision and the commands it changes."""
         ids = state.ids
-        if not _same(ids, self._ids):
-            self._reorder(ids)
+        if not self._same_order(state):
+            self._reorder(ids, state.lane)
+        self._state = state
         self.n_rounds += 1
+        if self.lanes is not None and self.topology is not None and self._lane is not None \
+                and len(self.topology.z) == len(ids):
+            self.lanes.account(self._lane, self.topology, self._starts)  # driven since
+        if self.lanes is not None and (self.lanes.wishes(self.adapter, ids, self._t)
+                                       or self.lanes.busy):
+            # a member leaves first, or a held-off gap may have opened: decide this round
+            self._stable = False
         self._vdes_due = True
         stable = self._stable and self._cacheable and self._in_range is not None
         if self._skip > 0 and self._in_range is not None:
@@ -721,12 +633,21 @@ class PlatoonController:
             if stable and np.array_equal(in_range, self._in_range):
                 self._repeat_round()  # same topology as the last round: count it again
                 return
+        self._round_in_range = in_range
         prev, carried = self._previous_topology(len(ids))
         topo = self._decide_round(prev, state, in_range, self._measured_v_e(state.speed))
         if topo is None:  # the same decisions as the last round: nothing to apply
             self._ramp()
             return
         self._adopt(ids, topo, prev, carried, in_range)
+
+    def _same_order(self, state: VehicleState) -> bool:
+        """The rows are the last round's: the same vehicles in the same lanes, same order."""
+        if not _same(state.ids, self._ids):
+            return False
+        lane = state.lane
+        return lane is None and self._lane is None or (
+            lane is not None and self._lane is not None and np.array_equal(lane, self._lane))
 
     def _repeat_round(self) -> None:
         """A round whose topology is the last one's: count it (faults) and ramp on."""
@@ -754,7 +675,8 @@ class PlatoonController:
         carried = self.topology is None and self._carry is not None
         prev = self.topology if self.topology is not None else self._carry
         if prev is None:
-            prev = build_topology(self.types, np.zeros(n, dtype=np.int8), self.topo_cfg)
+            self._round_in_range = None  # no range checks of these rows yet: no cache
+            prev = self._build(np.zeros(n, dtype=np.int8), None)
         else:
             self._carry = None
         return prev, carried
@@ -773,18 +695,41 @@ class PlatoonController:
 
     def _decide_round(self, prev: Topology, state: VehicleState,
                       in_range: NDArray[np.bool_], v_measured: float | None) -> Topology | None:
-        """The round's new topology (None: exactly the current one, see _context_round)."""
-        pos = state.pos
+        """The round's new topology (None: exactly the current one, see _context_round).
+
+        Every policy but the oracle is asked through ``_act`` (the one route to its
+        ``act``): observations (with faults: as the members see them; a context-reading
+        policy's: rebuilt only where they can differ) -> actions -> topology."""
         if self.oracle is not None:
             return self._oracle_round(prev, state, in_range)
-        if self._contextual and (self.faults is None or self.faults.proc is None):
-            return self._context_round(prev, pos, in_range, v_measured)
+        spacing = self._spacing(state.pos)
+        faults = self.faults
+        if faults is not None and faults.proc is not None:
+            obs, draw = faults.seen(self.types, prev, self.policy, self.topo_cfg, spacing,
+                                    v_measured)
+            return faults.topology(self.types, prev, self._act(obs), self.topo_cfg, spacing,
+                                   draw, state.speed)
+        if self._contextual:
+            return self._context_round(prev, spacing, in_range, v_measured)
+        obs = None if self._obs_free else observe(self.types, prev, self.policy, spacing,
+                                                  self.cfg.comm_range_m, v_measured,
+                                                  self._starts)
+        topo = self._build(self._act(obs, spacing), spacing)
+        if faults is not None:
+            faults.count_ideal(self.types, topo)
+        return topo
+
+    def _act(self, obs: NDArray[np.float32] | None,
+             spacing: NDArray[np.float64] | None = None) -> NDArray[np.int8]:
+        """The policy's actions on this round's observations (None: PS1 / PS2 / none, which
+        observe nothing); the one place a control round asks the policy.  On a multi-lane
+        road the lanes' vetoes follow (cut-in hold-offs, leave-first; ``sumo.lanes``)."""
         self.n_policy_calls += 0 if self._obs_free else 1
-        if self.faults is None:
-            return decide(self.types, prev, self.policy, self.topo_cfg,
-                          spacing_front_to_front(pos), v_e=v_measured)
-        return self.faults.round(self.types, prev, self.policy, self.topo_cfg,
-                                 spacing_front_to_front(pos), state.speed, v_e=v_measured)
+        actions = join_actions(self.types, self.policy, obs)
+        if self.lanes is not None and spacing is not None and self._state is not None:
+            actions = self.lanes.veto(actions, self._ids, self.types, spacing,
+                                      self._state.speed, self.length, self.min_gap, self._t)
+        return actions
 
     def _adopt(self, ids: list[str], topo: Topology, prev: Topology, carried: bool,
                in_range: NDArray[np.bool_]) -> None:
@@ -800,17 +745,18 @@ class PlatoonController:
         self._in_range = in_range
         self.topology = topo
         self._apply(ids, topo)
+        if self.lanes is not None and self._lane is not None:
+            self.lanes.adopted(self.adapter, ids, self._lane, prev, topo, self.types)
         self._ramp()
 
-    def _context_round(self, prev: Topology, pos: NDArray[np.float64],
+    def _context_round(self, prev: Topology, spacing: NDArray[np.float64],
                        in_range: NDArray[np.bool_], v_e: float | None) -> Topology | None:
         """A context-reading policy's round without faults: the new topology, or None when it
         is exactly the current one (the same observations, or the same decisions, and the
         same range checks as the round that formed it)."""
         R = self.cfg.comm_range_m
-        spacing = spacing_front_to_front(pos)
         key = None
-        if self._last_obs is not None and prev is self._obs_prev:  # same 11 fields
+        if self._last_obs is not None and prev is self._obs_prev and self._lane is None:
             win = mix_windows(spacing, R)
             key = _windows_key(win)
             if v_e == self._obs_ve and key == self._obs_win:
@@ -821,7 +767,7 @@ class PlatoonController:
                 obs = observe_again(self._last_obs, self._csum, spacing, R,
                                     float(v_e), win)  # type: ignore[arg-type]
         else:
-            obs = observe(self.types, prev, self.policy, spacing, R, v_e)
+            obs = observe(self.types, prev, self.policy, spacing, R, v_e, self._starts)
         self._obs_win, self._obs_ve = key, v_e  # of obs (= _last_obs after this round)
         same_range = (prev is self.topology and self._in_range is not None
                       and (in_range is self._in_range
@@ -835,10 +781,8 @@ class PlatoonController:
             if self.faults is not None:
                 self.faults.repeat()
             return None
-        self.n_policy_calls += 1
         self._last_obs, self._obs_prev = obs, prev
-        actions = join_actions(self.types, self.policy, obs)
-        return self._topology_of(actions, same_range, spacing)
+        return self._topology_of(self._act(obs, spacing), same_range, spacing)
 
     def _topology_of(self, actions: NDArray[np.int8], same_range: bool,
                      spacing: NDArray[np.float64]) -> Topology | None:
@@ -851,7 +795,7 @@ class PlatoonController:
                 self.faults.repeat()
             return None
         self._last_actions = actions
-        topo = build_topology(self.types, actions, self.topo_cfg, spacing_m=spacing)
+        topo = self._build(actions, spacing)
         if self.faults is not None:
             self.faults.count_ideal(self.types, topo)
         return topo
@@ -989,7 +933,7 @@ class PlatoonController:
     # -- paper dynamics, every step
     def _paper_step(self, state: VehicleState, dt: float) -> None:
         ids = state.ids
-        if not _same(ids, self._ids):
+        if not self._same_order(state):
             return  # reordered since the last control round; the next round fixes it
         if self._paper_cache is None:
             model = np.where(self._is_paper & (self._pattern >= 0),
@@ -998,7 +942,8 @@ class PlatoonController:
             if self.leader_id in ids:
                 model[ids.index(self.leader_id)] = Model.IDM
             idx = np.flatnonzero(model != Model.IDM)
-            rows = PaperLimits(self._accel, self._edecel, self._vmax, self._vdes).rows(idx, dt)
+            rows = PaperLimits(self._accel, self._edecel, self._vmax, self._vdes).rows(
+                idx, dt, None if self._lane is None else self._first)
             self._paper_cache = (model, idx, [ids[k] for k in idx.tolist()], rows)
             self._vdes_due = True
         model, idx, pids, rows = self._paper_cache
@@ -1016,4 +961,6 @@ class PlatoonController:
         self.n_clipped += st.n_clipped
         self.n_speed_capped += st.n_speed_capped
         self.n_safety_capped += st.n_safety_capped
+        self.n_brake_clipped += st.n_brake_clipped
+        self.n_law_steps += idx.size
         self.adapter.set_speeds(pids, st.v_next)

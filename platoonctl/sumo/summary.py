@@ -5,11 +5,14 @@ time-varying vehicle set").  A pure function of the run's outputs and its config
 from __future__ import annotations
 
 import re
+from dataclasses import asdict
 from pathlib import Path
 from typing import TYPE_CHECKING
 
 import numpy as np
 
+from platoonctl.metrics import run_flags
+from platoonctl.metrics.run_flags import FlagThresholds
 from platoonctl.policy.base import given_name, is_oracle, policy_used
 from platoonctl.sumo.recorder import LIGHT_DUTY, Recorder, column
 
@@ -91,6 +94,7 @@ def _disturbance_part(cfg: RunConfig, dist: DisturbanceRun | None, ts: np.ndarra
                         "speed_at_start_mps": profile.v_start, "decel_mps2": profile.decel,
                         "duration_s": profile.duration_s, "leader_back_s": profile.end_s,
                         "vehicle_left_s": dist.left_s,
+                        **({"chosen": dist.note} if dist.note else {}),
                         "window": "from the start until the end of the run or until its "
                                   "vehicle left the road (vehicle_left_s)",
                         "source": dist.source},
@@ -153,6 +157,39 @@ def _emissions(rec: Recorder, ts: np.ndarray, dt: float) -> tuple[dict, list[str
     return out, warn
 
 
+def safety_part(ts: np.ndarray, dt: float, ctrl: PlatoonController | None,
+                th: FlagThresholds | None = None) -> tuple[dict, list[str]]:
+    """summary.json ``safety`` (``platoonctl.metrics.run_flags``) and one warning per flag."""
+    th = th or FlagThresholds()
+    t = column(ts, "t")
+    gaps = ctrl.min_gaps() if ctrl else []
+    smallest = min(gaps) if gaps else None
+    close = run_flags.close_gap(t, column(ts, "gap_min"), th.close_gap_m(smallest), dt)
+    close["smallest_vtype_min_gap_m"] = smallest
+    still = run_flags.standstill(t, column(ts, "speed_min"), column(ts, "leader_speed"), dt, th)
+    law = (run_flags.law_override(ctrl.n_law_steps, ctrl.n_brake_clipped,
+                                  ctrl.n_safety_capped, ctrl.n_clipped, th) if ctrl else None)
+    parts = {"close_gap": close, "standstill": still, "law_override": law}
+    flags = run_flags.flag_names(parts)
+    warn = []
+    if close["flagged"]:
+        warn.append(f"safety: a bumper gap of {close['min_gap_m']:.3g} m, below the close-gap "
+                    f"threshold {close['threshold_m']:g} m, in {close['samples']} samples "
+                    f"(first at t={close['first_s']:g} s)")
+    if still["flagged"]:
+        warn.append(f"safety: a vehicle halted (<= {th.standstill_speed_mps:g} m/s) while "
+                    f"the front vehicle drove >= {th.moving_front_mps:g} m/s, "
+                    f"{still['episodes']} times for {still['seconds']:.1f} s in all (first at "
+                    f"t={still['first_s']:g} s, longest {still['longest_s']:.1f} s)")
+    if law is not None and law["flagged"]:
+        warn.append(f"safety: the paper law asked for braking beyond emergencyDecel or a speed "
+                    f"above the safe speed in {law['override_share']:.2%} of its vehicle-steps "
+                    f"(threshold {th.override_share:.2%}); the motion is the bounds', not the law's")
+    if warn:
+        warn[-1] += " (summary.json safety; docs/metrics.md, Safety flags)"
+    return {"flagged": bool(flags), "flags": flags, "thresholds": asdict(th), **parts}, warn
+
+
 def vehicle_counts(vehicles: dict[str, tuple[str, str]]) -> dict:
     """Vehicles seen per platoonctl type and per (own vType, type): vehicle-level
     platoonctl.type params show as a second type under their vType."""
@@ -178,6 +215,7 @@ def build_summary(cfg: RunConfig, plan: Plan, rec: Recorder, res: LoopResult, ou
     fuel_mL = float(np.nansum(column(ts, "fuel_mL_s_total")) * dt_sample)
     vkm = rec.vehicle_km(light_duty_only=True)
     emissions, emission_warning = _emissions(rec, ts, dt_sample)
+    safety, safety_warning = safety_part(ts, dt_sample, ctrl)
     present = column(ts, "n_veh") > 0
     means = {k: _nan_stat(np.mean, column(ts, k)[present])
              for k in ("ttci_mean", "speed_sd", "fuel_mL_s_mean", "co2_mg_s_mean",
@@ -219,12 +257,13 @@ def build_summary(cfg: RunConfig, plan: Plan, rec: Recorder, res: LoopResult, ou
         "vehicle_counts": vehicle_counts(ctrl.vehicle_types() if ctrl else {}),
         "type_map": plan.type_map.source or None,
         "unmapped": cfg.unmapped,
-        "warnings": list(plan.warnings) + emission_warning,
+        "warnings": list(plan.warnings) + emission_warning + safety_warning,
         **_disturbance_part(cfg, res.disturbance, ts, t, rec.v_recovery),
         "peaks_whole_run": _peaks(ts, np.ones(len(ts), dtype=bool)),
         "means_whole_run": means,
         "min_gap_m": _nan_stat(np.min, column(ts, "gap_min")),
         "min_speed_mps": _nan_stat(np.min, column(ts, "speed_min")),
+        "safety": safety,
         "platoons": {
             "max_size": int(np.nanmax(column(ts, "platoon_max_size"))) if len(ts) else 0,
             "final_count": int(column(ts, "n_platoons")[-1]) if len(ts) else 0,
@@ -251,6 +290,9 @@ def build_summary(cfg: RunConfig, plan: Plan, rec: Recorder, res: LoopResult, ou
             "first": [{"vehicle": v, "decel": d, "time": tt} for v, d, tt in ebs[:10]],
         },
         "faults": ctrl.faults.summary() if ctrl and ctrl.faults else None,
+        # multi-lane roads only (sumo.lanes): lane changes, cut-ins, splits, per-lane platoons
+        **({"lanes": lane_summary(ctrl, rec, res)}
+           if ctrl and ctrl.lanes is not None else {}),
         "control": {
             "rounds": ctrl.n_rounds if ctrl else 0,
             "policy_calls": ctrl.n_policy_calls if ctrl else 0,
@@ -260,7 +302,34 @@ def build_summary(cfg: RunConfig, plan: Plan, rec: Recorder, res: LoopResult, ou
             "paper_accel_clipped": ctrl.n_clipped if ctrl else 0,
             "paper_speed_capped": ctrl.n_speed_capped if ctrl else 0,
             "paper_safety_capped": ctrl.n_safety_capped if ctrl else 0,
+            "paper_brake_clipped": ctrl.n_brake_clipped if ctrl else 0,
+            "paper_law_steps": ctrl.n_law_steps if ctrl else 0,
         },
     }
 
 
+
+
+def lane_summary(ctrl, rec: Recorder, res: LoopResult) -> dict:
+    """The ``lanes`` section of a multi-lane run: the controller's lane counters
+    (``sumo.lanes``) and, per lane, the sampled metrics (same-lane TTCI, speed SD, smallest
+    gap) and the flow at the detector (``runner.detector_position``)."""
+    out = ctrl.lanes.summary(ctrl.cfg.control_interval_s)
+    span = max(float(res.t_end), 1e-9)
+    out["scripted_lane_changes"] = res.events.done if res.events is not None else []
+    out["flow_detector_m"] = rec.detector_m
+    out["flow_veh_h"] = {str(k): round(n * 3600.0 / span, 3)
+                         for k, n in sorted(rec.crossings.items())}
+    out["flow_veh_h_total"] = round(sum(rec.crossings.values()) * 3600.0 / span, 3)
+    if rec.lane_chunks:
+        rows = np.concatenate(rec.lane_chunks)
+        for key, d in out["per_lane"].items():
+            r = rows[rows[:, 1] == int(key)]
+            if not len(r):
+                continue
+            d["ttci_mean"] = round(float(np.mean(r[:, 5])), 6)
+            d["ttci_max"] = round(float(np.max(r[:, 6])), 6)
+            d["speed_sd_mean"] = round(float(np.mean(r[:, 4])), 6)
+            g = r[:, 7][np.isfinite(r[:, 7])]
+            d["gap_min_m"] = round(float(g.min()), 3) if g.size else None
+    return out
