@@ -39,7 +39,7 @@ def bare_loop_s(ep, draw: Draw) -> tuple[float, int]:
     from platoonctl.sumo.runner import _adapter
 
     sim = ep._setup(draw, ep.fallback)
-    adapter = _adapter(sim["rc"], sim["plan"], None)
+    adapter = _adapter(sim["rc"], sim["plan"], None, sim["out"])
     adapter.start(sim["args"], stderr_path=sim["out"] / "sumo.stderr")
     n = sim["plan"].n_steps
     step = adapter.raw_step

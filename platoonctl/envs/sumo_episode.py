@@ -343,10 +343,11 @@ class SumoEpisode:
         """Start SUMO, build the controller (``sim['ctrl']``, filled in before the loop) and
         run the loop until its end or an ``EpisodeOver``; SUMO is closed on return."""
         from platoonctl.sumo.adapter import SUMO_ERRORS
+        from platoonctl.sumo.events import EventPlayer, parse_events
         from platoonctl.sumo.runner import _adapter, simulate
 
         rc, plan, out = sim["rc"], sim["plan"], sim["out"]
-        adapter = _adapter(rc, plan, None)
+        adapter = _adapter(rc, plan, None, out)
         res = LoopResult()
         try:
             adapter.start(sim["args"], stderr_path=out / "sumo.stderr")
@@ -355,9 +356,14 @@ class SumoEpisode:
                                                 catalog=plan.catalog)
             if isinstance(sim["policy"], HeldPolicy):
                 sim["policy"].ctrl = sim["ctrl"]
+            listeners = [listener]
+            events = parse_events(plan.scenario.meta, "scenario.json")  # as the run plays them
+            if events:
+                res.events = EventPlayer(adapter, events)
+                listeners.insert(0, res.events)
             t0, c0 = time.perf_counter(), time.thread_time()
             try:
-                simulate(rc, plan, adapter, sim["ctrl"], sim["meter"], res, [listener], None)
+                simulate(rc, plan, adapter, sim["ctrl"], sim["meter"], res, listeners, None)
             except EpisodeOver:
                 pass
             # CPU time of this thread: the waits for the caller's actions cost none

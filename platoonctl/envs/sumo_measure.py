@@ -65,9 +65,11 @@ class WindowMeter:
         self._v_sum = self._sp_sum = self._sd_int = 0.0
         self._v_n = self._sp_n = self._n = 0
 
-    # -- the run loop's recorder interface (sumo.runner.simulate / Disturber)
+    # -- the run loop's recorder interface (sumo.runner.simulate / Disturber); one lane: a
+    #    multi-lane road's samples are measured as one road order (no per-lane flow yet)
     def sample(self, t: float, ids: list[str], pos: NDArray[np.float64],
-               speed: NDArray[np.float64], accel: NDArray[np.float64], topology: object) -> None:
+               speed: NDArray[np.float64], accel: NDArray[np.float64], topology: object,
+               lane: NDArray | None = None) -> None:
         n = len(ids)
         if n >= 3:  # as dist_metrics.settled_flow_of: followers' speeds, every spacing
             self._v_sum += float(speed[1:].sum())
