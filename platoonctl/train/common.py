@@ -212,13 +212,19 @@ def make_deterministic(threads: int) -> None:
 
 def reproducibility_record(threads: int) -> dict[str, Any]:
     """The facts a retrain needs to land on the same weights, taken when training starts: the
-    code (git sha and whether the tree was clean), torch's build, kernel set and threads."""
+    code (git sha and whether the tree was clean), torch's build, kernel set and threads, and
+    the machine's (``machine.machine_record``: CPU type, numpy's SIMD dispatch, the BLAS core
+    type).  Same bytes need all of them equal; ``machine.dispatch_key`` is the part to compare."""
     import platform
 
     import torch
 
+    from platoonctl.train import machine
+
     sha = git_sha()
+    mach = machine.machine_record()
     record: dict[str, Any] = {
+        "record_version": 2,
         "git_sha": sha.removesuffix("-dirty"),
         "git_clean": None if sha == "unknown" else not sha.endswith("-dirty"),
         "torch": torch.__version__,
@@ -230,8 +236,15 @@ def reproducibility_record(threads: int) -> dict[str, Any]:
         "deterministic_algorithms": bool(torch.are_deterministic_algorithms_enabled()),
         "machine": platform.machine(),
         "cpu": _cpu_model(),
+        "cpu_type": mach["cpu"],
+        "numpy_simd": mach["numpy_simd"],
+        "blas": mach["blas"],
+        "openblas_coretype": mach["openblas_coretype"],
+        "dispatch_env": mach["env"],
         "taken": "at training start",
     }
+    record["dispatch_key"] = machine.dispatch_key({**mach, "torch_cpu_capability":
+                                                   record["cpu_capability"]})
     return record
 
 

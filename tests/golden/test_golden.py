@@ -1,39 +1,42 @@
-"""Golden digests (tools/golden.py): SUMO runs on tiny and paper_p10, analyze and evaluate on
-the sumo profile give the numbers recorded before the issue-16 tidy, bit for bit."""
+"""Golden values (tools/golden.py, tests/golden/golden.json + .npz): SUMO runs on tiny and
+paper_p10, analyze and evaluate on the sumo profile give the recorded numbers: discrete values
+exactly, floats within the tool's stated tolerance (rtol 1e-9), on any CPU and kernel set
+(.ci/run repeats this file under another numpy SIMD dispatch and OpenBLAS core type)."""
 
 from __future__ import annotations
 
-import importlib.util
-import json
 from pathlib import Path
 
 import pytest
 
-ROOT = Path(__file__).resolve().parents[2]
-DIGESTS = json.loads((Path(__file__).parent / "digests.json").read_text())
+from tests.golden._tool import golden
+
+RECORD = Path(__file__).parent / "golden.json"
+DOC, ARRAYS = golden.load(RECORD)
 
 
-def _golden():
-    spec = importlib.util.spec_from_file_location("golden_tool", ROOT / "tools" / "golden.py")
-    mod = importlib.util.module_from_spec(spec)
-    spec.loader.exec_module(mod)
-    return mod
-
-
-golden = _golden()
+def _assert_unchanged(case) -> None:
+    bad, _new = golden.check([case], DOC, ARRAYS)
+    assert not bad, "\n".join(bad)
 
 
 @pytest.mark.sumo
 @pytest.mark.slow
 @pytest.mark.parametrize("name", sorted(golden.RUNS))
 def test_run_outputs_equal_the_golden(name, tmp_path):
-    assert golden.run_case(name, tmp_path) == DIGESTS[name]
+    _assert_unchanged(golden.run_case(name, tmp_path))
 
 
 def test_analyze_equals_the_golden(tmp_path, capsys):
-    assert golden.analyze_case(tmp_path) == DIGESTS["analyze_sumo"]
+    _assert_unchanged(golden.analyze_case(tmp_path))
 
 
 @pytest.mark.slow
 def test_evaluate_equals_the_golden(tmp_path, capsys):
-    assert golden.evaluate_case(tmp_path) == DIGESTS["evaluate_drl_sumo"]
+    _assert_unchanged(golden.evaluate_case(tmp_path))
+
+
+def test_the_record_covers_every_case():
+    assert set(DOC["cases"]) == {*golden.RUNS, "analyze_sumo", "evaluate_drl_sumo",
+                                 "train_short"}
+    assert DOC["tolerance"] == golden.TOLERANCE

@@ -1,5 +1,7 @@
-"""Model profiles (core/profile.py): the paper profile is today's model bit for bit; the
-built-in sumo profile is what calibrate derives; files are checked at load."""
+"""Model profiles (core/profile.py): the paper profile is today's model (bit for bit within one
+process; against the outputs recorded before profiles existed within tools/golden.py's stated
+tolerance, so on any CPU); the built-in sumo profile is what calibrate derives; files are
+checked at load."""
 
 from __future__ import annotations
 
@@ -23,6 +25,7 @@ from platoonctl.core.profile import (
 from platoonctl.core.types import N_PATTERNS
 from platoonctl.train.env import EnvConfig, TopoVecEnv
 from tests.contract._contract import cli, one_error_line
+from tests.golden._tool import golden
 
 GOLDEN = Path(__file__).resolve().parents[1] / "core" / "data" / "golden_paper"
 
@@ -51,7 +54,9 @@ def test_analyze_paper_equals_the_pre_profile_golden(capsys):
     assert cli("analyze", "--json", "--seeds", "3", "--n", "200", "--v-ref", "20.87",
                "--model", "paper") == 0
     got = json.loads(capsys.readouterr().out)["results"]
-    assert got == json.loads((GOLDEN / "analyze_ve20.87_seeds3_n200.json").read_text())
+    want = json.loads((GOLDEN / "analyze_ve20.87_seeds3_n200.json").read_text())
+    bad, new = golden.compare_values(golden.flatten(got), golden.flatten(want), "analyze")
+    assert not bad and not new, bad + new
 
 
 @pytest.mark.slow
@@ -61,7 +66,8 @@ def test_evaluate_paper_equals_the_pre_profile_golden(tmp_path, capsys):
                "--model", "paper", "--out", str(out)) == 0
     got = pd.read_csv(out / "per_sequence.csv")
     want = pd.read_csv(GOLDEN / "evaluate_drl_ve20.87_seeds4_n200.csv")
-    pd.testing.assert_frame_equal(got, want, check_exact=True)
+    bad = golden.compare_frames(got, want, "per_sequence", "per_sequence.csv")
+    assert not bad, "\n".join(bad)
     doc = json.loads((out / "evaluation.json").read_text())
     assert doc["model_profile"]["name"] == "paper"
 
@@ -152,4 +158,5 @@ def test_generalization_paper_equals_the_pre_profile_golden(tmp_path):
                "--workers", "1", "--no-progress", "--model", "paper", "--out", out) == 0
     got = pd.read_csv(out / "generalization" / "trials.csv")
     want = pd.read_csv(GOLDEN / "generalization_trials40_n200.csv")
-    pd.testing.assert_frame_equal(got, want, check_exact=True)
+    bad = golden.compare_frames(got, want, "trials", "trials.csv")
+    assert not bad, "\n".join(bad)
