@@ -28,12 +28,11 @@ How values compare (``TOLERANCE``; issue 27):
 * **training weights** (float32, after optimisation steps): ``RTOL_WEIGHTS`` = 1e-4 of each
   tensor's largest magnitude; torch's kernel set alone (ATEN_CPU_CAPABILITY=default vs AVX2)
   moves them 2.8e-6 after the 3 short iterations, a changed hyper-parameter by 1e-2 or more.
-* A long table (over ``MAX_ROWS`` rows, k = ceil(rows / MAX_ROWS)) is stored at every k-th row
-  and the last, plus for every column the exact (``math.fsum``, order-free) sum of each block of
-  k consecutive rows and the column's NaN count, min and max.  A block sum of a discrete column
-  compares exactly, of a float column within RTOL of the block's sum of |x| (what RTOL per row
-  allows): so every row of a discrete column is checked exactly, and a change of any one row of
-  a float column by more than k x RTOL relative (2e-8 on the 30000-row case) is caught.
+* A long table (over ``MAX_ROWS`` rows, k = ceil(rows / MAX_ROWS)) keeps its discrete columns
+  whole (every row exact) and each float column at every k-th row and the last, plus the sum of
+  each block of k consecutive rows and the column's NaN count, min and max.  A block sum
+  compares within RTOL of the block's sum of |x| (what RTOL per row allows), so a change of any
+  one row by more than k x RTOL relative (2e-8 on the 30000-row case) is caught.
 * Keys or columns the record does not have are listed as new, not as a difference (a new output
   is not a changed number); recorded ones that are missing are differences.
 
@@ -97,13 +96,12 @@ def flatten(obj: Any, prefix: str = "") -> dict[str, Any]:
 
 
 def _block_sums(col: np.ndarray, k: int) -> tuple[np.ndarray, np.ndarray]:
-    """Per block of k rows: the correctly rounded sum of the non-NaN values (the same on every
-    CPU and in any order) and the sum of their magnitudes (the tolerance's scale)."""
+    """Per block of k rows: the sum of the non-NaN values and of their magnitudes (the
+    tolerance's scale; the sum's own rounding is ~1e-16 of it)."""
     x = col.astype(np.float64)
     x = np.where(np.isnan(x), 0.0, x)
-    blocks = [x[i:i + k] for i in range(0, len(x), k)]
-    return (np.array([math.fsum(b) for b in blocks]),
-            np.array([math.fsum(np.abs(b)) for b in blocks]))
+    x = np.r_[x, np.zeros(-len(x) % k)].reshape(-1, k)
+    return x.sum(axis=1), np.abs(x).sum(axis=1)
 
 
 def _stats(col: np.ndarray) -> dict[str, Any]:
@@ -115,21 +113,26 @@ def _stats(col: np.ndarray) -> dict[str, Any]:
             "max": float(x[ok].max()) if ok.any() else None}
 
 
+def _rows(n: int, stride: int) -> np.ndarray:
+    return np.unique(np.r_[np.arange(0, n, stride), n - 1]) if n else np.arange(0)
+
+
 def _table(frame, family: str, arrays: dict[str, np.ndarray], key: str) -> dict[str, Any]:
-    """A table's record: columns in order, which compare exactly, and its (strided) data in
-    ``arrays`` under ``key/column``."""
+    """A table's record: columns in order, which compare exactly (stored whole: they compress
+    to almost nothing), and the float columns' (strided) data in ``arrays`` under
+    ``key/column``."""
     n = len(frame)
     stride = max(1, math.ceil(n / MAX_ROWS))
-    rows = np.unique(np.r_[np.arange(0, n, stride), n - 1]) if n else np.arange(0)
+    exact = _exact_columns(frame, family)
     entry: dict[str, Any] = {"kind": "table", "rows": n, "stride": stride,
-                             "columns": list(map(str, frame.columns)),
-                             "exact": sorted(_exact_columns(frame, family))}
+                             "columns": list(map(str, frame.columns)), "exact": sorted(exact)}
     if stride > 1:
         entry["stats"] = {}
     for name in frame.columns:
         col = _as_array(frame[name])
-        arrays[f"{key}/{name}"] = col[rows]
-        if stride > 1 and col.dtype.kind in "biuf":
+        long_float = stride > 1 and str(name) not in exact
+        arrays[f"{key}/{name}"] = col[_rows(n, stride)] if long_float else col
+        if long_float:
             entry["stats"][str(name)] = _stats(col)
             arrays[f"{key}/{name}#blocksum"] = _block_sums(col, stride)[0]
     return entry
@@ -353,8 +356,8 @@ def compare_column(name: str, got: np.ndarray, want: np.ndarray, exact: bool,
 
 
 def compare_long(name: str, col: np.ndarray, want_stats: dict[str, Any],
-                 want_blocks: np.ndarray, k: int, exact: bool, where: str) -> list[str]:
-    """A long column's block sums (every row counts) and NaN count, min, max."""
+                 want_blocks: np.ndarray, k: int, where: str) -> list[str]:
+    """A long float column's block sums (every row counts) and NaN count, min, max."""
     bad: list[str] = []
     got = _stats(col)
     if got["nan"] != want_stats["nan"]:
@@ -367,13 +370,12 @@ def compare_long(name: str, col: np.ndarray, want_stats: dict[str, Any],
     sums, mags = _block_sums(col, k)
     if sums.shape != want_blocks.shape:
         return [*bad, f"{where}: {name} has {len(sums)} blocks, recorded {len(want_blocks)}"]
-    ok = sums == want_blocks if exact else (
-        np.abs(sums - want_blocks) <= RTOL * mags + ATOL * k * _scale(col))
+    ok = np.abs(sums - want_blocks) <= RTOL * mags + ATOL * k * _scale(col)
     if not ok.all():
         i = int(np.flatnonzero(~ok)[0])
         bad.append(f"{where}: {name}: the sum of rows {i * k}..{i * k + k - 1} is "
                    f"{sums[i]!r}, recorded {want_blocks[i]!r} ({int((~ok).sum())} blocks "
-                   f"differ, {'exact' if exact else 'tolerance'})")
+                   "differ)")
     return bad
 
 
@@ -394,15 +396,15 @@ def _compare_table(case: Case, fname: str, want: dict[str, Any], arrays,
         bad.append(f"{where}: column order differs")
     if bad:
         return bad, []
-    n, stride = len(frame), rec["stride"]
-    rows = np.unique(np.r_[np.arange(0, n, stride), n - 1]) if n else np.arange(0)
+    rows, stride = _rows(len(frame), rec["stride"]), rec["stride"]
     for name in rec["columns"]:
         col = _as_array(frame[name])
-        bad += compare_column(name, col[rows], rec["arrays"][name], name in rec["exact"],
-                              where)
-        if "stats" in rec and name in rec["stats"]:
+        long_float = name in rec.get("stats", {})
+        bad += compare_column(name, col[rows] if long_float else col, rec["arrays"][name],
+                              name in rec["exact"], where)
+        if long_float:
             bad += compare_long(name, col, rec["stats"][name], rec["blocks"][name], stride,
-                                name in rec["exact"], where)
+                                where)
     return bad, [f"{where}: column {c}" for c in cols if c not in rec["columns"]]
 
 

@@ -124,6 +124,7 @@ def blas_libraries() -> list[dict[str, Any]] | None:
         import threadpoolctl
     except ImportError:
         return None
+    import numpy  # noqa: F401  (loads numpy's OpenBLAS, so that it is listed)
     keep = ("user_api", "internal_api", "prefix", "version", "architecture", "threading_layer",
             "num_threads")
     return [{k: lib.get(k) for k in keep if k in lib} for lib in threadpoolctl.threadpool_info()]

@@ -84,7 +84,9 @@ def test_a_long_table_is_stored_at_every_kth_row_with_whole_column_statistics(tm
     rec = doc["cases"]["synthetic"]["timeseries.parquet"]
     assert rec["stride"] == 4 and rec["rows"] == n
     assert len(arrays["synthetic/timeseries.parquet/speed_mean"]) == len(range(0, n, 4)) + 1
-    assert set(rec["stats"]) == {"t", "n_veh", "speed_mean", "ttci_mean", "n_platoons"}
+    assert len(arrays["synthetic/timeseries.parquet/speed_mean#blocksum"]) == -(-n // 4)
+    assert set(rec["stats"]) == {"speed_mean", "ttci_mean"}    # the floats
+    assert len(arrays["synthetic/timeseries.parquet/n_platoons"]) == n  # discrete: whole
 
 
 @pytest.mark.parametrize(("summary", "caught"), [
