@@ -486,7 +486,7 @@ def cmd_validate(args: argparse.Namespace) -> int:
               f"{100 * r['spacing_rel_error']:>+8.2f}%")
     n = len(res["summary"])
     if res["orders"]:
-        from platoonctl.experiments.orders import CAPACITY_TOL, capacity_flags
+        from platoonctl.experiments.orders import CAPACITY_TOL, capacity_flags, tau_text
 
         assert cfg.orders is not None
         for f in capacity_flags(res["orders"], cfg.orders.strategies):
@@ -494,10 +494,12 @@ def cmd_validate(args: argparse.Namespace) -> int:
                   f"settled flow {f['flow_measured']:.0f} veh/h is {100 * f['miss']:+.2f} % off "
                   f"the profile's capacity {f['capacity_profile']:.0f} of its topology "
                   f"(tolerance {100 * CAPACITY_TOL:g} %)")
-    for o in res["orders"]:
-        print(f"order {o['drivers']:<6} {o['dynamics']:<6} P_CAV {o['p_cav']:g}: "
-              f"tau(G_h, -speed SD) {o['tau_gh_sd']:+.2f}, tau(G_h, -amplification) "
-              f"{o['tau_gh_amp']:+.2f}")
+        for o in res["orders"]:
+            print(f"order {o['drivers']:<6} {o['dynamics']:<6} P_CAV {o['p_cav']:g}: "
+                  f"tau(G_h, -speed SD) "
+                  f"{tau_text(o['tau_gh_sd'], o.get('tau_gh_sd_undefined'))}, "
+                  "tau(G_h, -amplification) "
+                  f"{tau_text(o['tau_gh_amp'], o.get('tau_gh_amp_undefined'))}")
     for r in res.get("reward") or []:
         _print_reward([r], f"{r['dynamics']} ")
     print(f"gains within ±{GAIN_TOL}: {sum(r['gain_within_tol'] for r in res['summary'])}/{n}; "

@@ -50,16 +50,26 @@ HEAT_BEFORE_S = 30.0
 
 @dataclass(frozen=True)
 class DriverConfig:
-    """Human drivers (the IDM vTypes): ``human`` = imperfect, ``paper`` = deterministic."""
+    """Human drivers (the IDM vTypes): ``human`` = imperfect, ``paper`` = deterministic.
+
+    The fields hold the noise the runs use, and so what the summary's ``config.drivers``
+    records: under ``paper`` no sigma is written, speedDev is 0 and there is no driver-state
+    device, whatever the human-driver options said (sigma and awareness None, speed_dev 0)."""
 
     mode: str = "human"
-    sigma: float = 0.5  # SUMO sigma (written; SUMO 1.28's IDM ignores it, measured)
+    sigma: float | None = 0.5  # SUMO sigma (written; SUMO 1.28's IDM ignores it, measured)
     speed_dev: float = 0.1  # SUMO speedDev: desired-speed spread (passenger default) [-]
-    awareness: float = 0.9  # SUMO driver-state device awareness; errors scale with 1 - it
+    awareness: float | None = 0.9  # SUMO driver-state device awareness; errors scale with 1 - it
 
     def __post_init__(self) -> None:
         if self.mode not in ("human", "paper"):
             raise ValueError(f"drivers: must be human or paper, got {self.mode!r}")
+        if self.mode == "paper":  # the deterministic drivers: no noise to record
+            for name, used in (("sigma", None), ("speed_dev", 0.0), ("awareness", None)):
+                object.__setattr__(self, name, used)
+            return
+        if self.sigma is None or self.awareness is None:
+            raise ValueError("human drivers need sigma and awareness")
         if not (self.sigma >= 0 and self.sigma <= 1):
             raise ValueError(f"human-sigma: must be in [0, 1], got {self.sigma}")
         if not (self.speed_dev >= 0 and self.speed_dev < 1):
@@ -68,7 +78,7 @@ class DriverConfig:
             raise ValueError(f"human-awareness: must be in (0, 1], got {self.awareness}")
 
     def scenario_kwargs(self) -> dict[str, float]:
-        if self.mode == "paper":
+        if self.mode == "paper" or self.sigma is None or self.awareness is None:
             return {}
         return {"human_sigma": self.sigma, "human_speed_dev": self.speed_dev,
                 "human_awareness": self.awareness}
@@ -194,7 +204,7 @@ def oracle_model(cfg: DisturbanceConfig, dyn: str) -> str:
 
 def design_text(cfg: DisturbanceConfig) -> str:
     d = cfg.drivers
-    drv = ("deterministic drivers (the paper's setting: sigma 0, speedDev 0)" if d.mode == "paper"
+    drv = ("deterministic drivers (the paper's setting: speedDev 0, no sigma written, no driver-state device)" if d.mode == "paper"
            else f"imperfect human drivers on the IDM vTypes (speedDev {d.speed_dev:g}, SUMO "
            f"driver-state awareness {d.awareness:g}, sigma {d.sigma:g})")
     return (

@@ -33,7 +33,9 @@ FAMILIES = (
 #: string / recovery rows: (key, label)
 STRING_ROWS = (
     ("amp_tail", "speed-deviation amplification, last vehicle / first follower [-]"),
-    ("amp_max", "max amplification along the string [-]"),
+    # the largest A_i over the followers, A_1 = 1 included: often set near the front of the
+    # string, where the strategies' runs can agree although they differ further back
+    ("amp_max", "max amplification along the string, largest follower / first follower [-]"),
     ("recovery_noise_s", "recovery to the pre-disturbance band [s]"),
 )
 LABEL = {"drl": "DRL", "ps2": "PS2", "ps1": "PS1", "none": "no control", "oracle": "oracle"}
@@ -191,13 +193,16 @@ def findings(pk: Any, cfg: Any) -> list[str]:
     fam_words = {"peak": "peak", "peak_x": "leader-excluded peak", "int": "integrated",
                  "int_x": "leader-excluded integrated", "string": ""}
     for p in cfg.penetrations:
-        sig, noise, same, untested = [], 0, 0, 0
+        sig, noise, untested = [], 0, 0
+        same: dict[str, list[str]] = {"ps1": [], "ps2": []}
+        compared = {"ps1": 0, "ps2": 0}
         pvals = []
         for _, row in pk[pk["p_cav"] == p].iterrows():
             for ref in ("ps1", "ps2"):
                 v = row.get(f"drl_vs_{ref}.verdict")
                 if v is None or (isinstance(v, float) and np.isnan(v)):
                     continue
+                compared[ref] += 1
                 if v in ("significant", "within noise"):
                     pvals.append(float(row[f"drl_vs_{ref}.p"]))
                 if v == "significant":
@@ -205,7 +210,7 @@ def findings(pk: Any, cfg: Any) -> list[str]:
                     sig.append(f"{what} {row[f'drl_vs_{ref}.pct']:+.1f} % vs {ref.upper()} "
                                f"(p {stats.fmt_p(row[f'drl_vs_{ref}.p'])})")
                 elif v == "identical":
-                    same += 1
+                    same[ref].append(f"{fam_words[row['family']]} {row['column']}".strip())
                 elif v == "within noise":
                     noise += 1
                 else:
@@ -216,7 +221,7 @@ def findings(pk: Any, cfg: Any) -> list[str]:
         else:
             head += "no DRL difference is significant. "
         head += f"{noise} comparisons are within noise"
-        head += f", {same} identical (the same runs)" if same else ""
+        head += _identical_words(same, compared)
         head += f", {untested} untested (one replication)" if untested else ""
         tested = len(sig) + noise
         n_holm = sum(q < stats.ALPHA for q in stats.holm(pvals))
@@ -225,6 +230,23 @@ def findings(pk: Any, cfg: Any) -> list[str]:
                  f"{tested}, {n_holm} remain significant." if tested else ".")
         out.append(head)
     return out
+
+
+def _identical_words(same: dict[str, list[str]], compared: dict[str, int]) -> str:
+    """The comparisons whose values are equal in every replication, named; "the same runs"
+    only where every quantity against that reference is equal (equal values of one quantity,
+    e.g. a maximum set where both strings agree, do not make the runs the same)."""
+    parts = []
+    for ref, names in same.items():
+        if not names:
+            continue
+        if len(names) == compared[ref]:
+            parts.append(f"every quantity vs {ref.upper()} (the same runs)")
+        else:
+            parts.append(f"{', '.join(names)} vs {ref.upper()} (equal values; the runs "
+                         "differ in other quantities)")
+    n = sum(len(v) for v in same.values())
+    return f", {n} identical in every replication: {'; '.join(parts)}" if n else ""
 
 
 def markdown(pk: Any, ev: Any, cfg: Any, tag: str) -> str:

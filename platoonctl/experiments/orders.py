@@ -88,6 +88,26 @@ def kendall_tau(x: list[float], y: list[float]) -> float:
     return float((c - d) / den) if den > 0 else float("nan")
 
 
+def tau_undefined(x: list[float], y: list[float], x_name: str, y_name: str) -> str | None:
+    """Why Kendall's tau of x and y has no value (None when it has one): a column with a NaN,
+    or a constant column (every strategy the same value: no order to compare with)."""
+    for vals, name in ((x, x_name), (y, y_name)):
+        if len(vals) < 2:
+            return "fewer than two strategies"
+        if any(not np.isfinite(v) for v in vals):
+            return f"{name} is not measured for every strategy (NaN)"
+        if len(set(vals)) == 1:
+            return (f"undefined: every strategy has the same {name} ({vals[0]:.4g}), and a "
+                    "constant column has no order")
+    return None
+
+
+def tau_text(tau: float, reason: str | None) -> str:
+    """A tau as the table and the console print it: the value, or why it has none."""
+    return f"{tau:+.2f}" if reason is None else (
+        reason if reason.startswith("undefined") else f"undefined: {reason}")
+
+
 def run_orders(cfg: OrdersConfig, out_dir: Path, profiles: dict[str, ModelProfile],
                opts: Any) -> tuple[list[dict], list[dict]]:
     """(per-run rows, per (drivers, dynamics, p) order rows).  A run row carries the
@@ -158,10 +178,15 @@ def order_rows(runs: list[dict], cfg: OrdersConfig,
             m["miss"] = m["flow"] / m["cap"] - 1.0
             m["flag"] = bool(not abs(m["miss"]) <= CAPACITY_TOL)  # NaN flow: flagged too
         ss = list(cfg.strategies)
-        tau = kendall_tau([means[s]["gh"] for s in ss], [-means[s]["sd"] for s in ss])
-        tau_amp = kendall_tau([means[s]["gh"] for s in ss], [-means[s]["amp"] for s in ss])
+        gh = [means[s]["gh"] for s in ss]
+        sd, amp = [-means[s]["sd"] for s in ss], [-means[s]["amp"] for s in ss]
         orders.append({"drivers": drv, "dynamics": dyn, "p_cav": p,
-                       "profile": profiles[dyn].name, "tau_gh_sd": tau, "tau_gh_amp": tau_amp,
+                       "profile": profiles[dyn].name,
+                       "tau_gh_sd": kendall_tau(gh, sd), "tau_gh_amp": kendall_tau(gh, amp),
+                       # None, or why the tau has no value (a constant column, a NaN)
+                       "tau_gh_sd_undefined": tau_undefined(gh, sd, "G_h", "mean speed SD"),
+                       "tau_gh_amp_undefined": tau_undefined(
+                           gh, amp, "G_h", "mean max amplification"),
                        "replications": cfg.replications,
                        **{f"{k}_{s}": means[s][k] for s in ss for k in means[s]}})
     return orders
@@ -251,5 +276,6 @@ def orders_markdown(orders: list[dict], strategies: tuple[str, ...]) -> str:
         cells = " | ".join(f"{o[f'gh_{s}']:+.3f} / {o[f'cap_{s}']:.0f} / "
                            f"{o[f'sd_{s}']:.2f} ± {o[f'sd_half_{s}']:.2f}" for s in strategies)
         lines.append(f"| {o['drivers']} | {o['dynamics']} ({o['profile']}) | {o['p_cav']:g} | "
-                     f"{o['tau_gh_sd']:+.2f} | {o['tau_gh_amp']:+.2f} | {cells} |")
+                     f"{tau_text(o['tau_gh_sd'], o.get('tau_gh_sd_undefined'))} | "
+                     f"{tau_text(o['tau_gh_amp'], o.get('tau_gh_amp_undefined'))} | {cells} |")
     return "\n".join(lines) + "\n"

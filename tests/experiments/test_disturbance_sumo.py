@@ -89,6 +89,9 @@ def test_changed_inputs_never_reuse_a_result(tmp_path, scen):
     assert main(_argv(scen, out, *base, "--policy", str(POL_B))) == 0
     s = _summary(out)
     assert s["executor"]["computed"] == 1  # a new run, not the first policy's
+    # --drivers paper: the config records the noise the runs use (none), not the human defaults
+    assert s["config"]["drivers"] == {"mode": "paper", "sigma": None, "speed_dev": 0.0,
+                                      "awareness": None}
     (new,) = set(_runs(out)) - set(first)
     run = json.loads((out / "disturbance" / "runs" / new / "summary.json").read_text())
     assert run["policy"] == POL_B.name

@@ -92,6 +92,11 @@ def test_tiny_strategy_grid_orders_and_throughput(tmp_path):
     assert not list((out / "orders").glob("drivers_*/disturbance/runs/*"))  # tables only
     md = (out / "validate.md").read_text()
     assert "(d) strategy order" in md and "(e) the reward measured in SUMO" in md
+    # a tau with no value says why (a constant column, a NaN), in orders.csv and the table
+    for o in orders:
+        for k in ("tau_gh_sd", "tau_gh_amp"):
+            assert (o[k] in ("", "nan")) == bool(o[f"{k}_undefined"]), o
+    assert "+nan" not in md and "tau (SD)" in md, [ln for ln in md.splitlines() if "nan |" in ln]
     # (e): per run the measured reward vs PS2 of its cell; one replication: unresolved
     for r in runs:
         b = next(x for x in runs if x["strategy"] == "ps2" and x["dynamics"] == r["dynamics"])
