@@ -177,16 +177,20 @@ def _read_csv(path: Path):
     return pcsv.read_csv(path).to_pandas()
 
 
-def run_outputs(out: Path, key: str, arrays: dict[str, np.ndarray]) -> dict[str, Any]:
+def run_outputs(out: Path, key: str, arrays: dict[str, np.ndarray] | None) -> dict[str, Any]:
+    """A run folder's record; ``arrays`` None: only what a check compares from the record
+    (the summary's values; the tables it reads from the files themselves)."""
     summary = json.loads((out / "summary.json").read_text())
-    ts = _read_parquet(out / "timeseries.parquet")
-    return {
-        "timeseries.parquet": _table(ts, "timeseries", arrays, f"{key}/timeseries.parquet"),
+    rec: dict[str, Any] = {"summary.json": {"kind": "values", "values": flatten(summary)}}
+    if arrays is None:
+        return rec
+    return rec | {
+        "timeseries.parquet": _table(_read_parquet(out / "timeseries.parquet"), "timeseries",
+                                     arrays, f"{key}/timeseries.parquet"),
         # the CSV holds the same table as text: checked against the parquet's record
         "timeseries.csv": {"kind": "table", "same_as": "timeseries.parquet"},
         "speeds.parquet": _table(_read_parquet(out / "speeds.parquet"), "speeds", arrays,
                                  f"{key}/speeds.parquet"),
-        "summary.json": {"kind": "values", "values": flatten(summary)},
     }
 
 
@@ -221,10 +225,11 @@ class Case:
         self.record: dict[str, Any] = {}
 
 
-def run_case(name: str, work: Path) -> Case:
+def run_case(name: str, work: Path, *, record: bool = True) -> Case:
+    """One SUMO run; ``record`` False: for a check only (the tables are not re-recorded)."""
     case = Case(name, work / name)
     _cli("run", *RUNS[name], "--out", case.out, "--fcd-period", "0", "--no-progress")
-    case.record = run_outputs(case.out, name, case.arrays)
+    case.record = run_outputs(case.out, name, case.arrays if record else None)
     return case
 
 
@@ -267,8 +272,8 @@ def train_case(work: Path) -> Case:
     return case
 
 
-def all_cases(work: Path, *, training: bool = True) -> list[Case]:
-    cases = [run_case(name, work) for name in RUNS]
+def all_cases(work: Path, *, training: bool = True, record: bool = True) -> list[Case]:
+    cases = [run_case(name, work, record=record) for name in RUNS]
     cases += [analyze_case(work), evaluate_case(work)]
     if training:
         cases.append(train_case(work))
@@ -512,7 +517,8 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--no-training", action="store_true", help="leave the training case out")
     args = ap.parse_args(argv)
     with tempfile.TemporaryDirectory(prefix="platoonctl-golden-") as tmp:
-        cases = all_cases(Path(tmp), training=not args.no_training)
+        cases = all_cases(Path(tmp), training=not args.no_training,
+                          record=args.write is not None)
         if args.write:
             write(cases, args.write)
             print(f"golden: {len(cases)} cases written to {args.write} and "

@@ -24,7 +24,7 @@ def _assert_unchanged(case) -> None:
 @pytest.mark.slow
 @pytest.mark.parametrize("name", sorted(golden.RUNS))
 def test_run_outputs_equal_the_golden(name, tmp_path):
-    _assert_unchanged(golden.run_case(name, tmp_path))
+    _assert_unchanged(golden.run_case(name, tmp_path, record=False))
 
 
 def test_analyze_equals_the_golden(tmp_path, capsys):
