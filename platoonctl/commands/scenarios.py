@@ -8,7 +8,7 @@ import json
 import xml.etree.ElementTree as ET
 from pathlib import Path
 
-from platoonctl import resources
+from platoonctl import resources, tables
 
 
 def register(sub: argparse._SubParsersAction) -> None:
@@ -39,15 +39,18 @@ def describe(d: Path) -> str:
     """One line on a bundled scenario: vehicles and mix (its scenario.json), step and end."""
     parts: list[str] = []
     spec_file = d / "scenario.json"
-    if spec_file.is_file():
-        spec = json.loads(spec_file.read_text()).get("spec", {})
+    meta = json.loads(spec_file.read_text()) if spec_file.is_file() else {}
+    if "spec" in meta:  # written by tools/make_scenario.py
+        spec = meta["spec"]
         shares = "/".join(f"{100 * float(spec.get(k, 0)):.0f}"
                           for k in ("p_cav", "p_chv", "p_av", "p_hv"))
         parts.append(f"{spec.get('n_vehicles', '?')} vehicles, CAV/CHV/AV/HV {shares} %")
     else:
         parts.append("own vTypes and demand (flows/routes)")
+        if meta.get("lane_changes"):
+            parts.append("scripted lane changes (scenario.json)")
     if (d / "types.toml").is_file():
-        parts.append("run with --type-map @<its folder>/types.toml")
+        parts.append(f"run with --type-map @{d.name}/types.toml")
     try:
         root = ET.parse(d / resources.SCENARIO_FILE).getroot()
         step = root.find("./time/step-length")
@@ -66,12 +69,13 @@ def list_command(args: argparse.Namespace) -> int:
     if not names:
         raise resources.ResourceError(
             f"scenarios: no bundled scenarios under {resources.scenarios_dir()} (broken install)")
-    width = max(len(n) for n in names)
-    print(f"bundled scenarios in {resources.scenarios_dir()}:")
-    for n in names:
-        mark = "  (default)" if n == resources.DEFAULT_SCENARIO_NAME else ""
-        print(f"  {n:<{width}}  {describe(resources.scenario_dir(n))}{mark}")
-    print("run one: platoonctl run NAME; edit one: platoonctl scenarios copy NAME DIR")
+    print("bundled scenarios (inside the installed package, "
+          f"{resources.scenarios_dir()}: copy one out before editing it):")
+    rows = [(n, describe(resources.scenario_dir(n))
+             + ("  (default)" if n == resources.DEFAULT_SCENARIO_NAME else "")) for n in names]
+    print("\n".join(tables.pairs(rows)))
+    print("run one: platoonctl run NAME (its files by name too: --type-map @NAME/types.toml); "
+          "edit one: platoonctl scenarios copy NAME DIR, then platoonctl run DIR")
     return 0
 
 

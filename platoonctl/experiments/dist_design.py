@@ -54,22 +54,26 @@ class DriverConfig:
 
     The fields hold the noise the runs use, and so what the summary's ``config.drivers``
     records: under ``paper`` no sigma is written, speedDev is 0 and there is no driver-state
-    device, whatever the human-driver options said (sigma and awareness None, speed_dev 0)."""
+    device, whatever the human-driver options said (sigma and awareness None, speed_dev 0);
+    under ``own`` the user's vTypes run as written (all three None: nothing added)."""
 
-    mode: str = "human"
+    mode: str = "human"  # human | paper | own (a user's traffic: its vTypes as written)
     sigma: float | None = 0.5  # SUMO sigma (written; SUMO 1.28's IDM ignores it, measured)
-    speed_dev: float = 0.1  # SUMO speedDev: desired-speed spread (passenger default) [-]
+    speed_dev: float | None = 0.1  # SUMO speedDev: desired-speed spread (passenger default) [-]
     awareness: float | None = 0.9  # SUMO driver-state device awareness; errors scale with 1 - it
 
     def __post_init__(self) -> None:
-        if self.mode not in ("human", "paper"):
-            raise ValueError(f"drivers: must be human or paper, got {self.mode!r}")
-        if self.mode == "paper":  # the deterministic drivers: no noise to record
-            for name, used in (("sigma", None), ("speed_dev", 0.0), ("awareness", None)):
-                object.__setattr__(self, name, used)
+        if self.mode not in ("human", "paper", "own"):
+            raise ValueError(f"drivers: must be human, paper or own, got {self.mode!r}")
+        if self.mode in ("paper", "own"):  # platoonctl adds no noise: none to record
+            # paper: speedDev 0 written, no sigma, no driver-state device; own: the user's
+            # vTypes as written (whatever noise they carry is theirs, in the scenario)
+            used = (None, 0.0, None) if self.mode == "paper" else (None, None, None)
+            for name, value in zip(("sigma", "speed_dev", "awareness"), used, strict=True):
+                object.__setattr__(self, name, value)
             return
-        if self.sigma is None or self.awareness is None:
-            raise ValueError("human drivers need sigma and awareness")
+        if self.sigma is None or self.speed_dev is None or self.awareness is None:
+            raise ValueError("human drivers need sigma, speed_dev and awareness")
         if not (self.sigma >= 0 and self.sigma <= 1):
             raise ValueError(f"human-sigma: must be in [0, 1], got {self.sigma}")
         if not (self.speed_dev >= 0 and self.speed_dev < 1):
@@ -78,7 +82,8 @@ class DriverConfig:
             raise ValueError(f"human-awareness: must be in (0, 1], got {self.awareness}")
 
     def scenario_kwargs(self) -> dict[str, float]:
-        if self.mode == "paper" or self.sigma is None or self.awareness is None:
+        if self.mode in ("paper", "own") or self.sigma is None or self.speed_dev is None \
+                or self.awareness is None:
             return {}
         return {"human_sigma": self.sigma, "human_speed_dev": self.speed_dev,
                 "human_awareness": self.awareness}
@@ -108,6 +113,9 @@ class DisturbanceConfig:
     sample_interval_s: float = 0.1  # the runs' sample interval [s]
     plot_dt_s: float = 0.1  # resolution of the plotted time series [s]
     heat_dt_s: float = 1.0  # resolution of the speed heatmaps [s]
+    #: a user's traffic (``sumo.traffic.traffic_of``): every replication is its vTypes in
+    #: their demand shares instead of the bundled paper_pXX scenarios; None = the bundled
+    traffic: dict | None = None
 
     def __post_init__(self) -> None:
         for d in self.dynamics:
@@ -182,8 +190,9 @@ def run_identity(cfg: DisturbanceConfig, dyn: str, p: float, rep: int, pol: str,
         spec["disturbance_start_s"] = cfg.warmup_s
     if cfg.end_s is not None:
         spec["end_s"] = cfg.end_s
+    extra = {"traffic": cfg.traffic} if cfg.traffic is not None else {}
     return {
-        "version": IDENTITY_VERSION, "scenario_spec": spec,
+        **extra, "version": IDENTITY_VERSION, "scenario_spec": spec,
         "drivers": cfg.drivers.scenario_kwargs(), "base_scenario_sha256": scen_sha,
         "policy": pol, "policy_identity": pol_id, "dynamics": dyn, "sumo_seed": sumo_seed,
         "end_s": float(spec["end_s"]), "disturbance_start_s": float(spec["disturbance_start_s"]),
@@ -204,9 +213,14 @@ def oracle_model(cfg: DisturbanceConfig, dyn: str) -> str:
 
 def design_text(cfg: DisturbanceConfig) -> str:
     d = cfg.drivers
-    drv = ("deterministic drivers (the paper's setting: speedDev 0, no sigma written, no driver-state device)" if d.mode == "paper"
-           else f"imperfect human drivers on the IDM vTypes (speedDev {d.speed_dev:g}, SUMO "
-           f"driver-state awareness {d.awareness:g}, sigma {d.sigma:g})")
+    if d.mode == "paper":
+        drv = ("deterministic drivers (the paper's setting: speedDev 0, no sigma written, no "
+               "driver-state device)")
+    elif d.mode == "own":
+        drv = "the scenario's own drivers (its vTypes as written; no noise added)"
+    else:
+        drv = (f"imperfect human drivers on the IDM vTypes (speedDev {d.speed_dev:g}, SUMO "
+               f"driver-state awareness {d.awareness:g}, sigma {d.sigma:g})")
     return (
         f"R = {cfg.replications} replications per point, each with its own type-order draw "
         f"and SUMO seed (master seed {cfg.seed}), shared by the strategies (paired); {drv}. "

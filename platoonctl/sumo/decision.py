@@ -12,6 +12,7 @@ from __future__ import annotations
 import numpy as np
 from numpy.typing import NDArray
 
+from platoonctl.core.lane_order import lane_observations
 from platoonctl.core.observation import OBS_DIM, build_observations, obs_context, road_context
 from platoonctl.core.speeds import V_E_TRAIN_STEP_MS, OperatingSpeed, SpeedState, on_grid
 from platoonctl.core.topology import Topology, TopologyConfig, build_topology
@@ -22,14 +23,18 @@ from platoonctl.policy.base import ConstantPolicy, Policy
 
 def observe(types: NDArray[np.int8], prev: Topology, policy: Policy,
             spacing_m: NDArray[np.float64], comm_range_m: float,
-            v_e: float | None) -> NDArray[np.float32]:
+            v_e: float | None, starts: NDArray[np.intp] | None = None) -> NDArray[np.float32]:
     """The observations of every vehicle (road order) for this round's policy call.
 
     The policy's observation version decides the fields (core.observation.obs_context):
     version 2 adds v_e, the operating speed [m/s], and the local type mix within
-    comm_range_m of the measured front-to-front distances."""
-    return build_observations(types, prev.z, prev.headway_s,
-                              **obs_context(policy, v_e, spacing_m, comm_range_m))
+    comm_range_m of the measured front-to-front distances.  ``starts``: the lane blocks of
+    a multi-lane road (``core.lane_order``; None = one lane): every field is of the
+    vehicle's own lane (predecessor, follower, local mix)."""
+    ctx = obs_context(policy, v_e, spacing_m, comm_range_m)
+    if starts is not None and len(starts) > 1:
+        return lane_observations(types, prev.z, prev.headway_s, starts, **ctx)
+    return build_observations(types, prev.z, prev.headway_s, **ctx)
 
 
 def told_v_e(speed: NDArray[np.float64], grid: tuple[float, float] | None, t_s: float,
@@ -75,22 +80,26 @@ def decide(
     mask and the observations as the members see them (latency); None = ideal.
     v_e: the operating speed [m/s] for observation-version-2 policies.
     """
-    if isinstance(policy, ConstantPolicy) and observable is None:
-        # PS1 / PS2 / none: the same action for every C row, whatever it observes
-        actions = np.zeros(len(types), dtype=np.int8)
-        actions[IS_CONNECTED[types]] = policy.action
-        return build_topology(types, actions, topo_cfg, spacing_m=spacing_m)
-    if obs is None:
+    if obs is None and not isinstance(policy, ConstantPolicy):
         obs = observe(types, prev, policy, spacing_m, topo_cfg.comm_range_m, v_e)
     actions = join_actions(types, policy, obs)
     return build_topology(types, actions, topo_cfg, spacing_m=spacing_m, observable=observable)
 
 
 def join_actions(types: NDArray[np.int8], policy: Policy,
-                 obs: NDArray[np.float32]) -> NDArray[np.int8]:
-    """The policy's 0/1 join action of every vehicle (road order; 0 for H rows), checked."""
+                 obs: NDArray[np.float32] | None) -> NDArray[np.int8]:
+    """The policy's 0/1 join action of every vehicle (road order; 0 for H rows), checked.
+
+    The one route by which a SUMO run asks a policy (``decide``, the fault rounds and the
+    controller's cached rounds all come here).  PS1 / PS2 / none (``ConstantPolicy``) take
+    the same action in every C row whatever they observe: ``obs`` may be None for them."""
     c_rows = IS_CONNECTED[types]
     actions = np.zeros(len(types), dtype=np.int8)
+    if isinstance(policy, ConstantPolicy):
+        actions[c_rows] = policy.action
+        return actions
+    if obs is None:
+        raise ValueError("join_actions: a policy that reads observations needs obs")
     if c_rows.any():
         a = np.asarray(policy.act(obs[c_rows]))
         if a.shape != (int(c_rows.sum()),) or not np.isin(a, (0, 1)).all():

@@ -5,7 +5,12 @@ Files (in the run directory):
 - ``speeds.parquet`` / ``positions.parquet``: wide tables, ``t`` then one float32 column per
   vehicle id (in order of first appearance; vehicles present at the first sample in road order,
   front first) - speed [m/s] / position along the road [m], NaN while a vehicle is not in the
-  simulation; for time-space and velocity-response plots.
+  simulation; for time-space and velocity-response plots;
+- ``roles.parquet``: the same wide layout, int8 per vehicle: its platoon role (ROLE_CODES: 0
+  free, 1 platoon leader, 2 member; -1 while it is not in the simulation), from the topology of
+  each sample (the pictures of ``platoonctl plot`` colour by it);
+- ``vehicles.parquet``: one row per column of the wide tables: vehicle, type, vType, vClass
+  (``write_vehicles``, at the run's end).
 
 The vehicle set may change between samples (departures, arrivals): every per-sample aggregate
 is over the vehicles present in that sample; a sample without vehicles has n_veh = 0 and NaN
@@ -76,15 +81,35 @@ def _rates_model() -> VTMicroModel:
     rows = [m.keys.index(k) for k in _RATE_KEYS]
     coef = m.coef.reshape(len(m.keys), 2, 4, 4)[rows].reshape(-1, 4, 4)
     return VTMicroModel(_RATE_KEYS, coef, m.scale[rows], m.envelope)
+#: roles.parquet codes (-1: vehicle not in the simulation)
+ROLE_CODES: dict[str, int] = {"free": 0, "lead": 1, "member": 2}
+ABSENT_ROLE = -1
+
+
+def role_codes(topo: Topology | None, n: int) -> NDArray[np.int8]:
+    """ROLE_CODES of the ``n`` vehicles of a topology (road order): a platoon's first vehicle
+    leads, z >= 2 follows, a vehicle alone (or without a topology) is free."""
+    if topo is None or len(topo.z) != n:
+        return np.zeros(n, dtype=np.int8)
+    z = np.asarray(topo.z)
+    lead = (z == 1) & (np.asarray(topo.size) >= 2)
+    return np.where(z >= 2, 2, np.where(lead, 1, 0)).astype(np.int8)
+
+
 #: per-chunk buffer budget (values per (chunk, vehicles) array): large fleets get shorter chunks
 _CHUNK_VALUES = 1_000_000
 
 
 def chunk_metrics(t: NDArray, P: NDArray, V: NDArray, A: NDArray, topo_stats: NDArray,
-                  v_recovery: float, length_m: float | NDArray) -> NDArray[np.float64]:
+                  v_recovery: float, length_m: float | NDArray,
+                  lane: NDArray | None = None) -> NDArray[np.float64]:
     """(m,) times and (m, n) positions/speeds/accelerations (NaN = vehicle absent) ->
     (m, len(TS_COLUMNS)) rows.  Columns need not be in road order; each row is sorted.
-    length_m: vehicle length [m], one value or one per column (the gap uses the leader's)."""
+    length_m: vehicle length [m], one value or one per column (the gap uses the leader's).
+    lane: (m, n) lane keys of a multi-lane road (None: one lane): each row is sorted in lane
+    order (``core.lane_order``) and TTCI and gaps are against the same-lane leader."""
+    if lane is not None:
+        return _lane_chunk_metrics(t, P, V, A, topo_stats, v_recovery, length_m, lane)
     m, n = P.shape
     out = np.full((m, len(TS_COLUMNS)), np.nan)
     out[:, _COL["t"]] = t
@@ -144,6 +169,98 @@ def chunk_metrics(t: NDArray, P: NDArray, V: NDArray, A: NDArray, topo_stats: ND
     if empty.any():  # no vehicle: no aggregate (n_veh = 0, platoon stats 0)
         out[np.ix_(empty, range(_COL["leader_speed"], _COL["n_platoons"]))] = np.nan
     return out
+
+
+def _lane_chunk_metrics(t: NDArray, P: NDArray, V: NDArray, A: NDArray, topo_stats: NDArray,
+                        v_recovery: float, length_m: float | NDArray,
+                        lane: NDArray) -> NDArray[np.float64]:
+    """``chunk_metrics`` on a multi-lane road: rows sorted by (lane, position); the first
+    vehicle of each lane has no leader (TTCI 0, no gap)."""
+    m, n = P.shape
+    out = chunk_metrics(t, P, V, A, topo_stats, v_recovery, length_m)  # lane-free columns
+    if n < 2 or m == 0:
+        return out
+    Ps, Vs, Ks, Ls, present = lane_sorted(P, V, lane, length_m)
+    same = present[:, 1:] & present[:, :-1] & (Ks[:, 1:] == Ks[:, :-1])
+    with np.errstate(invalid="ignore", divide="ignore"):
+        tt = np.zeros_like(Ps)
+        d = Ps[:, :-1] - Ps[:, 1:]
+        dv = Vs[:, 1:] - Vs[:, :-1]
+        tt[:, 1:] = np.where(same & (dv > 0), dv / np.maximum(d, 0.1), 0.0)
+        cnt = present.sum(axis=1)
+        out[:, _COL["ttci_mean"]] = np.where(cnt > 0, tt.sum(axis=1) / np.maximum(cnt, 1),
+                                             np.nan)
+        out[:, _COL["ttci_max"]] = np.where(cnt > 0, tt.max(axis=1), np.nan)
+        g = np.where(same, d - Ls[:, :-1], np.inf).min(axis=1)
+        out[:, _COL["gap_min"]] = np.where(np.isfinite(g), g, np.nan)
+        out[:, _COL["leader_speed"]] = np.where(cnt > 0, Vs[:, 0], np.nan)
+    return out
+
+
+#: lane-order sort key: position minus lane key x this [m] (lanes far apart, lane 0 first)
+LANE_SORT_OFFSET_M = 1e7
+
+
+def lane_sorted(P: NDArray, V: NDArray, lane: NDArray, length_m: float | NDArray
+                ) -> tuple[NDArray, NDArray, NDArray, NDArray, NDArray]:
+    """Each row in lane order (lane keys ascending, front to back within a lane), absent
+    vehicles last: (P, V, lane, length, present), all (m, n)."""
+    m, n = P.shape
+    present = ~np.isnan(P)
+    key = np.where(present, P - np.nan_to_num(lane, nan=0.0) * LANE_SORT_OFFSET_M, -np.inf)
+    order = np.argsort(-key, axis=1, kind="stable")
+    flat = order + np.arange(0, m * n, n)[:, None]
+    L = np.broadcast_to(np.asarray(length_m, dtype=np.float64), (n,))
+    return (np.take(P, flat), np.take(V, flat), np.take(lane, flat), L[order],
+            np.take(present, flat))
+
+
+def lane_rows(t: NDArray, P: NDArray, V: NDArray, lane: NDArray,
+              length_m: float | NDArray) -> NDArray[np.float64]:
+    """Per sample and lane: (t, lane, n_veh, speed_mean, speed_sd, ttci_mean, ttci_max,
+    gap_min) rows (``LANE_COLUMNS``) of the lanes with a vehicle in that sample."""
+    m, n = P.shape
+    if n == 0 or m == 0:
+        return np.empty((0, len(LANE_COLUMNS)))
+    Ps, Vs, Ks, Ls, present = lane_sorted(P, V, lane, length_m)
+    same = np.zeros_like(present)
+    same[:, 1:] = present[:, 1:] & present[:, :-1] & (Ks[:, 1:] == Ks[:, :-1])
+    tt = np.zeros_like(Ps)
+    gap = np.full_like(Ps, np.inf)
+    with np.errstate(invalid="ignore", divide="ignore"):
+        d = Ps[:, :-1] - Ps[:, 1:]
+        dv = Vs[:, 1:] - Vs[:, :-1]
+        tt[:, 1:] = np.where(same[:, 1:] & (dv > 0), dv / np.maximum(d, 0.1), 0.0)
+        gap[:, 1:] = np.where(same[:, 1:], d - Ls[:, :-1], np.inf)
+    rows, cols = np.nonzero(present)
+    keys = Ks[rows, cols].astype(np.int64)
+    uk, lk = np.unique(keys, return_inverse=True)
+    g = rows * len(uk) + lk  # one group per (sample, lane)
+    ng = m * len(uk)
+    cnt = np.bincount(g, minlength=ng)
+    v = Vs[rows, cols]
+    s1 = np.bincount(g, weights=v, minlength=ng)
+    s2 = np.bincount(g, weights=v * v, minlength=ng)
+    tsum = np.bincount(g, weights=tt[rows, cols], minlength=ng)
+    # g is non-decreasing (rows in order, lanes ascending within a row): reduce per run
+    first = np.flatnonzero(np.r_[True, g[1:] != g[:-1]])
+    tmax = np.zeros(ng)
+    tmax[g[first]] = np.maximum.reduceat(tt[rows, cols], first)
+    gmin = np.full(ng, np.inf)
+    gmin[g[first]] = np.minimum.reduceat(gap[rows, cols], first)
+    ok = cnt > 0
+    with np.errstate(invalid="ignore", divide="ignore"):
+        mean = s1 / cnt
+        sd = np.sqrt(np.maximum(s2 / cnt - mean * mean, 0.0))
+    gi = np.flatnonzero(ok)
+    return np.column_stack([t[gi // len(uk)], uk[gi % len(uk)], cnt[gi], mean[gi], sd[gi],
+                            tsum[gi] / cnt[gi], tmax[gi],
+                            np.where(np.isfinite(gmin[gi]), gmin[gi], np.nan)])
+
+
+#: columns of ``lanes.csv`` (multi-lane runs): one row per sample and lane
+LANE_COLUMNS = ("t", "lane", "n_veh", "speed_mean", "speed_sd", "ttci_mean", "ttci_max",
+                "gap_min")
 
 
 def emission_columns(V: NDArray, A: NDArray, cls: NDArray[np.int64], n_cls: int
@@ -234,6 +351,14 @@ class Recorder:
         self._t = np.empty(self.chunk)
         self._topo = np.zeros((self.chunk, 3))
         self._P = self._V = self._A = np.empty((self.chunk, 0))
+        #: multi-lane runs: lane keys like _P (None until a sample gives lanes), per-lane
+        #: rows (LANE_COLUMNS) of the flushed chunks, and the flow detector
+        self._K: NDArray | None = None
+        self.lane_chunks: list[NDArray[np.float64]] = []
+        self.detector_m: float | None = None  # position of the flow detector [m]
+        self.crossings: dict[int, int] = {}  # lane key -> vehicles that passed the detector
+        self._last_P: NDArray | None = None  # last sample's positions (columns of _col_ids)
+        self._last_ids: list[str] = []
         self._writers: dict[str, object] = {}
         self._csv_started = False
         # the wide tables' chunks wait for the end (their columns are every vehicle ever
@@ -250,6 +375,9 @@ class Recorder:
         self._topo_ids: list[str] | None = None
         self._topo_stats = np.zeros(3)
         self._topo_k0 = 0
+        # role segments of the chunk: (first sample, chunk columns, ROLE_CODES); the last one
+        # lasts until the next change or the chunk's end
+        self._roles: list[tuple[int, NDArray[np.int64], NDArray[np.int8]]] = []
 
     @property
     def vehicle_ids(self) -> list[str]:
@@ -281,13 +409,13 @@ class Recorder:
             self._topo = np.zeros((self.chunk, 3))
         if self._P.shape[1] < nc:
             cap = nc if self._P.shape[1] == 0 else max(nc, 2 * self._P.shape[1])
-            for name in ("_P", "_V", "_A"):
+            for name in ("_P", "_V", "_A", *(("_K",) if self._K is not None else ())):
                 old = getattr(self, name)
                 new = np.full((self.chunk, cap), np.nan)
                 new[: self._n, : old.shape[1]] = old[: self._n]
                 setattr(self, name, new)
         elif self._n and nc > nc_old:  # new columns of a partly filled chunk: absent so far
-            for arr in (self._P, self._V, self._A):
+            for arr in (self._P, self._V, self._A, *(() if self._K is None else (self._K,))):
                 arr[: self._n, nc_old:nc] = np.nan
         self._cols = np.fromiter((col_of[v] for v in ids), dtype=np.int64, count=len(ids))
         self._direct = len(ids) == nc and bool((self._cols == np.arange(nc)).all())
@@ -300,11 +428,18 @@ class Recorder:
         self._ids_ref = ids
 
     def sample(self, t: float, ids: list[str], pos: NDArray, speed: NDArray, accel: NDArray,
-               topo: Topology | None) -> None:
-        """Store one sample (cheap: row copies); metrics are computed per chunk."""
+               topo: Topology | None, lane: NDArray | None = None) -> None:
+        """Store one sample (cheap: row copies); metrics are computed per chunk.  ``lane``:
+        the lane key of each vehicle on a multi-lane road."""
+        if lane is not None and self._K is None:
+            self._K = np.full(self._P.shape, np.nan)
         if ids is not self._ids_ref:
             self._map(ids)
         k = self._n
+        if self._K is not None:
+            self._K[k] = np.nan
+            if lane is not None and len(ids):
+                self._K[k, self._cols] = lane
         self._t[k] = t
         if self._whole:  # P[k] = row: half the cost of P[k, :n] = row
             self._P[k] = pos
@@ -338,6 +473,13 @@ class Recorder:
         those of this pair (zeros without a topology of these vehicles)."""
         self._topo[self._topo_k0:k] = self._topo_stats
         self._topo_k0, self._topo_key, self._topo_ids = k, topo, ids
+        if self.write_wide:
+            codes = role_codes(topo, len(ids))
+            last = self._roles[-1] if self._roles else None
+            if last is None or last[1] is not self._cols or not np.array_equal(last[2], codes):
+                if last is not None and last[0] == k:  # replaced within the same sample
+                    self._roles.pop()
+                self._roles.append((k, self._cols, codes))
         if topo is not None and len(topo.z) == len(ids):
             leaders = topo.z == 1
             npl = int(np.count_nonzero(leaders))
@@ -360,7 +502,12 @@ class Recorder:
             lens = np.asarray(self._col_len, dtype=np.float64)
             # one length for all (the shipped scenarios): the scalar path
             lengths = float(lens[0]) if (lens == lens[0]).all() else lens
-        block = chunk_metrics(self._t[:m], P, V, A, self._topo[:m], self.v_recovery, lengths)
+        K = None if self._K is None else self._K[:m, :nc]
+        block = chunk_metrics(self._t[:m], P, V, A, self._topo[:m], self.v_recovery, lengths,
+                              K)
+        if K is not None:
+            self.lane_chunks.append(lane_rows(self._t[:m], P, V, K, lengths))
+            self._count_crossings(P, K)
         if self._col_vc and len(set(self._col_vc)) > 1 or (
                 self._col_vc and self._col_vc[0] not in LIGHT_DUTY):
             self._emissions_by_class(block, V, A)
@@ -372,7 +519,8 @@ class Recorder:
         self._track(P)
         if self.write_wide:
             self._wide.append((self._t[:m].copy(), list(self._col_ids),
-                               self._spill(V.astype(np.float32), P.astype(np.float32))))
+                               self._spill(V.astype(np.float32), P.astype(np.float32),
+                                           self._chunk_roles(m, nc))))
         self._n = 0
         # the next chunk starts with the vehicles of the last sample
         ids = self._ids_ref or []
@@ -380,6 +528,36 @@ class Recorder:
         self._ids_ref = None
         if ids:
             self._map(ids)
+        # the current role segment goes on, in the new chunk's columns
+        self._roles = [(0, self._cols, self._roles[-1][2])] if ids and self._roles else []
+
+    def _chunk_roles(self, m: int, nc: int) -> NDArray[np.int8]:
+        """(m, nc) ROLE_CODES of the chunk's samples (ABSENT_ROLE where a vehicle is not)."""
+        R = np.full((m, nc), ABSENT_ROLE, dtype=np.int8)
+        segs = self._roles
+        for i, (k0, cols, codes) in enumerate(segs):
+            k1 = segs[i + 1][0] if i + 1 < len(segs) else m
+            if k1 > k0 and len(cols):
+                R[k0:k1, cols] = codes
+        return R
+
+    def _count_crossings(self, P: NDArray, K: NDArray) -> None:
+        """Vehicles passing the flow detector (``detector_m``) in this chunk, by the lane
+        they passed it in (a crossing between chunks counts with the first sample after)."""
+        x = self.detector_m
+        if x is None:
+            return
+        prev = np.full(P.shape[1], np.nan)
+        if self._last_P is not None:
+            last = dict(zip(self._last_ids, self._last_P.tolist(), strict=True))
+            prev = np.array([last.get(v, np.nan) for v in self._col_ids])
+        before = np.vstack([prev[None, :], P[:-1]])
+        hit = (before < x) & (P >= x)
+        rows, cols = np.nonzero(hit)
+        for key in K[rows, cols].astype(np.int64).tolist():
+            self.crossings[key] = self.crossings.get(key, 0) + 1
+        self._last_P = P[-1].copy()
+        self._last_ids = list(self._col_ids)
 
     def _emissions_by_class(self, block: NDArray, V: NDArray, A: NDArray) -> None:
         """Fuel/CO2/NOx columns of a chunk over the light-duty vehicles only, and the rate
@@ -440,13 +618,16 @@ class Recorder:
                 self.first_pos[vid] = float(first[c])
             self.last_pos[vid] = float(last[c])
 
-    def _spill(self, V: NDArray[np.float32], P: NDArray[np.float32]) -> Path:
+    def _spill(self, V: NDArray[np.float32], P: NDArray[np.float32],
+               R: NDArray[np.int8]) -> Path:
         """Write one chunk's wide arrays to the run directory's spill folder (read back, and
-        removed, by ``_write_wide``)."""
+        removed, by ``_write_wide``): ``<n>.npy`` the speeds and positions, ``<n>.roles.npy``
+        the roles."""
         folder = self.out_dir / SPILL_DIR
         folder.mkdir(exist_ok=True)
         path = folder / f"{len(self._wide):06d}.npy"
         np.save(path, np.stack([V, P]), allow_pickle=False)
+        np.save(path.with_suffix(".roles.npy"), R, allow_pickle=False)
         return path
 
     def _write_wide(self) -> None:
@@ -458,14 +639,16 @@ class Recorder:
         n = len(self._seen)
         for t, ids, spill in self._wide:
             V, P = np.load(spill, mmap_mode="r", allow_pickle=False)
+            R = np.load(spill.with_suffix(".roles.npy"), allow_pickle=False)
             cols = np.fromiter((self._seen[v] for v in ids), dtype=np.int64, count=len(ids))
             direct = len(ids) == n and bool((cols == np.arange(n)).all())
             ta = arrow_column(t)
-            for name, arr in (("speeds", V), ("positions", P)):
+            for name, arr, absent in (("speeds", V, np.nan), ("positions", P, np.nan),
+                                      ("roles", R, ABSENT_ROLE)):
                 if direct:
                     wide = np.ascontiguousarray(arr.T)
                 else:
-                    wide = np.full((n, arr.shape[0]), np.nan, dtype=np.float32)
+                    wide = np.full((n, arr.shape[0]), absent, dtype=arr.dtype)
                     wide[cols] = arr.T
                 self._write(name, pa.Table.from_arrays([ta, *(arrow_column(c) for c in wide)],
                                                        names=names))
@@ -483,7 +666,7 @@ class Recorder:
             # the write), and positions uncompressed (snappy saves < 1 % on them, 25 % on
             # speeds, which keep it)
             kw: dict = {}
-            if name in ("speeds", "positions"):
+            if name in ("speeds", "positions", "roles"):
                 kw["write_statistics"] = ["t"]
             if name == "positions":
                 kw["compression"] = "none"
@@ -523,6 +706,51 @@ class Recorder:
 
 def column(ts: NDArray[np.float64], name: str) -> NDArray[np.float64]:
     return ts[:, _COL[name]]
+
+
+def string_column(values: list[str]):
+    """A pyarrow string array of ``values``, from its buffers (pa.array would import pandas)."""
+    import pyarrow as pa
+
+    enc = [v.encode() for v in values]
+    off = np.zeros(len(enc) + 1, dtype=np.int32)
+    off[1:] = np.cumsum([len(e) for e in enc], dtype=np.int64)
+    return pa.Array.from_buffers(pa.string(), len(enc),
+                                 [None, pa.py_buffer(off), pa.py_buffer(b"".join(enc))])
+
+
+def write_vehicles(out_dir: Path, rec: Recorder, types: dict[str, tuple[str, str]]) -> None:
+    """``vehicles.parquet``: one row per vehicle of the wide tables, in their column order:
+    ``vehicle``, ``type`` (CAV/CHV/AV/HV), ``vtype`` (its own vType), ``vclass``."""
+    import pyarrow as pa
+    import pyarrow.parquet as pq
+
+    ids = rec.vehicle_ids
+    cols = {"vehicle": ids,
+            "type": [types.get(v, ("", ""))[0] for v in ids],
+            "vtype": [types.get(v, ("", ""))[1] for v in ids],
+            "vclass": [rec.vclass.get(v, "") for v in ids]}
+    table = pa.Table.from_arrays([string_column(c) for c in cols.values()], names=list(cols))
+    from platoonctl import atomic
+
+    with atomic.replacing(Path(out_dir) / "vehicles.parquet") as tmp:
+        pq.write_table(table, tmp)
+
+
+def numpy_column(col) -> NDArray:
+    """The values of a null-free pyarrow numeric (Chunked)Array as numpy, from its buffers
+    (``to_numpy`` imports pandas: ~0.4 s on the first call of a process)."""
+    chunks = getattr(col, "chunks", [col])
+    dtype = _NP_OF.get(str(col.type))
+    if dtype is None:
+        raise TypeError(f"numpy_column: unsupported type {col.type}")
+    parts = [np.frombuffer(c.buffers()[1], dtype=dtype, count=len(c) + c.offset)[c.offset:]
+             for c in chunks]
+    return np.concatenate(parts) if len(parts) != 1 else parts[0]
+
+
+_NP_OF = {"double": np.dtype(np.float64), "float": np.dtype(np.float32),
+          "int8": np.dtype(np.int8), "int64": np.dtype(np.int64), "int32": np.dtype(np.int32)}
 
 
 def arrow_column(a: NDArray):

@@ -122,7 +122,10 @@ def test_disturbance_first_on_a_plain_scenario(tmp_path: Path) -> None:
     s = _run(tmp_path, "d", "--type-map", MAP, "--disturbance", "first",
              "--disturbance-start", "30", "--disturbance-decel", "2", "--fcd-period", "0")
     d = s["disturbance"]
+    # no vehicle of this short road stays the dip and 120 s of recovery (issue 28): the
+    # front-most that stays the dip and the recovery hold, said in the summary
     assert d["ran"] and d["vehicle"] == "h.0" and d["start_s"] == 30
+    assert d["chosen"].startswith("first: h.0") and "cut to its stay" in d["chosen"]
     assert s["peaks_after_disturbance"]["speed_sd"] > 0 and "recovery" in s
     assert s["collisions"]["count"] == 0
 
@@ -150,8 +153,11 @@ def test_bad_inputs(tmp_path: Path, capsys) -> None:
     text = net.read_text()
     lane = re.search(r'(<lane id="main_0"[^>]*/>)', text).group(1)
     net.write_text(text.replace(lane, lane + lane.replace("main_0", "main_1")))
-    _fails(capsys, str(sc / "own.sumocfg"), "--type-map", MAP,
-           match="edge 'main' has 2 lanes")
+    # a second lane is no longer bad input (issue 30): the road is a multi-lane corridor
+    from platoonctl.sumo.inputs import read_scenario
+
+    road = read_scenario(sc / "own.sumocfg").road
+    assert road.multi_lane and road.main_lanes == 2
     assert r.read_text().count("<flow") == 4  # nothing of the user's was rewritten by us
 
 
