@@ -19,6 +19,8 @@ from platoonctl.experiments.dist_design import DisturbanceConfig, DriverConfig, 
                              "awareness": None}),
     (DriverConfig("paper", 0.3, 0.2, 0.5), {"mode": "paper", "sigma": None, "speed_dev": 0.0,
                                             "awareness": None}),
+    (DriverConfig("own", 0.3, 0.2, 0.5), {"mode": "own", "sigma": None, "speed_dev": None,
+                                          "awareness": None}),
     (DriverConfig("human"), {"mode": "human", "sigma": 0.5, "speed_dev": 0.1,
                              "awareness": 0.9}),
     (DriverConfig("human", 0.3, 0.2, 0.5), {"mode": "human", "sigma": 0.3, "speed_dev": 0.2,
@@ -26,7 +28,7 @@ from platoonctl.experiments.dist_design import DisturbanceConfig, DriverConfig, 
 ])
 def test_the_config_records_the_driver_noise_the_runs_use(given, recorded):
     assert jsonable(DisturbanceConfig(policies=("ps2", "ps1"), drivers=given))["drivers"] == recorded
-    assert given.scenario_kwargs() == ({} if given.mode == "paper" else {
+    assert given.scenario_kwargs() == ({} if given.mode != "human" else {
         "human_sigma": recorded["sigma"], "human_speed_dev": recorded["speed_dev"],
         "human_awareness": recorded["awareness"]})
     text = design_text(DisturbanceConfig(policies=("ps2", "ps1"), drivers=given))
