@@ -228,7 +228,7 @@ class Case:
 def run_case(name: str, work: Path, *, record: bool = True) -> Case:
     """One SUMO run; ``record`` False: for a check only (the tables are not re-recorded)."""
     case = Case(name, work / name)
-    _cli("run", *RUNS[name], "--out", case.out, "--fcd-period", "0", "--no-progress")
+    _cli("run", *RUNS[name], "--out", case.out, "--fcd-period", "0", "--no-progress", "--no-plots")
     case.record = run_outputs(case.out, name, case.arrays if record else None)
     return case
 
