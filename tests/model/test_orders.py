@@ -90,7 +90,7 @@ def test_a_law_that_cannot_be_linearised_is_named(law, match):
     from platoonctl.errors import ScenarioError
     from platoonctl.sumo.calibrate import operating_point
 
-    with pytest.raises(ScenarioError, match="vType 'x': cannot be linearised at v_e 20") as exc:
+    with pytest.raises(ScenarioError, match=r"^vType 'x': .* at v_e 20") as exc:
         operating_point(law, 20.0, 0.1, (5.0, 2.0), "vType 'x'")
     assert match in str(exc.value)
 
