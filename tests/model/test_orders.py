@@ -109,7 +109,8 @@ def test_throughput_flags_a_strategy_off_its_capacity():
     """(c): a strategy whose mean settled flow misses the profile's capacity of the topology
     it forms by more than 1 % is flagged in the rows, the markdown and throughput.json."""
     cfg = OrdersConfig(dynamics=("sumo",), penetrations=(0.4,), replications=2,
-                       strategies=("drl", "ps2", "ps1", "none"))
+                       strategies=("drl", "ps2", "ps1", "none"),
+                       policy_file="policies/drl_sumo.safetensors")  # a drl grid names its policy
     miss = {"drl": -0.034, "ps2": -1e-7, "ps1": 0.0095, "none": float("nan")}
     runs = [{"drivers": "paper", "dynamics": "sumo", "p_cav": 0.4, "strategy": s, "rep": r,
              "gh_profile": -1.0, "capacity_profile": 2600.0 + r,
