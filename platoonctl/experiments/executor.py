@@ -201,9 +201,15 @@ def run_tasks(
         elif opts.ray_address is not None:
             _run_ray(todo, opts, done)
         elif opts.n_workers() == 1 or len(todo) == 1:
+            from platoonctl.errors import raise_pending
+
             for t in todo:
+                # a signal whose Interrupted was swallowed inside a task (raised in a __del__
+                # or a gc callback) would let the serial loop run on to the end, exit 0
+                raise_pending()
                 res, el = execute(t.fn, t.config)
                 done(t, res, el)
+            raise_pending()
         else:
             _run_pool(todo, opts, done, f" in {cdir}/" if cdir is not None else "")
     finally:
