@@ -1,6 +1,6 @@
 """Benchmark: `platoonctl run` against the bare `sumo` binary on the same scenario files.
 
-    python tools/bench_run.py [--pairs 5] [--end S] [--cases ABCDE] [--checkout DIR ...]
+    python tools/bench_run.py [--pairs 5] [--end S] [--cases ABCDEF] [--checkout DIR ...]
                               [--json FILE] [--in-process]
 
 Cases and their targets: below (written from CASES, the one source of the targets; the
@@ -54,6 +54,7 @@ CASES: dict[str, tuple[str, float | None, str, float | None, str]] = {
     "C": ("bench_1000", None, "ps2", 1.6, "1000 veh, 0.1 s step, metrics every step"),
     "D": ("flows_mixed", None, "ps2", 2.0, "flows over 300 s, 0.1 s step, metrics every step"),
     "E": ("flows_mixed", None, "drl", None, "as D, the shipped DRL policy"),
+    "F": ("highway_3lane", None, "ps2", 2.5, "3 lanes + on-ramp, 300 veh, 0.1 s step"),
     "T": ("tiny", None, "ps2", None, "tiny (tool check)"),
 }
 #: scenario -> --type-map (scenarios with their own vType names)
@@ -66,6 +67,8 @@ DESCRIPTIONS = {
     "D": "flows_mixed: 4 flows over 300 s (100 vehicles enter, then leave), 0.1 s step, "
          "600 s, --type-map from its types.toml, metrics every step",
     "E": "as D with the shipped DRL policy (--policy drl)",
+    "F": "highway_3lane: 3 lanes and an on-ramp, 300 vehicles, 0.1 s step, 480 s, "
+         "metrics every step (issue 30)",
     "T": "tiny (not in the default set: a quick check of the tool itself)",
 }
 STARTUP_TARGET_S = 0.3
@@ -375,7 +378,7 @@ def cases_text() -> str:
     lines.append(f"Other targets: start-up (process start -> first simulation step) <= "
                  f"{STARTUP_TARGET_S:g} s;")
     lines.append(f"peak RSS <= bare sumo's + {RSS_MARGIN_MB:g} MB "
-                 f"({'/'.join(sorted(p.upper() for p in RSS_POLICIES))} runs: A-D).")
+                 f"({'/'.join(sorted(p.upper() for p in RSS_POLICIES))} runs: A-D, F).")
     return "\n".join(lines)
 
 
@@ -386,7 +389,7 @@ def parse_args(argv: list[str] | None = None) -> argparse.Namespace:
                     help="counted rounds per case, after one warm-up round (default 5)")
     ap.add_argument("--end", type=float, default=None,
                     help="simulated end [s] (default: the scenario's)")
-    ap.add_argument("--cases", default="ABCDE", help="any of ABCDET (default ABCDE)")
+    ap.add_argument("--cases", default="ABCDEF", help="any of ABCDEFT (default ABCDEF)")
     ap.add_argument("--checkout", type=Path, action="append", default=None, metavar="DIR",
                     help="run ours from this checkout (repeatable; default: this tool's)")
     ap.add_argument("--no-check-cache", action="store_true",

@@ -64,7 +64,7 @@ def test_readme_quotes_the_tools_targets() -> None:
         sys.path.remove(str(TOOL.parent))
     want = {c: t for c, (_s, _i, _p, t, _l) in bench_run.CASES.items() if t is not None}
     readme = " ".join((ROOT / "README.md").read_text().split())
-    quoted = dict(re.findall(r"\b([A-E]) ≤ (\d+(?:\.\d+)?)×", readme))
+    quoted = dict(re.findall(r"\b([A-F]) ≤ (\d+(?:\.\d+)?)×", readme))
     assert {c: float(t) for c, t in quoted.items()} == want
     helptext = _tool("--help").stdout
     for c, t in want.items():
