@@ -59,7 +59,11 @@ def lane_order(lane: NDArray[np.int64] | None, pos: NDArray[np.float64]) -> Lane
             order = np.argsort(-pos, kind="stable")
         key = np.zeros(n, dtype=np.int64) if lane is None or n == 0 else lane[order]
         return LaneOrder(order, key, np.zeros(min(n, 1), dtype=np.intp))
-    order = np.lexsort((-pos, lane))  # by lane, then front to back (stable on ties)
+    d = lane[1:] - lane[:-1]
+    if (d >= 0).all() and ((d > 0) | (pos[:-1] >= pos[1:])).all():
+        order = np.arange(n)  # already in lane blocks, front to back (the usual case)
+    else:
+        order = np.lexsort((-pos, lane))  # by lane, then front to back (stable on ties)
     key = lane[order]
     starts = np.flatnonzero(np.r_[True, key[1:] != key[:-1]])
     return LaneOrder(order, key, starts)

@@ -348,16 +348,27 @@ class SumoAdapter:
         self._key_of = _Default(lane_keys, 10**6)
         self._off_of = _Default({ln: offsets.get(ln.rsplit("_", 1)[0], 0.0)
                                  for ln in lane_keys}, 0.0)
+        self._last_lanes: list[str] | None = None  # _lane_state's last lane ids
+        self._last_off = np.zeros(0)
+        self._last_key = np.zeros(0, dtype=np.int64)
 
     def _lane_state(self, ids: Sequence[str]) -> tuple[NDArray[np.float64],
                                                         NDArray[np.int64]]:
-        """Positions along the road and lane keys of ``ids`` (multi-lane corridor)."""
+        """Positions along the road and lane keys of ``ids`` (multi-lane corridor).  The
+        offsets and keys are looked up again only when some vehicle's lane id is not the
+        last read's (most steps nobody changes lane or edge; one list comparison, in C)."""
         n = len(ids)
         lanes = list(map(self._getlaneid, ids))
+        if lanes != self._last_lanes:
+            self._last_lanes = lanes
+            self._last_off = np.fromiter(map(self._off_of.__getitem__, lanes),
+                                         dtype=np.float64, count=n)
+            self._last_key = np.fromiter(map(self._key_of.__getitem__, lanes),
+                                         dtype=np.int64, count=n)
+            self._last_key.flags.writeable = False  # shared by the reads until a change
         pos = np.fromiter(map(self._getpos, ids), dtype=np.float64, count=n)
-        pos += np.fromiter(map(self._off_of.__getitem__, lanes), dtype=np.float64, count=n)
-        key = np.fromiter(map(self._key_of.__getitem__, lanes), dtype=np.int64, count=n)
-        return pos, key
+        pos += self._last_off
+        return pos, self._last_key
 
     def lane_keys(self, ids: Sequence[str]) -> NDArray[np.int64]:
         """Lane key of each vehicle (``inputs.Road.lane_keys``; a lane off the corridor: a

@@ -732,10 +732,10 @@ class PlatoonController:
                         and np.array_equal(topo.z, prev.z)
                         and np.array_equal(topo.pattern, prev.pattern)
                         and np.array_equal(topo.platoon_id, prev.platoon_id))
-        self._n_ramping = -1  # recount
         self._in_range = in_range
         self.topology = topo
-        self._apply(ids, topo)
+        if self._apply(ids, topo):
+            self._n_ramping = -1  # new commands: recount the ramping rows
         if self.lanes is not None and self._lane is not None:
             self.lanes.adopted(self.adapter, ids, self._lane, prev, topo, self.types)
         self._ramp()
@@ -841,7 +841,9 @@ class PlatoonController:
                 "v_e_last_mps": self._speed_state.v_e,
                 "rounds_by_v_e": {f"{v:g}": n for v, n in sorted(self.oracle_v_e_rounds.items())}}
 
-    def _apply(self, ids: list[str], topo: Topology) -> None:
+    def _apply(self, ids: list[str], topo: Topology) -> bool:
+        """Command ``topo``'s changes; True when some pattern changed (the headways and
+        their ramps may have: ``_ramp`` recounts its rows)."""
         a = self.adapter
         lead = np.zeros(len(ids), dtype=bool)
         if self.leader_id is not None:
@@ -857,7 +859,7 @@ class PlatoonController:
         new = topo.pattern
         changed = (new != self._pattern) & (new != NO_PATTERN) & ~lead
         if not changed.any():
-            return
+            return False
         ramp = self.cfg.headway_ramp_s_per_s > 0
         for k in np.flatnonzero(changed).tolist():
             vid = ids[k]
@@ -889,6 +891,7 @@ class PlatoonController:
                 self._is_paper[k] = True
                 a.set_speed_mode(vid, PAPER_SPEED_MODE)
         self._paper_cache = None
+        return True
 
     def _ramp(self) -> None:
         """One ramp increment of every headway still below its target (the ramping rows are

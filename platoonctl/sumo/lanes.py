@@ -37,6 +37,7 @@ from __future__ import annotations
 
 from dataclasses import dataclass, field
 from enum import StrEnum
+from itertools import repeat
 from typing import TYPE_CHECKING
 
 import numpy as np
@@ -115,34 +116,33 @@ class LaneMonitor:
         """Count lane changes and cut-ins of the new order; the carried topology with every
         vehicle that changed lane taken out of its platoon (it is re-planned in its new lane
         only)."""
-        old_key = {}
-        if old_lane is not None and len(old_lane) == len(old_ids):
-            old_key = dict(zip(old_ids, old_lane.tolist(), strict=True))
-        changed = np.zeros(len(ids), dtype=bool)
-        for k, (vid, key) in enumerate(zip(ids, lane.tolist(), strict=True)):
-            was = old_key.get(vid)
-            if was is None or was == key:
-                continue
-            changed[k] = True
-            if was >= RAMP_KEY_STRIDE and key < RAMP_KEY_STRIDE:
-                self.ramp_merges += 1
-            elif was < RAMP_KEY_STRIDE and key < RAMP_KEY_STRIDE:
-                self.lane_changes += 1
-            self.leaving.pop(vid, None)
-        old_pl: dict[str, str] = {}
-        if old_topo is not None and len(old_topo.z) == len(old_ids):
-            pid = old_topo.platoon_id
-            for k in np.flatnonzero((pid >= 0) & (old_topo.size >= 2)).tolist():
-                old_pl[old_ids[k]] = old_ids[int(pid[k])]
         n = len(ids)
-        for k in range(1, n - 1):  # a vehicle between two members of one (old) platoon
-            if lane[k - 1] != lane[k] or lane[k + 1] != lane[k]:
-                continue
-            a, v, b = ids[k - 1], ids[k], ids[k + 1]
-            pa = old_pl.get(a)
-            if pa is not None and old_pl.get(b) == pa and old_pl.get(v) != pa:
+        key = np.asarray(lane, dtype=np.int64)
+        # each new row's row in the old order (-1: new on the road), one C-level dict pass
+        old_row = dict(zip(old_ids, range(len(old_ids)), strict=True))
+        src = np.fromiter(map(old_row.get, ids, repeat(-1)), dtype=np.int64, count=n)
+        seen = src >= 0
+        changed = np.zeros(n, dtype=bool)
+        if old_lane is not None and len(old_lane) == len(old_ids):
+            was = np.where(seen, np.asarray(old_lane, dtype=np.int64)[np.maximum(src, 0)], key)
+            changed = seen & (was != key)
+            main = key < RAMP_KEY_STRIDE
+            self.ramp_merges += int(np.count_nonzero(changed & main & (was >= RAMP_KEY_STRIDE)))
+            self.lane_changes += int(np.count_nonzero(changed & main & (was < RAMP_KEY_STRIDE)))
+            if self.leaving:
+                for k in np.flatnonzero(changed).tolist():
+                    self.leaving.pop(ids[k], None)
+        # a vehicle between two members of one (old) platoon: a cut-in.  ``lead``: the old
+        # row of each new row's old platoon leader (platoons of >= 2 only; -1 none)
+        if old_topo is not None and len(old_topo.z) == len(old_ids) and n >= 3:
+            pid = old_topo.platoon_id.astype(np.int64)
+            old_lead = np.where((pid >= 0) & (old_topo.size >= 2), pid, -1)
+            lead = np.where(seen, old_lead[np.maximum(src, 0)], -1)
+            a, v, b = lead[:-2], lead[1:-1], lead[2:]
+            same = (key[:-2] == key[1:-1]) & (key[2:] == key[1:-1])
+            for k in (np.flatnonzero(same & (a >= 0) & (b == a) & (v != a)) + 1).tolist():
                 self.cut_ins += 1
-                self.hold_off[b] = t
+                self.hold_off[ids[k + 1]] = t
         if carried is None or not changed.any():
             return carried
         pid = carried.platoon_id.copy()
