@@ -606,8 +606,8 @@ class PlatoonController:
                 and len(self.topology.z) == len(ids):
             self.lanes.account(self._lane, self.topology, self._starts)  # driven since
         if self.lanes is not None and (self.lanes.wishes(self.adapter, ids, self._t)
-                                       or self.lanes.busy):
-            # a member leaves first, or a held-off gap may have opened: decide this round
+                                       or self.lanes.busy and self._veto_due(state)):
+            # a member leaves first, or a hold-off / leave-first ends: decide this round
             self._stable = False
         self._vdes_due = True
         stable = self._stable and self._cacheable and self._in_range is not None
@@ -631,6 +631,13 @@ class PlatoonController:
             self._ramp()
             return
         self._adopt(ids, topo, prev, carried, in_range)
+
+    def _veto_due(self, state: VehicleState) -> bool:
+        """Some lane veto (``LaneMonitor.veto``) ends this round."""
+        assert self.lanes is not None
+        return self.lanes.veto_due(ids=state.ids, types=self.types,
+                                   spacing=self._spacing(state.pos), speed=state.speed,
+                                   length=self.length, min_gap=self.min_gap, t=self._t)
 
     def _same_order(self, state: VehicleState) -> bool:
         """The rows are the last round's: the same vehicles in the same lanes, same order."""

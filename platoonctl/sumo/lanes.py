@@ -165,20 +165,15 @@ class LaneMonitor:
         out = actions.copy()
         for vid, since in list(self.hold_off.items()):
             k = row.get(vid)
-            if k is None or k == 0:
-                del self.hold_off[vid]
+            why = self._hold_off_ends(k, since, types, spacing, speed, length, min_gap, t)
+            if why is None:
+                out[k] = 0  # type: ignore[index]
                 continue
-            own = int(_OWN[types[k]])
-            T = float(self.headways[own]) if own >= 0 else 0.0
-            gap = spacing[k] - length[k - 1] - min_gap[k]  # bumper gap net of s0 [m]
-            if spacing[k] > 0 and gap >= T * speed[k]:
+            del self.hold_off[vid]
+            if why == "opened":
                 self.opened_without_emergency += 1
-                del self.hold_off[vid]
-            elif t - since >= HOLD_OFF_MAX_S:
+            elif why == "timed_out":
                 self.timed_out += 1
-                del self.hold_off[vid]
-            else:
-                out[k] = 0
         for vid, since in list(self.leaving.items()):
             k = row.get(vid)
             if k is None or t - since >= LEAVE_MAX_S:
@@ -186,6 +181,37 @@ class LaneMonitor:
             else:
                 out[k] = 0
         return out
+
+    def veto_due(self, ids: list[str], types: NDArray[np.int8], spacing: NDArray[np.float64],
+                 speed: NDArray[np.float64], length: NDArray[np.float64],
+                 min_gap: NDArray[np.float64], t: float) -> bool:
+        """Whether ``veto`` would end a hold-off or a leave-first this round (the same
+        tests, nothing changed).  While none ends, the vetoes are the last round's, so a
+        round whose other inputs repeat may repeat its topology."""
+        row = {v: k for k, v in enumerate(ids)} if self.hold_off or self.leaving else {}
+        for vid, since in self.hold_off.items():
+            if self._hold_off_ends(row.get(vid), since, types, spacing, speed, length, min_gap,
+                                   t) is not None:
+                return True
+        return any(row.get(vid) is None or t - since >= LEAVE_MAX_S
+                   for vid, since in self.leaving.items())
+
+    def _hold_off_ends(self, k: int | None, since: float, types: NDArray[np.int8],
+                       spacing: NDArray[np.float64], speed: NDArray[np.float64],
+                       length: NDArray[np.float64], min_gap: NDArray[np.float64],
+                       t: float) -> str | None:
+        """Why the hold-off of row ``k`` ends this round ("gone": no longer behind anyone;
+        "opened": its gap reached T_A v; "timed_out"), None: it goes on."""
+        if k is None or k == 0:
+            return "gone"
+        own = int(_OWN[types[k]])
+        T = float(self.headways[own]) if own >= 0 else 0.0
+        gap = spacing[k] - length[k - 1] - min_gap[k]  # bumper gap net of s0 [m]
+        if spacing[k] > 0 and gap >= T * speed[k]:
+            return "opened"
+        if t - since >= HOLD_OFF_MAX_S:
+            return "timed_out"
+        return None
 
     # -- a new topology
     def adopted(self, adapter: SumoAdapter, ids: list[str], lane: NDArray[np.int64],
