@@ -59,7 +59,8 @@ class EvaluateConfig:
     sweep_per_p: int = 56
     sweep_dirichlet: int = 50
     tune_threshold: bool = False
-    n: int = 1000  # vehicles per sequence
+    n: int = 1000  # vehicles per sequence (per lane)
+    lanes: int = 1  # lanes of a road (independent lanes; road sums, ``EvalSetting.lanes``)
     rounds: int | None = None  # None: the policy's training rounds
     oracle: bool = True
     model: str = "paper"
@@ -77,6 +78,11 @@ class EvaluateConfig:
                 raise ValueError(f"{k}: need at least 1, got {getattr(self, k)}")
         if self.n < 2:
             raise ValueError(f"n: need at least 2 vehicles, got {self.n}")
+        if self.lanes < 1:
+            raise ValueError(f"lanes: need at least 1, got {self.lanes}")
+        if self.lanes > 1 and self.mix_sweep:
+            raise ValueError("lanes: --mix-sweep evaluates one-lane sequences only (its "
+                             "Dirichlet mixes are one sequence each); give --mix / --p-cav")
         if self.v_e is not None and not self.v_e:
             raise ValueError("v_e (alias v_ref): empty list of operating speeds")
         prof = resolve_profile(self.model or "paper")  # a bad --model fails here, before work
@@ -106,7 +112,7 @@ class EvaluateConfig:
                    v_e=tup(g["v_e"]), p_cav=tup(g["p_cav"]), mix=tuple(g["mix"]),
                    mix_sweep=g["mix_sweep"], sweep_per_p=g["sweep_per_p"],
                    sweep_dirichlet=g["sweep_dirichlet"], tune_threshold=g["tune_threshold"],
-                   n=g["n"], rounds=g["rounds"], oracle=not g["no_oracle"],
+                   n=g["n"], lanes=g.get("lanes", 1), rounds=g["rounds"], oracle=not g["no_oracle"],
                    model=g.get("model") or "paper", sampled=g["sampled"], out=g["out"],
                    overwrite=g["overwrite"], record=g["record"])
 
@@ -140,7 +146,7 @@ def _cells(cfg: EvaluateConfig, selection: bool, v_list: list[float]) -> list:
             per_p, n_dir = max(2, per_p // 4), max(4, n_dir // 4)
         return bm.sweep_cells(seed, stream, v_list, per_p, n_dir, cfg.n)
     n = cfg.selection_seeds if selection else cfg.seeds
-    return bm.fixed_cells(seed, stream, v_list, mixes(cfg), n, cfg.n)
+    return bm.fixed_cells(seed, stream, v_list, mixes(cfg), n, cfg.n, cfg.lanes)
 
 
 def choose(cfg, pols: dict, s, v_list: list[float]) -> tuple[str, object, dict]:
@@ -222,7 +228,7 @@ def _run_setting(cfg: EvaluateConfig, first: Policy) -> _Run:
 
     rounds = cfg.rounds or int(first.meta.get("training_args", {}).get("rounds", 4))
     prof = cfg.profile
-    s = EvalSetting(rounds=rounds, profile=None if prof.analytic else prof)
+    s = EvalSetting(rounds=rounds, profile=None if prof.analytic else prof, lanes=cfg.lanes)
     trained = first.trained_on.v_e if first.trained_on is not None else None
     v_list = list(cfg.v_e) if cfg.v_e else (
         bm.sweep_speeds(trained) if cfg.mix_sweep else [V_E_DEFAULT_MS])
@@ -292,12 +298,14 @@ def _evaluate_each(cfg: EvaluateConfig, cells: list, acts: dict, versions: dict,
         pc = float(c.shares[0, 0]) if c.kind == "paper" else None
         summary += [row | {"bin": c.label} for row in summarise(r, c.v_e, pc)]
         for method, d in r.items():
-            for i in range(len(c.types)):
+            for i in range(len(d["reward"])):  # sequences (roads of cfg.lanes sequences)
                 per_seq.append({"v_ref": c.v_e, "p_cav": pc, "bin": c.label, "seq": i,
-                                "method": method, "shares": ",".join(f"{x:.4f}" for x in c.shares[i]),
+                                "method": method,
+                                "shares": ",".join(f"{x:.4f}" for x in c.shares[i * cfg.lanes]),
                                 **{k: float(d[k][i]) for k in LABELS}})
         if not cfg.mix_sweep:
-            print_table(r, c.v_e, c.label, len(c.types), run.rounds, run.with_oracle)
+            print_table(r, c.v_e, c.label, len(c.types) // cfg.lanes, run.rounds,
+                        run.with_oracle, cfg.lanes)
     return res
 
 
@@ -329,7 +337,7 @@ def _document(cfg: EvaluateConfig, pols: dict, spec: str, pol: Policy, run: _Run
         "streams": streams,
         "model_profile": run.profile.record(cfg.model),
         "config": {"seeds": cfg.seeds, "seed": cfg.seed, "selection_seed": cfg.selection_seed,
-                   "n": cfg.n, "rounds": run.rounds, "v_ref": run.v_list, "p_cav": cfg.p_cav,
+                   "n": cfg.n, "lanes": cfg.lanes, "rounds": run.rounds, "v_ref": run.v_list, "p_cav": cfg.p_cav,
                    "mix": cfg.mix, "mix_sweep": cfg.mix_sweep,
                    "sweep_per_p": cfg.sweep_per_p if cfg.mix_sweep else None,
                    "sweep_dirichlet": cfg.sweep_dirichlet if cfg.mix_sweep else None,
@@ -433,10 +441,13 @@ def summarise(res: dict[str, dict[str, np.ndarray]], v: float, pc: float | None)
     return rows
 
 
-def print_table(res: dict, v: float, pc: object, n_seq: int, rounds: int, oracle: bool) -> None:
+def print_table(res: dict, v: float, pc: object, n_seq: int, rounds: int, oracle: bool,
+                lanes: int = 1) -> None:
     methods = [m for m in ("drl", "drl_sampled", "ps2", "ps1", "oracle") if m in res]
     what = f"P_CAV = P_CHV = {str(pc)[2:]}" if str(pc).startswith("p=") else str(pc)
-    print(f"\nv_e = {v} m/s, {what}, {n_seq} held-out sequences, "
+    seqs = (f"{n_seq} held-out sequences" if lanes == 1 else
+            f"{n_seq} held-out roads of {lanes} independent lanes (capacity and G_h summed)")
+    print(f"\nv_e = {v} m/s, {what}, {seqs}, "
           f"DRL after {rounds} rounds (final round){'' if oracle else ', oracle not available'}")
     names = {"drl_sampled": "DRL(SAMPLED)"}
     # per method its value and (but PS2's) the change vs PS2, in a column of its own

@@ -58,7 +58,13 @@ def register(sub: argparse._SubParsersAction) -> None:
     p.add_argument("--tune-threshold", action="store_true",
                    help="choose the deployment threshold on P(join) on the selection stream "
                    "(best mean reward) and report with it")
-    p.add_argument("--n", type=int, default=1000, help="vehicles per sequence")
+    p.add_argument("--n", type=int, default=1000, help="vehicles per sequence (per lane)")
+    p.add_argument("--lanes", type=int, default=1, metavar="N",
+                   help="lanes of a road: each held-out road is N independent sequences of "
+                   "--n vehicles, every method acts on each lane, and capacity, G_h and the "
+                   "reward are the road's (capacity and G_h summed over the lanes: an "
+                   "approximation, no lane changes; as analyze --lanes; docs/core.md). "
+                   "The oracle is each lane's optimum. Not with --mix-sweep")
     p.add_argument("--rounds", type=int, default=None,
                    help="decision rounds; default: the policy's training rounds")
     p.add_argument("--no-oracle", action="store_true", help="skip the oracle")

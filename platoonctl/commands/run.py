@@ -152,8 +152,6 @@ def _fmt(v: object) -> str:
 
 def print_summary(res, pictures_s: float | None = None) -> None:
     """The run's summary; ``pictures_s``: the pictures' wall time [s] (None: not drawn)."""
-    from platoonctl.run_plots import PICTURES
-
     s = res.summary
     ran = s["disturbance"]["ran"]
     pk = s["peaks_after_disturbance"] if ran else s["peaks_whole_run"]
@@ -235,6 +233,8 @@ def print_summary(res, pictures_s: float | None = None) -> None:
     print(f"\noutputs: {res.out}/ (summary.json, timeseries.parquet/.csv, speeds.parquet, "
           "positions.parquet, roles.parquet, fcd.xml, sumo.log)")
     if pictures_s is not None:
+        from platoonctl.run_plots import PICTURES  # drawn: imported already (not with --no-plots)
+
         print(f"pictures: {', '.join(PICTURES)} ({pictures_s:.1f} s; platoonctl plot "
               f"{res.out} redraws them)")
     print(f"replay:  platoonctl replay {res.out}")

@@ -19,7 +19,6 @@ import math
 import re
 from dataclasses import dataclass
 from pathlib import Path
-from xml.sax.saxutils import quoteattr
 
 import numpy as np
 from numpy.typing import NDArray
@@ -28,6 +27,7 @@ from platoonctl import atomic
 from platoonctl.errors import PlatoonctlError
 from platoonctl.replay.colours import CLASSES, class_colour
 from platoonctl.replay.fcd import Fcd
+from platoonctl.xml_text import quoteattr
 
 REPLAY_TYPE_PREFIX = "pc_"
 VEHICLE_LENGTH_M = 5.0  # SPEC: L = 5 m; the FCD does not record lengths

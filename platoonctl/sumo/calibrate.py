@@ -31,7 +31,6 @@ import time
 from collections.abc import Callable
 from dataclasses import dataclass, field, replace
 from pathlib import Path
-from xml.sax.saxutils import quoteattr
 
 import numpy as np
 
@@ -54,6 +53,7 @@ from platoonctl.sumo.vtypes import (
     derived_vtypes_xml,
     resolve_types,
 )
+from platoonctl.xml_text import quoteattr
 
 #: spacing-error offsets the regime scan probes [m] (each side of the equilibrium)
 SCAN_OFFSETS_M = (0.02, 0.1, 0.15, 0.3, 0.5, 1.0, 2.0)

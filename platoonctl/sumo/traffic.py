@@ -20,7 +20,6 @@ import hashlib
 import json
 import subprocess
 from pathlib import Path
-from xml.sax.saxutils import quoteattr
 
 import numpy as np
 
@@ -28,6 +27,7 @@ from platoonctl.core.types import TYPE_NAMES, VehicleType
 from platoonctl.errors import ScenarioError
 from platoonctl.sumo.inputs import TYPE_PARAM
 from platoonctl.sumo.scenario import EDGE_ID, LEADER_VTYPE, ScenarioSpec, draw_types
+from platoonctl.xml_text import quoteattr
 
 #: the seed stream of the within-type vType draw (apart from the type draw's)
 VTYPE_STREAM = 28

@@ -31,13 +31,13 @@ import fnmatch
 import json
 from dataclasses import dataclass, field
 from pathlib import Path
-from xml.sax.saxutils import quoteattr
 
 from platoonctl.core.models import ModelParams
 from platoonctl.core.types import PATTERN_MODEL, Model, Pattern, VehicleType
 from platoonctl.errors import PlatoonctlError as ConfigError
 from platoonctl.errors import ScenarioError
 from platoonctl.sumo.inputs import Scenario, VType
+from platoonctl.xml_text import quoteattr
 
 #: the patterns each vehicle type can take (SPEC §4)
 TYPE_PATTERNS: dict[VehicleType, tuple[Pattern, ...]] = {

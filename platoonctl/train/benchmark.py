@@ -83,14 +83,17 @@ def _rng(seed: int, stream: int, *extra: int) -> np.random.Generator:
 
 
 def fixed_cells(seed: int, stream: int, v_list: list[float], mixes: list[tuple[str, NDArray]],
-                n_seq: int, n_veh: int) -> list[Cell]:
-    """One cell per (v_e, mix); the same sequences at every v_e (as the old evaluate did)."""
+                n_seq: int, n_veh: int, lanes: int = 1) -> list[Cell]:
+    """One cell per (v_e, mix); the same sequences at every v_e (as the old evaluate did).
+    ``lanes`` > 1: ``n_seq`` roads of ``lanes`` sequences each (consecutive rows; one lane =
+    exactly the one-lane cells)."""
     cells = []
+    rows = n_seq * lanes
     for v in v_list:
         for label, sh in mixes:
-            t = sample_types(_rng(seed, stream), n_seq, n_veh, np.asarray(sh))
+            t = sample_types(_rng(seed, stream), rows, n_veh, np.asarray(sh))
             kind = "paper" if label.startswith("p=") else "mix"
-            cells.append(Cell(float(v), kind, label, t, np.tile(sh, (n_seq, 1))))
+            cells.append(Cell(float(v), kind, label, t, np.tile(sh, (rows, 1))))
     return cells
 
 

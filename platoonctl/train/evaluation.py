@@ -15,7 +15,13 @@ from dataclasses import dataclass, replace
 import numpy as np
 from numpy.typing import NDArray
 
-from platoonctl.core.analytic_metrics import MetricConfig, RewardConfig, reward_terms
+from platoonctl.core.analytic_metrics import (
+    MetricConfig,
+    RewardConfig,
+    reward_terms,
+    road_metrics,
+    sequence_metrics,
+)
 from platoonctl.core.equilibrium import equilibrium_spacings
 from platoonctl.core.observation import build_observations
 from platoonctl.core.profile import ModelProfile
@@ -38,10 +44,16 @@ class EvalSetting:
     reward: RewardConfig = RewardConfig()
     #: the traffic model capacity and G_h come from (None: the paper's)
     profile: ModelProfile | None = None
+    #: lanes of a road: the sequences are roads of ``lanes`` consecutive rows (independent
+    #: lanes; capacity and G_h summed, ``core.analytic_metrics.road_metrics``), and every
+    #: metric and reward is the road's
+    lanes: int = 1
 
     def __post_init__(self) -> None:
         if int(self.rounds) != self.rounds or self.rounds < 1:
             raise ValueError(f"rounds: must be an integer >= 1, got {self.rounds!r}")
+        if int(self.lanes) != self.lanes or self.lanes < 1:
+            raise ValueError(f"lanes: must be an integer >= 1, got {self.lanes!r}")
         MetricConfig(self.v_e, profile=self.profile)
 
     @property
@@ -94,12 +106,20 @@ def obs_kwargs(s: EvalSetting, obs_version: int,
 
 
 def metrics_of(topo: Topology, base: dict[str, NDArray] | None, s: EvalSetting) -> dict[str, NDArray]:
-    m = topology_metrics(topo, s.metric)
+    """Per-sequence metrics and rewards against ``base`` (None: against themselves); with
+    ``s.lanes`` > 1 per road (``road_metrics``; ``base`` is then a road's too)."""
+    if s.lanes == 1:
+        m = topology_metrics(topo, s.metric)
+    else:
+        m = road_metrics(sequence_metrics(topo, s.metric), s.lanes)
     out = {"capacity": m.capacity, "gh": m.gh, "mean_size": m.mean_size,
            "max_size": m.max_size.astype(float), "n_platoons": m.n_platoons.astype(float)}
     b = out if base is None else base
-    rt = reward_terms(m.capacity, m.gh, b["capacity"], b["gh"], s.reward,
-                      scale=s.metric.stability_scale(b["gh"]))
+    if s.lanes == 1:
+        scale = s.metric.stability_scale(b["gh"])
+    else:  # a road's scale: its lanes' (on the mean lane's G_h), times the lanes
+        scale = s.metric.stability_scale(b["gh"] / s.lanes) * s.lanes
+    rt = reward_terms(m.capacity, m.gh, b["capacity"], b["gh"], s.reward, scale=scale)
     out |= {"reward": rt.reward, "r_capacity": rt.r_capacity, "r_stability": rt.r_stability,
             "r_penalty": rt.r_penalty}
     return out
