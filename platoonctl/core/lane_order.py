@@ -12,6 +12,7 @@ controller always used (a stable sort by decreasing position).  Pure numpy, no S
 
 from __future__ import annotations
 
+from collections.abc import Sequence
 from dataclasses import dataclass
 
 import numpy as np
@@ -132,18 +133,25 @@ LANE_CACHE_SIZE = 4096
 
 
 def lane_observations(types: NDArray[np.int8], z: NDArray, headway_s: NDArray,
-                      starts: NDArray[np.intp], **context: object) -> NDArray[np.float32]:
+                      starts: NDArray[np.intp], lane_v_e: Sequence[float] | None = None,
+                      **context: object) -> NDArray[np.float32]:
     """``build_observations`` of every lane block (predecessor, follower and the local mix
-    within range all of the vehicle's own lane), one row per vehicle."""
+    within range all of the vehicle's own lane), one row per vehicle.  ``lane_v_e``: the
+    v_e of each block (observation version 2; None: ``context``'s one v_e everywhere)."""
     sp = context.get("spacing_m")
+    per_lane_v = lane_v_e is not None and "v_e" in context
     if len(starts) <= 1:
+        if per_lane_v and len(starts):
+            context = {**context, "v_e": float(lane_v_e[0])}  # type: ignore[index]
         return build_observations(types, z, headway_s, **context)  # type: ignore[arg-type]
     ends = np.append(starts[1:], len(types))
     out = []
-    for a, b in zip(starts.tolist(), ends.tolist(), strict=True):
+    for j, (a, b) in enumerate(zip(starts.tolist(), ends.tolist(), strict=True)):
         ctx = dict(context)
         if sp is not None:
             ctx["spacing_m"] = np.asarray(sp)[a:b]
+        if per_lane_v:
+            ctx["v_e"] = float(lane_v_e[j])  # type: ignore[index]
         out.append(build_observations(types[a:b], z[a:b], headway_s[a:b],
                                       **ctx))  # type: ignore[arg-type]
     return np.concatenate(out)

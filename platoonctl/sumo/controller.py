@@ -366,6 +366,8 @@ class PlatoonController:
         self._obs_ve: float | None = None
         self._speed_rule = OperatingSpeed()  # the told v_e, one rule (core.speeds)
         self._speed_state = SpeedState()
+        #: multi-lane: lane key -> the told v_e's state of that lane (``_measured_v_e``)
+        self._lane_speed_states: dict[int, SpeedState] = {}
         #: this road order's oracle actions by (range checks, v_e): a solve is a function of
         #: the types (fixed until a reorder), the range checks and v_e only
         self._oracle_cache: dict[tuple[bytes, float], NDArray[np.int8]] = {}
@@ -679,13 +681,22 @@ class PlatoonController:
             self._carry = None
         return prev, carried
 
-    def _measured_v_e(self, speed: NDArray[np.float64]) -> float | None:
+    def _measured_v_e(self, speed: NDArray[np.float64]) -> float | tuple[float, ...] | None:
         """v_e told to observation-version-2 policies (None for other policies): the front
-        vehicle's held speed (``told_v_e``, ``core.speeds.OperatingSpeed``)."""
+        vehicle's held speed (``told_v_e``, ``core.speeds.OperatingSpeed``).  On a multi-lane
+        road one per lane block, in block order: each lane's front vehicle, held by the
+        lane key's own ``SpeedState`` (a lane's v_e is its own traffic's)."""
         if not self._contextual:
             return None
-        return told_v_e(speed, self._v_grid, self._control_time_s(), self._speed_state,
-                        self._speed_rule)
+        t = self._control_time_s()
+        if self._lane is None:
+            return told_v_e(speed, self._v_grid, t, self._speed_state, self._speed_rule)
+        states = self._lane_speed_states
+        return tuple(
+            told_v_e(speed[a:a + 1], self._v_grid, t,
+                     states.setdefault(key, SpeedState()), self._speed_rule)  # type: ignore[misc]
+            for a, key in zip(self._starts.tolist(), self._lane[self._starts].tolist(),
+                              strict=True))
 
     def _control_time_s(self) -> float:
         """Time of this control round since the controller started [s]."""

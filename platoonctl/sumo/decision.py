@@ -23,17 +23,21 @@ from platoonctl.policy.base import ConstantPolicy, Policy
 
 def observe(types: NDArray[np.int8], prev: Topology, policy: Policy,
             spacing_m: NDArray[np.float64], comm_range_m: float,
-            v_e: float | None, starts: NDArray[np.intp] | None = None) -> NDArray[np.float32]:
+            v_e: float | tuple[float, ...] | None, starts: NDArray[np.intp] | None = None
+            ) -> NDArray[np.float32]:
     """The observations of every vehicle (road order) for this round's policy call.
 
     The policy's observation version decides the fields (core.observation.obs_context):
     version 2 adds v_e, the operating speed [m/s], and the local type mix within
     comm_range_m of the measured front-to-front distances.  ``starts``: the lane blocks of
     a multi-lane road (``core.lane_order``; None = one lane): every field is of the
-    vehicle's own lane (predecessor, follower, local mix)."""
-    ctx = obs_context(policy, v_e, spacing_m, comm_range_m)
+    vehicle's own lane (predecessor, follower, local mix; ``v_e`` a tuple: one per block)."""
+    lane_v = v_e if isinstance(v_e, tuple) else None
+    ctx = obs_context(policy, lane_v[0] if lane_v else v_e, spacing_m,  # type: ignore[arg-type]
+                      comm_range_m)
     if starts is not None and len(starts) > 1:
-        return lane_observations(types, prev.z, prev.headway_s, starts, **ctx)
+        return lane_observations(types, prev.z, prev.headway_s, starts, lane_v_e=lane_v,
+                                 **ctx)
     return build_observations(types, prev.z, prev.headway_s, **ctx)
 
 

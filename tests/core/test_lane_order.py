@@ -65,3 +65,42 @@ def test_road_metrics_sum_the_lanes() -> None:
     assert np.allclose(r.gh, m.gh.reshape(2, 3).sum(axis=1), rtol=1e-12)
     assert (r.max_size == m.max_size.reshape(2, 3).max(axis=1)).all()
     assert road_metrics(m, 1) is m
+
+
+@settings(max_examples=60, deadline=None)
+@given(st.lists(st.tuples(st.integers(0, 3), st.floats(0, 5000)), min_size=1, max_size=40))
+def test_sorted_rows_keep_their_order(rows) -> None:
+    """Rows already in lane blocks, front to back (the usual read): the shortcut's order is
+    lexsort's (ties included: equal positions keep their rows)."""
+    rows = sorted(rows, key=lambda r: (r[0], -r[1]))
+    lane = np.array([r[0] for r in rows], dtype=np.int64)
+    pos = np.array([r[1] for r in rows], dtype=np.float64)
+    lo = lane_order(lane, pos)
+    want = np.lexsort((-pos, lane)) if (lane != lane[0]).any() else np.argsort(-pos,
+                                                                               kind="stable")
+    assert np.array_equal(lo.order, want)
+    assert np.array_equal(lo.lane, lane[want])
+
+
+def test_lane_observations_tell_each_lane_its_own_v_e() -> None:
+    """Version 2 with one v_e per lane block: each block's rows are that lane's
+    ``build_observations`` at its own v_e (and one v_e for all: the old observations)."""
+    from platoonctl.core.lane_order import lane_observations
+    from platoonctl.core.observation import build_observations
+
+    rng = np.random.default_rng(3)
+    types = rng.integers(0, 4, 12).astype(np.int8)
+    z = np.zeros(12, dtype=np.int8)
+    hw = np.zeros(12)
+    sp = rng.uniform(30, 60, 12)
+    starts = np.array([0, 5, 9])
+    ctx = {"version": 2, "v_e": 20.0, "spacing_m": sp, "comm_range_m": 300.0}
+    obs = lane_observations(types, z, hw, starts, lane_v_e=(18.0, 21.0, 24.0), **ctx)
+    for (a, b), v in zip([(0, 5), (5, 9), (9, 12)], (18.0, 21.0, 24.0), strict=True):
+        want = build_observations(types[a:b], z[a:b], hw[a:b], version=2, v_e=v,
+                                  spacing_m=sp[a:b], comm_range_m=300.0)
+        np.testing.assert_array_equal(obs[a:b], want)
+    assert len({float(x) for x in obs[:, 11]}) == 3  # v_e field: three lanes, three values
+    same = lane_observations(types, z, hw, starts, **ctx)
+    np.testing.assert_array_equal(same, lane_observations(types, z, hw, starts,
+                                                          lane_v_e=(20.0,) * 3, **ctx))

@@ -183,3 +183,36 @@ def test_cut_in_splits_opens_the_gap_and_reforms(tmp_path: Path) -> None:
     assert ln["hold_offs_opened"] == 1 and ln["hold_offs_timed_out"] == 0
     assert s["collisions"]["count"] == 0 and s["emergency_brakings"]["count"] == 0
     assert s["platoons"]["final_count"] == 1  # re-formed (PS2: the human inside)
+
+
+def test_each_lane_is_told_its_own_v_e(tmp_path: Path) -> None:
+    """An observation-version-2 policy on a corridor is told one v_e per lane: the front
+    vehicle of each lane block, on the policy's grid, held by that lane key's own state."""
+    import libsumo
+
+    from platoonctl.core.speeds import V_E_TRAIN_STEP_MS, on_grid
+    from platoonctl.sumo.controller import ControllerConfig
+    from platoonctl.sumo.plugin import prepare
+
+    cfg = _corridor(tmp_path, end=60.0)
+    plugin = prepare(cfg, tmp_path / "work", type_map=TYPES)
+    libsumo.start(["sumo", "-c", str(cfg), *plugin.sumo_args, "--no-warnings"])
+    try:
+        ctrl = plugin.controller("drl", ControllerConfig())
+        assert ctrl._contextual
+        for k in range(1, 601):
+            libsumo.simulationStep()
+            ctrl.step(k / 10)
+            if ctrl._lane is not None and len(ctrl._starts) >= 2 and k >= 300:
+                break
+        starts, lane = ctrl._starts, ctrl._lane
+        assert len(starts) >= 2
+        speed = ctrl._state.speed
+        keys = lane[starts].tolist()
+        assert set(keys) <= set(ctrl._lane_speed_states)  # every lane has its own state
+        ctrl._lane_speed_states = {}  # fresh states tell the front speeds as they are
+        told = ctrl._measured_v_e(speed)
+        lo, step = ctrl._v_grid or (0.0, V_E_TRAIN_STEP_MS)
+        assert told == tuple(on_grid(float(speed[a]), lo, step) for a in starts.tolist())
+    finally:
+        libsumo.close()
