@@ -66,7 +66,7 @@ def lane_order(lane: NDArray[np.int64] | None, pos: NDArray[np.float64]) -> Lane
     else:
         order = np.lexsort((-pos, lane))  # by lane, then front to back (stable on ties)
     key = lane[order]
-    starts = np.flatnonzero(np.r_[True, key[1:] != key[:-1]])
+    starts = np.flatnonzero(np.concatenate(([True], key[1:] != key[:-1])))
     return LaneOrder(order, key, starts)
 
 

@@ -16,6 +16,7 @@ from __future__ import annotations
 import contextlib
 import functools
 import io
+import math
 import os
 import subprocess
 import sys
@@ -95,6 +96,13 @@ class _Default(dict):
 
     def __missing__(self, key: object) -> object:
         return self.default
+
+
+def _in_lane_order(lane: NDArray[np.int64], pos: NDArray[np.float64]) -> bool:
+    """Rows already in lane blocks, front to back (``core.lane_order`` keeps them as they
+    are)."""
+    d = lane[1:] - lane[:-1]
+    return bool((d >= 0).all() and ((d > 0) | (pos[:-1] >= pos[1:])).all())
 
 
 class SumoAdapter:
@@ -422,6 +430,9 @@ class SumoAdapter:
         else:
             acc = np.zeros(n)
         if lane is not None:
+            if n < 2 or _in_lane_order(lane, pos):  # the usual read: nobody overtook
+                return VehicleState(ids if isinstance(ids, list) else list(ids), pos, spd, acc,
+                                    lane)
             lo = lane_order(lane, pos)
             order = lo.order
             if n < 2 or (order == np.arange(n)).all():
@@ -496,7 +507,7 @@ class SumoAdapter:
         self._api.vehicle.setType(vid, vtype)
 
     def set_tau(self, vid: str, tau: float) -> None:
-        if not (np.isfinite(tau) and tau > 0):  # libsumo accepts nonsense silently
+        if not (math.isfinite(tau) and tau > 0):  # libsumo accepts nonsense silently
             raise ValueError(f"tau: must be positive and finite, got {tau!r}")
         self._api.vehicle.setTau(vid, float(tau))
 

@@ -514,7 +514,7 @@ class PlatoonController:
             if self.lanes is None:
                 self.lanes = LaneMonitor(self.cfg.lane_change, self._headways, self.cfg.l_max)
             self._lane = lane
-            self._starts = np.flatnonzero(np.r_[True, lane[1:] != lane[:-1]]) if n else \
+            self._starts = np.flatnonzero(np.concatenate(([True], lane[1:] != lane[:-1]))) if n else \
                 np.zeros(0, dtype=np.intp)
         self._first = np.zeros(n, dtype=bool)
         self._first[self._starts] = True

@@ -243,7 +243,7 @@ def lane_rows(t: NDArray, P: NDArray, V: NDArray, lane: NDArray,
     s2 = np.bincount(g, weights=v * v, minlength=ng)
     tsum = np.bincount(g, weights=tt[rows, cols], minlength=ng)
     # g is non-decreasing (rows in order, lanes ascending within a row): reduce per run
-    first = np.flatnonzero(np.r_[True, g[1:] != g[:-1]])
+    first = np.flatnonzero(np.concatenate(([True], g[1:] != g[:-1])))
     tmax = np.zeros(ng)
     tmax[g[first]] = np.maximum.reduceat(tt[rows, cols], first)
     gmin = np.full(ng, np.inf)
