@@ -9,9 +9,10 @@ from __future__ import annotations
 
 import argparse
 import math
-import sys
 from typing import Any
 
+from platoonctl.errors import PlatoonctlError
+from platoonctl.options.model import model_name
 from platoonctl.options.speed import add_v_e
 from platoonctl.options.topology import add_topology
 
@@ -110,7 +111,7 @@ def register(sub: argparse._SubParsersAction) -> None:
                    help="strategies from drl, ps2, ps1, none, oracle (the centralised upper "
                    "reference: each control round the exact optimum of the objective on the "
                    "measured lane sequence, under the dynamics' model profile)")
-    d.add_argument("--model", default=None, metavar="sumo|FILE",
+    d.add_argument("--model", default=None, metavar="sumo|FILE", type=model_name,
                    help="model profile of the oracle strategy's objective under the sumo "
                    "dynamics (default sumo; the paper dynamics: always the paper's model); "
                    "needs oracle in --policies")
@@ -216,7 +217,7 @@ def register(sub: argparse._SubParsersAction) -> None:
     )
     v.add_argument("--dynamics", choices=["paper", "sumo", "both"], default="both",
                    help="dynamics to validate")
-    v.add_argument("--model", default="sumo", metavar="sumo|FILE",
+    v.add_argument("--model", default="sumo", metavar="sumo|FILE", type=model_name,
                    help="the profile the sumo dynamics is checked against (paper dynamics: "
                    "always the paper profile)")
     v.add_argument("--scenario", default=None,
@@ -291,8 +292,9 @@ def _opts(args: argparse.Namespace, desc: str) -> Any:
 
 
 def _note(msgs: list[str]) -> None:
+    """Notes and warnings go to stdout: stderr keeps the one error line (docs/errors.md)."""
     for m in msgs:
-        print(f"note: {m}", file=sys.stderr)
+        print(f"note: {m}", flush=True)
 
 
 def cmd_generalization(args: argparse.Namespace) -> int:
@@ -535,7 +537,8 @@ def cmd_validate(args: argparse.Namespace) -> int:
             _note([step_note(prof, grid_step, "the (c)-(e) grid's runs")])
         opts = ExecOptions(workers=args.workers, progress=not args.no_progress,
                            desc="validate grid")
-    res = validate(cfg, progress=lambda s: print(f"validate: {s}", flush=True), opts=opts)
+    res = _validate_in(work, lambda: validate(
+        cfg, progress=lambda s: print(f"validate: {s}", flush=True), opts=opts))
     atomic.publish_dir(work, out, overwrite=True)  # --overwrite was checked before any work
     rows = [[r["dynamics"], r["pattern"], r["vtype"], num(r["lambda"], "+.3f"),
              num(r["max_gain_profile_tones"], ".4f"), num(r["max_gain_measured_tones"], ".4f"),
@@ -558,7 +561,7 @@ def cmd_validate(args: argparse.Namespace) -> int:
           f"{sum(abs(r['rel_error']) <= SPACING_TOL for r in res['spacing'])}/"
           f"{len(res['spacing'])}")
     if res["orders"]:
-        from platoonctl.experiments.orders import CAPACITY_TOL, capacity_flags
+        from platoonctl.experiments.orders import CAPACITY_TOL, capacity_flags, tau_text
 
         assert cfg.orders is not None
         for f in capacity_flags(res["orders"], cfg.orders.strategies):
@@ -566,16 +569,42 @@ def cmd_validate(args: argparse.Namespace) -> int:
                   f"settled flow {f['flow_measured']:.0f} veh/h is {100 * f['miss']:+.2f} % off "
                   f"the profile's capacity {f['capacity_profile']:.0f} of its topology "
                   f"(tolerance {100 * CAPACITY_TOL:g} %)")
-    for o in res["orders"]:
-        print(f"order {o['drivers']:<6} {o['dynamics']:<6} P_CAV {o['p_cav']:g}: "
-              f"tau(G_h, -speed SD) {o['tau_gh_sd']:+.2f}, tau(G_h, -amplification) "
-              f"{o['tau_gh_amp']:+.2f}")
+        for o in res["orders"]:
+            print(f"order {o['drivers']:<6} {o['dynamics']:<6} P_CAV {o['p_cav']:g}: "
+                  f"tau(G_h, -speed SD) "
+                  f"{tau_text(o['tau_gh_sd'], o.get('tau_gh_sd_undefined'))}, "
+                  "tau(G_h, -amplification) "
+                  f"{tau_text(o['tau_gh_amp'], o.get('tau_gh_amp_undefined'))}")
     for r in res.get("reward") or []:
         _print_reward([r], f"{r['dynamics']} ")
     print(f"gains within ±{GAIN_TOL}: {sum(r['gain_within_tol'] for r in res['summary'])}/{n}; "
           f"verdicts right: {sum(r['verdict_agrees'] for r in res['summary'])}/{n}; "
           f"wrote {args.out}/validate.md")
     return 0
+
+
+def _validate_in(work: Any, body: Any) -> Any:
+    """``body()`` writing into ``work`` (OUT.partial, a resumable cache): the folder is made
+    and probed before any simulation (an unwritable or /proc --out is one line at once); on
+    an error or a signal an empty one is removed, else it is kept with status.json and the
+    CLI's line says so (docs/errors.md)."""
+    from platoonctl.outdir import OWNER, OutputDir, claim
+
+    od = OutputDir(work.with_name(work.name.removesuffix(".partial")), work)
+    try:
+        work.mkdir(parents=True, exist_ok=True)
+        claim(work)  # the probe write; it also tells a later command who wrote the folder
+    except OSError as exc:
+        od.mark_incomplete(exc)  # removes what this made: it holds nothing
+        raise PlatoonctlError(f"out: cannot write to {work} ({exc.strerror})") from None
+    try:
+        res = body()
+    except BaseException as exc:
+        od.mark_incomplete(exc)  # an empty folder removed; kept work named with its status
+        raise
+    (work / OWNER).unlink(missing_ok=True)
+    (work / "status.json").unlink(missing_ok=True)  # a resumed validate has completed
+    return res
 
 
 def cmd_sensitivity(args: argparse.Namespace) -> int:
@@ -701,8 +730,7 @@ def cmd_faults(args: argparse.Namespace) -> int:
     )
     if not (cfg.analytic or cfg.sumo):
         raise ValueError("faults: nothing to do (both halves skipped)")
-    for m in notes:
-        print(f"note: {m}", file=sys.stderr)
+    _note(notes)
     from platoonctl.outdir import check_writable_dir, hold_folder_lock
 
     check_writable_dir(args.out)

@@ -9,6 +9,7 @@ from pathlib import Path
 from platoonctl import tables
 from platoonctl.errors import PlatoonctlError
 from platoonctl.options.faults import add_fault_options, faults_from
+from platoonctl.options.model import model_name
 from platoonctl.options.number import number
 from platoonctl.options.speed import add_v_recovery
 from platoonctl.options.topology import add_topology
@@ -43,7 +44,7 @@ def register(sub: argparse._SubParsersAction) -> None:
                    "--dynamics (or --model) at v_e = the front vehicle's speed on the profile's "
                    "grid (a new value once held for 30 s, as a DRL policy is told); re-solved (a few ms) "
                    "only when the sequence, a range check or v_e changes (docs/sumo.md)")
-    p.add_argument("--model", default=None, metavar="paper|sumo|FILE",
+    p.add_argument("--model", default=None, metavar="paper|sumo|FILE", type=model_name,
                    help="model profile of --policy oracle's objective (capacity and G_h): "
                    "paper, sumo (SUMO's laws, calibrated) or a profile JSON of platoonctl "
                    "calibrate; default the profile of --dynamics (sumo -> sumo, paper -> "
@@ -260,6 +261,8 @@ def run_command(args: argparse.Namespace) -> int:
     cfg = config_from(args)  # validates every option value (no directory created yet)
     if not cfg.gui and (args.gui_screenshot or args.gui_delay or args.gui_binary):
         raise PlatoonctlError("--gui-delay, --gui-screenshot and --gui-binary need --gui")
+    if cfg.gui_screenshot is not None:  # before SUMO starts, not silently after the run
+        outdir.check_file_target(cfg.gui_screenshot, "gui-screenshot")
     with contextlib.ExitStack() as stack:
         env = None
         if cfg.gui:
@@ -284,6 +287,10 @@ def run_command(args: argparse.Namespace) -> int:
             pictures_s = None if args.no_plots else _pictures(od.work)
     res.out = od.final
     print_summary(res, pictures_s)
+    if cfg.gui_screenshot is not None:
+        shot = Path(cfg.gui_screenshot)
+        print(f"screenshot: {shot}" if shot.is_file() else
+              f"warning: sumo-gui wrote no screenshot to {shot}")
     return 0
 
 

@@ -68,6 +68,21 @@ class OrdersConfig:
                 raise ValueError(f"drivers: must be paper, human or own, got {d!r}")
         if len(self.strategies) < 2:
             raise ValueError("strategies: an order needs at least two")
+        for drv in self.drivers:  # the grid's own checks (P_CAV, R, times) before any run
+            disturbance_config(self, drv)
+
+
+def disturbance_config(cfg: OrdersConfig, drv: str) -> Any:
+    """The disturbance grid of one driver mode (validated: a bad value raises ValueError)."""
+    from platoonctl.experiments import dist_design as design
+
+    return design.DisturbanceConfig(
+        dynamics=cfg.dynamics, penetrations=cfg.penetrations, policies=cfg.strategies,
+        policy_file=cfg.policy_file, policy_by_dynamics=cfg.policy_by_dynamics,
+        model=cfg.model, scenarios_dir=str(design.default_scenarios_dir()),
+        replications=cfg.replications, drivers=design.DriverConfig(mode=drv),
+        end_s=cfg.end_s, warmup_s=cfg.warmup_s, seed=cfg.seed, v_recovery=cfg.v_e,
+        traffic=cfg.traffic)
 
 
 def kendall_tau(x: list[float], y: list[float]) -> float:
@@ -91,6 +106,26 @@ def kendall_tau(x: list[float], y: list[float]) -> float:
     return float((c - d) / den) if den > 0 else float("nan")
 
 
+def tau_undefined(x: list[float], y: list[float], x_name: str, y_name: str) -> str | None:
+    """Why Kendall's tau of x and y has no value (None when it has one): a column with a NaN,
+    or a constant column (every strategy the same value: no order to compare with)."""
+    for vals, name in ((x, x_name), (y, y_name)):
+        if len(vals) < 2:
+            return "fewer than two strategies"
+        if any(not np.isfinite(v) for v in vals):
+            return f"{name} is not measured for every strategy (NaN)"
+        if len(set(vals)) == 1:
+            return (f"undefined: every strategy has the same {name} ({vals[0]:.4g}), and a "
+                    "constant column has no order")
+    return None
+
+
+def tau_text(tau: float, reason: str | None) -> str:
+    """A tau as the table and the console print it: the value, or why it has none."""
+    return f"{tau:+.2f}" if reason is None else (
+        reason if reason.startswith("undefined") else f"undefined: {reason}")
+
+
 def run_orders(cfg: OrdersConfig, out_dir: Path, profiles: dict[str, ModelProfile],
                opts: Any) -> tuple[list[dict], list[dict]]:
     """(per-run rows, per (drivers, dynamics, p) order rows).  A run row carries the
@@ -103,13 +138,7 @@ def run_orders(cfg: OrdersConfig, out_dir: Path, profiles: dict[str, ModelProfil
 
     runs: list[dict] = []
     for drv in cfg.drivers:
-        dcfg = design.DisturbanceConfig(
-            dynamics=cfg.dynamics, penetrations=cfg.penetrations, policies=cfg.strategies,
-            policy_file=cfg.policy_file, policy_by_dynamics=cfg.policy_by_dynamics,
-            model=cfg.model, scenarios_dir=str(design.default_scenarios_dir()),
-            replications=cfg.replications, drivers=design.DriverConfig(mode=drv),
-            end_s=cfg.end_s, warmup_s=cfg.warmup_s, seed=cfg.seed, v_recovery=cfg.v_e,
-            traffic=cfg.traffic)
+        dcfg = disturbance_config(cfg, drv)
         base = out_dir / f"drivers_{drv}"
         items = D.make_tasks(dcfg, base)
         rep = run_tasks([t for *_, t in items], base / "cache", opts)
@@ -162,10 +191,15 @@ def order_rows(runs: list[dict], cfg: OrdersConfig,
             m["miss"] = m["flow"] / m["cap"] - 1.0
             m["flag"] = bool(not abs(m["miss"]) <= CAPACITY_TOL)  # NaN flow: flagged too
         ss = list(cfg.strategies)
-        tau = kendall_tau([means[s]["gh"] for s in ss], [-means[s]["sd"] for s in ss])
-        tau_amp = kendall_tau([means[s]["gh"] for s in ss], [-means[s]["amp"] for s in ss])
+        gh = [means[s]["gh"] for s in ss]
+        sd, amp = [-means[s]["sd"] for s in ss], [-means[s]["amp"] for s in ss]
         orders.append({"drivers": drv, "dynamics": dyn, "p_cav": p,
-                       "profile": profiles[dyn].name, "tau_gh_sd": tau, "tau_gh_amp": tau_amp,
+                       "profile": profiles[dyn].name,
+                       "tau_gh_sd": kendall_tau(gh, sd), "tau_gh_amp": kendall_tau(gh, amp),
+                       # None, or why the tau has no value (a constant column, a NaN)
+                       "tau_gh_sd_undefined": tau_undefined(gh, sd, "G_h", "mean speed SD"),
+                       "tau_gh_amp_undefined": tau_undefined(
+                           gh, amp, "G_h", "mean max amplification"),
                        "replications": cfg.replications,
                        **{f"{k}_{s}": means[s][k] for s in ss for k in means[s]}})
     return orders
@@ -255,5 +289,6 @@ def orders_markdown(orders: list[dict], strategies: tuple[str, ...]) -> str:
         cells = " | ".join(f"{o[f'gh_{s}']:+.3f} / {o[f'cap_{s}']:.0f} / "
                            f"{o[f'sd_{s}']:.2f} ± {o[f'sd_half_{s}']:.2f}" for s in strategies)
         lines.append(f"| {o['drivers']} | {o['dynamics']} ({o['profile']}) | {o['p_cav']:g} | "
-                     f"{o['tau_gh_sd']:+.2f} | {o['tau_gh_amp']:+.2f} | {cells} |")
+                     f"{tau_text(o['tau_gh_sd'], o.get('tau_gh_sd_undefined'))} | "
+                     f"{tau_text(o['tau_gh_amp'], o.get('tau_gh_amp_undefined'))} | {cells} |")
     return "\n".join(lines) + "\n"
