@@ -276,6 +276,7 @@ class PlatoonController:
         self._ctrl_ms = round(cfg.control_interval_s * 1000)
         #: vehicle -> (type code, its own vType, its vType's limits as SUMO holds them)
         self._info: dict[str, tuple[int, str, VTypeLimits]] = {}
+        self._limit_rows: dict[str, tuple[float, ...]] = {}  # vType -> _read_vehicles' row
         self._limits: dict[str, VTypeLimits] = {}  # vType -> limits
         #: (base vType, pattern) of every derived pattern vType loaded or created
         self._derived: set[tuple[str, int]] = {
@@ -494,16 +495,23 @@ class PlatoonController:
     def _read_vehicles(self, ids: list[str]) -> None:
         """Types and vType limits of the vehicles ``ids`` (road order), from ``_vehicle``."""
         info = [self._vehicle(v) for v in ids]
-        self.types = np.array([i[0] for i in info], dtype=np.int8)
+        n = len(info)
+        self.types = np.fromiter((i[0] for i in info), dtype=np.int8, count=n)
         self._base = [i[1] for i in info]
-        self.length = np.array([i[2].length for i in info], dtype=np.float64)
-        self.min_gap = np.array([i[2].min_gap for i in info], dtype=np.float64)
-        self._tau0 = np.array([i[2].tau for i in info], dtype=np.float64)
-        self._accel = np.array([i[2].accel for i in info], dtype=np.float64)
-        self._edecel = np.array([i[2].emergency_decel for i in info], dtype=np.float64)
-        self._vmax = np.array([i[2].max_speed for i in info], dtype=np.float64)
+        # one row of limits per vType, built once (a reorder re-reads every vehicle)
+        rows = self._limit_rows
+        lim = np.array([rows.get(i[1]) or self._limit_row(i[1], i[2]) for i in info],
+                       dtype=np.float64).reshape(n, 6)
+        (self.length, self.min_gap, self._tau0, self._accel, self._edecel,
+         self._vmax) = (np.ascontiguousarray(lim[:, j]) for j in range(6))
         self._vdes = self._vmax.copy()
         self._vdes_due = True
+
+    def _limit_row(self, vtype: str, lim: VTypeLimits) -> tuple[float, ...]:
+        """``_read_vehicles``' columns of a vType's limits (cached per vType)."""
+        row = (lim.length, lim.min_gap, lim.tau, lim.accel, lim.emergency_decel, lim.max_speed)
+        self._limit_rows[vtype] = row
+        return row
 
     def _set_lanes(self, lane: NDArray[np.int64] | None) -> None:
         """The lane blocks of the new order (``core.lane_order``; rows already in it)."""

@@ -103,6 +103,8 @@ class LaneMonitor:
     max_per_lane_size: int = 0
     opened_without_emergency: int = 0  # hold-offs released because the gap opened
     timed_out: int = 0  # hold-offs released by HOLD_OFF_MAX_S
+    #: ``account``'s last inputs (topology, lane, starts: identity) and per-lane counts
+    _account_last: tuple | None = field(default=None, repr=False)
 
     @property
     def busy(self) -> bool:
@@ -266,23 +268,29 @@ class LaneMonitor:
         ``starts``)."""
         if not len(lane):
             return
-        inp = topo.size >= 2
-        keys = lane[starts].tolist()
-        nveh = np.diff(np.append(starts, len(lane)))
-        npl = np.add.reduceat(inp.astype(np.int64), starts)
-        nlead = np.add.reduceat((inp & (topo.z == 1)).astype(np.int64), starts)
-        mx = np.maximum.reduceat(topo.size.astype(np.int64), starts)
+        last = self._account_last
+        if last is not None and last[0] is topo and last[1] is lane and last[2] is starts:
+            rows = last[3]  # the same rounds' inputs: the same per-lane counts
+        else:
+            inp = topo.size >= 2
+            nveh = np.diff(np.append(starts, len(lane)))
+            npl = np.add.reduceat(inp.astype(np.int64), starts)
+            nlead = np.add.reduceat((inp & (topo.z == 1)).astype(np.int64), starts)
+            mx = np.maximum.reduceat(topo.size.astype(np.int64), starts)
+            rows = list(zip(lane[starts].tolist(), nveh.tolist(), npl.tolist(), nlead.tolist(),
+                            mx.tolist(), strict=True))
+            self._account_last = (topo, lane, starts, rows)
         per = self.per_lane
-        for j, key in enumerate(keys):
+        for key, nv, npl_j, nlead_j, mx_j in rows:
             st = per.get(key)
             if st is None:
                 st = per[key] = LaneStats()
             st.rounds += 1
-            st.vehicles += int(nveh[j])
-            st.platooned += int(npl[j])
-            st.platoons += int(nlead[j])
-            if mx[j] > st.max_size:
-                st.max_size = int(mx[j])
+            st.vehicles += nv
+            st.platooned += npl_j
+            st.platoons += nlead_j
+            if mx_j > st.max_size:
+                st.max_size = mx_j
                 self.max_per_lane_size = max(self.max_per_lane_size, st.max_size)
 
     def summary(self, control_interval_s: float) -> dict:
