@@ -9,6 +9,8 @@ policy's v_e grid (``core.speeds.OperatingSpeed``).  At equilibrium these are wh
 
 from __future__ import annotations
 
+import math
+
 import numpy as np
 from numpy.typing import NDArray
 
@@ -52,7 +54,13 @@ def told_v_e(speed: NDArray[np.float64], grid: tuple[float, float] | None, t_s: 
     if not len(speed):
         return None
     lo, step = (0.0, V_E_TRAIN_STEP_MS) if grid is None else grid
-    return (rule or OperatingSpeed()).next(on_grid(float(speed[0]), lo, step), t_s, state)
+    front = on_grid(float(speed[0]), lo, step)
+    if front <= 0.0:
+        # a standing front (a lane's queue, the end of an acceleration lane): the grid's
+        # smallest positive speed.  Observation version 2 needs v_e > 0, and it encodes
+        # every v_e <= VE_LO_MS (15 m/s) alike, so the policy sees what 0 would give it
+        front = float(np.round(lo + (math.floor(-lo / step) + 1) * step, 6))
+    return (rule or OperatingSpeed()).next(front, t_s, state)
 
 
 def observe_again(last: NDArray[np.float32], csum: NDArray[np.int64],

@@ -216,3 +216,20 @@ def test_each_lane_is_told_its_own_v_e(tmp_path: Path) -> None:
         assert told == tuple(on_grid(float(speed[a]), lo, step) for a in starts.tolist())
     finally:
         libsumo.close()
+
+
+@pytest.mark.parametrize("grid,want", [(None, 0.05), ((20.0, 0.1), 0.1), ((20.87, 0.5), 0.37)])
+def test_a_standing_front_is_told_the_smallest_positive_v_e(grid, want) -> None:
+    """A lane whose front vehicle stands (a queue, the acceleration lane's end) is told the
+    grid's smallest positive speed: version 2 needs v_e > 0 and encodes all v_e <= 15 m/s
+    alike."""
+    from platoonctl.core.observation import encode_ve
+    from platoonctl.core.speeds import SpeedState
+    from platoonctl.sumo.decision import told_v_e
+
+    for v in (0.0, 0.01):
+        got = told_v_e(np.array([v, 20.0]), grid, 0.0, SpeedState())
+        assert got == pytest.approx(want, abs=1e-9) and got > 0
+        assert encode_ve(got) == encode_ve(0.0)
+    assert told_v_e(np.array([20.0]), grid, 0.0, SpeedState()) == pytest.approx(
+        20.0 if grid is None or grid[0] == 20.0 else 19.87)
