@@ -455,6 +455,15 @@ class PlatoonController:
         self._carry, self.topology = self.topology, None  # re-plan with it exempt
         self._stable, self._skip = False, 0
 
+    def replan(self) -> None:
+        """Decide afresh at the next control round even if its inputs repeat the last
+        round's: the policy's rule itself changed (the SUMO env's held actions,
+        ``platoonctl.envs.sumo_episode``), so a repeated input no longer means a repeated
+        decision."""
+        self._stable, self._skip = False, 0
+        self._last_obs = self._last_actions = None
+        self._oracle_key = None
+
     def _reorder(self, ids: list[str], lane: NDArray[np.int64] | None = None) -> None:
         """New lane order (vehicles entered, left or changed lane, overlap after a
         collision): permute."""
