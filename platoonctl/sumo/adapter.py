@@ -16,6 +16,7 @@ from __future__ import annotations
 import contextlib
 import functools
 import io
+import math
 import os
 import subprocess
 import sys
@@ -95,6 +96,13 @@ class _Default(dict):
 
     def __missing__(self, key: object) -> object:
         return self.default
+
+
+def _in_lane_order(lane: NDArray[np.int64], pos: NDArray[np.float64]) -> bool:
+    """Rows already in lane blocks, front to back (``core.lane_order`` keeps them as they
+    are)."""
+    d = lane[1:] - lane[:-1]
+    return bool((d >= 0).all() and ((d > 0) | (pos[:-1] >= pos[1:])).all())
 
 
 class SumoAdapter:
@@ -348,16 +356,27 @@ class SumoAdapter:
         self._key_of = _Default(lane_keys, 10**6)
         self._off_of = _Default({ln: offsets.get(ln.rsplit("_", 1)[0], 0.0)
                                  for ln in lane_keys}, 0.0)
+        self._last_lanes: list[str] | None = None  # _lane_state's last lane ids
+        self._last_off = np.zeros(0)
+        self._last_key = np.zeros(0, dtype=np.int64)
 
     def _lane_state(self, ids: Sequence[str]) -> tuple[NDArray[np.float64],
                                                         NDArray[np.int64]]:
-        """Positions along the road and lane keys of ``ids`` (multi-lane corridor)."""
+        """Positions along the road and lane keys of ``ids`` (multi-lane corridor).  The
+        offsets and keys are looked up again only when some vehicle's lane id is not the
+        last read's (most steps nobody changes lane or edge; one list comparison, in C)."""
         n = len(ids)
         lanes = list(map(self._getlaneid, ids))
+        if lanes != self._last_lanes:
+            self._last_lanes = lanes
+            self._last_off = np.fromiter(map(self._off_of.__getitem__, lanes),
+                                         dtype=np.float64, count=n)
+            self._last_key = np.fromiter(map(self._key_of.__getitem__, lanes),
+                                         dtype=np.int64, count=n)
+            self._last_key.flags.writeable = False  # shared by the reads until a change
         pos = np.fromiter(map(self._getpos, ids), dtype=np.float64, count=n)
-        pos += np.fromiter(map(self._off_of.__getitem__, lanes), dtype=np.float64, count=n)
-        key = np.fromiter(map(self._key_of.__getitem__, lanes), dtype=np.int64, count=n)
-        return pos, key
+        pos += self._last_off
+        return pos, self._last_key
 
     def lane_keys(self, ids: Sequence[str]) -> NDArray[np.int64]:
         """Lane key of each vehicle (``inputs.Road.lane_keys``; a lane off the corridor: a
@@ -411,6 +430,9 @@ class SumoAdapter:
         else:
             acc = np.zeros(n)
         if lane is not None:
+            if n < 2 or _in_lane_order(lane, pos):  # the usual read: nobody overtook
+                return VehicleState(ids if isinstance(ids, list) else list(ids), pos, spd, acc,
+                                    lane)
             lo = lane_order(lane, pos)
             order = lo.order
             if n < 2 or (order == np.arange(n)).all():
@@ -485,7 +507,7 @@ class SumoAdapter:
         self._api.vehicle.setType(vid, vtype)
 
     def set_tau(self, vid: str, tau: float) -> None:
-        if not (np.isfinite(tau) and tau > 0):  # libsumo accepts nonsense silently
+        if not (math.isfinite(tau) and tau > 0):  # libsumo accepts nonsense silently
             raise ValueError(f"tau: must be positive and finite, got {tau!r}")
         self._api.vehicle.setTau(vid, float(tau))
 

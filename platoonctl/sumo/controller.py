@@ -276,6 +276,7 @@ class PlatoonController:
         self._ctrl_ms = round(cfg.control_interval_s * 1000)
         #: vehicle -> (type code, its own vType, its vType's limits as SUMO holds them)
         self._info: dict[str, tuple[int, str, VTypeLimits]] = {}
+        self._limit_rows: dict[str, tuple[float, ...]] = {}  # vType -> _read_vehicles' row
         self._limits: dict[str, VTypeLimits] = {}  # vType -> limits
         #: (base vType, pattern) of every derived pattern vType loaded or created
         self._derived: set[tuple[str, int]] = {
@@ -366,6 +367,8 @@ class PlatoonController:
         self._obs_ve: float | None = None
         self._speed_rule = OperatingSpeed()  # the told v_e, one rule (core.speeds)
         self._speed_state = SpeedState()
+        #: multi-lane: lane key -> the told v_e's state of that lane (``_measured_v_e``)
+        self._lane_speed_states: dict[int, SpeedState] = {}
         #: this road order's oracle actions by (range checks, v_e): a solve is a function of
         #: the types (fixed until a reorder), the range checks and v_e only
         self._oracle_cache: dict[tuple[bytes, float], NDArray[np.int8]] = {}
@@ -501,16 +504,23 @@ class PlatoonController:
     def _read_vehicles(self, ids: list[str]) -> None:
         """Types and vType limits of the vehicles ``ids`` (road order), from ``_vehicle``."""
         info = [self._vehicle(v) for v in ids]
-        self.types = np.array([i[0] for i in info], dtype=np.int8)
+        n = len(info)
+        self.types = np.fromiter((i[0] for i in info), dtype=np.int8, count=n)
         self._base = [i[1] for i in info]
-        self.length = np.array([i[2].length for i in info], dtype=np.float64)
-        self.min_gap = np.array([i[2].min_gap for i in info], dtype=np.float64)
-        self._tau0 = np.array([i[2].tau for i in info], dtype=np.float64)
-        self._accel = np.array([i[2].accel for i in info], dtype=np.float64)
-        self._edecel = np.array([i[2].emergency_decel for i in info], dtype=np.float64)
-        self._vmax = np.array([i[2].max_speed for i in info], dtype=np.float64)
+        # one row of limits per vType, built once (a reorder re-reads every vehicle)
+        rows = self._limit_rows
+        lim = np.array([rows.get(i[1]) or self._limit_row(i[1], i[2]) for i in info],
+                       dtype=np.float64).reshape(n, 6)
+        (self.length, self.min_gap, self._tau0, self._accel, self._edecel,
+         self._vmax) = (np.ascontiguousarray(lim[:, j]) for j in range(6))
         self._vdes = self._vmax.copy()
         self._vdes_due = True
+
+    def _limit_row(self, vtype: str, lim: VTypeLimits) -> tuple[float, ...]:
+        """``_read_vehicles``' columns of a vType's limits (cached per vType)."""
+        row = (lim.length, lim.min_gap, lim.tau, lim.accel, lim.emergency_decel, lim.max_speed)
+        self._limit_rows[vtype] = row
+        return row
 
     def _set_lanes(self, lane: NDArray[np.int64] | None) -> None:
         """The lane blocks of the new order (``core.lane_order``; rows already in it)."""
@@ -521,7 +531,7 @@ class PlatoonController:
             if self.lanes is None:
                 self.lanes = LaneMonitor(self.cfg.lane_change, self._headways, self.cfg.l_max)
             self._lane = lane
-            self._starts = np.flatnonzero(np.r_[True, lane[1:] != lane[:-1]]) if n else \
+            self._starts = np.flatnonzero(np.concatenate(([True], lane[1:] != lane[:-1]))) if n else \
                 np.zeros(0, dtype=np.intp)
         self._first = np.zeros(n, dtype=bool)
         self._first[self._starts] = True
@@ -615,8 +625,8 @@ class PlatoonController:
                 and len(self.topology.z) == len(ids):
             self.lanes.account(self._lane, self.topology, self._starts)  # driven since
         if self.lanes is not None and (self.lanes.wishes(self.adapter, ids, self._t)
-                                       or self.lanes.busy):
-            # a member leaves first, or a held-off gap may have opened: decide this round
+                                       or self.lanes.busy and self._veto_due(state)):
+            # a member leaves first, or a hold-off / leave-first ends: decide this round
             self._stable = False
         self._vdes_due = True
         stable = self._stable and self._cacheable and self._in_range is not None
@@ -640,6 +650,13 @@ class PlatoonController:
             self._ramp()
             return
         self._adopt(ids, topo, prev, carried, in_range)
+
+    def _veto_due(self, state: VehicleState) -> bool:
+        """Some lane veto (``LaneMonitor.veto``) ends this round."""
+        assert self.lanes is not None
+        return self.lanes.veto_due(ids=state.ids, types=self.types,
+                                   spacing=self._spacing(state.pos), speed=state.speed,
+                                   length=self.length, min_gap=self.min_gap, t=self._t)
 
     def _same_order(self, state: VehicleState) -> bool:
         """The rows are the last round's: the same vehicles in the same lanes, same order."""
@@ -681,13 +698,22 @@ class PlatoonController:
             self._carry = None
         return prev, carried
 
-    def _measured_v_e(self, speed: NDArray[np.float64]) -> float | None:
+    def _measured_v_e(self, speed: NDArray[np.float64]) -> float | tuple[float, ...] | None:
         """v_e told to observation-version-2 policies (None for other policies): the front
-        vehicle's held speed (``told_v_e``, ``core.speeds.OperatingSpeed``)."""
+        vehicle's held speed (``told_v_e``, ``core.speeds.OperatingSpeed``).  On a multi-lane
+        road one per lane block, in block order: each lane's front vehicle, held by the
+        lane key's own ``SpeedState`` (a lane's v_e is its own traffic's)."""
         if not self._contextual:
             return None
-        return told_v_e(speed, self._v_grid, self._control_time_s(), self._speed_state,
-                        self._speed_rule)
+        t = self._control_time_s()
+        if self._lane is None:
+            return told_v_e(speed, self._v_grid, t, self._speed_state, self._speed_rule)
+        states = self._lane_speed_states
+        return tuple(
+            told_v_e(speed[a:a + 1], self._v_grid, t,
+                     states.setdefault(key, SpeedState()), self._speed_rule)  # type: ignore[misc]
+            for a, key in zip(self._starts.tolist(), self._lane[self._starts].tolist(),
+                              strict=True))
 
     def _control_time_s(self) -> float:
         """Time of this control round since the controller started [s]."""
@@ -741,10 +767,10 @@ class PlatoonController:
                         and np.array_equal(topo.z, prev.z)
                         and np.array_equal(topo.pattern, prev.pattern)
                         and np.array_equal(topo.platoon_id, prev.platoon_id))
-        self._n_ramping = -1  # recount
         self._in_range = in_range
         self.topology = topo
-        self._apply(ids, topo)
+        if self._apply(ids, topo):
+            self._n_ramping = -1  # new commands: recount the ramping rows
         if self.lanes is not None and self._lane is not None:
             self.lanes.adopted(self.adapter, ids, self._lane, prev, topo, self.types)
         self._ramp()
@@ -850,7 +876,9 @@ class PlatoonController:
                 "v_e_last_mps": self._speed_state.v_e,
                 "rounds_by_v_e": {f"{v:g}": n for v, n in sorted(self.oracle_v_e_rounds.items())}}
 
-    def _apply(self, ids: list[str], topo: Topology) -> None:
+    def _apply(self, ids: list[str], topo: Topology) -> bool:
+        """Command ``topo``'s changes; True when some pattern changed (the headways and
+        their ramps may have: ``_ramp`` recounts its rows)."""
         a = self.adapter
         lead = np.zeros(len(ids), dtype=bool)
         if self.leader_id is not None:
@@ -866,7 +894,7 @@ class PlatoonController:
         new = topo.pattern
         changed = (new != self._pattern) & (new != NO_PATTERN) & ~lead
         if not changed.any():
-            return
+            return False
         ramp = self.cfg.headway_ramp_s_per_s > 0
         for k in np.flatnonzero(changed).tolist():
             vid = ids[k]
@@ -898,6 +926,7 @@ class PlatoonController:
                 self._is_paper[k] = True
                 a.set_speed_mode(vid, PAPER_SPEED_MODE)
         self._paper_cache = None
+        return True
 
     def _ramp(self) -> None:
         """One ramp increment of every headway still below its target (the ramping rows are

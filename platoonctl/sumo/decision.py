@@ -9,6 +9,8 @@ policy's v_e grid (``core.speeds.OperatingSpeed``).  At equilibrium these are wh
 
 from __future__ import annotations
 
+import math
+
 import numpy as np
 from numpy.typing import NDArray
 
@@ -23,17 +25,21 @@ from platoonctl.policy.base import ConstantPolicy, Policy
 
 def observe(types: NDArray[np.int8], prev: Topology, policy: Policy,
             spacing_m: NDArray[np.float64], comm_range_m: float,
-            v_e: float | None, starts: NDArray[np.intp] | None = None) -> NDArray[np.float32]:
+            v_e: float | tuple[float, ...] | None, starts: NDArray[np.intp] | None = None
+            ) -> NDArray[np.float32]:
     """The observations of every vehicle (road order) for this round's policy call.
 
     The policy's observation version decides the fields (core.observation.obs_context):
     version 2 adds v_e, the operating speed [m/s], and the local type mix within
     comm_range_m of the measured front-to-front distances.  ``starts``: the lane blocks of
     a multi-lane road (``core.lane_order``; None = one lane): every field is of the
-    vehicle's own lane (predecessor, follower, local mix)."""
-    ctx = obs_context(policy, v_e, spacing_m, comm_range_m)
+    vehicle's own lane (predecessor, follower, local mix; ``v_e`` a tuple: one per block)."""
+    lane_v = v_e if isinstance(v_e, tuple) else None
+    ctx = obs_context(policy, lane_v[0] if lane_v else v_e, spacing_m,  # type: ignore[arg-type]
+                      comm_range_m)
     if starts is not None and len(starts) > 1:
-        return lane_observations(types, prev.z, prev.headway_s, starts, **ctx)
+        return lane_observations(types, prev.z, prev.headway_s, starts, lane_v_e=lane_v,
+                                 **ctx)
     return build_observations(types, prev.z, prev.headway_s, **ctx)
 
 
@@ -48,7 +54,13 @@ def told_v_e(speed: NDArray[np.float64], grid: tuple[float, float] | None, t_s: 
     if not len(speed):
         return None
     lo, step = (0.0, V_E_TRAIN_STEP_MS) if grid is None else grid
-    return (rule or OperatingSpeed()).next(on_grid(float(speed[0]), lo, step), t_s, state)
+    front = on_grid(float(speed[0]), lo, step)
+    if front <= 0.0:
+        # a standing front (a lane's queue, the end of an acceleration lane): the grid's
+        # smallest positive speed.  Observation version 2 needs v_e > 0, and it encodes
+        # every v_e <= VE_LO_MS (15 m/s) alike, so the policy sees what 0 would give it
+        front = float(np.round(lo + (math.floor(-lo / step) + 1) * step, 6))
+    return (rule or OperatingSpeed()).next(front, t_s, state)
 
 
 def observe_again(last: NDArray[np.float32], csum: NDArray[np.int64],

@@ -37,6 +37,7 @@ from __future__ import annotations
 
 from dataclasses import dataclass, field
 from enum import StrEnum
+from itertools import repeat
 from typing import TYPE_CHECKING
 
 import numpy as np
@@ -102,6 +103,8 @@ class LaneMonitor:
     max_per_lane_size: int = 0
     opened_without_emergency: int = 0  # hold-offs released because the gap opened
     timed_out: int = 0  # hold-offs released by HOLD_OFF_MAX_S
+    #: ``account``'s last inputs (topology, lane, starts: identity) and per-lane counts
+    _account_last: tuple | None = field(default=None, repr=False)
 
     @property
     def busy(self) -> bool:
@@ -115,34 +118,33 @@ class LaneMonitor:
         """Count lane changes and cut-ins of the new order; the carried topology with every
         vehicle that changed lane taken out of its platoon (it is re-planned in its new lane
         only)."""
-        old_key = {}
-        if old_lane is not None and len(old_lane) == len(old_ids):
-            old_key = dict(zip(old_ids, old_lane.tolist(), strict=True))
-        changed = np.zeros(len(ids), dtype=bool)
-        for k, (vid, key) in enumerate(zip(ids, lane.tolist(), strict=True)):
-            was = old_key.get(vid)
-            if was is None or was == key:
-                continue
-            changed[k] = True
-            if was >= RAMP_KEY_STRIDE and key < RAMP_KEY_STRIDE:
-                self.ramp_merges += 1
-            elif was < RAMP_KEY_STRIDE and key < RAMP_KEY_STRIDE:
-                self.lane_changes += 1
-            self.leaving.pop(vid, None)
-        old_pl: dict[str, str] = {}
-        if old_topo is not None and len(old_topo.z) == len(old_ids):
-            pid = old_topo.platoon_id
-            for k in np.flatnonzero((pid >= 0) & (old_topo.size >= 2)).tolist():
-                old_pl[old_ids[k]] = old_ids[int(pid[k])]
         n = len(ids)
-        for k in range(1, n - 1):  # a vehicle between two members of one (old) platoon
-            if lane[k - 1] != lane[k] or lane[k + 1] != lane[k]:
-                continue
-            a, v, b = ids[k - 1], ids[k], ids[k + 1]
-            pa = old_pl.get(a)
-            if pa is not None and old_pl.get(b) == pa and old_pl.get(v) != pa:
+        key = np.asarray(lane, dtype=np.int64)
+        # each new row's row in the old order (-1: new on the road), one C-level dict pass
+        old_row = dict(zip(old_ids, range(len(old_ids)), strict=True))
+        src = np.fromiter(map(old_row.get, ids, repeat(-1)), dtype=np.int64, count=n)
+        seen = src >= 0
+        changed = np.zeros(n, dtype=bool)
+        if old_lane is not None and len(old_lane) == len(old_ids):
+            was = np.where(seen, np.asarray(old_lane, dtype=np.int64)[np.maximum(src, 0)], key)
+            changed = seen & (was != key)
+            main = key < RAMP_KEY_STRIDE
+            self.ramp_merges += int(np.count_nonzero(changed & main & (was >= RAMP_KEY_STRIDE)))
+            self.lane_changes += int(np.count_nonzero(changed & main & (was < RAMP_KEY_STRIDE)))
+            if self.leaving:
+                for k in np.flatnonzero(changed).tolist():
+                    self.leaving.pop(ids[k], None)
+        # a vehicle between two members of one (old) platoon: a cut-in.  ``lead``: the old
+        # row of each new row's old platoon leader (platoons of >= 2 only; -1 none)
+        if old_topo is not None and len(old_topo.z) == len(old_ids) and n >= 3:
+            pid = old_topo.platoon_id.astype(np.int64)
+            old_lead = np.where((pid >= 0) & (old_topo.size >= 2), pid, -1)
+            lead = np.where(seen, old_lead[np.maximum(src, 0)], -1)
+            a, v, b = lead[:-2], lead[1:-1], lead[2:]
+            same = (key[:-2] == key[1:-1]) & (key[2:] == key[1:-1])
+            for k in (np.flatnonzero(same & (a >= 0) & (b == a) & (v != a)) + 1).tolist():
                 self.cut_ins += 1
-                self.hold_off[b] = t
+                self.hold_off[ids[k + 1]] = t
         if carried is None or not changed.any():
             return carried
         pid = carried.platoon_id.copy()
@@ -165,20 +167,15 @@ class LaneMonitor:
         out = actions.copy()
         for vid, since in list(self.hold_off.items()):
             k = row.get(vid)
-            if k is None or k == 0:
-                del self.hold_off[vid]
+            why = self._hold_off_ends(k, since, types, spacing, speed, length, min_gap, t)
+            if why is None:
+                out[k] = 0  # type: ignore[index]
                 continue
-            own = int(_OWN[types[k]])
-            T = float(self.headways[own]) if own >= 0 else 0.0
-            gap = spacing[k] - length[k - 1] - min_gap[k]  # bumper gap net of s0 [m]
-            if spacing[k] > 0 and gap >= T * speed[k]:
+            del self.hold_off[vid]
+            if why == "opened":
                 self.opened_without_emergency += 1
-                del self.hold_off[vid]
-            elif t - since >= HOLD_OFF_MAX_S:
+            elif why == "timed_out":
                 self.timed_out += 1
-                del self.hold_off[vid]
-            else:
-                out[k] = 0
         for vid, since in list(self.leaving.items()):
             k = row.get(vid)
             if k is None or t - since >= LEAVE_MAX_S:
@@ -186,6 +183,37 @@ class LaneMonitor:
             else:
                 out[k] = 0
         return out
+
+    def veto_due(self, ids: list[str], types: NDArray[np.int8], spacing: NDArray[np.float64],
+                 speed: NDArray[np.float64], length: NDArray[np.float64],
+                 min_gap: NDArray[np.float64], t: float) -> bool:
+        """Whether ``veto`` would end a hold-off or a leave-first this round (the same
+        tests, nothing changed).  While none ends, the vetoes are the last round's, so a
+        round whose other inputs repeat may repeat its topology."""
+        row = {v: k for k, v in enumerate(ids)} if self.hold_off or self.leaving else {}
+        for vid, since in self.hold_off.items():
+            if self._hold_off_ends(row.get(vid), since, types, spacing, speed, length, min_gap,
+                                   t) is not None:
+                return True
+        return any(row.get(vid) is None or t - since >= LEAVE_MAX_S
+                   for vid, since in self.leaving.items())
+
+    def _hold_off_ends(self, k: int | None, since: float, types: NDArray[np.int8],
+                       spacing: NDArray[np.float64], speed: NDArray[np.float64],
+                       length: NDArray[np.float64], min_gap: NDArray[np.float64],
+                       t: float) -> str | None:
+        """Why the hold-off of row ``k`` ends this round ("gone": no longer behind anyone;
+        "opened": its gap reached T_A v; "timed_out"), None: it goes on."""
+        if k is None or k == 0:
+            return "gone"
+        own = int(_OWN[types[k]])
+        T = float(self.headways[own]) if own >= 0 else 0.0
+        gap = spacing[k] - length[k - 1] - min_gap[k]  # bumper gap net of s0 [m]
+        if spacing[k] > 0 and gap >= T * speed[k]:
+            return "opened"
+        if t - since >= HOLD_OFF_MAX_S:
+            return "timed_out"
+        return None
 
     # -- a new topology
     def adopted(self, adapter: SumoAdapter, ids: list[str], lane: NDArray[np.int64],
@@ -240,23 +268,29 @@ class LaneMonitor:
         ``starts``)."""
         if not len(lane):
             return
-        inp = topo.size >= 2
-        keys = lane[starts].tolist()
-        nveh = np.diff(np.append(starts, len(lane)))
-        npl = np.add.reduceat(inp.astype(np.int64), starts)
-        nlead = np.add.reduceat((inp & (topo.z == 1)).astype(np.int64), starts)
-        mx = np.maximum.reduceat(topo.size.astype(np.int64), starts)
+        last = self._account_last
+        if last is not None and last[0] is topo and last[1] is lane and last[2] is starts:
+            rows = last[3]  # the same rounds' inputs: the same per-lane counts
+        else:
+            inp = topo.size >= 2
+            nveh = np.diff(np.append(starts, len(lane)))
+            npl = np.add.reduceat(inp.astype(np.int64), starts)
+            nlead = np.add.reduceat((inp & (topo.z == 1)).astype(np.int64), starts)
+            mx = np.maximum.reduceat(topo.size.astype(np.int64), starts)
+            rows = list(zip(lane[starts].tolist(), nveh.tolist(), npl.tolist(), nlead.tolist(),
+                            mx.tolist(), strict=True))
+            self._account_last = (topo, lane, starts, rows)
         per = self.per_lane
-        for j, key in enumerate(keys):
+        for key, nv, npl_j, nlead_j, mx_j in rows:
             st = per.get(key)
             if st is None:
                 st = per[key] = LaneStats()
             st.rounds += 1
-            st.vehicles += int(nveh[j])
-            st.platooned += int(npl[j])
-            st.platoons += int(nlead[j])
-            if mx[j] > st.max_size:
-                st.max_size = int(mx[j])
+            st.vehicles += nv
+            st.platooned += npl_j
+            st.platoons += nlead_j
+            if mx_j > st.max_size:
+                st.max_size = mx_j
                 self.max_per_lane_size = max(self.max_per_lane_size, st.max_size)
 
     def summary(self, control_interval_s: float) -> dict:

@@ -183,3 +183,53 @@ def test_cut_in_splits_opens_the_gap_and_reforms(tmp_path: Path) -> None:
     assert ln["hold_offs_opened"] == 1 and ln["hold_offs_timed_out"] == 0
     assert s["collisions"]["count"] == 0 and s["emergency_brakings"]["count"] == 0
     assert s["platoons"]["final_count"] == 1  # re-formed (PS2: the human inside)
+
+
+def test_each_lane_is_told_its_own_v_e(tmp_path: Path) -> None:
+    """An observation-version-2 policy on a corridor is told one v_e per lane: the front
+    vehicle of each lane block, on the policy's grid, held by that lane key's own state."""
+    import libsumo
+
+    from platoonctl.core.speeds import V_E_TRAIN_STEP_MS, on_grid
+    from platoonctl.sumo.controller import ControllerConfig
+    from platoonctl.sumo.plugin import prepare
+
+    cfg = _corridor(tmp_path, end=60.0)
+    plugin = prepare(cfg, tmp_path / "work", type_map=TYPES)
+    libsumo.start(["sumo", "-c", str(cfg), *plugin.sumo_args, "--no-warnings"])
+    try:
+        ctrl = plugin.controller("drl", ControllerConfig())
+        assert ctrl._contextual
+        for k in range(1, 601):
+            libsumo.simulationStep()
+            ctrl.step(k / 10)
+            if ctrl._lane is not None and len(ctrl._starts) >= 2 and k >= 300:
+                break
+        starts, lane = ctrl._starts, ctrl._lane
+        assert len(starts) >= 2
+        speed = ctrl._state.speed
+        keys = lane[starts].tolist()
+        assert set(keys) <= set(ctrl._lane_speed_states)  # every lane has its own state
+        ctrl._lane_speed_states = {}  # fresh states tell the front speeds as they are
+        told = ctrl._measured_v_e(speed)
+        lo, step = ctrl._v_grid or (0.0, V_E_TRAIN_STEP_MS)
+        assert told == tuple(on_grid(float(speed[a]), lo, step) for a in starts.tolist())
+    finally:
+        libsumo.close()
+
+
+@pytest.mark.parametrize("grid,want", [(None, 0.05), ((20.0, 0.1), 0.1), ((20.87, 0.5), 0.37)])
+def test_a_standing_front_is_told_the_smallest_positive_v_e(grid, want) -> None:
+    """A lane whose front vehicle stands (a queue, the acceleration lane's end) is told the
+    grid's smallest positive speed: version 2 needs v_e > 0 and encodes all v_e <= 15 m/s
+    alike."""
+    from platoonctl.core.observation import encode_ve
+    from platoonctl.core.speeds import SpeedState
+    from platoonctl.sumo.decision import told_v_e
+
+    for v in (0.0, 0.01):
+        got = told_v_e(np.array([v, 20.0]), grid, 0.0, SpeedState())
+        assert got == pytest.approx(want, abs=1e-9) and got > 0
+        assert encode_ve(got) == encode_ve(0.0)
+    assert told_v_e(np.array([20.0]), grid, 0.0, SpeedState()) == pytest.approx(
+        20.0 if grid is None or grid[0] == 20.0 else 19.87)
