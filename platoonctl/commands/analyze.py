@@ -42,7 +42,7 @@ def add_scenario_options(p: argparse.ArgumentParser) -> None:
     g.add_argument("--lanes", type=int, default=1, metavar="N",
                    help="lanes of the road: N independent sequences of --n vehicles each, "
                    "capacity and G_h summed over the lanes (an approximation: no lane "
-                   "changes, lanes independent; docs/analysis.md)")
+                   "changes, lanes independent; docs/core.md)")
     g = p.add_argument_group("topology")
     add_topology(g)
     add_v_e(g, "of capacity, G_h and the range check")

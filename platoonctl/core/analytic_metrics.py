@@ -160,7 +160,7 @@ def road_metrics(m: SequenceMetrics, lanes: int) -> SequenceMetrics:
     """A multi-lane road from the metrics of its lanes' sequences, ``lanes`` consecutive
     rows per road (rows e*lanes .. e*lanes+lanes-1 are road e's lanes).
 
-    An approximation, stated as such (docs/analysis.md): capacity and G_h of the road are the
+    An approximation, stated as such (docs/core.md): capacity and G_h of the road are the
     *sums* over its lanes (the lanes are independent: no lane changes, no interaction between
     lanes); platoons are counted over all lanes, the mean size is the mean over the road's
     platoons, the max size the largest of any lane.  ``lanes`` = 1: ``m`` itself."""
