@@ -612,9 +612,11 @@ def write_lane_table(path: Path, rec: Recorder) -> None:
     from platoonctl.sumo.recorder import LANE_COLUMNS
 
     rows = np.concatenate(rec.lane_chunks)
+    # one %-template per row over Python floats (tolist): the same text as formatting each
+    # value with f"{x:.6g}" / int(x), several times faster
+    row = "%.6g,%d,%d" + ",%.6g" * (rows.shape[1] - 3) if rows.ndim == 2 else ""
     lines = [",".join(LANE_COLUMNS)]
-    lines += [f"{r[0]:.6g},{int(r[1])},{int(r[2])}," + ",".join(f"{x:.6g}" for x in r[3:])
-              for r in rows]
+    lines += [row % tuple(r) for r in rows.tolist()]
     atomic.write_text(path, "\n".join(lines) + "\n")
 
 
