@@ -475,7 +475,10 @@ class PlatoonController:
         old_ids, old_lane = self._ids, self._lane
         self._ids = ids  # the caller's list: an identity check is enough while it is reused
         self._set_lanes(lane)
-        self._read_vehicles(ids)
+        if len(self.types) == moved.n_old == len(old_ids) and moved.n_old:
+            self._permute_vehicles(ids, moved)
+        else:
+            self._read_vehicles(ids)
         self._find_ctvs()
         # the last topology in the new order (entering vehicles: no platoon): the next round's
         # observations see the platoons as they were, not a road without platoons
@@ -513,6 +516,34 @@ class PlatoonController:
                        dtype=np.float64).reshape(n, 6)
         (self.length, self.min_gap, self._tau0, self._accel, self._edecel,
          self._vmax) = (np.ascontiguousarray(lim[:, j]) for j in range(6))
+        self._vdes = self._vmax.copy()
+        self._vdes_due = True
+
+    def _permute_vehicles(self, ids: list[str], moved: _Reorder) -> None:
+        """``_read_vehicles`` by permutation: the rows of the vehicles still on the road are
+        their old rows (types and limits are fixed per vehicle, cached in ``_info``); only
+        the vehicles that entered are looked up.  Same arrays, a fraction of the cost."""
+        src, have = moved.src, moved.have
+        keep = src[have]
+        cols = (self.types, self.length, self.min_gap, self._tau0, self._accel,
+                self._edecel, self._vmax)
+        out = [np.empty(len(ids), dtype=c.dtype) for c in cols]
+        for o, c in zip(out, cols, strict=True):
+            o[have] = c[keep]
+        base = self._base
+        new_base = [base[j] if j >= 0 else "" for j in src.tolist()]
+        entered = np.flatnonzero(~have).tolist()
+        if entered:
+            rows = self._limit_rows
+            for k in entered:
+                code, vt, lim = self._vehicle(ids[k])
+                new_base[k] = vt
+                vals = (code, *(rows.get(vt) or self._limit_row(vt, lim)))
+                for o, x in zip(out, vals, strict=True):
+                    o[k] = x
+        (self.types, self.length, self.min_gap, self._tau0, self._accel, self._edecel,
+         self._vmax) = out
+        self._base = new_base
         self._vdes = self._vmax.copy()
         self._vdes_due = True
 
