@@ -105,6 +105,8 @@ class LaneMonitor:
     timed_out: int = 0  # hold-offs released by HOLD_OFF_MAX_S
     #: ``account``'s last inputs (topology, lane, starts: identity) and per-lane counts
     _account_last: tuple | None = field(default=None, repr=False)
+    _rows_ids: list[str] | None = field(default=None, repr=False)
+    _rows_of: dict[str, int] = field(default_factory=dict, repr=False)
 
     @property
     def busy(self) -> bool:
@@ -163,7 +165,7 @@ class LaneMonitor:
         leaving first; release the hold-offs whose gap opened."""
         if not self.hold_off and not self.leaving:
             return actions
-        row = {v: k for k, v in enumerate(ids)} if self.hold_off or self.leaving else {}
+        row = self._rows(ids) if self.hold_off or self.leaving else {}
         out = actions.copy()
         for vid, since in list(self.hold_off.items()):
             k = row.get(vid)
@@ -184,13 +186,20 @@ class LaneMonitor:
                 out[k] = 0
         return out
 
+    def _rows(self, ids: list[str]) -> dict[str, int]:
+        """Row of each id, kept while the caller passes the same list object (the
+        controller reuses one list per road order, as the recorder relies on too)."""
+        if ids is not self._rows_ids or len(ids) != len(self._rows_of):
+            self._rows_ids, self._rows_of = ids, {v: k for k, v in enumerate(ids)}
+        return self._rows_of
+
     def veto_due(self, ids: list[str], types: NDArray[np.int8], spacing: NDArray[np.float64],
                  speed: NDArray[np.float64], length: NDArray[np.float64],
                  min_gap: NDArray[np.float64], t: float) -> bool:
         """Whether ``veto`` would end a hold-off or a leave-first this round (the same
         tests, nothing changed).  While none ends, the vetoes are the last round's, so a
         round whose other inputs repeat may repeat its topology."""
-        row = {v: k for k, v in enumerate(ids)} if self.hold_off or self.leaving else {}
+        row = self._rows(ids) if self.hold_off or self.leaving else {}
         for vid, since in self.hold_off.items():
             if self._hold_off_ends(row.get(vid), since, types, spacing, speed, length, min_gap,
                                    t) is not None:
