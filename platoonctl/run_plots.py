@@ -184,6 +184,16 @@ def _title(tab: RunTables, what: str) -> str:
     return f"{what}: {scen}, policy {s.get('policy')}, dynamics {s.get('dynamics')} ({where})"
 
 
+def _finish_axes(ax: Any, tab: RunTables, ylabel: str, kind: str) -> None:
+    """What both pictures share after their lines: limits, the disturbance mark, labels, grid."""
+    ax.autoscale_view()
+    _mark_disturbance(ax, tab)
+    ax.set_xlabel("time [s]")
+    ax.set_ylabel(ylabel)
+    ax.set_title(_title(tab, kind), fontsize=11)
+    ax.grid(True, lw=0.3, color="0.85")
+
+
 def _mark_disturbance(ax: Any, tab: RunTables) -> None:
     dist = tab.summary.get("disturbance") or {}
     if dist.get("ran"):
@@ -230,12 +240,7 @@ def plot_time_space(tab: RunTables, path: Path) -> Path:
         lw = 1.4 if fam == "leader" else 0.9
         ax.add_collection(LineCollection(by_cls[c], colors=[_rgb(PALETTE[fam][role])],
                                          linewidths=lw, zorder=3 if fam == "leader" else 2))
-    ax.autoscale_view()
-    _mark_disturbance(ax, tab)
-    ax.set_xlabel("time [s]")
-    ax.set_ylabel("position along the road [m]")
-    ax.set_title(_title(tab, "time-space"), fontsize=11)
-    ax.grid(True, lw=0.3, color="0.85")
+    _finish_axes(ax, tab, "position along the road [m]", "time-space")
     note = "colour = type x platoon role" if tab.has_roles else (
         "colour = type\n(a run without roles.parquet)")
     _legend(fig, _class_handles(set(by_cls), tab.has_roles), note)
@@ -270,12 +275,7 @@ def plot_speeds(tab: RunTables, path: Path) -> Path:
     if mt.size:
         ax.plot(mt, mv, color="black", lw=1.2, zorder=4)
         handles.append(Line2D([], [], color="black", lw=1.2, label="mean over the road"))
-    ax.autoscale_view()
-    _mark_disturbance(ax, tab)
-    ax.set_xlabel("time [s]")
-    ax.set_ylabel("speed [m/s]")
-    ax.set_title(_title(tab, "speeds"), fontsize=11)
-    ax.grid(True, lw=0.3, color="0.85")
+    _finish_axes(ax, tab, "speed [m/s]", "speeds")
     _legend(fig, handles, "colour = type")
     atomic.save_figure(fig, path, dpi=DPI, pil_kwargs=PNG_OPTIONS)
     return path

@@ -413,6 +413,22 @@ def _complete(items: tuple[DemandItem, ...], net: _Net) -> list[tuple[str, ...]]
     return seqs
 
 
+def _chain_offsets(net: _Net,
+                   edges: list[str] | tuple[str, ...]) -> tuple[dict[str, float], float]:
+    """Start position of every edge of ``edges`` and of the internal edges between them,
+    driving them in order, and the length of the whole chain [m]."""
+    offsets: dict[str, float] = {}
+    x = 0.0
+    for k, e in enumerate(edges):
+        offsets[e] = x
+        x += net.length.get(e, 0.0)
+        if k + 1 < len(edges):
+            for ie in net.via.get((e, edges[k + 1]), []):
+                offsets[ie] = x
+                x += net.length.get(ie, 0.0)
+    return offsets, x
+
+
 def build_road(items: tuple[DemandItem, ...], net: _Net) -> Road:
     seqs = _complete(items, net)
     used = sorted({e for s in seqs for e in s})
@@ -438,15 +454,7 @@ def build_road(items: tuple[DemandItem, ...], net: _Net) -> Road:
     order = [starts[0]]
     while order[-1] in nxt and len(order) <= len(used):
         order.append(nxt[order[-1]])
-    offsets: dict[str, float] = {}
-    x = 0.0
-    for k, e in enumerate(order):
-        offsets[e] = x
-        x += net.length.get(e, 0.0)
-        if k + 1 < len(order):
-            for ie in net.via.get((e, order[k + 1]), []):
-                offsets[ie] = x
-                x += net.length.get(ie, 0.0)
+    offsets, x = _chain_offsets(net, order)
     return Road(tuple(order), offsets, x, {e: net.speed[e] for e in order if e in net.speed})
 
 
@@ -515,15 +523,7 @@ def build_corridor(seqs: list[tuple[str, ...]], net: _Net) -> Road:
     if len(set(main)) != len(main):
         raise ScenarioError(f"route {' '.join(main)!r} visits an edge twice (a ring; "
                             "platoonctl drives one corridor)")
-    offsets: dict[str, float] = {}
-    x = 0.0
-    for k, e in enumerate(main):
-        offsets[e] = x
-        x += net.length.get(e, 0.0)
-        if k + 1 < len(main):
-            for ie in net.via.get((e, main[k + 1]), []):
-                offsets[ie] = x
-                x += net.length.get(ie, 0.0)
+    offsets, x = _chain_offsets(net, main)
     for s in seqs:
         for _ in range(len(s)):  # propagate from the main line outwards, both directions
             grew = False

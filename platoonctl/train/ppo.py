@@ -46,6 +46,7 @@ from platoonctl.train.credit import FlipModel, Objective, flip_model, flip_value
 from platoonctl.train.distribution import TrainDistribution
 from platoonctl.train.env import EnvConfig, TopoVecEnv, draw_context
 from platoonctl.train.evaluation import EvalSetting, policy_rows
+from platoonctl.train.rollout import SharedRollout
 
 #: validation sequences: SeedSequence([seed, VAL_STREAM]); training uses default_rng(seed),
 #: evaluation SeedSequence([seed, 0xE7A1])
@@ -664,20 +665,6 @@ def iteration(args: Args, env: Any, actor: Actor, critic: Critic,
     return row
 
 
-class _SharedRollout(NamedTuple):
-    """E episodes x K rounds: the agent samples (observation, unit = k * E + e, sampled action,
-    its log-probability) and per (round, episode) the critic's value, reward and done."""
-
-    x: torch.Tensor
-    unit: torch.Tensor
-    act: torch.Tensor
-    logp: torch.Tensor
-    values: np.ndarray
-    rewards: np.ndarray
-    dones: np.ndarray
-    infos: list[dict[str, np.ndarray]]
-
-
 def _sample(logit: torch.Tensor,
             gen: torch.Generator) -> tuple[torch.Tensor, torch.Tensor, torch.Tensor]:
     """P(join), actions ~ Bernoulli(sigmoid(logit)) drawn from ``gen``, their log-probabilities."""
@@ -695,7 +682,7 @@ def _env_actions(mask: np.ndarray, a: torch.Tensor) -> np.ndarray:
 
 
 def _rollout_shared(args: Args, env: TopoVecEnv, actor: Actor, critic: Critic,
-                    gen: torch.Generator) -> _SharedRollout:
+                    gen: torch.Generator) -> SharedRollout:
     """Rollout: sampled actions of every agent, round by round, and the critic's values
     (E: the episodes the env steps at once; a SUMO env's mask changes as vehicles come/go)."""
     obs, _ = env.reset()
@@ -721,7 +708,7 @@ def _rollout_shared(args: Args, env: TopoVecEnv, actor: Actor, critic: Critic,
         logps.append(logp)
         values[k], rewards[k], dones[k] = v.numpy(), r, (term | trunc)
         infos.append(info)
-    return _SharedRollout(torch.cat(xs), torch.cat(units), torch.cat(acts), torch.cat(logps),
+    return SharedRollout(torch.cat(xs), torch.cat(units), torch.cat(acts), torch.cat(logps),
                           values, rewards, dones, infos)
 
 
@@ -733,7 +720,7 @@ class _UnitTargets(NamedTuple):
     round_frac: torch.Tensor
 
 
-def _shared_advantages(args: Args, roll: _SharedRollout) -> _UnitTargets:
+def _shared_advantages(args: Args, roll: SharedRollout) -> _UnitTargets:
     """Advantages: GAE over the K rounds of the shared episode reward, one per unit."""
     E, K = args.episodes_per_iter, args.rounds
     adv, ret = gae(roll.rewards, roll.values, roll.dones, np.zeros(E), args.gamma,
@@ -747,7 +734,7 @@ def _shared_advantages(args: Args, roll: _SharedRollout) -> _UnitTargets:
 
 
 def _update_shared(args: Args, actor: Actor, critic: Critic, opt: torch.optim.Optimizer,
-                   gen: torch.Generator, roll: _SharedRollout,
+                   gen: torch.Generator, roll: SharedRollout,
                    targets: _UnitTargets) -> dict[str, list[float]]:
     """Update: PPO epochs over minibatches of whole units (every agent of an (episode, round),
     as the critic pools them): clipped surrogate - entropy bonus + value loss."""

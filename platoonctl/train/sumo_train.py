@@ -15,13 +15,14 @@
 from __future__ import annotations
 
 import math
-from typing import TYPE_CHECKING, Any, NamedTuple
+from typing import TYPE_CHECKING, Any
 
 import numpy as np
 import torch
 
 from platoonctl.envs.sumo_config import VAL_STREAM, Draw, SumoEnvConfig, draw_episode
 from platoonctl.errors import PolicyError
+from platoonctl.train.rollout import SharedRollout as Rollout
 
 if TYPE_CHECKING:
     from platoonctl.envs.workers import SumoVecEnv
@@ -116,19 +117,6 @@ def validate(env: SumoVecEnv, actor: torch.nn.Module, draws: list[Draw]) -> dict
         caps += list(cap[:n])
     return {"val_reward": float(np.mean(rets)), "val_r_capacity": float(np.mean(caps)),
             "val_penalty_rate": 0.0}
-
-
-class Rollout(NamedTuple):
-    """The fields of ``ppo._SharedRollout`` (merge builds one)."""
-
-    x: torch.Tensor
-    unit: torch.Tensor
-    act: torch.Tensor
-    logp: torch.Tensor
-    values: np.ndarray
-    rewards: np.ndarray
-    dones: np.ndarray
-    infos: list[dict[str, np.ndarray]]
 
 
 def merge(rolls: list[Any], W: int) -> Rollout:
