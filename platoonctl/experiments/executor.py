@@ -354,8 +354,16 @@ def _died(procs: dict[int, Any], marks: Path, task_of: dict[str, Task], n_done: 
     """One line: which task's worker died, how, and what is kept."""
     import signal as _signal
 
-    dead = [(pid, pr.exitcode) for pid, pr in procs.items()
-            if pr.exitcode is not None and pr.exitcode != 0]
+    def failed() -> list[tuple[int, int]]:
+        return [(pid, pr.exitcode) for pid, pr in procs.items()
+                if pr.exitcode is not None and pr.exitcode != 0]
+
+    dead = failed()
+    for _ in range(20):  # the pool can notice a broken worker before its exit code is reaped
+        if dead:
+            break
+        time.sleep(0.05)
+        dead = failed()
     names = []
     for pid, code in dead:
         try:
